@@ -1,15 +1,16 @@
 """Scale of the convex sizing problem: build, cvxpy canonicalisation, Clarabel solve, memory.
 
-A series plug-in problem with a battery-size variable (tests/data/studies/series_min.yaml with
-the battery scale free in [0.1, 4], charging while parked for 10 min or more, engine on above
-10 kW of baseline power) on NEDC (1179 steps), on NEDC repeated 15 times (about 18,000 steps)
-and on the 83,042-step long-haul cycle. Each case runs in its own process so that ``peak_mb``
+A series plug-in car that sizes its battery (benchmarks/studies/series_plugin_scale.yaml: battery
+scale free in [0.1, 4] with its price and mass, Saft cells with an SOC-dependent OCV and current
+limits, charging while parked for 10 min or more, engine on above 10 kW of baseline power) on
+WLTC class 3b (1,800 steps), on WLTC 3b repeated 10 times (18,000 steps) and on the 83,042-step
+long-haul cycle. Each case runs in its own process so that ``peak_mb``
 (the process's peak resident memory) belongs to it. One JSON line per case:
   {"case", "refinement", "n_steps", "build_s", "compile_s", "solve_s", "wall_s", "peak_mb",
    "status", "objective"}
 Clarabel's iterative refinement is measured on and off (off: solver.options.clarabel:
 {iterative_refinement_enable: false} in a study).
-Usage: python benchmarks/convex_scale.py [--cases nedc nedc15 long_haul]
+Usage: python benchmarks/convex_scale.py [--cases wltc wltc10 long_haul]
 """
 
 from __future__ import annotations
@@ -23,10 +24,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-STUDY = ROOT / "tests" / "data" / "studies" / "series_min.yaml"
+STUDY = ROOT / "benchmarks" / "studies" / "series_plugin_scale.yaml"
 CASES = {
-    "nedc": ["cycle.name=nedc"],
-    "nedc15": ["cycle.name=nedc", "cycle.repeat=15"],
+    "wltc": ["cycle.name=wltc_class3b"],
+    "wltc10": ["cycle.name=wltc_class3b", "cycle.repeat=10"],
     "long_haul": ["cycle.name=long_haul"],
 }
 
@@ -42,12 +43,7 @@ def run_case(case: str, refinement: bool = True) -> dict:
     from hevstudy.schemas.load import load_study
 
     t_wall = time.perf_counter()
-    overrides = CASES[case] + [
-        "components.battery.scale={min: 0.1, max: 4.0}",
-        "components.charger={type: charger, power_kw: 11, efficiency: 0.95}",
-        "charging={mode: parking, min_parking_s: 600, charger: charger}",
-    ]
-    study = load_study(STUDY, overrides)
+    study = load_study(STUDY, CASES[case])
     cycle = mission_cycle(study, STUDY.parent)
     problem, _ = study_problem(study, cycle)
     on = engine_on_by_threshold(problem.demand.baseline_power_w, 10e3)

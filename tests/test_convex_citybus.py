@@ -71,9 +71,10 @@ def test_threshold_search_reports_every_try(seven):
 
 def test_relaxation_is_tight_and_reevaluation_agrees(seven, one_long):
     # Sidebar 3 of the paper: at the optimum every relaxed loss equals its model value. Measured
-    # here ~1e-8 or below; braking waste is reported apart (``brake_energy_kwh``), not as slack.
+    # here ~1e-7 or below; braking waste is reported apart (``brake_energy_kwh``), not as slack.
+    # The final drive has no relaxed loss (its loss is eliminated exactly, convex.build).
     for _, s in (seven, one_long):
-        assert set(s.extra["slack"]) == {"final_drive", "motor", "battery", "supercap"}
+        assert set(s.extra["slack"]) == {"motor", "battery", "supercap"}
         assert s.max_relative_slack < 1e-6
         # exact re-simulation of the buffers and the bus balance with unrelaxed losses
         assert s.extra["energy_balance_rel_error"] < 1e-6

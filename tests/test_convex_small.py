@@ -81,10 +81,11 @@ def test_battery_loss_and_charging_split_by_hand():
     grid_j = DT * (p1 + k * p1**2 / 2)
     cost = 0.2 / 0.9 * grid_j / 3.6e6 * 1000
     tr = sol.trajectories
-    # P1 is pinned by the demand; the split is a flat (second-order) optimum, so the solver's
-    # 1e-8 gap tolerance leaves it to ~1e-5
+    # P1 is pinned by the demand; the split is a flat (second-order) optimum: splitting
+    # -P1/2 (1 +- e) costs 2 k (e P1/2)^2 dt more grid energy, a relative cost change of about
+    # k P1 e^2 / 2 = 0.06 e^2, so the solver's 1e-7 gap tolerance pins e only to ~1e-3
     assert tr["P_battery_internal_kw"][0] * 1e3 == pytest.approx(p1, rel=1e-7)
-    assert tr["P_battery_internal_kw"][1:] * 1e3 == pytest.approx([-p1 / 2, -p1 / 2], rel=1e-5)
+    assert tr["P_battery_internal_kw"][1:] * 1e3 == pytest.approx([-p1 / 2, -p1 / 2], rel=2e-3)
     assert sol.costs_eur_per_100km["total"] == pytest.approx(cost, rel=1e-6)
     assert sol.electricity_kwh_per_100km == pytest.approx(grid_j / 0.9 / 3.6e6 * 1000, rel=1e-6)
     assert sol.max_relative_slack < 1e-6

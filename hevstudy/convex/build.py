@@ -26,10 +26,17 @@ from hevstudy.powertrain.problem import Buffer, Problem
 
 KW = 1e3  # W per kW
 J_PER_KWH = 3.6e6
-# Buffer energies are variables in this unit (not kWh): with 1 s steps and powers in kW, an
-# energy update E[k+1] = E[k] - dt P / E_UNIT has coefficients near 1e-1 instead of 3e-4,
-# which the interior-point solvers need (measured: kWh gave "optimal_inaccurate").
-E_UNIT_J = 1e4
+# Each buffer's energy is a variable in its own unit: the nominal pack's energy window divided
+# by WINDOW_UNITS, so that every buffer's window spans about WINDOW_UNITS whatever its size
+# (a 0.4 kWh supercapacitor and a 50 kWh battery alike). One unit for all buffers measured
+# worse on the city bus: 1e4 J left a total inaccurate by 3e-6, 1e6 J and 3.6e6 J (kWh) a
+# threshold at "optimal_inaccurate"; windows of 10 and 30 units did too, 100 did not.
+WINDOW_UNITS = 100.0
+
+
+def energy_unit_j(b: Buffer) -> float:
+    """The unit of buffer ``b``'s energy variable [J]."""
+    return b.n_cells * (b.cell_energy_max_j - b.cell_energy_min_j) / WINDOW_UNITS
 
 QuadMode = Literal["cone", "quad", "cuts"]
 
@@ -152,52 +159,128 @@ def mass_expression(m: Model, scales: dict[str, Any]) -> Any:
     return mass
 
 
-def define_vehicle(m: Model, scales: dict[str, Any]) -> None:
-    """Wheel power ``vehicle-P_T2 >= demand(m(s))`` [kW]; the gap is friction braking (eq. 44)."""
+def moving_mask(problem: Problem) -> np.ndarray:
+    """Intervals whose wheel power is not identically zero (the car moves at either end).
+
+    At standstill the wheel demand is 0 for every size, the machines stand still and the
+    transmission input power is fixed at 0: no variable, no limit rows there.
+    """
+    d = problem.demand
+    return (np.asarray(d.wheel_power_fixed_w) != 0) | (np.asarray(d.wheel_power_per_kg_w) != 0)
+
+
+def _mass_bounds(p: Problem, bound: str) -> float:
+    """Vehicle mass with every free size at its lower or upper bound [kg]."""
+    mass = p.demand.mass_fixed_kg
+    comps = [p.motor, p.engine, p.combustion] + list(p.buffers)
+    for c in comps:
+        if c is None:
+            continue
+        s = c.scale.lower if bound == "lower" else c.scale.upper
+        mass += c.mass_kg_fixed + c.mass_kg_per_scale * s
+    return mass
+
+
+def _demand_range(p: Problem, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest and largest wheel demand on intervals ``idx`` over the size bounds [kW]."""
+    d = p.demand
+    ends = [(d.wheel_power_fixed_w[idx] + d.wheel_power_per_kg_w[idx] * _mass_bounds(p, b)) / KW
+            for b in ("lower", "upper")]
+    return np.minimum(*ends), np.maximum(*ends)
+
+
+def define_drive(m: Model, scales: dict[str, Any]) -> None:
+    """Wheels and final drive (eq. 38, 43, 44) with the wheel power and gear loss eliminated.
+
+    ``drive-P_in`` [kW] is the power into the final drive (motor plus engine in a parallel car)
+    on moving intervals, 0 at standstill. The relaxed wheel balance ``P_T2 >= demand(m(s))``
+    and the gear loss ``P_in = P_T2 + max((1/eta - 1) P_T2, (eta - 1) P_T2)`` combine into
+    ``P_in >= demand / eta`` (traction) and ``P_in >= eta * demand`` (braking), each written
+    where the demand can have that sign for some size (one row per interval when the sizes
+    cannot change the sign). The wheel power is recovered exactly after the solve (``post``);
+    a gap above the demand is friction braking.
+    """
     d = m.problem.demand
-    n = d.n
-    P_T2 = cp.Variable(n, name="vehicle-P_T2")
     mass = mass_expression(m, scales)
     demand = d.wheel_power_fixed_w / KW + (d.wheel_power_per_kg_w / KW) * mass
-    m.vars["vehicle-P_T2"] = P_T2
     m.expr["vehicle-demand_kw"] = demand
     m.expr["vehicle-mass_kg"] = mass
-    m.constraints.append(P_T2 >= demand)
-
-
-def define_final_drive(m: Model) -> None:
-    """Constant-efficiency gear: ``P_in = P_T2 + L_T``, ``L_T >= max((1/eta-1) P, (eta-1) P)``."""
+    moving = moving_mask(m.problem)
+    m.expr["drive-moving"] = moving
+    v, P_in, idx = masked_var(m, "drive-P_in", moving)
+    m.expr["drive-P_in"] = P_in
+    m.expr["motor-P_Mm"] = P_in
+    if v is None:
+        return
     eta = m.problem.final_drive_efficiency
-    P_T2 = m.vars["vehicle-P_T2"]
-    n = P_T2.shape[0]
-    L_T = cp.Variable(n, name="final_drive-loss")
-    m.vars["final_drive-loss"] = L_T
-    m.constraints += [L_T >= (1.0 / eta - 1.0) * P_T2, L_T >= (eta - 1.0) * P_T2]
-    m.expr["motor-P_Mm"] = P_T2 + L_T
-    m.penalty_terms.append(L_T)
+    d_min, d_max = _demand_range(m.problem, idx)
+    w_fixed = d.wheel_power_fixed_w[idx] / KW
+    w_kg = d.wheel_power_per_kg_w[idx] / KW
+    for f, rows in ((1.0 / eta, d_max >= 0), (eta, d_min < 0)):
+        j = np.flatnonzero(rows)
+        if j.size == 0:
+            continue
+        if isinstance(mass, cp.Expression):
+            rhs: Any = f * w_fixed[j] + cp.multiply(f * w_kg[j], mass * np.ones(j.size))
+        else:
+            rhs = f * (w_fixed[j] + w_kg[j] * float(mass))
+        m.constraints.append(v[j] >= rhs)
+
+
+def motor_active(m: Model) -> np.ndarray:
+    """Intervals where the traction machine can carry power (moving, or engine on in parallel)."""
+    act = np.asarray(m.expr["drive-moving"], bool).copy()
+    if m.problem.combustion is not None:
+        act |= m.engine_on
+    return act
 
 
 def define_motor(m: Model, s_M) -> None:
-    """Traction machine (eq. 3, 7, 9, 42): electric power ``P_Me = P_Mm + L_M + J(s) w dw``."""
+    """Traction machine power limits (eq. 9, 42) where it can carry power.
+
+    In a series car ``P_Mm = P_in >= eta * demand``, so the generating limit is redundant, and
+    left out, wherever ``eta * demand`` cannot fall below it for any size.
+    """
     mot = m.problem.motor
+    n = m.problem.demand.n
     P_Mm = m.expr["motor-P_Mm"]
-    n = P_Mm.shape[0]
-    L_M = cp.Variable(n, name="motor-loss")
-    m.vars["motor-loss"] = L_M
-    a0 = mot.loss_a0_w / KW
-    a1 = mot.loss_a1
-    a2 = mot.loss_a2_per_w * KW
-    # L_M - a0 s - a1 P >= a2 P^2 / s (perspective of the quadratic loss, eq. 7)
-    quad_over_lin_epigraph(
-        m, "motor", L_M - a0 * s_M - cp.multiply(a1, P_Mm), a2, P_Mm, s_M,
-        p_ref=mot.power_max_w / KW,
-    )
-    m.constraints += [
-        P_Mm <= (mot.power_max_w / KW) * s_M,
-        P_Mm >= (mot.power_min_w / KW) * s_M,
-    ]
-    inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * s_M
-    m.expr["motor-P_Me"] = P_Mm + L_M + (mot.kinetic_rate_rad2_s3 / KW) * inertia
+    act = np.flatnonzero(motor_active(m))
+    m.expr["motor-active"] = act
+    if act.size == 0 or not isinstance(P_Mm, cp.Expression):
+        return
+    p_max = np.broadcast_to(mot.power_max_w / KW, (n,))[act]
+    p_min = np.broadcast_to(mot.power_min_w / KW, (n,))[act]
+    P = P_Mm[act]
+    m.constraints.append(P <= cp.multiply(p_max, s_M * np.ones(act.size)))
+    need_min = np.ones(act.size, bool)
+    if m.problem.combustion is None:
+        eta = m.problem.final_drive_efficiency
+        d_min, _ = _demand_range(m.problem, act)
+        floor = eta * np.minimum(d_min, 0.0)  # P_in >= floor for every size
+        need_min = floor < p_min * mot.scale.lower
+    j = np.flatnonzero(need_min)
+    if j.size:
+        m.constraints.append(P[j] >= cp.multiply(p_min[j], s_M * np.ones(j.size)))
+
+
+def define_motor_loss(m: Model, s_M, L_M) -> None:
+    """Motor loss (eq. 7, 42): ``L_M - a0 s - a1 P >= a2 P^2 / s`` where the machine can turn,
+    ``L_M >= a0 s`` where it stands still; ``L_M`` is the bus surplus (``define_bus``)."""
+    mot = m.problem.motor
+    n = m.problem.demand.n
+    P_Mm = m.expr["motor-P_Mm"]
+    act = m.expr["motor-active"]
+    a0 = np.broadcast_to(mot.loss_a0_w / KW, (n,))
+    a1 = np.broadcast_to(mot.loss_a1, (n,))
+    a2 = np.broadcast_to(mot.loss_a2_per_w * KW, (n,))
+    if act.size:
+        P = P_Mm[act]
+        T = L_M[act] - cp.multiply(a0[act], s_M * np.ones(act.size)) - cp.multiply(a1[act], P)
+        p_ref = np.broadcast_to(mot.power_max_w / KW, (n,))[act]
+        quad_over_lin_epigraph(m, "motor", T, a2[act], P, s_M, p_ref=p_ref)
+    rest = np.setdiff1d(np.arange(n), act)
+    if rest.size:
+        m.constraints.append(L_M[rest] >= cp.multiply(a0[rest], s_M * np.ones(rest.size)))
     m.penalty_terms.append(L_M)
 
 
@@ -272,13 +355,15 @@ def _buffer_consts(b: Buffer) -> dict[str, float]:
     inv_c = 0.0 if np.isinf(b.cell_capacitance_f) else 1.0 / b.cell_capacitance_f
     u_ref2 = b.cell_u0_v**2 + 2.0 * b.cell_energy_max_j * inv_c  # OCV^2 at full window
     n0 = b.n_cells
+    e_unit = energy_unit_j(b)
     return {
         "u_ref2": u_ref2,
-        "d_s": b.cell_u0_v**2 / u_ref2,  # D/(n0 u_ref^2) = d_s s + d_e E (E in E_UNIT_J)
-        "d_e": 2.0 * E_UNIT_J * inv_c / (n0 * u_ref2),
+        "e_unit_j": e_unit,
+        "d_s": b.cell_u0_v**2 / u_ref2,  # D/(n0 u_ref^2) = d_s s + d_e E (E in e_unit_j)
+        "d_e": 2.0 * e_unit * inv_c / (n0 * u_ref2),
         "k": KW * b.cell_resistance_ohm / (n0 * u_ref2),  # loss_kW = k P_kW^2 / D_pu
-        "e_per_scale_min": n0 * b.cell_energy_min_j / E_UNIT_J,
-        "e_per_scale_max": n0 * b.cell_energy_max_j / E_UNIT_J,
+        "e_per_scale_min": n0 * b.cell_energy_min_j / e_unit,
+        "e_per_scale_max": n0 * b.cell_energy_max_j / e_unit,
     }
 
 
@@ -287,18 +372,24 @@ def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
     n = m.problem.demand.n
     k = _buffer_consts(b)
     nm = b.name
-    E = cp.Variable(n + 1, name=f"{nm}-E")  # [E_UNIT_J]
-    P_s = cp.Variable(n, name=f"{nm}-P_s")
+    E = cp.Variable(n + 1, name=f"{nm}-E")  # [k["e_unit_j"]]
     L = cp.Variable(n, name=f"{nm}-loss")
-    m.vars.update({f"{nm}-E": E, f"{nm}-P_s": P_s, f"{nm}-loss": L})
-    dt_u = m.problem.demand.dt_s * KW / E_UNIT_J
-    m.constraints.append(E[1:] == E[:-1] - cp.multiply(dt_u, P_s))  # eq. 11
+    m.vars.update({f"{nm}-E": E, f"{nm}-loss": L})
+    m.expr[f"{nm}-e_unit_j"] = k["e_unit_j"]
+    dt_u = m.problem.demand.dt_s * KW / k["e_unit_j"]
+    # the internal power stays a variable with its energy-update row (eq. 11): eliminating it
+    # (P_s = (E[k] - E[k+1]) / dt) made ECOS fail on the city bus and left Clarabel at
+    # "optimal_inaccurate" on small problems (measured), for 20 % less time per iteration
+    P_s = cp.Variable(n, name=f"{nm}-P_s")
+    m.vars[f"{nm}-P_s"] = P_s
+    m.constraints.append(E[1:] == E[:-1] - cp.multiply(dt_u, P_s))
+    m.expr[f"{nm}-P_s"] = P_s
     # energy window (eq. 20)
     m.constraints += [E >= k["e_per_scale_min"] * s_B, E <= k["e_per_scale_max"] * s_B]
     if b.initial_cell_energy_j is None:
         m.constraints.append(E[n] == E[0])
     else:
-        e0 = b.n_cells * b.initial_cell_energy_j / E_UNIT_J
+        e0 = b.n_cells * b.initial_cell_energy_j / k["e_unit_j"]
         m.constraints += [E[0] == e0 * s_B, E[n] >= E[0]]
     # loss L >= k P_s^2 / D(s, E) at the interval's start energy (eq. 18)
     D = k["d_s"] * s_B + k["d_e"] * E[:-1] if k["d_e"] > 0 else k["d_s"] * s_B
@@ -395,9 +486,16 @@ def define_charger(m: Model, s_C) -> None:
     m.cost_terms["electricity"] = price * plug_kwh
 
 
-def define_bus(m: Model) -> None:
-    """Electric bus (eq. 36, 42): buffer terminal powers + EGU output = motor input + auxiliaries."""
+def define_bus(m: Model, s_M) -> None:
+    """Electric bus (eq. 36, 42) with the motor loss eliminated.
+
+    The bus balance ``supply = P_Mm + L_M + J(s) w dw + P_aux`` defines the motor loss
+    ``motor-loss`` as the bus surplus; its relaxed loss model (``define_motor_loss``) is then
+    the only bus constraint, so surplus power is the relaxation's slack (priced by the loss
+    penalty, checked after the solve).
+    """
     p = m.problem
+    mot = p.motor
     supply: Any = m.expr["engine-P_Ge"]
     if "charger-P_bus" in m.expr:
         supply = supply + m.expr["charger-P_bus"]
@@ -408,7 +506,15 @@ def define_bus(m: Model) -> None:
         U = cp.Variable(p.demand.n, name="bus-unserved", nonneg=True)
         m.vars["bus-unserved"] = U
         supply = supply + U
-    m.constraints.append(supply == m.expr["motor-P_Me"] + p.auxiliary_power_w / KW)
+    inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * s_M
+    P_Mm = m.expr["motor-P_Mm"]
+    kinetic = (mot.kinetic_rate_rad2_s3 / KW) * inertia
+    L_M = supply - P_Mm - kinetic - p.auxiliary_power_w / KW
+    if not isinstance(L_M, cp.Expression):
+        L_M = cp.Constant(np.asarray(L_M, float))
+    m.expr["motor-loss"] = L_M
+    m.expr["motor-P_Me"] = P_Mm + L_M + kinetic
+    define_motor_loss(m, s_M, L_M)
 
 
 def define_electric_range(m: Model, scales: dict[str, Any]) -> None:
@@ -418,9 +524,9 @@ def define_electric_range(m: Model, scales: dict[str, Any]) -> None:
         return
     usable: Any = 0.0
     for b in p.buffers:
-        window = b.n_cells * (b.cell_energy_max_j - b.cell_energy_min_j) / E_UNIT_J
+        window = b.n_cells * (b.cell_energy_max_j - b.cell_energy_min_j) / J_PER_KWH
         usable = usable + window * scales[b.name]
-    m.constraints.append(usable >= p.min_usable_energy_j / E_UNIT_J)
+    m.constraints.append(usable >= p.min_usable_energy_j / J_PER_KWH)  # [kWh]
 
 
 def _costed(p: Problem) -> list[tuple[str, Any]]:
@@ -513,15 +619,14 @@ def build(
         if p.charger is not None
         else np.zeros(p.demand.n, bool)
     )
-    define_vehicle(m, scales)
-    define_final_drive(m)
+    define_drive(m, scales)
     define_combustion(m, scales.get("combustion", 1.0))
     define_motor(m, scales["motor"])
     define_engine(m, scales.get("engine", 1.0))
     for b in p.buffers:
         define_buffer(m, b, scales[b.name], charger_on)
     define_charger(m, scales.get("charger", 1.0))
-    define_bus(m)
+    define_bus(m, scales["motor"])
     define_electric_range(m, scales)
     define_component_cost(m, scales)
     objective: Any = m.cost_terms["component_weighted"]

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from hevstudy.convex.build import E_UNIT_J, J_PER_KWH, KW, Model
+from hevstudy.convex.build import J_PER_KWH, KW, Model
 from hevstudy.physics.buffers import (
     charge_from_cell_energy,
     dissipation_w,
@@ -62,22 +62,22 @@ def postprocess(m: Model) -> dict[str, Any]:
     scales = {k: _val(v) for k, v in m.expr["scales"].items()}
     out: dict[str, Any] = {"scales": scales}
 
-    P_T2 = _val(m.vars["vehicle-P_T2"])
-    demand = _val(m.expr["vehicle-demand_kw"])
-    L_T = _val(m.vars["final_drive-loss"])
+    demand = _val(m.expr["vehicle-demand_kw"]) * np.ones(n)
+    P_in = _val(m.expr["drive-P_in"]) * np.ones(n)
     P_Mm = _val(m.expr["motor-P_Mm"]) * np.ones(n)
-    L_M = _val(m.vars["motor-loss"])
-    P_Me = _val(m.expr["motor-P_Me"])
+    L_M = _val(m.expr["motor-loss"]) * np.ones(n)
+    P_Me = _val(m.expr["motor-P_Me"]) * np.ones(n)
     P_Ge = _val(m.expr["engine-P_Ge"]) if p.engine is not None else np.zeros(n)
     eta = p.final_drive_efficiency
+    # the wheel power from the final-drive input, exactly (the gear loss is not relaxed)
+    P_T2 = np.where(P_in >= 0, eta * P_in, P_in / eta)
+    L_T = P_in - P_T2
 
     # exact losses at the solved powers
-    gT = np.maximum((1 / eta - 1) * P_T2, (eta - 1) * P_T2)
     mot = p.motor
     sM = scales["motor"]
     fM = quadratic_loss(P_Mm * KW, mot.loss_a0_w, mot.loss_a1, mot.loss_a2_per_w, scale=sM) / KW
     slack: dict[str, float] = {}
-    slack["final_drive"] = _rel(L_T - gT, float(np.max(np.abs(P_T2))))
     slack["motor"] = _rel(L_M - fM, mot.rated_power_w / KW * sM)
 
     traj: dict[str, np.ndarray] = {
@@ -126,8 +126,8 @@ def postprocess(m: Model) -> dict[str, Any]:
     for b in p.buffers:
         nm = b.name
         sB = scales[nm]
-        E = _val(m.vars[f"{nm}-E"]) * (E_UNIT_J / J_PER_KWH)  # [kWh]
-        Ps = _val(m.vars[f"{nm}-P_s"])
+        E = _val(m.vars[f"{nm}-E"]) * (m.expr[f"{nm}-e_unit_j"] / J_PER_KWH)  # [kWh]
+        Ps = _val(m.expr[f"{nm}-P_s"])
         L = _val(m.vars[f"{nm}-loss"])
         Pg = _val(m.expr[f"{nm}-P_grid"]) * np.ones(n)
         kw = dict(scale=sB, n_cells=b.n_cells, u0_v=b.cell_u0_v,
@@ -161,7 +161,7 @@ def postprocess(m: Model) -> dict[str, Any]:
         }
     # exact motor electrical demand from the solved wheel power
     inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * sM
-    P_Mm_exact = P_T2 + gT
+    P_Mm_exact = P_in.copy()
     if p.combustion is not None:
         P_Mm_exact = P_Mm_exact - _val(m.expr["combustion-P_Em"]) * np.ones(n)
     P_Me_exact = P_Mm_exact + quadratic_loss(
