@@ -6,10 +6,10 @@ limits, charging while parked for 10 min or more, engine on above 10 kW of basel
 WLTC class 3b (1,800 steps), on WLTC 3b repeated 10 times (18,000 steps) and on the 83,042-step
 long-haul cycle. Each case runs in its own process so that ``peak_mb``
 (the process's peak resident memory) belongs to it. One JSON line per case:
-  {"case", "refinement", "n_steps", "build_s", "compile_s", "solve_s", "wall_s", "peak_mb",
-   "status", "objective"}
-Clarabel's iterative refinement is measured on and off (off: solver.options.clarabel:
-{iterative_refinement_enable: false} in a study).
+  {"case", "refinement", "n_steps", "cycle_samples", "build_s", "compile_s", "solve_s",
+   "wall_s", "peak_mb", "status", "iterations", "objective"}
+Clarabel's iterative refinement: "auto" (the tool's default: off, and a second solve with it
+when the first is short of optimal) and "on" from the start.
 Usage: python benchmarks/convex_scale.py [--cases wltc wltc10 long_haul]
 """
 
@@ -29,14 +29,20 @@ CASES = {
     "wltc": ["cycle.name=wltc_class3b"],
     "wltc10": ["cycle.name=wltc_class3b", "cycle.repeat=10"],
     "long_haul": ["cycle.name=long_haul"],
+    # the same study with every standstill merged into steps of at most 60 s
+    # (cycle.standstill_max_dt_s): 34,328 steps instead of 83,042
+    "long_haul_merged": ["cycle.name=long_haul", "cycle.standstill_max_dt_s=60"],
 }
 
 
-def run_case(case: str, refinement: bool = True) -> dict:
-    import cvxpy as cp
+def run_case(case: str, refinement: str = "auto") -> dict:
+    """One case in this process. ``refinement``: "auto" is the tool's default (Clarabel without
+    iterative refinement, solved again with it when the status is short of optimal); "on"
+    keeps it on from the start."""
     import numpy as np
 
     from hevstudy.convex.build import build
+    from hevstudy.convex.solve import solve_model
     from hevstudy.powertrain.build import study_problem
     from hevstudy.powertrain.mission import mission_cycle
     from hevstudy.powertrain.schedule import engine_on_by_threshold
@@ -50,18 +56,21 @@ def run_case(case: str, refinement: bool = True) -> dict:
     t0 = time.perf_counter()
     m = build(problem, on)
     build_s = time.perf_counter() - t0
+    options = {} if refinement == "auto" else {"iterative_refinement_enable": True}
     t0 = time.perf_counter()
-    m.cvx.solve(solver=cp.CLARABEL, tol_gap_rel=1e-7, tol_gap_abs=1e-7,
-                iterative_refinement_enable=refinement)
+    status = solve_model(m, "clarabel", options=options)
     total = time.perf_counter() - t0
-    compile_s = float(m.cvx.compilation_time or 0.0)  # cvxpy's canonicalisation
-    solve_s = total - compile_s  # Clarabel (its own setup and iterations) and unpacking
+    compile_s = float(m.cvx.compilation_time or 0.0)  # cvxpy's canonicalisation (first solve)
+    solve_s = total - compile_s  # Clarabel (setup, iterations, a second solve if any), unpacking
     wall_s = time.perf_counter() - t_wall
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    stats = m.cvx.solver_stats
     return {
-        "case": case, "refinement": refinement, "n_steps": int(problem.demand.n), "build_s": round(build_s, 3),
+        "case": case, "refinement": refinement, "n_steps": int(problem.demand.n),
+        "cycle_samples": int(cycle.n_samples), "build_s": round(build_s, 3),
         "compile_s": round(compile_s, 3), "solve_s": round(solve_s, 3), "wall_s": round(wall_s, 3),
-        "peak_mb": round(peak_mb, 1), "status": m.cvx.status,
+        "peak_mb": round(peak_mb, 1), "status": status,
+        "iterations": None if stats is None else stats.num_iters,
         "objective": None if m.cvx.value is None else float(np.round(m.cvx.value, 6)),
     }
 
@@ -70,14 +79,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", nargs="*", default=list(CASES))
     ap.add_argument("--one", help=argparse.SUPPRESS)
-    ap.add_argument("--no-refinement", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--refinement", default="auto", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.one:
-        print(json.dumps(run_case(args.one, refinement=not args.no_refinement)), flush=True)
+        print(json.dumps(run_case(args.one, refinement=args.refinement)), flush=True)
         return
     for case in args.cases:
-        for extra in ([], ["--no-refinement"]):  # Clarabel's iterative refinement on and off
-            cmd = [sys.executable, __file__, "--one", case, *extra]
+        for refinement in ("auto", "on"):
+            cmd = [sys.executable, __file__, "--one", case, "--refinement", refinement]
             done = subprocess.run(cmd, capture_output=True, text=True)
             line = done.stdout.strip().splitlines()[-1] if done.stdout.strip() else json.dumps(
                 {"case": case, "error": done.stderr.strip().splitlines()[-1:]})

@@ -43,8 +43,12 @@ def is_qp_subcase(problem: Problem) -> list[str]:
     return why
 
 
-def _solve_cvx(m: Model, solver: SolverName, verbose: bool,
-               options: dict[str, Any] | None = None) -> str:
+def solve_model(m: Model, solver: SolverName, verbose: bool = False,
+                options: dict[str, Any] | None = None) -> str:
+    """Solve a built model with ``solver`` and the tool's settings; returns the cvxpy status.
+
+    ``options`` are passed to the solver and override the defaults.
+    """
     assert m.cvx is not None
     kwargs: dict[str, Any] = {}
     if solver == "osqp":
@@ -55,7 +59,20 @@ def _solve_cvx(m: Model, solver: SolverName, verbose: bool,
         # a 1e-8 gap stalled at 1.7e-8 on the all-electric bus (measured); 1e-7 of a
         # ~15 EUR/100 km objective is far below any figure reported
         kwargs.update(tol_gap_rel=1e-7, tol_gap_abs=1e-7)
-    kwargs.update(options or {})
+    user = dict(options or {})
+    kwargs.update(user)
+    # Clarabel without iterative refinement first (each iteration 30-45 % cheaper, measured in
+    # docs/benchmarks.md); the convergence test uses the true residuals, so "optimal" means
+    # the same tolerances either way. Anything short of optimal is solved again with it.
+    fast = solver == "clarabel" and "iterative_refinement_enable" not in user
+    status = _run(m, solver, verbose, {**kwargs, "iterative_refinement_enable": False} if fast else kwargs)
+    if fast and status != "optimal":
+        status = _run(m, solver, verbose, {**kwargs, "iterative_refinement_enable": True})
+    return status
+
+
+def _run(m: Model, solver: SolverName, verbose: bool, kwargs: dict[str, Any]) -> str:
+    assert m.cvx is not None
     try:
         with warnings.catch_warnings():
             # cvxpy warns on inaccurate solutions; the status is checked and reported instead
@@ -96,7 +113,7 @@ def _solve_cuts(m: Model, verbose: bool, tol: float = 1e-7, max_rounds: int = 60
                 cons.append(q["T"] >= cp.multiply(2 * c * pbar, q["P"]) - c * pbar**2)
         prox = sum(cp.sum_squares(v - c0) for v, c0 in zip(variables, centre))
         m.cvx = cp.Problem(cp.Minimize(objective + 0.5 * mu * prox), cons)
-        status = _solve_cvx(m, "osqp", verbose)
+        status = solve_model(m, "osqp", verbose)
         usable = status in ("optimal", "optimal_inaccurate", "user_limit")
         if not usable or variables[0].value is None:
             return status
@@ -200,7 +217,7 @@ def solve_fixed_schedule(
             _COMPILED[key] = m
             while len(_COMPILED) > COMPILED_CACHE_SIZE:
                 _COMPILED.popitem(last=False)
-    status = _solve_cvx(m, solver, verbose, solver_options)
+    status = solve_model(m, solver, verbose, solver_options)
     return m, status, time.perf_counter() - t0
 
 

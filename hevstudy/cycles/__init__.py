@@ -15,6 +15,7 @@ from hevstudy.cycles.library import cycle_path, cycles_dir, list_cycles, load_cy
 from hevstudy.cycles.ops import (
     COMFORT_DECEL_MPS2,
     append_performance_cycle,
+    coarsen_standstill,
     concatenate,
     insert_parking,
     mark_charging,
@@ -28,6 +29,7 @@ __all__ = [
     "COMFORT_DECEL_MPS2",
     "STANDSTILL_MPS",
     "Cycle",
+    "coarsen_standstill",
     "Intervals",
     "append_performance_cycle",
     "build_bus_line",

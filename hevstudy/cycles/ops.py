@@ -415,3 +415,54 @@ def mark_charging(cycle: Cycle, min_stop_s: float) -> Cycle:
             chg[i0 : i1 + 1] = True
             stop[i0 : i1 + 1] = True
     return replace(cycle, charging=chg, stop=stop, meta=dict(cycle.meta))
+
+
+def coarsen_standstill(cycle: Cycle, max_dt_s: float) -> Cycle:
+    """Merge the 1 s (or finer) steps of every standstill into steps of at most ``max_dt_s`` [s].
+
+    A standstill sample has speed exactly 0. Kept: every sample that moves or neighbours one
+    that moves, the first and last sample of every standstill run, every sample where a mark
+    (``stop``, ``charging``, ``gear``) differs from a neighbour, and inside a run one sample
+    each time ``max_dt_s`` has passed since the run's start. So every merged interval lies in
+    one standstill with constant marks: the wheel power is 0 throughout, and the energy
+    management can only spread charging over it. For a buffer with constant OCV and losses
+    convex in power, a constant power is optimal over such an interval (Jensen), so merging
+    leaves the optimum unchanged; with an SOC-dependent OCV the loss is evaluated at the
+    interval's start energy, an approximation (docs/cycles.md).
+
+    Grade and ``meta`` per-sample arrays of dropped samples are dropped with them (grade does
+    not act at standstill).
+    """
+    dt = _positive(max_dt_s, "standstill_max_dt_s")
+    t = cycle.time_s
+    n = t.size
+    still = cycle.speed_mps == 0.0
+    interior = np.zeros(n, dtype=bool)
+    interior[1:-1] = still[1:-1] & still[:-2] & still[2:]
+    marks = [cycle.stop, cycle.charging] + ([] if cycle.gear is None else [cycle.gear])
+    for a in marks:
+        same = np.zeros(n, dtype=bool)
+        same[1:-1] = (a[1:-1] == a[:-2]) & (a[1:-1] == a[2:])
+        interior &= same
+    # start time of the run each interior sample belongs to (its last non-interior sample)
+    anchor = np.maximum.accumulate(np.where(interior, 0, np.arange(n)))
+    bucket = np.floor((t - t[anchor]) / dt + 1e-9)
+    new_bucket = np.ones(n, dtype=bool)
+    new_bucket[1:] = bucket[1:] != bucket[:-1]
+    keep = ~interior | new_bucket
+    if keep.all():
+        return cycle
+    meta = _carry_meta(cycle.meta, n)
+    if isinstance(cycle.meta.get("altitude_m"), np.ndarray):
+        meta["altitude_m"] = cycle.meta["altitude_m"][keep]
+    meta["standstill_max_dt_s"] = dt
+    return replace(
+        cycle,
+        time_s=t[keep].copy(),
+        speed_mps=cycle.speed_mps[keep].copy(),
+        grade=cycle.grade[keep].copy(),
+        stop=cycle.stop[keep].copy(),
+        charging=cycle.charging[keep].copy(),
+        gear=None if cycle.gear is None else cycle.gear[keep].copy(),
+        meta=meta,
+    )

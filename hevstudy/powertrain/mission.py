@@ -65,7 +65,8 @@ def _resolve(path: str | None, base_dir: Path) -> Path:
 
 
 def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycle:
-    """The cycle a solver sees: base cycle, charging marks of the scenario, performance run.
+    """The cycle a solver sees: base cycle, charging marks of the scenario, standstills merged
+    (``cycle.standstill_max_dt_s``), performance run.
 
     Charging modes (``study.charging.mode``): ``stops`` marks the bus-line builder set; ``parking``
     marks every standstill of at least ``min_parking_s``; ``before_route`` prepends a standstill of
@@ -101,6 +102,8 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
             path="charging.mode",
             hint="use mode: parking for a cycle read from a file",
         )
+    if study.cycle.standstill_max_dt_s is not None:
+        cycle = cyc.coarsen_standstill(cycle, study.cycle.standstill_max_dt_s)
     perf = study.performance
     if perf.has_performance_cycle:
         dt = float(np.median(np.diff(cycle.time_s)))

@@ -62,6 +62,13 @@ class CycleSpec(Model):
     repeat: Annotated[int, Field(ge=1)] = Field(default=1, description="Repetitions [-].")
     dt_s: PositiveFloat | None = Field(default=None, description="Resample to this time step [s].")
     parking: list[Parking] = Field(default=[], description="Parking periods to insert.")
+    standstill_max_dt_s: PositiveFloat | None = Field(
+        default=None,
+        description=(
+            "Merge the steps of every standstill (after charging marks) into steps of at most "
+            "this length [s]; exact for constant-OCV buffers, see docs/cycles.md."
+        ),
+    )
 
     @model_validator(mode="after")
     def _one_source(self) -> "CycleSpec":
