@@ -94,14 +94,25 @@ def masked_var(m: Model, name: str, mask: np.ndarray):
     return v, S @ v, idx
 
 
-def scale_var(m: Model, name: str, scale) -> cp.Expression | float:
-    """A size factor: a constant when fixed, else a bounded variable ``"{name}-scale"``."""
+#: A free buffer size factor is the variable ``"{name}-scale"`` divided by this: its column
+#: touches several rows per interval (energy window, loss and current-limit cones) with
+#: coefficients up to ~100, and giving it small coefficients took Clarabel from 45 to 39
+#: iterations on the merged long haul (1e-3 to 1e-2 alike; 10 made it 48; measured). The
+#: machines' sizes keep unit coefficients: scaled too, the parallel car's motor-loss slack
+#: grew from 5e-6 to 3e-4.
+SCALE_VARIABLE_UNITS = 1000.0
+
+
+def scale_var(m: Model, name: str, scale, units: float = 1.0) -> cp.Expression | float:
+    """A size factor: a constant when fixed, else ``"{name}-scale" / units`` with the variable
+    bounded (buffers use ``SCALE_VARIABLE_UNITS``)."""
     if scale.fixed:
         return float(scale.lower)
-    s = cp.Variable(name=f"{name}-scale")
-    m.vars[f"{name}-scale"] = s
-    m.constraints += [s >= scale.lower, s <= scale.upper]
-    return s
+    v = cp.Variable(name=f"{name}-scale")
+    m.vars[f"{name}-scale"] = v
+    k = units
+    m.constraints += [v >= scale.lower * k, v <= scale.upper * k]
+    return v / k if k != 1.0 else v
 
 
 def quad_over_lin_epigraph(
@@ -622,7 +633,7 @@ def build(
     if p.combustion is not None:
         scales["combustion"] = scale_var(m, "combustion", p.combustion.scale)
     for b in p.buffers:
-        scales[b.name] = scale_var(m, b.name, b.scale)
+        scales[b.name] = scale_var(m, b.name, b.scale, SCALE_VARIABLE_UNITS)
     m.expr["scales"] = scales
     charger_on = (
         np.asarray(p.charger.available, dtype=bool)

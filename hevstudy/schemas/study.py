@@ -115,7 +115,7 @@ class Solver(Model):
         default={},
         description=(
             "Extra options: reuse_compiled (convex, default true); a mapping under the backend's "
-            "name passed to that solver (e.g. clarabel: {iterative_refinement_enable: false}); "
+            "name passed to that solver (e.g. clarabel: {iterative_refinement_enable: true}); "
             "formulation options of the DP studies (penalty_kg, target_laps, ...)."
         ),
     )
