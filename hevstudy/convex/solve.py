@@ -22,6 +22,9 @@ from hevstudy.results.solution import Solution
 
 SolverName = Literal["clarabel", "ecos", "osqp"]
 _CVXPY_NAMES = {"clarabel": cp.CLARABEL, "ecos": cp.ECOS, "osqp": cp.OSQP}
+#: cvxpy's canonicalisation backend: "SCIPY" took 1.3 s where the default "CPP" took 1.5-1.9 s
+#: on the 83k-step long haul, 0.7 s against 1.5 s on the merged one (measured)
+CANON_BACKEND = cp.SCIPY_CANON_BACKEND
 
 
 def is_qp_subcase(problem: Problem) -> list[str]:
@@ -77,7 +80,8 @@ def _run(m: Model, solver: SolverName, verbose: bool, kwargs: dict[str, Any]) ->
         with warnings.catch_warnings():
             # cvxpy warns on inaccurate solutions; the status is checked and reported instead
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-            m.cvx.solve(solver=_CVXPY_NAMES[solver], verbose=verbose, **kwargs)
+            m.cvx.solve(solver=_CVXPY_NAMES[solver], verbose=verbose,
+                        canon_backend=CANON_BACKEND, **kwargs)
     except cp.error.SolverError as exc:
         raise SolverFailure(f"{solver} failed: {exc}",
                             hint="try solver='clarabel' or 'ecos'") from exc
