@@ -218,3 +218,27 @@ def test_delivery_to_the_grid_earns_eta_times_the_price():
     sol = solve_convex(p)
     assert sol.trajectories["P_charger_plug_kw"][0] == pytest.approx(-0.9 * 50.0, rel=1e-6)
     assert sol.costs_eur_per_100km["total"] == pytest.approx(-25.0, rel=1e-6)
+
+
+def test_asymmetric_current_limit_with_constant_ocv_sizes_the_battery_by_hand():
+    """Constant OCV: the eq. 22 limits are linear in the size (no cone), checked by hand.
+
+    One cell of u0 = 100 V, R = 0.1 Ohm per unit of scale s (s cells in parallel-equivalent:
+    loss R P^2 / (s u0^2)); discharge limit 50 A, so P_s <= 100 * 50 * s = 5000 s [W]. The
+    10 kW interval needs P_s - 1e-5 P_s^2 / s = 10e3 W; with a battery price far above the
+    losses the optimum is the smallest s whose limit admits that: at P_s = 5000 s the loss is
+    1e-5 * 5000^2 s = 250 s, so 4750 s = 10e3 and s = 2.105263. Charging over three intervals
+    at -P_s/3 = -3509 W stays inside the -20 A charge limit (-2000 s = -4211 W).
+    """
+    bat = cv_battery(current_limit="asymmetric", cell_i_max_a=50.0, cell_i_min_a=-20.0,
+                     scale=Scale(0.5, 5.0), cost_eur_per_scale=1e5)
+    p = Problem(name="hand asym", demand=fixed_demand([10e3, 0.0, 0.0, 0.0]),
+                motor=lossless_motor(4), economy=ECO, buffers=(bat,),
+                charger=Charger(available=np.array([False, True, True, True]), power_max_w=1e5,
+                                efficiency=0.9))
+    sol = solve_convex(p)
+    s = 10e3 / 4750.0
+    assert sol.status == "optimal"
+    assert sol.sizes["battery"]["scale"] == pytest.approx(s, rel=1e-6)
+    assert sol.trajectories["P_battery_internal_kw"][0] * 1e3 == pytest.approx(5000 * s, rel=1e-6)
+    assert np.all(sol.trajectories["P_battery_internal_kw"][1:] * 1e3 > -2000 * s)

@@ -424,16 +424,22 @@ def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
         m.constraints.append(L <= n0 * R * i * i / KW * s_B)  # eq. 19
     elif b.current_limit == "asymmetric":
         # eq. 22: n0 i sqrt(s (2E/(n0 C) + s u0^2)) = n0 u_ref i sqrt(s * D_pu) with D_pu as above
-        G = cp.Variable(n, name=f"{nm}-sqrt_sD")
-        m.vars[f"{nm}-sqrt_sD"] = G
-        x = s_B * np.ones(n) if isinstance(s_B, cp.Expression) else np.full(n, s_B)
-        y = D if isinstance(D, cp.Expression) and D.shape == (n,) else D * np.ones(n)
-        if isinstance(s_B, cp.Expression) or (isinstance(y, cp.Expression) and not y.is_constant()):
-            # hypograph G <= sqrt(x y): ||(2G, x - y)|| <= x + y (hand-written; no geo_mean)
-            m.constraints.append(cp.SOC(x + y, cp.vstack([2 * G, x - y]), axis=0))
+        if k["d_e"] == 0:
+            # constant OCV: D_pu = d_s s, so sqrt(s D_pu) = sqrt(d_s) s exactly, and the limits
+            # are linear (no cone per interval; Clarabel's time per iteration follows the
+            # number of cones, docs/benchmarks.md)
+            G = np.sqrt(k["d_s"]) * s_B
         else:
-            yv = y.value if isinstance(y, cp.Expression) else y
-            m.constraints.append(G <= np.sqrt(x * yv))
+            G = cp.Variable(n, name=f"{nm}-sqrt_sD")
+            m.vars[f"{nm}-sqrt_sD"] = G
+            x = s_B * np.ones(n) if isinstance(s_B, cp.Expression) else np.full(n, s_B)
+            y = D if isinstance(D, cp.Expression) and D.shape == (n,) else D * np.ones(n)
+            if isinstance(s_B, cp.Expression) or (isinstance(y, cp.Expression) and not y.is_constant()):
+                # hypograph G <= sqrt(x y): ||(2G, x - y)|| <= x + y (hand-written; no geo_mean)
+                m.constraints.append(cp.SOC(x + y, cp.vstack([2 * G, x - y]), axis=0))
+            else:
+                yv = y.value if isinstance(y, cp.Expression) else y
+                m.constraints.append(G <= np.sqrt(x * yv))
         u_ref = np.sqrt(k["u_ref2"])
         m.constraints += [
             P_s <= n0 * u_ref * b.cell_i_max_a / KW * G,
