@@ -7,7 +7,7 @@ WLTC class 3b (1,800 steps), on WLTC 3b repeated 10 times (18,000 steps) and on 
 long-haul cycle. Each case runs in its own process so that ``peak_mb``
 (the process's peak resident memory) belongs to it. One JSON line per case:
   {"case", "refinement", "n_steps", "cycle_samples", "build_s", "compile_s", "solve_s",
-   "wall_s", "peak_mb", "status", "iterations", "objective"}
+   "wall_s", "peak_mb", "status", "iterations", "objective", "load_avg_1min"}
 Clarabel's iterative refinement: "auto" (the tool's default: off, and a second solve with it
 when the first is short of optimal) and "on" from the start.
 Usage: python benchmarks/convex_scale.py [--cases wltc wltc10 long_haul]
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -72,6 +73,7 @@ def run_case(case: str, refinement: str = "auto") -> dict:
         "peak_mb": round(peak_mb, 1), "status": status,
         "iterations": None if stats is None else stats.num_iters,
         "objective": None if m.cvx.value is None else float(np.round(m.cvx.value, 6)),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
     }
 
 
