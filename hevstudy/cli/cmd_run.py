@@ -17,6 +17,11 @@ from hevstudy.planner.jobs import Job, expand
 from hevstudy.results.store import OK_STATUSES, ResultStore
 from hevstudy.schemas.load import load_study_data
 
+#: results.json is rewritten from the store at most this often during a run [s], and always at
+#: the end: rewriting it after every job made a study of n jobs cost O(n^2) in writing. The
+#: store (SQLite, committed per job) holds every finished job whatever happens to the run.
+RESULTS_JSON_EVERY_S = 2.0
+
 
 def _slug(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "study"
@@ -129,6 +134,7 @@ def run(
         labels = {j.id: {"name": j.name, "params": j.params, "scenario": j.scenario} for j in jobs}
         progress = _Progress(len(todo), quiet)
         bad_input: list[str] = []
+        last_json = time.monotonic()
         try:
             for job, sol, wall in execute(
                 todo, executor=executor, workers=jobs_n or default_workers(), address=address,
@@ -140,7 +146,9 @@ def run(
                     continue
                 store.put(job_id=job.id, name=job.name, params=job.params, solution=sol,
                           inputs=job.study.model_dump(mode="json"), wall_time_s=wall, scenario=job.scenario)
-                store.write_results_json(study_name, ids, labels)
+                if time.monotonic() - last_json >= RESULTS_JSON_EVERY_S:
+                    store.write_results_json(study_name, ids, labels)
+                    last_json = time.monotonic()
                 progress.finish(job, sol.status, sol.solve_time_s, sol.message)
         finally:
             progress.stop()
