@@ -67,11 +67,24 @@ def solve_model(m: Model, solver: SolverName, verbose: bool = False,
     # Clarabel without iterative refinement first (each iteration 30-45 % cheaper, measured in
     # docs/benchmarks.md); the convergence test uses the true residuals, so "optimal" means
     # the same tolerances either way. Anything short of optimal is solved again with it.
+    # A solver error (Clarabel's NumericalError, InsufficientProgress) counts as short of
+    # optimal too. The option is always set explicitly: cvxpy keeps a previous solve's settings.
     fast = solver == "clarabel" and "iterative_refinement_enable" not in user
-    status = _run(m, solver, verbose, {**kwargs, "iterative_refinement_enable": False} if fast else kwargs)
-    if fast and status != "optimal":
-        status = _run(m, solver, verbose, {**kwargs, "iterative_refinement_enable": True})
-    return status
+    if not fast:
+        return _run(m, solver, verbose, kwargs)
+    off = {**kwargs, "iterative_refinement_enable": False}
+    try:
+        first = _run(m, solver, verbose, off)
+    except SolverFailure:
+        first = "solver_error"
+    if first == "optimal":
+        return first
+    try:
+        return _run(m, solver, verbose, {**kwargs, "iterative_refinement_enable": True})
+    except SolverFailure:
+        if first != "optimal_inaccurate":
+            raise
+        return _run(m, solver, verbose, off)  # the first, usable answer back
 
 
 def _run(m: Model, solver: SolverName, verbose: bool, kwargs: dict[str, Any]) -> str:
@@ -109,6 +122,7 @@ def _solve_cuts(m: Model, verbose: bool, tol: float = 1e-7, max_rounds: int = 60
     objective = m.cvx.objective.expr
     centre = [np.zeros(v.shape) for v in variables]
     mu = 1e-2
+    converged = False
     for _ in range(max_rounds):
         cons = list(base)
         for q, pts in zip(m.quads, cuts):
@@ -134,9 +148,13 @@ def _solve_cuts(m: Model, verbose: bool, tol: float = 1e-7, max_rounds: int = 60
         if verbose:
             print(f"cuts round: violation {worst:.2e}, step {step:.2e}")
         if worst <= tol and step <= 1e3 * tol:
+            converged = True
             break
     m.cvx = cp.Problem(cp.Minimize(objective), cons)  # report the true objective value
     m.cvx._value = float(objective.value)  # noqa: SLF001 (value of the last iterate)
+    if not converged and status == "optimal":
+        # the last QP is optimal, the outer approximation is not: cuts still violated
+        return "optimal_inaccurate"
     return status
 
 

@@ -422,8 +422,8 @@ def coarsen_standstill(cycle: Cycle, max_dt_s: float) -> Cycle:
 
     A standstill sample has speed exactly 0. Kept: every sample that moves or neighbours one
     that moves, the first and last sample of every standstill run, every sample where a mark
-    (``stop``, ``charging``, ``gear``) differs from a neighbour, and inside a run one sample
-    each time ``max_dt_s`` has passed since the run's start. So every merged interval lies in
+    (``stop``, ``charging``, ``gear``) differs from a neighbour, and inside a run the farthest
+    sample at most ``max_dt_s`` after the last kept one. So every merged interval lies in
     one standstill with constant marks: the wheel power is 0 throughout, and the energy
     management can only spread charging over it. For a buffer with constant OCV and losses
     convex in power, a constant power is optimal over such an interval (Jensen), so merging
@@ -444,12 +444,20 @@ def coarsen_standstill(cycle: Cycle, max_dt_s: float) -> Cycle:
         same = np.zeros(n, dtype=bool)
         same[1:-1] = (a[1:-1] == a[:-2]) & (a[1:-1] == a[2:])
         interior &= same
-    # start time of the run each interior sample belongs to (its last non-interior sample)
-    anchor = np.maximum.accumulate(np.where(interior, 0, np.arange(n)))
-    bucket = np.floor((t - t[anchor]) / dt + 1e-9)
-    new_bucket = np.ones(n, dtype=bool)
-    new_bucket[1:] = bucket[1:] != bucket[:-1]
-    keep = ~interior | new_bucket
+    keep = ~interior
+    # inside each run of interior samples, from the kept sample before it, keep the farthest
+    # sample no more than dt later (greedy: every merged step <= dt, or one original step
+    # where that alone is longer); one searchsorted per kept sample, not per sample
+    edges = np.flatnonzero(np.diff(np.r_[0, interior.astype(np.int8), 0]))
+    for i0, i1 in zip(edges[::2], edges[1::2]):  # interior samples i0..i1-1
+        last, end = i0 - 1, i1  # both kept (not interior)
+        while True:
+            j = int(np.searchsorted(t, t[last] + dt * (1 + 1e-12), side="right")) - 1
+            if j >= end:
+                break
+            j = max(j, last + 1)
+            keep[j] = True
+            last = j
     if keep.all():
         return cycle
     meta = _carry_meta(cycle.meta, n)

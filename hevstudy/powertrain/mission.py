@@ -102,11 +102,12 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
             path="charging.mode",
             hint="use mode: parking for a cycle read from a file",
         )
+    # the performance run's step is the cycle's own, taken before standstills are merged
+    dt = float(np.median(np.diff(cycle.time_s)))
     if study.cycle.standstill_max_dt_s is not None:
         cycle = cyc.coarsen_standstill(cycle, study.cycle.standstill_max_dt_s)
     perf = study.performance
     if perf.has_performance_cycle:
-        dt = float(np.median(np.diff(cycle.time_s)))
         cycle = cyc.append_performance_cycle(
             cycle,
             (np.asarray(perf.accel_speed_kmh) / 3.6, np.asarray(perf.accel_mps2)),
