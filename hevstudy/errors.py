@@ -52,3 +52,9 @@ class SolverFailure(HevstudyError):
     """A numerical solver failed or returned an unusable status."""
 
     exit_code = 4
+
+
+class OutputBusy(HevstudyError):
+    """Another run holds the output folder's lock; nothing was written."""
+
+    exit_code = 5

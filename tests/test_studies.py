@@ -218,3 +218,21 @@ def test_extends_errors(cli, tmp_path):
     (tmp_path / "c.yaml").write_text("extends: nowhere.yaml\n")
     code, out, err = cli("validate", tmp_path / "c.yaml")
     assert code == 2 and "not found" in err
+
+
+def test_a_second_run_on_the_same_folder_stops_with_a_clear_error(cli, tmp_path):
+    # a run in progress holds OUT/.hevstudy-run.lock (here: the store opened as `run` opens it);
+    # a second `hevstudy run` on OUT must stop before solving anything, with exit code 5
+    from hevstudy.results.store import ResultStore
+
+    out = tmp_path / "out"
+    study = Path(__file__).parent / "data" / "studies" / "series_min.yaml"
+    with ResultStore(out, lock=True):
+        code, _, err = cli("run", study, "--out", out, "-q", "--executor", "serial")
+        assert code == 5
+        assert "another hevstudy run is writing to" in err and "Traceback" not in err
+        assert not (out / "results.json").exists()
+    # the lock goes with the first run: now the same command runs
+    code, _, err = cli("run", study, "--out", out, "-q", "--executor", "serial")
+    assert code == 0, err
+    assert (out / "results.json").exists()

@@ -122,7 +122,7 @@ def run(
         from hevstudy.errors import ConfigError
 
         raise ConfigError(f"-j must be >= 1 (got {jobs_n})", path="-j")
-    with ResultStore(out_dir) as store:
+    with ResultStore(out_dir, lock=True) as store:
         done_ids = set() if force else store.finished_ids(include_failed=not retry_failed)
         todo = [j for j in jobs if j.id not in done_ids]
         skipped = len(jobs) - len(todo)

@@ -55,10 +55,19 @@ class ResultStore:
     """``OUT/results.sqlite`` plus ``OUT/trajectories/<id>.csv``; ``results.json`` derived from it."""
 
     FILE = "results.sqlite"
+    LOCK = ".hevstudy-run.lock"
 
-    def __init__(self, out: str | Path) -> None:
+    def __init__(self, out: str | Path, *, lock: bool = False) -> None:
+        """Open (or create) the store in folder ``out``.
+
+        ``lock=True`` (``hevstudy run``) takes an exclusive lock on ``out/.hevstudy-run.lock``
+        for as long as the store is open, so that a second run on the same folder stops with
+        ``OutputBusy`` instead of solving the same jobs and racing on the files. The lock is
+        the operating system's (``flock``): it goes away with the process, even on SIGKILL.
+        """
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
+        self._lock = self._take_lock() if lock else None
         (self.out / "trajectories").mkdir(exist_ok=True)
         self.path = self.out / self.FILE
         self._db = sqlite3.connect(self.path, timeout=30)
@@ -68,8 +77,27 @@ class ResultStore:
         self._db.commit()
         self._versions = json.dumps(versions())
 
+    def _take_lock(self):
+        import fcntl
+
+        f = open(self.out / self.LOCK, "a+")  # noqa: SIM115 - held until close()
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.close()
+            from hevstudy.errors import OutputBusy
+
+            raise OutputBusy(
+                f"another hevstudy run is writing to {self.out}",
+                hint="wait for it to finish, or use another --out folder",
+            ) from None
+        return f
+
     def close(self) -> None:
         self._db.close()
+        if self._lock is not None:
+            self._lock.close()  # releases the flock
+            self._lock = None
 
     def __enter__(self) -> "ResultStore":
         return self
