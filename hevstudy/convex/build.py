@@ -110,9 +110,8 @@ def scale_var(m: Model, name: str, scale, units: float = 1.0) -> cp.Expression |
         return float(scale.lower)
     v = cp.Variable(name=f"{name}-scale")
     m.vars[f"{name}-scale"] = v
-    k = units
-    m.constraints += [v >= scale.lower * k, v <= scale.upper * k]
-    return v / k if k != 1.0 else v
+    m.constraints += [v >= scale.lower * units, v <= scale.upper * units]
+    return v / units if units != 1.0 else v
 
 
 def quad_over_lin_epigraph(
@@ -190,22 +189,10 @@ def moving_mask(problem: Problem) -> np.ndarray:
     return (np.asarray(d.wheel_power_fixed_w) != 0) | (np.asarray(d.wheel_power_per_kg_w) != 0)
 
 
-def _mass_bounds(p: Problem, bound: str) -> float:
-    """Vehicle mass with every free size at its lower or upper bound [kg]."""
-    mass = p.demand.mass_fixed_kg
-    comps = [p.motor, p.engine, p.combustion] + list(p.buffers)
-    for c in comps:
-        if c is None:
-            continue
-        s = c.scale.lower if bound == "lower" else c.scale.upper
-        mass += c.mass_kg_fixed + c.mass_kg_per_scale * s
-    return mass
-
-
 def _demand_range(p: Problem, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Smallest and largest wheel demand on intervals ``idx`` over the size bounds [kW]."""
     d = p.demand
-    ends = [(d.wheel_power_fixed_w[idx] + d.wheel_power_per_kg_w[idx] * _mass_bounds(p, b)) / KW
+    ends = [(d.wheel_power_fixed_w[idx] + d.wheel_power_per_kg_w[idx] * p.mass_kg_at(b)) / KW
             for b in ("lower", "upper")]
     return np.minimum(*ends), np.maximum(*ends)
 

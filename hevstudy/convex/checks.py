@@ -13,15 +13,6 @@ from hevstudy.physics.buffers import voltage_from_cell_energy
 from hevstudy.powertrain.problem import Problem
 
 
-def _min_mass_kg(p: Problem) -> float:
-    comps = [p.motor, p.engine, p.combustion, *p.buffers]
-    mass = p.demand.mass_fixed_kg
-    for c in comps:
-        if c is not None:
-            mass += c.mass_kg_fixed + c.mass_kg_per_scale * c.scale.lower
-    return mass
-
-
 def _first(mask: np.ndarray, score: np.ndarray) -> int:
     """Index of the worst violation among ``mask`` (largest ``score``)."""
     idx = np.flatnonzero(mask)
@@ -50,7 +41,7 @@ def check_problem(p: Problem, engine_on: np.ndarray) -> None:
             )
     mot = p.motor
     eta = p.final_drive_efficiency
-    wheel = d.wheel_power_w(_min_mass_kg(p))
+    wheel = d.wheel_power_w(p.mass_kg_at("lower"))
     need_mech = np.where(wheel > 0, wheel / eta, 0.0)
     cap = mot.power_max_w * mot.scale.upper
     ce = p.combustion

@@ -137,9 +137,8 @@ def _solve_cuts(m: Model, verbose: bool, tol: float = 1e-7, max_rounds: int = 60
             return status
         worst = 0.0
         for q, pts in zip(m.quads, cuts):
-            # P (and T) may hold constants: the motor power on traction intervals is the demand
-            P = np.asarray(getattr(q["P"], "value", q["P"]), float)
-            T = np.asarray(getattr(q["T"], "value", q["T"]), float)
+            P = np.asarray(q["P"].value, float)
+            T = np.asarray(q["T"].value, float)
             ref = np.maximum(q["coef"] * q["p_ref"] ** 2, 1e-9)
             worst = max(worst, float(np.max((q["coef"] * P * P - T) / ref)))
             pts.append(P.copy())

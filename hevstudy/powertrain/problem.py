@@ -396,6 +396,15 @@ class Problem:
     auxiliary_power_w: float = 0.0
     topology: Literal["series", "parallel"] = "series"
 
+    def mass_kg_at(self, bound: Literal["lower", "upper"]) -> float:
+        """Vehicle mass with every size at its lower or upper bound (eq. 27, 28) [kg]."""
+        mass = self.demand.mass_fixed_kg
+        for c in (self.motor, self.engine, self.combustion, *self.buffers):
+            if c is not None:
+                s = c.scale.lower if bound == "lower" else c.scale.upper
+                mass += c.mass_kg_fixed + c.mass_kg_per_scale * s
+        return mass
+
     def check(self) -> None:
         """Raise ``ConfigError`` naming the field when shapes or values are inconsistent."""
         n = self.demand.n

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 from typing import Any, Iterable
 
+from hevstudy.errors import OutputBusy
 from hevstudy.results.solution import Solution, jsonable
 from hevstudy.results.writer import write_json_atomic, write_trajectories
 
@@ -85,8 +86,6 @@ class ResultStore:
             fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             f.close()
-            from hevstudy.errors import OutputBusy
-
             raise OutputBusy(
                 f"another hevstudy run is writing to {self.out}",
                 hint="wait for it to finish, or use another --out folder",
