@@ -7,10 +7,12 @@ WLTC class 3b (1,800 steps), on WLTC 3b repeated 10 times (18,000 steps) and on 
 long-haul cycle. Each case runs in its own process so that ``peak_mb``
 (the process's peak resident memory) belongs to it. One JSON line per case:
   {"case", "refinement", "n_steps", "cycle_samples", "build_s", "compile_s", "solve_s",
-   "wall_s", "peak_mb", "status", "iterations", "objective", "load_avg_1min"}
+   "wall_s", "peak_mb", "status", "iterations", "n_soc", "objective", "load_avg_1min"}
+(``n_soc``: second-order cones in the problem.) Two further cases take the issue's reference
+problem class, a constant-OCV battery with a symmetric current limit, on the long haul.
 Clarabel's iterative refinement: "auto" (the tool's default: off, and a second solve with it
 when the first is short of optimal) and "on" from the start.
-Usage: python benchmarks/convex_scale.py [--cases wltc wltc10 long_haul]
+Usage: python benchmarks/convex_scale.py [--cases wltc wltc10 long_haul ...] [--refinement auto]
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = ROOT / "benchmarks" / "studies" / "series_plugin_scale.yaml"
+CONSTANT_OCV = ["components.battery.cell.capacitance_f=null",
+                "components.battery.max_charge_current_a=150"]
 CASES = {
     "wltc": ["cycle.name=wltc_class3b"],
     "wltc10": ["cycle.name=wltc_class3b", "cycle.repeat=10"],
@@ -33,6 +37,14 @@ CASES = {
     # the same study with every standstill merged into steps of at most 60 s
     # (cycle.standstill_max_dt_s): 34,328 steps instead of 83,042
     "long_haul_merged": ["cycle.name=long_haul", "cycle.standstill_max_dt_s=60"],
+    # the problem class of the issue's reference figures: a constant-OCV battery with a
+    # symmetric current limit (one cone per interval for the battery instead of two)
+    # (standstill_max_dt_s=0: every 1 s step, no merge)
+    "long_haul_constant_ocv": ["cycle.name=long_haul", *CONSTANT_OCV,
+                               "cycle.standstill_max_dt_s=0"],
+    # ... as the tool runs it: standstills merged into steps of at most 600 s without being
+    # asked, because with a constant OCV the merge is exact (docs/cycles.md)
+    "long_haul_constant_ocv_auto": ["cycle.name=long_haul", *CONSTANT_OCV],
 }
 
 
@@ -40,6 +52,7 @@ def run_case(case: str, refinement: str = "auto") -> dict:
     """One case in this process. ``refinement``: "auto" is the tool's default (Clarabel without
     iterative refinement, solved again with it when the status is short of optimal); "on"
     keeps it on from the start."""
+    import cvxpy as cp
     import numpy as np
 
     from hevstudy.convex.build import build
@@ -72,6 +85,7 @@ def run_case(case: str, refinement: str = "auto") -> dict:
         "compile_s": round(compile_s, 3), "solve_s": round(solve_s, 3), "wall_s": round(wall_s, 3),
         "peak_mb": round(peak_mb, 1), "status": status,
         "iterations": None if stats is None else stats.num_iters,
+        "n_soc": int(sum(c.num_cones() for c in m.cvx.constraints if isinstance(c, cp.SOC))),
         "objective": None if m.cvx.value is None else float(np.round(m.cvx.value, 6)),
         "load_avg_1min": round(os.getloadavg()[0], 2),
     }
@@ -81,13 +95,15 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", nargs="*", default=list(CASES))
     ap.add_argument("--one", help=argparse.SUPPRESS)
-    ap.add_argument("--refinement", default="auto", help=argparse.SUPPRESS)
+    ap.add_argument("--refinement", choices=["auto", "on", "both"], default="both",
+                    help="Clarabel's iterative refinement: the tool's default, on, or both runs")
     args = ap.parse_args()
     if args.one:
-        print(json.dumps(run_case(args.one, refinement=args.refinement)), flush=True)
+        refinement = "auto" if args.refinement == "both" else args.refinement
+        print(json.dumps(run_case(args.one, refinement=refinement)), flush=True)
         return
     for case in args.cases:
-        for refinement in ("auto", "on"):
+        for refinement in (("auto", "on") if args.refinement == "both" else (args.refinement,)):
             cmd = [sys.executable, __file__, "--one", case, "--refinement", refinement]
             done = subprocess.run(cmd, capture_output=True, text=True)
             line = done.stdout.strip().splitlines()[-1] if done.stdout.strip() else json.dumps(

@@ -2,7 +2,9 @@
 
 The merge keeps every moving sample and cuts each standstill into steps of at most
 ``max_dt_s``; the convex optimum is unchanged for a constant-OCV battery (a constant power is
-optimal over a merged interval, Jensen) and nearly unchanged with an SOC-dependent OCV.
+optimal over a merged interval, Jensen) and nearly unchanged with an SOC-dependent OCV. Where
+it is exact (convex method, constant OCV) it is applied without being asked, and results come
+back on the cycle's own grid (``powertrain.mission.expand_trajectories``).
 """
 
 from __future__ import annotations
@@ -14,8 +16,13 @@ import pytest
 
 from hevstudy.convex.solve import solve_convex
 from hevstudy.cycles import Cycle, coarsen_standstill, mark_charging
-from hevstudy.powertrain.build import study_problem
-from hevstudy.powertrain.mission import mission_cycle
+from hevstudy.powertrain.build import solve_convex_study, study_problem
+from hevstudy.powertrain.mission import (
+    AUTO_MERGE_MAX_DT_S,
+    expand_trajectories,
+    mission_cycle,
+    standstill_merge_dt,
+)
 from hevstudy.schemas.load import load_study
 
 DATA = Path(__file__).parent / "data" / "studies"
@@ -79,7 +86,8 @@ PARKED = [
 
 @pytest.fixture(scope="module")
 def full_and_merged():
-    return _solve(PARKED), _solve(PARKED + ["cycle.standstill_max_dt_s=60"])
+    return (_solve(PARKED + ["cycle.standstill_max_dt_s=0"]),
+            _solve(PARKED + ["cycle.standstill_max_dt_s=60"]))
 
 
 def test_merging_leaves_the_constant_ocv_optimum_unchanged(full_and_merged):
@@ -102,8 +110,77 @@ def test_merging_with_an_soc_dependent_ocv_is_close():
     # approximation; measured 1.4e-6 relative on the total here
     cell = ["components.battery.cell={kind: affine, u0_v: 3.4, capacitance_f: 270000, "
             "capacity_ah: 45, resistance_ohm: 0.0012}"]
-    _, full = _solve(PARKED + cell)
+    p_full, full = _solve(PARKED + cell)  # not merged without being asked: not exact
+    assert p_full.demand.n == 2 * 1179 + 7200
     _, merged = _solve(PARKED + cell + ["cycle.standstill_max_dt_s=60"])
     assert full.status == merged.status == "optimal"
     assert merged.costs_eur_per_100km["total"] == pytest.approx(
         full.costs_eur_per_100km["total"], rel=1e-4)
+
+
+SOC_DEPENDENT = ["components.battery.cell={kind: affine, u0_v: 3.4, capacitance_f: 270000, "
+                 "capacity_ah: 45, resistance_ohm: 0.0012}"]
+
+
+def test_merge_is_automatic_only_where_exact():
+    study = load_study(DATA / "series_min.yaml", PARKED)
+    assert standstill_merge_dt(study) == AUTO_MERGE_MAX_DT_S  # convex, constant OCV
+    assert standstill_merge_dt(load_study(DATA / "series_min.yaml", PARKED + SOC_DEPENDENT)) is None
+    assert standstill_merge_dt(
+        load_study(DATA / "series_min.yaml", PARKED + ["cycle.standstill_max_dt_s=0"])) is None
+    assert standstill_merge_dt(
+        load_study(DATA / "series_min.yaml", PARKED + SOC_DEPENDENT
+                   + ["cycle.standstill_max_dt_s=60"])) == 60.0
+    # 2 h of 1 s parking become 12 steps of 600 s (NEDC's own idling is merged too)
+    c = mission_cycle(study, DATA)
+    assert np.max(np.diff(c.time_s)) == AUTO_MERGE_MAX_DT_S
+    park = (c.time_s > 1180) & (c.time_s < 1180 + 7200)
+    assert np.count_nonzero(park) <= 12
+    assert c.n_samples < 2 * 1179 + 13
+
+
+def test_automatic_merge_reports_on_the_cycle_grid(full_and_merged):
+    """The study path (solve_convex_study) with the automatic merge against the unmerged solve:
+    the same optimum and the same trajectories, row for row on the cycle's 1 s grid."""
+    (p_full, full), _ = full_and_merged
+    study = load_study(DATA / "series_min.yaml", PARKED + ["solver.engine_on_thresholds_kw=[10]"])
+    auto = solve_convex_study(study, mission_cycle(study, DATA))
+    assert auto.status == "optimal"
+    merge = auto.extra["standstill_merge"]
+    assert merge == {"max_dt_s": 600.0, "steps_solved": mission_cycle(study, DATA).n_samples - 1,
+                     "steps": p_full.demand.n, "exact": True}
+    assert auto.costs_eur_per_100km["total"] == pytest.approx(
+        full.costs_eur_per_100km["total"], rel=1e-6)
+    tr, ref = auto.trajectories, full.trajectories
+    assert set(tr) == set(ref)
+    np.testing.assert_array_equal(tr["time_s"], ref["time_s"])
+    # energies and powers on every 1 s step: the merged solution spread at constant power
+    # matches the full-resolution one to the solver's tolerance (window 0.3 x 8.6 kWh)
+    np.testing.assert_allclose(tr["E_battery_kwh"], ref["E_battery_kwh"], atol=1e-3)
+    np.testing.assert_allclose(tr["soc_battery"], ref["soc_battery"], atol=1e-3)
+    np.testing.assert_allclose(tr["P_battery_grid_kw"], ref["P_battery_grid_kw"], atol=0.05)
+    np.testing.assert_allclose(tr["P_motor_elec_kw"], ref["P_motor_elec_kw"], atol=1e-4)
+
+
+def test_expand_trajectories_by_hand():
+    """A 10 s standstill merged into two 5 s steps, charging at 2 kW then 1 kW (hand values)."""
+    t = np.arange(15.0)
+    v = np.array([0, 5, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5, 0], float)
+    full = Cycle(name="toy", time_s=t, speed_mps=v, grade=np.zeros(15), stop=v == 0,
+                 charging=np.zeros(15, bool), source="hand-made")
+    merged = coarsen_standstill(full, 5.0)
+    np.testing.assert_array_equal(merged.time_s, [0, 1, 2, 7, 12, 13, 14])
+    n = merged.n_samples - 1
+    P_s = np.array([0.0, 0.0, -2.0, -1.0, 0.0, 0.0])  # charging: internal power < 0 [kW]
+    E0 = 1.0
+    E = E0 - np.concatenate([[0.0], np.cumsum(P_s * np.diff(merged.time_s))]) / 3600.0
+    soc = E / 10.0  # constant OCV: SOC affine in energy (a 10 kWh buffer)
+    traj = {"time_s": merged.time_s[:-1], "P_b_internal_kw": P_s, "E_b_kwh": E[:-1],
+            "soc_b": soc[:-1], "engine_on": np.zeros(n)}
+    out = expand_trajectories(traj, merged, {"b": float(soc[-1])})
+    np.testing.assert_array_equal(out["time_s"], t[:-1])
+    np.testing.assert_array_equal(out["P_b_internal_kw"][2:12], [-2.0] * 5 + [-1.0] * 5)
+    # 1 s at 2 kW is 2/3600 kWh
+    E_ref = E0 + np.concatenate([[0, 0], 2 * np.arange(6), 10 + np.arange(1, 5), [15, 15]]) / 3600
+    np.testing.assert_allclose(out["E_b_kwh"], E_ref, rtol=1e-15)
+    np.testing.assert_allclose(out["soc_b"], E_ref / 10.0, rtol=1e-14)

@@ -464,6 +464,9 @@ def coarsen_standstill(cycle: Cycle, max_dt_s: float) -> Cycle:
     if isinstance(cycle.meta.get("altitude_m"), np.ndarray):
         meta["altitude_m"] = cycle.meta["altitude_m"][keep]
     meta["standstill_max_dt_s"] = dt
+    # for putting results back on the original grid (powertrain.mission.expand_trajectories)
+    meta["merged_from_time_s"] = t.copy()
+    meta["merged_samples"] = int(np.count_nonzero(keep))
     return replace(
         cycle,
         time_s=t[keep].copy(),

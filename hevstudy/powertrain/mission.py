@@ -59,6 +59,77 @@ def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycl
     return cycle
 
 
+#: the longest merged standstill step where the merge is automatic [s]: exact for any length,
+#: but a step of hours next to 1 s steps spreads the energy-update coefficients over 1e4
+AUTO_MERGE_MAX_DT_S = 600.0
+
+
+def merge_is_exact(study: Study) -> bool:
+    """True when merging standstill steps leaves the optimum unchanged: the convex method with
+    every buffer at a constant OCV (an affine cell without capacitance).
+
+    At standstill with constant marks, the wheel power is 0 and every loss depends on power
+    only and is convex in it, so a constant power over the merged step is optimal (Jensen);
+    the energy is monotone within the step, so its window holds inside when it holds at the
+    ends (docs/cycles.md).
+    """
+    if study.method != "convex":
+        return False
+    buffers = [c for c in study.components.values() if c.type in ("battery", "supercapacitor")]
+    return all(getattr(b.cell, "kind", None) == "affine" and b.cell.capacitance_f is None
+               for b in buffers)
+
+
+def standstill_merge_dt(study: Study) -> float | None:
+    """Longest merged standstill step for this study [s], or None for no merge.
+
+    ``cycle.standstill_max_dt_s``: a positive value merges (the user's choice, exact or not),
+    0 never merges, omitted merges only where it is exact (``merge_is_exact``).
+    """
+    given = study.cycle.standstill_max_dt_s
+    if given is not None:
+        return float(given) if given > 0 else None
+    return AUTO_MERGE_MAX_DT_S if merge_is_exact(study) else None
+
+
+def expand_trajectories(traj: dict[str, np.ndarray], cycle: Cycle,
+                        final_soc: dict[str, float]) -> dict[str, np.ndarray]:
+    """Trajectories of a merged cycle back on the cycle's own time grid (one row per step).
+
+    ``traj`` has one row per interval of ``cycle`` (merged standstills, then any performance
+    run); ``cycle.meta["merged_from_time_s"]`` holds the sample times before the merge. Within a
+    merged step every power is constant, so each original step gets the merged step's powers;
+    a buffer's energy ``E_<name>_kwh`` follows from its internal power (``E - t P_s``, exact),
+    its ``soc_<name>`` is interpolated in time (exact for a constant OCV); ``final_soc`` gives
+    each buffer's SOC at the end of the cycle [-].
+    """
+    orig = cycle.meta.get("merged_from_time_s")
+    if orig is None:
+        return traj
+    t = cycle.time_s
+    n_kept = int(cycle.meta["merged_samples"])
+    times = np.concatenate([np.asarray(orig, float), t[n_kept:]])  # every original sample
+    start = times[:-1]  # original interval starts
+    k = np.clip(np.searchsorted(t, start, side="right") - 1, 0, t.size - 2)
+    into = start - t[k]  # time since the merged step began [s]
+    frac = into / (t[k + 1] - t[k])
+    out: dict[str, np.ndarray] = {}
+    for name, col in traj.items():
+        col = np.asarray(col)
+        if name == "time_s":
+            out[name] = start.copy()
+        elif name.startswith("E_") and name.endswith("_kwh"):
+            nm = name[2:-4]
+            out[name] = col[k] - into / 3600.0 * np.asarray(traj[f"P_{nm}_internal_kw"])[k]
+        elif name.startswith("soc_"):
+            nm = name[4:]
+            nxt = np.append(col[1:], final_soc.get(nm, col[-1]))
+            out[name] = col[k] + frac * (nxt[k] - col[k])
+        else:
+            out[name] = col[k]
+    return out
+
+
 def _resolve(path: str | None, base_dir: Path) -> Path:
     p = Path(str(path))
     return p if p.is_absolute() else base_dir / p
@@ -104,8 +175,9 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
         )
     # the performance run's step is the cycle's own, taken before standstills are merged
     dt = float(np.median(np.diff(cycle.time_s)))
-    if study.cycle.standstill_max_dt_s is not None:
-        cycle = cyc.coarsen_standstill(cycle, study.cycle.standstill_max_dt_s)
+    merge_dt = standstill_merge_dt(study)
+    if merge_dt is not None:
+        cycle = cyc.coarsen_standstill(cycle, merge_dt)
     perf = study.performance
     if perf.has_performance_cycle:
         cycle = cyc.append_performance_cycle(

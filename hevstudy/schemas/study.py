@@ -62,11 +62,12 @@ class CycleSpec(Model):
     repeat: Annotated[int, Field(ge=1)] = Field(default=1, description="Repetitions [-].")
     dt_s: PositiveFloat | None = Field(default=None, description="Resample to this time step [s].")
     parking: list[Parking] = Field(default=[], description="Parking periods to insert.")
-    standstill_max_dt_s: PositiveFloat | None = Field(
+    standstill_max_dt_s: Annotated[float, Field(ge=0)] | None = Field(
         default=None,
         description=(
             "Merge the steps of every standstill (after charging marks) into steps of at most "
-            "this length [s]; exact for constant-OCV buffers, see docs/cycles.md."
+            "this length [s]; 0 = never merge; omitted = merge (600 s) only where it is exact: "
+            "the convex method with constant-OCV buffers. See docs/cycles.md."
         ),
     )
 
