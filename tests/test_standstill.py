@@ -184,3 +184,18 @@ def test_expand_trajectories_by_hand():
     E_ref = E0 + np.concatenate([[0, 0], 2 * np.arange(6), 10 + np.arange(1, 5), [15, 15]]) / 3600
     np.testing.assert_allclose(out["E_b_kwh"], E_ref, rtol=1e-15)
     np.testing.assert_allclose(out["soc_b"], E_ref / 10.0, rtol=1e-14)
+
+
+def test_validate_says_what_is_merged(cli):
+    import json
+
+    code, out, _ = cli("validate", DATA / "series_min.yaml", "--json")
+    assert code == 0
+    summary = json.loads(out)
+    # NEDC's own idling (constant OCV, convex): 1179 steps, fewer solved
+    assert summary["steps"] == 1179
+    assert summary["standstill_merge"]["max_dt_s"] == AUTO_MERGE_MAX_DT_S
+    assert summary["standstill_merge"]["steps_solved"] < 1179
+    code, out, _ = cli("validate", DATA / "series_min.yaml", "--json",
+                       "--set", "cycle.standstill_max_dt_s=0")
+    assert json.loads(out)["standstill_merge"] is None

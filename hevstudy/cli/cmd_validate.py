@@ -11,7 +11,7 @@ from rich.table import Table
 from hevstudy.cli.output import console, print_json
 from hevstudy.cycles import cycle_stats
 from hevstudy.planner.jobs import expand
-from hevstudy.powertrain.mission import mission_cycle
+from hevstudy.powertrain.mission import merge_summary, mission_cycle
 from hevstudy.schemas.base import scale_bounds
 from hevstudy.schemas.load import load_study_data
 
@@ -32,6 +32,7 @@ def validate(
     study = jobs[0].study
     cycle = mission_cycle(study, jobs[0].base_dir, file=str(study_file))
     stats = cycle_stats(cycle)
+    merge = merge_summary(cycle)
     comps = []
     for name, c in study.components.items():
         lo, hi = scale_bounds(c.scale) if hasattr(c, "scale") else (1.0, 1.0)
@@ -43,7 +44,9 @@ def validate(
         "method": study.method,
         "components": comps,
         "cycle": stats,
+        "steps": cycle.n_samples - 1 if merge is None else merge["steps"],
         "jobs": len(jobs),
+        "standstill_merge": merge,
         "valid": True,
     }
     if as_json:
@@ -59,4 +62,9 @@ def validate(
         f"cycle {stats['name']}: {stats['duration_s']:.0f} s, {stats['distance_km']:.2f} km, "
         f"max {stats['max_speed_kmh']:.1f} km/h, {stats['stops']} stops"
     )
+    if merge is not None:
+        console.print(
+            f"standstills merged into steps of at most {merge['max_dt_s']:g} s: "
+            f"{merge['steps_solved']} steps solved instead of {merge['steps']}"
+        )
     console.print(f"{len(jobs)} job(s)")

@@ -12,7 +12,7 @@ from hevstudy.errors import ConfigError
 from hevstudy.physics.buffers import cell_energy_from_charge
 from hevstudy.physics.losses import QuadraticLossMap, fit_quadratic_loss, willans_coefficients
 from hevstudy.powertrain import problem as P
-from hevstudy.powertrain.mission import expand_trajectories, merge_is_exact
+from hevstudy.powertrain.mission import expand_trajectories, merge_is_exact, merge_summary
 from hevstudy.powertrain.demand import road_coefficients
 from hevstudy.powertrain.select import ON_BOARD, RPM, one_of_type
 from hevstudy.results.solution import Solution
@@ -425,15 +425,12 @@ def solve_convex_study(study: Study, cycle: Cycle) -> Solution:
         solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
     )
     sol = _rename(sol, names)
-    if "merged_from_time_s" in cycle.meta:
+    merge = merge_summary(cycle)
+    if merge is not None:
         # solved on merged standstill steps: report on the cycle's own grid
         final_soc = {k[len("final_soc_"):]: v for k, v in sol.extra.items()
                      if k.startswith("final_soc_")}
-        merge = {"max_dt_s": float(cycle.meta["standstill_max_dt_s"]),
-                 "steps_solved": int(prob.demand.n),
-                 "steps": int(len(cycle.meta["merged_from_time_s"]) - 1
-                              + cycle.n_samples - int(cycle.meta["merged_samples"])),
-                 "exact": merge_is_exact(study)}
+        merge["exact"] = merge_is_exact(study)
         traj = expand_trajectories(sol.trajectories, cycle, final_soc) if sol.trajectories else {}
         sol = replace(sol, trajectories=traj, extra=dict(sol.extra, standstill_merge=merge))
     if prob.topology == "parallel" and sol.status in ("optimal", "optimal_inaccurate"):

@@ -92,6 +92,17 @@ def standstill_merge_dt(study: Study) -> float | None:
     return AUTO_MERGE_MAX_DT_S if merge_is_exact(study) else None
 
 
+def merge_summary(cycle: Cycle) -> dict | None:
+    """What a merged cycle solves: ``max_dt_s`` [s], ``steps_solved`` and ``steps`` (the
+    intervals before the merge, a performance run included) [-]; None if nothing was merged."""
+    orig = cycle.meta.get("merged_from_time_s")
+    if orig is None:
+        return None
+    tail = cycle.n_samples - int(cycle.meta["merged_samples"])  # samples appended after it
+    return {"max_dt_s": float(cycle.meta["standstill_max_dt_s"]),
+            "steps_solved": cycle.n_samples - 1, "steps": len(orig) - 1 + tail}
+
+
 def expand_trajectories(traj: dict[str, np.ndarray], cycle: Cycle,
                         final_soc: dict[str, float]) -> dict[str, np.ndarray]:
     """Trajectories of a merged cycle back on the cycle's own time grid (one row per step).
