@@ -93,6 +93,7 @@ def test_plot_writes_png_and_svg(cli, small_sweep_out):
     svgs = list((small_sweep_out / "plots").glob("*.svg"))
     assert pngs and len(pngs) == len(svgs)
     assert any(p.name.startswith("soc_") for p in pngs)
+    assert any(p.name.startswith("power_") for p in pngs)
     # PNG signature
     assert pngs[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -116,27 +116,22 @@ def _trajectory_plots(plt, tr: dict[str, np.ndarray], rec: dict[str, Any], plots
     if t is None:
         return files
     soc_cols = [c for c in tr if c.startswith("soc")]
-    if soc_cols:
+    power_cols = [c for c in tr if c.endswith("_kw") and c.startswith("P_")][:6]
+    panels = [  # columns, y label, title, file stem, line width, legend size
+        (soc_cols, "state of charge [-]", "state of charge", "soc", None, 8),
+        (power_cols, "power [kW]", "operating points (power flows)", "power", 0.8, 7),
+    ]
+    for cols, ylabel, title, stem, lw, legend in panels:
+        if not cols:
+            continue
         fig, ax = plt.subplots(figsize=(8, 3.5))
-        for c in soc_cols:
-            ax.plot(t[: tr[c].size], tr[c], label=c)
+        for c in cols:
+            ax.plot(t[: tr[c].size], tr[c], label=c, **({} if lw is None else {"lw": lw}))
         ax.set_xlabel("time [s]")
-        ax.set_ylabel("state of charge [-]")
-        ax.set_title(f"{rec['name']}: state of charge")
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"{rec['name']}: {title}")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-        files += _save(fig, plots / f"soc_{rec['id']}")
-        plt.close(fig)
-    power_cols = [c for c in tr if c.endswith("_kw") and c.startswith("P_")]
-    if power_cols:
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        for c in power_cols[:6]:
-            ax.plot(t[: tr[c].size], tr[c], label=c, lw=0.8)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("power [kW]")
-        ax.set_title(f"{rec['name']}: operating points (power flows)")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-        files += _save(fig, plots / f"power_{rec['id']}")
+        ax.legend(fontsize=legend)
+        files += _save(fig, plots / f"{stem}_{rec['id']}")
         plt.close(fig)
     return files
