@@ -42,7 +42,7 @@ CASES = {
     # (standstill_max_dt_s=0: every 1 s step, no merge)
     "long_haul_constant_ocv": ["cycle.name=long_haul", *CONSTANT_OCV,
                                "cycle.standstill_max_dt_s=0"],
-    # ... as the tool runs it: standstills merged into steps of at most 600 s without being
+    # ... as the tool runs it: standstills merged into steps of at most 120 s without being
     # asked, because with a constant OCV the merge is exact (docs/cycles.md)
     "long_haul_constant_ocv_auto": ["cycle.name=long_haul", *CONSTANT_OCV],
 }

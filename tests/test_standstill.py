@@ -131,12 +131,12 @@ def test_merge_is_automatic_only_where_exact():
     assert standstill_merge_dt(
         load_study(DATA / "series_min.yaml", PARKED + SOC_DEPENDENT
                    + ["cycle.standstill_max_dt_s=60"])) == 60.0
-    # 2 h of 1 s parking become 12 steps of 600 s (NEDC's own idling is merged too)
+    # 2 h of 1 s parking become 60 steps of 120 s (NEDC's own idling is merged too)
     c = mission_cycle(study, DATA)
     assert np.max(np.diff(c.time_s)) == AUTO_MERGE_MAX_DT_S
     park = (c.time_s > 1180) & (c.time_s < 1180 + 7200)
-    assert np.count_nonzero(park) <= 12
-    assert c.n_samples < 2 * 1179 + 13
+    assert np.count_nonzero(park) <= 7200 / AUTO_MERGE_MAX_DT_S
+    assert c.n_samples < 2 * 1179 + 7200 / AUTO_MERGE_MAX_DT_S + 1
 
 
 def test_automatic_merge_reports_on_the_cycle_grid(full_and_merged):
@@ -147,7 +147,7 @@ def test_automatic_merge_reports_on_the_cycle_grid(full_and_merged):
     auto = solve_convex_study(study, mission_cycle(study, DATA))
     assert auto.status == "optimal"
     merge = auto.extra["standstill_merge"]
-    assert merge == {"max_dt_s": 600.0, "steps_solved": mission_cycle(study, DATA).n_samples - 1,
+    assert merge == {"max_dt_s": AUTO_MERGE_MAX_DT_S, "steps_solved": mission_cycle(study, DATA).n_samples - 1,
                      "steps": p_full.demand.n, "exact": True}
     assert auto.costs_eur_per_100km["total"] == pytest.approx(
         full.costs_eur_per_100km["total"], rel=1e-6)

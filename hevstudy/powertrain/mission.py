@@ -60,8 +60,9 @@ def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycl
 
 
 #: the longest merged standstill step where the merge is automatic [s]: exact for any length,
-#: but a step of hours next to 1 s steps spreads the energy-update coefficients over 1e4
-AUTO_MERGE_MAX_DT_S = 600.0
+#: but long steps next to 1 s steps cost Clarabel iterations (the constant-OCV long haul:
+#: 37-38 iterations with 60-300 s steps, 41 with 600 s, 45 with 1800 s; measured)
+AUTO_MERGE_MAX_DT_S = 120.0
 
 
 def merge_is_exact(study: Study) -> bool:

@@ -66,7 +66,7 @@ class CycleSpec(Model):
         default=None,
         description=(
             "Merge the steps of every standstill (after charging marks) into steps of at most "
-            "this length [s]; 0 = never merge; omitted = merge (600 s) only where it is exact: "
+            "this length [s]; 0 = never merge; omitted = merge (120 s) only where it is exact: "
             "the convex method with constant-OCV buffers. See docs/cycles.md."
         ),
     )
