@@ -33,6 +33,10 @@ def validate(
     cycle = mission_cycle(study, jobs[0].base_dir, file=str(study_file))
     stats = cycle_stats(cycle)
     merge = merge_summary(cycle)
+    convex = next((j for j in jobs if j.method == "convex"), None)
+    if merge is None and convex is not None and convex is not jobs[0]:
+        # a method sweep: the first job is DP (never merged), a convex job may be
+        merge = merge_summary(mission_cycle(convex.study, convex.base_dir, file=str(study_file)))
     comps = []
     for name, c in study.components.items():
         lo, hi = scale_bounds(c.scale) if hasattr(c, "scale") else (1.0, 1.0)
@@ -64,7 +68,7 @@ def validate(
     )
     if merge is not None:
         console.print(
-            f"standstills merged into steps of at most {merge['max_dt_s']:g} s: "
+            f"convex: standstills merged into steps of at most {merge['max_dt_s']:g} s: "
             f"{merge['steps_solved']} steps solved instead of {merge['steps']}"
         )
     console.print(f"{len(jobs)} job(s)")

@@ -464,7 +464,9 @@ def _solution(problem, m, status, thr, tried, total_time, times, solver) -> Solu
     if p.engine is not None or p.combustion is not None:
         on = m.engine_on.astype(int)
         extra["engine_starts"] = int(np.sum(np.diff(on) > 0) + on[0])
-        extra["engine_on_fraction"] = float(np.mean(on))
+        # share of the cycle's time (not of its intervals: merged standstill steps and
+        # inserted parking are longer than the driving steps)
+        extra["engine_on_fraction"] = float(p.demand.dt_s @ on / np.sum(p.demand.dt_s))
     msg = "" if status == "optimal" else f"solver status {status}"
     return Solution(
         method="convex",
