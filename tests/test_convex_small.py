@@ -132,6 +132,18 @@ def test_solver_backends_agree_on_the_qp_subcase():
         assert got[1:] == pytest.approx(want[1:], rel=2e-3)
 
 
+def test_osqp_without_current_limits():
+    # a battery without current limits (as a study without max_*_current_a gives): the OSQP
+    # cuts start from tangents over a reference power, which was infinite (NaN problem data)
+    p = dataclasses.replace(battery_and_charger_problem(), buffers=(
+        cv_battery(cell_i_max_a=np.inf, cell_i_min_a=-np.inf),))
+    ref = solve_convex(p, solver="clarabel")
+    sol = solve_convex(p, solver="osqp")
+    assert sol.status == "optimal"
+    assert sol.costs_eur_per_100km["total"] == pytest.approx(
+        ref.costs_eur_per_100km["total"], rel=1e-6)
+
+
 def test_osqp_is_rejected_outside_the_qp_subcase():
     p = battery_and_charger_problem()
     free = dataclasses.replace(p, buffers=(cv_battery(scale=Scale(0.5, 2.0)),))

@@ -401,7 +401,16 @@ def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
         m.constraints += [E[0] == e0 * s_B, E[n] >= E[0]]
     # loss L >= k P_s^2 / D(s, E) at the interval's start energy (eq. 18)
     D = k["d_s"] * s_B + k["d_e"] * E[:-1] if k["d_e"] > 0 else k["d_s"] * s_B
-    p_ref = b.n_cells * np.sqrt(k["u_ref2"]) * max(b.cell_i_max_a, -b.cell_i_min_a) / KW
+    # reference internal power [kW]: at the current limit, or without one the largest power
+    # the electric bus can ask of it, the motor's (the OSQP cuts start from tangents spread
+    # over it and measure their error against it; an infinite reference made the data NaN)
+    i_ref = max(b.cell_i_max_a, -b.cell_i_min_a)
+    if np.isfinite(i_ref):
+        p_ref = b.n_cells * np.sqrt(k["u_ref2"]) * i_ref / KW
+    else:
+        mot = m.problem.motor
+        p_ref = max(float(np.max(np.abs(mot.power_max_w))), float(np.max(np.abs(mot.power_min_w))),
+                    1e3) * mot.scale.upper / KW
     quad_over_lin_epigraph(m, nm, L, np.full(n, k["k"]), P_s, D, p_ref=p_ref)
     m.penalty_terms.append(L)
     # current limits
