@@ -20,6 +20,7 @@ from hevstudy.powertrain.build import solve_convex_study, study_problem
 from hevstudy.powertrain.mission import (
     AUTO_MERGE_MAX_DT_S,
     expand_trajectories,
+    merged_intervals,
     mission_cycle,
     standstill_merge_dt,
 )
@@ -106,16 +107,20 @@ def test_merging_leaves_the_constant_ocv_optimum_unchanged(full_and_merged):
 
 def test_merging_with_an_soc_dependent_ocv_is_close():
     # Saft-like cells with an OCV rising 0.6 V over the charge (configs/city_bus_buffers.yaml):
-    # the loss of a merged 60 s step uses the energy at its start, so the merge is an
-    # approximation; measured 1.4e-6 relative on the total here
-    cell = ["components.battery.cell={kind: affine, u0_v: 3.4, capacitance_f: 270000, "
-            "capacity_ah: 45, resistance_ohm: 0.0012}"]
-    p_full, full = _solve(PARKED + cell)  # not merged without being asked: not exact
+    # the merge is an approximation there. A merged step's loss is taken at its mid-point
+    # energy (build.loss_energy_weight); measured here: 2.7e-8 (60 s steps) and 2.8e-8
+    # (600 s) below the unmerged total, against 1.4e-6 and 1.5e-5 above it with the loss at the
+    # step's start energy
+    p_full, full = _solve(PARKED + SOC_DEPENDENT)  # not merged without being asked: not exact
     assert p_full.demand.n == 2 * 1179 + 7200
-    _, merged = _solve(PARKED + cell + ["cycle.standstill_max_dt_s=60"])
-    assert full.status == merged.status == "optimal"
-    assert merged.costs_eur_per_100km["total"] == pytest.approx(
-        full.costs_eur_per_100km["total"], rel=1e-4)
+    for dt in (60, 600):
+        p_merged, merged = _solve(PARKED + SOC_DEPENDENT + [f"cycle.standstill_max_dt_s={dt}"])
+        assert p_merged.demand.merged is not None and p_merged.demand.merged.sum() > 0
+        assert full.status == merged.status == "optimal"
+        assert merged.costs_eur_per_100km["total"] == pytest.approx(
+            full.costs_eur_per_100km["total"], rel=2e-7)
+        # the exact re-evaluation follows the model's mid-point rule
+        assert merged.extra["energy_balance_rel_error"] < 1e-7
 
 
 SOC_DEPENDENT = ["components.battery.cell={kind: affine, u0_v: 3.4, capacitance_f: 270000, "
@@ -170,6 +175,7 @@ def test_expand_trajectories_by_hand():
                  charging=np.zeros(15, bool), source="hand-made")
     merged = coarsen_standstill(full, 5.0)
     np.testing.assert_array_equal(merged.time_s, [0, 1, 2, 7, 12, 13, 14])
+    np.testing.assert_array_equal(merged_intervals(merged), [0, 0, 1, 1, 0, 0])
     n = merged.n_samples - 1
     P_s = np.array([0.0, 0.0, -2.0, -1.0, 0.0, 0.0])  # charging: internal power < 0 [kW]
     E0 = 1.0

@@ -375,6 +375,21 @@ def _buffer_consts(b: Buffer) -> dict[str, float]:
     }
 
 
+def loss_energy_weight(p: Problem) -> np.ndarray | None:
+    """Where in each step a buffer's loss takes its energy: ``E_k + w (E_k+1 - E_k)`` [-].
+
+    0 (the start, the convex paper's discrete form) on the cycle's own steps, 1/2 (the
+    mid-point) on merged standstill steps, where an SOC-dependent OCV changes over the step:
+    on a 2 h park merged into 60 / 600 / 3600 s steps the mid-point leaves the optimum within
+    1e-9 / 1e-10 / 1e-6 of the unmerged one, the start within 1e-6 / 1e-5 / 1e-4 (measured,
+    tests/test_standstill.py). None when no step is merged.
+    """
+    merged = p.demand.merged
+    if merged is None or not np.any(merged):
+        return None
+    return np.where(merged, 0.5, 0.0)
+
+
 def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
     """Buffer (eq. 10-22, 35, 41): energy, internal/terminal/grid power, loss, limits."""
     n = m.problem.demand.n
@@ -399,8 +414,15 @@ def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
     else:
         e0 = b.n_cells * b.initial_cell_energy_j / k["e_unit_j"]
         m.constraints += [E[0] == e0 * s_B, E[n] >= E[0]]
-    # loss L >= k P_s^2 / D(s, E) at the interval's start energy (eq. 18)
-    D = k["d_s"] * s_B + k["d_e"] * E[:-1] if k["d_e"] > 0 else k["d_s"] * s_B
+    # loss L >= k P_s^2 / D(s, E) (eq. 18) at the energy where it is evaluated: the start of
+    # the step, or on a merged standstill step its mid-point (``loss_energy_weight``)
+    theta = loss_energy_weight(m.problem)
+    if k["d_e"] == 0:
+        D = k["d_s"] * s_B
+    elif theta is None:
+        D = k["d_s"] * s_B + k["d_e"] * E[:-1]
+    else:
+        D = k["d_s"] * s_B + k["d_e"] * (E[:-1] + cp.multiply(theta, E[1:] - E[:-1]))
     # reference internal power [kW]: at the current limit, or without one the largest power
     # the electric bus can ask of it, the motor's (the OSQP cuts start from tangents spread
     # over it and measure their error against it; an infinite reference made the data NaN)

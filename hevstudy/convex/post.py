@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from hevstudy.convex.build import J_PER_KWH, KW, Model
+from hevstudy.convex.build import J_PER_KWH, KW, Model, loss_energy_weight
 from hevstudy.physics.buffers import (
     charge_from_cell_energy,
     dissipation_w,
@@ -27,13 +27,16 @@ def _rel(gap: np.ndarray, scale: float) -> float:
 
 
 def simulate_buffer(
-    b, scale: float, p_net_kw: np.ndarray, e0_kwh: float, dt_s: np.ndarray
+    b, scale: float, p_net_kw: np.ndarray, e0_kwh: float, dt_s: np.ndarray,
+    theta: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integrate a buffer exactly (eq. 11, 18) given its net terminal power from storage.
 
     ``p_net_kw = P_s - P_d`` per interval [kW]; returns (E [kWh] at the N + 1 samples,
-    P_s [kW] per interval). The loss uses the energy at the start of each interval, as in the
-    convex model. A sequential integration: the post-processing, not the model build.
+    P_s [kW] per interval). The loss uses the energy where the convex model evaluates it: the
+    start of each interval, or ``E_k + theta_k (E_k+1 - E_k)`` (``build.loss_energy_weight``,
+    merged standstill steps), found by fixed-point iteration. A sequential integration: the
+    post-processing, not the model build.
     """
     n = p_net_kw.size
     E = np.empty(n + 1)
@@ -42,14 +45,27 @@ def simulate_buffer(
     inv_c = 0.0 if math.isinf(b.cell_capacitance_f) else 1.0 / b.cell_capacitance_f
     R = b.cell_resistance_ohm
     base = scale * b.n_cells * b.cell_u0_v**2
-    for k in range(n):  # scalar form of physics.buffers.internal_from_terminal_power
-        d = base + 2.0 * E[k] * J_PER_KWH * inv_c
-        pt = p_net_kw[k] * KW
+
+    def internal(e_kwh: float, pt: float) -> float:  # scalar internal_from_terminal_power
+        d = base + 2.0 * e_kwh * J_PER_KWH * inv_c
         disc = 1.0 - 4.0 * R * pt / d if R > 0 else 1.0
-        ps = 2.0 * pt / (1.0 + math.sqrt(disc)) if disc >= 0 else float("nan")
+        return 2.0 * pt / (1.0 + math.sqrt(disc)) if disc >= 0 else float("nan")
+
+    for k in range(n):
+        pt = p_net_kw[k] * KW
+        ps = internal(E[k], pt)
+        w = 0.0 if theta is None else float(theta[k])
+        if w > 0.0 and inv_c > 0.0:
+            for _ in range(MIDPOINT_ITERATIONS):
+                ps = internal(E[k] - w * dt_s[k] / 3600.0 * ps / KW, pt)
         Ps[k] = ps / KW
         E[k + 1] = E[k] - dt_s[k] / 3600.0 * Ps[k]
     return E, Ps
+
+
+#: fixed-point iterations for the mid-point energy of a merged step: each gains the relative
+#: change of the OCV over the step (< 1e-2 for steps of minutes), so 8 are far below 1e-12
+MIDPOINT_ITERATIONS = 8
 
 
 def postprocess(m: Model) -> dict[str, Any]:
@@ -121,6 +137,7 @@ def postprocess(m: Model) -> dict[str, Any]:
         traj["P_grid_to_bus_kw"] = _val(m.expr["charger-P_bus"]) * np.ones(n)
         supply_exact = supply_exact + traj["P_grid_to_bus_kw"]
     buf_err = 0.0
+    theta = loss_energy_weight(p)
     window_err = 0.0
     buffers_out = {}
     for b in p.buffers:
@@ -132,10 +149,11 @@ def postprocess(m: Model) -> dict[str, Any]:
         Pg = _val(m.expr[f"{nm}-P_grid"]) * np.ones(n)
         kw = dict(scale=sB, n_cells=b.n_cells, u0_v=b.cell_u0_v,
                   capacitance_f=b.cell_capacitance_f, resistance_ohm=b.cell_resistance_ohm)
-        fB = dissipation_w(Ps * KW, E[:-1] * J_PER_KWH, **kw) / KW
+        E_at = E[:-1] if theta is None else E[:-1] + theta * np.diff(E)  # as the model
+        fB = dissipation_w(Ps * KW, E_at * J_PER_KWH, **kw) / KW
         slack[nm] = _rel(L - fB, max(float(np.max(np.abs(Ps))), 1e-3))
         # exact re-simulation from the solved net terminal power P_s - L
-        E_sim, Ps_sim = simulate_buffer(b, sB, Ps - L, float(E[0]), d.dt_s)
+        E_sim, Ps_sim = simulate_buffer(b, sB, Ps - L, float(E[0]), d.dt_s, theta)
         # drift of the exact re-simulation relative to the energy that passed through the
         # buffer (sum |P_s| dt), or its window if that is larger: an energy-balance error
         window = sB * b.n_cells * (b.cell_energy_max_j - b.cell_energy_min_j) / J_PER_KWH
@@ -143,7 +161,8 @@ def postprocess(m: Model) -> dict[str, Any]:
         drift = float(np.nanmax(np.abs(E_sim - E)))
         buf_err = max(buf_err, drift / max(window, throughput))
         window_err = max(window_err, drift / window)
-        fB_sim = dissipation_w(Ps_sim * KW, E_sim[:-1] * J_PER_KWH, **kw) / KW
+        E_sim_at = E_sim[:-1] if theta is None else E_sim[:-1] + theta * np.diff(E_sim)
+        fB_sim = dissipation_w(Ps_sim * KW, E_sim_at * J_PER_KWH, **kw) / KW
         supply_exact = supply_exact + Ps_sim - fB_sim + Pg
         cells = sB * b.n_cells
         q = charge_from_cell_energy(E * J_PER_KWH / cells, b.cell_u0_v, b.cell_capacitance_f)

@@ -427,8 +427,8 @@ def coarsen_standstill(cycle: Cycle, max_dt_s: float) -> Cycle:
     one standstill with constant marks: the wheel power is 0 throughout, and the energy
     management can only spread charging over it. For a buffer with constant OCV and losses
     convex in power, a constant power is optimal over such an interval (Jensen), so merging
-    leaves the optimum unchanged; with an SOC-dependent OCV the loss is evaluated at the
-    interval's start energy, an approximation (docs/cycles.md).
+    leaves the optimum unchanged; with an SOC-dependent OCV it is an approximation (the convex
+    model takes a merged step's loss at its mid-point energy; docs/cycles.md).
 
     Grade and ``meta`` per-sample arrays of dropped samples are dropped with them (grade does
     not act at standstill).

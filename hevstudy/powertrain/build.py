@@ -12,7 +12,12 @@ from hevstudy.errors import ConfigError
 from hevstudy.physics.buffers import cell_energy_from_charge
 from hevstudy.physics.losses import QuadraticLossMap, fit_quadratic_loss, willans_coefficients
 from hevstudy.powertrain import problem as P
-from hevstudy.powertrain.mission import expand_trajectories, merge_is_exact, merge_summary
+from hevstudy.powertrain.mission import (
+    expand_trajectories,
+    merge_is_exact,
+    merge_summary,
+    merged_intervals,
+)
 from hevstudy.powertrain.demand import road_coefficients
 from hevstudy.powertrain.select import ON_BOARD, RPM, one_of_type
 from hevstudy.results.solution import Solution
@@ -172,6 +177,7 @@ def _demand(study: Study, cycle: Cycle) -> P.Demand:
         rotating_mass_kg=veh.rotating_mass_kg(),
         gravity_mps2=veh.gravity_mps2,
         performance=P.performance_mask(cycle),
+        merged=merged_intervals(cycle),
         **road_coefficients(veh),
     )
 

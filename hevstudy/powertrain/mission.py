@@ -104,6 +104,20 @@ def merge_summary(cycle: Cycle) -> dict | None:
             "steps_solved": cycle.n_samples - 1, "steps": len(orig) - 1 + tail}
 
 
+def merged_intervals(cycle: Cycle) -> np.ndarray | None:
+    """True on the intervals of ``cycle`` that merge several of the original steps."""
+    orig = cycle.meta.get("merged_from_time_s")
+    if orig is None:
+        return None
+    t = cycle.time_s
+    n_kept = int(cycle.meta["merged_samples"])
+    out = np.zeros(cycle.n_samples - 1, dtype=bool)
+    first = np.searchsorted(orig, t[: n_kept - 1])
+    last = np.searchsorted(orig, t[1:n_kept])
+    out[: n_kept - 1] = (last - first) > 1
+    return out
+
+
 def expand_trajectories(traj: dict[str, np.ndarray], cycle: Cycle,
                         final_soc: dict[str, float]) -> dict[str, np.ndarray]:
     """Trajectories of a merged cycle back on the cycle's own time grid (one row per step).

@@ -63,6 +63,9 @@ class Demand:
     distance_m : cycle distance [m] (used for the per-100-km figures).
     performance : True on intervals of an appended performance part (convex paper, case
         study 2: acceleration requirement as a cycle), or None; see ``performance_mask``.
+    merged : True on intervals that are merged standstill steps (``cycles.coarsen_standstill``:
+        several of the cycle's own steps), or None; a buffer's loss there is evaluated at the
+        step's mid-point energy instead of its start energy (docs/cycles.md).
     """
 
     time_s: np.ndarray
@@ -74,6 +77,7 @@ class Demand:
     baseline_power_w: np.ndarray
     distance_m: float
     performance: np.ndarray | None = None
+    merged: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -112,6 +116,7 @@ def demand_from_intervals(
     rotating_mass_kg: float = 0.0,
     gravity_mps2: float = 9.81,
     performance: np.ndarray | None = None,
+    merged: np.ndarray | None = None,
 ) -> Demand:
     """Split the backward wheel model into mass-free and per-kg parts (road load is linear in m).
 
@@ -146,6 +151,7 @@ def demand_from_intervals(
         baseline_power_w=p_fixed + p_kg * baseline_mass_kg,
         distance_m=float(np.sum(intervals.dt_s * v)),
         performance=None if performance is None else np.asarray(performance, dtype=bool),
+        merged=None if merged is None or not np.any(merged) else np.asarray(merged, dtype=bool),
     )
 
 
