@@ -381,8 +381,9 @@ def loss_energy_weight(p: Problem) -> np.ndarray | None:
     0 (the start, the convex paper's discrete form) on the cycle's own steps, 1/2 (the
     mid-point) on merged standstill steps, where an SOC-dependent OCV changes over the step:
     on a 2 h park merged into 60 / 600 / 3600 s steps the mid-point leaves the optimum within
-    1e-9 / 1e-10 / 1e-6 of the unmerged one, the start within 1e-6 / 1e-5 / 1e-4 (measured,
-    tests/test_standstill.py). None when no step is merged.
+    2.7e-8 / 2.8e-8 / 1e-6 of the unmerged one, the start within 1.4e-6 / 1.5e-5 / 9e-5
+    (measured, tests/test_standstill.py). The current-limit hypograph uses the same energy.
+    None when no step is merged.
     """
     merged = p.demand.merged
     if merged is None or not np.any(merged):
