@@ -76,9 +76,8 @@ def merge_is_exact(study: Study) -> bool:
     """
     if study.method != "convex":
         return False
-    buffers = [c for c in study.components.values() if c.type in ("battery", "supercapacitor")]
     return all(getattr(b.cell, "kind", None) == "affine" and b.cell.capacitance_f is None
-               for b in buffers)
+               for b in study.of_type("battery", "supercapacitor").values())
 
 
 def standstill_merge_dt(study: Study) -> float | None:
@@ -93,29 +92,33 @@ def standstill_merge_dt(study: Study) -> float | None:
     return AUTO_MERGE_MAX_DT_S if merge_is_exact(study) else None
 
 
-def merge_summary(cycle: Cycle) -> dict | None:
-    """What a merged cycle solves: ``max_dt_s`` [s], ``steps_solved`` and ``steps`` (the
-    intervals before the merge, a performance run included) [-]; None if nothing was merged."""
+def _unmerged_times(cycle: Cycle) -> np.ndarray | None:
+    """Every sample time of ``cycle`` before its standstills were merged [s]: the merged part's
+    (``meta["merged_from_time_s"]``) and then the samples appended after the merge (a
+    performance run); None if nothing was merged."""
     orig = cycle.meta.get("merged_from_time_s")
     if orig is None:
         return None
-    tail = cycle.n_samples - int(cycle.meta["merged_samples"])  # samples appended after it
+    return np.concatenate([np.asarray(orig, float), cycle.time_s[int(cycle.meta["merged_samples"]):]])
+
+
+def merge_summary(cycle: Cycle) -> dict | None:
+    """What a merged cycle solves: ``max_dt_s`` [s], ``steps_solved`` and ``steps`` (the
+    intervals before the merge, a performance run included) [-]; None if nothing was merged."""
+    times = _unmerged_times(cycle)
+    if times is None:
+        return None
     return {"max_dt_s": float(cycle.meta["standstill_max_dt_s"]),
-            "steps_solved": cycle.n_samples - 1, "steps": len(orig) - 1 + tail}
+            "steps_solved": cycle.n_samples - 1, "steps": times.size - 1}
 
 
 def merged_intervals(cycle: Cycle) -> np.ndarray | None:
     """True on the intervals of ``cycle`` that merge several of the original steps."""
-    orig = cycle.meta.get("merged_from_time_s")
-    if orig is None:
+    times = _unmerged_times(cycle)
+    if times is None:
         return None
     t = cycle.time_s
-    n_kept = int(cycle.meta["merged_samples"])
-    out = np.zeros(cycle.n_samples - 1, dtype=bool)
-    first = np.searchsorted(orig, t[: n_kept - 1])
-    last = np.searchsorted(orig, t[1:n_kept])
-    out[: n_kept - 1] = (last - first) > 1
-    return out
+    return np.diff(np.searchsorted(times, t)) > 1
 
 
 def expand_trajectories(traj: dict[str, np.ndarray], cycle: Cycle,
@@ -129,12 +132,10 @@ def expand_trajectories(traj: dict[str, np.ndarray], cycle: Cycle,
     its ``soc_<name>`` is interpolated in time (exact for a constant OCV); ``final_soc`` gives
     each buffer's SOC at the end of the cycle [-].
     """
-    orig = cycle.meta.get("merged_from_time_s")
-    if orig is None:
+    times = _unmerged_times(cycle)
+    if times is None:
         return traj
     t = cycle.time_s
-    n_kept = int(cycle.meta["merged_samples"])
-    times = np.concatenate([np.asarray(orig, float), t[n_kept:]])  # every original sample
     start = times[:-1]  # original interval starts
     k = np.clip(np.searchsorted(t, start, side="right") - 1, 0, t.size - 2)
     into = start - t[k]  # time since the merged step began [s]

@@ -21,7 +21,7 @@ def write_trajectories(path: Path, trajectories: dict[str, np.ndarray]) -> None:
     arrays = [np.asarray(trajectories[c]).ravel() for c in cols]
     n = max(a.size for a in arrays)
     tmp = path.with_suffix(f".csv.{os.getpid()}.tmp")  # unique: two runs never share a temp file
-    # formatted a column at a time (a csv.writer row per sample took 0.9 s for 83,042 x 19
+    # formatted a column at a time (a csv.writer row per sample took 1.1 s for 83,042 x 19
     # cells); the same text as the csv module writes: no value needs quoting, rows end in \r\n
     columns = [_column(a, n) for a in arrays]
     with tmp.open("w", newline="") as fh:
