@@ -119,7 +119,8 @@ def test_merging_with_an_soc_dependent_ocv_is_close():
         assert full.status == merged.status == "optimal"
         assert merged.costs_eur_per_100km["total"] == pytest.approx(
             full.costs_eur_per_100km["total"], rel=2e-7)
-        # the exact re-evaluation follows the model's mid-point rule
+        # the exact re-evaluation follows the model's mid-point rule (measured 9.5e-10 with
+        # 60 s and 5.4e-9 with 600 s steps; 4.5e-9 unmerged)
         assert merged.extra["energy_balance_rel_error"] < 1e-7
 
 
