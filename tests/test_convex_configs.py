@@ -77,15 +77,19 @@ def test_phev_sweep_small(cli, tmp_path):
     assert code == 0, err
     recs = json.loads((tmp_path / "o" / "results.json").read_text())["jobs"]
     assert [r["status"] for r in recs] == ["optimal", "optimal"]
-    # a larger battery: more electric range, less fuel, more component cost
+    # a larger battery: more electric range, less fuel, more component cost. The motor sized
+    # for a 10-15 kW threshold cannot follow WLTC 3b alone, so the AER proper is not defined
+    # (None, with the reason) and the paper's "equivalent" range is reported instead
     small, big = recs
-    assert big["aer_km"] > small["aer_km"] > 0
+    for r in recs:
+        assert r["aer_km"] is None and "cannot follow" in r["aer_note"]
+    assert big["equivalent_aer_km"] > small["equivalent_aer_km"] > 0
     assert big["fuel_l_per_100km"] < small["fuel_l_per_100km"]
     assert big["costs_eur_per_100km"]["component"] > small["costs_eur_per_100km"]["component"]
     for r in recs:
         assert r["max_relative_slack"] < 1e-4
     code, out, err = cli("report", tmp_path / "o", "--format", "md")
-    assert code == 0 and "against aer_km" in out
+    assert code == 0 and "against equivalent_aer_km" in out
 
 
 def test_phev_sweep_plan(cli):

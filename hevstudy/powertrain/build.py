@@ -9,14 +9,16 @@ import numpy as np
 
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
-from hevstudy.physics.buffers import cell_energy_from_charge
+from hevstudy.physics.buffers import cell_energy_from_charge, charge_from_cell_energy
 from hevstudy.physics.losses import QuadraticLossMap, fit_quadratic_loss, willans_coefficients
 from hevstudy.powertrain import problem as P
 from hevstudy.powertrain.mission import (
+    auxiliary_power_profile,
     expand_trajectories,
     merge_is_exact,
     merge_summary,
     merged_intervals,
+    parked_intervals,
 )
 from hevstudy.powertrain.demand import road_coefficients
 from hevstudy.powertrain.select import ON_BOARD, RPM, one_of_type
@@ -178,6 +180,7 @@ def _demand(study: Study, cycle: Cycle) -> P.Demand:
         gravity_mps2=veh.gravity_mps2,
         performance=P.performance_mask(cycle),
         merged=merged_intervals(cycle),
+        parked=parked_intervals(cycle),
         **road_coefficients(veh),
     )
 
@@ -187,6 +190,9 @@ def _machine(name: str, motor: Any, study: Study, w: np.ndarray, w0: np.ndarray,
     """An electric machine at speeds ``w`` (interval mean), ``w0``/``w1`` (interval ends) [rad/s]."""
     lm = loss_map(motor.loss, f"components.{name}.loss")
     a0, a1, a2 = lm.coefficients(w)
+    # a machine that does not turn (standstill, parked) at zero torque loses nothing: the
+    # no-load loss a0 (iron, friction, converter idle) is charged only where it turns
+    a0 = np.where((w0 == 0.0) & (w1 == 0.0), 0.0, a0)
     hi, lo = _power_limits(motor, w, lower_default_neg=True)
     return P.Machine(
         speed_rad_s=w,
@@ -276,7 +282,7 @@ def series_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, str
         engine=engine,
         charger=_charger(study, cycle),
         final_drive_efficiency=fd.efficiency if fd is not None else 1.0,
-        auxiliary_power_w=veh.auxiliary_power_w,
+        auxiliary_power_w=auxiliary_power_profile(study, cycle),
     )
     return prob, {"motor": m_name, "engine": g_name or "egu", "charger": study.charging.charger}
 
@@ -363,6 +369,7 @@ def parallel_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, s
     )
     demand = _demand(study, cycle)
     buffers = _buffers(study)
+    aux = auxiliary_power_profile(study, cycle)
     prob = P.Problem(
         name=study.name,
         demand=demand,
@@ -372,37 +379,69 @@ def parallel_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, s
         combustion=combustion,
         charger=_charger(study, cycle),
         final_drive_efficiency=gb.efficiency * (fd.efficiency if fd is not None else 1.0),
-        min_usable_energy_j=aer_energy_j(study, demand, machine, gb.efficiency * (fd.efficiency if fd else 1.0)),
-        auxiliary_power_w=veh.auxiliary_power_w,
+        min_usable_energy_j=aer_energy_j(study, demand, machine,
+                                         gb.efficiency * (fd.efficiency if fd else 1.0), aux_w=aux),
+        auxiliary_power_w=aux,
         topology="parallel",
     )
     return prob, {"motor": m_name, "combustion": e_name, "engine": e_name, "charger": study.charging.charger}
 
 
-def aer_energy_j(study: Study, demand: P.Demand, motor: P.Machine, eta: float) -> float:
-    """Usable buffer energy that an all-electric-range requirement asks for [J]: range x
-    ``electric_energy_per_m``."""
+def aer_energy_j(study: Study, demand: P.Demand, motor: P.Machine, eta: float,
+                 aux_w: np.ndarray | float = 0.0) -> float:
+    """Usable buffer energy that an all-electric-range requirement asks for [J]: range x the
+    baseline vehicle's electric consumption (``electric_consumption``, every scale at 1, as if
+    the motor could follow the whole cycle: the requirement is set before the sizes are known,
+    so it is the paper's "equivalent" range of the baseline car)."""
     aer = study.performance.aer_km
     if not aer:
         return 0.0
-    return electric_energy_per_m(demand, motor, eta) * aer * 1e3
+    per_m, _ = electric_consumption(demand, motor, eta, aux_w=aux_w, follow_limits=False)
+    return per_m * aer * 1e3
 
 
-def electric_energy_per_m(demand: P.Demand, motor: P.Machine, eta: float) -> float:
-    """Electric energy per metre of the baseline vehicle on the motor alone [J/m].
+def electric_consumption(
+    demand: P.Demand,
+    motor: P.Machine,
+    eta: float,
+    *,
+    aux_w: np.ndarray | float = 0.0,
+    mass_kg: float | None = None,
+    motor_scale: float = 1.0,
+    follow_limits: bool = True,
+) -> tuple[float, str]:
+    """Electric energy per metre of driving on the motor alone, and why it cannot [J/m], [-].
 
-    The study's cycle without its performance part: net motor electrical energy (traction minus
-    what regeneration returns, within the motor's generating limit) over the distance, at the
-    baseline mass (every scale 1) and the nominal motor.
+    The consumption of the all-electric range (the convex paper, case study 2, Figure 13):
+    the mission's driving only (parking and charging time and the appended performance run
+    left out), the battery's net terminal energy of the motor (traction minus what
+    regeneration returns within the motor's generating limit; losses of the fitted model,
+    none where the machine stands still) plus the auxiliary load while driving, over the
+    distance driven. At vehicle mass ``mass_kg`` [kg] (None: the baseline, every scale 1) and
+    motor scale ``motor_scale`` [-].
+
+    The second value is "" when the motor alone can follow the driving, else a sentence
+    naming the first interval where it cannot (the range is then not defined: returned as
+    ``nan``). ``follow_limits=False`` gives the consumption as if the motor could follow the
+    whole cycle (its loss model beyond its limit): the paper's "equivalent" range.
     """
-    keep = np.ones(demand.n, bool) if demand.performance is None else ~demand.performance
-    p = demand.baseline_power_w
+    keep = demand.driving()
+    p = demand.baseline_power_w if mass_kg is None else demand.wheel_power_w(mass_kg)
     p_mm = np.where(p > 0, p / eta, p * eta)
-    p_mm = np.clip(p_mm, motor.power_min_w, None)
-    p_me = p_mm + motor.loss_a0_w + motor.loss_a1 * p_mm + motor.loss_a2_per_w * p_mm**2
+    s = float(motor_scale)
+    p_max = np.broadcast_to(motor.power_max_w, p_mm.shape) * s
+    short = keep & (p_mm > p_max * (1 + 1e-9) + 1e-6)
+    if follow_limits and np.any(short):
+        k = int(np.flatnonzero(short)[0])
+        note = (f"the motor alone cannot follow the cycle: it needs {p_mm[k] / 1e3:.1f} kW at "
+                f"t = {demand.time_s[k]:.0f} s and provides {p_max[k] / 1e3:.1f} kW")
+        return float("nan"), note
+    p_mm = np.clip(p_mm, np.broadcast_to(motor.power_min_w, p_mm.shape) * s, None)
+    p_me = p_mm + motor.loss_a0_w * s + motor.loss_a1 * p_mm + motor.loss_a2_per_w * p_mm**2 / s
+    p_me = p_me + np.broadcast_to(np.asarray(aux_w, float), p_me.shape)
     energy = float(np.sum((p_me * demand.dt_s)[keep]))
     dist = float(np.sum((demand.speed_mps * demand.dt_s)[keep]))
-    return max(energy, 0.0) / max(dist, 1e-9)
+    return max(energy, 0.0) / max(dist, 1e-9), ""
 
 
 def study_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, str]]:
@@ -439,12 +478,94 @@ def solve_convex_study(study: Study, cycle: Cycle) -> Solution:
         merge["exact"] = merge_is_exact(study)
         traj = expand_trajectories(sol.trajectories, cycle, final_soc) if sol.trajectories else {}
         sol = replace(sol, trajectories=traj, extra=dict(sol.extra, standstill_merge=merge))
-    if prob.topology == "parallel" and sol.status in ("optimal", "optimal_inaccurate"):
-        # all-electric range of the design: its usable battery energy over the baseline's
-        # electric consumption on the cycle (the convex paper, case study 2, Figure 13)
-        per_m = electric_energy_per_m(prob.demand, prob.motor, prob.final_drive_efficiency)
-        usable_kwh = sum(s.get("usable_energy_kwh", 0.0) for s in sol.sizes.values())
-        extra = dict(sol.extra, aer_km=usable_kwh * 3.6e6 / per_m / 1e3 if per_m > 0 else None,
-                     electric_wh_per_km=per_m / 3.6)
+    if sol.status in ("optimal", "optimal_inaccurate") and sol.trajectories:
+        extra = dict(sol.extra, buffer_sizing=buffer_sizing(prob, sol))
+        if prob.topology == "parallel":
+            extra.update(electric_range(prob, sol, names))
         sol = replace(sol, extra=extra)
     return sol
+
+
+def electric_range(prob: P.Problem, sol: Solution, names: dict[str, str]) -> dict[str, Any]:
+    """The design's all-electric range (docs/results.md): its usable buffer energy over its
+    electric consumption of driving on the motor alone (``electric_consumption`` at the solved
+    mass and motor size) [km]; ``aer_km`` None with ``aer_note`` when the motor alone cannot
+    follow the cycle. ``equivalent_aer_km`` is the same energy over the consumption as if the
+    motor could follow it (the convex paper's "equivalent to approximately 20 km of AER");
+    equal to ``aer_km`` where that is defined."""
+    mass = sol.extra.get("vehicle_mass_kg")
+    s_m = sol.sizes.get(names.get("motor", "motor"), {}).get("scale", 1.0)
+    per_m, note = electric_consumption(prob.demand, prob.motor, prob.final_drive_efficiency,
+                                       aux_w=prob.auxiliary_power_w, mass_kg=mass,
+                                       motor_scale=s_m)
+    usable_kwh = sum(sol.sizes.get(b.name, {}).get("usable_energy_kwh", 0.0) for b in prob.buffers)
+    out: dict[str, Any] = {"electric_wh_per_km": None if note else per_m / 3.6,
+                           "aer_km": None if note or per_m <= 0 else usable_kwh * 3.6e6 / per_m / 1e3}
+    if note:
+        out["aer_note"] = note
+        per_m, _ = electric_consumption(prob.demand, prob.motor, prob.final_drive_efficiency,
+                                        aux_w=prob.auxiliary_power_w, mass_kg=mass,
+                                        motor_scale=s_m, follow_limits=False)
+    out["equivalent_aer_km"] = usable_kwh * 3.6e6 / per_m / 1e3 if per_m > 0 else None
+    return out
+
+
+#: a limit counts as binding when the solution comes within this share of it [-]
+BINDING_TOLERANCE = 5e-3
+
+
+def buffer_sizing(prob: P.Problem, sol: Solution) -> dict[str, dict[str, Any]]:
+    """What sizes each buffer, read from the solution: its peak cell currents against the
+    limits [A], the SOC range used against the window [-], and ``sized_by``, the limits that
+    bind (within ``BINDING_TOLERANCE``): ``energy window`` (both ends reached), ``discharge
+    current``, ``charge current``, ``lower size bound``, ``upper size bound``,
+    ``electric range requirement`` (docs/convex.md, "What sizes the battery")."""
+    from hevstudy.physics.buffers import cell_current_a
+
+    out: dict[str, dict[str, Any]] = {}
+    tr = sol.trajectories
+    usable_total = sum(sol.sizes.get(b.name, {}).get("usable_energy_kwh", 0.0) for b in prob.buffers)
+    for b in prob.buffers:
+        nm = b.name
+        if f"P_{nm}_internal_kw" not in tr or f"E_{nm}_kwh" not in tr:
+            continue
+        scale = float(sol.sizes.get(nm, {}).get("scale", 1.0))
+        i = cell_current_a(np.asarray(tr[f"P_{nm}_internal_kw"]) * 1e3,
+                           np.asarray(tr[f"E_{nm}_kwh"]) * 3.6e6, scale=scale,
+                           n_cells=b.n_cells, u0_v=b.cell_u0_v, capacitance_f=b.cell_capacitance_f)
+        q_max = b.cell_charge_max_c
+        soc_lo = float(charge_from_cell_energy(b.cell_energy_min_j, b.cell_u0_v, b.cell_capacitance_f)) / q_max
+        soc_hi = float(charge_from_cell_energy(b.cell_energy_max_j, b.cell_u0_v, b.cell_capacitance_f)) / q_max
+        soc = np.append(np.asarray(tr[f"soc_{nm}"], float), sol.extra.get(f"final_soc_{nm}", np.nan))
+        used_lo, used_hi = float(np.nanmin(soc)), float(np.nanmax(soc))
+        tol = BINDING_TOLERANCE
+        rec: dict[str, Any] = {
+            "peak_discharge_current_a": float(max(np.max(i), 0.0)),
+            "peak_charge_current_a": float(max(-np.min(i), 0.0)),
+            "max_discharge_current_a": b.cell_i_max_a if np.isfinite(b.cell_i_max_a) else None,
+            "max_charge_current_a": -b.cell_i_min_a if np.isfinite(b.cell_i_min_a) else None,
+            "soc_window": [soc_lo, soc_hi],
+            "soc_used": [used_lo, used_hi],
+        }
+        by = []
+        width = soc_hi - soc_lo
+        if used_lo <= soc_lo + tol * width and used_hi >= soc_hi - tol * width:
+            by.append("energy window")
+        if b.current_limit != "none":
+            i_dis = b.cell_i_max_a if b.current_limit == "asymmetric" else max(b.cell_i_max_a, -b.cell_i_min_a)
+            i_chg = -b.cell_i_min_a if b.current_limit == "asymmetric" else i_dis
+            if rec["peak_discharge_current_a"] >= (1 - tol) * i_dis:
+                by.append("discharge current")
+            if rec["peak_charge_current_a"] >= (1 - tol) * i_chg:
+                by.append("charge current")
+        if not b.scale.fixed:
+            if scale <= b.scale.lower * (1 + tol):
+                by.append("lower size bound")
+            if scale >= b.scale.upper * (1 - tol):
+                by.append("upper size bound")
+        need = prob.min_usable_energy_j / 3.6e6
+        if need > 0 and usable_total <= need * (1 + tol):
+            by.append("electric range requirement")
+        rec["sized_by"] = by if not b.scale.fixed else ["fixed size"]
+        out[nm] = rec
+    return out

@@ -157,6 +157,48 @@ def expand_trajectories(traj: dict[str, np.ndarray], cycle: Cycle,
     return out
 
 
+def _charging_standstills(cycle: Cycle) -> list[tuple[float, float]]:
+    """(start, end) [s] of every maximal run of charging-marked standstill intervals."""
+    iv = cycle.intervals()
+    still = (cycle.speed_mps[:-1] <= cyc.STANDSTILL_MPS) & (cycle.speed_mps[1:] <= cyc.STANDSTILL_MPS)
+    mark = np.concatenate(([False], iv.charging & still, [False]))
+    edges = np.flatnonzero(np.diff(mark.astype(np.int8)))
+    t = cycle.time_s
+    return [(float(t[a]), float(t[b])) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def parked_intervals(cycle: Cycle) -> np.ndarray | None:
+    """True on the intervals where the vehicle is parked (``meta["parked_periods_s"]``, set by
+    ``mission_cycle``: inserted parkings, standstills charged in mode parking, the charging
+    period of mode before_route), at standstill; None when nothing is parked.
+
+    A parked vehicle is switched off: its machines stand still and lose nothing, and its
+    auxiliary load runs only if ``charging.auxiliary_while_parked`` says so.
+    """
+    periods = cycle.meta.get("parked_periods_s") if cycle.meta else None
+    if not periods:
+        return None
+    t = cycle.time_s
+    v = cycle.speed_mps
+    mid = 0.5 * (t[:-1] + t[1:])
+    tol = 1e-9 * max(1.0, float(abs(t[-1])))
+    mask = np.zeros(mid.size, bool)
+    for a, b in periods:
+        mask |= (mid >= a - tol) & (mid <= b + tol)
+    mask &= (v[:-1] <= cyc.STANDSTILL_MPS) & (v[1:] <= cyc.STANDSTILL_MPS)
+    return mask if mask.any() else None
+
+
+def auxiliary_power_profile(study: Study, cycle: Cycle) -> np.ndarray | float:
+    """Electrical auxiliary load per interval of ``cycle`` [W]: ``vehicle.auxiliary_power_w``
+    while in service, 0 while parked unless ``charging.auxiliary_while_parked``."""
+    aux = float(study.vehicle.auxiliary_power_w)
+    parked = parked_intervals(cycle)
+    if aux == 0.0 or parked is None or study.charging.auxiliary_while_parked:
+        return aux
+    return np.where(parked, 0.0, aux)
+
+
 def _resolve(path: str | None, base_dir: Path) -> Path:
     p = Path(str(path))
     return p if p.is_absolute() else base_dir / p
@@ -172,10 +214,14 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
     """
     cycle = base_cycle(study, base_dir, file=file)
     ch = study.charging
+    # parked periods: the inserted parkings, and (below) what the charging scenario parks
+    parked = [(float(p["start_s"]), float(p["start_s"]) + float(p["duration_s"]))
+              for p in cycle.meta.get("parking", [])]
     if ch.mode == "none":
         cycle = replace(cycle, charging=np.zeros_like(cycle.charging))
     elif ch.mode == "parking":
         cycle = cyc.mark_charging(cycle, ch.min_parking_s)
+        parked += _charging_standstills(cycle)
     elif ch.mode == "before_route":
         dt = float(np.median(np.diff(cycle.time_s)))
         n = max(int(round(ch.duration_s / dt)), 1)
@@ -193,6 +239,8 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
         first_charging[0] = True  # the joint sample belongs to the charging period
         cycle = cyc.concatenate([park, replace(cycle, charging=first_charging)])
         cycle = replace(cycle, name=study.cycle.name or cycle.name)
+        parked = [(0.0, float(ch.duration_s))] + [(a + ch.duration_s, b + ch.duration_s)
+                                                   for a, b in parked]
     elif ch.mode == "stops" and study.cycle.bus_line is None:
         raise ConfigError(
             "charging at stops needs a bus_line cycle (stops are the builder's stops)",
@@ -200,6 +248,7 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
             path="charging.mode",
             hint="use mode: parking for a cycle read from a file",
         )
+    cycle = replace(cycle, meta=dict(cycle.meta, parked_periods_s=parked))
     # the performance run's step is the cycle's own, taken before standstills are merged
     dt = float(np.median(np.diff(cycle.time_s)))
     merge_dt = standstill_merge_dt(study)

@@ -66,6 +66,9 @@ class Demand:
     merged : True on intervals that are merged standstill steps (``cycles.coarsen_standstill``:
         several of the cycle's own steps), or None; a buffer's loss there is evaluated at the
         step's mid-point energy instead of its start energy (docs/cycles.md).
+    parked : True on intervals where the vehicle is parked (switched off, at standstill:
+        ``powertrain.mission.parked_intervals``), or None. Parking and charging time is left
+        out of the all-electric range's consumption.
     """
 
     time_s: np.ndarray
@@ -78,10 +81,21 @@ class Demand:
     distance_m: float
     performance: np.ndarray | None = None
     merged: np.ndarray | None = None
+    parked: np.ndarray | None = None
 
     @property
     def n(self) -> int:
         return int(self.dt_s.size)
+
+    def driving(self) -> np.ndarray:
+        """True on the intervals of the mission's driving: neither parked nor the appended
+        performance run [-]."""
+        keep = np.ones(self.n, bool)
+        if self.performance is not None:
+            keep &= ~self.performance
+        if self.parked is not None:
+            keep &= ~self.parked
+        return keep
 
     def wheel_power_w(self, mass_kg: float) -> np.ndarray:
         """Wheel power demand at vehicle mass ``mass_kg`` [W]."""
@@ -117,6 +131,7 @@ def demand_from_intervals(
     gravity_mps2: float = 9.81,
     performance: np.ndarray | None = None,
     merged: np.ndarray | None = None,
+    parked: np.ndarray | None = None,
 ) -> Demand:
     """Split the backward wheel model into mass-free and per-kg parts (road load is linear in m).
 
@@ -152,6 +167,7 @@ def demand_from_intervals(
         distance_m=float(np.sum(intervals.dt_s * v)),
         performance=None if performance is None else np.asarray(performance, dtype=bool),
         merged=None if merged is None or not np.any(merged) else np.asarray(merged, dtype=bool),
+        parked=None if parked is None or not np.any(parked) else np.asarray(parked, dtype=bool),
     )
 
 
@@ -386,7 +402,8 @@ class Problem:
     buffers : one or more buffers on the electric bus.
     charger : grid connection, or None.
     economy : prices and depreciation.
-    auxiliary_power_w : constant electrical load on the bus (HVAC, steering, lights) [W].
+    auxiliary_power_w : electrical load on the bus (HVAC, steering, lights), a constant or one
+        value per interval (0 while parked unless ``charging.auxiliary_while_parked``) [W].
     """
 
     name: str
@@ -399,7 +416,7 @@ class Problem:
     final_drive_efficiency: float = 1.0
     combustion: Engine | None = None
     min_usable_energy_j: float = 0.0
-    auxiliary_power_w: float = 0.0
+    auxiliary_power_w: float | np.ndarray = 0.0
     topology: Literal["series", "parallel"] = "series"
 
     def mass_kg_at(self, bound: Literal["lower", "upper"]) -> float:
@@ -423,6 +440,11 @@ class Problem:
         if d.performance is not None and np.shape(d.performance) != (n,):
             raise ConfigError(f"length {np.shape(d.performance)} != ({n},)",
                               path="demand.performance")
+        if np.ndim(self.auxiliary_power_w) and np.shape(self.auxiliary_power_w) != (n,):
+            raise ConfigError(f"length {np.shape(self.auxiliary_power_w)} != ({n},)",
+                              path="auxiliary_power_w")
+        if d.parked is not None and np.shape(d.parked) != (n,):
+            raise ConfigError(f"length {np.shape(d.parked)} != ({n},)", path="demand.parked")
         if np.any(d.dt_s <= 0):
             raise ConfigError("interval lengths must be positive", path="demand.dt_s")
         for name in ("speed_rad_s", "kinetic_rate_rad2_s3", "loss_a0_w", "loss_a1",

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from hevstudy.errors import ConfigError
-from hevstudy.report.tables import OK, _pareto_records, group_labels, swept_params, x_value
+from hevstudy.report.tables import OK, _pareto_records, group_labels, range_key, swept_params, x_value
 from hevstudy.results.pareto import pareto_mask
 
 
@@ -71,12 +71,14 @@ def make_plots(records: list[dict[str, Any]], out_dir: Path, *, job: str | None 
             files += _save(fig, plots / "pareto")
             plt.close(fig)
         keys = [p for p in swept_params(costed) if "weight" not in p]
-        if any(r.get("aer_km") is not None for r in costed) and any(k.endswith("battery.scale") for k in keys):
-            keys.append("aer_km")
+        sized = [r for r in costed if any(k.endswith("battery.scale") for k in (r.get("params") or {}))]
+        rk = range_key(sized)
+        if rk is not None:
+            keys.append(rk)
         for key in keys:
-            excl = {key} | ({k for k in keys if k.endswith("battery.scale")} if key == "aer_km" else set())
+            excl = {key} | ({k for k in keys if k.endswith("battery.scale")} if key == rk else set())
             recs = [r for r in costed if x_value(r, key) is not None]
-            if key == "aer_km":  # only the jobs that sweep the battery size
+            if key == rk:  # only the jobs that sweep the battery size
                 recs = [r for r in recs if excl & set(r.get("params") or {})]
             fig, ax = plt.subplots(figsize=(6, 4.5))
             series: dict[str, list[tuple[float, float]]] = {}
@@ -88,7 +90,9 @@ def make_plots(records: list[dict[str, Any]], out_dir: Path, *, job: str | None 
                 line = ax.plot(xs, ys, "o-", label=label)[0]
                 i = int(np.argmin(ys))
                 ax.plot([xs[i]], [ys[i]], "*", ms=14, color=line.get_color())
-            ax.set_xlabel("all-electric range [km]" if key == "aer_km" else key)
+            label = {"aer_km": "all-electric range [km]",
+                     "equivalent_aer_km": "equivalent all-electric range [km]"}
+            ax.set_xlabel(label.get(key, key))
             ax.set_ylabel("total cost [EUR/100 km]")
             ax.set_title(f"total cost against {key.split('.')[-1]} (star: minimum)")
             ax.grid(True, alpha=0.3)

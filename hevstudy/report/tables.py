@@ -100,6 +100,16 @@ def _numeric_params(records: list[dict[str, Any]]) -> list[str]:
     return [p for p in paths if len({(r.get("params") or {}).get(p) for r in records}) > 1]
 
 
+def range_key(records: list[dict[str, Any]]) -> str | None:
+    """The range field to plot cost against: ``aer_km`` where every record has one (the motor
+    alone follows the cycle), else the paper's ``equivalent_aer_km`` (docs/results.md)."""
+    if records and all(r.get("aer_km") is not None for r in records):
+        return "aer_km"
+    if any(r.get("equivalent_aer_km") is not None for r in records):
+        return "equivalent_aer_km"
+    return None
+
+
 def x_value(rec: dict[str, Any], key: str) -> Any:
     """A swept value (``params[key]``) or a derived result field of the record (``aer_km``)."""
     params = rec.get("params") or {}
@@ -217,8 +227,9 @@ def report_tables(records: list[dict[str, Any]]) -> list[TableData]:
         for path in swept:
             if "weight" not in path:
                 tables.append(cost_versus(records, path))
-                if any(r.get("aer_km") is not None for r in ok) and path.endswith("battery.scale"):
-                    tables.append(cost_versus(records, "aer_km", group_by_exclude=path))
+                rk = range_key([r for r in ok if path in (r.get("params") or {})])
+                if rk is not None and path.endswith("battery.scale"):
+                    tables.append(cost_versus(records, rk, group_by_exclude=path))
         if any("weight" in p for p in swept):
             tables.append(pareto(records))
     return tables

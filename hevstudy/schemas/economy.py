@@ -39,6 +39,16 @@ class Charging(Model):
     duration_s: NonNegFloat = Field(default=0.0, description="Charging time per opportunity [s].")
     min_parking_s: NonNegFloat = Field(default=600.0, description="Shortest parking that charges [s].")
     charger: str = Field(default="charger", description="Name of the charger component.")
+    auxiliary_while_parked: bool = Field(
+        default=False,
+        description=(
+            "Whether vehicle.auxiliary_power_w runs while the vehicle is parked: the inserted "
+            "cycle.parking periods, the standstills that charge in mode parking, the charging "
+            "period of mode before_route. Off by default (a parked car is switched off). The "
+            "stops of a route (mode stops, a bus at its stops) are in service: the load always "
+            "runs there."
+        ),
+    )
 
     @model_validator(mode="after")
     def _check(self) -> "Charging":
