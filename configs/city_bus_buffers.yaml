@@ -18,7 +18,11 @@ vehicle:
   rolling_resistance_coefficient: 0.007   # assumed, because the paper gives none: bus tyres on asphalt
   wheel_radius_m: 0.5            # assumed: 275/70 R22.5 bus tyre
   rotating_inertia: {kind: equivalent_mass, mass_kg: 700}   # assumed: wheels and axles, about 5 % of the chassis mass
-  auxiliary_power_w: 8000        # assumed, because the paper gives none: HVAC, air compressor, steering of a 12 m bus (typically 5-15 kW)
+  # assumed, not in the paper (which gives no auxiliary load): HVAC, air compressor, steering
+  # of a 12 m bus (typically 5-15 kW). It runs while driving and at the stops (in service),
+  # not while the bus charges before the route (charging.auxiliary_while_parked below); it is
+  # about 35 % of the grid energy of one-long-charge (docs/convex.md)
+  auxiliary_power_w: 8000
   source: convex.md and assumptions noted per field
 
 components:
@@ -62,8 +66,12 @@ components:
     cell: {kind: affine, u0_v: 3.4, capacitance_f: 270000, capacity_ah: 45, resistance_ohm: 0.0012}  # R assumed: low-mOhm DC resistance of a 45 Ah cell
     soc_min: 0.2                 # paper: "SOC range is limited between 20%-80%"
     soc_max: 0.8
-    max_discharge_current_a: 150 # assumed: about 3.3 C for a high-energy cell
-    max_charge_current_a: 112.5  # assumed: 2.5 C
+    # assumed, because the VL 45E datasheet is not at hand and the paper gives no limit:
+    # 3.3 C discharge, 2.5 C charge, continuous ratings typical of a high-energy cell. With one
+    # long charge they size the battery (the charge current during the 600 s charge), so it
+    # uses SOC 0.37-0.80 where the paper's uses its whole window (docs/convex.md)
+    max_discharge_current_a: 150
+    max_charge_current_a: 112.5
     mass_kg_per_cell: 1.07       # datasheet
     packaging_mass_factor: 1.15  # convex.md: "battery pack mass +15 % for packaging"
     cost_eur_per_kwh: 500        # assumed, because Table II's inputs are not in the text (convex.md's CVX code: 900)
@@ -106,6 +114,7 @@ charging:
   stops: [3, 7, 11, 15, 19, 23, 26]
   duration_s: 10
   charger: charger
+  auxiliary_while_parked: false  # assumed: the bus is switched off while it charges before the route
 
 cycle:
   bus_line:                      # assumed route, see the header
@@ -129,4 +138,7 @@ sweep:
       charging.mode: before_route
       charging.duration_s: 600   # paper: 10 min before the route
       components.charger.scale: {min: 0.05, max: 1.5}   # paper: charger power sized
-      components.charger.cost_eur_per_kw: 50            # assumed: depot charger's share per bus
+      # assumed, because the paper gives no charger price: a depot charger's share per bus.
+      # Any positive price gives the same charger, the smallest that delivers the route's
+      # energy in the 600 s window (at 0 EUR/kW every larger one is optimal too)
+      components.charger.cost_eur_per_kw: 50

@@ -72,7 +72,11 @@ components:
     cell: {kind: affine, u0_v: 3.4, capacitance_f: 270000, capacity_ah: 45, resistance_ohm: 0.0012}   # as configs/city_bus_buffers.yaml
     soc_min: 0.2                 # paper
     soc_max: 0.8
-    max_discharge_current_a: 150 # assumed (as the bus)
+    # assumed, because the VL 45E datasheet (paper ref. [33]) is not at hand and the paper
+    # gives no current limit: 3.3 C discharge and 2.5 C charge, typical continuous ratings of
+    # a high-energy cell of its generation (as the bus). They, not the energy window, size the
+    # battery here: docs/convex.md, "What sizes the battery"
+    max_discharge_current_a: 150
     max_charge_current_a: 112.5
     mass_kg_per_cell: 1.07       # datasheet
     packaging_mass_factor: 1.15  # convex.md
@@ -98,6 +102,7 @@ charging:
   mode: parking                  # paper: "charge the battery during any parking time that lasts longer than 10 minutes"
   min_parking_s: 600
   charger: charger
+  auxiliary_while_parked: false  # a parked car is switched off (the default, said here)
 
 performance:                     # paper Figure 12: baseline acceleration curve x alpha_p, top speed 120 km/h
   accel_speed_kmh: [0, 30, 60, 90, 120]   # assumed baseline curve (0-100 km/h in about 13 s)

@@ -456,6 +456,22 @@ def _rename(sol: Solution, names: dict[str, str]) -> Solution:
     return replace(sol, sizes=sizes)
 
 
+def _charger_at_plug(sol: Solution, prob: P.Problem, name: str | None) -> Solution:
+    """The charger's size on both sides: ``power_kw`` is what it delivers to the vehicle (the
+    model's limit), ``power_at_plug_kw`` what it draws from the grid at that power (over its
+    efficiency); ``peak_power_used_kw`` the most it delivers in the solution [kW]. The convex
+    paper gives charger powers without saying on which side (docs/convex.md)."""
+    ch = prob.charger
+    if ch is None or name is None or name not in sol.sizes:
+        return sol
+    size = dict(sol.sizes[name])
+    size["power_at_plug_kw"] = size["power_kw"] / ch.efficiency
+    plug = sol.trajectories.get("P_charger_plug_kw") if sol.trajectories else None
+    if plug is not None and np.size(plug):
+        size["peak_power_used_kw"] = float(np.max(plug)) * ch.efficiency
+    return replace(sol, sizes=dict(sol.sizes, **{name: size}))
+
+
 def solve_convex_study(study: Study, cycle: Cycle) -> Solution:
     """Build the convex problem of a study and solve it (engine threshold search included)."""
     from hevstudy.convex.solve import solve_convex
@@ -470,6 +486,7 @@ def solve_convex_study(study: Study, cycle: Cycle) -> Solution:
         solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
     )
     sol = _rename(sol, names)
+    sol = _charger_at_plug(sol, prob, names.get("charger"))
     merge = merge_summary(cycle)
     if merge is not None:
         # solved on merged standstill steps: report on the cycle's own grid
@@ -479,7 +496,9 @@ def solve_convex_study(study: Study, cycle: Cycle) -> Solution:
         traj = expand_trajectories(sol.trajectories, cycle, final_soc) if sol.trajectories else {}
         sol = replace(sol, trajectories=traj, extra=dict(sol.extra, standstill_merge=merge))
     if sol.status in ("optimal", "optimal_inaccurate") and sol.trajectories:
-        extra = dict(sol.extra, buffer_sizing=buffer_sizing(prob, sol))
+        aux_kwh = float(np.sum(np.broadcast_to(np.asarray(prob.auxiliary_power_w, float),
+                                               (prob.demand.n,)) * prob.demand.dt_s)) / 3.6e6
+        extra = dict(sol.extra, buffer_sizing=buffer_sizing(prob, sol), auxiliary_energy_kwh=aux_kwh)
         if prob.topology == "parallel":
             extra.update(electric_range(prob, sol, names))
         sol = replace(sol, extra=extra)

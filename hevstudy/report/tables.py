@@ -41,7 +41,9 @@ def _size_cells(rec: dict[str, Any]) -> str:
     parts = []
     for name, s in (rec.get("sizes") or {}).items():
         if s.get("energy_kwh") is not None:
-            parts.append(f"{name} {s['energy_kwh']:.2f} kWh")
+            usable = s.get("usable_energy_kwh")
+            tail = f" ({usable:.2f} usable)" if usable is not None else ""
+            parts.append(f"{name} {s['energy_kwh']:.2f} kWh nominal{tail}")
         elif s.get("power_kw") is not None:
             parts.append(f"{name} {s['power_kw']:.0f} kW")
     return ", ".join(parts)
@@ -71,8 +73,10 @@ def scenario_summary(records: list[dict[str, Any]]) -> TableData:
     comp_keys: list[tuple[str, str, str]] = []
     for r in ok:
         for name, s in (r.get("sizes") or {}).items():
-            for key, label in (("energy_kwh", "energy [kWh]"), ("usable_energy_kwh", "usable energy [kWh]"),
-                               ("power_kw", "power [kW]")):
+            for key, label in (("energy_kwh", "nominal energy [kWh]"),
+                               ("usable_energy_kwh", "usable energy (SOC window) [kWh]"),
+                               ("power_kw", "power [kW]"),
+                               ("power_at_plug_kw", "power at the plug [kW]")):
                 if s.get(key) is not None and (name, key, label) not in comp_keys:
                     comp_keys.append((name, key, label))
     rows = []

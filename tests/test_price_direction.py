@@ -1,0 +1,62 @@
+"""Case study 2 of the convex paper: prices move the free-size design the paper's way.
+
+The paper (Figure 14): "a 30% reduction in battery price or 30% more expensive fuel price
+increases the optimal AER about 50%". With free sizes, configs/phev_parallel.yaml must give a
+larger battery and a longer range at 350 instead of 500 EUR/kWh, and not a smaller battery at
+2.08 instead of 1.60 EUR/L. At one engine-on threshold (17.5 kW, the shipped search's best at
+present prices) the design is found in one solve each; what sizes the battery is read from
+the solution (``buffer_sizing``): the current limits, not the energy window, since the
+day's two 23.6 km trips each start from a charged battery (docs/convex.md).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from hevstudy.planner.execute import solve_job
+from hevstudy.planner.jobs import expand
+from hevstudy.schemas.load import load_study_data
+
+PHEV = Path(__file__).resolve().parent.parent / "configs" / "phev_parallel.yaml"
+ONE_THRESHOLD = "solver.engine_on_thresholds_kw=[17.5]"
+
+
+def _solve(*overrides: str):
+    data = load_study_data(PHEV, [ONE_THRESHOLD, *overrides])
+    (job,) = expand(data, file=str(PHEV), base_dir=PHEV.parent)
+    sol = solve_job(job)
+    assert sol.status == "optimal", sol.message
+    return sol
+
+
+@pytest.fixture(scope="module")
+def designs():
+    return {
+        "present": _solve(),
+        "cheaper batteries": _solve("components.battery.cost_eur_per_kwh=350"),
+        "dearer fuel": _solve("prices.fuel_eur_per_l=2.08"),
+    }
+
+
+def test_cheaper_batteries_buy_a_larger_battery_and_range(designs):
+    base, cheap = designs["present"], designs["cheaper batteries"]
+    assert cheap.sizes["battery"]["energy_kwh"] > 1.1 * base.sizes["battery"]["energy_kwh"]
+    assert cheap.extra["equivalent_aer_km"] > 1.1 * base.extra["equivalent_aer_km"]
+    assert cheap.fuel_l_per_100km < base.fuel_l_per_100km
+
+
+def test_dearer_fuel_does_not_buy_a_smaller_battery(designs):
+    base, fuel = designs["present"], designs["dearer fuel"]
+    assert fuel.sizes["battery"]["energy_kwh"] >= base.sizes["battery"]["energy_kwh"]
+    assert fuel.fuel_l_per_100km <= base.fuel_l_per_100km
+
+
+def test_what_sizes_the_battery_is_named(designs):
+    for sol in designs.values():
+        sizing = sol.extra["buffer_sizing"]["battery"]
+        assert "discharge current" in sizing["sized_by"]
+        # the peak cell current is the limit (150 A) where it binds
+        assert sizing["peak_discharge_current_a"] == pytest.approx(150.0, rel=5e-3)
+        assert sizing["soc_used"][1] == pytest.approx(0.8, abs=1e-3)
