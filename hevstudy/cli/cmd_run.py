@@ -14,7 +14,7 @@ from hevstudy.cli.output import EXIT_FAILED_JOBS, console, err_console, print_js
 from hevstudy.planner.execute import BAD_INPUT
 from hevstudy.planner.executors import default_workers, execute
 from hevstudy.planner.jobs import Job, expand
-from hevstudy.results.store import OK_STATUSES, ResultStore
+from hevstudy.results.store import OK_STATUSES, ResultStore, record_ok
 from hevstudy.schemas.load import load_study_data
 
 #: results.json is rewritten from the store at most this often during a run [s], and always at
@@ -76,10 +76,10 @@ class _Progress:
         if self.bar is not None:
             self.bar.update(self.task, running=self.running)
 
-    def finish(self, job: Job, status: str, solve_s: float, message: str) -> None:
+    def finish(self, job: Job, status: str, solve_s: float, message: str, ok: bool | None = None) -> None:
         self.running = max(self.running - 1, 0)
         self.done += 1
-        ok = status in OK_STATUSES
+        ok = status in OK_STATUSES if ok is None else ok
         self.failed += 0 if ok else 1
         if self.bar is not None:
             self.bar.update(self.task, advance=1, failed=self.failed, running=self.running)
@@ -149,7 +149,7 @@ def run(
                 if time.monotonic() - last_json >= RESULTS_JSON_EVERY_S:
                     store.write_results_json(study_name, ids, labels)
                     last_json = time.monotonic()
-                progress.finish(job, sol.status, sol.solve_time_s, sol.message)
+                progress.finish(job, sol.status, sol.solve_time_s, sol.message, ok=sol.ok)
         finally:
             progress.stop()
             store.write_results_json(study_name, ids, labels)
@@ -163,5 +163,5 @@ def run(
 
         shown = "\n  ".join(bad_input[:10]) + (f"\n  ... and {len(bad_input) - 10} more" if len(bad_input) > 10 else "")
         raise ConfigError(f"{len(bad_input)} job(s) not solved, bad input:\n  {shown}", file=str(study_file))
-    if any(r["status"] not in OK_STATUSES for r in records):
+    if any(not record_ok(r) for r in records):
         raise typer.Exit(EXIT_FAILED_JOBS)

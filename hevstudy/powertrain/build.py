@@ -429,6 +429,7 @@ def solve_convex_study(study: Study, cycle: Cycle) -> Solution:
         thresholds_w=None if thresholds is None else [t * 1e3 for t in thresholds],
         reuse=bool(study.solver.options.get("reuse_compiled", True)),
         solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
+        accept_inaccurate=study.solver.accept_inaccurate,
     )
     sol = _rename(sol, names)
     merge = merge_summary(cycle)

@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from hevstudy.errors import ConfigError
-from hevstudy.report.tables import OK, _pareto_records, group_labels, swept_params, x_value
+from hevstudy.report.tables import _pareto_records, group_labels, swept_params, x_value
+from hevstudy.results.solution import record_ok
 from hevstudy.results.pareto import pareto_mask
 
 
@@ -46,7 +47,7 @@ def make_plots(records: list[dict[str, Any]], out_dir: Path, *, job: str | None 
     plots = out_dir / "plots"
     plots.mkdir(exist_ok=True)
     files: list[Path] = []
-    ok = [r for r in records if r["status"] in OK]
+    ok = [r for r in records if record_ok(r)]
     costed = [r for r in ok if r.get("costs_eur_per_100km")]
     if len(costed) > 1:
         pts_recs, weight = _pareto_records(costed)

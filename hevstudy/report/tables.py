@@ -12,8 +12,11 @@ import numpy as np
 from rich.table import Table as RichTable
 
 from hevstudy.results.pareto import pareto_mask
+from hevstudy.results.solution import record_ok
 
-OK = ("optimal", "optimal_inaccurate")
+#: statuses that are a success without an opt-in (kept for importers); a record is usable when
+#: ``record_ok`` says so: ``optimal``, or ``optimal_inaccurate`` with ``accept_inaccurate``
+OK = ("optimal",)
 
 
 @dataclass(frozen=True)
@@ -47,26 +50,52 @@ def _size_cells(rec: dict[str, Any]) -> str:
     return ", ".join(parts)
 
 
+def status_cell(rec: dict[str, Any]) -> str:
+    """The status as reported: an accepted inaccurate solution says so."""
+    st = str(rec.get("status"))
+    if st == "optimal_inaccurate" and record_ok(rec):
+        return "optimal_inaccurate (accepted)"
+    return st
+
+
+def threshold_cell(rec: dict[str, Any]) -> str | None:
+    """The engine-on threshold of a convex job: "20.6 kW, best of 14" (None without a search)."""
+    n = rec.get("threshold_solves")
+    if not n or "threshold_kw" not in rec:
+        return None
+    t = rec.get("threshold_kw")
+    where = "never on" if t is None else f"{t:.4g} kW"
+    return f"{where}, best of {n}"
+
+
 def summary(records: list[dict[str, Any]]) -> TableData:
-    """One row per job: status, costs, consumption, sizes."""
+    """One row per job: status, costs, consumption, sizes, the engine-on threshold search."""
     rows = []
     for r in records:
         c = r.get("costs_eur_per_100km") or {}
         rows.append([
-            r["name"], r["method"], r["status"], c.get("operational"), c.get("component"), c.get("total"),
+            r["name"], r["method"], status_cell(r), c.get("operational"), c.get("component"), c.get("total"),
             r.get("fuel_l_per_100km"), r.get("electricity_kwh_per_100km"), r.get("fuel_g"),
-            _size_cells(r),
+            _size_cells(r), threshold_cell(r),
         ])
     columns = ["job", "method", "status", "operational [EUR/100km]", "component [EUR/100km]",
-               "total [EUR/100km]", "fuel [L/100km]", "electricity [kWh/100km]", "fuel [g]", "sizes"]
+               "total [EUR/100km]", "fuel [L/100km]", "electricity [kWh/100km]", "fuel [g]", "sizes",
+               "engine-on threshold"]
     # a column no job fills (fuel in grams for convex jobs, costs for DP jobs) is left out
     keep = [i for i in range(len(columns)) if i < 3 or any(r[i] not in (None, "") for r in rows)]
-    return TableData("summary", "Jobs", [columns[i] for i in keep], [[r[i] for i in keep] for r in rows])
+    notes = []
+    for r in records:
+        if r.get("status") == "inexact" or (r.get("status") == "optimal_inaccurate" and not record_ok(r)):
+            notes.append(f"{r['name']}: {r['status']}, not counted as a result ({r.get('message', '')})")
+        for w in r.get("warnings") or []:
+            notes.append(f"{r['name']}: warning: {w}")
+    return TableData("summary", "Jobs", [columns[i] for i in keep], [[r[i] for i in keep] for r in rows],
+                     notes)
 
 
 def scenario_summary(records: list[dict[str, Any]]) -> TableData:
     """Table-II style: one column per job, one row per quantity (sizes, costs, consumption)."""
-    ok = [r for r in records if r["status"] in OK]
+    ok = [r for r in records if record_ok(r)]
     quantities: list[tuple[str, Any]] = []
     comp_keys: list[tuple[str, str, str]] = []
     for r in ok:
@@ -155,7 +184,7 @@ def swept_params(records: list[dict[str, Any]]) -> list[str]:
 def cost_versus(records: list[dict[str, Any]], x_key: str, *, group_by_exclude: str | None = None) -> TableData:
     """Total cost against a swept value (or a derived field such as ``aer_km``), one column per
     group of the other swept values or scenario; each column's minimum marked '*'."""
-    ok = [r for r in records if r["status"] in OK and (r.get("costs_eur_per_100km") or {}).get("total") is not None]
+    ok = [r for r in records if record_ok(r) and (r.get("costs_eur_per_100km") or {}).get("total") is not None]
     ok = [r for r in ok if x_value(r, x_key) is not None]
     if group_by_exclude:  # a derived x (aer_km) only over the jobs that sweep what sets it
         ok = [r for r in ok if group_by_exclude in (r.get("params") or {})]
@@ -180,7 +209,7 @@ def cost_versus(records: list[dict[str, Any]], x_key: str, *, group_by_exclude: 
 
 
 def _pareto_records(records: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], str]:
-    ok = [r for r in records if r["status"] in OK and r.get("costs_eur_per_100km")]
+    ok = [r for r in records if record_ok(r) and r.get("costs_eur_per_100km")]
     weight = next((p for p in _numeric_params(ok) if "weight" in p), "")
     if weight:
         ok = [r for r in ok if weight in (r.get("params") or {})]
@@ -210,7 +239,7 @@ def pareto(records: list[dict[str, Any]]) -> TableData:
 def report_tables(records: list[dict[str, Any]]) -> list[TableData]:
     """Every table that fits the records: summary, per-scenario, cost-versus-parameter, Pareto."""
     tables = [summary(records)]
-    ok = [r for r in records if r["status"] in OK]
+    ok = [r for r in records if record_ok(r)]
     if ok and any(r.get("costs_eur_per_100km") for r in ok):
         tables.append(scenario_summary(records))
         swept = swept_params(ok)

@@ -16,7 +16,10 @@ class Solution:
     Attributes
     ----------
     method : "convex" or "dp".
-    status : "optimal", "optimal_inaccurate", "infeasible", "failed", ...
+    status : "optimal", "optimal_inaccurate" (the solver's accuracy warning: a success only
+        when the study opts in with ``solver.accept_inaccurate``, then ``extra`` holds
+        ``accept_inaccurate: true``), "inexact" (convex: the forward simulation of the solved
+        powers disagrees with the solution), "infeasible", "failed", ... (``is_success``).
     sizes : per component name (``battery``, ``motor``, ...), a dict with at least ``scale`` [-]
         and physical sizes such as ``energy_kwh`` [kWh], ``power_kw`` [kW], ``cells`` [-].
     costs_eur_per_100km : ``operational``, ``component``, ``total`` [EUR/100 km]; None if not
@@ -45,6 +48,11 @@ class Solution:
     extra: dict[str, Any] = field(default_factory=dict)
     message: str = ""
 
+    @property
+    def ok(self) -> bool:
+        """A usable result (``is_success``)."""
+        return is_success(self.status, bool(self.extra.get("accept_inaccurate")))
+
     def record(self, *, job_id: str, name: str, params: dict[str, Any]) -> dict[str, Any]:
         """The JSON record of this solution in ``results.json`` (docs/results.md)."""
         rec: dict[str, Any] = {
@@ -64,6 +72,22 @@ class Solution:
         for key, value in self.extra.items():
             rec.setdefault(key, value)
         return jsonable(rec)
+
+
+#: the one status that is a success whatever the study says
+OPTIMAL = "optimal"
+
+
+def is_success(status: str, accept_inaccurate: bool = False) -> bool:
+    """True for a usable result: ``optimal``, or ``optimal_inaccurate`` when the study opted in
+    (``solver.accept_inaccurate: true``). Everything else counts as failed in reports and in
+    the exit code of ``hevstudy run``."""
+    return status == OPTIMAL or (bool(accept_inaccurate) and status == "optimal_inaccurate")
+
+
+def record_ok(rec: dict[str, Any]) -> bool:
+    """``is_success`` of a results.json record (its ``status`` and ``accept_inaccurate``)."""
+    return is_success(str(rec.get("status")), bool(rec.get("accept_inaccurate")))
 
 
 def jsonable(obj: Any) -> Any:

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from hevstudy.errors import OutputBusy
-from hevstudy.results.solution import Solution, jsonable
+from hevstudy.results.solution import Solution, is_success, jsonable, record_ok
 from hevstudy.results.writer import write_json_atomic, write_trajectories
 
 SCHEMA = """
@@ -36,7 +36,10 @@ CREATE TABLE IF NOT EXISTS jobs (
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
 
-OK_STATUSES = ("optimal", "optimal_inaccurate")
+#: statuses that are a success without the study's opt-in; ``optimal_inaccurate`` is one only
+#: with ``solver.accept_inaccurate`` (``results.solution.is_success``, ``record_ok``)
+OK_STATUSES = ("optimal",)
+__all__ = ["OK_STATUSES", "ResultStore", "is_success", "record_ok", "versions"]
 
 
 def versions() -> dict[str, str]:
@@ -128,7 +131,7 @@ class ResultStore:
         if solution.trajectories:
             write_trajectories(self.out / "trajectories" / f"{job_id}.csv", solution.trajectories)
             rec["trajectory_file"] = f"trajectories/{job_id}.csv"
-        error = None if solution.status in OK_STATUSES else solution.message
+        error = None if solution.ok else solution.message
         self._db.execute(
             "INSERT OR REPLACE INTO jobs VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
             (

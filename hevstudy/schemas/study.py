@@ -94,6 +94,13 @@ class Solver(Model):
             "solved and the cheapest kept [kW]. Omitted = a default search."
         ),
     )
+    accept_inaccurate: bool = Field(
+        default=False,
+        description=(
+            "Convex: count the solver's 'optimal_inaccurate' (an accuracy warning) as a result in "
+            "reports and the exit code; the status stays optimal_inaccurate. Default: a failure."
+        ),
+    )
     soc_points: Annotated[int, Field(ge=3)] = Field(default=401, description="DP: SOC grid points [-].")
     control_points: Annotated[int, Field(ge=2)] = Field(
         default=101, description="DP: grid points of the continuous control [-]."
