@@ -414,7 +414,13 @@ def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
         m.constraints.append(E[n] == E[0])
     else:
         e0 = b.n_cells * b.initial_cell_energy_j / k["e_unit_j"]
-        m.constraints += [E[0] == e0 * s_B, E[n] >= E[0]]
+        m.constraints.append(E[0] == e0 * s_B)
+        if m.diagnose:  # a priced final-energy shortfall names the end condition (solve._diagnose)
+            short = cp.Variable(nonneg=True, name=f"{nm}-final_shortfall")
+            m.vars[f"{nm}-final_shortfall"] = short
+            m.constraints.append(E[n] + short >= E[0])
+        else:
+            m.constraints.append(E[n] >= E[0])
     # loss L >= k P_s^2 / D(s, E) (eq. 18) at the energy where it is evaluated: the start of
     # the step, or on a merged standstill step its mid-point (``loss_energy_weight``)
     theta = loss_energy_weight(m.problem)
@@ -684,6 +690,10 @@ def build(
             objective = objective + loss_penalty_eur_per_kwh * m.per_100km * (m.dt_h @ L)
     if diagnose:
         objective = objective + 1e3 * m.per_100km * (m.dt_h @ m.vars["bus-unserved"])
+        for b in p.buffers:  # 100 EUR/kWh: cheaper than unserved power, dearer than any price
+            if f"{b.name}-final_shortfall" in m.vars:
+                objective = objective + 1e2 * m.per_100km * (
+                    energy_unit_j(b) / J_PER_KWH) * m.vars[f"{b.name}-final_shortfall"]
     m.expr["objective"] = objective
     m.cvx = cp.Problem(cp.Minimize(objective), m.constraints)
     return m

@@ -9,6 +9,7 @@ import numpy as np
 
 from hevstudy.convex.build import J_PER_KWH, KW, Model, loss_energy_weight
 from hevstudy.physics.buffers import (
+    cell_current_a,
     charge_from_cell_energy,
     dissipation_w,
 )
@@ -92,7 +93,7 @@ def postprocess(m: Model) -> dict[str, Any]:
     # exact losses at the solved powers
     mot = p.motor
     sM = scales["motor"]
-    fM = quadratic_loss(P_Mm * KW, mot.loss_a0_w, mot.loss_a1, mot.loss_a2_per_w, scale=sM) / KW
+    fM = motor_loss_exact_kw(m, P_Mm, sM)
     slack: dict[str, float] = {}
     slack["motor"] = _rel(L_M - fM, mot.rated_power_w / KW * sM)
 
@@ -183,9 +184,8 @@ def postprocess(m: Model) -> dict[str, Any]:
     P_Mm_exact = P_in.copy()
     if p.combustion is not None:
         P_Mm_exact = P_Mm_exact - _val(m.expr["combustion-P_Em"]) * np.ones(n)
-    P_Me_exact = P_Mm_exact + quadratic_loss(
-        P_Mm_exact * KW, mot.loss_a0_w, mot.loss_a1, mot.loss_a2_per_w, scale=sM
-    ) / KW + mot.kinetic_rate_rad2_s3 * inertia / KW + p.auxiliary_power_w / KW
+    P_Me_exact = P_Mm_exact + motor_loss_exact_kw(m, P_Mm_exact, sM) \
+        + mot.kinetic_rate_rad2_s3 * inertia / KW + p.auxiliary_power_w / KW
     bus_err = float(np.sum(d.dt_s * np.abs(supply_exact - P_Me_exact))) / max(
         float(np.sum(d.dt_s * np.abs(P_Me_exact))), 1e-9
     )
@@ -223,3 +223,206 @@ def postprocess(m: Model) -> dict[str, Any]:
     out["fuel_kwh"] = fuel_kwh
     out["plug_kwh"] = plug_kwh
     return out
+
+
+#: A solved job is ``optimal`` only if the forward simulation of its powers agrees with the
+#: solution within these bounds (else its status is ``inexact``), each relative to the size of
+#: the quantity: ``power_balance`` the largest bus or wheel power mismatch over the peak
+#: electric power the motor draws; ``limit`` the largest excess over any component limit over
+#: that limit; ``soc`` the largest SOC difference between the forward simulation and the
+#: solution [-] (0.001 = 0.1 SOC points). Measured on the shipped convex configs (docs/convex.md):
+#: power balance <= 3e-7, limits <= 2e-6, SOC drift <= 5e-5 (the loosest tolerated, 1e-3,
+#: leaves room for the solver's own 1e-7 gap on long cycles).
+FORWARD_TOLERANCES = {"power_balance": 1e-3, "limit": 1e-3, "soc": 1e-3}
+
+
+def motor_loss_exact_kw(m: Model, p_mech_kw: np.ndarray, scale: float) -> np.ndarray:
+    """The unrelaxed motor loss at mechanical power ``p_mech_kw`` [kW], as the model defines it.
+
+    Where the machine can turn (``build.motor_active``) the perspective quadratic (eq. 7, 45);
+    where it cannot (standstill with no engine driving it) the loss the model charges there
+    (``build.define_motor_loss``'s standstill rows). One place, so that the re-evaluation and
+    the forward simulation follow the model's definition.
+    """
+    mot = m.problem.motor
+    full = quadratic_loss(p_mech_kw * KW, mot.loss_a0_w, mot.loss_a1, mot.loss_a2_per_w,
+                          scale=scale) / KW
+    act = np.zeros(m.problem.demand.n, bool)
+    act[np.asarray(m.expr.get("motor-active", np.arange(m.problem.demand.n)), int)] = True
+    rest = np.broadcast_to(mot.loss_a0_w / KW, full.shape) * scale
+    return np.where(act, full, rest)
+
+
+def _excess(value: np.ndarray, lo: Any, hi: Any, ref: Any) -> tuple[float, int]:
+    """Largest relative excess of ``value`` outside [lo, hi] (ref: the size of the limit)."""
+    v = np.asarray(value, float)
+    over = np.maximum(v - hi, 0.0) + np.maximum(lo - v, 0.0)
+    rel = over / np.maximum(np.abs(np.broadcast_to(ref, v.shape)), 1e-9)
+    rel = np.where(np.isnan(v), np.inf, rel)
+    if rel.size == 0:
+        return 0.0, -1
+    k = int(np.argmax(rel))
+    return float(rel[k]), k
+
+
+def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
+    """Drive the cycle forward through the unrelaxed component models with the solved powers.
+
+    From the cycle's wheel demand at the solved mass and the solution's decisions (final-drive
+    input, engine power, grid power, each buffer's terminal power), every component is
+    evaluated exactly: the final drive's loss, the motor's loss (``motor_loss_exact_kw``), the
+    buffers' internal power from their terminal power (eq. 10, 18) and their energy by
+    integration (eq. 11). The first buffer closes the electric bus (a DC bus is held by its
+    battery): it takes whatever the others do not supply, so every relaxation slack shows up
+    as SOC drift; only a surplus while the motor regenerates goes to the friction brake (less
+    regeneration). Returns:
+
+    - ``max_power_balance_error_kw``: the largest per-interval mismatch of the bus balance at
+      the solved powers (supply minus motor, inertia and auxiliary demand) or of the wheel
+      balance (demand not delivered) [kW]; ``power_balance_rel_error`` over the peak electric
+      power of the motor [-];
+    - ``max_limit_violation``: the largest relative excess over a limit (machine powers at
+      their speed and size, engine on/off, grid power, cell current, SOC window, final SOC
+      >= initial when ``soc_initial`` is set), ``worst_limit`` what and when;
+    - ``soc_drift`` per buffer: the largest |SOC forward - SOC solved| [-], and
+      ``final_soc_drift`` at the end of the cycle;
+    - ``ok``: every figure within ``FORWARD_TOLERANCES``.
+    """
+    p = m.problem
+    d = p.demand
+    n = d.n
+    t = d.time_s
+    sc = res["scales"]
+    sM = sc["motor"]
+    mot = p.motor
+    mass = float(res["mass_kg"])
+    demand_kw = d.wheel_power_w(mass) / KW
+    P_in = _val(m.expr["drive-P_in"]) * np.ones(n)
+    eta = p.final_drive_efficiency
+    wheel = np.where(P_in >= 0, eta * P_in, P_in / eta)
+    # the wheel gets at least what the cycle asks (more is friction braking)
+    wheel_short = np.maximum(demand_kw - wheel, 0.0)
+    P_Em = (_val(m.expr["combustion-P_Em"]) * np.ones(n)) if p.combustion is not None else np.zeros(n)
+    P_Mm = P_in - P_Em
+    inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * sM
+    required = (P_Mm + motor_loss_exact_kw(m, P_Mm, sM) + mot.kinetic_rate_rad2_s3 * inertia / KW
+                + np.broadcast_to(np.asarray(p.auxiliary_power_w, float), (n,)) / KW)
+    P_Ge = _val(m.expr["engine-P_Ge"]) * np.ones(n) if p.engine is not None else np.zeros(n)
+    supply = P_Ge.copy()
+    grid_bus = np.zeros(n)
+    if "charger-P_bus" in m.expr:
+        grid_bus = _val(m.expr["charger-P_bus"]) * np.ones(n)
+        supply = supply + grid_bus
+    terminal = {}
+    grids = {}
+    for b in p.buffers:
+        Ps = _val(m.expr[f"{b.name}-P_s"])
+        L = _val(m.vars[f"{b.name}-loss"])
+        grids[b.name] = _val(m.expr[f"{b.name}-P_grid"]) * np.ones(n)
+        terminal[b.name] = Ps - L  # from storage to the bus, grid power excluded
+        supply = supply + terminal[b.name] + grids[b.name]
+    residual = supply - required
+    # surplus at the solved powers while the motor regenerates is braked by friction instead
+    # (a controller regenerates that much less); anything else goes to the first buffer
+    regen = np.where(P_Mm < 0, np.maximum(-(P_Mm + motor_loss_exact_kw(m, P_Mm, sM)), 0.0), 0.0)
+    to_buffer = residual - np.clip(residual, 0.0, regen)
+    peak = max(float(np.max(np.abs(required))), 1.0)
+    mismatch = np.maximum(np.abs(residual), wheel_short)
+    kb = int(np.argmax(mismatch)) if n else 0
+    out: dict[str, Any] = {
+        "max_power_balance_error_kw": float(mismatch[kb]) if n else 0.0,
+        "power_balance_rel_error": float(mismatch[kb]) / peak if n else 0.0,
+        "power_balance_worst_t_s": float(t[kb]) if n else None,
+    }
+
+    limits: list[tuple[float, str, int]] = []
+    act = np.zeros(n, bool)
+    act[np.asarray(m.expr.get("motor-active", []), int)] = True
+    hi = np.where(act, mot.power_max_w * sM / KW, 0.0)
+    lo = np.where(act, mot.power_min_w * sM / KW, 0.0)
+    limits.append((*_excess(P_Mm, lo, hi, mot.rated_power_w * sM / KW), "motor power"))
+    on = m.engine_on
+    if p.engine is not None:
+        e = p.engine
+        s = sc["engine"]
+        limits.append((*_excess(P_Ge, np.where(on, e.power_min_w * s / KW, 0.0),
+                                np.where(on, e.power_max_w * s / KW, 0.0), e.power_max_w * s / KW),
+                       "engine-generator power"))
+    if p.combustion is not None:
+        c = p.combustion
+        s = sc["combustion"]
+        cap = np.where(on, c.power_max_w * s / KW, 0.0)
+        limits.append((*_excess(P_Em, 0.0, cap, c.rated_power_w * s / KW),
+                       "engine power"))
+    if p.charger is not None:
+        ch = p.charger
+        s = sc["charger"]
+        total = grid_bus + sum(grids.values(), np.zeros(n))
+        avail = np.asarray(ch.available, bool)
+        limits.append((*_excess(total, np.where(avail, ch.power_min_w * s / KW, 0.0),
+                                np.where(avail, ch.power_max_w * s / KW, 0.0),
+                                max(ch.power_max_w, 1.0) * s / KW), "charger power"))
+    theta = loss_energy_weight(p)
+    drift: dict[str, float] = {}
+    final_drift: dict[str, float] = {}
+    for i, b in enumerate(p.buffers):
+        nm = b.name
+        sB = sc[nm]
+        cells = sB * b.n_cells
+        E_sol = res["buffers"][nm]["E_kwh"]
+        p_net = terminal[nm] - (to_buffer if i == 0 else 0.0)  # the first buffer closes the bus
+        E_fw, Ps_fw = simulate_buffer(b, sB, p_net, float(E_sol[0]), d.dt_s, theta)
+        soc = lambda E: charge_from_cell_energy(E * J_PER_KWH / cells, b.cell_u0_v,  # noqa: E731
+                                                b.cell_capacitance_f) / b.cell_charge_max_c
+        soc_fw = soc(E_fw)
+        soc_sol = res["buffers"][nm]["soc"]
+        gap = np.abs(soc_fw - soc_sol)
+        drift[nm] = float(np.nanmax(gap)) if np.all(np.isfinite(gap)) else float("inf")
+        final_drift[nm] = float(soc_fw[-1] - soc_sol[-1])
+        s_lo, s_hi = soc(np.array([cells * b.cell_energy_min_j, cells * b.cell_energy_max_j])
+                         / J_PER_KWH)
+        v, k = _excess(soc_fw[1:], s_lo, s_hi, s_hi - s_lo)  # SOC at the end of interval k
+        limits.append((v, k, f"{nm} SOC window"))
+        if b.initial_cell_energy_j is not None:
+            short = max(float(soc_fw[0] - soc_fw[-1]), 0.0) / max(s_hi - s_lo, 1e-9)
+            limits.append((short, n - 1, f"{nm} final SOC >= initial (soc_initial)"))
+        if b.current_limit != "none":
+            E_at = E_fw[:-1] if theta is None else E_fw[:-1] + theta * np.diff(E_fw)
+            i_cell = cell_current_a(Ps_fw * KW, E_at * J_PER_KWH, scale=sB, n_cells=b.n_cells,
+                                    u0_v=b.cell_u0_v, capacitance_f=b.cell_capacitance_f)
+            i_hi, i_lo = b.cell_i_max_a, b.cell_i_min_a
+            if b.current_limit == "symmetric":
+                i_hi = max(b.cell_i_max_a, -b.cell_i_min_a)
+                i_lo = -i_hi
+            limits.append((*_excess(i_cell, i_lo, i_hi, max(abs(i_hi), abs(i_lo))),
+                           f"{nm} cell current"))
+    worst = max(limits, key=lambda x: x[0]) if limits else (0.0, -1, "")
+    out["max_limit_violation"] = worst[0]
+    out["worst_limit"] = (f"{worst[2]} at t = {t[worst[1]]:.0f} s"
+                          if worst[0] > 0 and 0 <= worst[1] < n else None)
+    out["soc_drift"] = drift
+    out["final_soc_drift"] = final_drift
+    tol = FORWARD_TOLERANCES
+    out["tolerances"] = dict(tol)
+    out["ok"] = bool(out["power_balance_rel_error"] <= tol["power_balance"]
+                     and worst[0] <= tol["limit"]
+                     and all(v <= tol["soc"] for v in drift.values()))
+    return out
+
+
+def forward_message(fw: dict[str, Any]) -> str:
+    """Why a forward simulation disagrees with the solution (the figures beyond tolerance)."""
+    tol = fw["tolerances"]
+    parts = []
+    if fw["power_balance_rel_error"] > tol["power_balance"]:
+        parts.append(f"power balance off by {fw['max_power_balance_error_kw']:.3g} kW at "
+                     f"t = {fw['power_balance_worst_t_s']:.0f} s "
+                     f"({fw['power_balance_rel_error']:.2g} of the peak, tolerance "
+                     f"{tol['power_balance']:g})")
+    if fw["max_limit_violation"] > tol["limit"]:
+        parts.append(f"{fw['worst_limit']} exceeded by {fw['max_limit_violation']:.2g} of the "
+                     f"limit (tolerance {tol['limit']:g})")
+    for nm, v in fw["soc_drift"].items():
+        if v > tol["soc"]:
+            parts.append(f"{nm} SOC drifts {v:.3g} from the solution (tolerance {tol['soc']:g})")
+    return "forward simulation disagrees with the solution: " + "; ".join(parts)

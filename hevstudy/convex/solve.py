@@ -13,8 +13,13 @@ import cvxpy as cp
 import numpy as np
 
 from hevstudy.convex.build import Model, build, set_prices
-from hevstudy.convex.checks import check_problem
-from hevstudy.convex.post import postprocess
+from hevstudy.convex.checks import check_losses, check_problem
+from hevstudy.convex.post import (
+    forward_message,
+    forward_simulation,
+    motor_loss_exact_kw,
+    postprocess,
+)
 from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
 from hevstudy.powertrain.problem import Problem
 from hevstudy.powertrain.schedule import engine_on_by_threshold
@@ -164,7 +169,8 @@ _PRICE_FIELDS = {
     "cost_eur_fixed", "cost_eur_per_scale", "lifetime_years",
 }
 _COMPILED: OrderedDict[str, Model] = OrderedDict()
-COMPILED_CACHE_SIZE = 8
+#: compiled problems kept per process: the default threshold scan's 12 schedules
+COMPILED_CACHE_SIZE = 12
 
 
 def structure_key(problem: Problem, engine_on: np.ndarray, solver: str, penalty: float) -> str:
@@ -212,6 +218,7 @@ def solve_fixed_schedule(
     loss_penalty_eur_per_kwh: float = 1e-3,
     reuse: bool = True,
     solver_options: dict[str, Any] | None = None,
+    keep: bool = True,
 ) -> tuple[Model, str, float]:
     """Build and solve for one engine on/off sequence. Returns (model, status, wall time [s]).
 
@@ -219,6 +226,8 @@ def solve_fixed_schedule(
     process (``structure_key``) is not built again: its compiled cvxpy problem gets the new
     prices as Parameter values. A sweep over prices or the component-cost weight then pays
     the model build and canonicalisation once per engine schedule (docs/benchmarks.md).
+    ``keep=False`` uses a compiled problem already there but does not store a new one (the
+    threshold refinement's schedules differ from job to job; the scan's are shared).
     """
     check_problem(problem, engine_on)
     t0 = time.perf_counter()
@@ -235,7 +244,7 @@ def solve_fixed_schedule(
     else:
         m = build(problem, engine_on, quad_mode="cone",
                   loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh)
-        if key is not None:
+        if key is not None and keep:
             _COMPILED[key] = m
             while len(_COMPILED) > COMPILED_CACHE_SIZE:
                 _COMPILED.popitem(last=False)
@@ -243,38 +252,117 @@ def solve_fixed_schedule(
     return m, status, time.perf_counter() - t0
 
 
-def _diagnose(problem: Problem, engine_on: np.ndarray) -> str | None:
-    """Re-solve with unserved power allowed on the bus; describe the first shortfall."""
+#: The engine-on threshold search (eq. 47, the convex method's outer loop). A coarse scan (the
+#: user's thresholds, or ``DEFAULT_SCAN_POINTS`` from 0 to the peak baseline power plus "never
+#: on"), then a refinement around the cheapest threshold: the largest gap between it and its
+#: nearest tried neighbour is split at the golden-section point, again and again, until on each
+#: side the neighbour's cost is within ``THRESHOLD_REL_TOL`` of the best (the curve is flat to
+#: 0.1 % there), no other engine schedule lies between them (a schedule only changes where the
+#: threshold crosses a baseline power of the cycle), or ``MAX_THRESHOLD_SOLVES`` convex programs
+#: were solved. The curve is not monotone (on configs/phev_parallel.yaml it has a local
+#: minimum, measured in docs/convex.md), so the refinement always centres on the best point found.
+THRESHOLD_REL_TOL = 1e-3
+#: cap on the convex solves of one threshold search, coarse scan included (the convex paper
+#: uses about 30 thresholds)
+MAX_THRESHOLD_SOLVES = 30
+#: coarse scan when the study names no thresholds: this many from 0 to the peak baseline power,
+#: plus "never on"
+DEFAULT_SCAN_POINTS = 11
+#: a gap between tried thresholds narrower than this share of the largest baseline power is
+#: not split further (near a jump of the curve, or an infeasible neighbour, the cost criterion
+#: never holds): the threshold is known to 0.5 % of the power range
+THRESHOLD_RESOLUTION = 5e-3
+#: golden-section fraction: a new threshold lies this far into the larger gap next to the best
+GOLDEN = (3.0 - 5.0**0.5) / 2.0
+
+
+@dataclasses.dataclass
+class _Try:
+    """One engine schedule of the threshold search and what its solve gave."""
+
+    threshold_w: float | None  # None: the schedule is fixed by the problem
+    on: np.ndarray
+    stage: str  # "scan", "refine" or "fixed"
+    status: str = ""
+    cost: float | None = None  # total EUR/100 km (operational + weight x component)
+    message: str = ""
+    error: Exception | None = None
+    solve_s: float = 0.0
+    same_as: "_Try | None" = None  # an earlier try with the same schedule (not solved again)
+    result: tuple | None = None  # (model, postprocess, forward simulation) while the best
+
+
+def _success(status: str, accept_inaccurate: bool) -> bool:
+    return status == "optimal" or (accept_inaccurate and status == "optimal_inaccurate")
+
+
+def _diagnose(problem: Problem, engine_on: np.ndarray) -> dict[str, Any] | None:
+    """Re-solve an infeasible schedule with its requirements priced instead of imposed.
+
+    The diagnosis model (``build(..., diagnose=True)``) allows unserved power on the electric
+    bus at 1000 EUR/kWh and, where ``soc_initial`` is set, a final energy below the initial one
+    at 100 EUR/kWh (both far above every real price, the second cheaper, so that a shortfall
+    the end condition alone causes shows as that). Returns the unserved energy [kWh], where it
+    starts, the final-SOC shortfall per buffer and a message naming the requirement; None
+    when the diagnosis does not solve or shows no shortfall.
+    """
     from hevstudy.convex.build import build as build_model
+    from hevstudy.physics.buffers import charge_from_cell_energy
 
     try:
         m = build_model(problem, engine_on, diagnose=True)
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-            m.cvx.solve(solver=cp.CLARABEL)
+            m.cvx.solve(solver=cp.CLARABEL, canon_backend=CANON_BACKEND)
     except Exception:  # noqa: BLE001 - the diagnosis is best effort
         return None
     U = m.vars["bus-unserved"].value
     if U is None:
         return None
-    short = np.flatnonzero(U > 1e-3)  # > 1 W
-    if short.size == 0:
-        return None
-    k = int(short[0])
     d = problem.demand
-    total_kwh = float(d.dt_s @ np.maximum(U, 0.0)) / 3600.0
-    return (
-        f"electric supply: from t = {d.time_s[k]:.0f} s the engine "
-        f"({'on' if engine_on[k] else 'off'}), buffers and charger cannot deliver what the "
-        f"motor needs ({U[k]:.1f} kW short there, {total_kwh:.2f} kWh over "
-        f"{short.size} intervals): the buffers' energy window or charging cannot balance the cycle"
-    )
+    short = np.flatnonzero(U > 1e-3)  # > 1 W
+    unserved_kwh = float(d.dt_s @ np.maximum(U, 0.0)) / 3600.0 if short.size else 0.0
+    final: dict[str, tuple[float, float, float]] = {}
+    for b in problem.buffers:
+        v = m.vars.get(f"{b.name}-final_shortfall")
+        if v is None or v.value is None:
+            continue
+        unit = m.expr[f"{b.name}-e_unit_j"]
+        kwh = float(v.value) * unit / 3.6e6
+        if kwh <= 1e-6:
+            continue
+        sB = float(np.asarray(m.expr["scales"][b.name].value
+                              if hasattr(m.expr["scales"][b.name], "value")
+                              else m.expr["scales"][b.name]))
+        E = np.asarray(m.vars[f"{b.name}-E"].value, float) * unit / (sB * b.n_cells)
+        q = charge_from_cell_energy(E[[0, -1]], b.cell_u0_v, b.cell_capacitance_f)
+        final[b.name] = (float(q[0] / b.cell_charge_max_c), float(q[1] / b.cell_charge_max_c), kwh)
+    if short.size == 0 and not final:
+        return None
+    parts = []
+    if short.size:
+        k = int(short[0])
+        parts.append(
+            f"electric supply: from t = {d.time_s[k]:.0f} s the engine "
+            f"({'on' if engine_on[k] else 'off'}), buffers and charger cannot deliver what the "
+            f"motor needs ({U[k]:.1f} kW short there, {unserved_kwh:.2f} kWh over "
+            f"{short.size} intervals): the buffers' energy window or charging cannot balance "
+            f"the cycle"
+        )
+    for nm, (s0, s1, kwh) in final.items():
+        parts.append(
+            f"{nm}: soc_initial is set, so the final SOC must be >= the initial {s0:.3f}, but "
+            f"the best energy management ends at {s1:.3f} ({kwh:.3g} kWh short): the cycle "
+            f"takes more energy from the {nm} than engine and charging can return"
+        )
+    hint = ("charge more (longer or more charging, a larger charger), run the engine more (a lower "
+            "engine-on threshold), or leave soc_initial unset (final SOC = initial at a free level)"
+            if final and not short.size else "allow larger buffers or more charging")
+    return {"unserved_kwh": unserved_kwh, "final_shortfall_kwh": sum(v[2] for v in final.values()),
+            "message": "; ".join(parts), "hint": hint}
 
 
-def _infeasible_message(problem: Problem, engine_on: np.ndarray) -> str:
-    diag = _diagnose(problem, engine_on)
-    if diag is not None:
-        return diag
+def _fallback_message(problem: Problem, engine_on: np.ndarray) -> str:
     parts = []
     if problem.engine is not None or problem.combustion is not None:
         parts.append(f"engine on {int(np.sum(engine_on))} of {engine_on.size} intervals")
@@ -282,11 +370,86 @@ def _infeasible_message(problem: Problem, engine_on: np.ndarray) -> str:
         parts.append(
             f"{b.name} scale {b.scale.lower:g}..{b.scale.upper:g}, window "
             f"{b.cell_energy_min_j / 3600:.3g}..{b.cell_energy_max_j / 3600:.3g} Wh per cell"
+            + (", final SOC >= initial (soc_initial)" if b.initial_cell_energy_j is not None else "")
         )
     return (
         "no energy management meets every limit over the cycle (the power pre-checks passed, so "
-        "the buffers' energy window or charging cannot balance the cycle): " + "; ".join(parts)
+        "the buffers' energy window, the end condition or charging cannot balance the cycle): "
+        + "; ".join(parts)
     )
+
+
+def _thr_text(t: "_Try") -> str:
+    if t.threshold_w is None:
+        return "the given schedule"
+    return "never on" if not np.isfinite(t.threshold_w) else f"{t.threshold_w / 1e3:.4g} kW"
+
+
+def _infeasible_error(problem: Problem, tries: list["_Try"]) -> InfeasibleDesign:
+    """The error of a search where no schedule is feasible: the closest one's requirement.
+
+    Each infeasible schedule is diagnosed (``_diagnose``); the closest to feasible is the one
+    with the least unserved energy, then the least final-SOC shortfall; schedules refused by
+    the power pre-checks come after them, by their power shortfall.
+    """
+    ranked = []
+    for t in tries:
+        if t.same_as is not None or t.status != "infeasible":
+            continue
+        if t.error is not None:  # a pre-check: its message names the requirement
+            ranked.append(((1, getattr(t.error, "shortfall_kw", np.inf), 0.0), t, t.message,
+                           t.error.hint))
+            continue
+        diag = _diagnose(problem, t.on)
+        if diag is None:
+            ranked.append(((2, 0.0, 0.0), t, _fallback_message(problem, t.on),
+                           "allow larger buffers or more charging"))
+        else:
+            ranked.append(((0, diag["unserved_kwh"], diag["final_shortfall_kwh"]), t,
+                           diag["message"], diag["hint"]))
+    if not ranked:
+        return InfeasibleDesign("no engine schedule gives a feasible design")
+    ranked.sort(key=lambda r: r[0])
+    key, best, msg, hint = ranked[0]
+    if len(ranked) == 1:  # one schedule tried: its requirement as it is
+        return InfeasibleDesign(msg, hint=hint)
+
+    def short(r) -> str:
+        k = r[0]
+        if k[0] == 0:
+            return f"{_thr_text(r[1])}: {k[1]:.3g} kWh unserved, {k[2]:.3g} kWh final-SOC shortfall"
+        if k[0] == 1:
+            return f"{_thr_text(r[1])}: power pre-check ({k[1]:.3g} kW short)"
+        return f"{_thr_text(r[1])}: undiagnosed"
+
+    listing = "; ".join(short(r) for r in sorted(ranked, key=lambda r: (r[1].threshold_w or 0.0)))
+    return InfeasibleDesign(
+        f"no engine-on threshold of the {len(ranked)} tried gives a feasible design; the closest, "
+        f"{_thr_text(best)}: {msg} (per threshold: {listing})",
+        hint=hint,
+    )
+
+
+def _gap_threshold(x_lo: float, x_hi: float, best_x: float, values: np.ndarray,
+                   resolution_w: float = 0.0) -> float | None:
+    """A threshold strictly between two tried ones whose engine schedule differs from both.
+
+    ``values`` are the sorted distinct baseline powers where the threshold rule can switch;
+    the schedule of threshold t is ``baseline > t``, so t differs from x_lo and x_hi iff some
+    value lies in (x_lo, t] and some in (t, x_hi]. The golden-section point of the gap, measured
+    from the best end, rounded to 0.1 kW when that keeps it a new schedule; else the nearest
+    switching value. None when the gap holds no other schedule or is narrower than
+    ``resolution_w`` [W].
+    """
+    inside = values[(values > x_lo) & (values <= x_hi)]
+    if inside.size < 2 or x_hi - x_lo < resolution_w:
+        return None
+    g = best_x + GOLDEN * ((x_hi if best_x == x_lo else x_lo) - best_x)
+    for cand in (round(g / 100.0) * 100.0, g):
+        if inside[0] <= cand < inside[-1]:
+            return float(cand)
+    j = int(np.clip(np.searchsorted(inside, g, side="right") - 1, 0, inside.size - 2))
+    return float(inside[j])
 
 
 def solve_convex(
@@ -300,6 +463,10 @@ def solve_convex(
     loss_penalty_eur_per_kwh: float = 1e-3,
     reuse: bool = True,
     solver_options: dict[str, Any] | None = None,
+    accept_inaccurate: bool = False,
+    refine: bool = True,
+    threshold_rel_tol: float = THRESHOLD_REL_TOL,
+    max_threshold_solves: int = MAX_THRESHOLD_SOLVES,
 ) -> Solution:
     """Size the components and optimise the energy management of a series or parallel powertrain.
 
@@ -308,9 +475,11 @@ def solve_convex(
     problem : the solver-ready problem (``hevstudy.powertrain.problem``).
     solver : ``"clarabel"`` (default), ``"ecos"``, or ``"osqp"`` (QP sub-case only: fixed sizes
         and constant OCV; anything else raises ``ConfigError``).
-    thresholds_w : engine-on thresholds P_on to try [W] (eq. 47, outer search). When None and
-        ``problem.engine.on`` is None, a default grid of 11 thresholds from 0 to the largest
-        baseline power, plus "never on", is tried. Ignored when ``problem.engine.on`` is set.
+    thresholds_w : the coarse scan of engine-on thresholds P_on [W] (eq. 47, outer search);
+        None: ``DEFAULT_SCAN_POINTS`` thresholds from 0 to the largest baseline power, plus
+        "never on" (``inf``). With ``refine`` the search then refines around the cheapest
+        threshold within the scanned range (the module's ``THRESHOLD_REL_TOL`` comment).
+        Ignored when ``problem.engine.on`` is set.
     force_engine_on : mask of intervals where the engine must be on whatever the threshold.
     performance_engine : on the performance part of the cycle (``demand.performance``),
         ``"on"`` (default) keeps the engine on throughout, so that meeting the acceleration
@@ -318,14 +487,21 @@ def solve_convex(
         threshold rule there too.
     loss_penalty_eur_per_kwh : tiny price on the relaxed losses so that wasted energy goes to
         the friction brake (see ``convex.build``); not included in reported costs.
+    accept_inaccurate : count the solver's ``optimal_inaccurate`` as a usable answer (the
+        study's ``solver.accept_inaccurate``); the status stays ``optimal_inaccurate``.
+    refine, threshold_rel_tol, max_threshold_solves : the threshold refinement, its stopping
+        tolerance on the cost [-] and its cap on convex solves (coarse scan included).
 
     Returns
     -------
-    Solution (method "convex"); see docs/convex.md for ``extra``.
+    Solution (method "convex"); see docs/convex.md for ``extra``. Its status is that of the
+    convex program at the best threshold found: ``optimal`` only when the solver says so and
+    the forward simulation (``post.forward_simulation``) agrees (else ``inexact``).
 
     Raises
     ------
-    InfeasibleDesign : a requirement cannot be met (the message names it and the time).
+    InfeasibleDesign : a requirement cannot be met (the message names it and the time, for the
+        threshold closest to feasible).
     SolverFailure : the solver failed or returned an unusable status.
     ConfigError : bad problem data or a solver that cannot handle the problem.
     """
@@ -346,73 +522,164 @@ def solve_convex(
     perf = problem.demand.performance
     if perf is not None and performance_engine == "on":
         force_engine_on = perf if force_engine_on is None else (np.asarray(force_engine_on) | perf)
-    if eng is None:
-        schedules = [(None, np.zeros(n, dtype=bool))]
-    elif eng.on is not None:
-        schedules = [(None, np.asarray(eng.on, dtype=bool))]
-    else:
-        if thresholds_w is None:
-            peak = float(np.max(problem.demand.baseline_power_w))
-            thresholds_w = list(np.linspace(0.0, max(peak, 0.0), 11)) + [np.inf]
-        schedules = [
-            (float(t), engine_on_by_threshold(problem.demand.baseline_power_w, t,
-                                              force_on=force_engine_on))
-            for t in thresholds_w
-        ]
-    tried: list[tuple[float | None, float | None]] = []
-    best: tuple[float, Model, str, float | None] | None = None
-    total_time = 0.0
-    times = []
-    last_error: Exception | None = None
-    for thr, on in schedules:
+    baseline = np.asarray(problem.demand.baseline_power_w, float)
+    weight = problem.economy.component_cost_weight
+    tries: list[_Try] = []
+    seen: dict[bytes, _Try] = {}
+    best: list[_Try] = []  # the best eligible try so far (0 or 1 element)
+
+    def run(thr: float | None, on: np.ndarray, stage: str) -> _Try:
+        key = np.packbits(on).tobytes()
+        if key in seen:
+            first = seen[key]
+            t = _Try(thr, on, stage, status=first.status, cost=first.cost, same_as=first,
+                     message=first.message, error=first.error)
+            tries.append(t)
+            return t
+        t = _Try(thr, on, stage)
+        seen[key] = t
+        tries.append(t)
         try:
             m, status, dt = solve_fixed_schedule(
                 problem, on, solver=solver, verbose=verbose,
                 loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh, reuse=reuse,
-                solver_options=solver_options,
+                solver_options=solver_options, keep=stage != "refine",
             )
-        except (InfeasibleDesign, SolverFailure) as exc:
-            # a threshold whose schedule is infeasible, or so nearly so that the solver gives
-            # up, is one failed try of the outer search, not the end of the study
-            tried.append((None if thr is None else thr / 1e3, None))
-            last_error = exc
-            if len(schedules) == 1:
-                raise
-            continue
-        total_time += dt
-        times.append(dt)
+        except InfeasibleDesign as exc:  # a pre-check: this schedule cannot drive the cycle
+            t.status, t.message, t.error = "infeasible", exc.message, exc
+            return t
+        except SolverFailure as exc:
+            # a schedule so nearly infeasible that the solver gives up is one failed try of
+            # the outer search, not the end of the study
+            t.status, t.message, t.error = "failed", exc.message, exc
+            return t
+        t.solve_s = dt
         if status in ("infeasible", "infeasible_inaccurate"):
-            tried.append((None if thr is None else thr / 1e3, None))
-            last_error = InfeasibleDesign(_infeasible_message(problem, on),
-                                          hint="allow larger buffers or more charging")
-            continue
+            t.status = "infeasible"
+            return t
         if status not in ("optimal", "optimal_inaccurate"):
-            tried.append((None if thr is None else thr / 1e3, None))
-            last_error = SolverFailure(f"{solver} returned status {status!r}",
-                                       hint="try another solver (clarabel, ecos)")
-            if len(schedules) == 1:
-                raise last_error
-            continue
+            t.status, t.message = "failed", f"{solver} returned status {status!r}"
+            return t
         res = postprocess(m)
-        weight = problem.economy.component_cost_weight
-        total = res["costs"]["operational"] + weight * res["costs"]["component"]
-        tried.append((None if thr is None else thr / 1e3, total))
-        if best is None or total < best[0]:
-            best = (total, m, status, thr)
-    if best is None:
-        assert last_error is not None
-        if len(schedules) > 1 and isinstance(last_error, InfeasibleDesign):
-            raise InfeasibleDesign(
-                f"no engine-on threshold gives a feasible design; last: {last_error.message}",
-                hint=last_error.hint,
-            )
-        raise last_error
-    _, m, status, thr = best
-    return _solution(problem, m, status, thr, tried, total_time, times, solver)
+        fw = forward_simulation(m, res)
+        t.cost = res["costs"]["operational"] + weight * res["costs"]["component"]
+        t.status = status
+        if not fw["ok"]:
+            t.status, t.message = "inexact", forward_message(fw)
+        elif status == "optimal_inaccurate":
+            t.message = "solver status optimal_inaccurate" + (
+                " (accepted: solver.accept_inaccurate)" if accept_inaccurate else "")
+        b = best[0] if best else None
+        mine, theirs = _success(t.status, accept_inaccurate), b is not None and _success(
+            b.status, accept_inaccurate)
+        if b is None or (mine and not theirs) or (mine == theirs and t.cost < b.cost):
+            if b is not None:
+                b.result = None  # keep one solved model's results in memory
+            t.result = (m, res, fw)
+            best[:] = [t]
+        return t
+
+    if eng is None or eng.on is not None:
+        on = np.zeros(n, dtype=bool) if eng is None else np.asarray(eng.on, dtype=bool)
+        t = run(None, on, "fixed")
+        if not best:
+            if t.status == "infeasible":
+                raise _infeasible_error(problem, tries)
+            raise t.error if t.error is not None else SolverFailure(
+                t.message, hint="try another solver (clarabel, ecos)")
+        return _solution(problem, best[0], tries, solver, accept_inaccurate, "fixed")
+
+    free = ~np.asarray(force_engine_on, bool) if force_engine_on is not None else np.ones(n, bool)
+    values = np.unique(baseline[free]) if np.any(free) else np.zeros(1)
+    top = float(values[-1])
+    if thresholds_w is None:
+        thresholds_w = list(np.linspace(0.0, max(top, 0.0), DEFAULT_SCAN_POINTS)) + [np.inf]
+    scan = [float(x) for x in thresholds_w]
+    if not scan:
+        raise ConfigError("the engine-on threshold list is empty", path="solver.engine_on_thresholds_kw")
+
+    def schedule(thr: float) -> np.ndarray:
+        return engine_on_by_threshold(baseline, thr, force_on=force_engine_on)
+
+    def eligible_cost(t: _Try) -> float:
+        return t.cost if t.cost is not None and _success(t.status, accept_inaccurate) else np.inf
+
+    def pos(t: _Try) -> float:  # thresholds above every switching value are all "never on"
+        return min(float(t.threshold_w), top)
+
+    n_solves = lambda: sum(1 for t in tries if t.same_as is None)  # noqa: E731
+    for thr in scan:
+        if n_solves() >= max_threshold_solves:
+            break
+        run(thr, schedule(thr), "scan")
+    resolution = THRESHOLD_RESOLUTION * max(abs(top), 1.0)
+    stop = "scan only"
+    while refine and len(scan) >= 2 and best and _success(best[0].status, accept_inaccurate):
+        b = best[0]
+        xb, cb = pos(b), float(b.cost)
+        pts = sorted({pos(t): t for t in tries if pos(t) != xb}.items())
+        sides = [s for s in ([p for p in pts if p[0] < xb][-1:], [p for p in pts if p[0] > xb][:1]) if s]
+        gaps, resolved = [], False
+        for ((x, t),) in sides:
+            if eligible_cost(t) - cb <= threshold_rel_tol * abs(cb):
+                continue  # flat to the tolerance on this side
+            lo, hi = (x, xb) if x < xb else (xb, x)
+            probe = _gap_threshold(lo, hi, xb, values, resolution)
+            if probe is None:
+                resolved = True  # no other engine schedule between the two, or a narrow gap
+            else:
+                gaps.append((hi - lo, probe))
+        if not gaps:
+            stop = "resolution" if resolved else "converged"
+            break
+        if n_solves() >= max_threshold_solves:
+            stop = "max_solves"
+            break
+        probe = max(gaps)[1]
+        run(probe, schedule(probe), "refine")
+    if not best:
+        if any(t.status == "infeasible" for t in tries):
+            raise _infeasible_error(problem, tries)
+        last = [t for t in tries if t.same_as is None][-1]
+        raise last.error if last.error is not None else SolverFailure(
+            last.message or "no threshold solved", hint="try another solver (clarabel, ecos)")
+    return _solution(problem, best[0], tries, solver, accept_inaccurate, stop,
+                     rel_tol=threshold_rel_tol)
 
 
-def _solution(problem, m, status, thr, tried, total_time, times, solver) -> Solution:
-    res = postprocess(m)
+def _curve(tries: list[_Try], demand) -> list[dict[str, Any]]:
+    """The threshold curve for the record, sorted by threshold (never on last)."""
+    rows = []
+    total_s = float(np.sum(demand.dt_s))
+    for t in tries:
+        row = {
+            "threshold_kw": None if t.threshold_w is None else t.threshold_w / 1e3,
+            "cost_eur_per_100km": t.cost,
+            "status": t.status,
+            "stage": t.stage,
+            "engine_on_fraction": float(demand.dt_s @ t.on) / total_s,
+            "solve_time_s": t.solve_s,
+        }
+        if t.same_as is not None:
+            row["same_schedule_as_kw"] = (None if t.same_as.threshold_w is None
+                                          else t.same_as.threshold_w / 1e3)
+        if t.message and t.status != "optimal":
+            row["message"] = t.message
+        rows.append(row)
+    key = lambda r: np.inf if r["threshold_kw"] is None else r["threshold_kw"]  # noqa: E731
+    return sorted(rows, key=key)
+
+
+def _solution(problem, best: _Try, tries: list[_Try], solver: str, accept_inaccurate: bool,
+              stop: str, rel_tol: float = THRESHOLD_REL_TOL) -> Solution:
+    m, res, fw = best.result
+    status = best.status
+    thr = best.threshold_w
+    solved = [t for t in tries if t.same_as is None]
+    times = [t.solve_s for t in solved]
+    total_time = float(sum(times))
+    tried = [(None if t.threshold_w is None else t.threshold_w / 1e3, t.cost)
+             for t in tries if t.threshold_w is not None]
     p = problem
     sizes: dict[str, dict[str, float]] = {}
     sc = res["scales"]
@@ -451,6 +718,8 @@ def _solution(problem, m, status, thr, tried, total_time, times, solver) -> Solu
         "threshold_search": [list(t) for t in tried],
         "threshold_kw": None if thr is None else thr / 1e3,
         "solve_times_s": times,
+        "forward_simulation": fw,
+        "accept_inaccurate": bool(accept_inaccurate),
         "objective": float(m.cvx.value),
     }
     for nm, b in res["buffers"].items():
@@ -467,7 +736,31 @@ def _solution(problem, m, status, thr, tried, total_time, times, solver) -> Solu
         # share of the cycle's time (not of its intervals: merged standstill steps and
         # inserted parking are longer than the driving steps)
         extra["engine_on_fraction"] = float(p.demand.dt_s @ on / np.sum(p.demand.dt_s))
-    msg = "" if status == "optimal" else f"solver status {status}"
+    loss_check, warns = check_losses(p)
+    tr = res["trajectories"]
+    pm, lm = tr["P_motor_mech_kw"], motor_loss_exact_kw(m, tr["P_motor_mech_kw"], sc["motor"])
+    dt = p.demand.dt_s
+    mot_in = float(dt @ np.where(pm > 0, pm + lm, 0.0))
+    gen_in = float(dt @ np.where(pm < 0, -pm, 0.0))
+    loss_check["motor"]["cycle_efficiency"] = {
+        "motoring": float(dt @ np.maximum(pm, 0.0)) / mot_in if mot_in > 0 else None,
+        "generating": float(dt @ np.where(pm < 0, -pm - lm, 0.0)) / gen_in if gen_in > 0 else None,
+    }
+    extra["loss_check"] = loss_check
+    extra["warnings"] = warns
+    if thr is not None or stop != "fixed":
+        extra["threshold_curve"] = _curve(tries, p.demand)
+        extra["threshold_solves"] = len(solved)
+        extra["threshold_search_stop"] = stop
+        extra["threshold_rel_tol"] = rel_tol
+    if status == "optimal":
+        msg = ""
+    else:
+        msg = best.message or f"solver status {status}"
+    if thr is not None:
+        note = (f"best of {len(solved)} engine-on threshold{'s' if len(solved) != 1 else ''} ({_thr_text(best)}; search "
+                f"stopped: {stop}); {status} for that schedule")
+        msg = note if not msg else f"{msg}; {note}"
     return Solution(
         method="convex",
         status=status,

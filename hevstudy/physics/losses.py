@@ -210,3 +210,47 @@ def power_limits_from_torque(
     """Speed-dependent power limit of a machine, ``min(T_max w, P_max)`` [W] (eq. 9 envelope)."""
     w = np.abs(np.asarray(speed_rad_s, dtype=float))
     return np.minimum(torque_max_nm * w, power_max_w)
+
+
+def quadrant_efficiency(
+    power_w: np.ndarray,
+    a0_w: np.ndarray | float,
+    a1: np.ndarray | float,
+    a2_per_w: np.ndarray | float,
+) -> np.ndarray:
+    """Efficiency a quadratic loss implies at mechanical power ``power_w`` [-] (NaN at P = 0).
+
+    Motoring (P > 0, electric in, mechanical out): ``P / (P + L(P))``; generating (P < 0,
+    mechanical in, electric out): ``(|P| - L(P)) / |P|``, with ``L = a0 + a1 P + a2 P^2``.
+    The linear term adds ``a1 |P|`` to the loss when motoring and takes it off when generating,
+    so at equal |P| the two differ by ``2 a1 |P|`` of loss besides the even terms. Scale-free:
+    a machine of size s at power s P has the nominal machine's efficiency at P (eq. 7).
+    """
+    p = np.asarray(power_w, dtype=float)
+    loss = quadratic_loss(p, a0_w, a1, a2_per_w)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(p > 0, p / (p + loss), np.where(p < 0, (-p - loss) / -p, np.nan))
+
+
+def minimum_loss(
+    p_lo_w: np.ndarray,
+    p_hi_w: np.ndarray,
+    a0_w: np.ndarray | float,
+    a1: np.ndarray | float,
+    a2_per_w: np.ndarray | float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest loss ``a0 + a1 P + a2 P^2`` over ``P`` in [p_lo, p_hi] and where it is [W, W].
+
+    The quadratic is convex (a2 >= 0): its minimum is at the vertex ``-a1 / (2 a2)`` clipped
+    to the interval (an end when a2 = 0). A negative value is a loss model that creates energy
+    there.
+    """
+    lo = np.asarray(p_lo_w, dtype=float)
+    hi = np.asarray(p_hi_w, dtype=float)
+    a1 = np.asarray(a1, dtype=float)
+    a2 = np.asarray(a2_per_w, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = np.where(a2 > 0, -a1 / (2.0 * np.where(a2 > 0, a2, 1.0)),
+                          np.where(a1 > 0, -np.inf, np.inf))
+    p = np.clip(vertex, lo, hi)
+    return quadratic_loss(p, a0_w, a1, a2), p
