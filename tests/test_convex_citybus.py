@@ -29,13 +29,13 @@ from hevstudy.powertrain.schedule import engine_on_by_threshold
 @pytest.fixture(scope="module")
 def seven():
     p = city_bus_problem("seven-short-charges", city_bus_cycle("seven-short-charges"))
-    return p, solve_convex(p, thresholds_w=[32e3, 64e3, 96e3, np.inf])
+    return p, solve_convex(p, thresholds_w=[32e3, 64e3, 96e3, np.inf], refine=False)
 
 
 @pytest.fixture(scope="module")
 def one_long():
     p = city_bus_problem("one-long-charge", city_bus_cycle("one-long-charge"))
-    return p, solve_convex(p, thresholds_w=[96e3, np.inf])
+    return p, solve_convex(p, thresholds_w=[96e3, np.inf], refine=False)
 
 
 def test_table2_trends(seven, one_long):

@@ -29,12 +29,17 @@ def bus(tmp_path_factory):
     from hevstudy.cli.output import guarded
 
     out = tmp_path_factory.mktemp("bus")
-    # two thresholds instead of eight keep the test short; 40 kW is the best of the shipped
-    # search for seven-short-charges, "never on" (1000 kW) for one-long-charge
-    code = guarded(app, ["run", str(BUS), "--out", str(out), "-q", "-j", "1",
-                         "--set", "solver.engine_on_thresholds_kw=[40, 1000]"])
+    # one threshold per scenario instead of the shipped search keeps the test short (no
+    # refinement with one threshold): 40 kW, near the best of the shipped search for
+    # seven-short-charges (35.8 kW), "never on" (1000 kW) for one-long-charge
+    data = yaml.safe_load(BUS.read_text())
+    data["sweep"]["scenarios"]["seven-short-charges"]["solver.engine_on_thresholds_kw"] = [40]
+    data["sweep"]["scenarios"]["one-long-charge"]["solver.engine_on_thresholds_kw"] = [1000]
+    study = out / "bus.yaml"
+    study.write_text(yaml.safe_dump(data))
+    code = guarded(app, ["run", str(study), "--out", str(out / "o"), "-q", "-j", "1"])
     assert code == 0
-    recs = json.loads((out / "results.json").read_text())["jobs"]
+    recs = json.loads((out / "o" / "results.json").read_text())["jobs"]
     return {r["name"]: r for r in recs}
 
 
@@ -70,7 +75,7 @@ def test_phev_sweep_small(cli, tmp_path):
     """A two-size slice of the PHEV study: cost against battery size and the design's AER."""
     data = yaml.safe_load(PHEV.read_text())
     data["sweep"] = {"grid": {"components.battery.scale": [1.0, 2.0]}}
-    data["solver"]["engine_on_thresholds_kw"] = [10, 15]
+    data["solver"]["engine_on_thresholds_kw"] = [10]  # one threshold: no refinement, a short test
     study = tmp_path / "phev.yaml"
     study.write_text(yaml.safe_dump(data))
     code, out, err = cli("run", study, "--out", tmp_path / "o", "-q", "-j", "1")

@@ -72,7 +72,7 @@ def test_parallel_car_on_wltc_is_tight():
 
     cyc = insert_parking(load_cycle("wltc_class3b"), 0.0, 3600.0, charging=True)
     p = parallel_car_problem(cyc)
-    sol = solve_convex(p, thresholds_w=[0.0, 5e3, 10e3])
+    sol = solve_convex(p, thresholds_w=[0.0, 5e3, 10e3], refine=False)  # the scan alone
     assert sol.status == "optimal"
     assert sol.max_relative_slack < 1e-4
     assert sol.extra["energy_balance_rel_error"] < 1e-4
