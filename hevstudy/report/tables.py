@@ -84,11 +84,15 @@ def summary(records: list[dict[str, Any]]) -> TableData:
     # a column no job fills (fuel in grams for convex jobs, costs for DP jobs) is left out
     keep = [i for i in range(len(columns)) if i < 3 or any(r[i] not in (None, "") for r in rows)]
     notes = []
+    warned: dict[str, list[str]] = {}
     for r in records:
         if r.get("status") == "inexact" or (r.get("status") == "optimal_inaccurate" and not record_ok(r)):
             notes.append(f"{r['name']}: {r['status']}, not counted as a result ({r.get('message', '')})")
         for w in r.get("warnings") or []:
-            notes.append(f"{r['name']}: warning: {w}")
+            warned.setdefault(w, []).append(str(r["name"]))
+    for w, names in warned.items():  # one note per warning, with the jobs it concerns
+        who = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+        notes.append(f"warning ({who}): {w}")
     return TableData("summary", "Jobs", [columns[i] for i in keep], [[r[i] for i in keep] for r in rows],
                      notes)
 
