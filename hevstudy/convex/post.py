@@ -230,9 +230,13 @@ def postprocess(m: Model) -> dict[str, Any]:
 #: the quantity: ``power_balance`` the largest bus or wheel power mismatch over the peak
 #: electric power the motor draws; ``limit`` the largest excess over any component limit over
 #: that limit; ``soc`` the largest SOC difference between the forward simulation and the
-#: solution [-] (0.001 = 0.1 SOC points). Measured on the shipped convex configs (docs/convex.md):
-#: power balance <= 3e-7, limits <= 2e-6, SOC drift <= 5e-5 (the loosest tolerated, 1e-3,
-#: leaves room for the solver's own 1e-7 gap on long cycles).
+#: solution [-] (0.001 = 0.1 SOC points). Measured (power balance / limit / SOC drift):
+#: configs/phev_parallel.yaml 1.2e-4 / 2.2e-4 / 2.0e-5 (its motor relaxation slack is 1.2e-4),
+#: configs/city_bus_buffers.yaml 2.7e-9 / 1.4e-7 / 6.5e-7 (seven short charges) and
+#: 2.6e-8 / 7.2e-6 / 8.3e-6 (one long charge), the PHEV car on NEDC without charging
+#: (tests/test_review_fixes.py) 6.8e-4 / 6.1e-4 / 1.3e-5: the bounds sit above what Clarabel's
+#: 1e-7 gap leaves on these, and far below a hidden waste (the 5 kW of
+#: tests/test_convex_honest.py).
 FORWARD_TOLERANCES = {"power_balance": 1e-3, "limit": 1e-3, "soc": 1e-3}
 
 

@@ -750,6 +750,8 @@ def _solution(problem, best: _Try, tries: list[_Try], solver: str, accept_inaccu
     extra["warnings"] = warns
     if thr is not None or stop != "fixed":
         extra["threshold_curve"] = _curve(tries, p.demand)
+        # the rule switches the engine on nowhere (only where forced, e.g. a performance part)
+        extra["threshold_never_on"] = bool(thr is not None and thr >= float(np.max(p.demand.baseline_power_w)))
         extra["threshold_solves"] = len(solved)
         extra["threshold_search_stop"] = stop
         extra["threshold_rel_tol"] = rel_tol

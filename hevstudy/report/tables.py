@@ -65,6 +65,8 @@ def threshold_cell(rec: dict[str, Any]) -> str | None:
         return None
     t = rec.get("threshold_kw")
     where = "never on" if t is None else f"{t:.4g} kW"
+    if t is not None and rec.get("threshold_never_on"):
+        where = f"never on ({t:.4g} kW)"
     return f"{where}, best of {n}"
 
 
@@ -117,9 +119,11 @@ def scenario_summary(records: list[dict[str, Any]]) -> TableData:
         ("component cost [EUR/100km]", lambda r: (r.get("costs_eur_per_100km") or {}).get("component")),
         ("fuel [L/100km]", lambda r: r.get("fuel_l_per_100km")),
         ("electricity [kWh/100km]", lambda r: r.get("electricity_kwh_per_100km")),
+        ("engine-on threshold", threshold_cell),
     ):
         rows.append([label] + [getter(r) for r in ok])
     quantities.clear()
+    rows = [row for row in rows if any(v is not None for v in row[1:])]  # a row no job fills
     return TableData("scenarios", "Optimal results per scenario (cf. the convex paper's Table II)",
                      ["quantity"] + [r["name"] for r in ok], rows)
 
