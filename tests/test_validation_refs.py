@@ -1,0 +1,173 @@
+"""The validation page's fast subset as tests: every reference case the project ships, through
+the same functions as ``python benchmarks/references.py --fast`` (imported from benchmarks/ by
+path), ours beside the published figure.
+
+What each row compares and where its published figure comes from is in the script's PUBLISHED
+table (paper, table, section; DPM's figures are read from tests/data/dpm_parallel_hev_jn1015.json).
+Rows of kind ``value`` and ``direction`` must pass; ``info`` rows (figures that depend on inputs
+the papers do not publish) must produce a number. Checks known to fail on main are marked
+``xfail(strict=True)`` with the issue item that fixes them: when the fix lands the test XPASSes
+and fails, and the mark must go.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / "benchmarks" / "references.py"
+
+
+def _load():
+    spec = importlib.util.spec_from_file_location("hevstudy_benchmark_references", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+ref = _load()
+
+#: known broken on main (issue 10), with the item that fixes each
+KNOWN_BROKEN = {
+    "dpm.aux": "issue 10, DP engine: dpm_parallel ignores vehicle.auxiliary_power_w (0 and 2 kW give the same fuel)",
+    "p2.reach": "issue 10, DP engine: the reachable-SOC pre-pass refuses final SOC 0.31 (reachable: 0.3035)",
+    "p2.penalty": "issue 10, DP engine: terminal penalty ends at 0.49987 for [0.5, 0.503] and says optimal",
+    "racing.t3.opt_fuel": "issue 10, DP engine: the pre-pass says the aggressive lap cannot reach 0.09 (it reaches 0.090)",
+    "convex.cs2.cheap_battery": "issue 10, convex model: case study 2, cheaper batteries give the identical design",
+    "convex.cs2.cheap_aer": "issue 10, convex model: case study 2, cheaper batteries give the identical AER",
+}
+
+#: rows with a criterion (kind value or direction) in the fast subset
+CHECKED = [
+    "dpm.fuel_coarse", "dpm.aux",
+    "p2.trend", "p2.engine_eudc", "p2.reach", "p2.penalty",
+    "racing.t2.sum_req", "racing.t2.dp_saving", "racing.t2.eta_sys_gain", "racing.t2.end_extra",
+    "racing.t2.end_laps", "racing.t3.sum_req", "racing.t3.opt_fuel", "racing.t3.max_soc", "racing.t3.dp_saving",
+    "convex.t2.short.charger", "convex.t2.long.fuel", "convex.t2.cost_ratio", "convex.t2.bat_ratio",
+    "convex.t2.sc_ratio", "convex.t2.sc_share",
+    "convex.cs2.cheap_battery", "convex.cs2.cheap_aer", "convex.cs2.dear_battery", "convex.cs2.dear_aer",
+    "crosscheck.dp_fine", "crosscheck.dp_not_below",
+]
+
+#: rows reported beside the paper without pass/fail in the fast subset
+INFO = [
+    "p2.fuel_cs", "p2.fuel_low", "p2.fuel_high",
+    "racing.t2.rb_fuel", "racing.t2.rb_soc", "racing.t2.rb_laps", "racing.t2.dp_fuel", "racing.t2.dp_eta_eg",
+    "racing.t2.dp_eta_sys", "racing.t2.end_fuel", "racing.t3.max_fuel", "racing.t3.rb_soc",
+    "convex.t2.short.sc", "convex.t2.short.bat", "convex.t2.short.cost", "convex.t2.short.fuel",
+    "convex.t2.long.sc", "convex.t2.long.bat", "convex.t2.long.cost", "convex.t2.long.charger",
+    "convex.cs2.battery", "convex.cs2.aer",
+    "crosscheck.dp_101x11", "crosscheck.dp_401x41",
+]
+
+
+@pytest.fixture(scope="module")
+def fast():
+    rows, ctx = ref.collect(fast=True)
+    return {r["case"]: r for r in rows}, rows, ctx
+
+
+def _marked(cases):
+    return [pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=KNOWN_BROKEN[c])) if c in KNOWN_BROKEN
+            else c for c in cases]
+
+
+def test_the_fast_subset_is_the_listed_cases(fast):
+    by_case, rows, _ = fast
+    assert len(by_case) == len(rows)  # ids are unique
+    assert set(by_case) == set(CHECKED) | set(INFO)
+    assert set(KNOWN_BROKEN) <= set(CHECKED)
+
+
+@pytest.mark.parametrize("case", _marked(CHECKED))
+def test_check_holds(fast, case):
+    row = fast[0][case]
+    assert row["kind"] in ("value", "direction")
+    assert row["pass"] is True, f"{case}: {row['reason']}"
+
+
+@pytest.mark.parametrize("case", INFO)
+def test_info_row_has_both_figures(fast, case):
+    row = fast[0][case]
+    assert row["kind"] == "info" and row["pass"] is None
+    assert row["ours"] is not None and math.isfinite(row["ours"]), row["explanation"]
+    assert row["published"] is not None
+    assert row["difference_abs"] == pytest.approx(row["ours"] - row["published"])
+
+
+def test_rows_are_json_with_source_unit_and_time(fast):
+    for row in fast[1]:
+        line = json.dumps(row, allow_nan=False)
+        back = json.loads(line)
+        for key in ("case", "quantity", "ours", "published", "unit", "difference_abs", "difference_rel",
+                    "source", "seconds", "pass", "explanation", "runs"):
+            assert key in back, (row["case"], key)
+        assert row["source"] and row["explanation"], row["case"]
+        assert row["seconds"] >= 0 and row["runs"], row["case"]
+        assert row["mode"] == "fast"
+        if row["pass"] is False:
+            assert row["reason"], row["case"]
+
+
+def test_published_figures_come_from_their_sources():
+    # DPM's figures straight from the reference file (reference_results, boundary line)
+    data = json.loads((ROOT / "tests" / "data" / "dpm_parallel_hev_jn1015.json").read_text())
+    assert data["reference_results"]["Line"]["61x21"] == 120.31
+    # derived figures by hand from the racing paper's Table 2/3 and the convex paper's Table II
+    assert ref.PUBLISHED["racing.t2.dp_saving"][0] == pytest.approx(9.666, abs=1e-3)  # (1.914 - 1.729) / 1.914
+    assert ref.PUBLISHED["racing.t3.dp_saving"][0] == pytest.approx(8.424, abs=1e-3)  # (1.650 - 1.511) / 1.650
+    assert ref.PUBLISHED["convex.t2.cost_ratio"][0] == pytest.approx(0.5142, abs=1e-4)  # 16.3 / 31.7
+    # every quote is in the paper's text when the text is at hand
+    d = ref.papers_dir()
+    if d is None:
+        pytest.skip("the papers' texts are not on this machine")
+    rows = [ref.make_row(k, k, None, pub_key=k) for k in ref.PUBLISHED]
+    ref.check_sources(rows)
+    missing = [r["case"] for r in rows if r["source_quote"] and r["source_checked"] is False]
+    assert not missing
+
+
+def test_the_page_has_a_table_per_paper_and_every_case(fast, tmp_path):
+    by_case, rows, ctx = fast
+    out = tmp_path / "validation.md"
+    ref.write_markdown(rows, ctx, out, ["--fast"])
+    text = out.read_text()
+    for heading in ("## DPM's parallel-HEV example", "## The P2 report", "## The racing paper",
+                    "## The convex paper", "## DP against the convex program", "## Runs"):
+        assert heading in text
+    for case in by_case:
+        assert f"`{case}`" in text
+    n_fail = sum(r["pass"] is False for r in rows)
+    assert (n_fail > 0) == ("## Failing checks" in text)
+
+
+def test_main_prints_one_json_line_per_case(tmp_path, capsys):
+    assert ref.main(["--fast", "--only", "crosscheck", "--out", str(tmp_path / "v.md")]) == 0
+    lines = [json.loads(x) for x in capsys.readouterr().out.splitlines() if x.strip()]
+    assert [r["case"] for r in lines] == ["crosscheck.dp_101x11", "crosscheck.dp_401x41", "crosscheck.dp_fine",
+                                          "crosscheck.dp_not_below"]
+    assert (tmp_path / "v.md").exists()
+
+
+def test_a_failed_run_is_a_failing_row_with_its_cause():
+    run = ref.Run("broken", "x.yaml", [], 0.1, error="ConfigError: x.yaml: solver.foo: unknown field")
+    row = ref.make_row("dpm.fuel", "fuel", None, published=120.1, unit="g", source="s", kind="value", ok=True,
+                       runs=[run])
+    assert row["pass"] is False and "run broken failed: ConfigError" in row["reason"]
+    info = ref.make_row("p2.fuel_cs", "fuel", None, pub_key="p2.fuel_cs", runs=[run])
+    assert info["pass"] is None and "run broken failed" in info["explanation"]
+
+
+def test_a_fast_override_the_study_rejects_is_dropped_with_a_note():
+    ctx = ref.Context(fast=True)
+    run = ctx.run("probe", "dpm_parallel_hev_jn1015.yaml", ["solver.soc_points=61", "solver.control_points=21"],
+                  fast_overrides=["solver.no_such_field=1"])
+    assert run.error is None and "not accepted" in run.note
+    assert len(run.solutions) == 1 and run.overrides == ["solver.soc_points=61", "solver.control_points=21"]
