@@ -215,8 +215,9 @@ EXPLAIN: dict[str, str] = {
     "racing.t3.dp_saving": "DP vs RB at the RB's own final SOC ({rb_soc:.3f}); the paper compares at "
                            "0.09. The uncalibrated RB runs the EGU near its best point already "
                            "(eta_EG {rb_eta:.4f}), which leaves the DP little to gain.",
-    "convex.t2.short.sc": "Nominal energy ({ours:.2f} kWh; usable {usable:.2f} kWh between SOC 0.5 and "
-                          "1). The route, loss maps and prices are assumed (config header).",
+    "convex.t2.short.sc": "Nominal energy {ours:.2f} kWh, usable {usable:.2f} kWh between SOC 0.5 and 1 "
+                          "(Table II does not say which). The route, loss maps and prices are assumed "
+                          "(config header).",
     "convex.t2.short.bat": "{bat_note} Nominal {nominal:.2f} kWh, SOC used {soc_lo:.2f}-{soc_hi:.2f}. "
                            "The paper's battery is 'sized by the power' and uses < 50 % of its range.",
     "convex.t2.short.cost": "Operational {op:.2f} + components {comp:.2f} EUR/100 km; the electricity "
@@ -224,13 +225,15 @@ EXPLAIN: dict[str, str] = {
     "convex.t2.short.fuel": "Engine on above the best threshold of the search ({thr:g} kW); the "
                             "EGU map (paper ref. [21]) and the route are assumed.",
     "convex.t2.short.charger": "An input in both (fixed at 200 kW).",
-    "convex.t2.long.sc": "Nominal energy ({ours:.2f} kWh; usable {usable:.2f} kWh).",
+    "convex.t2.long.sc": "Nominal energy {ours:.2f} kWh, usable {usable:.2f} kWh (Table II does not say "
+                         "which).",
     "convex.t2.long.bat": "Usable energy {ours:.2f} of {nominal:.2f} kWh nominal; the battery takes "
                           "{charged:.2f} kWh in the {window_s:.0f} s window, {c_rate:.2f} C of its "
                           "nominal energy ({c_note}); SOC used {soc_lo:.3f}-{soc_hi:.2f}.",
     "convex.t2.long.cost": "Electricity {op:.2f} + components {comp:.2f} EUR/100 km. The assumed "
-                           "{aux_kw:.0f} kW auxiliary load is {aux_share:.0f} % of the energy charged "
-                           "into the bus and is not in the paper.",
+                           "{aux_kw:.0f} kW auxiliary load (not in the paper), if it runs for the whole "
+                           "{dur_s:.0f} s of charging window and route, is {aux_kwh:.2f} kWh, "
+                           "{aux_share:.0f} % of the energy charged into the bus.",
     "convex.t2.long.fuel": "All-electric in both.",
     "convex.t2.long.charger": "Ours is the energy charged in the window over its length: {veh_kwh:.2f} "
                               "kWh into the bus / {window_s:.0f} s = {ours:.1f} kW at the vehicle "
@@ -245,8 +248,9 @@ EXPLAIN: dict[str, str] = {
                           "{long_sc:.2f} kWh.",
     "convex.t2.sc_share": "Grid energy into supercapacitor / battery with 7 chargers: {sc_kwh:.2f} / "
                           "{bat_kwh:.2f} kWh per route.",
-    "convex.cs2.battery": "Free sizes at present prices, best of {n_thr} engine thresholds "
-                          "({thr:g} kW). The paper's maps and Gothenburg log are not public: an assumed "
+    "convex.cs2.battery": "Nominal energy (usable {usable:.2f} kWh; the paper does not say which). Free "
+                          "sizes at present prices, best of {n_thr} engine thresholds ({thr:g} kW). The "
+                          "paper's maps and Gothenburg log are not public: an assumed "
                           "compact car on a WLTC 3b commuter day (config header).",
     "convex.cs2.aer": "AER of the free-size optimum (usable {usable:.2f} kWh, {wh_km:.0f} Wh/km); the "
                       "assumed car and cycle as above.",
@@ -727,9 +731,10 @@ def case_convex_bus(ctx: Context) -> list[dict[str, Any]]:
             v.update(window_s=window_s, veh_kwh=veh_kwh, plug_kw=rec["plug_kwh"] * 3600 / window_s,
                      eta=ch.efficiency, price=ch.cost_eur_per_kw, charged=rec["charged_energy_kwh_battery"],
                      c_rate=c_rate,
-                     c_note=(f"at the assumed {c_lim:.2f} C charge limit" if abs(c_rate / c_lim - 1) < 0.03
-                             else f"the assumed charge limit is {c_lim:.2f} C"),
-                     aux_kw=job.study.vehicle.auxiliary_power_w / 1000,
+                     c_note=(f"about the assumed {c_lim:.2f} C charge-current limit"
+                             if abs(c_rate / c_lim - 1) < 0.03
+                             else f"the assumed charge-current limit is {c_lim:.2f} C"),
+                     aux_kw=job.study.vehicle.auxiliary_power_w / 1000, dur_s=dur_s, aux_kwh=aux_kwh,
                      aux_share=100 * aux_kwh / veh_kwh if veh_kwh else float("nan"))
         p = f"convex.t2.{tag}"
         rows += [
@@ -977,8 +982,13 @@ def check_sources(rows: list[dict[str, Any]]) -> None:
             row["source_checked"] = re.sub(r"\s+", " ", q) in texts[row["paper"]]
 
 
-def collect(fast: bool, workers: int = 1, only: str | None = None) -> tuple[list[dict[str, Any]], Context]:
-    """Run the cases (all, or those whose id starts with ``only``); return rows and the context."""
+def collect(fast: bool, workers: int = 1, only: str | None = None,
+            on_rows: Callable[[list[dict[str, Any]]], None] | None = None,
+            ) -> tuple[list[dict[str, Any]], Context]:
+    """Run the cases (all, or those whose id starts with ``only``); return rows and the context.
+
+    ``on_rows`` gets each group's rows as soon as they are done (the script prints them).
+    """
     ctx = Context(fast, workers)
     rows: list[dict[str, Any]] = []
     for prefix, fn in CASES:
@@ -989,10 +999,13 @@ def collect(fast: bool, workers: int = 1, only: str | None = None) -> tuple[list
         except Exception as exc:  # a bug in a case: one failing row, the others go on
             got = [make_row(f"{prefix}.error", "the case itself", None, kind="value", ok=False,
                             reason=f"{type(exc).__name__}: {exc}", source=traceback.format_exc(limit=3))]
-        rows += [r for r in got if not only or r["case"].startswith(only)]
-    for r in rows:
-        r["mode"] = "fast" if fast else "full"
-    check_sources(rows)
+        got = [r for r in got if not only or r["case"].startswith(only)]
+        for r in got:
+            r["mode"] = "fast" if fast else "full"
+        check_sources(got)
+        if on_rows is not None:
+            on_rows(got)
+        rows += got
     return rows, ctx
 
 
@@ -1093,9 +1106,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-j", "--jobs", type=int, default=1, help="worker processes for multi-job studies")
     ap.add_argument("--only", default=None, help="run only the cases whose id starts with this")
     args = ap.parse_args(argv)
-    rows, ctx = collect(args.fast, args.jobs, args.only)
-    for r in rows:
-        print(json.dumps(r, sort_keys=False, allow_nan=False, default=str), flush=True)
+    def emit(group: list[dict[str, Any]]) -> None:
+        for r in group:
+            print(json.dumps(r, allow_nan=False, default=str), flush=True)
+
+    rows, ctx = collect(args.fast, args.jobs, args.only, on_rows=emit)
     write_markdown(rows, ctx, args.out, argv)
     return 0
 
