@@ -259,12 +259,13 @@ EXPLAIN: dict[str, str] = {
     "convex.cs2.dear_battery": "{size_note}",
     "convex.cs2.dear_aer": "{aer_note}",
     "convex.cs2.sweep_aer": "Minimum of total cost over the fixed battery sizes {sizes} kWh at present "
-                            "prices: {best_kwh:.2f} kWh; the grid step is {step_km:.1f} km of AER.",
+                            "prices: {best_kwh:.2f} kWh; the grid step is {step_km:.1f} km of AER.{left_out}",
     "convex.cs2.sweep_cheap_aer": "Optimum of the cost-AER curve {base_aer:.1f} -> {ours_aer:.1f} km; "
                                   "the battery grid (about {step_km:.1f} km of AER per step) limits the "
-                                  "resolution.",
+                                  "resolution.{left_out}",
     "convex.cs2.sweep_dear_aer": "Optimum of the cost-AER curve {base_aer:.1f} -> {ours_aer:.1f} km; the "
-                                 "battery grid (about {step_km:.1f} km per step) limits the resolution.",
+                                 "battery grid (about {step_km:.1f} km per step) limits the resolution."
+                                 "{left_out}",
     "crosscheck.dp_fine": "The same problem (fixed sizes and engine schedule, tests/data/studies/"
                           "series_min.yaml on NEDC): the relaxation is tight (slack {slack:.1e}), so "
                           "the DP on {grid} approaches the convex optimum from above.",
@@ -305,6 +306,7 @@ class Run:
     solutions: list[Any] = field(default_factory=list)  # results Solution
     error: str | None = None
     note: str = ""
+    load_1min: float | None = field(default_factory=lambda: _load_avg())  # machine load at the start
 
     def records(self) -> list[dict[str, Any]]:
         return [s.record(job_id=j.id, name=j.name, params=j.params) for j, s in zip(self.jobs, self.solutions)]
@@ -316,6 +318,13 @@ class Run:
         if self.error or not self.solutions:
             raise RunFailed(self.error or "no job")
         return self.jobs[0], self.solutions[0]
+
+
+def _load_avg() -> float | None:
+    try:
+        return round(os.getloadavg()[0], 2)
+    except (AttributeError, OSError):
+        return None
 
 
 class RunFailed(Exception):
@@ -348,6 +357,7 @@ class Context:
         over = list(overrides or [])
         extra = list(fast_overrides or []) if self.fast else []
         note = ""
+        load = _load_avg()
         t0 = time.perf_counter()
         try:
             try:
@@ -369,6 +379,7 @@ class Context:
         except Exception as exc:  # a broken case must not hide the others
             run = Run(key, config, over + extra, time.perf_counter() - t0,
                       error=f"{type(exc).__name__}: {exc}", note=note)
+        run.load_1min = load
         self.runs[key] = run
         return run
 
@@ -376,6 +387,7 @@ class Context:
         """A run that is not a study file (the cross-check): ``fn`` returns its result."""
         if key in self.runs:
             return self.runs[key].solutions[0] if self.runs[key].solutions else None, self.runs[key]
+        load = _load_avg()
         t0 = time.perf_counter()
         try:
             out = fn()
@@ -384,6 +396,7 @@ class Context:
             out = None
             run = Run(key, label, [], time.perf_counter() - t0,
                       error=f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=2)}")
+        run.load_1min = load
         self.runs[key] = run
         return out, run
 
@@ -853,8 +866,11 @@ def _cs2_sweep(ctx: Context) -> list[dict[str, Any]]:
     """Figures 13-14 as the paper draws them: fixed battery sizes, the cost minimum per scenario."""
     r = ctx.run("phev_sweep_fig13_14", "phev_parallel_sweep.yaml", select=lambda j: j.scenario is not None)
     per: dict[str, list[tuple[float, float, float]]] = {}
+    left_out: dict[str, list[str]] = {}
     for rec in (r.records() if not r.error else []):
-        if rec.get("status") != "optimal":
+        if rec.get("status") != "optimal":  # optimal_inaccurate is not a result here (issue 10)
+            scen, _, rest = rec["name"].partition("/")
+            left_out.setdefault(scen, []).append(f"{rest}: {rec.get('status')}")
             continue
         per.setdefault(rec["name"].split("/")[0], []).append(
             (rec["sizes"]["battery"]["energy_kwh"], rec["aer_km"], rec["costs_eur_per_100km"]["total"]))
@@ -867,7 +883,7 @@ def _cs2_sweep(ctx: Context) -> list[dict[str, Any]]:
     rows = [make_row("convex.cs2.sweep_aer", "AER at the minimum of the cost-AER curve (fixed sizes), present prices",
                      b0[1] if b0 else None, pub_key="convex.cs2.sweep_aer", runs=[r],
                      vars={"sizes": ", ".join(f"{s:.1f}" for s in sizes), "best_kwh": b0[0] if b0 else float("nan"),
-                           "step_km": step_km})]
+                           "step_km": step_km, "left_out": _left_out_text(left_out, ["present-prices"])})]
     for scen, key, strict in (("batteries-30pc-cheaper", "convex.cs2.sweep_cheap_aer", True),
                               ("fuel-30pc-dearer", "convex.cs2.sweep_dear_aer", False)):
         bs = best.get(scen)
@@ -876,9 +892,16 @@ def _cs2_sweep(ctx: Context) -> list[dict[str, Any]]:
                              kind="direction", ok=d is not None and (d > 0.1 if strict else d >= -0.1),
                              criterion="longer (> +0.1 %)" if strict else "not shorter (>= -0.1 %)", runs=[r],
                              vars={"base_aer": b0[1] if b0 else float("nan"), "ours_aer": bs[1] if bs else float("nan"),
-                                   "step_km": step_km},
+                                   "step_km": step_km,
+                                   "left_out": _left_out_text(left_out, ["present-prices", scen])},
                              reason="" if d is None else f"optimal AER {b0[1]:.1f} -> {bs[1]:.1f} km ({d:+.1f} %)"))
     return rows
+
+
+def _left_out_text(left_out: dict[str, list[str]], scenarios: list[str]) -> str:
+    """The sweep's jobs that gave no usable result, for the explanation ('' if none)."""
+    parts = [f"{sc}/{item}" for sc in scenarios for item in left_out.get(sc, [])]
+    return f" Left out (not optimal): {'; '.join(parts)}." if parts else ""
 
 
 def case_crosscheck(ctx: Context) -> list[dict[str, Any]]:
@@ -1086,12 +1109,15 @@ def write_markdown(rows: list[dict[str, Any]], ctx: Context, path: Path, argv: l
                 _check(r), r["explanation"], src)) + " |")
         lines.append("")
     lines += ["## Runs", "", "Wall time of each run (planning, solving and post-processing; serial "
-              "unless `-j` was given), as measured on this machine for this page.", "",
-              "| run | study | overrides | jobs | seconds | note |", "|---|---|---|---|---|---|"]
+              "unless `-j` was given), as measured on this machine for this page; the machine's load "
+              "average beside it (times on a shared machine vary with it).", "",
+              "| run | study | overrides | jobs | seconds | load (1 min) at start | note |",
+              "|---|---|---|---|---|---|---|"]
     for run in ctx.runs.values():
         lines.append("| " + " | ".join(_cell(x) for x in (
             f"`{run.key}`", run.config, " ".join(f"`{o}`" for o in run.overrides) or "-",
-            str(len(run.solutions)), f"{run.seconds:.2f}", (run.error or run.note or "").splitlines()[0]
+            str(len(run.solutions)), f"{run.seconds:.2f}", _fmt(run.load_1min),
+            (run.error or run.note or "").splitlines()[0]
             if (run.error or run.note) else "")) + " |")
     lines.append("")
     path.parent.mkdir(parents=True, exist_ok=True)
