@@ -17,7 +17,7 @@ import numpy as np
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
 from hevstudy.physics.buffers import cell_energy_from_charge, cell_energy_from_voltage
-from hevstudy.physics.losses import QuadraticLossMap, power_limits_from_torque
+from hevstudy.physics.losses import QuadraticLossMap, no_load_loss_where_turning, power_limits_from_torque
 from hevstudy.powertrain.problem import (
     Buffer,
     Charger,
@@ -209,6 +209,7 @@ def city_bus_problem(scenario: str, cycle: Cycle, *, buffers: tuple[Buffer, ...]
     w_end = cycle.speed_mps[1:] * FINAL_DRIVE_RATIO / WHEEL_RADIUS_M
     w = 0.5 * (w_start + w_end)
     a0, a1, a2 = motor_loss_map().coefficients(w)
+    a0 = no_load_loss_where_turning(a0, w_start, w_end)
     t_max = MOTOR_POWER_W / MOTOR_BASE_SPEED_RAD_S
     # at standstill the motor may still hold torque: floor the envelope at 1 kW
     p_max = np.maximum(power_limits_from_torque(w, t_max, MOTOR_POWER_W), 1e3)
@@ -340,6 +341,7 @@ def parallel_car_problem(cycle: Cycle, *, battery_scale: Scale = Scale(0.05, 1.0
     a2 = 2.0 * MOTOR_C_CU * (200.0 / EM_TORQUE_NM) ** 2 / np.maximum(grid, 10.0) ** 2
     em_map = QuadraticLossMap(grid, 150.0 + 3.0 * grid, np.full(grid.size, MOTOR_A1), a2)
     b0, b1, b2 = em_map.coefficients(w)  # assumed: the bus motor's loss model, scaled down
+    b0 = no_load_loss_where_turning(b0, w_start, w_end)
     p_max = np.maximum(power_limits_from_torque(w, EM_TORQUE_NM, EM_POWER_W), 500.0)
     motor = Machine(
         speed_rad_s=w, kinetic_rate_rad2_s3=(w_end**2 - w_start**2) / (2 * iv.dt_s),

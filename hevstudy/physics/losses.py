@@ -254,3 +254,19 @@ def minimum_loss(
                           np.where(a1 > 0, -np.inf, np.inf))
     p = np.clip(vertex, lo, hi)
     return quadratic_loss(p, a0_w, a1, a2), p
+
+
+def no_load_loss_where_turning(
+    a0_w: np.ndarray, speed_start_rad_s: np.ndarray, speed_end_rad_s: np.ndarray
+) -> np.ndarray:
+    """The no-load loss ``a0`` of a quadratic loss per interval, 0 where the machine does not
+    turn (zero speed at both ends of the interval) [W].
+
+    A machine at zero speed and zero torque loses nothing: iron and friction losses need
+    rotation, and a drivetrain that stands still (a vehicle stopped or parked) is switched
+    off. Where it stands still with torque (holding on a grade) the quadratic term still
+    charges the copper loss.
+    """
+    a0 = np.asarray(a0_w, dtype=float)
+    still = (np.asarray(speed_start_rad_s) == 0.0) & (np.asarray(speed_end_rad_s) == 0.0)
+    return np.where(still, 0.0, a0)

@@ -10,7 +10,12 @@ import numpy as np
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
 from hevstudy.physics.buffers import cell_energy_from_charge, charge_from_cell_energy
-from hevstudy.physics.losses import QuadraticLossMap, fit_quadratic_loss, willans_coefficients
+from hevstudy.physics.losses import (
+    QuadraticLossMap,
+    fit_quadratic_loss,
+    no_load_loss_where_turning,
+    willans_coefficients,
+)
 from hevstudy.powertrain import problem as P
 from hevstudy.powertrain.mission import (
     auxiliary_power_profile,
@@ -190,9 +195,7 @@ def _machine(name: str, motor: Any, study: Study, w: np.ndarray, w0: np.ndarray,
     """An electric machine at speeds ``w`` (interval mean), ``w0``/``w1`` (interval ends) [rad/s]."""
     lm = loss_map(motor.loss, f"components.{name}.loss")
     a0, a1, a2 = lm.coefficients(w)
-    # a machine that does not turn (standstill, parked) at zero torque loses nothing: the
-    # no-load loss a0 (iron, friction, converter idle) is charged only where it turns
-    a0 = np.where((w0 == 0.0) & (w1 == 0.0), 0.0, a0)
+    a0 = no_load_loss_where_turning(a0, w0, w1)
     hi, lo = _power_limits(motor, w, lower_default_neg=True)
     return P.Machine(
         speed_rad_s=w,
