@@ -17,6 +17,7 @@ import numpy as np
 
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
+from hevstudy.files import read_regular_file
 
 MPH_TO_MPS = 0.44704  # exact, international mile / 3600 s
 FT_TO_M = 0.3048  # exact, international foot
@@ -128,15 +129,30 @@ def _err(message: str, file: Path, path: str | None = None, hint: str | None = N
     return ConfigError(message, file=str(file), path=path, hint=hint)
 
 
+#: the largest cycle file read [bytes]: 64 MB is about 2.7 million rows of our format (the
+#: 83,042-step long-haul cycle is 2 MB); a longer cycle is refused by ``limits.cycle_samples``
+MAX_CYCLE_FILE_BYTES = 64_000_000
+#: longest excerpt of a file's text an error message quotes [characters]
+EXCERPT_CHARS = 40
+
+
+def _excerpt(text: str) -> str:
+    """``text`` stripped, cut to ``EXCERPT_CHARS`` (with an ellipsis), quoted."""
+    t = text.strip()
+    return repr(t if len(t) <= EXCERPT_CHARS else t[:EXCERPT_CHARS] + "...")
+
+
+def _col(name: str) -> str:
+    """A column name for a field path, cut to ``EXCERPT_CHARS``."""
+    return name if len(name) <= EXCERPT_CHARS else name[:EXCERPT_CHARS] + "..."
+
+
 def _read_text(path: Path) -> str:
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         raise _err("cycle file not found", path, hint="check the path, or use a shipped cycle name")
     if path.is_dir():
         raise _err("is a directory, not a cycle file", path, hint="give the path of a .csv file")
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise _err(f"cannot read file ({exc.strerror})", path) from None
+    data = read_regular_file(path, max_bytes=MAX_CYCLE_FILE_BYTES, what="a cycle file")
     if not data.strip():
         raise _err("file is empty", path, hint="a cycle file needs a header and >= 2 data rows")
     if b"\x00" in data:
@@ -162,23 +178,23 @@ def _parse_float_column(
                 raise _err(
                     "missing value (gap in the data)",
                     path,
-                    f"line {first_line[i]}, column {col}",
+                    f"line {first_line[i]}, column {_col(col)}",
                     hint="fill the gap or remove the row",
                 ) from None
             try:
                 float(s)
             except ValueError:
                 raise _err(
-                    f"not a number: {s.strip()[:30]!r}", path, f"line {first_line[i]}, column {col}"
+                    f"not a number: {_excerpt(s)}", path, f"line {first_line[i]}, column {_col(col)}"
                 ) from None
         arr = np.array([float(s) for s in raw])  # e.g. "1_000": Python parses it, numpy not
     bad = ~np.isfinite(arr)
     if bad.any():
         i = int(np.argmax(bad))
         raise _err(
-            f"non-finite value {raw[i].strip()!r}",
+            f"non-finite value {_excerpt(raw[i])}",
             path,
-            f"line {first_line[i]}, column {col}",
+            f"line {first_line[i]}, column {_col(col)}",
             hint="NaN/inf are not allowed; fill the gap or remove the row",
         )
     return arr
@@ -192,9 +208,9 @@ def _parse_mark_column(raw: list[str], col: str, lines: list[int], path: Path) -
             out[i] = True
         elif v not in _FALSE:
             raise _err(
-                f"mark must be 0/1 (or true/false), got {s.strip()[:30]!r}",
+                f"mark must be 0/1 (or true/false), got {_excerpt(s)}",
                 path,
-                f"line {lines[i]}, column {col}",
+                f"line {lines[i]}, column {_col(col)}",
             )
     return out
 
@@ -309,28 +325,28 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
         if "time" in unknown_unit:
             h, u = unknown_unit["time"]
             hint = "use time_s, time_min or time_h"
-            raise _err(f"unknown time unit {u!r}", p, f"column {h!r}", hint=hint)
+            raise _err(f"unknown time unit {_excerpt(str(u))}", p, f"column {_excerpt(h)}", hint=hint)
         raise _err(
             "no time column recognised",
             p,
             "header",
-            hint=f"header is {header_line.strip()[:80]!r}; "
+            hint=f"header is {_excerpt(header_line)}; "
             "name the time column time_s (or time_min, time_h)",
         )
     if "speed" not in used:
         if "speed" in unknown_unit:
             h, u = unknown_unit["speed"]
             raise _err(
-                f"unknown speed unit {u!r}" if u else "speed column has no unit",
+                f"unknown speed unit {_excerpt(str(u))}" if u else "speed column has no unit",
                 p,
-                f"column {h!r}",
+                f"column {_excerpt(h)}",
                 hint="name the speed column speed_kmh, speed_mps or speed_mph",
             )
         raise _err(
             "no speed column recognised",
             p,
             "header",
-            hint=f"header is {header_line.strip()[:80]!r}; "
+            hint=f"header is {_excerpt(header_line)}; "
             "name the speed column speed_kmh, speed_mps or speed_mph",
         )
     for qty in ("grade", "altitude"):
@@ -340,7 +356,7 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
                 "grade": "grade (m/m), grade_percent or grade_deg",
                 "altitude": "altitude_m or altitude_ft",
             }
-            raise _err(f"unknown {qty} unit {u!r}", p, f"column {h!r}", hint=f"use {hints[qty]}")
+            raise _err(f"unknown {qty} unit {_excerpt(str(u))}", p, f"column {_excerpt(h)}", hint=f"use {hints[qty]}")
 
     # Rows.
     ncol = len(header)
@@ -388,7 +404,7 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
         raise _err(
             f"time does not increase ({t[k]:g} s then {t[k + 1]:g} s)",
             p,
-            f"line {line_no[k + 1]}, column {header[used['time'][0]]}",
+            f"line {line_no[k + 1]}, column {_col(header[used['time'][0]])}",
             hint="time must be strictly increasing; remove duplicated rows",
         )
     v = floats("speed") * float(used["speed"][1])  # type: ignore[arg-type]
@@ -397,7 +413,7 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
         raise _err(
             f"negative speed {v[k]:g} m/s",
             p,
-            f"line {line_no[k]}, column {header[used['speed'][0]]}",
+            f"line {line_no[k]}, column {_col(header[used['speed'][0]])}",
             hint="speeds must be >= 0 (a cycle has no reversing)",
         )
     for j, f in extra_speed:
@@ -405,7 +421,7 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
         if np.max(np.abs(v2 - v)) > 0.01:  # 0.01 m/s covers rounding of a second unit column
             k = int(np.argmax(np.abs(v2 - v)))
             raise _err(
-                f"two speed columns disagree ({header[used['speed'][0]]} vs {header[j]})",
+                f"two speed columns disagree ({_col(header[used['speed'][0]])} vs {_col(header[j])})",
                 p,
                 f"line {line_no[k]}",
                 hint="keep one speed column",
@@ -432,7 +448,7 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
             raise _err(
                 str(exc),
                 p,
-                f"column {header[used['altitude'][0]]}",
+                f"column {_col(header[used['altitude'][0]])}",
                 hint="smooth the altitude, or give a grade column",
             ) from None
     else:
@@ -452,9 +468,9 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
         if np.any(gf < 0) or np.any(gf != np.round(gf)):
             k = int(np.argmax((gf < 0) | (gf != np.round(gf))))
             raise _err(
-                f"gear must be a whole number >= 0, got {cols[j][k].strip()!r}",
+                f"gear must be a whole number >= 0, got {_excerpt(cols[j][k])}",
                 p,
-                f"line {line_no[k]}, column {header[j]}",
+                f"line {line_no[k]}, column {_col(header[j])}",
             )
         gear = gf.astype(int)
 

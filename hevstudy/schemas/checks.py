@@ -8,6 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from hevstudy.errors import ConfigError
+from hevstudy.schemas.solver_options import check_options, default_formulation
 from hevstudy.schemas.study import Study
 
 #: component types each topology needs (at least one of each group)
@@ -97,8 +98,28 @@ def check_cycle(study: Study, file: str | None, base_dir: Path | None) -> None:
             raise ConfigError(f"cycle file {spec.file!r} not found (looked at {p})", file=file, path="cycle.file")
 
 
+def study_methods(study: Study) -> list[str]:
+    """The methods the study's jobs use: its own and every method its sweeps list."""
+    sweeps = study.sweep if isinstance(study.sweep, list) else [study.sweep]
+    methods = [m for sw in sweeps for m in sw.methods] or [study.method]
+    return list(dict.fromkeys(methods))
+
+
+def option_kinds(study: Study) -> list[str]:
+    """What reads ``solver.options`` in this study's jobs: ``convex`` and/or the DP formulation."""
+    form = study.solver.formulation or default_formulation(study.topology)
+    return ["convex" if m == "convex" else form for m in study_methods(study)]
+
+
 def check_solver(study: Study, file: str | None) -> None:
     sol = study.solver
+    check_options(sol.options, option_kinds(study), file=file)
+    if "dp" in study_methods(study) and (sol.formulation or default_formulation(study.topology)) == "series_racing":
+        for name, c in study.of_type("egu").items():
+            if c.start_penalty_g > 0:
+                raise ConfigError("the series_racing formulation has no EGU start penalty (the paper "
+                                  "neglects EG dynamics); set it to 0", file=file,
+                                  path=f"components.{name}.start_penalty_g")
     lo, hi = sol.final_soc_min, sol.final_soc_max
     if (lo is None) != (hi is None):
         raise ConfigError("give both final_soc_min and final_soc_max, or neither", file=file, path="solver")

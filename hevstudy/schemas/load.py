@@ -6,6 +6,7 @@ The error names the file, the field path (dotted, list items as ``[i]``) and wha
 from __future__ import annotations
 
 import copy
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -14,22 +15,96 @@ import yaml
 from pydantic import ValidationError
 
 from hevstudy.errors import ConfigError
+from hevstudy.files import read_regular_file
 from hevstudy.schemas.checks import check_study
 from hevstudy.schemas.study import Study
 
 
-def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
-    """Read a YAML file that must hold a mapping; ConfigError for every way it can be wrong."""
-    p = Path(path)
-    file = str(path)
-    if not p.exists():
-        raise ConfigError("file not found", file=file, hint="check the path")
-    if p.is_dir():
-        raise ConfigError("is a directory, expected a YAML study file", file=file)
+#: the largest study file read [bytes]: real studies are a few kB; PyYAML parses about 1 MB/s
+MAX_STUDY_FILE_BYTES = 1_000_000
+#: deepest nesting of mappings and lists (with aliases expanded) [-]: real studies need 6
+MAX_NESTING = 40
+#: most nodes of the document with aliases expanded [-]: bounds a "billion laughs" document
+MAX_NODES = 200_000
+#: longest number written in a study file [characters]
+MAX_NUMBER_CHARS = 40
+#: largest whole number accepted anywhere [-]: beyond it a float loses whole numbers
+MAX_INT = 2**53
+#: longest chain of ``extends`` [-]
+MAX_EXTENDS = 16
+
+
+def _mark(event: Any) -> str:
+    m = getattr(event, "start_mark", None)
+    return f" at line {m.line + 1}, column {m.column + 1}" if m is not None else ""
+
+
+def check_yaml_structure(text: str, file: str | None) -> None:
+    """Bound a YAML document before it is built: nesting depth and node count with aliases
+    expanded, no alias inside the node it names (a cycle), no over-long number.
+
+    Works on PyYAML's event stream (a loop, no recursion), so a 5000-deep document or a
+    "billion laughs" is refused in time linear in the text.
+    """
+    # one entry per open mapping/sequence: [expanded nodes, deepest level below, anchor]
+    stack: list[list[Any]] = [[0, 0, None]]
+    anchors: dict[str, tuple[int, int] | None] = {}  # None while the anchored node is open
+
+    def add(nodes: int, depth: int) -> None:
+        top = stack[-1]
+        top[0] += nodes
+        top[1] = max(top[1], depth)
+        total = sum(e[0] for e in stack)
+        if total > MAX_NODES:
+            raise ConfigError(
+                f"the document has more than {MAX_NODES} values (aliases expanded)",
+                file=file, hint="a study file needs far fewer; is an alias repeated many times?")
+        if len(stack) - 1 + depth > MAX_NESTING:
+            raise ConfigError(f"mappings and lists nested more than {MAX_NESTING} deep", file=file)
+
     try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"cannot read: {exc.strerror}", file=file) from None
+        for ev in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                if len(stack) > MAX_NESTING:
+                    raise ConfigError(f"mappings and lists nested more than {MAX_NESTING} deep{_mark(ev)}",
+                                      file=file)
+                if ev.anchor is not None:
+                    anchors[ev.anchor] = None
+                stack.append([1, 0, ev.anchor])
+            elif isinstance(ev, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                nodes, depth, anchor = stack.pop()
+                if anchor is not None:
+                    anchors[anchor] = (nodes, depth + 1)
+                add(nodes, depth + 1)
+            elif isinstance(ev, yaml.ScalarEvent):
+                if ev.anchor is not None:
+                    anchors[ev.anchor] = (1, 0)
+                v = ev.value
+                if ev.style is None and len(v) > MAX_NUMBER_CHARS and re.fullmatch(r"[-+0-9._eE]+", v):
+                    raise ConfigError(f"a number with {len(v)} characters{_mark(ev)}; numbers may have "
+                                      f"at most {MAX_NUMBER_CHARS}", file=file)
+                add(1, 0)
+            elif isinstance(ev, yaml.AliasEvent):
+                if ev.anchor not in anchors:
+                    continue  # PyYAML reports the undefined alias when it builds the document
+                size = anchors[ev.anchor]
+                if size is None:
+                    raise ConfigError(f"alias *{ev.anchor}{_mark(ev)} refers to a node that contains "
+                                      "it (a self-referencing alias)", file=file)
+                add(*size)
+    except yaml.YAMLError:
+        return  # the loader reports syntax errors with their line
+
+
+def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
+    """Read a YAML file that must hold a mapping; ConfigError for every way it can be wrong.
+
+    Bounded: a regular file of at most ``MAX_STUDY_FILE_BYTES``, nesting, node count (aliases
+    expanded) and number lengths checked before the document is built, and no NaN, infinity or
+    whole number beyond ``MAX_INT`` anywhere (``check_finite``).
+    """
+    file = str(path)
+    raw = read_regular_file(path, max_bytes=MAX_STUDY_FILE_BYTES, what="a YAML study file")
     if b"\x00" in raw:
         raise ConfigError("binary data, expected a YAML text file", file=file)
     try:
@@ -38,6 +113,7 @@ def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
         raise ConfigError("not UTF-8 text, expected a YAML study file", file=file) from None
     if not text.strip():
         raise ConfigError("empty file, expected a YAML mapping (name, topology, vehicle, ...)", file=file)
+    check_yaml_structure(text, file)
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -47,13 +123,41 @@ def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
             where = f" at line {mark.line + 1}, column {mark.column + 1}"
         problem = getattr(exc, "problem", None) or "syntax error"
         raise ConfigError(f"invalid YAML{where}: {problem}", file=file) from None
+    except (ValueError, OverflowError, RecursionError) as exc:  # e.g. a timestamp out of range
+        raise ConfigError(f"invalid value: {str(exc)[:100]}", file=file) from None
     if data is None:
         raise ConfigError("empty document, expected a YAML mapping", file=file)
     if not isinstance(data, dict):
         raise ConfigError(
             f"the top level is a {_kind(data)}, expected a mapping (name: ..., topology: ...)", file=file
         )
+    check_finite(data, file)
     return data
+
+
+def check_finite(data: Any, file: str | None, prefix: str = "") -> None:
+    """ConfigError naming the field path of the first NaN, infinity or too large whole number
+    (|n| > ``MAX_INT``) in a plain YAML tree; keys that are not strings are refused too."""
+    stack: list[tuple[str, Any]] = [(prefix, data)]
+    while stack:
+        path, node = stack.pop()
+        if isinstance(node, dict):
+            for k, v in reversed(list(node.items())):
+                if not isinstance(k, str):
+                    raise ConfigError(f"key {str(k)[:40]!r} is not a name (write it as a string)",
+                                      file=file, path=path or None)
+                stack.append((f"{path}.{k}" if path else k, v))
+        elif isinstance(node, list):
+            for i in reversed(range(len(node))):
+                stack.append((f"{path}[{i}]", node[i]))
+        elif isinstance(node, bool):
+            continue
+        elif isinstance(node, float) and not math.isfinite(node):
+            raise ConfigError(f"not a finite number (got {node}); NaN and infinity are not allowed",
+                              file=file, path=path or None)
+        elif isinstance(node, int) and abs(node) > MAX_INT:
+            raise ConfigError(f"whole number too large (more than {MAX_INT:.3g}); "
+                              "a plausible value is far smaller", file=file, path=path or None)
 
 
 def _kind(value: Any) -> str:
@@ -70,12 +174,17 @@ def parse_override(text: str) -> tuple[str, Any]:
     path = path.strip()
     if not path:
         raise ConfigError(f"--set {text!r}: empty field path")
+    where = f"--set {path}"
+    check_yaml_structure(value, where)
     try:
         parsed = yaml.safe_load(value) if value.strip() else ""
     except yaml.YAMLError:
         parsed = value
+    except (ValueError, OverflowError, RecursionError) as exc:
+        raise ConfigError(f"invalid value: {str(exc)[:100]}", file=where) from None
     if isinstance(parsed, str) and _NUMBER.fullmatch(parsed.strip()):
         parsed = float(parsed)  # YAML 1.1 reads 1e-3 (no dot) as a string
+    check_finite(parsed, "--set", path)
     return path, parsed
 
 
@@ -221,7 +330,10 @@ def _message(err: dict[str, Any]) -> str:
         tags = ctx.get("expected_tags", "")
         return f"{msg}" if not tags else f"unknown or missing kind/type; expected one of {tags}"
     if inp is not None and not isinstance(inp, (dict, list)):
-        return f"{msg} (got {inp!r})"
+        shown = repr(inp)
+        if len(shown) > 60:
+            shown = f"{shown[:40]}... ({len(str(inp))} characters)"
+        return f"{msg} (got {shown})"
     if isinstance(inp, list):
         return f"{msg} (got a list)"
     if isinstance(inp, dict) and typ not in {"value_error", "assertion_error"}:
@@ -231,6 +343,9 @@ def _message(err: dict[str, Any]) -> str:
 
 def build_study(data: dict[str, Any], *, file: str | None = None, base_dir: Path | None = None) -> Study:
     """Validate a plain dict as a Study, then run the cross-field checks."""
+    if data.get("sweep") == []:
+        raise ConfigError("an empty list of sweeps gives no job; omit sweep for one job",
+                          file=file, path="sweep")
     try:
         study = Study.model_validate(data)
     except ValidationError as exc:
@@ -265,10 +380,16 @@ def read_study_mapping(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[
         raise ConfigError("expected the path of a study file", file=str(path), path="extends")
     target = (here.parent / parent).resolve()
     if target in _chain + (here,):
-        raise ConfigError(f"extends {parent!r} makes a cycle", file=str(path), path="extends")
+        raise ConfigError(f"extends {parent[:200]!r} makes a cycle", file=str(path), path="extends")
+    if len(_chain) >= MAX_EXTENDS:
+        raise ConfigError(f"more than {MAX_EXTENDS} studies extend each other", file=str(path),
+                          path="extends")
     if not target.exists():
-        raise ConfigError(f"extended study {parent!r} not found (looked at {target})",
+        raise ConfigError(f"extended study {parent[:200]!r} not found (looked at {str(target)[:200]})",
                           file=str(path), path="extends")
+    if not target.is_file():
+        raise ConfigError(f"extended study {parent[:200]!r} is not a regular file (a folder, device or "
+                          "pipe)", file=str(path), path="extends")
     base = read_study_mapping(target, _chain + (here,))
     cycle = base.get("cycle")
     if isinstance(cycle, dict) and isinstance(cycle.get("file"), str) and not Path(cycle["file"]).is_absolute():

@@ -4,29 +4,37 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from hevstudy.schemas.base import Model, NonNegFloat, PositiveFloat
 from hevstudy.schemas.components import Component
 from hevstudy.schemas.economy import Charging, Performance, Prices
+from hevstudy.schemas.limits import Limits
+from hevstudy.schemas.solver_options import Formulation
 from hevstudy.schemas.vehicle import Vehicle
+
+#: longest study, scenario or component name [characters]
+MAX_NAME_CHARS = 120
+#: longest path of a file a study names [characters]
+MAX_PATH_CHARS = 1000
+Name = Annotated[str, Field(min_length=1, max_length=MAX_NAME_CHARS)]
 
 
 class BusLine(Model):
     """A bus route made by the bus-line builder: stops, cruise, accelerations, altitude, chargers."""
 
-    stop_positions_m: list[NonNegFloat] = Field(
-        min_length=2, description="Distance of each stop from the start; the first is 0 [m]."
+    stop_positions_m: list[Annotated[float, Field(ge=0, le=1e6)]] = Field(
+        min_length=2, max_length=10_000, description="Distance of each stop from the start; the first is 0 [m]."
     )
     dwell_s: NonNegFloat | list[NonNegFloat] = Field(
         default=15.0, description="Standstill at each stop (a list: one per stop) [s]."
     )
-    cruise_speed_kmh: PositiveFloat = Field(description="Cruise speed between stops [km/h].")
-    accel_mps2: PositiveFloat = Field(default=1.0, description="Acceleration from a stop [m/s^2].")
-    decel_mps2: PositiveFloat = Field(default=1.0, description="Deceleration into a stop [m/s^2].")
+    cruise_speed_kmh: float = Field(gt=0, le=500, description="Cruise speed between stops [km/h].")
+    accel_mps2: float = Field(default=1.0, ge=0.01, le=20, description="Acceleration from a stop [m/s^2].")
+    decel_mps2: float = Field(default=1.0, ge=0.01, le=20, description="Deceleration into a stop [m/s^2].")
     altitude_distance_m: list[NonNegFloat] = Field(default=[], description="Altitude profile: distances [m].")
     altitude_m: list[float] = Field(default=[], description="Altitude profile: altitudes [m].")
-    dt_s: PositiveFloat = Field(default=1.0, description="Time step [s].")
+    dt_s: float = Field(default=1.0, ge=0.001, le=3600, description="Time step [s].")
 
     @model_validator(mode="after")
     def _check(self) -> "BusLine":
@@ -48,7 +56,7 @@ class Parking(Model):
     at_s: NonNegFloat = Field(description="Cycle time at which the parking starts [s].")
     duration_s: PositiveFloat = Field(description="Length of the parking [s].")
     charging: bool = Field(default=True, description="Whether a charger is connected [-].")
-    dt_s: PositiveFloat | None = Field(
+    dt_s: Annotated[float, Field(ge=0.001)] | None = Field(
         default=None, description="Time step inside the parking; omitted = one step [s]."
     )
 
@@ -56,11 +64,14 @@ class Parking(Model):
 class CycleSpec(Model):
     """Which drive cycle, and what to do with it. Exactly one of name, file, bus_line."""
 
-    name: str | None = Field(default=None, description="A shipped cycle (hevstudy cycles list).")
-    file: str | None = Field(default=None, description="A CSV file, relative to the study file.")
+    name: Annotated[str, Field(max_length=MAX_NAME_CHARS)] | None = Field(
+        default=None, description="A shipped cycle (hevstudy cycles list).")
+    file: Annotated[str, Field(max_length=MAX_PATH_CHARS)] | None = Field(
+        default=None, description="A CSV file, relative to the study file.")
     bus_line: BusLine | None = None
     repeat: Annotated[int, Field(ge=1)] = Field(default=1, description="Repetitions [-].")
-    dt_s: PositiveFloat | None = Field(default=None, description="Resample to this time step [s].")
+    dt_s: Annotated[float, Field(ge=0.001)] | None = Field(
+        default=None, description="Resample to this time step [s].")
     parking: list[Parking] = Field(default=[], description="Parking periods to insert.")
     standstill_max_dt_s: Annotated[float, Field(ge=0)] | None = Field(
         default=None,
@@ -87,15 +98,15 @@ class Solver(Model):
     backend: Literal["clarabel", "ecos", "osqp"] = Field(
         default="clarabel", description="Convex: the conic/QP solver."
     )
-    engine_on_thresholds_kw: list[float] | None = Field(
+    engine_on_thresholds_kw: Annotated[list[float], Field(min_length=1, max_length=200)] | None = Field(
         default=None,
         description=(
             "Convex: baseline-vehicle power thresholds above which the engine runs; every one is "
             "solved and the cheapest kept [kW]. Omitted = a default search."
         ),
     )
-    soc_points: Annotated[int, Field(ge=3)] = Field(default=401, description="DP: SOC grid points [-].")
-    control_points: Annotated[int, Field(ge=2)] = Field(
+    soc_points: Annotated[int, Field(ge=3, le=1_000_000)] = Field(default=401, description="DP: SOC grid points [-].")
+    control_points: Annotated[int, Field(ge=2, le=1_000_000)] = Field(
         default=101, description="DP: grid points of the continuous control [-]."
     )
     terminal: Literal["boundary_line", "penalty"] = Field(
@@ -103,11 +114,13 @@ class Solver(Model):
     )
     final_soc_min: float | None = Field(default=None, description="DP: final SOC window low [-].")
     final_soc_max: float | None = Field(default=None, description="DP: final SOC window high [-].")
-    final_soc_targets: list[float] = Field(
-        default=[], description="DP: extra final-SOC targets solved from one backward pass [-]."
+    final_soc_targets: list[Annotated[float, Field(ge=0, le=1)]] = Field(
+        default=[], max_length=100, description="DP: extra final-SOC targets solved from one backward pass [-]."
     )
-    formulation: str | None = Field(
-        default=None, description="DP: model variant (e.g. dpm_parallel, p2, series); omitted = by topology."
+    formulation: Formulation | None = Field(
+        default=None,
+        description="DP: model variant, dpm_parallel, p2 or series_racing; omitted = dpm_parallel "
+        "for a parallel, series_racing for a series topology.",
     )
     rule_based: bool = Field(
         default=False, description="DP: also simulate a rule-based controller as a baseline."
@@ -115,9 +128,10 @@ class Solver(Model):
     options: dict[str, Any] = Field(
         default={},
         description=(
-            "Extra options: reuse_compiled (convex, default true); a mapping under the backend's "
-            "name passed to that solver (e.g. clarabel: {iterative_refinement_enable: true}); "
-            "formulation options of the DP studies (penalty_kg, target_laps, ...)."
+            "Options of the method and DP formulation, typed per method (unknown keys are errors; "
+            "docs/study-format.md lists them): convex: reuse_compiled, and a mapping under the "
+            "backend's name passed to that solver (e.g. clarabel: {iterative_refinement_enable: "
+            "true}); DP: the formulation's options (penalty_kg, penalty_g, target_laps, ...)."
         ),
     )
 
@@ -126,7 +140,7 @@ class Sweep(Model):
     """What varies between jobs. ``scenarios``: named sets of overrides by field path;
     ``grid``: lists of values per field path, combined as a cartesian product (or zipped)."""
 
-    scenarios: dict[str, dict[str, Any]] = Field(default={}, description="name -> {field.path: value}.")
+    scenarios: dict[Name, dict[str, Any]] = Field(default={}, description="name -> {field.path: value}.")
     grid: dict[str, Any] = Field(
         default={},
         description="field.path -> list of values, or {start, stop, num} (linear range).",
@@ -138,20 +152,31 @@ class Sweep(Model):
 class Study(Model):
     """A hevstudy study file."""
 
-    name: str = Field(min_length=1, description="Study name.")
+    name: Name = Field(description="Study name; also the default output folder out/<name>.")
     description: str = ""
     topology: Literal["series", "parallel"]
     method: Literal["convex", "dp"] = "convex"
     vehicle: Vehicle
-    components: dict[str, Component] = Field(description="Components by name.")
+    components: dict[Name, Component] = Field(description="Components by name.")
     prices: Prices = Prices()
     charging: Charging = Charging()
     performance: Performance = Performance()
     cycle: CycleSpec
     solver: Solver = Solver()
-    sweep: Sweep | list[Sweep] = Field(
+    sweep: Sweep | Annotated[list[Sweep], Field(min_length=1)] = Field(
         default=Sweep(), description="One sweep, or a list whose jobs are joined (e.g. a price study and a Pareto study)."
     )
+    limits: Limits = Field(default=Limits(), description="Most work the study may ask for.")
+
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, v: str) -> str:
+        if v.strip() in (".", "..") or "/" in v or "\\" in v:
+            raise ValueError("a name must not be '.', '..' or contain '/' or '\\' "
+                             "(it names the output folder out/<name>)")
+        if any(ord(ch) < 32 for ch in v):
+            raise ValueError("a name must not contain control characters")
+        return v
 
     def of_type(self, *types: str) -> dict[str, Any]:
         """Components whose ``type`` is one of ``types``, by name."""

@@ -1,0 +1,173 @@
+"""``solver.options`` typed per method and DP formulation: unknown keys are errors.
+
+The consumers (``powertrain.build``, ``powertrain.dp_build``, ``powertrain.dp_hev``) read the
+options as a mapping with their own defaults; the models here name every key they read, with
+the same defaults (tests/test_hostile_inputs.py compares them), so that a typo such as
+``penalty_kgg`` is refused instead of silently ignored.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import Field, ValidationError, model_validator
+
+from hevstudy.errors import ConfigError
+from hevstudy.schemas.base import Model
+
+#: the DP formulations a study can name in ``solver.formulation``
+DP_FORMULATIONS = ("dpm_parallel", "p2", "series_racing")
+Formulation = Literal["dpm_parallel", "p2", "series_racing"]
+
+
+def default_formulation(topology: str) -> str:
+    """The DP formulation of a topology when ``solver.formulation`` is omitted."""
+    return "dpm_parallel" if topology == "parallel" else "series_racing"
+
+
+class ConvexOptions(Model):
+    """Options of the convex method."""
+
+    reuse_compiled: bool = Field(
+        default=True, description="Compile the problem structure once per worker and reuse it [-]."
+    )
+    clarabel: dict[str, Any] = Field(default={}, description="Settings passed to Clarabel.")
+    ecos: dict[str, Any] = Field(default={}, description="Settings passed to ECOS.")
+    osqp: dict[str, Any] = Field(default={}, description="Settings passed to OSQP.")
+
+
+class DpmParallelOptions(Model):
+    """Options of the ``dpm_parallel`` formulation."""
+
+    penalty_kg: float = Field(
+        default=1000.0, gt=0, description="Finite 'infinity' of an infeasible step (DPM's MyInf) [kg]."
+    )
+
+
+class P2Options(Model):
+    """Options of the ``p2`` formulation."""
+
+    split_min: float = Field(
+        default=-1.0, ge=-10.0, lt=1.0, description="Lowest torque-split factor u (u = 1: motor only) [-]."
+    )
+    penalty_g: float = Field(default=1e5, gt=0, description="Finite 'infinity' of the DP [g].")
+    final_soc_tolerance: float = Field(
+        default=5e-4, ge=0, le=0.1, description="Tolerance on the final SOC window [-]."
+    )
+
+
+class PowerFollowerRule(Model):
+    """Settings of the power-follower rule (``powertrain.rules.PowerFollower``)."""
+
+    p_idle_kw: float = Field(default=20.0, description="EGU off for |P_req| up to this [kW].")
+    p_full_kw: float = Field(default=60.0, description="EGU at p_high_kw above this request [kW].")
+    p_high_kw: float = Field(default=40.0, description="EGU power at high requests [kW].")
+    p_regen_kw: float = Field(default=25.0, description="EGU power while braking [kW].")
+    k_soc_kw: float = Field(default=0.0, description="SOC correction k (soc_ref - SOC) [kW per unit SOC].")
+    soc_ref: float = Field(default=0.5, ge=0, le=1, description="SOC reference of the correction [-].")
+
+
+class ThermostatRule(Model):
+    """Settings of the thermostat rule (``powertrain.rules.Thermostat``)."""
+
+    soc_low: float = Field(default=0.3, ge=0, le=1, description="EGU on below this SOC [-].")
+    soc_high: float = Field(default=0.5, ge=0, le=1, description="EGU off above this SOC [-].")
+    power_kw: float = Field(default=40.0, ge=0, description="EGU power while on [kW].")
+
+
+RULES: dict[str, type[Model]] = {"power_follower": PowerFollowerRule, "thermostat": ThermostatRule}
+
+
+class SeriesRacingOptions(Model):
+    """Options of the ``series_racing`` formulation."""
+
+    ocv_exp_term: tuple[float, float] | None = Field(
+        default=None, description="[a, b]: the OCV gets + a exp(b SOC), eq. (5)'s exponential [V], [-]."
+    )
+    ocv_table_points: int = Field(
+        default=201, ge=2, le=100_000, description="Points of the OCV table over SOC [-]."
+    )
+    max_regen_kw: float | None = Field(
+        default=None, ge=0, description="Cap on regeneration; omitted = the motor's power [kW]."
+    )
+    penalty_g: float = Field(default=1e6, gt=0, description="Finite 'infinity' of the DP [g].")
+    laps: int | None = Field(default=None, ge=1, description="Laps in the cycle; omitted = cycle.repeat [-].")
+    target_laps: float | None = Field(default=None, gt=0, description="Endurance target [laps].")
+    endurance_soc_floor: float | None = Field(
+        default=None, ge=0, le=1, description="Endurance: lowest SOC; omitted = the battery's soc_min [-]."
+    )
+    endurance_soc_start: float | None = Field(
+        default=None, ge=0, le=1, description="Endurance: starting SOC; omitted = the battery's soc_max [-]."
+    )
+    rule_kind: Literal["power_follower", "thermostat"] = Field(
+        default="power_follower", description="The rule-based baseline."
+    )
+    rule: dict[str, Any] = Field(default={}, description="Settings of the baseline rule (by rule_kind).")
+    other_rules: dict[str, dict[str, Any]] = Field(
+        default={}, description="More baselines: {rule kind: settings}."
+    )
+    final_soc_tolerance: float = Field(
+        default=5e-4, ge=0, le=0.1, description="Tolerance on the final SOC window [-]."
+    )
+
+    @model_validator(mode="after")
+    def _rules(self) -> "SeriesRacingOptions":
+        _rule_settings(self.rule_kind, self.rule, "rule")
+        for kind, settings in self.other_rules.items():
+            if kind not in RULES:
+                raise ValueError(f"other_rules: unknown rule {kind!r}; expected one of {', '.join(RULES)}")
+            _rule_settings(kind, settings, f"other_rules.{kind}")
+        return self
+
+
+def _rule_settings(kind: str, settings: dict[str, Any], where: str) -> None:
+    model = RULES[kind]
+    unknown = sorted(set(settings) - set(model.model_fields))
+    if unknown:
+        raise ValueError(f"{where}: unknown setting {unknown[0]!r} of the {kind} rule; accepted: "
+                         + ", ".join(model.model_fields))
+    try:
+        model.model_validate(settings)
+    except ValidationError as exc:
+        e = exc.errors(include_url=False)[0]
+        loc = ".".join(str(x) for x in e["loc"])
+        raise ValueError(f"{where}.{loc}: {e['msg']}") from None
+
+
+#: the options model of each method / DP formulation
+OPTIONS: dict[str, type[Model]] = {
+    "convex": ConvexOptions,
+    "dpm_parallel": DpmParallelOptions,
+    "p2": P2Options,
+    "series_racing": SeriesRacingOptions,
+}
+
+
+def check_options(options: dict[str, Any], kinds: list[str], *, file: str | None) -> None:
+    """ConfigError for a key of ``solver.options`` that no method or formulation in ``kinds``
+    reads (naming it and listing the accepted keys), or a value of the wrong type or range."""
+    accepted: dict[str, str] = {}
+    for kind in kinds:
+        for key in OPTIONS[kind].model_fields:
+            accepted.setdefault(key, kind)
+    what = " and ".join(k if k == "convex" else f"the {k} formulation" for k in kinds)
+    what = f"the {what} method" if kinds == ["convex"] else what
+    for key in options:
+        if key not in accepted:
+            raise ConfigError(
+                f"unknown option of {what}; accepted: {', '.join(accepted) or '(none)'}",
+                file=file, path=f"solver.options.{str(key)[:60]}",
+            )
+    for kind in kinds:
+        model = OPTIONS[kind]
+        mine = {k: v for k, v in options.items() if k in model.model_fields}
+        try:
+            model.model_validate(mine)
+        except ValidationError as exc:
+            e = exc.errors(include_url=False)[0]
+            loc = ".".join(str(x) for x in e["loc"])
+            msg = str(e["msg"]).removeprefix("Value error, ")
+            inp = e.get("input")
+            got = f" (got {str(inp)[:40]!r})" if inp is not None and not isinstance(inp, (dict, list)) else ""
+            raise ConfigError(f"{msg}{got}", file=file,
+                              path="solver.options" + (f".{loc}" if loc else "")) from None
