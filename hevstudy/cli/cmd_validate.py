@@ -10,8 +10,10 @@ from rich.table import Table
 
 from hevstudy.cli.output import console, print_json
 from hevstudy.cycles import cycle_stats
+from hevstudy.errors import ConfigError
 from hevstudy.planner.jobs import expand
-from hevstudy.powertrain.mission import merge_summary, mission_cycle
+from hevstudy.planner.preflight import preflight
+from hevstudy.powertrain.mission import merge_summary
 from hevstudy.schemas.base import scale_bounds
 from hevstudy.schemas.load import load_study_data
 
@@ -26,17 +28,22 @@ def validate(
     set_: SetOption = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
-    """Check a study file (schema, cross-field checks, cycle, sweep) and print a summary."""
+    """Check a study file and every job it expands to, as `run` does before solving: schema,
+    cross-field checks, sweep, limits, each job's mission cycle and solver problem (built, not
+    solved). Prints a summary."""
     data = load_study_data(study_file, set_ or [])
     jobs = expand(data, file=str(study_file), base_dir=study_file.resolve().parent)
+    if not jobs:
+        raise ConfigError("the study expands to no job", file=str(study_file), path="sweep")
+    cycles = preflight(jobs, file=str(study_file))
     study = jobs[0].study
-    cycle = mission_cycle(study, jobs[0].base_dir, file=str(study_file))
+    cycle = cycles[0]
     stats = cycle_stats(cycle)
     merge = merge_summary(cycle)
-    convex = next((j for j in jobs if j.method == "convex"), None)
-    if merge is None and convex is not None and convex is not jobs[0]:
+    convex = next((i for i, j in enumerate(jobs) if j.method == "convex"), None)
+    if merge is None and convex is not None and convex != 0:
         # a method sweep: the first job is DP (never merged), a convex job may be
-        merge = merge_summary(mission_cycle(convex.study, convex.base_dir, file=str(study_file)))
+        merge = merge_summary(cycles[convex])
     comps = []
     for name, c in study.components.items():
         lo, hi = scale_bounds(c.scale) if hasattr(c, "scale") else (1.0, 1.0)

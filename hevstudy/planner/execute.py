@@ -18,8 +18,10 @@ def solve_job(job: Job, *, file: str | None = None) -> Solution:
         from hevstudy.powertrain.build import solve_convex_study
 
         return solve_convex_study(job.study, cycle)
+    from hevstudy.planner.preflight import check_dp_work
     from hevstudy.powertrain.dp_build import solve_dp_study
 
+    check_dp_work(job.study, cycle, file=file)  # limits.dp_grid_points, dp_memory_mb
     return solve_dp_study(job.study, cycle)
 
 

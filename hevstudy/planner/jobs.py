@@ -5,13 +5,17 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from hevstudy.cycles.io import MAX_CYCLE_FILE_BYTES
 from hevstudy.errors import ConfigError
+from hevstudy.files import read_regular_file
+from hevstudy.schemas.limits import too_much
 from hevstudy.schemas.load import build_study, set_path
 from hevstudy.schemas.study import Study
 
@@ -29,7 +33,8 @@ class Job:
     scenario: str | None = None
 
 
-def _range_values(path: str, spec: Any, file: str | None, where: str = "sweep") -> list[Any]:
+def _range_values(path: str, spec: Any, file: str | None, where: str = "sweep",
+                  max_values: int | None = None) -> list[Any]:
     if isinstance(spec, list):
         if not spec:
             raise ConfigError("empty list of values", file=file, path=f"{where}.grid.{path}")
@@ -37,14 +42,17 @@ def _range_values(path: str, spec: Any, file: str | None, where: str = "sweep") 
     if isinstance(spec, dict) and set(spec) == {"start", "stop", "num"}:
         try:
             num = int(spec["num"])
-            vals = np.linspace(float(spec["start"]), float(spec["stop"]), num)
-        except (TypeError, ValueError):
+            start, stop = float(spec["start"]), float(spec["stop"])
+        except (TypeError, ValueError, OverflowError):
             raise ConfigError(
                 "expected numbers for start, stop and an integer num", file=file, path=f"{where}.grid.{path}"
             ) from None
         if num < 1:
             raise ConfigError("num must be >= 1", file=file, path=f"{where}.grid.{path}")
-        return [round(float(v), 12) for v in vals]
+        if max_values is not None and num > max_values:
+            raise too_much("the number of values", num, "jobs", max_values, file=file,
+                           path=f"{where}.grid.{path}.num")
+        return [round(float(v), 12) for v in np.linspace(start, stop, num)]
     raise ConfigError(
         "expected a list of values or {start, stop, num}", file=file, path=f"{where}.grid.{path}"
     )
@@ -79,9 +87,10 @@ def inputs_digest(study: Study, base_dir: Path | None) -> str:
     if not p.is_absolute() and base_dir is not None:
         p = base_dir / p
     try:
-        return hashlib.sha256(p.read_bytes()).hexdigest()[:16]
-    except OSError:
-        return ""  # the cycle check reports the missing file
+        return hashlib.sha256(read_regular_file(p, max_bytes=MAX_CYCLE_FILE_BYTES, what="a cycle file")
+                              ).hexdigest()[:16]
+    except ConfigError:
+        return ""  # reading the cycle reports what is wrong with the file
 
 
 def _label(value: Any) -> str:
@@ -97,6 +106,7 @@ def expand(data: dict[str, Any], *, file: str | None = None, base_dir: Path | No
     """
     base = build_study(data, file=file, base_dir=base_dir)
     sweeps = base.sweep if isinstance(base.sweep, list) else [base.sweep]
+    check_job_count(base, file)
     jobs: list[Job] = []
     seen: set[str] = set()
     for i, sweep in enumerate(sweeps):
@@ -106,6 +116,25 @@ def expand(data: dict[str, Any], *, file: str | None = None, base_dir: Path | No
                 seen.add(job.id)
                 jobs.append(job)
     return jobs
+
+
+def check_job_count(base: Study, file: str | None) -> int:
+    """The number of jobs the study's sweeps ask for (duplicates counted), counted without
+    building them; ConfigError naming the sweep when it exceeds ``limits.jobs``."""
+    limit = base.limits.jobs
+    sweeps = base.sweep if isinstance(base.sweep, list) else [base.sweep]
+    total = 0
+    for i, sweep in enumerate(sweeps):
+        where = f"sweep[{i}]" if isinstance(base.sweep, list) else "sweep"
+        lengths = [len(_range_values(p, v, file, where, max_values=limit)) for p, v in sweep.grid.items()]
+        if sweep.combine == "zip":
+            combos = max(lengths) if lengths else 1
+        else:
+            combos = math.prod(lengths)
+        total += max(len(sweep.scenarios), 1) * combos * max(len(sweep.methods), 1)
+        if total > limit:
+            raise too_much("the number of jobs", total, "jobs", limit, file=file, path=where)
+    return total
 
 
 def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Job]:

@@ -10,14 +10,17 @@ import numpy as np
 from hevstudy import cycles as cyc
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
+from hevstudy.schemas.limits import check_samples
 from hevstudy.schemas.study import Study
 
 
 def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycle:
     """The cycle named by ``study.cycle`` with repeat, resampling and parking applied (no charging)."""
     spec = study.cycle
+    lim = study.limits
     if spec.bus_line is not None:
         b = spec.bus_line
+        check_samples(bus_line_samples(b), lim, file=file, path="cycle.bus_line")
         ch = study.charging
         chargers = ch.stops if ch.mode == "stops" else []
         altitude = list(zip(b.altitude_distance_m, b.altitude_m)) if b.altitude_m else None
@@ -41,17 +44,25 @@ def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycl
         try:
             cycle = cyc.load_cycle(ref)
         except ConfigError as exc:
+            # a cycle file's error names the study file and cycle.file, then the cycle file
+            # and its line (excerpts of its text are short: cycles.io)
             raise ConfigError(
-                exc.detail if spec.name is not None else str(exc),
-                file=file if spec.name is not None else None,
-                path="cycle.name" if spec.name is not None else exc.path,
+                exc.detail if spec.name is not None else exc.message,
+                file=file,
+                path="cycle.name" if spec.name is not None else "cycle.file",
                 hint=exc.hint,
             ) from None
+        check_samples(cycle.n_samples, lim, file=file, path="cycle.file" if spec.file else "cycle.name")
+    duration = float(cycle.time_s[-1] - cycle.time_s[0])
     if spec.repeat > 1:
+        check_samples((cycle.n_samples - 1) * spec.repeat + 1, lim, file=file, path="cycle.repeat")
         cycle = cyc.repeat(cycle, spec.repeat)
     if spec.dt_s is not None:
+        check_samples(duration * spec.repeat / spec.dt_s + 1, lim, file=file, path="cycle.dt_s")
         cycle = cyc.resample(cycle, spec.dt_s)
     for i, park in enumerate(spec.parking):
+        check_samples(cycle.n_samples + park.duration_s / (park.dt_s or park.duration_s) + 1, lim,
+                      file=file, path=f"cycle.parking[{i}]")
         try:
             cycle = cyc.insert_parking(cycle, park.at_s, park.duration_s, charging=park.charging, dt_s=park.dt_s)
         except ConfigError as exc:
@@ -157,6 +168,16 @@ def expand_trajectories(traj: dict[str, np.ndarray], cycle: Cycle,
     return out
 
 
+def bus_line_samples(b) -> float:
+    """An upper bound on the samples of a bus line: every run at least as long as cruising
+    plus a full acceleration and deceleration, every dwell, at step ``b.dt_s`` [-]."""
+    v = b.cruise_speed_kmh / 3.6
+    runs = len(b.stop_positions_m) - 1
+    drive_s = (b.stop_positions_m[-1] - b.stop_positions_m[0]) / v + runs * (v / b.accel_mps2 + v / b.decel_mps2)
+    dwell = b.dwell_s if isinstance(b.dwell_s, list) else [b.dwell_s] * len(b.stop_positions_m)
+    return (drive_s + sum(dwell)) / b.dt_s + 2 * len(b.stop_positions_m) + 1
+
+
 def _resolve(path: str | None, base_dir: Path) -> Path:
     p = Path(str(path))
     return p if p.is_absolute() else base_dir / p
@@ -178,6 +199,8 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
         cycle = cyc.mark_charging(cycle, ch.min_parking_s)
     elif ch.mode == "before_route":
         dt = float(np.median(np.diff(cycle.time_s)))
+        check_samples(cycle.n_samples + ch.duration_s / dt + 1, study.limits, file=file,
+                      path="charging.duration_s")
         n = max(int(round(ch.duration_s / dt)), 1)
         t = np.arange(n + 1) * (ch.duration_s / n)
         park = Cycle(
@@ -207,6 +230,10 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
         cycle = cyc.coarsen_standstill(cycle, merge_dt)
     perf = study.performance
     if perf.has_performance_cycle:
+        # an upper bound on the run's steps: top speed at the curve's lowest acceleration
+        top = perf.top_speed_kmh / 3.6
+        steps = top / (perf.alpha_p * min(perf.accel_mps2) * dt) + top / (perf.decel_mps2 * dt)
+        check_samples(cycle.n_samples + steps + 2, study.limits, file=file, path="performance")
         cycle = cyc.append_performance_cycle(
             cycle,
             (np.asarray(perf.accel_speed_kmh) / 3.6, np.asarray(perf.accel_mps2)),

@@ -96,6 +96,9 @@ def check_cycle(study: Study, file: str | None, base_dir: Path | None) -> None:
             p = base_dir / p
         if not p.exists():
             raise ConfigError(f"cycle file {spec.file!r} not found (looked at {p})", file=file, path="cycle.file")
+        if not p.is_file():
+            raise ConfigError(f"cycle file {spec.file!r} is not a regular file (a folder, device or pipe)",
+                              file=file, path="cycle.file")
 
 
 def study_methods(study: Study) -> list[str]:
