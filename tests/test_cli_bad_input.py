@@ -51,7 +51,7 @@ CASES = [
     ("unknown key", edited(colour="red"), ["colour", "unknown field"]),
     ("unknown nested key", edited(vehicle__mass_kgs=1), ["vehicle.mass_kgs", "unknown field"]),
     ("wrong type", edited(vehicle__mass_kg="heavy"), ["vehicle.mass_kg", "number"]),
-    ("negative mass", edited(vehicle__mass_kg=-1500), ["vehicle.mass_kg", "greater than 0"]),
+    ("negative mass", edited(vehicle__mass_kg=-1500), ["vehicle.mass_kg", "expected a value in (0, 100000] kg"]),
     ("missing field", edited(topology=None), ["topology", "required"]),
     ("bad topology", edited(topology="diagonal"), ["topology", "series"]),
     ("list where mapping", edited(vehicle=[1, 2]), ["vehicle", "dictionary"]),
@@ -101,7 +101,7 @@ def test_directory(cli, tmp_path):
 
 def test_bad_override(cli):
     code, out, err = cli("validate", DATA / "series_min.yaml", "--set", "vehicle.mass_kg=-5")
-    assert code == 2 and "vehicle.mass_kg" in err and "greater than 0" in err
+    assert code == 2 and "vehicle.mass_kg" in err and "(0, 100000] kg" in err
     code, out, err = cli("validate", DATA / "series_min.yaml", "--set", "novalue")
     assert code == 2 and "PATH=VALUE" in err
     code, out, err = cli("validate", DATA / "series_min.yaml", "--set", "solver.sop_points=61")

@@ -206,8 +206,8 @@ def test_validate_says_what_is_merged(cli):
     code, out, _ = cli("validate", DATA / "series_min.yaml", "--json",
                        "--set", "cycle.standstill_max_dt_s=0")
     assert json.loads(out)["standstill_merge"] is None
-    # a method sweep whose first job is DP (never merged): the convex job's merge is reported
-    code, out, _ = cli("validate", DATA / "series_min.yaml", "--json",
-                       "--set", "sweep.methods=[dp, convex]")
-    assert code == 0
-    assert json.loads(out)["standstill_merge"]["steps"] == 1179
+    # a method sweep whose first job is DP: validate builds every job's solver input, as run
+    # does, and this study's affine cell is not one the series_racing DP takes (bad input)
+    code, out, err = cli("validate", DATA / "series_min.yaml", "--json",
+                         "--set", "sweep.methods=[dp, convex]")
+    assert code == 2 and "components.battery.cell.kind" in err and "[job dp, method dp]" in err

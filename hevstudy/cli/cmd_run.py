@@ -24,12 +24,20 @@ RESULTS_JSON_EVERY_S = 2.0
 
 
 def _slug(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "study"
+    """A folder name for ``name``: never '.', '..', empty or with a separator (the schema
+    refuses such names; this keeps out/<slug> inside out/ whatever reaches it)."""
+    slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_")[:120]
+    return "study" if slug.strip(".") == "" else slug
 
 
 def plan_jobs(study_file: Path, overrides: list[str] | None) -> list[Job]:
     data = load_study_data(study_file, overrides or [])
-    return expand(data, file=str(study_file), base_dir=study_file.resolve().parent)
+    jobs = expand(data, file=str(study_file), base_dir=study_file.resolve().parent)
+    if not jobs:
+        from hevstudy.errors import ConfigError
+
+        raise ConfigError("the study expands to no job", file=str(study_file), path="sweep")
+    return jobs
 
 
 def plan(

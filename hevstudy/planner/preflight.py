@@ -116,8 +116,8 @@ def preflight(jobs: list[Job], *, file: str | None) -> list[Cycle]:
             cycle = cycles[key]
             build_solver_input(job.study, cycle, job.method, file=file)
         except ConfigError as exc:
-            where = f"job {job.name} ({job.method}): " if len(jobs) > 1 else ""
-            raise ConfigError(where + exc.detail, file=exc.file or file, path=exc.path,
+            which = f" [job {job.name}, method {job.method}]" if len(jobs) > 1 else ""
+            raise ConfigError(exc.detail + which, file=exc.file or file, path=exc.path,
                               hint=exc.hint) from None
         out.append(cycle)
     return out

@@ -4,13 +4,32 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 
 class Model(BaseModel):
     """Frozen, strict-keys base of every schema: unknown keys are errors, instances immutable."""
 
     model_config = ConfigDict(frozen=True, extra="forbid", populate_by_name=False, allow_inf_nan=False)
+
+
+def Range(lo: float, hi: float, unit: str = "", *, open_lo: bool = False, integer: bool = False):
+    """A number within physical plausibility bounds [lo, hi] (``(lo, hi]`` with ``open_lo``).
+
+    Where a wrong unit or order of magnitude is the likely typo (a heating value in kJ/kg, an
+    efficiency in percent, a radius in mm), the error names the expected range. The bounds are
+    wide: they catch typos, not unusual designs; every shipped study lies well inside them.
+    """
+    left = "(" if open_lo else "["
+    text = f"{left}{lo:g}, {hi:g}]" + (f" {unit}" if unit else "")
+
+    def check(v: float) -> float:
+        if v > hi or v < lo or (open_lo and v == lo):
+            raise ValueError(f"expected a value in {text} (a wrong unit or order of magnitude?)")
+        return v
+
+    extra = {"minimum": lo, "maximum": hi} if not open_lo else {"exclusiveMinimum": lo, "maximum": hi}
+    return Annotated[int if integer else float, AfterValidator(check), Field(json_schema_extra=extra)]
 
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -21,8 +40,8 @@ Fraction = Annotated[float, Field(ge=0, le=1)]
 class ScaleRange(Model):
     """A free size scale: the optimiser chooses the scale factor within [min, max] [-]."""
 
-    min: NonNegFloat = Field(description="Lowest allowed scale factor [-].")
-    max: PositiveFloat = Field(description="Highest allowed scale factor [-].")
+    min: Range(0, 1000) = Field(description="Lowest allowed scale factor [-].")
+    max: Range(0, 1000, open_lo=True) = Field(description="Highest allowed scale factor [-].")
 
     @model_validator(mode="after")
     def _ordered(self) -> "ScaleRange":
@@ -32,7 +51,7 @@ class ScaleRange(Model):
 
 
 Scale = Annotated[
-    float | ScaleRange,
+    Range(0, 1000, open_lo=True) | ScaleRange,
     Field(
         description=(
             "Size scale factor s of the component relative to its nominal data [-]: a number "

@@ -6,7 +6,11 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from hevstudy.schemas.base import Model, check_increasing, check_same_length
+from hevstudy.schemas.base import Model, Range, check_increasing, check_same_length
+
+Voltage = Range(0, 2000, "V")
+CapacityAh = Range(0, 1e5, "Ah", open_lo=True)
+Resistance = Range(0, 100, "Ohm", open_lo=True)
 
 
 class AffineCell(Model):
@@ -17,12 +21,12 @@ class AffineCell(Model):
     """
 
     kind: Literal["affine"]
-    u0_v: float = Field(ge=0, description="Open-circuit voltage of the empty cell [V].")
-    capacitance_f: float | None = Field(
-        default=None, gt=0, description="Capacitance C, slope dq/du; omitted = infinite [F]."
+    u0_v: Voltage = Field(description="Open-circuit voltage of the empty cell [V].")
+    capacitance_f: Range(0, 1e12, "F", open_lo=True) | None = Field(
+        default=None, description="Capacitance C, slope dq/du; omitted = infinite [F]."
     )
-    capacity_ah: float = Field(gt=0, description="Charge of the full cell [Ah].")
-    resistance_ohm: float = Field(gt=0, description="Series resistance [Ohm].")
+    capacity_ah: CapacityAh = Field(description="Charge of the full cell [Ah].")
+    resistance_ohm: Resistance = Field(description="Series resistance [Ohm].")
 
     @model_validator(mode="after")
     def _check(self) -> "AffineCell":
@@ -42,10 +46,10 @@ class TabulatedCell(Model):
 
     kind: Literal["tabulated"]
     soc: list[float] = Field(min_length=2, description="SOC grid [-].")
-    ocv_v: list[float] = Field(min_length=2, description="Open-circuit voltage per SOC [V].")
-    r_discharge_ohm: list[float] = Field(min_length=2, description="Resistance on discharge [Ohm].")
-    r_charge_ohm: list[float] = Field(min_length=2, description="Resistance on charge [Ohm].")
-    capacity_ah: float = Field(gt=0, description="Charge of the full cell [Ah].")
+    ocv_v: list[Voltage] = Field(min_length=2, description="Open-circuit voltage per SOC [V].")
+    r_discharge_ohm: list[Resistance] = Field(min_length=2, description="Resistance on discharge [Ohm].")
+    r_charge_ohm: list[Resistance] = Field(min_length=2, description="Resistance on charge [Ohm].")
+    capacity_ah: CapacityAh = Field(description="Charge of the full cell [Ah].")
     coulombic_efficiency_charge: float = Field(
         default=1.0, gt=0, le=1, description="Fraction of the charging current stored [-]."
     )
@@ -70,8 +74,8 @@ class PolynomialCell(Model):
     ocv_coefficients_v: list[float] = Field(
         min_length=1, description="Coefficients a_0, a_1, ... of the OCV polynomial in SOC [V]."
     )
-    resistance_ohm: float = Field(gt=0, description="Series resistance [Ohm].")
-    capacity_ah: float = Field(gt=0, description="Charge of the full cell [Ah].")
+    resistance_ohm: Resistance = Field(description="Series resistance [Ohm].")
+    capacity_ah: CapacityAh = Field(description="Charge of the full cell [Ah].")
 
 
 CellModel = Annotated[AffineCell | TabulatedCell | PolynomialCell, Field(discriminator="kind")]

@@ -10,7 +10,18 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from hevstudy.schemas.base import Model, NonNegFloat, PositiveFloat, Scale, check_increasing, check_same_length
+from hevstudy.schemas.base import Model, Range, Scale, check_increasing, check_same_length
+
+#: plausibility bounds shared by the components
+SpeedRpm = Range(0, 1e5, "rpm")
+TorqueNm = Range(-1e5, 1e5, "N m")
+PowerKw = Range(0, 1e4, "kW", open_lo=True)
+MassKg = Range(0, 1e5, "kg")
+CostEur = Range(0, 1e8, "EUR")
+Inertia = Range(0, 1e3, "kg m^2")
+PenaltyG = Range(0, 1e5, "g")
+Ratio = Range(0, 100, open_lo=True)
+Efficiency = Range(0, 1, open_lo=True)
 from hevstudy.schemas.cells import CellModel
 from hevstudy.schemas.losses import LossModel
 
@@ -18,9 +29,9 @@ from hevstudy.schemas.losses import LossModel
 class TorqueLimits(Model):
     """Torque limits over speed at scale 1, linear between grid speeds [rpm], [N m]."""
 
-    speed_rpm: list[float] = Field(min_length=1, description="Speed grid [rpm].")
-    max_torque_nm: list[float] = Field(min_length=1, description="Highest torque per speed [N m].")
-    min_torque_nm: list[float] | None = Field(
+    speed_rpm: list[SpeedRpm] = Field(min_length=1, description="Speed grid [rpm].")
+    max_torque_nm: list[TorqueNm] = Field(min_length=1, description="Highest torque per speed [N m].")
+    min_torque_nm: list[TorqueNm] | None = Field(
         default=None, description="Lowest (most negative) torque per speed; omitted = -max (motors) or 0 (engines) [N m]."
     )
 
@@ -39,32 +50,32 @@ class TorqueLimits(Model):
 
 class _Sized(Model):
     scale: Scale = 1.0
-    mass_fixed_kg: NonNegFloat = Field(default=0.0, description="Mass independent of size [kg].")
-    cost_fixed_eur: NonNegFloat = Field(default=0.0, description="Cost independent of size [EUR].")
-    lifetime_years: PositiveFloat | None = Field(
+    mass_fixed_kg: MassKg = Field(default=0.0, description="Mass independent of size [kg].")
+    cost_fixed_eur: CostEur = Field(default=0.0, description="Cost independent of size [EUR].")
+    lifetime_years: Range(0, 100, "years", open_lo=True) | None = Field(
         default=None, description="Service life; omitted = prices.lifetime_years [years]."
     )
     source: str = Field(default="", description="Where the numbers come from (datasheet, paper, 'assumed, because ...').")
 
 
 class _Machine(_Sized):
-    max_power_kw: PositiveFloat = Field(description="Rated (peak) output power at scale 1 [kW].")
+    max_power_kw: PowerKw = Field(description="Rated (peak) output power at scale 1 [kW].")
     limits: TorqueLimits | None = Field(
         default=None, description="Torque limits over speed; omitted = power limit only."
     )
-    max_speed_rpm: PositiveFloat | None = Field(default=None, description="Highest speed [rpm].")
+    max_speed_rpm: Range(0, 1e5, "rpm", open_lo=True) | None = Field(default=None, description="Highest speed [rpm].")
     loss: LossModel = Field(description="Loss model at scale 1.")
-    inertia_kgm2: NonNegFloat = Field(default=0.0, description="Rotor inertia at scale 1 [kg m^2].")
-    mass_kg_per_kw: NonNegFloat = Field(default=0.0, description="Mass per kW of rated power [kg/kW].")
-    cost_eur_per_kw: NonNegFloat = Field(default=0.0, description="Cost per kW of rated power [EUR/kW].")
+    inertia_kgm2: Inertia = Field(default=0.0, description="Rotor inertia at scale 1 [kg m^2].")
+    mass_kg_per_kw: Range(0, 100, "kg/kW") = Field(default=0.0, description="Mass per kW of rated power [kg/kW].")
+    cost_eur_per_kw: Range(0, 1e5, "EUR/kW") = Field(default=0.0, description="Cost per kW of rated power [EUR/kW].")
 
 
 class Engine(_Machine):
     """Combustion engine; its loss is fuel power minus shaft power."""
 
     type: Literal["engine"]
-    idle_speed_rpm: NonNegFloat = Field(default=0.0, description="Below this speed the engine is off [rpm].")
-    start_penalty_g: NonNegFloat = Field(default=0.0, description="Fuel-equivalent cost of one start (DP) [g].")
+    idle_speed_rpm: SpeedRpm = Field(default=0.0, description="Below this speed the engine is off [rpm].")
+    start_penalty_g: PenaltyG = Field(default=0.0, description="Fuel-equivalent cost of one start (DP) [g].")
 
 
 class ElectricMachine(_Machine):
@@ -80,12 +91,12 @@ class EngineGenerator(_Sized):
     """
 
     type: Literal["egu"]
-    max_power_kw: PositiveFloat = Field(description="Highest electrical output at scale 1 [kW].")
-    min_power_kw: NonNegFloat = Field(default=0.0, description="Lowest electrical output when on [kW].")
+    max_power_kw: PowerKw = Field(description="Highest electrical output at scale 1 [kW].")
+    min_power_kw: Range(0, 1e4, "kW") = Field(default=0.0, description="Lowest electrical output when on [kW].")
     loss: LossModel = Field(description="Loss (fuel power - electrical power) at scale 1.")
-    mass_kg_per_kw: NonNegFloat = Field(default=0.0, description="[kg/kW]")
-    cost_eur_per_kw: NonNegFloat = Field(default=0.0, description="[EUR/kW]")
-    start_penalty_g: NonNegFloat = Field(default=0.0, description="Fuel-equivalent cost of one start (DP) [g].")
+    mass_kg_per_kw: Range(0, 100, "kg/kW") = Field(default=0.0, description="[kg/kW]")
+    cost_eur_per_kw: Range(0, 1e5, "EUR/kW") = Field(default=0.0, description="[EUR/kW]")
+    start_penalty_g: PenaltyG = Field(default=0.0, description="Fuel-equivalent cost of one start (DP) [g].")
 
     @model_validator(mode="after")
     def _check(self) -> "EngineGenerator":
@@ -98,14 +109,14 @@ class Gearbox(Model):
     """Stepped gearbox: ratios (input speed / output speed) and one efficiency."""
 
     type: Literal["gearbox"]
-    ratios: list[PositiveFloat] = Field(min_length=1, description="Gear ratios, first gear first [-].")
-    efficiency: float = Field(gt=0, le=1, description="Efficiency in both directions [-].")
-    inertia_kgm2: NonNegFloat = Field(default=0.0, description="Inertia at the input shaft [kg m^2].")
-    shift_penalty_g: NonNegFloat = Field(default=0.0, description="Fuel-equivalent cost of one shift (DP) [g].")
-    upshift_speed_rpm: PositiveFloat | None = Field(
+    ratios: list[Ratio] = Field(min_length=1, max_length=50, description="Gear ratios, first gear first [-].")
+    efficiency: Efficiency = Field(description="Efficiency in both directions [-].")
+    inertia_kgm2: Inertia = Field(default=0.0, description="Inertia at the input shaft [kg m^2].")
+    shift_penalty_g: PenaltyG = Field(default=0.0, description="Fuel-equivalent cost of one shift (DP) [g].")
+    upshift_speed_rpm: Range(0, 1e5, "rpm", open_lo=True) | None = Field(
         default=None, description="Input speed above which the rule shifts up [rpm]."
     )
-    downshift_speed_rpm: PositiveFloat | None = Field(
+    downshift_speed_rpm: Range(0, 1e5, "rpm", open_lo=True) | None = Field(
         default=None, description="Input speed below which the rule shifts down [rpm]."
     )
     source: str = ""
@@ -127,28 +138,28 @@ class FinalDrive(Model):
     """Final drive (differential): one ratio and one efficiency."""
 
     type: Literal["final_drive"]
-    ratio: PositiveFloat = Field(description="Input speed / wheel speed [-].")
-    efficiency: float = Field(default=1.0, gt=0, le=1, description="Efficiency [-].")
+    ratio: Ratio = Field(description="Input speed / wheel speed [-].")
+    efficiency: Efficiency = Field(default=1.0, description="Efficiency [-].")
     source: str = ""
 
 
 class _Buffer(_Sized):
     cell: CellModel
-    cells_series: Annotated[int, Field(ge=1)] = Field(description="Cells in series [-].")
-    cells_parallel: Annotated[int, Field(ge=1)] = Field(default=1, description="Parallel strings [-].")
+    cells_series: Range(1, 10_000, integer=True) = Field(description="Cells in series [-].")
+    cells_parallel: Range(1, 10_000, integer=True) = Field(default=1, description="Parallel strings [-].")
     soc_min: float = Field(default=0.0, description="Lowest usable state of charge [-].")
     soc_max: float = Field(default=1.0, description="Highest usable state of charge [-].")
     soc_initial: float | None = Field(
         default=None, description="Initial SOC; omitted = free, with final = initial (charge-sustaining) [-]."
     )
-    max_discharge_current_a: PositiveFloat | None = Field(default=None, description="Per cell [A].")
-    max_charge_current_a: PositiveFloat | None = Field(default=None, description="Per cell [A].")
-    mass_kg_per_cell: NonNegFloat = Field(default=0.0, description="[kg]")
-    packaging_mass_factor: float = Field(default=1.0, ge=1, description="Pack mass / cell mass [-].")
-    cost_eur_per_kwh: NonNegFloat | None = Field(
+    max_discharge_current_a: Range(0, 1e5, "A", open_lo=True) | None = Field(default=None, description="Per cell [A].")
+    max_charge_current_a: Range(0, 1e5, "A", open_lo=True) | None = Field(default=None, description="Per cell [A].")
+    mass_kg_per_cell: Range(0, 1e3, "kg") = Field(default=0.0, description="[kg]")
+    packaging_mass_factor: Range(1, 10) = Field(default=1.0, description="Pack mass / cell mass [-].")
+    cost_eur_per_kwh: Range(0, 1e6, "EUR/kWh") | None = Field(
         default=None, description="Cost per kWh of total (not only usable) energy [EUR/kWh]."
     )
-    cost_eur_per_cell: NonNegFloat | None = Field(default=None, description="Cost per cell [EUR].")
+    cost_eur_per_cell: Range(0, 1e6, "EUR") | None = Field(default=None, description="Cost per cell [EUR].")
 
     @model_validator(mode="after")
     def _check(self) -> "_Buffer":
@@ -187,9 +198,9 @@ class Charger(_Sized):
     """Off-board or on-board charger between grid and buffers."""
 
     type: Literal["charger"]
-    power_kw: PositiveFloat = Field(description="Highest grid power at scale 1 [kW].")
-    efficiency: float = Field(gt=0, le=1, description="Grid-to-buffer efficiency [-].")
-    cost_eur_per_kw: NonNegFloat = Field(default=0.0, description="[EUR/kW]")
+    power_kw: PowerKw = Field(description="Highest grid power at scale 1 [kW].")
+    efficiency: Efficiency = Field(description="Grid-to-buffer efficiency [-].")
+    cost_eur_per_kw: Range(0, 1e5, "EUR/kW") = Field(default=0.0, description="[EUR/kW]")
     allow_grid_delivery: bool = Field(
         default=False, description="True lets the buffers deliver power to the grid [-]."
     )

@@ -6,7 +6,9 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from hevstudy.schemas.base import Model, check_increasing, check_same_length
+from hevstudy.schemas.base import Model, Range, check_increasing, check_same_length
+
+SpeedRpm = Range(0, 1e5, "rpm")
 
 
 class QuadraticLoss(Model):
@@ -18,12 +20,12 @@ class QuadraticLoss(Model):
     """
 
     kind: Literal["quadratic"]
-    speed_rpm: list[float] = Field(
+    speed_rpm: list[SpeedRpm] = Field(
         default=[0.0], min_length=1, description="Speed grid [rpm]; one point = any speed."
     )
-    c0_kw: list[float] = Field(min_length=1, description="Constant loss at each speed [kW].")
-    c1: list[float] = Field(min_length=1, description="Linear coefficient at each speed [-].")
-    c2_per_kw: list[float] = Field(
+    c0_kw: list[Range(-1e3, 1e4, "kW")] = Field(min_length=1, description="Constant loss at each speed [kW].")
+    c1: list[Range(-10, 100)] = Field(min_length=1, description="Linear coefficient at each speed [-].")
+    c2_per_kw: list[Range(-1e3, 1e3, "1/kW")] = Field(
         min_length=1, description="Quadratic coefficient at each speed, >= 0 for convexity [1/kW]."
     )
 
@@ -46,8 +48,8 @@ class EfficiencyMap(Model):
     """
 
     kind: Literal["efficiency_map"]
-    speed_rpm: list[float] = Field(min_length=1, description="Speed grid [rpm].")
-    torque_nm: list[float] = Field(min_length=2, description="Torque grid [N m].")
+    speed_rpm: list[SpeedRpm] = Field(min_length=1, description="Speed grid [rpm].")
+    torque_nm: list[Range(-1e5, 1e5, "N m")] = Field(min_length=2, description="Torque grid [N m].")
     efficiency: list[list[float]] = Field(description="Efficiency per (speed, torque) [-], in (0, 1].")
 
     @model_validator(mode="after")
@@ -76,9 +78,9 @@ class WillansLoss(Model):
     """
 
     kind: Literal["willans"]
-    speed_rpm: list[float] = Field(default=[0.0], min_length=1, description="Speed grid [rpm].")
+    speed_rpm: list[SpeedRpm] = Field(default=[0.0], min_length=1, description="Speed grid [rpm].")
     efficiency: list[float] = Field(min_length=1, description="Indicated efficiency per speed [-].")
-    drag_torque_nm: list[float] = Field(
+    drag_torque_nm: list[Range(0, 1e4, "N m")] = Field(
         min_length=1, description="Friction (drag) torque per speed [N m]."
     )
 
