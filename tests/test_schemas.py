@@ -165,3 +165,64 @@ def test_soc_window_outside_unit_interval_names_the_path():
 def test_json_schema_documents_units():
     text = str(Study.model_json_schema())
     assert "[kg]" in text and "[kW]" in text and "[EUR/kWh]" in text
+
+
+def test_json_schema_carries_the_plausibility_ranges():
+    lhv = Study.model_json_schema()["$defs"]["Prices"]["properties"]["fuel_lhv_mj_per_kg"]
+    assert (lhv["minimum"], lhv["maximum"]) == (10, 150)
+
+
+def test_yaml_structure_bounds_count_expanded_aliases():
+    from hevstudy.schemas.load import MAX_NESTING, MAX_NODES, check_yaml_structure
+
+    # the root mapping, keys a and b, a's list of 1 + 10, b's list of 1 + 10 x 11: 125 values
+    doc = "a: &a [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]\nb: &b [" + ", ".join(["*a"] * 10) + "]\n"
+    check_yaml_structure(doc, "x.yaml")
+    # 6 levels of 10 aliases: level i holds 1 + 10 x (level i - 1), level 5 = 1,111,111 values
+    lines = ["l0: &l0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]"]
+    lines += [f"l{i}: &l{i} [" + ", ".join([f"*l{i - 1}"] * 10) + "]" for i in range(1, 6)]
+    assert 10**6 > MAX_NODES
+    with pytest.raises(ConfigError, match="aliases expanded"):
+        check_yaml_structure("\n".join(lines), "x.yaml")
+    # an alias adds its anchor's depth: 25 + 25 levels > MAX_NESTING (40)
+    deep = "[" * 25 + "]" * 25
+    assert 50 > MAX_NESTING
+    with pytest.raises(ConfigError, match="nested more than"):
+        check_yaml_structure(f"a: &a {deep}\nb: " + "[" * 25 + "*a" + "]" * 25, "x.yaml")
+
+
+def test_extends_chain_is_bounded(tmp_path):
+    from hevstudy.schemas.load import MAX_EXTENDS, read_study_mapping
+
+    (tmp_path / "s0.yaml").write_text(yaml.safe_dump(minimal()))
+    for i in range(1, MAX_EXTENDS + 2):
+        (tmp_path / f"s{i}.yaml").write_text(f"extends: s{i - 1}.yaml\n")
+    assert read_study_mapping(tmp_path / f"s{MAX_EXTENDS}.yaml")["name"] == "tiny-series"
+    with pytest.raises(ConfigError, match="extend each other"):
+        read_study_mapping(tmp_path / f"s{MAX_EXTENDS + 1}.yaml")
+
+
+def test_a_fifo_is_not_read(tmp_path):
+    import os
+
+    from hevstudy.files import read_regular_file
+
+    fifo = tmp_path / "pipe.yaml"
+    os.mkfifo(fifo)  # opening it for reading would block until a writer comes
+    with pytest.raises(ConfigError, match="not a regular file"):
+        read_regular_file(fifo, max_bytes=100, what="a YAML study file")
+    big = tmp_path / "big.yaml"
+    big.write_text("x" * 101)
+    with pytest.raises(ConfigError, match="at most 100"):
+        read_regular_file(big, max_bytes=100, what="a YAML study file")
+
+
+def test_options_of_a_method_sweep_are_the_union():
+    d = minimal()
+    d["sweep"] = {"methods": ["convex", "dp"]}
+    d["solver"] = {"options": {"reuse_compiled": False, "penalty_g": 1e6}}  # convex + series_racing
+    build_study(d)
+    d["method"] = "convex"
+    d["sweep"] = {}
+    with pytest.raises(ConfigError, match="penalty_g: unknown option of the convex method"):
+        build_study(d)
