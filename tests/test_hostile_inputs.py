@@ -302,3 +302,11 @@ def test_unknown_dp_option(cli, cfg, key, fragment):
     path = ROOT / "configs" / cfg
     code, out, err = cli("validate", path, "--set", f"solver.options.{key}=5")
     assert_bad_input(code, out, err, path, "solver.options", fragment)
+
+
+@pytest.mark.parametrize("key", ["max_regen_kw", "endurance_soc_start", "laps"])
+def test_null_option_is_not_the_default(cli, key):
+    # found by fuzzing every field with null: the adapter read None and ended in exit 70
+    path = ROOT / "configs" / "series_racing_dp.yaml"
+    code, out, err = cli("validate", path, "--set", f"solver.options.{key}=null")
+    assert_bad_input(code, out, err, path, f"solver.options.{key}", "Input should be a valid")
