@@ -265,6 +265,13 @@ def solve_fixed_schedule(
     return m, status, time.perf_counter() - t0
 
 
+#: solver settings of the one tighter re-solve when the forward simulation disagrees
+TIGHT_TOLERANCES: dict[str, dict[str, Any]] = {
+    "clarabel": {"tol_gap_rel": 1e-9, "tol_gap_abs": 1e-9, "tol_feas": 1e-10},
+    "ecos": {"abstol": 1e-10, "reltol": 1e-10, "feastol": 1e-10},
+}
+
+
 #: The engine-on threshold search (eq. 47, the convex method's outer loop). A coarse scan (the
 #: user's thresholds, or ``DEFAULT_SCAN_POINTS`` from 0 to the peak baseline power plus "never
 #: on"), then a refinement around the cheapest threshold: the largest gap between it and its
@@ -575,6 +582,23 @@ def solve_convex(
             return t
         res = postprocess(m)
         fw = forward_simulation(m, res)
+        if not fw["ok"] and solver in TIGHT_TOLERANCES:
+            # the solver's gap tolerance is loose against the tiny loss penalty where a current
+            # limit binds during regeneration: the waste then spreads over the relaxed losses
+            # instead of the friction brake (the PHEV on NEDC: slack 1.1e-3 at tol_gap 1e-7,
+            # 6e-6 and "optimal" at 1e-9, cost 1.6e-5 lower; measured). One tighter solve.
+            tight = {**(solver_options or {}), **TIGHT_TOLERANCES[solver]}
+            t0 = time.perf_counter()
+            try:
+                status2 = solve_model(m, solver, verbose, tight)
+            except SolverFailure:
+                status2 = "failed"
+            t.solve_s = (t.solve_s or 0.0) + time.perf_counter() - t0
+            if status2 in ("optimal", "optimal_inaccurate"):
+                res2 = postprocess(m)
+                fw2 = forward_simulation(m, res2)
+                if fw2["ok"] or fw2["power_balance_rel_error"] < fw["power_balance_rel_error"]:
+                    status, res, fw = status2, res2, fw2
         t.cost = res["costs"]["operational"] + weight * res["costs"]["component"]
         t.status = status
         if not fw["ok"]:
