@@ -197,6 +197,11 @@ class DPResult:
     evals_computed : those actually computed (table-masked controls skipped).
     threads : numba threads the kernels ran with.
     backward_s, forward_s, setup_s : wall times [s].
+    status : "optimal", or "terminal_violated" when the final state lies outside ``window``
+        by more than rounding (``terminal_check``; possible with the penalty method only).
+    terminal_violation : distance of the final state from ``window`` [state unit] (0 inside).
+    notes : what the engine did that the caller should report (a widened window, a violated
+        terminal condition), one sentence each.
     """
 
     method: str
@@ -216,6 +221,9 @@ class DPResult:
     setup_s: float
     evals_computed: int = -1
     threads: int = 0
+    status: str = "optimal"
+    terminal_violation: float = 0.0
+    notes: tuple[str, ...] = ()
 
 
 # --------------------------------------------------------------------------------------------
@@ -285,6 +293,49 @@ def _check_window(window: tuple[float, float], grid: StateGrid) -> tuple[float, 
     return lo_c, hi_c
 
 
+def _penalty_window(window: tuple[float, float], grid: StateGrid
+                    ) -> tuple[tuple[float, float], str | None]:
+    """The window the penalty method can use, and a note if it had to be widened.
+
+    The penalty method's terminal cost is 0 only on grid points inside the window; a window
+    between two grid points (narrower than a step) would make every final state cost the
+    penalty. It is widened to the nearer of the two neighbouring grid points."""
+    lo, hi = window
+    h = grid.step
+    tol = K.TOL_STEPS * h
+    i_a = int(np.floor((hi + tol - grid.lo) / h))
+    if grid.lo + i_a * h >= lo - tol:
+        return window, None  # a grid point lies inside
+    x_a = grid.lo + i_a * h
+    x_b = min(x_a + h, grid.hi)
+    new = (x_a, hi) if lo - x_a <= x_b - hi else (lo, x_b)
+    return new, (
+        f"final window [{lo:.6g}, {hi:.6g}] holds no point of the state grid (step {h:.3g}); "
+        f"the penalty method needs one: widened to [{new[0]:.6g}, {new[1]:.6g}]"
+    )
+
+
+def terminal_check(x_final: float, window: tuple[float, float], grid: StateGrid
+                   ) -> tuple[str, float, str | None]:
+    """(status, violation, note) of a final state against the final window.
+
+    The window is the user's requirement and the grid a numerical choice, so the only slack is
+    rounding (``K.TOL_STEPS`` grid steps, 1e-9): a final state outside the window by more is
+    ``terminal_violated``, whatever the grid step. The penalty method can end there: its
+    terminal cost is interpolated between grid points inside and outside the window, so a final
+    state a few hundredths of a step outside costs a few hundredths of the penalty, which the
+    optimiser may trade for fuel. The boundary-line method clamps to the window."""
+    lo, hi = window
+    v = max(lo - x_final, x_final - hi, 0.0)
+    if v <= K.TOL_STEPS * grid.step:
+        return "optimal", 0.0, None
+    return "terminal_violated", v, (
+        f"final state {x_final:.6g} lies outside the final window [{lo:.6g}, {hi:.6g}] by "
+        f"{v:.3g} ({v / grid.step:.3g} grid steps): not optimal for that window; use the "
+        "boundary-line method (terminal: boundary_line) or a finer state grid"
+    )
+
+
 def _terminal_values(
     xg: np.ndarray,
     tol: float,
@@ -324,7 +375,6 @@ def solve(
     terminal_cost: TerminalCost | None = None,
     grid_mode: Literal["lines", "fixed"] = "lines",
     forward_margin_cells: int | None = None,
-    reach_samples: int = 9,
     line_samples: int = 33,
     store_dtype=None,
     threads: int | Literal["auto"] | None = "auto",
@@ -343,7 +393,6 @@ def solve(
     forward_margin_cells : if set, grid points farther than this many cells outside the range
         reachable from x0 are not computed (per-stage feasible bounds; see docs/dp.md). With the
         line method the lines always bound the computed range.
-    reach_samples : states sampled per stage for the forward-reachable range and the diagnosis.
     line_samples : states sampled per stage to locate the boundary lines before bisection.
     store_dtype : dtype of the stored cost-to-go (default float64 up to 512 MB, else float32).
     threads : numba threads for this solve; None keeps numba's setting; "auto" (default) keeps
@@ -366,13 +415,17 @@ def solve(
         try:
             return solve(problem, window, method=method, penalty=penalty,
                          terminal_cost=terminal_cost, grid_mode=grid_mode,
-                         forward_margin_cells=forward_margin_cells, reach_samples=reach_samples,
+                         forward_margin_cells=forward_margin_cells,
                          line_samples=line_samples, store_dtype=store_dtype, threads=None)
         finally:
             numba.set_num_threads(before)
     t0 = time.perf_counter()
     grid, tab, tr = problem.grid, problem.tables, problem.transition
     window = _check_window(window, grid)
+    notes: list[str] = []
+    if method == "penalty":
+        window, note = _penalty_window(window, grid)
+        notes += [note] if note else []
     n_stages, n_m, n_u = tab.drive.shape
     if problem.modes.n != n_m:
         raise ValueError(f"{problem.modes.n} modes but stage tables have {n_m}")
@@ -390,11 +443,12 @@ def solve(
     # 1. forward-reachable range from x0 (and the diagnosis if it dies out)
     reach_lo = np.empty(n_stages + 1)
     reach_hi = np.empty(n_stages + 1)
-    reach_modes = np.zeros((n_stages + 1, n_m), dtype=np.bool_)
+    mode_lo = np.empty((n_stages + 1, n_m))
+    mode_hi = np.empty((n_stages + 1, n_m))
     hist = np.zeros(K.N_REASONS, dtype=np.int64)
     dead = K.forward_reach(
         tr.kind, drive, reason, dt_over_q, *common, float(problem.x0), int(problem.mode0),
-        allowed, int(reach_samples), reach_lo, reach_hi, reach_modes, hist,
+        allowed, reach_lo, reach_hi, mode_lo, mode_hi, hist,
     )
     if dead >= 0:
         raise InfeasibleDesign(
@@ -493,7 +547,12 @@ def solve(
     total = float(sc.sum())
     if terminal_cost is not None:
         total += float(np.asarray(terminal_cost(xs[-1:], int(ms[-1])), float)[0])
+    status, violation, note = terminal_check(float(xs[-1]), window, grid)
+    notes += [note] if note else []
     return DPResult(
+        status=status,
+        terminal_violation=violation,
+        notes=tuple(notes),
         method=method,
         x=xs,
         mode=ms,
@@ -512,6 +571,23 @@ def solve(
         forward_s=t3 - t2,
         setup_s=t1 - t0,
     )
+
+
+def diagnostics(res: DPResult) -> dict:
+    """The engine's bookkeeping a formulation puts in ``Solution.extra`` (docs/dp.md)."""
+    out = {"dp_method": res.method, "dp_evals": res.evals, "dp_backward_s": res.backward_s,
+           "dp_forward_s": res.forward_s, "final_window": list(res.window),
+           "dp_status": res.status}
+    if res.notes:
+        out["dp_notes"] = list(res.notes)
+    if res.status != "optimal":
+        out["terminal_violation"] = res.terminal_violation
+    return out
+
+
+def with_notes(message: str, res: DPResult) -> str:
+    """A solution message followed by the engine's notes (widened window, violation)."""
+    return "; ".join([message, *res.notes])
 
 
 def solve_family(
@@ -613,7 +689,23 @@ def _np_lines(problem: CallbackProblem, window, lines_lo, lines_hi, n_samples=33
             if ok.any():
                 break
         else:
-            return k
+            # narrower than a grid step: kernels._narrow_lines
+            def reaches(lo, hi):
+                return hi >= t_lo and hi >= lo
+
+            def stays(lo, hi):
+                return not (lo <= t_hi and hi >= lo)
+
+            e_lo, e_hi = extremes(k, np.array([g.lo, g.hi]))
+            if not reaches(e_lo[1], e_hi[1]):
+                return k
+            xl = g.lo if reaches(e_lo[0], e_hi[0]) else bisect(k, g.lo, g.hi, reaches)[1]
+            xh = g.hi if not stays(e_lo[1], e_hi[1]) else bisect(k, xl, g.hi, stays)[0]
+            m_lo, m_hi = extremes(k, np.array([0.5 * (xl + xh)]))
+            if xh < xl or not (m_hi[0] >= m_lo[0] and m_hi[0] >= t_lo and m_lo[0] <= t_hi):
+                return k
+            lines_lo[k], lines_hi[k] = xl, xh
+            continue
         first = int(np.argmax(ok))
         after = np.flatnonzero(~ok[first:])
         inside = xs[first]
@@ -643,6 +735,10 @@ def solve_numpy(
     t0 = time.perf_counter()
     g = problem.grid
     window = _check_window(window, g)
+    notes: list[str] = []
+    if method == "penalty":
+        window, note = _penalty_window(window, g)
+        notes += [note] if note else []
     n, n_m = problem.n_stages, problem.modes.n
     allowed, switch = problem.modes.allowed, problem.modes.switch_cost
     use_lines = method == "line"
@@ -701,7 +797,12 @@ def solve_numpy(
     total = float(sc.sum())
     if terminal_cost is not None:
         total += float(np.asarray(terminal_cost(xs[-1:], int(ms[-1])), float)[0])
+    status, violation, note = terminal_check(float(xs[-1]), window, g)
+    notes += [note] if note else []
     return DPResult(
+        status=status,
+        terminal_violation=violation,
+        notes=tuple(notes),
         method=method, x=xs, mode=ms, u_index=js, u=np.asarray(problem.u, float)[js],
         stage_cost=sc, total_cost=total, cost_to_go_x0=j0, lines=(lines_lo, lines_hi),
         reach=(np.full(n + 1, np.nan), np.full(n + 1, np.nan)), window=window, evals=evals,

@@ -394,6 +394,66 @@ def _in_window(lo, hi, t_lo, t_hi):
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
+def _narrow_lines(
+    k, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg,
+    x_min, x_max, h, all_modes, t_lo, t_hi,
+):
+    """Ends of the set of states that reach [t_lo, t_hi] in one step, found without a state
+    inside it: for a set narrower than the sampling (a window narrower than a grid step when
+    every control leads to about the same next state, e.g. at standstill with the engine
+    off). With next states non-decreasing in the state, the lower end is the first state whose
+    highest next state reaches t_lo, the upper end the last whose lowest next state stays
+    below t_hi: two bisections over the whole state range. Returns (lower, upper, found)."""
+    lo, hi = _extreme_next(k, x_max, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp,
+                           eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+    if not (hi >= lo and hi >= t_lo):
+        return x_min, x_max, False
+    lo, hi = _extreme_next(k, x_min, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp,
+                           eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+    if hi >= lo and hi >= t_lo:
+        xl = x_min
+    else:
+        a = x_min
+        b = x_max
+        for _ in range(200):
+            c = 0.5 * (a + b)
+            if c <= a or c >= b:
+                break
+            lo_c, hi_c = _extreme_next(k, c, kind, drive, reason, dq, bp, voc_bp, rdis_bp,
+                                       rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
+                                       h, all_modes)
+            if hi_c >= t_lo and hi_c >= lo_c:
+                b = c
+            else:
+                a = c
+        xl = b
+    lo, hi = _extreme_next(k, x_max, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp,
+                           eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+    if hi >= lo and lo <= t_hi:
+        xh = x_max
+    else:
+        a = xl
+        b = x_max
+        for _ in range(200):
+            c = 0.5 * (a + b)
+            if c <= a or c >= b:
+                break
+            lo_c, hi_c = _extreme_next(k, c, kind, drive, reason, dq, bp, voc_bp, rdis_bp,
+                                       rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
+                                       h, all_modes)
+            if lo_c <= t_hi and hi_c >= lo_c:
+                a = c
+            else:
+                b = c
+        xh = a
+    if xh < xl:
+        return x_min, x_max, False
+    lo, hi = _extreme_next(k, 0.5 * (xl + xh), kind, drive, reason, dq, bp, voc_bp, rdis_bp,
+                           rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+    return xl, xh, _in_window(lo, hi, t_lo, t_hi)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
 def boundary_lines(
     kind, drive, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg,
     x_min, h, n_x, final_lo, final_hi, n_samples, lines_lo, lines_hi,
@@ -404,7 +464,8 @@ def boundary_lines(
     reached in one step, lines_hi[k] the highest. The set of such states is taken to be an
     interval (continuous-like controls, next state non-decreasing in x, as for a battery):
     ``n_samples`` states (then every grid point if none qualifies) locate a point inside it,
-    and bisection on the highest (lowest) feasible next state finds its ends. Modes are treated
+    and bisection on the highest (lowest) feasible next state finds its ends; a set that no
+    grid point falls in (narrower than a grid step) is located by ``_narrow_lines``. Modes are treated
     as free (the lines are an outer bound when transitions are restricted). Returns the stage
     at which no state can reach the window, or -1.
     """
@@ -442,7 +503,14 @@ def boundary_lines(
             below = -np.inf
             above = np.inf
         if np.isnan(inside):
-            return k
+            xl, xh, found = _narrow_lines(k, kind, drive, reason, dq, bp, voc_bp, rdis_bp,
+                                          rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
+                                          h, all_modes, t_lo, t_hi)
+            if not found:
+                return k
+            lines_lo[k] = xl
+            lines_hi[k] = xh
+            continue
         # lower line: bisection on "the highest next state reaches t_lo"
         if below == -np.inf:
             xl = x_min
@@ -485,83 +553,129 @@ def boundary_lines(
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
+def _feasible_end(kind, x_inf, x_ok, p, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis,
+                  i_max_chg, dt_over_q):
+    """The state nearest ``x_inf`` between ``x_inf`` (control infeasible there) and ``x_ok``
+    (feasible there) at which the control is feasible, and its next state (bisection)."""
+    a = x_inf
+    b = x_ok
+    voc, rd, rc = battery_terms(b, bp, voc_bp, rdis_bp, rchg_bp)
+    xb, _ = transition(kind, b, p, voc, rd, rc, eta_chg, i_max_dis, i_max_chg, dt_over_q)
+    for _ in range(80):
+        c = 0.5 * (a + b)
+        if c == a or c == b:
+            break
+        voc, rd, rc = battery_terms(c, bp, voc_bp, rdis_bp, rchg_bp)
+        xc, rs = transition(kind, c, p, voc, rd, rc, eta_chg, i_max_dis, i_max_chg, dt_over_q)
+        if rs == 0:
+            b = c
+            xb = xc
+        else:
+            a = c
+    return b, xb
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
 def forward_reach(
     kind, drive, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg,
-    x_min, h, n_x, x0, mode0, allowed, n_samples, reach_lo, reach_hi, reach_modes, hist,
+    x_min, h, n_x, x0, mode0, allowed, reach_lo, reach_hi, mode_lo, mode_hi, hist,
 ):
-    """Range of states (and set of modes) reachable from (x0, mode0), stage by stage.
+    """Range of states reachable from (x0, mode0), per stage and per mode (interval hulls).
 
-    Each stage samples ``n_samples`` states evenly over the current range (ends included) and
-    every allowed (mode, control); the next range spans the feasible next states. Returns the
-    first stage with no feasible control from any sampled reachable state (then ``hist`` counts
-    the reason codes met there), or -1.
+    ``mode_lo[k, m]``, ``mode_hi[k, m]`` bound the states in which mode m can be entered at
+    stage k (+inf / -inf: mode m unreachable); ``reach_lo``, ``reach_hi`` are their hull over
+    the modes. Per stage and next mode mp, the states it can be chosen from lie in
+    [s_lo, s_hi] (hull of the allowed previous modes); for every control of mp the next state
+    is non-decreasing in the state (the premise the boundary lines share; docs/dp.md, "Forward
+    reach"), so the image of [s_lo, s_hi] is the interval between the images of its ends. A
+    control infeasible at one end (current or power limit) and feasible at the other has its
+    feasibility threshold located by bisection; the image is then clipped to the state grid
+    (a next state outside it is infeasible, not clamped). Two transitions per control and
+    stage, plus the bisections: exact bounds of the reachable hull, not samples.
+
+    Returns the first stage with no feasible control from any reachable state (then ``hist``
+    counts the reason codes met at the ends of the reachable ranges), or -1.
     """
     n_stages = drive.shape[0]
     n_m = drive.shape[1]
     n_u = drive.shape[2]
     x_max = x_min + (n_x - 1) * h
     tol = TOL_STEPS * h
+    for m in range(n_m):
+        mode_lo[0, m] = np.inf
+        mode_hi[0, m] = -np.inf
+    mode_lo[0, mode0] = x0
+    mode_hi[0, mode0] = x0
     reach_lo[0] = x0
     reach_hi[0] = x0
-    reach_modes[0, :] = False
-    reach_modes[0, mode0] = True
     for k in range(n_stages):
-        nxt_ok = np.zeros(n_m, dtype=np.bool_)
-        for m in range(n_m):
-            if reach_modes[k, m]:
-                for mp in range(n_m):
-                    if allowed[m, mp]:
-                        nxt_ok[mp] = True
-        lo = np.inf
-        hi = -np.inf
-        ns = n_samples if reach_hi[k] > reach_lo[k] else 1
-        mp_reached = np.zeros(n_m, dtype=np.bool_)
-        for s in range(ns):
-            if ns == 1:
-                x = reach_lo[k]
-            else:
-                x = reach_lo[k] + (reach_hi[k] - reach_lo[k]) * s / (ns - 1)
-            voc, rd, rc = battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp)
-            for mp in range(n_m):
-                if not nxt_ok[mp]:
-                    continue
+        dq = dt_over_q[k]
+        lo_all = np.inf
+        hi_all = -np.inf
+        for mp in range(n_m):
+            s_lo = np.inf
+            s_hi = -np.inf
+            for m in range(n_m):
+                if allowed[m, mp] and mode_lo[k, m] <= mode_hi[k, m]:
+                    s_lo = min(s_lo, mode_lo[k, m])
+                    s_hi = max(s_hi, mode_hi[k, m])
+            lo = np.inf
+            hi = -np.inf
+            if s_lo <= s_hi:
+                voc_a, rd_a, rc_a = battery_terms(s_lo, bp, voc_bp, rdis_bp, rchg_bp)
+                voc_b, rd_b, rc_b = battery_terms(s_hi, bp, voc_bp, rdis_bp, rchg_bp)
                 for j in range(n_u):
                     if reason[k, mp, j] != 0:
                         continue
-                    xn, rs = transition(kind, x, drive[k, mp, j], voc, rd, rc, eta_chg,
-                                        i_max_dis, i_max_chg, dt_over_q[k])
-                    if rs != 0 or xn < x_min - tol or xn > x_max + tol:
+                    p = drive[k, mp, j]
+                    xa, ra = transition(kind, s_lo, p, voc_a, rd_a, rc_a, eta_chg, i_max_dis,
+                                        i_max_chg, dq)
+                    xb, rb = transition(kind, s_hi, p, voc_b, rd_b, rc_b, eta_chg, i_max_dis,
+                                        i_max_chg, dq)
+                    if ra != 0 and rb != 0:
                         continue
-                    lo = min(lo, xn)
-                    hi = max(hi, xn)
-                    mp_reached[mp] = True
-        if hi < lo:
-            # diagnose: count every reason met at this stage
-            for s in range(ns):
-                if ns == 1:
-                    x = reach_lo[k]
-                else:
-                    x = reach_lo[k] + (reach_hi[k] - reach_lo[k]) * s / (ns - 1)
-                voc, rd, rc = battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp)
-                for mp in range(n_m):
-                    if not nxt_ok[mp]:
+                    if ra != 0:
+                        _, xa = _feasible_end(kind, s_lo, s_hi, p, bp, voc_bp, rdis_bp, rchg_bp,
+                                              eta_chg, i_max_dis, i_max_chg, dq)
+                    elif rb != 0:
+                        _, xb = _feasible_end(kind, s_hi, s_lo, p, bp, voc_bp, rdis_bp, rchg_bp,
+                                              eta_chg, i_max_dis, i_max_chg, dq)
+                    a = min(xa, xb)
+                    b = max(xa, xb)
+                    if b < x_min - tol or a > x_max + tol:
                         continue
-                    for j in range(n_u):
-                        r0 = reason[k, mp, j]
-                        if r0 != 0:
-                            hist[r0] += 1
-                            continue
-                        xn, rs = transition(kind, x, drive[k, mp, j], voc, rd, rc, eta_chg,
-                                            i_max_dis, i_max_chg, dt_over_q[k])
-                        if rs != 0:
-                            hist[rs] += 1
-                        else:
-                            hist[REASON_STATE_BOUNDS] += 1
+                    lo = min(lo, max(a, x_min))
+                    hi = max(hi, min(b, x_max))
+            mode_lo[k + 1, mp] = lo
+            mode_hi[k + 1, mp] = hi
+            if lo <= hi:
+                lo_all = min(lo_all, lo)
+                hi_all = max(hi_all, hi)
+        if hi_all < lo_all:
+            # diagnose: every reason met at the ends of the reachable ranges
+            for mp in range(n_m):
+                for m in range(n_m):
+                    if not (allowed[m, mp] and mode_lo[k, m] <= mode_hi[k, m]):
+                        continue
+                    for side in range(2):
+                        x = mode_lo[k, m] if side == 0 else mode_hi[k, m]
+                        voc, rd, rc = battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp)
+                        for j in range(n_u):
+                            r0 = reason[k, mp, j]
+                            if r0 != 0:
+                                hist[r0] += 1
+                                continue
+                            xn, rs = transition(kind, x, drive[k, mp, j], voc, rd, rc,
+                                                eta_chg, i_max_dis, i_max_chg, dq)
+                            if rs != 0:
+                                hist[rs] += 1
+                            else:
+                                hist[REASON_STATE_BOUNDS] += 1
+            reach_lo[k + 1] = reach_lo[k]
+            reach_hi[k + 1] = reach_hi[k]
             return k
-        reach_lo[k + 1] = max(lo, x_min)
-        reach_hi[k + 1] = min(hi, x_max)
-        for mp in range(n_m):
-            reach_modes[k + 1, mp] = mp_reached[mp]
+        reach_lo[k + 1] = lo_all
+        reach_hi[k + 1] = hi_all
     return -1
 
 

@@ -180,6 +180,7 @@ def dpm_parallel_params(study: Study, cycle: Cycle):
         soc0=soc0,
         soc_final=(lo, hi),
         penalty=float(study.solver.options.get("penalty_kg", 1000.0)),
+        aux_power_W=veh.auxiliary_power_w,
     )
 
 

@@ -21,7 +21,9 @@ from hevstudy.dp.engine import (
     StageTables,
     StateGrid,
     TabulatedProblem,
+    diagnostics,
     solve,
+    with_notes,
 )
 from hevstudy.results.solution import Solution
 
@@ -80,6 +82,7 @@ class DpmParallelParams:
     soc0: float
     soc_final: tuple[float, float]
     penalty: float  # DPM's MyInf [kg]
+    aux_power_W: float = 0.0  # electrical auxiliary load on the battery [W] (hev.m has none)
 
     @classmethod
     def from_reference_json(cls, path: str | Path) -> DpmParallelParams:
@@ -137,7 +140,8 @@ def stage_signals(p: DpmParallelParams, u: np.ndarray) -> dict[str, np.ndarray]:
     """Every per-stage, per-control quantity of hev.m, arrays of shape (N, n_u).
 
     Returns wg [rad/s], Ttot, Tm, Te, Tbrake [Nm], fuel_kg (per step), Pm (motor electrical
-    power, the battery power) [W], reason (int8 codes of REASON_NAMES, 0 = feasible).
+    power) [W], Pb (battery terminal power: Pm + the auxiliary load, which the battery carries
+    also at standstill) [W], reason (int8 codes of REASON_NAMES, 0 = feasible).
     """
     v = p.speed_mps[:, None]
     a = p.accel_mps2[:, None]
@@ -179,7 +183,7 @@ def stage_signals(p: DpmParallelParams, u: np.ndarray) -> dict[str, np.ndarray]:
     Tm, Te, Tb, fuel, Pm = (np.where(zero, 0.0, q) for q in (Tm, Te, Tb, fuel, Pm))
     wg = np.broadcast_to(wg, Ttot.shape)
     return {"wg": wg, "Ttot": Ttot, "Tm": Tm, "Te": Te, "Tbrake": Tb, "fuel_kg": fuel,
-            "Pm": Pm, "reason": reason}
+            "Pm": Pm, "Pb": Pm + p.aux_power_W, "reason": reason}
 
 
 def build_problem(
@@ -194,7 +198,7 @@ def build_problem(
     sig = stage_signals(p, u)
     n = p.speed_mps.size
     tables = StageTables(
-        drive=sig["Pm"][:, None, :],
+        drive=sig["Pb"][:, None, :],
         cost=sig["fuel_kg"][:, None, :],
         reason=sig["reason"][:, None, :],
         dt_s=np.full(n, p.dt_s),
@@ -239,11 +243,11 @@ def to_solution(p: DpmParallelParams, res: DPResult, sig: dict[str, np.ndarray],
         "T_engine_Nm": per_stage(sig["Te"]),
         "T_motor_Nm": per_stage(sig["Tm"]),
         "T_brake_Nm": per_stage(sig["Tbrake"]),
-        "P_battery_kw": per_stage(sig["Pm"]) / 1000.0,
+        "P_battery_kw": per_stage(sig["Pb"]) / 1000.0,
     }
     return Solution(
         method="dp",
-        status="optimal",
+        status=res.status,
         fuel_l_per_100km=fuel_kg / FUEL_DENSITY_KG_PER_L / dist_km * 100.0,
         solve_time_s=solve_time_s,
         trajectories=traj,
@@ -252,14 +256,11 @@ def to_solution(p: DpmParallelParams, res: DPResult, sig: dict[str, np.ndarray],
             "final_soc": float(res.x[-1]),
             "gear_shifts": 0,
             "engine_starts": starts,
-            "dp_method": res.method,
             "dp_grid": [int(sig["grid_n_soc"]), int(res.u.size and sig["Pm"].shape[1])],
-            "dp_evals": res.evals,
-            "dp_backward_s": res.backward_s,
-            "dp_forward_s": res.forward_s,
-            "final_window": list(res.window),
+            "aux_power_w": p.aux_power_W,
+            **diagnostics(res),
         },
-        message=f"DPM parallel HEV, DP ({res.method})",
+        message=with_notes(f"DPM parallel HEV, DP ({res.method})", res),
     )
 
 

@@ -43,8 +43,10 @@ from hevstudy.dp.engine import (
     StageTables,
     StateGrid,
     TabulatedProblem,
+    diagnostics,
     solve,
     solve_family,
+    with_notes,
 )
 from hevstudy.dp.formulations.dpm_parallel import bilinear, interp_extrap
 from hevstudy.errors import InfeasibleDesign
@@ -113,7 +115,8 @@ class P2Params:
     u_min: float = -1.0
     penalty_g: float = 1e5
     final_soc_targets: tuple[float, ...] = field(default=())
-    final_soc_tolerance: float = 5e-4  # a target t means the window [t, t + tol]
+    final_soc_tolerance: float = 5e-4  # a target t means the window [t, t + tol]: gridded
+    # controls cannot hit a point
     fuel_density_kg_per_l: float = 0.745
 
     @property
@@ -123,21 +126,6 @@ class P2Params:
     @property
     def distance_m(self) -> float:
         return float(np.sum(self.speed_mps) * self.dt_s)
-
-
-def widen(window: tuple[float, float], lo_bound: float, hi_bound: float, n_soc: int
-          ) -> tuple[float, float]:
-    """A final window at least one SOC grid step wide (1.001 steps), kept inside the bounds.
-
-    Work-around for the engine's boundary-line search (``kernels.boundary_lines``): it samples
-    grid states, so a set of predecessor states narrower than a grid step is missed when every
-    control leads to the same next state (standstill, engine off: only the auxiliary load)."""
-    lo, hi = float(window[0]), float(window[1])
-    step = 1.001 * (hi_bound - lo_bound) / (n_soc - 1)
-    if hi - lo >= step:
-        return lo, hi
-    hi = min(lo + step, hi_bound)
-    return max(hi - step, lo_bound), hi
 
 
 def split_grid(n_u: int, u_min: float = -1.0) -> np.ndarray:
@@ -283,20 +271,16 @@ def to_solution(p: P2Params, res: DPResult, sig: dict[str, np.ndarray], n_soc: i
         "engine_starts": starts,
         "initial_gear": int(res.mode[0] // 2 + 1),
         "initial_engine_on": bool(res.mode[0] % 2),
-        "dp_method": res.method,
         "dp_grid": [int(n_soc), int(sig["Pb"].shape[2]), int(sig["Pb"].shape[1])],
-        "dp_evals": res.evals,
-        "dp_backward_s": res.backward_s,
-        "dp_forward_s": res.forward_s,
-        "final_window": list(res.window),
+        **diagnostics(res),
     }
     if family is not None:
         extra["family"] = family
     return Solution(
-        method="dp", status="optimal",
+        method="dp", status=res.status,
         fuel_l_per_100km=fuel_g / 1000.0 / p.fuel_density_kg_per_l / dist_km * 100.0,
         solve_time_s=solve_time_s, trajectories=traj, extra=extra,
-        message=f"P2 parallel HEV (SOC x gear x engine), DP ({res.method})",
+        message=with_notes(f"P2 parallel HEV (SOC x gear x engine), DP ({res.method})", res),
     )
 
 
@@ -313,8 +297,7 @@ def solve_family_fuel(p: P2Params, problem: TabulatedProblem, sig: dict[str, np.
             out.append({"final_soc": t, "fuel_g": None, "status": "outside the SOC window"})
             continue
         feasible_t.append(t)
-        windows.append(widen((t, min(t + tol, p.soc_max)), p.soc_min, p.soc_max,
-                             problem.grid.n))
+        windows.append((t, min(t + tol, p.soc_max)))
     results: list[DPResult | str] = []
     try:
         results = list(solve_family(problem, windows, method=method, **kwargs))
@@ -332,9 +315,11 @@ def solve_family_fuel(p: P2Params, problem: TabulatedProblem, sig: dict[str, np.
             continue
         fuel = float(sig["fuel_g"][np.arange(n), r.mode[1:], r.u_index].sum())
         shifts, starts = count_switches(r.mode)
-        out.append({"final_soc": t, "fuel_g": fuel, "status": "optimal",
-                    "reached_soc": float(r.x[-1]), "gear_shifts": shifts,
-                    "engine_starts": starts})
+        entry = {"final_soc": t, "fuel_g": fuel, "status": r.status,
+                 "reached_soc": float(r.x[-1]), "gear_shifts": shifts, "engine_starts": starts}
+        if r.notes:
+            entry["message"] = "; ".join(r.notes)
+        out.append(entry)
     return sorted(out, key=lambda d: d["final_soc"])
 
 
@@ -345,8 +330,7 @@ def solve_p2(p: P2Params, n_soc: int = 201, n_u: int = 21, method: Method = "lin
     t0 = time.perf_counter()
     problem, sig = build_problem(p, n_soc, n_u)
     kwargs.setdefault("penalty", p.penalty_g)
-    res = solve(problem, widen(p.soc_final, p.soc_min, p.soc_max, n_soc), method=method,
-                **kwargs)
+    res = solve(problem, p.soc_final, method=method, **kwargs)
     family = (solve_family_fuel(p, problem, sig, method, **kwargs)
               if p.final_soc_targets else None)
     return to_solution(p, res, sig, n_soc, time.perf_counter() - t0, family)

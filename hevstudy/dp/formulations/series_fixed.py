@@ -103,8 +103,8 @@ def solve_series_fixed(p: Problem, n_x: int = 401, n_u: int = 101) -> Solution:
     problem, sig = build_problem(p, n_x, n_u)
     x0 = problem.x0
     step = problem.grid.step
-    # final energy in [E0, E0 + one grid step]: charge-sustaining, never below the start (a
-    # narrower window is missed when the last stages move every state by the same amount)
+    # final energy in [E0, E0 + one grid step]: charge-sustaining, never below the start; a
+    # window, not a point, because gridded controls cannot hit a point
     res = solve(problem, (x0, x0 + step), method="line", grid_mode="fixed")
     fuel_kwh = float(res.stage_cost.sum())
     eco = p.economy
@@ -120,7 +120,7 @@ def solve_series_fixed(p: Problem, n_x: int = 401, n_u: int = 101) -> Solution:
         "P_fuel_kw": np.append(sig["fuel_w"][kk, res.u_index] / KW, 0.0),
     }
     return Solution(
-        method="dp", status="optimal",
+        method="dp", status=res.status, message="; ".join(res.notes),
         costs_eur_per_100km={"operational": op, "component": 0.0, "total": op},
         fuel_l_per_100km=fuel_l / km100, solve_time_s=time.perf_counter() - t0, trajectories=traj,
         extra={"fuel_kwh": fuel_kwh, "final_energy_kwh": float(res.x[-1]), "dp_grid": [n_x, n_u],

@@ -36,7 +36,9 @@ from hevstudy.dp.engine import (
     StageTables,
     StateGrid,
     TabulatedProblem,
+    diagnostics,
     solve,
+    with_notes,
 )
 from hevstudy.errors import InfeasibleDesign
 from hevstudy.powertrain import rules
@@ -94,12 +96,6 @@ class RacingParams:
         with a gridded control), clipped to the SOC bounds."""
         lo = min(max(t, self.soc_min), self.soc_max)
         return lo, min(lo + self.final_soc_tolerance, self.soc_max)
-
-    def window(self, w: tuple[float, float], n_soc: int) -> tuple[float, float]:
-        """``w`` widened to one SOC grid step if narrower (see ``p2.widen``)."""
-        from hevstudy.dp.formulations.p2 import widen
-
-        return widen(w, self.soc_min, self.soc_max, n_soc)
 
     @property
     def n(self) -> int:
@@ -225,7 +221,7 @@ def rule_based_run(p: RacingParams, preq: np.ndarray, grid_W: np.ndarray,
 
 def _dp(p: RacingParams, problem: TabulatedProblem, window, method, **kw) -> DPResult:
     kw.setdefault("penalty", p.penalty_g)
-    return solve(problem, p.window(window, problem.grid.n), method=method, **kw)
+    return solve(problem, window, method=method, **kw)
 
 
 def _table_of(p: RacingParams, res: DPResult, preq: np.ndarray) -> dict[str, float]:
@@ -255,7 +251,7 @@ def endurance(p: RacingParams, problem: TabulatedProblem, preq: np.ndarray, meth
         out.update({"feasible": False, "message": str(exc)})
         return out
     tab = _table_of(p, res, preq)
-    out.update({"final_soc": float(res.x[-1]),
+    out.update({"dp_status": res.status, "final_soc": float(res.x[-1]),
                 "laps_reached": laps_reached(p, p.soc0 - float(res.x[-1])), "table": tab})
     return out
 
@@ -273,6 +269,7 @@ def _baseline(p: RacingParams, problem: TabulatedProblem, preq: np.ndarray,
     try:
         same = _dp(p, problem, p.target_window(rb["soc_final"]), method)
         st = _table_of(p, same, preq)
+        st["dp_status"] = same.status
         rb["dp_same_final_soc"] = st
         rb["dp_fuel_saving"] = 1.0 - st["fuel_kg"] / rb["fuel_kg"] if rb["fuel_kg"] else None
     except InfeasibleDesign as exc:
@@ -316,13 +313,9 @@ def solve_series_racing(p: RacingParams, n_soc: int = 401, n_u: int = 11,
         "laps": p.laps,
         "laps_reached": laps_reached(p, p.soc0 - float(res.x[-1])),
         "egu_fuel_model": p.egu_fuel_desc,
-        "dp_method": res.method,
         "dp_grid": [int(n_soc), int(grid_W.size)],
-        "dp_evals": res.evals,
-        "dp_backward_s": res.backward_s,
-        "dp_forward_s": res.forward_s,
         "dp_solve_s": t_dp,
-        "final_window": list(res.window),
+        **diagnostics(res),
         "highest_reachable_final_soc": float(res.reach[1][-1]),
         "lowest_reachable_final_soc": float(res.reach[0][-1]),
     }
@@ -341,10 +334,10 @@ def solve_series_racing(p: RacingParams, n_soc: int = 401, n_u: int = 11,
     if p.target_laps is not None:
         extra["endurance"] = endurance(p, problem, preq, method, float(res.reach[1][-1]))
     return Solution(
-        method="dp", status="optimal",
+        method="dp", status=res.status,
         fuel_l_per_100km=fuel_g / 1000.0 / p.fuel_density_kg_per_l / (p.distance_m / 1e5),
         solve_time_s=time.perf_counter() - t0, trajectories=traj, extra=extra,
-        message="series racing HEV (SOC; EGU power), DP (" + res.method + ")",
+        message=with_notes("series racing HEV (SOC; EGU power), DP (" + res.method + ")", res),
     )
 
 

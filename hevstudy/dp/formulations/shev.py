@@ -9,7 +9,8 @@ Model, per 1 s stage k = 0..N-1 with the cycle's speed v_k and acceleration a_k 
 * motor efficiency ``eta(w, T)`` bilinear with linear extrapolation over the map; electrical
   power ``P_m = T w / eta`` (T >= 0) or ``T w eta`` (T < 0) [W];
 * genset: ``P_g = u P_g,max``, fuel ``c0 u^2 + c1 u + c2`` [g/s], burnt even at u = 0;
-* battery power ``P_b = P_m - P_g``; one resistance for charge and discharge, no current limit.
+* battery power ``P_b = P_m + P_aux - P_g`` (``aux_power_W``, 0 in the reference);
+  one resistance for charge and discharge, no current limit.
 """
 
 from __future__ import annotations
@@ -27,7 +28,9 @@ from hevstudy.dp.engine import (
     StageTables,
     StateGrid,
     TabulatedProblem,
+    diagnostics,
     solve,
+    with_notes,
 )
 from hevstudy.dp.formulations.dpm_parallel import FUEL_DENSITY_KG_PER_L
 from hevstudy.results.solution import Solution
@@ -61,6 +64,7 @@ class ShevParams:
     soc0: float
     soc_final: tuple[float, float]
     penalty: float  # [g]
+    aux_power_W: float = 0.0  # electrical auxiliary load on the battery [W]
 
     @classmethod
     def from_reference_json(cls, path: str | Path) -> ShevParams:
@@ -110,7 +114,7 @@ def build_problem(p: ShevParams, n_soc: int = 801, n_u: int = 81) -> TabulatedPr
     u = np.linspace(0.0, 1.0, n_u)
     n = p.speed_mps.size
     Pm = motor_power(p)
-    Pb = Pm[:, None] - u[None, :] * p.genset_max_power_W
+    Pb = Pm[:, None] + p.aux_power_W - u[None, :] * p.genset_max_power_W
     fuel = np.polyval(p.fuel_poly_g_per_s, u) * p.dt_s
     tables = StageTables(
         drive=Pb[:, None, :],
@@ -146,14 +150,12 @@ def solve_shev(p: ShevParams, n_soc: int = 801, n_u: int = 81, method: Method = 
         "P_battery_kw": np.append(Pb / 1000.0, 0.0),
     }
     return Solution(
-        method="dp", status="optimal",
+        method="dp", status=res.status,
         fuel_l_per_100km=fuel_g / 1000.0 / FUEL_DENSITY_KG_PER_L / dist_km * 100.0,
         solve_time_s=time.perf_counter() - t0, trajectories=traj,
         extra={"fuel_g": fuel_g, "final_soc": float(res.x[-1]), "gear_shifts": 0,
-               "engine_starts": 0, "dp_method": res.method, "dp_grid": [n_soc, n_u],
-               "dp_evals": res.evals, "dp_backward_s": res.backward_s,
-               "dp_forward_s": res.forward_s, "final_window": list(res.window)},
-        message="series HEV on WLTC3, DP (genset always on)",
+               "engine_starts": 0, "dp_grid": [n_soc, n_u], **diagnostics(res)},
+        message=with_notes("series HEV on WLTC3, DP (genset always on)", res),
     )
 
 
