@@ -577,7 +577,8 @@ def diagnostics(res: DPResult) -> dict:
     """The engine's bookkeeping a formulation puts in ``Solution.extra`` (docs/dp.md)."""
     out = {"dp_method": res.method, "dp_evals": res.evals, "dp_backward_s": res.backward_s,
            "dp_forward_s": res.forward_s, "final_window": list(res.window),
-           "dp_status": res.status}
+           "dp_status": res.status,
+           "reachable_final_state": [float(res.reach[0][-1]), float(res.reach[1][-1])]}
     if res.notes:
         out["dp_notes"] = list(res.notes)
     if res.status != "optimal":
