@@ -150,7 +150,10 @@ def test_reach_at_the_grid_bound_is_not_stuck_above_it():
 # --------------------------------------------------------------------------------------------
 
 
-def additive(cost, drive, x0, grid=StateGrid(0.0, 1.0, 11)):
+GRID_0_1 = StateGrid(0.0, 1.0, 11)
+
+
+def additive(cost, drive, x0, grid=GRID_0_1):
     cost, drive = np.asarray(cost, float)[:, None, :], np.asarray(drive, float)[:, None, :]
     n, _, n_u = cost.shape
     tab = StageTables(drive=drive, cost=cost, reason=np.zeros(cost.shape, np.int8),

@@ -691,10 +691,10 @@ def _np_lines(problem: CallbackProblem, window, lines_lo, lines_hi, n_samples=33
                 break
         else:
             # narrower than a grid step: kernels._narrow_lines
-            def reaches(lo, hi):
+            def reaches(lo, hi, t_lo=t_lo):
                 return hi >= t_lo and hi >= lo
 
-            def stays(lo, hi):
+            def stays(lo, hi, t_hi=t_hi):
                 return not (lo <= t_hi and hi >= lo)
 
             e_lo, e_hi = extremes(k, np.array([g.lo, g.hi]))

@@ -665,8 +665,8 @@ def forward_reach(
                             if r0 != 0:
                                 hist[r0] += 1
                                 continue
-                            xn, rs = transition(kind, x, drive[k, mp, j], voc, rd, rc,
-                                                eta_chg, i_max_dis, i_max_chg, dq)
+                            _, rs = transition(kind, x, drive[k, mp, j], voc, rd, rc,
+                                               eta_chg, i_max_dis, i_max_chg, dq)
                             if rs != 0:
                                 hist[rs] += 1
                             else:
