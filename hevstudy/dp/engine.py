@@ -192,7 +192,9 @@ class DPResult:
     stage_cost : cost of each stage including switching, (N,). total_cost : sum of stage costs
     plus terminal cost. cost_to_go_x0 : the backward pass's value at (x0, mode0).
     lines : (lower, upper) boundary lines, (N+1,) each (grid bounds in penalty mode).
-    reach : (lower, upper) forward-reachable range, (N+1,) each. evals : state-control
+    reach : (lower, upper) bounds of the states reachable from x0 (``kernels.forward_reach``:
+    the hull over the modes, never narrower than the reachable set), (N+1,) each.
+    evals : state-control
     evaluations of the backward pass (grid states x modes x controls, masked ones included);
     evals_computed : those actually computed (table-masked controls skipped).
     threads : numba threads the kernels ran with.
@@ -399,6 +401,10 @@ def solve(
         it for small problems and, for large ones, lowers it to the number of CPUs idle right
         now (``idle_cpus``): the backward pass synchronises its threads once per stage, and a
         thread that has to wait for a busy CPU stalls every stage (docs/dp.md, "Threads").
+
+    A window narrower than a grid step is solved as given by the line method and widened to
+    the nearer grid point by the penalty method (with a note in ``DPResult.notes``); a final
+    state outside the window gives ``DPResult.status == "terminal_violated"``.
 
     Raises InfeasibleDesign naming the first stage without a feasible control and why.
     """
