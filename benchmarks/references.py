@@ -252,7 +252,9 @@ EXPLAIN: dict[str, str] = {
                           "sizes at present prices, best of {n_thr} engine thresholds ({thr:g} kW). The "
                           "paper's maps and Gothenburg log are not public: an assumed "
                           "compact car on a WLTC 3b commuter day (config header).",
-    "convex.cs2.aer": "AER of the free-size optimum (usable {usable:.2f} kWh, {wh_km:.0f} Wh/km); the "
+    "convex.cs2.aer": "Equivalent AER of the free-size optimum (usable {usable:.2f} kWh over the "
+                      "electric consumption of driving): the motor sized for the engine threshold cannot "
+                      "follow WLTC 3b's peaks alone, so the AER proper is not defined (aer_note); the "
                       "assumed car and cycle as above.",
     "convex.cs2.cheap_battery": "{size_note}",
     "convex.cs2.cheap_aer": "{aer_note}",
@@ -279,13 +281,7 @@ EXPLAIN: dict[str, str] = {
 
 #: Cases known to fail on main when this page was written (issue 10), shown beside a failing row.
 KNOWN_ISSUES: dict[str, str] = {
-    "dpm.aux": "issue 10 (DP engine): `dpm_parallel` ignores `vehicle.auxiliary_power_w`",
-    "p2.reach": "issue 10 (DP engine): the reachable-SOC pre-pass samples 9 states per stage",
-    "p2.penalty": "issue 10 (DP engine): a penalty solution outside the final window is labelled optimal",
-    "racing.t3.opt_fuel": "issue 10 (DP engine): reachability pre-pass (the aggressive lap reaches 0.090)",
-    "convex.cs2.cheap_battery": "issue 10 (convex model): case study 2's price direction",
-    "convex.cs2.cheap_aer": "issue 10 (convex model): case study 2's price direction",
-    "convex.cs2.sweep_cheap_aer": "issue 10 (convex model): case study 2's price direction",
+    # a row's known cause, shown while it fails; issue 10's entries are fixed
 }
 
 
@@ -810,9 +806,16 @@ def _pct(a: float | None, b: float | None) -> float | None:
     return 100 * (a / b - 1) if _finite(a) and _finite(b) and b else None
 
 
+def _aer(rec: dict[str, Any]) -> float | None:
+    """The record's AER proper where the motor alone follows the cycle, else the paper's
+    equivalent range (docs/results.md)."""
+    a = rec.get("aer_km")
+    return a if a is not None else rec.get("equivalent_aer_km")
+
+
 def case_convex_cs2(ctx: Context) -> list[dict[str, Any]]:
     cfg = "phev_parallel.yaml"
-    fast = ["solver.engine_on_thresholds_kw=[20]"]  # the best of the shipped search on main
+    fast = ["solver.engine_on_thresholds_kw=[17.5]"]  # near the best of the full search (18.1 kW)
     res: dict[str, dict[str, Any]] = {}
     runs: dict[str, Run] = {}
     for name, over in SCEN.items():
@@ -828,10 +831,10 @@ def case_convex_cs2(ctx: Context) -> list[dict[str, Any]]:
     rows.append(make_row("convex.cs2.battery", "optimal battery (nominal), free sizes, present prices",
                          _get(base, "sizes", "battery", "energy_kwh"), pub_key="convex.cs2.battery",
                          runs=[runs["present"]], vars=v))
-    rows.append(make_row("convex.cs2.aer", "AER of that design", base.get("aer_km"), pub_key="convex.cs2.aer",
+    rows.append(make_row("convex.cs2.aer", "AER of that design", _aer(base), pub_key="convex.cs2.aer",
                          runs=[runs["present"]], vars=v))
     b = {k: _get(r, "sizes", "battery", "energy_kwh") for k, r in res.items()}
-    a = {k: r.get("aer_km") for k, r in res.items()}
+    a = {k: _aer(r) for k, r in res.items()}
     for scen, label, strict in (("cheap_battery", "30 % cheaper batteries", True), ("dear_fuel", "30 % dearer fuel", False)):
         db, da = _pct(b[scen], b["present"]), _pct(a[scen], a["present"])
         fmt = lambda x: f"{x:.2f}" if _finite(x) else "n/a"  # noqa: E731
@@ -873,7 +876,7 @@ def _cs2_sweep(ctx: Context) -> list[dict[str, Any]]:
             left_out.setdefault(scen, []).append(f"{rest}: {rec.get('status')}")
             continue
         per.setdefault(rec["name"].split("/")[0], []).append(
-            (rec["sizes"]["battery"]["energy_kwh"], rec["aer_km"], rec["costs_eur_per_100km"]["total"]))
+            (rec["sizes"]["battery"]["energy_kwh"], _aer(rec), rec["costs_eur_per_100km"]["total"]))
     best = {k: min(v, key=lambda t: t[2]) for k, v in per.items() if v}
     pres = per.get("present-prices", [])
     sizes = sorted(t[0] for t in pres)

@@ -34,15 +34,8 @@ def _load():
 
 ref = _load()
 
-#: known broken on main (issue 10), with the item that fixes each
-KNOWN_BROKEN = {
-    "dpm.aux": "issue 10, DP engine: dpm_parallel ignores vehicle.auxiliary_power_w (0 and 2 kW give the same fuel)",
-    "p2.reach": "issue 10, DP engine: the reachable-SOC pre-pass refuses final SOC 0.31 (reachable: 0.3035)",
-    "p2.penalty": "issue 10, DP engine: terminal penalty ends at 0.49987 for [0.5, 0.503] and says optimal",
-    "racing.t3.opt_fuel": "issue 10, DP engine: the pre-pass says the aggressive lap cannot reach 0.09 (it reaches 0.090)",
-    "convex.cs2.cheap_battery": "issue 10, convex model: case study 2, cheaper batteries give the identical design",
-    "convex.cs2.cheap_aer": "issue 10, convex model: case study 2, cheaper batteries give the identical AER",
-}
+#: known broken on main, with the item that fixes each (issue 10's are fixed: none left)
+KNOWN_BROKEN: dict[str, str] = {}
 
 #: rows with a criterion (kind value or direction) in the fast subset
 CHECKED = [
