@@ -319,7 +319,9 @@ def test_dpm_absurd_auxiliary_load_is_infeasible():
 @pytest.mark.parametrize("config", ["dpm_parallel_hev_jn1015.yaml", "p2_hev_nedc_dp.yaml",
                                     "series_racing_dp.yaml"])
 def test_absurd_auxiliary_load_is_infeasible_in_every_study_formulation(cli, tmp_path, config):
-    code, job = run_record(cli, tmp_path, config, "vehicle.auxiliary_power_w=1e12",
+    # 900 kW: inside the schema's plausibility range (at most 1 MW; 1e12 W is bad input now,
+    # exit 2) and far beyond what any of the three packs delivers
+    code, job = run_record(cli, tmp_path, config, "vehicle.auxiliary_power_w=9e5",
                            "solver.soc_points=41", "solver.control_points=5",
                            "solver.final_soc_targets=[]")
     assert code == 1 and job["status"] == "infeasible"
