@@ -388,6 +388,46 @@ def _extreme_next(
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
+def _bisect_lower_end(
+    k, a, b, t_lo, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis,
+    i_max_chg, x_min, x_max, h, all_modes,
+):
+    """Bisection between ``a`` (fails) and ``b`` (holds) on "the highest next state reaches
+    ``t_lo``": the lowest state that holds, to machine precision."""
+    for _ in range(200):
+        c = 0.5 * (a + b)
+        if c <= a or c >= b:
+            break
+        lo_c, hi_c = _extreme_next(k, c, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp,
+                                   eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+        if hi_c >= t_lo and hi_c >= lo_c:
+            b = c
+        else:
+            a = c
+    return b
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _bisect_upper_end(
+    k, a, b, t_hi, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis,
+    i_max_chg, x_min, x_max, h, all_modes,
+):
+    """Bisection between ``a`` (holds) and ``b`` (fails) on "the lowest next state stays
+    below ``t_hi``": the highest state that holds, to machine precision."""
+    for _ in range(200):
+        c = 0.5 * (a + b)
+        if c <= a or c >= b:
+            break
+        lo_c, hi_c = _extreme_next(k, c, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp,
+                                   eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+        if lo_c <= t_hi and hi_c >= lo_c:
+            a = c
+        else:
+            b = c
+    return a
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _in_window(lo, hi, t_lo, t_hi):
     """Do the next states [lo, hi] reachable from a state meet the window [t_lo, t_hi]?"""
     return hi >= lo and hi >= t_lo and lo <= t_hi
@@ -413,39 +453,17 @@ def _narrow_lines(
     if hi >= lo and hi >= t_lo:
         xl = x_min
     else:
-        a = x_min
-        b = x_max
-        for _ in range(200):
-            c = 0.5 * (a + b)
-            if c <= a or c >= b:
-                break
-            lo_c, hi_c = _extreme_next(k, c, kind, drive, reason, dq, bp, voc_bp, rdis_bp,
-                                       rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
-                                       h, all_modes)
-            if hi_c >= t_lo and hi_c >= lo_c:
-                b = c
-            else:
-                a = c
-        xl = b
+        xl = _bisect_lower_end(k, x_min, x_max, t_lo, kind, drive, reason, dq, bp, voc_bp,
+                               rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
+                               h, all_modes)
     lo, hi = _extreme_next(k, x_max, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp,
                            eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
     if hi >= lo and lo <= t_hi:
         xh = x_max
     else:
-        a = xl
-        b = x_max
-        for _ in range(200):
-            c = 0.5 * (a + b)
-            if c <= a or c >= b:
-                break
-            lo_c, hi_c = _extreme_next(k, c, kind, drive, reason, dq, bp, voc_bp, rdis_bp,
-                                       rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
-                                       h, all_modes)
-            if lo_c <= t_hi and hi_c >= lo_c:
-                a = c
-            else:
-                b = c
-        xh = a
+        xh = _bisect_upper_end(k, xl, x_max, t_hi, kind, drive, reason, dq, bp, voc_bp,
+                               rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
+                               h, all_modes)
     if xh < xl:
         return x_min, x_max, False
     lo, hi = _extreme_next(k, 0.5 * (xl + xh), kind, drive, reason, dq, bp, voc_bp, rdis_bp,
@@ -515,38 +533,16 @@ def boundary_lines(
         if below == -np.inf:
             xl = x_min
         else:
-            a = below
-            b = inside
-            for _ in range(200):
-                c = 0.5 * (a + b)
-                if c <= a or c >= b:
-                    break
-                lo_c, hi_c = _extreme_next(k, c, kind, drive, reason, dq, bp, voc_bp, rdis_bp,
-                                           rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
-                                           h, all_modes)
-                if hi_c >= t_lo and hi_c >= lo_c:
-                    b = c
-                else:
-                    a = c
-            xl = b
+            xl = _bisect_lower_end(k, below, inside, t_lo, kind, drive, reason, dq, bp, voc_bp,
+                                   rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min,
+                                   x_max, h, all_modes)
         # upper line: bisection on "the lowest next state stays below t_hi"
         if above == np.inf:
             xh = x_max
         else:
-            a = inside
-            b = above
-            for _ in range(200):
-                c = 0.5 * (a + b)
-                if c <= a or c >= b:
-                    break
-                lo_c, hi_c = _extreme_next(k, c, kind, drive, reason, dq, bp, voc_bp, rdis_bp,
-                                           rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
-                                           h, all_modes)
-                if lo_c <= t_hi and hi_c >= lo_c:
-                    a = c
-                else:
-                    b = c
-            xh = a
+            xh = _bisect_upper_end(k, inside, above, t_hi, kind, drive, reason, dq, bp, voc_bp,
+                                   rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min,
+                                   x_max, h, all_modes)
         lines_lo[k] = xl
         lines_hi[k] = xh
     return -1
