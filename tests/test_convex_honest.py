@@ -256,3 +256,25 @@ def test_city_bus_motor_figures_per_quadrant():
     assert (a0[0], a1[0], a2[0]) == pytest.approx((4.5e3, 0.02, 3.75e-8), rel=1e-5)
     eta = quadrant_efficiency(np.array([100e3, -100e3]), a0, a1, a2)
     assert eta == pytest.approx([100 / 106.875, 97.125 / 100], rel=1e-5)
+
+
+def test_solver_settings_do_not_leak_into_the_next_solve():
+    """cvxpy keeps a cached Clarabel solver and changes only the settings it is given: a solve
+    with a retry's regularisation and a tighter tolerance must not leave them on the model for
+    the next job (Clarabel's own defaults: tol_feas 1e-8, static regularisation 1e-8)."""
+    import cvxpy as cp
+
+    from hevstudy.convex.solve import solve_model
+
+    x = cp.Variable(3)
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(x - 1) + cp.norm(x, 2)), [x >= 0])
+
+    class M:
+        cvx = prob
+
+    assert solve_model(M, "clarabel", options={"tol_feas": 1e-10,
+                                               "static_regularization_constant": 1e-7}) == "optimal"
+    assert solve_model(M, "clarabel") == "optimal"
+    settings = prob._solver_cache["CLARABEL"].get_settings()
+    assert settings.tol_feas == 1e-8 and settings.static_regularization_constant == 1e-8
+    assert settings.tol_gap_rel == 1e-7  # the tool's own gap (solve_model's comment)

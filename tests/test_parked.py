@@ -109,3 +109,13 @@ def test_auxiliary_load_while_parked_is_a_choice():
     assert plug_on - plug_off == pytest.approx(parked_h * 1.0 / 0.95, rel=2e-3)
     assert on.fuel_l_per_100km == pytest.approx(off.fuel_l_per_100km, rel=1e-4, abs=1e-6)
     assert on.sizes["battery"]["energy_kwh"] == pytest.approx(off.sizes["battery"]["energy_kwh"], rel=1e-4)
+
+
+def test_parking_listed_out_of_time_order_is_still_parked():
+    """Two parkings given latest first (the second inserted before the first): both are parked,
+    7,200 + 43,200 s (found in review: the first's recorded start did not move)."""
+    st = load_study(PHEV, ["charging.mode=none",
+                           "cycle.parking=[{at_s: 3600, duration_s: 43200}, {at_s: 1800, duration_s: 7200}]"])
+    cyc = mission_cycle(st, PHEV.parent)
+    parked = parked_intervals(cyc)
+    assert float(np.diff(cyc.time_s)[parked].sum()) == pytest.approx(50_400)

@@ -51,6 +51,9 @@ def test_dearer_fuel_does_not_buy_a_smaller_battery(designs):
     base, fuel = designs["present"], designs["dearer fuel"]
     assert fuel.sizes["battery"]["energy_kwh"] >= base.sizes["battery"]["energy_kwh"]
     assert fuel.fuel_l_per_100km <= base.fuel_l_per_100km
+    # not merely "not smaller": measured 6.13 -> 6.88 kWh and a longer range at this threshold
+    # (the paper: about +50 %); the identical designs the issue found would fail here
+    assert fuel.extra["equivalent_aer_km"] > 1.05 * base.extra["equivalent_aer_km"]
 
 
 def test_what_sizes_the_battery_is_named(designs):

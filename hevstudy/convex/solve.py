@@ -51,6 +51,13 @@ def is_qp_subcase(problem: Problem) -> list[str]:
     return why
 
 
+#: the solvers' own defaults of every setting the tool or its retries change
+BASE_SETTINGS: dict[str, dict[str, Any]] = {
+    "clarabel": {"tol_feas": 1e-8, "static_regularization_constant": 1e-8, "max_iter": 200},
+    "ecos": {"abstol": 1e-8, "reltol": 1e-8, "feastol": 1e-8},
+}
+
+
 def solve_model(m: Model, solver: SolverName, verbose: bool = False,
                 options: dict[str, Any] | None = None) -> str:
     """Solve a built model with ``solver`` and the tool's settings; returns the cvxpy status.
@@ -58,7 +65,11 @@ def solve_model(m: Model, solver: SolverName, verbose: bool = False,
     ``options`` are passed to the solver and override the defaults.
     """
     assert m.cvx is not None
-    kwargs: dict[str, Any] = {}
+    # every setting the tool ever changes is sent on every solve: cvxpy reuses a cached
+    # Clarabel solver and changes only the keys it is given, so a retry's regularisation or
+    # a tighter re-solve's tolerances would otherwise stay on a compiled model and change the
+    # jobs that solve after it (found in review; the defaults are the solvers' own)
+    kwargs: dict[str, Any] = dict(BASE_SETTINGS.get(solver, {}))
     if solver == "osqp":
         kwargs.update(eps_abs=1e-8, eps_rel=1e-8, max_iter=100_000, polishing=True)
     elif solver == "ecos":
@@ -90,7 +101,7 @@ def solve_model(m: Model, solver: SolverName, verbose: bool = False,
         if first != "optimal_inaccurate":
             raise
         return _run(m, solver, verbose, off)  # the first, usable answer back
-    if second != "optimal_inaccurate" or "static_regularization_constant" in user:
+    if second != "optimal_inaccurate" or user.get("static_regularization_constant") is not None:
         return second
     # a stronger static regularisation (Clarabel's default is 1e-8): the parallel PHEV with
     # a 6.7 kWh battery stopped at "optimal_inaccurate" after 44 iterations with refinement
@@ -595,10 +606,15 @@ def solve_convex(
                 status2 = "failed"
             t.solve_s = (t.solve_s or 0.0) + time.perf_counter() - t0
             if status2 in ("optimal", "optimal_inaccurate"):
-                res2 = postprocess(m)
-                fw2 = forward_simulation(m, res2)
-                if fw2["ok"] or fw2["power_balance_rel_error"] < fw["power_balance_rel_error"]:
-                    status, res, fw = status2, res2, fw2
+                # the model now holds the tighter solve: it is the answer (its values, its
+                # objective), whatever its forward simulation says
+                status, res, fw = status2, postprocess(m), None
+                fw = forward_simulation(m, res)
+            else:
+                # nothing usable: the first solve back into the model
+                status = solve_model(m, solver, verbose, solver_options)
+                res = postprocess(m)
+                fw = forward_simulation(m, res)
         t.cost = res["costs"]["operational"] + weight * res["costs"]["component"]
         t.status = status
         if not fw["ok"]:

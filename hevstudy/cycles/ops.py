@@ -376,9 +376,10 @@ def insert_parking(
         if on_sample:
             gear[k] = 0
     meta = _carry_meta(cycle.meta, cycle.n_samples)
-    meta["parking"] = list(cycle.meta.get("parking", [])) + [
-        {"start_s": at, "duration_s": dur, "charging": bool(charging)}
-    ]
+    # a parking recorded earlier that starts at or after this one moves with the rest
+    earlier = [dict(p, start_s=p["start_s"] + dur) if p["start_s"] >= at - tol else dict(p)
+               for p in cycle.meta.get("parking", [])]
+    meta["parking"] = earlier + [{"start_s": at, "duration_s": dur, "charging": bool(charging)}]
     stop = marks(cycle.stop, True)
     chg = marks(cycle.charging, bool(charging))
     return replace(
