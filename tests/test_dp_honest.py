@@ -341,3 +341,20 @@ def test_rule_based_run_carries_the_auxiliary_load():
     assert run.soc[0, -1] == pytest.approx(0.5 - 100 * i / 3600.0, rel=1e-12)
     absurd = rules.simulate_series(np.zeros(3), 1.0, 0.5, bat, ctrl, grid, aux_W=1e12)
     assert not absurd.feasible[0]
+
+
+def test_a_pack_that_breaks_the_monotone_premise_is_named():
+    """The reach pass and the boundary lines assume the next SOC rises with the SOC (docs/dp.md):
+    Voc not falling, R_dis not rising, Voc^2 / 4 R_dis not falling. A U-shaped R_dis (1, 1, 0.1,
+    1, 1 ohm over SOC 0, 0.4, 0.5, 0.6, 1; found in review) breaks it: the note names the first
+    interval where R_dis rises (0.5 to 0.6). DPM's shipped pack meets it."""
+    from hevstudy.dp.engine import monotone_pack_note
+
+    def pack(r_dis):
+        return BatteryTransition(soc=np.array([0.0, 0.4, 0.5, 0.6, 1.0]), voc_V=np.full(5, 100.0),
+                                 r_dis_ohm=np.asarray(r_dis, float), r_chg_ohm=np.full(5, 0.1),
+                                 capacity_As=3600.0)
+
+    note = monotone_pack_note(pack([1.0, 1.0, 0.1, 1.0, 1.0]))
+    assert "discharge resistance rises with SOC between 0.5 and 0.6" in note
+    assert monotone_pack_note(pack([1.0, 0.8, 0.5, 0.5, 0.4])) == ""

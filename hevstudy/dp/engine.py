@@ -270,6 +270,32 @@ def _transition_arrays(tr: Transition, grid: StateGrid) -> tuple:
     return one, np.ones(2), np.ones(2), np.ones(2), 1.0, np.inf, np.inf
 
 
+def monotone_pack_note(tr: Transition) -> str:
+    """"" when the battery tables meet the premise of the reach pass and the boundary lines
+    (docs/dp.md, "When the next state is monotone": Voc non-decreasing in SOC, R_dis
+    non-increasing, the deliverable power Voc^2 / (4 R_dis) non-decreasing), else a sentence
+    naming the first table that breaks it. A pack that breaks it may have feasible final states
+    refused (found in review: R_dis = [1, 1, 0.1, 1, 1] ohm made a feasible 5 kW discharge
+    "dead")."""
+    if not isinstance(tr, BatteryTransition):
+        return ""
+    soc = np.asarray(tr.soc, float)
+    voc = np.asarray(tr.voc_V, float)
+    rd = np.asarray(tr.r_dis_ohm, float)
+    tol = 1e-12
+    checks = (("the open-circuit voltage falls", np.diff(voc) < -tol * np.abs(voc[1:])),
+              ("the discharge resistance rises", np.diff(rd) > tol * np.abs(rd[1:])),
+              ("the deliverable power Voc^2 / (4 R_dis) falls",
+               np.diff(voc**2 / (4.0 * rd)) < -tol * np.abs(voc[1:] ** 2 / rd[1:])))
+    for what, bad in checks:
+        if np.any(bad):
+            k = int(np.flatnonzero(bad)[0])
+            return (f"{what} with SOC between {soc[k]:g} and {soc[k + 1]:g}: the reach pass and "
+                    "the boundary lines assume it does not (docs/dp.md), so a feasible final "
+                    "state may be refused as unreachable")
+    return ""
+
+
 def _reason_text(hist: np.ndarray, names: dict[int, str]) -> str:
     allnames = {**K.ENGINE_REASONS, **names}
     total = int(hist.sum())
@@ -456,17 +482,21 @@ def solve(
         tr.kind, drive, reason, dt_over_q, *common, float(problem.x0), int(problem.mode0),
         allowed, reach_lo, reach_hi, mode_lo, mode_hi, hist,
     )
+    caveat = monotone_pack_note(tr)
+    if caveat:
+        notes.append(f"battery tables: {caveat}")
     if dead >= 0:
         raise InfeasibleDesign(
             f"stage {dead}: no feasible control from any reachable state "
             f"(x in [{reach_lo[dead]:.6g}, {reach_hi[dead]:.6g}]): "
-            f"{_reason_text(hist, tab.reason_names)}",
+            f"{_reason_text(hist, tab.reason_names)}" + (f" (caveat: {caveat})" if caveat else ""),
             hint="the design cannot follow the cycle there; check component limits",
         )
     if reach_hi[-1] < window[0] - K.TOL_STEPS * h or reach_lo[-1] > window[1] + K.TOL_STEPS * h:
         raise InfeasibleDesign(
             f"final window [{window[0]}, {window[1]}] unreachable: the final state reachable "
-            f"from x0 = {problem.x0} lies in [{reach_lo[-1]:.6g}, {reach_hi[-1]:.6g}]",
+            f"from x0 = {problem.x0} lies in [{reach_lo[-1]:.6g}, {reach_hi[-1]:.6g}]"
+            + (f" (caveat: {caveat})" if caveat else ""),
             hint="move the final window or the initial state",
         )
 
