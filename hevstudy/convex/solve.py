@@ -804,7 +804,10 @@ def _solution(problem, best: _Try, tries: list[_Try], solver: str, accept_inaccu
     if thr is not None or stop != "fixed":
         extra["threshold_curve"] = _curve(tries, p.demand)
         # the rule switches the engine on nowhere (only where forced, e.g. a performance part)
-        extra["threshold_never_on"] = bool(thr is not None and thr >= float(np.max(p.demand.baseline_power_w)))
+        base = np.asarray(p.demand.baseline_power_w, float)
+        perf = p.demand.performance
+        free = base if perf is None or not np.any(~perf) else base[~perf]  # the performance run is forced on
+        extra["threshold_never_on"] = bool(thr is not None and thr >= float(np.max(free)))
         extra["threshold_solves"] = len(solved)
         extra["threshold_search_stop"] = stop
         extra["threshold_rel_tol"] = rel_tol
