@@ -48,7 +48,9 @@ def _size_cells(rec: dict[str, Any]) -> str:
             tail = f" ({usable:.2f} usable)" if usable is not None else ""
             parts.append(f"{name} {s['energy_kwh']:.2f} kWh nominal{tail}")
         elif s.get("power_kw") is not None:
-            parts.append(f"{name} {s['power_kw']:.0f} kW")
+            plug = s.get("power_at_plug_kw")
+            tail = f" ({plug:.0f} at the plug)" if plug is not None else ""
+            parts.append(f"{name} {s['power_kw']:.0f} kW{tail}")
     return ", ".join(parts)
 
 
@@ -112,6 +114,8 @@ def scenario_summary(records: list[dict[str, Any]]) -> TableData:
                                ("usable_energy_kwh", "usable energy (SOC window) [kWh]"),
                                ("power_kw", "power [kW]"),
                                ("power_at_plug_kw", "power at the plug [kW]")):
+                if key == "power_kw" and "power_at_plug_kw" in s:
+                    label = "power at the vehicle [kW]"  # a charger: both sides, each named
                 if s.get(key) is not None and (name, key, label) not in comp_keys:
                     comp_keys.append((name, key, label))
     rows = []
