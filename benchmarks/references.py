@@ -231,9 +231,9 @@ EXPLAIN: dict[str, str] = {
                           "{charged:.2f} kWh in the {window_s:.0f} s window, {c_rate:.2f} C of its "
                           "nominal energy ({c_note}); SOC used {soc_lo:.3f}-{soc_hi:.2f}.",
     "convex.t2.long.cost": "Electricity {op:.2f} + components {comp:.2f} EUR/100 km. The assumed "
-                           "{aux_kw:.0f} kW auxiliary load (not in the paper), if it runs for the whole "
-                           "{dur_s:.0f} s of charging window and route, is {aux_kwh:.2f} kWh, "
-                           "{aux_share:.0f} % of the energy charged into the bus.",
+                           "{aux_kw:.0f} kW auxiliary load (not in the paper) runs on the route, not "
+                           "while the bus charges (charging.auxiliary_while_parked: false): "
+                           "{aux_kwh:.2f} kWh, {aux_share:.0f} % of the energy charged into the bus.",
     "convex.t2.long.fuel": "All-electric in both.",
     "convex.t2.long.charger": "Ours is the energy charged in the window over its length: {veh_kwh:.2f} "
                               "kWh into the bus / {window_s:.0f} s = {ours:.1f} kW at the vehicle "
@@ -736,7 +736,9 @@ def case_convex_bus(ctx: Context) -> list[dict[str, Any]]:
             c_lim = bat.max_charge_current_a / bat.cell.capacity_ah if bat.max_charge_current_a else float("nan")
             t = sols["one-long-charge"].trajectories.get("time_s")
             dur_s = float(t[-1] - t[0]) if t is not None and len(t) else float("nan")
-            aux_kwh = job.study.vehicle.auxiliary_power_w * dur_s / 3.6e6
+            # the record's own figure: the load is off while parked unless the study says so
+            aux_kwh = rec.get("auxiliary_energy_kwh",
+                              job.study.vehicle.auxiliary_power_w * dur_s / 3.6e6)
             v.update(window_s=window_s, veh_kwh=veh_kwh, plug_kw=rec["plug_kwh"] * 3600 / window_s,
                      eta=ch.efficiency, price=ch.cost_eur_per_kw, charged=rec["charged_energy_kwh_battery"],
                      c_rate=c_rate,
