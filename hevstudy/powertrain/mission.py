@@ -168,11 +168,15 @@ def expand_trajectories(traj: dict[str, np.ndarray], cycle: Cycle,
     return out
 
 
+def _still_intervals(cycle: Cycle) -> np.ndarray:
+    """True on the intervals at standstill at both ends (``cycles.STANDSTILL_MPS``) [-]."""
+    v = cycle.speed_mps
+    return (v[:-1] <= cyc.STANDSTILL_MPS) & (v[1:] <= cyc.STANDSTILL_MPS)
+
+
 def _charging_standstills(cycle: Cycle) -> list[tuple[float, float]]:
     """(start, end) [s] of every maximal run of charging-marked standstill intervals."""
-    iv = cycle.intervals()
-    still = (cycle.speed_mps[:-1] <= cyc.STANDSTILL_MPS) & (cycle.speed_mps[1:] <= cyc.STANDSTILL_MPS)
-    mark = np.concatenate(([False], iv.charging & still, [False]))
+    mark = np.concatenate(([False], cycle.intervals().charging & _still_intervals(cycle), [False]))
     edges = np.flatnonzero(np.diff(mark.astype(np.int8)))
     t = cycle.time_s
     return [(float(t[a]), float(t[b])) for a, b in zip(edges[::2], edges[1::2])]
@@ -190,13 +194,12 @@ def parked_intervals(cycle: Cycle) -> np.ndarray | None:
     if not periods:
         return None
     t = cycle.time_s
-    v = cycle.speed_mps
     mid = 0.5 * (t[:-1] + t[1:])
     tol = 1e-9 * max(1.0, float(abs(t[-1])))
     mask = np.zeros(mid.size, bool)
     for a, b in periods:
         mask |= (mid >= a - tol) & (mid <= b + tol)
-    mask &= (v[:-1] <= cyc.STANDSTILL_MPS) & (v[1:] <= cyc.STANDSTILL_MPS)
+    mask &= _still_intervals(cycle)
     return mask if mask.any() else None
 
 
