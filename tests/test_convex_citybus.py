@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from hevstudy.convex import solve_convex
-from hevstudy.convex.examples import battery, city_bus_cycle, city_bus_problem, supercap
+from convex_examples import battery, city_bus_cycle, city_bus_problem, supercap
 from hevstudy.errors import InfeasibleDesign
 from hevstudy.powertrain.problem import Scale
 from hevstudy.powertrain.schedule import engine_on_by_threshold

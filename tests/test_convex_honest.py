@@ -247,7 +247,7 @@ def test_city_bus_motor_figures_per_quadrant():
     its 200 kW limit): motoring loss 4.5 + 2 + 0.375 = 6.875 kW (100 / 106.875 = 93.6 %),
     generating 4.5 - 2 + 0.375 = 2.875 kW (97.1 %): 4 of the 3.6 points between them come
     from the signed linear term (2 c1)."""
-    from hevstudy.powertrain.build import loss_map
+    from hevstudy.powertrain.model import loss_map
     from hevstudy.schemas.load import load_study
 
     study = load_study(ROOT / "configs" / "city_bus_buffers.yaml")

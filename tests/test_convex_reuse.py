@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from hevstudy.convex import solve as S
-from hevstudy.powertrain.build import study_problem
+from hevstudy.powertrain.model import study_problem
 from hevstudy.powertrain.mission import mission_cycle
 from hevstudy.schemas.load import load_study
 

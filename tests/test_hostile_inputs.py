@@ -264,8 +264,8 @@ def _study_and_cycle(cfg: str, drop_options: bool = True):
 
 def test_typed_option_defaults_are_what_the_adapters_use():
     from hevstudy.powertrain import rules
-    from hevstudy.powertrain.dp_build import dpm_parallel_params
-    from hevstudy.powertrain.dp_hev import p2_params, series_racing_params
+    from hevstudy.dp.from_study import dpm_parallel_params
+    from hevstudy.dp.from_study import p2_params, series_racing_params
     from hevstudy.schemas.solver_options import (
         DpmParallelOptions,
         P2Options,

@@ -17,7 +17,7 @@ import pytest
 
 from hevstudy.planner.execute import solve_job
 from hevstudy.planner.jobs import expand
-from hevstudy.powertrain.build import study_problem
+from hevstudy.powertrain.model import study_problem
 from hevstudy.powertrain.mission import mission_cycle, parked_intervals
 from hevstudy.schemas.load import load_study, load_study_data
 

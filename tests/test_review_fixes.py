@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from hevstudy.planner.jobs import expand
-from hevstudy.powertrain.build import hold_gear_through_neutral, study_problem
+from hevstudy.powertrain.model import hold_gear_through_neutral, study_problem
 from hevstudy.powertrain.mission import mission_cycle
 from hevstudy.powertrain.select import RPM
 from hevstudy.report.tables import cost_versus

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hevstudy.powertrain.build import solve_convex_study
+from hevstudy.convex.from_study import solve_convex_study
 from hevstudy.powertrain.mission import mission_cycle
 from hevstudy.schemas.load import load_study
 

@@ -16,7 +16,8 @@ import pytest
 
 from hevstudy.convex.solve import solve_convex
 from hevstudy.cycles import Cycle, coarsen_standstill, mark_charging
-from hevstudy.powertrain.build import solve_convex_study, study_problem
+from hevstudy.convex.from_study import solve_convex_study
+from hevstudy.powertrain.model import study_problem
 from hevstudy.powertrain.mission import (
     AUTO_MERGE_MAX_DT_S,
     expand_trajectories,

@@ -4,25 +4,55 @@ from __future__ import annotations
 
 import time
 import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
 
+from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
 from hevstudy.planner.jobs import Job
 from hevstudy.powertrain.mission import mission_cycle
 from hevstudy.results.solution import Solution
+from hevstudy.schemas.study import Study
+
+
+@dataclass(frozen=True)
+class MethodEntry:
+    """What the planner needs of a method: build its input without solving (``validate``), and
+    solve a job (``run``). Each method's adapter lives in its own package."""
+
+    prepare: Callable[[Study, Cycle, str | None], object]
+    solve: Callable[[Study, Cycle, str | None], Solution]
+
+
+def _convex() -> MethodEntry:
+    from hevstudy.convex import from_study
+
+    return MethodEntry(from_study.prepare, from_study.solve_convex_study)
+
+
+def _dp() -> MethodEntry:
+    from hevstudy.dp import from_study
+
+    return MethodEntry(from_study.prepare, from_study.solve_dp_study)
+
+
+#: method name -> its entry, imported when first used (``import hevstudy`` stays light). The
+#: only place that knows every method: ``convex`` and ``dp`` never import each other.
+METHODS: dict[str, Callable[[], MethodEntry]] = {"convex": _convex, "dp": _dp}
+
+
+def method_entry(method: str, *, file: str | None = None) -> MethodEntry:
+    """The prepare/solve pair of ``method``; ConfigError naming ``method`` when unknown."""
+    if method not in METHODS:
+        raise ConfigError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}",
+                          file=file, path="method")
+    return METHODS[method]()
 
 
 def solve_job(job: Job, *, file: str | None = None) -> Solution:
     """Solve one job; raises HevstudyError subclasses for bad designs and bad input."""
     cycle = mission_cycle(job.study, job.base_dir, file=file)
-    if job.method == "convex":
-        from hevstudy.powertrain.build import solve_convex_study
-
-        return solve_convex_study(job.study, cycle)
-    from hevstudy.planner.preflight import check_dp_work
-    from hevstudy.powertrain.dp_build import solve_dp_study
-
-    check_dp_work(job.study, cycle, file=file)  # limits.dp_grid_points, dp_memory_mb
-    return solve_dp_study(job.study, cycle)
+    return method_entry(job.method, file=file).solve(job.study, cycle, file)
 
 
 BAD_INPUT = "bad_input"

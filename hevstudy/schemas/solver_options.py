@@ -1,6 +1,6 @@
 """``solver.options`` typed per method and DP formulation: unknown keys are errors.
 
-The consumers (``powertrain.build``, ``powertrain.dp_build``, ``powertrain.dp_hev``) read the
+The consumers (``powertrain.model``, ``convex.from_study``, ``dp.from_study``) read the
 options as a mapping with their own defaults; the models here name every key they read, with
 the same defaults (tests/test_hostile_inputs.py compares them), so that a typo such as
 ``penalty_kgg`` is refused instead of silently ignored.

@@ -1,0 +1,174 @@
+"""The convex method's adapter: Study -> ``Problem`` (``powertrain.model``) -> solved record.
+
+It builds the method-neutral model, solves it with :func:`hevstudy.convex.solve.solve_convex`
+(engine threshold search included) and adds what a convex design record carries beyond the
+solver's figures: component names of the study, the charger at the plug, the standstill merge,
+``buffer_sizing``, the all-electric range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from hevstudy.convex.solve import is_qp_subcase, solve_convex
+from hevstudy.cycles.core import Cycle
+from hevstudy.errors import ConfigError
+from hevstudy.physics.buffers import cell_current_a, charge_from_cell_energy
+from hevstudy.powertrain import problem as P
+from hevstudy.powertrain.mission import expand_trajectories, merge_is_exact, merge_summary
+from hevstudy.powertrain.model import electric_consumption, study_problem
+from hevstudy.results.solution import Solution
+from hevstudy.schemas.study import Study
+
+
+def _rename(sol: Solution, names: dict[str, str]) -> Solution:
+    sizes = {names.get(k, k): v for k, v in sol.sizes.items()}
+    return replace(sol, sizes=sizes)
+
+
+def _charger_at_plug(sol: Solution, prob: P.Problem, name: str | None) -> Solution:
+    """The charger's size on both sides: ``power_kw`` is what it delivers to the vehicle (the
+    model's limit), ``power_at_plug_kw`` what it draws from the grid at that power (over its
+    efficiency); ``peak_power_used_kw`` the most it delivers in the solution [kW]. The convex
+    paper gives charger powers without saying on which side (docs/convex.md)."""
+    ch = prob.charger
+    if ch is None or name is None or name not in sol.sizes:
+        return sol
+    size = dict(sol.sizes[name])
+    size["power_at_plug_kw"] = size["power_kw"] / ch.efficiency
+    plug = sol.trajectories.get("P_charger_plug_kw") if sol.trajectories else None
+    if plug is not None and np.size(plug):
+        size["peak_power_used_kw"] = float(np.max(plug)) * ch.efficiency
+    return replace(sol, sizes=dict(sol.sizes, **{name: size}))
+
+
+def prepare(study: Study, cycle: Cycle, file: str | None = None) -> P.Problem:
+    """The convex ``Problem`` as ``solve_convex_study`` builds it, with the solver's own
+    checks before solving (``validate`` runs this on every job)."""
+    prob, _ = study_problem(study, cycle)
+    prob.check()
+    if study.solver.backend == "osqp":
+        why = is_qp_subcase(prob)
+        if why:
+            raise ConfigError("solver 'osqp' handles only the QP sub-case (all sizes fixed, "
+                              "constant OCV), but " + "; ".join(why), path="solver.backend",
+                              hint="use backend: clarabel or ecos (SOCP)")
+    return prob
+
+
+def solve_convex_study(study: Study, cycle: Cycle, file: str | None = None) -> Solution:
+    """Build the convex problem of a study and solve it (engine threshold search included)."""
+    prob, names = study_problem(study, cycle)
+    thresholds = study.solver.engine_on_thresholds_kw
+    sol = solve_convex(
+        prob,
+        solver=study.solver.backend,
+        thresholds_w=None if thresholds is None else [t * 1e3 for t in thresholds],
+        reuse=bool(study.solver.options.get("reuse_compiled", True)),
+        solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
+        accept_inaccurate=study.solver.accept_inaccurate,
+    )
+    sol = _rename(sol, names)
+    sol = _charger_at_plug(sol, prob, names.get("charger"))
+    merge = merge_summary(cycle)
+    if merge is not None:
+        # solved on merged standstill steps: report on the cycle's own grid
+        final_soc = {k[len("final_soc_"):]: v for k, v in sol.extra.items()
+                     if k.startswith("final_soc_")}
+        merge["exact"] = merge_is_exact(study)
+        traj = expand_trajectories(sol.trajectories, cycle, final_soc) if sol.trajectories else {}
+        sol = replace(sol, trajectories=traj, extra=dict(sol.extra, standstill_merge=merge))
+    if sol.status in ("optimal", "optimal_inaccurate") and sol.trajectories:
+        aux_kwh = float(np.sum(np.broadcast_to(np.asarray(prob.auxiliary_power_w, float),
+                                               (prob.demand.n,)) * prob.demand.dt_s)) / 3.6e6
+        extra = dict(sol.extra, buffer_sizing=buffer_sizing(prob, sol), auxiliary_energy_kwh=aux_kwh)
+        if prob.topology == "parallel":
+            extra.update(electric_range(prob, sol, names))
+        sol = replace(sol, extra=extra)
+    return sol
+
+
+def electric_range(prob: P.Problem, sol: Solution, names: dict[str, str]) -> dict[str, Any]:
+    """The design's all-electric range (docs/results.md): its usable buffer energy over its
+    electric consumption of driving on the motor alone (``electric_consumption`` at the solved
+    mass and motor size) [km]; ``aer_km`` None with ``aer_note`` when the motor alone cannot
+    follow the cycle. ``equivalent_aer_km`` is the same energy over the consumption as if the
+    motor could follow it (the convex paper's "equivalent to approximately 20 km of AER");
+    equal to ``aer_km`` where that is defined."""
+    mass = sol.extra.get("vehicle_mass_kg")
+    s_m = sol.sizes.get(names.get("motor", "motor"), {}).get("scale", 1.0)
+    per_m, note = electric_consumption(prob.demand, prob.motor, prob.final_drive_efficiency,
+                                       aux_w=prob.auxiliary_power_w, mass_kg=mass,
+                                       motor_scale=s_m)
+    usable_kwh = sum(sol.sizes.get(b.name, {}).get("usable_energy_kwh", 0.0) for b in prob.buffers)
+    out: dict[str, Any] = {"electric_wh_per_km": None if note else per_m / 3.6,
+                           "aer_km": None if note or per_m <= 0 else usable_kwh * 3.6e6 / per_m / 1e3}
+    if note:
+        out["aer_note"] = note
+        per_m, _ = electric_consumption(prob.demand, prob.motor, prob.final_drive_efficiency,
+                                        aux_w=prob.auxiliary_power_w, mass_kg=mass,
+                                        motor_scale=s_m, follow_limits=False)
+    out["equivalent_aer_km"] = usable_kwh * 3.6e6 / per_m / 1e3 if per_m > 0 else None
+    return out
+
+
+#: a limit counts as binding when the solution comes within this share of it [-]
+BINDING_TOLERANCE = 5e-3
+
+
+def buffer_sizing(prob: P.Problem, sol: Solution) -> dict[str, dict[str, Any]]:
+    """What sizes each buffer, read from the solution: its peak cell currents against the
+    limits [A], the SOC range used against the window [-], and ``sized_by``, the limits that
+    bind (within ``BINDING_TOLERANCE``): ``energy window`` (both ends reached), ``discharge
+    current``, ``charge current``, ``lower size bound``, ``upper size bound``,
+    ``electric range requirement`` (docs/convex.md, "What sizes the battery")."""
+    out: dict[str, dict[str, Any]] = {}
+    tr = sol.trajectories
+    usable_total = sum(sol.sizes.get(b.name, {}).get("usable_energy_kwh", 0.0) for b in prob.buffers)
+    for b in prob.buffers:
+        nm = b.name
+        if f"P_{nm}_internal_kw" not in tr or f"E_{nm}_kwh" not in tr:
+            continue
+        scale = float(sol.sizes.get(nm, {}).get("scale", 1.0))
+        i = cell_current_a(np.asarray(tr[f"P_{nm}_internal_kw"]) * 1e3,
+                           np.asarray(tr[f"E_{nm}_kwh"]) * 3.6e6, scale=scale,
+                           n_cells=b.n_cells, u0_v=b.cell_u0_v, capacitance_f=b.cell_capacitance_f)
+        q_max = b.cell_charge_max_c
+        soc_lo = float(charge_from_cell_energy(b.cell_energy_min_j, b.cell_u0_v, b.cell_capacitance_f)) / q_max
+        soc_hi = float(charge_from_cell_energy(b.cell_energy_max_j, b.cell_u0_v, b.cell_capacitance_f)) / q_max
+        soc = np.append(np.asarray(tr[f"soc_{nm}"], float), sol.extra.get(f"final_soc_{nm}", np.nan))
+        used_lo, used_hi = float(np.nanmin(soc)), float(np.nanmax(soc))
+        tol = BINDING_TOLERANCE
+        rec: dict[str, Any] = {
+            "peak_discharge_current_a": float(max(np.max(i), 0.0)),
+            "peak_charge_current_a": float(max(-np.min(i), 0.0)),
+            "max_discharge_current_a": b.cell_i_max_a if np.isfinite(b.cell_i_max_a) else None,
+            "max_charge_current_a": -b.cell_i_min_a if np.isfinite(b.cell_i_min_a) else None,
+            "soc_window": [soc_lo, soc_hi],
+            "soc_used": [used_lo, used_hi],
+        }
+        by = []
+        width = soc_hi - soc_lo
+        if used_lo <= soc_lo + tol * width and used_hi >= soc_hi - tol * width:
+            by.append("energy window")
+        if b.current_limit != "none":
+            i_dis = b.cell_i_max_a if b.current_limit == "asymmetric" else max(b.cell_i_max_a, -b.cell_i_min_a)
+            i_chg = -b.cell_i_min_a if b.current_limit == "asymmetric" else i_dis
+            if rec["peak_discharge_current_a"] >= (1 - tol) * i_dis:
+                by.append("discharge current")
+            if rec["peak_charge_current_a"] >= (1 - tol) * i_chg:
+                by.append("charge current")
+        if not b.scale.fixed:
+            if scale <= b.scale.lower * (1 + tol):
+                by.append("lower size bound")
+            if scale >= b.scale.upper * (1 - tol):
+                by.append("upper size bound")
+        need = prob.min_usable_energy_j / 3.6e6
+        if need > 0 and usable_total <= need * (1 + tol):
+            by.append("electric range requirement")
+        rec["sized_by"] = by if not b.scale.fixed else ["fixed size"]
+        out[nm] = rec
+    return out

@@ -1,0 +1,468 @@
+"""The DP method's adapter: Study + mission cycle -> a DP formulation's parameters, solved.
+
+Units are converted here, once: rpm -> rad/s, kW -> W, cell -> pack. The paper formulations
+(``dpm_parallel``, ``p2``, ``series_racing``) take their parameters from the study's components
+here; the topology formulations generated from the method-neutral model
+(``hevstudy.powertrain.model``) take the model itself.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from hevstudy.cycles.core import Cycle
+from hevstudy.errors import ConfigError
+from hevstudy.powertrain.select import ON_BOARD, RPM, one_of_type
+from hevstudy.powertrain.demand import road_coefficients, wheel_demand
+from hevstudy.results.solution import Solution
+from hevstudy.schemas.cells import PolynomialCell, TabulatedCell
+from hevstudy.schemas.losses import EfficiencyMap, QuadraticLoss, WillansLoss
+from hevstudy.schemas.limits import check_dp_grid
+from hevstudy.schemas.solver_options import default_formulation
+from hevstudy.schemas.study import Study
+
+
+def _pack_tables(name: str, b) -> dict[str, np.ndarray | float]:
+    """Pack-level OCV [V], resistances [Ohm], capacity [Ah] and current limits [A] of a battery."""
+    cell = b.cell
+    if not isinstance(cell, TabulatedCell):
+        raise ConfigError(
+            f"this DP formulation needs a tabulated cell (kind: tabulated), got {cell.kind!r}",
+            path=f"components.{name}.cell.kind",
+        )
+    ns, npar = b.cells_series, b.cells_parallel
+    return {
+        "soc": np.asarray(cell.soc, float),
+        "voc": np.asarray(cell.ocv_v, float) * ns,
+        "r_dis": np.asarray(cell.r_discharge_ohm, float) * ns / npar,
+        "r_chg": np.asarray(cell.r_charge_ohm, float) * ns / npar,
+        "capacity_ah": cell.capacity_ah * npar,
+        "eta_chg": cell.coulombic_efficiency_charge,
+        "i_dis": np.inf if b.max_discharge_current_a is None else b.max_discharge_current_a * npar,
+        "i_chg": np.inf if b.max_charge_current_a is None else b.max_charge_current_a * npar,
+    }
+
+
+def constant_dt(cycle: Cycle) -> float:
+    """The cycle's one time step [s]; ConfigError if the steps differ."""
+    dt = np.unique(np.round(np.diff(cycle.time_s), 9))
+    if dt.size != 1:
+        raise ConfigError("the DP formulation needs a constant time step", path="cycle.dt_s",
+                          hint="set cycle.dt_s to resample")
+    return float(dt[0])
+
+
+def fixed_component_mass(study: Study) -> float:
+    """Mass the on-board components add to the vehicle in a DP study (sizes fixed there) [kg]."""
+    return float(sum(getattr(c, "mass_fixed_kg", 0.0) for c in study.components.values()
+                     if c.type in ON_BOARD))
+
+
+def soc_setup(study: Study, bat) -> tuple[float, float, float]:
+    """(initial SOC, final window low, high): the window defaults to the initial SOC [-]."""
+    sol = study.solver
+    soc0 = bat.soc_initial if bat.soc_initial is not None else 0.5 * (bat.soc_min + bat.soc_max)
+    lo = sol.final_soc_min if sol.final_soc_min is not None else soc0
+    hi = sol.final_soc_max if sol.final_soc_max is not None else soc0
+    return soc0, lo, hi
+
+
+def battery_fields(pk: dict[str, Any]) -> dict[str, Any]:
+    """The tabulated-battery fields the DP formulations share, from ``_pack_tables``."""
+    return {
+        "battery_soc": pk["soc"], "battery_voc_V": pk["voc"],
+        "battery_r_dis_ohm": pk["r_dis"], "battery_r_chg_ohm": pk["r_chg"],
+        "battery_capacity_Ah": pk["capacity_ah"], "battery_eta_chg": pk["eta_chg"],
+        "battery_i_max_dis_A": pk["i_dis"], "battery_i_max_chg_A": pk["i_chg"],
+    }
+
+
+@dataclass(frozen=True)
+class ParallelParts:
+    """The components of a parallel DP formulation, checked, with their tables in SI units."""
+
+    engine: Any
+    motor: Any
+    gearbox: Any
+    battery: Any
+    engine_name: str
+    battery_name: str
+    gear_ratios: np.ndarray  # crank / wheel per gear, final drive included [-]
+    efficiency: float  # gearbox x final drive [-]
+    engine_speed_rad_s: np.ndarray
+    engine_max_torque_nm: np.ndarray  # on engine_speed_rad_s
+    motor_speed_rad_s: np.ndarray
+    motor_torque_abs_nm: np.ndarray
+    motor_max_torque_nm: np.ndarray  # on motor_speed_rad_s
+    pack: dict[str, Any]
+
+
+def parallel_parts(study: Study, formulation: str) -> ParallelParts:
+    """Engine (Willans line), motor (efficiency map over |torque|), gearbox, battery (tables)."""
+    e_name, eng = one_of_type(study, "engine")
+    m_name, mot = one_of_type(study, "electric_machine")
+    _, gb = one_of_type(study, "gearbox")
+    b_name, bat = one_of_type(study, "battery")
+    _, fd = one_of_type(study, "final_drive", required=False)
+    if not isinstance(eng.loss, WillansLoss):
+        raise ConfigError(f"the {formulation} formulation takes the engine as a Willans line "
+                          "(kind: willans)", path=f"components.{e_name}.loss.kind")
+    if not isinstance(mot.loss, EfficiencyMap):
+        raise ConfigError(f"the {formulation} formulation takes the motor as an efficiency map "
+                          "(kind: efficiency_map)", path=f"components.{m_name}.loss.kind")
+    for name, c in ((e_name, eng), (m_name, mot)):
+        if c.limits is None:
+            raise ConfigError(f"the {formulation} formulation needs torque limits",
+                              path=f"components.{name}.limits")
+    tq = np.asarray(mot.loss.torque_nm, float)
+    if tq[0] < 0:
+        raise ConfigError(f"the {formulation} formulation takes the motor map over |torque| >= 0",
+                          path=f"components.{m_name}.loss.torque_nm")
+    w_e = np.asarray(eng.loss.speed_rpm, float) * RPM
+    w_m = np.asarray(mot.loss.speed_rpm, float) * RPM
+    return ParallelParts(
+        engine=eng, motor=mot, gearbox=gb, battery=bat, engine_name=e_name, battery_name=b_name,
+        gear_ratios=np.asarray(gb.ratios, float) * (fd.ratio if fd is not None else 1.0),
+        efficiency=gb.efficiency * (fd.efficiency if fd is not None else 1.0),
+        engine_speed_rad_s=w_e,
+        engine_max_torque_nm=np.interp(w_e, np.asarray(eng.limits.speed_rpm) * RPM, eng.limits.max_torque_nm),
+        motor_speed_rad_s=w_m,
+        motor_torque_abs_nm=tq,
+        motor_max_torque_nm=np.interp(w_m, np.asarray(mot.limits.speed_rpm) * RPM, mot.limits.max_torque_nm),
+        pack=_pack_tables(b_name, bat),
+    )
+
+
+def dpm_parallel_params(study: Study, cycle: Cycle):
+    """DPM-style parallel HEV parameters (one SOC state, torque split, gear from the cycle)."""
+    from hevstudy.dp.formulations.dpm_parallel import DpmParallelParams
+
+    veh = study.vehicle
+    coeff = road_coefficients(veh)
+    if coeff["b_n_per_mps"] != 0:
+        raise ConfigError("this formulation takes F = A + C v^2: set b_n_per_mps to 0",
+                          path="vehicle.aero.b_n_per_mps")
+    iv = cycle.intervals()
+    if np.any(iv.grade != 0):
+        raise ConfigError("the dpm_parallel formulation has no grade term; use a level cycle", path="cycle")
+    if iv.gear is None:
+        raise ConfigError("the dpm_parallel formulation takes the gear from the cycle: the cycle "
+                          "needs a gear column", path="cycle", hint="use a cycle with a gear column")
+    dt = constant_dt(cycle)
+    parts = parallel_parts(study, "dpm_parallel")
+    eng, mot, bat, pk = parts.engine, parts.motor, parts.battery, parts.pack
+    gear = np.asarray(iv.gear, int)
+    if gear.min() < 1 or gear.max() > parts.gear_ratios.size:
+        raise ConfigError(f"cycle gears must lie in 1..{parts.gear_ratios.size}", path="cycle")
+    soc0, lo, hi = soc_setup(study, bat)
+    return DpmParallelParams(
+        mass_kg=veh.mass_kg + veh.rotating_mass_kg() + fixed_component_mass(study),
+        rolling_N=coeff["a_n"] + veh.rolling_resistance_coefficient
+        * (veh.mass_kg + fixed_component_mass(study)) * veh.gravity_mps2,
+        aero_Ns2_per_m2=coeff["c_n_per_mps2"],
+        wheel_radius_m=veh.wheel_radius_m,
+        gear_ratios=parts.gear_ratios,
+        gearbox_eff=parts.efficiency,
+        engine_speed_rad_s=parts.engine_speed_rad_s,
+        engine_drag_Nm=np.asarray(eng.loss.drag_torque_nm, float),
+        engine_eff=np.asarray(eng.loss.efficiency, float),
+        engine_max_torque_Nm=parts.engine_max_torque_nm,
+        engine_inertia_kgm2=eng.inertia_kgm2,
+        lhv_J_per_kg=study.prices.fuel_lhv_mj_per_kg * 1e6,
+        min_fire_speed_rad_s=eng.idle_speed_rpm * RPM,
+        motor_inertia_kgm2=mot.inertia_kgm2,
+        motor_speed_rad_s=parts.motor_speed_rad_s,
+        motor_torque_abs_Nm=parts.motor_torque_abs_nm,
+        motor_eff_map=np.asarray(mot.loss.efficiency, float),
+        motor_max_torque_Nm=parts.motor_max_torque_nm,
+        **battery_fields(pk),
+        speed_mps=iv.speed_mps.copy(),
+        accel_mps2=iv.accel_mps2.copy(),
+        gear=gear,
+        dt_s=dt,
+        soc_min=bat.soc_min,
+        soc_max=bat.soc_max,
+        soc0=soc0,
+        soc_final=(lo, hi),
+        penalty=float(study.solver.options.get("penalty_kg", 1000.0)),
+        aux_power_W=veh.auxiliary_power_w,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# P2
+# --------------------------------------------------------------------------------------------
+
+
+def p2_params(study: Study, cycle: Cycle):
+    """P2 parallel-HEV parameters (SOC x gear x engine modes, torque-split control)."""
+    from hevstudy.dp.formulations.p2 import P2Params
+
+    veh = study.vehicle
+    dt = constant_dt(cycle)
+    parts = parallel_parts(study, "p2")
+    eng, mot, gb, bat = parts.engine, parts.motor, parts.gearbox, parts.battery
+    e_name = parts.engine_name
+    if eng.idle_speed_rpm <= 0:
+        raise ConfigError("the p2 formulation needs the engine's idle speed (> 0)",
+                          path=f"components.{e_name}.idle_speed_rpm")
+    w_e = parts.engine_speed_rad_s
+    if w_e.size < 2:
+        raise ConfigError("the p2 formulation needs the engine's Willans line on a speed grid",
+                          path=f"components.{e_name}.loss.speed_rpm")
+    pk = parts.pack
+    wd = wheel_demand(cycle, veh, extra_mass_kg=fixed_component_mass(study))
+    soc0, lo, hi = soc_setup(study, bat)
+    sol = study.solver
+    opts = sol.options
+    e_max = (eng.max_speed_rpm * RPM if eng.max_speed_rpm is not None else float(w_e[-1]))
+    return P2Params(
+        wheel_torque_Nm=wd.torque_nm,
+        wheel_speed_rad_s=wd.wheel_speed_rad_s,
+        wheel_accel_rad_s2=wd.accel_mps2 / veh.wheel_radius_m,
+        speed_mps=wd.speed_mps,
+        dt_s=dt,
+        gear_ratios=parts.gear_ratios,
+        gearbox_eff=parts.efficiency,
+        engine_speed_rad_s=w_e,
+        engine_max_torque_Nm=parts.engine_max_torque_nm,
+        engine_drag_Nm=np.asarray(eng.loss.drag_torque_nm, float),
+        engine_eff=np.asarray(eng.loss.efficiency, float),
+        engine_inertia_kgm2=eng.inertia_kgm2,
+        engine_idle_rad_s=eng.idle_speed_rpm * RPM,
+        engine_max_rad_s=e_max,
+        lhv_J_per_kg=study.prices.fuel_lhv_mj_per_kg * 1e6,
+        motor_speed_rad_s=parts.motor_speed_rad_s,
+        motor_torque_abs_Nm=parts.motor_torque_abs_nm,
+        motor_eff_map=np.asarray(mot.loss.efficiency, float),
+        motor_max_torque_Nm=parts.motor_max_torque_nm,
+        motor_inertia_kgm2=mot.inertia_kgm2,
+        **battery_fields(pk),
+        aux_power_W=veh.auxiliary_power_w,
+        soc_min=bat.soc_min,
+        soc_max=bat.soc_max,
+        soc0=soc0,
+        soc_final=(lo, hi),
+        shift_penalty_g=gb.shift_penalty_g,
+        start_penalty_g=eng.start_penalty_g,
+        u_min=float(opts.get("split_min", -1.0)),
+        penalty_g=float(opts.get("penalty_g", 1e5)),
+        final_soc_targets=tuple(float(t) for t in sol.final_soc_targets),
+        final_soc_tolerance=float(opts.get("final_soc_tolerance", 5e-4)),
+        fuel_density_kg_per_l=study.prices.fuel_density_kg_per_l,
+    )
+
+
+def solve_p2_study(study: Study, cycle: Cycle, method: str):
+    from hevstudy.dp.formulations.p2 import solve_p2
+
+    p = p2_params(study, cycle)
+    sol = study.solver
+    n_u = sol.control_points if sol.control_points % 2 else sol.control_points + 1
+    return solve_p2(p, n_soc=sol.soc_points, n_u=max(n_u, 3), method=method)
+
+
+# --------------------------------------------------------------------------------------------
+# series racing HEV
+# --------------------------------------------------------------------------------------------
+
+
+def _egu_fuel_fn(name: str, egu) -> tuple[Callable[[np.ndarray], np.ndarray], str]:
+    """Fuel power [W] as a function of electrical power [W] (0 at P = 0: the unit is off).
+
+    A unit of size s loses ``s f(P / s)`` (components.py: sizes scale linearly)."""
+    loss = egu.loss
+    if isinstance(loss, QuadraticLoss):
+        if len(loss.speed_rpm) != 1:
+            raise ConfigError("the EGU runs on its optimal line: give a speed-independent loss "
+                              "(one speed point)", path=f"components.{name}.loss.speed_rpm")
+        sc = egu.scale
+        c0, c1, c2 = loss.c0_kw[0] * 1e3 * sc, loss.c1[0], loss.c2_per_kw[0] / 1e3 / sc
+
+        def fuel(P):
+            P = np.asarray(P, float)
+            return np.where(P > 0, P + c0 + c1 * P + c2 * P * P, 0.0)
+
+        return fuel, f"quadratic loss {c0 / 1e3:g} kW + {c1:g} P + {c2 * 1e3:g} P^2/kW"
+    raise ConfigError("the series_racing formulation takes the EGU loss as kind: quadratic "
+                      "(speed-independent: the unit runs on its optimal operating line)",
+                      path=f"components.{name}.loss.kind")
+
+
+def series_racing_params(study: Study, cycle: Cycle):
+    """Series racing-HEV parameters (SOC state, EGU power control)."""
+    from hevstudy.dp.formulations.series_racing import RacingParams
+
+    veh = study.vehicle
+    dt = constant_dt(cycle)
+    g_name, egu = one_of_type(study, "egu")
+    m_name, mot = one_of_type(study, "electric_machine")
+    b_name, bat = one_of_type(study, "battery")
+    _, fd = one_of_type(study, "final_drive", required=False)
+    _, gb = one_of_type(study, "gearbox", required=False)
+    cell = bat.cell
+    if not isinstance(cell, PolynomialCell):
+        raise ConfigError("the series_racing formulation takes a polynomial cell "
+                          "(kind: polynomial, the paper's eq. 5)",
+                          path=f"components.{b_name}.cell.kind")
+    if not isinstance(mot.loss, EfficiencyMap):
+        raise ConfigError("the series_racing formulation takes the motor as an efficiency map "
+                          "(kind: efficiency_map; one speed and two torques = a constant)",
+                          path=f"components.{m_name}.loss.kind")
+    eff_m = np.asarray(mot.loss.efficiency, float)
+    if np.ptp(eff_m) > 0:
+        raise ConfigError("the series_racing formulation takes a constant motor efficiency "
+                          "(eq. 1's eta_EM); give one value in the whole map",
+                          path=f"components.{m_name}.loss.efficiency")
+    eta_trans = ((fd.efficiency if fd is not None else 1.0)
+                 * (gb.efficiency if gb is not None else 1.0))
+    wd = wheel_demand(cycle, veh, extra_mass_kg=fixed_component_mass(study))
+    fuel_fn, fuel_desc = _egu_fuel_fn(g_name, egu)
+    opts = study.solver.options
+    soc0, lo, hi = soc_setup(study, bat)
+    coeffs = np.asarray(cell.ocv_coefficients_v, float)
+    exp_term = opts.get("ocv_exp_term")  # [a, b]: + a exp(b SOC), eq. (5)'s exponential
+    soc_tab = np.linspace(0.0, 1.0, int(opts.get("ocv_table_points", 201)))
+    ocv = np.polynomial.polynomial.polyval(soc_tab, coeffs)
+    if exp_term is not None:
+        ocv = ocv + float(exp_term[0]) * np.exp(float(exp_term[1]) * soc_tab)
+    ns, npar = bat.cells_series, bat.cells_parallel
+    p_egu_max = egu.max_power_kw * egu.scale * 1e3
+    p_em_max = mot.max_power_kw * mot.scale * 1e3
+    lhv = study.prices.fuel_lhv_mj_per_kg * 1e6
+    return RacingParams(
+        wheel_power_W=wd.power_w,
+        speed_mps=wd.speed_mps,
+        dt_s=dt,
+        eta_trans=eta_trans,
+        eta_em=float(eff_m.flat[0]),
+        em_max_power_W=p_em_max,
+        em_max_regen_W=float(opts.get("max_regen_kw", mot.max_power_kw * mot.scale)) * 1e3,
+        egu_max_power_W=p_egu_max,
+        egu_min_power_W=egu.min_power_kw * egu.scale * 1e3,
+        egu_fuel_W=fuel_fn,
+        egu_fuel_desc=fuel_desc,
+        lhv_J_per_kg=lhv,
+        battery_soc=soc_tab,
+        battery_voc_V=ocv * ns,
+        battery_r_ohm=cell.resistance_ohm * ns / npar,
+        battery_capacity_Ah=cell.capacity_ah * npar,
+        battery_i_max_dis_A=(np.inf if bat.max_discharge_current_a is None
+                             else bat.max_discharge_current_a * npar),
+        battery_i_max_chg_A=(np.inf if bat.max_charge_current_a is None
+                             else bat.max_charge_current_a * npar),
+        aux_power_W=veh.auxiliary_power_w,
+        soc_min=bat.soc_min,
+        soc_max=bat.soc_max,
+        soc0=soc0,
+        soc_final=(lo, hi),
+        penalty_g=float(opts.get("penalty_g", 1e6)),
+        start_penalty_g=egu.start_penalty_g,
+        laps=int(opts.get("laps", study.cycle.repeat)),
+        target_laps=opts.get("target_laps"),
+        endurance_soc_floor=float(opts.get("endurance_soc_floor", bat.soc_min)),
+        endurance_soc_start=float(opts.get("endurance_soc_start", bat.soc_max)),
+        rule=dict(opts.get("rule", {})),
+        rule_kind=str(opts.get("rule_kind", "power_follower")),
+        other_rules={str(k): dict(v) for k, v in dict(opts.get("other_rules", {})).items()},
+        fuel_density_kg_per_l=study.prices.fuel_density_kg_per_l,
+        final_soc_tolerance=float(opts.get("final_soc_tolerance", 5e-4)),
+    )
+
+
+def solve_series_racing_study(study: Study, cycle: Cycle, method: str):
+    from hevstudy.dp.formulations.series_racing import solve_series_racing
+
+    p = series_racing_params(study, cycle)
+    sol = study.solver
+    return solve_series_racing(p, n_soc=sol.soc_points, n_u=sol.control_points, method=method,
+                               rule_based=sol.rule_based)
+
+
+@dataclass(frozen=True)
+class DpGrid:
+    """Size of one DP solve: stages, modes (gear x engine state), SOC points, control points."""
+
+    n_stages: int
+    n_modes: int
+    n_soc: int
+    n_u: int
+
+
+def formulation(study: Study) -> str:
+    """The DP formulation a study's DP jobs use."""
+    return study.solver.formulation or default_formulation(study.topology)
+
+
+def dp_grid(study: Study, cycle: Cycle) -> DpGrid:
+    """The grid the DP formulation solves on, as the adapters set it up: ``dpm_parallel`` and
+    ``p2`` make the control count odd (u = 0 and 1 on the grid; p2 at least 3) and ``p2`` has
+    a mode per gear and engine state (``dp.formulations.p2.modes``)."""
+    sol = study.solver
+    form = formulation(study)
+    n_u = sol.control_points
+    n_modes = 1
+    if form in ("dpm_parallel", "p2"):
+        n_u = n_u if n_u % 2 else n_u + 1
+    if form == "p2":
+        n_u = max(n_u, 3)
+        gears = [c for c in study.components.values() if c.type == "gearbox"]
+        n_modes = 2 * (len(gears[0].ratios) if gears else 1)
+    return DpGrid(cycle.n_samples - 1, n_modes, sol.soc_points, n_u)
+
+
+def check_dp_work(study: Study, cycle: Cycle, *, file: str | None) -> DpGrid:
+    """ConfigError when one DP solve of this study needs more than its ``limits`` allow."""
+    g = dp_grid(study, cycle)
+    check_dp_grid(g.n_stages, g.n_modes, g.n_soc, g.n_u, study.limits, file=file)
+    return g
+
+
+def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
+    """The DP formulation's parameters as ``solve_dp_study`` builds them, not solved, after the
+    grid is checked against ``limits`` (``validate`` runs this on every job)."""
+    check_dp_work(study, cycle, file=file)
+    form = formulation(study)
+    if form == "dpm_parallel":
+        return dpm_parallel_params(study, cycle)
+    if form == "p2":
+        return p2_params(study, cycle)
+    return series_racing_params(study, cycle)
+
+
+def _terminal(study: Study) -> str:
+    return "line" if study.solver.terminal == "boundary_line" else "penalty"
+
+
+def _with_density(sol: Solution, study: Study, distance_m: float) -> Solution:
+    fuel_g = sol.extra.get("fuel_g")
+    if fuel_g is None or distance_m <= 0:
+        return sol
+    litres = fuel_g / 1000.0 / study.prices.fuel_density_kg_per_l
+    return replace(sol, fuel_l_per_100km=litres / (distance_m / 1e5))
+
+
+def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solution:
+    """Solve a DP study with the formulation its solver section (or its topology) names."""
+    check_dp_work(study, cycle, file=file)  # limits.dp_grid_points, dp_memory_mb
+    form = formulation(study)
+    sol_opts = study.solver
+    if form == "dpm_parallel":
+        from hevstudy.dp.formulations.dpm_parallel import solve_dpm_parallel
+
+        p = dpm_parallel_params(study, cycle)
+        n_u = sol_opts.control_points if sol_opts.control_points % 2 else sol_opts.control_points + 1
+        sol = solve_dpm_parallel(p, n_soc=sol_opts.soc_points, n_u=n_u, method=_terminal(study))
+        return _with_density(sol, study, p.distance_m)
+    if form == "p2":
+        return solve_p2_study(study, cycle, _terminal(study))
+    if form == "series_racing":
+        return solve_series_racing_study(study, cycle, _terminal(study))
+    raise ConfigError(
+        f"unknown DP formulation {form!r}; expected dpm_parallel, p2 or series_racing",
+        path="solver.formulation",
+    )
