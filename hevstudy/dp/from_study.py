@@ -22,7 +22,8 @@ from hevstudy.results.solution import Solution
 from hevstudy.schemas.cells import PolynomialCell, TabulatedCell
 from hevstudy.schemas.losses import EfficiencyMap, QuadraticLoss, WillansLoss
 from hevstudy.schemas.limits import check_dp_grid
-from hevstudy.schemas.solver_options import default_formulation
+from hevstudy.schemas.base import scale_bounds
+from hevstudy.schemas.solver_options import DP_FORMULATIONS, default_formulation
 from hevstudy.schemas.study import Study
 
 
@@ -400,16 +401,16 @@ def formulation(study: Study) -> str:
 
 def dp_grid(study: Study, cycle: Cycle) -> DpGrid:
     """The grid the DP formulation solves on, as the adapters set it up: ``dpm_parallel`` and
-    ``p2`` make the control count odd (u = 0 and 1 on the grid; p2 at least 3) and ``p2`` has
-    a mode per gear and engine state (``dp.formulations.p2.modes``)."""
+    ``p2`` make the control count odd (u = 0 and 1 on the grid; p2 at least 3); ``p2`` and
+    ``parallel`` have a mode per gear and engine state."""
     sol = study.solver
     form = formulation(study)
     n_u = sol.control_points
     n_modes = 1
     if form in ("dpm_parallel", "p2"):
         n_u = n_u if n_u % 2 else n_u + 1
-    if form == "p2":
-        n_u = max(n_u, 3)
+    if form in ("p2", "parallel"):
+        n_u = max(n_u, 3) if form == "p2" else n_u
         gears = [c for c in study.components.values() if c.type == "gearbox"]
         n_modes = 2 * (len(gears[0].ratios) if gears else 1)
     return DpGrid(cycle.n_samples - 1, n_modes, sol.soc_points, n_u)
@@ -422,11 +423,47 @@ def check_dp_work(study: Study, cycle: Cycle, *, file: str | None) -> DpGrid:
     return g
 
 
+def free_size_fields(study: Study) -> list[str]:
+    """Paths of the study's size fields left to an optimiser (``scale: {min, max}`` with
+    min < max): the DP optimises the energy management of a fixed design only."""
+    out = []
+    for name, comp in study.components.items():
+        scale = getattr(comp, "scale", None)
+        if scale is not None:
+            lo, hi = scale_bounds(scale)
+            if lo != hi:
+                out.append(f"components.{name}.scale")
+    return out
+
+
+def check_fixed_sizes(study: Study, file: str | None = None) -> None:
+    """ConfigError naming every free size field: the DP takes a fixed design."""
+    free = free_size_fields(study)
+    if free:
+        raise ConfigError(
+            f"the DP optimises the energy management of a fixed design, but {len(free)} size"
+            f"{'s are' if len(free) > 1 else ' is'} free: {', '.join(free)}",
+            file=file, path=free[0],
+            hint="give each a number (e.g. --set " + free[0] + "=1.0), or use method: convex "
+            "(sizes) or convex+dp (sizes by convex, checked by the DP)",
+        )
+
+
 def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
     """The DP formulation's parameters as ``solve_dp_study`` builds them, not solved, after the
-    grid is checked against ``limits`` (``validate`` runs this on every job)."""
+    sizes are checked to be fixed and the grid against ``limits`` (``validate`` runs this on
+    every job)."""
+    check_fixed_sizes(study, file)
     check_dp_work(study, cycle, file=file)
     form = formulation(study)
+    if form == "series":
+        from hevstudy.dp.formulations.series import series_problem_from_study
+
+        return series_problem_from_study(study, cycle)
+    if form == "parallel":
+        from hevstudy.dp.formulations.parallel import parallel_problem_from_study
+
+        return parallel_problem_from_study(study, cycle)
     if form == "dpm_parallel":
         return dpm_parallel_params(study, cycle)
     if form == "p2":
@@ -448,9 +485,18 @@ def _with_density(sol: Solution, study: Study, distance_m: float) -> Solution:
 
 def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solution:
     """Solve a DP study with the formulation its solver section (or its topology) names."""
+    check_fixed_sizes(study, file)
     check_dp_work(study, cycle, file=file)  # limits.dp_grid_points, dp_memory_mb
     form = formulation(study)
     sol_opts = study.solver
+    if form == "series":
+        from hevstudy.dp.formulations.series import solve_series_study
+
+        return solve_series_study(study, cycle, file)
+    if form == "parallel":
+        from hevstudy.dp.formulations.parallel import solve_parallel_study
+
+        return solve_parallel_study(study, cycle, file)
     if form == "dpm_parallel":
         from hevstudy.dp.formulations.dpm_parallel import solve_dpm_parallel
 
@@ -463,6 +509,6 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
     if form == "series_racing":
         return solve_series_racing_study(study, cycle, _terminal(study))
     raise ConfigError(
-        f"unknown DP formulation {form!r}; expected dpm_parallel, p2 or series_racing",
+        f"unknown DP formulation {form!r}; expected one of {', '.join(DP_FORMULATIONS)}",
         path="solver.formulation",
     )

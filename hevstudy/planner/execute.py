@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
+from hevstudy.planner.crosscheck import fixed_sizes_at_lower_bound, solve_convex_then_dp
 from hevstudy.planner.jobs import Job
 from hevstudy.powertrain.mission import mission_cycle
 from hevstudy.results.solution import Solution
@@ -36,9 +37,25 @@ def _dp() -> MethodEntry:
     return MethodEntry(from_study.prepare, from_study.solve_dp_study)
 
 
+def _convex_dp() -> MethodEntry:
+    convex, dp = _convex(), _dp()
+
+    def prepare(study: Study, cycle: Cycle, file: str | None) -> object:
+        convex.prepare(study, cycle, file)
+        # the DP's own checks on the design the convex method will give: fixed sizes stand in
+        return dp.prepare(fixed_sizes_at_lower_bound(study), cycle, file)
+
+    def solve(study: Study, cycle: Cycle, file: str | None) -> Solution:
+        return solve_convex_then_dp(study, cycle, file, convex.solve, dp.solve)
+
+    return MethodEntry(prepare, solve)
+
+
 #: method name -> its entry, imported when first used (``import hevstudy`` stays light). The
 #: only place that knows every method: ``convex`` and ``dp`` never import each other.
-METHODS: dict[str, Callable[[], MethodEntry]] = {"convex": _convex, "dp": _dp}
+METHODS: dict[str, Callable[[], MethodEntry]] = {
+    "convex": _convex, "dp": _dp, "convex+dp": _convex_dp,
+}
 
 
 def method_entry(method: str, *, file: str | None = None) -> MethodEntry:

@@ -136,6 +136,56 @@ def scenario_summary(records: list[dict[str, Any]]) -> TableData:
                      ["quantity"] + [r["name"] for r in ok], rows)
 
 
+def _gap(convex_op: Any, dp_op: Any) -> float | None:
+    if convex_op is None or dp_op is None or abs(convex_op) < 1e-12:
+        return None
+    return (convex_op - dp_op) / convex_op
+
+
+def method_comparison(records: list[dict[str, Any]]) -> TableData | None:
+    """Convex against DP on the same design, one row per design: a ``convex+dp`` job (its
+    ``dp_check``), or a convex and a DP job of a ``methods: [convex, dp]`` sweep with the same
+    other parameters. None when no record has both. ``gap`` is (convex - DP) / convex of the
+    operational cost: >= 0 up to the DP's grid error (the DP frees the convex's heuristic engine
+    schedule and gears on the same model)."""
+    rows: list[list[Any]] = []
+    notes: list[str] = []
+    for r in records:
+        chk = r.get("dp_check")
+        if r.get("method") != "convex+dp" or not isinstance(chk, dict):
+            continue
+        c_op = (r.get("costs_eur_per_100km") or {}).get("operational")
+        d_op = (chk.get("costs_eur_per_100km") or {}).get("operational")
+        rows.append([r["name"], c_op, d_op, _gap(c_op, d_op), r.get("fuel_l_per_100km"),
+                     chk.get("fuel_l_per_100km"), chk.get("status"),
+                     "yes" if chk.get("flagged") else "no"])
+        if chk.get("flagged"):
+            notes.append(f"{r['name']}: {chk.get('flag', 'flagged')}")
+    pairs: dict[str, dict[str, dict[str, Any]]] = {}
+    for r in records:
+        params = dict(r.get("params") or {})
+        if params.pop("method", None) is None or r.get("method") not in ("convex", "dp"):
+            continue
+        key = json.dumps(params, sort_keys=True, default=str)
+        pairs.setdefault(key, {})[r["method"]] = r
+    for pair in pairs.values():
+        if set(pair) != {"convex", "dp"}:
+            continue
+        c, d = pair["convex"], pair["dp"]
+        c_op = (c.get("costs_eur_per_100km") or {}).get("operational") if record_ok(c) else None
+        d_op = (d.get("costs_eur_per_100km") or {}).get("operational") if record_ok(d) else None
+        gap = _gap(c_op, d_op)
+        rows.append([f"{c['name']} / {d['name']}", c_op, d_op, gap, c.get("fuel_l_per_100km"),
+                     d.get("fuel_l_per_100km"), d.get("status"),
+                     "yes" if gap is not None and gap < -5e-3 else "no"])
+    if not rows:
+        return None
+    return TableData("methods", "Convex against DP on the same design",
+                     ["job", "convex operational [EUR/100km]", "DP operational [EUR/100km]",
+                      "gap (convex - DP) / convex [-]", "convex fuel [L/100km]", "DP fuel [L/100km]",
+                      "DP status", "DP dearer by > 0.5 %"], rows, notes)
+
+
 def _numeric_params(records: list[dict[str, Any]]) -> list[str]:
     paths: list[str] = []
     for r in records:
@@ -265,6 +315,9 @@ def pareto(records: list[dict[str, Any]]) -> TableData:
 def report_tables(records: list[dict[str, Any]]) -> list[TableData]:
     """Every table that fits the records: summary, per-scenario, cost-versus-parameter, Pareto."""
     tables = [summary(records)]
+    methods = method_comparison(records)
+    if methods is not None:
+        tables.append(methods)
     ok = [r for r in records if record_ok(r)]
     if ok and any(r.get("costs_eur_per_100km") for r in ok):
         tables.append(scenario_summary(records))

@@ -8,7 +8,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from hevstudy.errors import ConfigError
-from hevstudy.schemas.solver_options import check_options, default_formulation
+from hevstudy.schemas.solver_options import (
+    MODEL_FORMULATIONS,
+    check_options,
+    default_formulation,
+    uses_convex,
+    uses_dp,
+)
 from hevstudy.schemas.study import Study
 
 #: component types each topology needs (at least one of each group)
@@ -111,13 +117,26 @@ def study_methods(study: Study) -> list[str]:
 def option_kinds(study: Study) -> list[str]:
     """What reads ``solver.options`` in this study's jobs: ``convex`` and/or the DP formulation."""
     form = study.solver.formulation or default_formulation(study.topology)
-    return ["convex" if m == "convex" else form for m in study_methods(study)]
+    kinds = []
+    for m in study_methods(study):
+        kinds += (["convex"] if uses_convex(m) else []) + ([form] if uses_dp(m) else [])
+    return list(dict.fromkeys(kinds))
 
 
 def check_solver(study: Study, file: str | None) -> None:
     sol = study.solver
     check_options(sol.options, option_kinds(study), file=file)
-    if "dp" in study_methods(study) and (sol.formulation or default_formulation(study.topology)) == "series_racing":
+    form = sol.formulation or default_formulation(study.topology)
+    if "convex+dp" in study_methods(study) and form not in MODEL_FORMULATIONS:
+        raise ConfigError(
+            f"method convex+dp runs the DP on the convex model; the {form} formulation has its "
+            "own model", file=file, path="solver.formulation",
+            hint=f"omit solver.formulation (the {study.topology} formulation) or use method: convex",
+        )
+    if form in MODEL_FORMULATIONS and form != study.topology:
+        raise ConfigError(f"the {form} formulation needs topology: {form}, the study has "
+                          f"{study.topology}", file=file, path="solver.formulation")
+    if any(uses_dp(m) for m in study_methods(study)) and form == "series_racing":
         for name, c in study.of_type("egu").items():
             if c.start_penalty_g > 0:
                 raise ConfigError("the series_racing formulation has no EGU start penalty (the paper "
@@ -141,7 +160,7 @@ def check_solver(study: Study, file: str | None) -> None:
                     file=file,
                     path="solver.final_soc_min",
                 )
-    if study.method == "convex" and sol.backend == "osqp":
+    if uses_convex(study.method) and sol.backend == "osqp":
         free = [n for n, c in study.components.items() if hasattr(c, "scale") and not isinstance(c.scale, (int, float))]
         if free:
             raise ConfigError(

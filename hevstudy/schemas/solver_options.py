@@ -15,14 +15,33 @@ from pydantic import Field, ValidationError, model_validator
 from hevstudy.errors import ConfigError
 from hevstudy.schemas.base import Model
 
-#: the DP formulations a study can name in ``solver.formulation``
-DP_FORMULATIONS = ("dpm_parallel", "p2", "series_racing")
-Formulation = Literal["dpm_parallel", "p2", "series_racing"]
+#: the DP formulations a study can name in ``solver.formulation``: the topology formulations
+#: generated from the study's powertrain model (``series``, ``parallel``: any study with fixed
+#: sizes) and the papers' own (``dpm_parallel``, ``p2``, ``series_racing``)
+DP_FORMULATIONS = ("series", "parallel", "dpm_parallel", "p2", "series_racing")
+Formulation = Literal["series", "parallel", "dpm_parallel", "p2", "series_racing"]
+#: the formulations built from the method-neutral model (the ones ``convex+dp`` can use)
+MODEL_FORMULATIONS = ("series", "parallel")
+
+#: the methods a job can use: ``convex+dp`` sizes by convex, then runs the DP on that design
+Method = Literal["convex", "dp", "convex+dp"]
+METHODS = ("convex", "dp", "convex+dp")
 
 
 def default_formulation(topology: str) -> str:
-    """The DP formulation of a topology when ``solver.formulation`` is omitted."""
-    return "dpm_parallel" if topology == "parallel" else "series_racing"
+    """The DP formulation of a topology when ``solver.formulation`` is omitted: the topology
+    formulation built from the study's model."""
+    return "parallel" if topology == "parallel" else "series"
+
+
+def uses_dp(method: str) -> bool:
+    """True for the methods that run a DP (``dp``, ``convex+dp``)."""
+    return method in ("dp", "convex+dp")
+
+
+def uses_convex(method: str) -> bool:
+    """True for the methods that run the convex program (``convex``, ``convex+dp``)."""
+    return method in ("convex", "convex+dp")
 
 
 class ConvexOptions(Model):
@@ -34,6 +53,14 @@ class ConvexOptions(Model):
     clarabel: dict[str, Any] = Field(default={}, description="Settings passed to Clarabel.")
     ecos: dict[str, Any] = Field(default={}, description="Settings passed to ECOS.")
     osqp: dict[str, Any] = Field(default={}, description="Settings passed to OSQP.")
+
+
+class SeriesOptions(Model):
+    """Options of the ``series`` topology formulation (built from the study's model)."""
+
+
+class ParallelOptions(Model):
+    """Options of the ``parallel`` topology formulation (built from the study's model)."""
 
 
 class DpmParallelOptions(Model):
@@ -138,6 +165,8 @@ def _rule_settings(kind: str, settings: dict[str, Any], where: str) -> None:
 #: the options model of each method / DP formulation
 OPTIONS: dict[str, type[Model]] = {
     "convex": ConvexOptions,
+    "series": SeriesOptions,
+    "parallel": ParallelOptions,
     "dpm_parallel": DpmParallelOptions,
     "p2": P2Options,
     "series_racing": SeriesRacingOptions,

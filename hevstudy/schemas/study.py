@@ -10,7 +10,7 @@ from hevstudy.schemas.base import Model, NonNegFloat, PositiveFloat
 from hevstudy.schemas.components import Component
 from hevstudy.schemas.economy import Charging, Performance, Prices
 from hevstudy.schemas.limits import Limits
-from hevstudy.schemas.solver_options import Formulation
+from hevstudy.schemas.solver_options import Formulation, Method
 from hevstudy.schemas.vehicle import Vehicle
 
 #: longest study, scenario or component name [characters]
@@ -127,8 +127,9 @@ class Solver(Model):
     )
     formulation: Formulation | None = Field(
         default=None,
-        description="DP: model variant, dpm_parallel, p2 or series_racing; omitted = dpm_parallel "
-        "for a parallel, series_racing for a series topology.",
+        description="DP: model variant: series or parallel (generated from the study's components, "
+        "the same model as the convex method; omitted = the study's topology), or one of the "
+        "papers' formulations dpm_parallel, p2, series_racing.",
     )
     rule_based: bool = Field(
         default=False, description="DP: also simulate a rule-based controller as a baseline."
@@ -154,7 +155,7 @@ class Sweep(Model):
         description="field.path -> list of values, or {start, stop, num} (linear range).",
     )
     combine: Literal["product", "zip"] = Field(default="product", description="How grid lists combine.")
-    methods: list[Literal["convex", "dp"]] = Field(default=[], description="Run every job with each method.")
+    methods: list[Method] = Field(default=[], description="Run every job with each method.")
 
 
 class Study(Model):
@@ -163,7 +164,11 @@ class Study(Model):
     name: Name = Field(description="Study name; also the default output folder out/<name>.")
     description: str = ""
     topology: Literal["series", "parallel"]
-    method: Literal["convex", "dp"] = "convex"
+    method: Method = Field(
+        default="convex",
+        description="convex (sizes and energy management), dp (energy management of fixed "
+        "sizes) or convex+dp (sizes by convex, then the DP on that design as a check).",
+    )
     vehicle: Vehicle
     components: dict[Name, Component] = Field(description="Components by name.")
     prices: Prices = Prices()

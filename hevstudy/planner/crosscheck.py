@@ -1,0 +1,122 @@
+"""``method: convex+dp``: size by convex, then run the DP on that design (issue 11).
+
+The DP sees the same method-neutral model (``powertrain.model``) with every size fixed at the
+convex optimum and each buffer starting where the convex solution starts; the engine on/off
+and the gears, which the convex method decides by heuristics (a threshold on the baseline
+power, a shift schedule), are free for the DP. On the same model the DP can only improve on the
+convex's schedule, within its grid error, so ``relative_gap = (convex operational - DP
+operational) / convex operational`` is >= 0 up to that error; a DP dearer by more than
+``DEAREST_DP`` is flagged in the record and the report (docs/results.md, ``dp_check``).
+
+This module reaches both methods only through the planner's method table.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any
+
+from hevstudy.cycles.core import Cycle
+from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
+from hevstudy.results.solution import Solution
+from hevstudy.schemas.study import Study
+
+#: a DP dearer than the convex design by more than this share is flagged [-]
+DEAREST_DP = 5e-3
+
+
+def fixed_design(study: Study, sol: Solution) -> Study:
+    """The study with every sized component fixed at the convex solution's scale, each buffer's
+    initial SOC at the solution's, and method ``dp`` [-]."""
+    data = study.model_dump()
+    for name, size in sol.sizes.items():
+        comp = data["components"].get(name)
+        if comp is not None and "scale" in comp and "scale" in size:
+            comp["scale"] = float(size["scale"])
+    for name, comp in data["components"].items():
+        if comp.get("type") in ("battery", "supercapacitor"):
+            soc0 = sol.extra.get(f"initial_soc_{name}")
+            if soc0 is not None:
+                comp["soc_initial"] = min(max(float(soc0), comp["soc_min"]), comp["soc_max"])
+    data["method"] = "dp"
+    data["sweep"] = {}
+    return Study.model_validate(data)
+
+
+def fixed_sizes_at_lower_bound(study: Study) -> Study:
+    """The study with every free size at its lower bound (for ``validate``: the DP's checks of
+    a design before the convex method has chosen it)."""
+    data = study.model_dump()
+    for comp in data["components"].values():
+        scale = comp.get("scale")
+        if isinstance(scale, dict):
+            comp["scale"] = float(scale["min"]) if scale["min"] > 0 else float(scale["max"])
+    data["method"] = "dp"
+    data["sweep"] = {}
+    return Study.model_validate(data)
+
+
+def dp_check(convex: Solution, dp: Solution, buffers: list[str]) -> dict[str, Any]:
+    """The ``dp_check`` record of a convex design verified by the DP."""
+    c_op = (convex.costs_eur_per_100km or {}).get("operational")
+    d_op = (dp.costs_eur_per_100km or {}).get("operational") if dp.ok else None
+    out: dict[str, Any] = {
+        "status": dp.status,
+        "fuel_l_per_100km": dp.fuel_l_per_100km,
+        "electricity_kwh_per_100km": dp.electricity_kwh_per_100km,
+        "costs_eur_per_100km": {"operational": d_op},
+        "relative_gap": None,
+        "flagged": False,
+        "solve_time_s": dp.solve_time_s,
+        "message": dp.message,
+    }
+    for name in buffers:
+        for key in (f"initial_soc_{name}", f"final_soc_{name}"):
+            if key in dp.extra:
+                out[key] = dp.extra[key]
+    for key in ("dp_grid", "gear_shifts", "engine_starts"):
+        if key in dp.extra:
+            out[key] = dp.extra[key]
+    if c_op is not None and d_op is not None and abs(c_op) > 1e-12:
+        gap = (c_op - d_op) / c_op
+        out["relative_gap"] = gap
+        if gap < -DEAREST_DP:
+            out["flagged"] = True
+            out["flag"] = (f"the DP on the convex design costs {-gap:.2%} more than the convex "
+                           f"solution (more than {DEAREST_DP:.1%}): on the same model it can only "
+                           "improve on the convex's schedule, so the grid or a model difference is "
+                           "to blame")
+    elif not dp.ok:
+        out["flagged"] = True
+        out["flag"] = f"the DP on the convex design did not solve: {dp.status}"
+    return out
+
+
+SolveFn = Callable[[Study, Cycle, "str | None"], Solution]
+
+
+def solve_convex_then_dp(study: Study, cycle: Cycle, file: str | None,
+                         convex_solve: SolveFn, dp_solve: SolveFn) -> Solution:
+    """Solve by convex, then by DP on the convex design; the convex record with ``dp_check``."""
+    t0 = time.perf_counter()
+    convex = convex_solve(study, cycle, file)
+    if not convex.ok:
+        return replace(convex, method="convex+dp")
+    fixed = fixed_design(study, convex)
+    buffers = list(fixed.of_type("battery", "supercapacitor"))
+    try:
+        dp = dp_solve(fixed, cycle, file)
+    except ConfigError as exc:  # the design is fine; the DP cannot take it
+        dp = Solution(method="dp", status="bad_input", message=str(exc))
+    except InfeasibleDesign as exc:
+        dp = Solution(method="dp", status="infeasible", message=str(exc))
+    except SolverFailure as exc:
+        dp = Solution(method="dp", status="failed", message=str(exc))
+    check = dp_check(convex, dp, buffers)
+    msg = convex.message
+    if check["flagged"]:
+        msg = (msg + "; " if msg else "") + "dp_check: " + check["flag"]
+    return replace(convex, method="convex+dp", solve_time_s=time.perf_counter() - t0,
+                   extra=dict(convex.extra, dp_check=check), message=msg)
