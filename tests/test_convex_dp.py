@@ -1,0 +1,66 @@
+"""``method: convex+dp`` and ``method: dp`` on studies written for the convex method (issue 11).
+
+The gap's sign is the check: on the same model the DP frees the convex's heuristic engine
+schedule and gears, so it can only be cheaper, up to its grid error (0.5 % allowed).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hevstudy.errors import ConfigError
+from hevstudy.planner.crosscheck import DEAREST_DP, dp_check, fixed_design
+from hevstudy.results.solution import Solution
+from hevstudy.schemas.load import load_study
+
+from conftest import ROOT
+
+PHEV = ROOT / "configs" / "phev_parallel.yaml"
+
+
+def _sol(op: float, status: str = "optimal", **extra) -> Solution:
+    return Solution(method="x", status=status, costs_eur_per_100km={"operational": op},
+                    fuel_l_per_100km=1.0, extra=extra)
+
+
+def test_gap_sign_and_flag():
+    # hand values: convex 10.0, DP 9.0 -> gap 0.1, not flagged; DP 10.06 -> -0.6 %, flagged
+    ok = dp_check(_sol(10.0), _sol(9.0, final_soc_battery=0.5), ["battery"])
+    assert ok["relative_gap"] == pytest.approx(0.1) and not ok["flagged"]
+    assert ok["final_soc_battery"] == 0.5
+    at = dp_check(_sol(10.0), _sol(10.0 * (1 + DEAREST_DP * 0.99)), [])
+    assert not at["flagged"]
+    bad = dp_check(_sol(10.0), _sol(10.06), [])
+    assert bad["flagged"] and "0.60%" in bad["flag"]
+    failed = dp_check(_sol(10.0), _sol(0.0, status="infeasible"), [])
+    assert failed["flagged"] and failed["relative_gap"] is None
+
+
+def test_fixed_design_takes_the_convex_sizes_and_initial_soc():
+    study = load_study(PHEV)
+    sol = Solution(method="convex", status="optimal",
+                   sizes={"battery": {"scale": 2.05}, "motor": {"scale": 0.62},
+                          "engine": {"scale": 1.04}, "charger": {"scale": 1.0}},
+                   extra={"initial_soc_battery": 0.8000001})
+    fixed = fixed_design(study, sol)
+    assert fixed.method == "dp"
+    assert fixed.components["battery"].scale == 2.05
+    assert fixed.components["motor"].scale == 0.62
+    assert fixed.components["battery"].soc_initial == 0.8  # clipped into the window
+    assert fixed.components["gearbox"].ratios == study.components["gearbox"].ratios
+
+
+def test_dp_on_free_sizes_is_bad_input_naming_every_free_field(cli, tmp_path):
+    code, out, err = cli("validate", str(PHEV), "--set", "method=dp")
+    assert code == 2, (out, err)
+    text = out + err
+    for field in ("components.engine.scale", "components.motor.scale", "components.battery.scale"):
+        assert field in text
+    assert "Traceback" not in text
+
+
+def test_convex_dp_refuses_a_paper_formulation(tmp_path):
+    with pytest.raises(ConfigError, match="convex\\+dp runs the DP on the convex model"):
+        load_study(PHEV, ["method=convex+dp", "solver.formulation=p2"])
