@@ -20,7 +20,7 @@ explanation : the cause of the difference (computed from the run, or the case's 
 runs, seconds : the solves the row comes from and their wall time [s] (shared by rows of one
     run); mode : ``fast`` or ``full``.
 
-Every solve goes through the tool's own path: ``plan_jobs`` (hevstudy/cli/cmd_run.py: the study
+Every solve goes through the tool's own path: ``plan_jobs`` (hevstudy/planner/run.py: the study
 file, ``--set`` overrides, the sweep) and ``execute`` (hevstudy/planner/executors.py), the code
 ``hevstudy run`` uses. The DP/convex cross-check has no study-file entry (the DP side is the
 ``series_fixed`` formulation); it calls the same library functions as tests/test_dp_vs_convex.py.
@@ -345,7 +345,7 @@ class Context:
         """
         if key in self.runs:
             return self.runs[key]
-        from hevstudy.cli.cmd_run import plan_jobs
+        from hevstudy.planner.run import plan_jobs
         from hevstudy.errors import HevstudyError
         from hevstudy.planner.executors import execute
 

@@ -2,43 +2,19 @@
 
 from __future__ import annotations
 
-import re
 import time
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 
 from hevstudy.cli.cmd_validate import SetOption
 from hevstudy.cli.output import EXIT_FAILED_JOBS, console, err_console, print_json
-from hevstudy.planner.execute import BAD_INPUT
-from hevstudy.planner.executors import default_workers, execute
-from hevstudy.planner.jobs import Job, expand
-from hevstudy.results.store import OK_STATUSES, ResultStore, record_ok
-from hevstudy.schemas.load import load_study_data
-
-#: results.json is rewritten from the store at most this often during a run [s], and always at
-#: the end: rewriting it after every job made a study of n jobs cost O(n^2) in writing. The
-#: store (SQLite, committed per job) holds every finished job whatever happens to the run.
-RESULTS_JSON_EVERY_S = 2.0
-
-
-def _slug(name: str) -> str:
-    """A folder name for ``name``: never '.', '..', empty or with a separator (the schema
-    refuses such names; this keeps out/<slug> inside out/ whatever reaches it)."""
-    slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_")[:120]
-    return "study" if slug.strip(".") == "" else slug
-
-
-def plan_jobs(study_file: Path, overrides: list[str] | None) -> list[Job]:
-    data = load_study_data(study_file, overrides or [])
-    jobs = expand(data, file=str(study_file), base_dir=study_file.resolve().parent)
-    if not jobs:
-        from hevstudy.errors import ConfigError
-
-        raise ConfigError("the study expands to no job", file=str(study_file), path="sweep")
-    return jobs
-
+from hevstudy.errors import ConfigError
+from hevstudy.planner.jobs import Job
+from hevstudy.planner.run import plan_jobs, run_study, slug
+from hevstudy.results.solution import Solution
+from hevstudy.results.store import OK_STATUSES, record_ok
 
 def plan(
     study_file: Annotated[Path, typer.Argument(help="The study YAML file.")],
@@ -63,12 +39,17 @@ def plan(
 class _Progress:
     """A rich progress bar on a terminal; plain log lines otherwise (CI logs)."""
 
-    def __init__(self, total: int, quiet: bool) -> None:
-        self.total, self.quiet = total, quiet
+    def __init__(self, quiet: bool) -> None:
+        self.total, self.quiet = 0, quiet
         self.done = self.failed = self.running = 0
         self.t0 = time.perf_counter()
-        self.bar = None
-        if not quiet and err_console.is_terminal:
+        self.bar: Any = None
+
+    def begin(self, total: int) -> None:
+        """Start showing progress over ``total`` jobs."""
+        self.total = total
+        self.t0 = time.perf_counter()
+        if not self.quiet and err_console.is_terminal:
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
             self.bar = Progress(
@@ -124,52 +105,33 @@ def run(
 ) -> None:
     """Solve every job of a study not yet in DIR's store; write DIR/results.json and trajectories."""
     jobs = plan_jobs(study_file, set_)
-    study_name = jobs[0].study.name
-    out_dir = out or Path("out") / _slug(study_name)
-    if jobs_n is not None and jobs_n < 1:
-        from hevstudy.errors import ConfigError
+    out_dir = out or Path("out") / slug(jobs[0].study.name)
+    progress = _Progress(quiet)
 
-        raise ConfigError(f"-j must be >= 1 (got {jobs_n})", path="-j")
-    with ResultStore(out_dir, lock=True) as store:
-        done_ids = set() if force else store.finished_ids(include_failed=not retry_failed)
-        todo = [j for j in jobs if j.id not in done_ids]
-        skipped = len(jobs) - len(todo)
-        if not quiet and skipped:
-            err_console.print(f"{skipped} of {len(jobs)} job(s) already in {store.path}; solving {len(todo)}",
+    def planned(todo: int, total: int, where: Path) -> None:
+        if not quiet and todo < total:
+            err_console.print(f"{total - todo} of {total} job(s) already in {where}; solving {todo}",
                               markup=False)
-        store.set_meta("study", study_name)
-        ids = [j.id for j in jobs]
-        labels = {j.id: {"name": j.name, "params": j.params, "scenario": j.scenario} for j in jobs}
-        progress = _Progress(len(todo), quiet)
-        bad_input: list[str] = []
-        last_json = time.monotonic()
-        try:
-            for job, sol, wall in execute(
-                todo, executor=executor, workers=jobs_n or default_workers(), address=address,
-                file=str(study_file), on_start=progress.start,
-            ):
-                if sol.status == BAD_INPUT:  # not a result: nothing stored, reported at the end
-                    bad_input.append(f"{job.name}: {sol.message}")
-                    progress.finish(job, sol.status, sol.solve_time_s, sol.message)
-                    continue
-                store.put(job_id=job.id, name=job.name, params=job.params, solution=sol,
-                          inputs=job.study.model_dump(mode="json"), wall_time_s=wall, scenario=job.scenario)
-                if time.monotonic() - last_json >= RESULTS_JSON_EVERY_S:
-                    store.write_results_json(study_name, ids, labels)
-                    last_json = time.monotonic()
-                progress.finish(job, sol.status, sol.solve_time_s, sol.message, ok=sol.ok)
-        finally:
-            progress.stop()
-            store.write_results_json(study_name, ids, labels)
-        records = [dict(r, **labels[r["id"]]) for r in store.records(ids)]
+        progress.begin(todo)
+
+    def finished(job: Job, sol: Solution) -> None:
+        progress.finish(job, sol.status, sol.solve_time_s, sol.message, ok=sol.ok)
+
+    try:
+        outcome = run_study(jobs, out_dir, file=str(study_file), workers=jobs_n,
+                            executor=executor, address=address, force=force,
+                            retry_failed=retry_failed, on_plan=planned, on_start=progress.start,
+                            on_finish=finished)
+    finally:
+        progress.stop()
+    records = outcome.records
     from hevstudy.report.tables import summary_table
 
     console.print(summary_table(records))
     console.print(f"results: {out_dir / 'results.json'}")
-    if bad_input:
-        from hevstudy.errors import ConfigError
-
-        shown = "\n  ".join(bad_input[:10]) + (f"\n  ... and {len(bad_input) - 10} more" if len(bad_input) > 10 else "")
-        raise ConfigError(f"{len(bad_input)} job(s) not solved, bad input:\n  {shown}", file=str(study_file))
+    if outcome.bad_input:
+        bad = outcome.bad_input
+        shown = "\n  ".join(bad[:10]) + (f"\n  ... and {len(bad) - 10} more" if len(bad) > 10 else "")
+        raise ConfigError(f"{len(bad)} job(s) not solved, bad input:\n  {shown}", file=str(study_file))
     if any(not record_ok(r) for r in records):
         raise typer.Exit(EXIT_FAILED_JOBS)

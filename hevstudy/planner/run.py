@@ -1,0 +1,112 @@
+"""Run a study: expand it, solve what its store does not hold yet, keep every finished job.
+
+The orchestration behind ``hevstudy run`` (and the way to run a study from Python): the CLI
+adds only the progress display, the summary table and the exit code.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hevstudy.errors import ConfigError
+from hevstudy.planner.execute import BAD_INPUT
+from hevstudy.planner.executors import default_workers, execute
+from hevstudy.planner.jobs import Job, expand
+from hevstudy.results.solution import Solution
+from hevstudy.results.store import ResultStore
+from hevstudy.schemas.load import load_study_data
+
+#: results.json is rewritten from the store at most this often during a run [s], and always at
+#: the end: rewriting it after every job made a study of n jobs cost O(n^2) in writing. The
+#: store (SQLite, committed per job) holds every finished job whatever happens to the run.
+RESULTS_JSON_EVERY_S = 2.0
+
+
+def slug(name: str) -> str:
+    """A folder name for ``name``: never '.', '..', empty or with a separator (the schema
+    refuses such names; this keeps out/<slug> inside out/ whatever reaches it)."""
+    s = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_")[:120]
+    return "study" if s.strip(".") == "" else s
+
+
+def plan_jobs(study_file: Path, overrides: list[str] | None) -> list[Job]:
+    """The jobs ``study_file`` expands to with ``overrides`` (``field.path=value``)."""
+    data = load_study_data(study_file, overrides or [])
+    jobs = expand(data, file=str(study_file), base_dir=study_file.resolve().parent)
+    if not jobs:
+        raise ConfigError("the study expands to no job", file=str(study_file), path="sweep")
+    return jobs
+
+
+@dataclass
+class RunOutcome:
+    """What a run leaves: every job's record (stored ones included), in the study's order, the
+    jobs skipped because the store had them, and the bad-input messages of jobs not solved."""
+
+    study: str
+    out_dir: Path
+    records: list[dict[str, Any]]
+    skipped: int = 0
+    bad_input: list[str] = field(default_factory=list)
+
+
+def run_study(
+    jobs: list[Job],
+    out_dir: Path,
+    *,
+    file: str | None = None,
+    workers: int | None = None,
+    executor: str = "process",
+    address: str | None = None,
+    force: bool = False,
+    retry_failed: bool = False,
+    on_plan: Callable[[int, int, Path], None] | None = None,
+    on_start: Callable[[Job], None] | None = None,
+    on_finish: Callable[[Job, Solution], None] | None = None,
+) -> RunOutcome:
+    """Solve the ``jobs`` not yet finished in ``out_dir``'s store (all with ``force``; failed
+    ones again with ``retry_failed``); store each as it finishes; write results.json.
+
+    A job whose own values make its input bad (status ``bad_input``) is not stored: its message
+    is in ``RunOutcome.bad_input``. ``on_plan(to_solve, total, store_path)`` (once, before the
+    first job), ``on_start(job)`` and ``on_finish(job, solution)`` report progress.
+    """
+    if workers is not None and workers < 1:
+        raise ConfigError(f"-j must be >= 1 (got {workers})", path="-j")
+    study_name = jobs[0].study.name
+    with ResultStore(out_dir, lock=True) as store:
+        done_ids = set() if force else store.finished_ids(include_failed=not retry_failed)
+        todo = [j for j in jobs if j.id not in done_ids]
+        skipped = len(jobs) - len(todo)
+        if on_plan is not None:
+            on_plan(len(todo), len(jobs), store.path)
+        store.set_meta("study", study_name)
+        ids = [j.id for j in jobs]
+        labels = {j.id: {"name": j.name, "params": j.params, "scenario": j.scenario} for j in jobs}
+        bad_input: list[str] = []
+        last_json = time.monotonic()
+        try:
+            for job, sol, wall in execute(
+                todo, executor=executor, workers=workers or default_workers(), address=address,
+                file=file, on_start=on_start,
+            ):
+                if sol.status == BAD_INPUT:  # not a result: nothing stored, reported at the end
+                    bad_input.append(f"{job.name}: {sol.message}")
+                else:
+                    store.put(job_id=job.id, name=job.name, params=job.params, solution=sol,
+                              inputs=job.study.model_dump(mode="json"), wall_time_s=wall,
+                              scenario=job.scenario)
+                    if time.monotonic() - last_json >= RESULTS_JSON_EVERY_S:
+                        store.write_results_json(study_name, ids, labels)
+                        last_json = time.monotonic()
+                if on_finish is not None:
+                    on_finish(job, sol)
+        finally:
+            store.write_results_json(study_name, ids, labels)
+        records = [dict(r, **labels[r["id"]]) for r in store.records(ids)]
+    return RunOutcome(study_name, out_dir, records, skipped, bad_input)
