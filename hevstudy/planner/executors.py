@@ -10,7 +10,7 @@ import os
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator
 
 from hevstudy.errors import ConfigError
 from hevstudy.planner.execute import run_job
@@ -82,7 +82,7 @@ def _process_pool(jobs, workers, file, on_start) -> Iterator[Finished]:
     with ProcessPoolExecutor(
         max_workers=min(workers, len(jobs)), mp_context=ctx, initializer=single_threaded
     ) as pool:
-        pending = {}
+        pending: dict[Any, Job] = {}
         queue = list(jobs)
         # keep exactly `workers` jobs in flight so "running" is truthful
         while queue or pending:

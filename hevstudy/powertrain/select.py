@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -15,9 +15,17 @@ RPM = 2.0 * np.pi / 60.0  # rad/s per rpm
 ON_BOARD = ("engine", "electric_machine", "egu", "battery", "supercapacitor")
 
 
-def one_of_type(study: Study, *types: str, required: bool = True) -> tuple[str, Any] | tuple[None, None]:
+@overload
+def one_of_type(study: Study, *types: str, required: Literal[True] = True) -> tuple[str, Any]: ...
+
+
+@overload
+def one_of_type(study: Study, *types: str, required: bool) -> tuple[str | None, Any]: ...
+
+
+def one_of_type(study: Study, *types: str, required: bool = True) -> tuple[str | None, Any]:
     """(name, component) of the single component of one of ``types``; ConfigError if several
-    (or none, when ``required``)."""
+    (or none, when ``required``); (None, None) when there is none and it is not required."""
     found = study.of_type(*types)
     if len(found) > 1:
         raise ConfigError(

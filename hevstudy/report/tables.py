@@ -270,7 +270,7 @@ def cost_versus(records: list[dict[str, Any]], x_key: str, *, group_by_exclude: 
         groups.setdefault(label, {})[float(x_value(r, x_key))] = r["costs_eur_per_100km"]["total"]
     xs = sorted({x for g in groups.values() for x in g})
     names = list(groups)
-    minima = {g: min(groups[g], key=groups[g].get) for g in names if groups[g]}
+    minima = {g: min(groups[g].items(), key=lambda kv: kv[1])[0] for g in names if groups[g]}
     rows = []
     for x in xs:
         row: list[Any] = [x]

@@ -18,7 +18,7 @@ from hevstudy.schemas.solver_options import (
 from hevstudy.schemas.study import Study
 
 #: component types each topology needs (at least one of each group)
-REQUIRED = {
+REQUIRED: dict[str, list[tuple[str, ...]]] = {
     "series": [("egu",), ("electric_machine",), ("battery", "supercapacitor")],
     "parallel": [("engine",), ("electric_machine",), ("battery",)],
 }

@@ -115,16 +115,17 @@ class SeriesRacingOptions(Model):
         default=201, ge=2, le=100_000, description="Points of the OCV table over SOC [-]."
     )
     # omitted means the default named; an explicit null is an error (the adapter reads a number)
-    max_regen_kw: float = Field(
+    max_regen_kw: float = Field(  # type: ignore[assignment]  # omitted: the default named
         default=None, ge=0, description="Cap on regeneration; omitted = the motor's power [kW]."
     )
     penalty_g: float = Field(default=1e6, gt=0, description="Finite 'infinity' of the DP [g].")
-    laps: int = Field(default=None, ge=1, description="Laps in the cycle; omitted = cycle.repeat [-].")
+    laps: int = Field(default=None,  # type: ignore[assignment]  # omitted: cycle.repeat
+                       ge=1, description="Laps in the cycle; omitted = cycle.repeat [-].")
     target_laps: float | None = Field(default=None, gt=0, description="Endurance target [laps].")
-    endurance_soc_floor: float = Field(
+    endurance_soc_floor: float = Field(  # type: ignore[assignment]  # omitted: soc_min
         default=None, ge=0, le=1, description="Endurance: lowest SOC; omitted = the battery's soc_min [-]."
     )
-    endurance_soc_start: float = Field(
+    endurance_soc_start: float = Field(  # type: ignore[assignment]  # omitted: soc_max
         default=None, ge=0, le=1, description="Endurance: starting SOC; omitted = the battery's soc_max [-]."
     )
     rule_kind: Literal["power_follower", "thermostat"] = Field(
