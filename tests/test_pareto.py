@@ -41,3 +41,20 @@ def test_cost_versus_marks_minimum():
     t = cost_versus(recs, "components.battery.scale")
     assert t.rows[-1][1] == "8.00*"
     assert "at components.battery.scale = 4" in t.notes[0]
+
+
+def test_terminal_tables_keep_their_bracketed_units():
+    # Rich reads "[kW]" as markup and drops it unless escaped (issue 14)
+    import io
+
+    from rich.console import Console
+
+    from hevstudy.report.tables import summary_table
+
+    rec = {"id": "a", "name": "job [1]", "method": "convex", "status": "optimal",
+           "costs_eur_per_100km": {"operational": 1.0, "component": 2.0, "total": 3.0},
+           "fuel_l_per_100km": 4.0, "sizes": {}}
+    buf = io.StringIO()
+    Console(file=buf, width=400).print(summary_table([rec]))
+    text = buf.getvalue()
+    assert "[EUR/100km]" in text and "[L/100km]" in text and "job [1]" in text

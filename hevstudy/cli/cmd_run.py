@@ -28,11 +28,14 @@ def plan(
                     "jobs": [{"id": j.id, "name": j.name, "method": j.method, "scenario": j.scenario,
                               "params": j.params} for j in jobs]})
         return
+    from rich.markup import escape
     from rich.table import Table
 
-    t = Table("id", "name", "method", "varying values", title=f"{jobs[0].study.name}: {len(jobs)} job(s)")
+    t = Table("id", "name", "method", "varying values",
+              title=escape(f"{jobs[0].study.name}: {len(jobs)} job(s)"))
     for j in jobs:
-        t.add_row(j.id, j.name, j.method, ", ".join(f"{k}={v}" for k, v in j.params.items()))
+        t.add_row(j.id, escape(j.name), j.method,
+                  escape(", ".join(f"{k}={v}" for k, v in j.params.items())))
     console.print(t)
 
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from rich.markup import escape
 from rich.table import Table as RichTable
 
 from hevstudy.results.pareto import pareto_mask
@@ -336,11 +337,13 @@ def report_tables(records: list[dict[str, Any]]) -> list[TableData]:
 # ---- renderings -------------------------------------------------------------------------------
 
 def to_rich(t: TableData) -> RichTable:
-    rt = RichTable(*t.columns, title=t.title)
+    """The table for a terminal. Every text is escaped: Rich reads ``[kW]`` as markup and
+    would drop the units of the headers."""
+    rt = RichTable(*[escape(c) for c in t.columns], title=escape(t.title))
     for row in t.rows:
-        rt.add_row(*[_fmt(v) for v in row])
+        rt.add_row(*[escape(_fmt(v)) for v in row])
     if t.notes:
-        rt.caption = "; ".join(t.notes)
+        rt.caption = escape("; ".join(t.notes))
     return rt
 
 
