@@ -1,0 +1,311 @@
+"""The series topology as a one-state DP generated from the method-neutral model (``Problem``).
+
+The same model the convex method relaxes (``hevstudy.convex.build``), with every relaxed
+equality an equality and the engine's on/off decided by the DP:
+
+* state: the buffer's SOC (``electric.py``: affine cell, pack OCV linear in SOC, R, current
+  limits); terminal condition as the convex (``ElectricSide.terminal_note``);
+* per stage, the motor's mechanical power is the final-drive input the wheels ask for
+  (``demand / eta`` driving, ``eta demand`` braking, down to the motor's generating limit
+  ``P_min s``; the friction brake takes the rest), its electrical power
+  ``P + a0 s + a1 P + a2 P^2 / s + J(s) x kinetic rate`` (eq. 7, 39, 42, 45), ``a0 s`` where it
+  stands still; the bus adds the auxiliary load;
+* control: the EGU's electrical power on ``[0] + linspace(P_min s, P_max s, n_u - 1)``; 0 is
+  "off" (no fuel), any other point "on" with fuel ``P + a0 s + a1 P + a2 P^2 / s`` (eq. 46);
+  on charging stages the charger power instead (engine off); on braking stages the
+  friction-brake columns (``electric.py``, "Braking");
+* cost: fuel + electricity at the plug [EUR] per stage; an optional start penalty [EUR] per
+  off -> on switch makes the engine state a mode (off, on);
+* a given engine schedule (``prob.engine.on``) is followed: on where it says on (fuel
+  ``a0 s`` even at 0 output, as the convex), off elsewhere; the convex's schedule gives the
+  cross-check of the two methods on one model. Without one, the engine is free on driving
+  stages, off on parked and charging stages, on over a performance part (as the convex's
+  default ``performance_engine="on"``). On a braking stage where the engine must run, the
+  friction-brake columns run it at its lowest power.
+
+Entry points: :func:`from_problem` (the tabulated problem, for inspection), :func:`solve_series`
+(a ``Problem``), :func:`solve_series_study` (a study and its mission cycle).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hevstudy.dp.engine import Method, Modes, TabulatedProblem, solve, with_notes
+from hevstudy.dp.formulations import electric as el
+from hevstudy.errors import ConfigError
+from hevstudy.powertrain.problem import Problem
+from hevstudy.results.solution import Solution
+
+REASON_EGU_MIN_POWER = el.FIRST_FORMULATION_REASON
+REASON_NAMES = {REASON_EGU_MIN_POWER: "EGU on below its lowest power"}
+
+#: the options ``solve_series_study`` reads from ``solver.options``, with their defaults
+STUDY_OPTIONS: dict[str, Any] = {
+    "brake_points": 20,  # friction-brake columns on braking stages
+    "max_stage_s": el.MAX_STAGE_S,  # longer standstill steps are split
+    "penalty_eur": 1e4,  # cost of an infeasible step, cap of the cost-to-go [EUR]
+    "soc_initial": None,  # initial SOC when the buffer has none
+}
+
+
+@dataclass(frozen=True)
+class SeriesDP:
+    """A tabulated series problem and what its solution needs."""
+
+    side: el.ElectricSide
+    signals: el.StageSignals
+    problem: TabulatedProblem
+    egu_grid_w: np.ndarray
+    schedule: str  # "given" or "free"
+    start_penalty_eur: float
+
+
+def _fuel_w(prob: Problem, s_g: float, p_w: np.ndarray) -> np.ndarray:
+    """Fuel power of the running EGU at electrical output ``p_w`` [W] (eq. 46)."""
+    e = prob.engine
+    assert e is not None
+    return p_w + e.loss_a0_w * s_g + e.loss_a1 * p_w + e.loss_a2_per_w * p_w * p_w / s_g
+
+
+def from_problem(
+    prob: Problem,
+    *,
+    names: Mapping[str, str] | None = None,
+    n_soc: int = 401,
+    n_u: int = 101,
+    n_brake: int = 20,
+    soc_initial: float | None = None,
+    start_penalty_eur: float = 0.0,
+    max_stage_s: float = el.MAX_STAGE_S,
+) -> SeriesDP:
+    """Tabulate the series model for the DP engine (module docstring)."""
+    if prob.topology != "series":
+        raise ConfigError("the series DP takes a series powertrain", path="topology")
+    price = None
+    if prob.charger is None and prob.engine is not None:
+        # a final shortfall bought back by the EGU at its best fuel per electrical energy,
+        # 1 + a1 + 2 sqrt(a0 a2) (at P = s sqrt(a0 / a2))
+        e = prob.engine
+        price = (prob.economy.fuel_price_eur_per_l / prob.economy.fuel_energy_j_per_l
+                 * (1.0 + e.loss_a1 + 2.0 * np.sqrt(max(e.loss_a0_w * e.loss_a2_per_w, 0.0))))
+    side = el.electric_side(prob, names=names, n_soc=n_soc, n_u=n_u, n_brake=n_brake,
+                            soc_initial=soc_initial, max_stage_s=max_stage_s,
+                            energy_price_eur_per_j=price)
+    st = side.stages
+    eng = prob.engine
+    given = eng is not None and eng.on is not None
+    on_given = st.expand(np.asarray(eng.on, bool)) if given else None  # type: ignore[union-attr]
+    if on_given is not None and np.any(on_given & side.charging):
+        k = int(st.interval[np.flatnonzero(on_given & side.charging)[0]])
+        raise ConfigError(f"the schedule runs the engine at t = {prob.demand.time_s[k]:.0f} s, "
+                          "where the charger is connected; this DP keeps the engine off while "
+                          "charging", path="engine.on")
+    two_modes = start_penalty_eur > 0 and eng is not None and not given
+    n_m = 2 if two_modes else 1
+    sig = el.new_signals(side, n_m)
+
+    # the motor: its mechanical power at full regeneration, its electrical power
+    p_lo, p_hi = side.motor_bounds_w()
+    moving = side.moving
+    p_in = side.p_in_w
+    p_mm = np.where(p_in >= 0, p_in, np.maximum(p_in, np.minimum(p_lo, 0.0)))
+    p_mm = np.where(moving, p_mm, 0.0)
+    motor_ok = ~moving | (p_mm <= p_hi * (1 + 1e-9) + 1e-6)
+    p_me = el.motor_electric_w(side, p_mm, moving)
+    p_need = p_me + side.aux_w
+    wheel = np.where(moving, np.maximum(el.wheel_power_w(side, p_mm), side.demand_w), 0.0)
+
+    # the EGU's control grid per stage: 0, then n_u - 1 points over the powers the buffer can
+    # take somewhere in its window (per-stage feasible bounds, state-independent: where the
+    # discharge-current limit binds the grid is finest where the optimum rides it)
+    if eng is not None:
+        s_g = side.scales["engine"]
+        d_lo, d_hi = side.drive_hull_w()
+        g_lo = np.maximum(eng.power_min_w * s_g, p_need - d_hi)
+        g_hi = np.minimum(eng.power_max_w * s_g, p_need - d_lo)
+        g_hi = np.maximum(g_hi, g_lo)  # empty: the points collapse (and fail the limits)
+        t = np.linspace(0.0, 1.0, n_u - 1)
+        g = np.concatenate([np.zeros((side.n, 1)), g_lo[:, None] + (g_hi - g_lo)[:, None] * t],
+                           axis=1)
+        fuel_on = _fuel_w(prob, s_g, g)
+    else:
+        g = np.zeros((side.n, n_u))
+        fuel_on = np.zeros((side.n, n_u))
+    driving = ~side.charging
+    may_run = driving & ~side.parked if eng is not None else np.zeros(side.n, bool)
+    if on_given is not None:
+        must_run, may_run = on_given, on_given
+    else:
+        must_run = side.performance & may_run
+
+    cols = slice(0, n_u)
+
+    def fill_drive(m: int, on_cols: np.ndarray, off_col0: bool) -> None:
+        """Mode m's columns 0..n_u-1 on every stage (charging stages are overwritten later):
+        column 0 off (or on at P = 0 where the engine must run), columns >= 1 on."""
+        sig.drive_w[:, m, cols] = p_need[:, None] - g
+        sig.engine_w[:, m, cols] = g
+        on = np.broadcast_to(on_cols[None, :], (side.n, n_u)).copy()
+        fuel = fuel_on.copy()
+        if off_col0:
+            # column 0 off where the engine may stop, on at zero output (idling) where it must run
+            on[:, 0] = must_run
+            fuel[:, 0] = np.where(must_run, fuel_on[:, 0], 0.0)
+        sig.engine_on[:, m, cols] = on
+        sig.fuel_w[:, m, cols] = np.where(on, fuel, 0.0)
+        sig.motor_mech_w[:, m, cols] = p_mm[:, None]
+        sig.motor_elec_w[:, m, cols] = p_me[:, None]
+        sig.wheel_w[:, m, cols] = wheel[:, None]
+        r = np.zeros((side.n, n_u), np.int8)
+        r[~may_run[:, None] & on] = el.REASON_ENGINE_OFF
+        r[(must_run[:, None] & ~on) & (r == 0)] = el.REASON_ENGINE_ON
+        if eng is not None and eng.power_min_w > 0:
+            # idling at zero output is below the lowest power of a running EGU
+            r[on & (sig.engine_w[:, m, cols] < eng.power_min_w * side.scales["engine"] * (1 - 1e-12))
+              & (r == 0)] = REASON_EGU_MIN_POWER
+        r[~motor_ok[:, None] & (r == 0)] = el.REASON_MOTOR
+        sig.reason[:, m, cols] = r
+
+    on_cols = np.arange(n_u) > 0
+    if eng is None:
+        on_cols[:] = False
+    if two_modes:
+        fill_drive(0, np.zeros(n_u, bool), off_col0=False)
+        sig.reason[:, 0, 1:n_u] = np.maximum(sig.reason[:, 0, 1:n_u], el.REASON_UNUSED)
+        fill_drive(1, on_cols, off_col0=False)
+        sig.reason[:, 1, 0] = np.where(sig.reason[:, 1, 0] == 0, el.REASON_UNUSED,
+                                       sig.reason[:, 1, 0])
+        sig.reason[:, 1, 1:n_u][~may_run] = el.REASON_ENGINE_OFF
+        sig.reason[:, 0, 0][must_run] = el.REASON_ENGINE_ON
+    else:
+        fill_drive(0, on_cols, off_col0=True)
+
+    # charging stages: the charger power, engine off (mode 0 only)
+    el.fill_charging(sig, side, p_need, p_mm, mode=0)
+    if two_modes:
+        sig.reason[side.charging, 1, :] = el.REASON_ENGINE_OFF
+
+    # braking: friction-brake columns (engine off in mode 0; where it must run, or in mode 1,
+    # with the EGU at its lowest power)
+    p_full = np.where(moving & (p_mm < 0), p_mm, 0.0)
+    brk = el.fill_braking(sig, side, p_full, moving, mode=0)
+    fcols = slice(n_u, side.n_cols)
+    if eng is not None and np.any(brk):
+        s_g = side.scales["engine"]
+        g_min = eng.power_min_w * s_g
+        f_min = float(_fuel_w(prob, s_g, np.array(g_min)))
+
+        def run_at_min(m: int, where: np.ndarray) -> None:
+            idx = np.flatnonzero(where)
+            sig.drive_w[idx, m, fcols] = sig.drive_w[idx, 0, fcols] - g_min
+            for a in (sig.motor_mech_w, sig.motor_elec_w, sig.wheel_w):
+                a[idx, m, fcols] = a[idx, 0, fcols]
+            sig.engine_w[idx, m, fcols] = g_min
+            sig.fuel_w[idx, m, fcols] = f_min
+            sig.engine_on[idx, m, fcols] = True
+            sig.reason[idx, m, fcols] = 0
+
+        if two_modes:
+            run_at_min(1, brk & may_run)
+            sig.reason[brk & must_run, 0, fcols] = el.REASON_ENGINE_ON
+        else:
+            run_at_min(0, brk & must_run)
+
+    tab = el.stage_tables(sig, side, REASON_NAMES)
+    if two_modes:
+        modes = Modes.free(("off", "on"), np.array([[0.0, start_penalty_eur], [0.0, 0.0]]))
+    else:
+        modes = Modes()
+    tp = TabulatedProblem(grid=side.grid, tables=tab, transition=side.transition, x0=side.x0,
+                          modes=modes, mode0=0)
+    return SeriesDP(side=side, signals=sig, problem=tp, egu_grid_w=g,
+                    schedule="given" if given else "free", start_penalty_eur=float(start_penalty_eur))
+
+
+def solve_series(
+    prob: Problem,
+    *,
+    names: Mapping[str, str] | None = None,
+    n_soc: int = 401,
+    n_u: int = 101,
+    n_brake: int = 20,
+    soc_initial: float | None = None,
+    start_penalty_eur: float = 0.0,
+    method: Method = "line",
+    penalty_eur: float = 1e4,
+    max_stage_s: float = el.MAX_STAGE_S,
+    window: tuple[float, float] | None = None,
+) -> Solution:
+    """Energy management of a fixed series design by DP; the ``Solution`` of ``electric``.
+
+    ``window`` overrides the final SOC window (default: at or above the initial SOC).
+    Raises ConfigError (free sizes, several buffers, ...) and InfeasibleDesign (from the
+    engine: the first stage without a feasible control and why).
+    """
+    t0 = time.perf_counter()
+    dp = from_problem(prob, names=names, n_soc=n_soc, n_u=n_u, n_brake=n_brake,
+                      soc_initial=soc_initial, start_penalty_eur=start_penalty_eur,
+                      max_stage_s=max_stage_s)
+    side = dp.side
+    win = side.window if window is None else (float(window[0]), float(window[1]))
+    res = solve(dp.problem, win, method=method, penalty=penalty_eur,
+                terminal_cost=side.terminal_cost if side.shortfall_eur_per_soc > 0 else None)
+    what = ("the given engine schedule" if dp.schedule == "given" else
+            "engine on/off free" + (f", start penalty {dp.start_penalty_eur:.3g} EUR"
+                                    if dp.start_penalty_eur > 0 else ""))
+    note = side.terminal_note if window is None else (
+        f"final SOC window [{win[0]:.4g}, {win[1]:.4g}] as given; starts at {side.x0:.4g}")
+    msg = with_notes(f"series DP on the model (SOC; EGU or charger power; {what}); {note}", res)
+    return el.solution(
+        side, dp.signals, res, engine_column="P_engine_elec_kw", message=msg,
+        solve_time_s=time.perf_counter() - t0,
+        extra={"engine_schedule": dp.schedule, "start_penalty_eur": dp.start_penalty_eur,
+               "dp_setup_s": res.setup_s},
+    )
+
+
+def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solution:
+    """Solve a series study by DP: the model of ``powertrain.model.study_problem``, every
+    size fixed; grid from ``solver.soc_points`` / ``control_points``, terminal method from
+    ``solver.terminal``, final window from ``solver.final_soc_min`` / ``_max`` if given, the
+    EGU's ``start_penalty_g`` converted to EUR at the fuel price, and ``STUDY_OPTIONS`` from
+    ``solver.options``."""
+    from hevstudy.powertrain.model import study_problem
+
+    if study.topology != "series":
+        raise ConfigError("the series DP takes a series powertrain", file=file, path="topology")
+    prob, names = study_problem(study, cycle)
+    sol = study.solver
+    opts = {**STUDY_OPTIONS, **{k: v for k, v in dict(sol.options or {}).items()
+                                if k in STUDY_OPTIONS}}
+    pen_eur = 0.0
+    egu = study.components.get(names.get("engine", ""))
+    if egu is not None and getattr(egu, "start_penalty_g", 0.0) > 0:
+        pr = study.prices
+        pen_eur = egu.start_penalty_g / 1e3 / pr.fuel_density_kg_per_l * pr.fuel_eur_per_l
+    window = None
+    if sol.final_soc_min is not None and sol.final_soc_max is not None:
+        window = (float(sol.final_soc_min), float(sol.final_soc_max))
+    try:
+        return solve_series(
+            prob, names=names, n_soc=sol.soc_points, n_u=sol.control_points,
+            n_brake=int(opts["brake_points"]),
+            soc_initial=None if opts["soc_initial"] is None else float(opts["soc_initial"]),
+            start_penalty_eur=pen_eur,
+            method="line" if sol.terminal == "boundary_line" else "penalty",
+            penalty_eur=float(opts["penalty_eur"]), max_stage_s=float(opts["max_stage_s"]),
+            window=window,
+        )
+    except ConfigError as exc:
+        if exc.file is None and file is not None:
+            raise ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint) from None
+        raise
+
+
+__all__ = ["STUDY_OPTIONS", "SeriesDP", "from_problem", "solve_series", "solve_series_study"]
