@@ -70,3 +70,182 @@ def test_two_buffers_need_a_two_state_dp():
         el.electric_side(prob, names=names)
     assert exc.value.path == "components"
     assert "two buffers need a two-state DP" in str(exc.value)
+
+
+# --------------------------------------------------------------------------------------------
+# (a) a brute force on a short horizon
+# --------------------------------------------------------------------------------------------
+
+
+def _window(prob, k0: int, n: int, soc0: float, stretch: float = 1.0):
+    """The model on intervals k0..k0+n-1, no charger, the buffer starting at ``soc0``, each
+    interval ``stretch`` times longer at the same powers (so that the SOC moves by many grid
+    steps over a horizon short enough to enumerate)."""
+    sl = slice(k0, k0 + n)
+    d = prob.demand
+    cut = lambda obj, names: dataclasses.replace(  # noqa: E731
+        obj, **{f: np.asarray(getattr(obj, f))[sl].copy() for f in names
+                if getattr(obj, f) is not None})
+    dem = cut(d, ("time_s", "dt_s", "speed_mps", "wheel_power_fixed_w", "wheel_power_per_kg_w",
+                  "baseline_power_w", "performance", "merged", "parked"))
+    dem = dataclasses.replace(dem, dt_s=dem.dt_s * stretch)
+    dem = dataclasses.replace(dem, distance_m=float(np.sum(dem.dt_s * dem.speed_mps)))
+    mot = cut(prob.motor, ("speed_rad_s", "kinetic_rate_rad2_s3", "loss_a0_w", "loss_a1",
+                           "loss_a2_per_w", "power_max_w", "power_min_w"))
+    b = prob.buffers[0]
+    e0 = float(el.pack_energy_j(b, 1.0, soc0)) / b.n_cells
+    aux = np.broadcast_to(np.asarray(prob.auxiliary_power_w, float), (d.n,))[sl].copy()
+    return dataclasses.replace(prob, demand=dem, motor=mot, charger=None, auxiliary_power_w=aux,
+                               buffers=(dataclasses.replace(b, initial_cell_energy_j=e0),))
+
+
+def _brute_force(prob, egu_w, regen_share, ok):
+    """Cheapest control sequence by enumeration, the model recomputed from the Problem's
+    fields (not the DP's tables): per stage every EGU power ``egu_w[k]`` with full
+    regeneration and, on braking stages, every regenerated share ``regen_share[k]`` with the
+    EGU off; the cell integrated exactly as the kernel's explicit step in charge, SOC window,
+    cell current limits, final SOC >= initial. Returns (cost [EUR], final SOC)."""
+    d, mot, eng, b = prob.demand, prob.motor, prob.engine, prob.buffers[0]
+    s_m, s_g, s_b = SIZES["motor"], SIZES["egu"], SIZES["battery"]
+    mass = d.mass_fixed_kg + sum(c.mass_kg_fixed + c.mass_kg_per_scale * s for c, s in (
+        (mot, s_m), (eng, s_g), (b, s_b)))
+    eta = prob.final_drive_efficiency
+    cells = s_b * b.n_cells
+    q_max = b.cell_charge_max_c
+    q0 = float(el.soc_of_cell_energy(b, b.initial_cell_energy_j)) * q_max
+    q = np.array([q0])
+    cost = np.zeros(1)
+    eco = prob.economy
+    for k in range(d.n):
+        w = d.wheel_power_fixed_w[k] + d.wheel_power_per_kg_w[k] * mass
+        p_in = w / eta if w >= 0 else w * eta
+        p_full = p_in if p_in >= 0 else max(p_in, mot.power_min_w[k] * s_m)
+        opts = [(g, 1.0) for g in egu_w[k]] + [(0.0, r) for r in regen_share[k]]
+        opts = [o for o, keep in zip(opts, ok[k]) if keep]
+        p_mm = np.array([p_full * r for _, r in opts])
+        p_ge = np.array([g for g, _ in opts])
+        p_me = (p_mm + mot.loss_a0_w[k] * s_m + mot.loss_a1[k] * p_mm
+                + mot.loss_a2_per_w[k] * p_mm**2 / s_m
+                + mot.inertia_kgm2_per_scale * s_m * mot.kinetic_rate_rad2_s3[k])
+        p_net = p_me + prob.auxiliary_power_w[k] - p_ge  # from storage [W]
+        fuel = np.where(p_ge > 0, p_ge + eng.loss_a0_w * s_g + eng.loss_a1 * p_ge
+                        + eng.loss_a2_per_w * p_ge**2 / s_g, 0.0)
+        # per cell: p = u i - R i^2 with u = u0 + q / C
+        u = b.cell_u0_v + q[:, None] / b.cell_capacitance_f
+        p_cell = p_net[None, :] / cells
+        disc = u * u - 4.0 * b.cell_resistance_ohm * p_cell
+        i = (u - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * b.cell_resistance_ohm)
+        qn = q[:, None] - i * d.dt_s[k]
+        feas = (disc >= 0) & (i <= b.cell_i_max_a) & (i >= b.cell_i_min_a) \
+            & (qn >= 0.2 * q_max - 1e-9) & (qn <= 0.8 * q_max + 1e-9)  # the study's SOC window
+        c = cost[:, None] + fuel[None, :] * d.dt_s[k] * eco.fuel_price_eur_per_l \
+            / eco.fuel_energy_j_per_l
+        q, cost = qn[feas], c[feas]
+    end_ok = q >= q0 * (1 - 1e-12)
+    j = int(np.argmin(np.where(end_ok, cost, np.inf)))
+    return float(cost[j]), float(q[j] / q_max)
+
+
+def test_dp_matches_a_brute_force_on_a_short_horizon(fixed):
+    from hevstudy.dp.engine import solve
+    from hevstudy.dp.formulations.series import from_problem
+
+    prob, names = fixed
+    d = prob.demand
+    # 10 intervals from the first hard stop of the cycle (braking, then accelerating), each
+    # 30 s at the powers of its 1 s step: the SOC moves by ~6 steps of a 4001-point grid
+    p = d.wheel_power_w(1600.0)
+    k0 = int(np.flatnonzero((p[:-9] < -5e3) & (p[9:] > 5e3))[0])
+    short = _window(prob, k0, 10, soc0=0.5, stretch=30.0)
+    n_u, n_b = 4, 2
+    costs = []
+    for n_soc in (401, 4001):
+        dp = from_problem(short, names=names, n_soc=n_soc, n_u=n_u, n_brake=n_b)
+        res = solve(dp.problem, dp.side.window, method="line")
+        assert res.x[-1] >= 0.5 - 1e-12
+        costs.append(res.total_cost)
+    sig = dp.signals
+    egu = sig.engine_w[:, 0, :n_u]
+    full = sig.motor_mech_w[:, 0, :1]
+    share = np.where(full < 0, sig.motor_mech_w[:, 0, n_u:] / np.where(full < 0, full, 1.0), 0.0)
+    ok = sig.reason[:, 0, :] == 0
+    assert ok[:, n_u:].any() and not ok[:, n_u:].all()  # braking and driving stages
+    bf_cost, bf_soc = _brute_force(short, egu, share, ok)
+    assert bf_cost > 0 and bf_soc >= 0.5
+    # the DP's forward pass is one of the enumerated sequences: never cheaper than the
+    # brute force's minimum; on the coarse grid dearer (it cannot resolve the SOC moves:
+    # measured +69 %), on the fine grid the minimum itself
+    assert costs[0] >= bf_cost * (1 - 1e-12)
+    assert costs[1] == pytest.approx(bf_cost, rel=1e-9)
+
+
+# --------------------------------------------------------------------------------------------
+# (b), (c) the convex method on the same fixed design
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def convex_fixed(fixed):
+    """The convex solve of the fixed design with the engine on above 15 kW of baseline power
+    (the threshold the convex method's own search picks on the study)."""
+    from hevstudy.convex.solve import solve_convex
+    from hevstudy.powertrain.schedule import engine_on_by_threshold
+
+    prob, names = fixed
+    on = engine_on_by_threshold(prob.demand.baseline_power_w, 15e3)
+    cv = solve_convex(dataclasses.replace(prob, engine=dataclasses.replace(prob.engine, on=on)))
+    assert cv.status == "optimal"
+    return cv
+
+
+def test_dp_on_the_convex_schedule_reproduces_the_convex_cost(fixed, convex_fixed):
+    # the same model, the same engine on/off: the DP differs from the convex optimum only by
+    # its grids (controls, SOC, friction-brake shares), so it is dearer by a grid error that
+    # shrinks as the grids are refined (measured: +0.46 % at 201 x 51, +0.23 % at 401 x 101,
+    # +0.04 % at 1601 x 401 with 100 brake columns)
+    from hevstudy.dp.formulations.series import solve_series
+
+    prob, names = fixed
+    cv = convex_fixed
+    on = np.asarray(cv.trajectories["engine_on"]) > 0.5
+    given = dataclasses.replace(prob, engine=dataclasses.replace(prob.engine, on=on))
+    c_cvx = cv.costs_eur_per_100km["operational"]
+    errors = []
+    for n_soc, n_u in ((201, 51), (401, 101)):
+        dp = solve_series(given, names=names, n_soc=n_soc, n_u=n_u)
+        assert dp.status == "optimal" and dp.extra["engine_schedule"] == "given"
+        assert np.array_equal(dp.trajectories["engine_on"] > 0.5, on)
+        errors.append(dp.costs_eur_per_100km["operational"] / c_cvx - 1.0)
+    assert errors[1] < errors[0]
+    # never below the convex optimum by more than the discretisations of the two methods
+    # leave (the kernel's explicit step in charge against the convex's energy update: 1e-4
+    # of the cost, measured without stage splitting)
+    assert min(errors) > -1e-3
+    assert errors[1] < 0.005
+    # the record carries the convex record's columns and figures
+    for col in ("time_s", "soc_battery", "E_battery_kwh", "P_engine_elec_kw", "P_fuel_kw",
+                "P_charger_plug_kw", "P_motor_elec_kw", "P_brake_kw", "P_battery_grid_kw"):
+        assert col in dp.trajectories and col in cv.trajectories
+        assert dp.trajectories[col].shape == cv.trajectories[col].shape
+    assert dp.extra["initial_soc_battery"] == pytest.approx(cv.extra["initial_soc_battery"])
+    assert dp.extra["final_soc_battery"] >= cv.extra["initial_soc_battery"] - 401 ** -1
+    assert dp.costs_eur_per_100km["component"] == pytest.approx(cv.costs_eur_per_100km["component"],
+                                                                rel=1e-9)
+    assert dp.electricity_kwh_per_100km == pytest.approx(cv.electricity_kwh_per_100km, rel=0.01)
+
+
+def test_dp_with_the_engine_free_is_at_most_the_convex_cost(fixed, convex_fixed):
+    # engine on/off free is a superset of every schedule the convex tries: not dearer than
+    # the convex's best schedule beyond the grid error (0.5 %), and not implausibly cheaper
+    # (20 %: the engine's share of the cost)
+    from hevstudy.dp.formulations.series import solve_series
+
+    prob, names = fixed
+    c_cvx = convex_fixed.costs_eur_per_100km["operational"]
+    dp = solve_series(prob, names=names, n_soc=401, n_u=101)
+    assert dp.status == "optimal" and dp.extra["engine_schedule"] == "free"
+    c_dp = dp.costs_eur_per_100km["operational"]
+    assert c_cvx * 0.8 <= c_dp <= c_cvx * 1.005
+    # no fuel while parked or charging
+    parked = np.asarray(prob.demand.parked, bool)
+    assert np.all(dp.trajectories["P_fuel_kw"][parked] == 0.0)

@@ -10,8 +10,11 @@ equality an equality and the engine's on/off decided by the DP:
   ``P_min s``; the friction brake takes the rest), its electrical power
   ``P + a0 s + a1 P + a2 P^2 / s + J(s) x kinetic rate`` (eq. 7, 39, 42, 45), ``a0 s`` where it
   stands still; the bus adds the auxiliary load;
-* control: the EGU's electrical power on ``[0] + linspace(P_min s, P_max s, n_u - 1)``; 0 is
-  "off" (no fuel), any other point "on" with fuel ``P + a0 s + a1 P + a2 P^2 / s`` (eq. 46);
+* control: the EGU's electrical power, 0 ("off", no fuel) and ``n_u - 1`` points "on" (fuel
+  ``P + a0 s + a1 P + a2 P^2 / s``, eq. 46) spread per stage over the powers the buffer can
+  balance somewhere in its window, within ``[P_min s, P_max s]`` (per-stage feasible bounds:
+  where the discharge-current limit binds, the points crowd where the optimum rides it;
+  uniform over ``[0, P_max s]`` this cost 0.48 % instead of 0.23 % on configs/series_phev.yaml);
   on charging stages the charger power instead (engine off); on braking stages the
   friction-brake columns (``electric.py``, "Braking");
 * cost: fuel + electricity at the plug [EUR] per stage; an optional start penalty [EUR] per
@@ -130,7 +133,9 @@ def from_problem(
         g_lo = np.maximum(eng.power_min_w * s_g, p_need - d_hi)
         g_hi = np.minimum(eng.power_max_w * s_g, p_need - d_lo)
         g_hi = np.maximum(g_hi, g_lo)  # empty: the points collapse (and fail the limits)
-        t = np.linspace(0.0, 1.0, n_u - 1)
+        # from g_lo, or just above it when it is 0 (column 0 is already the engine at 0)
+        t = np.where((g_lo > 0)[:, None], np.linspace(0.0, 1.0, n_u - 1)[None, :],
+                     np.linspace(0.0, 1.0, n_u)[None, 1:])
         g = np.concatenate([np.zeros((side.n, 1)), g_lo[:, None] + (g_hi - g_lo)[:, None] * t],
                            axis=1)
         fuel_on = _fuel_w(prob, s_g, g)
