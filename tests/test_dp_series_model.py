@@ -83,7 +83,7 @@ def _window(prob, k0: int, n: int, soc0: float, stretch: float = 1.0):
     steps over a horizon short enough to enumerate)."""
     sl = slice(k0, k0 + n)
     d = prob.demand
-    cut = lambda obj, names: dataclasses.replace(  # noqa: E731
+    cut = lambda obj, names: dataclasses.replace(
         obj, **{f: np.asarray(getattr(obj, f))[sl].copy() for f in names
                 if getattr(obj, f) is not None})
     dem = cut(d, ("time_s", "dt_s", "speed_mps", "wheel_power_fixed_w", "wheel_power_per_kg_w",
@@ -191,7 +191,7 @@ def convex_fixed(fixed):
     from hevstudy.convex.solve import solve_convex
     from hevstudy.powertrain.schedule import engine_on_by_threshold
 
-    prob, names = fixed
+    prob, _ = fixed
     on = engine_on_by_threshold(prob.demand.baseline_power_w, 15e3)
     cv = solve_convex(dataclasses.replace(prob, engine=dataclasses.replace(prob.engine, on=on)))
     assert cv.status == "optimal"
@@ -228,7 +228,10 @@ def test_dp_on_the_convex_schedule_reproduces_the_convex_cost(fixed, convex_fixe
         assert col in dp.trajectories and col in cv.trajectories
         assert dp.trajectories[col].shape == cv.trajectories[col].shape
     assert dp.extra["initial_soc_battery"] == pytest.approx(cv.extra["initial_soc_battery"])
-    assert dp.extra["final_soc_battery"] >= cv.extra["initial_soc_battery"] - 401 ** -1
+    # ends in the top grid step [0.8 - 0.6 / 400, 0.8], the shortfall priced (electric.py)
+    assert dp.extra["final_soc_battery"] >= 0.8 - 0.6 / 400 - 1e-12
+    # at 0.15 EUR/kWh / 0.95 for 35.2 cells x 162 kC x 3.88 V per unit SOC: 0.970 EUR
+    assert dp.extra["final_shortfall_eur"] <= 0.6 / 400 * 0.971
     assert dp.costs_eur_per_100km["component"] == pytest.approx(cv.costs_eur_per_100km["component"],
                                                                 rel=1e-9)
     assert dp.electricity_kwh_per_100km == pytest.approx(cv.electricity_kwh_per_100km, rel=0.01)
@@ -242,10 +245,45 @@ def test_dp_with_the_engine_free_is_at_most_the_convex_cost(fixed, convex_fixed)
 
     prob, names = fixed
     c_cvx = convex_fixed.costs_eur_per_100km["operational"]
-    dp = solve_series(prob, names=names, n_soc=401, n_u=101)
+    dp = solve_series(prob, names=names, n_soc=201, n_u=51)  # measured -0.01 %
     assert dp.status == "optimal" and dp.extra["engine_schedule"] == "free"
     c_dp = dp.costs_eur_per_100km["operational"]
     assert c_cvx * 0.8 <= c_dp <= c_cvx * 1.005
     # no fuel while parked or charging
     parked = np.asarray(prob.demand.parked, bool)
     assert np.all(dp.trajectories["P_fuel_kw"][parked] == 0.0)
+
+
+def test_start_penalty_trades_fuel_for_fewer_starts(fixed):
+    # with a price per start the engine state is a mode: fewer starts, more fuel and
+    # electricity, and a penalised total not above the unpenalised policy's (priced the same)
+    from hevstudy.dp.formulations.series import solve_series
+
+    prob, names = fixed
+    pen = 0.01  # EUR per start, ~5 g of petrol
+    free = solve_series(prob, names=names, n_soc=201, n_u=51)
+    dear = solve_series(prob, names=names, n_soc=201, n_u=51, start_penalty_eur=pen)
+    assert dear.status == "optimal" and dear.extra["start_penalty_eur"] == pen
+    n_free, n_dear = free.extra["engine_starts"], dear.extra["engine_starts"]
+    assert n_dear < n_free
+    op_free, op_dear = (s.costs_eur_per_100km["operational"] for s in (free, dear))
+    assert op_dear >= op_free
+    per100 = 1e5 / prob.demand.distance_m
+    assert op_dear + pen * n_dear * per100 <= (op_free + pen * n_free * per100) * 1.005
+
+
+def test_study_entry_reads_the_solver_section():
+    from hevstudy.dp.formulations.series import solve_series_study
+
+    study = load_study(CONFIGS / "series_phev.yaml",
+                       FIXED + ["solver.soc_points=101", "solver.control_points=21"])
+    sol = solve_series_study(study, mission_cycle(study, CONFIGS))
+    assert sol.method == "dp" and sol.status == "optimal"
+    assert sol.extra["dp_grid"] == [101, 21]
+    assert set(sol.sizes) == {"motor", "egu", "charger", "battery"}  # the study's names
+    assert sol.sizes["egu"]["scale"] == SIZES["egu"]
+    assert "initial SOC 0.8" in sol.message
+    with pytest.raises(ConfigError) as exc:
+        solve_series_study(load_study(CONFIGS / "series_phev.yaml"),
+                           mission_cycle(study, CONFIGS), file="series_phev.yaml")
+    assert exc.value.file == "series_phev.yaml" and exc.value.path == "components.motor.scale"

@@ -24,9 +24,10 @@ API, in the order a formulation uses it
     "unused" (reason ``REASON_UNUSED``) until filled. Columns ``0 .. n_u-1`` are the
     formulation's controls (on charging stages: the charger power); columns
     ``n_u .. n_u + n_brake - 1`` are the friction-brake columns (braking stages only).
-``fill_charging(sig, side, p_need_w, mode)``
+``fill_charging(sig, side, p_need_w, motor_mech_w, mode)``
     Charging stages: the charger power grid, engine off. ``p_need_w`` (S,) is the bus
-    power the rest of the powertrain draws there with the engine off [W].
+    power the rest of the powertrain draws there with the engine off [W], ``motor_mech_w``
+    (S,) the motor's mechanical power there (0 at standstill) [W].
 ``fill_braking(sig, side, p_mm_full_w, active, mode)``
     Friction-brake columns on braking stages (see "Braking" below).
 The formulation fills its own columns (``sig.drive_w`` = the buffer's net power from storage
@@ -704,7 +705,9 @@ def electricity_eur_per_j(side: ElectricSide) -> float:
 def stage_tables(sig: StageSignals, side: ElectricSide,
                  reason_names: Mapping[int, str] | None = None) -> StageTables:
     """The engine's tables: drive = ``sig.drive_w``, cost = fuel + electricity at the plug
-    over the stage [EUR], reasons (0 where feasible)."""
+    over the stage [EUR], reasons (0 where feasible). ``u`` holds column labels only
+    (0..n_u-1, then -1..-n_brake for the friction-brake columns): the controls differ per
+    stage, their powers are in the signals."""
     dt = side.stages.dt_s[:, None, None]
     cost = (sig.fuel_w * fuel_eur_per_j(side)
             + plug_power_w(side, sig.grid_w) * electricity_eur_per_j(side)) * dt

@@ -275,6 +275,34 @@ def solve_series(
     )
 
 
+def _study_record(sol: Solution, prob: Problem, names: Mapping[str, str], cycle: Any) -> Solution:
+    """As the convex adapter (``convex.from_study``): sizes under the study's component names,
+    the charger's plug-side size, trajectories on the cycle's own steps where standstill
+    steps were merged, the start penalties paid."""
+    from dataclasses import replace
+
+    from hevstudy.powertrain.mission import expand_trajectories, merge_summary
+
+    sizes = {names.get(k, k): v for k, v in sol.sizes.items()}
+    ch_name = names.get("charger")
+    if prob.charger is not None and ch_name in sizes:
+        size = dict(sizes[ch_name])
+        size["power_at_plug_kw"] = size["power_kw"] / prob.charger.efficiency
+        plug = sol.trajectories.get("P_charger_plug_kw")
+        if plug is not None and np.size(plug):
+            size["peak_power_used_kw"] = float(np.max(plug)) * prob.charger.efficiency
+        sizes[ch_name] = size
+    extra = dict(sol.extra)
+    extra["start_penalty_eur_total"] = extra["start_penalty_eur"] * extra["engine_starts"]
+    traj = sol.trajectories
+    merge = merge_summary(cycle)
+    if merge is not None and traj:
+        final = {k[len("final_soc_"):]: v for k, v in extra.items() if k.startswith("final_soc_")}
+        traj = expand_trajectories(traj, cycle, final)
+        extra["standstill_merge"] = merge
+    return replace(sol, sizes=sizes, trajectories=traj, extra=extra)
+
+
 def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solution:
     """Solve a series study by DP: the model of ``powertrain.model.study_problem``, every
     size fixed; grid from ``solver.soc_points`` / ``control_points``, terminal method from
@@ -298,7 +326,7 @@ def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solut
     if sol.final_soc_min is not None and sol.final_soc_max is not None:
         window = (float(sol.final_soc_min), float(sol.final_soc_max))
     try:
-        return solve_series(
+        sol_dp = solve_series(
             prob, names=names, n_soc=sol.soc_points, n_u=sol.control_points,
             n_brake=int(opts["brake_points"]),
             soc_initial=None if opts["soc_initial"] is None else float(opts["soc_initial"]),
@@ -311,6 +339,7 @@ def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solut
         if exc.file is None and file is not None:
             raise ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint) from None
         raise
+    return _study_record(sol_dp, prob, names, cycle)
 
 
 __all__ = ["STUDY_OPTIONS", "SeriesDP", "from_problem", "solve_series", "solve_series_study"]
