@@ -273,10 +273,14 @@ def test_start_penalty_trades_fuel_for_fewer_starts(fixed):
 
 
 def test_study_entry_reads_the_solver_section():
-    from hevstudy.dp.formulations.series import solve_series_study
+    from hevstudy.dp.formulations.series import prepare_series_study, solve_series_study
 
     study = load_study(CONFIGS / "series_phev.yaml",
                        FIXED + ["solver.soc_points=101", "solver.control_points=21"])
+    tab = prepare_series_study(study, mission_cycle(study, CONFIGS)).problem.tables
+    # 21 controls + 20 friction-brake columns; the 12 h park's 600 s steps in 60 s stages
+    n_iv = mission_cycle(study, CONFIGS).n_samples - 1
+    assert tab.drive.shape == (n_iv + 72 * 9, 1, 41)
     sol = solve_series_study(study, mission_cycle(study, CONFIGS))
     assert sol.method == "dp" and sol.status == "optimal"
     assert sol.extra["dp_grid"] == [101, 21]
@@ -287,3 +291,20 @@ def test_study_entry_reads_the_solver_section():
         solve_series_study(load_study(CONFIGS / "series_phev.yaml"),
                            mission_cycle(study, CONFIGS), file="series_phev.yaml")
     assert exc.value.file == "series_phev.yaml" and exc.value.path == "components.motor.scale"
+
+
+def test_a_motor_too_small_is_named_with_its_time():
+    from hevstudy.dp.formulations.series import solve_series
+    from hevstudy.errors import InfeasibleDesign
+
+    over = ["components.motor.scale=0.9", "components.egu.scale=0.68",
+            "components.battery.scale=1.76"]
+    prob, names = _problem(over)
+    # the first interval whose final-drive input exceeds 0.9 x the motor's limit
+    side = el.electric_side(prob, names=names, n_soc=101, n_u=11)
+    k = int(np.flatnonzero(side.p_in_w > side.motor_bounds_w()[1] * (1 + 1e-9) + 1e-6)[0])
+    with pytest.raises(InfeasibleDesign) as exc:
+        solve_series(prob, names=names, n_soc=101, n_u=11)
+    t = prob.demand.time_s[side.stages.interval[k]]
+    assert f"(t = {t:.0f} s)" in exc.value.message
+    assert "motor power outside its limits" in exc.value.message

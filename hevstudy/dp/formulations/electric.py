@@ -57,7 +57,9 @@ standstill steps). Both are consistent discretisations of the same cell; they di
 over the stage. On 1 s driving steps that is below 1e-5; on a 600 s charging step it reaches
 ~1 %, so stages longer than ``max_stage_s`` (default 60 s) are split into equal sub-stages
 (same powers: the convex assumes constant power over its interval, the DP may choose one per
-sub-stage). The trajectories are reported per model interval (time-weighted means).
+sub-stage; on configs/series_phev.yaml, whose charger delivers at most 1.5 kW, splitting
+its 600 s steps moved the operational cost by 1.4e-4). The trajectories are reported per
+model interval (time-weighted means).
 
 Braking
 -------

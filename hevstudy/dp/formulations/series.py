@@ -32,6 +32,7 @@ Entry points: :func:`from_problem` (the tabulated problem, for inspection), :fun
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -41,12 +42,15 @@ import numpy as np
 
 from hevstudy.dp.engine import Method, Modes, TabulatedProblem, solve, with_notes
 from hevstudy.dp.formulations import electric as el
-from hevstudy.errors import ConfigError
+from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.powertrain.problem import Problem
 from hevstudy.results.solution import Solution
 
 REASON_EGU_MIN_POWER = el.FIRST_FORMULATION_REASON
-REASON_NAMES = {REASON_EGU_MIN_POWER: "EGU on below its lowest power"}
+REASON_EGU_MAX_POWER = el.FIRST_FORMULATION_REASON + 1
+REASON_NAMES = {REASON_EGU_MIN_POWER: "EGU on below its lowest power",
+                REASON_EGU_MAX_POWER: "EGU above its highest power (the buffer cannot make up "
+                                      "the rest)"}
 
 #: the options ``solve_series_study`` reads from ``solver.options``, with their defaults
 STUDY_OPTIONS: dict[str, Any] = {
@@ -174,6 +178,9 @@ def from_problem(
             # idling at zero output is below the lowest power of a running EGU
             r[on & (sig.engine_w[:, m, cols] < eng.power_min_w * side.scales["engine"] * (1 - 1e-12))
               & (r == 0)] = REASON_EGU_MIN_POWER
+        if eng is not None:
+            r[on & (g > eng.power_max_w * side.scales["engine"] * (1 + 1e-12)) & (r == 0)] = \
+                REASON_EGU_MAX_POWER
         r[~motor_ok[:, None] & (r == 0)] = el.REASON_MOTOR
         sig.reason[:, m, cols] = r
 
@@ -233,6 +240,16 @@ def from_problem(
                     schedule="given" if given else "free", start_penalty_eur=float(start_penalty_eur))
 
 
+def _with_time(message: str, side: el.ElectricSide) -> str:
+    """The engine's "stage k: ..." with the model's time of that stage added."""
+    m = re.match(r"stage (\d+):", message)
+    if not m or int(m.group(1)) >= side.n:
+        return message
+    k = int(m.group(1))
+    t = side.prob.demand.time_s[side.stages.interval[k]]
+    return f"stage {k} (t = {t:.0f} s):" + message[m.end():]
+
+
 def solve_series(
     prob: Problem,
     *,
@@ -259,8 +276,11 @@ def solve_series(
                       max_stage_s=max_stage_s)
     side = dp.side
     win = side.window if window is None else (float(window[0]), float(window[1]))
-    res = solve(dp.problem, win, method=method, penalty=penalty_eur,
-                terminal_cost=side.terminal_cost if side.shortfall_eur_per_soc > 0 else None)
+    try:
+        res = solve(dp.problem, win, method=method, penalty=penalty_eur,
+                    terminal_cost=side.terminal_cost if side.shortfall_eur_per_soc > 0 else None)
+    except InfeasibleDesign as exc:
+        raise InfeasibleDesign(_with_time(exc.message, side), hint=exc.hint) from None
     what = ("the given engine schedule" if dp.schedule == "given" else
             "engine on/off free" + (f", start penalty {dp.start_penalty_eur:.3g} EUR"
                                     if dp.start_penalty_eur > 0 else ""))
@@ -303,11 +323,13 @@ def _study_record(sol: Solution, prob: Problem, names: Mapping[str, str], cycle:
     return replace(sol, sizes=sizes, trajectories=traj, extra=extra)
 
 
-def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solution:
-    """Solve a series study by DP: the model of ``powertrain.model.study_problem``, every
-    size fixed; grid from ``solver.soc_points`` / ``control_points``, terminal method from
-    ``solver.terminal``, final window from ``solver.final_soc_min`` / ``_max`` if given, the
-    EGU's ``start_penalty_g`` converted to EUR at the fuel price, and ``STUDY_OPTIONS`` from
+def study_arguments(study: Any, cycle: Any, file: str | None = None
+                    ) -> tuple[Problem, dict[str, str], dict[str, Any]]:
+    """The model of a series study (``powertrain.model.study_problem``), its component names
+    and the keyword arguments of :func:`solve_series` the study sets: the grid from
+    ``solver.soc_points`` / ``control_points``, the terminal method from ``solver.terminal``,
+    the final window from ``solver.final_soc_min`` / ``_max`` if given, the EGU's
+    ``start_penalty_g`` in EUR at the fuel price, and ``STUDY_OPTIONS`` from
     ``solver.options``."""
     from hevstudy.powertrain.model import study_problem
 
@@ -325,21 +347,45 @@ def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solut
     window = None
     if sol.final_soc_min is not None and sol.final_soc_max is not None:
         window = (float(sol.final_soc_min), float(sol.final_soc_max))
+    kwargs = {
+        "names": names, "n_soc": sol.soc_points, "n_u": sol.control_points,
+        "n_brake": int(opts["brake_points"]),
+        "soc_initial": None if opts["soc_initial"] is None else float(opts["soc_initial"]),
+        "start_penalty_eur": pen_eur, "max_stage_s": float(opts["max_stage_s"]),
+        "method": "line" if sol.terminal == "boundary_line" else "penalty",
+        "penalty_eur": float(opts["penalty_eur"]), "window": window,
+    }
+    return prob, names, kwargs
+
+
+def _in_file(exc: ConfigError, file: str | None) -> ConfigError:
+    if exc.file is None and file is not None:
+        return ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint)
+    return exc
+
+
+def prepare_series_study(study: Any, cycle: Any, file: str | None = None) -> SeriesDP:
+    """The tabulated problem of a series study, not solved (for ``validate``): every check
+    of :func:`solve_series_study` that needs no solve (sizes fixed, one buffer, grids)."""
+    prob, _, kw = study_arguments(study, cycle, file)
+    for key in ("method", "penalty_eur", "window"):
+        kw.pop(key)
     try:
-        sol_dp = solve_series(
-            prob, names=names, n_soc=sol.soc_points, n_u=sol.control_points,
-            n_brake=int(opts["brake_points"]),
-            soc_initial=None if opts["soc_initial"] is None else float(opts["soc_initial"]),
-            start_penalty_eur=pen_eur,
-            method="line" if sol.terminal == "boundary_line" else "penalty",
-            penalty_eur=float(opts["penalty_eur"]), max_stage_s=float(opts["max_stage_s"]),
-            window=window,
-        )
+        return from_problem(prob, **kw)
     except ConfigError as exc:
-        if exc.file is None and file is not None:
-            raise ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint) from None
-        raise
+        raise _in_file(exc, file) from None
+
+
+def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solution:
+    """Solve a series study by DP with the arguments of :func:`study_arguments`; the record
+    as the convex adapter's (study component names, plug-side charger size)."""
+    prob, names, kw = study_arguments(study, cycle, file)
+    try:
+        sol_dp = solve_series(prob, **kw)
+    except ConfigError as exc:
+        raise _in_file(exc, file) from None
     return _study_record(sol_dp, prob, names, cycle)
 
 
-__all__ = ["STUDY_OPTIONS", "SeriesDP", "from_problem", "solve_series", "solve_series_study"]
+__all__ = ["STUDY_OPTIONS", "SeriesDP", "from_problem", "prepare_series_study", "solve_series",
+           "solve_series_study", "study_arguments"]
