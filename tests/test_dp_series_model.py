@@ -235,6 +235,20 @@ def test_dp_on_the_convex_schedule_reproduces_the_convex_cost(fixed, convex_fixe
     assert dp.costs_eur_per_100km["component"] == pytest.approx(cv.costs_eur_per_100km["component"],
                                                                 rel=1e-9)
     assert dp.electricity_kwh_per_100km == pytest.approx(cv.electricity_kwh_per_100km, rel=0.01)
+    tr = dp.trajectories
+    assert np.all(tr["P_charger_plug_kw"][~np.asarray(prob.charger.available, bool)] == 0.0)
+    # the energy balance of the buffer: its energy falls by what its internal power takes out,
+    # less the kernel's explicit step in charge, s n0 (i dt)^2 / (2C) per stage (electric.py's
+    # docstring; a stage is 1 / m of an interval, m = ceil(dt / 60 s), at the interval's
+    # mean current): 1.4 Wh, 1e-4 of the 13.6 kWh moved
+    b = prob.buffers[0]
+    dt = prob.demand.dt_s
+    e_end = float(el.pack_energy_j(b, SIZES["battery"], dp.extra["final_soc_battery"])) / 3.6e6
+    drift = (tr["E_battery_kwh"][0] - e_end) - float(dt @ tr["P_battery_internal_kw"]) / 3600
+    m = np.ceil(dt / 60.0 - 1e-9)
+    gain = float(np.sum(SIZES["battery"] * b.n_cells * (tr["I_battery_cell_a"] * dt) ** 2
+                        / (2.0 * b.cell_capacitance_f * m))) / 3.6e6
+    assert -drift == pytest.approx(gain, rel=0.01)  # measured: 1.4 Wh, equal to 6e-4
 
 
 def test_dp_with_the_engine_free_is_at_most_the_convex_cost(fixed, convex_fixed):

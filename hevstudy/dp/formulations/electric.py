@@ -18,7 +18,10 @@ API, in the order a formulation uses it
     Checks (one buffer, every scale fixed) and builds the transition, grid, stages
     (``side.stages``: DP stage -> model interval) and the per-stage signals the formulation
     needs: ``side.aux_w``, ``side.charging``, ``side.parked``, ``side.moving``,
-    ``side.p_in_w`` (final-drive input the wheels ask for), ``side.p_in_min_w`` ...
+    ``side.performance``, ``side.demand_w``, ``side.p_in_w`` (the final-drive input the
+    wheels ask for), ``side.kinetic_w``, ``side.motor_bounds_w()``, ``side.drive_hull_w()``
+    (the buffer's power range over its window, for per-stage control bounds);
+    ``motor_electric_w(side, p_mm, active)`` the motor's electrical power.
 ``sig = new_signals(side, n_modes)``
     :class:`StageSignals`, arrays of shape (S, n_modes, side.n_cols), every column
     "unused" (reason ``REASON_UNUSED``) until filled. Columns ``0 .. n_u-1`` are the
@@ -35,7 +38,8 @@ The formulation fills its own columns (``sig.drive_w`` = the buffer's net power 
 ``wheel_w``, ``reason``), then
 ``tab = stage_tables(sig, side)`` (cost in EUR per stage), ``res = engine.solve(...)`` on
 ``TabulatedProblem(side.grid, tab, side.transition, side.x0, modes)`` with ``side.window``, and
-``solution(side, sig, res, ...)``.
+``solution(side, sig, res, ...)`` (pass ``terminal_cost=side.terminal_cost`` to the
+engine when ``side.shortfall_eur_per_soc > 0``, see ``electric_side``).
 
 Reason codes 8..15 belong to this module; formulations use 16 and up.
 
@@ -47,7 +51,7 @@ so a two-point table is exact), pack resistance ``s n0 R``, capacity ``q_max`` (
 charge, SOC = q / q_max as in the convex record), current limits those of one cell (the
 pack current is the cell current; ``"symmetric"`` uses max(i_max, -i_min) both ways, as eq.
 19). The kernel's loss ``r Ib^2`` is then ``R P_s^2 / (s n0 u^2) = R P_s^2 / (s n0 u0^2 + 2E/C)``,
-the convex's (``buffer_loss_w`` computes both, tests compare them). Any series/parallel
+the convex's (``buffer_flows_w`` computes both, tests compare them). Any series/parallel
 arrangement gives the same loss; this one keeps the kernel's numbers O(100 V).
 
 The kernel integrates the charge with the current at the start of the stage; the convex
@@ -66,11 +70,13 @@ Braking
 The convex relaxation lets the friction brake take any share of the braking power
 (``P_in >= eta * demand``, eq. 38, 44). The DP offers it through ``n_brake`` friction-brake
 columns on braking stages (the motor could regenerate, ``P_Mm,full < 0``): engine off, motor
-at ``r P_Mm,full`` for ``r = 0, 1/n_brake, ..., 1 - 1/n_brake`` (r = 0: all on the friction
-brake; r = 1 is the formulation's own engine-off column). Elsewhere they are unused and the
-kernel skips them (table-masked), so they cost nothing off braking stages. A full battery
-then brakes by friction instead of being infeasible; the regenerated share is resolved to
-``1 / n_brake`` of the braking power.
+at ``r P_Mm,full`` for shares ``0 <= r < 1`` (r = 0: all on the friction brake; r = 1 is the
+formulation's own engine-off column): ``r = i / n_brake``, or, where the charge-current limit
+can bind, half of them crowded between the shares where it binds at the bottom and the top
+of the window (``brake_fractions``: the optimum rides that limit; on configs/series_phev.yaml
+the uniform shares braked 13 % more than the convex, these 2 %). Elsewhere the columns are
+unused and the kernel skips them (table-masked), so they cost nothing off braking stages. A
+full battery then brakes by friction instead of being infeasible.
 
 Stages
 ------
