@@ -64,3 +64,29 @@ def test_dp_on_free_sizes_is_bad_input_naming_every_free_field(cli, tmp_path):
 def test_convex_dp_refuses_a_paper_formulation(tmp_path):
     with pytest.raises(ConfigError, match="convex\\+dp runs the DP on the convex model"):
         load_study(PHEV, ["method=convex+dp", "solver.formulation=p2"])
+
+
+SERIES = ROOT / "configs" / "series_phev.yaml"
+#: the convex optimum of configs/series_phev.yaml (its comments), rounded up so the motor can
+#: still follow WLTC 3b's peak at 1566 s
+FIXED = ["components.motor.scale=1.19", "components.egu.scale=0.676",
+         "components.battery.scale=1.758"]
+
+
+def test_a_convex_series_study_solves_by_dp_once_its_sizes_are_fixed(cli, tmp_path):
+    # issue 11, done when 1: written for the convex method (affine cell, quadratic losses), the
+    # same study with its sizes fixed runs with both methods in one sweep; the DP's operational
+    # cost lies within [-20 %, +0.5 %] of the convex one on the same design
+    out = tmp_path / "out"
+    sets = [a for s in FIXED for a in ("--set", s)]
+    code, _, err = cli("run", SERIES, "--out", out, "-q", "-j", "1", *sets,
+                       "--set", "sweep={methods: [convex, dp]}")
+    assert code == 0, err
+    jobs = {j["method"]: j for j in json.loads((out / "results.json").read_text())["jobs"]}
+    c = jobs["convex"]["costs_eur_per_100km"]["operational"]
+    d = jobs["dp"]["costs_eur_per_100km"]["operational"]
+    assert -0.20 <= (d - c) / c <= 0.005, (c, d)
+    assert jobs["dp"]["sizes"]["battery"]["energy_kwh"] == pytest.approx(
+        jobs["convex"]["sizes"]["battery"]["energy_kwh"])
+    code, text, _ = cli("report", out, "--format", "md")
+    assert code == 0 and "Convex against DP on the same design" in text

@@ -293,6 +293,13 @@ def test_typed_option_defaults_are_what_the_adapters_use():
     assert (th.soc_low, th.soc_high, th.power_W) == (t.soc_low, t.soc_high, t.power_kw * 1e3)
 
 
+def test_series_option_defaults_are_the_formulations_own():
+    from hevstudy.dp.formulations.series import STUDY_OPTIONS
+    from hevstudy.schemas.solver_options import SeriesOptions
+
+    assert SeriesOptions().model_dump() == STUDY_OPTIONS
+
+
 @pytest.mark.parametrize("cfg, key, fragment", [
     ("dpm_parallel_hev_jn1015.yaml", "penalty_kgg", "accepted: penalty_kg"),
     ("p2_hev_nedc_dp.yaml", "penalty_kg", "accepted: split_min, penalty_g, final_soc_tolerance"),

@@ -402,18 +402,30 @@ def formulation(study: Study) -> str:
 def dp_grid(study: Study, cycle: Cycle) -> DpGrid:
     """The grid the DP formulation solves on, as the adapters set it up: ``dpm_parallel`` and
     ``p2`` make the control count odd (u = 0 and 1 on the grid; p2 at least 3); ``p2`` and
-    ``parallel`` have a mode per gear and engine state."""
+    ``parallel`` have a mode per gear and engine state; ``series`` splits long standstill steps
+    into stages of at most ``max_stage_s``, adds the friction-brake columns to the controls and
+    has two modes (engine off, on) when the EGU has a start penalty."""
     sol = study.solver
     form = formulation(study)
     n_u = sol.control_points
     n_modes = 1
+    n_stages = cycle.n_samples - 1
     if form in ("dpm_parallel", "p2"):
         n_u = n_u if n_u % 2 else n_u + 1
     if form in ("p2", "parallel"):
         n_u = max(n_u, 3) if form == "p2" else n_u
         gears = [c for c in study.components.values() if c.type == "gearbox"]
         n_modes = 2 * (len(gears[0].ratios) if gears else 1)
-    return DpGrid(cycle.n_samples - 1, n_modes, sol.soc_points, n_u)
+    if form == "series":
+        from hevstudy.dp.formulations.electric import split_stages
+        from hevstudy.dp.formulations.series import STUDY_OPTIONS
+
+        opts = {**STUDY_OPTIONS, **dict(sol.options or {})}
+        n_stages = split_stages(cycle.intervals().dt_s, float(opts["max_stage_s"])).n
+        n_u += int(opts["brake_points"])
+        if any(c.start_penalty_g > 0 for c in study.of_type("egu").values()):
+            n_modes = 2
+    return DpGrid(n_stages, n_modes, sol.soc_points, n_u)
 
 
 def check_dp_work(study: Study, cycle: Cycle, *, file: str | None) -> DpGrid:
@@ -457,9 +469,9 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
     check_dp_work(study, cycle, file=file)
     form = formulation(study)
     if form == "series":
-        from hevstudy.dp.formulations.series import series_problem_from_study
+        from hevstudy.dp.formulations.series import prepare_series_study
 
-        return series_problem_from_study(study, cycle)
+        return prepare_series_study(study, cycle, file)
     if form == "parallel":
         from hevstudy.dp.formulations.parallel import parallel_problem_from_study
 

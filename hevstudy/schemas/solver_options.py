@@ -58,6 +58,23 @@ class ConvexOptions(Model):
 class SeriesOptions(Model):
     """Options of the ``series`` topology formulation (built from the study's model)."""
 
+    brake_points: int = Field(
+        default=20, ge=1, le=1000,
+        description="Friction-brake columns on braking stages (shares of the braking power "
+        "the motor regenerates) [-].",
+    )
+    max_stage_s: float = Field(
+        default=60.0, gt=0, le=86_400,
+        description="Standstill steps longer than this are split into DP stages [s].",
+    )
+    penalty_eur: float = Field(
+        default=1e4, gt=0, description="Cost of an infeasible step, cap of the cost-to-go [EUR]."
+    )
+    soc_initial: float | None = Field(
+        default=None, ge=0, le=1,
+        description="Initial SOC when the buffer gives none; omitted = the window's middle [-].",
+    )
+
 
 class ParallelOptions(Model):
     """Options of the ``parallel`` topology formulation (built from the study's model)."""
