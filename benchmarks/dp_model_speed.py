@@ -1,0 +1,105 @@
+"""Speed of the DP formulations built from the study model: one JSON line per case.
+
+    python benchmarks/dp_model_speed.py [--repeat 3] [--cases series_vs_fixed,phev,series_phev]
+
+Cases
+-----
+series_vs_fixed : the convex cross-check problem of tests/test_dp_vs_convex.py (series_min.yaml on
+    NEDC, engine on above 10 kW of baseline power), solved on the same grid (401 SOC x 101 EGU
+    powers) by the series topology formulation (``dp.formulations.series``, with its 20 brake
+    columns) and by ``series_fixed``, the cross-check formulation it replaces; one line each
+    and their ratio (issue 11: within 20 %).
+series_phev : configs/series_phev.yaml at its convex optimum, engine free, default grid.
+phev : configs/phev_parallel.yaml at its convex optimum (the sizes of docs/convex.md), engine
+    and gears free, default grid (issue 11: under 30 s on 2 cores).
+
+``wall_s`` is the fastest of ``--repeat`` solves after a warm-up solve (numba's cache load).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _best(fn, repeat: int) -> tuple[float, object]:
+    fn()  # warm-up: compiled kernels loaded
+    best, out = float("inf"), None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def case_series_vs_fixed(repeat: int) -> list[dict]:
+    from hevstudy.dp.formulations.series import solve_series
+    from hevstudy.dp.formulations.series_fixed import solve_series_fixed
+    from hevstudy.powertrain.mission import mission_cycle
+    from hevstudy.powertrain.model import series_problem
+    from hevstudy.powertrain.schedule import engine_on_by_threshold
+    from hevstudy.schemas.load import load_study
+
+    data = ROOT / "tests" / "data" / "studies"
+    study = load_study(data / "series_min.yaml")
+    prob, _ = series_problem(study, mission_cycle(study, data))
+    on = engine_on_by_threshold(prob.demand.baseline_power_w, 10e3)
+    prob = replace(prob, engine=replace(prob.engine, on=on))
+    t_new, s_new = _best(lambda: solve_series(prob, n_soc=401, n_u=101), repeat)
+    t_old, s_old = _best(lambda: solve_series_fixed(prob, n_x=401, n_u=101), repeat)
+    out = []
+    for name, t, s in (("series", t_new, s_new), ("series_fixed", t_old, s_old)):
+        out.append({"case": f"series_vs_fixed/{name}", "wall_s": round(t, 4), "grid": [401, 101],
+                    "operational_eur_per_100km": s.costs_eur_per_100km["operational"]})
+    out.append({"case": "series_vs_fixed/ratio", "new_over_old": round(t_new / t_old, 3)})
+    return out
+
+
+def _study_case(name: str, path: Path, sets: list[str], repeat: int) -> list[dict]:
+    from hevstudy.dp.from_study import solve_dp_study
+    from hevstudy.planner.jobs import expand
+    from hevstudy.powertrain.mission import mission_cycle
+    from hevstudy.schemas.load import load_study_data
+
+    data = load_study_data(path, ["method=dp", "sweep={}", *sets])
+    job = expand(data, file=str(path), base_dir=path.parent)[0]
+    cycle = mission_cycle(job.study, job.base_dir)
+    t, sol = _best(lambda: solve_dp_study(job.study, cycle), repeat)
+    return [{"case": name, "wall_s": round(t, 3), "status": sol.status,
+             "grid": sol.extra.get("dp_grid"), "evals": sol.extra.get("dp_evals"),
+             "operational_eur_per_100km": (sol.costs_eur_per_100km or {}).get("operational")}]
+
+
+#: sizes at the shipped studies' convex optima (hevstudy run, 2026-12-17)
+SERIES_PHEV = ["components.motor.scale=1.19", "components.egu.scale=0.676",
+               "components.battery.scale=1.758"]
+PHEV = ["components.motor.scale=0.6215", "components.engine.scale=1.0412",
+        "components.battery.scale=2.0527"]
+
+CASES = {
+    "series_vs_fixed": case_series_vs_fixed,
+    "series_phev": lambda r: _study_case("series_phev", ROOT / "configs" / "series_phev.yaml",
+                                         SERIES_PHEV, r),
+    "phev": lambda r: _study_case("phev", ROOT / "configs" / "phev_parallel.yaml", PHEV, r),
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--cases", default=",".join(CASES))
+    args = ap.parse_args()
+    for name in args.cases.split(","):
+        for line in CASES[name](args.repeat):
+            line["cpus"] = os.cpu_count()
+            print(json.dumps(line), flush=True)
+
+
+if __name__ == "__main__":
+    main()
