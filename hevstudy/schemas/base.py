@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Annotated
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+from annotated_types import GroupedMetadata
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, JsonValue, model_validator
 
 
 class Model(BaseModel):
@@ -13,23 +16,37 @@ class Model(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", populate_by_name=False, allow_inf_nan=False)
 
 
-def Range(lo: float, hi: float, unit: str = "", *, open_lo: bool = False, integer: bool = False):
+@dataclass(frozen=True)
+class Range(GroupedMetadata):
     """A number within physical plausibility bounds [lo, hi] (``(lo, hi]`` with ``open_lo``).
 
-    Where a wrong unit or order of magnitude is the likely typo (a heating value in kJ/kg, an
-    efficiency in percent, a radius in mm), the error names the expected range. The bounds are
-    wide: they catch typos, not unusual designs; every shipped study lies well inside them.
+    Used as ``Annotated[float, Range(0, 3, "m")]`` (or ``Annotated[int, ...]``). Where a wrong
+    unit or order of magnitude is the likely typo (a heating value in kJ/kg, an efficiency in
+    percent, a radius in mm), the error names the expected range. The bounds are wide: they
+    catch typos, not unusual designs; every shipped study lies well inside them. The JSON schema
+    carries the bounds (``minimum``/``exclusiveMinimum``, ``maximum``).
     """
-    left = "(" if open_lo else "["
-    text = f"{left}{lo:g}, {hi:g}]" + (f" {unit}" if unit else "")
 
-    def check(v: float) -> float:
-        if v > hi or v < lo or (open_lo and v == lo):
-            raise ValueError(f"expected a value in {text} (a wrong unit or order of magnitude?)")
-        return v
+    lo: float
+    hi: float
+    unit: str = ""
+    open_lo: bool = False
 
-    extra = {"minimum": lo, "maximum": hi} if not open_lo else {"exclusiveMinimum": lo, "maximum": hi}
-    return Annotated[int if integer else float, AfterValidator(check), Field(json_schema_extra=extra)]
+    def __iter__(self) -> Iterator[object]:
+        left = "(" if self.open_lo else "["
+        text = f"{left}{self.lo:g}, {self.hi:g}]" + (f" {self.unit}" if self.unit else "")
+        lo, hi, open_lo = self.lo, self.hi, self.open_lo
+
+        def check(v: float) -> float:
+            if v > hi or v < lo or (open_lo and v == lo):
+                raise ValueError(f"expected a value in {text} (a wrong unit or order of magnitude?)")
+            return v
+
+        extra: dict[str, JsonValue] = (
+            {"exclusiveMinimum": lo, "maximum": hi} if open_lo else {"minimum": lo, "maximum": hi}
+        )
+        yield AfterValidator(check)
+        yield Field(json_schema_extra=extra)
 
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -40,18 +57,20 @@ Fraction = Annotated[float, Field(ge=0, le=1)]
 class ScaleRange(Model):
     """A free size scale: the optimiser chooses the scale factor within [min, max] [-]."""
 
-    min: Range(0, 1000) = Field(description="Lowest allowed scale factor [-].")
-    max: Range(0, 1000, open_lo=True) = Field(description="Highest allowed scale factor [-].")
+    min: Annotated[float, Range(0, 1000)] = Field(description="Lowest allowed scale factor [-].")
+    max: Annotated[float, Range(0, 1000, open_lo=True)] = Field(
+        description="Highest allowed scale factor [-]."
+    )
 
     @model_validator(mode="after")
-    def _ordered(self) -> "ScaleRange":
+    def _ordered(self) -> ScaleRange:
         if self.min > self.max:
             raise ValueError(f"min ({self.min}) must not exceed max ({self.max})")
         return self
 
 
 Scale = Annotated[
-    Range(0, 1000, open_lo=True) | ScaleRange,
+    Annotated[float, Range(0, 1000, open_lo=True)] | ScaleRange,
     Field(
         description=(
             "Size scale factor s of the component relative to its nominal data [-]: a number "

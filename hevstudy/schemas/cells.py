@@ -8,9 +8,9 @@ from pydantic import Field, model_validator
 
 from hevstudy.schemas.base import Model, Range, check_increasing, check_same_length
 
-Voltage = Range(0, 2000, "V")
-CapacityAh = Range(0, 1e5, "Ah", open_lo=True)
-Resistance = Range(0, 100, "Ohm", open_lo=True)
+Voltage = Annotated[float, Range(0, 2000, "V")]
+CapacityAh = Annotated[float, Range(0, 1e5, "Ah", open_lo=True)]
+Resistance = Annotated[float, Range(0, 100, "Ohm", open_lo=True)]
 
 
 class AffineCell(Model):
@@ -22,14 +22,14 @@ class AffineCell(Model):
 
     kind: Literal["affine"]
     u0_v: Voltage = Field(description="Open-circuit voltage of the empty cell [V].")
-    capacitance_f: Range(0, 1e12, "F", open_lo=True) | None = Field(
+    capacitance_f: Annotated[float, Range(0, 1e12, "F", open_lo=True)] | None = Field(
         default=None, description="Capacitance C, slope dq/du; omitted = infinite [F]."
     )
     capacity_ah: CapacityAh = Field(description="Charge of the full cell [Ah].")
     resistance_ohm: Resistance = Field(description="Series resistance [Ohm].")
 
     @model_validator(mode="after")
-    def _check(self) -> "AffineCell":
+    def _check(self) -> AffineCell:
         if self.capacitance_f is None and self.u0_v <= 0:
             raise ValueError("u0_v must be > 0 when capacitance_f is infinite (no voltage at all)")
         return self
@@ -55,7 +55,7 @@ class TabulatedCell(Model):
     )
 
     @model_validator(mode="after")
-    def _check(self) -> "TabulatedCell":
+    def _check(self) -> TabulatedCell:
         check_same_length(
             soc=self.soc, ocv_v=self.ocv_v, r_discharge_ohm=self.r_discharge_ohm, r_charge_ohm=self.r_charge_ohm
         )

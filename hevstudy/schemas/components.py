@@ -11,19 +11,19 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from hevstudy.schemas.base import Model, Range, Scale, check_increasing, check_same_length
-
-#: plausibility bounds shared by the components
-SpeedRpm = Range(0, 1e5, "rpm")
-TorqueNm = Range(-1e5, 1e5, "N m")
-PowerKw = Range(0, 1e4, "kW", open_lo=True)
-MassKg = Range(0, 1e5, "kg")
-CostEur = Range(0, 1e8, "EUR")
-Inertia = Range(0, 1e3, "kg m^2")
-PenaltyG = Range(0, 1e5, "g")
-Ratio = Range(0, 100, open_lo=True)
-Efficiency = Range(0, 1, open_lo=True)
 from hevstudy.schemas.cells import CellModel
 from hevstudy.schemas.losses import LossModel
+
+#: plausibility bounds shared by the components
+SpeedRpm = Annotated[float, Range(0, 1e5, "rpm")]
+TorqueNm = Annotated[float, Range(-1e5, 1e5, "N m")]
+PowerKw = Annotated[float, Range(0, 1e4, "kW", open_lo=True)]
+MassKg = Annotated[float, Range(0, 1e5, "kg")]
+CostEur = Annotated[float, Range(0, 1e8, "EUR")]
+Inertia = Annotated[float, Range(0, 1e3, "kg m^2")]
+PenaltyG = Annotated[float, Range(0, 1e5, "g")]
+Ratio = Annotated[float, Range(0, 100, open_lo=True)]
+Efficiency = Annotated[float, Range(0, 1, open_lo=True)]
 
 
 class TorqueLimits(Model):
@@ -36,7 +36,7 @@ class TorqueLimits(Model):
     )
 
     @model_validator(mode="after")
-    def _check(self) -> "TorqueLimits":
+    def _check(self) -> TorqueLimits:
         check_same_length(speed_rpm=self.speed_rpm, max_torque_nm=self.max_torque_nm)
         if self.min_torque_nm is not None:
             check_same_length(speed_rpm=self.speed_rpm, min_torque_nm=self.min_torque_nm)
@@ -52,7 +52,7 @@ class _Sized(Model):
     scale: Scale = 1.0
     mass_fixed_kg: MassKg = Field(default=0.0, description="Mass independent of size [kg].")
     cost_fixed_eur: CostEur = Field(default=0.0, description="Cost independent of size [EUR].")
-    lifetime_years: Range(0, 100, "years", open_lo=True) | None = Field(
+    lifetime_years: Annotated[float, Range(0, 100, "years", open_lo=True)] | None = Field(
         default=None, description="Service life; omitted = prices.lifetime_years [years]."
     )
     source: str = Field(default="", description="Where the numbers come from (datasheet, paper, 'assumed, because ...').")
@@ -63,11 +63,11 @@ class _Machine(_Sized):
     limits: TorqueLimits | None = Field(
         default=None, description="Torque limits over speed; omitted = power limit only."
     )
-    max_speed_rpm: Range(0, 1e5, "rpm", open_lo=True) | None = Field(default=None, description="Highest speed [rpm].")
+    max_speed_rpm: Annotated[float, Range(0, 1e5, "rpm", open_lo=True)] | None = Field(default=None, description="Highest speed [rpm].")
     loss: LossModel = Field(description="Loss model at scale 1.")
     inertia_kgm2: Inertia = Field(default=0.0, description="Rotor inertia at scale 1 [kg m^2].")
-    mass_kg_per_kw: Range(0, 100, "kg/kW") = Field(default=0.0, description="Mass per kW of rated power [kg/kW].")
-    cost_eur_per_kw: Range(0, 1e5, "EUR/kW") = Field(default=0.0, description="Cost per kW of rated power [EUR/kW].")
+    mass_kg_per_kw: Annotated[float, Range(0, 100, "kg/kW")] = Field(default=0.0, description="Mass per kW of rated power [kg/kW].")
+    cost_eur_per_kw: Annotated[float, Range(0, 1e5, "EUR/kW")] = Field(default=0.0, description="Cost per kW of rated power [EUR/kW].")
 
 
 class Engine(_Machine):
@@ -92,14 +92,14 @@ class EngineGenerator(_Sized):
 
     type: Literal["egu"]
     max_power_kw: PowerKw = Field(description="Highest electrical output at scale 1 [kW].")
-    min_power_kw: Range(0, 1e4, "kW") = Field(default=0.0, description="Lowest electrical output when on [kW].")
+    min_power_kw: Annotated[float, Range(0, 1e4, "kW")] = Field(default=0.0, description="Lowest electrical output when on [kW].")
     loss: LossModel = Field(description="Loss (fuel power - electrical power) at scale 1.")
-    mass_kg_per_kw: Range(0, 100, "kg/kW") = Field(default=0.0, description="[kg/kW]")
-    cost_eur_per_kw: Range(0, 1e5, "EUR/kW") = Field(default=0.0, description="[EUR/kW]")
+    mass_kg_per_kw: Annotated[float, Range(0, 100, "kg/kW")] = Field(default=0.0, description="[kg/kW]")
+    cost_eur_per_kw: Annotated[float, Range(0, 1e5, "EUR/kW")] = Field(default=0.0, description="[EUR/kW]")
     start_penalty_g: PenaltyG = Field(default=0.0, description="Fuel-equivalent cost of one start (DP) [g].")
 
     @model_validator(mode="after")
-    def _check(self) -> "EngineGenerator":
+    def _check(self) -> EngineGenerator:
         if self.min_power_kw > self.max_power_kw:
             raise ValueError("min_power_kw exceeds max_power_kw")
         return self
@@ -113,16 +113,16 @@ class Gearbox(Model):
     efficiency: Efficiency = Field(description="Efficiency in both directions [-].")
     inertia_kgm2: Inertia = Field(default=0.0, description="Inertia at the input shaft [kg m^2].")
     shift_penalty_g: PenaltyG = Field(default=0.0, description="Fuel-equivalent cost of one shift (DP) [g].")
-    upshift_speed_rpm: Range(0, 1e5, "rpm", open_lo=True) | None = Field(
+    upshift_speed_rpm: Annotated[float, Range(0, 1e5, "rpm", open_lo=True)] | None = Field(
         default=None, description="Input speed above which the rule shifts up [rpm]."
     )
-    downshift_speed_rpm: Range(0, 1e5, "rpm", open_lo=True) | None = Field(
+    downshift_speed_rpm: Annotated[float, Range(0, 1e5, "rpm", open_lo=True)] | None = Field(
         default=None, description="Input speed below which the rule shifts down [rpm]."
     )
     source: str = ""
 
     @model_validator(mode="after")
-    def _check(self) -> "Gearbox":
+    def _check(self) -> Gearbox:
         if any(b >= a for a, b in zip(self.ratios, self.ratios[1:])):
             raise ValueError("ratios must decrease from first gear to top gear")
         if (
@@ -145,24 +145,24 @@ class FinalDrive(Model):
 
 class _Buffer(_Sized):
     cell: CellModel
-    cells_series: Range(1, 10_000, integer=True) = Field(description="Cells in series [-].")
-    cells_parallel: Range(1, 10_000, integer=True) = Field(default=1, description="Parallel strings [-].")
+    cells_series: Annotated[int, Range(1, 10_000)] = Field(description="Cells in series [-].")
+    cells_parallel: Annotated[int, Range(1, 10_000)] = Field(default=1, description="Parallel strings [-].")
     soc_min: float = Field(default=0.0, description="Lowest usable state of charge [-].")
     soc_max: float = Field(default=1.0, description="Highest usable state of charge [-].")
     soc_initial: float | None = Field(
         default=None, description="Initial SOC; omitted = free, with final = initial (charge-sustaining) [-]."
     )
-    max_discharge_current_a: Range(0, 1e5, "A", open_lo=True) | None = Field(default=None, description="Per cell [A].")
-    max_charge_current_a: Range(0, 1e5, "A", open_lo=True) | None = Field(default=None, description="Per cell [A].")
-    mass_kg_per_cell: Range(0, 1e3, "kg") = Field(default=0.0, description="[kg]")
-    packaging_mass_factor: Range(1, 10) = Field(default=1.0, description="Pack mass / cell mass [-].")
-    cost_eur_per_kwh: Range(0, 1e6, "EUR/kWh") | None = Field(
+    max_discharge_current_a: Annotated[float, Range(0, 1e5, "A", open_lo=True)] | None = Field(default=None, description="Per cell [A].")
+    max_charge_current_a: Annotated[float, Range(0, 1e5, "A", open_lo=True)] | None = Field(default=None, description="Per cell [A].")
+    mass_kg_per_cell: Annotated[float, Range(0, 1e3, "kg")] = Field(default=0.0, description="[kg]")
+    packaging_mass_factor: Annotated[float, Range(1, 10)] = Field(default=1.0, description="Pack mass / cell mass [-].")
+    cost_eur_per_kwh: Annotated[float, Range(0, 1e6, "EUR/kWh")] | None = Field(
         default=None, description="Cost per kWh of total (not only usable) energy [EUR/kWh]."
     )
-    cost_eur_per_cell: Range(0, 1e6, "EUR") | None = Field(default=None, description="Cost per cell [EUR].")
+    cost_eur_per_cell: Annotated[float, Range(0, 1e6, "EUR")] | None = Field(default=None, description="Cost per cell [EUR].")
 
     @model_validator(mode="after")
-    def _check(self) -> "_Buffer":
+    def _check(self) -> _Buffer:
         if not (0 <= self.soc_min <= 1 and 0 <= self.soc_max <= 1):
             raise ValueError(
                 f"SOC window [{self.soc_min}, {self.soc_max}] lies outside [0, 1]"
@@ -200,7 +200,7 @@ class Charger(_Sized):
     type: Literal["charger"]
     power_kw: PowerKw = Field(description="Highest grid power at scale 1 [kW].")
     efficiency: Efficiency = Field(description="Grid-to-buffer efficiency [-].")
-    cost_eur_per_kw: Range(0, 1e5, "EUR/kW") = Field(default=0.0, description="[EUR/kW]")
+    cost_eur_per_kw: Annotated[float, Range(0, 1e5, "EUR/kW")] = Field(default=0.0, description="[EUR/kW]")
     allow_grid_delivery: bool = Field(
         default=False, description="True lets the buffers deliver power to the grid [-]."
     )

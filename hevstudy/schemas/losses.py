@@ -8,7 +8,7 @@ from pydantic import Field, model_validator
 
 from hevstudy.schemas.base import Model, Range, check_increasing, check_same_length
 
-SpeedRpm = Range(0, 1e5, "rpm")
+SpeedRpm = Annotated[float, Range(0, 1e5, "rpm")]
 
 
 class QuadraticLoss(Model):
@@ -23,14 +23,14 @@ class QuadraticLoss(Model):
     speed_rpm: list[SpeedRpm] = Field(
         default=[0.0], min_length=1, description="Speed grid [rpm]; one point = any speed."
     )
-    c0_kw: list[Range(-1e3, 1e4, "kW")] = Field(min_length=1, description="Constant loss at each speed [kW].")
-    c1: list[Range(-10, 100)] = Field(min_length=1, description="Linear coefficient at each speed [-].")
-    c2_per_kw: list[Range(-1e3, 1e3, "1/kW")] = Field(
+    c0_kw: list[Annotated[float, Range(-1e3, 1e4, "kW")]] = Field(min_length=1, description="Constant loss at each speed [kW].")
+    c1: list[Annotated[float, Range(-10, 100)]] = Field(min_length=1, description="Linear coefficient at each speed [-].")
+    c2_per_kw: list[Annotated[float, Range(-1e3, 1e3, "1/kW")]] = Field(
         min_length=1, description="Quadratic coefficient at each speed, >= 0 for convexity [1/kW]."
     )
 
     @model_validator(mode="after")
-    def _check(self) -> "QuadraticLoss":
+    def _check(self) -> QuadraticLoss:
         check_same_length(speed_rpm=self.speed_rpm, c0_kw=self.c0_kw, c1=self.c1, c2_per_kw=self.c2_per_kw)
         check_increasing("speed_rpm", self.speed_rpm)
         if any(c < 0 for c in self.c2_per_kw):
@@ -49,11 +49,11 @@ class EfficiencyMap(Model):
 
     kind: Literal["efficiency_map"]
     speed_rpm: list[SpeedRpm] = Field(min_length=1, description="Speed grid [rpm].")
-    torque_nm: list[Range(-1e5, 1e5, "N m")] = Field(min_length=2, description="Torque grid [N m].")
+    torque_nm: list[Annotated[float, Range(-1e5, 1e5, "N m")]] = Field(min_length=2, description="Torque grid [N m].")
     efficiency: list[list[float]] = Field(description="Efficiency per (speed, torque) [-], in (0, 1].")
 
     @model_validator(mode="after")
-    def _check(self) -> "EfficiencyMap":
+    def _check(self) -> EfficiencyMap:
         check_increasing("speed_rpm", self.speed_rpm)
         check_increasing("torque_nm", self.torque_nm)
         if len(self.efficiency) != len(self.speed_rpm):
@@ -80,12 +80,12 @@ class WillansLoss(Model):
     kind: Literal["willans"]
     speed_rpm: list[SpeedRpm] = Field(default=[0.0], min_length=1, description="Speed grid [rpm].")
     efficiency: list[float] = Field(min_length=1, description="Indicated efficiency per speed [-].")
-    drag_torque_nm: list[Range(0, 1e4, "N m")] = Field(
+    drag_torque_nm: list[Annotated[float, Range(0, 1e4, "N m")]] = Field(
         min_length=1, description="Friction (drag) torque per speed [N m]."
     )
 
     @model_validator(mode="after")
-    def _check(self) -> "WillansLoss":
+    def _check(self) -> WillansLoss:
         check_same_length(
             speed_rpm=self.speed_rpm, efficiency=self.efficiency, drag_torque_nm=self.drag_torque_nm
         )

@@ -13,24 +13,24 @@ class DragArea(Model):
     """Aerodynamic drag F = 1/2 rho c_d A v^2."""
 
     kind: Literal["drag_area"]
-    drag_coefficient: Range(0, 3, open_lo=True) = Field(description="c_d [-].")
-    frontal_area_m2: Range(0, 30, "m^2", open_lo=True) = Field(description="A [m^2].")
+    drag_coefficient: Annotated[float, Range(0, 3, open_lo=True)] = Field(description="c_d [-].")
+    frontal_area_m2: Annotated[float, Range(0, 30, "m^2", open_lo=True)] = Field(description="A [m^2].")
 
 
 class CoastDown(Model):
     """Road load from coast-down coefficients F = A + B v + C v^2 (includes rolling resistance)."""
 
     kind: Literal["coastdown"]
-    a_n: Range(0, 1e5, "N") = Field(description="A [N].")
-    b_n_per_mps: Range(-1e4, 1e4, "N/(m/s)") = Field(default=0.0, description="B [N/(m/s)].")
-    c_n_per_mps2: Range(0, 100, "N/(m/s)^2") = Field(description="C [N/(m/s)^2].")
+    a_n: Annotated[float, Range(0, 1e5, "N")] = Field(description="A [N].")
+    b_n_per_mps: Annotated[float, Range(-1e4, 1e4, "N/(m/s)")] = Field(default=0.0, description="B [N/(m/s)].")
+    c_n_per_mps2: Annotated[float, Range(0, 100, "N/(m/s)^2")] = Field(description="C [N/(m/s)^2].")
 
 
 class EquivalentMass(Model):
     """Rotating inertia as an equivalent translating mass [kg]."""
 
     kind: Literal["equivalent_mass"]
-    mass_kg: Range(0, 1e5, "kg") = Field(description="m_r [kg].")
+    mass_kg: Annotated[float, Range(0, 1e5, "kg")] = Field(description="m_r [kg].")
 
 
 class Inertias(Model):
@@ -40,35 +40,35 @@ class Inertias(Model):
     """
 
     kind: Literal["inertias"]
-    wheels_kgm2: Range(0, 1e4, "kg m^2") = Field(description="I_w, all wheels together [kg m^2].")
-    shaft_kgm2: Range(0, 1e4, "kg m^2") = Field(default=0.0, description="I_p, propeller shaft [kg m^2].")
-    motor_kgm2: Range(0, 1e4, "kg m^2") = Field(default=0.0, description="I_EM [kg m^2].")
-    final_ratio: Range(0, 100, open_lo=True) = Field(default=1.0, description="i_f [-].")
-    gear_ratio: Range(0, 100, open_lo=True) = Field(default=1.0, description="i_g [-].")
+    wheels_kgm2: Annotated[float, Range(0, 1e4, "kg m^2")] = Field(description="I_w, all wheels together [kg m^2].")
+    shaft_kgm2: Annotated[float, Range(0, 1e4, "kg m^2")] = Field(default=0.0, description="I_p, propeller shaft [kg m^2].")
+    motor_kgm2: Annotated[float, Range(0, 1e4, "kg m^2")] = Field(default=0.0, description="I_EM [kg m^2].")
+    final_ratio: Annotated[float, Range(0, 100, open_lo=True)] = Field(default=1.0, description="i_f [-].")
+    gear_ratio: Annotated[float, Range(0, 100, open_lo=True)] = Field(default=1.0, description="i_g [-].")
     efficiency: float = Field(default=1.0, gt=0, le=1, description="eta_f [-].")
 
 
 class Vehicle(Model):
     """Vehicle body. Components with mass (battery, motor, ...) add theirs to ``mass_kg``."""
 
-    mass_kg: Range(0, 1e5, "kg", open_lo=True) = Field(
+    mass_kg: Annotated[float, Range(0, 1e5, "kg", open_lo=True)] = Field(
         description="Mass without the sized components' own mass, with driver and payload [kg]."
     )
     aero: Annotated[DragArea | CoastDown, Field(discriminator="kind")]
-    rolling_resistance_coefficient: Range(0, 0.1) = Field(
+    rolling_resistance_coefficient: Annotated[float, Range(0, 0.1)] = Field(
         default=0.0, description="c_r, rolling force c_r m g cos(alpha) [-]; 0 with coast-down data."
     )
-    wheel_radius_m: Range(0.05, 3, "m") = Field(description="Dynamic wheel radius [m].")
+    wheel_radius_m: Annotated[float, Range(0.05, 3, "m")] = Field(description="Dynamic wheel radius [m].")
     rotating_inertia: Annotated[EquivalentMass | Inertias, Field(discriminator="kind")] = EquivalentMass(
         kind="equivalent_mass", mass_kg=0.0
     )
-    auxiliary_power_w: Range(0, 1e6, "W") = Field(default=0.0, description="Electrical auxiliary load [W].")
-    air_density_kg_per_m3: Range(0.3, 2, "kg/m^3") = Field(default=1.2, description="rho [kg/m^3].")
-    gravity_mps2: Range(5, 15, "m/s^2") = Field(default=9.81, description="g [m/s^2].")
+    auxiliary_power_w: Annotated[float, Range(0, 1e6, "W")] = Field(default=0.0, description="Electrical auxiliary load [W].")
+    air_density_kg_per_m3: Annotated[float, Range(0.3, 2, "kg/m^3")] = Field(default=1.2, description="rho [kg/m^3].")
+    gravity_mps2: Annotated[float, Range(5, 15, "m/s^2")] = Field(default=9.81, description="g [m/s^2].")
     source: str = ""
 
     @model_validator(mode="after")
-    def _check(self) -> "Vehicle":
+    def _check(self) -> Vehicle:
         if isinstance(self.aero, CoastDown) and self.rolling_resistance_coefficient > 0:
             raise ValueError(
                 "coast-down coefficients already contain rolling resistance: "
