@@ -57,8 +57,8 @@ def run_case(case: str, refinement: str = "auto") -> dict:
 
     from hevstudy.convex.build import build
     from hevstudy.convex.solve import solve_model
-    from hevstudy.powertrain.model import study_problem
     from hevstudy.powertrain.mission import mission_cycle
+    from hevstudy.powertrain.model import study_problem
     from hevstudy.powertrain.schedule import engine_on_by_threshold
     from hevstudy.schemas.load import load_study
 

@@ -17,7 +17,11 @@ import numpy as np
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
 from hevstudy.physics.buffers import cell_energy_from_charge, cell_energy_from_voltage
-from hevstudy.physics.losses import QuadraticLossMap, no_load_loss_where_turning, power_limits_from_torque
+from hevstudy.physics.losses import (
+    QuadraticLossMap,
+    no_load_loss_where_turning,
+    power_limits_from_torque,
+)
 from hevstudy.powertrain.problem import (
     Buffer,
     Charger,

@@ -90,21 +90,21 @@ def test_bad_study_file(cli, tmp_path, case):
 
 
 def test_missing_file(cli, tmp_path):
-    code, out, err = cli("validate", tmp_path / "nope.yaml")
+    code, _out, err = cli("validate", tmp_path / "nope.yaml")
     assert code == 2 and "file not found" in err and "Traceback" not in err
 
 
 def test_directory(cli, tmp_path):
-    code, out, err = cli("validate", tmp_path)
+    code, _out, err = cli("validate", tmp_path)
     assert code == 2 and "is a directory" in err
 
 
 def test_bad_override(cli):
-    code, out, err = cli("validate", DATA / "series_min.yaml", "--set", "vehicle.mass_kg=-5")
+    code, _out, err = cli("validate", DATA / "series_min.yaml", "--set", "vehicle.mass_kg=-5")
     assert code == 2 and "vehicle.mass_kg" in err and "(0, 100000] kg" in err
-    code, out, err = cli("validate", DATA / "series_min.yaml", "--set", "novalue")
+    code, _out, err = cli("validate", DATA / "series_min.yaml", "--set", "novalue")
     assert code == 2 and "PATH=VALUE" in err
-    code, out, err = cli("validate", DATA / "series_min.yaml", "--set", "solver.sop_points=61")
+    code, _out, err = cli("validate", DATA / "series_min.yaml", "--set", "solver.sop_points=61")
     assert code == 2 and "solver.sop_points" in err and "unknown field" in err
 
 
@@ -116,25 +116,25 @@ def test_good_override_is_validated_like_the_file(cli):
 
 def test_bad_cycle_file_in_cycles_show(cli, tmp_path):
     f = write(tmp_path, "c.csv", "time_s,speed_kmh\n0,0\n1,-5\n2,3\n")
-    code, out, err = cli("cycles", "show", f)
+    code, _out, err = cli("cycles", "show", f)
     assert code == 2 and "negative" in err.lower() and "Traceback" not in err
     f = write(tmp_path, "d.csv", "time_s,speed_kmh\n0,0\n1,5\n1,3\n")
-    code, out, err = cli("cycles", "show", f)
+    code, _out, err = cli("cycles", "show", f)
     assert code == 2 and "increas" in err.lower()
     f = write(tmp_path, "e.csv", "time_s,speed_kmh\n")
-    code, out, err = cli("cycles", "show", f)
+    code, _out, err = cli("cycles", "show", f)
     assert code == 2
 
 
 def test_unknown_cycle_name(cli):
-    code, out, err = cli("cycles", "show", "no_such_cycle")
+    code, _out, err = cli("cycles", "show", "no_such_cycle")
     assert code == 2 and "no_such_cycle" in err
 
 
 def test_usage_errors_exit_2(cli):
-    code, out, err = cli("run")
+    code, _out, err = cli("run")
     assert code == 2 and "Missing argument" in err
-    code, out, err = cli("run", DATA / "series_min.yaml", "--bogus")
+    code, _out, err = cli("run", DATA / "series_min.yaml", "--bogus")
     assert code == 2 and "No such option" in err
-    code, out, err = cli("report", DATA)  # a folder without results
+    code, _out, err = cli("report", DATA)  # a folder without results
     assert code == 2 and "results" in err

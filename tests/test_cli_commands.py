@@ -20,7 +20,7 @@ def test_validate_summary(cli):
 
 
 def test_schema_is_json_schema(cli):
-    code, out, err = cli("schema")
+    code, out, _err = cli("schema")
     assert code == 0
     s = json.loads(out)
     assert s["title"] == "Study" and "components" in s["properties"]
@@ -47,7 +47,7 @@ def test_cycles_show_json_with_vehicle(cli):
 
 
 def test_cycles_show_table(cli):
-    code, out, err = cli("cycles", "show", "udds")
+    code, out, _err = cli("cycles", "show", "udds")
     assert code == 0 and "distance_km" in out
 
 
@@ -81,13 +81,13 @@ def test_report_formats(cli, small_sweep_out, fmt):
 
 
 def test_report_csv_folder(cli, small_sweep_out, tmp_path):
-    code, out, err = cli("report", small_sweep_out, "--format", "csv", "--output", tmp_path / "t")
+    code, _out, err = cli("report", small_sweep_out, "--format", "csv", "--output", tmp_path / "t")
     assert code == 0, err
     assert (tmp_path / "t" / "summary.csv").read_text().startswith("job,method,status")
 
 
 def test_plot_writes_png_and_svg(cli, small_sweep_out):
-    code, out, err = cli("plot", small_sweep_out)
+    code, _out, err = cli("plot", small_sweep_out)
     assert code == 0, err
     pngs = list((small_sweep_out / "plots").glob("*.png"))
     svgs = list((small_sweep_out / "plots").glob("*.svg"))
@@ -99,5 +99,5 @@ def test_plot_writes_png_and_svg(cli, small_sweep_out):
 
 
 def test_plot_unknown_job(cli, small_sweep_out):
-    code, out, err = cli("plot", small_sweep_out, "--job", "nope")
+    code, _out, err = cli("plot", small_sweep_out, "--job", "nope")
     assert code == 2 and "nope" in err

@@ -20,10 +20,11 @@ import numpy as np
 import pytest
 
 from hevstudy.convex import solve_convex
-from convex_examples import battery, city_bus_cycle, city_bus_problem, supercap
 from hevstudy.errors import InfeasibleDesign
 from hevstudy.powertrain.problem import Scale
 from hevstudy.powertrain.schedule import engine_on_by_threshold
+
+from convex_examples import battery, city_bus_cycle, city_bus_problem, supercap
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from hevstudy.convex import solve_convex
 from hevstudy.convex.checks import check_losses
 from hevstudy.errors import InfeasibleDesign
 from hevstudy.physics.losses import minimum_loss, quadrant_efficiency
-from hevstudy.powertrain.problem import EngineGenerator, Problem, Scale
+from hevstudy.powertrain.problem import EngineGenerator, Problem
 from hevstudy.report.tables import summary
 from hevstudy.results.solution import is_success, record_ok
 
@@ -162,7 +162,7 @@ def _inaccurate_study(tmp_path: Path, accept: bool) -> Path:
 
 @pytest.mark.parametrize("accept", [False, True])
 def test_optimal_inaccurate_is_a_failure_unless_accepted(cli, tmp_path, accept):
-    code, out, err = cli("run", _inaccurate_study(tmp_path, accept), "--out", tmp_path / "o",
+    code, out, _err = cli("run", _inaccurate_study(tmp_path, accept), "--out", tmp_path / "o",
                          "-q", "-j", "1")
     rec = json.loads((tmp_path / "o" / "results.json").read_text())["jobs"][0]
     assert rec["status"] == "optimal_inaccurate"  # the status says what it is either way

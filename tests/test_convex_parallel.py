@@ -67,8 +67,9 @@ def test_parallel_car_on_wltc_is_tight():
     # 1 h charge before it; gears by the hysteresis rule. Measured: slack ~5e-6 (largest where
     # the battery sits at its upper size bound and the brake takes 0.26 kWh), re-evaluation
     # ~3e-6.
-    from convex_examples import parallel_car_problem
     from hevstudy.cycles import insert_parking, load_cycle
+
+    from convex_examples import parallel_car_problem
 
     cyc = insert_parking(load_cycle("wltc_class3b"), 0.0, 3600.0, charging=True)
     p = parallel_car_problem(cyc)

@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 from hevstudy.convex import solve as S
-from hevstudy.powertrain.model import study_problem
 from hevstudy.powertrain.mission import mission_cycle
+from hevstudy.powertrain.model import study_problem
 from hevstudy.schemas.load import load_study
 
 DATA = Path(__file__).parent / "data" / "studies"

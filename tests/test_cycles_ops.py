@@ -180,7 +180,7 @@ def test_performance_last_step_clipped_to_top_speed():
 def test_performance_curve_scaled_and_interpolated():
     # a(v) = 4 - 0.1 v (points (0, 4) and (20, 2)), alpha_p = 0.5: a = 2 at v = 0,
     # v1 = 2, a = 0.5 * (4 - 0.2) = 1.9, v2 = 3.9 (explicit Euler, dt = 1 s)
-    t, v, _ = performance_profile(([0.0, 20.0], [4.0, 2.0]), 0.5, 10.0, 1.0)
+    _t, v, _ = performance_profile(([0.0, 20.0], [4.0, 2.0]), 0.5, 10.0, 1.0)
     np.testing.assert_allclose(v[:3], [0.0, 2.0, 3.9])
 
 

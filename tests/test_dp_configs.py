@@ -23,7 +23,7 @@ def _job(out: Path) -> dict:
 
 
 def test_dpm_config_as_shipped_within_half_a_percent(cli, tmp_path):
-    code, out, err = cli("run", DPM, "--out", tmp_path, "-q")
+    code, _out, err = cli("run", DPM, "--out", tmp_path, "-q")
     assert code == 0, err
     job = _job(tmp_path)
     assert job["method"] == "dp" and job["status"] == "optimal"
@@ -35,7 +35,7 @@ def test_dpm_config_as_shipped_within_half_a_percent(cli, tmp_path):
 
 
 def test_dpm_config_coarse_grid_at_least_as_close_as_dpm(cli, tmp_path):
-    code, out, err = cli("run", DPM, "--out", tmp_path, "-q",
+    code, _out, err = cli("run", DPM, "--out", tmp_path, "-q",
                          "--set", "solver.soc_points=61", "--set", "solver.control_points=21")
     assert code == 0, err
     fuel = _job(tmp_path)["fuel_g"]

@@ -26,7 +26,7 @@ def additive_problem(cost, drive, x0, grid=StateGrid(0.0, 1.0, 11), reason=None,
     drive = np.asarray(drive, float)
     if cost.ndim == 2:
         cost, drive = cost[:, None, :], drive[:, None, :]
-    n, n_m, n_u = cost.shape
+    n, _n_m, n_u = cost.shape
     reason = np.zeros(cost.shape, np.int8) if reason is None else reason
     tables = StageTables(drive=drive, cost=cost, reason=reason, dt_s=np.ones(n),
                          u=np.arange(n_u, dtype=float), reason_names={8: "pump overheated"})

@@ -124,7 +124,7 @@ def test_penalties_reduce_shifts_and_starts(cli, tmp_path):
 
 
 def test_grid_sizes_can_be_changed(cli, tmp_path):
-    job, traj = _run(cli, tmp_path, *COARSE, "--set", "solver.final_soc_targets=[0.5, 0.7]")
+    job, _traj = _run(cli, tmp_path, *COARSE, "--set", "solver.final_soc_targets=[0.5, 0.7]")
     assert job["dp_grid"] == [121, 11, 10]
     assert [f["final_soc"] for f in job["family"]] == [0.5, 0.7]
     assert job["family"][0]["fuel_g"] < job["family"][1]["fuel_g"]

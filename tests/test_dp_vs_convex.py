@@ -17,8 +17,8 @@ import pytest
 
 from hevstudy.convex.solve import solve_convex
 from hevstudy.dp.formulations.series_fixed import solve_series_fixed
-from hevstudy.powertrain.model import series_problem
 from hevstudy.powertrain.mission import mission_cycle
+from hevstudy.powertrain.model import series_problem
 from hevstudy.powertrain.schedule import engine_on_by_threshold
 from hevstudy.schemas.load import load_study
 

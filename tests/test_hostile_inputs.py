@@ -164,9 +164,9 @@ def test_hostile_input(cli, tmp_path, case):
 
 
 def test_nan_in_an_override(cli):
-    code, out, err = cli("validate", MIN, "--set", "prices.fuel_eur_per_l=.nan")
+    code, _out, err = cli("validate", MIN, "--set", "prices.fuel_eur_per_l=.nan")
     assert code == 2 and "prices.fuel_eur_per_l" in err and "not a finite number" in err
-    code, out, err = cli("validate", MIN, "--set", "solver.options=" + "{a: " * 100 + "1" + "}" * 100)
+    code, _out, err = cli("validate", MIN, "--set", "solver.options=" + "{a: " * 100 + "1" + "}" * 100)
     assert code == 2 and "nested more than 40" in err and "Traceback" not in err
 
 
@@ -263,9 +263,8 @@ def _study_and_cycle(cfg: str, drop_options: bool = True):
 
 
 def test_typed_option_defaults_are_what_the_adapters_use():
+    from hevstudy.dp.from_study import dpm_parallel_params, p2_params, series_racing_params
     from hevstudy.powertrain import rules
-    from hevstudy.dp.from_study import dpm_parallel_params
-    from hevstudy.dp.from_study import p2_params, series_racing_params
     from hevstudy.schemas.solver_options import (
         DpmParallelOptions,
         P2Options,

@@ -17,8 +17,8 @@ import pytest
 
 from hevstudy.planner.execute import solve_job
 from hevstudy.planner.jobs import expand
-from hevstudy.powertrain.model import study_problem
 from hevstudy.powertrain.mission import mission_cycle, parked_intervals
+from hevstudy.powertrain.model import study_problem
 from hevstudy.schemas.load import load_study, load_study_data
 
 ROOT = Path(__file__).resolve().parent.parent

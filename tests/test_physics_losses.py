@@ -57,7 +57,7 @@ def test_fit_recovers_a_map_made_from_a_known_quadratic():
     assert np.allclose(fit.a1, a1, rtol=1e-8, atol=1e-12)
     assert np.allclose(fit.a2_per_w, a2, rtol=1e-8)
     assert np.all(fit.max_error_w < 1e-6)
-    p_m, l_back = loss_from_efficiency_map(w, t, eta)
+    _p_m, l_back = loss_from_efficiency_map(w, t, eta)
     ok = np.isfinite(l_back)
     assert np.allclose(l_back[ok], loss[ok])
 

@@ -10,8 +10,8 @@ import pytest
 import yaml
 
 from hevstudy.planner.jobs import expand
-from hevstudy.powertrain.model import hold_gear_through_neutral, study_problem
 from hevstudy.powertrain.mission import mission_cycle
+from hevstudy.powertrain.model import hold_gear_through_neutral, study_problem
 from hevstudy.powertrain.select import RPM
 from hevstudy.report.tables import cost_versus
 from hevstudy.schemas.load import load_study, load_study_data
@@ -98,7 +98,7 @@ def test_a_job_with_bad_input_does_not_stop_the_study(cli, tmp_path):
     data["sweep"] = {"grid": {"components.gearbox.downshift_speed_rpm": [1200, 2000]}}
     study = tmp_path / "bad.yaml"
     study.write_text(yaml.safe_dump(data))
-    code, out, err = cli("run", study, "--out", tmp_path / "o", "-q", "-j", "1")
+    code, _out, err = cli("run", study, "--out", tmp_path / "o", "-q", "-j", "1")
     assert code == 2 and "Traceback" not in err
     assert "downshift_speed_rpm=2000" in err and "downshift" in err
     recs = json.loads((tmp_path / "o" / "results.json").read_text())["jobs"]

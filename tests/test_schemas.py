@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from pydantic import ValidationError
 
 from hevstudy.errors import ConfigError
 from hevstudy.schemas import (
@@ -46,7 +47,7 @@ def test_minimal_study_loads():
 
 def test_schemas_are_frozen():
     s = load_study(DATA / "series_min.yaml")
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError, match="frozen"):
         s.name = "x"  # type: ignore[misc]
 
 
@@ -181,12 +182,12 @@ def test_yaml_structure_bounds_count_expanded_aliases():
     # 6 levels of 10 aliases: level i holds 1 + 10 x (level i - 1), level 5 = 1,111,111 values
     lines = ["l0: &l0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]"]
     lines += [f"l{i}: &l{i} [" + ", ".join([f"*l{i - 1}"] * 10) + "]" for i in range(1, 6)]
-    assert 10**6 > MAX_NODES
+    assert MAX_NODES < 10**6
     with pytest.raises(ConfigError, match="aliases expanded"):
         check_yaml_structure("\n".join(lines), "x.yaml")
     # an alias adds its anchor's depth: 25 + 25 levels > MAX_NESTING (40)
     deep = "[" * 25 + "]" * 25
-    assert 50 > MAX_NESTING
+    assert MAX_NESTING < 50
     with pytest.raises(ConfigError, match="nested more than"):
         check_yaml_structure(f"a: &a {deep}\nb: " + "[" * 25 + "*a" + "]" * 25, "x.yaml")
 

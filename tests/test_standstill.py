@@ -14,10 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hevstudy.convex.solve import solve_convex
-from hevstudy.cycles import Cycle, coarsen_standstill, mark_charging
 from hevstudy.convex.from_study import solve_convex_study
-from hevstudy.powertrain.model import study_problem
+from hevstudy.convex.solve import solve_convex
+from hevstudy.cycles import Cycle, coarsen_standstill
 from hevstudy.powertrain.mission import (
     AUTO_MERGE_MAX_DT_S,
     expand_trajectories,
@@ -25,6 +24,7 @@ from hevstudy.powertrain.mission import (
     mission_cycle,
     standstill_merge_dt,
 )
+from hevstudy.powertrain.model import study_problem
 from hevstudy.schemas.load import load_study
 
 DATA = Path(__file__).parent / "data" / "studies"

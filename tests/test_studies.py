@@ -130,7 +130,7 @@ def test_failure_is_recorded_and_the_study_goes_on(cli, tmp_path):
 
 def test_process_pool_two_workers(cli, tmp_path):
     study = sweep_study(tmp_path, {"grid": {"components.battery.soc_initial": [0.5, 0.55, 0.6]}})
-    code, out, err = cli("run", study, "--out", tmp_path / "o", "-j", "2")
+    code, _out, err = cli("run", study, "--out", tmp_path / "o", "-j", "2")
     assert code == 0, err
     recs = json.loads((tmp_path / "o" / "results.json").read_text())["jobs"]
     assert [r["status"] for r in recs] == ["optimal"] * 3
@@ -141,12 +141,12 @@ def test_process_pool_two_workers(cli, tmp_path):
 def test_dask_local_cluster(cli, tmp_path):
     pytest.importorskip("distributed")
     study = sweep_study(tmp_path, {"grid": {"components.battery.soc_initial": [0.5, 0.6]}})
-    code, out, err = cli("run", study, "--out", tmp_path / "o", "--executor", "dask", "-j", "2", "-q")
+    code, _out, err = cli("run", study, "--out", tmp_path / "o", "--executor", "dask", "-j", "2", "-q")
     assert code == 0, err
     recs = json.loads((tmp_path / "o" / "results.json").read_text())["jobs"]
     assert [r["status"] for r in recs] == ["optimal"] * 2
     # the same answers as in-process
-    code, out, err = cli("run", study, "--out", tmp_path / "s", "--executor", "serial", "-q")
+    code, _out, err = cli("run", study, "--out", tmp_path / "s", "--executor", "serial", "-q")
     serial = json.loads((tmp_path / "s" / "results.json").read_text())["jobs"]
     assert [r["fuel_g"] for r in recs] == pytest.approx([r["fuel_g"] for r in serial], rel=1e-12)
 
@@ -213,10 +213,10 @@ def test_extends_merges_over_the_base(tmp_path):
 def test_extends_errors(cli, tmp_path):
     (tmp_path / "a.yaml").write_text("extends: b.yaml\nname: a\n")
     (tmp_path / "b.yaml").write_text("extends: a.yaml\nname: b\n")
-    code, out, err = cli("validate", tmp_path / "a.yaml")
+    code, _out, err = cli("validate", tmp_path / "a.yaml")
     assert code == 2 and "cycle" in err and "extends" in err
     (tmp_path / "c.yaml").write_text("extends: nowhere.yaml\n")
-    code, out, err = cli("validate", tmp_path / "c.yaml")
+    code, _out, err = cli("validate", tmp_path / "c.yaml")
     assert code == 2 and "not found" in err
 
 

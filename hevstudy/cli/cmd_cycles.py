@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.table import Table
@@ -73,7 +73,7 @@ def energy_stats(cycle: cyc.Cycle, vehicle: Vehicle) -> dict[str, float]:
 def show(
     name_or_path: Annotated[str, typer.Argument(help="A shipped cycle name or a CSV file.")],
     vehicle: Annotated[
-        Optional[Path], typer.Option("--vehicle", help="Vehicle or study YAML: adds wheel energies.")
+        Path | None, typer.Option("--vehicle", help="Vehicle or study YAML: adds wheel energies.")
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one flat JSON object.")] = False,
 ) -> None:

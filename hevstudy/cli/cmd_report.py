@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -36,10 +36,10 @@ def load_records(out_dir: Path) -> tuple[str, list[dict]]:
 def report(
     out_dir: Annotated[Path, typer.Argument(help="Output folder of `hevstudy run`.")],
     fmt: Annotated[
-        Optional[str], typer.Option("--format", "-f", help="md, csv, latex or json (default: terminal tables).")
+        str | None, typer.Option("--format", "-f", help="md, csv, latex or json (default: terminal tables).")
     ] = None,
     output: Annotated[
-        Optional[Path], typer.Option("--output", help="Write to this file (csv: a folder, one file per table).")
+        Path | None, typer.Option("--output", help="Write to this file (csv: a folder, one file per table).")
     ] = None,
 ) -> None:
     """Print the report tables: summary, Table-II per scenario, cost against swept values, Pareto."""
@@ -70,7 +70,7 @@ def report(
 
 def plot(
     out_dir: Annotated[Path, typer.Argument(help="Output folder of `hevstudy run`.")],
-    job: Annotated[Optional[str], typer.Option("--job", help="Job id (or name) for trajectory plots.")] = None,
+    job: Annotated[str | None, typer.Option("--job", help="Job id (or name) for trajectory plots.")] = None,
 ) -> None:
     """Draw Pareto fronts, cost against swept values and trajectories to DIR/plots (PNG and SVG)."""
     from hevstudy.report.plots import make_plots

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.table import Table
@@ -18,7 +18,7 @@ from hevstudy.schemas.base import scale_bounds
 from hevstudy.schemas.load import load_study_data
 
 SetOption = Annotated[
-    Optional[list[str]],
+    list[str] | None,
     typer.Option("--set", help="Override a field: PATH=VALUE (e.g. solver.soc_points=61).", metavar="PATH=VALUE"),
 ]
 

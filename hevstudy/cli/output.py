@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import sys
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import typer
 from rich.console import Console
 
 from hevstudy.errors import HevstudyError
+
 
 def _console(stderr: bool) -> Console:
     # in a pipe or CI log rich assumes 80 columns and squeezes tables; logs can be wider

@@ -475,7 +475,7 @@ def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
         m.expr[f"{nm}-P_t"] = P_s - L
         return
     # grid power into this buffer (eq. 21), only where the charger is connected
-    P_on, P_e, idx = masked_var(m, f"{nm}-P_grid", charger_on)
+    P_on, P_e, _idx = masked_var(m, f"{nm}-P_grid", charger_on)
     m.expr[f"{nm}-P_grid"] = P_e
     ch = m.problem.charger
     cap = np.inf if ch is None else ch.scale.upper * max(ch.power_max_w, -ch.power_min_w)

@@ -6,9 +6,9 @@ requirement, the time and the numbers, instead of letting the solver report "inf
 
 from __future__ import annotations
 
-import numpy as np
-
 from typing import Any
+
+import numpy as np
 
 from hevstudy.errors import InfeasibleDesign
 from hevstudy.physics.buffers import voltage_from_cell_energy

@@ -14,6 +14,7 @@ from hevstudy.physics.buffers import (
     dissipation_w,
 )
 from hevstudy.physics.losses import quadratic_loss
+from hevstudy.powertrain.problem import Buffer
 
 
 def _val(x: Any) -> Any:
@@ -269,6 +270,12 @@ def _excess(value: np.ndarray, lo: Any, hi: Any, ref: Any) -> tuple[float, int]:
     return float(rel[k]), k
 
 
+def _soc_of_energy(b: Buffer, cells: float, e_kwh: np.ndarray) -> np.ndarray:
+    """State of charge [-] of buffer ``b`` (``cells`` cells at its scale) holding ``e_kwh`` [kWh]."""
+    q_c = charge_from_cell_energy(e_kwh * J_PER_KWH / cells, b.cell_u0_v, b.cell_capacitance_f)
+    return q_c / b.cell_charge_max_c
+
+
 def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
     """Drive the cycle forward through the unrelaxed component models with the solved powers.
 
@@ -376,15 +383,14 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
         E_sol = res["buffers"][nm]["E_kwh"]
         p_net = terminal[nm] - (to_buffer if i == 0 else 0.0)  # the first buffer closes the bus
         E_fw, Ps_fw = simulate_buffer(b, sB, p_net, float(E_sol[0]), d.dt_s, theta)
-        soc = lambda E: charge_from_cell_energy(E * J_PER_KWH / cells, b.cell_u0_v,  # noqa: E731
-                                                b.cell_capacitance_f) / b.cell_charge_max_c
-        soc_fw = soc(E_fw)
+        soc_fw = _soc_of_energy(b, cells, E_fw)
         soc_sol = res["buffers"][nm]["soc"]
         gap = np.abs(soc_fw - soc_sol)
         drift[nm] = float(np.nanmax(gap)) if np.all(np.isfinite(gap)) else float("inf")
         final_drift[nm] = float(soc_fw[-1] - soc_sol[-1])
-        s_lo, s_hi = soc(np.array([cells * b.cell_energy_min_j, cells * b.cell_energy_max_j])
-                         / J_PER_KWH)
+        s_lo, s_hi = _soc_of_energy(
+            b, cells, np.array([cells * b.cell_energy_min_j, cells * b.cell_energy_max_j]) / J_PER_KWH
+        )
         v, k = _excess(soc_fw[1:], s_lo, s_hi, s_hi - s_lo)  # SOC at the end of interval k
         limits.append((v, k, f"{nm} SOC window"))
         if b.initial_cell_energy_j is not None:

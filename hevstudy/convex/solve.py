@@ -7,7 +7,8 @@ import hashlib
 import time
 import warnings
 from collections import OrderedDict
-from typing import Any, Iterable, Literal
+from collections.abc import Iterable
+from typing import Any, Literal
 
 import cvxpy as cp
 import numpy as np
@@ -179,7 +180,7 @@ def _solve_cuts(m: Model, verbose: bool, tol: float = 1e-7, max_rounds: int = 60
             converged = True
             break
     m.cvx = cp.Problem(cp.Minimize(objective), cons)  # report the true objective value
-    m.cvx._value = float(objective.value)  # noqa: SLF001 (value of the last iterate)
+    m.cvx._value = float(objective.value)  # the value of the last iterate (cvxpy has no setter)
     if not converged and status == "optimal":
         # the last QP is optimal, the outer approximation is not: cuts still violated
         return "optimal_inaccurate"
@@ -319,7 +320,7 @@ class _Try:
     message: str = ""
     error: Exception | None = None
     solve_s: float = 0.0
-    same_as: "_Try | None" = None  # an earlier try with the same schedule (not solved again)
+    same_as: _Try | None = None  # an earlier try with the same schedule (not solved again)
     result: tuple | None = None  # (model, postprocess, forward simulation) while the best
 
 
@@ -345,7 +346,7 @@ def _diagnose(problem: Problem, engine_on: np.ndarray) -> dict[str, Any] | None:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
             m.cvx.solve(solver=cp.CLARABEL, canon_backend=CANON_BACKEND)
-    except Exception:  # noqa: BLE001 - the diagnosis is best effort
+    except Exception:  # the diagnosis is best effort
         return None
     U = m.vars["bus-unserved"].value
     if U is None:
@@ -410,13 +411,13 @@ def _fallback_message(problem: Problem, engine_on: np.ndarray) -> str:
     )
 
 
-def _thr_text(t: "_Try") -> str:
+def _thr_text(t: _Try) -> str:
     if t.threshold_w is None:
         return "the given schedule"
     return "never on" if not np.isfinite(t.threshold_w) else f"{t.threshold_w / 1e3:.4g} kW"
 
 
-def _infeasible_error(problem: Problem, tries: list["_Try"]) -> InfeasibleDesign:
+def _infeasible_error(problem: Problem, tries: list[_Try]) -> InfeasibleDesign:
     """The error of a search where no schedule is feasible: the closest one's requirement.
 
     Each infeasible schedule is diagnosed (``_diagnose``); the closest to feasible is the one
@@ -441,7 +442,7 @@ def _infeasible_error(problem: Problem, tries: list["_Try"]) -> InfeasibleDesign
     if not ranked:
         return InfeasibleDesign("no engine schedule gives a feasible design")
     ranked.sort(key=lambda r: r[0])
-    key, best, msg, hint = ranked[0]
+    _key, best, msg, hint = ranked[0]
     if len(ranked) == 1:  # one schedule tried: its requirement as it is
         return InfeasibleDesign(msg, hint=hint)
 

@@ -43,7 +43,7 @@ class Cycle:
     def duration_s(self) -> float:
         return float(self.time_s[-1] - self.time_s[0])
 
-    def intervals(self) -> "Intervals":
+    def intervals(self) -> Intervals:
         """Per-interval quantities for a quasi-static (backward) model.
 
         Speed is the mean of the end samples, acceleration is the speed difference over the

@@ -28,7 +28,7 @@ _MAX_STEPS = 1_000_000
 def _carry_meta(meta: dict, n_old: int) -> dict:
     out = {}
     for k, v in meta.items():
-        if k.endswith("_index") or k.endswith("_indices"):
+        if k.endswith(("_index", "_indices")):
             continue
         if isinstance(v, np.ndarray) and v.shape[:1] == (n_old,):
             continue

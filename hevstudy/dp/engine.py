@@ -749,12 +749,12 @@ def _np_lines(problem: CallbackProblem, window, lines_lo, lines_hi, n_samples=33
         if first == 0:
             xl = g.lo
         else:
-            xl = bisect(k, xs[first - 1], inside, lambda lo, hi: hi >= t_lo and hi >= lo)[1]
+            xl = bisect(k, xs[first - 1], inside, lambda lo, hi, t_lo=t_lo: hi >= t_lo and hi >= lo)[1]
         if after.size == 0:
             xh = g.hi
         else:
             xh = bisect(k, inside, xs[first + after[0]],
-                        lambda lo, hi: not (lo <= t_hi and hi >= lo))[0]
+                        lambda lo, hi, t_hi=t_hi: not (lo <= t_hi and hi >= lo))[0]
         lines_lo[k], lines_hi[k] = xl, xh
     return -1
 

@@ -559,7 +559,7 @@ def _feasible_end(kind, x_inf, x_ok, p, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i
     xb, _ = transition(kind, b, p, voc, rd, rc, eta_chg, i_max_dis, i_max_chg, dt_over_q)
     for _ in range(80):
         c = 0.5 * (a + b)
-        if c == a or c == b:
+        if c == a or c == b:  # noqa: SIM109 (numba compiles comparisons, not tuple membership)
             break
         voc, rd, rc = battery_terms(c, bp, voc_bp, rdis_bp, rchg_bp)
         xc, rs = transition(kind, c, p, voc, rd, rc, eta_chg, i_max_dis, i_max_chg, dt_over_q)

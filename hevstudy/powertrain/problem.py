@@ -38,7 +38,7 @@ class Scale:
         return self.lower == self.upper
 
     @classmethod
-    def at(cls, value: float) -> "Scale":
+    def at(cls, value: float) -> Scale:
         return cls(value, value)
 
 

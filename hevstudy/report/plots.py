@@ -10,8 +10,8 @@ import numpy as np
 
 from hevstudy.errors import ConfigError
 from hevstudy.report.tables import _pareto_records, group_labels, range_key, swept_params, x_value
-from hevstudy.results.solution import record_ok
 from hevstudy.results.pareto import pareto_mask
+from hevstudy.results.solution import record_ok
 
 
 def _plt():

@@ -7,12 +7,14 @@ before the row, so a row always has its file.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import platform
 import sqlite3
 import time
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from hevstudy.errors import OutputBusy
 from hevstudy.results.solution import Solution, is_success, jsonable, record_ok
@@ -48,10 +50,8 @@ def versions() -> dict[str, str]:
 
     out = {"python": platform.python_version()}
     for pkg in ("hevstudy", "numpy", "scipy", "cvxpy", "clarabel", "ecos", "osqp", "numba"):
-        try:
+        with contextlib.suppress(metadata.PackageNotFoundError):
             out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            pass
     return out
 
 
@@ -101,7 +101,7 @@ class ResultStore:
             self._lock.close()  # releases the flock
             self._lock = None
 
-    def __enter__(self) -> "ResultStore":
+    def __enter__(self) -> ResultStore:
         return self
 
     def __exit__(self, *exc: object) -> None:

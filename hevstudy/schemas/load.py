@@ -19,7 +19,6 @@ from hevstudy.files import read_regular_file
 from hevstudy.schemas.checks import check_study
 from hevstudy.schemas.study import Study
 
-
 #: the largest study file read [bytes]: real studies are a few kB; PyYAML parses about 1 MB/s
 MAX_STUDY_FILE_BYTES = 1_000_000
 #: deepest nesting of mappings and lists (with aliases expanded) [-]: real studies need 6
@@ -203,7 +202,7 @@ def split_path(path: str) -> list[str | int]:
         if m.start() != pos:
             break
         pos = m.end()
-        key, idx, dot = m.groups()
+        key, idx, _dot = m.groups()
         if key is not None:
             if not expect_key:
                 raise ConfigError(f"field path {path!r}: missing '.' before {key!r}")
@@ -277,13 +276,12 @@ def format_loc(loc: tuple[Any, ...], data: Any) -> str:
         elif isinstance(node, dict) and item in node:
             parts.append(("." if parts else "") + str(item))
             node = node[item]
-        elif isinstance(node, dict) and node is not None and not _is_tag(item):
+        elif isinstance(node, dict) and not _is_tag(item):
             # a missing or unknown key: it belongs in the path
             parts.append(("." if parts else "") + str(item))
             node = None
-        elif node is None:
-            if not _is_tag(item):
-                parts.append(("." if parts else "") + str(item))
+        elif node is None and not _is_tag(item):
+            parts.append(("." if parts else "") + str(item))
         # else: a union tag (e.g. 'battery', 'float', 'ScaleRange') that is not a key: skip
     return "".join(parts) or "(top level)"
 
