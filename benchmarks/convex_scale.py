@@ -28,8 +28,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = ROOT / "benchmarks" / "studies" / "series_plugin_scale.yaml"
-CONSTANT_OCV = ["components.battery.cell.capacitance_f=null",
-                "components.battery.max_charge_current_a=150"]
+CONSTANT_OCV = [
+    "components.battery.cell.capacitance_f=null",
+    "components.battery.max_charge_current_a=150",
+]
 CASES = {
     "wltc": ["cycle.name=wltc_class3b"],
     "wltc10": ["cycle.name=wltc_class3b", "cycle.repeat=10"],
@@ -40,8 +42,11 @@ CASES = {
     # the problem class of the reference figures: a constant-OCV battery with a
     # symmetric current limit (one cone per interval for the battery instead of two)
     # (standstill_max_dt_s=0: every 1 s step, no merge)
-    "long_haul_constant_ocv": ["cycle.name=long_haul", *CONSTANT_OCV,
-                               "cycle.standstill_max_dt_s=0"],
+    "long_haul_constant_ocv": [
+        "cycle.name=long_haul",
+        *CONSTANT_OCV,
+        "cycle.standstill_max_dt_s=0",
+    ],
     # ... as the tool runs it: standstills merged into steps of at most 120 s without being
     # asked, because with a constant OCV the merge is exact (docs/cycles.md)
     "long_haul_constant_ocv_auto": ["cycle.name=long_haul", *CONSTANT_OCV],
@@ -80,10 +85,16 @@ def run_case(case: str, refinement: str = "auto") -> dict:
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     stats = m.cvx.solver_stats
     return {
-        "case": case, "refinement": refinement, "n_steps": int(problem.demand.n),
-        "cycle_samples": int(cycle.n_samples), "build_s": round(build_s, 3),
-        "compile_s": round(compile_s, 3), "solve_s": round(solve_s, 3), "wall_s": round(wall_s, 3),
-        "peak_mb": round(peak_mb, 1), "status": status,
+        "case": case,
+        "refinement": refinement,
+        "n_steps": int(problem.demand.n),
+        "cycle_samples": int(cycle.n_samples),
+        "build_s": round(build_s, 3),
+        "compile_s": round(compile_s, 3),
+        "solve_s": round(solve_s, 3),
+        "wall_s": round(wall_s, 3),
+        "peak_mb": round(peak_mb, 1),
+        "status": status,
         "iterations": None if stats is None else stats.num_iters,
         "n_soc": int(sum(c.num_cones() for c in m.cvx.constraints if isinstance(c, cp.SOC))),
         "objective": None if m.cvx.value is None else float(np.round(m.cvx.value, 6)),
@@ -95,19 +106,26 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", nargs="*", default=list(CASES))
     ap.add_argument("--one", help=argparse.SUPPRESS)
-    ap.add_argument("--refinement", choices=["auto", "on", "both"], default="both",
-                    help="Clarabel's iterative refinement: the tool's default, on, or both runs")
+    ap.add_argument(
+        "--refinement",
+        choices=["auto", "on", "both"],
+        default="both",
+        help="Clarabel's iterative refinement: the tool's default, on, or both runs",
+    )
     args = ap.parse_args()
     if args.one:
         refinement = "auto" if args.refinement == "both" else args.refinement
         print(json.dumps(run_case(args.one, refinement=refinement)), flush=True)
         return
     for case in args.cases:
-        for refinement in (("auto", "on") if args.refinement == "both" else (args.refinement,)):
+        for refinement in ("auto", "on") if args.refinement == "both" else (args.refinement,):
             cmd = [sys.executable, __file__, "--one", case, "--refinement", refinement]
             done = subprocess.run(cmd, capture_output=True, text=True)
-            line = done.stdout.strip().splitlines()[-1] if done.stdout.strip() else json.dumps(
-                {"case": case, "error": done.stderr.strip().splitlines()[-1:]})
+            line = (
+                done.stdout.strip().splitlines()[-1]
+                if done.stdout.strip()
+                else json.dumps({"case": case, "error": done.stderr.strip().splitlines()[-1:]})
+            )
             print(line, flush=True)
 
 

@@ -64,8 +64,11 @@ def case_dpm():
 
 def nedc_intervals():
     """NEDC speed per 1 s interval (mean of the ends) and acceleration, from cycles/nedc.csv."""
-    rows = [ln for ln in (ROOT / "cycles" / "nedc.csv").read_text().splitlines()
-            if ln and not ln.startswith("#")]
+    rows = [
+        ln
+        for ln in (ROOT / "cycles" / "nedc.csv").read_text().splitlines()
+        if ln and not ln.startswith("#")
+    ]
     data = np.array([[float(x) for x in ln.split(",")[:2]] for ln in rows[1:]])
     t, v = data[:, 0], data[:, 1] / 3.6
     dt = np.diff(t)
@@ -111,18 +114,32 @@ def case_p2(n_soc: int = 1001, n_u: int = 101):
             drive[:, m] = np.where(moving, Pm, 0.0)
             cost[:, m] = np.where(moving, fuel, 0.0)
             reason[:, m] = np.where(bad, 8, 0)
-    gears = Modes(tuple(f"g{i + 1}" for i in range(n_g)),
-                  np.abs(np.subtract.outer(np.arange(n_g), np.arange(n_g))) <= 1,
-                  np.zeros((n_g, n_g)))
+    gears = Modes(
+        tuple(f"g{i + 1}" for i in range(n_g)),
+        np.abs(np.subtract.outer(np.arange(n_g), np.arange(n_g))) <= 1,
+        np.zeros((n_g, n_g)),
+    )
     engine = Modes(("off", "on"), np.ones((2, 2), bool), np.array([[0.0, 3e-4], [0.0, 0.0]]))
-    tables = StageTables(drive=drive, cost=cost, reason=reason, dt_s=dt, u=u,
-                         reason_names={8: "synthetic limit"})
+    tables = StageTables(
+        drive=drive, cost=cost, reason=reason, dt_s=dt, u=u, reason_names={8: "synthetic limit"}
+    )
     dp = dpm_parallel.DpmParallelParams.from_reference_json(DATA / "dpm_parallel_hev_jn1015.json")
-    tr = BatteryTransition(soc=dp.battery_soc, voc_V=dp.battery_voc_V,
-                           r_dis_ohm=dp.battery_r_dis_ohm, r_chg_ohm=dp.battery_r_chg_ohm,
-                           capacity_As=6.5 * 3600.0, eta_chg=0.95)
-    problem = TabulatedProblem(grid=StateGrid(0.3, 0.8, n_soc), tables=tables, transition=tr,
-                               x0=0.55, modes=Modes.product(gears, engine), mode0=0)
+    tr = BatteryTransition(
+        soc=dp.battery_soc,
+        voc_V=dp.battery_voc_V,
+        r_dis_ohm=dp.battery_r_dis_ohm,
+        r_chg_ohm=dp.battery_r_chg_ohm,
+        capacity_As=6.5 * 3600.0,
+        eta_chg=0.95,
+    )
+    problem = TabulatedProblem(
+        grid=StateGrid(0.3, 0.8, n_soc),
+        tables=tables,
+        transition=tr,
+        x0=0.55,
+        modes=Modes.product(gears, engine),
+        mode0=0,
+    )
     return problem, (0.55, 0.56), {"penalty": 1000.0}, "fuel_g", 1000.0
 
 
@@ -131,8 +148,13 @@ def case_shev_penalty():
     return problem, window, {**kw, "method": "penalty"}, label, to_unit
 
 
-CASES = {"shev": case_shev, "dpm": case_dpm, "p2": case_p2, "shev_penalty": case_shev_penalty,
-         "shev_numpy": case_shev_penalty}
+CASES = {
+    "shev": case_shev,
+    "dpm": case_dpm,
+    "p2": case_p2,
+    "shev_penalty": case_shev_penalty,
+    "shev_numpy": case_shev_penalty,
+}
 
 
 def run(name: str, repeat: int, threads: int | None = None) -> dict:
@@ -181,8 +203,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--cases", default="shev,dpm,p2")
-    ap.add_argument("--threads", type=int, default=None,
-                    help="fix the numba threads (default: the engine's 'auto')")
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="fix the numba threads (default: the engine's 'auto')",
+    )
     args = ap.parse_args()
     for name in args.cases.split(","):
         print(json.dumps(run(name.strip(), args.repeat, args.threads)), flush=True)

@@ -28,14 +28,20 @@ def read_regular_file(path: str | Path, *, max_bytes: int, what: str) -> bytes:
     if _stat.S_ISDIR(st.st_mode):
         raise ConfigError(f"is a directory, expected {what}", file=file)
     if not _stat.S_ISREG(st.st_mode):
-        raise ConfigError(f"not a regular file (a device, pipe or socket), expected {what}", file=file)
+        raise ConfigError(
+            f"not a regular file (a device, pipe or socket), expected {what}", file=file
+        )
     if st.st_size > max_bytes:
-        raise ConfigError(f"file is {st.st_size} bytes; {what} may have at most {max_bytes}", file=file)
+        raise ConfigError(
+            f"file is {st.st_size} bytes; {what} may have at most {max_bytes}", file=file
+        )
     try:
         with p.open("rb") as fh:
             raw = fh.read(max_bytes + 1)
     except OSError as exc:
         raise ConfigError(f"cannot read: {exc.strerror}", file=file) from None
     if len(raw) > max_bytes:
-        raise ConfigError(f"file has more than {max_bytes} bytes; {what} may have at most that", file=file)
+        raise ConfigError(
+            f"file has more than {max_bytes} bytes; {what} may have at most that", file=file
+        )
     return raw

@@ -106,8 +106,14 @@ INTEREST = 0.05  # convex.md
 YEARLY_DISTANCE_M = 70_000e3  # convex.md: 70,000 km per year
 
 
-def city_bus_cycle(scenario: str, *, n_stops: int = 30, spacing_m: float = 500.0,
-                   dwell_s: float = 20.0, cruise_kmh: float = 45.0) -> Cycle:
+def city_bus_cycle(
+    scenario: str,
+    *,
+    n_stops: int = 30,
+    spacing_m: float = 500.0,
+    dwell_s: float = 20.0,
+    cruise_kmh: float = 45.0,
+) -> Cycle:
     """A synthetic flat bus line for the two scenarios (trapezoidal runs between stops).
 
     Not Gothenburg line 17 (its trace is not shipped): ``n_stops`` stops ``spacing_m`` apart,
@@ -129,7 +135,13 @@ def city_bus_cycle(scenario: str, *, n_stops: int = 30, spacing_m: float = 500.0
     else:
         raise ConfigError(f"unknown scenario {scenario!r}; use one of {SCENARIOS}", path="scenario")
     return build_bus_line(
-        stops, cruise_kmh / 3.6, 0.8, 1.0, dwell, chargers=chargers, charge_s=charge,
+        stops,
+        cruise_kmh / 3.6,
+        0.8,
+        1.0,
+        dwell,
+        chargers=chargers,
+        charge_s=charge,
         name=f"city bus ({scenario})",
     )
 
@@ -161,14 +173,25 @@ def battery(*, scale: Scale = Scale(0.05, 4.0), initial_soc: float | None = None
     cell_kwh = VL45E_NOMINAL_V * VL45E_CAPACITY_AH / 1e3
     n0 = BATTERY_NOMINAL_CELLS
     return Buffer(
-        name="battery", n_cells=n0, cell_u0_v=VL45E_U0_V, cell_capacitance_f=VL45E_C_F,
-        cell_resistance_ohm=VL45E_R_OHM, cell_energy_min_j=e(SOC_MIN), cell_energy_max_j=e(SOC_MAX),
-        cell_charge_max_c=q_max, cell_energy_nominal_j=cell_kwh * 3.6e6,
-        cell_i_max_a=VL45E_I_MAX_A, cell_i_min_a=VL45E_I_MIN_A, current_limit="asymmetric",
-        grid_power_max_w=np.inf, grid_power_min_w=0.0,
+        name="battery",
+        n_cells=n0,
+        cell_u0_v=VL45E_U0_V,
+        cell_capacitance_f=VL45E_C_F,
+        cell_resistance_ohm=VL45E_R_OHM,
+        cell_energy_min_j=e(SOC_MIN),
+        cell_energy_max_j=e(SOC_MAX),
+        cell_charge_max_c=q_max,
+        cell_energy_nominal_j=cell_kwh * 3.6e6,
+        cell_i_max_a=VL45E_I_MAX_A,
+        cell_i_min_a=VL45E_I_MIN_A,
+        current_limit="asymmetric",
+        grid_power_max_w=np.inf,
+        grid_power_min_w=0.0,
         initial_cell_energy_j=None if initial_soc is None else e(initial_soc),
-        scale=scale, mass_kg_per_scale=n0 * cell_kg,
-        cost_eur_per_scale=n0 * cell_kwh * BATTERY_EUR_PER_KWH, lifetime_years=BATTERY_LIFE_Y,
+        scale=scale,
+        mass_kg_per_scale=n0 * cell_kg,
+        cost_eur_per_scale=n0 * cell_kwh * BATTERY_EUR_PER_KWH,
+        lifetime_years=BATTERY_LIFE_Y,
     )
 
 
@@ -176,20 +199,32 @@ def supercap(*, scale: Scale = Scale(0.05, 6.0)) -> Buffer:
     e_rated = float(cell_energy_from_voltage(BCAP_U_RATED_V, 0.0, BCAP_C_F))  # 7,290 J = 2.03 Wh
     n0 = SUPERCAP_NOMINAL_CELLS
     return Buffer(
-        name="supercap", n_cells=n0, cell_u0_v=0.0, cell_capacitance_f=BCAP_C_F,
+        name="supercap",
+        n_cells=n0,
+        cell_u0_v=0.0,
+        cell_capacitance_f=BCAP_C_F,
         cell_resistance_ohm=BCAP_R_OHM,
         cell_energy_min_j=float(cell_energy_from_voltage(SC_U_MIN_V, 0.0, BCAP_C_F)),
-        cell_energy_max_j=e_rated, cell_charge_max_c=BCAP_C_F * BCAP_U_RATED_V,
-        cell_energy_nominal_j=e_rated, cell_i_max_a=BCAP_I_MAX_A, cell_i_min_a=-BCAP_I_MAX_A,
-        current_limit="symmetric", scale=scale,
+        cell_energy_max_j=e_rated,
+        cell_charge_max_c=BCAP_C_F * BCAP_U_RATED_V,
+        cell_energy_nominal_j=e_rated,
+        cell_i_max_a=BCAP_I_MAX_A,
+        cell_i_min_a=-BCAP_I_MAX_A,
+        current_limit="symmetric",
+        scale=scale,
         mass_kg_per_scale=n0 * BCAP_MASS_KG * PACKAGING_FACTOR,
         cost_eur_per_scale=n0 * e_rated / 3.6e6 * SUPERCAP_EUR_PER_KWH,
         lifetime_years=SUPERCAP_LIFE_Y,
     )
 
 
-def city_bus_problem(scenario: str, cycle: Cycle, *, buffers: tuple[Buffer, ...] | None = None,
-                     engine_on: np.ndarray | None = None) -> Problem:
+def city_bus_problem(
+    scenario: str,
+    cycle: Cycle,
+    *,
+    buffers: tuple[Buffer, ...] | None = None,
+    engine_on: np.ndarray | None = None,
+) -> Problem:
     """The case-study-1 problem on ``cycle`` for ``scenario`` (``SCENARIOS``).
 
     The cycle's ``charging`` marks are used as they are when present; otherwise they are
@@ -204,9 +239,13 @@ def city_bus_problem(scenario: str, cycle: Cycle, *, buffers: tuple[Buffer, ...]
     bufs = buffers if buffers is not None else (battery(), supercap())
     baseline_mass = CHASSIS_MASS_KG + sum(b.mass_kg_fixed + b.mass_kg_per_scale for b in bufs)
     demand = demand_from_intervals(
-        iv, time_s=cycle.time_s, mass_fixed_kg=CHASSIS_MASS_KG, baseline_mass_kg=baseline_mass,
+        iv,
+        time_s=cycle.time_s,
+        mass_fixed_kg=CHASSIS_MASS_KG,
+        baseline_mass_kg=baseline_mass,
         rolling_coefficient=ROLLING_COEFFICIENT,
-        c_n_per_mps2=0.5 * AIR_DENSITY * DRAG_AREA_M2, rotating_mass_kg=ROTATING_MASS_KG,
+        c_n_per_mps2=0.5 * AIR_DENSITY * DRAG_AREA_M2,
+        rotating_mass_kg=ROTATING_MASS_KG,
         performance=performance_mask(cycle),
     )
     w_start = cycle.speed_mps[:-1] * FINAL_DRIVE_RATIO / WHEEL_RADIUS_M
@@ -223,31 +262,50 @@ def city_bus_problem(scenario: str, cycle: Cycle, *, buffers: tuple[Buffer, ...]
     # friction brake takes the rest. It binds only below ~10 rad/s.
     p_min = -np.minimum(p_max, 0.9 * (1.0 + a1) / (2.0 * a2))
     motor = Machine(
-        speed_rad_s=w, kinetic_rate_rad2_s3=(w_end**2 - w_start**2) / (2 * iv.dt_s),
-        loss_a0_w=a0, loss_a1=a1, loss_a2_per_w=a2, power_max_w=p_max, power_min_w=p_min,
-        rated_power_w=MOTOR_POWER_W, scale=Scale.at(1.0),  # paper: s_M = 1
+        speed_rad_s=w,
+        kinetic_rate_rad2_s3=(w_end**2 - w_start**2) / (2 * iv.dt_s),
+        loss_a0_w=a0,
+        loss_a1=a1,
+        loss_a2_per_w=a2,
+        power_max_w=p_max,
+        power_min_w=p_min,
+        rated_power_w=MOTOR_POWER_W,
+        scale=Scale.at(1.0),  # paper: s_M = 1
         inertia_kgm2_fixed=1.0,  # assumed: rotor of a 200 kW machine, ~1 kg m^2
     )
     engine = EngineGenerator(
-        loss_a0_w=EGU_A0_W, loss_a1=EGU_A1, loss_a2_per_w=EGU_A2_PER_W, power_max_w=EGU_POWER_W,
-        on=engine_on, scale=Scale.at(1.0),
+        loss_a0_w=EGU_A0_W,
+        loss_a1=EGU_A1,
+        loss_a2_per_w=EGU_A2_PER_W,
+        power_max_w=EGU_POWER_W,
+        on=engine_on,
+        scale=Scale.at(1.0),
     )  # EGU and motor costs left out: not sized in case study 1, eq. (31) sums sized parts
     charger = Charger(
-        available=np.asarray(iv.charging, dtype=bool), power_max_w=CHARGER_POWER_W,
+        available=np.asarray(iv.charging, dtype=bool),
+        power_max_w=CHARGER_POWER_W,
         efficiency=CHARGER_EFFICIENCY,
         scale=Scale(0.05, 1.5) if scenario == "one-long-charge" else Scale.at(1.0),
-        cost_eur_per_scale=(CHARGER_EUR_PER_KW * CHARGER_POWER_W / 1e3
-                            if scenario == "one-long-charge" else 0.0),
+        cost_eur_per_scale=(
+            CHARGER_EUR_PER_KW * CHARGER_POWER_W / 1e3 if scenario == "one-long-charge" else 0.0
+        ),
         lifetime_years=CHARGER_LIFE_Y,
     )
     economy = Economy(
-        fuel_price_eur_per_l=DIESEL_EUR_PER_L, fuel_energy_j_per_l=DIESEL_J_PER_L,
-        electricity_price_eur_per_kwh=ELECTRICITY_EUR_PER_KWH, interest_rate=INTEREST,
+        fuel_price_eur_per_l=DIESEL_EUR_PER_L,
+        fuel_energy_j_per_l=DIESEL_J_PER_L,
+        electricity_price_eur_per_kwh=ELECTRICITY_EUR_PER_KWH,
+        interest_rate=INTEREST,
         yearly_distance_m=YEARLY_DISTANCE_M,
     )
     return Problem(
-        name=f"city bus, {scenario}", demand=demand, motor=motor, economy=economy,
-        buffers=tuple(bufs), engine=engine, charger=charger,
+        name=f"city bus, {scenario}",
+        demand=demand,
+        motor=motor,
+        economy=economy,
+        buffers=tuple(bufs),
+        engine=engine,
+        charger=charger,
         final_drive_efficiency=FINAL_DRIVE_EFFICIENCY,
     )
 
@@ -260,13 +318,20 @@ def _add_charging(scenario: str, cycle: Cycle) -> Cycle:
         dt = float(np.median(np.diff(cycle.time_s)))
         k = int(round(600.0 / dt))
         t = np.concatenate([dt * np.arange(k), cycle.time_s - cycle.time_s[0] + k * dt])
+
         def pad(x, v):
             return np.concatenate([np.full(k, v, dtype=np.asarray(x).dtype), x])
 
         chg = np.concatenate([np.ones(k + 1, bool), np.zeros(cycle.n_samples - 1, bool)])
-        return replace(cycle, time_s=t, speed_mps=pad(cycle.speed_mps, 0.0),
-                       grade=pad(cycle.grade, cycle.grade[0]), stop=pad(cycle.stop, True),
-                       charging=chg, gear=None if cycle.gear is None else pad(cycle.gear, 0))
+        return replace(
+            cycle,
+            time_s=t,
+            speed_mps=pad(cycle.speed_mps, 0.0),
+            grade=pad(cycle.grade, cycle.grade[0]),
+            stop=pad(cycle.stop, True),
+            charging=chg,
+            gear=None if cycle.gear is None else pad(cycle.gear, 0),
+        )
     # seven stops: the first 10 s of seven evenly spread standstill runs
     st = np.asarray(cycle.stop, dtype=bool) | (cycle.speed_mps <= 1e-6)
     starts = np.flatnonzero(st & ~np.concatenate([[False], st[:-1]]))
@@ -301,9 +366,13 @@ EM_POWER_W, EM_TORQUE_NM = 35e3, 200.0  # paper 35 kW; torque assumed
 CHARGER_CAR_W, CHARGER_CAR_EFFICIENCY = 3.7e3, 0.95  # paper 95 %; household charger assumed
 
 
-def parallel_car_problem(cycle: Cycle, *, battery_scale: Scale = Scale(0.05, 1.0),
-                         engine_scale: Scale = Scale(0.5, 1.5),
-                         motor_scale: Scale = Scale(0.5, 2.0)) -> Problem:
+def parallel_car_problem(
+    cycle: Cycle,
+    *,
+    battery_scale: Scale = Scale(0.05, 1.0),
+    engine_scale: Scale = Scale(0.5, 1.5),
+    motor_scale: Scale = Scale(0.5, 2.0),
+) -> Problem:
     """Case study 2 at the Problem level: parallel PHEV car on ``cycle`` (charging marks used).
 
     Gears by ``powertrain.schedule.hysteresis_gears`` (later upshifts under hard acceleration);
@@ -313,31 +382,46 @@ def parallel_car_problem(cycle: Cycle, *, battery_scale: Scale = Scale(0.05, 1.0
     from hevstudy.powertrain.schedule import hysteresis_gears
 
     iv = cycle.intervals()
-    gear = hysteresis_gears(iv.speed_mps, iv.accel_mps2, upshift_speed_mps=CAR_UPSHIFT_MPS,
-                            downshift_speed_mps=CAR_DOWNSHIFT_MPS)
+    gear = hysteresis_gears(
+        iv.speed_mps,
+        iv.accel_mps2,
+        upshift_speed_mps=CAR_UPSHIFT_MPS,
+        downshift_speed_mps=CAR_DOWNSHIFT_MPS,
+    )
     ratio = CAR_GEARS[gear - 1] * CAR_FINAL_DRIVE / CAR_WHEEL_RADIUS_M
     w_start = cycle.speed_mps[:-1] * ratio
     w_end = cycle.speed_mps[1:] * ratio
     w = 0.5 * (w_start + w_end)
     bat = battery(scale=battery_scale)
-    bat = replace_field(bat, n_cells=20.0,
-                        mass_kg_per_scale=20.0 * VL45E_MASS_KG * PACKAGING_FACTOR,
-                        cost_eur_per_scale=20.0 * VL45E_NOMINAL_V * VL45E_CAPACITY_AH / 1e3
-                        * BATTERY_EUR_PER_KWH, lifetime_years=10.0)  # 20-cell nominal pack, 3.2 kWh
+    bat = replace_field(
+        bat,
+        n_cells=20.0,
+        mass_kg_per_scale=20.0 * VL45E_MASS_KG * PACKAGING_FACTOR,
+        cost_eur_per_scale=20.0 * VL45E_NOMINAL_V * VL45E_CAPACITY_AH / 1e3 * BATTERY_EUR_PER_KWH,
+        lifetime_years=10.0,
+    )  # 20-cell nominal pack, 3.2 kWh
     ice_mass, em_mass = 1.5 * ICE_POWER_W / 1e3, 1.0 * EM_POWER_W / 1e3  # assumed kg/kW
     baseline_mass = CAR_MASS_KG + ice_mass + em_mass + bat.mass_kg_per_scale
     demand = demand_from_intervals(
-        iv, time_s=cycle.time_s, mass_fixed_kg=CAR_MASS_KG, baseline_mass_kg=baseline_mass,
-        rolling_coefficient=CAR_ROLLING, c_n_per_mps2=0.5 * AIR_DENSITY * CAR_DRAG_AREA_M2,
+        iv,
+        time_s=cycle.time_s,
+        mass_fixed_kg=CAR_MASS_KG,
+        baseline_mass_kg=baseline_mass,
+        rolling_coefficient=CAR_ROLLING,
+        c_n_per_mps2=0.5 * AIR_DENSITY * CAR_DRAG_AREA_M2,
         performance=performance_mask(cycle),
     )
     we = np.maximum(w, ICE_IDLE_RAD_S)
     e = ICE_EFFICIENCY
     engine = Engine(
-        speed_rad_s=we, fuel_c0_w=ICE_FRICTION_W_PER_RAD_S * we / e, fuel_c1=np.full(w.size, 1 / e),
+        speed_rad_s=we,
+        fuel_c0_w=ICE_FRICTION_W_PER_RAD_S * we / e,
+        fuel_c1=np.full(w.size, 1 / e),
         fuel_c2_per_w=np.full(w.size, ICE_C2_PER_W),
         power_max_w=power_limits_from_torque(np.maximum(w, 1.0), ICE_TORQUE_NM, ICE_POWER_W),
-        rated_power_w=ICE_POWER_W, scale=engine_scale, mass_kg_per_scale=ice_mass,
+        rated_power_w=ICE_POWER_W,
+        scale=engine_scale,
+        mass_kg_per_scale=ice_mass,
         cost_eur_per_scale=43.0 * ICE_POWER_W / 1e3,  # convex.md: 43 EUR/kW (their EGU figure)
         lifetime_years=12.0,  # assumed
     )
@@ -348,20 +432,42 @@ def parallel_car_problem(cycle: Cycle, *, battery_scale: Scale = Scale(0.05, 1.0
     b0 = no_load_loss_where_turning(b0, w_start, w_end)
     p_max = np.maximum(power_limits_from_torque(w, EM_TORQUE_NM, EM_POWER_W), 500.0)
     motor = Machine(
-        speed_rad_s=w, kinetic_rate_rad2_s3=(w_end**2 - w_start**2) / (2 * iv.dt_s),
-        loss_a0_w=b0, loss_a1=b1, loss_a2_per_w=b2, power_max_w=p_max,
-        power_min_w=-np.minimum(p_max, 0.9 * (1 + b1) / (2 * b2)), rated_power_w=EM_POWER_W,
-        scale=motor_scale, mass_kg_per_scale=em_mass, cost_eur_per_scale=20.0 * EM_POWER_W / 1e3,
+        speed_rad_s=w,
+        kinetic_rate_rad2_s3=(w_end**2 - w_start**2) / (2 * iv.dt_s),
+        loss_a0_w=b0,
+        loss_a1=b1,
+        loss_a2_per_w=b2,
+        power_max_w=p_max,
+        power_min_w=-np.minimum(p_max, 0.9 * (1 + b1) / (2 * b2)),
+        rated_power_w=EM_POWER_W,
+        scale=motor_scale,
+        mass_kg_per_scale=em_mass,
+        cost_eur_per_scale=20.0 * EM_POWER_W / 1e3,
         lifetime_years=12.0,  # assumed: 20 EUR/kW
     )
-    charger = Charger(available=np.asarray(iv.charging, bool), power_max_w=CHARGER_CAR_W,
-                      efficiency=CHARGER_CAR_EFFICIENCY)
-    economy = Economy(fuel_price_eur_per_l=DIESEL_EUR_PER_L, fuel_energy_j_per_l=DIESEL_J_PER_L,
-                      electricity_price_eur_per_kwh=ELECTRICITY_EUR_PER_KWH,
-                      interest_rate=INTEREST, yearly_distance_m=15_000e3)  # assumed car mileage
-    return Problem(name="parallel PHEV car", demand=demand, motor=motor, economy=economy,
-                   buffers=(bat,), combustion=engine, charger=charger,
-                   final_drive_efficiency=GEARBOX_EFFICIENCY, topology="parallel")
+    charger = Charger(
+        available=np.asarray(iv.charging, bool),
+        power_max_w=CHARGER_CAR_W,
+        efficiency=CHARGER_CAR_EFFICIENCY,
+    )
+    economy = Economy(
+        fuel_price_eur_per_l=DIESEL_EUR_PER_L,
+        fuel_energy_j_per_l=DIESEL_J_PER_L,
+        electricity_price_eur_per_kwh=ELECTRICITY_EUR_PER_KWH,
+        interest_rate=INTEREST,
+        yearly_distance_m=15_000e3,
+    )  # assumed car mileage
+    return Problem(
+        name="parallel PHEV car",
+        demand=demand,
+        motor=motor,
+        economy=economy,
+        buffers=(bat,),
+        combustion=engine,
+        charger=charger,
+        final_drive_efficiency=GEARBOX_EFFICIENCY,
+        topology="parallel",
+    )
 
 
 def replace_field(obj, **changes):

@@ -51,28 +51,69 @@ CASES = [
     ("unknown key", edited(colour="red"), ["colour", "unknown field"]),
     ("unknown nested key", edited(vehicle__mass_kgs=1), ["vehicle.mass_kgs", "unknown field"]),
     ("wrong type", edited(vehicle__mass_kg="heavy"), ["vehicle.mass_kg", "number"]),
-    ("negative mass", edited(vehicle__mass_kg=-1500), ["vehicle.mass_kg", "expected a value in (0, 100000] kg"]),
+    (
+        "negative mass",
+        edited(vehicle__mass_kg=-1500),
+        ["vehicle.mass_kg", "expected a value in (0, 100000] kg"],
+    ),
     ("missing field", edited(topology=None), ["topology", "required"]),
     ("bad topology", edited(topology="diagonal"), ["topology", "series"]),
     ("list where mapping", edited(vehicle=[1, 2]), ["vehicle", "dictionary"]),
-    ("unknown component type", edited(components__motor={"type": "warp_drive"}), ["components.motor", "type"]),
-    ("soc window outside [0,1]", edited(components__battery__soc_max=1.4), ["components.battery", "outside [0, 1]"]),
+    (
+        "unknown component type",
+        edited(components__motor={"type": "warp_drive"}),
+        ["components.motor", "type"],
+    ),
+    (
+        "soc window outside [0,1]",
+        edited(components__battery__soc_max=1.4),
+        ["components.battery", "outside [0, 1]"],
+    ),
     ("soc window empty", edited(components__battery__soc_min=0.8), ["soc_min", "below soc_max"]),
-    ("negative cells", edited(components__battery__cells_series=-3), ["components.battery.cells_series"]),
-    ("concave loss", edited(components__motor__loss={"kind": "quadratic", "c0_kw": [0], "c1": [0], "c2_per_kw": [-1]}),
-     ["components.motor.loss", "convex"]),
+    (
+        "negative cells",
+        edited(components__battery__cells_series=-3),
+        ["components.battery.cells_series"],
+    ),
+    (
+        "concave loss",
+        edited(
+            components__motor__loss={
+                "kind": "quadratic",
+                "c0_kw": [0],
+                "c1": [0],
+                "c2_per_kw": [-1],
+            }
+        ),
+        ["components.motor.loss", "convex"],
+    ),
     ("missing egu for series", edited(components__egu=None), ["components", "egu"]),
     ("unknown cycle", edited(cycle={"name": "moon_cycle"}), ["cycle", "moon_cycle"]),
-    ("two cycle sources", edited(cycle={"name": "nedc", "file": "x.csv"}), ["cycle", "exactly one"]),
+    (
+        "two cycle sources",
+        edited(cycle={"name": "nedc", "file": "x.csv"}),
+        ["cycle", "exactly one"],
+    ),
     ("missing cycle file", edited(cycle={"file": "nowhere.csv"}), ["cycle.file", "not found"]),
-    ("charger at a stop the route lacks", edited(
-        cycle={"bus_line": {"stop_positions_m": [0, 400, 900], "cruise_speed_kmh": 40}},
-        charging={"mode": "stops", "stops": [5], "duration_s": 10},
-        components__charger={"type": "charger", "power_kw": 200, "efficiency": 0.92}),
-     ["charging.stops", "stop 5", "0..2"]),
-    ("charging without a charger", edited(charging={"mode": "parking"}), ["charging.charger", "charger"]),
-    ("final soc outside battery window", edited(solver={"final_soc_min": 0.1, "final_soc_max": 0.5}),
-     ["solver.final_soc_min", "SOC window"]),
+    (
+        "charger at a stop the route lacks",
+        edited(
+            cycle={"bus_line": {"stop_positions_m": [0, 400, 900], "cruise_speed_kmh": 40}},
+            charging={"mode": "stops", "stops": [5], "duration_s": 10},
+            components__charger={"type": "charger", "power_kw": 200, "efficiency": 0.92},
+        ),
+        ["charging.stops", "stop 5", "0..2"],
+    ),
+    (
+        "charging without a charger",
+        edited(charging={"mode": "parking"}),
+        ["charging.charger", "charger"],
+    ),
+    (
+        "final soc outside battery window",
+        edited(solver={"final_soc_min": 0.1, "final_soc_max": 0.5}),
+        ["solver.final_soc_min", "SOC window"],
+    ),
 ]
 
 
@@ -109,7 +150,9 @@ def test_bad_override(cli):
 
 
 def test_good_override_is_validated_like_the_file(cli):
-    code, out, err = cli("validate", DATA / "series_min.yaml", "--set", "vehicle.mass_kg=1600", "--json")
+    code, out, err = cli(
+        "validate", DATA / "series_min.yaml", "--set", "vehicle.mass_kg=1600", "--json"
+    )
     assert code == 0, err
     assert '"valid": true' in out
 

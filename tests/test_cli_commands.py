@@ -43,7 +43,9 @@ def test_cycles_show_json_with_vehicle(cli):
     assert s["max_speed_kmh"] == pytest.approx(120.0)
     assert s["traction_energy_kwh"] > s["braking_energy_kwh"] > 0
     # Wh/km is the energy over the distance
-    assert s["traction_energy_wh_per_km"] == pytest.approx(s["traction_energy_kwh"] * 1000 / s["distance_km"], rel=1e-3)
+    assert s["traction_energy_wh_per_km"] == pytest.approx(
+        s["traction_energy_kwh"] * 1000 / s["distance_km"], rel=1e-3
+    )
 
 
 def test_cycles_show_table(cli):

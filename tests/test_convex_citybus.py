@@ -86,8 +86,17 @@ def test_trajectories_have_units_and_equal_lengths(seven):
     tr = a.trajectories
     n = p.demand.n
     assert all(v.shape == (n,) for v in tr.values())
-    for col in ("time_s", "soc_battery", "soc_supercap", "E_battery_kwh", "P_motor_mech_kw",
-                "P_engine_elec_kw", "P_fuel_kw", "P_supercap_internal_kw", "P_charger_plug_kw"):
+    for col in (
+        "time_s",
+        "soc_battery",
+        "soc_supercap",
+        "E_battery_kwh",
+        "P_motor_mech_kw",
+        "P_engine_elec_kw",
+        "P_fuel_kw",
+        "P_supercap_internal_kw",
+        "P_charger_plug_kw",
+    ):
         assert col in tr
     assert np.all(tr["soc_battery"] >= 0.2 - 1e-7) and np.all(tr["soc_battery"] <= 0.8 + 1e-7)
     # energy stays at the same level at the end of the cycle (default: E(end) = E(start))
@@ -99,8 +108,11 @@ def test_ecos_agrees_with_clarabel():
     # Fixed sizes, one schedule (ECOS reaches its iteration limit on the free-size two-buffer
     # case, with the objective still within 2e-8; see docs/convex.md).
     cyc = city_bus_cycle("seven-short-charges", n_stops=8)
-    p = city_bus_problem("seven-short-charges", cyc,
-                         buffers=(battery(scale=Scale.at(1.0)), supercap(scale=Scale.at(2.0))))
+    p = city_bus_problem(
+        "seven-short-charges",
+        cyc,
+        buffers=(battery(scale=Scale.at(1.0)), supercap(scale=Scale.at(2.0))),
+    )
     on = engine_on_by_threshold(p.demand.baseline_power_w, 64e3)
     p = dataclasses.replace(p, engine=dataclasses.replace(p.engine, on=on))
     a = solve_convex(p, solver="clarabel")
@@ -114,17 +126,22 @@ def test_too_small_motor_is_reported_with_time():
     cyc = city_bus_cycle("seven-short-charges", n_stops=4)
     p = city_bus_problem("seven-short-charges", cyc)
     small = dataclasses.replace(p, motor=dataclasses.replace(p.motor, scale=Scale.at(0.5)))
-    with pytest.raises(InfeasibleDesign, match=r"^motor: the cycle needs [\d.]+ kW at t = \d+ s "
-                                               r"but the motor provides at most 100.0 kW"):
+    with pytest.raises(
+        InfeasibleDesign,
+        match=r"^motor: the cycle needs [\d.]+ kW at t = \d+ s "
+        r"but the motor provides at most 100.0 kW",
+    ):
         solve_convex(small, thresholds_w=[64e3])
 
 
 def test_buffers_too_weak_is_caught_before_solving():
     # engine never on, buffers capped small: the power pre-check names the time
     cyc = city_bus_cycle("seven-short-charges", n_stops=8)
-    p = city_bus_problem("seven-short-charges", cyc,
-                         buffers=(battery(scale=Scale(0.05, 0.1)),
-                                  supercap(scale=Scale(0.05, 0.1))))
+    p = city_bus_problem(
+        "seven-short-charges",
+        cyc,
+        buffers=(battery(scale=Scale(0.05, 0.1)), supercap(scale=Scale(0.05, 0.1))),
+    )
     with pytest.raises(InfeasibleDesign, match=r"electric supply: the motor needs .* at t = \d+ s"):
         solve_convex(p, thresholds_w=[np.inf])
 
@@ -143,8 +160,9 @@ def test_performance_part_keeps_the_engine_on():
     # "on", the default), whatever the threshold; the schedule outside follows the rule.
     from hevstudy.cycles import append_performance_cycle
 
-    cyc = append_performance_cycle(city_bus_cycle("seven-short-charges", n_stops=6),
-                                   ([0.0, 20.0], [0.6, 0.6]), 1.0, 12.0, 1.0)
+    cyc = append_performance_cycle(
+        city_bus_cycle("seven-short-charges", n_stops=6), ([0.0, 20.0], [0.6, 0.6]), 1.0, 12.0, 1.0
+    )
     p = city_bus_problem("seven-short-charges", cyc)
     assert p.demand.performance is not None and p.demand.performance.sum() > 10
     sol = solve_convex(p, thresholds_w=[np.inf])

@@ -11,8 +11,11 @@ from hevstudy.convex.build import Model, quad_over_lin_epigraph
 
 def _model() -> Model:
     no_problem = None
-    return Model(problem=no_problem, engine_on=np.zeros(0, bool),  # type: ignore[arg-type]
-                 quad_mode="cone")
+    return Model(
+        problem=no_problem,
+        engine_on=np.zeros(0, bool),  # type: ignore[arg-type]
+        quad_mode="cone",
+    )
 
 
 @pytest.mark.parametrize("p_ref", [None, np.array([100.0, 1.0])])

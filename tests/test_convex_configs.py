@@ -57,13 +57,19 @@ def test_relaxation_tight_and_reevaluation_exact(bus):
 def test_table_ii_trends(bus):
     short, long_ = bus["seven-short-charges"], bus["one-long-charge"]
     # one long charge: battery several times larger, electricity alone, cost about half
-    assert long_["sizes"]["battery"]["usable_energy_kwh"] > 3 * short["sizes"]["battery"]["usable_energy_kwh"]
+    assert (
+        long_["sizes"]["battery"]["usable_energy_kwh"]
+        > 3 * short["sizes"]["battery"]["usable_energy_kwh"]
+    )
     assert long_["fuel_l_per_100km"] < 0.05
     assert short["fuel_l_per_100km"] > 5  # the paper: 16.4 L/100 km; the engine must run
     ratio = long_["costs_eur_per_100km"]["total"] / short["costs_eur_per_100km"]["total"]
     assert ratio < 0.7  # paper: 16.3 / 31.7 = 0.51
     # seven short charges: the larger supercapacitor, and it takes most of the charging energy
-    assert short["sizes"]["supercapacitor"]["energy_kwh"] > long_["sizes"]["supercapacitor"]["energy_kwh"]
+    assert (
+        short["sizes"]["supercapacitor"]["energy_kwh"]
+        > long_["sizes"]["supercapacitor"]["energy_kwh"]
+    )
     sc, bat = short["charged_energy_kwh_supercapacitor"], short["charged_energy_kwh_battery"]
     assert sc > 0.5 * (sc + bat)
     # the charger is sized (below its 200 kW bound) only where the study lets it
@@ -103,4 +109,8 @@ def test_phev_sweep_plan(cli):
     assert code == 0, err
     jobs = json.loads(out)["jobs"]
     assert len(jobs) == 3 * 7 + 3 * 5
-    assert {j["scenario"] for j in jobs[:21]} == {"present-prices", "batteries-30pc-cheaper", "fuel-30pc-dearer"}
+    assert {j["scenario"] for j in jobs[:21]} == {
+        "present-prices",
+        "batteries-30pc-cheaper",
+        "fuel-30pc-dearer",
+    }

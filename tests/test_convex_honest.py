@@ -37,8 +37,10 @@ DEMANDS_KW = [2, 31, 8, 26, 14, 4, 36, 19, 11, 29, 6, 23]
 def search_problem() -> Problem:
     n = len(DEMANDS_KW)
     return Problem(
-        name="threshold search", demand=fixed_demand([d * 1e3 for d in DEMANDS_KW]),
-        motor=lossless_motor(n), economy=ECO,
+        name="threshold search",
+        demand=fixed_demand([d * 1e3 for d in DEMANDS_KW]),
+        motor=lossless_motor(n),
+        economy=ECO,
         buffers=(cv_battery(cell_energy_max_j=3e5),),
         engine=EngineGenerator(loss_a0_w=4e3, loss_a1=0.3, loss_a2_per_w=1e-5, power_max_w=6e4),
     )
@@ -96,6 +98,7 @@ def test_record_and_report_say_best_of_n():
 
 # ---- no silent approximations --------------------------------------------------------------
 
+
 def test_success_needs_optimal_or_an_opt_in():
     assert is_success("optimal") and not is_success("optimal_inaccurate")
     assert is_success("optimal_inaccurate", accept_inaccurate=True)
@@ -108,10 +111,18 @@ def test_forward_simulation_of_an_exact_solution_agrees():
     # engine on in both intervals, lossless battery: hand optimum of test_convex_small
     # (20 kW each); the forward simulation reproduces the solution to the solver's precision
     p = Problem(
-        name="hand", demand=fixed_demand([30e3, 10e3]), motor=lossless_motor(2), economy=ECO,
+        name="hand",
+        demand=fixed_demand([30e3, 10e3]),
+        motor=lossless_motor(2),
+        economy=ECO,
         buffers=(cv_battery(cell_resistance_ohm=0.0),),
-        engine=EngineGenerator(loss_a0_w=0.0, loss_a1=0.0, loss_a2_per_w=1e-5,
-                               power_max_w=1e5, on=np.array([True, True])),
+        engine=EngineGenerator(
+            loss_a0_w=0.0,
+            loss_a1=0.0,
+            loss_a2_per_w=1e-5,
+            power_max_w=1e5,
+            on=np.array([True, True]),
+        ),
     )
     sol = solve_convex(p)
     fw = sol.extra["forward_simulation"]
@@ -127,19 +138,30 @@ def test_surplus_hidden_in_a_relaxed_loss_is_not_optimal():
     100 kJ into the battery (the cell stores 1 MJ at SOC 1: 0.1 of SOC), so the job is
     ``inexact``."""
     p = Problem(
-        name="surplus", demand=fixed_demand([0.0, 0.0]), motor=lossless_motor(2), economy=ECO,
-        buffers=(cv_battery(cell_resistance_ohm=0.0, cell_energy_min_j=2e5,
-                            cell_energy_max_j=9.5e5),),
-        engine=EngineGenerator(loss_a0_w=0.0, loss_a1=0.0, loss_a2_per_w=1e-5, power_max_w=1e5,
-                               power_min_w=5e3, on=np.array([True, True])),
+        name="surplus",
+        demand=fixed_demand([0.0, 0.0]),
+        motor=lossless_motor(2),
+        economy=ECO,
+        buffers=(
+            cv_battery(cell_resistance_ohm=0.0, cell_energy_min_j=2e5, cell_energy_max_j=9.5e5),
+        ),
+        engine=EngineGenerator(
+            loss_a0_w=0.0,
+            loss_a1=0.0,
+            loss_a2_per_w=1e-5,
+            power_max_w=1e5,
+            power_min_w=5e3,
+            on=np.array([True, True]),
+        ),
     )
     sol = solve_convex(p)
     assert sol.status == "inexact" and not sol.ok
     fw = sol.extra["forward_simulation"]
     assert not fw["ok"]
     # the surplus shows either at the bus (5 kW) or as the battery's drift (0.1 SOC)
-    assert fw["max_power_balance_error_kw"] == pytest.approx(5.0, rel=1e-4) or \
-        fw["soc_drift"]["battery"] == pytest.approx(0.1, rel=1e-3)
+    assert fw["max_power_balance_error_kw"] == pytest.approx(5.0, rel=1e-4) or fw["soc_drift"][
+        "battery"
+    ] == pytest.approx(0.1, rel=1e-3)
     assert sol.message.startswith("forward simulation disagrees with the solution")
 
 
@@ -151,9 +173,15 @@ def _inaccurate_study(tmp_path: Path, accept: bool) -> Path:
     data["solver"] = {
         "engine_on_thresholds_kw": [10],
         "accept_inaccurate": accept,
-        "options": {"clarabel": {"max_iter": 12, "reduced_tol_gap_abs": 1e-3,
-                                 "reduced_tol_gap_rel": 1e-3, "reduced_tol_feas": 1e-4,
-                                 "reduced_tol_ktratio": 1e-2}},
+        "options": {
+            "clarabel": {
+                "max_iter": 12,
+                "reduced_tol_gap_abs": 1e-3,
+                "reduced_tol_gap_rel": 1e-3,
+                "reduced_tol_feas": 1e-4,
+                "reduced_tol_ktratio": 1e-2,
+            }
+        },
     }
     f = tmp_path / f"inaccurate_{accept}.yaml"
     f.write_text(yaml.safe_dump(data))
@@ -162,8 +190,9 @@ def _inaccurate_study(tmp_path: Path, accept: bool) -> Path:
 
 @pytest.mark.parametrize("accept", [False, True])
 def test_optimal_inaccurate_is_a_failure_unless_accepted(cli, tmp_path, accept):
-    code, out, _err = cli("run", _inaccurate_study(tmp_path, accept), "--out", tmp_path / "o",
-                         "-q", "-j", "1")
+    code, out, _err = cli(
+        "run", _inaccurate_study(tmp_path, accept), "--out", tmp_path / "o", "-q", "-j", "1"
+    )
     rec = json.loads((tmp_path / "o" / "results.json").read_text())["jobs"][0]
     assert rec["status"] == "optimal_inaccurate"  # the status says what it is either way
     assert rec["accept_inaccurate"] is accept
@@ -176,10 +205,14 @@ def test_optimal_inaccurate_is_a_failure_unless_accepted(cli, tmp_path, accept):
 
 # ---- infeasible designs name the real cause ------------------------------------------------
 
+
 def _drain_problem(engine: EngineGenerator | None = None, n: int = 1) -> Problem:
     """10 kW for n x 10 s from a lossless cell starting at 0.5 MJ (SOC 0.5 of its 1 MJ)."""
     return Problem(
-        name="drain", demand=fixed_demand([10e3] * n), motor=lossless_motor(n), economy=ECO,
+        name="drain",
+        demand=fixed_demand([10e3] * n),
+        motor=lossless_motor(n),
+        economy=ECO,
         buffers=(cv_battery(cell_resistance_ohm=0.0, initial_cell_energy_j=5e5),),
         engine=engine,
     )
@@ -212,6 +245,7 @@ def test_infeasible_search_names_the_threshold_closest_to_feasible():
 
 # ---- losses stay physical in both directions -----------------------------------------------
 
+
 def test_quadrant_efficiency_by_hand():
     # a0 = 1 kW, a1 = 0.02, a2 = 1e-6 /W at 50 kW: loss 1 + 1 + 2.5 = 4.5 kW motoring
     # (50 / 54.5), 1 - 1 + 2.5 = 2.5 kW generating ((50 - 2.5) / 50)
@@ -229,10 +263,15 @@ def test_negative_loss_is_found_at_the_vertex():
 
 def test_loss_check_warns_on_negative_and_asymmetric_losses():
     n = 3
-    mot = dataclasses.replace(lossless_motor(n, p_max_w=40e3), loss_a0_w=np.full(n, 100.0),
-                              loss_a1=np.full(n, 0.05), loss_a2_per_w=np.full(n, 1e-6))
-    p = Problem(name="neg", demand=fixed_demand([1e3] * n), motor=mot, economy=ECO,
-                buffers=(cv_battery(),))
+    mot = dataclasses.replace(
+        lossless_motor(n, p_max_w=40e3),
+        loss_a0_w=np.full(n, 100.0),
+        loss_a1=np.full(n, 0.05),
+        loss_a2_per_w=np.full(n, 1e-6),
+    )
+    p = Problem(
+        name="neg", demand=fixed_demand([1e3] * n), motor=mot, economy=ECO, buffers=(cv_battery(),)
+    )
     figs, warns = check_losses(p)
     assert figs["motor"]["min_loss_kw"] == pytest.approx(-0.525)
     assert any("goes negative (-0.525 kW at -25 kW" in w for w in warns)
@@ -272,8 +311,12 @@ def test_solver_settings_do_not_leak_into_the_next_solve():
     class M:
         cvx = prob
 
-    assert solve_model(M, "clarabel", options={"tol_feas": 1e-10,
-                                               "static_regularization_constant": 1e-7}) == "optimal"
+    assert (
+        solve_model(
+            M, "clarabel", options={"tol_feas": 1e-10, "static_regularization_constant": 1e-7}
+        )
+        == "optimal"
+    )
     assert solve_model(M, "clarabel") == "optimal"
     settings = prob._solver_cache["CLARABEL"].get_settings()
     assert settings.tol_feas == 1e-8 and settings.static_regularization_constant == 1e-8

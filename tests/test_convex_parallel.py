@@ -16,13 +16,25 @@ from test_convex_small import ECO, cv_battery, fixed_demand, lossless_motor
 
 def parallel_problem(c0_w: float = 0.0, on=None, demand=(30e3, 10e3)) -> Problem:
     n = len(demand)
-    eng = Engine(speed_rad_s=np.full(n, 200.0), fuel_c0_w=np.full(n, c0_w),
-                 fuel_c1=np.full(n, 2.5), fuel_c2_per_w=np.full(n, 1e-5),
-                 power_max_w=np.full(n, 1e5), rated_power_w=1e5, on=on, scale=Scale.at(1.0))
-    return Problem(name="parallel hand", demand=fixed_demand(list(demand)),
-                   motor=lossless_motor(n), economy=ECO,
-                   buffers=(cv_battery(cell_resistance_ohm=0.0),), combustion=eng,
-                   topology="parallel")
+    eng = Engine(
+        speed_rad_s=np.full(n, 200.0),
+        fuel_c0_w=np.full(n, c0_w),
+        fuel_c1=np.full(n, 2.5),
+        fuel_c2_per_w=np.full(n, 1e-5),
+        power_max_w=np.full(n, 1e5),
+        rated_power_w=1e5,
+        on=on,
+        scale=Scale.at(1.0),
+    )
+    return Problem(
+        name="parallel hand",
+        demand=fixed_demand(list(demand)),
+        motor=lossless_motor(n),
+        economy=ECO,
+        buffers=(cv_battery(cell_resistance_ohm=0.0),),
+        combustion=eng,
+        topology="parallel",
+    )
 
 
 def test_engine_levels_its_output_by_hand():

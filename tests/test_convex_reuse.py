@@ -26,8 +26,12 @@ def problem():
 def _sweep(problem, reuse):
     out = []
     for fuel, weight in [(1.2, 1.0), (1.6, 0.5), (2.0, 2.0)]:
-        q = replace(problem, economy=replace(problem.economy, fuel_price_eur_per_l=fuel,
-                                             component_cost_weight=weight))
+        q = replace(
+            problem,
+            economy=replace(
+                problem.economy, fuel_price_eur_per_l=fuel, component_cost_weight=weight
+            ),
+        )
         out.append(S.solve_convex(q, thresholds_w=[10e3], reuse=reuse))
     return out
 
@@ -41,10 +45,14 @@ def test_reuse_gives_the_same_answers_and_hits_the_cache(problem):
         reused = _sweep(problem, reuse=True)
     assert len(S._COMPILED) == 1  # one structure: one compiled problem for three jobs
     for a, b in zip(fresh, reused):
-        assert b.costs_eur_per_100km["total"] == pytest.approx(a.costs_eur_per_100km["total"], rel=1e-7)
+        assert b.costs_eur_per_100km["total"] == pytest.approx(
+            a.costs_eur_per_100km["total"], rel=1e-7
+        )
         assert b.fuel_l_per_100km == pytest.approx(a.fuel_l_per_100km, rel=1e-6)
     # the price change shows in the reported costs (not the cached model's first prices)
-    assert reused[2].costs_eur_per_100km["operational"] > reused[0].costs_eur_per_100km["operational"]
+    assert (
+        reused[2].costs_eur_per_100km["operational"] > reused[0].costs_eur_per_100km["operational"]
+    )
 
 
 def test_structure_key_ignores_prices_only(problem):
@@ -52,6 +60,8 @@ def test_structure_key_ignores_prices_only(problem):
     k = S.structure_key(problem, on, "clarabel", 1e-3)
     cheaper = replace(problem, economy=replace(problem.economy, electricity_price_eur_per_kwh=0.01))
     assert S.structure_key(cheaper, on, "clarabel", 1e-3) == k
-    heavier = replace(problem, demand=replace(problem.demand, mass_fixed_kg=problem.demand.mass_fixed_kg + 1))
+    heavier = replace(
+        problem, demand=replace(problem.demand, mass_fixed_kg=problem.demand.mass_fixed_kg + 1)
+    )
     assert S.structure_key(heavier, on, "clarabel", 1e-3) != k
     assert S.structure_key(problem, ~on, "clarabel", 1e-3) != k

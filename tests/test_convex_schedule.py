@@ -26,7 +26,13 @@ def test_hysteresis_gears_shift_up_later_when_accelerating_hard():
     # 5.5 > 5 -> 2; 11 > 10 -> 3; 9 stays 3 (above 8); 7.5 < 8 -> 2; 4.5 stays 2; 3.5 < 4 -> 1
     assert g.tolist() == [1, 1, 2, 2, 3, 3, 2, 2, 1]
     hard = np.full_like(v, 2.0)
-    g_hard = hysteresis_gears(v, hard, upshift_speed_mps=up, downshift_speed_mps=down,
-                              high_accel_mps2=1.0, high_accel_delay_factor=1.3)
+    g_hard = hysteresis_gears(
+        v,
+        hard,
+        upshift_speed_mps=up,
+        downshift_speed_mps=down,
+        high_accel_mps2=1.0,
+        high_accel_delay_factor=1.3,
+    )
     # upshift speeds become 6.5 and 13 m/s: 5.5 stays in 1st, 11 only reaches 2nd
     assert g_hard[2] == 1 and g_hard[4] == 2

@@ -26,40 +26,69 @@ DT = 10.0  # [s] interval length of the small problems
 
 def lossless_motor(n: int, p_max_w: float = 1e6) -> Machine:
     z = np.zeros(n)
-    return Machine(speed_rad_s=np.ones(n), kinetic_rate_rad2_s3=z, loss_a0_w=z, loss_a1=z,
-                   loss_a2_per_w=z, power_max_w=np.full(n, p_max_w),
-                   power_min_w=np.full(n, -p_max_w), rated_power_w=p_max_w, scale=Scale.at(1.0))
+    return Machine(
+        speed_rad_s=np.ones(n),
+        kinetic_rate_rad2_s3=z,
+        loss_a0_w=z,
+        loss_a1=z,
+        loss_a2_per_w=z,
+        power_max_w=np.full(n, p_max_w),
+        power_min_w=np.full(n, -p_max_w),
+        rated_power_w=p_max_w,
+        scale=Scale.at(1.0),
+    )
 
 
 def fixed_demand(p_w) -> Demand:
     p = np.asarray(p_w, float)
     n = p.size
-    return Demand(time_s=DT * np.arange(n), dt_s=np.full(n, DT), speed_mps=np.ones(n),
-                  wheel_power_fixed_w=p, wheel_power_per_kg_w=np.zeros(n), mass_fixed_kg=0.0,
-                  baseline_power_w=p, distance_m=100.0)
+    return Demand(
+        time_s=DT * np.arange(n),
+        dt_s=np.full(n, DT),
+        speed_mps=np.ones(n),
+        wheel_power_fixed_w=p,
+        wheel_power_per_kg_w=np.zeros(n),
+        mass_fixed_kg=0.0,
+        baseline_power_w=p,
+        distance_m=100.0,
+    )
 
 
 def cv_battery(**kw) -> Buffer:
     """One constant-voltage cell: u0 = 100 V, R = 0.1 Ohm, so f(P) = R P^2 / u0^2 = 1e-5 P^2."""
-    base = dict(name="battery", n_cells=1.0, cell_u0_v=100.0, cell_capacitance_f=np.inf,
-                cell_resistance_ohm=0.1, cell_energy_min_j=0.0, cell_energy_max_j=1e6,
-                cell_charge_max_c=1e4, cell_energy_nominal_j=1e6, cell_i_max_a=1e4,
-                cell_i_min_a=-1e4, current_limit="none", scale=Scale.at(1.0))
+    base = dict(
+        name="battery",
+        n_cells=1.0,
+        cell_u0_v=100.0,
+        cell_capacitance_f=np.inf,
+        cell_resistance_ohm=0.1,
+        cell_energy_min_j=0.0,
+        cell_energy_max_j=1e6,
+        cell_charge_max_c=1e4,
+        cell_energy_nominal_j=1e6,
+        cell_i_max_a=1e4,
+        cell_i_min_a=-1e4,
+        current_limit="none",
+        scale=Scale.at(1.0),
+    )
     base.update(kw)
     return Buffer(**base)
 
 
-ECO = Economy(fuel_price_eur_per_l=1.6, fuel_energy_j_per_l=38.6e6,
-              electricity_price_eur_per_kwh=0.2)
+ECO = Economy(
+    fuel_price_eur_per_l=1.6, fuel_energy_j_per_l=38.6e6, electricity_price_eur_per_kwh=0.2
+)
 
 
 def battery_and_charger_problem() -> Problem:
     """Drive 10 kW for one interval on the battery, then charge it over two intervals."""
     return Problem(
-        name="hand 1", demand=fixed_demand([10e3, 0.0, 0.0]), motor=lossless_motor(3),
-        economy=ECO, buffers=(cv_battery(),),
-        charger=Charger(available=np.array([False, True, True]), power_max_w=1e5,
-                        efficiency=0.9),
+        name="hand 1",
+        demand=fixed_demand([10e3, 0.0, 0.0]),
+        motor=lossless_motor(3),
+        economy=ECO,
+        buffers=(cv_battery(),),
+        charger=Charger(available=np.array([False, True, True]), power_max_w=1e5, efficiency=0.9),
     )
 
 
@@ -102,10 +131,18 @@ def test_engine_quadratic_fuel_by_hand():
     = 2 * 10 * 24e3 J = 480 kJ.
     """
     p = Problem(
-        name="hand 2", demand=fixed_demand([30e3, 10e3]), motor=lossless_motor(2), economy=ECO,
+        name="hand 2",
+        demand=fixed_demand([30e3, 10e3]),
+        motor=lossless_motor(2),
+        economy=ECO,
         buffers=(cv_battery(cell_resistance_ohm=0.0),),
-        engine=EngineGenerator(loss_a0_w=0.0, loss_a1=0.0, loss_a2_per_w=1e-5,
-                               power_max_w=1e5, on=np.array([True, True])),
+        engine=EngineGenerator(
+            loss_a0_w=0.0,
+            loss_a1=0.0,
+            loss_a2_per_w=1e-5,
+            power_max_w=1e5,
+            on=np.array([True, True]),
+        ),
     )
     sol = solve_convex(p)
     assert sol.trajectories["P_engine_elec_kw"] == pytest.approx([20.0, 20.0], rel=1e-6)
@@ -122,7 +159,8 @@ def test_solver_backends_agree_on_the_qp_subcase():
     for solver in ("ecos", "osqp"):
         sol = solve_convex(p, solver=solver)
         assert sol.costs_eur_per_100km["total"] == pytest.approx(
-            ref.costs_eur_per_100km["total"], rel=1e-6)
+            ref.costs_eur_per_100km["total"], rel=1e-6
+        )
         got = sol.trajectories["P_battery_internal_kw"]
         want = ref.trajectories["P_battery_internal_kw"]
         # the pinned interval and the charged total agree tightly; the split itself is a flat
@@ -135,13 +173,16 @@ def test_solver_backends_agree_on_the_qp_subcase():
 def test_osqp_without_current_limits():
     # a battery without current limits (as a study without max_*_current_a gives): the OSQP
     # cuts start from tangents over a reference power, which was infinite (NaN problem data)
-    p = dataclasses.replace(battery_and_charger_problem(), buffers=(
-        cv_battery(cell_i_max_a=np.inf, cell_i_min_a=-np.inf),))
+    p = dataclasses.replace(
+        battery_and_charger_problem(),
+        buffers=(cv_battery(cell_i_max_a=np.inf, cell_i_min_a=-np.inf),),
+    )
     ref = solve_convex(p, solver="clarabel")
     sol = solve_convex(p, solver="osqp")
     assert sol.status == "optimal"
     assert sol.costs_eur_per_100km["total"] == pytest.approx(
-        ref.costs_eur_per_100km["total"], rel=1e-6)
+        ref.costs_eur_per_100km["total"], rel=1e-6
+    )
 
 
 def test_osqp_is_rejected_outside_the_qp_subcase():
@@ -162,8 +203,9 @@ def test_initial_energy_option():
     sol = solve_convex(q)
     assert sol.trajectories["E_battery_kwh"][0] * 3.6e6 == pytest.approx(e0, rel=1e-7)
     # ending lower than the start is not allowed; ending higher costs electricity, so equal
-    assert sol.extra["final_soc_battery"] == pytest.approx(sol.extra["initial_soc_battery"],
-                                                           rel=1e-6)
+    assert sol.extra["final_soc_battery"] == pytest.approx(
+        sol.extra["initial_soc_battery"], rel=1e-6
+    )
 
 
 def test_too_small_motor_names_the_time():
@@ -183,20 +225,25 @@ def test_empty_soc_window():
 def test_buffer_too_weak_names_the_time():
     # 10 kW needed at t = 0 s with no engine and a 50 A cell limit (100 V x 50 A = 5 kW)
     p = battery_and_charger_problem()
-    weak = dataclasses.replace(p, buffers=(cv_battery(current_limit="symmetric", cell_i_max_a=50.0,
-                                                      cell_i_min_a=-50.0),))
+    weak = dataclasses.replace(
+        p, buffers=(cv_battery(current_limit="symmetric", cell_i_max_a=50.0, cell_i_min_a=-50.0),)
+    )
     with pytest.raises(InfeasibleDesign, match=r"electric supply: .* at t = 0 s"):
         solve_convex(weak)
 
 
 def test_electric_range_requirement_sizes_the_battery():
     # Free battery scale 0.1..10 with usable 1 MJ per scale; an AER energy of 3 MJ forces s >= 3.
-    p = dataclasses.replace(battery_and_charger_problem(),
-                            buffers=(cv_battery(scale=Scale(0.1, 10.0)),))
+    p = dataclasses.replace(
+        battery_and_charger_problem(), buffers=(cv_battery(scale=Scale(0.1, 10.0)),)
+    )
     # a price (1e4 EUR per scale, ~18 EUR/100 km) above any loss saving (the whole electricity
     # bill is ~7 EUR/100 km) keeps the battery at the smallest size the range allows
-    p = dataclasses.replace(p, buffers=(dataclasses.replace(p.buffers[0], cost_eur_per_scale=1e4),),
-                            min_usable_energy_j=3e6)
+    p = dataclasses.replace(
+        p,
+        buffers=(dataclasses.replace(p.buffers[0], cost_eur_per_scale=1e4),),
+        min_usable_energy_j=3e6,
+    )
     sol = solve_convex(p)
     assert sol.sizes["battery"]["scale"] == pytest.approx(3.0, rel=1e-6)
     assert sol.sizes["battery"]["usable_energy_kwh"] == pytest.approx(3e6 / 3.6e6, rel=1e-6)
@@ -205,9 +252,11 @@ def test_electric_range_requirement_sizes_the_battery():
 def test_component_cost_weight_zero_buys_the_largest_battery():
     # Pareto end point: with weight 0 on the component cost, a larger battery only lowers its
     # loss (R P^2 / (s n0 u0^2) falls as 1/s), so the scale goes to its upper bound 10.
-    p = dataclasses.replace(battery_and_charger_problem(),
-                            buffers=(cv_battery(scale=Scale(0.1, 10.0), cost_eur_per_scale=1e4),),
-                            economy=dataclasses.replace(ECO, component_cost_weight=0.0))
+    p = dataclasses.replace(
+        battery_and_charger_problem(),
+        buffers=(cv_battery(scale=Scale(0.1, 10.0), cost_eur_per_scale=1e4),),
+        economy=dataclasses.replace(ECO, component_cost_weight=0.0),
+    )
     sol = solve_convex(p)
     assert sol.sizes["battery"]["scale"] == pytest.approx(10.0, rel=1e-6)
 
@@ -219,13 +268,17 @@ def test_delivery_to_the_grid_earns_eta_times_the_price():
     = 0.025 EUR per 100 m of cycle, -25 EUR/100 km.
     """
     p = Problem(
-        name="v2g", demand=fixed_demand([0.0]), motor=lossless_motor(1),
+        name="v2g",
+        demand=fixed_demand([0.0]),
+        motor=lossless_motor(1),
         economy=dataclasses.replace(ECO, fuel_price_eur_per_l=0.0),
         buffers=(cv_battery(grid_power_min_w=-1e5),),  # eq. 21 lower limit < 0 at the port
-        engine=EngineGenerator(loss_a0_w=0.0, loss_a1=0.0, loss_a2_per_w=0.0, power_max_w=1e5,
-                               on=np.array([True])),
-        charger=Charger(available=np.array([True]), power_max_w=1e5, power_min_w=-50e3,
-                        efficiency=0.9),
+        engine=EngineGenerator(
+            loss_a0_w=0.0, loss_a1=0.0, loss_a2_per_w=0.0, power_max_w=1e5, on=np.array([True])
+        ),
+        charger=Charger(
+            available=np.array([True]), power_max_w=1e5, power_min_w=-50e3, efficiency=0.9
+        ),
     )
     sol = solve_convex(p)
     assert sol.trajectories["P_charger_plug_kw"][0] == pytest.approx(-0.9 * 50.0, rel=1e-6)
@@ -242,12 +295,23 @@ def test_asymmetric_current_limit_with_constant_ocv_sizes_the_battery_by_hand():
     1e-5 * 5000^2 s = 250 s, so 4750 s = 10e3 and s = 2.105263. Charging over three intervals
     at -P_s/3 = -3509 W stays inside the -20 A charge limit (-2000 s = -4211 W).
     """
-    bat = cv_battery(current_limit="asymmetric", cell_i_max_a=50.0, cell_i_min_a=-20.0,
-                     scale=Scale(0.5, 5.0), cost_eur_per_scale=1e5)
-    p = Problem(name="hand asym", demand=fixed_demand([10e3, 0.0, 0.0, 0.0]),
-                motor=lossless_motor(4), economy=ECO, buffers=(bat,),
-                charger=Charger(available=np.array([False, True, True, True]), power_max_w=1e5,
-                                efficiency=0.9))
+    bat = cv_battery(
+        current_limit="asymmetric",
+        cell_i_max_a=50.0,
+        cell_i_min_a=-20.0,
+        scale=Scale(0.5, 5.0),
+        cost_eur_per_scale=1e5,
+    )
+    p = Problem(
+        name="hand asym",
+        demand=fixed_demand([10e3, 0.0, 0.0, 0.0]),
+        motor=lossless_motor(4),
+        economy=ECO,
+        buffers=(bat,),
+        charger=Charger(
+            available=np.array([False, True, True, True]), power_max_w=1e5, efficiency=0.9
+        ),
+    )
     sol = solve_convex(p)
     s = 10e3 / 4750.0
     assert sol.status == "optimal"

@@ -20,9 +20,13 @@ def make_cycle(t, v, grade=None):
 
 
 VEH = Vehicle.model_validate(
-    {"mass_kg": 1000, "aero": {"kind": "drag_area", "drag_coefficient": 0.3, "frontal_area_m2": 2.0},
-     "rolling_resistance_coefficient": 0.01, "wheel_radius_m": 0.3,
-     "rotating_inertia": {"kind": "equivalent_mass", "mass_kg": 50}}
+    {
+        "mass_kg": 1000,
+        "aero": {"kind": "drag_area", "drag_coefficient": 0.3, "frontal_area_m2": 2.0},
+        "rolling_resistance_coefficient": 0.01,
+        "wheel_radius_m": 0.3,
+        "rotating_inertia": {"kind": "equivalent_mass", "mass_kg": 50},
+    }
 )
 
 
@@ -41,7 +45,11 @@ def test_one_interval_by_hand():
 def test_inertial_power_is_kinetic_energy_change():
     # m v_mean a dt = m (v1^2 - v0^2)/2 exactly with interval-mean speed and constant acceleration
     veh = Vehicle.model_validate(
-        {"mass_kg": 1000, "aero": {"kind": "coastdown", "a_n": 0, "c_n_per_mps2": 0}, "wheel_radius_m": 0.3}
+        {
+            "mass_kg": 1000,
+            "aero": {"kind": "coastdown", "a_n": 0, "c_n_per_mps2": 0},
+            "wheel_radius_m": 0.3,
+        }
     )
     d = wheel_demand(make_cycle([0, 1, 3, 4], [3, 7, 2, 0]), veh)
     energy = np.cumsum(d.power_w * d.dt_s)
@@ -51,10 +59,14 @@ def test_inertial_power_is_kinetic_energy_change():
 
 def test_grade_and_standstill():
     # At rest on a 10 % grade: no rolling or aero force, but gravity m g sin(atan 0.1).
-    f = road_load_force(np.array([0.0]), np.array([0.1]), 1000.0, c_n_per_mps2=0.5, rolling_coefficient=0.01)
+    f = road_load_force(
+        np.array([0.0]), np.array([0.1]), 1000.0, c_n_per_mps2=0.5, rolling_coefficient=0.01
+    )
     assert f[0] == pytest.approx(1000 * 9.81 * np.sin(np.arctan(0.1)))
     # Moving at 10 m/s on it: + rolling c_r m g cos(alpha) + C v^2
-    f = road_load_force(np.array([10.0]), np.array([0.1]), 1000.0, c_n_per_mps2=0.5, rolling_coefficient=0.01)
+    f = road_load_force(
+        np.array([10.0]), np.array([0.1]), 1000.0, c_n_per_mps2=0.5, rolling_coefficient=0.01
+    )
     a = np.arctan(0.1)
     assert f[0] == pytest.approx(50 + 0.01 * 1000 * 9.81 * np.cos(a) + 1000 * 9.81 * np.sin(a))
 
@@ -62,7 +74,11 @@ def test_grade_and_standstill():
 def test_coastdown_coefficients():
     # DPM reference vehicle: F = 144 + 0.48 v^2 + 1800 a (dpm_parallel_hev_jn1015.json, 'wheel_torque')
     veh = Vehicle.model_validate(
-        {"mass_kg": 1800, "aero": {"kind": "coastdown", "a_n": 144, "c_n_per_mps2": 0.48}, "wheel_radius_m": 0.3}
+        {
+            "mass_kg": 1800,
+            "aero": {"kind": "coastdown", "a_n": 144, "c_n_per_mps2": 0.48},
+            "wheel_radius_m": 0.3,
+        }
     )
     d = wheel_demand(make_cycle([0, 1], [4, 6]), veh)
     assert d.force_n[0] == pytest.approx(144 + 0.48 * 25 + 1800 * 2)
@@ -71,7 +87,11 @@ def test_coastdown_coefficients():
 
 def test_energies_split_traction_and_braking():
     veh = Vehicle.model_validate(
-        {"mass_kg": 1000, "aero": {"kind": "coastdown", "a_n": 0, "c_n_per_mps2": 0}, "wheel_radius_m": 0.3}
+        {
+            "mass_kg": 1000,
+            "aero": {"kind": "coastdown", "a_n": 0, "c_n_per_mps2": 0},
+            "wheel_radius_m": 0.3,
+        }
     )
     d = wheel_demand(make_cycle([0, 10, 20], [0, 10, 0]), veh)
     assert d.traction_energy_j == pytest.approx(0.5 * 1000 * 100)

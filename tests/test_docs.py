@@ -11,7 +11,9 @@ import yaml
 from hevstudy.schemas.load import build_study
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "study-format.md"
-BLOCKS = [b for b in re.findall(r"```yaml\n(.*?)```", DOC.read_text(), re.S) if b.startswith("name:")]
+BLOCKS = [
+    b for b in re.findall(r"```yaml\n(.*?)```", DOC.read_text(), re.S) if b.startswith("name:")
+]
 
 
 def test_doc_has_one_example_per_topology():

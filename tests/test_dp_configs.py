@@ -35,8 +35,17 @@ def test_dpm_config_as_shipped_within_half_a_percent(cli, tmp_path):
 
 
 def test_dpm_config_coarse_grid_at_least_as_close_as_dpm(cli, tmp_path):
-    code, _out, err = cli("run", DPM, "--out", tmp_path, "-q",
-                         "--set", "solver.soc_points=61", "--set", "solver.control_points=21")
+    code, _out, err = cli(
+        "run",
+        DPM,
+        "--out",
+        tmp_path,
+        "-q",
+        "--set",
+        "solver.soc_points=61",
+        "--set",
+        "solver.control_points=21",
+    )
     assert code == 0, err
     fuel = _job(tmp_path)["fuel_g"]
     assert abs(fuel - CONVERGED_G) <= abs(DPM_LINE_61x21_G - CONVERGED_G) + 1e-9

@@ -28,10 +28,17 @@ def additive_problem(cost, drive, x0, grid=StateGrid(0.0, 1.0, 11), reason=None,
         cost, drive = cost[:, None, :], drive[:, None, :]
     n, _n_m, n_u = cost.shape
     reason = np.zeros(cost.shape, np.int8) if reason is None else reason
-    tables = StageTables(drive=drive, cost=cost, reason=reason, dt_s=np.ones(n),
-                         u=np.arange(n_u, dtype=float), reason_names={8: "pump overheated"})
-    return TabulatedProblem(grid=grid, tables=tables, transition=AdditiveTransition(), x0=x0,
-                            modes=modes or Modes())
+    tables = StageTables(
+        drive=drive,
+        cost=cost,
+        reason=reason,
+        dt_s=np.ones(n),
+        u=np.arange(n_u, dtype=float),
+        reason_names={8: "pump overheated"},
+    )
+    return TabulatedProblem(
+        grid=grid, tables=tables, transition=AdditiveTransition(), x0=x0, modes=modes or Modes()
+    )
 
 
 def brute_force(problem: TabulatedProblem, window, terminal=None):
@@ -100,8 +107,9 @@ def test_modes_with_switching_costs_match_brute_force():
     n = 4
     drive = np.tile(STEPS, (n, 2, 1))
     cost = np.stack([drive[:, 0] ** 2 + 0.1 * drive[:, 0], 0.5 * drive[:, 1] ** 2], axis=1)
-    modes = Modes(("a", "b"), np.array([[True, True], [False, True]]),
-                  np.array([[0.0, 0.05], [0.0, 0.0]]))
+    modes = Modes(
+        ("a", "b"), np.array([[True, True], [False, True]]), np.array([[0.0, 0.05], [0.0, 0.0]])
+    )
     problem = additive_problem(cost, drive, x0=0.2, modes=modes)
     ref = brute_force(problem, (0.5, 0.6))
     res = solve(problem, (0.5, 0.6), method="line", grid_mode="fixed")
@@ -152,12 +160,21 @@ def battery_problem(p_w, i_max_dis=np.inf):
     """One-cell toy battery: Voc 10 V, R 1 ohm, 100 As; P per stage and control [W]."""
     p_w = np.asarray(p_w, float)[:, None, :]
     n, _, n_u = p_w.shape
-    tables = StageTables(drive=p_w, cost=np.zeros_like(p_w) + np.arange(n_u) * 0.0,
-                         reason=np.zeros(p_w.shape, np.int8), dt_s=np.ones(n), u=np.arange(n_u,
-                         dtype=float))
-    tr = BatteryTransition(soc=np.array([0.0, 1.0]), voc_V=np.array([10.0, 10.0]),
-                           r_dis_ohm=np.array([1.0, 1.0]), r_chg_ohm=np.array([1.0, 1.0]),
-                           capacity_As=100.0, i_max_dis_A=i_max_dis)
+    tables = StageTables(
+        drive=p_w,
+        cost=np.zeros_like(p_w) + np.arange(n_u) * 0.0,
+        reason=np.zeros(p_w.shape, np.int8),
+        dt_s=np.ones(n),
+        u=np.arange(n_u, dtype=float),
+    )
+    tr = BatteryTransition(
+        soc=np.array([0.0, 1.0]),
+        voc_V=np.array([10.0, 10.0]),
+        r_dis_ohm=np.array([1.0, 1.0]),
+        r_chg_ohm=np.array([1.0, 1.0]),
+        capacity_As=100.0,
+        i_max_dis_A=i_max_dis,
+    )
     return TabulatedProblem(grid=StateGrid(0.0, 1.0, 21), tables=tables, transition=tr, x0=0.5)
 
 
@@ -211,8 +228,7 @@ def test_callback_path_with_state_dependent_cost():
         cost = d[None, None, :] ** 2 + (x[:, None, None] - 0.5) ** 2 + 0 * xn
         return xn, cost, np.zeros(xn.shape, np.int8)
 
-    problem = CallbackProblem(grid=StateGrid(0.0, 1.0, 11), n_stages=n, model=model, x0=0.2,
-                              u=d)
+    problem = CallbackProblem(grid=StateGrid(0.0, 1.0, 11), n_stages=n, model=model, x0=0.2, u=d)
     best = np.inf  # enumeration
     for seq in itertools.product(d, repeat=n):
         x, c = 0.2, 0.0

@@ -39,9 +39,14 @@ CONFIGS = ROOT / "configs"
 # --------------------------------------------------------------------------------------------
 
 TOY = BatteryTransition(
-    soc=np.array([0.0, 0.5, 1.0]), voc_V=np.array([9.0, 10.0, 11.0]),
-    r_dis_ohm=np.array([1.5, 1.0, 0.8]), r_chg_ohm=np.array([0.8, 1.0, 1.6]),
-    capacity_As=100.0, eta_chg=0.95, i_max_dis_A=2.0, i_max_chg_A=1.5,
+    soc=np.array([0.0, 0.5, 1.0]),
+    voc_V=np.array([9.0, 10.0, 11.0]),
+    r_dis_ohm=np.array([1.5, 1.0, 0.8]),
+    r_chg_ohm=np.array([0.8, 1.0, 1.6]),
+    capacity_As=100.0,
+    eta_chg=0.95,
+    i_max_dis_A=2.0,
+    i_max_chg_A=1.5,
 )
 
 
@@ -49,11 +54,14 @@ def toy_problem(p_w, x0, grid, modes=None, cost=None):
     """Battery terminal power per (stage, mode, control) [W] on the toy battery (1 s stages)."""
     p_w = np.asarray(p_w, float)
     n, _, n_u = p_w.shape
-    tab = StageTables(drive=p_w, cost=np.zeros_like(p_w) if cost is None else cost,
-                      reason=np.zeros(p_w.shape, np.int8), dt_s=np.ones(n),
-                      u=np.arange(n_u, dtype=float))
-    return TabulatedProblem(grid=grid, tables=tab, transition=TOY, x0=x0,
-                            modes=modes or Modes())
+    tab = StageTables(
+        drive=p_w,
+        cost=np.zeros_like(p_w) if cost is None else cost,
+        reason=np.zeros(p_w.shape, np.int8),
+        dt_s=np.ones(n),
+        u=np.arange(n_u, dtype=float),
+    )
+    return TabulatedProblem(grid=grid, tables=tab, transition=TOY, x0=x0, modes=modes or Modes())
 
 
 def toy_step(x: float, p: float) -> float | None:
@@ -121,8 +129,9 @@ def test_reach_contains_every_enumerated_state_at_the_grid_bound(seed):
     # at the bottom of P2's SOC window. The range is never narrower than the enumerated one
     # (no reachable target refused) and is at most one control step wider (it bounds the
     # interval hull of a finite set of points; with 4 controls a step is <= 0.005 here)
-    problem = toy_problem(random_powers(seed), 0.40, StateGrid(0.36, 0.9, 13),
-                          Modes.free(("a", "b")))
+    problem = toy_problem(
+        random_powers(seed), 0.40, StateGrid(0.36, 0.9, 13), Modes.free(("a", "b"))
+    )
     lo, hi = enumerate_reach(problem)
     res = solve(problem, (0.36, 0.9))
     assert np.all(res.reach[0] <= lo + 1e-12) and np.all(res.reach[1] >= hi - 1e-12)
@@ -156,8 +165,13 @@ GRID_0_1 = StateGrid(0.0, 1.0, 11)
 def additive(cost, drive, x0, grid=GRID_0_1):
     cost, drive = np.asarray(cost, float)[:, None, :], np.asarray(drive, float)[:, None, :]
     n, _, n_u = cost.shape
-    tab = StageTables(drive=drive, cost=cost, reason=np.zeros(cost.shape, np.int8),
-                      dt_s=np.ones(n), u=np.arange(n_u, dtype=float))
+    tab = StageTables(
+        drive=drive,
+        cost=cost,
+        reason=np.zeros(cost.shape, np.int8),
+        dt_s=np.ones(n),
+        u=np.arange(n_u, dtype=float),
+    )
     return TabulatedProblem(grid=grid, tables=tab, transition=AdditiveTransition(), x0=x0)
 
 
@@ -238,8 +252,17 @@ def test_narrow_window_is_widened_for_the_penalty_method_with_a_note():
 
 def run_record(cli, tmp_path, config, *sets):
     out = tmp_path / "out"
-    args = ["run", str(CONFIGS / config), "--out", str(out), "-q", "-j", "1", "--executor",
-            "serial"]
+    args = [
+        "run",
+        str(CONFIGS / config),
+        "--out",
+        str(out),
+        "-q",
+        "-j",
+        "1",
+        "--executor",
+        "serial",
+    ]
     for s in sets:
         args += ["--set", s]
     code, _, _ = cli(*args)
@@ -250,9 +273,15 @@ def run_record(cli, tmp_path, config, *sets):
 
 def test_p2_penalty_outside_the_window_is_not_optimal(cli, tmp_path):
     # issue 10: "P2 ends at 0.49987 for the window [0.5, 0.503] and is labelled optimal"
-    code, job = run_record(cli, tmp_path, "p2_hev_nedc_dp.yaml", "solver.terminal=penalty",
-                           "solver.final_soc_min=0.5", "solver.final_soc_max=0.503",
-                           "solver.final_soc_targets=[]")
+    code, job = run_record(
+        cli,
+        tmp_path,
+        "p2_hev_nedc_dp.yaml",
+        "solver.terminal=penalty",
+        "solver.final_soc_min=0.5",
+        "solver.final_soc_max=0.503",
+        "solver.final_soc_targets=[]",
+    )
     assert job["status"] == "terminal_violated"
     assert code == 1  # not a success: the failed-jobs exit code (docs/cli.md)
     assert job["final_soc"] == pytest.approx(0.49987, abs=1e-5)
@@ -264,8 +293,14 @@ def test_p2_reaches_0_31_and_solves_it(cli, tmp_path):
     # The lowest reachable final SOC is the window's bound 0.3 (a line solve to [0.3, 0.303]
     # ends at 0.300003), and the target window [0.31, 0.3105], narrower than the 0.003 grid
     # step, is solved without widening.
-    code, job = run_record(cli, tmp_path, "p2_hev_nedc_dp.yaml", "solver.final_soc_min=0.31",
-                           "solver.final_soc_max=0.3105", "solver.final_soc_targets=[]")
+    code, job = run_record(
+        cli,
+        tmp_path,
+        "p2_hev_nedc_dp.yaml",
+        "solver.final_soc_min=0.31",
+        "solver.final_soc_max=0.3105",
+        "solver.final_soc_targets=[]",
+    )
     assert code == 0 and job["status"] == "optimal"
     assert job["final_window"] == [0.31, 0.3105]
     assert 0.31 - 1e-9 <= job["final_soc"] <= 0.3105 + 1e-9
@@ -277,10 +312,15 @@ def test_racing_aggressive_lap_reaches_the_soc_floor(cli, tmp_path):
     # issue 10: "the racing car's aggressive lap reaches 0.090" (the SOC floor), which
     # docs/dp_formulations.md said it could not
     code, job = run_record(
-        cli, tmp_path, "series_racing_dp.yaml",
+        cli,
+        tmp_path,
+        "series_racing_dp.yaml",
         "cycle.file=../cycles/magny_cours_lap_aggressive.csv",
-        "components.battery.soc_initial=0.38", "solver.final_soc_min=0.09",
-        "solver.final_soc_max=0.0905", "solver.rule_based=false")
+        "components.battery.soc_initial=0.38",
+        "solver.final_soc_min=0.09",
+        "solver.final_soc_max=0.0905",
+        "solver.rule_based=false",
+    )
     assert code == 0 and job["status"] == "optimal"
     assert job["lowest_reachable_final_soc"] == pytest.approx(0.09, abs=1e-12)
     assert 0.09 - 1e-9 <= job["final_soc"] <= 0.0905 + 1e-9
@@ -298,8 +338,10 @@ def test_dpm_fuel_rises_with_the_auxiliary_load_by_hand_estimate():
     # estimate), and at least 1.322e6 / (42.5e6 x 0.446) = 69.7 g (the engine's best alone).
     # Both runs end at the same final window [0.55, 0.56]. DPM's coarse 61 x 21 grid.
     p = DpmParallelParams.from_reference_json(DATA / "dpm_parallel_hev_jn1015.json")
-    fuel = {a: solve_dpm_parallel(dataclasses.replace(p, aux_power_W=a), 61, 21).extra["fuel_g"]
-            for a in (0.0, 500.0, 2000.0)}
+    fuel = {
+        a: solve_dpm_parallel(dataclasses.replace(p, aux_power_W=a), 61, 21).extra["fuel_g"]
+        for a in (0.0, 500.0, 2000.0)
+    }
     e_aux = 2000.0 * p.speed_mps.size * p.dt_s
     assert e_aux == pytest.approx(1.322e6)
     rise = fuel[2000.0] - fuel[0.0]
@@ -316,14 +358,21 @@ def test_dpm_absurd_auxiliary_load_is_infeasible():
         solve_dpm_parallel(dataclasses.replace(p, aux_power_W=1e12), 61, 21)
 
 
-@pytest.mark.parametrize("config", ["dpm_parallel_hev_jn1015.yaml", "p2_hev_nedc_dp.yaml",
-                                    "series_racing_dp.yaml"])
+@pytest.mark.parametrize(
+    "config", ["dpm_parallel_hev_jn1015.yaml", "p2_hev_nedc_dp.yaml", "series_racing_dp.yaml"]
+)
 def test_absurd_auxiliary_load_is_infeasible_in_every_study_formulation(cli, tmp_path, config):
     # 900 kW: inside the schema's plausibility range (at most 1 MW; 1e12 W is bad input now,
     # exit 2) and far beyond what any of the three packs delivers
-    code, job = run_record(cli, tmp_path, config, "vehicle.auxiliary_power_w=9e5",
-                           "solver.soc_points=41", "solver.control_points=5",
-                           "solver.final_soc_targets=[]")
+    code, job = run_record(
+        cli,
+        tmp_path,
+        config,
+        "vehicle.auxiliary_power_w=9e5",
+        "solver.soc_points=41",
+        "solver.control_points=5",
+        "solver.final_soc_targets=[]",
+    )
     assert code == 1 and job["status"] == "infeasible"
     assert "battery power above the deliverable maximum" in job["message"]
 
@@ -332,8 +381,14 @@ def test_rule_based_run_carries_the_auxiliary_load():
     # the causal simulation with no power request and the EGU off: the battery carries only
     # the 1 kW of auxiliaries, I = (Voc - sqrt(Voc^2 - 4 R P)) / 2R = 2.5016 A at Voc 400 V,
     # R 0.1 ohm (by hand), for 100 s of a 3600 As pack
-    bat = rules.SeriesBattery(soc=np.array([0.0, 1.0]), voc_V=np.array([400.0, 400.0]),
-                              r_ohm=0.1, capacity_As=3600.0, soc_min=0.0, soc_max=1.0)
+    bat = rules.SeriesBattery(
+        soc=np.array([0.0, 1.0]),
+        voc_V=np.array([400.0, 400.0]),
+        r_ohm=0.1,
+        capacity_As=3600.0,
+        soc_min=0.0,
+        soc_max=1.0,
+    )
     ctrl = rules.Thermostat(soc_low=0.0, soc_high=0.0, power_W=0.0)
     grid = np.array([0.0, 10e3])
     run = rules.simulate_series(np.zeros(100), 1.0, 0.5, bat, ctrl, grid, aux_W=1e3)
@@ -351,9 +406,13 @@ def test_a_pack_that_breaks_the_monotone_premise_is_named():
     from hevstudy.dp.engine import monotone_pack_note
 
     def pack(r_dis):
-        return BatteryTransition(soc=np.array([0.0, 0.4, 0.5, 0.6, 1.0]), voc_V=np.full(5, 100.0),
-                                 r_dis_ohm=np.asarray(r_dis, float), r_chg_ohm=np.full(5, 0.1),
-                                 capacity_As=3600.0)
+        return BatteryTransition(
+            soc=np.array([0.0, 0.4, 0.5, 0.6, 1.0]),
+            voc_V=np.full(5, 100.0),
+            r_dis_ohm=np.asarray(r_dis, float),
+            r_chg_ohm=np.full(5, 0.1),
+            capacity_As=3600.0,
+        )
 
     note = monotone_pack_note(pack([1.0, 1.0, 0.1, 1.0, 1.0]))
     assert "discharge resistance rises with SOC between 0.5 and 0.6" in note

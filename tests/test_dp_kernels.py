@@ -25,8 +25,9 @@ def dpm_prefix(n_stages: int, n_soc: int, n_u: int, modes: int = 1):
         drive = np.concatenate([drive, drive], axis=1)
         cost = np.concatenate([cost, 1.2 * cost], axis=1)
         reason = np.concatenate([reason, reason], axis=1)
-    tables = StageTables(drive=drive, cost=cost, reason=reason, dt_s=t.dt_s[sl], u=t.u,
-                         reason_names=t.reason_names)
+    tables = StageTables(
+        drive=drive, cost=cost, reason=reason, dt_s=t.dt_s[sl], u=t.u, reason_names=t.reason_names
+    )
     m = Modes() if modes == 1 else Modes.free(("a", "b"), np.array([[0, 1e-3], [0, 0]]))
     return replace(problem, tables=tables, modes=m)
 

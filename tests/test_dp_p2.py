@@ -110,9 +110,17 @@ def test_family_fuel_falls_with_lower_final_soc(shipped):
 
 def test_penalties_reduce_shifts_and_starts(cli, tmp_path):
     base, _ = _run(cli, tmp_path / "a", *COARSE, "--set", "solver.final_soc_targets=[]")
-    pen, traj = _run(cli, tmp_path / "b", *COARSE, "--set", "solver.final_soc_targets=[]",
-                     "--set", "components.gearbox.shift_penalty_g=0.1",
-                     "--set", "components.engine.start_penalty_g=0.3")
+    pen, traj = _run(
+        cli,
+        tmp_path / "b",
+        *COARSE,
+        "--set",
+        "solver.final_soc_targets=[]",
+        "--set",
+        "components.gearbox.shift_penalty_g=0.1",
+        "--set",
+        "components.engine.start_penalty_g=0.3",
+    )
     assert pen["gear_shifts"] < base["gear_shifts"]
     assert pen["engine_starts"] < base["engine_starts"]
     # the penalties are in the objective, not in the fuel
@@ -136,18 +144,37 @@ def _toy() -> p2.P2Params:
     v = np.array([10.0, 10.0, 10.0, 5.0, 0.0, 0.0])
     return p2.P2Params(
         wheel_torque_Nm=np.array([150.0, 150.0, -50.0, -300.0, 0.0, 0.0]),
-        wheel_speed_rad_s=v / 0.3, wheel_accel_rad_s2=np.zeros(n), speed_mps=v, dt_s=1.0,
-        gear_ratios=np.array([17.0, 9.6, 6.3, 4.6, 3.7]), gearbox_eff=0.95,
-        engine_speed_rad_s=np.array([80.0, 600.0]), engine_max_torque_Nm=np.array([120.0, 150.0]),
-        engine_drag_Nm=np.array([20.0, 30.0]), engine_eff=np.array([0.4, 0.4]),
-        engine_inertia_kgm2=0.0, engine_idle_rad_s=IDLE_RAD_S, engine_max_rad_s=503.0,
-        lhv_J_per_kg=42.5e6, motor_speed_rad_s=np.array([0.0, 700.0]),
-        motor_torque_abs_Nm=np.array([0.0, 200.0]), motor_eff_map=np.full((2, 2), 0.9),
-        motor_max_torque_Nm=np.array([130.0, 130.0]), motor_inertia_kgm2=0.0,
-        battery_soc=np.array([0.0, 1.0]), battery_voc_V=np.array([250.0, 250.0]),
-        battery_r_dis_ohm=np.array([0.3, 0.3]), battery_r_chg_ohm=np.array([0.3, 0.3]),
-        battery_capacity_Ah=6.0, battery_eta_chg=1.0, battery_i_max_dis_A=np.inf,
-        battery_i_max_chg_A=np.inf, aux_power_W=300.0, soc_min=0.3, soc_max=0.9, soc0=0.6,
+        wheel_speed_rad_s=v / 0.3,
+        wheel_accel_rad_s2=np.zeros(n),
+        speed_mps=v,
+        dt_s=1.0,
+        gear_ratios=np.array([17.0, 9.6, 6.3, 4.6, 3.7]),
+        gearbox_eff=0.95,
+        engine_speed_rad_s=np.array([80.0, 600.0]),
+        engine_max_torque_Nm=np.array([120.0, 150.0]),
+        engine_drag_Nm=np.array([20.0, 30.0]),
+        engine_eff=np.array([0.4, 0.4]),
+        engine_inertia_kgm2=0.0,
+        engine_idle_rad_s=IDLE_RAD_S,
+        engine_max_rad_s=503.0,
+        lhv_J_per_kg=42.5e6,
+        motor_speed_rad_s=np.array([0.0, 700.0]),
+        motor_torque_abs_Nm=np.array([0.0, 200.0]),
+        motor_eff_map=np.full((2, 2), 0.9),
+        motor_max_torque_Nm=np.array([130.0, 130.0]),
+        motor_inertia_kgm2=0.0,
+        battery_soc=np.array([0.0, 1.0]),
+        battery_voc_V=np.array([250.0, 250.0]),
+        battery_r_dis_ohm=np.array([0.3, 0.3]),
+        battery_r_chg_ohm=np.array([0.3, 0.3]),
+        battery_capacity_Ah=6.0,
+        battery_eta_chg=1.0,
+        battery_i_max_dis_A=np.inf,
+        battery_i_max_chg_A=np.inf,
+        aux_power_W=300.0,
+        soc_min=0.3,
+        soc_max=0.9,
+        soc0=0.6,
         soc_final=(0.3, 0.9),
     )
 

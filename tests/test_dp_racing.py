@@ -41,15 +41,19 @@ def shipped(tmp_path_factory):
 def _check_table(t: dict, lhv_mj_per_kg: float = 44.0) -> None:
     # (8): P_EG + P_ESS = P_req, summed
     assert t["sum_generator_power_mj"] + t["sum_buffer_power_mj"] == pytest.approx(
-        t["sum_requested_power_mj"], abs=1e-9)
+        t["sum_requested_power_mj"], abs=1e-9
+    )
     assert t["mean_generator_efficiency"] == pytest.approx(
-        t["sum_generator_power_mj"] / t["sum_fuel_power_mj"], rel=1e-12)
+        t["sum_generator_power_mj"] / t["sum_fuel_power_mj"], rel=1e-12
+    )
     assert t["fuel_kg"] == pytest.approx(t["sum_fuel_power_mj"] / lhv_mj_per_kg, rel=1e-12)
     assert t["mean_buffer_efficiency"] == pytest.approx(
-        t["sum_buffer_power_mj"] / t["sum_battery_power_mj"], rel=1e-12)
+        t["sum_buffer_power_mj"] / t["sum_battery_power_mj"], rel=1e-12
+    )
     assert t["system_efficiency"] == pytest.approx(
         t["sum_requested_power_mj"] / (t["sum_fuel_power_mj"] + t["sum_battery_power_mj"]),
-        rel=1e-12)
+        rel=1e-12,
+    )
     assert 0.1 < t["mean_generator_efficiency"] < 0.3
     assert 0.2 < t["system_efficiency"] < 0.6
 
@@ -65,8 +69,7 @@ def test_shipped_config_gives_sane_results(shipped):
     p = traj["P_egu_kw"]
     assert np.allclose(p / 5.0, np.round(p / 5.0)) and p.min() >= 0 and p.max() <= 50 + 1e-9
     assert traj["fuel_g_per_s"].sum() == pytest.approx(job["fuel_g"], rel=1e-9)
-    assert job["engine_starts"] == int(np.count_nonzero((p[1:-1] > 0) & (p[:-2] == 0))
-                                       + (p[0] > 0))
+    assert job["engine_starts"] == int(np.count_nonzero((p[1:-1] > 0) & (p[:-2] == 0)) + (p[0] > 0))
     _check_table(job)
 
 
@@ -117,8 +120,17 @@ def test_endurance_answer(shipped):
 
 
 def test_unreachable_endurance_target_reports_the_laps_reached(cli, tmp_path):
-    code, _, err = cli("run", CONFIG, "--out", tmp_path, "-q", "--set", "solver.rule_based=false",
-                       "--set", "solver.options.target_laps=200")
+    code, _, err = cli(
+        "run",
+        CONFIG,
+        "--out",
+        tmp_path,
+        "-q",
+        "--set",
+        "solver.rule_based=false",
+        "--set",
+        "solver.options.target_laps=200",
+    )
     assert code == 0, err
     job = json.loads((tmp_path / "results.json").read_text())["jobs"][0]
     end = job["endurance"]
@@ -129,8 +141,17 @@ def test_unreachable_endurance_target_reports_the_laps_reached(cli, tmp_path):
 
 
 def test_grid_sizes_can_be_changed(cli, tmp_path):
-    code, _, err = cli("run", CONFIG, "--out", tmp_path, "-q", "--set", "solver.soc_points=201",
-                       "--set", "solver.control_points=21")
+    code, _, err = cli(
+        "run",
+        CONFIG,
+        "--out",
+        tmp_path,
+        "-q",
+        "--set",
+        "solver.soc_points=201",
+        "--set",
+        "solver.control_points=21",
+    )
     assert code == 0, err
     job = json.loads((tmp_path / "results.json").read_text())["jobs"][0]
     assert job["status"] == "optimal" and job["dp_grid"] == [201, 21]
@@ -142,21 +163,32 @@ def test_rotating_mass_from_eq_2():
     # = (3.2 + 0.399475 + 14.38110) / 0.0961 = 17.980575 / 0.0961 = 187.10 kg
     by_hand = (3.2 + 0.399475 + 14.38110) / 0.0961
     assert by_hand == pytest.approx(187.1, abs=0.01)
-    veh = Vehicle(mass_kg=1200, aero={"kind": "drag_area", "drag_coefficient": 0.35,
-                                      "frontal_area_m2": 2.0},
-                  wheel_radius_m=0.31,
-                  rotating_inertia=Inertias(kind="inertias", wheels_kgm2=3.2, shaft_kgm2=0.05,
-                                            motor_kgm2=1.8, final_ratio=2.9, gear_ratio=1.0,
-                                            efficiency=0.95))
+    veh = Vehicle(
+        mass_kg=1200,
+        aero={"kind": "drag_area", "drag_coefficient": 0.35, "frontal_area_m2": 2.0},
+        wheel_radius_m=0.31,
+        rotating_inertia=Inertias(
+            kind="inertias",
+            wheels_kgm2=3.2,
+            shaft_kgm2=0.05,
+            motor_kgm2=1.8,
+            final_ratio=2.9,
+            gear_ratio=1.0,
+            efficiency=0.95,
+        ),
+    )
     assert veh.rotating_mass_kg() == pytest.approx(by_hand, rel=1e-6)
     # the paper rounds to 185 kg (Sec. 2.1); we keep eq. (2)'s value, 1.1 % more
     assert veh.rotating_mass_kg() / 185 - 1 == pytest.approx(0.0114, abs=0.001)
 
 
-@pytest.mark.parametrize("name, power, a, seconds", [
-    ("magny_cours_lap.csv", 90e3, 10.233, 152.5),  # paper Sec. 3.2: 4 laps in 610 s
-    ("magny_cours_lap_aggressive.csv", 117.7e3, 10.698, 145.0),  # Sec. 3.4: 4 laps in 580 s
-])
+@pytest.mark.parametrize(
+    "name, power, a, seconds",
+    [
+        ("magny_cours_lap.csv", 90e3, 10.233, 152.5),  # paper Sec. 3.2: 4 laps in 610 s
+        ("magny_cours_lap_aggressive.csv", 117.7e3, 10.698, 145.0),  # Sec. 3.4: 4 laps in 580 s
+    ],
+)
 def test_lap_file_is_the_built_lap(name, power, a, seconds):
     lap = load_cycle(str(ROOT / "cycles" / name))
     assert lap.duration_s == seconds
@@ -183,11 +215,25 @@ def test_aggressive_lap_final_soc_026_is_unattainable(cli, tmp_path):
     # SOC of 0.26 "turns out to be unattainable" (the paper reaches 0.14, "only 10 turns").
     lap = load_cycle(str(ROOT / "cycles" / "magny_cours_lap_aggressive.csv"))
     assert lap.duration_s == 145.0 and lap.distance_m == pytest.approx(4411, abs=2)
-    code, _, err = cli("run", CONFIG, "--out", tmp_path, "-q",
-                       "--set", "cycle.file=../cycles/magny_cours_lap_aggressive.csv",
-                       "--set", "components.battery.soc_initial=0.38",
-                       "--set", "solver.final_soc_min=0.14", "--set", "solver.final_soc_max=0.1405",
-                       "--set", "solver.rule_based=false", "--set", "solver.options.target_laps=10")
+    code, _, err = cli(
+        "run",
+        CONFIG,
+        "--out",
+        tmp_path,
+        "-q",
+        "--set",
+        "cycle.file=../cycles/magny_cours_lap_aggressive.csv",
+        "--set",
+        "components.battery.soc_initial=0.38",
+        "--set",
+        "solver.final_soc_min=0.14",
+        "--set",
+        "solver.final_soc_max=0.1405",
+        "--set",
+        "solver.rule_based=false",
+        "--set",
+        "solver.options.target_laps=10",
+    )
     assert code == 0, err
     job = json.loads((tmp_path / "results.json").read_text())["jobs"][0]
     assert job["status"] == "optimal", job.get("message")

@@ -38,8 +38,13 @@ def study_with(**top) -> str:
 
 def run_cli(*args, cwd: Path | None = None) -> tuple[int, str, str]:
     """``hevstudy ARGS`` in a fresh interpreter, killed after HANG_GUARD_S."""
-    done = subprocess.run([sys.executable, "-m", "hevstudy.cli.app", *map(str, args)],
-                          capture_output=True, text=True, timeout=HANG_GUARD_S, cwd=cwd)
+    done = subprocess.run(
+        [sys.executable, "-m", "hevstudy.cli.app", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=HANG_GUARD_S,
+        cwd=cwd,
+    )
     return done.returncode, done.stdout, done.stderr
 
 
@@ -57,6 +62,7 @@ def assert_bad_input(code: int, out: str, err: str, file: Path | str, *fragments
 # inputs that could hang: a subprocess with a hang guard
 # -------------------------------------------------------------------------------------------
 
+
 def billion_laughs() -> str:
     # 9 levels of 9 aliases each: 9^9 = 387 million strings once expanded
     lines = ["lol0: &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]"]
@@ -68,17 +74,34 @@ def billion_laughs() -> str:
 
 HANGS = [
     ("extends /dev/zero", "extends: /dev/zero\n", ["extends", "not a regular file"]),
-    ("cycle file /dev/urandom", study_with(cycle={"file": "/dev/urandom"}),
-     ["cycle.file", "not a regular file"]),
+    (
+        "cycle file /dev/urandom",
+        study_with(cycle={"file": "/dev/urandom"}),
+        ["cycle.file", "not a regular file"],
+    ),
     ("billion laughs", billion_laughs(), ["200000 values", "aliases expanded"]),
-    ("5000-deep lists", "name: x\nvehicle: " + "[" * 5000 + "]" * 5000 + "\n", ["nested more than 40"]),
-    ("5000-deep mappings", "name: x\nvehicle: " + "{a: " * 5000 + "1" + "}" * 5000 + "\n",
-     ["nested more than 40"]),
-    ("a grid of 1e9 values", study_with(sweep={"grid": {"prices.fuel_eur_per_l":
-                                                         {"start": 1, "stop": 2, "num": 10**9}}}),
-     ["sweep.grid.prices.fuel_eur_per_l.num", "limits.jobs = 1,000"]),
-    ("a billion repeats", study_with(cycle={"name": "nedc", "repeat": 10**9}),
-     ["cycle.repeat", "limits.cycle_samples = 200,000"]),
+    (
+        "5000-deep lists",
+        "name: x\nvehicle: " + "[" * 5000 + "]" * 5000 + "\n",
+        ["nested more than 40"],
+    ),
+    (
+        "5000-deep mappings",
+        "name: x\nvehicle: " + "{a: " * 5000 + "1" + "}" * 5000 + "\n",
+        ["nested more than 40"],
+    ),
+    (
+        "a grid of 1e9 values",
+        study_with(
+            sweep={"grid": {"prices.fuel_eur_per_l": {"start": 1, "stop": 2, "num": 10**9}}}
+        ),
+        ["sweep.grid.prices.fuel_eur_per_l.num", "limits.jobs = 1,000"],
+    ),
+    (
+        "a billion repeats",
+        study_with(cycle={"name": "nedc", "repeat": 10**9}),
+        ["cycle.repeat", "limits.cycle_samples = 200,000"],
+    ),
 ]
 
 
@@ -101,6 +124,7 @@ def test_run_refuses_the_same_without_writing(tmp_path):
 # malformed values: in-process
 # -------------------------------------------------------------------------------------------
 
+
 def edited(**changes) -> str:
     """GOOD with ``a__b=value`` changes applied, as YAML."""
     d = copy.deepcopy(GOOD)
@@ -116,42 +140,98 @@ def edited(**changes) -> str:
 BASE_TEXT = MIN.read_text()
 
 CASES = [
-    ("NaN mass", BASE_TEXT.replace("mass_kg: 1500", "mass_kg: .nan"),
-     ["vehicle.mass_kg", "not a finite number"]),
-    ("inf in a list", BASE_TEXT.replace("c0_kw: [2.0]", "c0_kw: [.inf]"),
-     ["components.egu.loss.c0_kw[0]", "not a finite number"]),
-    ("-inf in solver options", edited(solver={"options": {"reuse_compiled": float("-inf")}}),
-     ["solver.options.reuse_compiled", "not a finite number"]),
-    ("NaN in a sweep value", edited(sweep={"grid": {"prices.fuel_eur_per_l": [1.0, float("nan")]}}),
-     ["sweep.grid.prices.fuel_eur_per_l[1]", "not a finite number"]),
+    (
+        "NaN mass",
+        BASE_TEXT.replace("mass_kg: 1500", "mass_kg: .nan"),
+        ["vehicle.mass_kg", "not a finite number"],
+    ),
+    (
+        "inf in a list",
+        BASE_TEXT.replace("c0_kw: [2.0]", "c0_kw: [.inf]"),
+        ["components.egu.loss.c0_kw[0]", "not a finite number"],
+    ),
+    (
+        "-inf in solver options",
+        edited(solver={"options": {"reuse_compiled": float("-inf")}}),
+        ["solver.options.reuse_compiled", "not a finite number"],
+    ),
+    (
+        "NaN in a sweep value",
+        edited(sweep={"grid": {"prices.fuel_eur_per_l": [1.0, float("nan")]}}),
+        ["sweep.grid.prices.fuel_eur_per_l[1]", "not a finite number"],
+    ),
     ("self-referencing alias", "name: &n [*n]\n", ["self-referencing alias", "line 1"]),
-    ("5000-digit integer", BASE_TEXT.replace("mass_kg: 1500", "mass_kg: " + "9" * 5000),
-     ["5000 characters", "line 6"]),
-    ("30-digit integer", BASE_TEXT.replace("mass_kg: 1500", "mass_kg: " + "9" * 30),
-     ["vehicle.mass_kg", "too large"]),
+    (
+        "5000-digit integer",
+        BASE_TEXT.replace("mass_kg: 1500", "mass_kg: " + "9" * 5000),
+        ["5000 characters", "line 6"],
+    ),
+    (
+        "30-digit integer",
+        BASE_TEXT.replace("mass_kg: 1500", "mass_kg: " + "9" * 30),
+        ["vehicle.mass_kg", "too large"],
+    ),
     ("empty list of sweeps", BASE_TEXT + "sweep: []\n", ["sweep", "no job"]),
-    ("5000-character name", BASE_TEXT.replace("name: tiny-series", "name: " + "x" * 5000),
-     ["name", "at most 120 characters", "(5000 characters)"]),
+    (
+        "5000-character name",
+        BASE_TEXT.replace("name: tiny-series", "name: " + "x" * 5000),
+        ["name", "at most 120 characters", "(5000 characters)"],
+    ),
     ("study named ..", BASE_TEXT.replace("name: tiny-series", "name: '..'"), ["name", "'..'"]),
-    ("study name with /", BASE_TEXT.replace("name: tiny-series", "name: ../../etc/x"), ["name", "'/'"]),
-    ("heating value in kJ/kg", edited(prices={"fuel_lhv_mj_per_kg": 42800}),
-     ["prices.fuel_lhv_mj_per_kg", "[10, 150] MJ/kg"]),
-    ("efficiency in percent", edited(components__final_drive__efficiency=97),
-     ["components.final_drive.efficiency", "(0, 1]"]),
-    ("fuel density in kg/m^3", edited(prices={"fuel_density_kg_per_l": 832}),
-     ["prices.fuel_density_kg_per_l", "[0.02, 2] kg/L"]),
-    ("wheel radius in mm", edited(vehicle__wheel_radius_m=300), ["vehicle.wheel_radius_m", "[0.05, 3] m"]),
+    (
+        "study name with /",
+        BASE_TEXT.replace("name: tiny-series", "name: ../../etc/x"),
+        ["name", "'/'"],
+    ),
+    (
+        "heating value in kJ/kg",
+        edited(prices={"fuel_lhv_mj_per_kg": 42800}),
+        ["prices.fuel_lhv_mj_per_kg", "[10, 150] MJ/kg"],
+    ),
+    (
+        "efficiency in percent",
+        edited(components__final_drive__efficiency=97),
+        ["components.final_drive.efficiency", "(0, 1]"],
+    ),
+    (
+        "fuel density in kg/m^3",
+        edited(prices={"fuel_density_kg_per_l": 832}),
+        ["prices.fuel_density_kg_per_l", "[0.02, 2] kg/L"],
+    ),
+    (
+        "wheel radius in mm",
+        edited(vehicle__wheel_radius_m=300),
+        ["vehicle.wheel_radius_m", "[0.05, 3] m"],
+    ),
     ("mass in g", edited(vehicle__mass_kg=1.5e6), ["vehicle.mass_kg", "(0, 100000] kg"]),
-    ("unknown convex option", edited(solver={"options": {"reuse_compile": False}}),
-     ["solver.options.reuse_compile", "unknown option", "reuse_compiled"]),
-    ("unknown DP formulation", edited(method="dp", solver={"formulation": "series"}),
-     ["solver.formulation", "'dpm_parallel', 'p2' or 'series_racing'"]),
-    ("cycle grid too long", edited(cycle={"name": "nedc", "repeat": 2}, limits={"cycle_samples": 2000}),
-     ["cycle.repeat", "2,359", "limits.cycle_samples = 2,000"]),
-    ("too many jobs", edited(sweep={"grid": {"prices.fuel_eur_per_l": [1.0, 1.5, 2.0],
-                                             "prices.electricity_eur_per_kwh": [0.1, 0.2]}},
-                             limits={"jobs": 5}),
-     ["sweep", "number of jobs would be 6", "limits.jobs = 5"]),
+    (
+        "unknown convex option",
+        edited(solver={"options": {"reuse_compile": False}}),
+        ["solver.options.reuse_compile", "unknown option", "reuse_compiled"],
+    ),
+    (
+        "unknown DP formulation",
+        edited(method="dp", solver={"formulation": "series"}),
+        ["solver.formulation", "'dpm_parallel', 'p2' or 'series_racing'"],
+    ),
+    (
+        "cycle grid too long",
+        edited(cycle={"name": "nedc", "repeat": 2}, limits={"cycle_samples": 2000}),
+        ["cycle.repeat", "2,359", "limits.cycle_samples = 2,000"],
+    ),
+    (
+        "too many jobs",
+        edited(
+            sweep={
+                "grid": {
+                    "prices.fuel_eur_per_l": [1.0, 1.5, 2.0],
+                    "prices.electricity_eur_per_kwh": [0.1, 0.2],
+                }
+            },
+            limits={"jobs": 5},
+        ),
+        ["sweep", "number of jobs would be 6", "limits.jobs = 5"],
+    ),
 ]
 
 
@@ -166,15 +246,21 @@ def test_hostile_input(cli, tmp_path, case):
 def test_nan_in_an_override(cli):
     code, _out, err = cli("validate", MIN, "--set", "prices.fuel_eur_per_l=.nan")
     assert code == 2 and "prices.fuel_eur_per_l" in err and "not a finite number" in err
-    code, _out, err = cli("validate", MIN, "--set", "solver.options=" + "{a: " * 100 + "1" + "}" * 100)
+    code, _out, err = cli(
+        "validate", MIN, "--set", "solver.options=" + "{a: " * 100 + "1" + "}" * 100
+    )
     assert code == 2 and "nested more than 40" in err and "Traceback" not in err
 
 
 def test_a_limit_can_be_raised(cli):
     # 2 x NEDC = 2 x 1179 + 1 = 2359 samples (concatenate shares the joint sample)
-    code, _, err = cli("validate", MIN, "--set", "cycle.repeat=2", "--set", "limits.cycle_samples=2000")
+    code, _, err = cli(
+        "validate", MIN, "--set", "cycle.repeat=2", "--set", "limits.cycle_samples=2000"
+    )
     assert code == 2 and "2,359" in err
-    code, _, err = cli("validate", MIN, "--set", "cycle.repeat=2", "--set", "limits.cycle_samples=2359")
+    code, _, err = cli(
+        "validate", MIN, "--set", "cycle.repeat=2", "--set", "limits.cycle_samples=2359"
+    )
     assert code == 0, err
 
 
@@ -185,7 +271,10 @@ def test_a_study_named_dotdot_writes_nothing(cli, tmp_path, monkeypatch):
     monkeypatch.chdir(work)
     code, out, err = cli("run", f)
     assert_bad_input(code, out, err, f, "name")
-    assert list(work.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["study.yaml", "work"]
+    assert list(work.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == [
+        "study.yaml",
+        "work",
+    ]
 
 
 def test_cycle_file_error_names_the_study_and_quotes_little(cli, tmp_path):
@@ -201,6 +290,7 @@ def test_cycle_file_error_names_the_study_and_quotes_little(cli, tmp_path):
 # validate checks what run checks before solving
 # -------------------------------------------------------------------------------------------
 
+
 def test_validate_builds_the_solver_input_of_every_job(cli, tmp_path):
     # the second job's downshift speed passes the gearbox schema (below the 2500 rpm upshift)
     # but breaks the hysteresis of the first gear pair, found only when its gear schedule is
@@ -208,12 +298,20 @@ def test_validate_builds_the_solver_input_of_every_job(cli, tmp_path):
     # shift up from 1st, 2500 rpm / 3.6 (configs/phev_parallel.yaml's ratios). validate must
     # build every job's Problem, not only the first's.
     cfg = ROOT / "configs" / "phev_parallel.yaml"
-    study = {"extends": str(cfg),
-             "sweep": {"grid": {"components.gearbox.downshift_speed_rpm": [1200.0, 2000.0]}}}
+    study = {
+        "extends": str(cfg),
+        "sweep": {"grid": {"components.gearbox.downshift_speed_rpm": [1200.0, 2000.0]}},
+    }
     f = write(tmp_path, "study.yaml", yaml.safe_dump(study))
     code, out, err = cli("validate", f)
-    assert_bad_input(code, out, err, f, "components.gearbox.downshift_speed_rpm",
-                     "[job downshift_speed_rpm=2000, method convex]")
+    assert_bad_input(
+        code,
+        out,
+        err,
+        f,
+        "components.gearbox.downshift_speed_rpm",
+        "[job downshift_speed_rpm=2000, method convex]",
+    )
 
 
 def test_validate_refuses_what_run_would(cli, tmp_path):
@@ -235,19 +333,31 @@ def test_dp_grid_is_bounded_and_the_bound_can_be_raised(cli):
     dpm = ROOT / "configs" / "dpm_parallel_hev_jn1015.yaml"
     # JN 10-15 has 661 stages here; control_points 201 (odd); 1e5 x 201 x 661 = 1.33e10 > 1e9
     code, out, err = cli("validate", dpm, "--set", "solver.soc_points=100000")
-    assert_bad_input(code, out, err, dpm, "solver.soc_points", "13,286,100,000", "limits.dp_grid_points")
+    assert_bad_input(
+        code, out, err, dpm, "solver.soc_points", "13,286,100,000", "limits.dp_grid_points"
+    )
     # memory: (661 + 1) x 1e5 x 8 B = 530 MB of cost-to-go + 661 x 201 x 128 B = 17 MB: 547 MB
-    code, out, err = cli("validate", dpm, "--set", "solver.soc_points=100000",
-                         "--set", "limits.dp_grid_points=2e10", "--set", "limits.dp_memory_mb=500")
+    code, out, err = cli(
+        "validate",
+        dpm,
+        "--set",
+        "solver.soc_points=100000",
+        "--set",
+        "limits.dp_grid_points=2e10",
+        "--set",
+        "limits.dp_memory_mb=500",
+    )
     assert_bad_input(code, out, err, dpm, "limits.dp_memory_mb = 500", "547")
-    code, out, err = cli("validate", dpm, "--set", "solver.soc_points=100000",
-                         "--set", "limits.dp_grid_points=2e10")
+    code, out, err = cli(
+        "validate", dpm, "--set", "solver.soc_points=100000", "--set", "limits.dp_grid_points=2e10"
+    )
     assert code == 0, err
 
 
 # -------------------------------------------------------------------------------------------
 # solver.options: the typed defaults are the adapters' own
 # -------------------------------------------------------------------------------------------
+
 
 def _study_and_cycle(cfg: str, drop_options: bool = True):
     from hevstudy.planner.jobs import expand
@@ -277,26 +387,53 @@ def test_typed_option_defaults_are_what_the_adapters_use():
     assert dpm_parallel_params(study, cycle).penalty == DpmParallelOptions().penalty_kg
     study, cycle = _study_and_cycle("p2_hev_nedc_dp.yaml")
     p, d = p2_params(study, cycle), P2Options()
-    assert (p.u_min, p.penalty_g, p.final_soc_tolerance) == (d.split_min, d.penalty_g, d.final_soc_tolerance)
+    assert (p.u_min, p.penalty_g, p.final_soc_tolerance) == (
+        d.split_min,
+        d.penalty_g,
+        d.final_soc_tolerance,
+    )
     study, cycle = _study_and_cycle("series_racing_dp.yaml")
     p, d = series_racing_params(study, cycle), SeriesRacingOptions()
-    assert (p.penalty_g, p.final_soc_tolerance, p.rule_kind) == (d.penalty_g, d.final_soc_tolerance, d.rule_kind)
+    assert (p.penalty_g, p.final_soc_tolerance, p.rule_kind) == (
+        d.penalty_g,
+        d.final_soc_tolerance,
+        d.rule_kind,
+    )
     assert p.battery_soc.size == d.ocv_table_points
-    assert p.laps == study.cycle.repeat and p.target_laps is None  # the documented 'omitted' meanings
+    assert (
+        p.laps == study.cycle.repeat and p.target_laps is None
+    )  # the documented 'omitted' meanings
     bat = study.components["battery"]
     assert (p.endurance_soc_floor, p.endurance_soc_start) == (bat.soc_min, bat.soc_max)
     pf, r = rules.make_controller("power_follower", {}), PowerFollowerRule()
     assert (pf.p_idle_W, pf.p_full_W, pf.p_high_W, pf.p_regen_W, pf.k_soc_W, pf.soc_ref) == (
-        r.p_idle_kw * 1e3, r.p_full_kw * 1e3, r.p_high_kw * 1e3, r.p_regen_kw * 1e3, r.k_soc_kw * 1e3, r.soc_ref)
+        r.p_idle_kw * 1e3,
+        r.p_full_kw * 1e3,
+        r.p_high_kw * 1e3,
+        r.p_regen_kw * 1e3,
+        r.k_soc_kw * 1e3,
+        r.soc_ref,
+    )
     th, t = rules.make_controller("thermostat", {}), ThermostatRule()
     assert (th.soc_low, th.soc_high, th.power_W) == (t.soc_low, t.soc_high, t.power_kw * 1e3)
 
 
-@pytest.mark.parametrize("cfg, key, fragment", [
-    ("dpm_parallel_hev_jn1015.yaml", "penalty_kgg", "accepted: penalty_kg"),
-    ("p2_hev_nedc_dp.yaml", "penalty_kg", "accepted: split_min, penalty_g, final_soc_tolerance"),
-    ("series_racing_dp.yaml", "rule.p_idel_kw", "unknown setting 'p_idel_kw' of the power_follower rule"),
-])
+@pytest.mark.parametrize(
+    "cfg, key, fragment",
+    [
+        ("dpm_parallel_hev_jn1015.yaml", "penalty_kgg", "accepted: penalty_kg"),
+        (
+            "p2_hev_nedc_dp.yaml",
+            "penalty_kg",
+            "accepted: split_min, penalty_g, final_soc_tolerance",
+        ),
+        (
+            "series_racing_dp.yaml",
+            "rule.p_idel_kw",
+            "unknown setting 'p_idel_kw' of the power_follower rule",
+        ),
+    ],
+)
 def test_unknown_dp_option(cli, cfg, key, fragment):
     path = ROOT / "configs" / cfg
     code, out, err = cli("validate", path, "--set", f"solver.options.{key}=5")

@@ -74,7 +74,7 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
         stack.append(node)
         for nxt in sorted(graph.get(node, ())):
             if state.get(nxt) == 1:
-                return stack[stack.index(nxt):] + [nxt]
+                return stack[stack.index(nxt) :] + [nxt]
             if nxt not in state:
                 found = visit(nxt)
                 if found:
@@ -105,8 +105,13 @@ def test_methods_keep_to_their_layers():
     g = package_graph()
     assert "hevstudy.dp" not in g["hevstudy.convex"], "convex imports dp"
     assert "hevstudy.convex" not in g["hevstudy.dp"], "dp imports convex"
-    for neutral in ("hevstudy.powertrain", "hevstudy.physics", "hevstudy.schemas",
-                    "hevstudy.cycles", "hevstudy.results"):
+    for neutral in (
+        "hevstudy.powertrain",
+        "hevstudy.physics",
+        "hevstudy.schemas",
+        "hevstudy.cycles",
+        "hevstudy.results",
+    ):
         assert not {"hevstudy.convex", "hevstudy.dp"} & g[neutral], f"{neutral} imports a solver"
 
 

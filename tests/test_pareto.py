@@ -21,22 +21,33 @@ def test_duplicates_and_single_point():
 
 
 def _rec(name, comp, op, **params):
-    return {"id": name, "name": name, "method": "convex", "status": "optimal", "params": params,
-            "costs_eur_per_100km": {"component": comp, "operational": op, "total": comp + op}}
+    return {
+        "id": name,
+        "name": name,
+        "method": "convex",
+        "status": "optimal",
+        "params": params,
+        "costs_eur_per_100km": {"component": comp, "operational": op, "total": comp + op},
+    }
 
 
 def test_pareto_table_marks_dominated_per_group():
-    recs = [_rec("a", 1, 5, **{"prices.component_cost_weight": 1.0, "performance.alpha_p": 1}),
-            _rec("b", 2, 3, **{"prices.component_cost_weight": 2.0, "performance.alpha_p": 1}),
-            _rec("c", 3, 4, **{"prices.component_cost_weight": 3.0, "performance.alpha_p": 1}),
-            _rec("d", 9, 9, **{"prices.component_cost_weight": 1.0, "performance.alpha_p": 2})]
+    recs = [
+        _rec("a", 1, 5, **{"prices.component_cost_weight": 1.0, "performance.alpha_p": 1}),
+        _rec("b", 2, 3, **{"prices.component_cost_weight": 2.0, "performance.alpha_p": 1}),
+        _rec("c", 3, 4, **{"prices.component_cost_weight": 3.0, "performance.alpha_p": 1}),
+        _rec("d", 9, 9, **{"prices.component_cost_weight": 1.0, "performance.alpha_p": 2}),
+    ]
     t = pareto(recs)
     marks = {row[1]: row[-1] for row in t.rows}
     assert marks == {"a": "", "b": "", "c": "dominated", "d": ""}  # d is alone in its alpha_p group
 
 
 def test_cost_versus_marks_minimum():
-    recs = [_rec(f"e{e}", e, 10 - e if e < 4 else e, **{"components.battery.scale": float(e)}) for e in (1, 2, 3, 4)]
+    recs = [
+        _rec(f"e{e}", e, 10 - e if e < 4 else e, **{"components.battery.scale": float(e)})
+        for e in (1, 2, 3, 4)
+    ]
     # totals: 10, 10, 10, 8 -> minimum at 4
     t = cost_versus(recs, "components.battery.scale")
     assert t.rows[-1][1] == "8.00*"

@@ -86,11 +86,19 @@ def test_parking_length_does_not_change_the_answer(overnight):
     d_plug_wh = (short.extra["plug_kwh"] - long_.extra["plug_kwh"]) * 1e3
     assert 0.0 < d_plug_wh < 2.0
     for key in ("operational", "component", "total"):
-        assert short.costs_eur_per_100km[key] == pytest.approx(long_.costs_eur_per_100km[key], rel=5e-4)
-    assert short.electricity_kwh_per_100km == pytest.approx(long_.electricity_kwh_per_100km, rel=5e-4)
+        assert short.costs_eur_per_100km[key] == pytest.approx(
+            long_.costs_eur_per_100km[key], rel=5e-4
+        )
+    assert short.electricity_kwh_per_100km == pytest.approx(
+        long_.electricity_kwh_per_100km, rel=5e-4
+    )
     assert short.fuel_l_per_100km == pytest.approx(long_.fuel_l_per_100km, rel=1e-4, abs=1e-6)
-    assert short.extra["equivalent_aer_km"] == pytest.approx(long_.extra["equivalent_aer_km"], rel=1e-5)
-    assert short.sizes["battery"]["energy_kwh"] == pytest.approx(long_.sizes["battery"]["energy_kwh"], rel=1e-5)
+    assert short.extra["equivalent_aer_km"] == pytest.approx(
+        long_.extra["equivalent_aer_km"], rel=1e-5
+    )
+    assert short.sizes["battery"]["energy_kwh"] == pytest.approx(
+        long_.sizes["battery"]["energy_kwh"], rel=1e-5
+    )
     # the issue's figure: about 11.1 kWh/100 km once the parked motor no longer loses energy
     # (13.99 before, 1.32 of 6.62 kWh per day being motor loss while parked)
     assert long_.electricity_kwh_per_100km < 12.0
@@ -108,14 +116,21 @@ def test_auxiliary_load_while_parked_is_a_choice():
     parked_h = 50_400 / 3600.0
     assert plug_on - plug_off == pytest.approx(parked_h * 1.0 / 0.95, rel=2e-3)
     assert on.fuel_l_per_100km == pytest.approx(off.fuel_l_per_100km, rel=1e-4, abs=1e-6)
-    assert on.sizes["battery"]["energy_kwh"] == pytest.approx(off.sizes["battery"]["energy_kwh"], rel=1e-4)
+    assert on.sizes["battery"]["energy_kwh"] == pytest.approx(
+        off.sizes["battery"]["energy_kwh"], rel=1e-4
+    )
 
 
 def test_parking_listed_out_of_time_order_is_still_parked():
     """Two parkings given latest first (the second inserted before the first): both are parked,
     7,200 + 43,200 s (found in review: the first's recorded start did not move)."""
-    st = load_study(PHEV, ["charging.mode=none",
-                           "cycle.parking=[{at_s: 3600, duration_s: 43200}, {at_s: 1800, duration_s: 7200}]"])
+    st = load_study(
+        PHEV,
+        [
+            "charging.mode=none",
+            "cycle.parking=[{at_s: 3600, duration_s: 43200}, {at_s: 1800, duration_s: 7200}]",
+        ],
+    )
     cyc = mission_cycle(st, PHEV.parent)
     parked = parked_intervals(cyc)
     assert float(np.diff(cyc.time_s)[parked].sum()) == pytest.approx(50_400)

@@ -33,14 +33,16 @@ def test_dissipation_is_n_r_i_squared():
     # eq. (16): P_d = n R i^2 with i = P_s / (n u); 100 cells at u = 3.7 V, R = 1 mOhm, 37 kW:
     # i = 100 A, P_d = 100 * 1e-3 * 100^2 = 1000 W
     u0, C, n = 3.7, np.inf, 100.0
-    d = bf.dissipation_w(37e3, 0.0, scale=1.0, n_cells=n, u0_v=u0, capacitance_f=C,
-                         resistance_ohm=1e-3)
+    d = bf.dissipation_w(
+        37e3, 0.0, scale=1.0, n_cells=n, u0_v=u0, capacitance_f=C, resistance_ohm=1e-3
+    )
     assert d == pytest.approx(1000.0)
     i = bf.cell_current_a(37e3, 0.0, scale=1.0, n_cells=n, u0_v=u0, capacitance_f=C)
     assert i == pytest.approx(100.0)
     # scaled pack (eq. 18): twice the cells at twice the power lose twice as much
-    d2 = bf.dissipation_w(74e3, 0.0, scale=2.0, n_cells=n, u0_v=u0, capacitance_f=C,
-                          resistance_ohm=1e-3)
+    d2 = bf.dissipation_w(
+        74e3, 0.0, scale=2.0, n_cells=n, u0_v=u0, capacitance_f=C, resistance_ohm=1e-3
+    )
     assert d2 == pytest.approx(2000.0)
 
 
@@ -60,8 +62,9 @@ def test_asymmetric_current_limit_is_n_i_u():
     s, n0, u0, C = 2.0, 100.0, 3.4, 270_000.0
     e_cell = float(bf.cell_energy_from_charge(81_000.0, u0, C))
     E = s * n0 * e_cell
-    lo, hi = bf.power_limits_from_current_w(E, scale=s, n_cells=n0, u0_v=u0, capacitance_f=C,
-                                            i_min_a=-50.0, i_max_a=150.0)
+    lo, hi = bf.power_limits_from_current_w(
+        E, scale=s, n_cells=n0, u0_v=u0, capacitance_f=C, i_min_a=-50.0, i_max_a=150.0
+    )
     u = float(bf.voltage_from_cell_energy(e_cell, u0, C))
     assert hi == pytest.approx(s * n0 * 150.0 * u)
     assert lo == pytest.approx(-s * n0 * 50.0 * u)

@@ -28,14 +28,16 @@ def test_perspective_scales_power_and_loss_together():
 
 def test_interpolation_is_linear_between_grid_speeds_and_held_outside():
     grid = np.array([0.0, 100.0])
-    a0, a1, a2 = interpolate_coefficients(grid, [0.0, 1000.0], [0.0, 0.1], [1e-6, 3e-6],
-                                          np.array([-10.0, 25.0, 200.0]))
+    a0, a1, a2 = interpolate_coefficients(
+        grid, [0.0, 1000.0], [0.0, 0.1], [1e-6, 3e-6], np.array([-10.0, 25.0, 200.0])
+    )
     # at 25 rad/s a quarter of the way: 250 W, 0.025, 1.5e-6; outside: end values
     assert np.allclose(a0, [0.0, 250.0, 1000.0])
     assert np.allclose(a1, [0.0, 0.025, 0.1])
     assert np.allclose(a2, [1e-6, 1.5e-6, 3e-6])
-    m = QuadraticLossMap(grid, np.array([0.0, 1000.0]), np.array([0.0, 0.1]),
-                         np.array([1e-6, 3e-6]))
+    m = QuadraticLossMap(
+        grid, np.array([0.0, 1000.0]), np.array([0.0, 0.1]), np.array([1e-6, 3e-6])
+    )
     assert m.loss_w(np.array([1e3]), np.array([25.0]))[0] == pytest.approx(250 + 25 + 1.5)
 
 
@@ -84,5 +86,6 @@ def test_willans_line_and_its_quadratic_form_agree():
 
 def test_power_limit_envelope():
     # min(T_max w, P_max): 2400 N m x 50 rad/s = 120 kW below base speed, 200 kW above
-    assert np.allclose(power_limits_from_torque(np.array([50.0, 200.0]), 2400.0, 200e3),
-                       [120e3, 200e3])
+    assert np.allclose(
+        power_limits_from_torque(np.array([50.0, 200.0]), 2400.0, 200e3), [120e3, 200e3]
+    )

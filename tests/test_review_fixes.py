@@ -35,7 +35,9 @@ def small_phev(tmp_path: Path, **extra) -> Path:
 def test_fixed_component_mass_counted_once():
     # 1400 kg body + 50 kg battery + 20 kg motor fixed + the per-scale masses at scale 1:
     # engine 1.5 x 65, motor 1.0 x 35, battery 20 cells x 1.07 kg x 1.15 (configs/phev_parallel.yaml)
-    study = load_study(PHEV, ["components.battery.mass_fixed_kg=50", "components.motor.mass_fixed_kg=20"])
+    study = load_study(
+        PHEV, ["components.battery.mass_fixed_kg=50", "components.motor.mass_fixed_kg=20"]
+    )
     prob, _ = study_problem(study, mission_cycle(study, PHEV.parent))
     expected = 1400 + 50 + 20 + 1.5 * 65 + 1.0 * 35 + 20 * 1.07 * 1.15
     from hevstudy.convex.build import mass_expression
@@ -52,7 +54,16 @@ def test_fixed_component_mass_counted_once():
 
 
 def test_neutral_in_a_gear_column_holds_the_gear():
-    assert hold_gear_through_neutral(np.array([0, 0, 2, 3, 0, 0, 4, 0])).tolist() == [2, 2, 2, 3, 3, 3, 4, 4]
+    assert hold_gear_through_neutral(np.array([0, 0, 2, 3, 0, 0, 4, 0])).tolist() == [
+        2,
+        2,
+        2,
+        3,
+        3,
+        3,
+        4,
+        4,
+    ]
 
 
 def test_clutch_slip_limits_power_below_idle():
@@ -82,11 +93,21 @@ def test_renamed_scenario_shows_under_its_new_name(cli, tmp_path):
 
 def test_close_values_are_not_merged_in_report_columns():
     def rec(i, rate, scale, total):
-        return {"id": str(i), "name": str(i), "method": "convex", "status": "optimal",
-                "params": {"prices.interest_rate": rate, "components.battery.scale": scale},
-                "costs_eur_per_100km": {"component": 1.0, "operational": total - 1.0, "total": total}}
+        return {
+            "id": str(i),
+            "name": str(i),
+            "method": "convex",
+            "status": "optimal",
+            "params": {"prices.interest_rate": rate, "components.battery.scale": scale},
+            "costs_eur_per_100km": {"component": 1.0, "operational": total - 1.0, "total": total},
+        }
 
-    recs = [rec(0, 0.051, 1.0, 5.0), rec(1, 0.051, 2.0, 4.0), rec(2, 0.054, 1.0, 3.0), rec(3, 0.054, 2.0, 6.0)]
+    recs = [
+        rec(0, 0.051, 1.0, 5.0),
+        rec(1, 0.051, 2.0, 4.0),
+        rec(2, 0.054, 1.0, 3.0),
+        rec(3, 0.054, 2.0, 6.0),
+    ]
     t = cost_versus(recs, "components.battery.scale")
     assert t.columns[1:] == ["interest_rate=0.051", "interest_rate=0.054"]
     assert t.rows == [[1.0, 5.0, "3.00*"], [2.0, "4.00*", 6.0]]

@@ -61,8 +61,14 @@ def test_merged_standstill_steps_are_at_most_max_dt():
     """
     n = 22
     v = np.array([5.0] + [0.0] * 20 + [5.0])
-    c = Cycle(name="x", time_s=np.arange(n, dtype=float), speed_mps=v, grade=np.zeros(n),
-              stop=v == 0, charging=np.zeros(n, bool))
+    c = Cycle(
+        name="x",
+        time_s=np.arange(n, dtype=float),
+        speed_mps=v,
+        grade=np.zeros(n),
+        stop=v == 0,
+        charging=np.zeros(n, bool),
+    )
     out = coarsen_standstill(c, 2.5)
     assert out.distance_m == pytest.approx(c.distance_m)
     assert float(np.diff(out.time_s).max()) <= 2.5
@@ -80,14 +86,15 @@ def test_performance_segment_keeps_the_cycle_step_after_merging():
     from hevstudy.schemas.load import load_study
 
     base = [
-        "cycle.name=nedc", "cycle.repeat=2",
+        "cycle.name=nedc",
+        "cycle.repeat=2",
         "cycle.parking=[{at_s: 1180, duration_s: 7200, charging: false, dt_s: 1}]",
         "performance={accel_speed_kmh: [0, 100], accel_mps2: [2.0, 2.0], top_speed_kmh: 100}",
     ]
 
     def perf_steps(overrides):
         c = mission_cycle(load_study(DATA / "series_min.yaml", overrides), DATA)
-        return np.diff(c.time_s[c.meta["performance_start_index"]:])
+        return np.diff(c.time_s[c.meta["performance_start_index"] :])
 
     plain = perf_steps(base)
     merged = perf_steps(base + ["cycle.standstill_max_dt_s=2"])

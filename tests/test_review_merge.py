@@ -37,7 +37,8 @@ def test_setup_is_merged_and_exact(full_and_auto):
     assert "standstill_merge" not in full.extra
     assert auto.extra["standstill_merge"]["exact"] is True
     assert auto.costs_eur_per_100km["total"] == pytest.approx(
-        full.costs_eur_per_100km["total"], rel=1e-6)
+        full.costs_eur_per_100km["total"], rel=1e-6
+    )
     np.testing.assert_array_equal(auto.trajectories["engine_on"], full.trajectories["engine_on"])
     assert auto.extra["engine_starts"] == full.extra["engine_starts"]
 
@@ -51,7 +52,8 @@ def test_engine_on_fraction_is_that_of_the_cycle_grid(full_and_auto):
     assert on_share == pytest.approx(full.extra["engine_on_fraction"], rel=1e-9)
     # the record's field must not depend on whether standstills were merged
     assert auto.extra["engine_on_fraction"] == pytest.approx(
-        full.extra["engine_on_fraction"], rel=1e-6)
+        full.extra["engine_on_fraction"], rel=1e-6
+    )
 
 
 PARKED = [
@@ -71,6 +73,8 @@ def test_engine_on_fraction_with_a_parking_period():
     auto = _solve(PARKED)
     assert auto.extra["standstill_merge"]["exact"] is True
     assert auto.costs_eur_per_100km["total"] == pytest.approx(
-        full.costs_eur_per_100km["total"], rel=1e-6)
+        full.costs_eur_per_100km["total"], rel=1e-6
+    )
     assert auto.extra["engine_on_fraction"] == pytest.approx(
-        full.extra["engine_on_fraction"], rel=1e-6)
+        full.extra["engine_on_fraction"], rel=1e-6
+    )

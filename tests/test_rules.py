@@ -11,8 +11,14 @@ GRID = np.arange(0.0, 50e3 + 1, 5e3)  # the EGU operating line in 5 kW steps
 
 
 def _battery(**kw) -> rules.SeriesBattery:
-    args = dict(soc=np.array([0.0, 1.0]), voc_V=np.array([480.0, 530.0]), r_ohm=0.15,
-                capacity_As=37.77 * 3600, soc_min=0.09, soc_max=0.9)
+    args = dict(
+        soc=np.array([0.0, 1.0]),
+        voc_V=np.array([480.0, 530.0]),
+        r_ohm=0.15,
+        capacity_As=37.77 * 3600,
+        soc_min=0.09,
+        soc_max=0.9,
+    )
     args.update(kw)
     return rules.SeriesBattery(**args)
 
@@ -99,13 +105,15 @@ def test_limits_keep_soc_in_its_window():
     # full battery and a regeneration nothing can absorb (the request is fixed, as in the DP):
     # the run is flagged, not silently accepted
     p = np.full(2000, -40e3)
-    run = rules.simulate_series(p, 1.0, 0.85, _battery(),
-                                rules.Thermostat(soc_low=0.95, soc_high=1.0), GRID)
+    run = rules.simulate_series(
+        p, 1.0, 0.85, _battery(), rules.Thermostat(soc_low=0.95, soc_high=1.0), GRID
+    )
     assert not run.feasible[0]
     # while the EGU can still be backed off, it is: a charging wish stops at soc_max
     p = np.full(2000, 10e3)
-    run = rules.simulate_series(p, 1.0, 0.85, _battery(),
-                                rules.Thermostat(soc_low=0.95, soc_high=1.0, power_W=50e3), GRID)
+    run = rules.simulate_series(
+        p, 1.0, 0.85, _battery(), rules.Thermostat(soc_low=0.95, soc_high=1.0, power_W=50e3), GRID
+    )
     assert run.feasible[0] and run.soc[0].max() <= 0.9 + 1e-12
 
 

@@ -55,17 +55,49 @@ def test_schemas_are_frozen():
     "model, data",
     [
         (Engine, {"type": "engine", "max_power_kw": 65, "loss": QUAD, "idle_speed_rpm": 850}),
-        (ElectricMachine, {"type": "electric_machine", "max_power_kw": 35, "loss": QUAD,
-                           "limits": {"speed_rpm": [0, 3000, 9000], "max_torque_nm": [200, 200, 60]}}),
-        (EngineGenerator, {"type": "egu", "max_power_kw": 150, "loss": QUAD, "scale": {"min": 0.5, "max": 2}}),
+        (
+            ElectricMachine,
+            {
+                "type": "electric_machine",
+                "max_power_kw": 35,
+                "loss": QUAD,
+                "limits": {"speed_rpm": [0, 3000, 9000], "max_torque_nm": [200, 200, 60]},
+            },
+        ),
+        (
+            EngineGenerator,
+            {"type": "egu", "max_power_kw": 150, "loss": QUAD, "scale": {"min": 0.5, "max": 2}},
+        ),
         (Gearbox, {"type": "gearbox", "ratios": [3.5, 2.0, 1.3, 1.0, 0.8], "efficiency": 0.97}),
         (FinalDrive, {"type": "final_drive", "ratio": 4.1}),
-        (Battery, {"type": "battery", "cells_series": 10,
-                   "cell": {"kind": "affine", "u0_v": 3.3, "capacitance_f": 30000, "capacity_ah": 45,
-                            "resistance_ohm": 0.001}}),
-        (Supercapacitor, {"type": "supercapacitor", "cells_series": 100,
-                          "cell": {"kind": "affine", "u0_v": 0, "capacitance_f": 2000, "capacity_ah": 1.5,
-                                   "resistance_ohm": 0.00035}}),
+        (
+            Battery,
+            {
+                "type": "battery",
+                "cells_series": 10,
+                "cell": {
+                    "kind": "affine",
+                    "u0_v": 3.3,
+                    "capacitance_f": 30000,
+                    "capacity_ah": 45,
+                    "resistance_ohm": 0.001,
+                },
+            },
+        ),
+        (
+            Supercapacitor,
+            {
+                "type": "supercapacitor",
+                "cells_series": 100,
+                "cell": {
+                    "kind": "affine",
+                    "u0_v": 0,
+                    "capacitance_f": 2000,
+                    "capacity_ah": 1.5,
+                    "resistance_ohm": 0.00035,
+                },
+            },
+        ),
         (Charger, {"type": "charger", "power_kw": 200, "efficiency": 0.92, "cost_eur_per_kw": 100}),
     ],
 )
@@ -89,14 +121,22 @@ def test_loss_models():
     with pytest.raises(ValueError, match="equal lengths"):
         QuadraticLoss.model_validate({**QUAD, "speed_rpm": [0, 1000]})
     m = EfficiencyMap.model_validate(
-        {"kind": "efficiency_map", "speed_rpm": [1000, 2000], "torque_nm": [10, 50],
-         "efficiency": [[0.8, 0.9], [0.85, 0.92]]}
+        {
+            "kind": "efficiency_map",
+            "speed_rpm": [1000, 2000],
+            "torque_nm": [10, 50],
+            "efficiency": [[0.8, 0.9], [0.85, 0.92]],
+        }
     )
     assert m.efficiency[1][1] == 0.92
     with pytest.raises(ValueError, match="row 1"):
         EfficiencyMap.model_validate(
-            {"kind": "efficiency_map", "speed_rpm": [1000, 2000], "torque_nm": [10, 50],
-             "efficiency": [[0.8, 0.9], [0.85]]}
+            {
+                "kind": "efficiency_map",
+                "speed_rpm": [1000, 2000],
+                "torque_nm": [10, 50],
+                "efficiency": [[0.8, 0.9], [0.85]],
+            }
         )
     w = WillansLoss.model_validate({"kind": "willans", "efficiency": [0.4], "drag_torque_nm": [20]})
     assert w.efficiency == [0.4]
@@ -104,16 +144,30 @@ def test_loss_models():
 
 def test_cell_models():
     # BCAP2000-like cell: 2000 F, empty at 0 V, full charge 1.5 Ah -> 1.5*3600/2000 = 2.7 V full
-    sc = AffineCell(kind="affine", u0_v=0, capacitance_f=2000, capacity_ah=1.5, resistance_ohm=3.5e-4)
+    sc = AffineCell(
+        kind="affine", u0_v=0, capacitance_f=2000, capacity_ah=1.5, resistance_ohm=3.5e-4
+    )
     assert sc.ocv_full_v() == pytest.approx(2.7)
     with pytest.raises(ValueError, match="infinite"):
         AffineCell(kind="affine", u0_v=0, capacity_ah=1, resistance_ohm=1e-3)
     TabulatedCell.model_validate(
-        {"kind": "tabulated", "soc": [0, 1], "ocv_v": [3.2, 4.1], "r_discharge_ohm": [0.01, 0.01],
-         "r_charge_ohm": [0.012, 0.012], "capacity_ah": 6, "coulombic_efficiency_charge": 0.9}
+        {
+            "kind": "tabulated",
+            "soc": [0, 1],
+            "ocv_v": [3.2, 4.1],
+            "r_discharge_ohm": [0.01, 0.01],
+            "r_charge_ohm": [0.012, 0.012],
+            "capacity_ah": 6,
+            "coulombic_efficiency_charge": 0.9,
+        }
     )
     PolynomialCell.model_validate(
-        {"kind": "polynomial", "ocv_coefficients_v": [3.4, 0.8], "resistance_ohm": 0.002, "capacity_ah": 40}
+        {
+            "kind": "polynomial",
+            "ocv_coefficients_v": [3.4, 0.8],
+            "resistance_ohm": 0.002,
+            "capacity_ah": 40,
+        }
     )
 
 
@@ -123,10 +177,20 @@ def test_vehicle_rotating_mass_from_inertias():
     # (3.2 + 0.05*0.95*2.9^2 + 1.8*0.95*2.9^2) / 0.31^2 = 17.98 / 0.0961 = 187.1 kg;
     # the paper states "185 kg" (rounded, radius not given to more digits).
     v = Vehicle.model_validate(
-        {"mass_kg": 1200, "aero": {"kind": "drag_area", "drag_coefficient": 0.35, "frontal_area_m2": 2.0},
-         "rolling_resistance_coefficient": 0.012, "wheel_radius_m": 0.31,
-         "rotating_inertia": {"kind": "inertias", "wheels_kgm2": 3.2, "shaft_kgm2": 0.05,
-                              "motor_kgm2": 1.8, "final_ratio": 2.9, "efficiency": 0.95}}
+        {
+            "mass_kg": 1200,
+            "aero": {"kind": "drag_area", "drag_coefficient": 0.35, "frontal_area_m2": 2.0},
+            "rolling_resistance_coefficient": 0.012,
+            "wheel_radius_m": 0.31,
+            "rotating_inertia": {
+                "kind": "inertias",
+                "wheels_kgm2": 3.2,
+                "shaft_kgm2": 0.05,
+                "motor_kgm2": 1.8,
+                "final_ratio": 2.9,
+                "efficiency": 0.95,
+            },
+        }
     )
     expected = (3.2 + 0.05 * 0.95 * 2.9**2 + 1.8 * 0.95 * 2.9**2) / 0.31**2
     assert v.rotating_mass_kg() == pytest.approx(expected)
@@ -136,8 +200,12 @@ def test_vehicle_rotating_mass_from_inertias():
 def test_coastdown_with_rolling_is_a_contradiction():
     with pytest.raises(ValueError, match="rolling"):
         Vehicle.model_validate(
-            {"mass_kg": 1200, "aero": {"kind": "coastdown", "a_n": 76, "c_n_per_mps2": 0.37},
-             "rolling_resistance_coefficient": 0.01, "wheel_radius_m": 0.3}
+            {
+                "mass_kg": 1200,
+                "aero": {"kind": "coastdown", "a_n": 76, "c_n_per_mps2": 0.37},
+                "rolling_resistance_coefficient": 0.01,
+                "wheel_radius_m": 0.3,
+            }
         )
 
 
@@ -148,7 +216,13 @@ def test_prices_and_performance_defaults():
 
 
 def test_paths():
-    assert split_path("components.battery.cell.ocv_v[2]") == ["components", "battery", "cell", "ocv_v", 2]
+    assert split_path("components.battery.cell.ocv_v[2]") == [
+        "components",
+        "battery",
+        "cell",
+        "ocv_v",
+        2,
+    ]
     with pytest.raises(ConfigError):
         split_path("a..b")
     d = set_path({"a": {"b": [1, 2]}}, "a.b[1]", 5)

@@ -36,8 +36,15 @@ def _cycle() -> Cycle:
     v = np.array([0, 5, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5, 0], float)
     chg = np.zeros(15, bool)
     chg[4:13] = True
-    return Cycle(name="toy", time_s=t, speed_mps=v, grade=np.zeros(15), stop=v == 0,
-                 charging=chg, source="hand-made")
+    return Cycle(
+        name="toy",
+        time_s=t,
+        speed_mps=v,
+        grade=np.zeros(15),
+        stop=v == 0,
+        charging=chg,
+        source="hand-made",
+    )
 
 
 def test_merge_keeps_moving_samples_marks_and_distance():
@@ -77,7 +84,8 @@ def _solve(overrides):
 # NEDC twice with 2 h of 1 s parking between, charging when parked for 10 min or more, the
 # battery size free: the parking is 7,200 steps at full resolution, 120 merged
 PARKED = [
-    "cycle.name=nedc", "cycle.repeat=2",
+    "cycle.name=nedc",
+    "cycle.repeat=2",
     "cycle.parking=[{at_s: 1180, duration_s: 7200, charging: false, dt_s: 1}]",
     "components.battery.scale={min: 0.1, max: 2.0}",
     "components.charger={type: charger, power_kw: 3.7, efficiency: 0.95}",
@@ -88,8 +96,10 @@ PARKED = [
 
 @pytest.fixture(scope="module")
 def full_and_merged():
-    return (_solve(PARKED + ["cycle.standstill_max_dt_s=0"]),
-            _solve(PARKED + ["cycle.standstill_max_dt_s=60"]))
+    return (
+        _solve(PARKED + ["cycle.standstill_max_dt_s=0"]),
+        _solve(PARKED + ["cycle.standstill_max_dt_s=60"]),
+    )
 
 
 def test_merging_leaves_the_constant_ocv_optimum_unchanged(full_and_merged):
@@ -99,11 +109,14 @@ def test_merging_leaves_the_constant_ocv_optimum_unchanged(full_and_merged):
     assert full.status == merged.status == "optimal"
     # the series_min battery has a constant OCV: the merge is exact, up to the solver tolerance
     assert merged.costs_eur_per_100km["total"] == pytest.approx(
-        full.costs_eur_per_100km["total"], rel=1e-6)
-    assert merged.sizes["battery"]["scale"] == pytest.approx(full.sizes["battery"]["scale"],
-                                                              rel=1e-4)
-    assert merged.electricity_kwh_per_100km == pytest.approx(full.electricity_kwh_per_100km,
-                                                              rel=1e-5)
+        full.costs_eur_per_100km["total"], rel=1e-6
+    )
+    assert merged.sizes["battery"]["scale"] == pytest.approx(
+        full.sizes["battery"]["scale"], rel=1e-4
+    )
+    assert merged.electricity_kwh_per_100km == pytest.approx(
+        full.electricity_kwh_per_100km, rel=1e-5
+    )
 
 
 def test_merging_with_an_soc_dependent_ocv_is_close():
@@ -119,25 +132,37 @@ def test_merging_with_an_soc_dependent_ocv_is_close():
         assert p_merged.demand.merged is not None and p_merged.demand.merged.sum() > 0
         assert full.status == merged.status == "optimal"
         assert merged.costs_eur_per_100km["total"] == pytest.approx(
-            full.costs_eur_per_100km["total"], rel=2e-7)
+            full.costs_eur_per_100km["total"], rel=2e-7
+        )
         # the exact re-evaluation follows the model's mid-point rule (measured 9.5e-10 with
         # 60 s and 5.4e-9 with 600 s steps; 4.5e-9 unmerged)
         assert merged.extra["energy_balance_rel_error"] < 1e-7
 
 
-SOC_DEPENDENT = ["components.battery.cell={kind: affine, u0_v: 3.4, capacitance_f: 270000, "
-                 "capacity_ah: 45, resistance_ohm: 0.0012}"]
+SOC_DEPENDENT = [
+    "components.battery.cell={kind: affine, u0_v: 3.4, capacitance_f: 270000, "
+    "capacity_ah: 45, resistance_ohm: 0.0012}"
+]
 
 
 def test_merge_is_automatic_only_where_exact():
     study = load_study(DATA / "series_min.yaml", PARKED)
     assert standstill_merge_dt(study) == AUTO_MERGE_MAX_DT_S  # convex, constant OCV
     assert standstill_merge_dt(load_study(DATA / "series_min.yaml", PARKED + SOC_DEPENDENT)) is None
-    assert standstill_merge_dt(
-        load_study(DATA / "series_min.yaml", PARKED + ["cycle.standstill_max_dt_s=0"])) is None
-    assert standstill_merge_dt(
-        load_study(DATA / "series_min.yaml", PARKED + SOC_DEPENDENT
-                   + ["cycle.standstill_max_dt_s=60"])) == 60.0
+    assert (
+        standstill_merge_dt(
+            load_study(DATA / "series_min.yaml", PARKED + ["cycle.standstill_max_dt_s=0"])
+        )
+        is None
+    )
+    assert (
+        standstill_merge_dt(
+            load_study(
+                DATA / "series_min.yaml", PARKED + SOC_DEPENDENT + ["cycle.standstill_max_dt_s=60"]
+            )
+        )
+        == 60.0
+    )
     # 2 h of 1 s parking become 60 steps of 120 s (NEDC's own idling is merged too)
     c = mission_cycle(study, DATA)
     assert np.max(np.diff(c.time_s)) == AUTO_MERGE_MAX_DT_S
@@ -154,10 +179,15 @@ def test_automatic_merge_reports_on_the_cycle_grid(full_and_merged):
     auto = solve_convex_study(study, mission_cycle(study, DATA))
     assert auto.status == "optimal"
     merge = auto.extra["standstill_merge"]
-    assert merge == {"max_dt_s": AUTO_MERGE_MAX_DT_S, "steps_solved": mission_cycle(study, DATA).n_samples - 1,
-                     "steps": p_full.demand.n, "exact": True}
+    assert merge == {
+        "max_dt_s": AUTO_MERGE_MAX_DT_S,
+        "steps_solved": mission_cycle(study, DATA).n_samples - 1,
+        "steps": p_full.demand.n,
+        "exact": True,
+    }
     assert auto.costs_eur_per_100km["total"] == pytest.approx(
-        full.costs_eur_per_100km["total"], rel=1e-6)
+        full.costs_eur_per_100km["total"], rel=1e-6
+    )
     tr, ref = auto.trajectories, full.trajectories
     assert set(tr) == set(ref)
     np.testing.assert_array_equal(tr["time_s"], ref["time_s"])
@@ -173,8 +203,15 @@ def test_expand_trajectories_by_hand():
     """A 10 s standstill merged into two 5 s steps, charging at 2 kW then 1 kW (hand values)."""
     t = np.arange(15.0)
     v = np.array([0, 5, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5, 0], float)
-    full = Cycle(name="toy", time_s=t, speed_mps=v, grade=np.zeros(15), stop=v == 0,
-                 charging=np.zeros(15, bool), source="hand-made")
+    full = Cycle(
+        name="toy",
+        time_s=t,
+        speed_mps=v,
+        grade=np.zeros(15),
+        stop=v == 0,
+        charging=np.zeros(15, bool),
+        source="hand-made",
+    )
     merged = coarsen_standstill(full, 5.0)
     np.testing.assert_array_equal(merged.time_s, [0, 1, 2, 7, 12, 13, 14])
     np.testing.assert_array_equal(merged_intervals(merged), [0, 0, 1, 1, 0, 0])
@@ -183,8 +220,13 @@ def test_expand_trajectories_by_hand():
     E0 = 1.0
     E = E0 - np.concatenate([[0.0], np.cumsum(P_s * np.diff(merged.time_s))]) / 3600.0
     soc = E / 10.0  # constant OCV: SOC affine in energy (a 10 kWh buffer)
-    traj = {"time_s": merged.time_s[:-1], "P_b_internal_kw": P_s, "E_b_kwh": E[:-1],
-            "soc_b": soc[:-1], "engine_on": np.zeros(n)}
+    traj = {
+        "time_s": merged.time_s[:-1],
+        "P_b_internal_kw": P_s,
+        "E_b_kwh": E[:-1],
+        "soc_b": soc[:-1],
+        "engine_on": np.zeros(n),
+    }
     out = expand_trajectories(traj, merged, {"b": float(soc[-1])})
     np.testing.assert_array_equal(out["time_s"], t[:-1])
     np.testing.assert_array_equal(out["P_b_internal_kw"][2:12], [-2.0] * 5 + [-1.0] * 5)
@@ -204,11 +246,13 @@ def test_validate_says_what_is_merged(cli):
     assert summary["steps"] == 1179
     assert summary["standstill_merge"]["max_dt_s"] == AUTO_MERGE_MAX_DT_S
     assert summary["standstill_merge"]["steps_solved"] < 1179
-    code, out, _ = cli("validate", DATA / "series_min.yaml", "--json",
-                       "--set", "cycle.standstill_max_dt_s=0")
+    code, out, _ = cli(
+        "validate", DATA / "series_min.yaml", "--json", "--set", "cycle.standstill_max_dt_s=0"
+    )
     assert json.loads(out)["standstill_merge"] is None
     # a method sweep whose first job is DP: validate builds every job's solver input, as run
     # does, and this study's affine cell is not one the series_racing DP takes (bad input)
-    code, out, err = cli("validate", DATA / "series_min.yaml", "--json",
-                         "--set", "sweep.methods=[dp, convex]")
+    code, out, err = cli(
+        "validate", DATA / "series_min.yaml", "--json", "--set", "sweep.methods=[dp, convex]"
+    )
     assert code == 2 and "components.battery.cell.kind" in err and "[job dp, method dp]" in err

@@ -34,25 +34,39 @@ def sweep_study(tmp_path: Path, sweep: dict, **solver) -> Path:
 
 def test_grid_product_zip_and_range():
     data = load_study_data(DPM)
-    data["sweep"] = {"grid": {"components.battery.soc_initial": [0.5, 0.55, 0.6],
-                              "prices.fuel_eur_per_l": {"start": 1.0, "stop": 2.0, "num": 3}}}
+    data["sweep"] = {
+        "grid": {
+            "components.battery.soc_initial": [0.5, 0.55, 0.6],
+            "prices.fuel_eur_per_l": {"start": 1.0, "stop": 2.0, "num": 3},
+        }
+    }
     jobs = expand(data)
     assert len(jobs) == 9  # 3 x 3 cartesian product
     assert {j.params["prices.fuel_eur_per_l"] for j in jobs} == {1.0, 1.5, 2.0}
     data["sweep"]["combine"] = "zip"
     jobs = expand(data)
-    assert [(j.params["components.battery.soc_initial"], j.params["prices.fuel_eur_per_l"]) for j in jobs] == [
-        (0.5, 1.0), (0.55, 1.5), (0.6, 2.0)]
+    assert [
+        (j.params["components.battery.soc_initial"], j.params["prices.fuel_eur_per_l"])
+        for j in jobs
+    ] == [(0.5, 1.0), (0.55, 1.5), (0.6, 2.0)]
 
 
 def test_scenarios_and_methods_and_validation():
     data = load_study_data(DPM)
-    data["sweep"] = {"scenarios": {"cheap": {"prices.fuel_eur_per_l": 1.0},
-                                   "dear": {"prices.fuel_eur_per_l": 2.0}},
-                     "grid": {"components.battery.soc_initial": [0.5, 0.6]}}
+    data["sweep"] = {
+        "scenarios": {
+            "cheap": {"prices.fuel_eur_per_l": 1.0},
+            "dear": {"prices.fuel_eur_per_l": 2.0},
+        },
+        "grid": {"components.battery.soc_initial": [0.5, 0.6]},
+    }
     jobs = expand(data)
-    assert [j.name for j in jobs] == ["cheap/soc_initial=0.5", "cheap/soc_initial=0.6",
-                                      "dear/soc_initial=0.5", "dear/soc_initial=0.6"]
+    assert [j.name for j in jobs] == [
+        "cheap/soc_initial=0.5",
+        "cheap/soc_initial=0.6",
+        "dear/soc_initial=0.5",
+        "dear/soc_initial=0.6",
+    ]
     assert jobs[0].study.prices.fuel_eur_per_l == 1.0
     # a sweep value is validated like the file
     data["sweep"] = {"grid": {"components.battery.soc_initial": [0.5, 1.5]}}
@@ -117,8 +131,16 @@ def test_resume_and_change_and_force(cli, tmp_path):
 
 def test_failure_is_recorded_and_the_study_goes_on(cli, tmp_path):
     weak = [5.0] * 8  # an engine of 5 N m cannot drive JN1015 with this battery window
-    study = sweep_study(tmp_path, {"scenarios": {"ok": {}, "weak": {"components.engine.limits.max_torque_nm": weak},
-                                                 "also-ok": {"prices.fuel_eur_per_l": 2.0}}})
+    study = sweep_study(
+        tmp_path,
+        {
+            "scenarios": {
+                "ok": {},
+                "weak": {"components.engine.limits.max_torque_nm": weak},
+                "also-ok": {"prices.fuel_eur_per_l": 2.0},
+            }
+        },
+    )
     code, out, err = cli("run", study, "--out", tmp_path / "o", "-j", "1")
     assert code == 1  # documented: some job failed or was infeasible
     assert "Traceback" not in out + err
@@ -141,7 +163,9 @@ def test_process_pool_two_workers(cli, tmp_path):
 def test_dask_local_cluster(cli, tmp_path):
     pytest.importorskip("distributed")
     study = sweep_study(tmp_path, {"grid": {"components.battery.soc_initial": [0.5, 0.6]}})
-    code, _out, err = cli("run", study, "--out", tmp_path / "o", "--executor", "dask", "-j", "2", "-q")
+    code, _out, err = cli(
+        "run", study, "--out", tmp_path / "o", "--executor", "dask", "-j", "2", "-q"
+    )
     assert code == 0, err
     recs = json.loads((tmp_path / "o" / "results.json").read_text())["jobs"]
     assert [r["status"] for r in recs] == ["optimal"] * 2
@@ -155,7 +179,18 @@ def test_sigkill_loses_no_finished_job(tmp_path):
     values = [0.45 + 0.01 * i for i in range(12)]
     study = sweep_study(tmp_path, {"grid": {"components.battery.soc_initial": values}})
     out = tmp_path / "o"
-    cmd = [sys.executable, "-m", "hevstudy.cli.app", "run", str(study), "--out", str(out), "-j", "1", "-q"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "hevstudy.cli.app",
+        "run",
+        str(study),
+        "--out",
+        str(out),
+        "-j",
+        "1",
+        "-q",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
     db = out / "results.sqlite"
     deadline = time.monotonic() + 120
@@ -200,13 +235,21 @@ def test_labels_do_not_change_ids_but_content_does():
 def test_extends_merges_over_the_base(tmp_path):
     base = yaml.safe_load(DPM.read_text())
     (tmp_path / "base.yaml").write_text(yaml.safe_dump(base))
-    (tmp_path / "child.yaml").write_text(yaml.safe_dump({
-        "extends": "base.yaml", "name": "child",
-        "solver": {"soc_points": 61}, "sweep": {"grid": {"components.battery.soc_initial": [0.5, 0.6]}},
-    }))
+    (tmp_path / "child.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "extends": "base.yaml",
+                "name": "child",
+                "solver": {"soc_points": 61},
+                "sweep": {"grid": {"components.battery.soc_initial": [0.5, 0.6]}},
+            }
+        )
+    )
     data = load_study_data(tmp_path / "child.yaml")
     assert data["name"] == "child" and data["solver"]["soc_points"] == 61
-    assert data["solver"]["control_points"] == base["solver"]["control_points"]  # merged, not replaced
+    assert (
+        data["solver"]["control_points"] == base["solver"]["control_points"]
+    )  # merged, not replaced
     assert len(expand(data)) == 2
 
 

@@ -39,25 +39,61 @@ KNOWN_BROKEN: dict[str, str] = {}
 
 #: rows with a criterion (kind value or direction) in the fast subset
 CHECKED = [
-    "dpm.fuel_coarse", "dpm.aux",
-    "p2.trend", "p2.engine_eudc", "p2.reach", "p2.penalty",
-    "racing.t2.sum_req", "racing.t2.dp_saving", "racing.t2.eta_sys_gain", "racing.t2.end_extra",
-    "racing.t2.end_laps", "racing.t3.sum_req", "racing.t3.opt_fuel", "racing.t3.max_soc", "racing.t3.dp_saving",
-    "convex.t2.short.charger", "convex.t2.long.fuel", "convex.t2.cost_ratio", "convex.t2.bat_ratio",
-    "convex.t2.sc_ratio", "convex.t2.sc_share",
-    "convex.cs2.cheap_battery", "convex.cs2.cheap_aer", "convex.cs2.dear_battery", "convex.cs2.dear_aer",
-    "crosscheck.dp_fine", "crosscheck.dp_not_below",
+    "dpm.fuel_coarse",
+    "dpm.aux",
+    "p2.trend",
+    "p2.engine_eudc",
+    "p2.reach",
+    "p2.penalty",
+    "racing.t2.sum_req",
+    "racing.t2.dp_saving",
+    "racing.t2.eta_sys_gain",
+    "racing.t2.end_extra",
+    "racing.t2.end_laps",
+    "racing.t3.sum_req",
+    "racing.t3.opt_fuel",
+    "racing.t3.max_soc",
+    "racing.t3.dp_saving",
+    "convex.t2.short.charger",
+    "convex.t2.long.fuel",
+    "convex.t2.cost_ratio",
+    "convex.t2.bat_ratio",
+    "convex.t2.sc_ratio",
+    "convex.t2.sc_share",
+    "convex.cs2.cheap_battery",
+    "convex.cs2.cheap_aer",
+    "convex.cs2.dear_battery",
+    "convex.cs2.dear_aer",
+    "crosscheck.dp_fine",
+    "crosscheck.dp_not_below",
 ]
 
 #: rows reported beside the paper without pass/fail in the fast subset
 INFO = [
-    "p2.fuel_cs", "p2.fuel_low", "p2.fuel_high",
-    "racing.t2.rb_fuel", "racing.t2.rb_soc", "racing.t2.rb_laps", "racing.t2.dp_fuel", "racing.t2.dp_eta_eg",
-    "racing.t2.dp_eta_sys", "racing.t2.end_fuel", "racing.t3.max_fuel", "racing.t3.rb_soc",
-    "convex.t2.short.sc", "convex.t2.short.bat", "convex.t2.short.cost", "convex.t2.short.fuel",
-    "convex.t2.long.sc", "convex.t2.long.bat", "convex.t2.long.cost", "convex.t2.long.charger",
-    "convex.cs2.battery", "convex.cs2.aer",
-    "crosscheck.dp_101x11", "crosscheck.dp_401x41",
+    "p2.fuel_cs",
+    "p2.fuel_low",
+    "p2.fuel_high",
+    "racing.t2.rb_fuel",
+    "racing.t2.rb_soc",
+    "racing.t2.rb_laps",
+    "racing.t2.dp_fuel",
+    "racing.t2.dp_eta_eg",
+    "racing.t2.dp_eta_sys",
+    "racing.t2.end_fuel",
+    "racing.t3.max_fuel",
+    "racing.t3.rb_soc",
+    "convex.t2.short.sc",
+    "convex.t2.short.bat",
+    "convex.t2.short.cost",
+    "convex.t2.short.fuel",
+    "convex.t2.long.sc",
+    "convex.t2.long.bat",
+    "convex.t2.long.cost",
+    "convex.t2.long.charger",
+    "convex.cs2.battery",
+    "convex.cs2.aer",
+    "crosscheck.dp_101x11",
+    "crosscheck.dp_401x41",
 ]
 
 
@@ -68,8 +104,12 @@ def fast():
 
 
 def _marked(cases):
-    return [pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=KNOWN_BROKEN[c])) if c in KNOWN_BROKEN
-            else c for c in cases]
+    return [
+        pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=KNOWN_BROKEN[c]))
+        if c in KNOWN_BROKEN
+        else c
+        for c in cases
+    ]
 
 
 def test_the_fast_subset_is_the_listed_cases(fast):
@@ -99,8 +139,20 @@ def test_rows_are_json_with_source_unit_and_time(fast):
     for row in fast[1]:
         line = json.dumps(row, allow_nan=False)
         back = json.loads(line)
-        for key in ("case", "quantity", "ours", "published", "unit", "difference_abs", "difference_rel",
-                    "source", "seconds", "pass", "explanation", "runs"):
+        for key in (
+            "case",
+            "quantity",
+            "ours",
+            "published",
+            "unit",
+            "difference_abs",
+            "difference_rel",
+            "source",
+            "seconds",
+            "pass",
+            "explanation",
+            "runs",
+        ):
             assert key in back, (row["case"], key)
         assert row["source"] and row["explanation"], row["case"]
         assert row["seconds"] >= 0 and row["runs"], row["case"]
@@ -114,9 +166,15 @@ def test_published_figures_come_from_their_sources():
     data = json.loads((ROOT / "tests" / "data" / "dpm_parallel_hev_jn1015.json").read_text())
     assert data["reference_results"]["Line"]["61x21"] == 120.31
     # derived figures by hand from the racing paper's Table 2/3 and the convex paper's Table II
-    assert ref.PUBLISHED["racing.t2.dp_saving"][0] == pytest.approx(9.666, abs=1e-3)  # (1.914 - 1.729) / 1.914
-    assert ref.PUBLISHED["racing.t3.dp_saving"][0] == pytest.approx(8.424, abs=1e-3)  # (1.650 - 1.511) / 1.650
-    assert ref.PUBLISHED["convex.t2.cost_ratio"][0] == pytest.approx(0.5142, abs=1e-4)  # 16.3 / 31.7
+    assert ref.PUBLISHED["racing.t2.dp_saving"][0] == pytest.approx(
+        9.666, abs=1e-3
+    )  # (1.914 - 1.729) / 1.914
+    assert ref.PUBLISHED["racing.t3.dp_saving"][0] == pytest.approx(
+        8.424, abs=1e-3
+    )  # (1.650 - 1.511) / 1.650
+    assert ref.PUBLISHED["convex.t2.cost_ratio"][0] == pytest.approx(
+        0.5142, abs=1e-4
+    )  # 16.3 / 31.7
     # every quote is in the paper's text when the text is at hand
     d = ref.papers_dir()
     if d is None:
@@ -132,8 +190,14 @@ def test_the_page_has_a_table_per_paper_and_every_case(fast, tmp_path):
     out = tmp_path / "validation.md"
     ref.write_markdown(rows, ctx, out, ["--fast"])
     text = out.read_text()
-    for heading in ("## DPM's parallel-HEV example", "## The P2 report", "## The racing paper",
-                    "## The convex paper", "## DP against the convex program", "## Runs"):
+    for heading in (
+        "## DPM's parallel-HEV example",
+        "## The P2 report",
+        "## The racing paper",
+        "## The convex paper",
+        "## DP against the convex program",
+        "## Runs",
+    ):
         assert heading in text
     for case in by_case:
         assert f"`{case}`" in text
@@ -144,15 +208,30 @@ def test_the_page_has_a_table_per_paper_and_every_case(fast, tmp_path):
 def test_main_prints_one_json_line_per_case(tmp_path, capsys):
     assert ref.main(["--fast", "--only", "crosscheck", "--out", str(tmp_path / "v.md")]) == 0
     lines = [json.loads(x) for x in capsys.readouterr().out.splitlines() if x.strip()]
-    assert [r["case"] for r in lines] == ["crosscheck.dp_101x11", "crosscheck.dp_401x41", "crosscheck.dp_fine",
-                                          "crosscheck.dp_not_below"]
+    assert [r["case"] for r in lines] == [
+        "crosscheck.dp_101x11",
+        "crosscheck.dp_401x41",
+        "crosscheck.dp_fine",
+        "crosscheck.dp_not_below",
+    ]
     assert (tmp_path / "v.md").exists()
 
 
 def test_a_failed_run_is_a_failing_row_with_its_cause():
-    run = ref.Run("broken", "x.yaml", [], 0.1, error="ConfigError: x.yaml: solver.foo: unknown field")
-    row = ref.make_row("dpm.fuel", "fuel", None, published=120.1, unit="g", source="s", kind="value", ok=True,
-                       runs=[run])
+    run = ref.Run(
+        "broken", "x.yaml", [], 0.1, error="ConfigError: x.yaml: solver.foo: unknown field"
+    )
+    row = ref.make_row(
+        "dpm.fuel",
+        "fuel",
+        None,
+        published=120.1,
+        unit="g",
+        source="s",
+        kind="value",
+        ok=True,
+        runs=[run],
+    )
     assert row["pass"] is False and "run broken failed: ConfigError" in row["reason"]
     info = ref.make_row("p2.fuel_cs", "fuel", None, pub_key="p2.fuel_cs", runs=[run])
     assert info["pass"] is None and "run broken failed" in info["explanation"]
@@ -160,7 +239,14 @@ def test_a_failed_run_is_a_failing_row_with_its_cause():
 
 def test_a_fast_override_the_study_rejects_is_dropped_with_a_note():
     ctx = ref.Context(fast=True)
-    run = ctx.run("probe", "dpm_parallel_hev_jn1015.yaml", ["solver.soc_points=61", "solver.control_points=21"],
-                  fast_overrides=["solver.no_such_field=1"])
+    run = ctx.run(
+        "probe",
+        "dpm_parallel_hev_jn1015.yaml",
+        ["solver.soc_points=61", "solver.control_points=21"],
+        fast_overrides=["solver.no_such_field=1"],
+    )
     assert run.error is None and "not accepted" in run.note
-    assert len(run.solutions) == 1 and run.overrides == ["solver.soc_points=61", "solver.control_points=21"]
+    assert len(run.solutions) == 1 and run.overrides == [
+        "solver.soc_points=61",
+        "solver.control_points=21",
+    ]

@@ -15,7 +15,9 @@ from hevstudy.powertrain.demand import wheel_demand
 from hevstudy.schemas.load import read_yaml_mapping
 from hevstudy.schemas.vehicle import Vehicle
 
-app = typer.Typer(help="Drive cycles: list the shipped ones, show statistics.", no_args_is_help=True)
+app = typer.Typer(
+    help="Drive cycles: list the shipped ones, show statistics.", no_args_is_help=True
+)
 
 
 @app.command("list")
@@ -28,8 +30,12 @@ def list_(as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] =
     t = Table("name", "duration [s]", "distance [km]", "max [km/h]", "mean [km/h]", "stops")
     for r in rows:
         t.add_row(
-            r["name"], f"{r['duration_s']:.0f}", f"{r['distance_km']:.2f}",
-            f"{r['max_speed_kmh']:.1f}", f"{r['mean_speed_kmh']:.1f}", str(r["stops"]),
+            r["name"],
+            f"{r['duration_s']:.0f}",
+            f"{r['distance_km']:.2f}",
+            f"{r['max_speed_kmh']:.1f}",
+            f"{r['mean_speed_kmh']:.1f}",
+            str(r["stops"]),
         )
     console.print(t)
 
@@ -86,9 +92,15 @@ def show(
         print_json(stats)
         return
     units = {
-        "duration_s": "s", "distance_km": "km", "max_speed_kmh": "km/h", "mean_speed_kmh": "km/h",
-        "mean_moving_speed_kmh": "km/h", "traction_energy_kwh": "kWh", "braking_energy_kwh": "kWh",
-        "traction_energy_wh_per_km": "Wh/km", "braking_energy_wh_per_km": "Wh/km",
+        "duration_s": "s",
+        "distance_km": "km",
+        "max_speed_kmh": "km/h",
+        "mean_speed_kmh": "km/h",
+        "mean_moving_speed_kmh": "km/h",
+        "traction_energy_kwh": "kWh",
+        "braking_energy_kwh": "kWh",
+        "traction_energy_wh_per_km": "Wh/km",
+        "braking_energy_wh_per_km": "Wh/km",
     }
     t = Table("quantity", "value", "unit", title=f"cycle {stats.get('name', name_or_path)}")
     for k, v in stats.items():

@@ -17,7 +17,11 @@ from hevstudy.results.store import ResultStore
 def load_records(out_dir: Path) -> tuple[str, list[dict]]:
     """(study name, records) from ``out_dir``'s results.json, else from its store."""
     if not out_dir.exists():
-        raise ConfigError("output folder not found", file=str(out_dir), hint="run `hevstudy run STUDY --out DIR` first")
+        raise ConfigError(
+            "output folder not found",
+            file=str(out_dir),
+            hint="run `hevstudy run STUDY --out DIR` first",
+        )
     if not out_dir.is_dir():
         raise ConfigError("expected an output folder of `hevstudy run`", file=str(out_dir))
     rj = out_dir / "results.json"
@@ -36,10 +40,12 @@ def load_records(out_dir: Path) -> tuple[str, list[dict]]:
 def report(
     out_dir: Annotated[Path, typer.Argument(help="Output folder of `hevstudy run`.")],
     fmt: Annotated[
-        str | None, typer.Option("--format", "-f", help="md, csv, latex or json (default: terminal tables).")
+        str | None,
+        typer.Option("--format", "-f", help="md, csv, latex or json (default: terminal tables)."),
     ] = None,
     output: Annotated[
-        Path | None, typer.Option("--output", help="Write to this file (csv: a folder, one file per table).")
+        Path | None,
+        typer.Option("--output", help="Write to this file (csv: a folder, one file per table)."),
     ] = None,
 ) -> None:
     """Print the report tables: summary, Table-II per scenario, cost against swept values, Pareto."""
@@ -50,7 +56,9 @@ def report(
             console.print(to_rich(t))
         return
     if fmt not in ("md", "csv", "latex", "json"):
-        raise ConfigError(f"unknown format {fmt!r}; expected md, csv, latex or json", path="--format")
+        raise ConfigError(
+            f"unknown format {fmt!r}; expected md, csv, latex or json", path="--format"
+        )
     if fmt == "csv" and output is not None:
         output.mkdir(parents=True, exist_ok=True)
         for t in tables:
@@ -70,7 +78,9 @@ def report(
 
 def plot(
     out_dir: Annotated[Path, typer.Argument(help="Output folder of `hevstudy run`.")],
-    job: Annotated[str | None, typer.Option("--job", help="Job id (or name) for trajectory plots.")] = None,
+    job: Annotated[
+        str | None, typer.Option("--job", help="Job id (or name) for trajectory plots.")
+    ] = None,
 ) -> None:
     """Draw Pareto fronts, cost against swept values and trajectories to DIR/plots (PNG and SVG)."""
     from hevstudy.report.plots import make_plots

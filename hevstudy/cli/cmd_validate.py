@@ -19,7 +19,11 @@ from hevstudy.schemas.load import load_study_data
 
 SetOption = Annotated[
     list[str] | None,
-    typer.Option("--set", help="Override a field: PATH=VALUE (e.g. solver.soc_points=61).", metavar="PATH=VALUE"),
+    typer.Option(
+        "--set",
+        help="Override a field: PATH=VALUE (e.g. solver.soc_points=61).",
+        metavar="PATH=VALUE",
+    ),
 ]
 
 
@@ -63,10 +67,16 @@ def validate(
     if as_json:
         print_json(summary)
         return
-    console.print(f"[bold]{study.name}[/bold]: {study.topology} powertrain, method {study.method}, valid")
+    console.print(
+        f"[bold]{study.name}[/bold]: {study.topology} powertrain, method {study.method}, valid"
+    )
     t = Table("component", "type", "scale")
     for c in comps:
-        scale = f"{c['scale_min']:g}" if c["scale_min"] == c["scale_max"] else f"{c['scale_min']:g} .. {c['scale_max']:g} (free)"
+        scale = (
+            f"{c['scale_min']:g}"
+            if c["scale_min"] == c["scale_max"]
+            else f"{c['scale_min']:g} .. {c['scale_max']:g} (free)"
+        )
         t.add_row(c["name"], c["type"], scale)
     console.print(t)
     console.print(

@@ -38,6 +38,7 @@ def energy_unit_j(b: Buffer) -> float:
     """The unit of buffer ``b``'s energy variable [J]."""
     return b.n_cells * (b.cell_energy_max_j - b.cell_energy_min_j) / WINDOW_UNITS
 
+
 QuadMode = Literal["cone", "quad", "cuts"]
 
 
@@ -192,8 +193,10 @@ def moving_mask(problem: Problem) -> np.ndarray:
 def _demand_range(p: Problem, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Smallest and largest wheel demand on intervals ``idx`` over the size bounds [kW]."""
     d = p.demand
-    ends = [(d.wheel_power_fixed_w[idx] + d.wheel_power_per_kg_w[idx] * p.mass_kg_at(b)) / KW
-            for b in ("lower", "upper")]
+    ends = [
+        (d.wheel_power_fixed_w[idx] + d.wheel_power_per_kg_w[idx] * p.mass_kg_at(b)) / KW
+        for b in ("lower", "upper")
+    ]
     return np.minimum(*ends), np.maximum(*ends)
 
 
@@ -304,7 +307,9 @@ def define_engine(m: Model, s_G) -> None:
     m.expr["engine-P_Ge"] = P_Ge
     dt_h = m.dt_h
     fuel_kwh: Any = (eng.loss_a0_w / KW) * float(np.sum(dt_h * on)) * s_G
-    eur_per_kwh = m.param("fuel_eur_per_100km_per_kwh", price_values(m.problem)["fuel_eur_per_100km_per_kwh"])
+    eur_per_kwh = m.param(
+        "fuel_eur_per_100km_per_kwh", price_values(m.problem)["fuel_eur_per_100km_per_kwh"]
+    )
     if P_on is None:
         m.expr["engine-fuel_kwh"] = fuel_kwh
         m.cost_terms["fuel"] = eur_per_kwh * fuel_kwh
@@ -351,7 +356,9 @@ def define_combustion(m: Model, s_E) -> None:
         else:
             quad = diagonal_square_sum(P_on, w) / s_E
         fuel_kwh = fuel_kwh + (dt_h[idx] * eng.fuel_c1[idx]) @ P_on + quad
-    eur_per_kwh = m.param("fuel_eur_per_100km_per_kwh", price_values(m.problem)["fuel_eur_per_100km_per_kwh"])
+    eur_per_kwh = m.param(
+        "fuel_eur_per_100km_per_kwh", price_values(m.problem)["fuel_eur_per_100km_per_kwh"]
+    )
     m.expr["engine-fuel_kwh"] = fuel_kwh
     m.cost_terms["fuel"] = eur_per_kwh * fuel_kwh
     m.expr["motor-P_Mm"] = m.expr["motor-P_Mm"] - P_Em
@@ -438,8 +445,11 @@ def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
         p_ref = b.n_cells * np.sqrt(k["u_ref2"]) * i_ref / KW
     else:
         mot = m.problem.motor
-        p_ref = max(float(np.max(np.abs(mot.power_max_w))), float(np.max(np.abs(mot.power_min_w))),
-                    1e3) * mot.scale.upper / KW
+        p_ref = (
+            max(float(np.max(np.abs(mot.power_max_w))), float(np.max(np.abs(mot.power_min_w))), 1e3)
+            * mot.scale.upper
+            / KW
+        )
     quad_over_lin_epigraph(m, nm, L, np.full(n, k["k"]), P_s, D, p_ref=p_ref)
     m.penalty_terms.append(L)
     # current limits
@@ -459,7 +469,9 @@ def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
             m.vars[f"{nm}-sqrt_sD"] = G
             x = s_B * np.ones(n) if isinstance(s_B, cp.Expression) else np.full(n, s_B)
             y = D if isinstance(D, cp.Expression) and D.shape == (n,) else D * np.ones(n)
-            if isinstance(s_B, cp.Expression) or (isinstance(y, cp.Expression) and not y.is_constant()):
+            if isinstance(s_B, cp.Expression) or (
+                isinstance(y, cp.Expression) and not y.is_constant()
+            ):
                 # hypograph G <= sqrt(x y): ||(2G, x - y)|| <= x + y (hand-written; no geo_mean)
                 m.constraints.append(cp.SOC(x + y, cp.vstack([2 * G, x - y]), axis=0))
             else:
@@ -533,8 +545,9 @@ def define_charger(m: Model, s_C) -> None:
     S = sp.csr_matrix((np.ones(idx.size), (idx, np.arange(idx.size))), shape=(n, idx.size))
     m.expr["charger-P_plug"] = S @ plug
     m.expr["charger-plug_kwh"] = plug_kwh
-    price = m.param("electricity_eur_per_100km_per_kwh",
-                    price_values(p)["electricity_eur_per_100km_per_kwh"])
+    price = m.param(
+        "electricity_eur_per_100km_per_kwh", price_values(p)["electricity_eur_per_100km_per_kwh"]
+    )
     m.cost_terms["electricity"] = price * plug_kwh
 
 
@@ -582,8 +595,12 @@ def define_electric_range(m: Model, scales: dict[str, Any]) -> None:
 
 
 def _costed(p: Problem) -> list[tuple[str, Any]]:
-    comps = [("motor", p.motor), ("engine", p.engine), ("charger", p.charger),
-             ("combustion", p.combustion)]
+    comps = [
+        ("motor", p.motor),
+        ("engine", p.engine),
+        ("charger", p.charger),
+        ("combustion", p.combustion),
+    ]
     return [(n, c) for n, c in comps + [(b.name, b) for b in p.buffers] if c is not None]
 
 
@@ -598,7 +615,9 @@ def price_values(p: Problem) -> dict[str, float]:
     eco = p.economy
     per100 = 1e5 / p.demand.distance_m
     out = {
-        "fuel_eur_per_100km_per_kwh": eco.fuel_price_eur_per_l / (eco.fuel_energy_j_per_l / J_PER_KWH) * per100,
+        "fuel_eur_per_100km_per_kwh": eco.fuel_price_eur_per_l
+        / (eco.fuel_energy_j_per_l / J_PER_KWH)
+        * per100,
         "electricity_eur_per_100km_per_kwh": eco.electricity_price_eur_per_kwh * per100,
     }
     w = eco.component_cost_weight
@@ -630,12 +649,18 @@ def define_component_cost(m: Model, scales: dict[str, Any]) -> None:
     weighted: Any = 0.0
     for name, _ in _costed(m.problem):
         s = scales[name]
-        term = m.param(f"{name}-cost_fixed", vals[f"{name}-cost_fixed"]) + \
-            m.param(f"{name}-cost_per_scale", vals[f"{name}-cost_per_scale"]) * s
+        term = (
+            m.param(f"{name}-cost_fixed", vals[f"{name}-cost_fixed"])
+            + m.param(f"{name}-cost_per_scale", vals[f"{name}-cost_per_scale"]) * s
+        )
         m.expr[f"{name}-cost_per_100km"] = term
         total = total + term
-        weighted = weighted + m.param(f"{name}-cost_fixed_weighted", vals[f"{name}-cost_fixed_weighted"]) + \
-            m.param(f"{name}-cost_per_scale_weighted", vals[f"{name}-cost_per_scale_weighted"]) * s
+        weighted = (
+            weighted
+            + m.param(f"{name}-cost_fixed_weighted", vals[f"{name}-cost_fixed_weighted"])
+            + m.param(f"{name}-cost_per_scale_weighted", vals[f"{name}-cost_per_scale_weighted"])
+            * s
+        )
     m.cost_terms["component"] = total
     m.cost_terms["component_weighted"] = weighted
 
@@ -653,8 +678,12 @@ def build(
     ``diagnose=True`` adds an unserved-power variable on the electric bus, priced far above
     everything else, so that an infeasible design solves and shows where it falls short.
     """
-    m = Model(problem=problem, engine_on=np.asarray(engine_on, dtype=bool), quad_mode=quad_mode,
-              diagnose=diagnose)
+    m = Model(
+        problem=problem,
+        engine_on=np.asarray(engine_on, dtype=bool),
+        quad_mode=quad_mode,
+        diagnose=diagnose,
+    )
     p = problem
     scales: dict[str, Any] = {"motor": scale_var(m, "motor", p.motor.scale)}
     if p.engine is not None:
@@ -692,8 +721,13 @@ def build(
         objective = objective + 1e3 * m.per_100km * (m.dt_h @ m.vars["bus-unserved"])
         for b in p.buffers:  # 100 EUR/kWh: cheaper than unserved power, dearer than any price
             if f"{b.name}-final_shortfall" in m.vars:
-                objective = objective + 1e2 * m.per_100km * (
-                    energy_unit_j(b) / J_PER_KWH) * m.vars[f"{b.name}-final_shortfall"]
+                objective = (
+                    objective
+                    + 1e2
+                    * m.per_100km
+                    * (energy_unit_j(b) / J_PER_KWH)
+                    * m.vars[f"{b.name}-final_shortfall"]
+                )
     m.expr["objective"] = objective
     m.cvx = cp.Problem(cp.Minimize(objective), m.constraints)
     return m

@@ -66,15 +66,20 @@ def check_losses(p: Problem) -> tuple[dict[str, Any], list[str]]:
     fig: dict[str, Any] = {}
     if np.any(turning):
         i = turning
-        fig["motoring_efficiency_at_limit"] = _spread(quadrant_efficiency(hi[i], a0[i], a1[i], a2[i]))
+        fig["motoring_efficiency_at_limit"] = _spread(
+            quadrant_efficiency(hi[i], a0[i], a1[i], a2[i])
+        )
         fig["motoring_efficiency_at_half_limit"] = _spread(
-            quadrant_efficiency(hi[i] / 2, a0[i], a1[i], a2[i]))
+            quadrant_efficiency(hi[i] / 2, a0[i], a1[i], a2[i])
+        )
         gen = i & (lo < 0)
         if np.any(gen):
             fig["generating_efficiency_at_limit"] = _spread(
-                quadrant_efficiency(lo[gen], a0[gen], a1[gen], a2[gen]))
+                quadrant_efficiency(lo[gen], a0[gen], a1[gen], a2[gen])
+            )
             fig["generating_efficiency_at_half_limit"] = _spread(
-                quadrant_efficiency(lo[gen] / 2, a0[gen], a1[gen], a2[gen]))
+                quadrant_efficiency(lo[gen] / 2, a0[gen], a1[gen], a2[gen])
+            )
             same = np.minimum(hi[gen], -lo[gen]) / 2
             ok = same > 0
             if np.any(ok):
@@ -111,28 +116,44 @@ def check_losses(p: Problem) -> tuple[dict[str, Any], list[str]]:
     out["motor"] = fig
     if p.engine is not None:
         e = p.engine
-        lmin, at = minimum_loss(e.power_min_w, e.power_max_w, e.loss_a0_w, e.loss_a1, e.loss_a2_per_w)
+        lmin, at = minimum_loss(
+            e.power_min_w, e.power_max_w, e.loss_a0_w, e.loss_a1, e.loss_a2_per_w
+        )
         out["engine"] = {
-            "efficiency_at_limit": float(quadrant_efficiency(e.power_max_w, e.loss_a0_w, e.loss_a1,
-                                                             e.loss_a2_per_w)),
+            "efficiency_at_limit": float(
+                quadrant_efficiency(e.power_max_w, e.loss_a0_w, e.loss_a1, e.loss_a2_per_w)
+            ),
             "min_loss_kw": float(lmin) / 1e3,
         }
         if lmin < 0:
-            warn.append(f"engine-generator: the loss model goes negative ({float(lmin) / 1e3:.3g} kW "
-                        f"at {float(at) / 1e3:.3g} kW): it creates energy there")
+            warn.append(
+                f"engine-generator: the loss model goes negative ({float(lmin) / 1e3:.3g} kW "
+                f"at {float(at) / 1e3:.3g} kW): it creates energy there"
+            )
     if p.combustion is not None:
         c = p.combustion
         # the loss of the parallel engine is fuel power minus shaft power: c0 + (c1 - 1) P + c2 P^2
-        lmin, at = minimum_loss(np.zeros(n), c.power_max_w, c.fuel_c0_w, c.fuel_c1 - 1.0,
-                                c.fuel_c2_per_w)
-        eff = np.where(c.power_max_w > 0, c.power_max_w / np.maximum(
-            c.fuel_c0_w + c.fuel_c1 * c.power_max_w + c.fuel_c2_per_w * c.power_max_w**2, 1e-9),
-            np.nan)
-        out["combustion"] = {"efficiency_at_limit": _spread(eff), "min_loss_kw": float(np.min(lmin)) / 1e3}
+        lmin, at = minimum_loss(
+            np.zeros(n), c.power_max_w, c.fuel_c0_w, c.fuel_c1 - 1.0, c.fuel_c2_per_w
+        )
+        eff = np.where(
+            c.power_max_w > 0,
+            c.power_max_w
+            / np.maximum(
+                c.fuel_c0_w + c.fuel_c1 * c.power_max_w + c.fuel_c2_per_w * c.power_max_w**2, 1e-9
+            ),
+            np.nan,
+        )
+        out["combustion"] = {
+            "efficiency_at_limit": _spread(eff),
+            "min_loss_kw": float(np.min(lmin)) / 1e3,
+        }
         if np.any(lmin < -1e-9 * np.maximum(c.power_max_w, 1.0)):
             k = int(np.argmin(lmin))
-            warn.append(f"engine: fuel power below shaft power ({lmin[k] / 1e3:.3g} kW at "
-                        f"{at[k] / 1e3:.3g} kW, t = {t[k]:.0f} s): the fuel map creates energy there")
+            warn.append(
+                f"engine: fuel power below shaft power ({lmin[k] / 1e3:.3g} kW at "
+                f"{at[k] / 1e3:.3g} kW, t = {t[k]:.0f} s): the fuel map creates energy there"
+            )
     return out, warn
 
 
@@ -201,7 +222,9 @@ def check_problem(p: Problem, engine_on: np.ndarray) -> None:
     losses = [a0 * s + a1 * need_mech + a2 * need_mech**2 / s for s in (lo, hi, s_star)]
     need_el = need_mech + np.minimum.reduce(losses)
     inertia_min = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * lo
-    need_el = need_el + inertia_min * np.maximum(mot.kinetic_rate_rad2_s3, 0.0) + p.auxiliary_power_w
+    need_el = (
+        need_el + inertia_min * np.maximum(mot.kinetic_rate_rad2_s3, 0.0) + p.auxiliary_power_w
+    )
     supply = np.zeros(d.n)
     parts = []
     if p.engine is not None:

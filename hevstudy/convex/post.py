@@ -29,7 +29,11 @@ def _rel(gap: np.ndarray, scale: float) -> float:
 
 
 def simulate_buffer(
-    b, scale: float, p_net_kw: np.ndarray, e0_kwh: float, dt_s: np.ndarray,
+    b,
+    scale: float,
+    p_net_kw: np.ndarray,
+    e0_kwh: float,
+    dt_s: np.ndarray,
     theta: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integrate a buffer exactly (eq. 11, 18) given its net terminal power from storage.
@@ -114,8 +118,12 @@ def postprocess(m: Model) -> dict[str, Any]:
         sG = scales["engine"]
         on = m.engine_on
         fuel_kw = np.where(
-            on, P_Ge + quadratic_loss(P_Ge * KW, eng.loss_a0_w, eng.loss_a1, eng.loss_a2_per_w,
-                                      scale=sG) / KW, 0.0)
+            on,
+            P_Ge
+            + quadratic_loss(P_Ge * KW, eng.loss_a0_w, eng.loss_a1, eng.loss_a2_per_w, scale=sG)
+            / KW,
+            0.0,
+        )
         traj["engine_on"] = on.astype(float)
         traj["P_engine_elec_kw"] = P_Ge
         traj["P_fuel_kw"] = fuel_kw
@@ -125,8 +133,12 @@ def postprocess(m: Model) -> dict[str, Any]:
         sE = scales["combustion"]
         on = m.engine_on
         P_Em = _val(m.expr["combustion-P_Em"]) * np.ones(n)
-        fuel_kw = np.where(on, (ce.fuel_c0_w * sE + ce.fuel_c1 * P_Em * KW
-                                + ce.fuel_c2_per_w * (P_Em * KW) ** 2 / sE) / KW, 0.0)
+        fuel_kw = np.where(
+            on,
+            (ce.fuel_c0_w * sE + ce.fuel_c1 * P_Em * KW + ce.fuel_c2_per_w * (P_Em * KW) ** 2 / sE)
+            / KW,
+            0.0,
+        )
         traj["engine_on"] = on.astype(float)
         traj["P_engine_mech_kw"] = P_Em
         traj["P_fuel_kw"] = fuel_kw
@@ -149,8 +161,13 @@ def postprocess(m: Model) -> dict[str, Any]:
         Ps = _val(m.expr[f"{nm}-P_s"])
         L = _val(m.vars[f"{nm}-loss"])
         Pg = _val(m.expr[f"{nm}-P_grid"]) * np.ones(n)
-        kw = dict(scale=sB, n_cells=b.n_cells, u0_v=b.cell_u0_v,
-                  capacitance_f=b.cell_capacitance_f, resistance_ohm=b.cell_resistance_ohm)
+        kw = dict(
+            scale=sB,
+            n_cells=b.n_cells,
+            u0_v=b.cell_u0_v,
+            capacitance_f=b.cell_capacitance_f,
+            resistance_ohm=b.cell_resistance_ohm,
+        )
         E_at = E[:-1] if theta is None else E[:-1] + theta * np.diff(E)  # as the model
         fB = dissipation_w(Ps * KW, E_at * J_PER_KWH, **kw) / KW
         slack[nm] = _rel(L - fB, max(float(np.max(np.abs(Ps))), 1e-3))
@@ -176,23 +193,36 @@ def postprocess(m: Model) -> dict[str, Any]:
         traj[f"P_{nm}_grid_kw"] = Pg
         traj[f"P_{nm}_terminal_kw"] = Ps - L + Pg
         buffers_out[nm] = {
-            "E_kwh": E, "soc": soc, "P_s_kw": Ps, "P_grid_kw": Pg,
-            "window_kwh": window, "final_soc": float(soc[-1]), "initial_soc": float(soc[0]),
-            "soc_min_used": float(np.min(soc)), "soc_max_used": float(np.max(soc)),
+            "E_kwh": E,
+            "soc": soc,
+            "P_s_kw": Ps,
+            "P_grid_kw": Pg,
+            "window_kwh": window,
+            "final_soc": float(soc[-1]),
+            "initial_soc": float(soc[0]),
+            "soc_min_used": float(np.min(soc)),
+            "soc_max_used": float(np.max(soc)),
         }
     # exact motor electrical demand from the solved wheel power
     inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * sM
     P_Mm_exact = P_in.copy()
     if p.combustion is not None:
         P_Mm_exact = P_Mm_exact - _val(m.expr["combustion-P_Em"]) * np.ones(n)
-    P_Me_exact = P_Mm_exact + motor_loss_exact_kw(m, P_Mm_exact, sM) \
-        + mot.kinetic_rate_rad2_s3 * inertia / KW + p.auxiliary_power_w / KW
+    P_Me_exact = (
+        P_Mm_exact
+        + motor_loss_exact_kw(m, P_Mm_exact, sM)
+        + mot.kinetic_rate_rad2_s3 * inertia / KW
+        + p.auxiliary_power_w / KW
+    )
     bus_err = float(np.sum(d.dt_s * np.abs(supply_exact - P_Me_exact))) / max(
         float(np.sum(d.dt_s * np.abs(P_Me_exact))), 1e-9
     )
     out["energy_balance_rel_error"] = max(buf_err, bus_err)
-    out["energy_balance"] = {"buffer_state_rel_error": buf_err, "bus_rel_error": bus_err,
-                             "buffer_state_error_over_window": window_err}
+    out["energy_balance"] = {
+        "buffer_state_rel_error": buf_err,
+        "bus_rel_error": bus_err,
+        "buffer_state_error_over_window": window_err,
+    }
 
     plug_kwh = 0.0
     if "charger-P_plug" in m.expr:
@@ -210,8 +240,13 @@ def postprocess(m: Model) -> dict[str, Any]:
             comp[name] = _val(m.expr[key])
     op = (fuel_eur + elec_eur) * per100
     comp_total = float(sum(comp.values()))
-    out["costs"] = {"operational": op, "component": comp_total, "total": op + comp_total,
-                    "fuel": fuel_eur * per100, "electricity": elec_eur * per100}
+    out["costs"] = {
+        "operational": op,
+        "component": comp_total,
+        "total": op + comp_total,
+        "fuel": fuel_eur * per100,
+        "electricity": elec_eur * per100,
+    }
     out["component_costs"] = comp
     out["fuel_l_per_100km"] = fuel_l * per100
     out["electricity_kwh_per_100km"] = plug_kwh * per100
@@ -250,8 +285,10 @@ def motor_loss_exact_kw(m: Model, p_mech_kw: np.ndarray, scale: float) -> np.nda
     the forward simulation follow the model's definition.
     """
     mot = m.problem.motor
-    full = quadratic_loss(p_mech_kw * KW, mot.loss_a0_w, mot.loss_a1, mot.loss_a2_per_w,
-                          scale=scale) / KW
+    full = (
+        quadratic_loss(p_mech_kw * KW, mot.loss_a0_w, mot.loss_a1, mot.loss_a2_per_w, scale=scale)
+        / KW
+    )
     act = np.zeros(m.problem.demand.n, bool)
     act[np.asarray(m.expr.get("motor-active", np.arange(m.problem.demand.n)), int)] = True
     rest = np.broadcast_to(mot.loss_a0_w / KW, full.shape) * scale
@@ -313,11 +350,17 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
     wheel = np.where(P_in >= 0, eta * P_in, P_in / eta)
     # the wheel gets at least what the cycle asks (more is friction braking)
     wheel_short = np.maximum(demand_kw - wheel, 0.0)
-    P_Em = (_val(m.expr["combustion-P_Em"]) * np.ones(n)) if p.combustion is not None else np.zeros(n)
+    P_Em = (
+        (_val(m.expr["combustion-P_Em"]) * np.ones(n)) if p.combustion is not None else np.zeros(n)
+    )
     P_Mm = P_in - P_Em
     inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * sM
-    required = (P_Mm + motor_loss_exact_kw(m, P_Mm, sM) + mot.kinetic_rate_rad2_s3 * inertia / KW
-                + np.broadcast_to(np.asarray(p.auxiliary_power_w, float), (n,)) / KW)
+    required = (
+        P_Mm
+        + motor_loss_exact_kw(m, P_Mm, sM)
+        + mot.kinetic_rate_rad2_s3 * inertia / KW
+        + np.broadcast_to(np.asarray(p.auxiliary_power_w, float), (n,)) / KW
+    )
     P_Ge = _val(m.expr["engine-P_Ge"]) * np.ones(n) if p.engine is not None else np.zeros(n)
     supply = P_Ge.copy()
     grid_bus = np.zeros(n)
@@ -356,23 +399,38 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
     if p.engine is not None:
         e = p.engine
         s = sc["engine"]
-        limits.append((*_excess(P_Ge, np.where(on, e.power_min_w * s / KW, 0.0),
-                                np.where(on, e.power_max_w * s / KW, 0.0), e.power_max_w * s / KW),
-                       "engine-generator power"))
+        limits.append(
+            (
+                *_excess(
+                    P_Ge,
+                    np.where(on, e.power_min_w * s / KW, 0.0),
+                    np.where(on, e.power_max_w * s / KW, 0.0),
+                    e.power_max_w * s / KW,
+                ),
+                "engine-generator power",
+            )
+        )
     if p.combustion is not None:
         c = p.combustion
         s = sc["combustion"]
         cap = np.where(on, c.power_max_w * s / KW, 0.0)
-        limits.append((*_excess(P_Em, 0.0, cap, c.rated_power_w * s / KW),
-                       "engine power"))
+        limits.append((*_excess(P_Em, 0.0, cap, c.rated_power_w * s / KW), "engine power"))
     if p.charger is not None:
         ch = p.charger
         s = sc["charger"]
         total = grid_bus + sum(grids.values(), np.zeros(n))
         avail = np.asarray(ch.available, bool)
-        limits.append((*_excess(total, np.where(avail, ch.power_min_w * s / KW, 0.0),
-                                np.where(avail, ch.power_max_w * s / KW, 0.0),
-                                max(ch.power_max_w, 1.0) * s / KW), "charger power"))
+        limits.append(
+            (
+                *_excess(
+                    total,
+                    np.where(avail, ch.power_min_w * s / KW, 0.0),
+                    np.where(avail, ch.power_max_w * s / KW, 0.0),
+                    max(ch.power_max_w, 1.0) * s / KW,
+                ),
+                "charger power",
+            )
+        )
     theta = loss_energy_weight(p)
     drift: dict[str, float] = {}
     final_drift: dict[str, float] = {}
@@ -389,7 +447,9 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
         drift[nm] = float(np.nanmax(gap)) if np.all(np.isfinite(gap)) else float("inf")
         final_drift[nm] = float(soc_fw[-1] - soc_sol[-1])
         s_lo, s_hi = _soc_of_energy(
-            b, cells, np.array([cells * b.cell_energy_min_j, cells * b.cell_energy_max_j]) / J_PER_KWH
+            b,
+            cells,
+            np.array([cells * b.cell_energy_min_j, cells * b.cell_energy_max_j]) / J_PER_KWH,
         )
         v, k = _excess(soc_fw[1:], s_lo, s_hi, s_hi - s_lo)  # SOC at the end of interval k
         limits.append((v, k, f"{nm} SOC window"))
@@ -398,25 +458,35 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
             limits.append((short, n - 1, f"{nm} final SOC >= initial (soc_initial)"))
         if b.current_limit != "none":
             E_at = E_fw[:-1] if theta is None else E_fw[:-1] + theta * np.diff(E_fw)
-            i_cell = cell_current_a(Ps_fw * KW, E_at * J_PER_KWH, scale=sB, n_cells=b.n_cells,
-                                    u0_v=b.cell_u0_v, capacitance_f=b.cell_capacitance_f)
+            i_cell = cell_current_a(
+                Ps_fw * KW,
+                E_at * J_PER_KWH,
+                scale=sB,
+                n_cells=b.n_cells,
+                u0_v=b.cell_u0_v,
+                capacitance_f=b.cell_capacitance_f,
+            )
             i_hi, i_lo = b.cell_i_max_a, b.cell_i_min_a
             if b.current_limit == "symmetric":
                 i_hi = max(b.cell_i_max_a, -b.cell_i_min_a)
                 i_lo = -i_hi
-            limits.append((*_excess(i_cell, i_lo, i_hi, max(abs(i_hi), abs(i_lo))),
-                           f"{nm} cell current"))
+            limits.append(
+                (*_excess(i_cell, i_lo, i_hi, max(abs(i_hi), abs(i_lo))), f"{nm} cell current")
+            )
     worst = max(limits, key=lambda x: x[0]) if limits else (0.0, -1, "")
     out["max_limit_violation"] = worst[0]
-    out["worst_limit"] = (f"{worst[2]} at t = {t[worst[1]]:.0f} s"
-                          if worst[0] > 0 and 0 <= worst[1] < n else None)
+    out["worst_limit"] = (
+        f"{worst[2]} at t = {t[worst[1]]:.0f} s" if worst[0] > 0 and 0 <= worst[1] < n else None
+    )
     out["soc_drift"] = drift
     out["final_soc_drift"] = final_drift
     tol = FORWARD_TOLERANCES
     out["tolerances"] = dict(tol)
-    out["ok"] = bool(out["power_balance_rel_error"] <= tol["power_balance"]
-                     and worst[0] <= tol["limit"]
-                     and all(v <= tol["soc"] for v in drift.values()))
+    out["ok"] = bool(
+        out["power_balance_rel_error"] <= tol["power_balance"]
+        and worst[0] <= tol["limit"]
+        and all(v <= tol["soc"] for v in drift.values())
+    )
     return out
 
 
@@ -425,13 +495,17 @@ def forward_message(fw: dict[str, Any]) -> str:
     tol = fw["tolerances"]
     parts = []
     if fw["power_balance_rel_error"] > tol["power_balance"]:
-        parts.append(f"power balance off by {fw['max_power_balance_error_kw']:.3g} kW at "
-                     f"t = {fw['power_balance_worst_t_s']:.0f} s "
-                     f"({fw['power_balance_rel_error']:.2g} of the peak, tolerance "
-                     f"{tol['power_balance']:g})")
+        parts.append(
+            f"power balance off by {fw['max_power_balance_error_kw']:.3g} kW at "
+            f"t = {fw['power_balance_worst_t_s']:.0f} s "
+            f"({fw['power_balance_rel_error']:.2g} of the peak, tolerance "
+            f"{tol['power_balance']:g})"
+        )
     if fw["max_limit_violation"] > tol["limit"]:
-        parts.append(f"{fw['worst_limit']} exceeded by {fw['max_limit_violation']:.2g} of the "
-                     f"limit (tolerance {tol['limit']:g})")
+        parts.append(
+            f"{fw['worst_limit']} exceeded by {fw['max_limit_violation']:.2g} of the "
+            f"limit (tolerance {tol['limit']:g})"
+        )
     for nm, v in fw["soc_drift"].items():
         if v > tol["soc"]:
             parts.append(f"{nm} SOC drifts {v:.3g} from the solution (tolerance {tol['soc']:g})")

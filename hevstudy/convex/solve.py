@@ -40,8 +40,12 @@ def is_qp_subcase(problem: Problem) -> list[str]:
     loss denominators are constants.
     """
     why = []
-    comps = [("motor", problem.motor), ("engine", problem.engine), ("charger", problem.charger),
-             ("combustion", problem.combustion)]
+    comps = [
+        ("motor", problem.motor),
+        ("engine", problem.engine),
+        ("charger", problem.charger),
+        ("combustion", problem.combustion),
+    ]
     comps += [(b.name, b) for b in problem.buffers]
     for name, c in comps:
         if c is not None and not c.scale.fixed:
@@ -59,8 +63,9 @@ BASE_SETTINGS: dict[str, dict[str, Any]] = {
 }
 
 
-def solve_model(m: Model, solver: SolverName, verbose: bool = False,
-                options: dict[str, Any] | None = None) -> str:
+def solve_model(
+    m: Model, solver: SolverName, verbose: bool = False, options: dict[str, Any] | None = None
+) -> str:
     """Solve a built model with ``solver`` and the tool's settings; returns the cvxpy status.
 
     ``options`` are passed to the solver and override the defaults.
@@ -108,8 +113,12 @@ def solve_model(m: Model, solver: SolverName, verbose: bool = False,
     # a 6.7 kWh battery stopped at "optimal_inaccurate" after 44 iterations with refinement
     # and reached "optimal" in 58 with 1e-7, the objective equal to 2e-8 (measured)
     try:
-        third = _run(m, solver, verbose, {**kwargs, "iterative_refinement_enable": True,
-                                          "static_regularization_constant": 1e-7})
+        third = _run(
+            m,
+            solver,
+            verbose,
+            {**kwargs, "iterative_refinement_enable": True, "static_regularization_constant": 1e-7},
+        )
     except SolverFailure:
         third = "solver_error"
     if third == "optimal":
@@ -123,11 +132,13 @@ def _run(m: Model, solver: SolverName, verbose: bool, kwargs: dict[str, Any]) ->
         with warnings.catch_warnings():
             # cvxpy warns on inaccurate solutions; the status is checked and reported instead
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-            m.cvx.solve(solver=_CVXPY_NAMES[solver], verbose=verbose,
-                        canon_backend=CANON_BACKEND, **kwargs)
+            m.cvx.solve(
+                solver=_CVXPY_NAMES[solver], verbose=verbose, canon_backend=CANON_BACKEND, **kwargs
+            )
     except cp.error.SolverError as exc:
-        raise SolverFailure(f"{solver} failed: {exc}",
-                            hint="try solver='clarabel' or 'ecos'") from exc
+        raise SolverFailure(
+            f"{solver} failed: {exc}", hint="try solver='clarabel' or 'ecos'"
+        ) from exc
     return str(m.cvx.status)
 
 
@@ -189,9 +200,15 @@ def _solve_cuts(m: Model, verbose: bool, tol: float = 1e-7, max_rounds: int = 60
 
 #: price fields that enter the compiled problem only through Parameters (build.price_values)
 _PRICE_FIELDS = {
-    "fuel_price_eur_per_l", "fuel_energy_j_per_l", "electricity_price_eur_per_kwh",
-    "interest_rate", "yearly_distance_m", "component_cost_weight",
-    "cost_eur_fixed", "cost_eur_per_scale", "lifetime_years",
+    "fuel_price_eur_per_l",
+    "fuel_energy_j_per_l",
+    "electricity_price_eur_per_kwh",
+    "interest_rate",
+    "yearly_distance_m",
+    "component_cost_weight",
+    "cost_eur_fixed",
+    "cost_eur_per_scale",
+    "lifetime_years",
 }
 _COMPILED: OrderedDict[str, Model] = OrderedDict()
 #: compiled problems kept per process: the default threshold scan's 12 schedules
@@ -257,8 +274,9 @@ def solve_fixed_schedule(
     check_problem(problem, engine_on)
     t0 = time.perf_counter()
     if solver == "osqp":
-        m = build(problem, engine_on, quad_mode="cuts",
-                  loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh)
+        m = build(
+            problem, engine_on, quad_mode="cuts", loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh
+        )
         status = _solve_cuts(m, verbose)
         return m, status, time.perf_counter() - t0
     key = structure_key(problem, engine_on, solver, loss_penalty_eur_per_kwh) if reuse else None
@@ -267,8 +285,9 @@ def solve_fixed_schedule(
         _COMPILED.move_to_end(key)
         set_prices(m, problem)
     else:
-        m = build(problem, engine_on, quad_mode="cone",
-                  loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh)
+        m = build(
+            problem, engine_on, quad_mode="cone", loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh
+        )
         if key is not None and keep:
             _COMPILED[key] = m
             while len(_COMPILED) > COMPILED_CACHE_SIZE:
@@ -363,9 +382,13 @@ def _diagnose(problem: Problem, engine_on: np.ndarray) -> dict[str, Any] | None:
         kwh = float(v.value) * unit / 3.6e6
         if kwh <= 1e-6:
             continue
-        sB = float(np.asarray(m.expr["scales"][b.name].value
-                              if hasattr(m.expr["scales"][b.name], "value")
-                              else m.expr["scales"][b.name]))
+        sB = float(
+            np.asarray(
+                m.expr["scales"][b.name].value
+                if hasattr(m.expr["scales"][b.name], "value")
+                else m.expr["scales"][b.name]
+            )
+        )
         E = np.asarray(m.vars[f"{b.name}-E"].value, float) * unit / (sB * b.n_cells)
         q = charge_from_cell_energy(E[[0, -1]], b.cell_u0_v, b.cell_capacitance_f)
         final[b.name] = (float(q[0] / b.cell_charge_max_c), float(q[1] / b.cell_charge_max_c), kwh)
@@ -387,11 +410,18 @@ def _diagnose(problem: Problem, engine_on: np.ndarray) -> dict[str, Any] | None:
             f"the best energy management ends at {s1:.3f} ({kwh:.3g} kWh short): the cycle "
             f"takes more energy from the {nm} than engine and charging can return"
         )
-    hint = ("charge more (longer or more charging, a larger charger), run the engine more (a lower "
-            "engine-on threshold), or leave soc_initial unset (final SOC = initial at a free level)"
-            if final and not short.size else "allow larger buffers or more charging")
-    return {"unserved_kwh": unserved_kwh, "final_shortfall_kwh": sum(v[2] for v in final.values()),
-            "message": "; ".join(parts), "hint": hint}
+    hint = (
+        "charge more (longer or more charging, a larger charger), run the engine more (a lower "
+        "engine-on threshold), or leave soc_initial unset (final SOC = initial at a free level)"
+        if final and not short.size
+        else "allow larger buffers or more charging"
+    )
+    return {
+        "unserved_kwh": unserved_kwh,
+        "final_shortfall_kwh": sum(v[2] for v in final.values()),
+        "message": "; ".join(parts),
+        "hint": hint,
+    }
 
 
 def _fallback_message(problem: Problem, engine_on: np.ndarray) -> str:
@@ -402,7 +432,11 @@ def _fallback_message(problem: Problem, engine_on: np.ndarray) -> str:
         parts.append(
             f"{b.name} scale {b.scale.lower:g}..{b.scale.upper:g}, window "
             f"{b.cell_energy_min_j / 3600:.3g}..{b.cell_energy_max_j / 3600:.3g} Wh per cell"
-            + (", final SOC >= initial (soc_initial)" if b.initial_cell_energy_j is not None else "")
+            + (
+                ", final SOC >= initial (soc_initial)"
+                if b.initial_cell_energy_j is not None
+                else ""
+            )
         )
     return (
         "no energy management meets every limit over the cycle (the power pre-checks passed, so "
@@ -429,16 +463,29 @@ def _infeasible_error(problem: Problem, tries: list[_Try]) -> InfeasibleDesign:
         if t.same_as is not None or t.status != "infeasible":
             continue
         if t.error is not None:  # a pre-check: its message names the requirement
-            ranked.append(((1, getattr(t.error, "shortfall_kw", np.inf), 0.0), t, t.message,
-                           t.error.hint))
+            ranked.append(
+                ((1, getattr(t.error, "shortfall_kw", np.inf), 0.0), t, t.message, t.error.hint)
+            )
             continue
         diag = _diagnose(problem, t.on)
         if diag is None:
-            ranked.append(((2, 0.0, 0.0), t, _fallback_message(problem, t.on),
-                           "allow larger buffers or more charging"))
+            ranked.append(
+                (
+                    (2, 0.0, 0.0),
+                    t,
+                    _fallback_message(problem, t.on),
+                    "allow larger buffers or more charging",
+                )
+            )
         else:
-            ranked.append(((0, diag["unserved_kwh"], diag["final_shortfall_kwh"]), t,
-                           diag["message"], diag["hint"]))
+            ranked.append(
+                (
+                    (0, diag["unserved_kwh"], diag["final_shortfall_kwh"]),
+                    t,
+                    diag["message"],
+                    diag["hint"],
+                )
+            )
     if not ranked:
         return InfeasibleDesign("no engine schedule gives a feasible design")
     ranked.sort(key=lambda r: r[0])
@@ -454,7 +501,7 @@ def _infeasible_error(problem: Problem, tries: list[_Try]) -> InfeasibleDesign:
             return f"{_thr_text(r[1])}: power pre-check ({k[1]:.3g} kW short)"
         return f"{_thr_text(r[1])}: undiagnosed"
 
-    listing = "; ".join(short(r) for r in sorted(ranked, key=lambda r: (r[1].threshold_w or 0.0)))
+    listing = "; ".join(short(r) for r in sorted(ranked, key=lambda r: r[1].threshold_w or 0.0))
     return InfeasibleDesign(
         f"no engine-on threshold of the {len(ranked)} tried gives a feasible design; the closest, "
         f"{_thr_text(best)}: {msg} (per threshold: {listing})",
@@ -462,8 +509,9 @@ def _infeasible_error(problem: Problem, tries: list[_Try]) -> InfeasibleDesign:
     )
 
 
-def _gap_threshold(x_lo: float, x_hi: float, best_x: float, values: np.ndarray,
-                   resolution_w: float = 0.0) -> float | None:
+def _gap_threshold(
+    x_lo: float, x_hi: float, best_x: float, values: np.ndarray, resolution_w: float = 0.0
+) -> float | None:
     """A threshold strictly between two tried ones whose engine schedule differs from both.
 
     ``values`` are the sorted distinct baseline powers where the threshold rule can switch;
@@ -564,8 +612,16 @@ def solve_convex(
         key = np.packbits(on).tobytes()
         if key in seen:
             first = seen[key]
-            t = _Try(thr, on, stage, status=first.status, cost=first.cost, same_as=first,
-                     message=first.message, error=first.error)
+            t = _Try(
+                thr,
+                on,
+                stage,
+                status=first.status,
+                cost=first.cost,
+                same_as=first,
+                message=first.message,
+                error=first.error,
+            )
             tries.append(t)
             return t
         t = _Try(thr, on, stage)
@@ -573,9 +629,14 @@ def solve_convex(
         tries.append(t)
         try:
             m, status, dt = solve_fixed_schedule(
-                problem, on, solver=solver, verbose=verbose,
-                loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh, reuse=reuse,
-                solver_options=solver_options, keep=stage != "refine",
+                problem,
+                on,
+                solver=solver,
+                verbose=verbose,
+                loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh,
+                reuse=reuse,
+                solver_options=solver_options,
+                keep=stage != "refine",
             )
         except InfeasibleDesign as exc:  # a pre-check: this schedule cannot drive the cycle
             t.status, t.message, t.error = "infeasible", exc.message, exc
@@ -622,10 +683,13 @@ def solve_convex(
             t.status, t.message = "inexact", forward_message(fw)
         elif status == "optimal_inaccurate":
             t.message = "solver status optimal_inaccurate" + (
-                " (accepted: solver.accept_inaccurate)" if accept_inaccurate else "")
+                " (accepted: solver.accept_inaccurate)" if accept_inaccurate else ""
+            )
         b = best[0] if best else None
-        mine, theirs = _success(t.status, accept_inaccurate), b is not None and _success(
-            b.status, accept_inaccurate)
+        mine, theirs = (
+            _success(t.status, accept_inaccurate),
+            b is not None and _success(b.status, accept_inaccurate),
+        )
         if b is None or (mine and not theirs) or (mine == theirs and t.cost < b.cost):
             if b is not None:
                 b.result = None  # keep one solved model's results in memory
@@ -639,8 +703,11 @@ def solve_convex(
         if not best:
             if t.status == "infeasible":
                 raise _infeasible_error(problem, tries)
-            raise t.error if t.error is not None else SolverFailure(
-                t.message, hint="try another solver (clarabel, ecos)")
+            raise (
+                t.error
+                if t.error is not None
+                else SolverFailure(t.message, hint="try another solver (clarabel, ecos)")
+            )
         return _solution(problem, best[0], tries, solver, accept_inaccurate, "fixed")
 
     free = ~np.asarray(force_engine_on, bool) if force_engine_on is not None else np.ones(n, bool)
@@ -650,7 +717,9 @@ def solve_convex(
         thresholds_w = list(np.linspace(0.0, max(top, 0.0), DEFAULT_SCAN_POINTS)) + [np.inf]
     scan = [float(x) for x in thresholds_w]
     if not scan:
-        raise ConfigError("the engine-on threshold list is empty", path="solver.engine_on_thresholds_kw")
+        raise ConfigError(
+            "the engine-on threshold list is empty", path="solver.engine_on_thresholds_kw"
+        )
 
     def schedule(thr: float) -> np.ndarray:
         return engine_on_by_threshold(baseline, thr, force_on=force_engine_on)
@@ -672,7 +741,9 @@ def solve_convex(
         b = best[0]
         xb, cb = pos(b), float(b.cost)
         pts = sorted({pos(t): t for t in tries if pos(t) != xb}.items())
-        sides = [s for s in ([p for p in pts if p[0] < xb][-1:], [p for p in pts if p[0] > xb][:1]) if s]
+        sides = [
+            s for s in ([p for p in pts if p[0] < xb][-1:], [p for p in pts if p[0] > xb][:1]) if s
+        ]
         gaps, resolved = [], False
         for ((x, t),) in sides:
             if eligible_cost(t) - cb <= threshold_rel_tol * abs(cb):
@@ -695,10 +766,16 @@ def solve_convex(
         if any(t.status == "infeasible" for t in tries):
             raise _infeasible_error(problem, tries)
         last = [t for t in tries if t.same_as is None][-1]
-        raise last.error if last.error is not None else SolverFailure(
-            last.message or "no threshold solved", hint="try another solver (clarabel, ecos)")
-    return _solution(problem, best[0], tries, solver, accept_inaccurate, stop,
-                     rel_tol=threshold_rel_tol)
+        raise (
+            last.error
+            if last.error is not None
+            else SolverFailure(
+                last.message or "no threshold solved", hint="try another solver (clarabel, ecos)"
+            )
+        )
+    return _solution(
+        problem, best[0], tries, solver, accept_inaccurate, stop, rel_tol=threshold_rel_tol
+    )
 
 
 def _curve(tries: list[_Try], demand) -> list[dict[str, Any]]:
@@ -715,8 +792,9 @@ def _curve(tries: list[_Try], demand) -> list[dict[str, Any]]:
             "solve_time_s": t.solve_s,
         }
         if t.same_as is not None:
-            row["same_schedule_as_kw"] = (None if t.same_as.threshold_w is None
-                                          else t.same_as.threshold_w / 1e3)
+            row["same_schedule_as_kw"] = (
+                None if t.same_as.threshold_w is None else t.same_as.threshold_w / 1e3
+            )
         if t.message and t.status != "optimal":
             row["message"] = t.message
         rows.append(row)
@@ -724,29 +802,45 @@ def _curve(tries: list[_Try], demand) -> list[dict[str, Any]]:
     return sorted(rows, key=key)
 
 
-def _solution(problem, best: _Try, tries: list[_Try], solver: str, accept_inaccurate: bool,
-              stop: str, rel_tol: float = THRESHOLD_REL_TOL) -> Solution:
+def _solution(
+    problem,
+    best: _Try,
+    tries: list[_Try],
+    solver: str,
+    accept_inaccurate: bool,
+    stop: str,
+    rel_tol: float = THRESHOLD_REL_TOL,
+) -> Solution:
     m, res, fw = best.result
     status = best.status
     thr = best.threshold_w
     solved = [t for t in tries if t.same_as is None]
     times = [t.solve_s for t in solved]
     total_time = float(sum(times))
-    tried = [(None if t.threshold_w is None else t.threshold_w / 1e3, t.cost)
-             for t in tries if t.threshold_w is not None]
+    tried = [
+        (None if t.threshold_w is None else t.threshold_w / 1e3, t.cost)
+        for t in tries
+        if t.threshold_w is not None
+    ]
     p = problem
     sizes: dict[str, dict[str, float]] = {}
     sc = res["scales"]
     sizes["motor"] = {"scale": sc["motor"], "power_kw": p.motor.rated_power_w / 1e3 * sc["motor"]}
     if p.engine is not None:
-        sizes["engine"] = {"scale": sc["engine"],
-                           "power_kw": p.engine.power_max_w / 1e3 * sc["engine"]}
+        sizes["engine"] = {
+            "scale": sc["engine"],
+            "power_kw": p.engine.power_max_w / 1e3 * sc["engine"],
+        }
     if p.combustion is not None:
-        sizes["combustion"] = {"scale": sc["combustion"],
-                               "power_kw": p.combustion.rated_power_w / 1e3 * sc["combustion"]}
+        sizes["combustion"] = {
+            "scale": sc["combustion"],
+            "power_kw": p.combustion.rated_power_w / 1e3 * sc["combustion"],
+        }
     if p.charger is not None:
-        sizes["charger"] = {"scale": sc["charger"],
-                            "power_kw": p.charger.power_max_w / 1e3 * sc["charger"]}
+        sizes["charger"] = {
+            "scale": sc["charger"],
+            "power_kw": p.charger.power_max_w / 1e3 * sc["charger"],
+        }
     for b in p.buffers:
         s = sc[b.name]
         cells = s * b.n_cells
@@ -807,7 +901,9 @@ def _solution(problem, best: _Try, tries: list[_Try], solver: str, accept_inaccu
         # the rule switches the engine on nowhere (only where forced, e.g. a performance part)
         base = np.asarray(p.demand.baseline_power_w, float)
         perf = p.demand.performance
-        free = base if perf is None or not np.any(~perf) else base[~perf]  # the performance run is forced on
+        free = (
+            base if perf is None or not np.any(~perf) else base[~perf]
+        )  # the performance run is forced on
         extra["threshold_never_on"] = bool(thr is not None and thr >= float(np.max(free)))
         extra["threshold_solves"] = len(solved)
         extra["threshold_search_stop"] = stop
@@ -817,8 +913,10 @@ def _solution(problem, best: _Try, tries: list[_Try], solver: str, accept_inaccu
     else:
         msg = best.message or f"solver status {status}"
     if thr is not None:
-        note = (f"best of {len(solved)} engine-on threshold{'s' if len(solved) != 1 else ''} ({_thr_text(best)}; search "
-                f"stopped: {stop}); {status} for that schedule")
+        note = (
+            f"best of {len(solved)} engine-on threshold{'s' if len(solved) != 1 else ''} ({_thr_text(best)}; search "
+            f"stopped: {stop}); {status} for that schedule"
+        )
         msg = note if not msg else f"{msg}; {note}"
     return Solution(
         method="convex",

@@ -156,8 +156,12 @@ def build_bus_line(
     if np.any(np.diff(x) <= 0):
         k = int(np.argmax(np.diff(x) <= 0)) + 1
         raise ConfigError("stop positions must increase", path=f"stops[{k}]")
-    for val, nm in ((cruise_speed_mps, "cruise_speed_mps"), (accel_mps2, "accel_mps2"),
-                    (decel_mps2, "decel_mps2"), (dt_s, "dt_s")):
+    for val, nm in (
+        (cruise_speed_mps, "cruise_speed_mps"),
+        (accel_mps2, "accel_mps2"),
+        (decel_mps2, "decel_mps2"),
+        (dt_s, "dt_s"),
+    ):
         if not (isinstance(val, (int, float, np.number)) and math.isfinite(val) and val > 0):
             raise ConfigError(f"must be a finite number > 0, got {val!r}", path=nm)
     dt = float(dt_s)
@@ -225,8 +229,13 @@ def build_bus_line(
             v_parts.append(dv[1:]), stop_mark.append(ds[1:]), chg_mark.append(dc[1:])
             n_total += nw
         if i < m - 1:
-            run = run_profile(float(x[i + 1] - x[i]), float(cruise_speed_mps), float(accel_mps2),
-                              float(decel_mps2), dt)
+            run = run_profile(
+                float(x[i + 1] - x[i]),
+                float(cruise_speed_mps),
+                float(accel_mps2),
+                float(decel_mps2),
+                dt,
+            )
             # the run's first sample is the last dwell sample at stop i
             v_parts.append(run[1:])
             stop_mark.append(np.zeros(run.size - 1, dtype=bool))

@@ -74,7 +74,9 @@ class Cycle:
     @property
     def distance_m(self) -> float:
         """Distance by the trapezoidal rule [m]."""
-        return float(np.sum(np.diff(self.time_s) * 0.5 * (self.speed_mps[1:] + self.speed_mps[:-1])))
+        return float(
+            np.sum(np.diff(self.time_s) * 0.5 * (self.speed_mps[1:] + self.speed_mps[:-1]))
+        )
 
 
 @dataclass(frozen=True)

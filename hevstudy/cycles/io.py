@@ -167,9 +167,7 @@ def _read_text(path: Path) -> str:
         ) from None
 
 
-def _parse_float_column(
-    raw: list[str], col: str, first_line: list[int], path: Path
-) -> np.ndarray:
+def _parse_float_column(raw: list[str], col: str, first_line: list[int], path: Path) -> np.ndarray:
     try:
         arr = np.array(raw, dtype=float)
     except ValueError:
@@ -185,7 +183,9 @@ def _parse_float_column(
                 float(s)
             except ValueError:
                 raise _err(
-                    f"not a number: {_excerpt(s)}", path, f"line {first_line[i]}, column {_col(col)}"
+                    f"not a number: {_excerpt(s)}",
+                    path,
+                    f"line {first_line[i]}, column {_col(col)}",
                 ) from None
         arr = np.array([float(s) for s in raw])  # e.g. "1_000": Python parses it, numpy not
     bad = ~np.isfinite(arr)
@@ -325,7 +325,9 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
         if "time" in unknown_unit:
             h, u = unknown_unit["time"]
             hint = "use time_s, time_min or time_h"
-            raise _err(f"unknown time unit {_excerpt(str(u))}", p, f"column {_excerpt(h)}", hint=hint)
+            raise _err(
+                f"unknown time unit {_excerpt(str(u))}", p, f"column {_excerpt(h)}", hint=hint
+            )
         raise _err(
             "no time column recognised",
             p,
@@ -356,7 +358,12 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
                 "grade": "grade (m/m), grade_percent or grade_deg",
                 "altitude": "altitude_m or altitude_ft",
             }
-            raise _err(f"unknown {qty} unit {_excerpt(str(u))}", p, f"column {_excerpt(h)}", hint=f"use {hints[qty]}")
+            raise _err(
+                f"unknown {qty} unit {_excerpt(str(u))}",
+                p,
+                f"column {_excerpt(h)}",
+                hint=f"use {hints[qty]}",
+            )
 
     # Rows.
     ncol = len(header)

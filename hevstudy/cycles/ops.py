@@ -377,8 +377,10 @@ def insert_parking(
             gear[k] = 0
     meta = _carry_meta(cycle.meta, cycle.n_samples)
     # a parking recorded earlier that starts at or after this one moves with the rest
-    earlier = [dict(p, start_s=p["start_s"] + dur) if p["start_s"] >= at - tol else dict(p)
-               for p in cycle.meta.get("parking", [])]
+    earlier = [
+        dict(p, start_s=p["start_s"] + dur) if p["start_s"] >= at - tol else dict(p)
+        for p in cycle.meta.get("parking", [])
+    ]
     meta["parking"] = earlier + [{"start_s": at, "duration_s": dur, "charging": bool(charging)}]
     stop = marks(cycle.stop, True)
     chg = marks(cycle.charging, bool(charging))

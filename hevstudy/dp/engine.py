@@ -271,7 +271,7 @@ def _transition_arrays(tr: Transition, grid: StateGrid) -> tuple:
 
 
 def monotone_pack_note(tr: Transition) -> str:
-    """"" when the battery tables meet the premise of the reach pass and the boundary lines
+    """ "" when the battery tables meet the premise of the reach pass and the boundary lines
     (docs/dp.md, "When the next state is monotone": Voc non-decreasing in SOC, R_dis
     non-increasing, the deliverable power Voc^2 / (4 R_dis) non-decreasing), else a sentence
     naming the first table that breaks it. A pack that breaks it may have feasible final states
@@ -283,16 +283,22 @@ def monotone_pack_note(tr: Transition) -> str:
     voc = np.asarray(tr.voc_V, float)
     rd = np.asarray(tr.r_dis_ohm, float)
     tol = 1e-12
-    checks = (("the open-circuit voltage falls", np.diff(voc) < -tol * np.abs(voc[1:])),
-              ("the discharge resistance rises", np.diff(rd) > tol * np.abs(rd[1:])),
-              ("the deliverable power Voc^2 / (4 R_dis) falls",
-               np.diff(voc**2 / (4.0 * rd)) < -tol * np.abs(voc[1:] ** 2 / rd[1:])))
+    checks = (
+        ("the open-circuit voltage falls", np.diff(voc) < -tol * np.abs(voc[1:])),
+        ("the discharge resistance rises", np.diff(rd) > tol * np.abs(rd[1:])),
+        (
+            "the deliverable power Voc^2 / (4 R_dis) falls",
+            np.diff(voc**2 / (4.0 * rd)) < -tol * np.abs(voc[1:] ** 2 / rd[1:]),
+        ),
+    )
     for what, bad in checks:
         if np.any(bad):
             k = int(np.flatnonzero(bad)[0])
-            return (f"{what} with SOC between {soc[k]:g} and {soc[k + 1]:g}: the reach pass and "
-                    "the boundary lines assume it does not (docs/dp.md), so a feasible final "
-                    "state may be refused as unreachable")
+            return (
+                f"{what} with SOC between {soc[k]:g} and {soc[k + 1]:g}: the reach pass and "
+                "the boundary lines assume it does not (docs/dp.md), so a feasible final "
+                "state may be refused as unreachable"
+            )
     return ""
 
 
@@ -321,8 +327,9 @@ def _check_window(window: tuple[float, float], grid: StateGrid) -> tuple[float, 
     return lo_c, hi_c
 
 
-def _penalty_window(window: tuple[float, float], grid: StateGrid
-                    ) -> tuple[tuple[float, float], str | None]:
+def _penalty_window(
+    window: tuple[float, float], grid: StateGrid
+) -> tuple[tuple[float, float], str | None]:
     """The window the penalty method can use, and a note if it had to be widened.
 
     The penalty method's terminal cost is 0 only on grid points inside the window; a window
@@ -343,8 +350,9 @@ def _penalty_window(window: tuple[float, float], grid: StateGrid
     )
 
 
-def terminal_check(x_final: float, window: tuple[float, float], grid: StateGrid
-                   ) -> tuple[str, float, str | None]:
+def terminal_check(
+    x_final: float, window: tuple[float, float], grid: StateGrid
+) -> tuple[str, float, str | None]:
     """(status, violation, note) of a final state against the final window.
 
     The window is the user's requirement and the grid a numerical choice, so the only slack is
@@ -357,10 +365,14 @@ def terminal_check(x_final: float, window: tuple[float, float], grid: StateGrid
     v = max(lo - x_final, x_final - hi, 0.0)
     if v <= K.TOL_STEPS * grid.step:
         return "optimal", 0.0, None
-    return "terminal_violated", v, (
-        f"final state {x_final:.6g} lies outside the final window [{lo:.6g}, {hi:.6g}] by "
-        f"{v:.3g} ({v / grid.step:.3g} grid steps): not optimal for that window; use the "
-        "boundary-line method (terminal: boundary_line) or a finer state grid"
+    return (
+        "terminal_violated",
+        v,
+        (
+            f"final state {x_final:.6g} lies outside the final window [{lo:.6g}, {hi:.6g}] by "
+            f"{v:.3g} ({v / grid.step:.3g} grid steps): not optimal for that window; use the "
+            "boundary-line method (terminal: boundary_line) or a finer state grid"
+        ),
     )
 
 
@@ -445,10 +457,18 @@ def solve(
         before = numba.get_num_threads()
         numba.set_num_threads(int(threads))
         try:
-            return solve(problem, window, method=method, penalty=penalty,
-                         terminal_cost=terminal_cost, grid_mode=grid_mode,
-                         forward_margin_cells=forward_margin_cells,
-                         line_samples=line_samples, store_dtype=store_dtype, threads=None)
+            return solve(
+                problem,
+                window,
+                method=method,
+                penalty=penalty,
+                terminal_cost=terminal_cost,
+                grid_mode=grid_mode,
+                forward_margin_cells=forward_margin_cells,
+                line_samples=line_samples,
+                store_dtype=store_dtype,
+                threads=None,
+            )
         finally:
             numba.set_num_threads(before)
     t0 = time.perf_counter()
@@ -479,8 +499,19 @@ def solve(
     mode_hi = np.empty((n_stages + 1, n_m))
     hist = np.zeros(K.N_REASONS, dtype=np.int64)
     dead = K.forward_reach(
-        tr.kind, drive, reason, dt_over_q, *common, float(problem.x0), int(problem.mode0),
-        allowed, reach_lo, reach_hi, mode_lo, mode_hi, hist,
+        tr.kind,
+        drive,
+        reason,
+        dt_over_q,
+        *common,
+        float(problem.x0),
+        int(problem.mode0),
+        allowed,
+        reach_lo,
+        reach_hi,
+        mode_lo,
+        mode_hi,
+        hist,
     )
     caveat = monotone_pack_note(tr)
     if caveat:
@@ -506,8 +537,16 @@ def solve(
     use_lines = method == "line"
     if use_lines:
         empty = K.boundary_lines(
-            tr.kind, drive, reason, dt_over_q, *common, window[0], window[1],
-            int(line_samples), lines_lo, lines_hi,
+            tr.kind,
+            drive,
+            reason,
+            dt_over_q,
+            *common,
+            window[0],
+            window[1],
+            int(line_samples),
+            lines_lo,
+            lines_hi,
         )
         if empty >= 0:
             raise InfeasibleDesign(
@@ -547,14 +586,40 @@ def solve(
     Jlo = np.empty((n_stages + 1, n_m))
     Jhi = np.empty((n_stages + 1, n_m))
     xg_end = gx0[-1] + gh[-1] * np.arange(grid.n)
-    J[-1], Jlo[-1], Jhi[-1] = _terminal_values(xg_end, K.TOL_STEPS * h, n_m, window, method,
-                                               penalty, terminal_cost)
+    J[-1], Jlo[-1], Jhi[-1] = _terminal_values(
+        xg_end, K.TOL_STEPS * h, n_m, window, method, penalty, terminal_cost
+    )
     t1 = time.perf_counter()
     evals, computed = K.backward(
-        tr.kind, drive, cost, reason, dt_over_q, bp, voc_bp, rd_bp, rc_bp,
-        eta, imd, imc, grid.lo, h, grid.n, allowed, switch, lines_lo, lines_hi, use_lines,
-        float(penalty), i_first, i_last, gx0, gh, bool(use_lines and grid_mode == "lines"),
-        J, Jlo, Jhi,
+        tr.kind,
+        drive,
+        cost,
+        reason,
+        dt_over_q,
+        bp,
+        voc_bp,
+        rd_bp,
+        rc_bp,
+        eta,
+        imd,
+        imc,
+        grid.lo,
+        h,
+        grid.n,
+        allowed,
+        switch,
+        lines_lo,
+        lines_hi,
+        use_lines,
+        float(penalty),
+        i_first,
+        i_last,
+        gx0,
+        gh,
+        bool(use_lines and grid_mode == "lines"),
+        J,
+        Jlo,
+        Jhi,
     )
     t2 = time.perf_counter()
 
@@ -564,15 +629,45 @@ def solve(
     js = np.empty(n_stages, dtype=np.int64)
     sc = np.empty(n_stages)
     fail = K.forward(
-        tr.kind, drive, cost, reason, dt_over_q, *common, allowed, switch, lines_lo, lines_hi,
-        use_lines, float(penalty), gx0, gh, J, Jlo, Jhi, float(problem.x0), int(problem.mode0),
-        xs, ms, js, sc,
+        tr.kind,
+        drive,
+        cost,
+        reason,
+        dt_over_q,
+        *common,
+        allowed,
+        switch,
+        lines_lo,
+        lines_hi,
+        use_lines,
+        float(penalty),
+        gx0,
+        gh,
+        J,
+        Jlo,
+        Jhi,
+        float(problem.x0),
+        int(problem.mode0),
+        xs,
+        ms,
+        js,
+        sc,
     )
     t3 = time.perf_counter()
-    j0 = float(K.lookup(float(problem.x0), np.asarray(J[0, problem.mode0], float),
-                        float(Jlo[0, problem.mode0]), float(Jhi[0, problem.mode0]),
-                        float(lines_lo[0]), float(lines_hi[0]), float(gx0[0]), float(gh[0]),
-                        grid.n, use_lines))
+    j0 = float(
+        K.lookup(
+            float(problem.x0),
+            np.asarray(J[0, problem.mode0], float),
+            float(Jlo[0, problem.mode0]),
+            float(Jhi[0, problem.mode0]),
+            float(lines_lo[0]),
+            float(lines_hi[0]),
+            float(gx0[0]),
+            float(gh[0]),
+            grid.n,
+            use_lines,
+        )
+    )
     if fail >= 0 or j0 >= penalty:
         at = f"stage {fail}" if fail >= 0 else "stage 0"
         raise InfeasibleDesign(
@@ -611,10 +706,15 @@ def solve(
 
 def diagnostics(res: DPResult) -> dict:
     """The engine's bookkeeping a formulation puts in ``Solution.extra`` (docs/dp.md)."""
-    out = {"dp_method": res.method, "dp_evals": res.evals, "dp_backward_s": res.backward_s,
-           "dp_forward_s": res.forward_s, "final_window": list(res.window),
-           "dp_status": res.status,
-           "reachable_final_state": [float(res.reach[0][-1]), float(res.reach[1][-1])]}
+    out = {
+        "dp_method": res.method,
+        "dp_evals": res.evals,
+        "dp_backward_s": res.backward_s,
+        "dp_forward_s": res.forward_s,
+        "final_window": list(res.window),
+        "dp_status": res.status,
+        "reachable_final_state": [float(res.reach[0][-1]), float(res.reach[1][-1])],
+    }
     if res.notes:
         out["dp_notes"] = list(res.notes)
     if res.status != "optimal":
@@ -676,16 +776,18 @@ def _np_feasible(xn, reason, grid: StateGrid, lo_n, hi_n, use_lines):
     return ok
 
 
-def _np_stage_values(problem: CallbackProblem, k, x, Jn, Jlo_n, Jhi_n, lo_n, hi_n, use_lines,
-                     penalty):
+def _np_stage_values(
+    problem: CallbackProblem, k, x, Jn, Jlo_n, Jhi_n, lo_n, hi_n, use_lines, penalty
+):
     """Best value per next mode (n_s, n_m), capped at the penalty, and the raw values
     (n_s, n_m, n_u) with inf where infeasible; plus next states and stage costs."""
     xn, c, rs = problem.model(k, np.atleast_1d(np.asarray(x, float)))
     ok = _np_feasible(xn, rs, problem.grid, lo_n, hi_n, use_lines)
     raw = np.full(xn.shape, np.inf)
     for mp in range(xn.shape[1]):
-        v = c[:, mp, :] + _np_lookup(xn[:, mp, :], Jn[mp], Jlo_n[mp], Jhi_n[mp], lo_n, hi_n,
-                                     problem.grid, use_lines)
+        v = c[:, mp, :] + _np_lookup(
+            xn[:, mp, :], Jn[mp], Jlo_n[mp], Jhi_n[mp], lo_n, hi_n, problem.grid, use_lines
+        )
         raw[:, mp, :] = np.where(ok[:, mp, :], v, np.inf)
     q = np.minimum(raw.min(axis=2), penalty)
     return q, raw, xn, c
@@ -749,12 +851,18 @@ def _np_lines(problem: CallbackProblem, window, lines_lo, lines_hi, n_samples=33
         if first == 0:
             xl = g.lo
         else:
-            xl = bisect(k, xs[first - 1], inside, lambda lo, hi, t_lo=t_lo: hi >= t_lo and hi >= lo)[1]
+            xl = bisect(
+                k, xs[first - 1], inside, lambda lo, hi, t_lo=t_lo: hi >= t_lo and hi >= lo
+            )[1]
         if after.size == 0:
             xh = g.hi
         else:
-            xh = bisect(k, inside, xs[first + after[0]],
-                        lambda lo, hi, t_hi=t_hi: not (lo <= t_hi and hi >= lo))[0]
+            xh = bisect(
+                k,
+                inside,
+                xs[first + after[0]],
+                lambda lo, hi, t_hi=t_hi: not (lo <= t_hi and hi >= lo),
+            )[0]
         lines_lo[k], lines_hi[k] = xl, xh
     return -1
 
@@ -790,15 +898,23 @@ def solve_numpy(
     J = np.empty((n + 1, n_m, g.n))
     Jlo = np.empty((n + 1, n_m))
     Jhi = np.empty((n + 1, n_m))
-    J[-1], Jlo[-1], Jhi[-1] = _terminal_values(g.points, K.TOL_STEPS * g.step, n_m, window,
-                                               method, penalty, terminal_cost)
+    J[-1], Jlo[-1], Jhi[-1] = _terminal_values(
+        g.points, K.TOL_STEPS * g.step, n_m, window, method, penalty, terminal_cost
+    )
     sw = np.where(allowed, switch, np.inf)  # (m, mp)
     xg = g.points
     evals = 0
     t1 = time.perf_counter()
     for k in range(n - 1, -1, -1):
-        args = (J[k + 1], Jlo[k + 1], Jhi[k + 1], lines_lo[k + 1], lines_hi[k + 1], use_lines,
-                penalty)
+        args = (
+            J[k + 1],
+            Jlo[k + 1],
+            Jhi[k + 1],
+            lines_lo[k + 1],
+            lines_hi[k + 1],
+            use_lines,
+            penalty,
+        )
         q, raw, _, _ = _np_stage_values(problem, k, xg, *args)
         evals += raw.size
         J[k] = np.minimum((sw[None, :, :] + q[:, None, :]).min(axis=2), penalty).T
@@ -813,8 +929,15 @@ def solve_numpy(
     sc = np.empty(n)
     xs[0], ms[0] = problem.x0, problem.mode0
     for k in range(n):
-        args = (J[k + 1], Jlo[k + 1], Jhi[k + 1], lines_lo[k + 1], lines_hi[k + 1], use_lines,
-                penalty)
+        args = (
+            J[k + 1],
+            Jlo[k + 1],
+            Jhi[k + 1],
+            lines_lo[k + 1],
+            lines_hi[k + 1],
+            use_lines,
+            penalty,
+        )
         _, raw, xn, c = _np_stage_values(problem, k, np.array([xs[k]]), *args)
         tot = raw[0] + sw[ms[k]][:, None]
         flat = int(np.argmin(tot))
@@ -827,8 +950,18 @@ def solve_numpy(
         xs[k + 1], ms[k + 1], js[k] = nx, mp, j
         sc[k] = switch[ms[k], mp] + c[0, mp, j]
     t3 = time.perf_counter()
-    j0 = float(_np_lookup(np.array([problem.x0]), J[0, problem.mode0], Jlo[0, problem.mode0],
-                          Jhi[0, problem.mode0], lines_lo[0], lines_hi[0], g, use_lines)[0])
+    j0 = float(
+        _np_lookup(
+            np.array([problem.x0]),
+            J[0, problem.mode0],
+            Jlo[0, problem.mode0],
+            Jhi[0, problem.mode0],
+            lines_lo[0],
+            lines_hi[0],
+            g,
+            use_lines,
+        )[0]
+    )
     if j0 >= penalty:
         raise InfeasibleDesign("no feasible path to the final window on this grid")
     total = float(sc.sum())
@@ -840,10 +973,22 @@ def solve_numpy(
         status=status,
         terminal_violation=violation,
         notes=tuple(notes),
-        method=method, x=xs, mode=ms, u_index=js, u=np.asarray(problem.u, float)[js],
-        stage_cost=sc, total_cost=total, cost_to_go_x0=j0, lines=(lines_lo, lines_hi),
-        reach=(np.full(n + 1, np.nan), np.full(n + 1, np.nan)), window=window, evals=evals,
-        backward_s=t2 - t1, forward_s=t3 - t2, setup_s=t1 - t0, evals_computed=evals,
+        method=method,
+        x=xs,
+        mode=ms,
+        u_index=js,
+        u=np.asarray(problem.u, float)[js],
+        stage_cost=sc,
+        total_cost=total,
+        cost_to_go_x0=j0,
+        lines=(lines_lo, lines_hi),
+        reach=(np.full(n + 1, np.nan), np.full(n + 1, np.nan)),
+        window=window,
+        evals=evals,
+        backward_s=t2 - t1,
+        forward_s=t3 - t2,
+        setup_s=t1 - t0,
+        evals_computed=evals,
     )
 
 
@@ -868,15 +1013,25 @@ def as_callback(problem: TabulatedProblem) -> CallbackProblem:
         ib = (voc - np.sqrt(np.maximum(disc, 0.0))) * (e / (2 * r))
         reason = reason.copy()
         code = np.where(
-            disc < 0, K.REASON_BATTERY_POWER,
-            np.where(dis & (np.abs(ib) > tr.i_max_dis_A), K.REASON_BATTERY_DISCHARGE_CURRENT,
-                     np.where(~dis & (np.abs(ib) > tr.i_max_chg_A),
-                              K.REASON_BATTERY_CHARGE_CURRENT, 0)))
+            disc < 0,
+            K.REASON_BATTERY_POWER,
+            np.where(
+                dis & (np.abs(ib) > tr.i_max_dis_A),
+                K.REASON_BATTERY_DISCHARGE_CURRENT,
+                np.where(~dis & (np.abs(ib) > tr.i_max_chg_A), K.REASON_BATTERY_CHARGE_CURRENT, 0),
+            ),
+        )
         reason = np.where(reason == 0, code, reason)
         xn = xx - ib * (tab.dt_s[k] / tr.capacity_As)
         return xn, cost, reason
 
     return CallbackProblem(
-        grid=g, n_stages=problem.n_stages, model=model, x0=problem.x0, u=tab.u,
-        modes=problem.modes, mode0=problem.mode0, reason_names=tab.reason_names,
+        grid=g,
+        n_stages=problem.n_stages,
+        model=model,
+        x0=problem.x0,
+        u=tab.u,
+        modes=problem.modes,
+        mode0=problem.mode0,
+        reason_names=tab.reason_names,
     )

@@ -137,9 +137,36 @@ def battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp):
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def best_per_mode(
-    k, x, voc, r_dis, r_chg, kind, drive, cost, reason, dt_over_q, eta_chg, i_max_dis, i_max_chg,
-    x_min, x_max, h, n_x, jnext, jlo_next, jhi_next, lo_next, hi_next, use_lines, penalty, out,
-    gx0n, ghn, buf, n_feasible, fast,
+    k,
+    x,
+    voc,
+    r_dis,
+    r_chg,
+    kind,
+    drive,
+    cost,
+    reason,
+    dt_over_q,
+    eta_chg,
+    i_max_dis,
+    i_max_chg,
+    x_min,
+    x_max,
+    h,
+    n_x,
+    jnext,
+    jlo_next,
+    jhi_next,
+    lo_next,
+    hi_next,
+    use_lines,
+    penalty,
+    out,
+    gx0n,
+    ghn,
+    buf,
+    n_feasible,
+    fast,
 ):
     """out[mp] = min over u of cost + cost-to-go(next state) at state x for each next mode.
 
@@ -209,8 +236,9 @@ def best_per_mode(
                 xn = buf[j]
                 if not (xn >= lo_ok and xn <= hi_ok):
                     continue
-                v = cost[k, mp, j] + lookup(xn, jnext[mp], jl, jh, lo_next, hi_next, gx0n, ghn,
-                                            n_x, use_lines)
+                v = cost[k, mp, j] + lookup(
+                    xn, jnext[mp], jl, jh, lo_next, hi_next, gx0n, ghn, n_x, use_lines
+                )
                 if v < best:
                     best = v
         out[mp] = best
@@ -256,9 +284,35 @@ def line_rows(jnext, jlo, jhi, lo_n, hi_n, x0n, hn, n_x):
 
 @njit(parallel=True, cache=True, fastmath=False, error_model="numpy")
 def backward(
-    kind, drive, cost, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp,
-    eta_chg, i_max_dis, i_max_chg, x_min, h, n_x, allowed, switch, lines_lo, lines_hi, use_lines,
-    penalty, i_first, i_last, gx0, gh, lines_grid, J, Jlo, Jhi,
+    kind,
+    drive,
+    cost,
+    reason,
+    dt_over_q,
+    bp,
+    voc_bp,
+    rdis_bp,
+    rchg_bp,
+    eta_chg,
+    i_max_dis,
+    i_max_chg,
+    x_min,
+    h,
+    n_x,
+    allowed,
+    switch,
+    lines_lo,
+    lines_hi,
+    use_lines,
+    penalty,
+    i_first,
+    i_last,
+    gx0,
+    gh,
+    lines_grid,
+    J,
+    Jlo,
+    Jhi,
 ):
     """Backward recursion over all stages; J[N], Jlo[N], Jhi[N] hold the terminal cost on entry.
 
@@ -317,9 +371,35 @@ def backward(
             row = q[i]
             voc, rd, rc = battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp)
             best_per_mode(
-                k, x, voc, rd, rc, kind, drive_c, cost_c, reason, dt_over_q[k],
-                eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, n_x, jnext, jlo_next, jhi_next,
-                lo_n, hi_n, use_lines, penalty, row, gx0[k + 1], gh[k + 1], bufs[i], n_feasible,
+                k,
+                x,
+                voc,
+                rd,
+                rc,
+                kind,
+                drive_c,
+                cost_c,
+                reason,
+                dt_over_q[k],
+                eta_chg,
+                i_max_dis,
+                i_max_chg,
+                x_min,
+                x_max,
+                h,
+                n_x,
+                jnext,
+                jlo_next,
+                jhi_next,
+                lo_n,
+                hi_n,
+                use_lines,
+                penalty,
+                row,
+                gx0[k + 1],
+                gh[k + 1],
+                bufs[i],
+                n_feasible,
                 fast,
             )
             for m in range(n_m):
@@ -338,9 +418,35 @@ def backward(
                 xb = lines_lo[k] if side == 0 else lines_hi[k]
                 voc, rd, rc = battery_terms(xb, bp, voc_bp, rdis_bp, rchg_bp)
                 best_per_mode(
-                    k, xb, voc, rd, rc, kind, drive_c, cost_c, reason, dt_over_q[k], eta_chg,
-                    i_max_dis, i_max_chg, x_min, x_max, h, n_x, jnext, jlo_next, jhi_next, lo_n,
-                    hi_n, use_lines, penalty, qb, gx0[k + 1], gh[k + 1], bufs[0], n_feasible,
+                    k,
+                    xb,
+                    voc,
+                    rd,
+                    rc,
+                    kind,
+                    drive_c,
+                    cost_c,
+                    reason,
+                    dt_over_q[k],
+                    eta_chg,
+                    i_max_dis,
+                    i_max_chg,
+                    x_min,
+                    x_max,
+                    h,
+                    n_x,
+                    jnext,
+                    jlo_next,
+                    jhi_next,
+                    lo_n,
+                    hi_n,
+                    use_lines,
+                    penalty,
+                    qb,
+                    gx0[k + 1],
+                    gh[k + 1],
+                    bufs[0],
+                    n_feasible,
                     fast,
                 )
                 for m in range(n_m):
@@ -361,8 +467,23 @@ def backward(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _extreme_next(
-    k, x, kind, drive, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis,
-    i_max_chg, x_min, x_max, h, modes_ok,
+    k,
+    x,
+    kind,
+    drive,
+    reason,
+    dt_over_q,
+    bp,
+    voc_bp,
+    rdis_bp,
+    rchg_bp,
+    eta_chg,
+    i_max_dis,
+    i_max_chg,
+    x_min,
+    x_max,
+    h,
+    modes_ok,
 ):
     """(lowest, highest) feasible next state from x over all modes allowed by modes_ok."""
     n_m = drive.shape[1]
@@ -389,8 +510,25 @@ def _extreme_next(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _bisect_lower_end(
-    k, a, b, t_lo, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis,
-    i_max_chg, x_min, x_max, h, all_modes,
+    k,
+    a,
+    b,
+    t_lo,
+    kind,
+    drive,
+    reason,
+    dq,
+    bp,
+    voc_bp,
+    rdis_bp,
+    rchg_bp,
+    eta_chg,
+    i_max_dis,
+    i_max_chg,
+    x_min,
+    x_max,
+    h,
+    all_modes,
 ):
     """Bisection between ``a`` (fails) and ``b`` (holds) on "the highest next state reaches
     ``t_lo``": the lowest state that holds, to machine precision."""
@@ -398,8 +536,25 @@ def _bisect_lower_end(
         c = 0.5 * (a + b)
         if c <= a or c >= b:
             break
-        lo_c, hi_c = _extreme_next(k, c, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp,
-                                   eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+        lo_c, hi_c = _extreme_next(
+            k,
+            c,
+            kind,
+            drive,
+            reason,
+            dq,
+            bp,
+            voc_bp,
+            rdis_bp,
+            rchg_bp,
+            eta_chg,
+            i_max_dis,
+            i_max_chg,
+            x_min,
+            x_max,
+            h,
+            all_modes,
+        )
         if hi_c >= t_lo and hi_c >= lo_c:
             b = c
         else:
@@ -409,8 +564,25 @@ def _bisect_lower_end(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _bisect_upper_end(
-    k, a, b, t_hi, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis,
-    i_max_chg, x_min, x_max, h, all_modes,
+    k,
+    a,
+    b,
+    t_hi,
+    kind,
+    drive,
+    reason,
+    dq,
+    bp,
+    voc_bp,
+    rdis_bp,
+    rchg_bp,
+    eta_chg,
+    i_max_dis,
+    i_max_chg,
+    x_min,
+    x_max,
+    h,
+    all_modes,
 ):
     """Bisection between ``a`` (holds) and ``b`` (fails) on "the lowest next state stays
     below ``t_hi``": the highest state that holds, to machine precision."""
@@ -418,8 +590,25 @@ def _bisect_upper_end(
         c = 0.5 * (a + b)
         if c <= a or c >= b:
             break
-        lo_c, hi_c = _extreme_next(k, c, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp,
-                                   eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+        lo_c, hi_c = _extreme_next(
+            k,
+            c,
+            kind,
+            drive,
+            reason,
+            dq,
+            bp,
+            voc_bp,
+            rdis_bp,
+            rchg_bp,
+            eta_chg,
+            i_max_dis,
+            i_max_chg,
+            x_min,
+            x_max,
+            h,
+            all_modes,
+        )
         if lo_c <= t_hi and hi_c >= lo_c:
             a = c
         else:
@@ -435,8 +624,24 @@ def _in_window(lo, hi, t_lo, t_hi):
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _narrow_lines(
-    k, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg,
-    x_min, x_max, h, all_modes, t_lo, t_hi,
+    k,
+    kind,
+    drive,
+    reason,
+    dq,
+    bp,
+    voc_bp,
+    rdis_bp,
+    rchg_bp,
+    eta_chg,
+    i_max_dis,
+    i_max_chg,
+    x_min,
+    x_max,
+    h,
+    all_modes,
+    t_lo,
+    t_hi,
 ):
     """Ends of the set of states that reach [t_lo, t_hi] in one step, found without a state
     inside it: for a set narrower than the sampling (a window narrower than a grid step when
@@ -444,37 +649,158 @@ def _narrow_lines(
     off). With next states non-decreasing in the state, the lower end is the first state whose
     highest next state reaches t_lo, the upper end the last whose lowest next state stays
     below t_hi: two bisections over the whole state range. Returns (lower, upper, found)."""
-    lo, hi = _extreme_next(k, x_max, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp,
-                           eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+    lo, hi = _extreme_next(
+        k,
+        x_max,
+        kind,
+        drive,
+        reason,
+        dq,
+        bp,
+        voc_bp,
+        rdis_bp,
+        rchg_bp,
+        eta_chg,
+        i_max_dis,
+        i_max_chg,
+        x_min,
+        x_max,
+        h,
+        all_modes,
+    )
     if not (hi >= lo and hi >= t_lo):
         return x_min, x_max, False
-    lo, hi = _extreme_next(k, x_min, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp,
-                           eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+    lo, hi = _extreme_next(
+        k,
+        x_min,
+        kind,
+        drive,
+        reason,
+        dq,
+        bp,
+        voc_bp,
+        rdis_bp,
+        rchg_bp,
+        eta_chg,
+        i_max_dis,
+        i_max_chg,
+        x_min,
+        x_max,
+        h,
+        all_modes,
+    )
     if hi >= lo and hi >= t_lo:
         xl = x_min
     else:
-        xl = _bisect_lower_end(k, x_min, x_max, t_lo, kind, drive, reason, dq, bp, voc_bp,
-                               rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
-                               h, all_modes)
-    lo, hi = _extreme_next(k, x_max, kind, drive, reason, dq, bp, voc_bp, rdis_bp, rchg_bp,
-                           eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+        xl = _bisect_lower_end(
+            k,
+            x_min,
+            x_max,
+            t_lo,
+            kind,
+            drive,
+            reason,
+            dq,
+            bp,
+            voc_bp,
+            rdis_bp,
+            rchg_bp,
+            eta_chg,
+            i_max_dis,
+            i_max_chg,
+            x_min,
+            x_max,
+            h,
+            all_modes,
+        )
+    lo, hi = _extreme_next(
+        k,
+        x_max,
+        kind,
+        drive,
+        reason,
+        dq,
+        bp,
+        voc_bp,
+        rdis_bp,
+        rchg_bp,
+        eta_chg,
+        i_max_dis,
+        i_max_chg,
+        x_min,
+        x_max,
+        h,
+        all_modes,
+    )
     if hi >= lo and lo <= t_hi:
         xh = x_max
     else:
-        xh = _bisect_upper_end(k, xl, x_max, t_hi, kind, drive, reason, dq, bp, voc_bp,
-                               rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
-                               h, all_modes)
+        xh = _bisect_upper_end(
+            k,
+            xl,
+            x_max,
+            t_hi,
+            kind,
+            drive,
+            reason,
+            dq,
+            bp,
+            voc_bp,
+            rdis_bp,
+            rchg_bp,
+            eta_chg,
+            i_max_dis,
+            i_max_chg,
+            x_min,
+            x_max,
+            h,
+            all_modes,
+        )
     if xh < xl:
         return x_min, x_max, False
-    lo, hi = _extreme_next(k, 0.5 * (xl + xh), kind, drive, reason, dq, bp, voc_bp, rdis_bp,
-                           rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, all_modes)
+    lo, hi = _extreme_next(
+        k,
+        0.5 * (xl + xh),
+        kind,
+        drive,
+        reason,
+        dq,
+        bp,
+        voc_bp,
+        rdis_bp,
+        rchg_bp,
+        eta_chg,
+        i_max_dis,
+        i_max_chg,
+        x_min,
+        x_max,
+        h,
+        all_modes,
+    )
     return xl, xh, _in_window(lo, hi, t_lo, t_hi)
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def boundary_lines(
-    kind, drive, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg,
-    x_min, h, n_x, final_lo, final_hi, n_samples, lines_lo, lines_hi,
+    kind,
+    drive,
+    reason,
+    dt_over_q,
+    bp,
+    voc_bp,
+    rdis_bp,
+    rchg_bp,
+    eta_chg,
+    i_max_dis,
+    i_max_chg,
+    x_min,
+    h,
+    n_x,
+    final_lo,
+    final_hi,
+    n_samples,
+    lines_lo,
+    lines_hi,
 ):
     """Auxiliary backward pass of the boundary-line method (one continuous state).
 
@@ -506,9 +832,25 @@ def boundary_lines(
             ns = n_samples if attempt == 0 else n_x
             for s in range(ns):
                 x = x_min + (x_max - x_min) * s / (ns - 1)
-                lo, hi = _extreme_next(k, x, kind, drive, reason, dq, bp, voc_bp, rdis_bp,
-                                       rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max, h,
-                                       all_modes)
+                lo, hi = _extreme_next(
+                    k,
+                    x,
+                    kind,
+                    drive,
+                    reason,
+                    dq,
+                    bp,
+                    voc_bp,
+                    rdis_bp,
+                    rchg_bp,
+                    eta_chg,
+                    i_max_dis,
+                    i_max_chg,
+                    x_min,
+                    x_max,
+                    h,
+                    all_modes,
+                )
                 if _in_window(lo, hi, t_lo, t_hi):
                     if np.isnan(inside):
                         inside = x
@@ -521,9 +863,26 @@ def boundary_lines(
             below = -np.inf
             above = np.inf
         if np.isnan(inside):
-            xl, xh, found = _narrow_lines(k, kind, drive, reason, dq, bp, voc_bp, rdis_bp,
-                                          rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max,
-                                          h, all_modes, t_lo, t_hi)
+            xl, xh, found = _narrow_lines(
+                k,
+                kind,
+                drive,
+                reason,
+                dq,
+                bp,
+                voc_bp,
+                rdis_bp,
+                rchg_bp,
+                eta_chg,
+                i_max_dis,
+                i_max_chg,
+                x_min,
+                x_max,
+                h,
+                all_modes,
+                t_lo,
+                t_hi,
+            )
             if not found:
                 return k
             lines_lo[k] = xl
@@ -533,24 +892,61 @@ def boundary_lines(
         if below == -np.inf:
             xl = x_min
         else:
-            xl = _bisect_lower_end(k, below, inside, t_lo, kind, drive, reason, dq, bp, voc_bp,
-                                   rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min,
-                                   x_max, h, all_modes)
+            xl = _bisect_lower_end(
+                k,
+                below,
+                inside,
+                t_lo,
+                kind,
+                drive,
+                reason,
+                dq,
+                bp,
+                voc_bp,
+                rdis_bp,
+                rchg_bp,
+                eta_chg,
+                i_max_dis,
+                i_max_chg,
+                x_min,
+                x_max,
+                h,
+                all_modes,
+            )
         # upper line: bisection on "the lowest next state stays below t_hi"
         if above == np.inf:
             xh = x_max
         else:
-            xh = _bisect_upper_end(k, inside, above, t_hi, kind, drive, reason, dq, bp, voc_bp,
-                                   rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min,
-                                   x_max, h, all_modes)
+            xh = _bisect_upper_end(
+                k,
+                inside,
+                above,
+                t_hi,
+                kind,
+                drive,
+                reason,
+                dq,
+                bp,
+                voc_bp,
+                rdis_bp,
+                rchg_bp,
+                eta_chg,
+                i_max_dis,
+                i_max_chg,
+                x_min,
+                x_max,
+                h,
+                all_modes,
+            )
         lines_lo[k] = xl
         lines_hi[k] = xh
     return -1
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
-def _feasible_end(kind, x_inf, x_ok, p, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis,
-                  i_max_chg, dt_over_q):
+def _feasible_end(
+    kind, x_inf, x_ok, p, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg, dt_over_q
+):
     """The state nearest ``x_inf`` between ``x_inf`` (control infeasible there) and ``x_ok``
     (feasible there) at which the control is feasible, and its next state (bisection)."""
     a = x_inf
@@ -573,8 +969,28 @@ def _feasible_end(kind, x_inf, x_ok, p, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def forward_reach(
-    kind, drive, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg,
-    x_min, h, n_x, x0, mode0, allowed, reach_lo, reach_hi, mode_lo, mode_hi, hist,
+    kind,
+    drive,
+    reason,
+    dt_over_q,
+    bp,
+    voc_bp,
+    rdis_bp,
+    rchg_bp,
+    eta_chg,
+    i_max_dis,
+    i_max_chg,
+    x_min,
+    h,
+    n_x,
+    x0,
+    mode0,
+    allowed,
+    reach_lo,
+    reach_hi,
+    mode_lo,
+    mode_hi,
+    hist,
 ):
     """Range of states reachable from (x0, mode0), per stage and per mode (interval hulls).
 
@@ -624,18 +1040,44 @@ def forward_reach(
                     if reason[k, mp, j] != 0:
                         continue
                     p = drive[k, mp, j]
-                    xa, ra = transition(kind, s_lo, p, voc_a, rd_a, rc_a, eta_chg, i_max_dis,
-                                        i_max_chg, dq)
-                    xb, rb = transition(kind, s_hi, p, voc_b, rd_b, rc_b, eta_chg, i_max_dis,
-                                        i_max_chg, dq)
+                    xa, ra = transition(
+                        kind, s_lo, p, voc_a, rd_a, rc_a, eta_chg, i_max_dis, i_max_chg, dq
+                    )
+                    xb, rb = transition(
+                        kind, s_hi, p, voc_b, rd_b, rc_b, eta_chg, i_max_dis, i_max_chg, dq
+                    )
                     if ra != 0 and rb != 0:
                         continue
                     if ra != 0:
-                        _, xa = _feasible_end(kind, s_lo, s_hi, p, bp, voc_bp, rdis_bp, rchg_bp,
-                                              eta_chg, i_max_dis, i_max_chg, dq)
+                        _, xa = _feasible_end(
+                            kind,
+                            s_lo,
+                            s_hi,
+                            p,
+                            bp,
+                            voc_bp,
+                            rdis_bp,
+                            rchg_bp,
+                            eta_chg,
+                            i_max_dis,
+                            i_max_chg,
+                            dq,
+                        )
                     elif rb != 0:
-                        _, xb = _feasible_end(kind, s_hi, s_lo, p, bp, voc_bp, rdis_bp, rchg_bp,
-                                              eta_chg, i_max_dis, i_max_chg, dq)
+                        _, xb = _feasible_end(
+                            kind,
+                            s_hi,
+                            s_lo,
+                            p,
+                            bp,
+                            voc_bp,
+                            rdis_bp,
+                            rchg_bp,
+                            eta_chg,
+                            i_max_dis,
+                            i_max_chg,
+                            dq,
+                        )
                     a = min(xa, xb)
                     b = max(xa, xb)
                     if b < x_min - tol or a > x_max + tol:
@@ -661,8 +1103,18 @@ def forward_reach(
                             if r0 != 0:
                                 hist[r0] += 1
                                 continue
-                            _, rs = transition(kind, x, drive[k, mp, j], voc, rd, rc,
-                                               eta_chg, i_max_dis, i_max_chg, dq)
+                            _, rs = transition(
+                                kind,
+                                x,
+                                drive[k, mp, j],
+                                voc,
+                                rd,
+                                rc,
+                                eta_chg,
+                                i_max_dis,
+                                i_max_chg,
+                                dq,
+                            )
                             if rs != 0:
                                 hist[rs] += 1
                             else:
@@ -677,9 +1129,38 @@ def forward_reach(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def forward(
-    kind, drive, cost, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis,
-    i_max_chg, x_min, h, n_x, allowed, switch, lines_lo, lines_hi, use_lines, penalty, gx0, gh,
-    J, Jlo, Jhi, x0, mode0, xs, ms, js, stage_cost,
+    kind,
+    drive,
+    cost,
+    reason,
+    dt_over_q,
+    bp,
+    voc_bp,
+    rdis_bp,
+    rchg_bp,
+    eta_chg,
+    i_max_dis,
+    i_max_chg,
+    x_min,
+    h,
+    n_x,
+    allowed,
+    switch,
+    lines_lo,
+    lines_hi,
+    use_lines,
+    penalty,
+    gx0,
+    gh,
+    J,
+    Jlo,
+    Jhi,
+    x0,
+    mode0,
+    xs,
+    ms,
+    js,
+    stage_cost,
 ):
     """Forward pass with the continuous state, re-minimising at each stage against the
     interpolated cost-to-go. Returns the first stage with no feasible control, or -1."""
@@ -710,15 +1191,37 @@ def forward(
             for j in range(n_u):
                 if reason[k, mp, j] != 0:
                     continue
-                xn, rs = transition(kind, x, drive[k, mp, j], voc, rd, rc, eta_chg, i_max_dis,
-                                    i_max_chg, dt_over_q[k])
+                xn, rs = transition(
+                    kind,
+                    x,
+                    drive[k, mp, j],
+                    voc,
+                    rd,
+                    rc,
+                    eta_chg,
+                    i_max_dis,
+                    i_max_chg,
+                    dt_over_q[k],
+                )
                 if rs != 0 or xn < x_min - tol or xn > x_max + tol:
                     continue
                 if use_lines and (xn < lo_n - tol or xn > hi_n + tol):
                     continue
-                v = switch[m, mp] + cost[k, mp, j] + lookup(
-                    xn, jnext[mp], Jlo[k + 1, mp], Jhi[k + 1, mp], lo_n, hi_n, gx0[k + 1],
-                    gh[k + 1], n_x, use_lines,
+                v = (
+                    switch[m, mp]
+                    + cost[k, mp, j]
+                    + lookup(
+                        xn,
+                        jnext[mp],
+                        Jlo[k + 1, mp],
+                        Jhi[k + 1, mp],
+                        lo_n,
+                        hi_n,
+                        gx0[k + 1],
+                        gh[k + 1],
+                        n_x,
+                        use_lines,
+                    )
                 )
                 if v < best:
                     best = v

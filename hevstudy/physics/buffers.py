@@ -118,8 +118,15 @@ def internal_from_terminal_power(
     return np.where(disc >= 0, 2.0 * pt / (1.0 + root), np.nan)
 
 
-def cell_current_a(internal_power_w: np.ndarray, energy_j: np.ndarray, *, scale: float,
-                   n_cells: float, u0_v: float, capacitance_f: float) -> np.ndarray:
+def cell_current_a(
+    internal_power_w: np.ndarray,
+    energy_j: np.ndarray,
+    *,
+    scale: float,
+    n_cells: float,
+    u0_v: float,
+    capacitance_f: float,
+) -> np.ndarray:
     """Cell current ``i = P_s / (s n0 u)`` [A], positive discharging (eq. 15)."""
     e_cell = np.asarray(energy_j, dtype=float) / (scale * n_cells)
     u = voltage_from_cell_energy(e_cell, u0_v, capacitance_f)
@@ -147,7 +154,9 @@ def power_limits_from_current_w(
     """
     g = np.sqrt(
         scale
-        * (2.0 * np.asarray(energy_j, dtype=float) * _inv_c(capacitance_f) / n_cells
-           + scale * u0_v**2)
+        * (
+            2.0 * np.asarray(energy_j, dtype=float) * _inv_c(capacitance_f) / n_cells
+            + scale * u0_v**2
+        )
     )
     return n_cells * i_min_a * g, n_cells * i_max_a * g

@@ -250,8 +250,9 @@ def minimum_loss(
     a1 = np.asarray(a1, dtype=float)
     a2 = np.asarray(a2_per_w, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.where(a2 > 0, -a1 / (2.0 * np.where(a2 > 0, a2, 1.0)),
-                          np.where(a1 > 0, -np.inf, np.inf))
+        vertex = np.where(
+            a2 > 0, -a1 / (2.0 * np.where(a2 > 0, a2, 1.0)), np.where(a1 > 0, -np.inf, np.inf)
+        )
     p = np.clip(vertex, lo, hi)
     return quadratic_loss(p, a0_w, a1, a2), p
 

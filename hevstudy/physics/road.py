@@ -43,11 +43,15 @@ def road_load_force(
     return f_coast + f_roll + f_grade
 
 
-def aero_c_coefficient(drag_coefficient: float, frontal_area_m2: float, air_density_kg_per_m3: float) -> float:
+def aero_c_coefficient(
+    drag_coefficient: float, frontal_area_m2: float, air_density_kg_per_m3: float
+) -> float:
     """Quadratic road-load coefficient C = rho c_d A_f / 2 [N/(m/s)^2]."""
     return 0.5 * air_density_kg_per_m3 * drag_coefficient * frontal_area_m2
 
 
-def inertial_force(accel_mps2: np.ndarray, mass_kg: float, rotating_mass_kg: float = 0.0) -> np.ndarray:
+def inertial_force(
+    accel_mps2: np.ndarray, mass_kg: float, rotating_mass_kg: float = 0.0
+) -> np.ndarray:
     """Force to accelerate the vehicle and its rotating parts, (m + m_r) a [N]."""
     return (mass_kg + rotating_mass_kg) * np.asarray(accel_mps2, dtype=float)

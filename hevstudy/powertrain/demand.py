@@ -47,7 +47,9 @@ def road_coefficients(vehicle: Vehicle) -> dict[str, float]:
     aero = vehicle.aero
     if isinstance(aero, CoastDown):
         return {"a_n": aero.a_n, "b_n_per_mps": aero.b_n_per_mps, "c_n_per_mps2": aero.c_n_per_mps2}
-    c = aero_c_coefficient(aero.drag_coefficient, aero.frontal_area_m2, vehicle.air_density_kg_per_m3)
+    c = aero_c_coefficient(
+        aero.drag_coefficient, aero.frontal_area_m2, vehicle.air_density_kg_per_m3
+    )
     return {"a_n": 0.0, "b_n_per_mps": 0.0, "c_n_per_mps2": c}
 
 

@@ -52,7 +52,9 @@ def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycl
                 path="cycle.name" if spec.name is not None else "cycle.file",
                 hint=exc.hint,
             ) from None
-        check_samples(cycle.n_samples, lim, file=file, path="cycle.file" if spec.file else "cycle.name")
+        check_samples(
+            cycle.n_samples, lim, file=file, path="cycle.file" if spec.file else "cycle.name"
+        )
     duration = float(cycle.time_s[-1] - cycle.time_s[0])
     if spec.repeat > 1:
         check_samples((cycle.n_samples - 1) * spec.repeat + 1, lim, file=file, path="cycle.repeat")
@@ -61,10 +63,16 @@ def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycl
         check_samples(duration * spec.repeat / spec.dt_s + 1, lim, file=file, path="cycle.dt_s")
         cycle = cyc.resample(cycle, spec.dt_s)
     for i, park in enumerate(spec.parking):
-        check_samples(cycle.n_samples + park.duration_s / (park.dt_s or park.duration_s) + 1, lim,
-                      file=file, path=f"cycle.parking[{i}]")
+        check_samples(
+            cycle.n_samples + park.duration_s / (park.dt_s or park.duration_s) + 1,
+            lim,
+            file=file,
+            path=f"cycle.parking[{i}]",
+        )
         try:
-            cycle = cyc.insert_parking(cycle, park.at_s, park.duration_s, charging=park.charging, dt_s=park.dt_s)
+            cycle = cyc.insert_parking(
+                cycle, park.at_s, park.duration_s, charging=park.charging, dt_s=park.dt_s
+            )
         except ConfigError as exc:
             raise ConfigError(exc.detail, file=file, path=f"cycle.parking[{i}]") from None
     return cycle
@@ -87,8 +95,10 @@ def merge_is_exact(study: Study) -> bool:
     """
     if study.method != "convex":
         return False
-    return all(getattr(b.cell, "kind", None) == "affine" and b.cell.capacitance_f is None
-               for b in study.of_type("battery", "supercapacitor").values())
+    return all(
+        getattr(b.cell, "kind", None) == "affine" and b.cell.capacitance_f is None
+        for b in study.of_type("battery", "supercapacitor").values()
+    )
 
 
 def standstill_merge_dt(study: Study) -> float | None:
@@ -110,7 +120,9 @@ def _unmerged_times(cycle: Cycle) -> np.ndarray | None:
     orig = cycle.meta.get("merged_from_time_s")
     if orig is None:
         return None
-    return np.concatenate([np.asarray(orig, float), cycle.time_s[int(cycle.meta["merged_samples"]):]])
+    return np.concatenate(
+        [np.asarray(orig, float), cycle.time_s[int(cycle.meta["merged_samples"]) :]]
+    )
 
 
 def merge_summary(cycle: Cycle) -> dict | None:
@@ -119,8 +131,11 @@ def merge_summary(cycle: Cycle) -> dict | None:
     times = _unmerged_times(cycle)
     if times is None:
         return None
-    return {"max_dt_s": float(cycle.meta["standstill_max_dt_s"]),
-            "steps_solved": cycle.n_samples - 1, "steps": times.size - 1}
+    return {
+        "max_dt_s": float(cycle.meta["standstill_max_dt_s"]),
+        "steps_solved": cycle.n_samples - 1,
+        "steps": times.size - 1,
+    }
 
 
 def merged_intervals(cycle: Cycle) -> np.ndarray | None:
@@ -132,8 +147,9 @@ def merged_intervals(cycle: Cycle) -> np.ndarray | None:
     return np.diff(np.searchsorted(times, t)) > 1
 
 
-def expand_trajectories(traj: dict[str, np.ndarray], cycle: Cycle,
-                        final_soc: dict[str, float]) -> dict[str, np.ndarray]:
+def expand_trajectories(
+    traj: dict[str, np.ndarray], cycle: Cycle, final_soc: dict[str, float]
+) -> dict[str, np.ndarray]:
     """Trajectories of a merged cycle back on the cycle's own time grid (one row per step).
 
     ``traj`` has one row per interval of ``cycle`` (merged standstills, then any performance
@@ -218,7 +234,9 @@ def bus_line_samples(b) -> float:
     plus a full acceleration and deceleration, every dwell, at step ``b.dt_s`` [-]."""
     v = b.cruise_speed_kmh / 3.6
     runs = len(b.stop_positions_m) - 1
-    drive_s = (b.stop_positions_m[-1] - b.stop_positions_m[0]) / v + runs * (v / b.accel_mps2 + v / b.decel_mps2)
+    drive_s = (b.stop_positions_m[-1] - b.stop_positions_m[0]) / v + runs * (
+        v / b.accel_mps2 + v / b.decel_mps2
+    )
     dwell = b.dwell_s if isinstance(b.dwell_s, list) else [b.dwell_s] * len(b.stop_positions_m)
     return (drive_s + sum(dwell)) / b.dt_s + 2 * len(b.stop_positions_m) + 1
 
@@ -239,8 +257,10 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
     cycle = base_cycle(study, base_dir, file=file)
     ch = study.charging
     # parked periods: the inserted parkings, and (below) what the charging scenario parks
-    parked = [(float(p["start_s"]), float(p["start_s"]) + float(p["duration_s"]))
-              for p in cycle.meta.get("parking", [])]
+    parked = [
+        (float(p["start_s"]), float(p["start_s"]) + float(p["duration_s"]))
+        for p in cycle.meta.get("parking", [])
+    ]
     if ch.mode == "none":
         cycle = replace(cycle, charging=np.zeros_like(cycle.charging))
     elif ch.mode == "parking":
@@ -248,8 +268,12 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
         parked += _charging_standstills(cycle)
     elif ch.mode == "before_route":
         dt = float(np.median(np.diff(cycle.time_s)))
-        check_samples(cycle.n_samples + ch.duration_s / dt + 1, study.limits, file=file,
-                      path="charging.duration_s")
+        check_samples(
+            cycle.n_samples + ch.duration_s / dt + 1,
+            study.limits,
+            file=file,
+            path="charging.duration_s",
+        )
         n = max(int(round(ch.duration_s / dt)), 1)
         t = np.arange(n + 1) * (ch.duration_s / n)
         park = Cycle(
@@ -265,8 +289,9 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
         first_charging[0] = True  # the joint sample belongs to the charging period
         cycle = cyc.concatenate([park, replace(cycle, charging=first_charging)])
         cycle = replace(cycle, name=study.cycle.name or cycle.name)
-        parked = [(0.0, float(ch.duration_s))] + [(a + ch.duration_s, b + ch.duration_s)
-                                                   for a, b in parked]
+        parked = [(0.0, float(ch.duration_s))] + [
+            (a + ch.duration_s, b + ch.duration_s) for a, b in parked
+        ]
     elif ch.mode == "stops" and study.cycle.bus_line is None:
         raise ConfigError(
             "charging at stops needs a bus_line cycle (stops are the builder's stops)",

@@ -113,7 +113,7 @@ def performance_mask(cycle) -> np.ndarray | None:
     if idx is None:
         return None
     mask = np.zeros(cycle.n_samples - 1, dtype=bool)
-    mask[int(idx):] = True
+    mask[int(idx) :] = True
     return mask
 
 
@@ -147,13 +147,28 @@ def demand_from_intervals(
     """
     v = intervals.speed_mps
     a = intervals.accel_mps2
-    f_fixed = road_load_force(
-        v, intervals.grade, 0.0, a_n=a_n, b_n_per_mps=b_n_per_mps, c_n_per_mps2=c_n_per_mps2,
-        gravity_mps2=gravity_mps2,
-    ) + rotating_mass_kg * a
-    f_per_kg = road_load_force(
-        v, intervals.grade, 1.0, rolling_coefficient=rolling_coefficient, gravity_mps2=gravity_mps2
-    ) + a
+    f_fixed = (
+        road_load_force(
+            v,
+            intervals.grade,
+            0.0,
+            a_n=a_n,
+            b_n_per_mps=b_n_per_mps,
+            c_n_per_mps2=c_n_per_mps2,
+            gravity_mps2=gravity_mps2,
+        )
+        + rotating_mass_kg * a
+    )
+    f_per_kg = (
+        road_load_force(
+            v,
+            intervals.grade,
+            1.0,
+            rolling_coefficient=rolling_coefficient,
+            gravity_mps2=gravity_mps2,
+        )
+        + a
+    )
     p_fixed = f_fixed * v
     p_kg = f_per_kg * v
     return Demand(
@@ -432,58 +447,85 @@ class Problem:
         """Raise ``ConfigError`` naming the field when shapes or values are inconsistent."""
         n = self.demand.n
         d = self.demand
-        for name in ("time_s", "speed_mps", "wheel_power_fixed_w", "wheel_power_per_kg_w",
-                     "baseline_power_w"):
+        for name in (
+            "time_s",
+            "speed_mps",
+            "wheel_power_fixed_w",
+            "wheel_power_per_kg_w",
+            "baseline_power_w",
+        ):
             if np.shape(getattr(d, name)) != (n,):
-                raise ConfigError(f"length {np.shape(getattr(d, name))} != ({n},)",
-                                  path=f"demand.{name}")
+                raise ConfigError(
+                    f"length {np.shape(getattr(d, name))} != ({n},)", path=f"demand.{name}"
+                )
         if d.performance is not None and np.shape(d.performance) != (n,):
-            raise ConfigError(f"length {np.shape(d.performance)} != ({n},)",
-                              path="demand.performance")
+            raise ConfigError(
+                f"length {np.shape(d.performance)} != ({n},)", path="demand.performance"
+            )
         if np.ndim(self.auxiliary_power_w) and np.shape(self.auxiliary_power_w) != (n,):
-            raise ConfigError(f"length {np.shape(self.auxiliary_power_w)} != ({n},)",
-                              path="auxiliary_power_w")
+            raise ConfigError(
+                f"length {np.shape(self.auxiliary_power_w)} != ({n},)", path="auxiliary_power_w"
+            )
         if d.parked is not None and np.shape(d.parked) != (n,):
             raise ConfigError(f"length {np.shape(d.parked)} != ({n},)", path="demand.parked")
         if np.any(d.dt_s <= 0):
             raise ConfigError("interval lengths must be positive", path="demand.dt_s")
-        for name in ("speed_rad_s", "kinetic_rate_rad2_s3", "loss_a0_w", "loss_a1",
-                     "loss_a2_per_w", "power_max_w", "power_min_w"):
+        for name in (
+            "speed_rad_s",
+            "kinetic_rate_rad2_s3",
+            "loss_a0_w",
+            "loss_a1",
+            "loss_a2_per_w",
+            "power_max_w",
+            "power_min_w",
+        ):
             if np.shape(getattr(self.motor, name)) != (n,):
-                raise ConfigError(f"length {np.shape(getattr(self.motor, name))} != ({n},)",
-                                  path=f"motor.{name}")
+                raise ConfigError(
+                    f"length {np.shape(getattr(self.motor, name))} != ({n},)", path=f"motor.{name}"
+                )
         if np.any(self.motor.loss_a2_per_w < 0):
-            raise ConfigError("quadratic loss coefficient must be >= 0 (convexity)",
-                              path="motor.loss_a2_per_w")
+            raise ConfigError(
+                "quadratic loss coefficient must be >= 0 (convexity)", path="motor.loss_a2_per_w"
+            )
         if self.engine is not None:
             if self.engine.loss_a2_per_w < 0:
                 raise ConfigError("must be >= 0 (convexity)", path="engine.loss_a2_per_w")
             if self.engine.on is not None and np.shape(self.engine.on) != (n,):
                 raise ConfigError(f"length {np.shape(self.engine.on)} != ({n},)", path="engine.on")
         if self.topology == "parallel" and (self.combustion is None or self.engine is not None):
-            raise ConfigError("a parallel powertrain has a combustion engine and no EGU",
-                              path="combustion")
+            raise ConfigError(
+                "a parallel powertrain has a combustion engine and no EGU", path="combustion"
+            )
         if self.topology == "series" and self.combustion is not None:
-            raise ConfigError("a series powertrain has no combustion engine on the wheels",
-                              path="combustion", hint="use topology='parallel'")
+            raise ConfigError(
+                "a series powertrain has no combustion engine on the wheels",
+                path="combustion",
+                hint="use topology='parallel'",
+            )
         if self.combustion is not None:
             c = self.combustion
             for name in ("speed_rad_s", "fuel_c0_w", "fuel_c1", "fuel_c2_per_w", "power_max_w"):
                 if np.shape(getattr(c, name)) != (n,):
-                    raise ConfigError(f"length {np.shape(getattr(c, name))} != ({n},)",
-                                      path=f"combustion.{name}")
+                    raise ConfigError(
+                        f"length {np.shape(getattr(c, name))} != ({n},)", path=f"combustion.{name}"
+                    )
             if np.any(c.fuel_c2_per_w < 0):
                 raise ConfigError("must be >= 0 (convexity)", path="combustion.fuel_c2_per_w")
             if c.on is not None and np.shape(c.on) != (n,):
                 raise ConfigError(f"length {np.shape(c.on)} != ({n},)", path="combustion.on")
         if self.charger is not None and np.shape(self.charger.available) != (n,):
-            raise ConfigError(f"length {np.shape(self.charger.available)} != ({n},)",
-                              path="charger.available")
+            raise ConfigError(
+                f"length {np.shape(self.charger.available)} != ({n},)", path="charger.available"
+            )
         names = [b.name for b in self.buffers]
         if len(set(names)) != len(names):
             raise ConfigError(f"buffer names must be unique, got {names}", path="buffers")
-        comps = [("motor", self.motor), ("engine", self.engine), ("charger", self.charger),
-                 ("combustion", self.combustion)]
+        comps = [
+            ("motor", self.motor),
+            ("engine", self.engine),
+            ("charger", self.charger),
+            ("combustion", self.combustion),
+        ]
         comps += [(f"buffers[{b.name}]", b) for b in self.buffers]
         for path, c in comps:
             if c is None:

@@ -147,8 +147,13 @@ def simulate_series(
         i, voc = battery.current(soc_now[:, None], p_ess)
         voc = np.broadcast_to(voc, i.shape)
         nxt = soc_now[:, None] - i * dt_s / q
-        good = (np.isfinite(i) & (i <= battery.i_max_dis_A) & (-i <= battery.i_max_chg_A)
-                & (nxt >= battery.soc_min - 1e-12) & (nxt <= battery.soc_max + 1e-12))
+        good = (
+            np.isfinite(i)
+            & (i <= battery.i_max_dis_A)
+            & (-i <= battery.i_max_chg_A)
+            & (nxt >= battery.soc_min - 1e-12)
+            & (nxt <= battery.soc_max + 1e-12)
+        )
         dist = np.abs(grid[None, :] - wish[:, None])
         dist = np.where(good, dist, np.inf)
         j = np.argmin(dist, axis=1)
@@ -163,23 +168,34 @@ def simulate_series(
         soc_now = np.clip(nxt[rows, j], 0.0, 1.0)
         soc_now = np.where(np.isfinite(soc_now), soc_now, soc[:, k])
         soc[:, k + 1] = soc_now
-    return RuleRun(soc=soc, p_egu_W=p_egu, current_A=cur, voc_V=vocs,
-                   p_ess_W=p_req[None, :] + aux_W - p_egu, feasible=ok_all)
+    return RuleRun(
+        soc=soc,
+        p_egu_W=p_egu,
+        current_A=cur,
+        voc_V=vocs,
+        p_ess_W=p_req[None, :] + aux_W - p_egu,
+        feasible=ok_all,
+    )
 
 
 def make_controller(kind: str, settings: dict):
     """A controller by name (``power_follower`` or ``thermostat``) with settings in kW / SOC."""
     s = dict(settings)
     if kind == "thermostat":
-        return Thermostat(soc_low=float(s.get("soc_low", 0.3)),
-                          soc_high=float(s.get("soc_high", 0.5)),
-                          power_W=float(s.get("power_kw", 40.0)) * 1e3)
+        return Thermostat(
+            soc_low=float(s.get("soc_low", 0.3)),
+            soc_high=float(s.get("soc_high", 0.5)),
+            power_W=float(s.get("power_kw", 40.0)) * 1e3,
+        )
     if kind == "power_follower":
-        return PowerFollower(p_idle_W=float(s.get("p_idle_kw", 20.0)) * 1e3,
-                             p_full_W=float(s.get("p_full_kw", 60.0)) * 1e3,
-                             p_high_W=float(s.get("p_high_kw", 40.0)) * 1e3,
-                             p_regen_W=float(s.get("p_regen_kw", 25.0)) * 1e3,
-                             k_soc_W=float(s.get("k_soc_kw", 0.0)) * 1e3,
-                             soc_ref=float(s.get("soc_ref", 0.5)))
-    raise ValueError(f"unknown rule-based controller {kind!r}; expected power_follower or "
-                     "thermostat")
+        return PowerFollower(
+            p_idle_W=float(s.get("p_idle_kw", 20.0)) * 1e3,
+            p_full_W=float(s.get("p_full_kw", 60.0)) * 1e3,
+            p_high_W=float(s.get("p_high_kw", 40.0)) * 1e3,
+            p_regen_W=float(s.get("p_regen_kw", 25.0)) * 1e3,
+            k_soc_W=float(s.get("k_soc_kw", 0.0)) * 1e3,
+            soc_ref=float(s.get("soc_ref", 0.5)),
+        )
+    raise ValueError(
+        f"unknown rule-based controller {kind!r}; expected power_follower or thermostat"
+    )

@@ -15,7 +15,9 @@ RPM = 2.0 * np.pi / 60.0  # rad/s per rpm
 ON_BOARD = ("engine", "electric_machine", "egu", "battery", "supercapacitor")
 
 
-def one_of_type(study: Study, *types: str, required: bool = True) -> tuple[str, Any] | tuple[None, None]:
+def one_of_type(
+    study: Study, *types: str, required: bool = True
+) -> tuple[str, Any] | tuple[None, None]:
     """(name, component) of the single component of one of ``types``; ConfigError if several
     (or none, when ``required``)."""
     found = study.of_type(*types)

@@ -41,7 +41,9 @@ def read_trajectory(path: Path) -> dict[str, np.ndarray]:
     return {c: data[:, i] for i, c in enumerate(cols)}
 
 
-def make_plots(records: list[dict[str, Any]], out_dir: Path, *, job: str | None = None) -> list[Path]:
+def make_plots(
+    records: list[dict[str, Any]], out_dir: Path, *, job: str | None = None
+) -> list[Path]:
     """Draw every figure that fits the records into ``out_dir/plots``; return the files."""
     plt = _plt()
     plots = out_dir / "plots"
@@ -57,8 +59,15 @@ def make_plots(records: list[dict[str, Any]], out_dir: Path, *, job: str | None 
             for r, label in zip(pts_recs, group_labels(pts_recs, weight)):
                 groups.setdefault(label, []).append(r)
             for label, recs in groups.items():
-                pts = np.array([[r["costs_eur_per_100km"]["component"], r["costs_eur_per_100km"]["operational"]]
-                                for r in recs])
+                pts = np.array(
+                    [
+                        [
+                            r["costs_eur_per_100km"]["component"],
+                            r["costs_eur_per_100km"]["operational"],
+                        ]
+                        for r in recs
+                    ]
+                )
                 m = pareto_mask(pts)
                 order = np.argsort(pts[m, 0])
                 line = ax.plot(pts[m, 0][order], pts[m, 1][order], "o-", label=label)[0]
@@ -72,27 +81,35 @@ def make_plots(records: list[dict[str, Any]], out_dir: Path, *, job: str | None 
             files += _save(fig, plots / "pareto")
             plt.close(fig)
         keys = [p for p in swept_params(costed) if "weight" not in p]
-        sized = [r for r in costed if any(k.endswith("battery.scale") for k in (r.get("params") or {}))]
+        sized = [
+            r for r in costed if any(k.endswith("battery.scale") for k in (r.get("params") or {}))
+        ]
         rk = range_key(sized)
         if rk is not None:
             keys.append(rk)
         for key in keys:
-            excl = {key} | ({k for k in keys if k.endswith("battery.scale")} if key == rk else set())
+            excl = {key} | (
+                {k for k in keys if k.endswith("battery.scale")} if key == rk else set()
+            )
             recs = [r for r in costed if x_value(r, key) is not None]
             if key == rk:  # only the jobs that sweep the battery size
                 recs = [r for r in recs if excl & set(r.get("params") or {})]
             fig, ax = plt.subplots(figsize=(6, 4.5))
             series: dict[str, list[tuple[float, float]]] = {}
             for r, label in zip(recs, group_labels(recs, excl)):
-                series.setdefault(label, []).append((float(x_value(r, key)), r["costs_eur_per_100km"]["total"]))
+                series.setdefault(label, []).append(
+                    (float(x_value(r, key)), r["costs_eur_per_100km"]["total"])
+                )
             for label, pts in series.items():
                 pts.sort()
                 xs, ys = zip(*pts)
                 line = ax.plot(xs, ys, "o-", label=label)[0]
                 i = int(np.argmin(ys))
                 ax.plot([xs[i]], [ys[i]], "*", ms=14, color=line.get_color())
-            label = {"aer_km": "all-electric range [km]",
-                     "equivalent_aer_km": "equivalent all-electric range [km]"}
+            label = {
+                "aer_km": "all-electric range [km]",
+                "equivalent_aer_km": "equivalent all-electric range [km]",
+            }
             ax.set_xlabel(label.get(key, key))
             ax.set_ylabel("total cost [EUR/100 km]")
             ax.set_title(f"total cost against {key.split('.')[-1]} (star: minimum)")
@@ -102,7 +119,9 @@ def make_plots(records: list[dict[str, Any]], out_dir: Path, *, job: str | None 
             plt.close(fig)
     chosen = _pick(ok, job)
     if chosen is not None and chosen.get("trajectory_file"):
-        files += _trajectory_plots(plt, read_trajectory(out_dir / chosen["trajectory_file"]), chosen, plots)
+        files += _trajectory_plots(
+            plt, read_trajectory(out_dir / chosen["trajectory_file"]), chosen, plots
+        )
     return files
 
 
@@ -115,7 +134,9 @@ def _pick(ok: list[dict[str, Any]], job: str | None) -> dict[str, Any] | None:
     raise ConfigError(f"no finished job with id or name {job!r}", path="--job")
 
 
-def _trajectory_plots(plt, tr: dict[str, np.ndarray], rec: dict[str, Any], plots: Path) -> list[Path]:
+def _trajectory_plots(
+    plt, tr: dict[str, np.ndarray], rec: dict[str, Any], plots: Path
+) -> list[Path]:
     files: list[Path] = []
     t = tr.get("time_s")
     if t is None:

@@ -135,9 +135,18 @@ class ResultStore:
         self._db.execute(
             "INSERT OR REPLACE INTO jobs VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
             (
-                job_id, name, solution.method, solution.status,
-                json.dumps(jsonable(params)), json.dumps(rec), json.dumps(jsonable(inputs), default=str),
-                error, solution.solve_time_s, wall_time_s, time.time(), self._versions,
+                job_id,
+                name,
+                solution.method,
+                solution.status,
+                json.dumps(jsonable(params)),
+                json.dumps(rec),
+                json.dumps(jsonable(inputs), default=str),
+                error,
+                solution.solve_time_s,
+                wall_time_s,
+                time.time(),
+                self._versions,
             ),
         )
         self._db.commit()
@@ -163,7 +172,9 @@ class ResultStore:
         return default if row is None else json.loads(row[0])
 
     def write_results_json(
-        self, study: str, ids: Iterable[str] | None = None,
+        self,
+        study: str,
+        ids: Iterable[str] | None = None,
         labels: dict[str, dict[str, Any]] | None = None,
     ) -> Path:
         """``results.json`` = {"study": NAME, "jobs": [records]} from the store.

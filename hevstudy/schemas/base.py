@@ -13,7 +13,9 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, JsonValue, mo
 class Model(BaseModel):
     """Frozen, strict-keys base of every schema: unknown keys are errors, instances immutable."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", populate_by_name=False, allow_inf_nan=False)
+    model_config = ConfigDict(
+        frozen=True, extra="forbid", populate_by_name=False, allow_inf_nan=False
+    )
 
 
 @dataclass(frozen=True)
@@ -39,7 +41,9 @@ class Range(GroupedMetadata):
 
         def check(v: float) -> float:
             if v > hi or v < lo or (open_lo and v == lo):
-                raise ValueError(f"expected a value in {text} (a wrong unit or order of magnitude?)")
+                raise ValueError(
+                    f"expected a value in {text} (a wrong unit or order of magnitude?)"
+                )
             return v
 
         extra: dict[str, JsonValue] = (

@@ -47,7 +47,9 @@ class TabulatedCell(Model):
     kind: Literal["tabulated"]
     soc: list[float] = Field(min_length=2, description="SOC grid [-].")
     ocv_v: list[Voltage] = Field(min_length=2, description="Open-circuit voltage per SOC [V].")
-    r_discharge_ohm: list[Resistance] = Field(min_length=2, description="Resistance on discharge [Ohm].")
+    r_discharge_ohm: list[Resistance] = Field(
+        min_length=2, description="Resistance on discharge [Ohm]."
+    )
     r_charge_ohm: list[Resistance] = Field(min_length=2, description="Resistance on charge [Ohm].")
     capacity_ah: CapacityAh = Field(description="Charge of the full cell [Ah].")
     coulombic_efficiency_charge: float = Field(
@@ -57,7 +59,10 @@ class TabulatedCell(Model):
     @model_validator(mode="after")
     def _check(self) -> TabulatedCell:
         check_same_length(
-            soc=self.soc, ocv_v=self.ocv_v, r_discharge_ohm=self.r_discharge_ohm, r_charge_ohm=self.r_charge_ohm
+            soc=self.soc,
+            ocv_v=self.ocv_v,
+            r_discharge_ohm=self.r_discharge_ohm,
+            r_charge_ohm=self.r_charge_ohm,
         )
         check_increasing("soc", self.soc)
         if self.soc[0] < 0 or self.soc[-1] > 1:

@@ -30,9 +30,12 @@ class TorqueLimits(Model):
     """Torque limits over speed at scale 1, linear between grid speeds [rpm], [N m]."""
 
     speed_rpm: list[SpeedRpm] = Field(min_length=1, description="Speed grid [rpm].")
-    max_torque_nm: list[TorqueNm] = Field(min_length=1, description="Highest torque per speed [N m].")
+    max_torque_nm: list[TorqueNm] = Field(
+        min_length=1, description="Highest torque per speed [N m]."
+    )
     min_torque_nm: list[TorqueNm] | None = Field(
-        default=None, description="Lowest (most negative) torque per speed; omitted = -max (motors) or 0 (engines) [N m]."
+        default=None,
+        description="Lowest (most negative) torque per speed; omitted = -max (motors) or 0 (engines) [N m].",
     )
 
     @model_validator(mode="after")
@@ -55,7 +58,10 @@ class _Sized(Model):
     lifetime_years: Annotated[float, Range(0, 100, "years", open_lo=True)] | None = Field(
         default=None, description="Service life; omitted = prices.lifetime_years [years]."
     )
-    source: str = Field(default="", description="Where the numbers come from (datasheet, paper, 'assumed, because ...').")
+    source: str = Field(
+        default="",
+        description="Where the numbers come from (datasheet, paper, 'assumed, because ...').",
+    )
 
 
 class _Machine(_Sized):
@@ -63,19 +69,29 @@ class _Machine(_Sized):
     limits: TorqueLimits | None = Field(
         default=None, description="Torque limits over speed; omitted = power limit only."
     )
-    max_speed_rpm: Annotated[float, Range(0, 1e5, "rpm", open_lo=True)] | None = Field(default=None, description="Highest speed [rpm].")
+    max_speed_rpm: Annotated[float, Range(0, 1e5, "rpm", open_lo=True)] | None = Field(
+        default=None, description="Highest speed [rpm]."
+    )
     loss: LossModel = Field(description="Loss model at scale 1.")
     inertia_kgm2: Inertia = Field(default=0.0, description="Rotor inertia at scale 1 [kg m^2].")
-    mass_kg_per_kw: Annotated[float, Range(0, 100, "kg/kW")] = Field(default=0.0, description="Mass per kW of rated power [kg/kW].")
-    cost_eur_per_kw: Annotated[float, Range(0, 1e5, "EUR/kW")] = Field(default=0.0, description="Cost per kW of rated power [EUR/kW].")
+    mass_kg_per_kw: Annotated[float, Range(0, 100, "kg/kW")] = Field(
+        default=0.0, description="Mass per kW of rated power [kg/kW]."
+    )
+    cost_eur_per_kw: Annotated[float, Range(0, 1e5, "EUR/kW")] = Field(
+        default=0.0, description="Cost per kW of rated power [EUR/kW]."
+    )
 
 
 class Engine(_Machine):
     """Combustion engine; its loss is fuel power minus shaft power."""
 
     type: Literal["engine"]
-    idle_speed_rpm: SpeedRpm = Field(default=0.0, description="Below this speed the engine is off [rpm].")
-    start_penalty_g: PenaltyG = Field(default=0.0, description="Fuel-equivalent cost of one start (DP) [g].")
+    idle_speed_rpm: SpeedRpm = Field(
+        default=0.0, description="Below this speed the engine is off [rpm]."
+    )
+    start_penalty_g: PenaltyG = Field(
+        default=0.0, description="Fuel-equivalent cost of one start (DP) [g]."
+    )
 
 
 class ElectricMachine(_Machine):
@@ -92,11 +108,19 @@ class EngineGenerator(_Sized):
 
     type: Literal["egu"]
     max_power_kw: PowerKw = Field(description="Highest electrical output at scale 1 [kW].")
-    min_power_kw: Annotated[float, Range(0, 1e4, "kW")] = Field(default=0.0, description="Lowest electrical output when on [kW].")
+    min_power_kw: Annotated[float, Range(0, 1e4, "kW")] = Field(
+        default=0.0, description="Lowest electrical output when on [kW]."
+    )
     loss: LossModel = Field(description="Loss (fuel power - electrical power) at scale 1.")
-    mass_kg_per_kw: Annotated[float, Range(0, 100, "kg/kW")] = Field(default=0.0, description="[kg/kW]")
-    cost_eur_per_kw: Annotated[float, Range(0, 1e5, "EUR/kW")] = Field(default=0.0, description="[EUR/kW]")
-    start_penalty_g: PenaltyG = Field(default=0.0, description="Fuel-equivalent cost of one start (DP) [g].")
+    mass_kg_per_kw: Annotated[float, Range(0, 100, "kg/kW")] = Field(
+        default=0.0, description="[kg/kW]"
+    )
+    cost_eur_per_kw: Annotated[float, Range(0, 1e5, "EUR/kW")] = Field(
+        default=0.0, description="[EUR/kW]"
+    )
+    start_penalty_g: PenaltyG = Field(
+        default=0.0, description="Fuel-equivalent cost of one start (DP) [g]."
+    )
 
     @model_validator(mode="after")
     def _check(self) -> EngineGenerator:
@@ -109,10 +133,14 @@ class Gearbox(Model):
     """Stepped gearbox: ratios (input speed / output speed) and one efficiency."""
 
     type: Literal["gearbox"]
-    ratios: list[Ratio] = Field(min_length=1, max_length=50, description="Gear ratios, first gear first [-].")
+    ratios: list[Ratio] = Field(
+        min_length=1, max_length=50, description="Gear ratios, first gear first [-]."
+    )
     efficiency: Efficiency = Field(description="Efficiency in both directions [-].")
     inertia_kgm2: Inertia = Field(default=0.0, description="Inertia at the input shaft [kg m^2].")
-    shift_penalty_g: PenaltyG = Field(default=0.0, description="Fuel-equivalent cost of one shift (DP) [g].")
+    shift_penalty_g: PenaltyG = Field(
+        default=0.0, description="Fuel-equivalent cost of one shift (DP) [g]."
+    )
     upshift_speed_rpm: Annotated[float, Range(0, 1e5, "rpm", open_lo=True)] | None = Field(
         default=None, description="Input speed above which the rule shifts up [rpm]."
     )
@@ -146,27 +174,36 @@ class FinalDrive(Model):
 class _Buffer(_Sized):
     cell: CellModel
     cells_series: Annotated[int, Range(1, 10_000)] = Field(description="Cells in series [-].")
-    cells_parallel: Annotated[int, Range(1, 10_000)] = Field(default=1, description="Parallel strings [-].")
+    cells_parallel: Annotated[int, Range(1, 10_000)] = Field(
+        default=1, description="Parallel strings [-]."
+    )
     soc_min: float = Field(default=0.0, description="Lowest usable state of charge [-].")
     soc_max: float = Field(default=1.0, description="Highest usable state of charge [-].")
     soc_initial: float | None = Field(
-        default=None, description="Initial SOC; omitted = free, with final = initial (charge-sustaining) [-]."
+        default=None,
+        description="Initial SOC; omitted = free, with final = initial (charge-sustaining) [-].",
     )
-    max_discharge_current_a: Annotated[float, Range(0, 1e5, "A", open_lo=True)] | None = Field(default=None, description="Per cell [A].")
-    max_charge_current_a: Annotated[float, Range(0, 1e5, "A", open_lo=True)] | None = Field(default=None, description="Per cell [A].")
+    max_discharge_current_a: Annotated[float, Range(0, 1e5, "A", open_lo=True)] | None = Field(
+        default=None, description="Per cell [A]."
+    )
+    max_charge_current_a: Annotated[float, Range(0, 1e5, "A", open_lo=True)] | None = Field(
+        default=None, description="Per cell [A]."
+    )
     mass_kg_per_cell: Annotated[float, Range(0, 1e3, "kg")] = Field(default=0.0, description="[kg]")
-    packaging_mass_factor: Annotated[float, Range(1, 10)] = Field(default=1.0, description="Pack mass / cell mass [-].")
+    packaging_mass_factor: Annotated[float, Range(1, 10)] = Field(
+        default=1.0, description="Pack mass / cell mass [-]."
+    )
     cost_eur_per_kwh: Annotated[float, Range(0, 1e6, "EUR/kWh")] | None = Field(
         default=None, description="Cost per kWh of total (not only usable) energy [EUR/kWh]."
     )
-    cost_eur_per_cell: Annotated[float, Range(0, 1e6, "EUR")] | None = Field(default=None, description="Cost per cell [EUR].")
+    cost_eur_per_cell: Annotated[float, Range(0, 1e6, "EUR")] | None = Field(
+        default=None, description="Cost per cell [EUR]."
+    )
 
     @model_validator(mode="after")
     def _check(self) -> _Buffer:
         if not (0 <= self.soc_min <= 1 and 0 <= self.soc_max <= 1):
-            raise ValueError(
-                f"SOC window [{self.soc_min}, {self.soc_max}] lies outside [0, 1]"
-            )
+            raise ValueError(f"SOC window [{self.soc_min}, {self.soc_max}] lies outside [0, 1]")
         if self.soc_min >= self.soc_max:
             raise ValueError(f"soc_min ({self.soc_min}) must be below soc_max ({self.soc_max})")
         if self.soc_initial is not None and not (self.soc_min <= self.soc_initial <= self.soc_max):
@@ -200,13 +237,22 @@ class Charger(_Sized):
     type: Literal["charger"]
     power_kw: PowerKw = Field(description="Highest grid power at scale 1 [kW].")
     efficiency: Efficiency = Field(description="Grid-to-buffer efficiency [-].")
-    cost_eur_per_kw: Annotated[float, Range(0, 1e5, "EUR/kW")] = Field(default=0.0, description="[EUR/kW]")
+    cost_eur_per_kw: Annotated[float, Range(0, 1e5, "EUR/kW")] = Field(
+        default=0.0, description="[EUR/kW]"
+    )
     allow_grid_delivery: bool = Field(
         default=False, description="True lets the buffers deliver power to the grid [-]."
     )
 
 
 Component = Annotated[
-    Engine | ElectricMachine | EngineGenerator | Gearbox | FinalDrive | Battery | Supercapacitor | Charger,
+    Engine
+    | ElectricMachine
+    | EngineGenerator
+    | Gearbox
+    | FinalDrive
+    | Battery
+    | Supercapacitor
+    | Charger,
     Field(discriminator="type"),
 ]

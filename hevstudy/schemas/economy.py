@@ -12,13 +12,27 @@ from hevstudy.schemas.base import Model, Range, check_increasing, check_same_len
 class Prices(Model):
     """Energy prices and finance. Component prices live with each component (cost_eur_per_*)."""
 
-    fuel_eur_per_l: Annotated[float, Range(0, 100, "EUR/L")] = Field(default=1.6, description="Fuel price [EUR/L].")
-    fuel_lhv_mj_per_kg: Annotated[float, Range(10, 150, "MJ/kg")] = Field(default=42.8, description="Lower heating value [MJ/kg].")
-    fuel_density_kg_per_l: Annotated[float, Range(0.02, 2, "kg/L")] = Field(default=0.832, description="Fuel density [kg/L].")
-    electricity_eur_per_kwh: Annotated[float, Range(0, 10, "EUR/kWh")] = Field(default=0.15, description="Grid electricity [EUR/kWh].")
-    lifetime_years: Annotated[float, Range(0, 100, "years", open_lo=True)] = Field(default=10.0, description="Default service life [years].")
-    yearly_distance_km: Annotated[float, Range(0, 1e6, "km/year", open_lo=True)] = Field(default=15000.0, description="Distance per year [km/year].")
-    interest_rate: Annotated[float, Range(0, 1)] = Field(default=0.05, description="Yearly interest rate [-].")
+    fuel_eur_per_l: Annotated[float, Range(0, 100, "EUR/L")] = Field(
+        default=1.6, description="Fuel price [EUR/L]."
+    )
+    fuel_lhv_mj_per_kg: Annotated[float, Range(10, 150, "MJ/kg")] = Field(
+        default=42.8, description="Lower heating value [MJ/kg]."
+    )
+    fuel_density_kg_per_l: Annotated[float, Range(0.02, 2, "kg/L")] = Field(
+        default=0.832, description="Fuel density [kg/L]."
+    )
+    electricity_eur_per_kwh: Annotated[float, Range(0, 10, "EUR/kWh")] = Field(
+        default=0.15, description="Grid electricity [EUR/kWh]."
+    )
+    lifetime_years: Annotated[float, Range(0, 100, "years", open_lo=True)] = Field(
+        default=10.0, description="Default service life [years]."
+    )
+    yearly_distance_km: Annotated[float, Range(0, 1e6, "km/year", open_lo=True)] = Field(
+        default=15000.0, description="Distance per year [km/year]."
+    )
+    interest_rate: Annotated[float, Range(0, 1)] = Field(
+        default=0.05, description="Yearly interest rate [-]."
+    )
     component_cost_weight: Annotated[float, Range(0, 1e6)] = Field(
         default=1.0, description="Weight on component cost in the objective (Pareto studies) [-]."
     )
@@ -35,9 +49,15 @@ class Charging(Model):
             "longer than min_parking_s; before_route = one period of duration_s before the cycle starts."
         ),
     )
-    stops: list[int] = Field(default=[], description="Stop indices with a charger (mode stops) [-].")
-    duration_s: Annotated[float, Range(0, 1e6, "s")] = Field(default=0.0, description="Charging time per opportunity [s].")
-    min_parking_s: Annotated[float, Range(0, 1e7, "s")] = Field(default=600.0, description="Shortest parking that charges [s].")
+    stops: list[int] = Field(
+        default=[], description="Stop indices with a charger (mode stops) [-]."
+    )
+    duration_s: Annotated[float, Range(0, 1e6, "s")] = Field(
+        default=0.0, description="Charging time per opportunity [s]."
+    )
+    min_parking_s: Annotated[float, Range(0, 1e7, "s")] = Field(
+        default=600.0, description="Shortest parking that charges [s]."
+    )
     charger: str = Field(default="charger", description="Name of the charger component.")
     auxiliary_while_parked: bool = Field(
         default=False,
@@ -64,12 +84,24 @@ class Charging(Model):
 class Performance(Model):
     """Performance requirements: acceleration curve scaled by alpha_p, top speed, electric range."""
 
-    accel_speed_kmh: list[Annotated[float, Range(0, 500, "km/h")]] = Field(default=[], description="Speeds of the acceleration curve [km/h].")
-    accel_mps2: list[Annotated[float, Range(0, 30, "m/s^2", open_lo=True)]] = Field(default=[], description="Required acceleration at those speeds [m/s^2].")
-    alpha_p: Annotated[float, Range(0.01, 10)] = Field(default=1.0, description="Scale on the acceleration curve [-].")
-    top_speed_kmh: Annotated[float, Range(0, 500, "km/h", open_lo=True)] | None = Field(default=None, description="Top speed to reach [km/h].")
-    decel_mps2: Annotated[float, Range(0.1, 30, "m/s^2")] = Field(default=2.0, description="Braking after the performance run [m/s^2].")
-    aer_km: Annotated[float, Range(0, 10_000, "km")] | None = Field(default=None, description="Required all-electric range [km].")
+    accel_speed_kmh: list[Annotated[float, Range(0, 500, "km/h")]] = Field(
+        default=[], description="Speeds of the acceleration curve [km/h]."
+    )
+    accel_mps2: list[Annotated[float, Range(0, 30, "m/s^2", open_lo=True)]] = Field(
+        default=[], description="Required acceleration at those speeds [m/s^2]."
+    )
+    alpha_p: Annotated[float, Range(0.01, 10)] = Field(
+        default=1.0, description="Scale on the acceleration curve [-]."
+    )
+    top_speed_kmh: Annotated[float, Range(0, 500, "km/h", open_lo=True)] | None = Field(
+        default=None, description="Top speed to reach [km/h]."
+    )
+    decel_mps2: Annotated[float, Range(0.1, 30, "m/s^2")] = Field(
+        default=2.0, description="Braking after the performance run [m/s^2]."
+    )
+    aer_km: Annotated[float, Range(0, 10_000, "km")] | None = Field(
+        default=None, description="Required all-electric range [km]."
+    )
 
     @model_validator(mode="after")
     def _check(self) -> Performance:
@@ -84,4 +116,3 @@ class Performance(Model):
     @property
     def has_performance_cycle(self) -> bool:
         return bool(self.accel_mps2)
-

@@ -46,8 +46,9 @@ class Limits(Model):
     )
 
 
-def too_much(what: str, need: float, limit_field: str, limit: float, *, file: str | None,
-             path: str | None) -> ConfigError:
+def too_much(
+    what: str, need: float, limit_field: str, limit: float, *, file: str | None, path: str | None
+) -> ConfigError:
     """The ConfigError for work above a limit: names the field, the need and the limit."""
     return ConfigError(
         f"{what} would be {need:,.0f}, more than limits.{limit_field} = {limit:,.0f}",
@@ -60,8 +61,14 @@ def too_much(what: str, need: float, limit_field: str, limit: float, *, file: st
 def check_samples(n: float, limits: Limits, *, file: str | None, path: str) -> None:
     """ConfigError when a mission cycle of ``n`` samples exceeds ``limits.cycle_samples``."""
     if n > limits.cycle_samples:
-        raise too_much("the mission cycle's sample count", n, "cycle_samples", limits.cycle_samples,
-                       file=file, path=path)
+        raise too_much(
+            "the mission cycle's sample count",
+            n,
+            "cycle_samples",
+            limits.cycle_samples,
+            file=file,
+            path=path,
+        )
 
 
 def dp_memory_mb(n_stages: int, n_modes: int, n_soc: int, n_u: int) -> float:
@@ -69,18 +76,29 @@ def dp_memory_mb(n_stages: int, n_modes: int, n_soc: int, n_u: int) -> float:
     return ((n_stages + 1) * n_modes * n_soc * 8.0 + n_stages * n_modes * n_u * 128.0) / 1e6
 
 
-def check_dp_grid(n_stages: int, n_modes: int, n_soc: int, n_u: int, limits: Limits, *,
-                  file: str | None) -> None:
+def check_dp_grid(
+    n_stages: int, n_modes: int, n_soc: int, n_u: int, limits: Limits, *, file: str | None
+) -> None:
     """ConfigError when one DP solve exceeds ``limits.dp_grid_points`` or ``dp_memory_mb``."""
     points = float(n_stages) * n_modes * n_soc * n_u
     if points > limits.dp_grid_points:
         raise too_much(
             f"the DP grid ({n_soc} SOC points x {n_modes} modes x {n_u} control points x "
-            f"{n_stages} stages)", points, "dp_grid_points", limits.dp_grid_points,
-            file=file, path="solver.soc_points")
+            f"{n_stages} stages)",
+            points,
+            "dp_grid_points",
+            limits.dp_grid_points,
+            file=file,
+            path="solver.soc_points",
+        )
     mb = dp_memory_mb(n_stages, n_modes, n_soc, n_u)
     if mb > limits.dp_memory_mb:
         raise too_much(
             f"the DP's estimated memory in MB ({n_soc} SOC points x {n_modes} modes x {n_u} "
-            f"control points x {n_stages} stages)", mb, "dp_memory_mb", limits.dp_memory_mb,
-            file=file, path="solver.soc_points")
+            f"control points x {n_stages} stages)",
+            mb,
+            "dp_memory_mb",
+            limits.dp_memory_mb,
+            file=file,
+            path="solver.soc_points",
+        )

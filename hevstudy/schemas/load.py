@@ -57,7 +57,9 @@ def check_yaml_structure(text: str, file: str | None) -> None:
         if total > MAX_NODES:
             raise ConfigError(
                 f"the document has more than {MAX_NODES} values (aliases expanded)",
-                file=file, hint="a study file needs far fewer; is an alias repeated many times?")
+                file=file,
+                hint="a study file needs far fewer; is an alias repeated many times?",
+            )
         if len(stack) - 1 + depth > MAX_NESTING:
             raise ConfigError(f"mappings and lists nested more than {MAX_NESTING} deep", file=file)
 
@@ -65,8 +67,10 @@ def check_yaml_structure(text: str, file: str | None) -> None:
         for ev in yaml.parse(text, Loader=yaml.SafeLoader):
             if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
                 if len(stack) > MAX_NESTING:
-                    raise ConfigError(f"mappings and lists nested more than {MAX_NESTING} deep{_mark(ev)}",
-                                      file=file)
+                    raise ConfigError(
+                        f"mappings and lists nested more than {MAX_NESTING} deep{_mark(ev)}",
+                        file=file,
+                    )
                 if ev.anchor is not None:
                     anchors[ev.anchor] = None
                 stack.append([1, 0, ev.anchor])
@@ -79,17 +83,27 @@ def check_yaml_structure(text: str, file: str | None) -> None:
                 if ev.anchor is not None:
                     anchors[ev.anchor] = (1, 0)
                 v = ev.value
-                if ev.style is None and len(v) > MAX_NUMBER_CHARS and re.fullmatch(r"[-+0-9._eE]+", v):
-                    raise ConfigError(f"a number with {len(v)} characters{_mark(ev)}; numbers may have "
-                                      f"at most {MAX_NUMBER_CHARS}", file=file)
+                if (
+                    ev.style is None
+                    and len(v) > MAX_NUMBER_CHARS
+                    and re.fullmatch(r"[-+0-9._eE]+", v)
+                ):
+                    raise ConfigError(
+                        f"a number with {len(v)} characters{_mark(ev)}; numbers may have "
+                        f"at most {MAX_NUMBER_CHARS}",
+                        file=file,
+                    )
                 add(1, 0)
             elif isinstance(ev, yaml.AliasEvent):
                 if ev.anchor not in anchors:
                     continue  # PyYAML reports the undefined alias when it builds the document
                 size = anchors[ev.anchor]
                 if size is None:
-                    raise ConfigError(f"alias *{ev.anchor}{_mark(ev)} refers to a node that contains "
-                                      "it (a self-referencing alias)", file=file)
+                    raise ConfigError(
+                        f"alias *{ev.anchor}{_mark(ev)} refers to a node that contains "
+                        "it (a self-referencing alias)",
+                        file=file,
+                    )
                 add(*size)
     except yaml.YAMLError:
         return  # the loader reports syntax errors with their line
@@ -111,7 +125,9 @@ def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
     except UnicodeDecodeError:
         raise ConfigError("not UTF-8 text, expected a YAML study file", file=file) from None
     if not text.strip():
-        raise ConfigError("empty file, expected a YAML mapping (name, topology, vehicle, ...)", file=file)
+        raise ConfigError(
+            "empty file, expected a YAML mapping (name, topology, vehicle, ...)", file=file
+        )
     check_yaml_structure(text, file)
     try:
         data = yaml.safe_load(text)
@@ -128,7 +144,8 @@ def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
         raise ConfigError("empty document, expected a YAML mapping", file=file)
     if not isinstance(data, dict):
         raise ConfigError(
-            f"the top level is a {_kind(data)}, expected a mapping (name: ..., topology: ...)", file=file
+            f"the top level is a {_kind(data)}, expected a mapping (name: ..., topology: ...)",
+            file=file,
         )
     check_finite(data, file)
     return data
@@ -143,8 +160,11 @@ def check_finite(data: Any, file: str | None, prefix: str = "") -> None:
         if isinstance(node, dict):
             for k, v in reversed(list(node.items())):
                 if not isinstance(k, str):
-                    raise ConfigError(f"key {str(k)[:40]!r} is not a name (write it as a string)",
-                                      file=file, path=path or None)
+                    raise ConfigError(
+                        f"key {str(k)[:40]!r} is not a name (write it as a string)",
+                        file=file,
+                        path=path or None,
+                    )
                 stack.append((f"{path}.{k}" if path else k, v))
         elif isinstance(node, list):
             for i in reversed(range(len(node))):
@@ -152,11 +172,18 @@ def check_finite(data: Any, file: str | None, prefix: str = "") -> None:
         elif isinstance(node, bool):
             continue
         elif isinstance(node, float) and not math.isfinite(node):
-            raise ConfigError(f"not a finite number (got {node}); NaN and infinity are not allowed",
-                              file=file, path=path or None)
+            raise ConfigError(
+                f"not a finite number (got {node}); NaN and infinity are not allowed",
+                file=file,
+                path=path or None,
+            )
         elif isinstance(node, int) and abs(node) > MAX_INT:
-            raise ConfigError(f"whole number too large (more than {MAX_INT:.3g}); "
-                              "a plausible value is far smaller", file=file, path=path or None)
+            raise ConfigError(
+                f"whole number too large (more than {MAX_INT:.3g}); "
+                "a plausible value is far smaller",
+                file=file,
+                path=path or None,
+            )
 
 
 def _kind(value: Any) -> str:
@@ -234,7 +261,9 @@ def set_path(data: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
             node = node[key]
             continue
         if not isinstance(node, dict):
-            raise ConfigError(f"field path {path!r}: {key!r} is inside a value that is not a mapping")
+            raise ConfigError(
+                f"field path {path!r}: {key!r} is inside a value that is not a mapping"
+            )
         if key not in node or node[key] is None:
             node[key] = [] if isinstance(nxt, int) else {}
         node = node[key]
@@ -271,7 +300,11 @@ def format_loc(loc: tuple[Any, ...], data: Any) -> str:
         if isinstance(item, int) and isinstance(node, list):
             parts.append(f"[{item}]")
             node = node[item] if -len(node) <= item < len(node) else None
-        elif isinstance(node, dict) and item not in node and item in (node.get("type"), node.get("kind")):
+        elif (
+            isinstance(node, dict)
+            and item not in node
+            and item in (node.get("type"), node.get("kind"))
+        ):
             continue  # a discriminated-union tag pydantic inserts into the location
         elif isinstance(node, dict) and item in node:
             parts.append(("." if parts else "") + str(item))
@@ -317,7 +350,7 @@ def _message(err: dict[str, Any]) -> str:
     typ = err.get("type", "")
     msg = str(err.get("msg", "invalid value"))
     if msg.startswith("Value error, "):
-        msg = msg[len("Value error, "):]
+        msg = msg[len("Value error, ") :]
     inp = err.get("input")
     if typ == "extra_forbidden":
         return "unknown field (not part of the study format; see `hevstudy schema`)"
@@ -339,11 +372,14 @@ def _message(err: dict[str, Any]) -> str:
     return msg
 
 
-def build_study(data: dict[str, Any], *, file: str | None = None, base_dir: Path | None = None) -> Study:
+def build_study(
+    data: dict[str, Any], *, file: str | None = None, base_dir: Path | None = None
+) -> Study:
     """Validate a plain dict as a Study, then run the cross-field checks."""
     if data.get("sweep") == []:
-        raise ConfigError("an empty list of sweeps gives no job; omit sweep for one job",
-                          file=file, path="sweep")
+        raise ConfigError(
+            "an empty list of sweeps gives no job; omit sweep for one job", file=file, path="sweep"
+        )
     try:
         study = Study.model_validate(data)
     except ValidationError as exc:
@@ -380,17 +416,28 @@ def read_study_mapping(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[
     if target in _chain + (here,):
         raise ConfigError(f"extends {parent[:200]!r} makes a cycle", file=str(path), path="extends")
     if len(_chain) >= MAX_EXTENDS:
-        raise ConfigError(f"more than {MAX_EXTENDS} studies extend each other", file=str(path),
-                          path="extends")
+        raise ConfigError(
+            f"more than {MAX_EXTENDS} studies extend each other", file=str(path), path="extends"
+        )
     if not target.exists():
-        raise ConfigError(f"extended study {parent[:200]!r} not found (looked at {str(target)[:200]})",
-                          file=str(path), path="extends")
+        raise ConfigError(
+            f"extended study {parent[:200]!r} not found (looked at {str(target)[:200]})",
+            file=str(path),
+            path="extends",
+        )
     if not target.is_file():
-        raise ConfigError(f"extended study {parent[:200]!r} is not a regular file (a folder, device or "
-                          "pipe)", file=str(path), path="extends")
+        raise ConfigError(
+            f"extended study {parent[:200]!r} is not a regular file (a folder, device or pipe)",
+            file=str(path),
+            path="extends",
+        )
     base = read_study_mapping(target, _chain + (here,))
     cycle = base.get("cycle")
-    if isinstance(cycle, dict) and isinstance(cycle.get("file"), str) and not Path(cycle["file"]).is_absolute():
+    if (
+        isinstance(cycle, dict)
+        and isinstance(cycle.get("file"), str)
+        and not Path(cycle["file"]).is_absolute()
+    ):
         # a cycle file of the extended study is relative to that study's folder
         cycle["file"] = str((target.parent / cycle["file"]).resolve())
     return deep_merge(base, data)

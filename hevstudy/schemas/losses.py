@@ -23,15 +23,21 @@ class QuadraticLoss(Model):
     speed_rpm: list[SpeedRpm] = Field(
         default=[0.0], min_length=1, description="Speed grid [rpm]; one point = any speed."
     )
-    c0_kw: list[Annotated[float, Range(-1e3, 1e4, "kW")]] = Field(min_length=1, description="Constant loss at each speed [kW].")
-    c1: list[Annotated[float, Range(-10, 100)]] = Field(min_length=1, description="Linear coefficient at each speed [-].")
+    c0_kw: list[Annotated[float, Range(-1e3, 1e4, "kW")]] = Field(
+        min_length=1, description="Constant loss at each speed [kW]."
+    )
+    c1: list[Annotated[float, Range(-10, 100)]] = Field(
+        min_length=1, description="Linear coefficient at each speed [-]."
+    )
     c2_per_kw: list[Annotated[float, Range(-1e3, 1e3, "1/kW")]] = Field(
         min_length=1, description="Quadratic coefficient at each speed, >= 0 for convexity [1/kW]."
     )
 
     @model_validator(mode="after")
     def _check(self) -> QuadraticLoss:
-        check_same_length(speed_rpm=self.speed_rpm, c0_kw=self.c0_kw, c1=self.c1, c2_per_kw=self.c2_per_kw)
+        check_same_length(
+            speed_rpm=self.speed_rpm, c0_kw=self.c0_kw, c1=self.c1, c2_per_kw=self.c2_per_kw
+        )
         check_increasing("speed_rpm", self.speed_rpm)
         if any(c < 0 for c in self.c2_per_kw):
             raise ValueError("c2_per_kw must be >= 0 at every speed (a concave loss is not convex)")
@@ -49,8 +55,12 @@ class EfficiencyMap(Model):
 
     kind: Literal["efficiency_map"]
     speed_rpm: list[SpeedRpm] = Field(min_length=1, description="Speed grid [rpm].")
-    torque_nm: list[Annotated[float, Range(-1e5, 1e5, "N m")]] = Field(min_length=2, description="Torque grid [N m].")
-    efficiency: list[list[float]] = Field(description="Efficiency per (speed, torque) [-], in (0, 1].")
+    torque_nm: list[Annotated[float, Range(-1e5, 1e5, "N m")]] = Field(
+        min_length=2, description="Torque grid [N m]."
+    )
+    efficiency: list[list[float]] = Field(
+        description="Efficiency per (speed, torque) [-], in (0, 1]."
+    )
 
     @model_validator(mode="after")
     def _check(self) -> EfficiencyMap:

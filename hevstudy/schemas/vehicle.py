@@ -14,7 +14,9 @@ class DragArea(Model):
 
     kind: Literal["drag_area"]
     drag_coefficient: Annotated[float, Range(0, 3, open_lo=True)] = Field(description="c_d [-].")
-    frontal_area_m2: Annotated[float, Range(0, 30, "m^2", open_lo=True)] = Field(description="A [m^2].")
+    frontal_area_m2: Annotated[float, Range(0, 30, "m^2", open_lo=True)] = Field(
+        description="A [m^2]."
+    )
 
 
 class CoastDown(Model):
@@ -22,7 +24,9 @@ class CoastDown(Model):
 
     kind: Literal["coastdown"]
     a_n: Annotated[float, Range(0, 1e5, "N")] = Field(description="A [N].")
-    b_n_per_mps: Annotated[float, Range(-1e4, 1e4, "N/(m/s)")] = Field(default=0.0, description="B [N/(m/s)].")
+    b_n_per_mps: Annotated[float, Range(-1e4, 1e4, "N/(m/s)")] = Field(
+        default=0.0, description="B [N/(m/s)]."
+    )
     c_n_per_mps2: Annotated[float, Range(0, 100, "N/(m/s)^2")] = Field(description="C [N/(m/s)^2].")
 
 
@@ -40,11 +44,21 @@ class Inertias(Model):
     """
 
     kind: Literal["inertias"]
-    wheels_kgm2: Annotated[float, Range(0, 1e4, "kg m^2")] = Field(description="I_w, all wheels together [kg m^2].")
-    shaft_kgm2: Annotated[float, Range(0, 1e4, "kg m^2")] = Field(default=0.0, description="I_p, propeller shaft [kg m^2].")
-    motor_kgm2: Annotated[float, Range(0, 1e4, "kg m^2")] = Field(default=0.0, description="I_EM [kg m^2].")
-    final_ratio: Annotated[float, Range(0, 100, open_lo=True)] = Field(default=1.0, description="i_f [-].")
-    gear_ratio: Annotated[float, Range(0, 100, open_lo=True)] = Field(default=1.0, description="i_g [-].")
+    wheels_kgm2: Annotated[float, Range(0, 1e4, "kg m^2")] = Field(
+        description="I_w, all wheels together [kg m^2]."
+    )
+    shaft_kgm2: Annotated[float, Range(0, 1e4, "kg m^2")] = Field(
+        default=0.0, description="I_p, propeller shaft [kg m^2]."
+    )
+    motor_kgm2: Annotated[float, Range(0, 1e4, "kg m^2")] = Field(
+        default=0.0, description="I_EM [kg m^2]."
+    )
+    final_ratio: Annotated[float, Range(0, 100, open_lo=True)] = Field(
+        default=1.0, description="i_f [-]."
+    )
+    gear_ratio: Annotated[float, Range(0, 100, open_lo=True)] = Field(
+        default=1.0, description="i_g [-]."
+    )
     efficiency: float = Field(default=1.0, gt=0, le=1, description="eta_f [-].")
 
 
@@ -56,15 +70,24 @@ class Vehicle(Model):
     )
     aero: Annotated[DragArea | CoastDown, Field(discriminator="kind")]
     rolling_resistance_coefficient: Annotated[float, Range(0, 0.1)] = Field(
-        default=0.0, description="c_r, rolling force c_r m g cos(alpha) [-]; 0 with coast-down data."
+        default=0.0,
+        description="c_r, rolling force c_r m g cos(alpha) [-]; 0 with coast-down data.",
     )
-    wheel_radius_m: Annotated[float, Range(0.05, 3, "m")] = Field(description="Dynamic wheel radius [m].")
-    rotating_inertia: Annotated[EquivalentMass | Inertias, Field(discriminator="kind")] = EquivalentMass(
-        kind="equivalent_mass", mass_kg=0.0
+    wheel_radius_m: Annotated[float, Range(0.05, 3, "m")] = Field(
+        description="Dynamic wheel radius [m]."
     )
-    auxiliary_power_w: Annotated[float, Range(0, 1e6, "W")] = Field(default=0.0, description="Electrical auxiliary load [W].")
-    air_density_kg_per_m3: Annotated[float, Range(0.3, 2, "kg/m^3")] = Field(default=1.2, description="rho [kg/m^3].")
-    gravity_mps2: Annotated[float, Range(5, 15, "m/s^2")] = Field(default=9.81, description="g [m/s^2].")
+    rotating_inertia: Annotated[EquivalentMass | Inertias, Field(discriminator="kind")] = (
+        EquivalentMass(kind="equivalent_mass", mass_kg=0.0)
+    )
+    auxiliary_power_w: Annotated[float, Range(0, 1e6, "W")] = Field(
+        default=0.0, description="Electrical auxiliary load [W]."
+    )
+    air_density_kg_per_m3: Annotated[float, Range(0.3, 2, "kg/m^3")] = Field(
+        default=1.2, description="rho [kg/m^3]."
+    )
+    gravity_mps2: Annotated[float, Range(5, 15, "m/s^2")] = Field(
+        default=9.81, description="g [m/s^2]."
+    )
     source: str = ""
 
     @model_validator(mode="after")

@@ -87,28 +87,45 @@ class DpmParallelParams:
     @classmethod
     def from_reference_json(cls, path: str | Path) -> DpmParallelParams:
         d = json.loads(Path(path).read_text())
-        v, e, m, b, c, p = (d[k] for k in ("vehicle", "engine", "motor", "battery", "cycle",
-                                           "problem"))
+        v, e, m, b, c, p = (
+            d[k] for k in ("vehicle", "engine", "motor", "battery", "cycle", "problem")
+        )
         a = np.asarray
         return cls(
-            mass_kg=v["mass_kg"], rolling_N=v["rolling_N"], aero_Ns2_per_m2=v["aero_Ns2_per_m2"],
-            wheel_radius_m=v["wheel_radius_m"], gear_ratios=a(v["gear_ratios_overall"], float),
-            gearbox_eff=v["gearbox_eff"], engine_speed_rad_s=a(e["speed_rad_s"], float),
-            engine_drag_Nm=a(e["drag_torque_Nm"], float), engine_eff=a(e["indicated_eff"], float),
+            mass_kg=v["mass_kg"],
+            rolling_N=v["rolling_N"],
+            aero_Ns2_per_m2=v["aero_Ns2_per_m2"],
+            wheel_radius_m=v["wheel_radius_m"],
+            gear_ratios=a(v["gear_ratios_overall"], float),
+            gearbox_eff=v["gearbox_eff"],
+            engine_speed_rad_s=a(e["speed_rad_s"], float),
+            engine_drag_Nm=a(e["drag_torque_Nm"], float),
+            engine_eff=a(e["indicated_eff"], float),
             engine_max_torque_Nm=a(e["max_torque_Nm"], float),
-            engine_inertia_kgm2=e["inertia_kgm2"], lhv_J_per_kg=e["LHV_J_per_kg"],
-            min_fire_speed_rad_s=e["min_fire_speed_rad_s"], motor_inertia_kgm2=m["inertia_kgm2"],
+            engine_inertia_kgm2=e["inertia_kgm2"],
+            lhv_J_per_kg=e["LHV_J_per_kg"],
+            min_fire_speed_rad_s=e["min_fire_speed_rad_s"],
+            motor_inertia_kgm2=m["inertia_kgm2"],
             motor_speed_rad_s=a(m["speed_rad_s"], float),
-            motor_torque_abs_Nm=a(m["torque_abs_Nm"], float), motor_eff_map=a(m["eff_map"], float),
-            motor_max_torque_Nm=a(m["max_torque_Nm"], float), battery_soc=a(b["soc"], float),
-            battery_r_dis_ohm=a(b["R_dis_ohm"], float), battery_r_chg_ohm=a(b["R_chg_ohm"], float),
-            battery_voc_V=a(b["Voc_V"], float), battery_capacity_Ah=b["capacity_Ah"],
-            battery_eta_chg=b["coulombic_eff_charge"], battery_i_max_dis_A=b["I_max_dis_A"],
+            motor_torque_abs_Nm=a(m["torque_abs_Nm"], float),
+            motor_eff_map=a(m["eff_map"], float),
+            motor_max_torque_Nm=a(m["max_torque_Nm"], float),
+            battery_soc=a(b["soc"], float),
+            battery_r_dis_ohm=a(b["R_dis_ohm"], float),
+            battery_r_chg_ohm=a(b["R_chg_ohm"], float),
+            battery_voc_V=a(b["Voc_V"], float),
+            battery_capacity_Ah=b["capacity_Ah"],
+            battery_eta_chg=b["coulombic_eff_charge"],
+            battery_i_max_dis_A=b["I_max_dis_A"],
             battery_i_max_chg_A=b["I_max_chg_A"],
             speed_mps=a(c["speed_mps_interval_mean"], float),
-            accel_mps2=a(c["accel_mps2_interval_const"], float), gear=a(c["gear"], int),
-            dt_s=float(p["Ts"]), soc_min=p["soc_grid"][0], soc_max=p["soc_grid"][1],
-            soc0=p["soc0"], soc_final=(p["soc_final"][0], p["soc_final"][1]),
+            accel_mps2=a(c["accel_mps2_interval_const"], float),
+            gear=a(c["gear"], int),
+            dt_s=float(p["Ts"]),
+            soc_min=p["soc_grid"][0],
+            soc_max=p["soc_grid"][1],
+            soc0=p["soc0"],
+            soc_final=(p["soc_final"][0], p["soc_final"][1]),
             penalty=float(p["MyInf"]),
         )
 
@@ -132,8 +149,12 @@ def bilinear(x: np.ndarray, y: np.ndarray, xp: np.ndarray, yp: np.ndarray, f: np
     j = np.clip(np.searchsorted(yp, yc, side="right") - 1, 0, yp.size - 2)
     tx = (xc - xp[i]) / (xp[i + 1] - xp[i])
     ty = (yc - yp[j]) / (yp[j + 1] - yp[j])
-    return ((1 - tx) * (1 - ty) * f[i, j] + tx * (1 - ty) * f[i + 1, j]
-            + (1 - tx) * ty * f[i, j + 1] + tx * ty * f[i + 1, j + 1])
+    return (
+        (1 - tx) * (1 - ty) * f[i, j]
+        + tx * (1 - ty) * f[i + 1, j]
+        + (1 - tx) * ty * f[i, j + 1]
+        + tx * ty * f[i + 1, j + 1]
+    )
 
 
 def stage_signals(p: DpmParallelParams, u: np.ndarray) -> dict[str, np.ndarray]:
@@ -153,8 +174,7 @@ def stage_signals(p: DpmParallelParams, u: np.ndarray) -> dict[str, np.ndarray]:
     Tg = np.where(Tv > 0, Tv / rg / p.gearbox_eff, Tv / rg * p.gearbox_eff)
     Tm0 = p.motor_inertia_kgm2 * dwg
     w_clamped = np.clip(wg, p.engine_speed_rad_s[0], p.engine_speed_rad_s[-1])
-    Te0 = p.engine_inertia_kgm2 * dwg + np.interp(w_clamped, p.engine_speed_rad_s,
-                                                   p.engine_drag_Nm)
+    Te0 = p.engine_inertia_kgm2 * dwg + np.interp(w_clamped, p.engine_speed_rad_s, p.engine_drag_Nm)
     Ttot = Tg + Tm0 + Te0 * (uu != 1.0)
     Tm = uu * Ttot
     Te = np.where(Ttot > 0, (1 - uu) * Ttot, 0.0)
@@ -182,8 +202,17 @@ def stage_signals(p: DpmParallelParams, u: np.ndarray) -> dict[str, np.ndarray]:
     reason[zero] = 0
     Tm, Te, Tb, fuel, Pm = (np.where(zero, 0.0, q) for q in (Tm, Te, Tb, fuel, Pm))
     wg = np.broadcast_to(wg, Ttot.shape)
-    return {"wg": wg, "Ttot": Ttot, "Tm": Tm, "Te": Te, "Tbrake": Tb, "fuel_kg": fuel,
-            "Pm": Pm, "Pb": Pm + p.aux_power_W, "reason": reason}
+    return {
+        "wg": wg,
+        "Ttot": Ttot,
+        "Tm": Tm,
+        "Te": Te,
+        "Tbrake": Tb,
+        "fuel_kg": fuel,
+        "Pm": Pm,
+        "Pb": Pm + p.aux_power_W,
+        "reason": reason,
+    }
 
 
 def build_problem(
@@ -206,20 +235,27 @@ def build_problem(
         reason_names=REASON_NAMES,
     )
     transition = BatteryTransition(
-        soc=p.battery_soc, voc_V=p.battery_voc_V, r_dis_ohm=p.battery_r_dis_ohm,
-        r_chg_ohm=p.battery_r_chg_ohm, capacity_As=p.battery_capacity_Ah * 3600.0,
-        eta_chg=p.battery_eta_chg, i_max_dis_A=p.battery_i_max_dis_A,
+        soc=p.battery_soc,
+        voc_V=p.battery_voc_V,
+        r_dis_ohm=p.battery_r_dis_ohm,
+        r_chg_ohm=p.battery_r_chg_ohm,
+        capacity_As=p.battery_capacity_Ah * 3600.0,
+        eta_chg=p.battery_eta_chg,
+        i_max_dis_A=p.battery_i_max_dis_A,
         i_max_chg_A=p.battery_i_max_chg_A,
     )
     problem = TabulatedProblem(
-        grid=StateGrid(p.soc_min, p.soc_max, n_soc), tables=tables, transition=transition,
+        grid=StateGrid(p.soc_min, p.soc_max, n_soc),
+        tables=tables,
+        transition=transition,
         x0=p.soc0,
     )
     return problem, sig
 
 
-def to_solution(p: DpmParallelParams, res: DPResult, sig: dict[str, np.ndarray],
-                solve_time_s: float) -> Solution:
+def to_solution(
+    p: DpmParallelParams, res: DPResult, sig: dict[str, np.ndarray], solve_time_s: float
+) -> Solution:
     """The shared result type; per-stage signals at row k apply to [t_k, t_k+1] (last row 0)."""
     n = res.u_index.size
     k = np.arange(n)
@@ -272,5 +308,4 @@ def solve_dpm_parallel(
     problem, sig = build_problem(p, n_soc, n_u)
     kwargs.setdefault("penalty", p.penalty)
     res = solve(problem, p.soc_final, method=method, **kwargs)
-    return to_solution(p, res, {**sig, "grid_n_soc": np.asarray(n_soc)},
-                       time.perf_counter() - t0)
+    return to_solution(p, res, {**sig, "grid_n_soc": np.asarray(n_soc)}, time.perf_counter() - t0)

@@ -144,8 +144,9 @@ def modes(p: P2Params) -> Modes:
     g = np.arange(p.n_gears)
     dist = np.abs(g[:, None] - g[None, :])
     gears = Modes(tuple(f"g{i + 1}" for i in g), dist <= 1, p.shift_penalty_g * dist)
-    engine = Modes(("off", "on"), np.ones((2, 2), bool),
-                   np.array([[0.0, p.start_penalty_g], [0.0, 0.0]]))
+    engine = Modes(
+        ("off", "on"), np.ones((2, 2), bool), np.array([[0.0, p.start_penalty_g], [0.0, 0.0]])
+    )
     return Modes.product(gears, engine)
 
 
@@ -189,9 +190,11 @@ def stage_signals(p: P2Params, u: np.ndarray) -> dict[str, np.ndarray]:
     reason[Tabs > np.minimum(Tmax_m, p.motor_torque_abs_Nm[-1]) + 1e-9] = REASON_MOTOR_TORQUE
     reason[wb > p.motor_speed_rad_s[-1]] = REASON_MOTOR_SPEED
     reason[np.broadcast_to(~drive, shape) & (np.broadcast_to(uu, shape) < 0)] = (
-        REASON_MOTOR_WHILE_BRAKING)
-    reason[np.broadcast_to(drive & (e == 0), shape)
-           & (np.broadcast_to(uu, shape) != 1.0)] = REASON_ENGINE_OFF_SPLIT
+        REASON_MOTOR_WHILE_BRAKING
+    )
+    reason[np.broadcast_to(drive & (e == 0), shape) & (np.broadcast_to(uu, shape) != 1.0)] = (
+        REASON_ENGINE_OFF_SPLIT
+    )
     reason[on & (Tice > Tmax_e)] = REASON_ENGINE_TORQUE
     reason[on & (wb > p.engine_max_rad_s)] = REASON_ENGINE_SPEED_HIGH
     reason[on & (wb < p.engine_idle_rad_s)] = REASON_ENGINE_SPEED_LOW
@@ -200,27 +203,51 @@ def stage_signals(p: P2Params, u: np.ndarray) -> dict[str, np.ndarray]:
     def r(a: np.ndarray) -> np.ndarray:  # (N, g, e, u) -> (N, mode = 2 g + e, u)
         return a.reshape(n, 2 * ng, u.size)
 
-    return {"w": r(wb.copy()), "Tcrs": r(np.broadcast_to(Tcrs, shape).copy()), "Tice": r(Tice),
-            "Tem": r(Tem), "Tbrake": r(Tbrake), "fuel_g": r(fuel_g), "Pb": r(Pb),
-            "reason": r(reason)}
+    return {
+        "w": r(wb.copy()),
+        "Tcrs": r(np.broadcast_to(Tcrs, shape).copy()),
+        "Tice": r(Tice),
+        "Tem": r(Tem),
+        "Tbrake": r(Tbrake),
+        "fuel_g": r(fuel_g),
+        "Pb": r(Pb),
+        "reason": r(reason),
+    }
 
 
-def build_problem(p: P2Params, n_soc: int = 201, n_u: int = 21
-                  ) -> tuple[TabulatedProblem, dict[str, np.ndarray]]:
+def build_problem(
+    p: P2Params, n_soc: int = 201, n_u: int = 21
+) -> tuple[TabulatedProblem, dict[str, np.ndarray]]:
     """The tabulated problem (cost: fuel [g] per stage) and the per-control signals."""
     u = split_grid(n_u, p.u_min)
     sig = stage_signals(p, u)
     n = p.wheel_torque_Nm.size
-    tables = StageTables(drive=sig["Pb"], cost=sig["fuel_g"], reason=sig["reason"],
-                         dt_s=np.full(n, p.dt_s), u=u, reason_names=REASON_NAMES)
+    tables = StageTables(
+        drive=sig["Pb"],
+        cost=sig["fuel_g"],
+        reason=sig["reason"],
+        dt_s=np.full(n, p.dt_s),
+        u=u,
+        reason_names=REASON_NAMES,
+    )
     tr = BatteryTransition(
-        soc=p.battery_soc, voc_V=p.battery_voc_V, r_dis_ohm=p.battery_r_dis_ohm,
-        r_chg_ohm=p.battery_r_chg_ohm, capacity_As=p.battery_capacity_Ah * 3600.0,
-        eta_chg=p.battery_eta_chg, i_max_dis_A=p.battery_i_max_dis_A,
+        soc=p.battery_soc,
+        voc_V=p.battery_voc_V,
+        r_dis_ohm=p.battery_r_dis_ohm,
+        r_chg_ohm=p.battery_r_chg_ohm,
+        capacity_As=p.battery_capacity_Ah * 3600.0,
+        eta_chg=p.battery_eta_chg,
+        i_max_dis_A=p.battery_i_max_dis_A,
         i_max_chg_A=p.battery_i_max_chg_A,
     )
-    problem = TabulatedProblem(grid=StateGrid(p.soc_min, p.soc_max, n_soc), tables=tables,
-                               transition=tr, x0=p.soc0, modes=modes(p), mode0=0)
+    problem = TabulatedProblem(
+        grid=StateGrid(p.soc_min, p.soc_max, n_soc),
+        tables=tables,
+        transition=tr,
+        x0=p.soc0,
+        modes=modes(p),
+        mode0=0,
+    )
     return problem, sig
 
 
@@ -230,8 +257,14 @@ def count_switches(mode_seq: np.ndarray) -> tuple[int, int]:
     return int(np.abs(np.diff(g)).sum()), int(np.count_nonzero((e[1:] == 1) & (e[:-1] == 0)))
 
 
-def to_solution(p: P2Params, res: DPResult, sig: dict[str, np.ndarray], n_soc: int,
-                solve_time_s: float, family: list[dict] | None = None) -> Solution:
+def to_solution(
+    p: P2Params,
+    res: DPResult,
+    sig: dict[str, np.ndarray],
+    n_soc: int,
+    solve_time_s: float,
+    family: list[dict] | None = None,
+) -> Solution:
     """The shared result type; row k of a per-stage signal applies to [t_k, t_k+1]; the last
     row repeats the last stage's gear and engine state and holds 0 for the flows."""
     n = res.u_index.size
@@ -277,15 +310,19 @@ def to_solution(p: P2Params, res: DPResult, sig: dict[str, np.ndarray], n_soc: i
     if family is not None:
         extra["family"] = family
     return Solution(
-        method="dp", status=res.status,
+        method="dp",
+        status=res.status,
         fuel_l_per_100km=fuel_g / 1000.0 / p.fuel_density_kg_per_l / dist_km * 100.0,
-        solve_time_s=solve_time_s, trajectories=traj, extra=extra,
+        solve_time_s=solve_time_s,
+        trajectories=traj,
+        extra=extra,
         message=with_notes(f"P2 parallel HEV (SOC x gear x engine), DP ({res.method})", res),
     )
 
 
-def solve_family_fuel(p: P2Params, problem: TabulatedProblem, sig: dict[str, np.ndarray],
-                      method: Method, **kwargs) -> list[dict]:
+def solve_family_fuel(
+    p: P2Params, problem: TabulatedProblem, sig: dict[str, np.ndarray], method: Method, **kwargs
+) -> list[dict]:
     """Fuel per final-SOC target (the report's "all final SOC targets at once"), one solve per
     target sharing the stage tables (``engine.solve_family``); an unreachable target gets
     ``fuel_g = None`` and the reason."""
@@ -315,22 +352,28 @@ def solve_family_fuel(p: P2Params, problem: TabulatedProblem, sig: dict[str, np.
             continue
         fuel = float(sig["fuel_g"][np.arange(n), r.mode[1:], r.u_index].sum())
         shifts, starts = count_switches(r.mode)
-        entry = {"final_soc": t, "fuel_g": fuel, "status": r.status,
-                 "reached_soc": float(r.x[-1]), "gear_shifts": shifts, "engine_starts": starts}
+        entry = {
+            "final_soc": t,
+            "fuel_g": fuel,
+            "status": r.status,
+            "reached_soc": float(r.x[-1]),
+            "gear_shifts": shifts,
+            "engine_starts": starts,
+        }
         if r.notes:
             entry["message"] = "; ".join(r.notes)
         out.append(entry)
     return sorted(out, key=lambda d: d["final_soc"])
 
 
-def solve_p2(p: P2Params, n_soc: int = 201, n_u: int = 21, method: Method = "line",
-             **kwargs) -> Solution:
+def solve_p2(
+    p: P2Params, n_soc: int = 201, n_u: int = 21, method: Method = "line", **kwargs
+) -> Solution:
     """Build and solve; with ``p.final_soc_targets`` also the family of final SOC targets.
     ``kwargs`` go to :func:`hevstudy.dp.engine.solve`."""
     t0 = time.perf_counter()
     problem, sig = build_problem(p, n_soc, n_u)
     kwargs.setdefault("penalty", p.penalty_g)
     res = solve(problem, p.soc_final, method=method, **kwargs)
-    family = (solve_family_fuel(p, problem, sig, method, **kwargs)
-              if p.final_soc_targets else None)
+    family = solve_family_fuel(p, problem, sig, method, **kwargs) if p.final_soc_targets else None
     return to_solution(p, res, sig, n_soc, time.perf_counter() - t0, family)

@@ -33,7 +33,9 @@ REASON_NAMES = {
 
 def _check(p: Problem) -> None:
     if p.engine is None or p.engine.on is None:
-        raise ConfigError("the cross-check needs an EGU with a fixed schedule (engine.on)", path="engine.on")
+        raise ConfigError(
+            "the cross-check needs an EGU with a fixed schedule (engine.on)", path="engine.on"
+        )
     if len(p.buffers) != 1 or np.isfinite(p.buffers[0].cell_capacitance_f):
         raise ConfigError("the cross-check takes one constant-OCV battery", path="buffers")
     for name, c in [("motor", p.motor), ("engine", p.engine), (p.buffers[0].name, p.buffers[0])]:
@@ -49,7 +51,8 @@ def motor_electric_power_w(p: Problem) -> np.ndarray:
     s_m = mot.scale.lower
     mass = d.mass_fixed_kg + sum(
         c.mass_kg_fixed + c.mass_kg_per_scale * c.scale.lower
-        for c in (p.motor, p.engine, *p.buffers) if c is not None
+        for c in (p.motor, p.engine, *p.buffers)
+        if c is not None
     )
     p_wheel = d.wheel_power_w(mass)
     eta = p.final_drive_efficiency
@@ -78,23 +81,38 @@ def build_problem(p: Problem, n_x: int, n_u: int) -> tuple[TabulatedProblem, dic
     p_t = p_me[:, None] - p_ge  # battery terminal power [W]
     disc = 1.0 - 4.0 * k * p_t
     p_s = (1.0 - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * k)  # P_t = P_s - k P_s^2
-    fuel_w = np.where(p_ge > 0, p_ge + eg.loss_a0_w * s_g + eg.loss_a1 * p_ge + eg.loss_a2_per_w * p_ge**2 / s_g,
-                      0.0)
+    fuel_w = np.where(
+        p_ge > 0,
+        p_ge + eg.loss_a0_w * s_g + eg.loss_a1 * p_ge + eg.loss_a2_per_w * p_ge**2 / s_g,
+        0.0,
+    )
     fuel_w = np.where(on, np.where(u[None, :] == 0, eg.loss_a0_w * s_g, fuel_w), 0.0)
     reason = np.zeros(p_t.shape, np.int8)
     reason[np.broadcast_to(~on & (u[None, :] > 0), p_t.shape)] = REASON_ENGINE_OFF
     reason[(disc < 0) & (reason == 0)] = REASON_BATTERY
     drive = -p_s * dt[:, None] / 3.6e6  # energy change [kWh]
     cost = fuel_w * dt[:, None] / 3.6e6  # fuel energy [kWh]
-    tables = StageTables(drive=drive[:, None, :], cost=cost[:, None, :], reason=reason[:, None, :],
-                         dt_s=dt.copy(), u=u, reason_names=REASON_NAMES)
+    tables = StageTables(
+        drive=drive[:, None, :],
+        cost=cost[:, None, :],
+        reason=reason[:, None, :],
+        dt_s=dt.copy(),
+        u=u,
+        reason_names=REASON_NAMES,
+    )
     e_lo = n_cells * b.cell_energy_min_j / 3.6e6
     e_hi = n_cells * b.cell_energy_max_j / 3.6e6
     x0 = 0.5 * (e_lo + e_hi)
-    problem = TabulatedProblem(grid=StateGrid(e_lo, e_hi, n_x), tables=tables,
-                               transition=AdditiveTransition(), x0=x0)
+    problem = TabulatedProblem(
+        grid=StateGrid(e_lo, e_hi, n_x), tables=tables, transition=AdditiveTransition(), x0=x0
+    )
     shape = p_t.shape
-    return problem, {"p_ge_w": np.broadcast_to(p_ge, shape), "p_s_w": p_s, "fuel_w": fuel_w, "p_me_w": p_me}
+    return problem, {
+        "p_ge_w": np.broadcast_to(p_ge, shape),
+        "p_s_w": p_s,
+        "fuel_w": fuel_w,
+        "p_me_w": p_me,
+    }
 
 
 def solve_series_fixed(p: Problem, n_x: int = 401, n_u: int = 101) -> Solution:
@@ -120,9 +138,17 @@ def solve_series_fixed(p: Problem, n_x: int = 401, n_u: int = 101) -> Solution:
         "P_fuel_kw": np.append(sig["fuel_w"][kk, res.u_index] / KW, 0.0),
     }
     return Solution(
-        method="dp", status=res.status, message="; ".join(res.notes),
+        method="dp",
+        status=res.status,
+        message="; ".join(res.notes),
         costs_eur_per_100km={"operational": op, "component": 0.0, "total": op},
-        fuel_l_per_100km=fuel_l / km100, solve_time_s=time.perf_counter() - t0, trajectories=traj,
-        extra={"fuel_kwh": fuel_kwh, "final_energy_kwh": float(res.x[-1]), "dp_grid": [n_x, n_u],
-               "dp_evals": res.evals},
+        fuel_l_per_100km=fuel_l / km100,
+        solve_time_s=time.perf_counter() - t0,
+        trajectories=traj,
+        extra={
+            "fuel_kwh": fuel_kwh,
+            "final_energy_kwh": float(res.x[-1]),
+            "dp_grid": [n_x, n_u],
+            "dp_evals": res.evals,
+        },
     )

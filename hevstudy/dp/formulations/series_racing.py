@@ -103,10 +103,15 @@ class RacingParams:
 
     def battery(self) -> rules.SeriesBattery:
         return rules.SeriesBattery(
-            soc=self.battery_soc, voc_V=self.battery_voc_V, r_ohm=self.battery_r_ohm,
-            capacity_As=self.battery_capacity_Ah * 3600.0, soc_min=self.soc_min,
-            soc_max=self.soc_max, i_max_dis_A=self.battery_i_max_dis_A,
-            i_max_chg_A=self.battery_i_max_chg_A)
+            soc=self.battery_soc,
+            voc_V=self.battery_voc_V,
+            r_ohm=self.battery_r_ohm,
+            capacity_As=self.battery_capacity_Ah * 3600.0,
+            soc_min=self.soc_min,
+            soc_max=self.soc_max,
+            i_max_dis_A=self.battery_i_max_dis_A,
+            i_max_chg_A=self.battery_i_max_chg_A,
+        )
 
 
 def power_request(p: RacingParams) -> np.ndarray:
@@ -118,7 +123,9 @@ def power_request(p: RacingParams) -> np.ndarray:
         k = int(np.argmax(mech > p.em_max_power_W))
         raise InfeasibleDesign(
             f"stage {k}: the cycle needs {mech[k] / 1e3:.1f} kW at the motor shaft, above its "
-            f"{p.em_max_power_W / 1e3:.0f} kW", hint="check the cycle or the motor's power")
+            f"{p.em_max_power_W / 1e3:.0f} kW",
+            hint="check the cycle or the motor's power",
+        )
     return np.where(pw > 0, pw / eta, np.maximum(pw * eta, -p.em_max_regen_W))
 
 
@@ -132,18 +139,26 @@ def egu_grid(p: RacingParams, n_u: int) -> np.ndarray:
 def transition(p: RacingParams) -> BatteryTransition:
     r = np.full(p.battery_soc.size, p.battery_r_ohm)
     return BatteryTransition(
-        soc=p.battery_soc, voc_V=p.battery_voc_V, r_dis_ohm=r, r_chg_ohm=r,
-        capacity_As=p.battery_capacity_Ah * 3600.0, i_max_dis_A=p.battery_i_max_dis_A,
-        i_max_chg_A=p.battery_i_max_chg_A)
+        soc=p.battery_soc,
+        voc_V=p.battery_voc_V,
+        r_dis_ohm=r,
+        r_chg_ohm=r,
+        capacity_As=p.battery_capacity_Ah * 3600.0,
+        i_max_dis_A=p.battery_i_max_dis_A,
+        i_max_chg_A=p.battery_i_max_chg_A,
+    )
 
 
-def build_problem(p: RacingParams, n_soc: int = 401, n_u: int = 11, soc0: float | None = None
-                  ) -> tuple[TabulatedProblem, np.ndarray, np.ndarray]:
+def build_problem(
+    p: RacingParams, n_soc: int = 401, n_u: int = 11, soc0: float | None = None
+) -> tuple[TabulatedProblem, np.ndarray, np.ndarray]:
     """Tabulated problem (cost: fuel [g] per stage; drive: battery terminal power [W]),
     the EGU grid [W] and the power request [W]."""
     if p.start_penalty_g > 0:
-        raise ValueError("the series_racing formulation has no EGU start penalty (the paper "
-                         "neglects EG dynamics); set start_penalty_g to 0")
+        raise ValueError(
+            "the series_racing formulation has no EGU start penalty (the paper "
+            "neglects EG dynamics); set start_penalty_g to 0"
+        )
     u = egu_grid(p, n_u)
     preq = power_request(p)
     n = p.n
@@ -153,22 +168,32 @@ def build_problem(p: RacingParams, n_soc: int = 401, n_u: int = 11, soc0: float 
     tables = StageTables(
         drive=(preq[:, None] + p.aux_power_W - u[None, :])[:, None, :],
         cost=np.broadcast_to(fuel_g, (n, u.size))[:, None, :].copy(),
-        reason=reason, dt_s=np.full(n, p.dt_s), u=u, reason_names=REASON_NAMES)
-    problem = TabulatedProblem(grid=StateGrid(p.soc_min, p.soc_max, n_soc), tables=tables,
-                               transition=transition(p), x0=p.soc0 if soc0 is None else soc0)
+        reason=reason,
+        dt_s=np.full(n, p.dt_s),
+        u=u,
+        reason_names=REASON_NAMES,
+    )
+    problem = TabulatedProblem(
+        grid=StateGrid(p.soc_min, p.soc_max, n_soc),
+        tables=tables,
+        transition=transition(p),
+        x0=p.soc0 if soc0 is None else soc0,
+    )
     return problem, u, preq
 
 
-def battery_flows(p: RacingParams, soc: np.ndarray, p_ess: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def battery_flows(
+    p: RacingParams, soc: np.ndarray, p_ess: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """(current [A], internal power Voc*I [W]) per stage from the SOC at its start."""
     b = p.battery()
     i, voc = b.current(soc[:-1], p_ess)
     return i, voc * i
 
 
-def racing_table(p: RacingParams, preq: np.ndarray, p_egu: np.ndarray, soc: np.ndarray
-                 ) -> dict[str, float]:
+def racing_table(
+    p: RacingParams, preq: np.ndarray, p_egu: np.ndarray, soc: np.ndarray
+) -> dict[str, float]:
     """The paper's Table 2 for one run. Sums are in MJ (= MWs with 1 s steps), signed.
 
     sum_requested_power = sum P_req dt (8); sum_generator_power = sum P_EG dt;
@@ -210,13 +235,25 @@ def laps_reached(p: RacingParams, delta_soc: float) -> float | None:
     return (p.endurance_soc_start - p.endurance_soc_floor) / delta_soc * p.laps
 
 
-def rule_based_run(p: RacingParams, preq: np.ndarray, grid_W: np.ndarray,
-                   soc0: float | np.ndarray | None = None, kind: str | None = None,
-                   settings: dict | None = None) -> rules.RuleRun:
+def rule_based_run(
+    p: RacingParams,
+    preq: np.ndarray,
+    grid_W: np.ndarray,
+    soc0: float | np.ndarray | None = None,
+    kind: str | None = None,
+    settings: dict | None = None,
+) -> rules.RuleRun:
     """A rule-based baseline (default ``p.rule_kind`` with ``p.rule``) on the request."""
     ctrl = rules.make_controller(kind or p.rule_kind, p.rule if settings is None else settings)
-    return rules.simulate_series(preq, p.dt_s, p.soc0 if soc0 is None else soc0, p.battery(),
-                                 ctrl, grid_W, aux_W=p.aux_power_W)
+    return rules.simulate_series(
+        preq,
+        p.dt_s,
+        p.soc0 if soc0 is None else soc0,
+        p.battery(),
+        ctrl,
+        grid_W,
+        aux_W=p.aux_power_W,
+    )
 
 
 def _dp(p: RacingParams, problem: TabulatedProblem, window, method, **kw) -> DPResult:
@@ -228,17 +265,21 @@ def _table_of(p: RacingParams, res: DPResult, preq: np.ndarray) -> dict[str, flo
     return racing_table(p, preq, res.u, res.x)
 
 
-def endurance(p: RacingParams, problem: TabulatedProblem, preq: np.ndarray, method: Method,
-              reach_hi: float) -> dict:
+def endurance(
+    p: RacingParams, problem: TabulatedProblem, preq: np.ndarray, method: Method, reach_hi: float
+) -> dict:
     """Which final SOC lets the car run ``p.target_laps`` laps (SOC window start -> floor,
     constant depletion), the DP run with that final SOC, and the laps it reaches. If that
     final SOC is above the highest reachable one, the DP runs to the highest reachable one."""
     target = float(p.target_laps)
     window = p.endurance_soc_start - p.endurance_soc_floor
     needed = p.soc0 - window * p.laps / target
-    out: dict = {"target_laps": target, "final_soc_needed": needed,
-                 "soc_window_for_laps": [p.endurance_soc_start, p.endurance_soc_floor],
-                 "highest_reachable_final_soc": reach_hi}
+    out: dict = {
+        "target_laps": target,
+        "final_soc_needed": needed,
+        "soc_window_for_laps": [p.endurance_soc_start, p.endurance_soc_floor],
+        "highest_reachable_final_soc": reach_hi,
+    }
     final = needed
     if needed > reach_hi:
         final = reach_hi - p.final_soc_tolerance
@@ -251,13 +292,26 @@ def endurance(p: RacingParams, problem: TabulatedProblem, preq: np.ndarray, meth
         out.update({"feasible": False, "message": str(exc)})
         return out
     tab = _table_of(p, res, preq)
-    out.update({"dp_status": res.status, "final_soc": float(res.x[-1]),
-                "laps_reached": laps_reached(p, p.soc0 - float(res.x[-1])), "table": tab})
+    out.update(
+        {
+            "dp_status": res.status,
+            "final_soc": float(res.x[-1]),
+            "laps_reached": laps_reached(p, p.soc0 - float(res.x[-1])),
+            "table": tab,
+        }
+    )
     return out
 
 
-def _baseline(p: RacingParams, problem: TabulatedProblem, preq: np.ndarray,
-              run: rules.RuleRun, kind: str, settings: dict, method: Method) -> dict:
+def _baseline(
+    p: RacingParams,
+    problem: TabulatedProblem,
+    preq: np.ndarray,
+    run: rules.RuleRun,
+    kind: str,
+    settings: dict,
+    method: Method,
+) -> dict:
     """The table of one rule-based run, and the DP at that run's own final SOC."""
     rb = racing_table(p, preq, run.p_egu_W[0], run.soc[0])
     rb["controller"] = kind
@@ -278,8 +332,13 @@ def _baseline(p: RacingParams, problem: TabulatedProblem, preq: np.ndarray,
     return rb
 
 
-def solve_series_racing(p: RacingParams, n_soc: int = 401, n_u: int = 11,
-                        method: Method = "line", rule_based: bool = False) -> Solution:
+def solve_series_racing(
+    p: RacingParams,
+    n_soc: int = 401,
+    n_u: int = 11,
+    method: Method = "line",
+    rule_based: bool = False,
+) -> Solution:
     """DP on the cycle to ``p.soc_final``; with ``rule_based`` the baseline and the DP at the
     baseline's final SOC; with ``p.target_laps`` the endurance question."""
     t0 = time.perf_counter()
@@ -334,9 +393,12 @@ def solve_series_racing(p: RacingParams, n_soc: int = 401, n_u: int = 11,
     if p.target_laps is not None:
         extra["endurance"] = endurance(p, problem, preq, method, float(res.reach[1][-1]))
     return Solution(
-        method="dp", status=res.status,
+        method="dp",
+        status=res.status,
         fuel_l_per_100km=fuel_g / 1000.0 / p.fuel_density_kg_per_l / (p.distance_m / 1e5),
-        solve_time_s=time.perf_counter() - t0, trajectories=traj, extra=extra,
+        solve_time_s=time.perf_counter() - t0,
+        trajectories=traj,
+        extra=extra,
         message=with_notes("series racing HEV (SOC; EGU power), DP (" + res.method + ")", res),
     )
 
@@ -387,8 +449,9 @@ class LapSpec:
     g: float = 9.81
 
 
-def lap_speed_profile(spec: LapSpec, segments=MAGNY_COURS_SEGMENTS
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def lap_speed_profile(
+    spec: LapSpec, segments=MAGNY_COURS_SEGMENTS
+) -> tuple[np.ndarray, np.ndarray]:
     """(distance [m], speed [m/s]) of a flying lap: corner limit sqrt(a_lat R), forward pass
     with the wheel-power and traction limits, backward pass with the braking limit, repeated
     until the lap closes on its own end speed."""
@@ -424,8 +487,9 @@ def lap_speed_profile(spec: LapSpec, segments=MAGNY_COURS_SEGMENTS
     return s, v
 
 
-def lap_cycle(spec: LapSpec, dt_s: float = 0.5, segments=MAGNY_COURS_SEGMENTS,
-              name: str = "Magny-Cours lap") -> Cycle:
+def lap_cycle(
+    spec: LapSpec, dt_s: float = 0.5, segments=MAGNY_COURS_SEGMENTS, name: str = "Magny-Cours lap"
+) -> Cycle:
     """The flying lap as a cycle sampled every ``dt_s`` (last sample at the lap time, rounded
     to dt_s: the speed profile is stretched by less than dt_s / 2 to fit)."""
     s, v = lap_speed_profile(spec, segments)
@@ -437,10 +501,27 @@ def lap_cycle(spec: LapSpec, dt_s: float = 0.5, segments=MAGNY_COURS_SEGMENTS,
     vg = np.interp(grid, t, v)
     vg[-1] = vg[0]  # closed lap: repeat() joins laps at the shared sample
     z = np.zeros(grid.size)
-    return Cycle(name=name, time_s=grid, speed_mps=vg, grade=z, stop=z.astype(bool),
-                 charging=z.astype(bool), source="quasi-steady lap-time simulation")
+    return Cycle(
+        name=name,
+        time_s=grid,
+        speed_mps=vg,
+        grade=z,
+        stop=z.astype(bool),
+        charging=z.astype(bool),
+        source="quasi-steady lap-time simulation",
+    )
 
 
-__all__ = ["RacingParams", "LapSpec", "MAGNY_COURS_SEGMENTS", "build_problem", "endurance",
-           "lap_cycle", "lap_speed_profile", "power_request", "racing_table", "rule_based_run",
-           "solve_series_racing"]
+__all__ = [
+    "RacingParams",
+    "LapSpec",
+    "MAGNY_COURS_SEGMENTS",
+    "build_problem",
+    "endurance",
+    "lap_cycle",
+    "lap_speed_profile",
+    "power_request",
+    "racing_table",
+    "rule_based_run",
+    "solve_series_racing",
+]

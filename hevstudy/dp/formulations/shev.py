@@ -69,23 +69,36 @@ class ShevParams:
     @classmethod
     def from_reference_json(cls, path: str | Path) -> ShevParams:
         d = json.loads(Path(path).read_text())
-        v, m, g, b, c, p = (d[k] for k in ("vehicle", "motor", "genset", "battery", "cycle",
-                                           "problem"))
+        v, m, g, b, c, p = (
+            d[k] for k in ("vehicle", "motor", "genset", "battery", "cycle", "problem")
+        )
         a = np.asarray
         n = int(p["stages"])
         return cls(
-            mass_kg=v["mass_kg"], f0_N=v["f0_N"], f1_N_per_mps=v["f1_N_per_mps"],
-            f2_N_per_mps2=v["f2_N_per_mps2"], wheel_radius_m=v["wheel_radius_m"],
-            final_drive=v["final_drive"], brake_factor=m["brake_factor"],
+            mass_kg=v["mass_kg"],
+            f0_N=v["f0_N"],
+            f1_N_per_mps=v["f1_N_per_mps"],
+            f2_N_per_mps2=v["f2_N_per_mps2"],
+            wheel_radius_m=v["wheel_radius_m"],
+            final_drive=v["final_drive"],
+            brake_factor=m["brake_factor"],
             motor_speed_rad_s=a(m["eff_speed_rad_s"], float),
-            motor_torque_Nm=a(m["eff_torque_Nm"], float), motor_eff=a(m["eff_values"], float),
+            motor_torque_Nm=a(m["eff_torque_Nm"], float),
+            motor_eff=a(m["eff_values"], float),
             genset_max_power_W=g["max_elec_power_W"],
             fuel_poly_g_per_s=a(g["fuel_poly_g_per_s_desc"], float),
-            battery_capacity_Ah=b["capacity_Ah"], battery_r_ohm=b["R_ohm_at_20C"],
-            battery_ocv_soc=a(b["ocv_soc"], float), battery_ocv_V=a(b["ocv_V"], float),
-            speed_mps=a(c["speed_mps"], float)[:n], accel_mps2=a(c["accel_mps2"], float)[:n],
-            dt_s=float(p["dt_s"]), soc_min=0.4, soc_max=0.8, soc0=p["soc0"],
-            soc_final=(p["soc_final"][0], p["soc_final"][1]), penalty=1e6,
+            battery_capacity_Ah=b["capacity_Ah"],
+            battery_r_ohm=b["R_ohm_at_20C"],
+            battery_ocv_soc=a(b["ocv_soc"], float),
+            battery_ocv_V=a(b["ocv_V"], float),
+            speed_mps=a(c["speed_mps"], float)[:n],
+            accel_mps2=a(c["accel_mps2"], float)[:n],
+            dt_s=float(p["dt_s"]),
+            soc_min=0.4,
+            soc_max=0.8,
+            soc0=p["soc0"],
+            soc_final=(p["soc_final"][0], p["soc_final"][1]),
+            penalty=1e6,
         )
 
 
@@ -94,8 +107,12 @@ def _bilinear_extrap(x, y, xp, yp, f):
     j = np.clip(np.searchsorted(yp, y, side="right") - 1, 0, yp.size - 2)
     tx = (x - xp[i]) / (xp[i + 1] - xp[i])
     ty = (y - yp[j]) / (yp[j + 1] - yp[j])
-    return ((1 - tx) * (1 - ty) * f[i, j] + tx * (1 - ty) * f[i + 1, j]
-            + (1 - tx) * ty * f[i, j + 1] + tx * ty * f[i + 1, j + 1])
+    return (
+        (1 - tx) * (1 - ty) * f[i, j]
+        + tx * (1 - ty) * f[i + 1, j]
+        + (1 - tx) * ty * f[i, j + 1]
+        + tx * ty * f[i + 1, j + 1]
+    )
 
 
 def motor_power(p: ShevParams) -> np.ndarray:
@@ -124,14 +141,21 @@ def build_problem(p: ShevParams, n_soc: int = 801, n_u: int = 81) -> TabulatedPr
         u=u,
     )
     r = np.full(p.battery_ocv_soc.size, p.battery_r_ohm)
-    tr = BatteryTransition(soc=p.battery_ocv_soc, voc_V=p.battery_ocv_V, r_dis_ohm=r,
-                           r_chg_ohm=r, capacity_As=p.battery_capacity_Ah * 3600.0)
-    return TabulatedProblem(grid=StateGrid(p.soc_min, p.soc_max, n_soc), tables=tables,
-                            transition=tr, x0=p.soc0)
+    tr = BatteryTransition(
+        soc=p.battery_ocv_soc,
+        voc_V=p.battery_ocv_V,
+        r_dis_ohm=r,
+        r_chg_ohm=r,
+        capacity_As=p.battery_capacity_Ah * 3600.0,
+    )
+    return TabulatedProblem(
+        grid=StateGrid(p.soc_min, p.soc_max, n_soc), tables=tables, transition=tr, x0=p.soc0
+    )
 
 
-def solve_shev(p: ShevParams, n_soc: int = 801, n_u: int = 81, method: Method = "line",
-               **kwargs) -> Solution:
+def solve_shev(
+    p: ShevParams, n_soc: int = 801, n_u: int = 81, method: Method = "line", **kwargs
+) -> Solution:
     """Build and solve; ``kwargs`` go to :func:`hevstudy.dp.engine.solve`."""
     t0 = time.perf_counter()
     problem = build_problem(p, n_soc, n_u)
@@ -150,11 +174,19 @@ def solve_shev(p: ShevParams, n_soc: int = 801, n_u: int = 81, method: Method = 
         "P_battery_kw": np.append(Pb / 1000.0, 0.0),
     }
     return Solution(
-        method="dp", status=res.status,
+        method="dp",
+        status=res.status,
         fuel_l_per_100km=fuel_g / 1000.0 / FUEL_DENSITY_KG_PER_L / dist_km * 100.0,
-        solve_time_s=time.perf_counter() - t0, trajectories=traj,
-        extra={"fuel_g": fuel_g, "final_soc": float(res.x[-1]), "gear_shifts": 0,
-               "engine_starts": 0, "dp_grid": [n_soc, n_u], **diagnostics(res)},
+        solve_time_s=time.perf_counter() - t0,
+        trajectories=traj,
+        extra={
+            "fuel_g": fuel_g,
+            "final_soc": float(res.x[-1]),
+            "gear_shifts": 0,
+            "engine_starts": 0,
+            "dp_grid": [n_soc, n_u],
+            **diagnostics(res),
+        },
         message=with_notes("series HEV on WLTC3, DP (genset always on)", res),
     )
 
