@@ -143,6 +143,56 @@ def build_bus_line(
     -----
     Each run is :func:`run_profile`; the bus stands exactly at each stop position (to rounding).
     """
+    x = _stop_positions(stops)
+    cruise = _positive(cruise_speed_mps, "cruise_speed_mps")
+    accel = _positive(accel_mps2, "accel_mps2")
+    decel = _positive(decel_mps2, "decel_mps2")
+    dt = _positive(dt_s, "dt_s")
+    m = x.size
+    dwell = _per_stop_times(dwell_s, m, "dwell_s")
+    n_dwell = [_steps(float(w), dt, f"dwell_s[{i}]") for i, w in enumerate(dwell)]
+    ch, charge, n_charge = _charging_stops(chargers, charge_s, dwell, dt)
+
+    v, stop, charging, arrival_idx = _line_samples(x, n_dwell, n_charge, cruise, accel, decel, dt)
+    t = dt * np.arange(v.size)
+    s = np.concatenate(([0.0], np.cumsum(dt * 0.5 * (v[1:] + v[:-1]))))
+    # Rounding in the cumulative sum is far below a millimetre; snap the stops onto their
+    # positions so that a grade breakpoint at a stop is not straddled by rounding.
+    for i, k in enumerate(arrival_idx):
+        s[k : k + n_dwell[i] + 1] = x[i]
+    prof = None if altitude_profile is None else _altitude_points(altitude_profile)
+    grade = np.zeros_like(t) if prof is None else _slope_grade(s, prof[:, 0], prof[:, 1])
+    departure = [float(t[k]) + n_dwell[i] * dt for i, k in enumerate(arrival_idx)]
+    meta: dict[str, object] = {
+        "builder": "build_bus_line",
+        "stop_positions_m": [float(p) for p in x],
+        "stop_arrival_s": [float(t[k]) for k in arrival_idx],
+        "stop_departure_s": departure,
+        "stop_arrival_index": list(arrival_idx),
+        "dwell_s": [float(w) for w in dwell],
+        "charger_stops": ch,
+        "charge_s": [float(c) for c in charge],
+        "cruise_speed_mps": float(cruise_speed_mps),
+        "accel_mps2": float(accel_mps2),
+        "decel_mps2": float(decel_mps2),
+    }
+    if prof is not None:
+        meta["altitude_profile"] = [tuple(map(float, p)) for p in prof]
+    return Cycle(
+        name=name,
+        time_s=t,
+        speed_mps=v,
+        grade=grade,
+        stop=stop,
+        charging=charging,
+        gear=None,
+        source=f"build_bus_line: {m} stops, {x[-1] / 1000:.3g} km",
+        meta=meta,
+    )
+
+
+def _stop_positions(stops: Sequence[float]) -> np.ndarray:
+    """The stop positions [m] as an array: at least two, finite, from 0, increasing."""
     try:
         x = np.asarray(stops, dtype=float).ravel()
     except (TypeError, ValueError):
@@ -156,33 +206,38 @@ def build_bus_line(
     if np.any(np.diff(x) <= 0):
         k = int(np.argmax(np.diff(x) <= 0)) + 1
         raise ConfigError("stop positions must increase", path=f"stops[{k}]")
-    for val, nm in (
-        (cruise_speed_mps, "cruise_speed_mps"),
-        (accel_mps2, "accel_mps2"),
-        (decel_mps2, "decel_mps2"),
-        (dt_s, "dt_s"),
-    ):
-        if not (isinstance(val, (int, float, np.number)) and math.isfinite(val) and val > 0):
-            raise ConfigError(f"must be a finite number > 0, got {val!r}", path=nm)
-    dt = float(dt_s)
-    m = x.size
+    return x
 
-    def per(value, count: int, nm: str) -> np.ndarray:
-        try:
-            arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
-        except (TypeError, ValueError):
-            msg = f"must be a number or a list of numbers, got {value!r}"
-            raise ConfigError(msg, path=nm) from None
-        if arr.size == 1:
-            arr = np.full(count, float(arr[0]))
-        if arr.size != count:
-            raise ConfigError(f"needs 1 or {count} values, got {arr.size}", path=nm)
-        if not np.all(np.isfinite(arr)) or np.any(arr < 0):
-            raise ConfigError("times must be finite and >= 0", path=nm)
-        return arr
 
-    dwell = per(dwell_s, m, "dwell_s")
-    n_dwell = [_steps(float(w), dt, f"dwell_s[{i}]") for i, w in enumerate(dwell)]
+def _positive(val: object, path: str) -> float:
+    """``val`` as a float, or ConfigError unless it is a finite number > 0 (a YAML value may
+    be anything)."""
+    if not (isinstance(val, (int, float, np.number)) and math.isfinite(val) and val > 0):
+        raise ConfigError(f"must be a finite number > 0, got {val!r}", path=path)
+    return float(val)
+
+
+def _per_stop_times(value: float | Sequence[float], count: int, path: str) -> np.ndarray:
+    """``count`` times [s] from a scalar (repeated) or a list of ``count``; finite, >= 0."""
+    try:
+        arr = np.atleast_1d(np.asarray(value, dtype=float)).ravel()
+    except (TypeError, ValueError):
+        msg = f"must be a number or a list of numbers, got {value!r}"
+        raise ConfigError(msg, path=path) from None
+    if arr.size == 1:
+        arr = np.full(count, float(arr[0]))
+    if arr.size != count:
+        raise ConfigError(f"needs 1 or {count} values, got {arr.size}", path=path)
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ConfigError("times must be finite and >= 0", path=path)
+    return arr
+
+
+def _charging_stops(
+    chargers: Sequence[int], charge_s: float | Sequence[float], dwell: np.ndarray, dt: float
+) -> tuple[list[int], np.ndarray, dict[int, int]]:
+    """(charger stop indices, charging time at each [s], charging steps by stop index)."""
+    m = dwell.size
     try:
         ch = [int(c) for c in chargers]
     except (TypeError, ValueError):
@@ -193,8 +248,8 @@ def build_bus_line(
     for c in ch:
         if not 0 <= c < m:
             raise ConfigError(f"stop index {c} out of range 0..{m - 1}", path="chargers")
-    charge = per(charge_s, len(ch), "charge_s") if ch else np.zeros(0)
-    n_charge = {}
+    charge = _per_stop_times(charge_s, len(ch), "charge_s") if ch else np.zeros(0)
+    n_charge: dict[int, int] = {}
     for c, cs in zip(ch, charge):
         if cs > dwell[c] + 1e-9:
             raise ConfigError(
@@ -203,7 +258,21 @@ def build_bus_line(
                 hint="lengthen the dwell at charger stops or shorten charge_s",
             )
         n_charge[c] = _steps(float(cs), dt, "charge_s")
+    return ch, charge, n_charge
 
+
+def _line_samples(
+    x: np.ndarray,
+    n_dwell: list[int],
+    n_charge: dict[int, int],
+    cruise_mps: float,
+    accel_mps2: float,
+    decel_mps2: float,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int]]:
+    """(speed [m/s], stop mark, charging mark, arrival sample of each stop) of the whole line:
+    dwell at stop 0, run to stop 1, dwell there, and so on."""
+    m = x.size
     v_parts: list[np.ndarray] = []
     stop_mark: list[np.ndarray] = []
     chg_mark: list[np.ndarray] = []
@@ -220,74 +289,43 @@ def build_bus_line(
             dc[: nc + 1] = True
         if i == 0:
             arrival_idx.append(0)
-            v_parts.append(dv), stop_mark.append(ds), chg_mark.append(dc)
+            v_parts.append(dv)
+            stop_mark.append(ds)
+            chg_mark.append(dc)
             n_total = nw + 1
         else:
             arrival_idx.append(n_total - 1)
             stop_mark[-1][-1] = True
             chg_mark[-1][-1] = bool(dc[0])
-            v_parts.append(dv[1:]), stop_mark.append(ds[1:]), chg_mark.append(dc[1:])
+            v_parts.append(dv[1:])
+            stop_mark.append(ds[1:])
+            chg_mark.append(dc[1:])
             n_total += nw
         if i < m - 1:
-            run = run_profile(
-                float(x[i + 1] - x[i]),
-                float(cruise_speed_mps),
-                float(accel_mps2),
-                float(decel_mps2),
-                dt,
-            )
+            run = run_profile(float(x[i + 1] - x[i]), cruise_mps, accel_mps2, decel_mps2, dt)
             # the run's first sample is the last dwell sample at stop i
             v_parts.append(run[1:])
             stop_mark.append(np.zeros(run.size - 1, dtype=bool))
             chg_mark.append(np.zeros(run.size - 1, dtype=bool))
             n_total += run.size - 1
-    v = np.concatenate(v_parts)
-    t = dt * np.arange(v.size)
-    s = np.concatenate(([0.0], np.cumsum(dt * 0.5 * (v[1:] + v[:-1]))))
-    # Rounding in the cumulative sum is far below a millimetre; snap the stops onto their
-    # positions so that a grade breakpoint at a stop is not straddled by rounding.
-    for i, k in enumerate(arrival_idx):
-        s[k : k + n_dwell[i] + 1] = x[i]
-    if altitude_profile is None:
-        grade = np.zeros_like(t)
-    else:
-        try:
-            prof = np.asarray(altitude_profile, dtype=float)
-        except (TypeError, ValueError):
-            raise ConfigError(
-                "must be (distance, altitude) pairs", path="altitude_profile"
-            ) from None
-        if prof.ndim != 2 or prof.shape[1] != 2 or prof.shape[0] < 1:
-            raise ConfigError(
-                "must be a list of (distance_m, altitude_m) pairs", path="altitude_profile"
-            )
-        if not np.all(np.isfinite(prof)) or np.any(np.diff(prof[:, 0]) <= 0):
-            raise ConfigError("distances must be finite and increasing", path="altitude_profile")
-        grade = _slope_grade(s, prof[:, 0], prof[:, 1])
-    departure = [float(t[k]) + n_dwell[i] * dt for i, k in enumerate(arrival_idx)]
-    meta = {
-        "builder": "build_bus_line",
-        "stop_positions_m": [float(p) for p in x],
-        "stop_arrival_s": [float(t[k]) for k in arrival_idx],
-        "stop_departure_s": departure,
-        "stop_arrival_index": list(arrival_idx),
-        "dwell_s": [float(w) for w in dwell],
-        "charger_stops": ch,
-        "charge_s": [float(c) for c in charge],
-        "cruise_speed_mps": float(cruise_speed_mps),
-        "accel_mps2": float(accel_mps2),
-        "decel_mps2": float(decel_mps2),
-    }
-    if altitude_profile is not None:
-        meta["altitude_profile"] = [tuple(map(float, p)) for p in prof]
-    return Cycle(
-        name=name,
-        time_s=t,
-        speed_mps=v,
-        grade=grade,
-        stop=np.concatenate(stop_mark),
-        charging=np.concatenate(chg_mark),
-        gear=None,
-        source=f"build_bus_line: {m} stops, {x[-1] / 1000:.3g} km",
-        meta=meta,
+    return (
+        np.concatenate(v_parts),
+        np.concatenate(stop_mark),
+        np.concatenate(chg_mark),
+        arrival_idx,
     )
+
+
+def _altitude_points(altitude_profile: Sequence[tuple[float, float]]) -> np.ndarray:
+    """The (distance [m], altitude [m]) points as an (n, 2) array, distances increasing."""
+    try:
+        prof = np.asarray(altitude_profile, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError("must be (distance, altitude) pairs", path="altitude_profile") from None
+    if prof.ndim != 2 or prof.shape[1] != 2 or prof.shape[0] < 1:
+        raise ConfigError(
+            "must be a list of (distance_m, altitude_m) pairs", path="altitude_profile"
+        )
+    if not np.all(np.isfinite(prof)) or np.any(np.diff(prof[:, 0]) <= 0):
+        raise ConfigError("distances must be finite and increasing", path="altitude_profile")
+    return prof
