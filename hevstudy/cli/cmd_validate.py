@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.table import Table
@@ -48,7 +48,7 @@ def validate(
     if merge is None and convex is not None and convex != 0:
         # a method sweep: the first job is DP (never merged), a convex job may be
         merge = merge_summary(cycles[convex])
-    comps = []
+    comps: list[dict[str, Any]] = []
     for name, c in study.components.items():
         lo, hi = scale_bounds(c.scale) if hasattr(c, "scale") else (1.0, 1.0)
         comps.append({"name": name, "type": c.type, "scale_min": lo, "scale_max": hi})
@@ -71,13 +71,13 @@ def validate(
         f"[bold]{study.name}[/bold]: {study.topology} powertrain, method {study.method}, valid"
     )
     t = Table("component", "type", "scale")
-    for c in comps:
+    for row in comps:
         scale = (
-            f"{c['scale_min']:g}"
-            if c["scale_min"] == c["scale_max"]
-            else f"{c['scale_min']:g} .. {c['scale_max']:g} (free)"
+            f"{row['scale_min']:g}"
+            if row["scale_min"] == row["scale_max"]
+            else f"{row['scale_min']:g} .. {row['scale_max']:g} (free)"
         )
-        t.add_row(c["name"], c["type"], scale)
+        t.add_row(row["name"], row["type"], scale)
     console.print(t)
     console.print(
         f"cycle {stats['name']}: {stats['duration_s']:.0f} s, {stats['distance_km']:.2f} km, "

@@ -462,12 +462,12 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
         g = np.zeros_like(t)
 
     marks: dict[str, np.ndarray] = {}
-    for m in ("stop", "charging"):
-        if m in used:
-            j, _ = used[m]
-            marks[m] = _parse_mark_column(cols[j], header[j], line_no, p)
+    for mark in ("stop", "charging"):
+        if mark in used:
+            j, _ = used[mark]
+            marks[mark] = _parse_mark_column(cols[j], header[j], line_no, p)
         else:
-            marks[m] = np.zeros(n, dtype=bool)
+            marks[mark] = np.zeros(n, dtype=bool)
     gear = None
     if "gear" in used:
         j, _ = used["gear"]

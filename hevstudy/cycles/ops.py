@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
+import numpy.typing as npt
 
 from hevstudy.cycles.core import Cycle
 from hevstudy.cycles.io import STANDSTILL_MPS
@@ -113,14 +114,14 @@ def concatenate(
             raise ConfigError("a cycle needs at least 2 samples", path=f"cycles[{i}]")
     first = cycles[0]
     last_dt = float(first.time_s[-1] - first.time_s[-2])
-    ts, vs, gs, ss, cs, gears = (
+    ts, vs, gs, ss, cs = (
         [first.time_s - first.time_s[0]],
         [first.speed_mps],
         [first.grade],
         [first.stop.copy()],
         [first.charging.copy()],
-        [first.gear] if all(has_gear) else None,
     )
+    gears = None if first.gear is None else [first.gear]  # all cycles have gears, or none
     segments = [{"name": first.name, "start_s": 0.0, "end_s": float(first.duration_s)}]
     t_end = float(ts[0][-1])
     for c in cycles[1:]:
@@ -139,8 +140,8 @@ def concatenate(
         gs.append(c.grade[sl])
         ss.append(c.stop[sl].copy())
         cs.append(c.charging[sl].copy())
-        if gears is not None:
-            gears.append(c.gear[sl])  # type: ignore[index]
+        if gears is not None and c.gear is not None:
+            gears.append(c.gear[sl])
         t_end = start + float(c.duration_s)
         last_dt = float(c.time_s[-1] - c.time_s[-2])
         segments.append({"name": c.name, "start_s": start, "end_s": t_end})
@@ -161,15 +162,21 @@ def concatenate(
 
 def repeat(cycle: Cycle, n: int) -> Cycle:
     """``n`` copies of ``cycle`` one after the other (see :func:`concatenate` for the joints)."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ConfigError(f"must be a whole number >= 1, got {n!r}", path="n")
-    if n == 1:
+    count = _whole_count(n, "n")
+    if count == 1:
         return cycle
-    return concatenate([cycle] * int(n), name=f"{cycle.name} x{int(n)}")
+    return concatenate([cycle] * count, name=f"{cycle.name} x{count}")
+
+
+def _whole_count(value: object, name: str) -> int:
+    """``value`` as an int, or ConfigError unless it is a whole number >= 1 (not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ConfigError(f"must be a whole number >= 1, got {value!r}", path=name)
+    return int(value)
 
 
 def performance_profile(
-    accel_curve: tuple[Sequence[float], Sequence[float]],
+    accel_curve: tuple[npt.ArrayLike, npt.ArrayLike],
     alpha_p: float,
     top_speed_mps: float,
     dt_s: float,
@@ -255,7 +262,7 @@ def performance_profile(
 
 def append_performance_cycle(
     cycle: Cycle,
-    accel_curve: tuple[Sequence[float], Sequence[float]],
+    accel_curve: tuple[npt.ArrayLike, npt.ArrayLike],
     alpha_p: float,
     top_speed_mps: float,
     dt_s: float,

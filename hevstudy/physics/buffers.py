@@ -15,25 +15,28 @@ optimization", IEEE Control Systems Magazine, 2014, eq. (12)-(22).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 
 def _inv_c(capacitance_f: float) -> float:
     return 0.0 if np.isinf(capacitance_f) else 1.0 / capacitance_f
 
 
-def open_circuit_voltage(charge_c: np.ndarray, u0_v: float, capacitance_f: float) -> np.ndarray:
+def open_circuit_voltage(charge_c: npt.ArrayLike, u0_v: float, capacitance_f: float) -> np.ndarray:
     """Cell OCV ``u = u0 + q / C`` [V] (eq. 12); ``charge_c`` is q [C], 0 at u = u0."""
     return u0_v + np.asarray(charge_c, dtype=float) * _inv_c(capacitance_f)
 
 
-def cell_energy_from_charge(charge_c: np.ndarray, u0_v: float, capacitance_f: float) -> np.ndarray:
+def cell_energy_from_charge(
+    charge_c: npt.ArrayLike, u0_v: float, capacitance_f: float
+) -> np.ndarray:
     """Energy stored in one cell, ``u0 q + q^2 / (2C)`` [J] (eq. 14 per cell)."""
     q = np.asarray(charge_c, dtype=float)
     return u0_v * q + 0.5 * q * q * _inv_c(capacitance_f)
 
 
 def cell_energy_from_voltage(
-    voltage_v: np.ndarray, u0_v: float, capacitance_f: float
+    voltage_v: npt.ArrayLike, u0_v: float, capacitance_f: float
 ) -> np.ndarray:
     """Energy stored in one cell at OCV u, ``C (u^2 - u0^2) / 2`` [J] (eq. 14); needs finite C."""
     if np.isinf(capacitance_f):
@@ -42,7 +45,9 @@ def cell_energy_from_voltage(
     return 0.5 * capacitance_f * (u * u - u0_v * u0_v)
 
 
-def charge_from_cell_energy(energy_j: np.ndarray, u0_v: float, capacitance_f: float) -> np.ndarray:
+def charge_from_cell_energy(
+    energy_j: npt.ArrayLike, u0_v: float, capacitance_f: float
+) -> np.ndarray:
     """Inverse of ``cell_energy_from_charge``: q >= 0 [C] from the cell energy [J]."""
     e = np.asarray(energy_j, dtype=float)
     if np.isinf(capacitance_f):
@@ -50,7 +55,9 @@ def charge_from_cell_energy(energy_j: np.ndarray, u0_v: float, capacitance_f: fl
     return capacitance_f * (np.sqrt(u0_v * u0_v + 2.0 * np.maximum(e, 0.0) / capacitance_f) - u0_v)
 
 
-def voltage_from_cell_energy(energy_j: np.ndarray, u0_v: float, capacitance_f: float) -> np.ndarray:
+def voltage_from_cell_energy(
+    energy_j: npt.ArrayLike, u0_v: float, capacitance_f: float
+) -> np.ndarray:
     """Cell OCV [V] from the cell energy [J]: ``sqrt(u0^2 + 2 e / C)``."""
     e = np.asarray(energy_j, dtype=float)
     return np.sqrt(u0_v * u0_v + 2.0 * np.maximum(e, 0.0) * _inv_c(capacitance_f))

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 
 @dataclass(frozen=True)
@@ -213,7 +214,7 @@ def power_limits_from_torque(
 
 
 def quadrant_efficiency(
-    power_w: np.ndarray,
+    power_w: npt.ArrayLike,
     a0_w: np.ndarray | float,
     a1: np.ndarray | float,
     a2_per_w: np.ndarray | float,
@@ -233,8 +234,8 @@ def quadrant_efficiency(
 
 
 def minimum_loss(
-    p_lo_w: np.ndarray,
-    p_hi_w: np.ndarray,
+    p_lo_w: npt.ArrayLike,
+    p_hi_w: npt.ArrayLike,
     a0_w: np.ndarray | float,
     a1: np.ndarray | float,
     a2_per_w: np.ndarray | float,

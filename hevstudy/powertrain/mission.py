@@ -292,7 +292,7 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
         parked = [(0.0, float(ch.duration_s))] + [
             (a + ch.duration_s, b + ch.duration_s) for a, b in parked
         ]
-    elif ch.mode == "stops" and study.cycle.bus_line is None:
+    elif study.cycle.bus_line is None:  # mode "stops": it marks the bus-line builder's stops
         raise ConfigError(
             "charging at stops needs a bus_line cycle (stops are the builder's stops)",
             file=file,
@@ -306,7 +306,8 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
     if merge_dt is not None:
         cycle = cyc.coarsen_standstill(cycle, merge_dt)
     perf = study.performance
-    if perf.has_performance_cycle:
+    # the schema requires a top speed with an acceleration curve
+    if perf.has_performance_cycle and perf.top_speed_kmh is not None:
         # an upper bound on the run's steps: top speed at the curve's lowest acceleration
         top = perf.top_speed_kmh / 3.6
         steps = top / (perf.alpha_p * min(perf.accel_mps2) * dt) + top / (perf.decel_mps2 * dt)

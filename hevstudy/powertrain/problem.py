@@ -520,17 +520,19 @@ class Problem:
         names = [b.name for b in self.buffers]
         if len(set(names)) != len(names):
             raise ConfigError(f"buffer names must be unique, got {names}", path="buffers")
-        comps = [
+        comps: list[tuple[str, Machine | Engine | Charger | EngineGenerator | Buffer | None]] = [
             ("motor", self.motor),
             ("engine", self.engine),
             ("charger", self.charger),
             ("combustion", self.combustion),
         ]
         comps += [(f"buffers[{b.name}]", b) for b in self.buffers]
-        for path, c in comps:
-            if c is None:
+        for path, comp in comps:
+            if comp is None:
                 continue
-            if not (0 < c.scale.lower <= c.scale.upper):
-                raise ConfigError(f"need 0 < lower <= upper, got {c.scale}", path=f"{path}.scale")
+            if not (0 < comp.scale.lower <= comp.scale.upper):
+                raise ConfigError(
+                    f"need 0 < lower <= upper, got {comp.scale}", path=f"{path}.scale"
+                )
         if not 0 < self.final_drive_efficiency <= 1:
             raise ConfigError("must be in (0, 1]", path="final_drive_efficiency")

@@ -100,17 +100,17 @@ def make_plots(
                 series.setdefault(label, []).append(
                     (float(x_value(r, key)), r["costs_eur_per_100km"]["total"])
                 )
-            for label, pts in series.items():
-                pts.sort()
-                xs, ys = zip(*pts)
+            for label, points in series.items():
+                points.sort()
+                xs, ys = zip(*points)
                 line = ax.plot(xs, ys, "o-", label=label)[0]
                 i = int(np.argmin(ys))
                 ax.plot([xs[i]], [ys[i]], "*", ms=14, color=line.get_color())
-            label = {
+            axis_label = {
                 "aer_km": "all-electric range [km]",
                 "equivalent_aer_km": "equivalent all-electric range [km]",
             }
-            ax.set_xlabel(label.get(key, key))
+            ax.set_xlabel(axis_label.get(key, key))
             ax.set_ylabel("total cost [EUR/100 km]")
             ax.set_title(f"total cost against {key.split('.')[-1]} (star: minimum)")
             ax.grid(True, alpha=0.3)

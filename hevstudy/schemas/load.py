@@ -13,6 +13,7 @@ from typing import Any
 
 import yaml
 from pydantic import ValidationError
+from pydantic_core import ErrorDetails
 
 from hevstudy.errors import ConfigError
 from hevstudy.files import read_regular_file
@@ -346,7 +347,7 @@ def describe_validation_error(exc: ValidationError, data: Any, file: str | None)
     return ConfigError(body, file=file)
 
 
-def _message(err: dict[str, Any]) -> str:
+def _message(err: ErrorDetails) -> str:
     typ = err.get("type", "")
     msg = str(err.get("msg", "invalid value"))
     if msg.startswith("Value error, "):

@@ -17,7 +17,7 @@ import numpy as np
 
 from hevstudy.dp.engine import AdditiveTransition, StageTables, StateGrid, TabulatedProblem, solve
 from hevstudy.errors import ConfigError
-from hevstudy.powertrain.problem import Problem
+from hevstudy.powertrain.problem import Buffer, EngineGenerator, Machine, Problem
 from hevstudy.results.solution import Solution
 
 KW = 1e3
@@ -31,18 +31,25 @@ REASON_NAMES = {
 }
 
 
-def _check(p: Problem) -> None:
+def _check(p: Problem) -> EngineGenerator:
+    """The problem's EGU, after checking the problem is one the cross-check takes."""
     if p.engine is None or p.engine.on is None:
         raise ConfigError(
             "the cross-check needs an EGU with a fixed schedule (engine.on)", path="engine.on"
         )
     if len(p.buffers) != 1 or np.isfinite(p.buffers[0].cell_capacitance_f):
         raise ConfigError("the cross-check takes one constant-OCV battery", path="buffers")
-    for name, c in [("motor", p.motor), ("engine", p.engine), (p.buffers[0].name, p.buffers[0])]:
+    sized: list[tuple[str, Machine | EngineGenerator | Buffer]] = [
+        ("motor", p.motor),
+        ("engine", p.engine),
+        (p.buffers[0].name, p.buffers[0]),
+    ]
+    for name, c in sized:
         if not c.scale.fixed:
             raise ConfigError("sizes must be fixed", path=f"{name}.scale")
     if p.charger is not None and np.any(p.charger.available):
         raise ConfigError("no grid charging in the cross-check", path="charger")
+    return p.engine
 
 
 def motor_electric_power_w(p: Problem) -> np.ndarray:
@@ -67,8 +74,7 @@ def motor_electric_power_w(p: Problem) -> np.ndarray:
 
 def build_problem(p: Problem, n_x: int, n_u: int) -> tuple[TabulatedProblem, dict[str, np.ndarray]]:
     """The tabulated DP problem: cost = fuel energy per stage [kWh], state = battery energy [kWh]."""
-    _check(p)
-    eg, b = p.engine, p.buffers[0]
+    eg, b = _check(p), p.buffers[0]
     s_g, s_b = eg.scale.lower, b.scale.lower
     n_cells = b.n_cells * s_b
     k = b.cell_resistance_ohm / (n_cells * b.cell_u0_v**2)  # L = k P_s^2 [1/W]

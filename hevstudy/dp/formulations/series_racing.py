@@ -25,6 +25,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -193,7 +194,7 @@ def battery_flows(
 
 def racing_table(
     p: RacingParams, preq: np.ndarray, p_egu: np.ndarray, soc: np.ndarray
-) -> dict[str, float]:
+) -> dict[str, float | None]:
     """The paper's Table 2 for one run. Sums are in MJ (= MWs with 1 s steps), signed.
 
     sum_requested_power = sum P_req dt (8); sum_generator_power = sum P_EG dt;
@@ -261,7 +262,7 @@ def _dp(p: RacingParams, problem: TabulatedProblem, window, method, **kw) -> DPR
     return solve(problem, window, method=method, **kw)
 
 
-def _table_of(p: RacingParams, res: DPResult, preq: np.ndarray) -> dict[str, float]:
+def _table_of(p: RacingParams, res: DPResult, preq: np.ndarray) -> dict[str, Any]:
     return racing_table(p, preq, res.u, res.x)
 
 
@@ -271,6 +272,8 @@ def endurance(
     """Which final SOC lets the car run ``p.target_laps`` laps (SOC window start -> floor,
     constant depletion), the DP run with that final SOC, and the laps it reaches. If that
     final SOC is above the highest reachable one, the DP runs to the highest reachable one."""
+    if p.target_laps is None:
+        raise ValueError("endurance() needs p.target_laps")
     target = float(p.target_laps)
     window = p.endurance_soc_start - p.endurance_soc_floor
     needed = p.soc0 - window * p.laps / target
@@ -313,7 +316,7 @@ def _baseline(
     method: Method,
 ) -> dict:
     """The table of one rule-based run, and the DP at that run's own final SOC."""
-    rb = racing_table(p, preq, run.p_egu_W[0], run.soc[0])
+    rb: dict[str, Any] = racing_table(p, preq, run.p_egu_W[0], run.soc[0])
     rb["controller"] = kind
     rb["settings"] = settings
     rb["feasible"] = bool(run.feasible[0])
