@@ -22,7 +22,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from hevstudy.powertrain.problem import Buffer, Problem
+from hevstudy.powertrain.problem import Buffer, Engine, EngineGenerator, Machine, Problem
 
 KW = 1e3  # W per kW
 J_PER_KWH = 3.6e6
@@ -171,7 +171,11 @@ def mass_expression(m: Model, scales: dict[str, Any]) -> Any:
     """Vehicle mass m(s), affine in the sizes (eq. 27, 28) [kg]."""
     p = m.problem
     mass: Any = p.demand.mass_fixed_kg
-    comps = [("motor", p.motor), ("engine", p.engine), ("combustion", p.combustion)]
+    comps: list[tuple[str, Machine | EngineGenerator | Engine | Buffer | None]] = [
+        ("motor", p.motor),
+        ("engine", p.engine),
+        ("combustion", p.combustion),
+    ]
     comps += [(b.name, b) for b in p.buffers]
     for name, c in comps:
         if c is None:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -74,16 +76,124 @@ def simulate_buffer(
 MIDPOINT_ITERATIONS = 8
 
 
-def postprocess(m: Model) -> dict[str, Any]:
+@dataclass(frozen=True)
+class BufferTrace:
+    """One buffer of a solved model: energy and SOC at the n + 1 samples, powers on the n
+    intervals."""
+
+    E_kwh: np.ndarray  # stored energy [kWh]
+    soc: np.ndarray  # state of charge [-]
+    P_s_kw: np.ndarray  # internal power, positive discharging [kW]
+    P_grid_kw: np.ndarray  # grid power into this buffer's port [kW]
+    window_kwh: float  # usable energy at the solved size [kWh]
+    final_soc: float
+    initial_soc: float
+    soc_min_used: float
+    soc_max_used: float
+
+
+@dataclass(frozen=True)
+class Costs:
+    """Costs of a solved model [EUR/100 km]."""
+
+    operational: float  # fuel + electricity
+    component: float  # sizes, annualised
+    total: float
+    fuel: float
+    electricity: float
+
+
+@dataclass(frozen=True)
+class EnergyBalance:
+    """Energy-balance errors of the exact re-simulation against the solution [-]."""
+
+    buffer_state_rel_error: float  # buffer energy drift over its throughput (or window)
+    bus_rel_error: float  # bus supply minus exact motor demand over that demand
+    buffer_state_error_over_window: float  # buffer energy drift over its window
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Postprocessed:
     """Everything a ``Solution`` needs from a solved model (plain floats and arrays)."""
+
+    scales: dict[str, float]  # size scale of each component [-]
+    trajectories: dict[str, np.ndarray]  # per-interval signals [kW, -, kWh], keyed as Solution's
+    buffers: dict[str, BufferTrace]
+    slack: dict[str, float]  # relaxation slack of each loss, relative [-]
+    energy_balance: EnergyBalance
+    costs: Costs
+    component_costs: dict[str, float]  # per component [EUR/100 km]
+    mass_kg: float  # vehicle mass at the solved sizes [kg]
+    fuel_kwh: float  # fuel energy over the cycle [kWh]
+    plug_kwh: float  # energy from the plug over the cycle [kWh]
+    fuel_l_per_100km: float
+    electricity_kwh_per_100km: float
+    brake_energy_kwh: float  # friction-brake energy over the cycle [kWh]
+
+    @property
+    def max_relative_slack(self) -> float:
+        return max(self.slack.values()) if self.slack else 0.0
+
+    @property
+    def energy_balance_rel_error(self) -> float:
+        eb = self.energy_balance
+        return max(eb.buffer_state_rel_error, eb.bus_rel_error)
+
+
+def postprocess(m: Model) -> Postprocessed:
+    """Read a solved model back: exact losses and re-simulation at the solved powers, costs."""
+    p = m.problem
+    n = p.demand.n
+    scales = {k: _val(v) for k, v in m.expr["scales"].items()}
+    traj, motor_slack, P_in, P_Ge = _drivetrain(m, scales)
+    slack = {"motor": motor_slack}
+    fuel_kwh = _fuel_kwh(m, scales, P_Ge, traj)
+    supply_exact = P_Ge.copy()
+    if "charger-P_bus" in m.expr:
+        traj["P_grid_to_bus_kw"] = _val(m.expr["charger-P_bus"]) * np.ones(n)
+        supply_exact = supply_exact + traj["P_grid_to_bus_kw"]
+    buffers, supply_exact, buf_err, window_err = _buffer_traces(
+        m, scales, traj, slack, supply_exact
+    )
+    bus_err = _bus_rel_error(m, scales["motor"], P_in, supply_exact)
+    plug_kwh = 0.0
+    if "charger-P_plug" in m.expr:
+        plug = _val(m.expr["charger-P_plug"]) * np.ones(n)
+        traj["P_charger_plug_kw"] = plug
+        plug_kwh = float(m.dt_h @ plug)
+    costs, comp, fuel_l = _costs(m, fuel_kwh, plug_kwh)
+    return Postprocessed(
+        scales=scales,
+        trajectories=traj,
+        buffers=buffers,
+        slack=slack,
+        energy_balance=EnergyBalance(
+            buffer_state_rel_error=buf_err,
+            bus_rel_error=bus_err,
+            buffer_state_error_over_window=window_err,
+        ),
+        costs=costs,
+        component_costs=comp,
+        mass_kg=_val(m.expr["vehicle-mass_kg"]),
+        fuel_kwh=fuel_kwh,
+        plug_kwh=plug_kwh,
+        fuel_l_per_100km=fuel_l * m.per_100km,
+        electricity_kwh_per_100km=plug_kwh * m.per_100km,
+        brake_energy_kwh=float(m.dt_h @ traj["P_brake_kw"]),
+    )
+
+
+def _drivetrain(
+    m: Model, scales: dict[str, float]
+) -> tuple[dict[str, np.ndarray], float, np.ndarray, np.ndarray]:
+    """(trajectories of the wheel, final drive and motor [kW], the motor loss slack [-],
+    final-drive input [kW], engine-generator electric power [kW])."""
     p = m.problem
     d = p.demand
     n = d.n
-    dt_h = m.dt_h
-    per100 = m.per_100km
-    scales = {k: _val(v) for k, v in m.expr["scales"].items()}
-    out: dict[str, Any] = {"scales": scales}
-
     demand = _val(m.expr["vehicle-demand_kw"]) * np.ones(n)
     P_in = _val(m.expr["drive-P_in"]) * np.ones(n)
     P_Mm = _val(m.expr["motor-P_Mm"]) * np.ones(n)
@@ -96,12 +206,9 @@ def postprocess(m: Model) -> dict[str, Any]:
     L_T = P_in - P_T2
 
     # exact losses at the solved powers
-    mot = p.motor
     sM = scales["motor"]
     fM = motor_loss_exact_kw(m, P_Mm, sM)
-    slack: dict[str, float] = {}
-    slack["motor"] = _rel(L_M - fM, mot.rated_power_w / KW * sM)
-
+    motor_slack = _rel(L_M - fM, p.motor.rated_power_w / KW * sM)
     traj: dict[str, np.ndarray] = {
         "time_s": d.time_s.copy(),
         "speed_mps": d.speed_mps.copy(),
@@ -113,6 +220,16 @@ def postprocess(m: Model) -> dict[str, Any]:
         "P_motor_loss_kw": L_M,
         "P_motor_elec_kw": P_Me,
     }
+    return traj, motor_slack, P_in, P_Ge
+
+
+def _fuel_kwh(
+    m: Model, scales: dict[str, float], P_Ge: np.ndarray, traj: dict[str, np.ndarray]
+) -> float:
+    """Fuel energy over the cycle [kWh] at the exact engine loss; adds the engine's
+    trajectories to ``traj``."""
+    p = m.problem
+    n = p.demand.n
     eng = p.engine
     if eng is not None:
         sG = scales["engine"]
@@ -127,8 +244,8 @@ def postprocess(m: Model) -> dict[str, Any]:
         traj["engine_on"] = on.astype(float)
         traj["P_engine_elec_kw"] = P_Ge
         traj["P_fuel_kw"] = fuel_kw
-        fuel_kwh = float(dt_h @ fuel_kw)
-    elif p.combustion is not None:
+        return float(m.dt_h @ fuel_kw)
+    if p.combustion is not None:
         ce = p.combustion
         sE = scales["combustion"]
         on = m.engine_on
@@ -142,18 +259,27 @@ def postprocess(m: Model) -> dict[str, Any]:
         traj["engine_on"] = on.astype(float)
         traj["P_engine_mech_kw"] = P_Em
         traj["P_fuel_kw"] = fuel_kw
-        fuel_kwh = float(dt_h @ fuel_kw)
-    else:
-        fuel_kwh = 0.0
+        return float(m.dt_h @ fuel_kw)
+    return 0.0
 
-    supply_exact = P_Ge.copy()
-    if "charger-P_bus" in m.expr:
-        traj["P_grid_to_bus_kw"] = _val(m.expr["charger-P_bus"]) * np.ones(n)
-        supply_exact = supply_exact + traj["P_grid_to_bus_kw"]
-    buf_err = 0.0
+
+def _buffer_traces(
+    m: Model,
+    scales: dict[str, float],
+    traj: dict[str, np.ndarray],
+    slack: dict[str, float],
+    supply_exact: np.ndarray,
+) -> tuple[dict[str, BufferTrace], np.ndarray, float, float]:
+    """(each buffer's trace, the bus supply with the buffers' exact re-simulated terminal power
+    added [kW], the largest buffer drift over its throughput or window [-], over its window
+    [-]); adds the buffers' trajectories to ``traj`` and their loss slack to ``slack``."""
+    p = m.problem
+    d = p.demand
+    n = d.n
     theta = loss_energy_weight(p)
+    buf_err = 0.0
     window_err = 0.0
-    buffers_out = {}
+    buffers: dict[str, BufferTrace] = {}
     for b in p.buffers:
         nm = b.name
         sB = scales[nm]
@@ -183,52 +309,53 @@ def postprocess(m: Model) -> dict[str, Any]:
         E_sim_at = E_sim[:-1] if theta is None else E_sim[:-1] + theta * np.diff(E_sim)
         fB_sim = dissipation_w(Ps_sim * KW, E_sim_at * J_PER_KWH, **kw) / KW
         supply_exact = supply_exact + Ps_sim - fB_sim + Pg
-        cells = sB * b.n_cells
-        q = charge_from_cell_energy(E * J_PER_KWH / cells, b.cell_u0_v, b.cell_capacitance_f)
-        soc = q / b.cell_charge_max_c
+        soc = _soc_of_energy(b, sB * b.n_cells, E)
         traj[f"E_{nm}_kwh"] = E[:-1]
         traj[f"soc_{nm}"] = soc[:-1]
         traj[f"P_{nm}_internal_kw"] = Ps
         traj[f"P_{nm}_loss_kw"] = L
         traj[f"P_{nm}_grid_kw"] = Pg
         traj[f"P_{nm}_terminal_kw"] = Ps - L + Pg
-        buffers_out[nm] = {
-            "E_kwh": E,
-            "soc": soc,
-            "P_s_kw": Ps,
-            "P_grid_kw": Pg,
-            "window_kwh": window,
-            "final_soc": float(soc[-1]),
-            "initial_soc": float(soc[0]),
-            "soc_min_used": float(np.min(soc)),
-            "soc_max_used": float(np.max(soc)),
-        }
-    # exact motor electrical demand from the solved wheel power
+        buffers[nm] = BufferTrace(
+            E_kwh=E,
+            soc=soc,
+            P_s_kw=Ps,
+            P_grid_kw=Pg,
+            window_kwh=window,
+            final_soc=float(soc[-1]),
+            initial_soc=float(soc[0]),
+            soc_min_used=float(np.min(soc)),
+            soc_max_used=float(np.max(soc)),
+        )
+    return buffers, supply_exact, buf_err, window_err
+
+
+def _bus_rel_error(m: Model, sM: float, P_in: np.ndarray, supply_exact: np.ndarray) -> float:
+    """Energy mismatch on the electric bus [-]: the exact supply against the motor's exact
+    electrical demand from the solved wheel power (plus inertia and auxiliaries), over that
+    demand."""
+    p = m.problem
+    d = p.demand
+    mot = p.motor
     inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * sM
     P_Mm_exact = P_in.copy()
     if p.combustion is not None:
-        P_Mm_exact = P_Mm_exact - _val(m.expr["combustion-P_Em"]) * np.ones(n)
+        P_Mm_exact = P_Mm_exact - _val(m.expr["combustion-P_Em"]) * np.ones(d.n)
     P_Me_exact = (
         P_Mm_exact
         + motor_loss_exact_kw(m, P_Mm_exact, sM)
         + mot.kinetic_rate_rad2_s3 * inertia / KW
         + p.auxiliary_power_w / KW
     )
-    bus_err = float(np.sum(d.dt_s * np.abs(supply_exact - P_Me_exact))) / max(
+    return float(np.sum(d.dt_s * np.abs(supply_exact - P_Me_exact))) / max(
         float(np.sum(d.dt_s * np.abs(P_Me_exact))), 1e-9
     )
-    out["energy_balance_rel_error"] = max(buf_err, bus_err)
-    out["energy_balance"] = {
-        "buffer_state_rel_error": buf_err,
-        "bus_rel_error": bus_err,
-        "buffer_state_error_over_window": window_err,
-    }
 
-    plug_kwh = 0.0
-    if "charger-P_plug" in m.expr:
-        plug = _val(m.expr["charger-P_plug"]) * np.ones(n)
-        traj["P_charger_plug_kw"] = plug
-        plug_kwh = float(dt_h @ plug)
+
+def _costs(m: Model, fuel_kwh: float, plug_kwh: float) -> tuple[Costs, dict[str, float], float]:
+    """(costs [EUR/100 km], cost of each component [EUR/100 km], fuel over the cycle [L])."""
+    p = m.problem
+    per100 = m.per_100km
     eco = p.economy
     fuel_l = fuel_kwh * J_PER_KWH / eco.fuel_energy_j_per_l
     fuel_eur = fuel_l * eco.fuel_price_eur_per_l
@@ -240,25 +367,14 @@ def postprocess(m: Model) -> dict[str, Any]:
             comp[name] = _val(m.expr[key])
     op = (fuel_eur + elec_eur) * per100
     comp_total = float(sum(comp.values()))
-    out["costs"] = {
-        "operational": op,
-        "component": comp_total,
-        "total": op + comp_total,
-        "fuel": fuel_eur * per100,
-        "electricity": elec_eur * per100,
-    }
-    out["component_costs"] = comp
-    out["fuel_l_per_100km"] = fuel_l * per100
-    out["electricity_kwh_per_100km"] = plug_kwh * per100
-    out["brake_energy_kwh"] = float(dt_h @ traj["P_brake_kw"])
-    out["slack"] = slack
-    out["max_relative_slack"] = max(slack.values()) if slack else 0.0
-    out["trajectories"] = traj
-    out["buffers"] = buffers_out
-    out["mass_kg"] = _val(m.expr["vehicle-mass_kg"])
-    out["fuel_kwh"] = fuel_kwh
-    out["plug_kwh"] = plug_kwh
-    return out
+    costs = Costs(
+        operational=op,
+        component=comp_total,
+        total=op + comp_total,
+        fuel=fuel_eur * per100,
+        electricity=elec_eur * per100,
+    )
+    return costs, comp, fuel_l
 
 
 #: A solved job is ``optimal`` only if the forward simulation of its powers agrees with the
@@ -313,7 +429,7 @@ def _soc_of_energy(b: Buffer, cells: float, e_kwh: np.ndarray) -> np.ndarray:
     return q_c / b.cell_charge_max_c
 
 
-def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
+def forward_simulation(m: Model, res: Postprocessed) -> dict[str, Any]:
     """Drive the cycle forward through the unrelaxed component models with the solved powers.
 
     From the cycle's wheel demand at the solved mass and the solution's decisions (final-drive
@@ -340,10 +456,10 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
     d = p.demand
     n = d.n
     t = d.time_s
-    sc = res["scales"]
+    sc = res.scales
     sM = sc["motor"]
     mot = p.motor
-    mass = float(res["mass_kg"])
+    mass = float(res.mass_kg)
     demand_kw = d.wheel_power_w(mass) / KW
     P_in = _val(m.expr["drive-P_in"]) * np.ones(n)
     eta = p.final_drive_efficiency
@@ -389,7 +505,7 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
         "power_balance_worst_t_s": float(t[kb]) if n else None,
     }
 
-    limits: list[tuple[float, str, int]] = []
+    limits: list[tuple[float, int, str]] = []  # (relative excess, interval, what)
     act = np.zeros(n, bool)
     act[np.asarray(m.expr.get("motor-active", []), int)] = True
     hi = np.where(act, mot.power_max_w * sM / KW, 0.0)
@@ -438,11 +554,11 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
         nm = b.name
         sB = sc[nm]
         cells = sB * b.n_cells
-        E_sol = res["buffers"][nm]["E_kwh"]
+        E_sol = res.buffers[nm].E_kwh
         p_net = terminal[nm] - (to_buffer if i == 0 else 0.0)  # the first buffer closes the bus
         E_fw, Ps_fw = simulate_buffer(b, sB, p_net, float(E_sol[0]), d.dt_s, theta)
         soc_fw = _soc_of_energy(b, cells, E_fw)
-        soc_sol = res["buffers"][nm]["soc"]
+        soc_sol = res.buffers[nm].soc
         gap = np.abs(soc_fw - soc_sol)
         drift[nm] = float(np.nanmax(gap)) if np.all(np.isfinite(gap)) else float("inf")
         final_drift[nm] = float(soc_fw[-1] - soc_sol[-1])

@@ -16,13 +16,14 @@ import numpy as np
 from hevstudy.convex.build import Model, build, set_prices
 from hevstudy.convex.checks import check_losses, check_problem
 from hevstudy.convex.post import (
+    Postprocessed,
     forward_message,
     forward_simulation,
     motor_loss_exact_kw,
     postprocess,
 )
-from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
-from hevstudy.powertrain.problem import Problem
+from hevstudy.errors import ConfigError, HevstudyError, InfeasibleDesign, SolverFailure
+from hevstudy.powertrain.problem import Problem, SizedComponent
 from hevstudy.powertrain.schedule import engine_on_by_threshold
 from hevstudy.results.solution import Solution
 
@@ -40,7 +41,7 @@ def is_qp_subcase(problem: Problem) -> list[str]:
     loss denominators are constants.
     """
     why = []
-    comps = [
+    comps: list[tuple[str, SizedComponent | None]] = [
         ("motor", problem.motor),
         ("engine", problem.engine),
         ("charger", problem.charger),
@@ -183,7 +184,10 @@ def _solve_cuts(m: Model, verbose: bool, tol: float = 1e-7, max_rounds: int = 60
             ref = np.maximum(q["coef"] * q["p_ref"] ** 2, 1e-9)
             worst = max(worst, float(np.max((q["coef"] * P * P - T) / ref)))
             pts.append(P.copy())
-        step = max(float(np.max(np.abs(v.value - c0))) for v, c0 in zip(variables, centre))
+        step = max(
+            float(np.max(np.abs(np.asarray(v.value, float) - c0)))
+            for v, c0 in zip(variables, centre)
+        )
         centre = [np.asarray(v.value, float).copy() for v in variables]
         if verbose:
             print(f"cuts round: violation {worst:.2e}, step {step:.2e}")
@@ -191,7 +195,8 @@ def _solve_cuts(m: Model, verbose: bool, tol: float = 1e-7, max_rounds: int = 60
             converged = True
             break
     m.cvx = cp.Problem(cp.Minimize(objective), cons)  # report the true objective value
-    m.cvx._value = float(objective.value)  # the value of the last iterate (cvxpy has no setter)
+    # the value of the last iterate (cvxpy has no setter; its stub types the cache as None)
+    m.cvx._value = float(objective.value)  # type: ignore[assignment]
     if not converged and status == "optimal":
         # the last QP is optimal, the outer approximation is not: cuts still violated
         return "optimal_inaccurate"
@@ -337,10 +342,11 @@ class _Try:
     status: str = ""
     cost: float | None = None  # total EUR/100 km (operational + weight x component)
     message: str = ""
-    error: Exception | None = None
+    error: HevstudyError | None = None  # what a pre-check or the solver raised
     solve_s: float = 0.0
     same_as: _Try | None = None  # an earlier try with the same schedule (not solved again)
-    result: tuple | None = None  # (model, postprocess, forward simulation) while the best
+    # (model, what postprocess read back, forward simulation) while this try is the best
+    result: tuple[Model, Postprocessed, dict[str, Any]] | None = None
 
 
 def _success(status: str, accept_inaccurate: bool) -> bool:
@@ -362,6 +368,7 @@ def _diagnose(problem: Problem, engine_on: np.ndarray) -> dict[str, Any] | None:
 
     try:
         m = build_model(problem, engine_on, diagnose=True)
+        assert m.cvx is not None  # build() compiles the problem last
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
             m.cvx.solve(solver=cp.CLARABEL, canon_backend=CANON_BACKEND)
@@ -670,14 +677,14 @@ def solve_convex(
             if status2 in ("optimal", "optimal_inaccurate"):
                 # the model now holds the tighter solve: it is the answer (its values, its
                 # objective), whatever its forward simulation says
-                status, res, fw = status2, postprocess(m), None
+                status, res = status2, postprocess(m)
                 fw = forward_simulation(m, res)
             else:
                 # nothing usable: the first solve back into the model
                 status = solve_model(m, solver, verbose, solver_options)
                 res = postprocess(m)
                 fw = forward_simulation(m, res)
-        t.cost = res["costs"]["operational"] + weight * res["costs"]["component"]
+        cost = t.cost = res.costs.operational + weight * res.costs.component
         t.status = status
         if not fw["ok"]:
             t.status, t.message = "inexact", forward_message(fw)
@@ -690,7 +697,11 @@ def solve_convex(
             _success(t.status, accept_inaccurate),
             b is not None and _success(b.status, accept_inaccurate),
         )
-        if b is None or (mine and not theirs) or (mine == theirs and t.cost < b.cost):
+        if (
+            b is None
+            or (mine and not theirs)
+            or (mine == theirs and (b.cost is None or cost < b.cost))
+        ):
             if b is not None:
                 b.result = None  # keep one solved model's results in memory
             t.result = (m, res, fw)
@@ -728,6 +739,7 @@ def solve_convex(
         return t.cost if t.cost is not None and _success(t.status, accept_inaccurate) else np.inf
 
     def pos(t: _Try) -> float:  # thresholds above every switching value are all "never on"
+        assert t.threshold_w is not None  # every try of the search has a threshold
         return min(float(t.threshold_w), top)
 
     n_solves = lambda: sum(1 for t in tries if t.same_as is None)  # noqa: E731
@@ -739,6 +751,7 @@ def solve_convex(
     stop = "scan only"
     while refine and len(scan) >= 2 and best and _success(best[0].status, accept_inaccurate):
         b = best[0]
+        assert b.cost is not None  # a successful try has its cost
         xb, cb = pos(b), float(b.cost)
         pts = sorted({pos(t): t for t in tries if pos(t) != xb}.items())
         sides = [
@@ -811,20 +824,18 @@ def _solution(
     stop: str,
     rel_tol: float = THRESHOLD_REL_TOL,
 ) -> Solution:
+    assert best.result is not None  # the best try keeps its results
     m, res, fw = best.result
+    assert m.cvx is not None  # build() compiles the problem last
     status = best.status
     thr = best.threshold_w
     solved = [t for t in tries if t.same_as is None]
     times = [t.solve_s for t in solved]
     total_time = float(sum(times))
-    tried = [
-        (None if t.threshold_w is None else t.threshold_w / 1e3, t.cost)
-        for t in tries
-        if t.threshold_w is not None
-    ]
+    tried = [(t.threshold_w / 1e3, t.cost) for t in tries if t.threshold_w is not None]
     p = problem
     sizes: dict[str, dict[str, float]] = {}
-    sc = res["scales"]
+    sc = res.scales
     sizes["motor"] = {"scale": sc["motor"], "power_kw": p.motor.rated_power_w / 1e3 * sc["motor"]}
     if p.engine is not None:
         sizes["engine"] = {
@@ -852,17 +863,17 @@ def _solution(
         }
     extra: dict[str, Any] = {
         "solver": solver,
-        "slack": res["slack"],
-        "energy_balance_rel_error": res["energy_balance_rel_error"],
-        "energy_balance": res["energy_balance"],
-        "brake_energy_kwh": res["brake_energy_kwh"],
-        "component_costs_eur_per_100km": res["component_costs"],
-        "fuel_cost_eur_per_100km": res["costs"]["fuel"],
-        "electricity_cost_eur_per_100km": res["costs"]["electricity"],
-        "fuel_kwh": res["fuel_kwh"],
-        "plug_kwh": res["plug_kwh"],
+        "slack": res.slack,
+        "energy_balance_rel_error": res.energy_balance_rel_error,
+        "energy_balance": res.energy_balance.as_dict(),
+        "brake_energy_kwh": res.brake_energy_kwh,
+        "component_costs_eur_per_100km": res.component_costs,
+        "fuel_cost_eur_per_100km": res.costs.fuel,
+        "electricity_cost_eur_per_100km": res.costs.electricity,
+        "fuel_kwh": res.fuel_kwh,
+        "plug_kwh": res.plug_kwh,
         "distance_m": p.demand.distance_m,
-        "vehicle_mass_kg": res["mass_kg"],
+        "vehicle_mass_kg": res.mass_kg,
         "threshold_search": [list(t) for t in tried],
         "threshold_kw": None if thr is None else thr / 1e3,
         "solve_times_s": times,
@@ -870,14 +881,14 @@ def _solution(
         "accept_inaccurate": bool(accept_inaccurate),
         "objective": float(m.cvx.value),
     }
-    for nm, b in res["buffers"].items():
-        extra[f"final_soc_{nm}"] = b["final_soc"]
-        extra[f"initial_soc_{nm}"] = b["initial_soc"]
-        extra[f"soc_range_used_{nm}"] = [b["soc_min_used"], b["soc_max_used"]]
+    for nm, b in res.buffers.items():
+        extra[f"final_soc_{nm}"] = b.final_soc
+        extra[f"initial_soc_{nm}"] = b.initial_soc
+        extra[f"soc_range_used_{nm}"] = [b.soc_min_used, b.soc_max_used]
         # energy stored while connected: the grid split between buffer ports is not unique
         # (the ports share the electric bus), what each buffer absorbs is
         chg = p.charger.available if p.charger is not None else np.zeros(p.demand.n, bool)
-        extra[f"charged_energy_kwh_{nm}"] = float(m.dt_h @ (chg * np.maximum(-b["P_s_kw"], 0.0)))
+        extra[f"charged_energy_kwh_{nm}"] = float(m.dt_h @ (chg * np.maximum(-b.P_s_kw, 0.0)))
     if p.engine is not None or p.combustion is not None:
         on = m.engine_on.astype(int)
         extra["engine_starts"] = int(np.sum(np.diff(on) > 0) + on[0])
@@ -885,7 +896,7 @@ def _solution(
         # inserted parking are longer than the driving steps)
         extra["engine_on_fraction"] = float(p.demand.dt_s @ on / np.sum(p.demand.dt_s))
     loss_check, warns = check_losses(p)
-    tr = res["trajectories"]
+    tr = res.trajectories
     pm, lm = tr["P_motor_mech_kw"], motor_loss_exact_kw(m, tr["P_motor_mech_kw"], sc["motor"])
     dt = p.demand.dt_s
     mot_in = float(dt @ np.where(pm > 0, pm + lm, 0.0))
@@ -922,12 +933,16 @@ def _solution(
         method="convex",
         status=status,
         sizes=sizes,
-        costs_eur_per_100km={k: res["costs"][k] for k in ("operational", "component", "total")},
-        fuel_l_per_100km=res["fuel_l_per_100km"],
-        electricity_kwh_per_100km=res["electricity_kwh_per_100km"],
-        max_relative_slack=res["max_relative_slack"],
+        costs_eur_per_100km={
+            "operational": res.costs.operational,
+            "component": res.costs.component,
+            "total": res.costs.total,
+        },
+        fuel_l_per_100km=res.fuel_l_per_100km,
+        electricity_kwh_per_100km=res.electricity_kwh_per_100km,
+        max_relative_slack=res.max_relative_slack,
         solve_time_s=total_time,
-        trajectories=res["trajectories"],
+        trajectories=res.trajectories,
         extra=extra,
         message=msg,
     )

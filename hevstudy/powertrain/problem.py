@@ -394,6 +394,10 @@ class Economy:
         return (1.0 + self.interest_rate * (n + 1.0) / 2.0) / (n * self.yearly_distance_m) * 1e5
 
 
+#: every component with a size scale
+SizedComponent = Machine | EngineGenerator | Engine | Charger | Buffer
+
+
 @dataclass(frozen=True)
 class Problem:
     """A series or parallel powertrain design problem, ready for ``solve_convex``.
@@ -520,7 +524,7 @@ class Problem:
         names = [b.name for b in self.buffers]
         if len(set(names)) != len(names):
             raise ConfigError(f"buffer names must be unique, got {names}", path="buffers")
-        comps: list[tuple[str, Machine | Engine | Charger | EngineGenerator | Buffer | None]] = [
+        comps: list[tuple[str, SizedComponent | None]] = [
             ("motor", self.motor),
             ("engine", self.engine),
             ("charger", self.charger),
