@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numba
 import numpy as np
+import numpy.typing as npt
 
 from hevstudy.dp import kernels as K
 from hevstudy.errors import InfeasibleDesign
@@ -259,7 +261,17 @@ def idle_cpus(sample_s: float = 0.03) -> float | None:
     return n_cpu * (b[0] - a[0]) / (b[1] - a[1])
 
 
-def _transition_arrays(tr: Transition, grid: StateGrid) -> tuple:
+#: a transition as the kernels take it: SOC breakpoints [-], OCV [V], discharge and charge
+#: resistance [Ohm] at them, charge efficiency [-], discharge and charge current limits [A]
+TransitionArrays = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, float]
+#: what every kernel takes after its stage tables: the transition, then the state grid
+#: (lowest state, step, number of points)
+KernelCommon = tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, float, float, float, int
+]
+
+
+def _transition_arrays(tr: Transition, grid: StateGrid) -> TransitionArrays:
     if isinstance(tr, BatteryTransition):
         bp = np.asarray(tr.soc, float)
         voc = np.asarray(tr.voc_V, float)
@@ -416,7 +428,7 @@ def solve(
     grid_mode: Literal["lines", "fixed"] = "lines",
     forward_margin_cells: int | None = None,
     line_samples: int = 33,
-    store_dtype=None,
+    store_dtype: npt.DTypeLike | None = None,
     threads: int | Literal["auto"] | None = "auto",
 ) -> DPResult:
     """Solve a tabulated problem; the final continuous state must lie in ``window``.
@@ -447,30 +459,61 @@ def solve(
     Raises InfeasibleDesign naming the first stage without a feasible control and why.
     """
     if threads == "auto":
-        n_stages, n_m, n_u = problem.tables.drive.shape
-        threads = None
-        if n_stages * n_m * n_u * problem.grid.n >= AUTO_THREADS_MIN_EVALS:
-            idle = idle_cpus()
-            if idle is not None:
-                threads = max(1, min(numba.get_num_threads(), int(idle + 0.5)))
-    if threads is not None:
-        before = numba.get_num_threads()
-        numba.set_num_threads(int(threads))
-        try:
-            return solve(
-                problem,
-                window,
-                method=method,
-                penalty=penalty,
-                terminal_cost=terminal_cost,
-                grid_mode=grid_mode,
-                forward_margin_cells=forward_margin_cells,
-                line_samples=line_samples,
-                store_dtype=store_dtype,
-                threads=None,
-            )
-        finally:
-            numba.set_num_threads(before)
+        threads = _auto_threads(problem)
+    with numba_threads(threads):
+        return _solve(
+            problem,
+            window,
+            method=method,
+            penalty=penalty,
+            terminal_cost=terminal_cost,
+            grid_mode=grid_mode,
+            forward_margin_cells=forward_margin_cells,
+            line_samples=line_samples,
+            store_dtype=store_dtype,
+        )
+
+
+def _auto_threads(problem: TabulatedProblem) -> int | None:
+    """``threads="auto"``: None (numba's setting) for a small problem; for a large one the
+    number of CPUs idle now, at most numba's setting and at least 1."""
+    n_stages, n_m, n_u = problem.tables.drive.shape
+    if n_stages * n_m * n_u * problem.grid.n < AUTO_THREADS_MIN_EVALS:
+        return None
+    idle = idle_cpus()
+    if idle is None:
+        return None
+    return max(1, min(numba.get_num_threads(), int(idle + 0.5)))
+
+
+@contextmanager
+def numba_threads(threads: int | None) -> Iterator[None]:
+    """numba's thread count set to ``threads`` inside the block, restored after it (None:
+    numba's setting is left as it is)."""
+    if threads is None:
+        yield
+        return
+    before = numba.get_num_threads()
+    numba.set_num_threads(int(threads))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
+def _solve(
+    problem: TabulatedProblem,
+    window: tuple[float, float],
+    *,
+    method: Method,
+    penalty: float,
+    terminal_cost: TerminalCost | None,
+    grid_mode: Literal["lines", "fixed"],
+    forward_margin_cells: int | None,
+    line_samples: int,
+    store_dtype: npt.DTypeLike | None,
+) -> DPResult:
+    """:func:`solve` at numba's current thread count."""
     t0 = time.perf_counter()
     grid, tab, tr = problem.grid, problem.tables, problem.transition
     window = _check_window(window, grid)
@@ -478,7 +521,7 @@ def solve(
     if method == "penalty":
         window, note = _penalty_window(window, grid)
         notes += [note] if note else []
-    n_stages, n_m, n_u = tab.drive.shape
+    n_stages, n_m, _ = tab.drive.shape
     if problem.modes.n != n_m:
         raise ValueError(f"{problem.modes.n} modes but stage tables have {n_m}")
     drive = np.ascontiguousarray(tab.drive, dtype=np.float64)
@@ -490,95 +533,34 @@ def solve(
     allowed = np.ascontiguousarray(problem.modes.allowed, dtype=np.bool_)
     switch = np.ascontiguousarray(problem.modes.switch_cost, dtype=np.float64)
     h = grid.step
-    common = (bp, voc_bp, rd_bp, rc_bp, eta, imd, imc, grid.lo, h, grid.n)
+    common: KernelCommon = (bp, voc_bp, rd_bp, rc_bp, eta, imd, imc, grid.lo, h, grid.n)
 
     # 1. forward-reachable range from x0 (and the diagnosis if it dies out)
-    reach_lo = np.empty(n_stages + 1)
-    reach_hi = np.empty(n_stages + 1)
-    mode_lo = np.empty((n_stages + 1, n_m))
-    mode_hi = np.empty((n_stages + 1, n_m))
-    hist = np.zeros(K.N_REASONS, dtype=np.int64)
-    dead = K.forward_reach(
-        tr.kind,
-        drive,
-        reason,
-        dt_over_q,
-        *common,
-        float(problem.x0),
-        int(problem.mode0),
-        allowed,
-        reach_lo,
-        reach_hi,
-        mode_lo,
-        mode_hi,
-        hist,
-    )
     caveat = monotone_pack_note(tr)
     if caveat:
         notes.append(f"battery tables: {caveat}")
-    if dead >= 0:
-        raise InfeasibleDesign(
-            f"stage {dead}: no feasible control from any reachable state "
-            f"(x in [{reach_lo[dead]:.6g}, {reach_hi[dead]:.6g}]): "
-            f"{_reason_text(hist, tab.reason_names)}" + (f" (caveat: {caveat})" if caveat else ""),
-            hint="the design cannot follow the cycle there; check component limits",
-        )
-    if reach_hi[-1] < window[0] - K.TOL_STEPS * h or reach_lo[-1] > window[1] + K.TOL_STEPS * h:
-        raise InfeasibleDesign(
-            f"final window [{window[0]}, {window[1]}] unreachable: the final state reachable "
-            f"from x0 = {problem.x0} lies in [{reach_lo[-1]:.6g}, {reach_hi[-1]:.6g}]"
-            + (f" (caveat: {caveat})" if caveat else ""),
-            hint="move the final window or the initial state",
-        )
+    reach_lo, reach_hi = _forward_reach(
+        problem, drive, reason, dt_over_q, common, allowed, window, caveat
+    )
 
     # 2. boundary lines (auxiliary backward pass)
-    lines_lo = np.full(n_stages + 1, grid.lo)
-    lines_hi = np.full(n_stages + 1, grid.hi)
-    use_lines = method == "line"
-    if use_lines:
-        empty = K.boundary_lines(
-            tr.kind,
-            drive,
-            reason,
-            dt_over_q,
-            *common,
-            window[0],
-            window[1],
-            int(line_samples),
-            lines_lo,
-            lines_hi,
-        )
-        if empty >= 0:
-            raise InfeasibleDesign(
-                f"stage {empty}: {K.ENGINE_REASONS[K.REASON_FINAL_WINDOW]} from any state "
-                f"of the grid (final window [{window[0]}, {window[1]}])",
-                hint="move the final window",
-            )
-    elif method != "penalty":
+    if method not in ("line", "penalty"):
         raise ValueError(f"method must be 'line' or 'penalty', not {method!r}")
+    use_lines = method == "line"
+    lines_lo, lines_hi = _boundary_lines(
+        problem, drive, reason, dt_over_q, common, window, line_samples, use_lines
+    )
 
     # 3. per-stage grids and feasible bounds: lines (exact), optionally forward reach + margin
-    if use_lines and grid_mode == "lines":
-        gx0 = lines_lo.copy()
-        gh = (lines_hi - lines_lo) / (grid.n - 1)
-    elif grid_mode in ("fixed", "lines"):
-        gx0 = np.full(n_stages + 1, grid.lo)
-        gh = np.full(n_stages + 1, h)
-    else:
-        raise ValueError(f"grid_mode must be 'lines' or 'fixed', not {grid_mode!r}")
-    lo_b, hi_b = lines_lo[:-1].copy(), lines_hi[:-1].copy()
-    if forward_margin_cells is not None:
-        lo_b = np.maximum(lo_b, reach_lo[:-1] - forward_margin_cells * h)
-        hi_b = np.minimum(hi_b, reach_hi[:-1] + forward_margin_cells * h)
-    # one grid point beyond each bound so the lookup between a line and the grid has its nodes
-    if use_lines and grid_mode == "lines":
-        i_first = np.zeros(n_stages, dtype=np.int64)
-        i_last = np.full(n_stages, grid.n - 1, dtype=np.int64)
-    else:
-        i_first = np.floor((lo_b - grid.lo) / h + K.TOL_STEPS) - 1
-        i_last = np.ceil((hi_b - grid.lo) / h - K.TOL_STEPS) + 1
-        i_first = np.clip(i_first, 0, grid.n - 1).astype(np.int64)
-        i_last = np.clip(i_last, 0, grid.n - 1).astype(np.int64)
+    gx0, gh, i_first, i_last = _stage_grids(
+        grid,
+        n_stages,
+        use_lines and grid_mode == "lines",
+        grid_mode,
+        (lines_lo, lines_hi),
+        (reach_lo, reach_hi),
+        forward_margin_cells,
+    )
 
     # 4. backward pass
     dtype = _store_dtype(n_stages, n_m, grid.n, store_dtype)
@@ -702,6 +684,134 @@ def solve(
         forward_s=t3 - t2,
         setup_s=t1 - t0,
     )
+
+
+def _forward_reach(
+    problem: TabulatedProblem,
+    drive: np.ndarray,
+    reason: np.ndarray,
+    dt_over_q: np.ndarray,
+    common: KernelCommon,
+    allowed: np.ndarray,
+    window: tuple[float, float],
+    caveat: str,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(lowest, highest) state reachable from x0 at every stage; InfeasibleDesign if the
+    reachable set dies out (naming the stage and why) or misses the final window."""
+    tab, tr = problem.tables, problem.transition
+    n_stages, n_m, _ = tab.drive.shape
+    h = problem.grid.step
+    reach_lo = np.empty(n_stages + 1)
+    reach_hi = np.empty(n_stages + 1)
+    mode_lo = np.empty((n_stages + 1, n_m))
+    mode_hi = np.empty((n_stages + 1, n_m))
+    hist = np.zeros(K.N_REASONS, dtype=np.int64)
+    dead = K.forward_reach(
+        tr.kind,
+        drive,
+        reason,
+        dt_over_q,
+        *common,
+        float(problem.x0),
+        int(problem.mode0),
+        allowed,
+        reach_lo,
+        reach_hi,
+        mode_lo,
+        mode_hi,
+        hist,
+    )
+    if dead >= 0:
+        raise InfeasibleDesign(
+            f"stage {dead}: no feasible control from any reachable state "
+            f"(x in [{reach_lo[dead]:.6g}, {reach_hi[dead]:.6g}]): "
+            f"{_reason_text(hist, tab.reason_names)}" + (f" (caveat: {caveat})" if caveat else ""),
+            hint="the design cannot follow the cycle there; check component limits",
+        )
+    if reach_hi[-1] < window[0] - K.TOL_STEPS * h or reach_lo[-1] > window[1] + K.TOL_STEPS * h:
+        raise InfeasibleDesign(
+            f"final window [{window[0]}, {window[1]}] unreachable: the final state reachable "
+            f"from x0 = {problem.x0} lies in [{reach_lo[-1]:.6g}, {reach_hi[-1]:.6g}]"
+            + (f" (caveat: {caveat})" if caveat else ""),
+            hint="move the final window or the initial state",
+        )
+    return reach_lo, reach_hi
+
+
+def _boundary_lines(
+    problem: TabulatedProblem,
+    drive: np.ndarray,
+    reason: np.ndarray,
+    dt_over_q: np.ndarray,
+    common: KernelCommon,
+    window: tuple[float, float],
+    line_samples: int,
+    use_lines: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) boundary line at every stage: the states from which the final window can
+    still be reached (the whole grid without ``use_lines``)."""
+    grid = problem.grid
+    n_stages = problem.tables.drive.shape[0]
+    lines_lo = np.full(n_stages + 1, grid.lo)
+    lines_hi = np.full(n_stages + 1, grid.hi)
+    if not use_lines:
+        return lines_lo, lines_hi
+    empty = K.boundary_lines(
+        problem.transition.kind,
+        drive,
+        reason,
+        dt_over_q,
+        *common,
+        window[0],
+        window[1],
+        int(line_samples),
+        lines_lo,
+        lines_hi,
+    )
+    if empty >= 0:
+        raise InfeasibleDesign(
+            f"stage {empty}: {K.ENGINE_REASONS[K.REASON_FINAL_WINDOW]} from any state "
+            f"of the grid (final window [{window[0]}, {window[1]}])",
+            hint="move the final window",
+        )
+    return lines_lo, lines_hi
+
+
+def _stage_grids(
+    grid: StateGrid,
+    n_stages: int,
+    span_lines: bool,
+    grid_mode: str,
+    lines: tuple[np.ndarray, np.ndarray],
+    reach: tuple[np.ndarray, np.ndarray],
+    forward_margin_cells: int | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(first grid state, grid step) of every stage, and the (first, last) grid index each
+    stage computes: the grid spans the lines (``span_lines``), or stays uniform and is bounded
+    by the lines and, with ``forward_margin_cells``, by the forward reach plus that margin."""
+    lines_lo, lines_hi = lines
+    h = grid.step
+    if span_lines:
+        gx0 = lines_lo.copy()
+        gh = (lines_hi - lines_lo) / (grid.n - 1)
+    elif grid_mode in ("fixed", "lines"):
+        gx0 = np.full(n_stages + 1, grid.lo)
+        gh = np.full(n_stages + 1, h)
+    else:
+        raise ValueError(f"grid_mode must be 'lines' or 'fixed', not {grid_mode!r}")
+    lo_b, hi_b = lines_lo[:-1].copy(), lines_hi[:-1].copy()
+    if forward_margin_cells is not None:
+        lo_b = np.maximum(lo_b, reach[0][:-1] - forward_margin_cells * h)
+        hi_b = np.minimum(hi_b, reach[1][:-1] + forward_margin_cells * h)
+    # one grid point beyond each bound so the lookup between a line and the grid has its nodes
+    if span_lines:
+        i_first = np.zeros(n_stages, dtype=np.int64)
+        i_last = np.full(n_stages, grid.n - 1, dtype=np.int64)
+    else:
+        i_first = np.clip(np.floor((lo_b - grid.lo) / h + K.TOL_STEPS) - 1, 0, grid.n - 1)
+        i_last = np.clip(np.ceil((hi_b - grid.lo) / h - K.TOL_STEPS) + 1, 0, grid.n - 1)
+        i_first, i_last = i_first.astype(np.int64), i_last.astype(np.int64)
+    return gx0, gh, i_first, i_last
 
 
 def diagnostics(res: DPResult) -> dict:
