@@ -11,6 +11,7 @@ import math
 import os
 import re
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -276,8 +277,54 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
     p = Path(path)
     text = _read_text(p)
     lines = text.splitlines()
+    comments, header_idx = _comments_and_header(lines, p)
+    header_line = lines[header_idx]
+    delim = next((d for d in (",", ";", "\t") if d in header_line), ",")
+    header = [h.strip().strip('"').strip() for h in header_line.split(delim)]
+    quoted = '"' in text  # spreadsheet exports may quote every field; numbers hold no delimiter
+    cols = _classify_header(header)
+    _check_columns(cols, header_line, p)
+    table = _read_rows(lines, header_idx, delim, quoted, header, cols, p)
+
+    t, v = _time_and_speed(table, cols)
+    meta: dict = dict(comments)
+    alt = None
+    if "altitude" in cols.used:
+        alt = table.floats("altitude") * cols.factor("altitude")
+        meta["altitude_m"] = alt
+    g = _grade(table, cols, t, v, alt)
+    marks = {
+        mark: (table.marks(mark) if mark in cols.used else np.zeros(table.n_rows, dtype=bool))
+        for mark in ("stop", "charging")
+    }
+    gear = _gear(table, cols) if "gear" in cols.used else None
+
+    if t[0] != 0.0:
+        meta["time_offset_s"] = float(t[0])
+        t = t - t[0]
+    meta.update(
+        file=str(p),
+        layout=_layout(header),
+        columns={q: header[c.index] for q, c in cols.used.items()},
+    )
+    if cols.ignored:
+        meta["ignored_columns"] = cols.ignored
+    return Cycle(
+        name=name or comments.get("name") or p.stem,
+        time_s=t,
+        speed_mps=v,
+        grade=g,
+        stop=marks["stop"],
+        charging=marks["charging"],
+        gear=gear,
+        source=comments.get("source", str(p)),
+        meta=meta,
+    )
+
+
+def _comments_and_header(lines: list[str], p: Path) -> tuple[dict[str, str], int]:
+    """(the ``# key: value`` comments above the header, the header's line index)."""
     comments: dict[str, str] = {}
-    header_idx = None
     for i, line in enumerate(lines):
         s = line.strip()
         if not s:
@@ -287,40 +334,64 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
             if m:
                 comments[m.group(1).strip().lower()] = m.group(2).strip()
             continue
-        header_idx = i
-        break
-    if header_idx is None:
-        raise _err(
-            "file has no header line (only comments)",
-            p,
-            hint="add a header such as time_s,speed_kmh,grade",
-        )
-    header_line = lines[header_idx]
-    delim = next((d for d in (",", ";", "\t") if d in header_line), ",")
-    header = [h.strip().strip('"').strip() for h in header_line.split(delim)]
-    quoted = '"' in text  # spreadsheet exports may quote every field; numbers hold no delimiter
+        return comments, i
+    raise _err(
+        "file has no header line (only comments)",
+        p,
+        hint="add a header such as time_s,speed_kmh,grade",
+    )
 
-    # Which column is which.
-    used: dict[str, tuple[int, object]] = {}
-    extra_speed: list[tuple[int, float]] = []
-    ignored: list[str] = []
-    unknown_unit: dict[str, tuple[str, object]] = {}
+
+@dataclass(frozen=True)
+class _Column:
+    """A header column a quantity is read from."""
+
+    index: int
+    unit: object  # the factor to SI (time, speed, altitude), the grade's kind, None (marks)
+
+
+@dataclass
+class _Columns:
+    """What the header's columns are."""
+
+    used: dict[str, _Column] = field(default_factory=dict)  # by quantity, the first column
+    extra_speed: list[tuple[int, float]] = field(default_factory=list)  # (index, factor)
+    ignored: list[str] = field(default_factory=list)  # names of the columns not read
+    unknown_unit: dict[str, tuple[str, object]] = field(default_factory=dict)  # (name, unit)
+
+    def factor(self, qty: str) -> float:
+        """The factor from the file's unit of ``qty`` to SI."""
+        unit = self.used[qty].unit
+        assert isinstance(unit, (int, float)), unit  # classify_column gives their factors
+        return float(unit)
+
+
+def _classify_header(header: list[str]) -> _Columns:
+    cols = _Columns()
     for j, h in enumerate(header):
         c = classify_column(h)
         if c is None:
             if h:
-                ignored.append(h)
+                cols.ignored.append(h)
             continue
         qty, unit = c
         if qty.endswith("?"):
-            unknown_unit.setdefault(qty[:-1], (h, unit))
+            cols.unknown_unit.setdefault(qty[:-1], (h, unit))
             continue
-        if qty in used:
+        if qty in cols.used:
             if qty == "speed":
-                extra_speed.append((j, float(unit)))  # type: ignore[arg-type]
-            ignored.append(h)
+                assert isinstance(unit, (int, float)), unit  # speed units are factors
+                cols.extra_speed.append((j, float(unit)))
+            cols.ignored.append(h)
             continue
-        used[qty] = (j, unit)
+        cols.used[qty] = _Column(j, unit)
+    return cols
+
+
+def _check_columns(cols: _Columns, header_line: str, p: Path) -> None:
+    """ConfigError unless the header has a time and a speed column, and every recognised
+    grade or altitude column a unit we know."""
+    used, unknown_unit = cols.used, cols.unknown_unit
     if "time" not in used:
         if "time" in unknown_unit:
             h, u = unknown_unit["time"]
@@ -365,10 +436,49 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
                 hint=f"use {hints[qty]}",
             )
 
-    # Rows.
+
+@dataclass(frozen=True)
+class _Table:
+    """The raw text of the columns read, by column index, and each row's line number."""
+
+    path: Path
+    header: list[str]
+    cols: _Columns
+    raw: dict[int, list[str]]
+    line_no: list[int]
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.line_no)
+
+    def column(self, j: int) -> np.ndarray:
+        return _parse_float_column(self.raw[j], self.header[j], self.line_no, self.path)
+
+    def floats(self, qty: str) -> np.ndarray:
+        return self.column(self.cols.used[qty].index)
+
+    def marks(self, qty: str) -> np.ndarray:
+        j = self.cols.used[qty].index
+        return _parse_mark_column(self.raw[j], self.header[j], self.line_no, self.path)
+
+    def where(self, qty: str) -> str:
+        """``column <name>`` of ``qty`` for an error's path."""
+        return f"column {_col(self.header[self.cols.used[qty].index])}"
+
+
+def _read_rows(
+    lines: list[str],
+    header_idx: int,
+    delim: str,
+    quoted: bool,
+    header: list[str],
+    cols: _Columns,
+    p: Path,
+) -> _Table:
+    """The data rows after the header (blank and comment lines skipped): at least 2."""
     ncol = len(header)
-    want = sorted({j for j, _ in used.values()} | {j for j, _ in extra_speed})
-    cols: dict[int, list[str]] = {j: [] for j in want}
+    want = sorted({c.index for c in cols.used.values()} | {j for j, _ in cols.extra_speed})
+    raw: dict[int, list[str]] = {j: [] for j in want}
     line_no: list[int] = []
     for i in range(header_idx + 1, len(lines)):
         line = lines[i]
@@ -392,125 +502,104 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
                     hint="every row needs one value per header column",
                 )
         for j in want:
-            cols[j].append(fields[j])
+            raw[j].append(fields[j])
         line_no.append(i + 1)
     n = len(line_no)
     if n == 0:
         raise _err("no data rows after the header", p, hint="a cycle needs >= 2 samples")
     if n == 1:
         raise _err("a cycle needs at least 2 samples, file has 1", p, f"line {line_no[0]}")
+    return _Table(p, header, cols, raw, line_no)
 
-    def floats(qty: str) -> np.ndarray:
-        j, _ = used[qty]
-        return _parse_float_column(cols[j], header[j], line_no, p)
 
-    t = floats("time") * float(used["time"][1])  # type: ignore[arg-type]
+def _time_and_speed(table: _Table, cols: _Columns) -> tuple[np.ndarray, np.ndarray]:
+    """(time [s], strictly increasing; speed [m/s], >= 0, agreeing with any second speed
+    column)."""
+    p, line_no = table.path, table.line_no
+    t = table.floats("time") * cols.factor("time")
     dt = np.diff(t)
     if np.any(dt <= 0):
         k = int(np.argmax(dt <= 0))
         raise _err(
             f"time does not increase ({t[k]:g} s then {t[k + 1]:g} s)",
             p,
-            f"line {line_no[k + 1]}, column {_col(header[used['time'][0]])}",
+            f"line {line_no[k + 1]}, {table.where('time')}",
             hint="time must be strictly increasing; remove duplicated rows",
         )
-    v = floats("speed") * float(used["speed"][1])  # type: ignore[arg-type]
+    v = table.floats("speed") * cols.factor("speed")
     if np.any(v < 0):
         k = int(np.argmax(v < 0))
         raise _err(
             f"negative speed {v[k]:g} m/s",
             p,
-            f"line {line_no[k]}, column {_col(header[used['speed'][0]])}",
+            f"line {line_no[k]}, {table.where('speed')}",
             hint="speeds must be >= 0 (a cycle has no reversing)",
         )
-    for j, f in extra_speed:
-        v2 = _parse_float_column(cols[j], header[j], line_no, p) * f
+    speed_col = _col(table.header[cols.used["speed"].index])
+    for j, f in cols.extra_speed:
+        v2 = table.column(j) * f
         if np.max(np.abs(v2 - v)) > 0.01:  # 0.01 m/s covers rounding of a second unit column
             k = int(np.argmax(np.abs(v2 - v)))
             raise _err(
-                f"two speed columns disagree ({_col(header[used['speed'][0]])} vs {_col(header[j])})",
+                f"two speed columns disagree ({speed_col} vs {_col(table.header[j])})",
                 p,
                 f"line {line_no[k]}",
                 hint="keep one speed column",
             )
+    return t, v
 
-    meta: dict = dict(comments)
-    alt = None
-    if "altitude" in used:
-        alt = floats("altitude") * float(used["altitude"][1])  # type: ignore[arg-type]
-        meta["altitude_m"] = alt
-    if "grade" in used:
-        g = floats("grade")
-        kind = used["grade"][1]
+
+def _grade(
+    table: _Table, cols: _Columns, t: np.ndarray, v: np.ndarray, alt: np.ndarray | None
+) -> np.ndarray:
+    """Grade [m/m]: from a grade column in its unit, else from the altitude, else 0."""
+    if "grade" in cols.used:
+        g = table.floats("grade")
+        kind = cols.used["grade"].unit
         if kind == "percent":
             g = g / 100.0
         elif kind == "deg":
             g = np.tan(np.deg2rad(g))
         elif kind == "rad":
             g = np.tan(g)
-    elif alt is not None:
+        return g
+    if alt is not None:
         try:
-            g = grade_from_altitude(cumulative_distance(t, v), alt)
+            return grade_from_altitude(cumulative_distance(t, v), alt)
         except ValueError as exc:
             raise _err(
                 str(exc),
-                p,
-                f"column {_col(header[used['altitude'][0]])}",
+                table.path,
+                table.where("altitude"),
                 hint="smooth the altitude, or give a grade column",
             ) from None
-    else:
-        g = np.zeros_like(t)
+    return np.zeros_like(t)
 
-    marks: dict[str, np.ndarray] = {}
-    for mark in ("stop", "charging"):
-        if mark in used:
-            j, _ = used[mark]
-            marks[mark] = _parse_mark_column(cols[j], header[j], line_no, p)
-        else:
-            marks[mark] = np.zeros(n, dtype=bool)
-    gear = None
-    if "gear" in used:
-        j, _ = used["gear"]
-        gf = _parse_float_column(cols[j], header[j], line_no, p)
-        if np.any(gf < 0) or np.any(gf != np.round(gf)):
-            k = int(np.argmax((gf < 0) | (gf != np.round(gf))))
-            raise _err(
-                f"gear must be a whole number >= 0, got {_excerpt(cols[j][k])}",
-                p,
-                f"line {line_no[k]}, column {_col(header[j])}",
-            )
-        gear = gf.astype(int)
 
-    if t[0] != 0.0:
-        meta["time_offset_s"] = float(t[0])
-        t = t - t[0]
+def _gear(table: _Table, cols: _Columns) -> np.ndarray:
+    """The gear column as whole numbers >= 0."""
+    j = cols.used["gear"].index
+    gf = table.column(j)
+    if np.any(gf < 0) or np.any(gf != np.round(gf)):
+        k = int(np.argmax((gf < 0) | (gf != np.round(gf))))
+        raise _err(
+            f"gear must be a whole number >= 0, got {_excerpt(table.raw[j][k])}",
+            table.path,
+            f"line {table.line_no[k]}, column {_col(table.header[j])}",
+        )
+    return gf.astype(int)
+
+
+def _layout(header: list[str]) -> str:
+    """Which known layout the header is: fastsim2, fastsim3, hevstudy or generic."""
     norm_header = {_normalise(h) for h in header}
     if "cycsecs" in norm_header:
-        layout = "fastsim2"
-    elif "time_seconds" in norm_header:
-        layout = "fastsim3"
-    elif "time_s" in norm_header and ({"speed_kmh", "speed_mps"} & norm_header):
-        layout = "hevstudy"
-    else:
-        layout = "generic"
-    meta.update(
-        file=str(p),
-        layout=layout,
-        columns={q: header[j] for q, (j, _) in used.items()},
-    )
-    if ignored:
-        meta["ignored_columns"] = ignored
-    return Cycle(
-        name=name or comments.get("name") or p.stem,
-        time_s=t,
-        speed_mps=v,
-        grade=g,
-        stop=marks["stop"],
-        charging=marks["charging"],
-        gear=gear,
-        source=comments.get("source", str(p)),
-        meta=meta,
-    )
+        return "fastsim2"
+    if "time_seconds" in norm_header:
+        return "fastsim3"
+    if "time_s" in norm_header and ({"speed_kmh", "speed_mps"} & norm_header):
+        return "hevstudy"
+    return "generic"
 
 
 def _fmt(x: float) -> str:
