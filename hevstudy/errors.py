@@ -43,9 +43,19 @@ class ConfigError(HevstudyError):
 
 
 class InfeasibleDesign(HevstudyError):
-    """The design cannot meet a requirement (a motor too small, an empty SOC window, ...)."""
+    """The design cannot meet a requirement (a motor too small, an empty SOC window, ...).
+
+    ``shortfall_kw`` is the power the design lacks [kW] when a pre-check measured it (the
+    convex threshold search ranks infeasible schedules by it), else None.
+    """
 
     exit_code = 3
+
+    def __init__(
+        self, message: str, *, hint: str | None = None, shortfall_kw: float | None = None
+    ) -> None:
+        super().__init__(message, hint=hint)
+        self.shortfall_kw = shortfall_kw
 
 
 class SolverFailure(HevstudyError):

@@ -22,9 +22,7 @@ QUADRANT_ASYMMETRY_WARN = 0.02
 
 def _infeasible(message: str, hint: str, shortfall_kw: float) -> InfeasibleDesign:
     """An ``InfeasibleDesign`` that carries its power shortfall [kW] (ranks threshold tries)."""
-    exc = InfeasibleDesign(message, hint=hint)
-    exc.shortfall_kw = float(shortfall_kw)  # type: ignore[attr-defined]
-    return exc
+    return InfeasibleDesign(message, hint=hint, shortfall_kw=float(shortfall_kw))
 
 
 def _spread(x: np.ndarray) -> list[float] | None:

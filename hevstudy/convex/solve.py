@@ -470,9 +470,9 @@ def _infeasible_error(problem: Problem, tries: list[_Try]) -> InfeasibleDesign:
         if t.same_as is not None or t.status != "infeasible":
             continue
         if t.error is not None:  # a pre-check: its message names the requirement
-            ranked.append(
-                ((1, getattr(t.error, "shortfall_kw", np.inf), 0.0), t, t.message, t.error.hint)
-            )
+            shortfall = getattr(t.error, "shortfall_kw", None)  # InfeasibleDesign's, if measured
+            short_kw = np.inf if shortfall is None else shortfall
+            ranked.append(((1, short_kw, 0.0), t, t.message, t.error.hint))
             continue
         diag = _diagnose(problem, t.on)
         if diag is None:
