@@ -248,3 +248,22 @@ def test_single_thread_gives_the_same_answer():
     b = solve(problem, (0.5, 0.6), threads=1)
     assert a.total_cost == b.total_cost
     np.testing.assert_array_equal(a.u_index, b.u_index)
+
+
+def test_threads_are_set_for_the_solve_and_restored_after_it():
+    import numba
+
+    from hevstudy.dp.engine import numba_threads
+
+    drive = np.tile(STEPS, (5, 1))
+    problem = additive_problem(drive**2 + 0.01 * drive, drive, x0=0.4)
+    before = numba.get_num_threads()
+    assert solve(problem, (0.5, 0.6), threads=1).threads == 1
+    assert numba.get_num_threads() == before
+    # restored when the block raises too; None leaves numba's setting alone
+    with pytest.raises(InfeasibleDesign), numba_threads(1):
+        assert numba.get_num_threads() == 1
+        solve(problem, (5.0, 6.0), threads=None)  # a final window outside the state grid
+    assert numba.get_num_threads() == before
+    with numba_threads(None):
+        assert numba.get_num_threads() == before
