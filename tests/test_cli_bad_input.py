@@ -51,28 +51,69 @@ CASES = [
     ("unknown key", edited(colour="red"), ["colour", "unknown field"]),
     ("unknown nested key", edited(vehicle__mass_kgs=1), ["vehicle.mass_kgs", "unknown field"]),
     ("wrong type", edited(vehicle__mass_kg="heavy"), ["vehicle.mass_kg", "number"]),
-    ("negative mass", edited(vehicle__mass_kg=-1500), ["vehicle.mass_kg", "expected a value in (0, 100000] kg"]),
+    (
+        "negative mass",
+        edited(vehicle__mass_kg=-1500),
+        ["vehicle.mass_kg", "expected a value in (0, 100000] kg"],
+    ),
     ("missing field", edited(topology=None), ["topology", "required"]),
     ("bad topology", edited(topology="diagonal"), ["topology", "series"]),
     ("list where mapping", edited(vehicle=[1, 2]), ["vehicle", "dictionary"]),
-    ("unknown component type", edited(components__motor={"type": "warp_drive"}), ["components.motor", "type"]),
-    ("soc window outside [0,1]", edited(components__battery__soc_max=1.4), ["components.battery", "outside [0, 1]"]),
+    (
+        "unknown component type",
+        edited(components__motor={"type": "warp_drive"}),
+        ["components.motor", "type"],
+    ),
+    (
+        "soc window outside [0,1]",
+        edited(components__battery__soc_max=1.4),
+        ["components.battery", "outside [0, 1]"],
+    ),
     ("soc window empty", edited(components__battery__soc_min=0.8), ["soc_min", "below soc_max"]),
-    ("negative cells", edited(components__battery__cells_series=-3), ["components.battery.cells_series"]),
-    ("concave loss", edited(components__motor__loss={"kind": "quadratic", "c0_kw": [0], "c1": [0], "c2_per_kw": [-1]}),
-     ["components.motor.loss", "convex"]),
+    (
+        "negative cells",
+        edited(components__battery__cells_series=-3),
+        ["components.battery.cells_series"],
+    ),
+    (
+        "concave loss",
+        edited(
+            components__motor__loss={
+                "kind": "quadratic",
+                "c0_kw": [0],
+                "c1": [0],
+                "c2_per_kw": [-1],
+            }
+        ),
+        ["components.motor.loss", "convex"],
+    ),
     ("missing egu for series", edited(components__egu=None), ["components", "egu"]),
     ("unknown cycle", edited(cycle={"name": "moon_cycle"}), ["cycle", "moon_cycle"]),
-    ("two cycle sources", edited(cycle={"name": "nedc", "file": "x.csv"}), ["cycle", "exactly one"]),
+    (
+        "two cycle sources",
+        edited(cycle={"name": "nedc", "file": "x.csv"}),
+        ["cycle", "exactly one"],
+    ),
     ("missing cycle file", edited(cycle={"file": "nowhere.csv"}), ["cycle.file", "not found"]),
-    ("charger at a stop the route lacks", edited(
-        cycle={"bus_line": {"stop_positions_m": [0, 400, 900], "cruise_speed_kmh": 40}},
-        charging={"mode": "stops", "stops": [5], "duration_s": 10},
-        components__charger={"type": "charger", "power_kw": 200, "efficiency": 0.92}),
-     ["charging.stops", "stop 5", "0..2"]),
-    ("charging without a charger", edited(charging={"mode": "parking"}), ["charging.charger", "charger"]),
-    ("final soc outside battery window", edited(solver={"final_soc_min": 0.1, "final_soc_max": 0.5}),
-     ["solver.final_soc_min", "SOC window"]),
+    (
+        "charger at a stop the route lacks",
+        edited(
+            cycle={"bus_line": {"stop_positions_m": [0, 400, 900], "cruise_speed_kmh": 40}},
+            charging={"mode": "stops", "stops": [5], "duration_s": 10},
+            components__charger={"type": "charger", "power_kw": 200, "efficiency": 0.92},
+        ),
+        ["charging.stops", "stop 5", "0..2"],
+    ),
+    (
+        "charging without a charger",
+        edited(charging={"mode": "parking"}),
+        ["charging.charger", "charger"],
+    ),
+    (
+        "final soc outside battery window",
+        edited(solver={"final_soc_min": 0.1, "final_soc_max": 0.5}),
+        ["solver.final_soc_min", "SOC window"],
+    ),
 ]
 
 
@@ -90,51 +131,53 @@ def test_bad_study_file(cli, tmp_path, case):
 
 
 def test_missing_file(cli, tmp_path):
-    code, out, err = cli("validate", tmp_path / "nope.yaml")
+    code, _out, err = cli("validate", tmp_path / "nope.yaml")
     assert code == 2 and "file not found" in err and "Traceback" not in err
 
 
 def test_directory(cli, tmp_path):
-    code, out, err = cli("validate", tmp_path)
+    code, _out, err = cli("validate", tmp_path)
     assert code == 2 and "is a directory" in err
 
 
 def test_bad_override(cli):
-    code, out, err = cli("validate", DATA / "series_min.yaml", "--set", "vehicle.mass_kg=-5")
+    code, _out, err = cli("validate", DATA / "series_min.yaml", "--set", "vehicle.mass_kg=-5")
     assert code == 2 and "vehicle.mass_kg" in err and "(0, 100000] kg" in err
-    code, out, err = cli("validate", DATA / "series_min.yaml", "--set", "novalue")
+    code, _out, err = cli("validate", DATA / "series_min.yaml", "--set", "novalue")
     assert code == 2 and "PATH=VALUE" in err
-    code, out, err = cli("validate", DATA / "series_min.yaml", "--set", "solver.sop_points=61")
+    code, _out, err = cli("validate", DATA / "series_min.yaml", "--set", "solver.sop_points=61")
     assert code == 2 and "solver.sop_points" in err and "unknown field" in err
 
 
 def test_good_override_is_validated_like_the_file(cli):
-    code, out, err = cli("validate", DATA / "series_min.yaml", "--set", "vehicle.mass_kg=1600", "--json")
+    code, out, err = cli(
+        "validate", DATA / "series_min.yaml", "--set", "vehicle.mass_kg=1600", "--json"
+    )
     assert code == 0, err
     assert '"valid": true' in out
 
 
 def test_bad_cycle_file_in_cycles_show(cli, tmp_path):
     f = write(tmp_path, "c.csv", "time_s,speed_kmh\n0,0\n1,-5\n2,3\n")
-    code, out, err = cli("cycles", "show", f)
+    code, _out, err = cli("cycles", "show", f)
     assert code == 2 and "negative" in err.lower() and "Traceback" not in err
     f = write(tmp_path, "d.csv", "time_s,speed_kmh\n0,0\n1,5\n1,3\n")
-    code, out, err = cli("cycles", "show", f)
+    code, _out, err = cli("cycles", "show", f)
     assert code == 2 and "increas" in err.lower()
     f = write(tmp_path, "e.csv", "time_s,speed_kmh\n")
-    code, out, err = cli("cycles", "show", f)
+    code, _out, err = cli("cycles", "show", f)
     assert code == 2
 
 
 def test_unknown_cycle_name(cli):
-    code, out, err = cli("cycles", "show", "no_such_cycle")
+    code, _out, err = cli("cycles", "show", "no_such_cycle")
     assert code == 2 and "no_such_cycle" in err
 
 
 def test_usage_errors_exit_2(cli):
-    code, out, err = cli("run")
+    code, _out, err = cli("run")
     assert code == 2 and "Missing argument" in err
-    code, out, err = cli("run", DATA / "series_min.yaml", "--bogus")
+    code, _out, err = cli("run", DATA / "series_min.yaml", "--bogus")
     assert code == 2 and "No such option" in err
-    code, out, err = cli("report", DATA)  # a folder without results
+    code, _out, err = cli("report", DATA)  # a folder without results
     assert code == 2 and "results" in err

@@ -26,12 +26,19 @@ def additive_problem(cost, drive, x0, grid=StateGrid(0.0, 1.0, 11), reason=None,
     drive = np.asarray(drive, float)
     if cost.ndim == 2:
         cost, drive = cost[:, None, :], drive[:, None, :]
-    n, n_m, n_u = cost.shape
+    n, _n_m, n_u = cost.shape
     reason = np.zeros(cost.shape, np.int8) if reason is None else reason
-    tables = StageTables(drive=drive, cost=cost, reason=reason, dt_s=np.ones(n),
-                         u=np.arange(n_u, dtype=float), reason_names={8: "pump overheated"})
-    return TabulatedProblem(grid=grid, tables=tables, transition=AdditiveTransition(), x0=x0,
-                            modes=modes or Modes())
+    tables = StageTables(
+        drive=drive,
+        cost=cost,
+        reason=reason,
+        dt_s=np.ones(n),
+        u=np.arange(n_u, dtype=float),
+        reason_names={8: "pump overheated"},
+    )
+    return TabulatedProblem(
+        grid=grid, tables=tables, transition=AdditiveTransition(), x0=x0, modes=modes or Modes()
+    )
 
 
 def brute_force(problem: TabulatedProblem, window, terminal=None):
@@ -100,8 +107,9 @@ def test_modes_with_switching_costs_match_brute_force():
     n = 4
     drive = np.tile(STEPS, (n, 2, 1))
     cost = np.stack([drive[:, 0] ** 2 + 0.1 * drive[:, 0], 0.5 * drive[:, 1] ** 2], axis=1)
-    modes = Modes(("a", "b"), np.array([[True, True], [False, True]]),
-                  np.array([[0.0, 0.05], [0.0, 0.0]]))
+    modes = Modes(
+        ("a", "b"), np.array([[True, True], [False, True]]), np.array([[0.0, 0.05], [0.0, 0.0]])
+    )
     problem = additive_problem(cost, drive, x0=0.2, modes=modes)
     ref = brute_force(problem, (0.5, 0.6))
     res = solve(problem, (0.5, 0.6), method="line", grid_mode="fixed")
@@ -152,12 +160,21 @@ def battery_problem(p_w, i_max_dis=np.inf):
     """One-cell toy battery: Voc 10 V, R 1 ohm, 100 As; P per stage and control [W]."""
     p_w = np.asarray(p_w, float)[:, None, :]
     n, _, n_u = p_w.shape
-    tables = StageTables(drive=p_w, cost=np.zeros_like(p_w) + np.arange(n_u) * 0.0,
-                         reason=np.zeros(p_w.shape, np.int8), dt_s=np.ones(n), u=np.arange(n_u,
-                         dtype=float))
-    tr = BatteryTransition(soc=np.array([0.0, 1.0]), voc_V=np.array([10.0, 10.0]),
-                           r_dis_ohm=np.array([1.0, 1.0]), r_chg_ohm=np.array([1.0, 1.0]),
-                           capacity_As=100.0, i_max_dis_A=i_max_dis)
+    tables = StageTables(
+        drive=p_w,
+        cost=np.zeros_like(p_w) + np.arange(n_u) * 0.0,
+        reason=np.zeros(p_w.shape, np.int8),
+        dt_s=np.ones(n),
+        u=np.arange(n_u, dtype=float),
+    )
+    tr = BatteryTransition(
+        soc=np.array([0.0, 1.0]),
+        voc_V=np.array([10.0, 10.0]),
+        r_dis_ohm=np.array([1.0, 1.0]),
+        r_chg_ohm=np.array([1.0, 1.0]),
+        capacity_As=100.0,
+        i_max_dis_A=i_max_dis,
+    )
     return TabulatedProblem(grid=StateGrid(0.0, 1.0, 21), tables=tables, transition=tr, x0=0.5)
 
 
@@ -211,8 +228,7 @@ def test_callback_path_with_state_dependent_cost():
         cost = d[None, None, :] ** 2 + (x[:, None, None] - 0.5) ** 2 + 0 * xn
         return xn, cost, np.zeros(xn.shape, np.int8)
 
-    problem = CallbackProblem(grid=StateGrid(0.0, 1.0, 11), n_stages=n, model=model, x0=0.2,
-                              u=d)
+    problem = CallbackProblem(grid=StateGrid(0.0, 1.0, 11), n_stages=n, model=model, x0=0.2, u=d)
     best = np.inf  # enumeration
     for seq in itertools.product(d, repeat=n):
         x, c = 0.2, 0.0
@@ -232,3 +248,22 @@ def test_single_thread_gives_the_same_answer():
     b = solve(problem, (0.5, 0.6), threads=1)
     assert a.total_cost == b.total_cost
     np.testing.assert_array_equal(a.u_index, b.u_index)
+
+
+def test_threads_are_set_for_the_solve_and_restored_after_it():
+    import numba
+
+    from hevstudy.dp.engine import numba_threads
+
+    drive = np.tile(STEPS, (5, 1))
+    problem = additive_problem(drive**2 + 0.01 * drive, drive, x0=0.4)
+    before = numba.get_num_threads()
+    assert solve(problem, (0.5, 0.6), threads=1).threads == 1
+    assert numba.get_num_threads() == before
+    # restored when the block raises too; None leaves numba's setting alone
+    with pytest.raises(InfeasibleDesign), numba_threads(1):
+        assert numba.get_num_threads() == 1
+        solve(problem, (5.0, 6.0), threads=None)  # a final window outside the state grid
+    assert numba.get_num_threads() == before
+    with numba_threads(None):
+        assert numba.get_num_threads() == before

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -14,6 +16,7 @@ from hevstudy.physics.buffers import (
     dissipation_w,
 )
 from hevstudy.physics.losses import quadratic_loss
+from hevstudy.powertrain.problem import Buffer
 
 
 def _val(x: Any) -> Any:
@@ -28,7 +31,11 @@ def _rel(gap: np.ndarray, scale: float) -> float:
 
 
 def simulate_buffer(
-    b, scale: float, p_net_kw: np.ndarray, e0_kwh: float, dt_s: np.ndarray,
+    b,
+    scale: float,
+    p_net_kw: np.ndarray,
+    e0_kwh: float,
+    dt_s: np.ndarray,
     theta: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integrate a buffer exactly (eq. 11, 18) given its net terminal power from storage.
@@ -69,16 +76,124 @@ def simulate_buffer(
 MIDPOINT_ITERATIONS = 8
 
 
-def postprocess(m: Model) -> dict[str, Any]:
+@dataclass(frozen=True)
+class BufferTrace:
+    """One buffer of a solved model: energy and SOC at the n + 1 samples, powers on the n
+    intervals."""
+
+    E_kwh: np.ndarray  # stored energy [kWh]
+    soc: np.ndarray  # state of charge [-]
+    P_s_kw: np.ndarray  # internal power, positive discharging [kW]
+    P_grid_kw: np.ndarray  # grid power into this buffer's port [kW]
+    window_kwh: float  # usable energy at the solved size [kWh]
+    final_soc: float
+    initial_soc: float
+    soc_min_used: float
+    soc_max_used: float
+
+
+@dataclass(frozen=True)
+class Costs:
+    """Costs of a solved model [EUR/100 km]."""
+
+    operational: float  # fuel + electricity
+    component: float  # sizes, annualised
+    total: float
+    fuel: float
+    electricity: float
+
+
+@dataclass(frozen=True)
+class EnergyBalance:
+    """Energy-balance errors of the exact re-simulation against the solution [-]."""
+
+    buffer_state_rel_error: float  # buffer energy drift over its throughput (or window)
+    bus_rel_error: float  # bus supply minus exact motor demand over that demand
+    buffer_state_error_over_window: float  # buffer energy drift over its window
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Postprocessed:
     """Everything a ``Solution`` needs from a solved model (plain floats and arrays)."""
+
+    scales: dict[str, float]  # size scale of each component [-]
+    trajectories: dict[str, np.ndarray]  # per-interval signals [kW, -, kWh], keyed as Solution's
+    buffers: dict[str, BufferTrace]
+    slack: dict[str, float]  # relaxation slack of each loss, relative [-]
+    energy_balance: EnergyBalance
+    costs: Costs
+    component_costs: dict[str, float]  # per component [EUR/100 km]
+    mass_kg: float  # vehicle mass at the solved sizes [kg]
+    fuel_kwh: float  # fuel energy over the cycle [kWh]
+    plug_kwh: float  # energy from the plug over the cycle [kWh]
+    fuel_l_per_100km: float
+    electricity_kwh_per_100km: float
+    brake_energy_kwh: float  # friction-brake energy over the cycle [kWh]
+
+    @property
+    def max_relative_slack(self) -> float:
+        return max(self.slack.values()) if self.slack else 0.0
+
+    @property
+    def energy_balance_rel_error(self) -> float:
+        eb = self.energy_balance
+        return max(eb.buffer_state_rel_error, eb.bus_rel_error)
+
+
+def postprocess(m: Model) -> Postprocessed:
+    """Read a solved model back: exact losses and re-simulation at the solved powers, costs."""
+    p = m.problem
+    n = p.demand.n
+    scales = {k: _val(v) for k, v in m.expr["scales"].items()}
+    traj, motor_slack, P_in, P_Ge = _drivetrain(m, scales)
+    slack = {"motor": motor_slack}
+    fuel_kwh = _fuel_kwh(m, scales, P_Ge, traj)
+    supply_exact = P_Ge.copy()
+    if "charger-P_bus" in m.expr:
+        traj["P_grid_to_bus_kw"] = _val(m.expr["charger-P_bus"]) * np.ones(n)
+        supply_exact = supply_exact + traj["P_grid_to_bus_kw"]
+    buffers, supply_exact, buf_err, window_err = _buffer_traces(
+        m, scales, traj, slack, supply_exact
+    )
+    bus_err = _bus_rel_error(m, scales["motor"], P_in, supply_exact)
+    plug_kwh = 0.0
+    if "charger-P_plug" in m.expr:
+        plug = _val(m.expr["charger-P_plug"]) * np.ones(n)
+        traj["P_charger_plug_kw"] = plug
+        plug_kwh = float(m.dt_h @ plug)
+    costs, comp, fuel_l = _costs(m, fuel_kwh, plug_kwh)
+    return Postprocessed(
+        scales=scales,
+        trajectories=traj,
+        buffers=buffers,
+        slack=slack,
+        energy_balance=EnergyBalance(
+            buffer_state_rel_error=buf_err,
+            bus_rel_error=bus_err,
+            buffer_state_error_over_window=window_err,
+        ),
+        costs=costs,
+        component_costs=comp,
+        mass_kg=_val(m.expr["vehicle-mass_kg"]),
+        fuel_kwh=fuel_kwh,
+        plug_kwh=plug_kwh,
+        fuel_l_per_100km=fuel_l * m.per_100km,
+        electricity_kwh_per_100km=plug_kwh * m.per_100km,
+        brake_energy_kwh=float(m.dt_h @ traj["P_brake_kw"]),
+    )
+
+
+def _drivetrain(
+    m: Model, scales: dict[str, float]
+) -> tuple[dict[str, np.ndarray], float, np.ndarray, np.ndarray]:
+    """(trajectories of the wheel, final drive and motor [kW], the motor loss slack [-],
+    final-drive input [kW], engine-generator electric power [kW])."""
     p = m.problem
     d = p.demand
     n = d.n
-    dt_h = m.dt_h
-    per100 = m.per_100km
-    scales = {k: _val(v) for k, v in m.expr["scales"].items()}
-    out: dict[str, Any] = {"scales": scales}
-
     demand = _val(m.expr["vehicle-demand_kw"]) * np.ones(n)
     P_in = _val(m.expr["drive-P_in"]) * np.ones(n)
     P_Mm = _val(m.expr["motor-P_Mm"]) * np.ones(n)
@@ -91,12 +206,9 @@ def postprocess(m: Model) -> dict[str, Any]:
     L_T = P_in - P_T2
 
     # exact losses at the solved powers
-    mot = p.motor
     sM = scales["motor"]
     fM = motor_loss_exact_kw(m, P_Mm, sM)
-    slack: dict[str, float] = {}
-    slack["motor"] = _rel(L_M - fM, mot.rated_power_w / KW * sM)
-
+    motor_slack = _rel(L_M - fM, p.motor.rated_power_w / KW * sM)
     traj: dict[str, np.ndarray] = {
         "time_s": d.time_s.copy(),
         "speed_mps": d.speed_mps.copy(),
@@ -108,39 +220,66 @@ def postprocess(m: Model) -> dict[str, Any]:
         "P_motor_loss_kw": L_M,
         "P_motor_elec_kw": P_Me,
     }
+    return traj, motor_slack, P_in, P_Ge
+
+
+def _fuel_kwh(
+    m: Model, scales: dict[str, float], P_Ge: np.ndarray, traj: dict[str, np.ndarray]
+) -> float:
+    """Fuel energy over the cycle [kWh] at the exact engine loss; adds the engine's
+    trajectories to ``traj``."""
+    p = m.problem
+    n = p.demand.n
     eng = p.engine
     if eng is not None:
         sG = scales["engine"]
         on = m.engine_on
         fuel_kw = np.where(
-            on, P_Ge + quadratic_loss(P_Ge * KW, eng.loss_a0_w, eng.loss_a1, eng.loss_a2_per_w,
-                                      scale=sG) / KW, 0.0)
+            on,
+            P_Ge
+            + quadratic_loss(P_Ge * KW, eng.loss_a0_w, eng.loss_a1, eng.loss_a2_per_w, scale=sG)
+            / KW,
+            0.0,
+        )
         traj["engine_on"] = on.astype(float)
         traj["P_engine_elec_kw"] = P_Ge
         traj["P_fuel_kw"] = fuel_kw
-        fuel_kwh = float(dt_h @ fuel_kw)
-    elif p.combustion is not None:
+        return float(m.dt_h @ fuel_kw)
+    if p.combustion is not None:
         ce = p.combustion
         sE = scales["combustion"]
         on = m.engine_on
         P_Em = _val(m.expr["combustion-P_Em"]) * np.ones(n)
-        fuel_kw = np.where(on, (ce.fuel_c0_w * sE + ce.fuel_c1 * P_Em * KW
-                                + ce.fuel_c2_per_w * (P_Em * KW) ** 2 / sE) / KW, 0.0)
+        fuel_kw = np.where(
+            on,
+            (ce.fuel_c0_w * sE + ce.fuel_c1 * P_Em * KW + ce.fuel_c2_per_w * (P_Em * KW) ** 2 / sE)
+            / KW,
+            0.0,
+        )
         traj["engine_on"] = on.astype(float)
         traj["P_engine_mech_kw"] = P_Em
         traj["P_fuel_kw"] = fuel_kw
-        fuel_kwh = float(dt_h @ fuel_kw)
-    else:
-        fuel_kwh = 0.0
+        return float(m.dt_h @ fuel_kw)
+    return 0.0
 
-    supply_exact = P_Ge.copy()
-    if "charger-P_bus" in m.expr:
-        traj["P_grid_to_bus_kw"] = _val(m.expr["charger-P_bus"]) * np.ones(n)
-        supply_exact = supply_exact + traj["P_grid_to_bus_kw"]
-    buf_err = 0.0
+
+def _buffer_traces(
+    m: Model,
+    scales: dict[str, float],
+    traj: dict[str, np.ndarray],
+    slack: dict[str, float],
+    supply_exact: np.ndarray,
+) -> tuple[dict[str, BufferTrace], np.ndarray, float, float]:
+    """(each buffer's trace, the bus supply with the buffers' exact re-simulated terminal power
+    added [kW], the largest buffer drift over its throughput or window [-], over its window
+    [-]); adds the buffers' trajectories to ``traj`` and their loss slack to ``slack``."""
+    p = m.problem
+    d = p.demand
+    n = d.n
     theta = loss_energy_weight(p)
+    buf_err = 0.0
     window_err = 0.0
-    buffers_out = {}
+    buffers: dict[str, BufferTrace] = {}
     for b in p.buffers:
         nm = b.name
         sB = scales[nm]
@@ -148,8 +287,13 @@ def postprocess(m: Model) -> dict[str, Any]:
         Ps = _val(m.expr[f"{nm}-P_s"])
         L = _val(m.vars[f"{nm}-loss"])
         Pg = _val(m.expr[f"{nm}-P_grid"]) * np.ones(n)
-        kw = dict(scale=sB, n_cells=b.n_cells, u0_v=b.cell_u0_v,
-                  capacitance_f=b.cell_capacitance_f, resistance_ohm=b.cell_resistance_ohm)
+        kw = dict(
+            scale=sB,
+            n_cells=b.n_cells,
+            u0_v=b.cell_u0_v,
+            capacitance_f=b.cell_capacitance_f,
+            resistance_ohm=b.cell_resistance_ohm,
+        )
         E_at = E[:-1] if theta is None else E[:-1] + theta * np.diff(E)  # as the model
         fB = dissipation_w(Ps * KW, E_at * J_PER_KWH, **kw) / KW
         slack[nm] = _rel(L - fB, max(float(np.max(np.abs(Ps))), 1e-3))
@@ -165,39 +309,53 @@ def postprocess(m: Model) -> dict[str, Any]:
         E_sim_at = E_sim[:-1] if theta is None else E_sim[:-1] + theta * np.diff(E_sim)
         fB_sim = dissipation_w(Ps_sim * KW, E_sim_at * J_PER_KWH, **kw) / KW
         supply_exact = supply_exact + Ps_sim - fB_sim + Pg
-        cells = sB * b.n_cells
-        q = charge_from_cell_energy(E * J_PER_KWH / cells, b.cell_u0_v, b.cell_capacitance_f)
-        soc = q / b.cell_charge_max_c
+        soc = _soc_of_energy(b, sB * b.n_cells, E)
         traj[f"E_{nm}_kwh"] = E[:-1]
         traj[f"soc_{nm}"] = soc[:-1]
         traj[f"P_{nm}_internal_kw"] = Ps
         traj[f"P_{nm}_loss_kw"] = L
         traj[f"P_{nm}_grid_kw"] = Pg
         traj[f"P_{nm}_terminal_kw"] = Ps - L + Pg
-        buffers_out[nm] = {
-            "E_kwh": E, "soc": soc, "P_s_kw": Ps, "P_grid_kw": Pg,
-            "window_kwh": window, "final_soc": float(soc[-1]), "initial_soc": float(soc[0]),
-            "soc_min_used": float(np.min(soc)), "soc_max_used": float(np.max(soc)),
-        }
-    # exact motor electrical demand from the solved wheel power
+        buffers[nm] = BufferTrace(
+            E_kwh=E,
+            soc=soc,
+            P_s_kw=Ps,
+            P_grid_kw=Pg,
+            window_kwh=window,
+            final_soc=float(soc[-1]),
+            initial_soc=float(soc[0]),
+            soc_min_used=float(np.min(soc)),
+            soc_max_used=float(np.max(soc)),
+        )
+    return buffers, supply_exact, buf_err, window_err
+
+
+def _bus_rel_error(m: Model, sM: float, P_in: np.ndarray, supply_exact: np.ndarray) -> float:
+    """Energy mismatch on the electric bus [-]: the exact supply against the motor's exact
+    electrical demand from the solved wheel power (plus inertia and auxiliaries), over that
+    demand."""
+    p = m.problem
+    d = p.demand
+    mot = p.motor
     inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * sM
     P_Mm_exact = P_in.copy()
     if p.combustion is not None:
-        P_Mm_exact = P_Mm_exact - _val(m.expr["combustion-P_Em"]) * np.ones(n)
-    P_Me_exact = P_Mm_exact + motor_loss_exact_kw(m, P_Mm_exact, sM) \
-        + mot.kinetic_rate_rad2_s3 * inertia / KW + p.auxiliary_power_w / KW
-    bus_err = float(np.sum(d.dt_s * np.abs(supply_exact - P_Me_exact))) / max(
+        P_Mm_exact = P_Mm_exact - _val(m.expr["combustion-P_Em"]) * np.ones(d.n)
+    P_Me_exact = (
+        P_Mm_exact
+        + motor_loss_exact_kw(m, P_Mm_exact, sM)
+        + mot.kinetic_rate_rad2_s3 * inertia / KW
+        + p.auxiliary_power_w / KW
+    )
+    return float(np.sum(d.dt_s * np.abs(supply_exact - P_Me_exact))) / max(
         float(np.sum(d.dt_s * np.abs(P_Me_exact))), 1e-9
     )
-    out["energy_balance_rel_error"] = max(buf_err, bus_err)
-    out["energy_balance"] = {"buffer_state_rel_error": buf_err, "bus_rel_error": bus_err,
-                             "buffer_state_error_over_window": window_err}
 
-    plug_kwh = 0.0
-    if "charger-P_plug" in m.expr:
-        plug = _val(m.expr["charger-P_plug"]) * np.ones(n)
-        traj["P_charger_plug_kw"] = plug
-        plug_kwh = float(dt_h @ plug)
+
+def _costs(m: Model, fuel_kwh: float, plug_kwh: float) -> tuple[Costs, dict[str, float], float]:
+    """(costs [EUR/100 km], cost of each component [EUR/100 km], fuel over the cycle [L])."""
+    p = m.problem
+    per100 = m.per_100km
     eco = p.economy
     fuel_l = fuel_kwh * J_PER_KWH / eco.fuel_energy_j_per_l
     fuel_eur = fuel_l * eco.fuel_price_eur_per_l
@@ -209,20 +367,14 @@ def postprocess(m: Model) -> dict[str, Any]:
             comp[name] = _val(m.expr[key])
     op = (fuel_eur + elec_eur) * per100
     comp_total = float(sum(comp.values()))
-    out["costs"] = {"operational": op, "component": comp_total, "total": op + comp_total,
-                    "fuel": fuel_eur * per100, "electricity": elec_eur * per100}
-    out["component_costs"] = comp
-    out["fuel_l_per_100km"] = fuel_l * per100
-    out["electricity_kwh_per_100km"] = plug_kwh * per100
-    out["brake_energy_kwh"] = float(dt_h @ traj["P_brake_kw"])
-    out["slack"] = slack
-    out["max_relative_slack"] = max(slack.values()) if slack else 0.0
-    out["trajectories"] = traj
-    out["buffers"] = buffers_out
-    out["mass_kg"] = _val(m.expr["vehicle-mass_kg"])
-    out["fuel_kwh"] = fuel_kwh
-    out["plug_kwh"] = plug_kwh
-    return out
+    costs = Costs(
+        operational=op,
+        component=comp_total,
+        total=op + comp_total,
+        fuel=fuel_eur * per100,
+        electricity=elec_eur * per100,
+    )
+    return costs, comp, fuel_l
 
 
 #: A solved job is ``optimal`` only if the forward simulation of its powers agrees with the
@@ -249,8 +401,10 @@ def motor_loss_exact_kw(m: Model, p_mech_kw: np.ndarray, scale: float) -> np.nda
     the forward simulation follow the model's definition.
     """
     mot = m.problem.motor
-    full = quadratic_loss(p_mech_kw * KW, mot.loss_a0_w, mot.loss_a1, mot.loss_a2_per_w,
-                          scale=scale) / KW
+    full = (
+        quadratic_loss(p_mech_kw * KW, mot.loss_a0_w, mot.loss_a1, mot.loss_a2_per_w, scale=scale)
+        / KW
+    )
     act = np.zeros(m.problem.demand.n, bool)
     act[np.asarray(m.expr.get("motor-active", np.arange(m.problem.demand.n)), int)] = True
     rest = np.broadcast_to(mot.loss_a0_w / KW, full.shape) * scale
@@ -269,7 +423,13 @@ def _excess(value: np.ndarray, lo: Any, hi: Any, ref: Any) -> tuple[float, int]:
     return float(rel[k]), k
 
 
-def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
+def _soc_of_energy(b: Buffer, cells: float, e_kwh: np.ndarray) -> np.ndarray:
+    """State of charge [-] of buffer ``b`` (``cells`` cells at its scale) holding ``e_kwh`` [kWh]."""
+    q_c = charge_from_cell_energy(e_kwh * J_PER_KWH / cells, b.cell_u0_v, b.cell_capacitance_f)
+    return q_c / b.cell_charge_max_c
+
+
+def forward_simulation(m: Model, res: Postprocessed) -> dict[str, Any]:
     """Drive the cycle forward through the unrelaxed component models with the solved powers.
 
     From the cycle's wheel demand at the solved mass and the solution's decisions (final-drive
@@ -296,21 +456,27 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
     d = p.demand
     n = d.n
     t = d.time_s
-    sc = res["scales"]
+    sc = res.scales
     sM = sc["motor"]
     mot = p.motor
-    mass = float(res["mass_kg"])
+    mass = float(res.mass_kg)
     demand_kw = d.wheel_power_w(mass) / KW
     P_in = _val(m.expr["drive-P_in"]) * np.ones(n)
     eta = p.final_drive_efficiency
     wheel = np.where(P_in >= 0, eta * P_in, P_in / eta)
     # the wheel gets at least what the cycle asks (more is friction braking)
     wheel_short = np.maximum(demand_kw - wheel, 0.0)
-    P_Em = (_val(m.expr["combustion-P_Em"]) * np.ones(n)) if p.combustion is not None else np.zeros(n)
+    P_Em = (
+        (_val(m.expr["combustion-P_Em"]) * np.ones(n)) if p.combustion is not None else np.zeros(n)
+    )
     P_Mm = P_in - P_Em
     inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * sM
-    required = (P_Mm + motor_loss_exact_kw(m, P_Mm, sM) + mot.kinetic_rate_rad2_s3 * inertia / KW
-                + np.broadcast_to(np.asarray(p.auxiliary_power_w, float), (n,)) / KW)
+    required = (
+        P_Mm
+        + motor_loss_exact_kw(m, P_Mm, sM)
+        + mot.kinetic_rate_rad2_s3 * inertia / KW
+        + np.broadcast_to(np.asarray(p.auxiliary_power_w, float), (n,)) / KW
+    )
     P_Ge = _val(m.expr["engine-P_Ge"]) * np.ones(n) if p.engine is not None else np.zeros(n)
     supply = P_Ge.copy()
     grid_bus = np.zeros(n)
@@ -339,7 +505,7 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
         "power_balance_worst_t_s": float(t[kb]) if n else None,
     }
 
-    limits: list[tuple[float, str, int]] = []
+    limits: list[tuple[float, int, str]] = []  # (relative excess, interval, what)
     act = np.zeros(n, bool)
     act[np.asarray(m.expr.get("motor-active", []), int)] = True
     hi = np.where(act, mot.power_max_w * sM / KW, 0.0)
@@ -349,23 +515,38 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
     if p.engine is not None:
         e = p.engine
         s = sc["engine"]
-        limits.append((*_excess(P_Ge, np.where(on, e.power_min_w * s / KW, 0.0),
-                                np.where(on, e.power_max_w * s / KW, 0.0), e.power_max_w * s / KW),
-                       "engine-generator power"))
+        limits.append(
+            (
+                *_excess(
+                    P_Ge,
+                    np.where(on, e.power_min_w * s / KW, 0.0),
+                    np.where(on, e.power_max_w * s / KW, 0.0),
+                    e.power_max_w * s / KW,
+                ),
+                "engine-generator power",
+            )
+        )
     if p.combustion is not None:
         c = p.combustion
         s = sc["combustion"]
         cap = np.where(on, c.power_max_w * s / KW, 0.0)
-        limits.append((*_excess(P_Em, 0.0, cap, c.rated_power_w * s / KW),
-                       "engine power"))
+        limits.append((*_excess(P_Em, 0.0, cap, c.rated_power_w * s / KW), "engine power"))
     if p.charger is not None:
         ch = p.charger
         s = sc["charger"]
         total = grid_bus + sum(grids.values(), np.zeros(n))
         avail = np.asarray(ch.available, bool)
-        limits.append((*_excess(total, np.where(avail, ch.power_min_w * s / KW, 0.0),
-                                np.where(avail, ch.power_max_w * s / KW, 0.0),
-                                max(ch.power_max_w, 1.0) * s / KW), "charger power"))
+        limits.append(
+            (
+                *_excess(
+                    total,
+                    np.where(avail, ch.power_min_w * s / KW, 0.0),
+                    np.where(avail, ch.power_max_w * s / KW, 0.0),
+                    max(ch.power_max_w, 1.0) * s / KW,
+                ),
+                "charger power",
+            )
+        )
     theta = loss_energy_weight(p)
     drift: dict[str, float] = {}
     final_drift: dict[str, float] = {}
@@ -373,18 +554,19 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
         nm = b.name
         sB = sc[nm]
         cells = sB * b.n_cells
-        E_sol = res["buffers"][nm]["E_kwh"]
+        E_sol = res.buffers[nm].E_kwh
         p_net = terminal[nm] - (to_buffer if i == 0 else 0.0)  # the first buffer closes the bus
         E_fw, Ps_fw = simulate_buffer(b, sB, p_net, float(E_sol[0]), d.dt_s, theta)
-        soc = lambda E: charge_from_cell_energy(E * J_PER_KWH / cells, b.cell_u0_v,  # noqa: E731
-                                                b.cell_capacitance_f) / b.cell_charge_max_c
-        soc_fw = soc(E_fw)
-        soc_sol = res["buffers"][nm]["soc"]
+        soc_fw = _soc_of_energy(b, cells, E_fw)
+        soc_sol = res.buffers[nm].soc
         gap = np.abs(soc_fw - soc_sol)
         drift[nm] = float(np.nanmax(gap)) if np.all(np.isfinite(gap)) else float("inf")
         final_drift[nm] = float(soc_fw[-1] - soc_sol[-1])
-        s_lo, s_hi = soc(np.array([cells * b.cell_energy_min_j, cells * b.cell_energy_max_j])
-                         / J_PER_KWH)
+        s_lo, s_hi = _soc_of_energy(
+            b,
+            cells,
+            np.array([cells * b.cell_energy_min_j, cells * b.cell_energy_max_j]) / J_PER_KWH,
+        )
         v, k = _excess(soc_fw[1:], s_lo, s_hi, s_hi - s_lo)  # SOC at the end of interval k
         limits.append((v, k, f"{nm} SOC window"))
         if b.initial_cell_energy_j is not None:
@@ -392,25 +574,35 @@ def forward_simulation(m: Model, res: dict[str, Any]) -> dict[str, Any]:
             limits.append((short, n - 1, f"{nm} final SOC >= initial (soc_initial)"))
         if b.current_limit != "none":
             E_at = E_fw[:-1] if theta is None else E_fw[:-1] + theta * np.diff(E_fw)
-            i_cell = cell_current_a(Ps_fw * KW, E_at * J_PER_KWH, scale=sB, n_cells=b.n_cells,
-                                    u0_v=b.cell_u0_v, capacitance_f=b.cell_capacitance_f)
+            i_cell = cell_current_a(
+                Ps_fw * KW,
+                E_at * J_PER_KWH,
+                scale=sB,
+                n_cells=b.n_cells,
+                u0_v=b.cell_u0_v,
+                capacitance_f=b.cell_capacitance_f,
+            )
             i_hi, i_lo = b.cell_i_max_a, b.cell_i_min_a
             if b.current_limit == "symmetric":
                 i_hi = max(b.cell_i_max_a, -b.cell_i_min_a)
                 i_lo = -i_hi
-            limits.append((*_excess(i_cell, i_lo, i_hi, max(abs(i_hi), abs(i_lo))),
-                           f"{nm} cell current"))
+            limits.append(
+                (*_excess(i_cell, i_lo, i_hi, max(abs(i_hi), abs(i_lo))), f"{nm} cell current")
+            )
     worst = max(limits, key=lambda x: x[0]) if limits else (0.0, -1, "")
     out["max_limit_violation"] = worst[0]
-    out["worst_limit"] = (f"{worst[2]} at t = {t[worst[1]]:.0f} s"
-                          if worst[0] > 0 and 0 <= worst[1] < n else None)
+    out["worst_limit"] = (
+        f"{worst[2]} at t = {t[worst[1]]:.0f} s" if worst[0] > 0 and 0 <= worst[1] < n else None
+    )
     out["soc_drift"] = drift
     out["final_soc_drift"] = final_drift
     tol = FORWARD_TOLERANCES
     out["tolerances"] = dict(tol)
-    out["ok"] = bool(out["power_balance_rel_error"] <= tol["power_balance"]
-                     and worst[0] <= tol["limit"]
-                     and all(v <= tol["soc"] for v in drift.values()))
+    out["ok"] = bool(
+        out["power_balance_rel_error"] <= tol["power_balance"]
+        and worst[0] <= tol["limit"]
+        and all(v <= tol["soc"] for v in drift.values())
+    )
     return out
 
 
@@ -419,13 +611,17 @@ def forward_message(fw: dict[str, Any]) -> str:
     tol = fw["tolerances"]
     parts = []
     if fw["power_balance_rel_error"] > tol["power_balance"]:
-        parts.append(f"power balance off by {fw['max_power_balance_error_kw']:.3g} kW at "
-                     f"t = {fw['power_balance_worst_t_s']:.0f} s "
-                     f"({fw['power_balance_rel_error']:.2g} of the peak, tolerance "
-                     f"{tol['power_balance']:g})")
+        parts.append(
+            f"power balance off by {fw['max_power_balance_error_kw']:.3g} kW at "
+            f"t = {fw['power_balance_worst_t_s']:.0f} s "
+            f"({fw['power_balance_rel_error']:.2g} of the peak, tolerance "
+            f"{tol['power_balance']:g})"
+        )
     if fw["max_limit_violation"] > tol["limit"]:
-        parts.append(f"{fw['worst_limit']} exceeded by {fw['max_limit_violation']:.2g} of the "
-                     f"limit (tolerance {tol['limit']:g})")
+        parts.append(
+            f"{fw['worst_limit']} exceeded by {fw['max_limit_violation']:.2g} of the "
+            f"limit (tolerance {tol['limit']:g})"
+        )
     for nm, v in fw["soc_drift"].items():
         if v > tol["soc"]:
             parts.append(f"{nm} SOC drifts {v:.3g} from the solution (tolerance {tol['soc']:g})")

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 
 @dataclass(frozen=True)
@@ -213,7 +214,7 @@ def power_limits_from_torque(
 
 
 def quadrant_efficiency(
-    power_w: np.ndarray,
+    power_w: npt.ArrayLike,
     a0_w: np.ndarray | float,
     a1: np.ndarray | float,
     a2_per_w: np.ndarray | float,
@@ -233,8 +234,8 @@ def quadrant_efficiency(
 
 
 def minimum_loss(
-    p_lo_w: np.ndarray,
-    p_hi_w: np.ndarray,
+    p_lo_w: npt.ArrayLike,
+    p_hi_w: npt.ArrayLike,
     a0_w: np.ndarray | float,
     a1: np.ndarray | float,
     a2_per_w: np.ndarray | float,
@@ -250,8 +251,9 @@ def minimum_loss(
     a1 = np.asarray(a1, dtype=float)
     a2 = np.asarray(a2_per_w, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.where(a2 > 0, -a1 / (2.0 * np.where(a2 > 0, a2, 1.0)),
-                          np.where(a1 > 0, -np.inf, np.inf))
+        vertex = np.where(
+            a2 > 0, -a1 / (2.0 * np.where(a2 > 0, a2, 1.0)), np.where(a1 > 0, -np.inf, np.inf)
+        )
     p = np.clip(vertex, lo, hi)
     return quadratic_loss(p, a0_w, a1, a2), p
 

@@ -7,12 +7,14 @@ before the row, so a row always has its file.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import platform
 import sqlite3
 import time
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from hevstudy.errors import OutputBusy
 from hevstudy.results.solution import Solution, is_success, jsonable, record_ok
@@ -48,10 +50,8 @@ def versions() -> dict[str, str]:
 
     out = {"python": platform.python_version()}
     for pkg in ("hevstudy", "numpy", "scipy", "cvxpy", "clarabel", "ecos", "osqp", "numba"):
-        try:
+        with contextlib.suppress(metadata.PackageNotFoundError):
             out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            pass
     return out
 
 
@@ -101,7 +101,7 @@ class ResultStore:
             self._lock.close()  # releases the flock
             self._lock = None
 
-    def __enter__(self) -> "ResultStore":
+    def __enter__(self) -> ResultStore:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -135,9 +135,18 @@ class ResultStore:
         self._db.execute(
             "INSERT OR REPLACE INTO jobs VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
             (
-                job_id, name, solution.method, solution.status,
-                json.dumps(jsonable(params)), json.dumps(rec), json.dumps(jsonable(inputs), default=str),
-                error, solution.solve_time_s, wall_time_s, time.time(), self._versions,
+                job_id,
+                name,
+                solution.method,
+                solution.status,
+                json.dumps(jsonable(params)),
+                json.dumps(rec),
+                json.dumps(jsonable(inputs), default=str),
+                error,
+                solution.solve_time_s,
+                wall_time_s,
+                time.time(),
+                self._versions,
             ),
         )
         self._db.commit()
@@ -163,7 +172,9 @@ class ResultStore:
         return default if row is None else json.loads(row[0])
 
     def write_results_json(
-        self, study: str, ids: Iterable[str] | None = None,
+        self,
+        study: str,
+        ids: Iterable[str] | None = None,
         labels: dict[str, dict[str, Any]] | None = None,
     ) -> Path:
         """``results.json`` = {"study": NAME, "jobs": [records]} from the store.
