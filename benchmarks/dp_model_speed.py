@@ -55,8 +55,14 @@ def case_series_vs_fixed(repeat: int) -> list[dict]:
     t_old, s_old = _best(lambda: solve_series_fixed(prob, n_x=401, n_u=101), repeat)
     out = []
     for name, t, s in (("series", t_new, s_new), ("series_fixed", t_old, s_old)):
-        out.append({"case": f"series_vs_fixed/{name}", "wall_s": round(t, 4), "grid": [401, 101],
-                    "operational_eur_per_100km": s.costs_eur_per_100km["operational"]})
+        out.append(
+            {
+                "case": f"series_vs_fixed/{name}",
+                "wall_s": round(t, 4),
+                "grid": [401, 101],
+                "operational_eur_per_100km": s.costs_eur_per_100km["operational"],
+            }
+        )
     out.append({"case": "series_vs_fixed/ratio", "new_over_old": round(t_new / t_old, 3)})
     return out
 
@@ -71,21 +77,35 @@ def _study_case(name: str, path: Path, sets: list[str], repeat: int) -> list[dic
     job = expand(data, file=str(path), base_dir=path.parent)[0]
     cycle = mission_cycle(job.study, job.base_dir)
     t, sol = _best(lambda: solve_dp_study(job.study, cycle), repeat)
-    return [{"case": name, "wall_s": round(t, 3), "status": sol.status,
-             "grid": sol.extra.get("dp_grid"), "evals": sol.extra.get("dp_evals"),
-             "operational_eur_per_100km": (sol.costs_eur_per_100km or {}).get("operational")}]
+    return [
+        {
+            "case": name,
+            "wall_s": round(t, 3),
+            "status": sol.status,
+            "grid": sol.extra.get("dp_grid"),
+            "evals": sol.extra.get("dp_evals"),
+            "operational_eur_per_100km": (sol.costs_eur_per_100km or {}).get("operational"),
+        }
+    ]
 
 
 #: sizes at the shipped studies' convex optima (hevstudy run, 2026-12-17)
-SERIES_PHEV = ["components.motor.scale=1.19", "components.egu.scale=0.676",
-               "components.battery.scale=1.758"]
-PHEV = ["components.motor.scale=0.6215", "components.engine.scale=1.0412",
-        "components.battery.scale=2.0527"]
+SERIES_PHEV = [
+    "components.motor.scale=1.19",
+    "components.egu.scale=0.676",
+    "components.battery.scale=1.758",
+]
+PHEV = [
+    "components.motor.scale=0.6215",
+    "components.engine.scale=1.0412",
+    "components.battery.scale=2.0527",
+]
 
 CASES = {
     "series_vs_fixed": case_series_vs_fixed,
-    "series_phev": lambda r: _study_case("series_phev", ROOT / "configs" / "series_phev.yaml",
-                                         SERIES_PHEV, r),
+    "series_phev": lambda r: _study_case(
+        "series_phev", ROOT / "configs" / "series_phev.yaml", SERIES_PHEV, r
+    ),
     "phev": lambda r: _study_case("phev", ROOT / "configs" / "phev_parallel.yaml", PHEV, r),
 }
 

@@ -538,9 +538,9 @@ class Context:
         """
         if key in self.runs:
             return self.runs[key]
-        from hevstudy.planner.run import plan_jobs
         from hevstudy.errors import HevstudyError
         from hevstudy.planner.executors import execute
+        from hevstudy.planner.run import plan_jobs
 
         path = CONFIGS / config
         over = list(overrides or [])

@@ -71,17 +71,22 @@ def run(
     from hevstudy.planner.jobs import expand
     from hevstudy.planner.run import run_study, slug
 
-    loaded = study_or_path if isinstance(study_or_path, LoadedStudy) else load_study(
-        study_or_path, overrides)
+    loaded = (
+        study_or_path
+        if isinstance(study_or_path, LoadedStudy)
+        else load_study(study_or_path, overrides)
+    )
     if isinstance(study_or_path, LoadedStudy) and overrides:
-        raise ConfigError("give overrides to load_study, not to run, for a loaded study",
-                          path="overrides")
+        raise ConfigError(
+            "give overrides to load_study, not to run, for a loaded study", path="overrides"
+        )
     job_list = expand(loaded.data, file=loaded.file, base_dir=loaded.base_dir)
     if not job_list:
         raise ConfigError("the study expands to no job", file=loaded.file, path="sweep")
     out_dir = Path(out) if out is not None else Path("out") / slug(job_list[0].study.name)
-    outcome = run_study(job_list, out_dir, file=loaded.file, workers=jobs, executor=executor,
-                        force=force)
+    outcome = run_study(
+        job_list, out_dir, file=loaded.file, workers=jobs, executor=executor, force=force
+    )
     return Results(outcome.study, out_dir, outcome.records, bad_input=outcome.bad_input)
 
 
@@ -89,8 +94,11 @@ def open_results(out_dir: str | Path) -> Results:
     """The results of a finished (or partly finished) run from its folder's results.json."""
     path = Path(out_dir) / "results.json"
     if not path.is_file():
-        raise ConfigError(f"no results.json in {out_dir}", path="out_dir",
-                          hint="run the study first: hevstudy run STUDY --out DIR")
+        raise ConfigError(
+            f"no results.json in {out_dir}",
+            path="out_dir",
+            hint="run the study first: hevstudy run STUDY --out DIR",
+        )
     data = json.loads(path.read_text())
     return Results(str(data.get("study", "")), Path(out_dir), list(data.get("jobs", [])))
 
@@ -145,16 +153,24 @@ class Results:
 
         rows = []
         for rec in self.records:
-            row: dict[str, Any] = {k: rec.get(k) for k in ("id", "name", "method", "status",
-                                                          "scenario")}
+            row: dict[str, Any] = {
+                k: rec.get(k) for k in ("id", "name", "method", "status", "scenario")
+            }
             for path, value in (rec.get("params") or {}).items():
                 row[path] = value
             for key, col in _MAIN.items():
                 row[col] = (rec.get("costs_eur_per_100km") or {}).get(key)
             rest: dict[str, Any] = {}
             for key, value in rec.items():
-                if key in ("id", "name", "method", "status", "scenario", "params",
-                           "costs_eur_per_100km"):
+                if key in (
+                    "id",
+                    "name",
+                    "method",
+                    "status",
+                    "scenario",
+                    "params",
+                    "costs_eur_per_100km",
+                ):
                     continue
                 _flatten(key, value, rest)
             for key, value in rest.items():

@@ -7,24 +7,27 @@ import subprocess
 import sys
 
 import pytest
+from conftest import DATA
 
 import hevstudy
 from hevstudy.errors import ConfigError
-
-from conftest import DATA
 
 MIN = DATA / "studies" / "series_min.yaml"
 
 
 def test_import_loads_no_solver():
-    code = ("import sys, hevstudy; heavy = [m for m in ('cvxpy', 'numba', 'clarabel', 'pandas', "
-            "'hevstudy.convex', 'hevstudy.dp') if m in sys.modules]; print(heavy)")
+    code = (
+        "import sys, hevstudy; heavy = [m for m in ('cvxpy', 'numba', 'clarabel', 'pandas', "
+        "'hevstudy.convex', 'hevstudy.dp') if m in sys.modules]; print(heavy)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 
 
 def test_load_study_with_overrides_as_a_mapping():
-    s = hevstudy.load_study(MIN, {"components.battery.cells_series": 48, "prices.fuel_eur_per_l": 2.0})
+    s = hevstudy.load_study(
+        MIN, {"components.battery.cells_series": 48, "prices.fuel_eur_per_l": 2.0}
+    )
     assert s.components["battery"].cells_series == 48
     assert s.prices.fuel_eur_per_l == 2.0
     with pytest.raises(ConfigError, match="components.battery.cells_series"):

@@ -9,20 +9,24 @@ from __future__ import annotations
 import json
 
 import pytest
+from conftest import ROOT
 
 from hevstudy.errors import ConfigError
 from hevstudy.planner.crosscheck import DEAREST_DP, dp_check, fixed_design
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.load import load_study
 
-from conftest import ROOT
-
 PHEV = ROOT / "configs" / "phev_parallel.yaml"
 
 
 def _sol(op: float, status: str = "optimal", **extra) -> Solution:
-    return Solution(method="x", status=status, costs_eur_per_100km={"operational": op},
-                    fuel_l_per_100km=1.0, extra=extra)
+    return Solution(
+        method="x",
+        status=status,
+        costs_eur_per_100km={"operational": op},
+        fuel_l_per_100km=1.0,
+        extra=extra,
+    )
 
 
 def test_gap_sign_and_flag():
@@ -40,10 +44,17 @@ def test_gap_sign_and_flag():
 
 def test_fixed_design_takes_the_convex_sizes_and_initial_soc():
     study = load_study(PHEV)
-    sol = Solution(method="convex", status="optimal",
-                   sizes={"battery": {"scale": 2.05}, "motor": {"scale": 0.62},
-                          "engine": {"scale": 1.04}, "charger": {"scale": 1.0}},
-                   extra={"initial_soc_battery": 0.8000001})
+    sol = Solution(
+        method="convex",
+        status="optimal",
+        sizes={
+            "battery": {"scale": 2.05},
+            "motor": {"scale": 0.62},
+            "engine": {"scale": 1.04},
+            "charger": {"scale": 1.0},
+        },
+        extra={"initial_soc_battery": 0.8000001},
+    )
     fixed = fixed_design(study, sol)
     assert fixed.method == "dp"
     assert fixed.components["battery"].scale == 2.05
@@ -69,8 +80,11 @@ def test_convex_dp_refuses_a_paper_formulation(tmp_path):
 SERIES = ROOT / "configs" / "series_phev.yaml"
 #: the convex optimum of configs/series_phev.yaml (its comments), rounded up so the motor can
 #: still follow WLTC 3b's peak at 1566 s
-FIXED = ["components.motor.scale=1.19", "components.egu.scale=0.676",
-         "components.battery.scale=1.758"]
+FIXED = [
+    "components.motor.scale=1.19",
+    "components.egu.scale=0.676",
+    "components.battery.scale=1.758",
+]
 
 
 def test_a_convex_series_study_solves_by_dp_once_its_sizes_are_fixed(cli, tmp_path):
@@ -79,14 +93,25 @@ def test_a_convex_series_study_solves_by_dp_once_its_sizes_are_fixed(cli, tmp_pa
     # cost lies within [-20 %, +0.5 %] of the convex one on the same design
     out = tmp_path / "out"
     sets = [a for s in FIXED for a in ("--set", s)]
-    code, _, err = cli("run", SERIES, "--out", out, "-q", "-j", "1", *sets,
-                       "--set", "sweep={methods: [convex, dp]}")
+    code, _, err = cli(
+        "run",
+        SERIES,
+        "--out",
+        out,
+        "-q",
+        "-j",
+        "1",
+        *sets,
+        "--set",
+        "sweep={methods: [convex, dp]}",
+    )
     assert code == 0, err
     jobs = {j["method"]: j for j in json.loads((out / "results.json").read_text())["jobs"]}
     c = jobs["convex"]["costs_eur_per_100km"]["operational"]
     d = jobs["dp"]["costs_eur_per_100km"]["operational"]
     assert -0.20 <= (d - c) / c <= 0.005, (c, d)
     assert jobs["dp"]["sizes"]["battery"]["energy_kwh"] == pytest.approx(
-        jobs["convex"]["sizes"]["battery"]["energy_kwh"])
+        jobs["convex"]["sizes"]["battery"]["energy_kwh"]
+    )
     code, text, _ = cli("report", out, "--format", "md")
     assert code == 0 and "Convex against DP on the same design" in text

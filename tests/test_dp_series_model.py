@@ -83,20 +83,56 @@ def _window(prob, k0: int, n: int, soc0: float, stretch: float = 1.0):
     steps over a horizon short enough to enumerate)."""
     sl = slice(k0, k0 + n)
     d = prob.demand
-    cut = lambda obj, names: dataclasses.replace(
-        obj, **{f: np.asarray(getattr(obj, f))[sl].copy() for f in names
-                if getattr(obj, f) is not None})
-    dem = cut(d, ("time_s", "dt_s", "speed_mps", "wheel_power_fixed_w", "wheel_power_per_kg_w",
-                  "baseline_power_w", "performance", "merged", "parked"))
+
+    def cut(obj, names):
+        return dataclasses.replace(
+            obj,
+            **{
+                f: np.asarray(getattr(obj, f))[sl].copy()
+                for f in names
+                if getattr(obj, f) is not None
+            },
+        )
+
+    dem = cut(
+        d,
+        (
+            "time_s",
+            "dt_s",
+            "speed_mps",
+            "wheel_power_fixed_w",
+            "wheel_power_per_kg_w",
+            "baseline_power_w",
+            "performance",
+            "merged",
+            "parked",
+        ),
+    )
     dem = dataclasses.replace(dem, dt_s=dem.dt_s * stretch)
     dem = dataclasses.replace(dem, distance_m=float(np.sum(dem.dt_s * dem.speed_mps)))
-    mot = cut(prob.motor, ("speed_rad_s", "kinetic_rate_rad2_s3", "loss_a0_w", "loss_a1",
-                           "loss_a2_per_w", "power_max_w", "power_min_w"))
+    mot = cut(
+        prob.motor,
+        (
+            "speed_rad_s",
+            "kinetic_rate_rad2_s3",
+            "loss_a0_w",
+            "loss_a1",
+            "loss_a2_per_w",
+            "power_max_w",
+            "power_min_w",
+        ),
+    )
     b = prob.buffers[0]
     e0 = float(el.pack_energy_j(b, 1.0, soc0)) / b.n_cells
     aux = np.broadcast_to(np.asarray(prob.auxiliary_power_w, float), (d.n,))[sl].copy()
-    return dataclasses.replace(prob, demand=dem, motor=mot, charger=None, auxiliary_power_w=aux,
-                               buffers=(dataclasses.replace(b, initial_cell_energy_j=e0),))
+    return dataclasses.replace(
+        prob,
+        demand=dem,
+        motor=mot,
+        charger=None,
+        auxiliary_power_w=aux,
+        buffers=(dataclasses.replace(b, initial_cell_energy_j=e0),),
+    )
 
 
 def _brute_force(prob, egu_w, regen_share, ok):
@@ -107,8 +143,9 @@ def _brute_force(prob, egu_w, regen_share, ok):
     cell current limits, final SOC >= initial. Returns (cost [EUR], final SOC)."""
     d, mot, eng, b = prob.demand, prob.motor, prob.engine, prob.buffers[0]
     s_m, s_g, s_b = SIZES["motor"], SIZES["egu"], SIZES["battery"]
-    mass = d.mass_fixed_kg + sum(c.mass_kg_fixed + c.mass_kg_per_scale * s for c, s in (
-        (mot, s_m), (eng, s_g), (b, s_b)))
+    mass = d.mass_fixed_kg + sum(
+        c.mass_kg_fixed + c.mass_kg_per_scale * s for c, s in ((mot, s_m), (eng, s_g), (b, s_b))
+    )
     eta = prob.final_drive_efficiency
     cells = s_b * b.n_cells
     q_max = b.cell_charge_max_c
@@ -124,22 +161,36 @@ def _brute_force(prob, egu_w, regen_share, ok):
         opts = [o for o, keep in zip(opts, ok[k]) if keep]
         p_mm = np.array([p_full * r for _, r in opts])
         p_ge = np.array([g for g, _ in opts])
-        p_me = (p_mm + mot.loss_a0_w[k] * s_m + mot.loss_a1[k] * p_mm
-                + mot.loss_a2_per_w[k] * p_mm**2 / s_m
-                + mot.inertia_kgm2_per_scale * s_m * mot.kinetic_rate_rad2_s3[k])
+        p_me = (
+            p_mm
+            + mot.loss_a0_w[k] * s_m
+            + mot.loss_a1[k] * p_mm
+            + mot.loss_a2_per_w[k] * p_mm**2 / s_m
+            + mot.inertia_kgm2_per_scale * s_m * mot.kinetic_rate_rad2_s3[k]
+        )
         p_net = p_me + prob.auxiliary_power_w[k] - p_ge  # from storage [W]
-        fuel = np.where(p_ge > 0, p_ge + eng.loss_a0_w * s_g + eng.loss_a1 * p_ge
-                        + eng.loss_a2_per_w * p_ge**2 / s_g, 0.0)
+        fuel = np.where(
+            p_ge > 0,
+            p_ge + eng.loss_a0_w * s_g + eng.loss_a1 * p_ge + eng.loss_a2_per_w * p_ge**2 / s_g,
+            0.0,
+        )
         # per cell: p = u i - R i^2 with u = u0 + q / C
         u = b.cell_u0_v + q[:, None] / b.cell_capacitance_f
         p_cell = p_net[None, :] / cells
         disc = u * u - 4.0 * b.cell_resistance_ohm * p_cell
         i = (u - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * b.cell_resistance_ohm)
         qn = q[:, None] - i * d.dt_s[k]
-        feas = (disc >= 0) & (i <= b.cell_i_max_a) & (i >= b.cell_i_min_a) \
-            & (qn >= 0.2 * q_max - 1e-9) & (qn <= 0.8 * q_max + 1e-9)  # the study's SOC window
-        c = cost[:, None] + fuel[None, :] * d.dt_s[k] * eco.fuel_price_eur_per_l \
-            / eco.fuel_energy_j_per_l
+        feas = (
+            (disc >= 0)
+            & (i <= b.cell_i_max_a)
+            & (i >= b.cell_i_min_a)
+            & (qn >= 0.2 * q_max - 1e-9)
+            & (qn <= 0.8 * q_max + 1e-9)
+        )  # the study's SOC window
+        c = (
+            cost[:, None]
+            + fuel[None, :] * d.dt_s[k] * eco.fuel_price_eur_per_l / eco.fuel_energy_j_per_l
+        )
         q, cost = qn[feas], c[feas]
     end_ok = q >= q0 * (1 - 1e-12)
     j = int(np.argmin(np.where(end_ok, cost, np.inf)))
@@ -223,8 +274,17 @@ def test_dp_on_the_convex_schedule_reproduces_the_convex_cost(fixed, convex_fixe
     assert min(errors) > -1e-3
     assert errors[1] < 0.005
     # the record carries the convex record's columns and figures
-    for col in ("time_s", "soc_battery", "E_battery_kwh", "P_engine_elec_kw", "P_fuel_kw",
-                "P_charger_plug_kw", "P_motor_elec_kw", "P_brake_kw", "P_battery_grid_kw"):
+    for col in (
+        "time_s",
+        "soc_battery",
+        "E_battery_kwh",
+        "P_engine_elec_kw",
+        "P_fuel_kw",
+        "P_charger_plug_kw",
+        "P_motor_elec_kw",
+        "P_brake_kw",
+        "P_battery_grid_kw",
+    ):
         assert col in dp.trajectories and col in cv.trajectories
         assert dp.trajectories[col].shape == cv.trajectories[col].shape
     assert dp.extra["initial_soc_battery"] == pytest.approx(cv.extra["initial_soc_battery"])
@@ -232,8 +292,9 @@ def test_dp_on_the_convex_schedule_reproduces_the_convex_cost(fixed, convex_fixe
     assert dp.extra["final_soc_battery"] >= 0.8 - 0.6 / 400 - 1e-12
     # at 0.15 EUR/kWh / 0.95 for 35.2 cells x 162 kC x 3.88 V per unit SOC: 0.970 EUR
     assert dp.extra["final_shortfall_eur"] <= 0.6 / 400 * 0.971
-    assert dp.costs_eur_per_100km["component"] == pytest.approx(cv.costs_eur_per_100km["component"],
-                                                                rel=1e-9)
+    assert dp.costs_eur_per_100km["component"] == pytest.approx(
+        cv.costs_eur_per_100km["component"], rel=1e-9
+    )
     assert dp.electricity_kwh_per_100km == pytest.approx(cv.electricity_kwh_per_100km, rel=0.01)
     tr = dp.trajectories
     assert np.all(tr["P_charger_plug_kw"][~np.asarray(prob.charger.available, bool)] == 0.0)
@@ -246,8 +307,17 @@ def test_dp_on_the_convex_schedule_reproduces_the_convex_cost(fixed, convex_fixe
     e_end = float(el.pack_energy_j(b, SIZES["battery"], dp.extra["final_soc_battery"])) / 3.6e6
     drift = (tr["E_battery_kwh"][0] - e_end) - float(dt @ tr["P_battery_internal_kw"]) / 3600
     m = np.ceil(dt / 60.0 - 1e-9)
-    gain = float(np.sum(SIZES["battery"] * b.n_cells * (tr["I_battery_cell_a"] * dt) ** 2
-                        / (2.0 * b.cell_capacitance_f * m))) / 3.6e6
+    gain = (
+        float(
+            np.sum(
+                SIZES["battery"]
+                * b.n_cells
+                * (tr["I_battery_cell_a"] * dt) ** 2
+                / (2.0 * b.cell_capacitance_f * m)
+            )
+        )
+        / 3.6e6
+    )
     assert -drift == pytest.approx(gain, rel=0.01)  # measured: 1.4 Wh, equal to 6e-4
 
 
@@ -289,8 +359,9 @@ def test_start_penalty_trades_fuel_for_fewer_starts(fixed):
 def test_study_entry_reads_the_solver_section():
     from hevstudy.dp.formulations.series import prepare_series_study, solve_series_study
 
-    study = load_study(CONFIGS / "series_phev.yaml",
-                       FIXED + ["solver.soc_points=101", "solver.control_points=21"])
+    study = load_study(
+        CONFIGS / "series_phev.yaml", FIXED + ["solver.soc_points=101", "solver.control_points=21"]
+    )
     tab = prepare_series_study(study, mission_cycle(study, CONFIGS)).problem.tables
     # 21 controls + 20 friction-brake columns; the 12 h park's 600 s steps in 60 s stages
     n_iv = mission_cycle(study, CONFIGS).n_samples - 1
@@ -302,8 +373,11 @@ def test_study_entry_reads_the_solver_section():
     assert sol.sizes["egu"]["scale"] == SIZES["egu"]
     assert "initial SOC 0.8" in sol.message
     with pytest.raises(ConfigError) as exc:
-        solve_series_study(load_study(CONFIGS / "series_phev.yaml"),
-                           mission_cycle(study, CONFIGS), file="series_phev.yaml")
+        solve_series_study(
+            load_study(CONFIGS / "series_phev.yaml"),
+            mission_cycle(study, CONFIGS),
+            file="series_phev.yaml",
+        )
     assert exc.value.file == "series_phev.yaml" and exc.value.path == "components.motor.scale"
 
 
@@ -311,8 +385,11 @@ def test_a_motor_too_small_is_named_with_its_time():
     from hevstudy.dp.formulations.series import solve_series
     from hevstudy.errors import InfeasibleDesign
 
-    over = ["components.motor.scale=0.9", "components.egu.scale=0.68",
-            "components.battery.scale=1.76"]
+    over = [
+        "components.motor.scale=0.9",
+        "components.egu.scale=0.68",
+        "components.battery.scale=1.76",
+    ]
     prob, names = _problem(over)
     # the first interval whose final-drive input exceeds 0.9 x the motor's limit
     side = el.electric_side(prob, names=names, n_soc=101, n_u=11)

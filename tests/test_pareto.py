@@ -62,9 +62,15 @@ def test_terminal_tables_keep_their_bracketed_units():
 
     from hevstudy.report.tables import summary_table
 
-    rec = {"id": "a", "name": "job [1]", "method": "convex", "status": "optimal",
-           "costs_eur_per_100km": {"operational": 1.0, "component": 2.0, "total": 3.0},
-           "fuel_l_per_100km": 4.0, "sizes": {}}
+    rec = {
+        "id": "a",
+        "name": "job [1]",
+        "method": "convex",
+        "status": "optimal",
+        "costs_eur_per_100km": {"operational": 1.0, "component": 2.0, "total": 3.0},
+        "fuel_l_per_100km": 4.0,
+        "sizes": {},
+    }
     buf = io.StringIO()
     Console(file=buf, width=400).print(summary_table([rec]))
     text = buf.getvalue()

@@ -295,8 +295,10 @@ def test_a_fifo_is_not_read(tmp_path):
 def test_options_of_a_method_sweep_are_the_union():
     d = minimal()
     d["sweep"] = {"methods": ["convex", "dp"]}
-    d["solver"] = {"formulation": "series_racing",
-                   "options": {"reuse_compiled": False, "penalty_g": 1e6}}  # convex + series_racing
+    d["solver"] = {
+        "formulation": "series_racing",
+        "options": {"reuse_compiled": False, "penalty_g": 1e6},
+    }  # convex + series_racing
     build_study(d)
     d["method"] = "convex"
     d["sweep"] = {}

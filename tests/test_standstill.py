@@ -251,8 +251,13 @@ def test_validate_says_what_is_merged(cli):
     )
     assert json.loads(out)["standstill_merge"] is None
     # a method sweep whose first job is DP: validate builds every job's solver input, as run
-    # does, and this study's affine cell is not one the series_racing DP takes (bad input)
+    # does; the series DP takes this fixed design, and refuses a free size (bad input)
     code, out, err = cli(
         "validate", DATA / "series_min.yaml", "--json", "--set", "sweep.methods=[dp, convex]"
     )
-    assert code == 2 and "components.battery.cell.kind" in err and "[job dp, method dp]" in err
+    assert code == 0, err
+    code, out, err = cli(
+        "validate", DATA / "series_min.yaml", "--json", "--set", "sweep.methods=[dp, convex]",
+        "--set", "components.battery.scale={min: 0.5, max: 2}",
+    )
+    assert code == 2 and "components.battery.scale" in err and "[job dp, method dp]" in err

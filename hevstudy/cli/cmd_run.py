@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Annotated, Any
 
 import typer
 
@@ -16,26 +16,50 @@ from hevstudy.planner.run import plan_jobs, run_study, slug
 from hevstudy.results.solution import Solution
 from hevstudy.results.store import OK_STATUSES, record_ok
 
+
 def plan(
     study_file: Annotated[Path, typer.Argument(help="The study YAML file.")],
     set_: SetOption = None,
-    as_json: Annotated[bool, typer.Option("--json", help='Print {"jobs": [{"id", "name", "params"}]}.')] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help='Print {"jobs": [{"id", "name", "params"}]}.')
+    ] = False,
 ) -> None:
     """Print the jobs a study expands to, without solving."""
     jobs = plan_jobs(study_file, set_)
     if as_json:
-        print_json({"study": jobs[0].study.name,
-                    "jobs": [{"id": j.id, "name": j.name, "method": j.method, "scenario": j.scenario,
-                              "params": j.params} for j in jobs]})
+        print_json(
+            {
+                "study": jobs[0].study.name,
+                "jobs": [
+                    {
+                        "id": j.id,
+                        "name": j.name,
+                        "method": j.method,
+                        "scenario": j.scenario,
+                        "params": j.params,
+                    }
+                    for j in jobs
+                ],
+            }
+        )
         return
     from rich.markup import escape
     from rich.table import Table
 
-    t = Table("id", "name", "method", "varying values",
-              title=escape(f"{jobs[0].study.name}: {len(jobs)} job(s)"))
+    t = Table(
+        "id",
+        "name",
+        "method",
+        "varying values",
+        title=escape(f"{jobs[0].study.name}: {len(jobs)} job(s)"),
+    )
     for j in jobs:
-        t.add_row(j.id, escape(j.name), j.method,
-                  escape(", ".join(f"{k}={v}" for k, v in j.params.items())))
+        t.add_row(
+            j.id,
+            escape(j.name),
+            j.method,
+            escape(", ".join(f"{k}={v}" for k, v in j.params.items())),
+        )
     console.print(t)
 
 
@@ -53,12 +77,22 @@ class _Progress:
         self.total = total
         self.t0 = time.perf_counter()
         if not self.quiet and err_console.is_terminal:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+            from rich.progress import (
+                BarColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
 
             self.bar = Progress(
-                TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                TextColumn("{task.description}"),
+                BarColumn(),
+                TextColumn("{task.completed}/{task.total}"),
                 TextColumn("failed {task.fields[failed]} running {task.fields[running]}"),
-                TimeElapsedColumn(), TimeRemainingColumn(), console=err_console,
+                TimeElapsedColumn(),
+                TimeRemainingColumn(),
+                console=err_console,
             )
             self.task = self.bar.add_task("jobs", total=total, failed=0, running=0)
             self.bar.start()
@@ -68,7 +102,9 @@ class _Progress:
         if self.bar is not None:
             self.bar.update(self.task, running=self.running)
 
-    def finish(self, job: Job, status: str, solve_s: float, message: str, ok: bool | None = None) -> None:
+    def finish(
+        self, job: Job, status: str, solve_s: float, message: str, ok: bool | None = None
+    ) -> None:
         self.running = max(self.running - 1, 0)
         self.done += 1
         ok = status in OK_STATUSES if ok is None else ok
@@ -76,12 +112,16 @@ class _Progress:
         if self.bar is not None:
             self.bar.update(self.task, advance=1, failed=self.failed, running=self.running)
             if not ok:
-                self.bar.console.print(f"{job.name}: {status}: {message}", markup=False, soft_wrap=True)
+                self.bar.console.print(
+                    f"{job.name}: {status}: {message}", markup=False, soft_wrap=True
+                )
         elif not self.quiet:
             elapsed = time.perf_counter() - self.t0
             left = elapsed / self.done * (self.total - self.done)
-            line = (f"[{self.done}/{self.total}] {job.name} ({job.method}) {status} in {solve_s:.2f} s; "
-                    f"failed {self.failed}, elapsed {elapsed:.0f} s, remaining ~{left:.0f} s")
+            line = (
+                f"[{self.done}/{self.total}] {job.name} ({job.method}) {status} in {solve_s:.2f} s; "
+                f"failed {self.failed}, elapsed {elapsed:.0f} s, remaining ~{left:.0f} s"
+            )
             err_console.print(line, markup=False, soft_wrap=True, highlight=False)
             if not ok:
                 err_console.print(f"  {message}", markup=False, soft_wrap=True)
@@ -94,16 +134,24 @@ class _Progress:
 def run(
     study_file: Annotated[Path, typer.Argument(help="The study YAML file.")],
     out: Annotated[
-        Optional[Path], typer.Option("--out", "-o", help="Output folder (default: out/<study name>).")
+        Path | None, typer.Option("--out", "-o", help="Output folder (default: out/<study name>).")
     ] = None,
     set_: SetOption = None,
-    jobs_n: Annotated[Optional[int], typer.Option("-j", "--jobs", help="Parallel workers (default: cores).")] = None,
-    executor: Annotated[str, typer.Option("--executor", help="process, serial or dask.")] = "process",
-    address: Annotated[
-        Optional[str], typer.Option("--address", help="Dask scheduler, e.g. tcp://HOST:8786.")
+    jobs_n: Annotated[
+        int | None, typer.Option("-j", "--jobs", help="Parallel workers (default: cores).")
     ] = None,
-    force: Annotated[bool, typer.Option("--force", help="Solve again jobs already in the store.")] = False,
-    retry_failed: Annotated[bool, typer.Option("--retry-failed", help="Solve again failed jobs.")] = False,
+    executor: Annotated[
+        str, typer.Option("--executor", help="process, serial or dask.")
+    ] = "process",
+    address: Annotated[
+        str | None, typer.Option("--address", help="Dask scheduler, e.g. tcp://HOST:8786.")
+    ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Solve again jobs already in the store.")
+    ] = False,
+    retry_failed: Annotated[
+        bool, typer.Option("--retry-failed", help="Solve again failed jobs.")
+    ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only the summary.")] = False,
 ) -> None:
     """Solve every job of a study not yet in DIR's store; write DIR/results.json and trajectories."""
@@ -113,18 +161,28 @@ def run(
 
     def planned(todo: int, total: int, where: Path) -> None:
         if not quiet and todo < total:
-            err_console.print(f"{total - todo} of {total} job(s) already in {where}; solving {todo}",
-                              markup=False)
+            err_console.print(
+                f"{total - todo} of {total} job(s) already in {where}; solving {todo}", markup=False
+            )
         progress.begin(todo)
 
     def finished(job: Job, sol: Solution) -> None:
         progress.finish(job, sol.status, sol.solve_time_s, sol.message, ok=sol.ok)
 
     try:
-        outcome = run_study(jobs, out_dir, file=str(study_file), workers=jobs_n,
-                            executor=executor, address=address, force=force,
-                            retry_failed=retry_failed, on_plan=planned, on_start=progress.start,
-                            on_finish=finished)
+        outcome = run_study(
+            jobs,
+            out_dir,
+            file=str(study_file),
+            workers=jobs_n,
+            executor=executor,
+            address=address,
+            force=force,
+            retry_failed=retry_failed,
+            on_plan=planned,
+            on_start=progress.start,
+            on_finish=finished,
+        )
     finally:
         progress.stop()
     records = outcome.records
@@ -134,7 +192,11 @@ def run(
     console.print(f"results: {out_dir / 'results.json'}")
     if outcome.bad_input:
         bad = outcome.bad_input
-        shown = "\n  ".join(bad[:10]) + (f"\n  ... and {len(bad) - 10} more" if len(bad) > 10 else "")
-        raise ConfigError(f"{len(bad)} job(s) not solved, bad input:\n  {shown}", file=str(study_file))
+        shown = "\n  ".join(bad[:10]) + (
+            f"\n  ... and {len(bad) - 10} more" if len(bad) > 10 else ""
+        )
+        raise ConfigError(
+            f"{len(bad)} job(s) not solved, bad input:\n  {shown}", file=str(study_file)
+        )
     if any(not record_ok(r) for r in records):
         raise typer.Exit(EXIT_FAILED_JOBS)

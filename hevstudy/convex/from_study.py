@@ -53,9 +53,12 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> P.Problem:
     if study.solver.backend == "osqp":
         why = is_qp_subcase(prob)
         if why:
-            raise ConfigError("solver 'osqp' handles only the QP sub-case (all sizes fixed, "
-                              "constant OCV), but " + "; ".join(why), path="solver.backend",
-                              hint="use backend: clarabel or ecos (SOCP)")
+            raise ConfigError(
+                "solver 'osqp' handles only the QP sub-case (all sizes fixed, "
+                "constant OCV), but " + "; ".join(why),
+                path="solver.backend",
+                hint="use backend: clarabel or ecos (SOCP)",
+            )
     return prob
 
 
@@ -76,15 +79,25 @@ def solve_convex_study(study: Study, cycle: Cycle, file: str | None = None) -> S
     merge = merge_summary(cycle)
     if merge is not None:
         # solved on merged standstill steps: report on the cycle's own grid
-        final_soc = {k[len("final_soc_"):]: v for k, v in sol.extra.items()
-                     if k.startswith("final_soc_")}
+        final_soc = {
+            k[len("final_soc_") :]: v for k, v in sol.extra.items() if k.startswith("final_soc_")
+        }
         merge["exact"] = merge_is_exact(study)
         traj = expand_trajectories(sol.trajectories, cycle, final_soc) if sol.trajectories else {}
         sol = replace(sol, trajectories=traj, extra=dict(sol.extra, standstill_merge=merge))
     if sol.status in ("optimal", "optimal_inaccurate") and sol.trajectories:
-        aux_kwh = float(np.sum(np.broadcast_to(np.asarray(prob.auxiliary_power_w, float),
-                                               (prob.demand.n,)) * prob.demand.dt_s)) / 3.6e6
-        extra = dict(sol.extra, buffer_sizing=buffer_sizing(prob, sol), auxiliary_energy_kwh=aux_kwh)
+        aux_kwh = (
+            float(
+                np.sum(
+                    np.broadcast_to(np.asarray(prob.auxiliary_power_w, float), (prob.demand.n,))
+                    * prob.demand.dt_s
+                )
+            )
+            / 3.6e6
+        )
+        extra = dict(
+            sol.extra, buffer_sizing=buffer_sizing(prob, sol), auxiliary_energy_kwh=aux_kwh
+        )
         if prob.topology == "parallel":
             extra.update(electric_range(prob, sol, names))
         sol = replace(sol, extra=extra)
@@ -100,17 +113,30 @@ def electric_range(prob: P.Problem, sol: Solution, names: dict[str, str]) -> dic
     equal to ``aer_km`` where that is defined."""
     mass = sol.extra.get("vehicle_mass_kg")
     s_m = sol.sizes.get(names.get("motor", "motor"), {}).get("scale", 1.0)
-    per_m, note = electric_consumption(prob.demand, prob.motor, prob.final_drive_efficiency,
-                                       aux_w=prob.auxiliary_power_w, mass_kg=mass,
-                                       motor_scale=s_m)
+    per_m, note = electric_consumption(
+        prob.demand,
+        prob.motor,
+        prob.final_drive_efficiency,
+        aux_w=prob.auxiliary_power_w,
+        mass_kg=mass,
+        motor_scale=s_m,
+    )
     usable_kwh = sum(sol.sizes.get(b.name, {}).get("usable_energy_kwh", 0.0) for b in prob.buffers)
-    out: dict[str, Any] = {"electric_wh_per_km": None if note else per_m / 3.6,
-                           "aer_km": None if note or per_m <= 0 else usable_kwh * 3.6e6 / per_m / 1e3}
+    out: dict[str, Any] = {
+        "electric_wh_per_km": None if note else per_m / 3.6,
+        "aer_km": None if note or per_m <= 0 else usable_kwh * 3.6e6 / per_m / 1e3,
+    }
     if note:
         out["aer_note"] = note
-        per_m, _ = electric_consumption(prob.demand, prob.motor, prob.final_drive_efficiency,
-                                        aux_w=prob.auxiliary_power_w, mass_kg=mass,
-                                        motor_scale=s_m, follow_limits=False)
+        per_m, _ = electric_consumption(
+            prob.demand,
+            prob.motor,
+            prob.final_drive_efficiency,
+            aux_w=prob.auxiliary_power_w,
+            mass_kg=mass,
+            motor_scale=s_m,
+            follow_limits=False,
+        )
     out["equivalent_aer_km"] = usable_kwh * 3.6e6 / per_m / 1e3 if per_m > 0 else None
     return out
 
@@ -127,19 +153,34 @@ def buffer_sizing(prob: P.Problem, sol: Solution) -> dict[str, dict[str, Any]]:
     ``electric range requirement`` (docs/convex.md, "What sizes the battery")."""
     out: dict[str, dict[str, Any]] = {}
     tr = sol.trajectories
-    usable_total = sum(sol.sizes.get(b.name, {}).get("usable_energy_kwh", 0.0) for b in prob.buffers)
+    usable_total = sum(
+        sol.sizes.get(b.name, {}).get("usable_energy_kwh", 0.0) for b in prob.buffers
+    )
     for b in prob.buffers:
         nm = b.name
         if f"P_{nm}_internal_kw" not in tr or f"E_{nm}_kwh" not in tr:
             continue
         scale = float(sol.sizes.get(nm, {}).get("scale", 1.0))
-        i = cell_current_a(np.asarray(tr[f"P_{nm}_internal_kw"]) * 1e3,
-                           np.asarray(tr[f"E_{nm}_kwh"]) * 3.6e6, scale=scale,
-                           n_cells=b.n_cells, u0_v=b.cell_u0_v, capacitance_f=b.cell_capacitance_f)
+        i = cell_current_a(
+            np.asarray(tr[f"P_{nm}_internal_kw"]) * 1e3,
+            np.asarray(tr[f"E_{nm}_kwh"]) * 3.6e6,
+            scale=scale,
+            n_cells=b.n_cells,
+            u0_v=b.cell_u0_v,
+            capacitance_f=b.cell_capacitance_f,
+        )
         q_max = b.cell_charge_max_c
-        soc_lo = float(charge_from_cell_energy(b.cell_energy_min_j, b.cell_u0_v, b.cell_capacitance_f)) / q_max
-        soc_hi = float(charge_from_cell_energy(b.cell_energy_max_j, b.cell_u0_v, b.cell_capacitance_f)) / q_max
-        soc = np.append(np.asarray(tr[f"soc_{nm}"], float), sol.extra.get(f"final_soc_{nm}", np.nan))
+        soc_lo = (
+            float(charge_from_cell_energy(b.cell_energy_min_j, b.cell_u0_v, b.cell_capacitance_f))
+            / q_max
+        )
+        soc_hi = (
+            float(charge_from_cell_energy(b.cell_energy_max_j, b.cell_u0_v, b.cell_capacitance_f))
+            / q_max
+        )
+        soc = np.append(
+            np.asarray(tr[f"soc_{nm}"], float), sol.extra.get(f"final_soc_{nm}", np.nan)
+        )
         used_lo, used_hi = float(np.nanmin(soc)), float(np.nanmax(soc))
         tol = BINDING_TOLERANCE
         rec: dict[str, Any] = {
@@ -155,7 +196,11 @@ def buffer_sizing(prob: P.Problem, sol: Solution) -> dict[str, dict[str, Any]]:
         if used_lo <= soc_lo + tol * width and used_hi >= soc_hi - tol * width:
             by.append("energy window")
         if b.current_limit != "none":
-            i_dis = b.cell_i_max_a if b.current_limit == "asymmetric" else max(b.cell_i_max_a, -b.cell_i_min_a)
+            i_dis = (
+                b.cell_i_max_a
+                if b.current_limit == "asymmetric"
+                else max(b.cell_i_max_a, -b.cell_i_min_a)
+            )
             i_chg = -b.cell_i_min_a if b.current_limit == "asymmetric" else i_dis
             if rec["peak_discharge_current_a"] >= (1 - tol) * i_dis:
                 by.append("discharge current")

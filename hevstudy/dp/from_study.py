@@ -15,14 +15,15 @@ from typing import Any
 import numpy as np
 
 from hevstudy.cycles.core import Cycle
+from hevstudy.dp.engine import Method
 from hevstudy.errors import ConfigError
-from hevstudy.powertrain.select import ON_BOARD, RPM, one_of_type
 from hevstudy.powertrain.demand import road_coefficients, wheel_demand
+from hevstudy.powertrain.select import ON_BOARD, RPM, one_of_type
 from hevstudy.results.solution import Solution
-from hevstudy.schemas.cells import PolynomialCell, TabulatedCell
-from hevstudy.schemas.losses import EfficiencyMap, QuadraticLoss, WillansLoss
-from hevstudy.schemas.limits import check_dp_grid
 from hevstudy.schemas.base import scale_bounds
+from hevstudy.schemas.cells import PolynomialCell, TabulatedCell
+from hevstudy.schemas.limits import check_dp_grid
+from hevstudy.schemas.losses import EfficiencyMap, QuadraticLoss, WillansLoss
 from hevstudy.schemas.solver_options import DP_FORMULATIONS, default_formulation
 from hevstudy.schemas.study import Study
 
@@ -52,15 +53,23 @@ def constant_dt(cycle: Cycle) -> float:
     """The cycle's one time step [s]; ConfigError if the steps differ."""
     dt = np.unique(np.round(np.diff(cycle.time_s), 9))
     if dt.size != 1:
-        raise ConfigError("the DP formulation needs a constant time step", path="cycle.dt_s",
-                          hint="set cycle.dt_s to resample")
+        raise ConfigError(
+            "the DP formulation needs a constant time step",
+            path="cycle.dt_s",
+            hint="set cycle.dt_s to resample",
+        )
     return float(dt[0])
 
 
 def fixed_component_mass(study: Study) -> float:
     """Mass the on-board components add to the vehicle in a DP study (sizes fixed there) [kg]."""
-    return float(sum(getattr(c, "mass_fixed_kg", 0.0) for c in study.components.values()
-                     if c.type in ON_BOARD))
+    return float(
+        sum(
+            getattr(c, "mass_fixed_kg", 0.0)
+            for c in study.components.values()
+            if c.type in ON_BOARD
+        )
+    )
 
 
 def soc_setup(study: Study, bat) -> tuple[float, float, float]:
@@ -75,10 +84,14 @@ def soc_setup(study: Study, bat) -> tuple[float, float, float]:
 def battery_fields(pk: dict[str, Any]) -> dict[str, Any]:
     """The tabulated-battery fields the DP formulations share, from ``_pack_tables``."""
     return {
-        "battery_soc": pk["soc"], "battery_voc_V": pk["voc"],
-        "battery_r_dis_ohm": pk["r_dis"], "battery_r_chg_ohm": pk["r_chg"],
-        "battery_capacity_Ah": pk["capacity_ah"], "battery_eta_chg": pk["eta_chg"],
-        "battery_i_max_dis_A": pk["i_dis"], "battery_i_max_chg_A": pk["i_chg"],
+        "battery_soc": pk["soc"],
+        "battery_voc_V": pk["voc"],
+        "battery_r_dis_ohm": pk["r_dis"],
+        "battery_r_chg_ohm": pk["r_chg"],
+        "battery_capacity_Ah": pk["capacity_ah"],
+        "battery_eta_chg": pk["eta_chg"],
+        "battery_i_max_dis_A": pk["i_dis"],
+        "battery_i_max_chg_A": pk["i_chg"],
     }
 
 
@@ -110,30 +123,48 @@ def parallel_parts(study: Study, formulation: str) -> ParallelParts:
     b_name, bat = one_of_type(study, "battery")
     _, fd = one_of_type(study, "final_drive", required=False)
     if not isinstance(eng.loss, WillansLoss):
-        raise ConfigError(f"the {formulation} formulation takes the engine as a Willans line "
-                          "(kind: willans)", path=f"components.{e_name}.loss.kind")
+        raise ConfigError(
+            f"the {formulation} formulation takes the engine as a Willans line (kind: willans)",
+            path=f"components.{e_name}.loss.kind",
+        )
     if not isinstance(mot.loss, EfficiencyMap):
-        raise ConfigError(f"the {formulation} formulation takes the motor as an efficiency map "
-                          "(kind: efficiency_map)", path=f"components.{m_name}.loss.kind")
+        raise ConfigError(
+            f"the {formulation} formulation takes the motor as an efficiency map "
+            "(kind: efficiency_map)",
+            path=f"components.{m_name}.loss.kind",
+        )
     for name, c in ((e_name, eng), (m_name, mot)):
         if c.limits is None:
-            raise ConfigError(f"the {formulation} formulation needs torque limits",
-                              path=f"components.{name}.limits")
+            raise ConfigError(
+                f"the {formulation} formulation needs torque limits",
+                path=f"components.{name}.limits",
+            )
     tq = np.asarray(mot.loss.torque_nm, float)
     if tq[0] < 0:
-        raise ConfigError(f"the {formulation} formulation takes the motor map over |torque| >= 0",
-                          path=f"components.{m_name}.loss.torque_nm")
+        raise ConfigError(
+            f"the {formulation} formulation takes the motor map over |torque| >= 0",
+            path=f"components.{m_name}.loss.torque_nm",
+        )
     w_e = np.asarray(eng.loss.speed_rpm, float) * RPM
     w_m = np.asarray(mot.loss.speed_rpm, float) * RPM
     return ParallelParts(
-        engine=eng, motor=mot, gearbox=gb, battery=bat, engine_name=e_name, battery_name=b_name,
+        engine=eng,
+        motor=mot,
+        gearbox=gb,
+        battery=bat,
+        engine_name=e_name,
+        battery_name=b_name,
         gear_ratios=np.asarray(gb.ratios, float) * (fd.ratio if fd is not None else 1.0),
         efficiency=gb.efficiency * (fd.efficiency if fd is not None else 1.0),
         engine_speed_rad_s=w_e,
-        engine_max_torque_nm=np.interp(w_e, np.asarray(eng.limits.speed_rpm) * RPM, eng.limits.max_torque_nm),
+        engine_max_torque_nm=np.interp(
+            w_e, np.asarray(eng.limits.speed_rpm) * RPM, eng.limits.max_torque_nm
+        ),
         motor_speed_rad_s=w_m,
         motor_torque_abs_nm=tq,
-        motor_max_torque_nm=np.interp(w_m, np.asarray(mot.limits.speed_rpm) * RPM, mot.limits.max_torque_nm),
+        motor_max_torque_nm=np.interp(
+            w_m, np.asarray(mot.limits.speed_rpm) * RPM, mot.limits.max_torque_nm
+        ),
         pack=_pack_tables(b_name, bat),
     )
 
@@ -145,14 +176,22 @@ def dpm_parallel_params(study: Study, cycle: Cycle):
     veh = study.vehicle
     coeff = road_coefficients(veh)
     if coeff["b_n_per_mps"] != 0:
-        raise ConfigError("this formulation takes F = A + C v^2: set b_n_per_mps to 0",
-                          path="vehicle.aero.b_n_per_mps")
+        raise ConfigError(
+            "this formulation takes F = A + C v^2: set b_n_per_mps to 0",
+            path="vehicle.aero.b_n_per_mps",
+        )
     iv = cycle.intervals()
     if np.any(iv.grade != 0):
-        raise ConfigError("the dpm_parallel formulation has no grade term; use a level cycle", path="cycle")
+        raise ConfigError(
+            "the dpm_parallel formulation has no grade term; use a level cycle", path="cycle"
+        )
     if iv.gear is None:
-        raise ConfigError("the dpm_parallel formulation takes the gear from the cycle: the cycle "
-                          "needs a gear column", path="cycle", hint="use a cycle with a gear column")
+        raise ConfigError(
+            "the dpm_parallel formulation takes the gear from the cycle: the cycle "
+            "needs a gear column",
+            path="cycle",
+            hint="use a cycle with a gear column",
+        )
     dt = constant_dt(cycle)
     parts = parallel_parts(study, "dpm_parallel")
     eng, mot, bat, pk = parts.engine, parts.motor, parts.battery, parts.pack
@@ -162,8 +201,10 @@ def dpm_parallel_params(study: Study, cycle: Cycle):
     soc0, lo, hi = soc_setup(study, bat)
     return DpmParallelParams(
         mass_kg=veh.mass_kg + veh.rotating_mass_kg() + fixed_component_mass(study),
-        rolling_N=coeff["a_n"] + veh.rolling_resistance_coefficient
-        * (veh.mass_kg + fixed_component_mass(study)) * veh.gravity_mps2,
+        rolling_N=coeff["a_n"]
+        + veh.rolling_resistance_coefficient
+        * (veh.mass_kg + fixed_component_mass(study))
+        * veh.gravity_mps2,
         aero_Ns2_per_m2=coeff["c_n_per_mps2"],
         wheel_radius_m=veh.wheel_radius_m,
         gear_ratios=parts.gear_ratios,
@@ -209,18 +250,22 @@ def p2_params(study: Study, cycle: Cycle):
     eng, mot, gb, bat = parts.engine, parts.motor, parts.gearbox, parts.battery
     e_name = parts.engine_name
     if eng.idle_speed_rpm <= 0:
-        raise ConfigError("the p2 formulation needs the engine's idle speed (> 0)",
-                          path=f"components.{e_name}.idle_speed_rpm")
+        raise ConfigError(
+            "the p2 formulation needs the engine's idle speed (> 0)",
+            path=f"components.{e_name}.idle_speed_rpm",
+        )
     w_e = parts.engine_speed_rad_s
     if w_e.size < 2:
-        raise ConfigError("the p2 formulation needs the engine's Willans line on a speed grid",
-                          path=f"components.{e_name}.loss.speed_rpm")
+        raise ConfigError(
+            "the p2 formulation needs the engine's Willans line on a speed grid",
+            path=f"components.{e_name}.loss.speed_rpm",
+        )
     pk = parts.pack
     wd = wheel_demand(cycle, veh, extra_mass_kg=fixed_component_mass(study))
     soc0, lo, hi = soc_setup(study, bat)
     sol = study.solver
     opts = sol.options
-    e_max = (eng.max_speed_rpm * RPM if eng.max_speed_rpm is not None else float(w_e[-1]))
+    e_max = eng.max_speed_rpm * RPM if eng.max_speed_rpm is not None else float(w_e[-1])
     return P2Params(
         wheel_torque_Nm=wd.torque_nm,
         wheel_speed_rad_s=wd.wheel_speed_rad_s,
@@ -258,7 +303,7 @@ def p2_params(study: Study, cycle: Cycle):
     )
 
 
-def solve_p2_study(study: Study, cycle: Cycle, method: str):
+def solve_p2_study(study: Study, cycle: Cycle, method: Method):
     from hevstudy.dp.formulations.p2 import solve_p2
 
     p = p2_params(study, cycle)
@@ -279,8 +324,10 @@ def _egu_fuel_fn(name: str, egu) -> tuple[Callable[[np.ndarray], np.ndarray], st
     loss = egu.loss
     if isinstance(loss, QuadraticLoss):
         if len(loss.speed_rpm) != 1:
-            raise ConfigError("the EGU runs on its optimal line: give a speed-independent loss "
-                              "(one speed point)", path=f"components.{name}.loss.speed_rpm")
+            raise ConfigError(
+                "the EGU runs on its optimal line: give a speed-independent loss (one speed point)",
+                path=f"components.{name}.loss.speed_rpm",
+            )
         sc = egu.scale
         c0, c1, c2 = loss.c0_kw[0] * 1e3 * sc, loss.c1[0], loss.c2_per_kw[0] / 1e3 / sc
 
@@ -289,9 +336,11 @@ def _egu_fuel_fn(name: str, egu) -> tuple[Callable[[np.ndarray], np.ndarray], st
             return np.where(P > 0, P + c0 + c1 * P + c2 * P * P, 0.0)
 
         return fuel, f"quadratic loss {c0 / 1e3:g} kW + {c1:g} P + {c2 * 1e3:g} P^2/kW"
-    raise ConfigError("the series_racing formulation takes the EGU loss as kind: quadratic "
-                      "(speed-independent: the unit runs on its optimal operating line)",
-                      path=f"components.{name}.loss.kind")
+    raise ConfigError(
+        "the series_racing formulation takes the EGU loss as kind: quadratic "
+        "(speed-independent: the unit runs on its optimal operating line)",
+        path=f"components.{name}.loss.kind",
+    )
 
 
 def series_racing_params(study: Study, cycle: Cycle):
@@ -307,20 +356,27 @@ def series_racing_params(study: Study, cycle: Cycle):
     _, gb = one_of_type(study, "gearbox", required=False)
     cell = bat.cell
     if not isinstance(cell, PolynomialCell):
-        raise ConfigError("the series_racing formulation takes a polynomial cell "
-                          "(kind: polynomial, the paper's eq. 5)",
-                          path=f"components.{b_name}.cell.kind")
+        raise ConfigError(
+            "the series_racing formulation takes a polynomial cell "
+            "(kind: polynomial, the paper's eq. 5)",
+            path=f"components.{b_name}.cell.kind",
+        )
     if not isinstance(mot.loss, EfficiencyMap):
-        raise ConfigError("the series_racing formulation takes the motor as an efficiency map "
-                          "(kind: efficiency_map; one speed and two torques = a constant)",
-                          path=f"components.{m_name}.loss.kind")
+        raise ConfigError(
+            "the series_racing formulation takes the motor as an efficiency map "
+            "(kind: efficiency_map; one speed and two torques = a constant)",
+            path=f"components.{m_name}.loss.kind",
+        )
     eff_m = np.asarray(mot.loss.efficiency, float)
     if np.ptp(eff_m) > 0:
-        raise ConfigError("the series_racing formulation takes a constant motor efficiency "
-                          "(eq. 1's eta_EM); give one value in the whole map",
-                          path=f"components.{m_name}.loss.efficiency")
-    eta_trans = ((fd.efficiency if fd is not None else 1.0)
-                 * (gb.efficiency if gb is not None else 1.0))
+        raise ConfigError(
+            "the series_racing formulation takes a constant motor efficiency "
+            "(eq. 1's eta_EM); give one value in the whole map",
+            path=f"components.{m_name}.loss.efficiency",
+        )
+    eta_trans = (fd.efficiency if fd is not None else 1.0) * (
+        gb.efficiency if gb is not None else 1.0
+    )
     wd = wheel_demand(cycle, veh, extra_mass_kg=fixed_component_mass(study))
     fuel_fn, fuel_desc = _egu_fuel_fn(g_name, egu)
     opts = study.solver.options
@@ -352,10 +408,12 @@ def series_racing_params(study: Study, cycle: Cycle):
         battery_voc_V=ocv * ns,
         battery_r_ohm=cell.resistance_ohm * ns / npar,
         battery_capacity_Ah=cell.capacity_ah * npar,
-        battery_i_max_dis_A=(np.inf if bat.max_discharge_current_a is None
-                             else bat.max_discharge_current_a * npar),
-        battery_i_max_chg_A=(np.inf if bat.max_charge_current_a is None
-                             else bat.max_charge_current_a * npar),
+        battery_i_max_dis_A=(
+            np.inf if bat.max_discharge_current_a is None else bat.max_discharge_current_a * npar
+        ),
+        battery_i_max_chg_A=(
+            np.inf if bat.max_charge_current_a is None else bat.max_charge_current_a * npar
+        ),
         aux_power_W=veh.auxiliary_power_w,
         soc_min=bat.soc_min,
         soc_max=bat.soc_max,
@@ -375,13 +433,14 @@ def series_racing_params(study: Study, cycle: Cycle):
     )
 
 
-def solve_series_racing_study(study: Study, cycle: Cycle, method: str):
+def solve_series_racing_study(study: Study, cycle: Cycle, method: Method):
     from hevstudy.dp.formulations.series_racing import solve_series_racing
 
     p = series_racing_params(study, cycle)
     sol = study.solver
-    return solve_series_racing(p, n_soc=sol.soc_points, n_u=sol.control_points, method=method,
-                               rule_based=sol.rule_based)
+    return solve_series_racing(
+        p, n_soc=sol.soc_points, n_u=sol.control_points, method=method, rule_based=sol.rule_based
+    )
 
 
 @dataclass(frozen=True)
@@ -455,7 +514,8 @@ def check_fixed_sizes(study: Study, file: str | None = None) -> None:
         raise ConfigError(
             f"the DP optimises the energy management of a fixed design, but {len(free)} size"
             f"{'s are' if len(free) > 1 else ' is'} free: {', '.join(free)}",
-            file=file, path=free[0],
+            file=file,
+            path=free[0],
             hint="give each a number (e.g. --set " + free[0] + "=1.0), or use method: convex "
             "(sizes) or convex+dp (sizes by convex, checked by the DP)",
         )
@@ -483,7 +543,7 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
     return series_racing_params(study, cycle)
 
 
-def _terminal(study: Study) -> str:
+def _terminal(study: Study) -> Method:
     return "line" if study.solver.terminal == "boundary_line" else "penalty"
 
 
@@ -513,7 +573,9 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
         from hevstudy.dp.formulations.dpm_parallel import solve_dpm_parallel
 
         p = dpm_parallel_params(study, cycle)
-        n_u = sol_opts.control_points if sol_opts.control_points % 2 else sol_opts.control_points + 1
+        n_u = (
+            sol_opts.control_points if sol_opts.control_points % 2 else sol_opts.control_points + 1
+        )
         sol = solve_dpm_parallel(p, n_soc=sol_opts.soc_points, n_u=n_u, method=_terminal(study))
         return _with_density(sol, study, p.distance_m)
     if form == "p2":

@@ -84,10 +84,12 @@ def dp_check(convex: Solution, dp: Solution, buffers: list[str]) -> dict[str, An
         out["relative_gap"] = gap
         if gap < -DEAREST_DP:
             out["flagged"] = True
-            out["flag"] = (f"the DP on the convex design costs {-gap:.2%} more than the convex "
-                           f"solution (more than {DEAREST_DP:.1%}): on the same model it can only "
-                           "improve on the convex's schedule, so the grid or a model difference is "
-                           "to blame")
+            out["flag"] = (
+                f"the DP on the convex design costs {-gap:.2%} more than the convex "
+                f"solution (more than {DEAREST_DP:.1%}): on the same model it can only "
+                "improve on the convex's schedule, so the grid or a model difference is "
+                "to blame"
+            )
     elif not dp.ok:
         out["flagged"] = True
         out["flag"] = f"the DP on the convex design did not solve: {dp.status}"
@@ -97,8 +99,9 @@ def dp_check(convex: Solution, dp: Solution, buffers: list[str]) -> dict[str, An
 SolveFn = Callable[[Study, Cycle, "str | None"], Solution]
 
 
-def solve_convex_then_dp(study: Study, cycle: Cycle, file: str | None,
-                         convex_solve: SolveFn, dp_solve: SolveFn) -> Solution:
+def solve_convex_then_dp(
+    study: Study, cycle: Cycle, file: str | None, convex_solve: SolveFn, dp_solve: SolveFn
+) -> Solution:
     """Solve by convex, then by DP on the convex design; the convex record with ``dp_check``."""
     t0 = time.perf_counter()
     convex = convex_solve(study, cycle, file)
@@ -118,5 +121,10 @@ def solve_convex_then_dp(study: Study, cycle: Cycle, file: str | None,
     msg = convex.message
     if check["flagged"]:
         msg = (msg + "; " if msg else "") + "dp_check: " + check["flag"]
-    return replace(convex, method="convex+dp", solve_time_s=time.perf_counter() - t0,
-                   extra=dict(convex.extra, dp_check=check), message=msg)
+    return replace(
+        convex,
+        method="convex+dp",
+        solve_time_s=time.perf_counter() - t0,
+        extra=dict(convex.extra, dp_check=check),
+        message=msg,
+    )

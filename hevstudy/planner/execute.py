@@ -54,15 +54,20 @@ def _convex_dp() -> MethodEntry:
 #: method name -> its entry, imported when first used (``import hevstudy`` stays light). The
 #: only place that knows every method: ``convex`` and ``dp`` never import each other.
 METHODS: dict[str, Callable[[], MethodEntry]] = {
-    "convex": _convex, "dp": _dp, "convex+dp": _convex_dp,
+    "convex": _convex,
+    "dp": _dp,
+    "convex+dp": _convex_dp,
 }
 
 
 def method_entry(method: str, *, file: str | None = None) -> MethodEntry:
     """The prepare/solve pair of ``method``; ConfigError naming ``method`` when unknown."""
     if method not in METHODS:
-        raise ConfigError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}",
-                          file=file, path="method")
+        raise ConfigError(
+            f"unknown method {method!r}; expected one of {', '.join(METHODS)}",
+            file=file,
+            path="method",
+        )
     return METHODS[method]()
 
 
@@ -86,17 +91,32 @@ def run_job(job: Job, *, file: str | None = None) -> Solution:
     try:
         return solve_job(job, file=file)
     except ConfigError as exc:
-        return Solution(method=job.method, status=BAD_INPUT, message=str(exc),
-                        solve_time_s=time.perf_counter() - t0)
+        return Solution(
+            method=job.method,
+            status=BAD_INPUT,
+            message=str(exc),
+            solve_time_s=time.perf_counter() - t0,
+        )
     except InfeasibleDesign as exc:
-        return Solution(method=job.method, status="infeasible", message=str(exc),
-                        solve_time_s=time.perf_counter() - t0)
+        return Solution(
+            method=job.method,
+            status="infeasible",
+            message=str(exc),
+            solve_time_s=time.perf_counter() - t0,
+        )
     except SolverFailure as exc:
-        return Solution(method=job.method, status="failed", message=str(exc),
-                        solve_time_s=time.perf_counter() - t0)
+        return Solution(
+            method=job.method,
+            status="failed",
+            message=str(exc),
+            solve_time_s=time.perf_counter() - t0,
+        )
     except Exception as exc:  # a bug in one job must not stop the study
         tb = traceback.format_exc(limit=3)
         return Solution(
-            method=job.method, status="failed", solve_time_s=time.perf_counter() - t0,
-            message=f"internal error ({type(exc).__name__}): {exc}", extra={"error_trace": tb},
+            method=job.method,
+            status="failed",
+            solve_time_s=time.perf_counter() - t0,
+            message=f"internal error ({type(exc).__name__}): {exc}",
+            extra={"error_trace": tb},
         )

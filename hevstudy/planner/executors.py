@@ -9,8 +9,9 @@ import multiprocessing
 import os
 import sys
 import time
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from typing import Any, Callable, Iterator
+from typing import Any
 
 from hevstudy.errors import ConfigError
 from hevstudy.planner.execute import run_job
@@ -74,7 +75,9 @@ def execute(
     elif executor == "dask":
         yield from _dask(jobs, workers, address, file, on_start)
     else:
-        raise ConfigError(f"unknown executor {executor!r}; expected serial, process or dask", path="--executor")
+        raise ConfigError(
+            f"unknown executor {executor!r}; expected serial, process or dask", path="--executor"
+        )
 
 
 def _process_pool(jobs, workers, file, on_start) -> Iterator[Finished]:
@@ -110,7 +113,10 @@ def _dask(jobs, workers, address, file, on_start) -> Iterator[Finished]:
     cluster = None
     if address is None:
         cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
             host="127.0.0.1",
         )
         client = Client(cluster)

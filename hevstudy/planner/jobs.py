@@ -33,8 +33,9 @@ class Job:
     scenario: str | None = None
 
 
-def _range_values(path: str, spec: Any, file: str | None, where: str = "sweep",
-                  max_values: int | None = None) -> list[Any]:
+def _range_values(
+    path: str, spec: Any, file: str | None, where: str = "sweep", max_values: int | None = None
+) -> list[Any]:
     if isinstance(spec, list):
         if not spec:
             raise ConfigError("empty list of values", file=file, path=f"{where}.grid.{path}")
@@ -45,13 +46,21 @@ def _range_values(path: str, spec: Any, file: str | None, where: str = "sweep",
             start, stop = float(spec["start"]), float(spec["stop"])
         except (TypeError, ValueError, OverflowError):
             raise ConfigError(
-                "expected numbers for start, stop and an integer num", file=file, path=f"{where}.grid.{path}"
+                "expected numbers for start, stop and an integer num",
+                file=file,
+                path=f"{where}.grid.{path}",
             ) from None
         if num < 1:
             raise ConfigError("num must be >= 1", file=file, path=f"{where}.grid.{path}")
         if max_values is not None and num > max_values:
-            raise too_much("the number of values", num, "jobs", max_values, file=file,
-                           path=f"{where}.grid.{path}.num")
+            raise too_much(
+                "the number of values",
+                num,
+                "jobs",
+                max_values,
+                file=file,
+                path=f"{where}.grid.{path}.num",
+            )
         return [round(float(v), 12) for v in np.linspace(start, stop, num)]
     raise ConfigError(
         "expected a list of values or {start, stop, num}", file=file, path=f"{where}.grid.{path}"
@@ -75,7 +84,9 @@ def job_id(data: dict[str, Any], method: str, inputs_digest: str = "") -> str:
     sweep that produced it, the study name and the descriptive ``source``/``description`` texts;
     ``inputs_digest`` stands for files the study reads (a cycle CSV), so editing them re-runs."""
     body = _content({k: v for k, v in data.items() if k not in ("sweep", "name")})
-    text = json.dumps({"study": body, "method": method, "files": inputs_digest}, sort_keys=True, default=str)
+    text = json.dumps(
+        {"study": body, "method": method, "files": inputs_digest}, sort_keys=True, default=str
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
@@ -87,8 +98,9 @@ def inputs_digest(study: Study, base_dir: Path | None) -> str:
     if not p.is_absolute() and base_dir is not None:
         p = base_dir / p
     try:
-        return hashlib.sha256(read_regular_file(p, max_bytes=MAX_CYCLE_FILE_BYTES, what="a cycle file")
-                              ).hexdigest()[:16]
+        return hashlib.sha256(
+            read_regular_file(p, max_bytes=MAX_CYCLE_FILE_BYTES, what="a cycle file")
+        ).hexdigest()[:16]
     except ConfigError:
         return ""  # reading the cycle reports what is wrong with the file
 
@@ -99,7 +111,9 @@ def _label(value: Any) -> str:
     return str(value)
 
 
-def expand(data: dict[str, Any], *, file: str | None = None, base_dir: Path | None = None) -> list[Job]:
+def expand(
+    data: dict[str, Any], *, file: str | None = None, base_dir: Path | None = None
+) -> list[Job]:
     """Expand a study dict's sweep into validated jobs (scenarios x grid x methods).
 
     A list of sweeps gives the jobs of each, joined in order (duplicates dropped).
@@ -126,7 +140,9 @@ def check_job_count(base: Study, file: str | None) -> int:
     total = 0
     for i, sweep in enumerate(sweeps):
         where = f"sweep[{i}]" if isinstance(base.sweep, list) else "sweep"
-        lengths = [len(_range_values(p, v, file, where, max_values=limit)) for p, v in sweep.grid.items()]
+        lengths = [
+            len(_range_values(p, v, file, where, max_values=limit)) for p, v in sweep.grid.items()
+        ]
         if sweep.combine == "zip":
             combos = max(lengths) if lengths else 1
         else:
@@ -138,15 +154,17 @@ def check_job_count(base: Study, file: str | None) -> int:
 
 
 def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Job]:
-    scenarios: list[tuple[str | None, dict[str, Any]]] = (
-        [(name, dict(over)) for name, over in sweep.scenarios.items()] or [(None, {})]
-    )
+    scenarios: list[tuple[str | None, dict[str, Any]]] = [
+        (name, dict(over)) for name, over in sweep.scenarios.items()
+    ] or [(None, {})]
     paths = list(sweep.grid)
     value_lists = [_range_values(p, sweep.grid[p], file, where) for p in paths]
     if sweep.combine == "zip" and value_lists:
         lengths = {len(v) for v in value_lists}
         if len(lengths) > 1:
-            raise ConfigError("zipped lists must have equal lengths", file=file, path=f"{where}.grid")
+            raise ConfigError(
+                "zipped lists must have equal lengths", file=file, path=f"{where}.grid"
+            )
         combos = list(zip(*value_lists))
     else:
         combos = list(itertools.product(*value_lists))
@@ -175,5 +193,15 @@ def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Jo
             parts.append(method)
         name = "/".join(parts) or base.name
         digest = inputs_digest(study, base_dir)
-        jobs.append(Job(job_id(resolved, method, digest), name, method, params, study, base_dir or Path.cwd(), scen))
+        jobs.append(
+            Job(
+                job_id(resolved, method, digest),
+                name,
+                method,
+                params,
+                study,
+                base_dir or Path.cwd(),
+                scen,
+            )
+        )
     return jobs

@@ -28,12 +28,17 @@ def build_solver_input(study: Study, cycle: Cycle, method: str, *, file: str | N
 
 def _cycle_key(study: Study) -> str:
     """What ``mission_cycle`` reads of a study: jobs with equal keys share one cycle."""
-    return json.dumps({
-        "name": study.name, "cycle": study.cycle.model_dump(mode="json"),
-        "charging": study.charging.model_dump(mode="json"),
-        "performance": study.performance.model_dump(mode="json"),
-        "merge": standstill_merge_dt(study), "limits": study.limits.model_dump(mode="json"),
-    }, sort_keys=True)
+    return json.dumps(
+        {
+            "name": study.name,
+            "cycle": study.cycle.model_dump(mode="json"),
+            "charging": study.charging.model_dump(mode="json"),
+            "performance": study.performance.model_dump(mode="json"),
+            "merge": standstill_merge_dt(study),
+            "limits": study.limits.model_dump(mode="json"),
+        },
+        sort_keys=True,
+    )
 
 
 def preflight(jobs: list[Job], *, file: str | None) -> list[Cycle]:
@@ -50,7 +55,8 @@ def preflight(jobs: list[Job], *, file: str | None) -> list[Cycle]:
             build_solver_input(job.study, cycle, job.method, file=file)
         except ConfigError as exc:
             which = f" [job {job.name}, method {job.method}]" if len(jobs) > 1 else ""
-            raise ConfigError(exc.detail + which, file=exc.file or file, path=exc.path,
-                              hint=exc.hint) from None
+            raise ConfigError(
+                exc.detail + which, file=exc.file or file, path=exc.path, hint=exc.hint
+            ) from None
         out.append(cycle)
     return out

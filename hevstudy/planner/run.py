@@ -92,15 +92,25 @@ def run_study(
         last_json = time.monotonic()
         try:
             for job, sol, wall in execute(
-                todo, executor=executor, workers=workers or default_workers(), address=address,
-                file=file, on_start=on_start,
+                todo,
+                executor=executor,
+                workers=workers or default_workers(),
+                address=address,
+                file=file,
+                on_start=on_start,
             ):
                 if sol.status == BAD_INPUT:  # not a result: nothing stored, reported at the end
                     bad_input.append(f"{job.name}: {sol.message}")
                 else:
-                    store.put(job_id=job.id, name=job.name, params=job.params, solution=sol,
-                              inputs=job.study.model_dump(mode="json"), wall_time_s=wall,
-                              scenario=job.scenario)
+                    store.put(
+                        job_id=job.id,
+                        name=job.name,
+                        params=job.params,
+                        solution=sol,
+                        inputs=job.study.model_dump(mode="json"),
+                        wall_time_s=wall,
+                        scenario=job.scenario,
+                    )
                     if time.monotonic() - last_json >= RESULTS_JSON_EVERY_S:
                         store.write_results_json(study_name, ids, labels)
                         last_json = time.monotonic()

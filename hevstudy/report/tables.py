@@ -80,28 +80,53 @@ def summary(records: list[dict[str, Any]]) -> TableData:
     rows = []
     for r in records:
         c = r.get("costs_eur_per_100km") or {}
-        rows.append([
-            r["name"], r["method"], status_cell(r), c.get("operational"), c.get("component"), c.get("total"),
-            r.get("fuel_l_per_100km"), r.get("electricity_kwh_per_100km"), r.get("fuel_g"),
-            _size_cells(r), threshold_cell(r),
-        ])
-    columns = ["job", "method", "status", "operational [EUR/100km]", "component [EUR/100km]",
-               "total [EUR/100km]", "fuel [L/100km]", "electricity [kWh/100km]", "fuel [g]", "sizes",
-               "engine-on threshold"]
+        rows.append(
+            [
+                r["name"],
+                r["method"],
+                status_cell(r),
+                c.get("operational"),
+                c.get("component"),
+                c.get("total"),
+                r.get("fuel_l_per_100km"),
+                r.get("electricity_kwh_per_100km"),
+                r.get("fuel_g"),
+                _size_cells(r),
+                threshold_cell(r),
+            ]
+        )
+    columns = [
+        "job",
+        "method",
+        "status",
+        "operational [EUR/100km]",
+        "component [EUR/100km]",
+        "total [EUR/100km]",
+        "fuel [L/100km]",
+        "electricity [kWh/100km]",
+        "fuel [g]",
+        "sizes",
+        "engine-on threshold",
+    ]
     # a column no job fills (fuel in grams for convex jobs, costs for DP jobs) is left out
     keep = [i for i in range(len(columns)) if i < 3 or any(r[i] not in (None, "") for r in rows)]
     notes = []
     warned: dict[str, list[str]] = {}
     for r in records:
-        if r.get("status") == "inexact" or (r.get("status") == "optimal_inaccurate" and not record_ok(r)):
-            notes.append(f"{r['name']}: {r['status']}, not counted as a result ({r.get('message', '')})")
+        if r.get("status") == "inexact" or (
+            r.get("status") == "optimal_inaccurate" and not record_ok(r)
+        ):
+            notes.append(
+                f"{r['name']}: {r['status']}, not counted as a result ({r.get('message', '')})"
+            )
         for w in r.get("warnings") or []:
             warned.setdefault(w, []).append(str(r["name"]))
     for w, names in warned.items():  # one note per warning, with the jobs it concerns
         who = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
         notes.append(f"warning ({who}): {w}")
-    return TableData("summary", "Jobs", [columns[i] for i in keep], [[r[i] for i in keep] for r in rows],
-                     notes)
+    return TableData(
+        "summary", "Jobs", [columns[i] for i in keep], [[r[i] for i in keep] for r in rows], notes
+    )
 
 
 def scenario_summary(records: list[dict[str, Any]]) -> TableData:
@@ -111,21 +136,31 @@ def scenario_summary(records: list[dict[str, Any]]) -> TableData:
     comp_keys: list[tuple[str, str, str]] = []
     for r in ok:
         for name, s in (r.get("sizes") or {}).items():
-            for key, label in (("energy_kwh", "nominal energy [kWh]"),
-                               ("usable_energy_kwh", "usable energy (SOC window) [kWh]"),
-                               ("power_kw", "power [kW]"),
-                               ("power_at_plug_kw", "power at the plug [kW]")):
+            for key, label in (
+                ("energy_kwh", "nominal energy [kWh]"),
+                ("usable_energy_kwh", "usable energy (SOC window) [kWh]"),
+                ("power_kw", "power [kW]"),
+                ("power_at_plug_kw", "power at the plug [kW]"),
+            ):
                 if key == "power_kw" and "power_at_plug_kw" in s:
                     label = "power at the vehicle [kW]"  # a charger: both sides, each named
                 if s.get(key) is not None and (name, key, label) not in comp_keys:
                     comp_keys.append((name, key, label))
     rows = []
     for name, key, label in comp_keys:
-        rows.append([f"{name} {label}"] + [((r.get("sizes") or {}).get(name) or {}).get(key) for r in ok])
+        rows.append(
+            [f"{name} {label}"] + [((r.get("sizes") or {}).get(name) or {}).get(key) for r in ok]
+        )
     for label, getter in (
         ("total cost [EUR/100km]", lambda r: (r.get("costs_eur_per_100km") or {}).get("total")),
-        ("operational cost [EUR/100km]", lambda r: (r.get("costs_eur_per_100km") or {}).get("operational")),
-        ("component cost [EUR/100km]", lambda r: (r.get("costs_eur_per_100km") or {}).get("component")),
+        (
+            "operational cost [EUR/100km]",
+            lambda r: (r.get("costs_eur_per_100km") or {}).get("operational"),
+        ),
+        (
+            "component cost [EUR/100km]",
+            lambda r: (r.get("costs_eur_per_100km") or {}).get("component"),
+        ),
         ("fuel [L/100km]", lambda r: r.get("fuel_l_per_100km")),
         ("electricity [kWh/100km]", lambda r: r.get("electricity_kwh_per_100km")),
         ("engine-on threshold", threshold_cell),
@@ -133,8 +168,12 @@ def scenario_summary(records: list[dict[str, Any]]) -> TableData:
         rows.append([label] + [getter(r) for r in ok])
     quantities.clear()
     rows = [row for row in rows if any(v is not None for v in row[1:])]  # a row no job fills
-    return TableData("scenarios", "Optimal results per scenario (cf. the convex paper's Table II)",
-                     ["quantity"] + [r["name"] for r in ok], rows)
+    return TableData(
+        "scenarios",
+        "Optimal results per scenario (cf. the convex paper's Table II)",
+        ["quantity"] + [r["name"] for r in ok],
+        rows,
+    )
 
 
 def _gap(convex_op: Any, dp_op: Any) -> float | None:
@@ -157,9 +196,18 @@ def method_comparison(records: list[dict[str, Any]]) -> TableData | None:
             continue
         c_op = (r.get("costs_eur_per_100km") or {}).get("operational")
         d_op = (chk.get("costs_eur_per_100km") or {}).get("operational")
-        rows.append([r["name"], c_op, d_op, _gap(c_op, d_op), r.get("fuel_l_per_100km"),
-                     chk.get("fuel_l_per_100km"), chk.get("status"),
-                     "yes" if chk.get("flagged") else "no"])
+        rows.append(
+            [
+                r["name"],
+                c_op,
+                d_op,
+                _gap(c_op, d_op),
+                r.get("fuel_l_per_100km"),
+                chk.get("fuel_l_per_100km"),
+                chk.get("status"),
+                "yes" if chk.get("flagged") else "no",
+            ]
+        )
         if chk.get("flagged"):
             notes.append(f"{r['name']}: {chk.get('flag', 'flagged')}")
     pairs: dict[str, dict[str, dict[str, Any]]] = {}
@@ -176,15 +224,36 @@ def method_comparison(records: list[dict[str, Any]]) -> TableData | None:
         c_op = (c.get("costs_eur_per_100km") or {}).get("operational") if record_ok(c) else None
         d_op = (d.get("costs_eur_per_100km") or {}).get("operational") if record_ok(d) else None
         gap = _gap(c_op, d_op)
-        rows.append([f"{c['name']} / {d['name']}", c_op, d_op, gap, c.get("fuel_l_per_100km"),
-                     d.get("fuel_l_per_100km"), d.get("status"),
-                     "yes" if gap is not None and gap < -5e-3 else "no"])
+        rows.append(
+            [
+                f"{c['name']} / {d['name']}",
+                c_op,
+                d_op,
+                gap,
+                c.get("fuel_l_per_100km"),
+                d.get("fuel_l_per_100km"),
+                d.get("status"),
+                "yes" if gap is not None and gap < -5e-3 else "no",
+            ]
+        )
     if not rows:
         return None
-    return TableData("methods", "Convex against DP on the same design",
-                     ["job", "convex operational [EUR/100km]", "DP operational [EUR/100km]",
-                      "gap (convex - DP) / convex [-]", "convex fuel [L/100km]", "DP fuel [L/100km]",
-                      "DP status", "DP dearer by > 0.5 %"], rows, notes)
+    return TableData(
+        "methods",
+        "Convex against DP on the same design",
+        [
+            "job",
+            "convex operational [EUR/100km]",
+            "DP operational [EUR/100km]",
+            "gap (convex - DP) / convex [-]",
+            "convex fuel [L/100km]",
+            "DP fuel [L/100km]",
+            "DP status",
+            "DP dearer by > 0.5 %",
+        ],
+        rows,
+        notes,
+    )
 
 
 def _numeric_params(records: list[dict[str, Any]]) -> list[str]:
@@ -223,7 +292,9 @@ def _scenario_constants(records: list[dict[str, Any]]) -> dict[str | None, set[s
             out[scen] = set()
             continue
         keys = set().union(*[set(r.get("params") or {}) for r in recs])
-        out[scen] = {k for k in keys if len({repr((r.get("params") or {}).get(k)) for r in recs}) == 1}
+        out[scen] = {
+            k for k in keys if len({repr((r.get("params") or {}).get(k)) for r in recs}) == 1
+        }
     return out
 
 
@@ -238,7 +309,11 @@ def group_labels(records: list[dict[str, Any]], exclude: str | set[str]) -> list
         for k, v in (r.get("params") or {}).items():
             if k in excl or k in const.get(scen, set()):
                 continue
-            parts.append(f"{k.split('.')[-1]}={v:.10g}" if isinstance(v, float) else f"{k.split('.')[-1]}={v}")
+            parts.append(
+                f"{k.split('.')[-1]}={v:.10g}"
+                if isinstance(v, float)
+                else f"{k.split('.')[-1]}={v}"
+            )
         labels.append(", ".join(parts) or "all")
     return labels
 
@@ -258,10 +333,16 @@ def swept_params(records: list[dict[str, Any]]) -> list[str]:
     return out
 
 
-def cost_versus(records: list[dict[str, Any]], x_key: str, *, group_by_exclude: str | None = None) -> TableData:
+def cost_versus(
+    records: list[dict[str, Any]], x_key: str, *, group_by_exclude: str | None = None
+) -> TableData:
     """Total cost against a swept value (or a derived field such as ``aer_km``), one column per
     group of the other swept values or scenario; each column's minimum marked '*'."""
-    ok = [r for r in records if record_ok(r) and (r.get("costs_eur_per_100km") or {}).get("total") is not None]
+    ok = [
+        r
+        for r in records
+        if record_ok(r) and (r.get("costs_eur_per_100km") or {}).get("total") is not None
+    ]
     ok = [r for r in ok if x_value(r, x_key) is not None]
     if group_by_exclude:  # a derived x (aer_km) only over the jobs that sweep what sets it
         ok = [r for r in ok if group_by_exclude in (r.get("params") or {})]
@@ -279,10 +360,17 @@ def cost_versus(records: list[dict[str, Any]], x_key: str, *, group_by_exclude: 
             v = groups[g].get(x)
             row.append(None if v is None else (f"{v:.2f}*" if minima.get(g) == x else v))
         rows.append(row)
-    notes = [f"minimum of '{g}': {groups[g][minima[g]]:.2f} EUR/100km at {x_key} = {minima[g]:.4g}"
-             for g in minima]
-    return TableData(f"cost_vs_{x_key.split('.')[-1]}", f"Total cost [EUR/100km] against {x_key}",
-                     [x_key] + names, rows, notes)
+    notes = [
+        f"minimum of '{g}': {groups[g][minima[g]]:.2f} EUR/100km at {x_key} = {minima[g]:.4g}"
+        for g in minima
+    ]
+    return TableData(
+        f"cost_vs_{x_key.split('.')[-1]}",
+        f"Total cost [EUR/100km] against {x_key}",
+        [x_key] + names,
+        rows,
+        notes,
+    )
 
 
 def _pareto_records(records: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], str]:
@@ -302,15 +390,37 @@ def pareto(records: list[dict[str, Any]]) -> TableData:
         groups.setdefault(label, []).append(r)
     rows = []
     for label, recs in groups.items():
-        pts = np.array([[r["costs_eur_per_100km"]["component"], r["costs_eur_per_100km"]["operational"]]
-                        for r in recs])
+        pts = np.array(
+            [
+                [r["costs_eur_per_100km"]["component"], r["costs_eur_per_100km"]["operational"]]
+                for r in recs
+            ]
+        )
         mask = pareto_mask(pts)
         for i in np.argsort(pts[:, 0]):
-            rows.append([label, recs[i]["name"], float(pts[i, 0]), float(pts[i, 1]),
-                         recs[i]["costs_eur_per_100km"]["total"], "" if mask[i] else "dominated"])
-    return TableData("pareto", "Pareto front: component against operational cost",
-                     ["group", "job", "component [EUR/100km]", "operational [EUR/100km]",
-                      "total [EUR/100km]", "dominated"], rows)
+            rows.append(
+                [
+                    label,
+                    recs[i]["name"],
+                    float(pts[i, 0]),
+                    float(pts[i, 1]),
+                    recs[i]["costs_eur_per_100km"]["total"],
+                    "" if mask[i] else "dominated",
+                ]
+            )
+    return TableData(
+        "pareto",
+        "Pareto front: component against operational cost",
+        [
+            "group",
+            "job",
+            "component [EUR/100km]",
+            "operational [EUR/100km]",
+            "total [EUR/100km]",
+            "dominated",
+        ],
+        rows,
+    )
 
 
 def report_tables(records: list[dict[str, Any]]) -> list[TableData]:
@@ -336,6 +446,7 @@ def report_tables(records: list[dict[str, Any]]) -> list[TableData]:
 
 # ---- renderings -------------------------------------------------------------------------------
 
+
 def to_rich(t: TableData) -> RichTable:
     """The table for a terminal. Every text is escaped: Rich reads ``[kW]`` as markup and
     would drop the units of the headers."""
@@ -352,7 +463,12 @@ def summary_table(records: list[dict[str, Any]]) -> RichTable:
 
 
 def to_markdown(t: TableData) -> str:
-    lines = [f"### {t.title}", "", "| " + " | ".join(t.columns) + " |", "|" + "---|" * len(t.columns)]
+    lines = [
+        f"### {t.title}",
+        "",
+        "| " + " | ".join(t.columns) + " |",
+        "|" + "---|" * len(t.columns),
+    ]
     lines += ["| " + " | ".join(_fmt(v) for v in row) + " |" for row in t.rows]
     lines += [""] + [f"- {n}" for n in t.notes]
     return "\n".join(lines).rstrip() + "\n"
@@ -367,8 +483,18 @@ def to_csv(t: TableData) -> str:
     return buf.getvalue()
 
 
-_LATEX = {"&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{": r"\{", "}": r"\}",
-          "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "\\": r"\textbackslash{}"}
+_LATEX = {
+    "&": r"\&",
+    "%": r"\%",
+    "$": r"\$",
+    "#": r"\#",
+    "_": r"\_",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\textasciicircum{}",
+    "\\": r"\textbackslash{}",
+}
 
 
 def _tex(s: Any) -> str:
@@ -377,9 +503,15 @@ def _tex(s: Any) -> str:
 
 def to_latex(t: TableData) -> str:
     cols = "l" + "r" * (len(t.columns) - 1)
-    lines = [r"\begin{table}[ht]", r"\centering", rf"\caption{{{_tex(t.title)}}}",
-             rf"\begin{{tabular}}{{{cols}}}", r"\hline",
-             " & ".join(_tex(c) for c in t.columns) + r" \\", r"\hline"]
+    lines = [
+        r"\begin{table}[ht]",
+        r"\centering",
+        rf"\caption{{{_tex(t.title)}}}",
+        rf"\begin{{tabular}}{{{cols}}}",
+        r"\hline",
+        " & ".join(_tex(c) for c in t.columns) + r" \\",
+        r"\hline",
+    ]
     lines += [" & ".join(_tex(v) for v in row) + r" \\" for row in t.rows]
     lines += [r"\hline", r"\end{tabular}", r"\end{table}"]
     return "\n".join(lines) + "\n"

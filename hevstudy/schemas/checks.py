@@ -49,15 +49,21 @@ def check_topology(study: Study, file: str | None) -> None:
             path="components",
         )
     if study.topology == "parallel" and "egu" in types:
-        raise ConfigError("a parallel powertrain has no engine-generator unit", file=file, path="components")
+        raise ConfigError(
+            "a parallel powertrain has no engine-generator unit", file=file, path="components"
+        )
     for name, comp in study.components.items():
-        if comp.type in ("engine", "electric_machine") and comp.limits is not None:
-            if comp.max_speed_rpm is not None and comp.limits.speed_rpm[0] > comp.max_speed_rpm:
-                raise ConfigError(
-                    "limits.speed_rpm starts above max_speed_rpm",
-                    file=file,
-                    path=f"components.{name}.limits.speed_rpm",
-                )
+        if (
+            comp.type in ("engine", "electric_machine")
+            and comp.limits is not None
+            and comp.max_speed_rpm is not None
+            and comp.limits.speed_rpm[0] > comp.max_speed_rpm
+        ):
+            raise ConfigError(
+                "limits.speed_rpm starts above max_speed_rpm",
+                file=file,
+                path=f"components.{name}.limits.speed_rpm",
+            )
 
 
 def check_charging(study: Study, file: str | None) -> None:
@@ -101,10 +107,15 @@ def check_cycle(study: Study, file: str | None, base_dir: Path | None) -> None:
         if not p.is_absolute():
             p = base_dir / p
         if not p.exists():
-            raise ConfigError(f"cycle file {spec.file!r} not found (looked at {p})", file=file, path="cycle.file")
+            raise ConfigError(
+                f"cycle file {spec.file!r} not found (looked at {p})", file=file, path="cycle.file"
+            )
         if not p.is_file():
-            raise ConfigError(f"cycle file {spec.file!r} is not a regular file (a folder, device or pipe)",
-                              file=file, path="cycle.file")
+            raise ConfigError(
+                f"cycle file {spec.file!r} is not a regular file (a folder, device or pipe)",
+                file=file,
+                path="cycle.file",
+            )
 
 
 def study_methods(study: Study) -> list[str]:
@@ -130,21 +141,31 @@ def check_solver(study: Study, file: str | None) -> None:
     if "convex+dp" in study_methods(study) and form not in MODEL_FORMULATIONS:
         raise ConfigError(
             f"method convex+dp runs the DP on the convex model; the {form} formulation has its "
-            "own model", file=file, path="solver.formulation",
+            "own model",
+            file=file,
+            path="solver.formulation",
             hint=f"omit solver.formulation (the {study.topology} formulation) or use method: convex",
         )
     if form in MODEL_FORMULATIONS and form != study.topology:
-        raise ConfigError(f"the {form} formulation needs topology: {form}, the study has "
-                          f"{study.topology}", file=file, path="solver.formulation")
+        raise ConfigError(
+            f"the {form} formulation needs topology: {form}, the study has {study.topology}",
+            file=file,
+            path="solver.formulation",
+        )
     if any(uses_dp(m) for m in study_methods(study)) and form == "series_racing":
         for name, c in study.of_type("egu").items():
             if c.start_penalty_g > 0:
-                raise ConfigError("the series_racing formulation has no EGU start penalty (the paper "
-                                  "neglects EG dynamics); set it to 0", file=file,
-                                  path=f"components.{name}.start_penalty_g")
+                raise ConfigError(
+                    "the series_racing formulation has no EGU start penalty (the paper "
+                    "neglects EG dynamics); set it to 0",
+                    file=file,
+                    path=f"components.{name}.start_penalty_g",
+                )
     lo, hi = sol.final_soc_min, sol.final_soc_max
     if (lo is None) != (hi is None):
-        raise ConfigError("give both final_soc_min and final_soc_max, or neither", file=file, path="solver")
+        raise ConfigError(
+            "give both final_soc_min and final_soc_max, or neither", file=file, path="solver"
+        )
     if lo is not None and hi is not None:
         if not (0 <= lo <= hi <= 1):
             raise ConfigError(
@@ -161,7 +182,11 @@ def check_solver(study: Study, file: str | None) -> None:
                     path="solver.final_soc_min",
                 )
     if uses_convex(study.method) and sol.backend == "osqp":
-        free = [n for n, c in study.components.items() if hasattr(c, "scale") and not isinstance(c.scale, (int, float))]
+        free = [
+            n
+            for n, c in study.components.items()
+            if hasattr(c, "scale") and not isinstance(c.scale, (int, float))
+        ]
         if free:
             raise ConfigError(
                 f"OSQP solves only the QP sub-case (fixed sizes); {free[0]} has a free scale",

@@ -59,19 +59,25 @@ class SeriesOptions(Model):
     """Options of the ``series`` topology formulation (built from the study's model)."""
 
     brake_points: int = Field(
-        default=20, ge=1, le=1000,
+        default=20,
+        ge=1,
+        le=1000,
         description="Friction-brake columns on braking stages (shares of the braking power "
         "the motor regenerates) [-].",
     )
     max_stage_s: float = Field(
-        default=60.0, gt=0, le=86_400,
+        default=60.0,
+        gt=0,
+        le=86_400,
         description="Standstill steps longer than this are split into DP stages [s].",
     )
     penalty_eur: float = Field(
         default=1e4, gt=0, description="Cost of an infeasible step, cap of the cost-to-go [EUR]."
     )
     soc_initial: float | None = Field(
-        default=None, ge=0, le=1,
+        default=None,
+        ge=0,
+        le=1,
         description="Initial SOC when the buffer gives none; omitted = the window's middle [-].",
     )
 
@@ -84,7 +90,9 @@ class DpmParallelOptions(Model):
     """Options of the ``dpm_parallel`` formulation."""
 
     penalty_kg: float = Field(
-        default=1000.0, gt=0, description="Finite 'infinity' of an infeasible step (DPM's MyInf) [kg]."
+        default=1000.0,
+        gt=0,
+        description="Finite 'infinity' of an infeasible step (DPM's MyInf) [kg].",
     )
 
 
@@ -92,7 +100,10 @@ class P2Options(Model):
     """Options of the ``p2`` formulation."""
 
     split_min: float = Field(
-        default=-1.0, ge=-10.0, lt=1.0, description="Lowest torque-split factor u (u = 1: motor only) [-]."
+        default=-1.0,
+        ge=-10.0,
+        lt=1.0,
+        description="Lowest torque-split factor u (u = 1: motor only) [-].",
     )
     penalty_g: float = Field(default=1e5, gt=0, description="Finite 'infinity' of the DP [g].")
     final_soc_tolerance: float = Field(
@@ -107,8 +118,12 @@ class PowerFollowerRule(Model):
     p_full_kw: float = Field(default=60.0, description="EGU at p_high_kw above this request [kW].")
     p_high_kw: float = Field(default=40.0, description="EGU power at high requests [kW].")
     p_regen_kw: float = Field(default=25.0, description="EGU power while braking [kW].")
-    k_soc_kw: float = Field(default=0.0, description="SOC correction k (soc_ref - SOC) [kW per unit SOC].")
-    soc_ref: float = Field(default=0.5, ge=0, le=1, description="SOC reference of the correction [-].")
+    k_soc_kw: float = Field(
+        default=0.0, description="SOC correction k (soc_ref - SOC) [kW per unit SOC]."
+    )
+    soc_ref: float = Field(
+        default=0.5, ge=0, le=1, description="SOC reference of the correction [-]."
+    )
 
 
 class ThermostatRule(Model):
@@ -126,7 +141,8 @@ class SeriesRacingOptions(Model):
     """Options of the ``series_racing`` formulation."""
 
     ocv_exp_term: tuple[float, float] | None = Field(
-        default=None, description="[a, b]: the OCV gets + a exp(b SOC), eq. (5)'s exponential [V], [-]."
+        default=None,
+        description="[a, b]: the OCV gets + a exp(b SOC), eq. (5)'s exponential [V], [-].",
     )
     ocv_table_points: int = Field(
         default=201, ge=2, le=100_000, description="Points of the OCV table over SOC [-]."
@@ -136,19 +152,30 @@ class SeriesRacingOptions(Model):
         default=None, ge=0, description="Cap on regeneration; omitted = the motor's power [kW]."
     )
     penalty_g: float = Field(default=1e6, gt=0, description="Finite 'infinity' of the DP [g].")
-    laps: int = Field(default=None,  # type: ignore[assignment]  # omitted: cycle.repeat
-                       ge=1, description="Laps in the cycle; omitted = cycle.repeat [-].")
+    laps: int = Field(
+        default=None,  # type: ignore[assignment]  # omitted: cycle.repeat
+        ge=1,
+        description="Laps in the cycle; omitted = cycle.repeat [-].",
+    )
     target_laps: float | None = Field(default=None, gt=0, description="Endurance target [laps].")
     endurance_soc_floor: float = Field(  # type: ignore[assignment]  # omitted: soc_min
-        default=None, ge=0, le=1, description="Endurance: lowest SOC; omitted = the battery's soc_min [-]."
+        default=None,
+        ge=0,
+        le=1,
+        description="Endurance: lowest SOC; omitted = the battery's soc_min [-].",
     )
     endurance_soc_start: float = Field(  # type: ignore[assignment]  # omitted: soc_max
-        default=None, ge=0, le=1, description="Endurance: starting SOC; omitted = the battery's soc_max [-]."
+        default=None,
+        ge=0,
+        le=1,
+        description="Endurance: starting SOC; omitted = the battery's soc_max [-].",
     )
     rule_kind: Literal["power_follower", "thermostat"] = Field(
         default="power_follower", description="The rule-based baseline."
     )
-    rule: dict[str, Any] = Field(default={}, description="Settings of the baseline rule (by rule_kind).")
+    rule: dict[str, Any] = Field(
+        default={}, description="Settings of the baseline rule (by rule_kind)."
+    )
     other_rules: dict[str, dict[str, Any]] = Field(
         default={}, description="More baselines: {rule kind: settings}."
     )
@@ -157,11 +184,13 @@ class SeriesRacingOptions(Model):
     )
 
     @model_validator(mode="after")
-    def _rules(self) -> "SeriesRacingOptions":
+    def _rules(self) -> SeriesRacingOptions:
         _rule_settings(self.rule_kind, self.rule, "rule")
         for kind, settings in self.other_rules.items():
             if kind not in RULES:
-                raise ValueError(f"other_rules: unknown rule {kind!r}; expected one of {', '.join(RULES)}")
+                raise ValueError(
+                    f"other_rules: unknown rule {kind!r}; expected one of {', '.join(RULES)}"
+                )
             _rule_settings(kind, settings, f"other_rules.{kind}")
         return self
 
@@ -170,8 +199,10 @@ def _rule_settings(kind: str, settings: dict[str, Any], where: str) -> None:
     model = RULES[kind]
     unknown = sorted(set(settings) - set(model.model_fields))
     if unknown:
-        raise ValueError(f"{where}: unknown setting {unknown[0]!r} of the {kind} rule; accepted: "
-                         + ", ".join(model.model_fields))
+        raise ValueError(
+            f"{where}: unknown setting {unknown[0]!r} of the {kind} rule; accepted: "
+            + ", ".join(model.model_fields)
+        )
     try:
         model.model_validate(settings)
     except ValidationError as exc:
@@ -204,7 +235,8 @@ def check_options(options: dict[str, Any], kinds: list[str], *, file: str | None
         if key not in accepted:
             raise ConfigError(
                 f"unknown option of {what}; accepted: {', '.join(accepted) or '(none)'}",
-                file=file, path=f"solver.options.{str(key)[:60]}",
+                file=file,
+                path=f"solver.options.{str(key)[:60]}",
             )
     for kind in kinds:
         model = OPTIONS[kind]
@@ -216,6 +248,11 @@ def check_options(options: dict[str, Any], kinds: list[str], *, file: str | None
             loc = ".".join(str(x) for x in e["loc"])
             msg = str(e["msg"]).removeprefix("Value error, ")
             inp = e.get("input")
-            got = f" (got {str(inp)[:40]!r})" if inp is not None and not isinstance(inp, (dict, list)) else ""
-            raise ConfigError(f"{msg}{got}", file=file,
-                              path="solver.options" + (f".{loc}" if loc else "")) from None
+            got = (
+                f" (got {str(inp)[:40]!r})"
+                if inp is not None and not isinstance(inp, (dict, list))
+                else ""
+            )
+            raise ConfigError(
+                f"{msg}{got}", file=file, path="solver.options" + (f".{loc}" if loc else "")
+            ) from None

@@ -24,20 +24,28 @@ class BusLine(Model):
     """A bus route made by the bus-line builder: stops, cruise, accelerations, altitude, chargers."""
 
     stop_positions_m: list[Annotated[float, Field(ge=0, le=1e6)]] = Field(
-        min_length=2, max_length=10_000, description="Distance of each stop from the start; the first is 0 [m]."
+        min_length=2,
+        max_length=10_000,
+        description="Distance of each stop from the start; the first is 0 [m].",
     )
     dwell_s: NonNegFloat | list[NonNegFloat] = Field(
         default=15.0, description="Standstill at each stop (a list: one per stop) [s]."
     )
     cruise_speed_kmh: float = Field(gt=0, le=500, description="Cruise speed between stops [km/h].")
-    accel_mps2: float = Field(default=1.0, ge=0.01, le=20, description="Acceleration from a stop [m/s^2].")
-    decel_mps2: float = Field(default=1.0, ge=0.01, le=20, description="Deceleration into a stop [m/s^2].")
-    altitude_distance_m: list[NonNegFloat] = Field(default=[], description="Altitude profile: distances [m].")
+    accel_mps2: float = Field(
+        default=1.0, ge=0.01, le=20, description="Acceleration from a stop [m/s^2]."
+    )
+    decel_mps2: float = Field(
+        default=1.0, ge=0.01, le=20, description="Deceleration into a stop [m/s^2]."
+    )
+    altitude_distance_m: list[NonNegFloat] = Field(
+        default=[], description="Altitude profile: distances [m]."
+    )
     altitude_m: list[float] = Field(default=[], description="Altitude profile: altitudes [m].")
     dt_s: float = Field(default=1.0, ge=0.001, le=3600, description="Time step [s].")
 
     @model_validator(mode="after")
-    def _check(self) -> "BusLine":
+    def _check(self) -> BusLine:
         p = self.stop_positions_m
         if p[0] != 0:
             raise ValueError("the first stop must be at 0 m (the departure terminal)")
@@ -65,13 +73,16 @@ class CycleSpec(Model):
     """Which drive cycle, and what to do with it. Exactly one of name, file, bus_line."""
 
     name: Annotated[str, Field(max_length=MAX_NAME_CHARS)] | None = Field(
-        default=None, description="A shipped cycle (hevstudy cycles list).")
+        default=None, description="A shipped cycle (hevstudy cycles list)."
+    )
     file: Annotated[str, Field(max_length=MAX_PATH_CHARS)] | None = Field(
-        default=None, description="A CSV file, relative to the study file.")
+        default=None, description="A CSV file, relative to the study file."
+    )
     bus_line: BusLine | None = None
     repeat: Annotated[int, Field(ge=1)] = Field(default=1, description="Repetitions [-].")
     dt_s: Annotated[float, Field(ge=0.001)] | None = Field(
-        default=None, description="Resample to this time step [s].")
+        default=None, description="Resample to this time step [s]."
+    )
     parking: list[Parking] = Field(default=[], description="Parking periods to insert.")
     standstill_max_dt_s: Annotated[float, Field(ge=0)] | None = Field(
         default=None,
@@ -83,11 +94,12 @@ class CycleSpec(Model):
     )
 
     @model_validator(mode="after")
-    def _one_source(self) -> "CycleSpec":
+    def _one_source(self) -> CycleSpec:
         given = [k for k in ("name", "file", "bus_line") if getattr(self, k) is not None]
         if len(given) != 1:
             raise ValueError(
-                "give exactly one of name, file, bus_line" + (f" (got {', '.join(given)})" if given else "")
+                "give exactly one of name, file, bus_line"
+                + (f" (got {', '.join(given)})" if given else "")
             )
         return self
 
@@ -98,13 +110,15 @@ class Solver(Model):
     backend: Literal["clarabel", "ecos", "osqp"] = Field(
         default="clarabel", description="Convex: the conic/QP solver."
     )
-    engine_on_thresholds_kw: Annotated[list[float], Field(min_length=1, max_length=200)] | None = Field(
-        default=None,
-        description=(
-            "Convex: the coarse scan of baseline-vehicle power thresholds above which the engine "
-            "runs; the search then refines around the cheapest (docs/convex.md) [kW]. Omitted = "
-            "11 thresholds from 0 to the peak baseline power plus never on."
-        ),
+    engine_on_thresholds_kw: Annotated[list[float], Field(min_length=1, max_length=200)] | None = (
+        Field(
+            default=None,
+            description=(
+                "Convex: the coarse scan of baseline-vehicle power thresholds above which the engine "
+                "runs; the search then refines around the cheapest (docs/convex.md) [kW]. Omitted = "
+                "11 thresholds from 0 to the peak baseline power plus never on."
+            ),
+        )
     )
     accept_inaccurate: bool = Field(
         default=False,
@@ -113,7 +127,9 @@ class Solver(Model):
             "reports and the exit code; the status stays optimal_inaccurate. Default: a failure."
         ),
     )
-    soc_points: Annotated[int, Field(ge=3, le=1_000_000)] = Field(default=401, description="DP: SOC grid points [-].")
+    soc_points: Annotated[int, Field(ge=3, le=1_000_000)] = Field(
+        default=401, description="DP: SOC grid points [-]."
+    )
     control_points: Annotated[int, Field(ge=2, le=1_000_000)] = Field(
         default=101, description="DP: grid points of the continuous control [-]."
     )
@@ -123,7 +139,9 @@ class Solver(Model):
     final_soc_min: float | None = Field(default=None, description="DP: final SOC window low [-].")
     final_soc_max: float | None = Field(default=None, description="DP: final SOC window high [-].")
     final_soc_targets: list[Annotated[float, Field(ge=0, le=1)]] = Field(
-        default=[], max_length=100, description="DP: extra final-SOC targets solved from one backward pass [-]."
+        default=[],
+        max_length=100,
+        description="DP: extra final-SOC targets solved from one backward pass [-].",
     )
     formulation: Formulation | None = Field(
         default=None,
@@ -149,12 +167,16 @@ class Sweep(Model):
     """What varies between jobs. ``scenarios``: named sets of overrides by field path;
     ``grid``: lists of values per field path, combined as a cartesian product (or zipped)."""
 
-    scenarios: dict[Name, dict[str, Any]] = Field(default={}, description="name -> {field.path: value}.")
+    scenarios: dict[Name, dict[str, Any]] = Field(
+        default={}, description="name -> {field.path: value}."
+    )
     grid: dict[str, Any] = Field(
         default={},
         description="field.path -> list of values, or {start, stop, num} (linear range).",
     )
-    combine: Literal["product", "zip"] = Field(default="product", description="How grid lists combine.")
+    combine: Literal["product", "zip"] = Field(
+        default="product", description="How grid lists combine."
+    )
     methods: list[Method] = Field(default=[], description="Run every job with each method.")
 
 
@@ -177,7 +199,8 @@ class Study(Model):
     cycle: CycleSpec
     solver: Solver = Solver()
     sweep: Sweep | Annotated[list[Sweep], Field(min_length=1)] = Field(
-        default=Sweep(), description="One sweep, or a list whose jobs are joined (e.g. a price study and a Pareto study)."
+        default=Sweep(),
+        description="One sweep, or a list whose jobs are joined (e.g. a price study and a Pareto study).",
     )
     limits: Limits = Field(default=Limits(), description="Most work the study may ask for.")
 
@@ -185,8 +208,10 @@ class Study(Model):
     @classmethod
     def _safe_name(cls, v: str) -> str:
         if v.strip() in (".", "..") or "/" in v or "\\" in v:
-            raise ValueError("a name must not be '.', '..' or contain '/' or '\\' "
-                             "(it names the output folder out/<name>)")
+            raise ValueError(
+                "a name must not be '.', '..' or contain '/' or '\\' "
+                "(it names the output folder out/<name>)"
+            )
         if any(ord(ch) < 32 for ch in v):
             raise ValueError("a name must not contain control characters")
         return v

@@ -135,8 +135,12 @@ MAX_STAGE_S = 60.0
 def components(prob: Problem) -> list[tuple[str, Any]]:
     """(model name, component) of every sized component present: motor, engine, combustion,
     charger, then the buffers by their names (the convex method's names)."""
-    comps = [("motor", prob.motor), ("engine", prob.engine), ("combustion", prob.combustion),
-             ("charger", prob.charger)]
+    comps = [
+        ("motor", prob.motor),
+        ("engine", prob.engine),
+        ("combustion", prob.combustion),
+        ("charger", prob.charger),
+    ]
     return [(n, c) for n, c in comps + [(b.name, b) for b in prob.buffers] if c is not None]
 
 
@@ -157,7 +161,7 @@ def fixed_scales(prob: Problem, names: Mapping[str, str] | None = None) -> dict[
             "the DP optimises one fixed design, but these sizes are free: " + ", ".join(free),
             path=free[0],
             hint="fix each scale to one number (e.g. the convex method's sizes), or use "
-                 "method: convex to size them",
+            "method: convex to size them",
         )
     return {n: float(c.scale.lower) for n, c in components(prob)}
 
@@ -165,15 +169,23 @@ def fixed_scales(prob: Problem, names: Mapping[str, str] | None = None) -> dict[
 def single_buffer(prob: Problem) -> Buffer:
     """The one buffer; ConfigError naming ``components`` otherwise."""
     if len(prob.buffers) != 1:
-        what = ("no buffer" if not prob.buffers else
-                f"{len(prob.buffers)} buffers ({', '.join(b.name for b in prob.buffers)}): "
-                "two buffers need a two-state DP")
-        raise ConfigError(f"the DP formulations take exactly one buffer, the study has {what}",
-                          path="components", hint="use method: convex for several buffers")
+        what = (
+            "no buffer"
+            if not prob.buffers
+            else f"{len(prob.buffers)} buffers ({', '.join(b.name for b in prob.buffers)}): "
+            "two buffers need a two-state DP"
+        )
+        raise ConfigError(
+            f"the DP formulations take exactly one buffer, the study has {what}",
+            path="components",
+            hint="use method: convex for several buffers",
+        )
     b = prob.buffers[0]
     if not b.cell_resistance_ohm > 0:
-        raise ConfigError("the DP's battery model needs a cell resistance > 0",
-                          path=f"components.{b.name}.cell.resistance_ohm")
+        raise ConfigError(
+            "the DP's battery model needs a cell resistance > 0",
+            path=f"components.{b.name}.cell.resistance_ohm",
+        )
     return b
 
 
@@ -189,31 +201,44 @@ def vehicle_mass_kg(prob: Problem, scales: Mapping[str, float]) -> float:
 def component_costs(prob: Problem, scales: Mapping[str, float]) -> dict[str, float]:
     """Component cost per 100 km of the design (eq. 31, unweighted) by model name [EUR]."""
     eco = prob.economy
-    return {n: eco.per_100km_factor(c.lifetime_years) * (c.cost_eur_fixed
-                                                         + c.cost_eur_per_scale * scales[n])
-            for n, c in components(prob)}
+    return {
+        n: eco.per_100km_factor(c.lifetime_years)
+        * (c.cost_eur_fixed + c.cost_eur_per_scale * scales[n])
+        for n, c in components(prob)
+    }
 
 
 def sizes(prob: Problem, scales: Mapping[str, float]) -> dict[str, dict[str, float]]:
     """The ``Solution.sizes`` of the design, as the convex record writes them."""
     out: dict[str, dict[str, float]] = {
-        "motor": {"scale": scales["motor"],
-                  "power_kw": prob.motor.rated_power_w / KW * scales["motor"]}}
+        "motor": {
+            "scale": scales["motor"],
+            "power_kw": prob.motor.rated_power_w / KW * scales["motor"],
+        }
+    }
     if prob.engine is not None:
-        out["engine"] = {"scale": scales["engine"],
-                         "power_kw": prob.engine.power_max_w / KW * scales["engine"]}
+        out["engine"] = {
+            "scale": scales["engine"],
+            "power_kw": prob.engine.power_max_w / KW * scales["engine"],
+        }
     if prob.combustion is not None:
-        out["combustion"] = {"scale": scales["combustion"],
-                             "power_kw": prob.combustion.rated_power_w / KW * scales["combustion"]}
+        out["combustion"] = {
+            "scale": scales["combustion"],
+            "power_kw": prob.combustion.rated_power_w / KW * scales["combustion"],
+        }
     if prob.charger is not None:
-        out["charger"] = {"scale": scales["charger"],
-                          "power_kw": prob.charger.power_max_w / KW * scales["charger"]}
+        out["charger"] = {
+            "scale": scales["charger"],
+            "power_kw": prob.charger.power_max_w / KW * scales["charger"],
+        }
     for b in prob.buffers:
         cells = scales[b.name] * b.n_cells
-        out[b.name] = {"scale": scales[b.name], "cells": cells,
-                       "energy_kwh": cells * b.cell_energy_nominal_j / J_PER_KWH,
-                       "usable_energy_kwh": cells * (b.cell_energy_max_j - b.cell_energy_min_j)
-                       / J_PER_KWH}
+        out[b.name] = {
+            "scale": scales[b.name],
+            "cells": cells,
+            "energy_kwh": cells * b.cell_energy_nominal_j / J_PER_KWH,
+            "usable_energy_kwh": cells * (b.cell_energy_max_j - b.cell_energy_min_j) / J_PER_KWH,
+        }
     return out
 
 
@@ -253,9 +278,16 @@ def pack_transition(b: Buffer, scale: float) -> BatteryTransition:
         i_dis = i_chg = max(b.cell_i_max_a, -b.cell_i_min_a)
     else:
         i_dis, i_chg = b.cell_i_max_a, -b.cell_i_min_a
-    return BatteryTransition(soc=soc, voc_V=voc, r_dis_ohm=r, r_chg_ohm=r,
-                             capacity_As=b.cell_charge_max_c, eta_chg=1.0,
-                             i_max_dis_A=float(i_dis), i_max_chg_A=float(i_chg))
+    return BatteryTransition(
+        soc=soc,
+        voc_V=voc,
+        r_dis_ohm=r,
+        r_chg_ohm=r,
+        capacity_As=b.cell_charge_max_c,
+        eta_chg=1.0,
+        i_max_dis_A=float(i_dis),
+        i_max_chg_A=float(i_chg),
+    )
 
 
 def pack_current_a(tr: BatteryTransition, soc: np.ndarray, p_net_w: np.ndarray) -> np.ndarray:
@@ -267,8 +299,9 @@ def pack_current_a(tr: BatteryTransition, soc: np.ndarray, p_net_w: np.ndarray) 
         return np.where(disc >= 0, 2.0 * p_net_w / (voc + np.sqrt(disc)), np.nan)
 
 
-def buffer_flows_w(b: Buffer, scale: float, soc: np.ndarray, p_net_w: np.ndarray
-                   ) -> dict[str, np.ndarray]:
+def buffer_flows_w(
+    b: Buffer, scale: float, soc: np.ndarray, p_net_w: np.ndarray
+) -> dict[str, np.ndarray]:
     """Internal power ``P_s = Voc Ib``, loss ``r Ib^2`` (the kernel's) and the convex form
     ``R P_s^2 / (s n0 u0^2 + 2E/C)`` of the loss at the same state, per stage [W]."""
     tr = pack_transition(b, scale)
@@ -276,17 +309,29 @@ def buffer_flows_w(b: Buffer, scale: float, soc: np.ndarray, p_net_w: np.ndarray
     voc = np.interp(soc, tr.soc, tr.voc_V)
     p_s = voc * i
     e = pack_energy_j(b, scale, soc)
-    convex = dissipation_w(p_s, e, scale=scale, n_cells=b.n_cells, u0_v=b.cell_u0_v,
-                           capacitance_f=b.cell_capacitance_f,
-                           resistance_ohm=b.cell_resistance_ohm)
-    return {"current_a": i, "internal_w": p_s, "loss_w": tr.r_dis_ohm[0] * i * i,
-            "loss_convex_w": convex,
-            "denominator_v2": loss_denominator_v2(e, scale, b.n_cells, b.cell_u0_v,
-                                                  b.cell_capacitance_f)}
+    convex = dissipation_w(
+        p_s,
+        e,
+        scale=scale,
+        n_cells=b.n_cells,
+        u0_v=b.cell_u0_v,
+        capacitance_f=b.cell_capacitance_f,
+        resistance_ohm=b.cell_resistance_ohm,
+    )
+    return {
+        "current_a": i,
+        "internal_w": p_s,
+        "loss_w": tr.r_dis_ohm[0] * i * i,
+        "loss_convex_w": convex,
+        "denominator_v2": loss_denominator_v2(
+            e, scale, b.n_cells, b.cell_u0_v, b.cell_capacitance_f
+        ),
+    }
 
 
-def terminal_power_limits_w(tr: BatteryTransition, soc: np.ndarray | float
-                            ) -> tuple[np.ndarray, np.ndarray]:
+def terminal_power_limits_w(
+    tr: BatteryTransition, soc: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray]:
     """Lowest (charging, < 0) and highest net power from storage the kernel accepts at SOC
     ``soc`` [W]: ``-(Voc I_chg + r I_chg^2)`` and ``min(Voc I_dis - r I_dis^2, Voc^2 / 4r)``."""
     voc = np.interp(soc, tr.soc, tr.voc_V)
@@ -450,58 +495,79 @@ def electric_side(
     b = single_buffer(prob)
     scales = fixed_scales(prob, names)
     if n_soc < 3 or n_u < 2 or n_brake < 1:
-        raise ConfigError(f"DP grid too small: {n_soc} SOC points, {n_u} control points, "
-                          f"{n_brake} brake columns", path="solver.soc_points")
+        raise ConfigError(
+            f"DP grid too small: {n_soc} SOC points, {n_u} control points, {n_brake} brake columns",
+            path="solver.soc_points",
+        )
     s_b = scales[b.name]
     lo, hi = soc_window(b)
     grid = StateGrid(lo, hi, int(n_soc))
     if b.initial_cell_energy_j is not None:
         if soc_initial is not None:
-            raise ConfigError("the buffer has its own initial SOC; give none to the DP",
-                              path="soc_initial")
+            raise ConfigError(
+                "the buffer has its own initial SOC; give none to the DP", path="soc_initial"
+            )
         x0 = float(np.clip(soc_of_cell_energy(b, b.initial_cell_energy_j), lo, hi))
-        note = (f"starts at the {b.name}'s initial SOC {x0:.4g} and ends at or above it "
-                "(as the convex)")
+        note = (
+            f"starts at the {b.name}'s initial SOC {x0:.4g} and ends at or above it (as the convex)"
+        )
     elif soc_initial is not None:
         if not lo <= soc_initial <= hi:
-            raise ConfigError(f"initial SOC {soc_initial} outside the window [{lo:.4g}, "
-                              f"{hi:.4g}]", path="soc_initial")
+            raise ConfigError(
+                f"initial SOC {soc_initial} outside the window [{lo:.4g}, {hi:.4g}]",
+                path="soc_initial",
+            )
         x0 = float(soc_initial)
-        note = (f"the {b.name} has no initial SOC (the convex's free level); starts at the given "
-                f"SOC {x0:.4g} and ends at or above it")
+        note = (
+            f"the {b.name} has no initial SOC (the convex's free level); starts at the given "
+            f"SOC {x0:.4g} and ends at or above it"
+        )
     else:
         x0 = 0.5 * (lo + hi)
-        note = (f"the {b.name} has no initial SOC (the convex's free level); starts at the middle "
-                f"of the window, SOC {x0:.4g}, and ends at or above it")
+        note = (
+            f"the {b.name} has no initial SOC (the convex's free level); starts at the middle "
+            f"of the window, SOC {x0:.4g}, and ends at or above it"
+        )
     window = (x0, hi)
     shortfall = 0.0
     if hi - x0 < grid.step:
         window = (hi - grid.step, hi)
         if energy_price_eur_per_j is None:
             if prob.charger is None:
-                raise ConfigError("an initial SOC at the top of the window needs a price for a "
-                                  "final shortfall (no charger)", path="soc_initial")
-            energy_price_eur_per_j = (prob.economy.electricity_price_eur_per_kwh / J_PER_KWH
-                                      / prob.charger.efficiency)
+                raise ConfigError(
+                    "an initial SOC at the top of the window needs a price for a "
+                    "final shortfall (no charger)",
+                    path="soc_initial",
+                )
+            energy_price_eur_per_j = (
+                prob.economy.electricity_price_eur_per_kwh / J_PER_KWH / prob.charger.efficiency
+            )
         u_top = b.cell_u0_v + x0 * b.cell_charge_max_c * (
-            0.0 if math.isinf(b.cell_capacitance_f) else 1.0 / b.cell_capacitance_f)
+            0.0 if math.isinf(b.cell_capacitance_f) else 1.0 / b.cell_capacitance_f
+        )
         shortfall = float(energy_price_eur_per_j) * s_b * b.n_cells * b.cell_charge_max_c * u_top
-        note += (f"; the final window is the top grid step [{window[0]:.4g}, {hi:.4g}] (a gridded "
-                 "control cannot end exactly on the grid's edge), a final SOC below the initial "
-                 f"bought back at {shortfall:.4g} EUR per unit SOC (in the operational cost)")
+        note += (
+            f"; the final window is the top grid step [{window[0]:.4g}, {hi:.4g}] (a gridded "
+            "control cannot end exactly on the grid's edge), a final SOC below the initial "
+            f"bought back at {shortfall:.4g} EUR per unit SOC (in the operational cost)"
+        )
     d = prob.demand
     st = split_stages(d.dt_s, max_stage_s)
     mass = vehicle_mass_kg(prob, scales)
     demand = st.expand(d.wheel_power_w(mass))
     eta = prob.final_drive_efficiency
-    moving = st.expand((np.asarray(d.wheel_power_fixed_w) != 0)
-                       | (np.asarray(d.wheel_power_per_kg_w) != 0))  # convex: moving_mask
+    moving = st.expand(
+        (np.asarray(d.wheel_power_fixed_w) != 0) | (np.asarray(d.wheel_power_per_kg_w) != 0)
+    )  # convex: moving_mask
     p_in = np.where(moving, np.where(demand >= 0, demand / eta, demand * eta), 0.0)
     mot = prob.motor
     inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * scales["motor"]
     kinetic = st.expand(mot.kinetic_rate_rad2_s3) * inertia
-    charging = (st.expand(np.asarray(prob.charger.available, bool)) if prob.charger is not None
-                else np.zeros(st.n, bool))
+    charging = (
+        st.expand(np.asarray(prob.charger.available, bool))
+        if prob.charger is not None
+        else np.zeros(st.n, bool)
+    )
     parked = st.expand(d.parked) if d.parked is not None else np.zeros(st.n, bool)
     perf = st.expand(d.performance) if d.performance is not None else np.zeros(st.n, bool)
     g_lo = g_hi = 0.0
@@ -511,18 +577,36 @@ def electric_side(
         g_lo = max(b.grid_power_min_w, ch.power_min_w * s_c)
         g_hi, g_lo = (g_hi if np.isfinite(g_hi) else 0.0), (g_lo if np.isfinite(g_lo) else 0.0)
     return ElectricSide(
-        prob=prob, names=dict(names or {}), scales=scales, mass_kg=mass, buffer=b,
-        transition=pack_transition(b, s_b), grid=grid, x0=x0, window=window,
-        terminal_note=note, shortfall_eur_per_soc=shortfall, stages=st, n_u=int(n_u), n_brake=int(n_brake),
-        aux_w=st.expand(np.asarray(prob.auxiliary_power_w, float)), charging=charging,
-        parked=parked.astype(bool), moving=moving.astype(bool), performance=perf.astype(bool),
-        demand_w=demand, p_in_w=p_in, kinetic_w=kinetic, p_grid_lo_w=float(g_lo),
+        prob=prob,
+        names=dict(names or {}),
+        scales=scales,
+        mass_kg=mass,
+        buffer=b,
+        transition=pack_transition(b, s_b),
+        grid=grid,
+        x0=x0,
+        window=window,
+        terminal_note=note,
+        shortfall_eur_per_soc=shortfall,
+        stages=st,
+        n_u=int(n_u),
+        n_brake=int(n_brake),
+        aux_w=st.expand(np.asarray(prob.auxiliary_power_w, float)),
+        charging=charging,
+        parked=parked.astype(bool),
+        moving=moving.astype(bool),
+        performance=perf.astype(bool),
+        demand_w=demand,
+        p_in_w=p_in,
+        kinetic_w=kinetic,
+        p_grid_lo_w=float(g_lo),
         p_grid_hi_w=float(g_hi),
     )
 
 
-def motor_electric_w(side: ElectricSide, p_mm_w: np.ndarray, active: np.ndarray,
-                     idx: np.ndarray | None = None) -> np.ndarray:
+def motor_electric_w(
+    side: ElectricSide, p_mm_w: np.ndarray, active: np.ndarray, idx: np.ndarray | None = None
+) -> np.ndarray:
     """Electrical power of the motor at mechanical power ``p_mm_w`` [W], as the convex bus:
     ``P_Mm + s f(P_Mm / s) + J(s) x kinetic rate`` where the machine can carry power
     (``active``), ``a0 s`` (+ inertia) where it cannot (``post.motor_loss_exact_kw``).
@@ -584,10 +668,21 @@ class StageSignals:
 def new_signals(side: ElectricSide, n_modes: int = 1) -> StageSignals:
     """Signals with every column unused (``REASON_UNUSED``) and every power 0."""
     shape = (side.n, int(n_modes), side.n_cols)
-    z = lambda: np.zeros(shape)
-    return StageSignals(drive_w=z(), fuel_w=z(), grid_w=z(), engine_w=z(), motor_mech_w=z(),
-                        motor_elec_w=z(), wheel_w=z(), engine_on=np.zeros(shape, bool),
-                        reason=np.full(shape, REASON_UNUSED, np.int8))
+
+    def z() -> np.ndarray:
+        return np.zeros(shape)
+
+    return StageSignals(
+        drive_w=z(),
+        fuel_w=z(),
+        grid_w=z(),
+        engine_w=z(),
+        motor_mech_w=z(),
+        motor_elec_w=z(),
+        wheel_w=z(),
+        engine_on=np.zeros(shape, bool),
+        reason=np.full(shape, REASON_UNUSED, np.int8),
+    )
 
 
 def charger_grid_w(side: ElectricSide) -> np.ndarray:
@@ -601,8 +696,13 @@ def charger_grid_w(side: ElectricSide) -> np.ndarray:
     return u
 
 
-def fill_charging(sig: StageSignals, side: ElectricSide, p_need_w: np.ndarray,
-                  motor_mech_w: np.ndarray, mode: int = 0) -> None:
+def fill_charging(
+    sig: StageSignals,
+    side: ElectricSide,
+    p_need_w: np.ndarray,
+    motor_mech_w: np.ndarray,
+    mode: int = 0,
+) -> None:
     """Columns 0..n_u-1 of the charging stages: the charger power grid, engine off.
 
     ``p_need_w`` (S,) is the bus power the motor and auxiliaries draw there with the engine
@@ -621,13 +721,13 @@ def fill_charging(sig: StageSignals, side: ElectricSide, p_need_w: np.ndarray,
     sig.engine_on[idx, mode, cols] = False
     sig.motor_mech_w[idx, mode, cols] = motor_mech_w[idx, None]
     sig.motor_elec_w[idx, mode, cols] = (p_need_w - side.aux_w)[idx, None]
-    sig.wheel_w[idx, mode, cols] = np.maximum(wheel_power_w(side, motor_mech_w),
-                                              side.demand_w)[idx, None]
+    sig.wheel_w[idx, mode, cols] = np.maximum(wheel_power_w(side, motor_mech_w), side.demand_w)[
+        idx, None
+    ]
     sig.reason[idx, mode, cols] = 0
 
 
-def brake_fractions(side: ElectricSide, drive_of_r: np.ndarray, r_fine: np.ndarray
-                    ) -> np.ndarray:
+def brake_fractions(side: ElectricSide, drive_of_r: np.ndarray, r_fine: np.ndarray) -> np.ndarray:
     """Regenerated shares r of the friction-brake columns per braking stage, (S_b, n_brake).
 
     ``drive_of_r`` (S_b, n_fine) is the buffer's net power at the shares ``r_fine`` (0..1,
@@ -660,8 +760,13 @@ def brake_fractions(side: ElectricSide, drive_of_r: np.ndarray, r_fine: np.ndarr
     return out
 
 
-def fill_braking(sig: StageSignals, side: ElectricSide, p_mm_full_w: np.ndarray,
-                 active: np.ndarray, mode: int = 0) -> np.ndarray:
+def fill_braking(
+    sig: StageSignals,
+    side: ElectricSide,
+    p_mm_full_w: np.ndarray,
+    active: np.ndarray,
+    mode: int = 0,
+) -> np.ndarray:
     """The friction-brake columns (module docstring, "Braking"); returns the braking mask.
 
     ``p_mm_full_w`` (S,) is the motor's mechanical power at full regeneration (within its
@@ -675,8 +780,10 @@ def fill_braking(sig: StageSignals, side: ElectricSide, p_mm_full_w: np.ndarray,
         return brk
     act = np.asarray(active, bool)[idx]
     r_fine = np.linspace(0.0, 1.0, 201)
-    d_fine = motor_electric_w(side, p_mm_full_w[idx, None] * r_fine[None, :], act, idx) \
+    d_fine = (
+        motor_electric_w(side, p_mm_full_w[idx, None] * r_fine[None, :], act, idx)
         + side.aux_w[idx, None]
+    )
     r = brake_fractions(side, d_fine, r_fine)
     cols = slice(side.n_u, side.n_cols)
     p_mm = p_mm_full_w[idx, None] * r
@@ -710,20 +817,29 @@ def electricity_eur_per_j(side: ElectricSide) -> float:
     return side.prob.economy.electricity_price_eur_per_kwh / J_PER_KWH
 
 
-def stage_tables(sig: StageSignals, side: ElectricSide,
-                 reason_names: Mapping[int, str] | None = None) -> StageTables:
+def stage_tables(
+    sig: StageSignals, side: ElectricSide, reason_names: Mapping[int, str] | None = None
+) -> StageTables:
     """The engine's tables: drive = ``sig.drive_w``, cost = fuel + electricity at the plug
     over the stage [EUR], reasons (0 where feasible). ``u`` holds column labels only
     (0..n_u-1, then -1..-n_brake for the friction-brake columns): the controls differ per
     stage, their powers are in the signals."""
     dt = side.stages.dt_s[:, None, None]
-    cost = (sig.fuel_w * fuel_eur_per_j(side)
-            + plug_power_w(side, sig.grid_w) * electricity_eur_per_j(side)) * dt
-    cols = np.concatenate([np.arange(side.n_u, dtype=float),
-                           -1.0 - np.arange(side.n_brake, dtype=float)])
-    return StageTables(drive=sig.drive_w, cost=cost, reason=sig.reason.astype(np.int8),
-                       dt_s=side.stages.dt_s.copy(), u=cols,
-                       reason_names={**REASON_NAMES, **(reason_names or {})})
+    cost = (
+        sig.fuel_w * fuel_eur_per_j(side)
+        + plug_power_w(side, sig.grid_w) * electricity_eur_per_j(side)
+    ) * dt
+    cols = np.concatenate(
+        [np.arange(side.n_u, dtype=float), -1.0 - np.arange(side.n_brake, dtype=float)]
+    )
+    return StageTables(
+        drive=sig.drive_w,
+        cost=cost,
+        reason=sig.reason.astype(np.int8),
+        dt_s=side.stages.dt_s.copy(),
+        u=cols,
+        reason_names={**REASON_NAMES, **(reason_names or {})},
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -840,16 +956,24 @@ def solution(
         "dp_grid": [int(side.grid.n), int(side.n_u)],
         "dp_brake_columns": int(side.n_brake),
         "dp_stages": int(st.n),
-        "dp_max_loss_form_error": float(np.nanmax(np.abs(fl["loss_w"] - fl["loss_convex_w"])
-                                                  / np.maximum(np.abs(fl["internal_w"]), 1.0))),
+        "dp_max_loss_form_error": float(
+            np.nanmax(
+                np.abs(fl["loss_w"] - fl["loss_convex_w"])
+                / np.maximum(np.abs(fl["internal_w"]), 1.0)
+            )
+        ),
         **diagnostics(res),
         **dict(extra or {}),
     }
     return Solution(
-        method="dp", status=res.status, sizes=sizes(prob, side.scales),
-        costs_eur_per_100km={"operational": op, "component": comp_total,
-                             "total": op + comp_total},
+        method="dp",
+        status=res.status,
+        sizes=sizes(prob, side.scales),
+        costs_eur_per_100km={"operational": op, "component": comp_total, "total": op + comp_total},
         fuel_l_per_100km=fuel_l * per100,
         electricity_kwh_per_100km=plug_j / J_PER_KWH * per100,
-        solve_time_s=solve_time_s, trajectories=traj, extra=out_extra, message=message,
+        solve_time_s=solve_time_s,
+        trajectories=traj,
+        extra=out_extra,
+        message=message,
     )

@@ -48,9 +48,10 @@ from hevstudy.results.solution import Solution
 
 REASON_EGU_MIN_POWER = el.FIRST_FORMULATION_REASON
 REASON_EGU_MAX_POWER = el.FIRST_FORMULATION_REASON + 1
-REASON_NAMES = {REASON_EGU_MIN_POWER: "EGU on below its lowest power",
-                REASON_EGU_MAX_POWER: "EGU above its highest power (the buffer cannot make up "
-                                      "the rest)"}
+REASON_NAMES = {
+    REASON_EGU_MIN_POWER: "EGU on below its lowest power",
+    REASON_EGU_MAX_POWER: "EGU above its highest power (the buffer cannot make up the rest)",
+}
 
 #: the options ``solve_series_study`` reads from ``solver.options``, with their defaults
 STUDY_OPTIONS: dict[str, Any] = {
@@ -99,20 +100,33 @@ def from_problem(
         # a final shortfall bought back by the EGU at its best fuel per electrical energy,
         # 1 + a1 + 2 sqrt(a0 a2) (at P = s sqrt(a0 / a2))
         e = prob.engine
-        price = (prob.economy.fuel_price_eur_per_l / prob.economy.fuel_energy_j_per_l
-                 * (1.0 + e.loss_a1 + 2.0 * np.sqrt(max(e.loss_a0_w * e.loss_a2_per_w, 0.0))))
-    side = el.electric_side(prob, names=names, n_soc=n_soc, n_u=n_u, n_brake=n_brake,
-                            soc_initial=soc_initial, max_stage_s=max_stage_s,
-                            energy_price_eur_per_j=price)
+        price = (
+            prob.economy.fuel_price_eur_per_l
+            / prob.economy.fuel_energy_j_per_l
+            * (1.0 + e.loss_a1 + 2.0 * np.sqrt(max(e.loss_a0_w * e.loss_a2_per_w, 0.0)))
+        )
+    side = el.electric_side(
+        prob,
+        names=names,
+        n_soc=n_soc,
+        n_u=n_u,
+        n_brake=n_brake,
+        soc_initial=soc_initial,
+        max_stage_s=max_stage_s,
+        energy_price_eur_per_j=price,
+    )
     st = side.stages
     eng = prob.engine
     given = eng is not None and eng.on is not None
     on_given = st.expand(np.asarray(eng.on, bool)) if given else None  # type: ignore[union-attr]
     if on_given is not None and np.any(on_given & side.charging):
         k = int(st.interval[np.flatnonzero(on_given & side.charging)[0]])
-        raise ConfigError(f"the schedule runs the engine at t = {prob.demand.time_s[k]:.0f} s, "
-                          "where the charger is connected; this DP keeps the engine off while "
-                          "charging", path="engine.on")
+        raise ConfigError(
+            f"the schedule runs the engine at t = {prob.demand.time_s[k]:.0f} s, "
+            "where the charger is connected; this DP keeps the engine off while "
+            "charging",
+            path="engine.on",
+        )
     two_modes = start_penalty_eur > 0 and eng is not None and not given
     n_m = 2 if two_modes else 1
     sig = el.new_signals(side, n_m)
@@ -138,10 +152,14 @@ def from_problem(
         g_hi = np.minimum(eng.power_max_w * s_g, p_need - d_lo)
         g_hi = np.maximum(g_hi, g_lo)  # empty: the points collapse (and fail the limits)
         # from g_lo, or just above it when it is 0 (column 0 is already the engine at 0)
-        t = np.where((g_lo > 0)[:, None], np.linspace(0.0, 1.0, n_u - 1)[None, :],
-                     np.linspace(0.0, 1.0, n_u)[None, 1:])
-        g = np.concatenate([np.zeros((side.n, 1)), g_lo[:, None] + (g_hi - g_lo)[:, None] * t],
-                           axis=1)
+        t = np.where(
+            (g_lo > 0)[:, None],
+            np.linspace(0.0, 1.0, n_u - 1)[None, :],
+            np.linspace(0.0, 1.0, n_u)[None, 1:],
+        )
+        g = np.concatenate(
+            [np.zeros((side.n, 1)), g_lo[:, None] + (g_hi - g_lo)[:, None] * t], axis=1
+        )
         fuel_on = _fuel_w(prob, s_g, g)
     else:
         g = np.zeros((side.n, n_u))
@@ -176,11 +194,15 @@ def from_problem(
         r[(must_run[:, None] & ~on) & (r == 0)] = el.REASON_ENGINE_ON
         if eng is not None and eng.power_min_w > 0:
             # idling at zero output is below the lowest power of a running EGU
-            r[on & (sig.engine_w[:, m, cols] < eng.power_min_w * side.scales["engine"] * (1 - 1e-12))
-              & (r == 0)] = REASON_EGU_MIN_POWER
+            r[
+                on
+                & (sig.engine_w[:, m, cols] < eng.power_min_w * side.scales["engine"] * (1 - 1e-12))
+                & (r == 0)
+            ] = REASON_EGU_MIN_POWER
         if eng is not None:
-            r[on & (g > eng.power_max_w * side.scales["engine"] * (1 + 1e-12)) & (r == 0)] = \
+            r[on & (g > eng.power_max_w * side.scales["engine"] * (1 + 1e-12)) & (r == 0)] = (
                 REASON_EGU_MAX_POWER
+            )
         r[~motor_ok[:, None] & (r == 0)] = el.REASON_MOTOR
         sig.reason[:, m, cols] = r
 
@@ -191,8 +213,9 @@ def from_problem(
         fill_drive(0, np.zeros(n_u, bool), off_col0=False)
         sig.reason[:, 0, 1:n_u] = np.maximum(sig.reason[:, 0, 1:n_u], el.REASON_UNUSED)
         fill_drive(1, on_cols, off_col0=False)
-        sig.reason[:, 1, 0] = np.where(sig.reason[:, 1, 0] == 0, el.REASON_UNUSED,
-                                       sig.reason[:, 1, 0])
+        sig.reason[:, 1, 0] = np.where(
+            sig.reason[:, 1, 0] == 0, el.REASON_UNUSED, sig.reason[:, 1, 0]
+        )
         sig.reason[:, 1, 1:n_u][~may_run] = el.REASON_ENGINE_OFF
         sig.reason[:, 0, 0][must_run] = el.REASON_ENGINE_ON
     else:
@@ -234,10 +257,17 @@ def from_problem(
         modes = Modes.free(("off", "on"), np.array([[0.0, start_penalty_eur], [0.0, 0.0]]))
     else:
         modes = Modes()
-    tp = TabulatedProblem(grid=side.grid, tables=tab, transition=side.transition, x0=side.x0,
-                          modes=modes, mode0=0)
-    return SeriesDP(side=side, signals=sig, problem=tp, egu_grid_w=g,
-                    schedule="given" if given else "free", start_penalty_eur=float(start_penalty_eur))
+    tp = TabulatedProblem(
+        grid=side.grid, tables=tab, transition=side.transition, x0=side.x0, modes=modes, mode0=0
+    )
+    return SeriesDP(
+        side=side,
+        signals=sig,
+        problem=tp,
+        egu_grid_w=g,
+        schedule="given" if given else "free",
+        start_penalty_eur=float(start_penalty_eur),
+    )
 
 
 def _with_time(message: str, side: el.ElectricSide) -> str:
@@ -247,7 +277,7 @@ def _with_time(message: str, side: el.ElectricSide) -> str:
         return message
     k = int(m.group(1))
     t = side.prob.demand.time_s[side.stages.interval[k]]
-    return f"stage {k} (t = {t:.0f} s):" + message[m.end():]
+    return f"stage {k} (t = {t:.0f} s):" + message[m.end() :]
 
 
 def solve_series(
@@ -271,27 +301,52 @@ def solve_series(
     engine: the first stage without a feasible control and why).
     """
     t0 = time.perf_counter()
-    dp = from_problem(prob, names=names, n_soc=n_soc, n_u=n_u, n_brake=n_brake,
-                      soc_initial=soc_initial, start_penalty_eur=start_penalty_eur,
-                      max_stage_s=max_stage_s)
+    dp = from_problem(
+        prob,
+        names=names,
+        n_soc=n_soc,
+        n_u=n_u,
+        n_brake=n_brake,
+        soc_initial=soc_initial,
+        start_penalty_eur=start_penalty_eur,
+        max_stage_s=max_stage_s,
+    )
     side = dp.side
     win = side.window if window is None else (float(window[0]), float(window[1]))
     try:
-        res = solve(dp.problem, win, method=method, penalty=penalty_eur,
-                    terminal_cost=side.terminal_cost if side.shortfall_eur_per_soc > 0 else None)
+        res = solve(
+            dp.problem,
+            win,
+            method=method,
+            penalty=penalty_eur,
+            terminal_cost=side.terminal_cost if side.shortfall_eur_per_soc > 0 else None,
+        )
     except InfeasibleDesign as exc:
         raise InfeasibleDesign(_with_time(exc.message, side), hint=exc.hint) from None
-    what = ("the given engine schedule" if dp.schedule == "given" else
-            "engine on/off free" + (f", start penalty {dp.start_penalty_eur:.3g} EUR"
-                                    if dp.start_penalty_eur > 0 else ""))
-    note = side.terminal_note if window is None else (
-        f"final SOC window [{win[0]:.4g}, {win[1]:.4g}] as given; starts at {side.x0:.4g}")
+    what = (
+        "the given engine schedule"
+        if dp.schedule == "given"
+        else "engine on/off free"
+        + (f", start penalty {dp.start_penalty_eur:.3g} EUR" if dp.start_penalty_eur > 0 else "")
+    )
+    note = (
+        side.terminal_note
+        if window is None
+        else (f"final SOC window [{win[0]:.4g}, {win[1]:.4g}] as given; starts at {side.x0:.4g}")
+    )
     msg = with_notes(f"series DP on the model (SOC; EGU or charger power; {what}); {note}", res)
     return el.solution(
-        side, dp.signals, res, engine_column="P_engine_elec_kw", message=msg,
+        side,
+        dp.signals,
+        res,
+        engine_column="P_engine_elec_kw",
+        message=msg,
         solve_time_s=time.perf_counter() - t0,
-        extra={"engine_schedule": dp.schedule, "start_penalty_eur": dp.start_penalty_eur,
-               "dp_setup_s": res.setup_s},
+        extra={
+            "engine_schedule": dp.schedule,
+            "start_penalty_eur": dp.start_penalty_eur,
+            "dp_setup_s": res.setup_s,
+        },
     )
 
 
@@ -317,14 +372,15 @@ def _study_record(sol: Solution, prob: Problem, names: Mapping[str, str], cycle:
     traj = sol.trajectories
     merge = merge_summary(cycle)
     if merge is not None and traj:
-        final = {k[len("final_soc_"):]: v for k, v in extra.items() if k.startswith("final_soc_")}
+        final = {k[len("final_soc_") :]: v for k, v in extra.items() if k.startswith("final_soc_")}
         traj = expand_trajectories(traj, cycle, final)
         extra["standstill_merge"] = merge
     return replace(sol, sizes=sizes, trajectories=traj, extra=extra)
 
 
-def study_arguments(study: Any, cycle: Any, file: str | None = None
-                    ) -> tuple[Problem, dict[str, str], dict[str, Any]]:
+def study_arguments(
+    study: Any, cycle: Any, file: str | None = None
+) -> tuple[Problem, dict[str, str], dict[str, Any]]:
     """The model of a series study (``powertrain.model.study_problem``), its component names
     and the keyword arguments of :func:`solve_series` the study sets: the grid from
     ``solver.soc_points`` / ``control_points``, the terminal method from ``solver.terminal``,
@@ -337,8 +393,10 @@ def study_arguments(study: Any, cycle: Any, file: str | None = None
         raise ConfigError("the series DP takes a series powertrain", file=file, path="topology")
     prob, names = study_problem(study, cycle)
     sol = study.solver
-    opts = {**STUDY_OPTIONS, **{k: v for k, v in dict(sol.options or {}).items()
-                                if k in STUDY_OPTIONS}}
+    opts = {
+        **STUDY_OPTIONS,
+        **{k: v for k, v in dict(sol.options or {}).items() if k in STUDY_OPTIONS},
+    }
     pen_eur = 0.0
     egu = study.components.get(names.get("engine", ""))
     if egu is not None and getattr(egu, "start_penalty_g", 0.0) > 0:
@@ -348,12 +406,16 @@ def study_arguments(study: Any, cycle: Any, file: str | None = None
     if sol.final_soc_min is not None and sol.final_soc_max is not None:
         window = (float(sol.final_soc_min), float(sol.final_soc_max))
     kwargs = {
-        "names": names, "n_soc": sol.soc_points, "n_u": sol.control_points,
+        "names": names,
+        "n_soc": sol.soc_points,
+        "n_u": sol.control_points,
         "n_brake": int(opts["brake_points"]),
         "soc_initial": None if opts["soc_initial"] is None else float(opts["soc_initial"]),
-        "start_penalty_eur": pen_eur, "max_stage_s": float(opts["max_stage_s"]),
+        "start_penalty_eur": pen_eur,
+        "max_stage_s": float(opts["max_stage_s"]),
         "method": "line" if sol.terminal == "boundary_line" else "penalty",
-        "penalty_eur": float(opts["penalty_eur"]), "window": window,
+        "penalty_eur": float(opts["penalty_eur"]),
+        "window": window,
     }
     return prob, names, kwargs
 
@@ -387,5 +449,12 @@ def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solut
     return _study_record(sol_dp, prob, names, cycle)
 
 
-__all__ = ["STUDY_OPTIONS", "SeriesDP", "from_problem", "prepare_series_study", "solve_series",
-           "solve_series_study", "study_arguments"]
+__all__ = [
+    "STUDY_OPTIONS",
+    "SeriesDP",
+    "from_problem",
+    "prepare_series_study",
+    "solve_series",
+    "solve_series_study",
+    "study_arguments",
+]
