@@ -39,8 +39,9 @@ def _best(fn, repeat: int) -> tuple[float, object]:
 
 
 def case_series_vs_fixed(repeat: int) -> list[dict]:
-    from hevstudy.dp.formulations.series import solve_series
-    from hevstudy.dp.formulations.series_fixed import solve_series_fixed
+    from hevstudy.dp.engine import solve
+    from hevstudy.dp.formulations.series import from_problem, solve_series
+    from hevstudy.dp.formulations.series_fixed import build_problem, solve_series_fixed
     from hevstudy.powertrain.mission import mission_cycle
     from hevstudy.powertrain.model import series_problem
     from hevstudy.powertrain.schedule import engine_on_by_threshold
@@ -53,17 +54,22 @@ def case_series_vs_fixed(repeat: int) -> list[dict]:
     prob = replace(prob, engine=replace(prob.engine, on=on))
     t_new, s_new = _best(lambda: solve_series(prob, n_soc=401, n_u=101), repeat)
     t_old, s_old = _best(lambda: solve_series_fixed(prob, n_x=401, n_u=101), repeat)
+    # the same terminal window (the start plus one grid step, series_fixed's) and grid mode
+    # ("fixed"): the formulations' tables compared, not their terminal conditions
+    dp = from_problem(prob, n_soc=401, n_u=101)
+    old, _ = build_problem(prob, 401, 101)
+    x0n, hn, x0o, ho = dp.side.x0, dp.side.grid.step, old.x0, old.grid.step
+    t_new_w, _ = _best(lambda: solve(dp.problem, (x0n, x0n + hn), grid_mode="fixed"), repeat)
+    t_old_w, _ = _best(lambda: solve(old, (x0o, x0o + ho), grid_mode="fixed"), repeat)
     out = []
     for name, t, s in (("series", t_new, s_new), ("series_fixed", t_old, s_old)):
-        out.append(
-            {
-                "case": f"series_vs_fixed/{name}",
-                "wall_s": round(t, 4),
-                "grid": [401, 101],
-                "operational_eur_per_100km": s.costs_eur_per_100km["operational"],
-            }
-        )
-    out.append({"case": "series_vs_fixed/ratio", "new_over_old": round(t_new / t_old, 3)})
+        out.append({"case": f"series_vs_fixed/{name}", "wall_s": round(t, 4), "grid": [401, 101],
+                    "operational_eur_per_100km": s.costs_eur_per_100km["operational"]})
+    out.append({"case": "series_vs_fixed/ratio_as_shipped", "new_over_old": round(t_new / t_old, 3),
+                "note": "series ends anywhere at or above the start (the convex's condition), "
+                        "series_fixed within one grid step of it"})
+    out.append({"case": "series_vs_fixed/ratio_same_window", "new_s": round(t_new_w, 4),
+                "old_s": round(t_old_w, 4), "new_over_old": round(t_new_w / t_old_w, 3)})
     return out
 
 

@@ -257,9 +257,9 @@ def from_problem(
         modes = Modes.free(("off", "on"), np.array([[0.0, start_penalty_eur], [0.0, 0.0]]))
     else:
         modes = Modes()
-    tp = TabulatedProblem(
-        grid=side.grid, tables=tab, transition=side.transition, x0=side.x0, modes=modes, mode0=0
-    )
+    tab, tr = el.kernel_form(tab, side.transition)  # additive for a constant OCV
+    tp = TabulatedProblem(grid=side.grid, tables=tab, transition=tr, x0=side.x0, modes=modes,
+                          mode0=0)
     return SeriesDP(
         side=side,
         signals=sig,
