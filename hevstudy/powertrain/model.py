@@ -10,7 +10,7 @@ imports neither solver.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -338,21 +338,59 @@ def gear_schedule(study: Study, cycle: Cycle, gearbox: Any, gb_name: str, overal
     return hysteresis_gears(iv.speed_mps, iv.accel_mps2, upshift_speed_mps=up, downshift_speed_mps=down)
 
 
-def parallel_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, str]]:
-    """The convex parallel Problem: engine and motor on the gearbox input, one battery.
+def parallel_overall_ratios(study: Study) -> np.ndarray:
+    """Gearbox-input speed per vehicle speed in each gear: gear ratio x final drive over the
+    wheel radius [rad/m], one value per gear (gear g is entry g - 1)."""
+    veh = study.vehicle
+    _, gb = one_of_type(study, "gearbox")
+    _, fd = one_of_type(study, "final_drive", required=False)
+    return np.asarray(gb.ratios, float) * (fd.ratio if fd is not None else 1.0) / veh.wheel_radius_m
 
-    Gears come from ``gear_schedule``; engine and motor turn at the gearbox input speed. Below
-    its idle speed the engine slips its clutch at idle: speed floored at idle, power limited by
-    the torque there. The engine's fuel power is the loss model plus the shaft power (eq. 49).
+
+class ParallelComponents(NamedTuple):
+    """The motor and engine models of a parallel powertrain at one gear sequence.
+
+    ``motor`` and ``engine`` are what ``parallel_problem`` puts in the ``Problem`` (the fitted
+    quadratics at that sequence's speeds). ``motor_over_speed`` / ``engine_over_speed`` are
+    True on intervals where the gearbox input turns faster than the motor's / the engine's
+    ``max_speed_rpm`` in that gear [-], shape (N,). The models keep zero power limits there
+    (``_power_limits``; what the convex method sees), but the gear cannot be engaged at all
+    where the motor would over-speed (it is fixed to the gearbox input), nor with the engine
+    on where the engine would: a method that chooses gears marks those intervals infeasible
+    for that gear (the DP: ``dp.formulations.parallel``).
+    """
+
+    motor: P.Machine
+    engine: P.Engine
+    motor_over_speed: np.ndarray
+    engine_over_speed: np.ndarray
+
+
+def _over_speed(comp: Any, w: np.ndarray) -> np.ndarray:
+    """Where speed ``w`` [rad/s] exceeds the component's ``max_speed_rpm`` (as ``_power_limits``)."""
+    if comp.max_speed_rpm is None:
+        return np.zeros(np.shape(w), bool)
+    return np.abs(w) > comp.max_speed_rpm * RPM * (1 + 1e-9)
+
+
+def parallel_components(study: Study, cycle: Cycle, gear: np.ndarray) -> ParallelComponents:
+    """Motor and engine models of a parallel powertrain with gear ``gear[k]`` (1-based) engaged
+    on interval k.
+
+    Engine and motor turn at the gearbox input speed. Below its idle speed the engine slips its
+    clutch at idle: speed floored at idle, power limited by the torque there. The engine's fuel
+    power is the loss model plus the shaft power (eq. 49). ``parallel_problem`` calls this with
+    the schedule's gears; the DP once per gear with that gear on every interval.
     """
     iv = cycle.intervals()
-    veh = study.vehicle
     e_name, eng = one_of_type(study, "engine")
     m_name, motor = one_of_type(study, "electric_machine")
-    gb_name, gb = one_of_type(study, "gearbox")
-    fd_name, fd = one_of_type(study, "final_drive", required=False)
-    overall = np.asarray(gb.ratios, float) * (fd.ratio if fd is not None else 1.0) / veh.wheel_radius_m
-    gear = gear_schedule(study, cycle, gb, gb_name, overall)
+    gb_name, _ = one_of_type(study, "gearbox")
+    overall = parallel_overall_ratios(study)
+    gear = np.asarray(gear, int)
+    if gear.shape != (iv.n,) or gear.min() < 1 or gear.max() > overall.size:
+        raise ConfigError(f"a gear per interval in 1..{overall.size} is needed, got shape "
+                          f"{gear.shape}", path=f"components.{gb_name}.ratios")
     k = overall[gear - 1]
     w, w0, w1 = iv.speed_mps * k, iv.v_start_mps * k, iv.v_end_mps * k
     machine = _machine(m_name, motor, study, w, w0, w1, iv.dt_s)
@@ -373,20 +411,42 @@ def parallel_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, s
         cost_eur_fixed=eng.cost_fixed_eur, cost_eur_per_scale=eng.cost_eur_per_kw * eng.max_power_kw,
         lifetime_years=_lifetime(eng, study),
     )
+    return ParallelComponents(machine, combustion, _over_speed(motor, w), _over_speed(eng, w))
+
+
+def parallel_gears(study: Study, cycle: Cycle) -> np.ndarray:
+    """The gear sequence the convex method uses: ``gear_schedule`` (cycle column or hysteresis
+    rule) [-], 1-based, one per interval."""
+    gb_name, gb = one_of_type(study, "gearbox")
+    return gear_schedule(study, cycle, gb, gb_name, parallel_overall_ratios(study))
+
+
+def parallel_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, str]]:
+    """The convex parallel Problem: engine and motor on the gearbox input, one battery.
+
+    Gears come from ``gear_schedule`` (``parallel_gears``); the motor and engine models from
+    ``parallel_components`` at those gears.
+    """
+    e_name, _ = one_of_type(study, "engine")
+    m_name, _ = one_of_type(study, "electric_machine")
+    _, gb = one_of_type(study, "gearbox")
+    _, fd = one_of_type(study, "final_drive", required=False)
+    parts = parallel_components(study, cycle, parallel_gears(study, cycle))
+    machine = parts.motor
     demand = _demand(study, cycle)
     buffers = _buffers(study)
     aux = auxiliary_power_profile(study, cycle)
+    eta = gb.efficiency * (fd.efficiency if fd is not None else 1.0)
     prob = P.Problem(
         name=study.name,
         demand=demand,
         motor=machine,
         economy=_economy(study),
         buffers=buffers,
-        combustion=combustion,
+        combustion=parts.engine,
         charger=_charger(study, cycle),
-        final_drive_efficiency=gb.efficiency * (fd.efficiency if fd is not None else 1.0),
-        min_usable_energy_j=aer_energy_j(study, demand, machine,
-                                         gb.efficiency * (fd.efficiency if fd else 1.0), aux_w=aux),
+        final_drive_efficiency=eta,
+        min_usable_energy_j=aer_energy_j(study, demand, machine, eta, aux_w=aux),
         auxiliary_power_w=aux,
         topology="parallel",
     )
