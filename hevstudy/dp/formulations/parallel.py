@@ -1,0 +1,553 @@
+"""The parallel topology as a DP, generated from the method-neutral model (``powertrain.model``).
+
+Engine and motor on the gearbox input, one battery on the motor's electric side, a charger
+while parked: the convex method's model (``convex.build``) with every relaxed equality taken
+as an equality, and the engine on/off and the gears as decisions instead of rules. The
+electric side (battery, charging stages, friction-brake columns, EUR stage costs, the
+``Solution``) is ``dp.formulations.electric``'s, shared with the series topology.
+
+States: the battery's SOC (continuous) and the mode (gear g, engine e), built as
+``Modes.product(gears, engine)``: mode index ``2 g + e`` with g 0-based. Gears shift to an
+adjacent gear per stage by default (``shifts="free"``: to any gear); a shift costs
+``gearbox.shift_penalty_g`` and an engine start ``engine.start_penalty_g`` of fuel, priced in
+EUR with the fuel price and density: penalties, reported apart from the operational cost.
+
+Per stage, gear g, engine e and control column (state-independent: computed once, as the
+engine's stage tables):
+
+* gearbox-input demand ``P_req = P_wheel / eta`` (traction) or ``P_wheel eta`` (braking) at the
+  vehicle mass of the fixed sizes (``electric.ElectricSide.p_in_w``);
+* engine on: the motor's mechanical power ``P_Mm`` runs over ``n_u`` points from its lowest
+  useful value (the engine at its limit, or the motor's generating limit) to
+  ``min(P_req, P_max)`` (engine idling) and the engine gives ``P_E = P_req - P_Mm >= 0``
+  (0 when a braking demand lies below the generating limit: the friction brake takes the
+  rest); fuel ``c0 s + c1 P_E + c2 P_E^2 / s`` at that gear's engine speed (``Engine``, eq. 49;
+  below idle the model's clutch slip);
+* engine off: ``P_Mm = P_req`` while driving (infeasible above the motor's limit), the most the
+  motor can regenerate while braking, and on braking stages the friction-brake columns with
+  less regeneration (``electric``, "Braking");
+* motor loss ``a0 s + a1 P + a2 P^2 / s`` where it turns or the engine drives it, ``a0 s`` where
+  not (``post.motor_loss_exact_kw``), rotor inertia ``J(s) x kinetic rate`` of that gear, and
+  the auxiliary load: the battery's net power from storage;
+* parked and charging stages: the engine off, the charger's power the control (``electric``);
+* the performance part (``Demand.performance``) with the engine on, as the convex keeps it
+  (``performance_engine="on"``), or free;
+* infeasible columns carry a named reason (``REASON_NAMES``, codes from 16; 8..15 are
+  ``electric``'s).
+
+The stage cost is EUR (fuel, electricity at the plug); the penalties are switching costs.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+
+from hevstudy.dp import engine as dpe
+from hevstudy.dp.engine import Method, Modes, TabulatedProblem
+from hevstudy.dp.formulations import electric as E
+from hevstudy.errors import ConfigError
+from hevstudy.powertrain.problem import Engine, Machine, Problem
+from hevstudy.results.solution import Solution
+
+KW = 1e3
+
+REASON_MOTOR_OVER_SPEED = E.FIRST_FORMULATION_REASON
+REASON_ENGINE_OVER_SPEED = E.FIRST_FORMULATION_REASON + 1
+REASON_DEMAND_ABOVE_BOTH = E.FIRST_FORMULATION_REASON + 2
+REASON_MOTOR_ALONE = E.FIRST_FORMULATION_REASON + 3
+REASON_REPEATED_POINT = E.FIRST_FORMULATION_REASON + 4
+REASON_FORCED_GEAR = E.FIRST_FORMULATION_REASON + 5
+REASON_NAMES = {
+    REASON_MOTOR_OVER_SPEED: "gear not engaged: the motor would turn above its max speed",
+    REASON_ENGINE_OVER_SPEED: "engine on above its max speed in this gear",
+    REASON_DEMAND_ABOVE_BOTH: "demand above what the engine and the motor deliver together",
+    REASON_MOTOR_ALONE: "engine off: demand above the motor's limit",
+    REASON_REPEATED_POINT: "control point repeats another (one operating point on this stage)",
+    REASON_FORCED_GEAR: "gear other than the forced gear sequence's",
+}
+
+Shifts = Literal["adjacent", "free"]
+PerformanceEngine = Literal["on", "free"]
+
+
+@dataclass(frozen=True)
+class ParallelParts:
+    """A parallel ``Problem`` with its motor and engine models for every gear.
+
+    problem : the model (demand, battery, charger, prices, auxiliary load); its ``motor`` and
+        ``combustion`` are those of the convex method's gear sequence ``schedule_gear``.
+    motors, engines : the models with gear g + 1 engaged on every interval, one per gear.
+    motor_over_speed, engine_over_speed : (n_gears, N) masks (``ParallelComponents``).
+    schedule_gear : the convex method's gear per interval (1-based) [-], or None.
+    shift_penalty_g, start_penalty_g : fuel-equivalent penalty per gear shift and per engine
+        start [g]; fuel_density_kg_per_l [kg/L] prices them with the fuel price.
+    names : model names -> the study's component names (``parallel_problem``).
+    """
+
+    problem: Problem
+    motors: tuple[Machine, ...]
+    engines: tuple[Engine, ...]
+    motor_over_speed: np.ndarray
+    engine_over_speed: np.ndarray
+    schedule_gear: np.ndarray | None = None
+    shift_penalty_g: float = 0.0
+    start_penalty_g: float = 0.0
+    fuel_density_kg_per_l: float = 0.745
+    names: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def n_gears(self) -> int:
+        return len(self.motors)
+
+
+def parts_from_problem(problem: Problem, **kwargs: Any) -> ParallelParts:
+    """One "gear": the problem's own gear sequence (its ``motor`` and ``combustion``), without
+    over-speed marks (the model's zero limits stand, as the convex sees them). ``kwargs`` set
+    the other fields (penalties, density, names)."""
+    if problem.topology != "parallel" or problem.combustion is None:
+        raise ConfigError("the parallel DP needs a parallel problem with its combustion engine",
+                          path="topology")
+    n = problem.demand.n
+    return ParallelParts(problem=problem, motors=(problem.motor,), engines=(problem.combustion,),
+                         motor_over_speed=np.zeros((1, n), bool),
+                         engine_over_speed=np.zeros((1, n), bool), **kwargs)
+
+
+def parallel_parts(study, cycle) -> ParallelParts:
+    """The parallel model of a study (``parallel_problem``) and its components per gear
+    (``parallel_components`` with one gear on every interval)."""
+    from hevstudy.powertrain.model import parallel_components, parallel_gears, parallel_problem
+    from hevstudy.powertrain.select import one_of_type
+
+    prob, names = parallel_problem(study, cycle)
+    _, gb = one_of_type(study, "gearbox")
+    _, eng = one_of_type(study, "engine")
+    n = prob.demand.n
+    per_gear = [parallel_components(study, cycle, np.full(n, g + 1)) for g in range(len(gb.ratios))]
+    return ParallelParts(
+        problem=prob,
+        motors=tuple(c.motor for c in per_gear),
+        engines=tuple(c.engine for c in per_gear),
+        motor_over_speed=np.array([c.motor_over_speed for c in per_gear]),
+        engine_over_speed=np.array([c.engine_over_speed for c in per_gear]),
+        schedule_gear=parallel_gears(study, cycle),
+        shift_penalty_g=float(gb.shift_penalty_g),
+        start_penalty_g=float(eng.start_penalty_g),
+        fuel_density_kg_per_l=float(study.prices.fuel_density_kg_per_l),
+        names=names,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# the drivetrain per stage, gear, engine state and control column
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class GearArrays:
+    """The per-gear models at the fixed sizes, stacked to shape (n_gears, N) [SI units]:
+    motor loss coefficients of ``s f(P / s)`` (a0 s, a1, a2 / s), limits, inertial power;
+    engine fuel coefficients (c0 s, c1, c2 / s) and limit; the over-speed masks."""
+
+    a0: np.ndarray
+    a1: np.ndarray
+    a2: np.ndarray
+    p_max: np.ndarray
+    p_min: np.ndarray
+    inertia_w: np.ndarray
+    c0: np.ndarray
+    c1: np.ndarray
+    c2: np.ndarray
+    e_max: np.ndarray
+    motor_over: np.ndarray
+    engine_over: np.ndarray
+
+
+def gear_arrays(parts: ParallelParts, scales: dict[str, float]) -> GearArrays:
+    """Stack the per-gear models of ``parts`` at sizes ``scales`` (``electric.fixed_scales``)."""
+    s_m, s_e = scales["motor"], scales["combustion"]
+    n = parts.problem.demand.n
+
+    def st(objs, name, factor=1.0):
+        return np.array([np.broadcast_to(np.asarray(getattr(o, name), float), (n,))
+                         for o in objs]) * factor
+
+    ms, es = parts.motors, parts.engines
+    inertia = np.array([(m.inertia_kgm2_fixed + m.inertia_kgm2_per_scale * s_m)
+                        * np.broadcast_to(np.asarray(m.kinetic_rate_rad2_s3, float), (n,))
+                        for m in ms])
+    return GearArrays(
+        a0=st(ms, "loss_a0_w", s_m), a1=st(ms, "loss_a1"), a2=st(ms, "loss_a2_per_w", 1.0 / s_m),
+        p_max=st(ms, "power_max_w", s_m), p_min=st(ms, "power_min_w", s_m), inertia_w=inertia,
+        c0=st(es, "fuel_c0_w", s_e), c1=st(es, "fuel_c1"), c2=st(es, "fuel_c2_per_w", 1.0 / s_e),
+        e_max=st(es, "power_max_w", s_e),
+        motor_over=np.asarray(parts.motor_over_speed, bool),
+        engine_over=np.asarray(parts.engine_over_speed, bool),
+    )
+
+
+def motor_and_engine(ga: GearArrays, k: np.ndarray, g: int | np.ndarray, on: np.ndarray,
+                     active: np.ndarray, p_mm: np.ndarray, p_e: np.ndarray
+                     ) -> dict[str, np.ndarray]:
+    """Motor electrical power (mechanical + loss + inertia) and fuel power [W] at model
+    interval ``k``, gear index ``g``, engine state ``on``, where the machine can carry power
+    (``active``), for motor and engine powers ``p_mm``, ``p_e`` [W] (arrays that broadcast)."""
+    a0, a1, a2 = ga.a0[g, k], ga.a1[g, k], ga.a2[g, k]
+    loss = np.where(active, a0 + a1 * p_mm + a2 * p_mm * p_mm, a0)
+    fuel = np.where(on, ga.c0[g, k] + ga.c1[g, k] * p_e + ga.c2[g, k] * p_e * p_e, 0.0)
+    return {"motor_elec": p_mm + loss + ga.inertia_w[g, k], "motor_loss": loss, "fuel": fuel}
+
+
+def operating_points(ga: GearArrays, k: np.ndarray, p_req: np.ndarray, moving: np.ndarray,
+                     g: int, on: bool, u: np.ndarray, p_extra: np.ndarray | None = None
+                     ) -> dict[str, np.ndarray]:
+    """The control columns of gear index ``g`` with the engine ``on`` on stages whose model
+    intervals are ``k`` (S,), gearbox-input demand ``p_req`` (S,) [W], ``moving`` (S,).
+
+    ``u`` (n_u,) in [0, 1] spans the motor's power range of the module docstring (0 first);
+    ``p_extra`` (S, n_x), engine on only, adds motor powers [W] (the battery-limit columns),
+    feasible where they lie in that range. Arrays (S, n_u + n_x): ``motor_mech``, ``engine``,
+    ``motor_elec``, ``fuel`` [W] and ``reason`` (int8, 0 = feasible).
+    """
+    kk = k[:, None]
+    pr = p_req[:, None]
+    mv = moving[:, None]
+    pmax, pmin = ga.p_max[g, kk], ga.p_min[g, kk]
+    if on:
+        lo = np.maximum(pmin, pr - ga.e_max[g, kk])
+        hi = np.minimum(pmax, np.maximum(pr, pmin))
+    else:
+        lo = hi = np.maximum(pr, pmin)  # less regeneration: the friction-brake columns
+    span = np.maximum(hi - lo, 0.0)
+    active = mv | on
+    p_mm = lo + u[None, :] * span
+    tol = 1e-9 * np.maximum(np.abs(hi), 1.0)
+    repeated = (span <= tol) & (u[None, :] > 0)
+    if p_extra is not None and on:
+        inside = np.isfinite(p_extra) & (p_extra >= lo) & (p_extra <= hi) & (span > tol)
+        p_mm = np.concatenate([p_mm, np.where(inside, p_extra, lo)], axis=1)
+        repeated = np.concatenate([np.broadcast_to(repeated, (k.size, u.size)), ~inside], axis=1)
+    p_mm = np.where(active, p_mm, 0.0)
+    p_e = np.where(active & on, np.maximum(pr - p_mm, 0.0), 0.0)
+    me = motor_and_engine(ga, kk, g, np.asarray(on), active, p_mm, p_e)
+    shape = p_mm.shape
+    reason = np.zeros(shape, np.int8)
+    # later assignments win: from the least to the most basic reason
+    reason[np.broadcast_to(repeated, shape)] = REASON_REPEATED_POINT
+    if on:
+        reason[np.broadcast_to(lo > hi + tol, shape)] = REASON_DEMAND_ABOVE_BOTH
+        reason[np.broadcast_to(ga.engine_over[g, kk], shape)] = REASON_ENGINE_OVER_SPEED
+    else:
+        reason[np.broadcast_to(pr > pmax + 1e-9 * np.maximum(np.abs(pmax), 1.0), shape)] = (
+            REASON_MOTOR_ALONE)
+    reason[np.broadcast_to(ga.motor_over[g, kk], shape)] = REASON_MOTOR_OVER_SPEED
+    return {"motor_mech": p_mm, "engine": p_e, "motor_elec": me["motor_elec"], "fuel": me["fuel"],
+            "reason": reason}
+
+
+def battery_limit_powers_w(side: E.ElectricSide, n_levels: int) -> tuple[np.ndarray, np.ndarray]:
+    """The battery's net power at its discharge and at its charge current limit at
+    ``n_levels`` SOC levels spread over the window (the kernel's ``P = Voc I - r I^2``), a hair
+    inside each limit [W]; NaN where a limit is infinite. The limits are state-dependent (the
+    OCV), the control grid is not: the columns at these powers let the DP run at a limit
+    within an OCV step of the exact one instead of within a control step."""
+    tr = side.transition
+    soc = np.linspace(side.grid.lo, side.grid.hi, n_levels)
+    voc = np.interp(soc, tr.soc, tr.voc_V)
+    out = []
+    for i_max, r, sign in ((tr.i_max_dis_A, np.interp(soc, tr.soc, tr.r_dis_ohm), 1.0),
+                           (tr.i_max_chg_A, np.interp(soc, tr.soc, tr.r_chg_ohm), -1.0)):
+        if np.isfinite(i_max):
+            i = sign * i_max * (1.0 - 1e-9)
+            out.append(voc * i - r * i * i)
+        else:
+            out.append(np.full(n_levels, np.nan))
+    return out[0], out[1]
+
+
+def _motor_power_for_elec(ga: GearArrays, k: np.ndarray, g: int, p_elec: np.ndarray) -> np.ndarray:
+    """The mechanical power at which the turning motor of gear index ``g`` draws ``p_elec``
+    (inertia included) on intervals ``k`` [W]: the root of ``a2 P^2 + (1 + a1) P + a0 +
+    inertia - p_elec = 0`` on the loss model's increasing branch (NaN where none)."""
+    a0, a1, a2 = ga.a0[g, k], ga.a1[g, k], ga.a2[g, k]
+    c = a0 + ga.inertia_w[g, k] - p_elec
+    b = 1.0 + a1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        disc = b * b - 4.0 * a2 * c
+        root = np.where(a2 > 0, -2.0 * c / (b + np.sqrt(disc)), -c / b)
+    return np.where(disc >= 0, root, np.nan)
+
+
+def brake_columns(sig: E.StageSignals, side: E.ElectricSide, ga: GearArrays, g: int,
+                  n_limit: int) -> None:
+    """Fill the friction-brake columns of gear index ``g`` (engine off and engine idling).
+
+    Braking stages are those where the motor could regenerate (``P_req < 0``, not charging,
+    the gear engaged). The first ``n_brake - n_limit`` columns put the motor at ``r`` times
+    its full regeneration, r = 0, 1/n, ..., 1 - 1/n (``electric``, "Braking"). The other
+    ``n_limit`` are charge-limit columns: the regeneration that drives the battery exactly at
+    its charge-current limit at ``n_limit`` SOC levels spread over the window (the limit's
+    power grows with the OCV): where the battery's current limit, not the motor's, caps the
+    regeneration, the best of them is within an OCV step of the exact limit instead of within
+    ``1 / n`` of the braking power (measured on configs/phev_parallel.yaml: the brake energy
+    0.295 kWh with 20 uniform columns, 0.285 with 100, 0.283 in the convex).
+    """
+    n_u = side.n_u
+    k = side.stages.interval
+    p_req = side.p_in_w
+    pmm_full = np.where(side.moving & (p_req < 0), np.maximum(p_req, ga.p_min[g, k]), 0.0)
+    idx = np.flatnonzero((pmm_full < 0) & ~side.charging & ~ga.motor_over[g, k])
+    if idx.size == 0:
+        return
+    n_uni = side.n_brake - n_limit
+    r = np.arange(n_uni) / n_uni
+    p_mm = pmm_full[idx, None] * r[None, :]
+    cols_ok = np.ones(p_mm.shape, bool)
+    if n_limit > 0:
+        p_lim = battery_limit_powers_w(side, n_limit)[1]
+        p_elec = p_lim[None, :] - side.aux_w[idx, None]
+        p_l = _motor_power_for_elec(ga, k[idx, None], g, p_elec)
+        ok = np.isfinite(p_l) & (p_l > pmm_full[idx, None]) & (p_l < 0)
+        p_mm = np.concatenate([p_mm, np.where(ok, p_l, 0.0)], axis=1)
+        cols_ok = np.concatenate([cols_ok, ok], axis=1)
+    bc = slice(n_u, side.n_cols)
+    for e in (0, 1):
+        m = 2 * g + e
+        me = motor_and_engine(ga, k[idx, None], g, np.asarray(bool(e)), np.asarray(True),
+                              p_mm, np.zeros_like(p_mm))
+        sig.motor_mech_w[idx, m, bc] = p_mm
+        sig.motor_elec_w[idx, m, bc] = me["motor_elec"]
+        sig.drive_w[idx, m, bc] = me["motor_elec"] + side.aux_w[idx, None]
+        sig.wheel_w[idx, m, bc] = E.wheel_power_w(side, p_mm)
+        sig.fuel_w[idx, m, bc] = me["fuel"]
+        sig.engine_w[idx, m, bc] = 0.0
+        sig.engine_on[idx, m, bc] = bool(e)
+        sig.reason[idx, m, bc] = np.where(cols_ok, 0, E.REASON_UNUSED)
+        if e:
+            eo = ga.engine_over[g, k[idx]]
+            sig.reason[idx[eo], m, bc] = REASON_ENGINE_OVER_SPEED
+
+def _per_stage(side: E.ElectricSide, per_interval: np.ndarray | None) -> np.ndarray | None:
+    return None if per_interval is None else side.stages.expand(np.asarray(per_interval))
+
+
+def fill_tables(parts: ParallelParts, side: E.ElectricSide, *,
+                engine_on: np.ndarray | None = None, gear: np.ndarray | None = None,
+                performance_engine: PerformanceEngine = "on", n_limit: int = 0
+                ) -> tuple[E.StageSignals, GearArrays]:
+    """The stage signals of every mode (``2 g + e``) and column.
+
+    ``n_limit`` battery-limit levels: the engine-on rows hold ``2 n_limit`` columns after their
+    ``side.n_u - 2 n_limit`` uniform ones, the motor at the battery's discharge and charge
+    current limits (``battery_limit_powers_w``), and the last ``n_limit`` of ``side.n_brake``
+    friction-brake columns are charge-limit columns (``brake_columns``).
+
+    ``engine_on`` (N,) forces the engine state per model interval, ``gear`` (N,) the gear
+    (1-based; the ``ParallelParts`` path with several gears); None leaves them free.
+    """
+    ga = gear_arrays(parts, side.scales)
+    n_g = parts.n_gears
+    sig = E.new_signals(side, 2 * n_g)
+    k = side.stages.interval
+    n_u = side.n_u
+    n_uni = n_u - 2 * n_limit
+    u = np.linspace(0.0, 1.0, n_uni)
+    p_req, moving = side.p_in_w, side.moving
+    p_lim = (np.concatenate(battery_limit_powers_w(side, n_limit)) if n_limit
+             else np.zeros(0))
+    standstill = side.parked | side.charging
+    on_forced = _per_stage(side, engine_on)
+    gear_forced = _per_stage(side, gear)
+    cols = slice(0, n_u)
+    for g in range(n_g):
+        for e in (0, 1):
+            m = 2 * g + e
+            extra = None
+            if e and n_limit:
+                extra = _motor_power_for_elec(ga, k[:, None], g, p_lim[None, :]
+                                              - side.aux_w[:, None])
+            op = operating_points(ga, k, p_req, moving, g, bool(e), u, extra)
+            if not e and n_limit:  # the engine-off rows have one point: pad as repeated
+                op = {key: np.concatenate([v, np.repeat(v[:, :1], 2 * n_limit, axis=1)], axis=1)
+                      for key, v in op.items()}
+                op["reason"][:, n_uni:] = np.where(op["reason"][:, n_uni:] == 0,
+                                                   REASON_REPEATED_POINT, op["reason"][:, n_uni:])
+            sig.motor_mech_w[:, m, cols] = op["motor_mech"]
+            sig.motor_elec_w[:, m, cols] = op["motor_elec"]
+            sig.engine_w[:, m, cols] = op["engine"]
+            sig.fuel_w[:, m, cols] = op["fuel"]
+            sig.drive_w[:, m, cols] = op["motor_elec"] + side.aux_w[:, None]
+            sig.wheel_w[:, m, cols] = E.wheel_power_w(side, op["motor_mech"] + op["engine"])
+            sig.engine_on[:, m, cols] = bool(e)
+            sig.reason[:, m, cols] = op["reason"]
+        # the friction-brake columns with this gear's motor on braking stages, engine off or
+        # idling (when the battery cannot take the full regeneration)
+        brake_columns(sig, side, ga, g, n_limit)
+        m = 2 * g
+        # charging stages: the charger's power the control, engine off, the motor standing
+        # (its no-load loss and inertia are 0 at standstill; kept as the model gives them)
+        if np.any(side.charging):
+            need = ga.a0[g, k] + ga.inertia_w[g, k] + side.aux_w
+            E.fill_charging(sig, side, need, np.zeros(side.n), mode=m)
+        if gear_forced is not None:
+            sig.reason[gear_forced != g + 1, m:m + 2, :] = REASON_FORCED_GEAR
+    # the engine off where parked or charging, on over the performance run (as the convex),
+    # or as a given schedule says; an engine-state mark replaces any other reason
+    must_off = standstill.copy()
+    must_on = np.zeros(side.n, bool)
+    if performance_engine == "on":
+        must_on |= side.performance & ~standstill
+    if on_forced is not None:
+        must_off |= ~on_forced.astype(bool)
+        must_on |= on_forced.astype(bool)
+    on_modes = np.arange(1, 2 * n_g, 2)
+    off_modes = np.arange(0, 2 * n_g, 2)
+    for s_idx, modes, code in ((np.flatnonzero(must_off), on_modes, E.REASON_ENGINE_OFF),
+                               (np.flatnonzero(must_on & ~must_off), off_modes, E.REASON_ENGINE_ON)):
+        if s_idx.size:
+            sig.reason[np.ix_(s_idx, modes, np.arange(side.n_cols))] = code
+    return sig, ga
+
+
+# --------------------------------------------------------------------------------------------
+# modes, solve, solution
+# --------------------------------------------------------------------------------------------
+
+
+def penalty_eur_per_g(parts: ParallelParts) -> float:
+    """Price of one gram of fuel [EUR/g]: fuel price / density."""
+    eco = parts.problem.economy
+    return eco.fuel_price_eur_per_l / (parts.fuel_density_kg_per_l * 1e3)
+
+
+def modes(parts: ParallelParts, shifts: Shifts = "adjacent") -> Modes:
+    """Gear x engine modes (mode ``2 g + e``): adjacent shifts (or any with ``"free"``), each
+    shift and each engine start priced at its fuel-equivalent penalty [EUR]."""
+    g = np.arange(parts.n_gears)
+    dist = np.abs(g[:, None] - g[None, :])
+    if shifts not in ("adjacent", "free"):
+        raise ConfigError(f"shifts must be 'adjacent' or 'free', not {shifts!r}",
+                          path="solver.options.shifts")
+    allowed = dist <= 1 if shifts == "adjacent" else np.ones_like(dist, bool)
+    eur = penalty_eur_per_g(parts)
+    gears = Modes(tuple(f"g{i + 1}" for i in g), allowed,
+                  parts.shift_penalty_g * eur * (dist > 0))
+    engine = Modes(("off", "on"), np.ones((2, 2), bool),
+                   np.array([[0.0, parts.start_penalty_g * eur], [0.0, 0.0]]))
+    return Modes.product(gears, engine)
+
+
+def count_switches(mode_seq: np.ndarray) -> tuple[int, int]:
+    """(gear shifts, engine starts) of a mode sequence (initial mode first), mode = 2 g + e."""
+    g, e = np.divmod(np.asarray(mode_seq, int), 2)
+    return int(np.count_nonzero(np.diff(g))), int(np.count_nonzero((e[1:] == 1) & (e[:-1] == 0)))
+
+
+@dataclass(frozen=True)
+class Built:
+    """A parallel DP ready to solve: the electric side, the signals, the engine's problem."""
+
+    parts: ParallelParts
+    side: E.ElectricSide
+    sig: E.StageSignals
+    gears: GearArrays
+    problem: TabulatedProblem
+    setup_s: float
+
+
+def build(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, n_u: int = 101,
+          n_brake: int = 20, n_limit: int = 10, shifts: Shifts = "adjacent",
+          engine_on: np.ndarray | None = None,
+          gear: np.ndarray | None = None, performance_engine: PerformanceEngine = "on",
+          soc_initial: float | None = None, max_stage_s: float = E.MAX_STAGE_S,
+          initial_gear: int = 1) -> Built:
+    """Build the tables (module docstring). A ``Problem`` is solved in its own gear sequence
+    (one gear mode, ``parts_from_problem``); its ``combustion.on``, if set, is the engine
+    schedule unless ``engine_on`` is given. ``initial_gear`` (1-based) with the engine off is
+    the mode before the first stage."""
+    t0 = time.perf_counter()
+    parts = (prob_or_parts if isinstance(prob_or_parts, ParallelParts)
+             else parts_from_problem(prob_or_parts))
+    prob = parts.problem
+    if engine_on is None and prob.combustion is not None and prob.combustion.on is not None \
+            and parts.n_gears == 1:
+        engine_on = np.asarray(prob.combustion.on, bool)
+    if gear is not None and parts.n_gears == 1:
+        raise ConfigError("a forced gear sequence needs the per-gear models (ParallelParts)",
+                          path="gear")
+    if performance_engine not in ("on", "free"):
+        raise ConfigError(f"performance_engine must be 'on' or 'free', not {performance_engine!r}",
+                          path="solver.options.performance_engine")
+    if not 1 <= initial_gear <= parts.n_gears:
+        raise ConfigError(f"initial gear {initial_gear} outside 1..{parts.n_gears}",
+                          path="solver.options.initial_gear")
+    if n_brake < 1 or n_limit < 0:
+        raise ConfigError(f"need >= 1 friction-brake and >= 0 charge-limit columns, got "
+                          f"{n_brake} and {n_limit}", path="solver.options.brake_columns")
+    side = E.electric_side(prob, names=parts.names, n_soc=n_soc, n_u=n_u + 2 * n_limit,
+                           n_brake=n_brake + n_limit,
+                           soc_initial=soc_initial, max_stage_s=max_stage_s)
+    sig, ga = fill_tables(parts, side, engine_on=engine_on, gear=gear,
+                          performance_engine=performance_engine, n_limit=n_limit)
+    tab = E.stage_tables(sig, side, REASON_NAMES)
+    problem = TabulatedProblem(grid=side.grid, tables=tab, transition=side.transition,
+                               x0=side.x0, modes=modes(parts, shifts),
+                               mode0=2 * (initial_gear - 1))
+    return Built(parts, side, sig, ga, problem, time.perf_counter() - t0)
+
+
+def solve_built(b: Built, *, method: Method = "line", penalty_eur: float = 100.0,
+                window: tuple[float, float] | None = None, **kwargs: Any) -> Solution:
+    """Solve a built DP and assemble its ``Solution`` (``electric.solution`` plus the gears,
+    the penalties and the switch counts). ``kwargs`` go to ``dp.engine.solve``."""
+    t0 = time.perf_counter()
+    side = b.side
+    res = dpe.solve(b.problem, side.window if window is None else window, method=method,
+                    penalty=penalty_eur, **kwargs)
+    s_idx = np.arange(side.n)
+    m_idx = res.mode[1:].astype(np.int64)
+    g_idx = m_idx // 2
+    k = side.stages.interval
+    # the rotor inertia of the gear used, for the motor-loss column of the record
+    side_used = replace(side, kinetic_w=b.gears.inertia_w[g_idx, k])
+    shifts, starts = count_switches(res.mode)
+    eur_g = penalty_eur_per_g(b.parts)
+    pen_eur = float(np.sum(res.stage_cost) - np.sum(b.problem.tables.cost[s_idx, m_idx,
+                                                                          res.u_index]))
+    per100 = 1e5 / b.parts.problem.demand.distance_m
+    gear_iv = (g_idx + 1)[side.stages.start].astype(float)
+    extra = {
+        "gear_shifts": shifts,
+        "engine_starts_dp": starts,
+        "initial_gear": int(res.mode[0] // 2 + 1),
+        "penalty_cost_eur_per_100km": pen_eur * per100,
+        "penalties": {"shift_g": b.parts.shift_penalty_g, "start_g": b.parts.start_penalty_g,
+                      "eur_per_g": eur_g},
+        "objective_eur_per_100km": float(res.total_cost) * per100,
+        "dp_modes": int(b.problem.modes.n),
+        "dp_setup_s": b.setup_s,
+        "dp_evals_computed": int(res.evals_computed),
+        "dp_threads": int(res.threads),
+    }
+    n_g = b.parts.n_gears
+    what = (f"{n_g} gears x engine" if n_g > 1 else "the model's gear sequence, engine")
+    sol = E.solution(side_used, b.sig, res, engine_column="P_engine_mech_kw",
+                     message=dpe.with_notes(f"parallel DP (SOC x {what}, {res.method})", res),
+                     solve_time_s=b.setup_s + time.perf_counter() - t0, extra=extra)
+    traj = dict(sol.trajectories)
+    traj["gear"] = gear_iv
+    return replace(sol, trajectories=traj)
+
+
+def solve_parallel(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, n_u: int = 101,
+                   method: Method = "line", penalty_eur: float = 100.0,
+                   window: tuple[float, float] | None = None, threads: Any = "auto",
+                   **kwargs: Any) -> Solution:
+    """Build (``build``: ``kwargs`` such as ``shifts``, ``engine_on``, ``gear``,
+    ``performance_engine``, ``soc_initial``, ``n_brake``) and solve the parallel DP."""
+    b = build(prob_or_parts, n_soc=n_soc, n_u=n_u, **kwargs)
+    return solve_built(b, method=method, penalty_eur=penalty_eur, window=window, threads=threads)
