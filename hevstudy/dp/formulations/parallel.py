@@ -515,12 +515,18 @@ def solve_built(b: Built, *, method: Method = "line", penalty_eur: float = 100.0
     # the rotor inertia of the gear used, for the motor-loss column of the record
     side_used = replace(side, kinetic_w=b.gears.inertia_w[g_idx, k])
     shifts, starts = count_switches(res.mode)
+    gear_iv = (g_idx + 1)[side.stages.start].astype(float)
+    if b.parts.n_gears == 1:  # the model's own gear sequence
+        sched = b.parts.schedule_gear
+        gear_iv = (np.ones(side.stages.start.size) if sched is None
+                   else np.asarray(sched, float).copy())
+        shifts = int(np.count_nonzero(np.diff(gear_iv)))
     eur_g = penalty_eur_per_g(b.parts)
     pen_eur = float(np.sum(res.stage_cost) - np.sum(b.problem.tables.cost[s_idx, m_idx,
                                                                           res.u_index]))
     per100 = 1e5 / b.parts.problem.demand.distance_m
-    gear_iv = (g_idx + 1)[side.stages.start].astype(float)
     extra = {
+        "gears": "chosen by the DP" if b.parts.n_gears > 1 else "the model's gear sequence",
         "gear_shifts": shifts,
         "engine_starts_dp": starts,
         "initial_gear": int(res.mode[0] // 2 + 1),
@@ -551,3 +557,95 @@ def solve_parallel(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, 
     ``performance_engine``, ``soc_initial``, ``n_brake``) and solve the parallel DP."""
     b = build(prob_or_parts, n_soc=n_soc, n_u=n_u, **kwargs)
     return solve_built(b, method=method, penalty_eur=penalty_eur, window=window, threads=threads)
+
+
+# --------------------------------------------------------------------------------------------
+# from a study
+# --------------------------------------------------------------------------------------------
+
+#: ``solver.options`` the parallel DP reads, with their defaults (docs: the module docstring)
+OPTIONS: dict[str, Any] = {
+    "gears": "free",  # "free": gears chosen by the DP; "schedule": the convex's gear sequence
+    "shifts": "adjacent",  # "adjacent": one gear per stage; "free": any gear
+    "performance_engine": "on",  # engine on over the performance run (as the convex), "free"
+    "penalty_eur": 100.0,  # the DP's finite "infinity" [EUR]
+    "soc_initial": None,  # initial SOC when the battery has none (None: middle of the window)
+    "brake_columns": 20,  # uniform friction-brake columns on braking stages [-]
+    "limit_levels": 10,  # SOC levels of the battery-limit columns [-]
+    "max_stage_s": E.MAX_STAGE_S,  # longer standstill steps are split [s]
+    "initial_gear": 1,  # gear before the first stage, engine off [-]
+}
+
+
+def study_options(study) -> dict[str, Any]:
+    """``OPTIONS`` overridden by ``study.solver.options`` (unknown keys are the schema's job)."""
+    opts = dict(OPTIONS)
+    given = dict(study.solver.options or {})
+    opts.update({k: v for k, v in given.items() if k in OPTIONS})
+    return opts
+
+
+def parallel_dp_grid(study, cycle) -> tuple[int, int, int, int]:
+    """(stages, modes, SOC points, columns per stage) of the study's parallel DP, as
+    ``solve_parallel_study`` builds it (for the grid limits, ``schemas.limits.check_dp_grid``)."""
+    from hevstudy.powertrain.select import one_of_type
+
+    opts = study_options(study)
+    st = E.split_stages(np.diff(cycle.time_s), float(opts["max_stage_s"]))
+    n_g = 1 if opts["gears"] == "schedule" else len(one_of_type(study, "gearbox")[1].ratios)
+    n_lim = int(opts["limit_levels"])
+    n_cols = study.solver.control_points + 3 * n_lim + int(opts["brake_columns"])
+    return st.n, 2 * n_g, study.solver.soc_points, n_cols
+
+
+def solve_parallel_study(study, cycle, file: str | None = None) -> Solution:
+    """Solve a parallel study's energy management by DP at its fixed sizes.
+
+    The model is ``parallel_problem``'s with every gear's components (``parallel_parts``);
+    the grid ``solver.soc_points`` x ``solver.control_points``, the terminal method
+    ``solver.terminal``, the final window ``solver.final_soc_min`` / ``final_soc_max`` if
+    given (else from the initial SOC up, ``electric``), the options ``OPTIONS`` from
+    ``solver.options``. ``gears: schedule`` solves in the convex's gear sequence (one gear
+    mode). Free sizes are a ConfigError naming them (``electric.fixed_scales``).
+    """
+    from hevstudy.powertrain.model import parallel_gears, parallel_problem
+    from hevstudy.powertrain.select import one_of_type
+
+    opts = study_options(study)
+    sol_opts = study.solver
+    if opts["gears"] not in ("free", "schedule"):
+        raise ConfigError(f"gears must be 'free' or 'schedule', not {opts['gears']!r}",
+                          file=file, path="solver.options.gears")
+    if opts["gears"] == "schedule":
+        prob, names = parallel_problem(study, cycle)
+        _, eng = one_of_type(study, "engine")
+        parts: ParallelParts = parts_from_problem(
+            prob, schedule_gear=parallel_gears(study, cycle),
+            start_penalty_g=float(eng.start_penalty_g),
+            fuel_density_kg_per_l=float(study.prices.fuel_density_kg_per_l), names=names)
+    else:
+        parts = parallel_parts(study, cycle)
+    soc0 = opts["soc_initial"]
+    try:
+        b = build(parts, n_soc=sol_opts.soc_points, n_u=sol_opts.control_points,
+                  n_brake=int(opts["brake_columns"]), n_limit=int(opts["limit_levels"]),
+                  shifts=opts["shifts"], performance_engine=opts["performance_engine"],
+                  soc_initial=None if soc0 is None else float(soc0),
+                  max_stage_s=float(opts["max_stage_s"]),
+                  initial_gear=int(opts["initial_gear"]) if parts.n_gears > 1 else 1)
+    except ConfigError as exc:
+        if exc.file is None and file is not None:
+            raise ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint) from exc
+        raise
+    window = None
+    if sol_opts.final_soc_min is not None or sol_opts.final_soc_max is not None:
+        lo, hi = b.side.window
+        window = (lo if sol_opts.final_soc_min is None else float(sol_opts.final_soc_min),
+                  hi if sol_opts.final_soc_max is None else float(sol_opts.final_soc_max))
+    method: Method = "line" if sol_opts.terminal == "boundary_line" else "penalty"
+    sol = solve_built(b, method=method, penalty_eur=float(opts["penalty_eur"]), window=window)
+    return replace(sol, sizes=_study_names(sol.sizes, parts.names))
+
+
+def _study_names(sizes: dict[str, Any], names: dict[str, str]) -> dict[str, Any]:
+    return {names.get(k, k): v for k, v in sizes.items()}
