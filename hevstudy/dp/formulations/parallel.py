@@ -49,7 +49,7 @@ import numpy as np
 from hevstudy.dp import engine as dpe
 from hevstudy.dp.engine import Method, Modes, TabulatedProblem
 from hevstudy.dp.formulations import electric as E
-from hevstudy.errors import ConfigError
+from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.powertrain.problem import Engine, Machine, Problem
 from hevstudy.results.solution import Solution
 
@@ -559,6 +559,72 @@ def solve_parallel(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, 
     return solve_built(b, method=method, penalty_eur=penalty_eur, window=window, threads=threads)
 
 
+#: grid of the initial-SOC search's solves (SOC points, control points, brake columns,
+#: battery-limit levels): coarse, the search only ranks initial levels
+SEARCH_GRID = (51, 11, 5, 3)
+#: solves of the initial-SOC search: a scan over the window, then golden-section steps
+SEARCH_SCAN = 5
+SEARCH_REFINE = 4
+
+
+def search_initial_soc(prob_or_parts: Problem | ParallelParts, *, grid: tuple = SEARCH_GRID,
+                       scan: int = SEARCH_SCAN, refine: int = SEARCH_REFINE,
+                       **kwargs: Any) -> tuple[float, list[list[float | None]]]:
+    """The initial SOC of least cost when the battery has none (the convex's free level,
+    E(end) = E(start) at the best level): the DP starts at x0 and ends at or above it, and its
+    cost is compared over x0 on a coarse grid (``grid``: SOC points, control points, brake and
+    limit columns; the stage tables do not depend on x0, so they are built once). ``scan``
+    levels spread over the window, then ``refine`` golden-section steps between the best's
+    neighbours. Returns (x0, [[x0, cost EUR or None if infeasible], ...]).
+
+    On configs/phev_parallel.yaml at its convex sizes the cost falls with the initial level
+    (it ends with the overnight charge) until the performance run at the end cannot return
+    to it: 1.84 / 1.65 / 1.47 / 1.32 / 1.31 EUR from SOC 0.3 / 0.4 / 0.5 / 0.6 / 0.7 (101 x 26,
+    measured), infeasible at 0.8; the convex chose 0.79.
+    """
+    n_soc, n_u, n_brake, n_limit = grid
+    b = build(prob_or_parts, n_soc=n_soc, n_u=n_u, n_brake=n_brake, n_limit=n_limit,
+              soc_initial=None, **kwargs)
+    lo, hi = b.side.grid.lo, b.side.grid.hi
+    tries: dict[float, float] = {}
+
+    def cost(x0: float) -> float:
+        x0 = float(min(max(x0, lo), hi))
+        if x0 not in tries:
+            try:
+                res = dpe.solve(replace(b.problem, x0=x0), (x0, hi), method="line",
+                                penalty=100.0)
+                tries[x0] = float(res.total_cost)
+            except InfeasibleDesign:
+                tries[x0] = float("inf")
+        return tries[x0]
+
+    xs = np.linspace(lo, hi, max(int(scan), 2))
+    vals = [cost(x) for x in xs]
+    i = int(np.argmin(vals))
+    if not np.isfinite(vals[i]):
+        raise InfeasibleDesign(
+            f"no initial SOC in [{lo:.4g}, {hi:.4g}] lets the design follow the cycle and end "
+            "at or above it (coarse DP at every level tried)",
+            hint="check the component limits, or give the initial SOC (soc_initial)")
+    a, c = xs[max(i - 1, 0)], xs[min(i + 1, xs.size - 1)]
+    best = xs[i]
+    for _ in range(int(refine)):
+        # golden section: try the point in the larger side of the bracket around the best
+        left, right = best - a, c - best
+        x = best - GOLDEN * left if left > right else best + GOLDEN * right
+        if cost(x) < cost(best):
+            a, c = (a, best) if x < best else (best, c)
+            best = x
+        else:
+            a, c = (x, c) if x < best else (a, x)
+    table = [[x, (v if np.isfinite(v) else None)] for x, v in sorted(tries.items())]
+    return float(best), table
+
+
+GOLDEN = (3.0 - 5.0**0.5) / 2.0
+
+
 # --------------------------------------------------------------------------------------------
 # from a study
 # --------------------------------------------------------------------------------------------
@@ -569,7 +635,8 @@ OPTIONS: dict[str, Any] = {
     "shifts": "adjacent",  # "adjacent": one gear per stage; "free": any gear
     "performance_engine": "on",  # engine on over the performance run (as the convex), "free"
     "penalty_eur": 100.0,  # the DP's finite "infinity" [EUR]
-    "soc_initial": None,  # initial SOC when the battery has none (None: middle of the window)
+    "soc_initial": "search",  # initial SOC when the battery has none: a number, "middle" of
+    # the window, or "search": the level of least cost (``search_initial_soc``)
     "brake_columns": 20,  # uniform friction-brake columns on braking stages [-]
     "limit_levels": 10,  # SOC levels of the battery-limit columns [-]
     "max_stage_s": E.MAX_STAGE_S,  # longer standstill steps are split [s]
@@ -606,7 +673,10 @@ def solve_parallel_study(study, cycle, file: str | None = None) -> Solution:
     ``solver.terminal``, the final window ``solver.final_soc_min`` / ``final_soc_max`` if
     given (else from the initial SOC up, ``electric``), the options ``OPTIONS`` from
     ``solver.options``. ``gears: schedule`` solves in the convex's gear sequence (one gear
-    mode). Free sizes are a ConfigError naming them (``electric.fixed_scales``).
+    mode). A battery without an initial SOC starts at the level of least cost
+    (``soc_initial: search``, the default; not with a final window given, where it starts at
+    the middle of the window) or where ``soc_initial`` says. Free sizes are a ConfigError
+    naming them (``electric.fixed_scales``).
     """
     from hevstudy.powertrain.model import parallel_gears, parallel_problem
     from hevstudy.powertrain.select import one_of_type
@@ -626,13 +696,23 @@ def solve_parallel_study(study, cycle, file: str | None = None) -> Solution:
     else:
         parts = parallel_parts(study, cycle)
     soc0 = opts["soc_initial"]
+    common: dict[str, Any] = {
+        "shifts": opts["shifts"], "performance_engine": opts["performance_engine"],
+        "max_stage_s": float(opts["max_stage_s"]),
+        "initial_gear": int(opts["initial_gear"]) if parts.n_gears > 1 else 1}
+    given_window = sol_opts.final_soc_min is not None or sol_opts.final_soc_max is not None
+    search = None
     try:
+        if isinstance(soc0, str) and soc0 not in ("search", "middle"):
+            raise ConfigError(f"soc_initial must be a number, 'middle' or 'search', not {soc0!r}",
+                              path="solver.options.soc_initial")
+        has_own = any(buf.initial_cell_energy_j is not None for buf in parts.problem.buffers)
+        if soc0 == "search" and not has_own and not given_window:
+            soc0, search = search_initial_soc(parts, **common)
         b = build(parts, n_soc=sol_opts.soc_points, n_u=sol_opts.control_points,
                   n_brake=int(opts["brake_columns"]), n_limit=int(opts["limit_levels"]),
-                  shifts=opts["shifts"], performance_engine=opts["performance_engine"],
-                  soc_initial=None if soc0 is None else float(soc0),
-                  max_stage_s=float(opts["max_stage_s"]),
-                  initial_gear=int(opts["initial_gear"]) if parts.n_gears > 1 else 1)
+                  soc_initial=None if soc0 in (None, "search", "middle") else float(soc0),
+                  **common)
     except ConfigError as exc:
         if exc.file is None and file is not None:
             raise ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint) from exc
@@ -644,7 +724,13 @@ def solve_parallel_study(study, cycle, file: str | None = None) -> Solution:
                   hi if sol_opts.final_soc_max is None else float(sol_opts.final_soc_max))
     method: Method = "line" if sol_opts.terminal == "boundary_line" else "penalty"
     sol = solve_built(b, method=method, penalty_eur=float(opts["penalty_eur"]), window=window)
-    return replace(sol, sizes=_study_names(sol.sizes, parts.names))
+    extra = dict(sol.extra, dp_options={k: opts[k] for k in OPTIONS})
+    if search is not None:
+        extra["soc_initial_search"] = search
+        extra["terminal"] = (f"the battery has no initial SOC (the convex's free level): starts "
+                             f"at SOC {b.side.x0:.4g}, the least costly level of a coarse search "
+                             "(soc_initial_search), and ends at or above it")
+    return replace(sol, sizes=_study_names(sol.sizes, parts.names), extra=extra)
 
 
 def _study_names(sizes: dict[str, Any], names: dict[str, str]) -> dict[str, Any]:
