@@ -338,11 +338,18 @@ def gear_schedule(study: Study, cycle: Cycle, gearbox: Any, gb_name: str, overal
     return hysteresis_gears(iv.speed_mps, iv.accel_mps2, upshift_speed_mps=up, downshift_speed_mps=down)
 
 
+def one_component(study: Study, kind: str) -> tuple[str, Any]:
+    """(name, component) of the study's one required component of type ``kind``."""
+    name, comp = one_of_type(study, kind)
+    assert name is not None  # one_of_type raises ConfigError when it is missing
+    return name, comp
+
+
 def parallel_overall_ratios(study: Study) -> np.ndarray:
     """Gearbox-input speed per vehicle speed in each gear: gear ratio x final drive over the
     wheel radius [rad/m], one value per gear (gear g is entry g - 1)."""
     veh = study.vehicle
-    _, gb = one_of_type(study, "gearbox")
+    _, gb = one_component(study, "gearbox")
     _, fd = one_of_type(study, "final_drive", required=False)
     return np.asarray(gb.ratios, float) * (fd.ratio if fd is not None else 1.0) / veh.wheel_radius_m
 
@@ -383,9 +390,9 @@ def parallel_components(study: Study, cycle: Cycle, gear: np.ndarray) -> Paralle
     the schedule's gears; the DP once per gear with that gear on every interval.
     """
     iv = cycle.intervals()
-    e_name, eng = one_of_type(study, "engine")
-    m_name, motor = one_of_type(study, "electric_machine")
-    gb_name, _ = one_of_type(study, "gearbox")
+    e_name, eng = one_component(study, "engine")
+    m_name, motor = one_component(study, "electric_machine")
+    gb_name, _ = one_component(study, "gearbox")
     overall = parallel_overall_ratios(study)
     gear = np.asarray(gear, int)
     if gear.shape != (iv.n,) or gear.min() < 1 or gear.max() > overall.size:
@@ -417,7 +424,7 @@ def parallel_components(study: Study, cycle: Cycle, gear: np.ndarray) -> Paralle
 def parallel_gears(study: Study, cycle: Cycle) -> np.ndarray:
     """The gear sequence the convex method uses: ``gear_schedule`` (cycle column or hysteresis
     rule) [-], 1-based, one per interval."""
-    gb_name, gb = one_of_type(study, "gearbox")
+    gb_name, gb = one_component(study, "gearbox")
     return gear_schedule(study, cycle, gb, gb_name, parallel_overall_ratios(study))
 
 
@@ -427,9 +434,9 @@ def parallel_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, s
     Gears come from ``gear_schedule`` (``parallel_gears``); the motor and engine models from
     ``parallel_components`` at those gears.
     """
-    e_name, _ = one_of_type(study, "engine")
-    m_name, _ = one_of_type(study, "electric_machine")
-    _, gb = one_of_type(study, "gearbox")
+    e_name, _ = one_component(study, "engine")
+    m_name, _ = one_component(study, "electric_machine")
+    _, gb = one_component(study, "gearbox")
     _, fd = one_of_type(study, "final_drive", required=False)
     parts = parallel_components(study, cycle, parallel_gears(study, cycle))
     machine = parts.motor

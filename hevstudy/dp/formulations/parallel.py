@@ -50,6 +50,12 @@ from hevstudy.dp import engine as dpe
 from hevstudy.dp.engine import Method, Modes, TabulatedProblem
 from hevstudy.dp.formulations import electric as E
 from hevstudy.errors import ConfigError, InfeasibleDesign
+from hevstudy.powertrain.model import (
+    one_component,
+    parallel_components,
+    parallel_gears,
+    parallel_problem,
+)
 from hevstudy.powertrain.problem import Engine, Machine, Problem
 from hevstudy.results.solution import Solution
 
@@ -120,12 +126,9 @@ def parts_from_problem(problem: Problem, **kwargs: Any) -> ParallelParts:
 def parallel_parts(study, cycle) -> ParallelParts:
     """The parallel model of a study (``parallel_problem``) and its components per gear
     (``parallel_components`` with one gear on every interval)."""
-    from hevstudy.powertrain.model import parallel_components, parallel_gears, parallel_problem
-    from hevstudy.powertrain.select import one_of_type
-
     prob, names = parallel_problem(study, cycle)
-    _, gb = one_of_type(study, "gearbox")
-    _, eng = one_of_type(study, "engine")
+    _, gb = one_component(study, "gearbox")
+    _, eng = one_component(study, "engine")
     n = prob.demand.n
     per_gear = [parallel_components(study, cycle, np.full(n, g + 1)) for g in range(len(gb.ratios))]
     return ParallelParts(
@@ -337,8 +340,8 @@ def _per_stage(side: E.ElectricSide, per_interval: np.ndarray | None) -> np.ndar
 
 def fill_tables(parts: ParallelParts, side: E.ElectricSide, *,
                 engine_on: np.ndarray | None = None, gear: np.ndarray | None = None,
-                performance_engine: PerformanceEngine = "on", n_limit: int = 0
-                ) -> tuple[E.StageSignals, GearArrays]:
+                performance_engine: PerformanceEngine = "on", n_limit: int = 0,
+                n_charge: int | None = None) -> tuple[E.StageSignals, GearArrays]:
     """The stage signals of every mode (``2 g + e``) and column.
 
     ``n_limit`` battery-limit levels: the engine-on rows hold ``2 n_limit`` columns after their
@@ -348,6 +351,8 @@ def fill_tables(parts: ParallelParts, side: E.ElectricSide, *,
 
     ``engine_on`` (N,) forces the engine state per model interval, ``gear`` (N,) the gear
     (1-based; the ``ParallelParts`` path with several gears); None leaves them free.
+    ``n_charge`` keeps that many of the charger's ``side.n_u`` grid points on charging stages
+    (evenly spread, both ends kept; None: all): ``parked_control_points``.
     """
     ga = gear_arrays(parts, side.scales)
     n_g = parts.n_gears
@@ -393,6 +398,11 @@ def fill_tables(parts: ParallelParts, side: E.ElectricSide, *,
         if np.any(side.charging):
             need = ga.a0[g, k] + ga.inertia_w[g, k] + side.aux_w
             E.fill_charging(sig, side, need, np.zeros(side.n), mode=m)
+            if n_charge is not None and n_charge < n_u:
+                keep = np.unique(np.round(np.linspace(0, n_u - 1, max(n_charge, 2))).astype(int))
+                drop = np.setdiff1d(np.arange(n_u), keep)
+                rows = np.flatnonzero(side.charging)
+                sig.reason[np.ix_(rows, np.array([m]), drop)] = E.REASON_UNUSED
         if gear_forced is not None:
             sig.reason[gear_forced != g + 1, m:m + 2, :] = REASON_FORCED_GEAR
     # the engine off where parked or charging, on over the performance run (as the convex),
@@ -441,6 +451,19 @@ def modes(parts: ParallelParts, shifts: Shifts = "adjacent") -> Modes:
     return Modes.product(gears, engine)
 
 
+def shortfall_price_eur_per_j(parts: ParallelParts) -> float:
+    """Price of a joule of shaft energy from the engine at its best point over the cycle's
+    speeds and gears, ``c1 + 2 sqrt(c0 c2)`` of fuel per joule at ``P = s sqrt(c0 / c2)``
+    [EUR/J]: what ``electric`` charges for a final SOC below the initial one when the start
+    lies within a grid step of the top of the window and no charger can refill it (the
+    motor's loss on the way to the battery left out: a lower bound)."""
+    eco = parts.problem.economy
+    best = min(float(np.min(e.fuel_c1 + 2.0 * np.sqrt(np.maximum(e.fuel_c0_w * e.fuel_c2_per_w,
+                                                                   0.0))))
+               for e in parts.engines)
+    return eco.fuel_price_eur_per_l / eco.fuel_energy_j_per_l * best
+
+
 def count_switches(mode_seq: np.ndarray) -> tuple[int, int]:
     """(gear shifts, engine starts) of a mode sequence (initial mode first), mode = 2 g + e."""
     g, e = np.divmod(np.asarray(mode_seq, int), 2)
@@ -464,11 +487,12 @@ def build(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, n_u: int 
           engine_on: np.ndarray | None = None,
           gear: np.ndarray | None = None, performance_engine: PerformanceEngine = "on",
           soc_initial: float | None = None, max_stage_s: float = E.MAX_STAGE_S,
-          initial_gear: int = 1) -> Built:
+          initial_gear: int = 1, parked_control_points: int | None = None) -> Built:
     """Build the tables (module docstring). A ``Problem`` is solved in its own gear sequence
     (one gear mode, ``parts_from_problem``); its ``combustion.on``, if set, is the engine
     schedule unless ``engine_on`` is given. ``initial_gear`` (1-based) with the engine off is
-    the mode before the first stage."""
+    the mode before the first stage. ``parked_control_points``: charger grid points kept on
+    charging stages (None: as many as the control grid)."""
     t0 = time.perf_counter()
     parts = (prob_or_parts if isinstance(prob_or_parts, ParallelParts)
              else parts_from_problem(prob_or_parts))
@@ -490,9 +514,12 @@ def build(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, n_u: int 
                           f"{n_brake} and {n_limit}", path="solver.options.brake_columns")
     side = E.electric_side(prob, names=parts.names, n_soc=n_soc, n_u=n_u + 2 * n_limit,
                            n_brake=n_brake + n_limit,
-                           soc_initial=soc_initial, max_stage_s=max_stage_s)
+                           soc_initial=soc_initial, max_stage_s=max_stage_s,
+                           energy_price_eur_per_j=None if prob.charger is not None
+                           else shortfall_price_eur_per_j(parts))
     sig, ga = fill_tables(parts, side, engine_on=engine_on, gear=gear,
-                          performance_engine=performance_engine, n_limit=n_limit)
+                          performance_engine=performance_engine, n_limit=n_limit,
+                          n_charge=parked_control_points)
     tab = E.stage_tables(sig, side, REASON_NAMES)
     problem = TabulatedProblem(grid=side.grid, tables=tab, transition=side.transition,
                                x0=side.x0, modes=modes(parts, shifts),
@@ -506,6 +533,8 @@ def solve_built(b: Built, *, method: Method = "line", penalty_eur: float = 100.0
     the penalties and the switch counts). ``kwargs`` go to ``dp.engine.solve``."""
     t0 = time.perf_counter()
     side = b.side
+    if side.shortfall_eur_per_soc > 0:  # a start at the top of the window (``electric``)
+        kwargs.setdefault("terminal_cost", side.terminal_cost)
     res = dpe.solve(b.problem, side.window if window is None else window, method=method,
                     penalty=penalty_eur, **kwargs)
     s_idx = np.arange(side.n)
@@ -560,8 +589,10 @@ def solve_parallel(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, 
 
 
 #: grid of the initial-SOC search's solves (SOC points, control points, brake columns,
-#: battery-limit levels): coarse, the search only ranks initial levels
-SEARCH_GRID = (51, 11, 5, 3)
+#: battery-limit levels): coarse in the controls, the search only ranks initial levels, but
+#: fine enough in SOC to see a kink near the top of the window (on configs/phev_parallel.yaml
+#: 51 SOC points put the best start at the top, 101 at 0.787, 201 and 401 at 0.765)
+SEARCH_GRID = (101, 11, 5, 3)
 #: solves of the initial-SOC search: a scan over the window, then golden-section steps
 SEARCH_SCAN = 5
 SEARCH_REFINE = 4
@@ -575,12 +606,13 @@ def search_initial_soc(prob_or_parts: Problem | ParallelParts, *, grid: tuple = 
     cost is compared over x0 on a coarse grid (``grid``: SOC points, control points, brake and
     limit columns; the stage tables do not depend on x0, so they are built once). ``scan``
     levels spread over the window, then ``refine`` golden-section steps between the best's
-    neighbours. Returns (x0, [[x0, cost EUR or None if infeasible], ...]).
+    neighbours. Returns (x0, [[x0, objective EUR/100 km or None if infeasible], ...]).
 
     On configs/phev_parallel.yaml at its convex sizes the cost falls with the initial level
-    (it ends with the overnight charge) until the performance run at the end cannot return
-    to it: 1.84 / 1.65 / 1.47 / 1.32 / 1.31 EUR from SOC 0.3 / 0.4 / 0.5 / 0.6 / 0.7 (101 x 26,
-    measured), infeasible at 0.8; the convex chose 0.79.
+    (the overnight charge refills the battery) until the performance run at the end, after
+    that charge, has to bring the battery back to it with the engine: at 401 x 26, 3.09 /
+    2.78 / 2.75 / 2.77 EUR/100 km from SOC 0.5 / 0.59 / 0.765 / 0.8 (measured); the convex
+    chose 0.79.
     """
     n_soc, n_u, n_brake, n_limit = grid
     b = build(prob_or_parts, n_soc=n_soc, n_u=n_u, n_brake=n_brake, n_limit=n_limit,
@@ -588,12 +620,22 @@ def search_initial_soc(prob_or_parts: Problem | ParallelParts, *, grid: tuple = 
     lo, hi = b.side.grid.lo, b.side.grid.hi
     tries: dict[float, float] = {}
 
+    prob = b.parts.problem
+    price = None if prob.charger is not None else shortfall_price_eur_per_j(b.parts)
+
     def cost(x0: float) -> float:
         x0 = float(min(max(x0, lo), hi))
         if x0 not in tries:
+            # the terminal condition ``electric`` sets for this start (the top grid step and
+            # a priced shortfall when it lies within a step of the top)
+            side = E.electric_side(prob, names=b.parts.names, n_soc=n_soc, n_u=b.side.n_u,
+                                   n_brake=b.side.n_brake, soc_initial=x0,
+                                   max_stage_s=float(kwargs.get("max_stage_s", E.MAX_STAGE_S)),
+                                   energy_price_eur_per_j=price)
+            term = side.terminal_cost if side.shortfall_eur_per_soc > 0 else None
             try:
-                res = dpe.solve(replace(b.problem, x0=x0), (x0, hi), method="line",
-                                penalty=100.0)
+                res = dpe.solve(replace(b.problem, x0=side.x0), side.window, method="line",
+                                penalty=100.0, terminal_cost=term)
                 tries[x0] = float(res.total_cost)
             except InfeasibleDesign:
                 tries[x0] = float("inf")
@@ -618,7 +660,8 @@ def search_initial_soc(prob_or_parts: Problem | ParallelParts, *, grid: tuple = 
             best = x
         else:
             a, c = (x, c) if x < best else (a, x)
-    table = [[x, (v if np.isfinite(v) else None)] for x, v in sorted(tries.items())]
+    per100 = 1e5 / prob.demand.distance_m
+    table = [[x, (v * per100 if np.isfinite(v) else None)] for x, v in sorted(tries.items())]
     return float(best), table
 
 
@@ -641,6 +684,7 @@ OPTIONS: dict[str, Any] = {
     "limit_levels": 10,  # SOC levels of the battery-limit columns [-]
     "max_stage_s": E.MAX_STAGE_S,  # longer standstill steps are split [s]
     "initial_gear": 1,  # gear before the first stage, engine off [-]
+    "parked_control_points": 26,  # charger grid points on charging stages [-]
 }
 
 
@@ -655,11 +699,9 @@ def study_options(study) -> dict[str, Any]:
 def parallel_dp_grid(study, cycle) -> tuple[int, int, int, int]:
     """(stages, modes, SOC points, columns per stage) of the study's parallel DP, as
     ``solve_parallel_study`` builds it (for the grid limits, ``schemas.limits.check_dp_grid``)."""
-    from hevstudy.powertrain.select import one_of_type
-
     opts = study_options(study)
     st = E.split_stages(np.diff(cycle.time_s), float(opts["max_stage_s"]))
-    n_g = 1 if opts["gears"] == "schedule" else len(one_of_type(study, "gearbox")[1].ratios)
+    n_g = 1 if opts["gears"] == "schedule" else len(one_component(study, "gearbox")[1].ratios)
     n_lim = int(opts["limit_levels"])
     n_cols = study.solver.control_points + 3 * n_lim + int(opts["brake_columns"])
     return st.n, 2 * n_g, study.solver.soc_points, n_cols
@@ -678,9 +720,6 @@ def solve_parallel_study(study, cycle, file: str | None = None) -> Solution:
     the middle of the window) or where ``soc_initial`` says. Free sizes are a ConfigError
     naming them (``electric.fixed_scales``).
     """
-    from hevstudy.powertrain.model import parallel_gears, parallel_problem
-    from hevstudy.powertrain.select import one_of_type
-
     opts = study_options(study)
     sol_opts = study.solver
     if opts["gears"] not in ("free", "schedule"):
@@ -688,7 +727,7 @@ def solve_parallel_study(study, cycle, file: str | None = None) -> Solution:
                           file=file, path="solver.options.gears")
     if opts["gears"] == "schedule":
         prob, names = parallel_problem(study, cycle)
-        _, eng = one_of_type(study, "engine")
+        _, eng = one_component(study, "engine")
         parts: ParallelParts = parts_from_problem(
             prob, schedule_gear=parallel_gears(study, cycle),
             start_penalty_g=float(eng.start_penalty_g),
@@ -699,7 +738,8 @@ def solve_parallel_study(study, cycle, file: str | None = None) -> Solution:
     common: dict[str, Any] = {
         "shifts": opts["shifts"], "performance_engine": opts["performance_engine"],
         "max_stage_s": float(opts["max_stage_s"]),
-        "initial_gear": int(opts["initial_gear"]) if parts.n_gears > 1 else 1}
+        "initial_gear": int(opts["initial_gear"]) if parts.n_gears > 1 else 1,
+        "parked_control_points": int(opts["parked_control_points"])}
     given_window = sol_opts.final_soc_min is not None or sol_opts.final_soc_max is not None
     search = None
     try:
