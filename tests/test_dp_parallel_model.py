@@ -20,6 +20,7 @@ from hevstudy.convex.solve import solve_convex
 from hevstudy.cycles.core import Cycle
 from hevstudy.cycles.library import load_cycle
 from hevstudy.dp.formulations import parallel as par
+from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.powertrain.mission import mission_cycle
 from hevstudy.powertrain.model import (
     RPM,
@@ -251,14 +252,73 @@ def test_forced_convex_schedule_reproduces_the_convex_cost(convex_short):
 
 def test_free_gears_and_engine_cost_no_more_than_the_convex(convex_short):
     """Gears and engine chosen by the DP: at most the convex's cost (its gears and engine
-    follow rules) plus 0.5 % of grid error. Measured: 1.6 % below it."""
+    follow rules) plus 0.5 % of grid error. Measured: 1.6 % below it at 401 x 101, 1.5 % at
+    201 x 51 (used here, for time)."""
     study, cycle, _, cv = convex_short
     parts = par.parallel_parts(study, cycle)
-    dp = par.solve_parallel(parts, n_soc=study.solver.soc_points, n_u=study.solver.control_points,
-                            soc_initial=cv.extra["initial_soc_battery"])
+    dp = par.solve_parallel(parts, n_soc=201, n_u=51, soc_initial=cv.extra["initial_soc_battery"])
     assert dp.status == "optimal"
     assert dp.costs_eur_per_100km["operational"] <= 1.005 * cv.costs_eur_per_100km["operational"]
     assert dp.extra["final_soc_battery"] >= cv.extra["initial_soc_battery"] - 1e-9
     # the performance run keeps the engine on, as the convex does
     perf = parts.problem.demand.performance
     assert np.all(dp.trajectories["engine_on"][perf] > 0.5)
+
+
+# --------------------------------------------------------------------------------------------
+# the study entry and the named reasons
+# --------------------------------------------------------------------------------------------
+
+
+def _with_options(study, **options):
+    """The study with DP options set past the schema (the method routing is the lead's)."""
+    return study.model_copy(update={"solver": study.solver.model_copy(
+        update={"options": options, "soc_points": 101, "control_points": 21})})
+
+
+def test_study_entry_refuses_free_sizes_by_name():
+    study = load_study(CONFIG, overrides=SIZES[:2] + SHORT)  # the battery scale left free
+    cycle = mission_cycle(study, CONFIG.parent)
+    with pytest.raises(ConfigError, match=r"components\.battery\.scale") as exc:
+        par.solve_parallel_study(_with_options(study), cycle, file="phev.yaml")
+    assert exc.value.file == "phev.yaml"
+
+
+def test_study_entry_in_the_schedule_gears():
+    """``gears: schedule`` solves in the convex's gear sequence (its shifts counted, one gear
+    mode), the sizes under the study's component names."""
+    study = _study()
+    cycle = mission_cycle(study, CONFIG.parent)
+    sol = par.solve_parallel_study(_with_options(study, gears="schedule", soc_initial=0.79),
+                                   cycle)
+    assert sol.status == "optimal"
+    assert sol.extra["dp_modes"] == 2
+    assert sol.extra["initial_soc_battery"] == pytest.approx(0.79)
+    gears = parallel_gears(study, cycle)
+    assert np.array_equal(sol.trajectories["gear"], gears)
+    assert sol.extra["gear_shifts"] == int(np.count_nonzero(np.diff(gears)))
+    assert set(sol.sizes) == {"motor", "engine", "battery", "charger"}
+
+
+def test_initial_soc_search_returns_its_cheapest_try():
+    """The search (coarse grid here) returns the start of least cost among those it solved;
+    on this mission (WLTC 3b, then 1 h of charging, then the performance run) a start in the
+    lower half of the window costs more than one near the top."""
+    study = _study()
+    cycle = mission_cycle(study, CONFIG.parent)
+    prob, names = parallel_problem(study, cycle)
+    x0, tries = par.search_initial_soc(par.parts_from_problem(prob, names=names),
+                                       grid=(51, 6, 2, 1), scan=3, refine=2)
+    costs = {x: c for x, c in tries if c is not None}
+    assert len(tries) == 5 and costs[x0] == min(costs.values())
+    assert x0 > 0.5
+    assert min(c for x, c in costs.items() if x < 0.5) > costs[x0]
+
+
+def test_infeasible_stage_names_the_reason():
+    """The engine forced off through 40 kW at the wheels: the 19.8 kW motor cannot drive it."""
+    study = _study()
+    prob, _ = parallel_problem(study, _slice_cycle(1522, 1552))
+    off = replace(prob, combustion=replace(prob.combustion, on=np.zeros(prob.demand.n, bool)))
+    with pytest.raises(InfeasibleDesign, match=par.REASON_NAMES[par.REASON_MOTOR_ALONE]):
+        par.solve_parallel(off, n_soc=51, n_u=11, soc_initial=0.5)
