@@ -24,18 +24,31 @@ engine's stage tables):
   rest); fuel ``c0 s + c1 P_E + c2 P_E^2 / s`` at that gear's engine speed (``Engine``, eq. 49;
   below idle the model's clutch slip);
 * engine off: ``P_Mm = P_req`` while driving (infeasible above the motor's limit), the most the
-  motor can regenerate while braking, and on braking stages the friction-brake columns with
-  less regeneration (``electric``, "Braking");
+  motor can regenerate while braking, and on braking stages friction-brake columns with less
+  regeneration (``brake_columns``), engine off or idling;
+* battery-limit columns: where the battery's current limit, not the motor's, caps the motor,
+  the optimum rides a state-dependent limit that a state-independent grid misses by up to a
+  step; columns at the limit's power for ``n_limit`` SOC levels (engine-on rows: discharge
+  and charge; brake columns: charge) bring it within an OCV step (on the PHEV with the
+  convex's schedule forced, 401 x 101: +0.53 % over the convex without them, +0.17 % with);
 * motor loss ``a0 s + a1 P + a2 P^2 / s`` where it turns or the engine drives it, ``a0 s`` where
   not (``post.motor_loss_exact_kw``), rotor inertia ``J(s) x kinetic rate`` of that gear, and
   the auxiliary load: the battery's net power from storage;
-* parked and charging stages: the engine off, the charger's power the control (``electric``);
+* parked and charging stages: the engine off, the charger's power the control (``electric``),
+  on ``parked_control_points`` of its grid points;
 * the performance part (``Demand.performance``) with the engine on, as the convex keeps it
   (``performance_engine="on"``), or free;
 * infeasible columns carry a named reason (``REASON_NAMES``, codes from 16; 8..15 are
   ``electric``'s).
 
 The stage cost is EUR (fuel, electricity at the plug); the penalties are switching costs.
+A battery without an initial SOC (the convex's free level) starts at the level of least cost
+of a coarse search (``search_initial_soc``) in ``solve_parallel_study``.
+
+Measured on configs/phev_parallel.yaml at its convex optimum (docs in the functions and
+tests/test_dp_parallel_model.py): 4479 stages x 12 modes x 401 SOC points x 151 columns
+(1.1e9 state-control evaluations computed), 26 s in all on one free core of two;
+operational cost 2.738 EUR/100 km against the convex's 2.784 (-1.6 %: gears and engine free).
 """
 
 from __future__ import annotations
@@ -503,6 +516,11 @@ def build(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, n_u: int 
     if gear is not None and parts.n_gears == 1:
         raise ConfigError("a forced gear sequence needs the per-gear models (ParallelParts)",
                           path="gear")
+    n = prob.demand.n
+    for name, a in (("combustion.on", engine_on), ("gear", gear)):
+        if a is not None and np.shape(a) != (n,):
+            raise ConfigError(f"one value per interval needed: shape {np.shape(a)} != ({n},)",
+                              path=name)
     if performance_engine not in ("on", "free"):
         raise ConfigError(f"performance_engine must be 'on' or 'free', not {performance_engine!r}",
                           path="solver.options.performance_engine")
@@ -564,6 +582,7 @@ def solve_built(b: Built, *, method: Method = "line", penalty_eur: float = 100.0
                       "eur_per_g": eur_g},
         "objective_eur_per_100km": float(res.total_cost) * per100,
         "dp_modes": int(b.problem.modes.n),
+        "dp_columns": int(b.problem.tables.drive.shape[2]),
         "dp_setup_s": b.setup_s,
         "dp_evals_computed": int(res.evals_computed),
         "dp_threads": int(res.threads),
