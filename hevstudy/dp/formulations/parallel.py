@@ -47,7 +47,8 @@ of a coarse search (``search_initial_soc``) in ``solve_parallel_study``.
 
 Measured on configs/phev_parallel.yaml at its convex optimum (docs in the functions and
 tests/test_dp_parallel_model.py): 4479 stages x 12 modes x 401 SOC points x 151 columns
-(1.1e9 state-control evaluations computed), 26 s in all on one free core of two;
+(0.86e9 state-control evaluations computed), 22 s in all (10 s of it the initial-SOC search)
+on the one core of two the machine had free;
 operational cost 2.738 EUR/100 km against the convex's 2.784 (-1.6 %: gears and engine free).
 """
 
