@@ -279,9 +279,12 @@ def _with_options(study, **options):
 def test_study_entry_refuses_free_sizes_by_name():
     study = load_study(CONFIG, overrides=SIZES[:2] + SHORT)  # the battery scale left free
     cycle = mission_cycle(study, CONFIG.parent)
-    with pytest.raises(ConfigError, match=r"components\.battery\.scale") as exc:
-        par.solve_parallel_study(_with_options(study), cycle, file="phev.yaml")
-    assert exc.value.file == "phev.yaml"
+    for entry in (par.solve_parallel_study, par.prepare_parallel_study):
+        with pytest.raises(ConfigError, match=r"components\.battery\.scale") as exc:
+            entry(_with_options(study), cycle, file="phev.yaml")
+        assert exc.value.file == "phev.yaml"
+    with pytest.raises(ConfigError, match="shifts"):
+        par.prepare_parallel_study(_with_options(_study(), shifts="any"), cycle)
 
 
 def test_study_entry_in_the_schedule_gears():
@@ -289,8 +292,11 @@ def test_study_entry_in_the_schedule_gears():
     mode), the sizes under the study's component names."""
     study = _study()
     cycle = mission_cycle(study, CONFIG.parent)
-    sol = par.solve_parallel_study(_with_options(study, gears="schedule", soc_initial=0.79),
-                                   cycle)
+    opts = _with_options(study, gears="schedule", soc_initial=0.79)
+    built = par.prepare_parallel_study(opts, cycle)
+    assert built.problem.tables.drive.shape[:2] == par.parallel_dp_grid(opts, cycle)[:2]
+    assert built.problem.tables.drive.shape[2] == par.parallel_dp_grid(opts, cycle)[3]
+    sol = par.solve_parallel_study(opts, cycle)
     assert sol.status == "optimal"
     assert sol.extra["dp_modes"] == 2
     assert sol.extra["initial_soc_battery"] == pytest.approx(0.79)

@@ -546,7 +546,7 @@ def build(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, n_u: int 
     return Built(parts, side, sig, ga, problem, time.perf_counter() - t0)
 
 
-def solve_built(b: Built, *, method: Method = "line", penalty_eur: float = 100.0,
+def solve_built(b: Built, *, method: Method = "line", penalty_eur: float = 1e4,
                 window: tuple[float, float] | None = None, **kwargs: Any) -> Solution:
     """Solve a built DP and assemble its ``Solution`` (``electric.solution`` plus the gears,
     the penalties and the switch counts). ``kwargs`` go to ``dp.engine.solve``."""
@@ -599,7 +599,7 @@ def solve_built(b: Built, *, method: Method = "line", penalty_eur: float = 100.0
 
 
 def solve_parallel(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, n_u: int = 101,
-                   method: Method = "line", penalty_eur: float = 100.0,
+                   method: Method = "line", penalty_eur: float = 1e4,
                    window: tuple[float, float] | None = None, threads: Any = "auto",
                    **kwargs: Any) -> Solution:
     """Build (``build``: ``kwargs`` such as ``shifts``, ``engine_on``, ``gear``,
@@ -655,7 +655,7 @@ def search_initial_soc(prob_or_parts: Problem | ParallelParts, *, grid: tuple = 
             term = side.terminal_cost if side.shortfall_eur_per_soc > 0 else None
             try:
                 res = dpe.solve(replace(b.problem, x0=side.x0), side.window, method="line",
-                                penalty=100.0, terminal_cost=term)
+                                penalty=1e4, terminal_cost=term)
                 tries[x0] = float(res.total_cost)
             except InfeasibleDesign:
                 tries[x0] = float("inf")
@@ -692,15 +692,17 @@ GOLDEN = (3.0 - 5.0**0.5) / 2.0
 # from a study
 # --------------------------------------------------------------------------------------------
 
-#: ``solver.options`` the parallel DP reads, with their defaults (docs: the module docstring)
-OPTIONS: dict[str, Any] = {
+#: ``solver.options`` the parallel DP reads, with their defaults (the keys it shares with the
+#: series DP, ``series.STUDY_OPTIONS``, mean the same: brake_points, max_stage_s,
+#: penalty_eur, soc_initial; only soc_initial's default differs)
+STUDY_OPTIONS: dict[str, Any] = {
     "gears": "free",  # "free": gears chosen by the DP; "schedule": the convex's gear sequence
     "shifts": "adjacent",  # "adjacent": one gear per stage; "free": any gear
     "performance_engine": "on",  # engine on over the performance run (as the convex), "free"
-    "penalty_eur": 100.0,  # the DP's finite "infinity" [EUR]
+    "penalty_eur": 1e4,  # cost of an infeasible step, cap of the cost-to-go [EUR]
     "soc_initial": "search",  # initial SOC when the battery has none: a number, "middle" of
     # the window, or "search": the level of least cost (``search_initial_soc``)
-    "brake_columns": 20,  # uniform friction-brake columns on braking stages [-]
+    "brake_points": 20,  # uniform friction-brake columns on braking stages [-]
     "limit_levels": 10,  # SOC levels of the battery-limit columns [-]
     "max_stage_s": E.MAX_STAGE_S,  # longer standstill steps are split [s]
     "initial_gear": 1,  # gear before the first stage, engine off [-]
@@ -708,90 +710,154 @@ OPTIONS: dict[str, Any] = {
 }
 
 
-def study_options(study) -> dict[str, Any]:
-    """``OPTIONS`` overridden by ``study.solver.options`` (unknown keys are the schema's job)."""
-    opts = dict(OPTIONS)
+def study_options(study: Any) -> dict[str, Any]:
+    """``STUDY_OPTIONS`` overridden by ``study.solver.options`` (unknown keys: the schema's)."""
     given = dict(study.solver.options or {})
-    opts.update({k: v for k, v in given.items() if k in OPTIONS})
-    return opts
+    return {**STUDY_OPTIONS, **{k: v for k, v in given.items() if k in STUDY_OPTIONS}}
 
 
-def parallel_dp_grid(study, cycle) -> tuple[int, int, int, int]:
+def parallel_dp_grid(study: Any, cycle: Any) -> tuple[int, int, int, int]:
     """(stages, modes, SOC points, columns per stage) of the study's parallel DP, as
     ``solve_parallel_study`` builds it (for the grid limits, ``schemas.limits.check_dp_grid``)."""
     opts = study_options(study)
     st = E.split_stages(np.diff(cycle.time_s), float(opts["max_stage_s"]))
     n_g = 1 if opts["gears"] == "schedule" else len(one_component(study, "gearbox")[1].ratios)
     n_lim = int(opts["limit_levels"])
-    n_cols = study.solver.control_points + 3 * n_lim + int(opts["brake_columns"])
+    n_cols = study.solver.control_points + 3 * n_lim + int(opts["brake_points"])
     return st.n, 2 * n_g, study.solver.soc_points, n_cols
 
 
-def solve_parallel_study(study, cycle, file: str | None = None) -> Solution:
+def _in_file(exc: ConfigError, file: str | None) -> ConfigError:
+    if exc.file is None and file is not None:
+        return ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint)
+    return exc
+
+
+def study_parts(study: Any, cycle: Any, file: str | None = None
+                ) -> tuple[ParallelParts, dict[str, Any]]:
+    """The parallel model of a study and the keyword arguments of ``build`` it sets (the
+    grid from ``solver.soc_points`` / ``control_points``, ``STUDY_OPTIONS`` from
+    ``solver.options``); ``gears: schedule`` gives the one-gear parts of the convex's gear
+    sequence. The initial SOC is left to the caller when it is "search"."""
+    if study.topology != "parallel":
+        raise ConfigError("the parallel DP takes a parallel powertrain", file=file,
+                          path="topology")
+    opts = study_options(study)
+    for key, allowed in (("gears", ("free", "schedule")), ("shifts", ("adjacent", "free")),
+                         ("performance_engine", ("on", "free"))):
+        if opts[key] not in allowed:
+            raise ConfigError(f"{key} must be one of {', '.join(allowed)}, not {opts[key]!r}",
+                              file=file, path=f"solver.options.{key}")
+    soc0 = opts["soc_initial"]
+    if isinstance(soc0, str) and soc0 not in ("search", "middle"):
+        raise ConfigError(f"soc_initial must be a number, 'middle' or 'search', not {soc0!r}",
+                          file=file, path="solver.options.soc_initial")
+    try:
+        if opts["gears"] == "schedule":
+            prob, names = parallel_problem(study, cycle)
+            _, eng = one_component(study, "engine")
+            parts = parts_from_problem(
+                prob, schedule_gear=parallel_gears(study, cycle),
+                start_penalty_g=float(eng.start_penalty_g),
+                fuel_density_kg_per_l=float(study.prices.fuel_density_kg_per_l), names=names)
+        else:
+            parts = parallel_parts(study, cycle)
+    except ConfigError as exc:
+        raise _in_file(exc, file) from None
+    kwargs: dict[str, Any] = {
+        "n_soc": study.solver.soc_points, "n_u": study.solver.control_points,
+        "n_brake": int(opts["brake_points"]), "n_limit": int(opts["limit_levels"]),
+        "shifts": opts["shifts"], "performance_engine": opts["performance_engine"],
+        "max_stage_s": float(opts["max_stage_s"]),
+        "initial_gear": int(opts["initial_gear"]) if parts.n_gears > 1 else 1,
+        "parked_control_points": int(opts["parked_control_points"]),
+        "soc_initial": None if soc0 in (None, "search", "middle") else float(soc0),
+    }
+    return parts, kwargs
+
+
+def prepare_parallel_study(study: Any, cycle: Any, file: str | None = None) -> Built:
+    """The tabulated problem of a parallel study, not solved (for ``validate``): every check
+    of ``solve_parallel_study`` that needs no solve (sizes fixed, one buffer, options)."""
+    parts, kw = study_parts(study, cycle, file)
+    try:
+        return build(parts, **kw)
+    except ConfigError as exc:
+        raise _in_file(exc, file) from None
+
+
+def solve_parallel_study(study: Any, cycle: Any, file: str | None = None) -> Solution:
     """Solve a parallel study's energy management by DP at its fixed sizes.
 
     The model is ``parallel_problem``'s with every gear's components (``parallel_parts``);
     the grid ``solver.soc_points`` x ``solver.control_points``, the terminal method
     ``solver.terminal``, the final window ``solver.final_soc_min`` / ``final_soc_max`` if
-    given (else from the initial SOC up, ``electric``), the options ``OPTIONS`` from
+    given (else from the initial SOC up, ``electric``), ``STUDY_OPTIONS`` from
     ``solver.options``. ``gears: schedule`` solves in the convex's gear sequence (one gear
     mode). A battery without an initial SOC starts at the level of least cost
     (``soc_initial: search``, the default; not with a final window given, where it starts at
     the middle of the window) or where ``soc_initial`` says. Free sizes are a ConfigError
-    naming them (``electric.fixed_scales``).
+    naming them (``electric.fixed_scales``). The record as the convex adapter's (study
+    component names, the charger at the plug, trajectories on the cycle's own steps where
+    standstill steps were merged).
     """
+    parts, kw = study_parts(study, cycle, file)
     opts = study_options(study)
     sol_opts = study.solver
-    if opts["gears"] not in ("free", "schedule"):
-        raise ConfigError(f"gears must be 'free' or 'schedule', not {opts['gears']!r}",
-                          file=file, path="solver.options.gears")
-    if opts["gears"] == "schedule":
-        prob, names = parallel_problem(study, cycle)
-        _, eng = one_component(study, "engine")
-        parts: ParallelParts = parts_from_problem(
-            prob, schedule_gear=parallel_gears(study, cycle),
-            start_penalty_g=float(eng.start_penalty_g),
-            fuel_density_kg_per_l=float(study.prices.fuel_density_kg_per_l), names=names)
-    else:
-        parts = parallel_parts(study, cycle)
-    soc0 = opts["soc_initial"]
-    common: dict[str, Any] = {
-        "shifts": opts["shifts"], "performance_engine": opts["performance_engine"],
-        "max_stage_s": float(opts["max_stage_s"]),
-        "initial_gear": int(opts["initial_gear"]) if parts.n_gears > 1 else 1,
-        "parked_control_points": int(opts["parked_control_points"])}
     given_window = sol_opts.final_soc_min is not None or sol_opts.final_soc_max is not None
+    has_own = any(buf.initial_cell_energy_j is not None for buf in parts.problem.buffers)
     search = None
     try:
-        if isinstance(soc0, str) and soc0 not in ("search", "middle"):
-            raise ConfigError(f"soc_initial must be a number, 'middle' or 'search', not {soc0!r}",
-                              path="solver.options.soc_initial")
-        has_own = any(buf.initial_cell_energy_j is not None for buf in parts.problem.buffers)
-        if soc0 == "search" and not has_own and not given_window:
-            soc0, search = search_initial_soc(parts, **common)
-        b = build(parts, n_soc=sol_opts.soc_points, n_u=sol_opts.control_points,
-                  n_brake=int(opts["brake_columns"]), n_limit=int(opts["limit_levels"]),
-                  soc_initial=None if soc0 in (None, "search", "middle") else float(soc0),
-                  **common)
+        if opts["soc_initial"] == "search" and not has_own and not given_window:
+            common = {k: kw[k] for k in ("shifts", "performance_engine", "max_stage_s",
+                                         "initial_gear", "parked_control_points")}
+            kw["soc_initial"], search = search_initial_soc(parts, **common)
+        b = build(parts, **kw)
     except ConfigError as exc:
-        if exc.file is None and file is not None:
-            raise ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint) from exc
-        raise
+        raise _in_file(exc, file) from None
     window = None
-    if sol_opts.final_soc_min is not None or sol_opts.final_soc_max is not None:
+    if given_window:
         lo, hi = b.side.window
         window = (lo if sol_opts.final_soc_min is None else float(sol_opts.final_soc_min),
                   hi if sol_opts.final_soc_max is None else float(sol_opts.final_soc_max))
     method: Method = "line" if sol_opts.terminal == "boundary_line" else "penalty"
     sol = solve_built(b, method=method, penalty_eur=float(opts["penalty_eur"]), window=window)
-    extra = dict(sol.extra, dp_options={k: opts[k] for k in OPTIONS})
+    extra = dict(sol.extra, dp_options=opts)
     if search is not None:
         extra["soc_initial_search"] = search
         extra["terminal"] = (f"the battery has no initial SOC (the convex's free level): starts "
                              f"at SOC {b.side.x0:.4g}, the least costly level of a coarse search "
                              "(soc_initial_search), and ends at or above it")
-    return replace(sol, sizes=_study_names(sol.sizes, parts.names), extra=extra)
+    return _study_record(replace(sol, extra=extra), parts, cycle)
 
 
-def _study_names(sizes: dict[str, Any], names: dict[str, str]) -> dict[str, Any]:
-    return {names.get(k, k): v for k, v in sizes.items()}
+def _study_record(sol: Solution, parts: ParallelParts, cycle: Any) -> Solution:
+    """As the convex adapter (``convex.from_study``): sizes under the study's component
+    names, the charger's plug-side size, trajectories on the cycle's own steps where
+    standstill steps were merged."""
+    from hevstudy.powertrain.mission import expand_trajectories, merge_summary
+
+    prob, names = parts.problem, parts.names
+    sizes = {names.get(k, k): v for k, v in sol.sizes.items()}
+    ch_name = names.get("charger")
+    if prob.charger is not None and ch_name in sizes:
+        size = dict(sizes[ch_name])
+        size["power_at_plug_kw"] = size["power_kw"] / prob.charger.efficiency
+        plug = sol.trajectories.get("P_charger_plug_kw")
+        if plug is not None and np.size(plug):
+            size["peak_power_used_kw"] = float(np.max(plug)) * prob.charger.efficiency
+        sizes[ch_name] = size
+    extra = dict(sol.extra)
+    traj = sol.trajectories
+    merge = merge_summary(cycle)
+    if merge is not None and traj:
+        final = {k[len("final_soc_"):]: v for k, v in extra.items() if k.startswith("final_soc_")}
+        traj = expand_trajectories(traj, cycle, final)
+        extra["standstill_merge"] = merge
+    return replace(sol, sizes=sizes, trajectories=traj, extra=extra)
+
+
+__all__ = ["REASON_NAMES", "STUDY_OPTIONS", "ParallelParts", "build", "parallel_dp_grid",
+           "parallel_parts", "parts_from_problem", "prepare_parallel_study",
+           "search_initial_soc", "solve_built", "solve_parallel", "solve_parallel_study",
+           "study_parts"]
