@@ -453,3 +453,10 @@ def test_null_option_is_not_the_default(cli, key):
     path = ROOT / "configs" / "series_racing_dp.yaml"
     code, out, err = cli("validate", path, "--set", f"solver.options.{key}=null")
     assert_bad_input(code, out, err, path, f"solver.options.{key}", "Input should be a valid")
+
+
+def test_parallel_option_defaults_are_the_formulations_own():
+    from hevstudy.dp.formulations.parallel import STUDY_OPTIONS
+    from hevstudy.schemas.solver_options import ParallelOptions
+
+    assert ParallelOptions().model_dump() == STUDY_OPTIONS

@@ -471,8 +471,12 @@ def dp_grid(study: Study, cycle: Cycle) -> DpGrid:
     n_stages = cycle.n_samples - 1
     if form in ("dpm_parallel", "p2"):
         n_u = n_u if n_u % 2 else n_u + 1
-    if form in ("p2", "parallel"):
-        n_u = max(n_u, 3) if form == "p2" else n_u
+    if form == "parallel":
+        from hevstudy.dp.formulations.parallel import parallel_dp_grid
+
+        return DpGrid(*parallel_dp_grid(study, cycle))
+    if form == "p2":
+        n_u = max(n_u, 3)
         gears = [c for c in study.components.values() if c.type == "gearbox"]
         n_modes = 2 * (len(gears[0].ratios) if gears else 1)
     if form == "series":
@@ -533,9 +537,9 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
 
         return prepare_series_study(study, cycle, file)
     if form == "parallel":
-        from hevstudy.dp.formulations.parallel import parallel_problem_from_study
+        from hevstudy.dp.formulations.parallel import prepare_parallel_study
 
-        return parallel_problem_from_study(study, cycle)
+        return prepare_parallel_study(study, cycle, file)
     if form == "dpm_parallel":
         return dpm_parallel_params(study, cycle)
     if form == "p2":

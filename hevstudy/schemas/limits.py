@@ -30,10 +30,11 @@ class Limits(Model):
         ),
     )
     dp_grid_points: Annotated[float, Field(ge=1)] = Field(
-        default=1e9,
+        default=1e10,
         description=(
             "Most SOC points x modes x control points x stages of one DP solve: the evaluations "
-            "of its backward pass (the shipped DP studies need at most 8.0e7) [-]."
+            "of its backward pass, masked ones included (the paper DP studies need at most "
+            "8.0e7; the parallel DP of configs/phev_parallel.yaml 3.3e9, about 20 s) [-]."
         ),
     )
     dp_memory_mb: Annotated[float, Field(gt=0)] = Field(

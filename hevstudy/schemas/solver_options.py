@@ -85,6 +85,39 @@ class SeriesOptions(Model):
 class ParallelOptions(Model):
     """Options of the ``parallel`` topology formulation (built from the study's model)."""
 
+    gears: Literal["free", "schedule"] = Field(
+        default="free", description="free: gears chosen by the DP; schedule: the convex's sequence."
+    )
+    shifts: Literal["adjacent", "free"] = Field(
+        default="adjacent", description="adjacent: one gear up or down per stage; free: any gear."
+    )
+    performance_engine: Literal["on", "free"] = Field(
+        default="on", description="Engine over the performance run: on (as the convex) or free."
+    )
+    penalty_eur: float = Field(
+        default=1e4, gt=0, description="Cost of an infeasible step, cap of the cost-to-go [EUR]."
+    )
+    soc_initial: float | Literal["search", "middle"] = Field(
+        default="search",
+        description="Initial SOC when the battery gives none: a number [-], middle of the window, "
+        "or search (the level of least cost, from coarse solves).",
+    )
+    brake_points: int = Field(
+        default=20, ge=1, le=1000, description="Friction-brake columns on braking stages [-]."
+    )
+    limit_levels: int = Field(
+        default=10, ge=0, le=1000,
+        description="SOC levels of the columns at the battery's current limits [-].",
+    )
+    max_stage_s: float = Field(
+        default=60.0, gt=0, le=86_400,
+        description="Standstill steps longer than this are split into DP stages [s].",
+    )
+    initial_gear: int = Field(default=1, ge=1, le=50, description="Gear before the first stage [-].")
+    parked_control_points: int = Field(
+        default=26, ge=2, le=100_000, description="Charger power points on charging stages [-]."
+    )
+
 
 class DpmParallelOptions(Model):
     """Options of the ``dpm_parallel`` formulation."""
