@@ -63,13 +63,30 @@ def case_series_vs_fixed(repeat: int) -> list[dict]:
     t_old_w, _ = _best(lambda: solve(old, (x0o, x0o + ho), grid_mode="fixed"), repeat)
     out = []
     for name, t, s in (("series", t_new, s_new), ("series_fixed", t_old, s_old)):
-        out.append({"case": f"series_vs_fixed/{name}", "wall_s": round(t, 4), "grid": [401, 101],
-                    "operational_eur_per_100km": s.costs_eur_per_100km["operational"]})
-    out.append({"case": "series_vs_fixed/ratio_as_shipped", "new_over_old": round(t_new / t_old, 3),
-                "note": "series ends anywhere at or above the start (the convex's condition), "
-                        "series_fixed within one grid step of it"})
-    out.append({"case": "series_vs_fixed/ratio_same_window", "new_s": round(t_new_w, 4),
-                "old_s": round(t_old_w, 4), "new_over_old": round(t_new_w / t_old_w, 3)})
+        out.append(
+            {
+                "case": f"series_vs_fixed/{name}",
+                "wall_s": round(t, 4),
+                "grid": [401, 101],
+                "operational_eur_per_100km": s.costs_eur_per_100km["operational"],
+            }
+        )
+    out.append(
+        {
+            "case": "series_vs_fixed/ratio_as_shipped",
+            "new_over_old": round(t_new / t_old, 3),
+            "note": "series ends anywhere at or above the start (the convex's condition), "
+            "series_fixed within one grid step of it",
+        }
+    )
+    out.append(
+        {
+            "case": "series_vs_fixed/ratio_same_window",
+            "new_s": round(t_new_w, 4),
+            "old_s": round(t_old_w, 4),
+            "new_over_old": round(t_new_w / t_old_w, 3),
+        }
+    )
     return out
 
 

@@ -123,10 +123,21 @@ def test_convex_dp_on_the_phev_gives_a_dp_no_dearer_than_the_convex(cli, tmp_pat
     # schedule and shift rule on the same model, so it is no dearer than the convex + 0.5 %
     out = tmp_path / "out"
     code, _, err = cli(
-        "run", PHEV, "--out", out, "-q", "-j", "1", "--set", "method=convex+dp",
-        "--set", "cycle.repeat=1",
-        "--set", "cycle.parking=[{at_s: 1800, duration_s: 3600, charging: true, dt_s: 600}]",
-        "--set", "solver.engine_on_thresholds_kw=[15, 20]",
+        "run",
+        PHEV,
+        "--out",
+        out,
+        "-q",
+        "-j",
+        "1",
+        "--set",
+        "method=convex+dp",
+        "--set",
+        "cycle.repeat=1",
+        "--set",
+        "cycle.parking=[{at_s: 1800, duration_s: 3600, charging: true, dt_s: 600}]",
+        "--set",
+        "solver.engine_on_thresholds_kw=[15, 20]",
     )
     assert code == 0, err
     rec = json.loads((out / "results.json").read_text())["jobs"][0]
@@ -135,7 +146,8 @@ def test_convex_dp_on_the_phev_gives_a_dp_no_dearer_than_the_convex(cli, tmp_pat
     c_op = rec["costs_eur_per_100km"]["operational"]
     assert chk["costs_eur_per_100km"]["operational"] <= c_op * (1 + DEAREST_DP)
     assert chk["relative_gap"] == pytest.approx(
-        (c_op - chk["costs_eur_per_100km"]["operational"]) / c_op)
+        (c_op - chk["costs_eur_per_100km"]["operational"]) / c_op
+    )
     # the DP starts where the convex starts and ends at or above it
     assert chk["initial_soc_battery"] == pytest.approx(rec["initial_soc_battery"], abs=1e-9)
     assert chk["final_soc_battery"] >= chk["initial_soc_battery"] - 1e-9

@@ -33,11 +33,16 @@ from hevstudy.schemas.load import load_study
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "phev_parallel.yaml"
-SIZES = ["components.motor.scale=0.566363964406542", "components.engine.scale=1.0988735199488646",
-         "components.battery.scale=1.8707474822940786"]
+SIZES = [
+    "components.motor.scale=0.566363964406542",
+    "components.engine.scale=1.0988735199488646",
+    "components.battery.scale=1.8707474822940786",
+]
 #: one commute leg and one hour of charging: WLTC 3b once, parked 1 h at 600 s steps
-SHORT = ["cycle.repeat=1",
-         "cycle.parking=[{at_s: 1800, duration_s: 3600, charging: true, dt_s: 600}]"]
+SHORT = [
+    "cycle.repeat=1",
+    "cycle.parking=[{at_s: 1800, duration_s: 3600, charging: true, dt_s: 600}]",
+]
 
 
 def _study(extra=()):
@@ -54,8 +59,15 @@ def test_components_at_the_schedule_are_the_convex_models():
     cycle = mission_cycle(study, CONFIG.parent)
     prob, _ = parallel_problem(study, cycle)
     parts = parallel_components(study, cycle, parallel_gears(study, cycle))
-    for f in ("speed_rad_s", "loss_a0_w", "loss_a1", "loss_a2_per_w", "power_max_w",
-              "power_min_w", "kinetic_rate_rad2_s3"):
+    for f in (
+        "speed_rad_s",
+        "loss_a0_w",
+        "loss_a1",
+        "loss_a2_per_w",
+        "power_max_w",
+        "power_min_w",
+        "kinetic_rate_rad2_s3",
+    ):
         assert np.array_equal(getattr(parts.motor, f), getattr(prob.motor, f))
     for f in ("speed_rad_s", "fuel_c0_w", "fuel_c1", "fuel_c2_per_w", "power_max_w"):
         assert np.array_equal(getattr(parts.engine, f), getattr(prob.combustion, f))
@@ -87,14 +99,21 @@ def test_over_speed_marks_by_hand():
 def _slice_cycle(a: int, b: int) -> Cycle:
     """WLTC 3b samples a..b (b - a intervals), level, no charger."""
     c = load_cycle("wltc_class3b")
-    t = c.time_s[a:b + 1] - c.time_s[a]
+    t = c.time_s[a : b + 1] - c.time_s[a]
     n = t.size
-    return Cycle(name="wltc3b-slice", time_s=t, speed_mps=c.speed_mps[a:b + 1].copy(),
-                 grade=np.zeros(n), stop=np.zeros(n, bool), charging=np.zeros(n, bool))
+    return Cycle(
+        name="wltc3b-slice",
+        time_s=t,
+        speed_mps=c.speed_mps[a : b + 1].copy(),
+        grade=np.zeros(n),
+        stop=np.zeros(n, bool),
+        charging=np.zeros(n, bool),
+    )
 
 
-def reference_dp(parts: par.ParallelParts, x0: float, n_x: int, n_p: int,
-                 initial_gear: int, half_width: float) -> float:
+def reference_dp(
+    parts: par.ParallelParts, x0: float, n_x: int, n_p: int, initial_gear: int, half_width: float
+) -> float:
     """Least cost [EUR] (fuel + shift and start penalties) from SOC x0 to a final SOC >= x0.
 
     Written from the model's fields, not from the formulation: every gear and engine state,
@@ -108,11 +127,20 @@ def reference_dp(parts: par.ParallelParts, x0: float, n_x: int, n_p: int,
     p = parts.problem
     d = p.demand
     b = p.buffers[0]
-    sc = {"motor": p.motor.scale.lower, "combustion": p.combustion.scale.lower,
-          b.name: b.scale.lower}
-    mass = (d.mass_fixed_kg + p.motor.mass_kg_fixed + p.motor.mass_kg_per_scale * sc["motor"]
-            + p.combustion.mass_kg_fixed + p.combustion.mass_kg_per_scale * sc["combustion"]
-            + b.mass_kg_fixed + b.mass_kg_per_scale * sc[b.name])
+    sc = {
+        "motor": p.motor.scale.lower,
+        "combustion": p.combustion.scale.lower,
+        b.name: b.scale.lower,
+    }
+    mass = (
+        d.mass_fixed_kg
+        + p.motor.mass_kg_fixed
+        + p.motor.mass_kg_per_scale * sc["motor"]
+        + p.combustion.mass_kg_fixed
+        + p.combustion.mass_kg_per_scale * sc["combustion"]
+        + b.mass_kg_fixed
+        + b.mass_kg_per_scale * sc[b.name]
+    )
     eta = p.final_drive_efficiency
     wheel = d.wheel_power_fixed_w + d.wheel_power_per_kg_w * mass
     p_req = np.where(wheel >= 0, wheel / eta, wheel * eta)
@@ -122,10 +150,16 @@ def reference_dp(parts: par.ParallelParts, x0: float, n_x: int, n_p: int,
     cells = sc[b.name] * b.n_cells
     q_max = b.cell_charge_max_c
     x_lo = b.cell_energy_min_j  # SOC bounds from the energy window (affine cell)
-    lo = (np.sqrt(b.cell_u0_v**2 + 2 * x_lo / b.cell_capacitance_f) - b.cell_u0_v) \
-        * b.cell_capacitance_f / q_max
-    hi = (np.sqrt(b.cell_u0_v**2 + 2 * b.cell_energy_max_j / b.cell_capacitance_f)
-          - b.cell_u0_v) * b.cell_capacitance_f / q_max
+    lo = (
+        (np.sqrt(b.cell_u0_v**2 + 2 * x_lo / b.cell_capacitance_f) - b.cell_u0_v)
+        * b.cell_capacitance_f
+        / q_max
+    )
+    hi = (
+        (np.sqrt(b.cell_u0_v**2 + 2 * b.cell_energy_max_j / b.cell_capacitance_f) - b.cell_u0_v)
+        * b.cell_capacitance_f
+        / q_max
+    )
     # a uniform grid with x0 in the middle, within the window
     xs = np.linspace(max(lo, x0 - half_width), min(hi, x0 + half_width), n_x)
     assert np.min(np.abs(xs - x0)) < 1e-12
@@ -143,10 +177,14 @@ def reference_dp(parts: par.ParallelParts, x0: float, n_x: int, n_p: int,
                 continue
             s_m, s_e = sc["motor"], sc["combustion"]
             p_mm = np.linspace(mot.power_min_w[k] * s_m, mot.power_max_w[k] * s_m, n_p)
-            loss = (mot.loss_a0_w[k] * s_m + mot.loss_a1[k] * p_mm
-                    + mot.loss_a2_per_w[k] * p_mm**2 / s_m)
-            inertia = (mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * s_m) \
-                * mot.kinetic_rate_rad2_s3[k]
+            loss = (
+                mot.loss_a0_w[k] * s_m
+                + mot.loss_a1[k] * p_mm
+                + mot.loss_a2_per_w[k] * p_mm**2 / s_m
+            )
+            inertia = (
+                mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * s_m
+            ) * mot.kinetic_rate_rad2_s3[k]
             p_t = p_mm + loss + inertia + np.broadcast_to(p.auxiliary_power_w, (n,))[k]
             for e in (0, 1):
                 if e:
@@ -154,8 +192,11 @@ def reference_dp(parts: par.ParallelParts, x0: float, n_x: int, n_p: int,
                         continue
                     p_e = np.maximum(p_req[k] - p_mm, 0.0)
                     ok_u = p_e <= eng.power_max_w[k] * s_e
-                    fuel = eng.fuel_c0_w[k] * s_e + eng.fuel_c1[k] * p_e \
+                    fuel = (
+                        eng.fuel_c0_w[k] * s_e
+                        + eng.fuel_c1[k] * p_e
                         + eng.fuel_c2_per_w[k] * p_e**2 / s_e
+                    )
                 else:
                     ok_u = p_mm >= p_req[k]
                     fuel = np.zeros(n_p)
@@ -170,8 +211,10 @@ def reference_dp(parts: par.ParallelParts, x0: float, n_x: int, n_p: int,
         # entering stage k in mode m: switch to mode mp (adjacent gears), pay the penalties
         gm, em = np.divmod(np.arange(2 * n_g), 2)
         allowed = np.abs(gm[:, None] - gm[None, :]) <= 1
-        cost = (parts.shift_penalty_g * (gm[:, None] != gm[None, :])
-                + parts.start_penalty_g * ((em[:, None] == 0) & (em[None, :] == 1))) * eur_per_g
+        cost = (
+            parts.shift_penalty_g * (gm[:, None] != gm[None, :])
+            + parts.start_penalty_g * ((em[:, None] == 0) & (em[None, :] == 1))
+        ) * eur_per_g
         J = np.min(np.where(allowed[:, :, None], cost[:, :, None] + q[None, :, :], big), axis=1)
     return float(J[2 * (initial_gear - 1), int(np.argmin(np.abs(xs - x0)))])
 
@@ -184,15 +227,15 @@ def test_short_horizon_matches_a_fine_grid_reference():
     and 0.0636643 with 601 x 601, 0.0638449 with 301 x 151 (measured). The formulation's
     grid is coarser (401 x 101: +0.03 %); with 1601 x 401 it lies 0.06 % below the
     reference, whose uniform control grid misses the battery's exact current limits."""
-    study = _study(["components.gearbox.shift_penalty_g=0.3",
-                    "components.engine.start_penalty_g=2.0"])
+    study = _study(
+        ["components.gearbox.shift_penalty_g=0.3", "components.engine.start_penalty_g=2.0"]
+    )
     parts = par.parallel_parts(study, _slice_cycle(1522, 1552))
     assert parts.problem.demand.n == 30
     ref = reference_dp(parts, 0.5, n_x=301, n_p=601, initial_gear=4, half_width=0.015)
     ref_coarse = reference_dp(parts, 0.5, n_x=301, n_p=151, initial_gear=4, half_width=0.015)
     assert ref_coarse == pytest.approx(ref, rel=5e-3)  # the reference itself has converged
-    sol = par.solve_parallel(parts, n_soc=401, n_u=101, soc_initial=0.5, initial_gear=4,
-                             threads=1)
+    sol = par.solve_parallel(parts, n_soc=401, n_u=101, soc_initial=0.5, initial_gear=4, threads=1)
     per100 = 1e5 / parts.problem.demand.distance_m
     dp_eur = sol.extra["objective_eur_per_100km"] / per100
     assert sol.status == "optimal"
@@ -203,7 +246,8 @@ def test_short_horizon_matches_a_fine_grid_reference():
     # the operational cost is the objective without the penalties
     pen = sol.extra["penalty_cost_eur_per_100km"]
     assert sol.costs_eur_per_100km["operational"] == pytest.approx(
-        sol.extra["objective_eur_per_100km"] - pen, rel=1e-9)
+        sol.extra["objective_eur_per_100km"] - pen, rel=1e-9
+    )
     eur_g = par.penalty_eur_per_g(parts)
     shifts, starts = sol.extra["gear_shifts"], sol.extra["engine_starts"]
     assert pen / per100 == pytest.approx((0.3 * shifts + 2.0 * starts) * eur_g, rel=1e-9)
@@ -272,8 +316,13 @@ def test_free_gears_and_engine_cost_no_more_than_the_convex(convex_short):
 
 def _with_options(study, **options):
     """The study with DP options set past the schema (the method routing is the lead's)."""
-    return study.model_copy(update={"solver": study.solver.model_copy(
-        update={"options": options, "soc_points": 101, "control_points": 21})})
+    return study.model_copy(
+        update={
+            "solver": study.solver.model_copy(
+                update={"options": options, "soc_points": 101, "control_points": 21}
+            )
+        }
+    )
 
 
 def test_study_entry_refuses_free_sizes_by_name():
@@ -313,8 +362,9 @@ def test_initial_soc_search_returns_its_cheapest_try():
     study = _study()
     cycle = mission_cycle(study, CONFIG.parent)
     prob, names = parallel_problem(study, cycle)
-    x0, tries = par.search_initial_soc(par.parts_from_problem(prob, names=names),
-                                       grid=(51, 6, 2, 1), scan=3, refine=2)
+    x0, tries = par.search_initial_soc(
+        par.parts_from_problem(prob, names=names), grid=(51, 6, 2, 1), scan=3, refine=2
+    )
     costs = {x: c for x, c in tries if c is not None}
     assert len(tries) == 5 and costs[x0] == min(costs.values())
     assert x0 > 0.5

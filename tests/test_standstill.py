@@ -257,7 +257,12 @@ def test_validate_says_what_is_merged(cli):
     )
     assert code == 0, err
     code, out, err = cli(
-        "validate", DATA / "series_min.yaml", "--json", "--set", "sweep.methods=[dp, convex]",
-        "--set", "components.battery.scale={min: 0.5, max: 2}",
+        "validate",
+        DATA / "series_min.yaml",
+        "--json",
+        "--set",
+        "sweep.methods=[dp, convex]",
+        "--set",
+        "components.battery.scale={min: 0.5, max: 2}",
     )
     assert code == 2 and "components.battery.scale" in err and "[job dp, method dp]" in err

@@ -10,7 +10,7 @@ imports neither solver.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -24,17 +24,17 @@ from hevstudy.physics.losses import (
     willans_coefficients,
 )
 from hevstudy.powertrain import problem as P
+from hevstudy.powertrain.demand import road_coefficients
 from hevstudy.powertrain.mission import (
     auxiliary_power_profile,
     merged_intervals,
     parked_intervals,
 )
-from hevstudy.powertrain.demand import road_coefficients
 from hevstudy.powertrain.select import ON_BOARD, RPM, one_of_type
 from hevstudy.schemas.base import scale_bounds
+from hevstudy.schemas.components import Charger
 from hevstudy.schemas.losses import EfficiencyMap, QuadraticLoss, WillansLoss
 from hevstudy.schemas.study import Study
-
 
 
 def loss_map(loss: Any, where: str) -> QuadraticLossMap:
@@ -48,7 +48,10 @@ def loss_map(loss: Any, where: str) -> QuadraticLossMap:
         )
     if isinstance(loss, WillansLoss):
         w = np.asarray(loss.speed_rpm) * RPM
-        coeffs = [willans_coefficients(e, t * wi) for e, t, wi in zip(loss.efficiency, loss.drag_torque_nm, w)]
+        coeffs = [
+            willans_coefficients(e, t * wi)
+            for e, t, wi in zip(loss.efficiency, loss.drag_torque_nm, w)
+        ]
         a0, a1, a2 = (np.array(c) for c in zip(*coeffs))
         return QuadraticLossMap(w, a0, a1, a2)
     if isinstance(loss, EfficiencyMap):
@@ -71,7 +74,9 @@ def _scale(comp: Any) -> P.Scale:
     return P.Scale(lo, hi)
 
 
-def _power_limits(comp: Any, speed_rad_s: np.ndarray, lower_default_neg: bool) -> tuple[np.ndarray, np.ndarray]:
+def _power_limits(
+    comp: Any, speed_rad_s: np.ndarray, lower_default_neg: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """Speed-dependent mechanical power limits of a machine at scale 1 [W]."""
     p_max = comp.max_power_kw * 1e3
     w = np.abs(speed_rad_s)
@@ -107,6 +112,14 @@ def generating_limit_w(p_min_w: np.ndarray, a1: np.ndarray, a2_per_w: np.ndarray
     return np.maximum(p_min_w, -0.9 * vertex)
 
 
+def charger_component(study: Study) -> Charger:
+    """The charger ``charging.charger`` names (the schema checks it names a charger)."""
+    cc = study.components[str(study.charging.charger)]
+    if not isinstance(cc, Charger):
+        raise ConfigError(f"{study.charging.charger!r} is not a charger", path="charging.charger")
+    return cc
+
+
 def buffer_problem(name: str, b: Any, study: Study) -> P.Buffer:
     """A battery or supercapacitor component as a convex-problem buffer."""
     cell = b.cell
@@ -126,12 +139,16 @@ def buffer_problem(name: str, b: Any, study: Study) -> P.Buffer:
         cost = (b.cost_eur_per_cell or 0.0) * n
     i_max = b.max_discharge_current_a
     i_min = b.max_charge_current_a
-    limit = "none" if i_max is None and i_min is None else ("symmetric" if i_max == i_min else "asymmetric")
+    limit: Literal["symmetric", "asymmetric", "none"] = (
+        "none"
+        if i_max is None and i_min is None
+        else ("symmetric" if i_max == i_min else "asymmetric")
+    )
     ch = study.charging
     grid_max = 0.0
     grid_min = 0.0
     if ch.mode != "none":
-        charger = study.components[ch.charger]
+        charger = charger_component(study)
         grid_max = charger.power_kw * 1e3 * scale_bounds(charger.scale)[1]
         grid_min = -grid_max if charger.allow_grid_delivery else 0.0
     return P.Buffer(
@@ -177,7 +194,11 @@ def _demand(study: Study, cycle: Cycle) -> P.Demand:
     per-scale mass into the convex model's mass expression, so neither is added here twice.
     """
     veh = study.vehicle
-    on_board_fixed = sum(c.mass_fixed_kg for c in study.components.values() if c.type in ON_BOARD)
+    on_board_fixed = sum(
+        float(getattr(c, "mass_fixed_kg", 0.0))
+        for c in study.components.values()
+        if c.type in ON_BOARD
+    )
     return P.demand_from_intervals(
         cycle.intervals(),
         time_s=cycle.time_s,
@@ -193,8 +214,15 @@ def _demand(study: Study, cycle: Cycle) -> P.Demand:
     )
 
 
-def _machine(name: str, motor: Any, study: Study, w: np.ndarray, w0: np.ndarray, w1: np.ndarray,
-             dt: np.ndarray) -> P.Machine:
+def _machine(
+    name: str,
+    motor: Any,
+    study: Study,
+    w: np.ndarray,
+    w0: np.ndarray,
+    w1: np.ndarray,
+    dt: np.ndarray,
+) -> P.Machine:
     """An electric machine at speeds ``w`` (interval mean), ``w0``/``w1`` (interval ends) [rad/s]."""
     lm = loss_map(motor.loss, f"components.{name}.loss")
     a0, a1, a2 = lm.coefficients(w)
@@ -203,8 +231,11 @@ def _machine(name: str, motor: Any, study: Study, w: np.ndarray, w0: np.ndarray,
     return P.Machine(
         speed_rad_s=w,
         kinetic_rate_rad2_s3=(w1**2 - w0**2) / (2.0 * dt),
-        loss_a0_w=a0, loss_a1=a1, loss_a2_per_w=a2,
-        power_max_w=hi, power_min_w=generating_limit_w(lo, a1, a2),
+        loss_a0_w=a0,
+        loss_a1=a1,
+        loss_a2_per_w=a2,
+        power_max_w=hi,
+        power_min_w=generating_limit_w(lo, a1, a2),
         rated_power_w=motor.max_power_kw * 1e3,
         scale=_scale(motor),
         inertia_kgm2_per_scale=motor.inertia_kgm2,
@@ -220,7 +251,7 @@ def _charger(study: Study, cycle: Cycle) -> P.Charger | None:
     ch = study.charging
     if ch.mode == "none":
         return None
-    cc = study.components[ch.charger]
+    cc = charger_component(study)
     return P.Charger(
         available=cycle.intervals().charging.copy(),
         power_max_w=cc.power_kw * 1e3,
@@ -247,7 +278,8 @@ def _economy(study: Study) -> P.Economy:
 
 def _buffers(study: Study) -> tuple[P.Buffer, ...]:
     return tuple(
-        buffer_problem(n, c, study) for n, c in study.components.items()
+        buffer_problem(n, c, study)
+        for n, c in study.components.items()
         if c.type in ("battery", "supercapacitor")
     )
 
@@ -258,10 +290,11 @@ def series_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, str
     veh = study.vehicle
     m_name, motor = one_of_type(study, "electric_machine")
     g_name, egu = one_of_type(study, "egu", required=False)
-    fd_name, fd = one_of_type(study, "final_drive", required=False)
+    _, fd = one_of_type(study, "final_drive", required=False)
     k = (fd.ratio if fd is not None else 1.0) / veh.wheel_radius_m
-    machine = _machine(m_name, motor, study, iv.speed_mps * k, iv.v_start_mps * k, iv.v_end_mps * k,
-                       iv.dt_s)
+    machine = _machine(
+        m_name, motor, study, iv.speed_mps * k, iv.v_start_mps * k, iv.v_end_mps * k, iv.dt_s
+    )
     engine = None
     if egu is not None:
         gm = loss_map(egu.loss, f"components.{g_name}.loss")
@@ -272,11 +305,16 @@ def series_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, str
                 path=f"components.{g_name}.loss.speed_rpm",
             )
         engine = P.EngineGenerator(
-            loss_a0_w=float(gm.a0_w[0]), loss_a1=float(gm.a1[0]), loss_a2_per_w=float(gm.a2_per_w[0]),
-            power_max_w=egu.max_power_kw * 1e3, power_min_w=egu.min_power_kw * 1e3,
+            loss_a0_w=float(gm.a0_w[0]),
+            loss_a1=float(gm.a1[0]),
+            loss_a2_per_w=float(gm.a2_per_w[0]),
+            power_max_w=egu.max_power_kw * 1e3,
+            power_min_w=egu.min_power_kw * 1e3,
             scale=_scale(egu),
-            mass_kg_fixed=egu.mass_fixed_kg, mass_kg_per_scale=egu.mass_kg_per_kw * egu.max_power_kw,
-            cost_eur_fixed=egu.cost_fixed_eur, cost_eur_per_scale=egu.cost_eur_per_kw * egu.max_power_kw,
+            mass_kg_fixed=egu.mass_fixed_kg,
+            mass_kg_per_scale=egu.mass_kg_per_kw * egu.max_power_kw,
+            cost_eur_fixed=egu.cost_fixed_eur,
+            cost_eur_per_scale=egu.cost_eur_per_kw * egu.max_power_kw,
             lifetime_years=_lifetime(egu, study),
         )
     prob = P.Problem(
@@ -303,7 +341,9 @@ def hold_gear_through_neutral(gear: np.ndarray) -> np.ndarray:
     return out.astype(int)
 
 
-def gear_schedule(study: Study, cycle: Cycle, gearbox: Any, gb_name: str, overall: np.ndarray) -> np.ndarray:
+def gear_schedule(
+    study: Study, cycle: Cycle, gearbox: Any, gb_name: str, overall: np.ndarray
+) -> np.ndarray:
     """Gear per interval: the cycle's gear column if it has one, else the hysteresis rule.
 
     The rule shifts up from gear g when the input speed would exceed ``upshift_speed_rpm`` and down
@@ -335,7 +375,9 @@ def gear_schedule(study: Study, cycle: Cycle, gearbox: Any, gb_name: str, overal
             "(downshift_speed_rpm x ratio[g] < upshift_speed_rpm x ratio[g+1])",
             path=f"components.{gb_name}.downshift_speed_rpm",
         )
-    return hysteresis_gears(iv.speed_mps, iv.accel_mps2, upshift_speed_mps=up, downshift_speed_mps=down)
+    return hysteresis_gears(
+        iv.speed_mps, iv.accel_mps2, upshift_speed_mps=up, downshift_speed_mps=down
+    )
 
 
 def one_component(study: Study, kind: str) -> tuple[str, Any]:
@@ -396,8 +438,10 @@ def parallel_components(study: Study, cycle: Cycle, gear: np.ndarray) -> Paralle
     overall = parallel_overall_ratios(study)
     gear = np.asarray(gear, int)
     if gear.shape != (iv.n,) or gear.min() < 1 or gear.max() > overall.size:
-        raise ConfigError(f"a gear per interval in 1..{overall.size} is needed, got shape "
-                          f"{gear.shape}", path=f"components.{gb_name}.ratios")
+        raise ConfigError(
+            f"a gear per interval in 1..{overall.size} is needed, got shape {gear.shape}",
+            path=f"components.{gb_name}.ratios",
+        )
     k = overall[gear - 1]
     w, w0, w1 = iv.speed_mps * k, iv.v_start_mps * k, iv.v_end_mps * k
     machine = _machine(m_name, motor, study, w, w0, w1, iv.dt_s)
@@ -412,10 +456,17 @@ def parallel_components(study: Study, cycle: Cycle, gear: np.ndarray) -> Paralle
         k = np.where(w > 0, we / np.where(w > 0, w, 1.0), 1.0)
     hi = np.where(w > 0, hi / k, 0.0)
     combustion = P.Engine(
-        speed_rad_s=we, fuel_c0_w=c0, fuel_c1=(1.0 + c1) * k, fuel_c2_per_w=c2 * k**2, power_max_w=hi,
-        rated_power_w=eng.max_power_kw * 1e3, scale=_scale(eng),
-        mass_kg_fixed=eng.mass_fixed_kg, mass_kg_per_scale=eng.mass_kg_per_kw * eng.max_power_kw,
-        cost_eur_fixed=eng.cost_fixed_eur, cost_eur_per_scale=eng.cost_eur_per_kw * eng.max_power_kw,
+        speed_rad_s=we,
+        fuel_c0_w=c0,
+        fuel_c1=(1.0 + c1) * k,
+        fuel_c2_per_w=c2 * k**2,
+        power_max_w=hi,
+        rated_power_w=eng.max_power_kw * 1e3,
+        scale=_scale(eng),
+        mass_kg_fixed=eng.mass_fixed_kg,
+        mass_kg_per_scale=eng.mass_kg_per_kw * eng.max_power_kw,
+        cost_eur_fixed=eng.cost_fixed_eur,
+        cost_eur_per_scale=eng.cost_eur_per_kw * eng.max_power_kw,
         lifetime_years=_lifetime(eng, study),
     )
     return ParallelComponents(machine, combustion, _over_speed(motor, w), _over_speed(eng, w))
@@ -457,11 +508,17 @@ def parallel_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, s
         auxiliary_power_w=aux,
         topology="parallel",
     )
-    return prob, {"motor": m_name, "combustion": e_name, "engine": e_name, "charger": study.charging.charger}
+    return prob, {
+        "motor": m_name,
+        "combustion": e_name,
+        "engine": e_name,
+        "charger": study.charging.charger,
+    }
 
 
-def aer_energy_j(study: Study, demand: P.Demand, motor: P.Machine, eta: float,
-                 aux_w: np.ndarray | float = 0.0) -> float:
+def aer_energy_j(
+    study: Study, demand: P.Demand, motor: P.Machine, eta: float, aux_w: np.ndarray | float = 0.0
+) -> float:
     """Usable buffer energy that an all-electric-range requirement asks for [J]: range x the
     baseline vehicle's electric consumption (``electric_consumption``, every scale at 1, as if
     the motor could follow the whole cycle: the requirement is set before the sizes are known,
@@ -506,8 +563,10 @@ def electric_consumption(
     short = keep & (p_mm > p_max * (1 + 1e-9) + 1e-6)
     if follow_limits and np.any(short):
         k = int(np.flatnonzero(short)[0])
-        note = (f"the motor alone cannot follow the cycle: it needs {p_mm[k] / 1e3:.1f} kW at "
-                f"t = {demand.time_s[k]:.0f} s and provides {p_max[k] / 1e3:.1f} kW")
+        note = (
+            f"the motor alone cannot follow the cycle: it needs {p_mm[k] / 1e3:.1f} kW at "
+            f"t = {demand.time_s[k]:.0f} s and provides {p_max[k] / 1e3:.1f} kW"
+        )
         return float("nan"), note
     p_mm = np.clip(p_mm, np.broadcast_to(motor.power_min_w, p_mm.shape) * s, None)
     p_me = p_mm + motor.loss_a0_w * s + motor.loss_a1 * p_mm + motor.loss_a2_per_w * p_mm**2 / s

@@ -106,14 +106,20 @@ class ParallelOptions(Model):
         default=20, ge=1, le=1000, description="Friction-brake columns on braking stages [-]."
     )
     limit_levels: int = Field(
-        default=10, ge=0, le=1000,
+        default=10,
+        ge=0,
+        le=1000,
         description="SOC levels of the columns at the battery's current limits [-].",
     )
     max_stage_s: float = Field(
-        default=60.0, gt=0, le=86_400,
+        default=60.0,
+        gt=0,
+        le=86_400,
         description="Standstill steps longer than this are split into DP stages [s].",
     )
-    initial_gear: int = Field(default=1, ge=1, le=50, description="Gear before the first stage [-].")
+    initial_gear: int = Field(
+        default=1, ge=1, le=50, description="Gear before the first stage [-]."
+    )
     parked_control_points: int = Field(
         default=26, ge=2, le=100_000, description="Charger power points on charging stages [-]."
     )

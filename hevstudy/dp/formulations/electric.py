@@ -260,8 +260,13 @@ def kernel_form(
     per state on tests/test_dp_vs_convex.py's problem); the same equation, limits and reason
     codes as the kernel's battery (``kernels.transition``). Any other buffer is returned as is.
     """
-    flat = (np.ptp(tr.voc_V) == 0 and np.ptp(tr.r_dis_ohm) == 0 and np.ptp(tr.r_chg_ohm) == 0
-            and tr.eta_chg == 1.0 and np.all(tr.r_dis_ohm == tr.r_chg_ohm))
+    flat = (
+        np.ptp(tr.voc_V) == 0
+        and np.ptp(tr.r_dis_ohm) == 0
+        and np.ptp(tr.r_chg_ohm) == 0
+        and tr.eta_chg == 1.0
+        and np.all(tr.r_dis_ohm == tr.r_chg_ohm)
+    )
     if not flat:
         return tables, tr
     voc, r = float(tr.voc_V[0]), float(tr.r_dis_ohm[0])

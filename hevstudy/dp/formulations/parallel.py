@@ -129,12 +129,18 @@ def parts_from_problem(problem: Problem, **kwargs: Any) -> ParallelParts:
     over-speed marks (the model's zero limits stand, as the convex sees them). ``kwargs`` set
     the other fields (penalties, density, names)."""
     if problem.topology != "parallel" or problem.combustion is None:
-        raise ConfigError("the parallel DP needs a parallel problem with its combustion engine",
-                          path="topology")
+        raise ConfigError(
+            "the parallel DP needs a parallel problem with its combustion engine", path="topology"
+        )
     n = problem.demand.n
-    return ParallelParts(problem=problem, motors=(problem.motor,), engines=(problem.combustion,),
-                         motor_over_speed=np.zeros((1, n), bool),
-                         engine_over_speed=np.zeros((1, n), bool), **kwargs)
+    return ParallelParts(
+        problem=problem,
+        motors=(problem.motor,),
+        engines=(problem.combustion,),
+        motor_over_speed=np.zeros((1, n), bool),
+        engine_over_speed=np.zeros((1, n), bool),
+        **kwargs,
+    )
 
 
 def parallel_parts(study, cycle) -> ParallelParts:
@@ -190,26 +196,44 @@ def gear_arrays(parts: ParallelParts, scales: dict[str, float]) -> GearArrays:
     n = parts.problem.demand.n
 
     def st(objs, name, factor=1.0):
-        return np.array([np.broadcast_to(np.asarray(getattr(o, name), float), (n,))
-                         for o in objs]) * factor
+        return (
+            np.array([np.broadcast_to(np.asarray(getattr(o, name), float), (n,)) for o in objs])
+            * factor
+        )
 
     ms, es = parts.motors, parts.engines
-    inertia = np.array([(m.inertia_kgm2_fixed + m.inertia_kgm2_per_scale * s_m)
-                        * np.broadcast_to(np.asarray(m.kinetic_rate_rad2_s3, float), (n,))
-                        for m in ms])
+    inertia = np.array(
+        [
+            (m.inertia_kgm2_fixed + m.inertia_kgm2_per_scale * s_m)
+            * np.broadcast_to(np.asarray(m.kinetic_rate_rad2_s3, float), (n,))
+            for m in ms
+        ]
+    )
     return GearArrays(
-        a0=st(ms, "loss_a0_w", s_m), a1=st(ms, "loss_a1"), a2=st(ms, "loss_a2_per_w", 1.0 / s_m),
-        p_max=st(ms, "power_max_w", s_m), p_min=st(ms, "power_min_w", s_m), inertia_w=inertia,
-        c0=st(es, "fuel_c0_w", s_e), c1=st(es, "fuel_c1"), c2=st(es, "fuel_c2_per_w", 1.0 / s_e),
+        a0=st(ms, "loss_a0_w", s_m),
+        a1=st(ms, "loss_a1"),
+        a2=st(ms, "loss_a2_per_w", 1.0 / s_m),
+        p_max=st(ms, "power_max_w", s_m),
+        p_min=st(ms, "power_min_w", s_m),
+        inertia_w=inertia,
+        c0=st(es, "fuel_c0_w", s_e),
+        c1=st(es, "fuel_c1"),
+        c2=st(es, "fuel_c2_per_w", 1.0 / s_e),
         e_max=st(es, "power_max_w", s_e),
         motor_over=np.asarray(parts.motor_over_speed, bool),
         engine_over=np.asarray(parts.engine_over_speed, bool),
     )
 
 
-def motor_and_engine(ga: GearArrays, k: np.ndarray, g: int | np.ndarray, on: np.ndarray,
-                     active: np.ndarray, p_mm: np.ndarray, p_e: np.ndarray
-                     ) -> dict[str, np.ndarray]:
+def motor_and_engine(
+    ga: GearArrays,
+    k: np.ndarray,
+    g: int | np.ndarray,
+    on: np.ndarray,
+    active: np.ndarray,
+    p_mm: np.ndarray,
+    p_e: np.ndarray,
+) -> dict[str, np.ndarray]:
     """Motor electrical power (mechanical + loss + inertia) and fuel power [W] at model
     interval ``k``, gear index ``g``, engine state ``on``, where the machine can carry power
     (``active``), for motor and engine powers ``p_mm``, ``p_e`` [W] (arrays that broadcast)."""
@@ -219,9 +243,16 @@ def motor_and_engine(ga: GearArrays, k: np.ndarray, g: int | np.ndarray, on: np.
     return {"motor_elec": p_mm + loss + ga.inertia_w[g, k], "motor_loss": loss, "fuel": fuel}
 
 
-def operating_points(ga: GearArrays, k: np.ndarray, p_req: np.ndarray, moving: np.ndarray,
-                     g: int, on: bool, u: np.ndarray, p_extra: np.ndarray | None = None
-                     ) -> dict[str, np.ndarray]:
+def operating_points(
+    ga: GearArrays,
+    k: np.ndarray,
+    p_req: np.ndarray,
+    moving: np.ndarray,
+    g: int,
+    on: bool,
+    u: np.ndarray,
+    p_extra: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
     """The control columns of gear index ``g`` with the engine ``on`` on stages whose model
     intervals are ``k`` (S,), gearbox-input demand ``p_req`` (S,) [W], ``moving`` (S,).
 
@@ -260,10 +291,16 @@ def operating_points(ga: GearArrays, k: np.ndarray, p_req: np.ndarray, moving: n
         reason[np.broadcast_to(ga.engine_over[g, kk], shape)] = REASON_ENGINE_OVER_SPEED
     else:
         reason[np.broadcast_to(pr > pmax + 1e-9 * np.maximum(np.abs(pmax), 1.0), shape)] = (
-            REASON_MOTOR_ALONE)
+            REASON_MOTOR_ALONE
+        )
     reason[np.broadcast_to(ga.motor_over[g, kk], shape)] = REASON_MOTOR_OVER_SPEED
-    return {"motor_mech": p_mm, "engine": p_e, "motor_elec": me["motor_elec"], "fuel": me["fuel"],
-            "reason": reason}
+    return {
+        "motor_mech": p_mm,
+        "engine": p_e,
+        "motor_elec": me["motor_elec"],
+        "fuel": me["fuel"],
+        "reason": reason,
+    }
 
 
 def battery_limit_powers_w(side: E.ElectricSide, n_levels: int) -> tuple[np.ndarray, np.ndarray]:
@@ -276,8 +313,10 @@ def battery_limit_powers_w(side: E.ElectricSide, n_levels: int) -> tuple[np.ndar
     soc = np.linspace(side.grid.lo, side.grid.hi, n_levels)
     voc = np.interp(soc, tr.soc, tr.voc_V)
     out = []
-    for i_max, r, sign in ((tr.i_max_dis_A, np.interp(soc, tr.soc, tr.r_dis_ohm), 1.0),
-                           (tr.i_max_chg_A, np.interp(soc, tr.soc, tr.r_chg_ohm), -1.0)):
+    for i_max, r, sign in (
+        (tr.i_max_dis_A, np.interp(soc, tr.soc, tr.r_dis_ohm), 1.0),
+        (tr.i_max_chg_A, np.interp(soc, tr.soc, tr.r_chg_ohm), -1.0),
+    ):
         if np.isfinite(i_max):
             i = sign * i_max * (1.0 - 1e-9)
             out.append(voc * i - r * i * i)
@@ -299,8 +338,9 @@ def _motor_power_for_elec(ga: GearArrays, k: np.ndarray, g: int, p_elec: np.ndar
     return np.where(disc >= 0, root, np.nan)
 
 
-def brake_columns(sig: E.StageSignals, side: E.ElectricSide, ga: GearArrays, g: int,
-                  n_limit: int) -> None:
+def brake_columns(
+    sig: E.StageSignals, side: E.ElectricSide, ga: GearArrays, g: int, n_limit: int
+) -> None:
     """Fill the friction-brake columns of gear index ``g`` (engine off and engine idling).
 
     Braking stages are those where the motor could regenerate (``P_req < 0``, not charging,
@@ -334,8 +374,9 @@ def brake_columns(sig: E.StageSignals, side: E.ElectricSide, ga: GearArrays, g: 
     bc = slice(n_u, side.n_cols)
     for e in (0, 1):
         m = 2 * g + e
-        me = motor_and_engine(ga, k[idx, None], g, np.asarray(bool(e)), np.asarray(True),
-                              p_mm, np.zeros_like(p_mm))
+        me = motor_and_engine(
+            ga, k[idx, None], g, np.asarray(bool(e)), np.asarray(True), p_mm, np.zeros_like(p_mm)
+        )
         sig.motor_mech_w[idx, m, bc] = p_mm
         sig.motor_elec_w[idx, m, bc] = me["motor_elec"]
         sig.drive_w[idx, m, bc] = me["motor_elec"] + side.aux_w[idx, None]
@@ -348,14 +389,21 @@ def brake_columns(sig: E.StageSignals, side: E.ElectricSide, ga: GearArrays, g: 
             eo = ga.engine_over[g, k[idx]]
             sig.reason[idx[eo], m, bc] = REASON_ENGINE_OVER_SPEED
 
+
 def _per_stage(side: E.ElectricSide, per_interval: np.ndarray | None) -> np.ndarray | None:
     return None if per_interval is None else side.stages.expand(np.asarray(per_interval))
 
 
-def fill_tables(parts: ParallelParts, side: E.ElectricSide, *,
-                engine_on: np.ndarray | None = None, gear: np.ndarray | None = None,
-                performance_engine: PerformanceEngine = "on", n_limit: int = 0,
-                n_charge: int | None = None) -> tuple[E.StageSignals, GearArrays]:
+def fill_tables(
+    parts: ParallelParts,
+    side: E.ElectricSide,
+    *,
+    engine_on: np.ndarray | None = None,
+    gear: np.ndarray | None = None,
+    performance_engine: PerformanceEngine = "on",
+    n_limit: int = 0,
+    n_charge: int | None = None,
+) -> tuple[E.StageSignals, GearArrays]:
     """The stage signals of every mode (``2 g + e``) and column.
 
     ``n_limit`` battery-limit levels: the engine-on rows hold ``2 n_limit`` columns after their
@@ -376,8 +424,7 @@ def fill_tables(parts: ParallelParts, side: E.ElectricSide, *,
     n_uni = n_u - 2 * n_limit
     u = np.linspace(0.0, 1.0, n_uni)
     p_req, moving = side.p_in_w, side.moving
-    p_lim = (np.concatenate(battery_limit_powers_w(side, n_limit)) if n_limit
-             else np.zeros(0))
+    p_lim = np.concatenate(battery_limit_powers_w(side, n_limit)) if n_limit else np.zeros(0)
     standstill = side.parked | side.charging
     on_forced = _per_stage(side, engine_on)
     gear_forced = _per_stage(side, gear)
@@ -387,14 +434,18 @@ def fill_tables(parts: ParallelParts, side: E.ElectricSide, *,
             m = 2 * g + e
             extra = None
             if e and n_limit:
-                extra = _motor_power_for_elec(ga, k[:, None], g, p_lim[None, :]
-                                              - side.aux_w[:, None])
+                extra = _motor_power_for_elec(
+                    ga, k[:, None], g, p_lim[None, :] - side.aux_w[:, None]
+                )
             op = operating_points(ga, k, p_req, moving, g, bool(e), u, extra)
             if not e and n_limit:  # the engine-off rows have one point: pad as repeated
-                op = {key: np.concatenate([v, np.repeat(v[:, :1], 2 * n_limit, axis=1)], axis=1)
-                      for key, v in op.items()}
-                op["reason"][:, n_uni:] = np.where(op["reason"][:, n_uni:] == 0,
-                                                   REASON_REPEATED_POINT, op["reason"][:, n_uni:])
+                op = {
+                    key: np.concatenate([v, np.repeat(v[:, :1], 2 * n_limit, axis=1)], axis=1)
+                    for key, v in op.items()
+                }
+                op["reason"][:, n_uni:] = np.where(
+                    op["reason"][:, n_uni:] == 0, REASON_REPEATED_POINT, op["reason"][:, n_uni:]
+                )
             sig.motor_mech_w[:, m, cols] = op["motor_mech"]
             sig.motor_elec_w[:, m, cols] = op["motor_elec"]
             sig.engine_w[:, m, cols] = op["engine"]
@@ -418,7 +469,7 @@ def fill_tables(parts: ParallelParts, side: E.ElectricSide, *,
                 rows = np.flatnonzero(side.charging)
                 sig.reason[np.ix_(rows, np.array([m]), drop)] = E.REASON_UNUSED
         if gear_forced is not None:
-            sig.reason[gear_forced != g + 1, m:m + 2, :] = REASON_FORCED_GEAR
+            sig.reason[gear_forced != g + 1, m : m + 2, :] = REASON_FORCED_GEAR
     # the engine off where parked or charging, on over the performance run (as the convex),
     # or as a given schedule says; an engine-state mark replaces any other reason
     must_off = standstill.copy()
@@ -430,8 +481,10 @@ def fill_tables(parts: ParallelParts, side: E.ElectricSide, *,
         must_on |= on_forced.astype(bool)
     on_modes = np.arange(1, 2 * n_g, 2)
     off_modes = np.arange(0, 2 * n_g, 2)
-    for s_idx, modes, code in ((np.flatnonzero(must_off), on_modes, E.REASON_ENGINE_OFF),
-                               (np.flatnonzero(must_on & ~must_off), off_modes, E.REASON_ENGINE_ON)):
+    for s_idx, modes, code in (
+        (np.flatnonzero(must_off), on_modes, E.REASON_ENGINE_OFF),
+        (np.flatnonzero(must_on & ~must_off), off_modes, E.REASON_ENGINE_ON),
+    ):
         if s_idx.size:
             sig.reason[np.ix_(s_idx, modes, np.arange(side.n_cols))] = code
     return sig, ga
@@ -454,14 +507,17 @@ def modes(parts: ParallelParts, shifts: Shifts = "adjacent") -> Modes:
     g = np.arange(parts.n_gears)
     dist = np.abs(g[:, None] - g[None, :])
     if shifts not in ("adjacent", "free"):
-        raise ConfigError(f"shifts must be 'adjacent' or 'free', not {shifts!r}",
-                          path="solver.options.shifts")
+        raise ConfigError(
+            f"shifts must be 'adjacent' or 'free', not {shifts!r}", path="solver.options.shifts"
+        )
     allowed = dist <= 1 if shifts == "adjacent" else np.ones_like(dist, bool)
     eur = penalty_eur_per_g(parts)
-    gears = Modes(tuple(f"g{i + 1}" for i in g), allowed,
-                  parts.shift_penalty_g * eur * (dist > 0))
-    engine = Modes(("off", "on"), np.ones((2, 2), bool),
-                   np.array([[0.0, parts.start_penalty_g * eur], [0.0, 0.0]]))
+    gears = Modes(tuple(f"g{i + 1}" for i in g), allowed, parts.shift_penalty_g * eur * (dist > 0))
+    engine = Modes(
+        ("off", "on"),
+        np.ones((2, 2), bool),
+        np.array([[0.0, parts.start_penalty_g * eur], [0.0, 0.0]]),
+    )
     return Modes.product(gears, engine)
 
 
@@ -472,9 +528,10 @@ def shortfall_price_eur_per_j(parts: ParallelParts) -> float:
     lies within a grid step of the top of the window and no charger can refill it (the
     motor's loss on the way to the battery left out: a lower bound)."""
     eco = parts.problem.economy
-    best = min(float(np.min(e.fuel_c1 + 2.0 * np.sqrt(np.maximum(e.fuel_c0_w * e.fuel_c2_per_w,
-                                                                   0.0))))
-               for e in parts.engines)
+    best = min(
+        float(np.min(e.fuel_c1 + 2.0 * np.sqrt(np.maximum(e.fuel_c0_w * e.fuel_c2_per_w, 0.0))))
+        for e in parts.engines
+    )
     return eco.fuel_price_eur_per_l / eco.fuel_energy_j_per_l * best
 
 
@@ -496,66 +553,120 @@ class Built:
     setup_s: float
 
 
-def build(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, n_u: int = 101,
-          n_brake: int = 20, n_limit: int = 10, shifts: Shifts = "adjacent",
-          engine_on: np.ndarray | None = None,
-          gear: np.ndarray | None = None, performance_engine: PerformanceEngine = "on",
-          soc_initial: float | None = None, max_stage_s: float = E.MAX_STAGE_S,
-          initial_gear: int = 1, parked_control_points: int | None = None) -> Built:
+def build(
+    prob_or_parts: Problem | ParallelParts,
+    *,
+    n_soc: int = 401,
+    n_u: int = 101,
+    n_brake: int = 20,
+    n_limit: int = 10,
+    shifts: Shifts = "adjacent",
+    engine_on: np.ndarray | None = None,
+    gear: np.ndarray | None = None,
+    performance_engine: PerformanceEngine = "on",
+    soc_initial: float | None = None,
+    max_stage_s: float = E.MAX_STAGE_S,
+    initial_gear: int = 1,
+    parked_control_points: int | None = None,
+) -> Built:
     """Build the tables (module docstring). A ``Problem`` is solved in its own gear sequence
     (one gear mode, ``parts_from_problem``); its ``combustion.on``, if set, is the engine
     schedule unless ``engine_on`` is given. ``initial_gear`` (1-based) with the engine off is
     the mode before the first stage. ``parked_control_points``: charger grid points kept on
     charging stages (None: as many as the control grid)."""
     t0 = time.perf_counter()
-    parts = (prob_or_parts if isinstance(prob_or_parts, ParallelParts)
-             else parts_from_problem(prob_or_parts))
+    parts = (
+        prob_or_parts
+        if isinstance(prob_or_parts, ParallelParts)
+        else parts_from_problem(prob_or_parts)
+    )
     prob = parts.problem
-    if engine_on is None and prob.combustion is not None and prob.combustion.on is not None \
-            and parts.n_gears == 1:
+    if (
+        engine_on is None
+        and prob.combustion is not None
+        and prob.combustion.on is not None
+        and parts.n_gears == 1
+    ):
         engine_on = np.asarray(prob.combustion.on, bool)
     if gear is not None and parts.n_gears == 1:
-        raise ConfigError("a forced gear sequence needs the per-gear models (ParallelParts)",
-                          path="gear")
+        raise ConfigError(
+            "a forced gear sequence needs the per-gear models (ParallelParts)", path="gear"
+        )
     n = prob.demand.n
     for name, a in (("combustion.on", engine_on), ("gear", gear)):
         if a is not None and np.shape(a) != (n,):
-            raise ConfigError(f"one value per interval needed: shape {np.shape(a)} != ({n},)",
-                              path=name)
+            raise ConfigError(
+                f"one value per interval needed: shape {np.shape(a)} != ({n},)", path=name
+            )
     if performance_engine not in ("on", "free"):
-        raise ConfigError(f"performance_engine must be 'on' or 'free', not {performance_engine!r}",
-                          path="solver.options.performance_engine")
+        raise ConfigError(
+            f"performance_engine must be 'on' or 'free', not {performance_engine!r}",
+            path="solver.options.performance_engine",
+        )
     if not 1 <= initial_gear <= parts.n_gears:
-        raise ConfigError(f"initial gear {initial_gear} outside 1..{parts.n_gears}",
-                          path="solver.options.initial_gear")
+        raise ConfigError(
+            f"initial gear {initial_gear} outside 1..{parts.n_gears}",
+            path="solver.options.initial_gear",
+        )
     if n_brake < 1 or n_limit < 0:
-        raise ConfigError(f"need >= 1 friction-brake and >= 0 charge-limit columns, got "
-                          f"{n_brake} and {n_limit}", path="solver.options.brake_columns")
-    side = E.electric_side(prob, names=parts.names, n_soc=n_soc, n_u=n_u + 2 * n_limit,
-                           n_brake=n_brake + n_limit,
-                           soc_initial=soc_initial, max_stage_s=max_stage_s,
-                           energy_price_eur_per_j=None if prob.charger is not None
-                           else shortfall_price_eur_per_j(parts))
-    sig, ga = fill_tables(parts, side, engine_on=engine_on, gear=gear,
-                          performance_engine=performance_engine, n_limit=n_limit,
-                          n_charge=parked_control_points)
+        raise ConfigError(
+            f"need >= 1 friction-brake and >= 0 charge-limit columns, got {n_brake} and {n_limit}",
+            path="solver.options.brake_columns",
+        )
+    side = E.electric_side(
+        prob,
+        names=parts.names,
+        n_soc=n_soc,
+        n_u=n_u + 2 * n_limit,
+        n_brake=n_brake + n_limit,
+        soc_initial=soc_initial,
+        max_stage_s=max_stage_s,
+        energy_price_eur_per_j=None
+        if prob.charger is not None
+        else shortfall_price_eur_per_j(parts),
+    )
+    sig, ga = fill_tables(
+        parts,
+        side,
+        engine_on=engine_on,
+        gear=gear,
+        performance_engine=performance_engine,
+        n_limit=n_limit,
+        n_charge=parked_control_points,
+    )
     tab = E.stage_tables(sig, side, REASON_NAMES)
-    problem = TabulatedProblem(grid=side.grid, tables=tab, transition=side.transition,
-                               x0=side.x0, modes=modes(parts, shifts),
-                               mode0=2 * (initial_gear - 1))
+    problem = TabulatedProblem(
+        grid=side.grid,
+        tables=tab,
+        transition=side.transition,
+        x0=side.x0,
+        modes=modes(parts, shifts),
+        mode0=2 * (initial_gear - 1),
+    )
     return Built(parts, side, sig, ga, problem, time.perf_counter() - t0)
 
 
-def solve_built(b: Built, *, method: Method = "line", penalty_eur: float = 1e4,
-                window: tuple[float, float] | None = None, **kwargs: Any) -> Solution:
+def solve_built(
+    b: Built,
+    *,
+    method: Method = "line",
+    penalty_eur: float = 1e4,
+    window: tuple[float, float] | None = None,
+    **kwargs: Any,
+) -> Solution:
     """Solve a built DP and assemble its ``Solution`` (``electric.solution`` plus the gears,
     the penalties and the switch counts). ``kwargs`` go to ``dp.engine.solve``."""
     t0 = time.perf_counter()
     side = b.side
     if side.shortfall_eur_per_soc > 0:  # a start at the top of the window (``electric``)
         kwargs.setdefault("terminal_cost", side.terminal_cost)
-    res = dpe.solve(b.problem, side.window if window is None else window, method=method,
-                    penalty=penalty_eur, **kwargs)
+    res = dpe.solve(
+        b.problem,
+        side.window if window is None else window,
+        method=method,
+        penalty=penalty_eur,
+        **kwargs,
+    )
     s_idx = np.arange(side.n)
     m_idx = res.mode[1:].astype(np.int64)
     g_idx = m_idx // 2
@@ -566,12 +677,14 @@ def solve_built(b: Built, *, method: Method = "line", penalty_eur: float = 1e4,
     gear_iv = (g_idx + 1)[side.stages.start].astype(float)
     if b.parts.n_gears == 1:  # the model's own gear sequence
         sched = b.parts.schedule_gear
-        gear_iv = (np.ones(side.stages.start.size) if sched is None
-                   else np.asarray(sched, float).copy())
+        gear_iv = (
+            np.ones(side.stages.start.size) if sched is None else np.asarray(sched, float).copy()
+        )
         shifts = int(np.count_nonzero(np.diff(gear_iv)))
     eur_g = penalty_eur_per_g(b.parts)
-    pen_eur = float(np.sum(res.stage_cost) - np.sum(b.problem.tables.cost[s_idx, m_idx,
-                                                                          res.u_index]))
+    pen_eur = float(
+        np.sum(res.stage_cost) - np.sum(b.problem.tables.cost[s_idx, m_idx, res.u_index])
+    )
     per100 = 1e5 / b.parts.problem.demand.distance_m
     extra = {
         "gears": "chosen by the DP" if b.parts.n_gears > 1 else "the model's gear sequence",
@@ -579,8 +692,11 @@ def solve_built(b: Built, *, method: Method = "line", penalty_eur: float = 1e4,
         "engine_starts_dp": starts,
         "initial_gear": int(res.mode[0] // 2 + 1),
         "penalty_cost_eur_per_100km": pen_eur * per100,
-        "penalties": {"shift_g": b.parts.shift_penalty_g, "start_g": b.parts.start_penalty_g,
-                      "eur_per_g": eur_g},
+        "penalties": {
+            "shift_g": b.parts.shift_penalty_g,
+            "start_g": b.parts.start_penalty_g,
+            "eur_per_g": eur_g,
+        },
         "objective_eur_per_100km": float(res.total_cost) * per100,
         "dp_modes": int(b.problem.modes.n),
         "dp_columns": int(b.problem.tables.drive.shape[2]),
@@ -589,19 +705,32 @@ def solve_built(b: Built, *, method: Method = "line", penalty_eur: float = 1e4,
         "dp_threads": int(res.threads),
     }
     n_g = b.parts.n_gears
-    what = (f"{n_g} gears x engine" if n_g > 1 else "the model's gear sequence, engine")
-    sol = E.solution(side_used, b.sig, res, engine_column="P_engine_mech_kw",
-                     message=dpe.with_notes(f"parallel DP (SOC x {what}, {res.method})", res),
-                     solve_time_s=b.setup_s + time.perf_counter() - t0, extra=extra)
+    what = f"{n_g} gears x engine" if n_g > 1 else "the model's gear sequence, engine"
+    sol = E.solution(
+        side_used,
+        b.sig,
+        res,
+        engine_column="P_engine_mech_kw",
+        message=dpe.with_notes(f"parallel DP (SOC x {what}, {res.method})", res),
+        solve_time_s=b.setup_s + time.perf_counter() - t0,
+        extra=extra,
+    )
     traj = dict(sol.trajectories)
     traj["gear"] = gear_iv
     return replace(sol, trajectories=traj)
 
 
-def solve_parallel(prob_or_parts: Problem | ParallelParts, *, n_soc: int = 401, n_u: int = 101,
-                   method: Method = "line", penalty_eur: float = 1e4,
-                   window: tuple[float, float] | None = None, threads: Any = "auto",
-                   **kwargs: Any) -> Solution:
+def solve_parallel(
+    prob_or_parts: Problem | ParallelParts,
+    *,
+    n_soc: int = 401,
+    n_u: int = 101,
+    method: Method = "line",
+    penalty_eur: float = 1e4,
+    window: tuple[float, float] | None = None,
+    threads: Any = "auto",
+    **kwargs: Any,
+) -> Solution:
     """Build (``build``: ``kwargs`` such as ``shifts``, ``engine_on``, ``gear``,
     ``performance_engine``, ``soc_initial``, ``n_brake``) and solve the parallel DP."""
     b = build(prob_or_parts, n_soc=n_soc, n_u=n_u, **kwargs)
@@ -618,9 +747,14 @@ SEARCH_SCAN = 5
 SEARCH_REFINE = 4
 
 
-def search_initial_soc(prob_or_parts: Problem | ParallelParts, *, grid: tuple = SEARCH_GRID,
-                       scan: int = SEARCH_SCAN, refine: int = SEARCH_REFINE,
-                       **kwargs: Any) -> tuple[float, list[list[float | None]]]:
+def search_initial_soc(
+    prob_or_parts: Problem | ParallelParts,
+    *,
+    grid: tuple = SEARCH_GRID,
+    scan: int = SEARCH_SCAN,
+    refine: int = SEARCH_REFINE,
+    **kwargs: Any,
+) -> tuple[float, list[list[float | None]]]:
     """The initial SOC of least cost when the battery has none (the convex's free level,
     E(end) = E(start) at the best level): the DP starts at x0 and ends at or above it, and its
     cost is compared over x0 on a coarse grid (``grid``: SOC points, control points, brake and
@@ -635,8 +769,15 @@ def search_initial_soc(prob_or_parts: Problem | ParallelParts, *, grid: tuple = 
     chose 0.79.
     """
     n_soc, n_u, n_brake, n_limit = grid
-    b = build(prob_or_parts, n_soc=n_soc, n_u=n_u, n_brake=n_brake, n_limit=n_limit,
-              soc_initial=None, **kwargs)
+    b = build(
+        prob_or_parts,
+        n_soc=n_soc,
+        n_u=n_u,
+        n_brake=n_brake,
+        n_limit=n_limit,
+        soc_initial=None,
+        **kwargs,
+    )
     lo, hi = b.side.grid.lo, b.side.grid.hi
     tries: dict[float, float] = {}
 
@@ -648,14 +789,25 @@ def search_initial_soc(prob_or_parts: Problem | ParallelParts, *, grid: tuple = 
         if x0 not in tries:
             # the terminal condition ``electric`` sets for this start (the top grid step and
             # a priced shortfall when it lies within a step of the top)
-            side = E.electric_side(prob, names=b.parts.names, n_soc=n_soc, n_u=b.side.n_u,
-                                   n_brake=b.side.n_brake, soc_initial=x0,
-                                   max_stage_s=float(kwargs.get("max_stage_s", E.MAX_STAGE_S)),
-                                   energy_price_eur_per_j=price)
+            side = E.electric_side(
+                prob,
+                names=b.parts.names,
+                n_soc=n_soc,
+                n_u=b.side.n_u,
+                n_brake=b.side.n_brake,
+                soc_initial=x0,
+                max_stage_s=float(kwargs.get("max_stage_s", E.MAX_STAGE_S)),
+                energy_price_eur_per_j=price,
+            )
             term = side.terminal_cost if side.shortfall_eur_per_soc > 0 else None
             try:
-                res = dpe.solve(replace(b.problem, x0=side.x0), side.window, method="line",
-                                penalty=1e4, terminal_cost=term)
+                res = dpe.solve(
+                    replace(b.problem, x0=side.x0),
+                    side.window,
+                    method="line",
+                    penalty=1e4,
+                    terminal_cost=term,
+                )
                 tries[x0] = float(res.total_cost)
             except InfeasibleDesign:
                 tries[x0] = float("inf")
@@ -668,7 +820,8 @@ def search_initial_soc(prob_or_parts: Problem | ParallelParts, *, grid: tuple = 
         raise InfeasibleDesign(
             f"no initial SOC in [{lo:.4g}, {hi:.4g}] lets the design follow the cycle and end "
             "at or above it (coarse DP at every level tried)",
-            hint="check the component limits, or give the initial SOC (soc_initial)")
+            hint="check the component limits, or give the initial SOC (soc_initial)",
+        )
     a, c = xs[max(i - 1, 0)], xs[min(i + 1, xs.size - 1)]
     best = xs[i]
     for _ in range(int(refine)):
@@ -733,41 +886,56 @@ def _in_file(exc: ConfigError, file: str | None) -> ConfigError:
     return exc
 
 
-def study_parts(study: Any, cycle: Any, file: str | None = None
-                ) -> tuple[ParallelParts, dict[str, Any]]:
+def study_parts(
+    study: Any, cycle: Any, file: str | None = None
+) -> tuple[ParallelParts, dict[str, Any]]:
     """The parallel model of a study and the keyword arguments of ``build`` it sets (the
     grid from ``solver.soc_points`` / ``control_points``, ``STUDY_OPTIONS`` from
     ``solver.options``); ``gears: schedule`` gives the one-gear parts of the convex's gear
     sequence. The initial SOC is left to the caller when it is "search"."""
     if study.topology != "parallel":
-        raise ConfigError("the parallel DP takes a parallel powertrain", file=file,
-                          path="topology")
+        raise ConfigError("the parallel DP takes a parallel powertrain", file=file, path="topology")
     opts = study_options(study)
-    for key, allowed in (("gears", ("free", "schedule")), ("shifts", ("adjacent", "free")),
-                         ("performance_engine", ("on", "free"))):
+    for key, allowed in (
+        ("gears", ("free", "schedule")),
+        ("shifts", ("adjacent", "free")),
+        ("performance_engine", ("on", "free")),
+    ):
         if opts[key] not in allowed:
-            raise ConfigError(f"{key} must be one of {', '.join(allowed)}, not {opts[key]!r}",
-                              file=file, path=f"solver.options.{key}")
+            raise ConfigError(
+                f"{key} must be one of {', '.join(allowed)}, not {opts[key]!r}",
+                file=file,
+                path=f"solver.options.{key}",
+            )
     soc0 = opts["soc_initial"]
     if isinstance(soc0, str) and soc0 not in ("search", "middle"):
-        raise ConfigError(f"soc_initial must be a number, 'middle' or 'search', not {soc0!r}",
-                          file=file, path="solver.options.soc_initial")
+        raise ConfigError(
+            f"soc_initial must be a number, 'middle' or 'search', not {soc0!r}",
+            file=file,
+            path="solver.options.soc_initial",
+        )
     try:
         if opts["gears"] == "schedule":
             prob, names = parallel_problem(study, cycle)
             _, eng = one_component(study, "engine")
             parts = parts_from_problem(
-                prob, schedule_gear=parallel_gears(study, cycle),
+                prob,
+                schedule_gear=parallel_gears(study, cycle),
                 start_penalty_g=float(eng.start_penalty_g),
-                fuel_density_kg_per_l=float(study.prices.fuel_density_kg_per_l), names=names)
+                fuel_density_kg_per_l=float(study.prices.fuel_density_kg_per_l),
+                names=names,
+            )
         else:
             parts = parallel_parts(study, cycle)
     except ConfigError as exc:
         raise _in_file(exc, file) from None
     kwargs: dict[str, Any] = {
-        "n_soc": study.solver.soc_points, "n_u": study.solver.control_points,
-        "n_brake": int(opts["brake_points"]), "n_limit": int(opts["limit_levels"]),
-        "shifts": opts["shifts"], "performance_engine": opts["performance_engine"],
+        "n_soc": study.solver.soc_points,
+        "n_u": study.solver.control_points,
+        "n_brake": int(opts["brake_points"]),
+        "n_limit": int(opts["limit_levels"]),
+        "shifts": opts["shifts"],
+        "performance_engine": opts["performance_engine"],
         "max_stage_s": float(opts["max_stage_s"]),
         "initial_gear": int(opts["initial_gear"]) if parts.n_gears > 1 else 1,
         "parked_control_points": int(opts["parked_control_points"]),
@@ -809,8 +977,16 @@ def solve_parallel_study(study: Any, cycle: Any, file: str | None = None) -> Sol
     search = None
     try:
         if opts["soc_initial"] == "search" and not has_own and not given_window:
-            common = {k: kw[k] for k in ("shifts", "performance_engine", "max_stage_s",
-                                         "initial_gear", "parked_control_points")}
+            common = {
+                k: kw[k]
+                for k in (
+                    "shifts",
+                    "performance_engine",
+                    "max_stage_s",
+                    "initial_gear",
+                    "parked_control_points",
+                )
+            }
             kw["soc_initial"], search = search_initial_soc(parts, **common)
         b = build(parts, **kw)
     except ConfigError as exc:
@@ -818,16 +994,20 @@ def solve_parallel_study(study: Any, cycle: Any, file: str | None = None) -> Sol
     window = None
     if given_window:
         lo, hi = b.side.window
-        window = (lo if sol_opts.final_soc_min is None else float(sol_opts.final_soc_min),
-                  hi if sol_opts.final_soc_max is None else float(sol_opts.final_soc_max))
+        window = (
+            lo if sol_opts.final_soc_min is None else float(sol_opts.final_soc_min),
+            hi if sol_opts.final_soc_max is None else float(sol_opts.final_soc_max),
+        )
     method: Method = "line" if sol_opts.terminal == "boundary_line" else "penalty"
     sol = solve_built(b, method=method, penalty_eur=float(opts["penalty_eur"]), window=window)
     extra = dict(sol.extra, dp_options=opts)
     if search is not None:
         extra["soc_initial_search"] = search
-        extra["terminal"] = (f"the battery has no initial SOC (the convex's free level): starts "
-                             f"at SOC {b.side.x0:.4g}, the least costly level of a coarse search "
-                             "(soc_initial_search), and ends at or above it")
+        extra["terminal"] = (
+            f"the battery has no initial SOC (the convex's free level): starts "
+            f"at SOC {b.side.x0:.4g}, the least costly level of a coarse search "
+            "(soc_initial_search), and ends at or above it"
+        )
     return _study_record(replace(sol, extra=extra), parts, cycle)
 
 
@@ -851,13 +1031,24 @@ def _study_record(sol: Solution, parts: ParallelParts, cycle: Any) -> Solution:
     traj = sol.trajectories
     merge = merge_summary(cycle)
     if merge is not None and traj:
-        final = {k[len("final_soc_"):]: v for k, v in extra.items() if k.startswith("final_soc_")}
+        final = {k[len("final_soc_") :]: v for k, v in extra.items() if k.startswith("final_soc_")}
         traj = expand_trajectories(traj, cycle, final)
         extra["standstill_merge"] = merge
     return replace(sol, sizes=sizes, trajectories=traj, extra=extra)
 
 
-__all__ = ["REASON_NAMES", "STUDY_OPTIONS", "ParallelParts", "build", "parallel_dp_grid",
-           "parallel_parts", "parts_from_problem", "prepare_parallel_study",
-           "search_initial_soc", "solve_built", "solve_parallel", "solve_parallel_study",
-           "study_parts"]
+__all__ = [
+    "REASON_NAMES",
+    "STUDY_OPTIONS",
+    "ParallelParts",
+    "build",
+    "parallel_dp_grid",
+    "parallel_parts",
+    "parts_from_problem",
+    "prepare_parallel_study",
+    "search_initial_soc",
+    "solve_built",
+    "solve_parallel",
+    "solve_parallel_study",
+    "study_parts",
+]

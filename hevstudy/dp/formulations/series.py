@@ -258,8 +258,9 @@ def from_problem(
     else:
         modes = Modes()
     tab, tr = el.kernel_form(tab, side.transition)  # additive for a constant OCV
-    tp = TabulatedProblem(grid=side.grid, tables=tab, transition=tr, x0=side.x0, modes=modes,
-                          mode0=0)
+    tp = TabulatedProblem(
+        grid=side.grid, tables=tab, transition=tr, x0=side.x0, modes=modes, mode0=0
+    )
     return SeriesDP(
         side=side,
         signals=sig,
