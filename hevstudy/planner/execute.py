@@ -41,9 +41,15 @@ def _convex_dp() -> MethodEntry:
     convex, dp = _convex(), _dp()
 
     def prepare(study: Study, cycle: Cycle, file: str | None) -> object:
-        convex.prepare(study, cycle, file)
-        # the DP's own checks on the design the convex method will give: fixed sizes stand in
-        return dp.prepare(fixed_sizes_at_lower_bound(study), cycle, file)
+        prob = convex.prepare(study, cycle, file)
+        # the DP's own checks (one buffer, its options, the grid limits) on a design standing in
+        # for the convex's: every size at its lower bound. That design may be unable to follow
+        # the cycle where the convex's will: infeasibility is not bad input, so it is let pass
+        try:
+            dp.prepare(fixed_sizes_at_lower_bound(study), cycle, file)
+        except InfeasibleDesign:
+            pass
+        return prob
 
     def solve(study: Study, cycle: Cycle, file: str | None) -> Solution:
         return solve_convex_then_dp(study, cycle, file, convex.solve, dp.solve)
