@@ -119,6 +119,9 @@ def summary(records: list[dict[str, Any]]) -> TableData:
             notes.append(
                 f"{r['name']}: {r['status']}, not counted as a result ({r.get('message', '')})"
             )
+        chk = r.get("dp_check")
+        if isinstance(chk, dict) and chk.get("flagged"):
+            notes.append(f"{r['name']}: dp_check: {chk.get('flag', 'flagged')}")
         for w in r.get("warnings") or []:
             warned.setdefault(w, []).append(str(r["name"]))
     for w, names in warned.items():  # one note per warning, with the jobs it concerns
