@@ -15,6 +15,26 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+def _version(value: bool) -> None:
+    if value:
+        from hevstudy import __version__
+        from hevstudy.cli.output import console
+
+        console.print(f"hevstudy {__version__}", markup=False)
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
+    """Design studies of hybrid and plug-in hybrid electric vehicles."""
+
+
 app.command("validate")(cmd_validate.validate)
 app.command("run")(cmd_run.run)
 app.command("plan")(cmd_run.plan)
