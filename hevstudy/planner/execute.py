@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 import traceback
 from collections.abc import Callable
@@ -45,10 +46,8 @@ def _convex_dp() -> MethodEntry:
         # the DP's own checks (one buffer, its options, the grid limits) on a design standing in
         # for the convex's: every size at its lower bound. That design may be unable to follow
         # the cycle where the convex's will: infeasibility is not bad input, so it is let pass
-        try:
+        with contextlib.suppress(InfeasibleDesign):
             dp.prepare(fixed_sizes_at_lower_bound(study), cycle, file)
-        except InfeasibleDesign:
-            pass
         return prob
 
     def solve(study: Study, cycle: Cycle, file: str | None) -> Solution:
