@@ -18,31 +18,11 @@ from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
 from hevstudy.physics.buffers import cell_current_a, charge_from_cell_energy
 from hevstudy.powertrain import problem as P
-from hevstudy.powertrain.mission import expand_trajectories, merge_is_exact, merge_summary
+from hevstudy.powertrain.mission import merge_is_exact
 from hevstudy.powertrain.model import electric_consumption, study_problem
+from hevstudy.powertrain.record import study_record
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.study import Study
-
-
-def _rename(sol: Solution, names: dict[str, str]) -> Solution:
-    sizes = {names.get(k, k): v for k, v in sol.sizes.items()}
-    return replace(sol, sizes=sizes)
-
-
-def _charger_at_plug(sol: Solution, prob: P.Problem, name: str | None) -> Solution:
-    """The charger's size on both sides: ``power_kw`` is what it delivers to the vehicle (the
-    model's limit), ``power_at_plug_kw`` what it draws from the grid at that power (over its
-    efficiency); ``peak_power_used_kw`` the most it delivers in the solution [kW]. The convex
-    paper gives charger powers without saying on which side (docs/convex.md)."""
-    ch = prob.charger
-    if ch is None or name is None or name not in sol.sizes:
-        return sol
-    size = dict(sol.sizes[name])
-    size["power_at_plug_kw"] = size["power_kw"] / ch.efficiency
-    plug = sol.trajectories.get("P_charger_plug_kw") if sol.trajectories else None
-    if plug is not None and np.size(plug):
-        size["peak_power_used_kw"] = float(np.max(plug)) * ch.efficiency
-    return replace(sol, sizes=dict(sol.sizes, **{name: size}))
 
 
 def prepare(study: Study, cycle: Cycle, file: str | None = None) -> P.Problem:
@@ -74,17 +54,8 @@ def solve_convex_study(study: Study, cycle: Cycle, file: str | None = None) -> S
         solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
         accept_inaccurate=study.solver.accept_inaccurate,
     )
-    sol = _rename(sol, names)
-    sol = _charger_at_plug(sol, prob, names.get("charger"))
-    merge = merge_summary(cycle)
-    if merge is not None:
-        # solved on merged standstill steps: report on the cycle's own grid
-        final_soc = {
-            k[len("final_soc_") :]: v for k, v in sol.extra.items() if k.startswith("final_soc_")
-        }
-        merge["exact"] = merge_is_exact(study)
-        traj = expand_trajectories(sol.trajectories, cycle, final_soc) if sol.trajectories else {}
-        sol = replace(sol, trajectories=traj, extra=dict(sol.extra, standstill_merge=merge))
+    # on the study's names, the charger on both sides, the cycle's own steps (if merged)
+    sol = study_record(sol, prob, names, cycle, merge_exact=merge_is_exact(study))
     if sol.status in ("optimal", "optimal_inaccurate") and sol.trajectories:
         aux_kwh = (
             float(

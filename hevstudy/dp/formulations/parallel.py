@@ -1012,29 +1012,11 @@ def solve_parallel_study(study: Any, cycle: Any, file: str | None = None) -> Sol
 
 
 def _study_record(sol: Solution, parts: ParallelParts, cycle: Any) -> Solution:
-    """As the convex adapter (``convex.from_study``): sizes under the study's component
-    names, the charger's plug-side size, trajectories on the cycle's own steps where
-    standstill steps were merged."""
-    from hevstudy.powertrain.mission import expand_trajectories, merge_summary
+    """As the convex adapter (``powertrain.record.study_record``): the study's component
+    names, the charger on both sides, the cycle's own steps."""
+    from hevstudy.powertrain.record import study_record
 
-    prob, names = parts.problem, parts.names
-    sizes = {names.get(k, k): v for k, v in sol.sizes.items()}
-    ch_name = names.get("charger")
-    if prob.charger is not None and ch_name in sizes:
-        size = dict(sizes[ch_name])
-        size["power_at_plug_kw"] = size["power_kw"] / prob.charger.efficiency
-        plug = sol.trajectories.get("P_charger_plug_kw")
-        if plug is not None and np.size(plug):
-            size["peak_power_used_kw"] = float(np.max(plug)) * prob.charger.efficiency
-        sizes[ch_name] = size
-    extra = dict(sol.extra)
-    traj = sol.trajectories
-    merge = merge_summary(cycle)
-    if merge is not None and traj:
-        final = {k[len("final_soc_") :]: v for k, v in extra.items() if k.startswith("final_soc_")}
-        traj = expand_trajectories(traj, cycle, final)
-        extra["standstill_merge"] = merge
-    return replace(sol, sizes=sizes, trajectories=traj, extra=extra)
+    return study_record(sol, parts.problem, dict(parts.names), cycle)
 
 
 __all__ = [
