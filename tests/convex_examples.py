@@ -33,6 +33,8 @@ from hevstudy.powertrain.problem import (
     Scale,
     demand_from_intervals,
     performance_mask,
+    replace_sized,
+    sized,
 )
 
 SCENARIOS = ("seven-short-charges", "one-long-charge")
@@ -172,7 +174,8 @@ def battery(*, scale: Scale = Scale(0.05, 4.0), initial_soc: float | None = None
     cell_kg = VL45E_MASS_KG * PACKAGING_FACTOR
     cell_kwh = VL45E_NOMINAL_V * VL45E_CAPACITY_AH / 1e3
     n0 = BATTERY_NOMINAL_CELLS
-    return Buffer(
+    return sized(
+        Buffer,
         name="battery",
         n_cells=n0,
         cell_u0_v=VL45E_U0_V,
@@ -198,7 +201,8 @@ def battery(*, scale: Scale = Scale(0.05, 4.0), initial_soc: float | None = None
 def supercap(*, scale: Scale = Scale(0.05, 6.0)) -> Buffer:
     e_rated = float(cell_energy_from_voltage(BCAP_U_RATED_V, 0.0, BCAP_C_F))  # 7,290 J = 2.03 Wh
     n0 = SUPERCAP_NOMINAL_CELLS
-    return Buffer(
+    return sized(
+        Buffer,
         name="supercap",
         n_cells=n0,
         cell_u0_v=0.0,
@@ -261,7 +265,8 @@ def city_bus_problem(
     # needs g strictly increasing), so the generating limit stops at the vertex and the
     # friction brake takes the rest. It binds only below ~10 rad/s.
     p_min = -np.minimum(p_max, 0.9 * (1.0 + a1) / (2.0 * a2))
-    motor = Machine(
+    motor = sized(
+        Machine,
         speed_rad_s=w,
         kinetic_rate_rad2_s3=(w_end**2 - w_start**2) / (2 * iv.dt_s),
         loss_a0_w=a0,
@@ -273,7 +278,8 @@ def city_bus_problem(
         scale=Scale.at(1.0),  # paper: s_M = 1
         inertia_kgm2_fixed=1.0,  # assumed: rotor of a 200 kW machine, ~1 kg m^2
     )
-    engine = EngineGenerator(
+    engine = sized(
+        EngineGenerator,
         loss_a0_w=EGU_A0_W,
         loss_a1=EGU_A1,
         loss_a2_per_w=EGU_A2_PER_W,
@@ -281,7 +287,8 @@ def city_bus_problem(
         on=engine_on,
         scale=Scale.at(1.0),
     )  # EGU and motor costs left out: not sized in case study 1, eq. (31) sums sized parts
-    charger = Charger(
+    charger = sized(
+        Charger,
         available=np.asarray(iv.charging, dtype=bool),
         power_max_w=CHARGER_POWER_W,
         efficiency=CHARGER_EFFICIENCY,
@@ -413,7 +420,8 @@ def parallel_car_problem(
     )
     we = np.maximum(w, ICE_IDLE_RAD_S)
     e = ICE_EFFICIENCY
-    engine = Engine(
+    engine = sized(
+        Engine,
         speed_rad_s=we,
         fuel_c0_w=ICE_FRICTION_W_PER_RAD_S * we / e,
         fuel_c1=np.full(w.size, 1 / e),
@@ -431,7 +439,8 @@ def parallel_car_problem(
     b0, b1, b2 = em_map.coefficients(w)  # assumed: the bus motor's loss model, scaled down
     b0 = no_load_loss_where_turning(b0, w_start, w_end)
     p_max = np.maximum(power_limits_from_torque(w, EM_TORQUE_NM, EM_POWER_W), 500.0)
-    motor = Machine(
+    motor = sized(
+        Machine,
         speed_rad_s=w,
         kinetic_rate_rad2_s3=(w_end**2 - w_start**2) / (2 * iv.dt_s),
         loss_a0_w=b0,
@@ -445,7 +454,8 @@ def parallel_car_problem(
         cost_eur_per_scale=20.0 * EM_POWER_W / 1e3,
         lifetime_years=12.0,  # assumed: 20 EUR/kW
     )
-    charger = Charger(
+    charger = sized(
+        Charger,
         available=np.asarray(iv.charging, bool),
         power_max_w=CHARGER_CAR_W,
         efficiency=CHARGER_CAR_EFFICIENCY,
@@ -471,7 +481,5 @@ def parallel_car_problem(
 
 
 def replace_field(obj, **changes):
-    """``dataclasses.replace`` (kept local so the module's imports stay at the top)."""
-    from dataclasses import replace
-
-    return replace(obj, **changes)
+    """``dataclasses.replace`` that also takes the ``Sizing`` fields."""
+    return replace_sized(obj, **changes)

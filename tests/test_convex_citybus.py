@@ -21,7 +21,7 @@ import pytest
 
 from hevstudy.convex import solve_convex
 from hevstudy.errors import InfeasibleDesign
-from hevstudy.powertrain.problem import Scale
+from hevstudy.powertrain.problem import Scale, replace_sized
 from hevstudy.powertrain.schedule import engine_on_by_threshold
 
 from convex_examples import battery, city_bus_cycle, city_bus_problem, supercap
@@ -125,7 +125,7 @@ def test_ecos_agrees_with_clarabel():
 def test_too_small_motor_is_reported_with_time():
     cyc = city_bus_cycle("seven-short-charges", n_stops=4)
     p = city_bus_problem("seven-short-charges", cyc)
-    small = dataclasses.replace(p, motor=dataclasses.replace(p.motor, scale=Scale.at(0.5)))
+    small = dataclasses.replace(p, motor=replace_sized(p.motor, scale=Scale.at(0.5)))
     with pytest.raises(
         InfeasibleDesign,
         match=r"^motor: the cycle needs [\d.]+ kW at t = \d+ s "

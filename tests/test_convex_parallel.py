@@ -9,14 +9,15 @@ import pytest
 
 from hevstudy.convex import solve_convex
 from hevstudy.errors import InfeasibleDesign
-from hevstudy.powertrain.problem import Engine, Problem, Scale
+from hevstudy.powertrain.problem import Engine, Problem, Scale, sized
 
 from test_convex_small import ECO, cv_battery, fixed_demand, lossless_motor
 
 
 def parallel_problem(c0_w: float = 0.0, on=None, demand=(30e3, 10e3)) -> Problem:
     n = len(demand)
-    eng = Engine(
+    eng = sized(
+        Engine,
         speed_rad_s=np.full(n, 200.0),
         fuel_c0_w=np.full(n, c0_w),
         fuel_c1=np.full(n, 2.5),

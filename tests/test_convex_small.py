@@ -19,6 +19,8 @@ from hevstudy.powertrain.problem import (
     Machine,
     Problem,
     Scale,
+    replace_sized,
+    sized,
 )
 
 DT = 10.0  # [s] interval length of the small problems
@@ -26,7 +28,8 @@ DT = 10.0  # [s] interval length of the small problems
 
 def lossless_motor(n: int, p_max_w: float = 1e6) -> Machine:
     z = np.zeros(n)
-    return Machine(
+    return sized(
+        Machine,
         speed_rad_s=np.ones(n),
         kinetic_rate_rad2_s3=z,
         loss_a0_w=z,
@@ -72,7 +75,7 @@ def cv_battery(**kw) -> Buffer:
         scale=Scale.at(1.0),
     )
     base.update(kw)
-    return Buffer(**base)
+    return sized(Buffer, **base)
 
 
 ECO = Economy(
@@ -88,7 +91,9 @@ def battery_and_charger_problem() -> Problem:
         motor=lossless_motor(3),
         economy=ECO,
         buffers=(cv_battery(),),
-        charger=Charger(available=np.array([False, True, True]), power_max_w=1e5, efficiency=0.9),
+        charger=sized(
+            Charger, available=np.array([False, True, True]), power_max_w=1e5, efficiency=0.9
+        ),
     )
 
 
@@ -136,7 +141,8 @@ def test_engine_quadratic_fuel_by_hand():
         motor=lossless_motor(2),
         economy=ECO,
         buffers=(cv_battery(cell_resistance_ohm=0.0),),
-        engine=EngineGenerator(
+        engine=sized(
+            EngineGenerator,
             loss_a0_w=0.0,
             loss_a1=0.0,
             loss_a2_per_w=1e-5,
@@ -241,7 +247,7 @@ def test_electric_range_requirement_sizes_the_battery():
     # bill is ~7 EUR/100 km) keeps the battery at the smallest size the range allows
     p = dataclasses.replace(
         p,
-        buffers=(dataclasses.replace(p.buffers[0], cost_eur_per_scale=1e4),),
+        buffers=(replace_sized(p.buffers[0], cost_eur_per_scale=1e4),),
         min_usable_energy_j=3e6,
     )
     sol = solve_convex(p)
@@ -273,11 +279,16 @@ def test_delivery_to_the_grid_earns_eta_times_the_price():
         motor=lossless_motor(1),
         economy=dataclasses.replace(ECO, fuel_price_eur_per_l=0.0),
         buffers=(cv_battery(grid_power_min_w=-1e5),),  # eq. 21 lower limit < 0 at the port
-        engine=EngineGenerator(
-            loss_a0_w=0.0, loss_a1=0.0, loss_a2_per_w=0.0, power_max_w=1e5, on=np.array([True])
+        engine=sized(
+            EngineGenerator,
+            loss_a0_w=0.0,
+            loss_a1=0.0,
+            loss_a2_per_w=0.0,
+            power_max_w=1e5,
+            on=np.array([True]),
         ),
-        charger=Charger(
-            available=np.array([True]), power_max_w=1e5, power_min_w=-50e3, efficiency=0.9
+        charger=sized(
+            Charger, available=np.array([True]), power_max_w=1e5, power_min_w=-50e3, efficiency=0.9
         ),
     )
     sol = solve_convex(p)
@@ -308,8 +319,8 @@ def test_asymmetric_current_limit_with_constant_ocv_sizes_the_battery_by_hand():
         motor=lossless_motor(4),
         economy=ECO,
         buffers=(bat,),
-        charger=Charger(
-            available=np.array([False, True, True, True]), power_max_w=1e5, efficiency=0.9
+        charger=sized(
+            Charger, available=np.array([False, True, True, True]), power_max_w=1e5, efficiency=0.9
         ),
     )
     sol = solve_convex(p)

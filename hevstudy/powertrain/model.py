@@ -74,6 +74,23 @@ def _scale(comp: Any) -> P.Scale:
     return P.Scale(lo, hi)
 
 
+def _sizing(
+    comp: Any, study: Study, *, cost_eur_per_scale: float, mass_kg_per_scale: float = 0.0
+) -> P.Sizing:
+    """A study component's sizing record: its scale bounds, its fixed mass and cost (the
+    component's ``mass_fixed_kg``, ``cost_fixed_eur``; a charger has no mass on the vehicle),
+    the per-scale mass and cost of the nominal component [kg], [EUR], and its life (the
+    component's, else the study's) [years]."""
+    return P.Sizing(
+        scale=_scale(comp),
+        mass_kg_fixed=float(getattr(comp, "mass_fixed_kg", 0.0)),
+        mass_kg_per_scale=float(mass_kg_per_scale),
+        cost_eur_fixed=float(comp.cost_fixed_eur),
+        cost_eur_per_scale=float(cost_eur_per_scale),
+        lifetime_years=_lifetime(comp, study),
+    )
+
+
 def _power_limits(
     comp: Any, speed_rad_s: np.ndarray, lower_default_neg: bool
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -167,12 +184,12 @@ def buffer_problem(name: str, b: Any, study: Study) -> P.Buffer:
         grid_power_max_w=grid_max,
         grid_power_min_w=grid_min,
         initial_cell_energy_j=None if b.soc_initial is None else e(b.soc_initial),
-        scale=_scale(b),
-        mass_kg_fixed=b.mass_fixed_kg,
-        mass_kg_per_scale=b.mass_kg_per_cell * b.packaging_mass_factor * n,
-        cost_eur_fixed=b.cost_fixed_eur,
-        cost_eur_per_scale=cost,
-        lifetime_years=_lifetime(b, study),
+        sizing=_sizing(
+            b,
+            study,
+            mass_kg_per_scale=b.mass_kg_per_cell * b.packaging_mass_factor * n,
+            cost_eur_per_scale=cost,
+        ),
     )
 
 
@@ -237,13 +254,13 @@ def _machine(
         power_max_w=hi,
         power_min_w=generating_limit_w(lo, a1, a2),
         rated_power_w=motor.max_power_kw * 1e3,
-        scale=_scale(motor),
         inertia_kgm2_per_scale=motor.inertia_kgm2,
-        mass_kg_fixed=motor.mass_fixed_kg,
-        mass_kg_per_scale=motor.mass_kg_per_kw * motor.max_power_kw,
-        cost_eur_fixed=motor.cost_fixed_eur,
-        cost_eur_per_scale=motor.cost_eur_per_kw * motor.max_power_kw,
-        lifetime_years=_lifetime(motor, study),
+        sizing=_sizing(
+            motor,
+            study,
+            mass_kg_per_scale=motor.mass_kg_per_kw * motor.max_power_kw,
+            cost_eur_per_scale=motor.cost_eur_per_kw * motor.max_power_kw,
+        ),
     )
 
 
@@ -257,10 +274,7 @@ def _charger(study: Study, cycle: Cycle) -> P.Charger | None:
         power_max_w=cc.power_kw * 1e3,
         power_min_w=-cc.power_kw * 1e3 if cc.allow_grid_delivery else 0.0,
         efficiency=cc.efficiency,
-        scale=_scale(cc),
-        cost_eur_fixed=cc.cost_fixed_eur,
-        cost_eur_per_scale=cc.cost_eur_per_kw * cc.power_kw,
-        lifetime_years=_lifetime(cc, study),
+        sizing=_sizing(cc, study, cost_eur_per_scale=cc.cost_eur_per_kw * cc.power_kw),
     )
 
 
@@ -310,12 +324,12 @@ def series_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, str
             loss_a2_per_w=float(gm.a2_per_w[0]),
             power_max_w=egu.max_power_kw * 1e3,
             power_min_w=egu.min_power_kw * 1e3,
-            scale=_scale(egu),
-            mass_kg_fixed=egu.mass_fixed_kg,
-            mass_kg_per_scale=egu.mass_kg_per_kw * egu.max_power_kw,
-            cost_eur_fixed=egu.cost_fixed_eur,
-            cost_eur_per_scale=egu.cost_eur_per_kw * egu.max_power_kw,
-            lifetime_years=_lifetime(egu, study),
+            sizing=_sizing(
+                egu,
+                study,
+                mass_kg_per_scale=egu.mass_kg_per_kw * egu.max_power_kw,
+                cost_eur_per_scale=egu.cost_eur_per_kw * egu.max_power_kw,
+            ),
         )
     prob = P.Problem(
         name=study.name,
@@ -462,12 +476,12 @@ def parallel_components(study: Study, cycle: Cycle, gear: np.ndarray) -> Paralle
         fuel_c2_per_w=c2 * k**2,
         power_max_w=hi,
         rated_power_w=eng.max_power_kw * 1e3,
-        scale=_scale(eng),
-        mass_kg_fixed=eng.mass_fixed_kg,
-        mass_kg_per_scale=eng.mass_kg_per_kw * eng.max_power_kw,
-        cost_eur_fixed=eng.cost_fixed_eur,
-        cost_eur_per_scale=eng.cost_eur_per_kw * eng.max_power_kw,
-        lifetime_years=_lifetime(eng, study),
+        sizing=_sizing(
+            eng,
+            study,
+            mass_kg_per_scale=eng.mass_kg_per_kw * eng.max_power_kw,
+            cost_eur_per_scale=eng.cost_eur_per_kw * eng.max_power_kw,
+        ),
     )
     return ParallelComponents(machine, combustion, _over_speed(motor, w), _over_speed(eng, w))
 

@@ -17,8 +17,8 @@ buffer discharging, grid to vehicle).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Literal
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal, Self, TypeVar
 
 import numpy as np
 
@@ -40,6 +40,112 @@ class Scale:
     @classmethod
     def at(cls, value: float) -> Scale:
         return cls(value, value)
+
+
+@dataclass(frozen=True)
+class Sizing:
+    """How a component's size enters the problem: its scale factor bounds and what scales with
+    it (eq. 27-28, 34, 40). One record per component instead of the same fields on each.
+
+    Attributes
+    ----------
+    scale : size factor bounds [-].
+    mass_kg_fixed, mass_kg_per_scale : mass m(s) = fixed + per_scale * s [kg].
+    cost_eur_fixed, cost_eur_per_scale : purchase cost c(s) = fixed + per_scale * s [EUR].
+    lifetime_years : service life for the per-100-km component cost [years].
+    """
+
+    scale: Scale = field(default_factory=Scale)
+    mass_kg_fixed: float = 0.0
+    mass_kg_per_scale: float = 0.0
+    cost_eur_fixed: float = 0.0
+    cost_eur_per_scale: float = 0.0
+    lifetime_years: float = 10.0
+
+    def mass_kg(self, s: float) -> float:
+        """Mass at scale ``s`` [kg]."""
+        return self.mass_kg_fixed + self.mass_kg_per_scale * s
+
+    def cost_eur(self, s: float) -> float:
+        """Purchase cost at scale ``s`` [EUR]."""
+        return self.cost_eur_fixed + self.cost_eur_per_scale * s
+
+
+_S = TypeVar("_S", bound="Sized")
+
+
+class Sized:
+    """A component with a ``Sizing`` record; its fields read as the component's own
+    (``c.scale``, ``c.mass_kg_per_scale``, ...), and ``with_sizing`` / ``with_scale`` give a copy
+    with other values."""
+
+    sizing: Sizing
+
+    @property
+    def scale(self) -> Scale:
+        return self.sizing.scale
+
+    @property
+    def mass_kg_fixed(self) -> float:
+        return self.sizing.mass_kg_fixed
+
+    @property
+    def mass_kg_per_scale(self) -> float:
+        return self.sizing.mass_kg_per_scale
+
+    @property
+    def cost_eur_fixed(self) -> float:
+        return self.sizing.cost_eur_fixed
+
+    @property
+    def cost_eur_per_scale(self) -> float:
+        return self.sizing.cost_eur_per_scale
+
+    @property
+    def lifetime_years(self) -> float:
+        return self.sizing.lifetime_years
+
+    def with_sizing(self, **changes: Any) -> Self:
+        """A copy with the sizing fields in ``changes`` replaced (``scale=Scale.at(2.0)``)."""
+        return replace(self, sizing=replace(self.sizing, **changes))  # type: ignore[type-var]
+
+    def with_scale(self, scale: Scale) -> Self:
+        """A copy with the scale bounds ``scale``."""
+        return self.with_sizing(scale=scale)
+
+
+#: the fields of ``Sizing``, accepted by ``sized`` and ``replace_sized`` beside a component's own
+SIZING_FIELDS = (
+    "scale",
+    "mass_kg_fixed",
+    "mass_kg_per_scale",
+    "cost_eur_fixed",
+    "cost_eur_per_scale",
+    "lifetime_years",
+)
+
+
+def _split(kw: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    own = {k: v for k, v in kw.items() if k not in SIZING_FIELDS}
+    return own, {k: v for k, v in kw.items() if k in SIZING_FIELDS}
+
+
+def sized(cls: type[_S], **kw: Any) -> _S:
+    """``cls(**kw)`` with the ``Sizing`` fields among ``kw`` gathered into its ``sizing``:
+    ``sized(Machine, speed_rad_s=w, ..., scale=Scale.at(1.0), cost_eur_per_scale=700.0)``."""
+    own, siz = _split(kw)
+    base = own.pop("sizing", None) or Sizing()
+    make: Any = cls  # a Sized dataclass: it takes ``sizing``
+    return make(**own, sizing=replace(base, **siz))
+
+
+def replace_sized(obj: _S, **kw: Any) -> _S:
+    """``dataclasses.replace`` that also takes the ``Sizing`` fields (``scale=...``)."""
+    own, siz = _split(kw)
+    if siz:
+        own["sizing"] = replace(own.get("sizing", obj.sizing), **siz)
+    target: Any = obj  # a Sized dataclass
+    return replace(target, **own)
 
 
 @dataclass(frozen=True)
@@ -187,7 +293,7 @@ def demand_from_intervals(
 
 
 @dataclass(frozen=True)
-class Machine:
+class Machine(Sized):
     """A traction machine (electric motor + power electronics), nominal size, per interval.
 
     Attributes
@@ -200,10 +306,9 @@ class Machine:
     power_max_w : largest mechanical power of the nominal machine at that speed, >= 0 [W].
     power_min_w : smallest (most negative, generating) mechanical power, <= 0 [W] (eq. 9).
     rated_power_w : rated power of the nominal machine [W] (reporting only).
-    scale : size factor bounds.
     inertia_kgm2_fixed, inertia_kgm2_per_scale : J(s) = fixed + per_scale * s [kg m^2].
-    mass_kg_fixed, mass_kg_per_scale : m(s) [kg]; cost_eur_fixed, cost_eur_per_scale : c(s) [EUR].
-    lifetime_years : service life for the per-100-km component cost [years].
+    sizing : scale bounds, mass, cost and life (``Sizing``; read as ``scale``,
+        ``mass_kg_fixed``, ...).
     """
 
     speed_rad_s: np.ndarray
@@ -214,18 +319,13 @@ class Machine:
     power_max_w: np.ndarray
     power_min_w: np.ndarray
     rated_power_w: float
-    scale: Scale = field(default_factory=Scale)
     inertia_kgm2_fixed: float = 0.0
     inertia_kgm2_per_scale: float = 0.0
-    mass_kg_fixed: float = 0.0
-    mass_kg_per_scale: float = 0.0
-    cost_eur_fixed: float = 0.0
-    cost_eur_per_scale: float = 0.0
-    lifetime_years: float = 10.0
+    sizing: Sizing = field(default_factory=Sizing)
 
 
 @dataclass(frozen=True)
-class EngineGenerator:
+class EngineGenerator(Sized):
     """Engine-generator unit of a series powertrain (EGU), nominal size.
 
     Fuel power ``P_f = P_Ge + s f_G(P_Ge / s)`` with ``f_G(P) = a0 + a1 P + a2 P^2`` (eq. 33, 46),
@@ -239,7 +339,7 @@ class EngineGenerator:
     power_min_w : smallest output while on, >= 0 [W].
     on : engine on/off per interval (sigma_G) or None to have the solver search thresholds on
         ``Demand.baseline_power_w`` (eq. 47).
-    scale, mass/cost/lifetime : as for ``Machine``.
+    sizing : as for ``Machine``.
     """
 
     loss_a0_w: float
@@ -248,16 +348,11 @@ class EngineGenerator:
     power_max_w: float
     power_min_w: float = 0.0
     on: np.ndarray | None = None
-    scale: Scale = field(default_factory=Scale)
-    mass_kg_fixed: float = 0.0
-    mass_kg_per_scale: float = 0.0
-    cost_eur_fixed: float = 0.0
-    cost_eur_per_scale: float = 0.0
-    lifetime_years: float = 10.0
+    sizing: Sizing = field(default_factory=Sizing)
 
 
 @dataclass(frozen=True)
-class Engine:
+class Engine(Sized):
     """Combustion engine on the gearbox input of a parallel powertrain, nominal size.
 
     Fuel power quadratic in mechanical power at each interval's engine speed (eq. 49),
@@ -270,7 +365,7 @@ class Engine:
     power_max_w : largest mechanical power at that speed, nominal [W].
     rated_power_w : rated power of the nominal engine [W] (reporting).
     on : engine on/off per interval or None to search thresholds (eq. 47).
-    scale, mass_kg_*, cost_eur_*, lifetime_years : as for ``Machine``.
+    sizing : as for ``Machine``.
     """
 
     speed_rad_s: np.ndarray
@@ -280,16 +375,11 @@ class Engine:
     power_max_w: np.ndarray
     rated_power_w: float
     on: np.ndarray | None = None
-    scale: Scale = field(default_factory=Scale)
-    mass_kg_fixed: float = 0.0
-    mass_kg_per_scale: float = 0.0
-    cost_eur_fixed: float = 0.0
-    cost_eur_per_scale: float = 0.0
-    lifetime_years: float = 10.0
+    sizing: Sizing = field(default_factory=Sizing)
 
 
 @dataclass(frozen=True)
-class Buffer:
+class Buffer(Sized):
     """An electric buffer of ``s * n_cells`` identical cells (battery or supercapacitor).
 
     Cell model (eq. 12-16): OCV ``u = u0 + q / C``, series resistance R. The pack energy
@@ -315,7 +405,7 @@ class Buffer:
         Applied only where the charger is connected.
     initial_cell_energy_j : None (default) for E(end) = E(start) at a free level; else the
         initial energy per cell [J], with E(end) >= E(start).
-    scale, mass_kg_*, cost_eur_*, lifetime_years : as for ``Machine``.
+    sizing : as for ``Machine``.
     """
 
     name: str
@@ -333,16 +423,11 @@ class Buffer:
     grid_power_max_w: float = np.inf
     grid_power_min_w: float = 0.0
     initial_cell_energy_j: float | None = None
-    scale: Scale = field(default_factory=Scale)
-    mass_kg_fixed: float = 0.0
-    mass_kg_per_scale: float = 0.0
-    cost_eur_fixed: float = 0.0
-    cost_eur_per_scale: float = 0.0
-    lifetime_years: float = 10.0
+    sizing: Sizing = field(default_factory=Sizing)
 
 
 @dataclass(frozen=True)
-class Charger:
+class Charger(Sized):
     """Grid connection (sigma_C): where it is available and how much it can deliver.
 
     Attributes
@@ -351,18 +436,15 @@ class Charger:
     power_max_w : largest power delivered to the vehicle by the nominal charger [W].
     power_min_w : smallest, <= 0; negative allows delivery to the grid [W].
     efficiency : charger efficiency; plug power = delivered / efficiency (eq. 48) [-].
-    scale : charger size factor (the ``one-long-charge`` study sizes it).
-    cost_eur_per_scale, lifetime_years : charger cost charged to the vehicle.
+    sizing : the charger's scale (the ``one-long-charge`` study sizes it) and its cost charged to
+        the vehicle (no mass: it stands at the depot or the wall).
     """
 
     available: np.ndarray
     power_max_w: float
     power_min_w: float = 0.0
     efficiency: float = 1.0
-    scale: Scale = field(default_factory=Scale)
-    cost_eur_fixed: float = 0.0
-    cost_eur_per_scale: float = 0.0
-    lifetime_years: float = 10.0
+    sizing: Sizing = field(default_factory=Sizing)
 
 
 @dataclass(frozen=True)
