@@ -21,6 +21,7 @@ from hevstudy.powertrain import problem as P
 from hevstudy.powertrain.mission import merge_is_exact
 from hevstudy.powertrain.model import electric_consumption, study_problem
 from hevstudy.powertrain.record import study_record
+from hevstudy.powertrain.schedule import with_engine_schedule
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.study import Study
 
@@ -42,9 +43,16 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> P.Problem:
     return prob
 
 
-def solve_convex_study(study: Study, cycle: Cycle, file: str | None = None) -> Solution:
-    """Build the convex problem of a study and solve it (engine threshold search included)."""
+def solve_convex_study(
+    study: Study, cycle: Cycle, file: str | None = None, *, engine_on: np.ndarray | None = None
+) -> Solution:
+    """Build the convex problem of a study and solve it (engine threshold search included).
+
+    ``engine_on``: the engine's state per interval of ``cycle`` [-], solved as given instead of
+    searching thresholds (``method: alternate`` passes the DP's schedule)."""
     prob, names = study_problem(study, cycle)
+    if engine_on is not None:
+        prob = with_engine_schedule(prob, engine_on)
     thresholds = study.solver.engine_on_thresholds_kw
     sol = solve_convex(
         prob,

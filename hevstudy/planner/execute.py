@@ -8,8 +8,11 @@ import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
+from hevstudy.planner.alternate import solve_alternating
 from hevstudy.planner.crosscheck import fixed_sizes_at_lower_bound, solve_convex_then_dp
 from hevstudy.planner.jobs import Job
 from hevstudy.powertrain.mission import mission_cycle
@@ -56,12 +59,28 @@ def _convex_dp() -> MethodEntry:
     return MethodEntry(prepare, solve)
 
 
+def _alternate() -> MethodEntry:
+    from hevstudy.convex import from_study as convex_from_study
+
+    convex, dp = _convex(), _dp()
+    both = _convex_dp()
+
+    def on_schedule(study: Study, cycle: Cycle, file: str | None, on: np.ndarray) -> Solution:
+        return convex_from_study.solve_convex_study(study, cycle, file, engine_on=on)
+
+    def solve(study: Study, cycle: Cycle, file: str | None) -> Solution:
+        return solve_alternating(study, cycle, file, convex.solve, on_schedule, dp.solve)
+
+    return MethodEntry(both.prepare, solve)
+
+
 #: method name -> its entry, imported when first used (``import hevstudy`` stays light). The
 #: only place that knows every method: ``convex`` and ``dp`` never import each other.
 METHODS: dict[str, Callable[[], MethodEntry]] = {
     "convex": _convex,
     "dp": _dp,
     "convex+dp": _convex_dp,
+    "alternate": _alternate,
 }
 
 

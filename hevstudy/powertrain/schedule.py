@@ -7,7 +7,14 @@ searches the threshold in an outer loop.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from hevstudy.powertrain.problem import Problem
 
 
 def engine_on_by_threshold(
@@ -89,3 +96,34 @@ def hysteresis_gears(
             g -= 1
         gears[k] = g
     return gears
+
+
+def schedule_on_intervals(
+    traj: Mapping[str, np.ndarray], interval_start_s: np.ndarray, column: str
+) -> np.ndarray:
+    """A record's per-interval ``column`` on another interval grid [column's unit].
+
+    ``traj`` is a solution's trajectories (``time_s``: each row's start time [s]), possibly on
+    finer steps than ``interval_start_s`` (a record expands merged standstill steps onto the
+    cycle's own steps, every row of a merged step holding its value): each interval takes the
+    row that starts when it starts (else the last row before it).
+    """
+    t = np.asarray(traj["time_s"], float)
+    col = np.asarray(traj[column], float)
+    starts = np.asarray(interval_start_s, float)
+    k = np.searchsorted(t, starts + 1e-9 * np.maximum(1.0, np.abs(starts)), side="right") - 1
+    return col[np.clip(k, 0, t.size - 1)]
+
+
+def with_engine_schedule(prob: Problem, engine_on: np.ndarray) -> Problem:
+    """``prob`` with its engine (the series EGU or the parallel engine) on exactly where
+    ``engine_on`` says, one flag per interval [-]: the convex method then solves that schedule
+    instead of searching thresholds (``convex.solve.solve_convex``)."""
+    on = np.asarray(engine_on, bool)
+    if on.shape != (prob.demand.n,):
+        raise ValueError(f"engine schedule of shape {on.shape}, the problem has {prob.demand.n}")
+    if prob.engine is not None:
+        return replace(prob, engine=replace(prob.engine, on=on))
+    if prob.combustion is not None:
+        return replace(prob, combustion=replace(prob.combustion, on=on))
+    raise ValueError("the problem has no engine to schedule")

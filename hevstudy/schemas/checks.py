@@ -9,6 +9,7 @@ from pathlib import Path
 
 from hevstudy.errors import ConfigError
 from hevstudy.schemas.solver_options import (
+    BOTH_METHODS,
     MODEL_FORMULATIONS,
     check_options,
     default_formulation,
@@ -131,6 +132,7 @@ def option_kinds(study: Study) -> list[str]:
     kinds = []
     for m in study_methods(study):
         kinds += (["convex"] if uses_convex(m) else []) + ([form] if uses_dp(m) else [])
+        kinds += ["alternate"] if m == "alternate" else []
     return list(dict.fromkeys(kinds))
 
 
@@ -138,9 +140,10 @@ def check_solver(study: Study, file: str | None) -> None:
     sol = study.solver
     check_options(sol.options, option_kinds(study), file=file)
     form = sol.formulation or default_formulation(study.topology)
-    if "convex+dp" in study_methods(study) and form not in MODEL_FORMULATIONS:
+    both = [m for m in study_methods(study) if m in BOTH_METHODS]
+    if both and form not in MODEL_FORMULATIONS:
         raise ConfigError(
-            f"method convex+dp runs the DP on the convex model; the {form} formulation has its "
+            f"method {both[0]} runs the DP on the convex model; the {form} formulation has its "
             "own model",
             file=file,
             path="solver.formulation",

@@ -23,9 +23,13 @@ Formulation = Literal["series", "parallel", "dpm_parallel", "p2", "series_racing
 #: the formulations built from the method-neutral model (the ones ``convex+dp`` can use)
 MODEL_FORMULATIONS = ("series", "parallel")
 
-#: the methods a job can use: ``convex+dp`` sizes by convex, then runs the DP on that design
-Method = Literal["convex", "dp", "convex+dp"]
-METHODS = ("convex", "dp", "convex+dp")
+#: the methods a job can use: ``convex+dp`` sizes by convex, then runs the DP on that design;
+#: ``alternate`` goes on from there, re-sizing by convex on the DP's engine schedule (and gears)
+#: and scheduling by DP on the new sizes until the cost stops falling
+Method = Literal["convex", "dp", "convex+dp", "alternate"]
+METHODS = ("convex", "dp", "convex+dp", "alternate")
+#: the methods that run both the convex program and the DP on the model
+BOTH_METHODS = ("convex+dp", "alternate")
 
 
 def default_formulation(topology: str) -> str:
@@ -35,13 +39,14 @@ def default_formulation(topology: str) -> str:
 
 
 def uses_dp(method: str) -> bool:
-    """True for the methods that run a DP (``dp``, ``convex+dp``)."""
-    return method in ("dp", "convex+dp")
+    """True for the methods that run a DP (``dp``, ``convex+dp``, ``alternate``)."""
+    return method in ("dp", *BOTH_METHODS)
 
 
 def uses_convex(method: str) -> bool:
-    """True for the methods that run the convex program (``convex``, ``convex+dp``)."""
-    return method in ("convex", "convex+dp")
+    """True for the methods that run the convex program (``convex``, ``convex+dp``,
+    ``alternate``)."""
+    return method in ("convex", *BOTH_METHODS)
 
 
 class ConvexOptions(Model):
@@ -53,6 +58,23 @@ class ConvexOptions(Model):
     clarabel: dict[str, Any] = Field(default={}, description="Settings passed to Clarabel.")
     ecos: dict[str, Any] = Field(default={}, description="Settings passed to ECOS.")
     osqp: dict[str, Any] = Field(default={}, description="Settings passed to OSQP.")
+
+
+class AlternateOptions(Model):
+    """Options of ``method: alternate`` (planner.alternate)."""
+
+    alternate_max_rounds: int = Field(
+        default=4,
+        ge=1,
+        le=20,
+        description="Most DP-then-convex rounds after the threshold search [-].",
+    )
+    alternate_rel_tol: float = Field(
+        default=1e-3,
+        ge=0,
+        le=0.1,
+        description="Stop when a round lowers the total cost by less than this share [-].",
+    )
 
 
 class SeriesOptions(Model):
@@ -253,6 +275,7 @@ def _rule_settings(kind: str, settings: dict[str, Any], where: str) -> None:
 #: the options model of each method / DP formulation
 OPTIONS: dict[str, type[Model]] = {
     "convex": ConvexOptions,
+    "alternate": AlternateOptions,
     "series": SeriesOptions,
     "parallel": ParallelOptions,
     "dpm_parallel": DpmParallelOptions,

@@ -189,7 +189,8 @@ class Study(Model):
     method: Method = Field(
         default="convex",
         description="convex (sizes and energy management), dp (energy management of fixed "
-        "sizes) or convex+dp (sizes by convex, then the DP on that design as a check).",
+        "sizes), convex+dp (sizes by convex, then the DP on that design as a check) or "
+        "alternate (convex sizing and DP engine schedule in turn until the cost stops falling).",
     )
     vehicle: Vehicle
     components: dict[Name, Component] = Field(description="Components by name.")
