@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from hevstudy.convex.relinearise import solve_relinearised
 from hevstudy.convex.solve import is_qp_subcase, solve_convex
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
@@ -54,13 +55,16 @@ def solve_convex_study(
     if engine_on is not None:
         prob = with_engine_schedule(prob, engine_on)
     thresholds = study.solver.engine_on_thresholds_kw
-    sol = solve_convex(
+    sol = solve_relinearised(
         prob,
-        solver=study.solver.backend,
-        thresholds_w=None if thresholds is None else [t * 1e3 for t in thresholds],
-        reuse=bool(study.solver.options.get("reuse_compiled", True)),
-        solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
-        accept_inaccurate=study.solver.accept_inaccurate,
+        lambda p: solve_convex(
+            p,
+            solver=study.solver.backend,
+            thresholds_w=None if thresholds is None else [t * 1e3 for t in thresholds],
+            reuse=bool(study.solver.options.get("reuse_compiled", True)),
+            solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
+            accept_inaccurate=study.solver.accept_inaccurate,
+        ),
     )
     # on the study's names, the charger on both sides, the cycle's own steps (if merged)
     sol = study_record(sol, prob, names, cycle, merge_exact=merge_is_exact(study))

@@ -88,6 +88,8 @@ def _sizing(
         cost_eur_fixed=float(comp.cost_fixed_eur),
         cost_eur_per_scale=float(cost_eur_per_scale),
         lifetime_years=_lifetime(comp, study),
+        mass_exponent=float(getattr(comp, "mass_scale_exponent", 1.0)),
+        cost_exponent=float(getattr(comp, "cost_scale_exponent", 1.0)),
     )
 
 

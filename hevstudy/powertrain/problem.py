@@ -17,6 +17,7 @@ buffer discharging, grid to vehicle).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal, Self, TypeVar
 
@@ -50,9 +51,12 @@ class Sizing:
     Attributes
     ----------
     scale : size factor bounds [-].
-    mass_kg_fixed, mass_kg_per_scale : mass m(s) = fixed + per_scale * s [kg].
-    cost_eur_fixed, cost_eur_per_scale : purchase cost c(s) = fixed + per_scale * s [EUR].
+    mass_kg_fixed, mass_kg_per_scale : mass m(s) = fixed + per_scale * s^mass_exponent [kg].
+    cost_eur_fixed, cost_eur_per_scale : purchase cost c(s) = fixed + per_scale *
+        s^cost_exponent [EUR].
     lifetime_years : service life for the per-100-km component cost [years].
+    mass_exponent, cost_exponent : 1 for the paper's affine models (eq. 1-2); otherwise the
+        convex method solves a tangent (``tangent_at``) and relinearises (convex.relinearise).
     """
 
     scale: Scale = field(default_factory=Scale)
@@ -61,14 +65,44 @@ class Sizing:
     cost_eur_fixed: float = 0.0
     cost_eur_per_scale: float = 0.0
     lifetime_years: float = 10.0
+    mass_exponent: float = 1.0
+    cost_exponent: float = 1.0
+
+    @property
+    def affine(self) -> bool:
+        """True when mass and cost are affine in the scale (both exponents 1)."""
+        return self.mass_exponent == 1.0 and self.cost_exponent == 1.0
 
     def mass_kg(self, s: float) -> float:
         """Mass at scale ``s`` [kg]."""
-        return self.mass_kg_fixed + self.mass_kg_per_scale * s
+        return self.mass_kg_fixed + self.mass_kg_per_scale * float(s) ** self.mass_exponent
 
     def cost_eur(self, s: float) -> float:
         """Purchase cost at scale ``s`` [EUR]."""
-        return self.cost_eur_fixed + self.cost_eur_per_scale * s
+        return self.cost_eur_fixed + self.cost_eur_per_scale * float(s) ** self.cost_exponent
+
+    def tangent_at(self, s0: float) -> Sizing:
+        """The affine sizing that touches this one at scale ``s0`` (value and slope equal):
+        ``a s^k`` becomes ``a s0^k (1 - k) + a k s0^(k-1) s`` [kg], [EUR]. Exact (itself) when
+        the exponents are 1."""
+        if self.affine:
+            return self
+        s0 = max(float(s0), 1e-9)
+
+        def tangent(fixed: float, per: float, k: float) -> tuple[float, float]:
+            return fixed + per * s0**k * (1.0 - k), per * k * s0 ** (k - 1.0)
+
+        m0, m1 = tangent(self.mass_kg_fixed, self.mass_kg_per_scale, self.mass_exponent)
+        c0, c1 = tangent(self.cost_eur_fixed, self.cost_eur_per_scale, self.cost_exponent)
+        return replace(
+            self,
+            mass_kg_fixed=m0,
+            mass_kg_per_scale=m1,
+            cost_eur_fixed=c0,
+            cost_eur_per_scale=c1,
+            mass_exponent=1.0,
+            cost_exponent=1.0,
+        )
 
 
 _S = TypeVar("_S", bound="Sized")
@@ -122,7 +156,13 @@ SIZING_FIELDS = (
     "cost_eur_fixed",
     "cost_eur_per_scale",
     "lifetime_years",
+    "mass_exponent",
+    "cost_exponent",
 )
+
+
+def _fields(s: Sizing) -> dict[str, Any]:
+    return {k: getattr(s, k) for k in SIZING_FIELDS}
 
 
 def _split(kw: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -526,8 +566,64 @@ class Problem:
         for c in (self.motor, self.engine, self.combustion, *self.buffers):
             if c is not None:
                 s = c.scale.lower if bound == "lower" else c.scale.upper
-                mass += c.mass_kg_fixed + c.mass_kg_per_scale * s
+                mass += c.sizing.mass_kg(s)
         return mass
+
+    def sized_components(self) -> list[tuple[str, SizedComponent]]:
+        """(model name, component) of every sized component present: motor, engine,
+        combustion, charger, then the buffers by their names (the names of a solution's
+        ``sizes`` before the study's names are put on)."""
+        comps: list[tuple[str, SizedComponent | None]] = [
+            ("motor", self.motor),
+            ("engine", self.engine),
+            ("combustion", self.combustion),
+            ("charger", self.charger),
+        ]
+        comps += [(b.name, b) for b in self.buffers]
+        return [(n, c) for n, c in comps if c is not None]
+
+    def component_costs_eur_per_100km(self, scales: Mapping[str, float]) -> dict[str, float]:
+        """Purchase cost per 100 km of each component at ``scales`` (eq. 31, unweighted; the
+        true cost model, exponents included) by model name [EUR/100 km]."""
+        eco = self.economy
+        return {
+            n: eco.per_100km_factor(c.lifetime_years) * c.sizing.cost_eur(scales[n])
+            for n, c in self.sized_components()
+            if n in scales
+        }
+
+    def with_sizing_of(self, changes: Mapping[str, Mapping[str, Any]]) -> Problem:
+        """This problem with ``changes[model name]`` (``Sizing`` fields) applied to those
+        components."""
+
+        def change(c: Any, name: str) -> Any:
+            return c if c is None or name not in changes else c.with_sizing(**changes[name])
+
+        return replace(
+            self,
+            motor=change(self.motor, "motor"),
+            engine=change(self.engine, "engine"),
+            combustion=change(self.combustion, "combustion"),
+            charger=change(self.charger, "charger"),
+            buffers=tuple(change(b, b.name) for b in self.buffers),
+        )
+
+    @property
+    def affine_sizing(self) -> bool:
+        """True when every component's mass and cost are affine in its scale (eq. 1-2)."""
+        return all(c.sizing.affine for _, c in self.sized_components())
+
+    def with_tangent_sizing(self, scales: Mapping[str, float]) -> Problem:
+        """This problem with each component's sizing replaced by its tangent at
+        ``scales[model name]`` (``Sizing.tangent_at``; components not named keep theirs)."""
+
+        return self.with_sizing_of(
+            {
+                n: _fields(c.sizing.tangent_at(scales[n]))
+                for n, c in self.sized_components()
+                if n in scales
+            }
+        )
 
     def check(self) -> None:
         """Raise ``ConfigError`` naming the field when shapes or values are inconsistent."""

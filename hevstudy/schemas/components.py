@@ -1,7 +1,9 @@
 """Powertrain components (tagged by ``type``). Nominal data at scale 1; sizes scale linearly.
 
 Mass and cost are affine in the scale factor s (convex paper eqs. (1)-(2)):
-``mass = mass_fixed_kg + s * (per-unit mass)``, ``cost = cost_fixed_eur + s * (per-unit cost)``.
+``mass = mass_fixed_kg + s * (per-unit mass)``, ``cost = cost_fixed_eur + s * (per-unit cost)``,
+unless ``mass_scale_exponent`` / ``cost_scale_exponent`` say otherwise (``s^k`` in place of
+``s``: the convex method then relinearises, docs/convex.md).
 """
 
 from __future__ import annotations
@@ -57,6 +59,15 @@ class _Sized(Model):
     cost_fixed_eur: CostEur = Field(default=0.0, description="Cost independent of size [EUR].")
     lifetime_years: Annotated[float, Range(0, 100, "years", open_lo=True)] | None = Field(
         default=None, description="Service life; omitted = prices.lifetime_years [years]."
+    )
+    mass_scale_exponent: Annotated[float, Range(0.2, 3.0)] = Field(
+        default=1.0,
+        description="The size-dependent mass grows as s^k (1: linear, the paper's model) [-].",
+    )
+    cost_scale_exponent: Annotated[float, Range(0.2, 3.0)] = Field(
+        default=1.0,
+        description="The size-dependent cost grows as s^k (k < 1: economies of scale; 1: "
+        "linear, the paper's model) [-].",
     )
     source: str = Field(
         default="",

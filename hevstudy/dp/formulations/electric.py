@@ -143,13 +143,7 @@ MAX_STAGE_S = 60.0
 def components(prob: Problem) -> list[tuple[str, Any]]:
     """(model name, component) of every sized component present: motor, engine, combustion,
     charger, then the buffers by their names (the convex method's names)."""
-    comps = [
-        ("motor", prob.motor),
-        ("engine", prob.engine),
-        ("combustion", prob.combustion),
-        ("charger", prob.charger),
-    ]
-    return [(n, c) for n, c in comps + [(b.name, b) for b in prob.buffers] if c is not None]
+    return list(prob.sized_components())
 
 
 def study_path(model_name: str, names: Mapping[str, str] | None) -> str:
@@ -202,18 +196,13 @@ def vehicle_mass_kg(prob: Problem, scales: Mapping[str, float]) -> float:
     mass = prob.demand.mass_fixed_kg
     for name, c in components(prob):
         if name != "charger":
-            mass += c.mass_kg_fixed + c.mass_kg_per_scale * scales[name]
+            mass += c.sizing.mass_kg(scales[name])
     return float(mass)
 
 
 def component_costs(prob: Problem, scales: Mapping[str, float]) -> dict[str, float]:
     """Component cost per 100 km of the design (eq. 31, unweighted) by model name [EUR]."""
-    eco = prob.economy
-    return {
-        n: eco.per_100km_factor(c.lifetime_years)
-        * (c.cost_eur_fixed + c.cost_eur_per_scale * scales[n])
-        for n, c in components(prob)
-    }
+    return prob.component_costs_eur_per_100km(scales)
 
 
 def sizes(prob: Problem, scales: Mapping[str, float]) -> dict[str, dict[str, float]]:
