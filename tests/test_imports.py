@@ -115,6 +115,24 @@ def test_methods_keep_to_their_layers():
         assert not {"hevstudy.convex", "hevstudy.dp"} & g[neutral], f"{neutral} imports a solver"
 
 
+def test_ecms_keeps_to_its_layer():
+    # a controller on the method-neutral model: it reads the convex co-state and compares with
+    # the DP only through the planner (planner/ecms_chain.py)
+    allowed = {
+        "hevstudy.powertrain",
+        "hevstudy.physics",
+        "hevstudy.results",
+        "hevstudy.schemas",
+        "hevstudy.cycles",
+        "hevstudy.errors",
+    }
+    g = package_graph()
+    assert g["hevstudy.ecms"] <= allowed, g["hevstudy.ecms"] - allowed
+    for other in g:
+        if other not in ("hevstudy.planner", "hevstudy.ecms"):
+            assert "hevstudy.ecms" not in g[other], f"{other} imports ecms"
+
+
 def test_only_the_planners_method_table_knows_both_methods():
     both = []
     for path in sorted(ROOT.rglob("*.py")):

@@ -15,6 +15,7 @@ import numpy as np
 
 from hevstudy.convex.build import Model, build, set_prices
 from hevstudy.convex.checks import check_losses, check_problem
+from hevstudy.convex.costate import buffer_costates
 from hevstudy.convex.post import (
     Postprocessed,
     forward_message,
@@ -880,6 +881,8 @@ def _solution(
         "forward_simulation": fw,
         "accept_inaccurate": bool(accept_inaccurate),
         "objective": float(m.cvx.value),
+        # the buffers' energy-balance co-states (docs/ecms.md: the ECMS equivalence factor)
+        "costate": buffer_costates(m),
     }
     for nm, b in res.buffers.items():
         extra[f"final_soc_{nm}"] = b.final_soc

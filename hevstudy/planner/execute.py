@@ -56,12 +56,27 @@ def _convex_dp() -> MethodEntry:
     return MethodEntry(prepare, solve)
 
 
+def _ecms() -> MethodEntry:
+    from hevstudy.planner import ecms_chain
+
+    convex, dp = _convex(), _dp()
+
+    def prepare(study: Study, cycle: Cycle, file: str | None) -> object:
+        return ecms_chain.prepare(study, cycle, file, convex.prepare, dp.prepare)
+
+    def solve(study: Study, cycle: Cycle, file: str | None) -> Solution:
+        return ecms_chain.solve_ecms_chain(study, cycle, file, convex.solve, dp.solve)
+
+    return MethodEntry(prepare, solve)
+
+
 #: method name -> its entry, imported when first used (``import hevstudy`` stays light). The
 #: only place that knows every method: ``convex`` and ``dp`` never import each other.
 METHODS: dict[str, Callable[[], MethodEntry]] = {
     "convex": _convex,
     "dp": _dp,
     "convex+dp": _convex_dp,
+    "ecms": _ecms,
 }
 
 

@@ -8,7 +8,7 @@ the same defaults (tests/test_hostile_inputs.py compares them), so that a typo s
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError, model_validator
 
@@ -24,8 +24,8 @@ Formulation = Literal["series", "parallel", "dpm_parallel", "p2", "series_racing
 MODEL_FORMULATIONS = ("series", "parallel")
 
 #: the methods a job can use: ``convex+dp`` sizes by convex, then runs the DP on that design
-Method = Literal["convex", "dp", "convex+dp"]
-METHODS = ("convex", "dp", "convex+dp")
+Method = Literal["convex", "dp", "convex+dp", "ecms"]
+METHODS = ("convex", "dp", "convex+dp", "ecms")
 
 
 def default_formulation(topology: str) -> str:
@@ -35,13 +35,14 @@ def default_formulation(topology: str) -> str:
 
 
 def uses_dp(method: str) -> bool:
-    """True for the methods that run a DP (``dp``, ``convex+dp``)."""
-    return method in ("dp", "convex+dp")
+    """True for the methods that run a DP (``dp``, ``convex+dp``; ``ecms`` for compare_dp)."""
+    return method in ("dp", "convex+dp", "ecms")
 
 
 def uses_convex(method: str) -> bool:
-    """True for the methods that run the convex program (``convex``, ``convex+dp``)."""
-    return method in ("convex", "convex+dp")
+    """True for the methods that run the convex program (``convex``, ``convex+dp``; ``ecms``
+    for its equivalence factor)."""
+    return method in ("convex", "convex+dp", "ecms")
 
 
 class ConvexOptions(Model):
@@ -79,6 +80,40 @@ class SeriesOptions(Model):
         ge=0,
         le=1,
         description="Initial SOC when the buffer gives none; omitted = the window's middle [-].",
+    )
+
+
+class EcmsOptions(Model):
+    """Options of ``method: ecms`` (``solver.ecms``; docs/ecms.md)."""
+
+    equivalence: Literal["convex", "bisection"] | float = Field(
+        default="convex",
+        description="Equivalence factor s0: convex (the convex solution's co-state of the "
+        "buffer energy balance), bisection (charge-sustaining on the design cycle), or a "
+        "number [J fuel per J stored].",
+    )
+    soc_feedback: float = Field(
+        default=150.0,
+        ge=0,
+        le=1000,
+        description="k of s = s0 + k (soc_ref - soc), soc_ref the initial SOC [per unit SOC].",
+    )
+    compare_dp: bool = Field(
+        default=False, description="Also solve the DP optimum on the same study, and the gap [-]."
+    )
+    test_cycles: list[Annotated[str, Field(min_length=1, max_length=120)]] = Field(
+        default=[],
+        max_length=20,
+        description="Shipped cycles to run the controller on with the same factor [-].",
+    )
+    min_on_s: float = Field(
+        default=2.0,
+        ge=0,
+        le=3600,
+        description="Least time the EGU stays on once started (against chattering) [s].",
+    )
+    control_points: int = Field(
+        default=201, ge=2, le=100_000, description="EGU power points per step while on [-]."
     )
 
 

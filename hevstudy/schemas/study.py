@@ -10,7 +10,7 @@ from hevstudy.schemas.base import Model, NonNegFloat, PositiveFloat
 from hevstudy.schemas.components import Component
 from hevstudy.schemas.economy import Charging, Performance, Prices
 from hevstudy.schemas.limits import Limits
-from hevstudy.schemas.solver_options import Formulation, Method
+from hevstudy.schemas.solver_options import EcmsOptions, Formulation, Method
 from hevstudy.schemas.vehicle import Vehicle
 
 #: longest study, scenario or component name [characters]
@@ -161,6 +161,10 @@ class Solver(Model):
             "true}); DP: the formulation's options (penalty_kg, penalty_g, target_laps, ...)."
         ),
     )
+    ecms: EcmsOptions = Field(
+        default=EcmsOptions(),
+        description="ECMS: the equivalence factor, SOC feedback, DP comparison, test cycles.",
+    )
 
 
 class Sweep(Model):
@@ -189,7 +193,8 @@ class Study(Model):
     method: Method = Field(
         default="convex",
         description="convex (sizes and energy management), dp (energy management of fixed "
-        "sizes) or convex+dp (sizes by convex, then the DP on that design as a check).",
+        "sizes), convex+dp (sizes by convex, then the DP on that design as a check) or ecms (a "
+        "causal equivalent-consumption controller on fixed sizes).",
     )
     vehicle: Vehicle
     components: dict[Name, Component] = Field(description="Components by name.")

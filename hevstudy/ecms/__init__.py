@@ -1,0 +1,2 @@
+"""ECMS: an equivalent-consumption minimisation controller simulated forward, causally, on the
+method-neutral model (``powertrain.problem.Problem``); docs/ecms.md."""

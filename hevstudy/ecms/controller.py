@@ -1,0 +1,396 @@
+"""The ECMS controller of a series powertrain, simulated forward on the ``Problem``'s models.
+
+At every step, knowing only the present demand and the present SOC (causal), it chooses the
+engine-generator's state and electrical output ``g`` minimising the equivalent fuel power
+
+    H(g) = P_f(g) + s(SOC) P_s(g) (+ a start penalty / dt when the EGU starts)
+
+with ``P_f = g + a0 s_G + a1 g + a2 g^2 / s_G`` the EGU's fuel power (eq. 46, 0 while off),
+``P_s`` the power drawn from the buffer's stored energy (eq. 10-16: ``P_t = P_s - R P_s^2 / D``,
+``P_t = P_bus - g`` the net terminal power the bus asks of it) and ``s(SOC) = s0 + k (soc_ref -
+SOC)`` the equivalence factor with its SOC feedback (docs/ecms.md). The models are the
+``Problem``'s, evaluated as the series DP evaluates them (docs/dp_model.md): wheel demand at the
+fixed design's mass, final-drive efficiency, the motor's fitted loss per speed with its rotor
+inertia, the auxiliary load, the affine cell with its current limits and SOC window, the
+friction brake taking what the buffer cannot (regeneration reduced until the charge limit holds).
+
+Chattering: a started EGU stays on at least ``min_on_s``; the study's EGU start penalty, if any,
+is added to H at a start. Charging intervals: the engine off, the charger delivering as much as
+the buffer accepts (a plug-in charges when plugged in); parked intervals: engine off. Standstill
+steps longer than ``max_stage_s`` are simulated in equal sub-steps, as the DP's stages.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hevstudy.errors import ConfigError, InfeasibleDesign
+from hevstudy.physics.buffers import (
+    cell_energy_from_charge,
+    charge_from_cell_energy,
+    internal_from_terminal_power,
+    open_circuit_voltage,
+)
+from hevstudy.physics.losses import quadratic_loss
+from hevstudy.powertrain.problem import Buffer, Problem
+
+KW = 1e3
+J_PER_KWH = 3.6e6
+#: longest simulated step [s] (as the DP's ``max_stage_s``): longer standstills are split
+MAX_STAGE_S = 60.0
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The controller's parameters.
+
+    s0 : equivalence factor at the reference SOC [J fuel per J stored].
+    soc_feedback : k of ``s = s0 + k (soc_ref - soc)`` [per unit SOC]; s is floored at 0.
+    soc_ref : reference SOC [-]; None: the initial SOC.
+    min_on_s : least EGU on-time once started [s].
+    start_penalty_j : fuel-energy equivalent of one EGU start added to H [J].
+    control_points : EGU output points over [P_min s_G, P_max s_G] while on [-].
+    """
+
+    s0: float
+    soc_feedback: float = 0.0
+    soc_ref: float | None = None
+    min_on_s: float = 0.0
+    start_penalty_j: float = 0.0
+    control_points: int = 201
+
+
+def component_list(prob: Problem) -> list[tuple[str, Any]]:
+    """(model name, component) of every sized component present."""
+    comps: list[tuple[str, Any]] = [
+        ("motor", prob.motor),
+        ("engine", prob.engine),
+        ("charger", prob.charger),
+    ]
+    comps += [(b.name, b) for b in prob.buffers]
+    return [(n, c) for n, c in comps if c is not None]
+
+
+def fixed_scales(prob: Problem, names: dict[str, str] | None = None) -> dict[str, float]:
+    """Every component's scale [-]; ConfigError naming every free one (ECMS runs one design)."""
+    names = names or {}
+    free = [
+        f"components.{names.get(n, n)}.scale" for n, c in component_list(prob) if not c.scale.fixed
+    ]
+    if free:
+        raise ConfigError(
+            "ECMS controls one fixed design, but these sizes are free: " + ", ".join(free),
+            path=free[0],
+            hint="fix each scale to one number (e.g. the convex method's sizes), or use "
+            "method: convex to size them",
+        )
+    return {n: float(c.scale.lower) for n, c in component_list(prob)}
+
+
+def check_problem(prob: Problem, names: dict[str, str] | None = None) -> dict[str, float]:
+    """The checks of a simulation that need no simulation: a series powertrain with an EGU,
+    one buffer with R > 0, every size fixed; the scales [-]."""
+    prob.check()
+    if prob.topology != "series":
+        raise ConfigError("ECMS is built for the series topology only", path="topology")
+    if prob.engine is None:
+        raise ConfigError("ECMS needs an engine-generator unit (egu)", path="components")
+    if len(prob.buffers) != 1:
+        raise ConfigError(
+            f"ECMS takes exactly one buffer, the study has {len(prob.buffers)}",
+            path="components",
+        )
+    if not prob.buffers[0].cell_resistance_ohm > 0:
+        raise ConfigError(
+            "ECMS's battery model needs a cell resistance > 0",
+            path=f"components.{prob.buffers[0].name}.cell.resistance_ohm",
+        )
+    return fixed_scales(prob, names)
+
+
+def soc_window(b: Buffer) -> tuple[float, float]:
+    """SOC bounds of the buffer's energy window [-]."""
+    q = charge_from_cell_energy(
+        np.array([b.cell_energy_min_j, b.cell_energy_max_j]), b.cell_u0_v, b.cell_capacitance_f
+    )
+    return float(q[0] / b.cell_charge_max_c), float(q[1] / b.cell_charge_max_c)
+
+
+def vehicle_mass_kg(prob: Problem, scales: dict[str, float]) -> float:
+    """Vehicle mass of the fixed design [kg] (the charger is not on board)."""
+    mass = prob.demand.mass_fixed_kg
+    for n, c in component_list(prob):
+        if n != "charger":
+            mass += c.sizing.mass_kg(scales[n])
+    return float(mass)
+
+
+@dataclass(frozen=True)
+class Run:
+    """A simulated cycle, per model interval (time-weighted means of the sub-steps) [SI]."""
+
+    soc: np.ndarray  # SOC at each interval's start and at the end, length N + 1 [-]
+    engine_w: np.ndarray  # EGU electrical output [W]
+    fuel_w: np.ndarray  # fuel power [W]
+    internal_w: np.ndarray  # power from the stored energy, + discharging [W]
+    terminal_w: np.ndarray  # net terminal power of the buffer [W]
+    grid_w: np.ndarray  # power the charger delivers [W]
+    plug_w: np.ndarray  # power drawn at the plug [W]
+    motor_mech_w: np.ndarray  # motor mechanical power [W]
+    motor_elec_w: np.ndarray  # motor electrical power [W]
+    wheel_w: np.ndarray  # power at the wheels (demand, more while the friction brake works) [W]
+    demand_w: np.ndarray  # wheel demand [W]
+    cell_current_a: np.ndarray  # [A]
+    engine_on: np.ndarray  # share of the interval on [-]
+    equivalence: np.ndarray  # s used [-]
+    starts: int
+    scales: dict[str, float]
+    mass_kg: float
+
+
+def _motor_elec_w(prob: Problem, s: float, k: int, p: np.ndarray | float, moving: bool) -> Any:
+    """Motor electrical power at mechanical power ``p`` on interval k [W] (as the DP)."""
+    mot = prob.motor
+    a0, a1, a2 = mot.loss_a0_w[k], mot.loss_a1[k], mot.loss_a2_per_w[k]
+    p = np.asarray(p, float)
+    loss = quadratic_loss(p, a0, a1, a2, scale=s) if moving else a0 * s + 0.0 * p
+    inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * s
+    return p + loss + inertia * mot.kinetic_rate_rad2_s3[k]
+
+
+def _motor_mech_for_elec(
+    prob: Problem, s: float, k: int, target_w: float, p_full: float, moving: bool
+) -> float:
+    """The braking motor power in [p_full, 0] whose electrical power is ``target_w`` [W]
+    (the friction brake takes the rest): the root of the quadratic nearest 0."""
+    if not moving:
+        return 0.0
+    mot = prob.motor
+    a0, a1, a2 = mot.loss_a0_w[k], mot.loss_a1[k], mot.loss_a2_per_w[k]
+    inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * s
+    c = a0 * s + inertia * mot.kinetic_rate_rad2_s3[k] - target_w
+    qa, qb = a2 / s, 1.0 + a1
+    if qa > 0:
+        disc = max(qb * qb - 4.0 * qa * c, 0.0)
+        p = (-qb + math.sqrt(disc)) / (2.0 * qa)
+    else:
+        p = -c / qb
+    return float(min(max(p, p_full), 0.0))
+
+
+def simulate(
+    prob: Problem,
+    settings: Settings,
+    *,
+    soc_initial: float,
+    names: dict[str, str] | None = None,
+    max_stage_s: float = MAX_STAGE_S,
+) -> Run:
+    """Run the controller over the cycle from ``soc_initial`` (module docstring).
+
+    Raises InfeasibleDesign naming the first time where no EGU output keeps the buffer within
+    its limits, or the motor cannot follow the cycle.
+    """
+    scales = check_problem(prob, names)
+    eng = prob.engine
+    assert eng is not None  # check_problem
+    b = prob.buffers[0]
+    s_m, s_g, s_b = scales["motor"], scales["engine"], scales[b.name]
+    d = prob.demand
+    n = d.n
+    mass = vehicle_mass_kg(prob, scales)
+    demand = d.wheel_power_w(mass)
+    eta = prob.final_drive_efficiency
+    moving = (np.asarray(d.wheel_power_fixed_w) != 0) | (np.asarray(d.wheel_power_per_kg_w) != 0)
+    p_in = np.where(moving, np.where(demand >= 0, demand / eta, demand * eta), 0.0)
+    p_lo = np.asarray(prob.motor.power_min_w) * s_m
+    p_hi = np.asarray(prob.motor.power_max_w) * s_m
+    p_full = np.where(p_in >= 0, p_in, np.maximum(p_in, np.minimum(p_lo, 0.0)))
+    p_full = np.where(moving, p_full, 0.0)
+    aux = np.broadcast_to(np.asarray(prob.auxiliary_power_w, float), (n,))
+    charging = (
+        np.asarray(prob.charger.available, bool) if prob.charger is not None else np.zeros(n, bool)
+    )
+    parked = d.parked if d.parked is not None else np.zeros(n, bool)
+    perf = d.performance if d.performance is not None else np.zeros(n, bool)
+    may_run = ~charging & ~parked
+    pc_max = 0.0
+    if prob.charger is not None:
+        pc_max = min(b.grid_power_max_w, prob.charger.power_max_w * scales["charger"])
+        pc_max = pc_max if np.isfinite(pc_max) else 0.0
+
+    # the buffer: s n0 cells in series, one cell's charge q as the state (SOC = q / q_max)
+    cells = s_b * b.n_cells
+    r_pack = cells * b.cell_resistance_ohm
+    q_max = b.cell_charge_max_c
+    soc_lo, soc_hi = soc_window(b)
+    if not soc_lo - 1e-9 <= soc_initial <= soc_hi + 1e-9:
+        raise ConfigError(
+            f"initial SOC {soc_initial} outside the window [{soc_lo:.4g}, {soc_hi:.4g}]",
+            path=f"components.{b.name}.soc_initial",
+        )
+    if b.current_limit == "none":
+        i_dis = i_chg = math.inf
+    elif b.current_limit == "symmetric":
+        i_dis = i_chg = max(b.cell_i_max_a, -b.cell_i_min_a)
+    else:
+        i_dis, i_chg = b.cell_i_max_a, -b.cell_i_min_a
+    soc_ref = soc_initial if settings.soc_ref is None else float(settings.soc_ref)
+    g_on = np.linspace(eng.power_min_w * s_g, eng.power_max_w * s_g, int(settings.control_points))
+    g_all = np.concatenate([[0.0], g_on])
+    fuel_all = np.concatenate(
+        [
+            [0.0],
+            g_on + quadratic_loss(g_on, eng.loss_a0_w, eng.loss_a1, eng.loss_a2_per_w, scale=s_g),
+        ]
+    )
+    on_all = np.arange(g_all.size) > 0
+
+    out = {
+        k: np.zeros(n)
+        for k in (
+            "engine_w",
+            "fuel_w",
+            "internal_w",
+            "terminal_w",
+            "grid_w",
+            "plug_w",
+            "motor_mech_w",
+            "motor_elec_w",
+            "wheel_w",
+            "cell_current_a",
+            "engine_on",
+            "equivalence",
+        )
+    }
+    soc_path = np.zeros(n + 1)
+    q = soc_initial * q_max
+    on_prev, on_time, starts = False, 0.0, 0
+    tol = 1e-6
+    for k in range(n):
+        soc_path[k] = q / q_max
+        m_sub = max(int(math.ceil(d.dt_s[k] / max_stage_s - 1e-9)), 1)
+        dt = float(d.dt_s[k]) / m_sub
+        mv = bool(moving[k])
+        if p_full[k] > p_hi[k] * (1 + 1e-9) + 1e-6:
+            raise InfeasibleDesign(
+                f"at t = {d.time_s[k]:.0f} s the motor must deliver {p_full[k] / KW:.1f} kW "
+                f"and provides {p_hi[k] / KW:.1f} kW"
+            )
+        p_me_full = float(_motor_elec_w(prob, s_m, k, p_full[k], mv))
+        braking = mv and p_full[k] < 0
+        p_me_zero = float(_motor_elec_w(prob, s_m, k, 0.0, mv)) if braking else p_me_full
+        need_full, need_zero = p_me_full + aux[k], p_me_zero + aux[k]
+        for _ in range(m_sub):
+            u = float(open_circuit_voltage(q, b.cell_u0_v, b.cell_capacitance_f))
+            voc = cells * u
+            e_pack = cells * float(cell_energy_from_charge(q, b.cell_u0_v, b.cell_capacitance_f))
+            # cell-current bounds of the step: the current limits and the SOC window
+            i_hi = min(i_dis, (q - soc_lo * q_max) / dt)
+            i_lo = max(-i_chg, (q - soc_hi * q_max) / dt)
+            i_hi = min(i_hi, voc / (2.0 * r_pack))
+            pt_hi = voc * i_hi - r_pack * i_hi * i_hi
+            pt_lo = voc * i_lo - r_pack * i_lo * i_lo
+            s_eq = max(settings.s0 + settings.soc_feedback * (soc_ref - q / q_max), 0.0)
+            if charging[k]:
+                pc = float(np.clip(need_full - pt_lo, 0.0, pc_max))
+                g_pick, fuel, on, pt = 0.0, 0.0, False, need_full - pc
+                if pt > pt_hi + tol:
+                    raise InfeasibleDesign(
+                        f"at t = {d.time_s[k]:.0f} s (charging) the buffer cannot supply the "
+                        f"{need_full / KW:.2f} kW the bus draws"
+                    )
+            else:
+                pc = 0.0
+                pts = need_full - g_all
+                if braking:  # the friction brake lets the net power rise to the no-regen value
+                    pts = np.maximum(pts, np.minimum(pt_lo, need_zero - g_all))
+                ok = (pts >= pt_lo - tol) & (pts <= pt_hi + tol)
+                if not may_run[k]:
+                    ok &= ~on_all
+                elif perf[k]:
+                    ok &= on_all
+                if on_prev and on_time < settings.min_on_s and np.any(ok & on_all):
+                    ok &= on_all
+                if not np.any(ok):
+                    short = need_full - (g_all[-1] if may_run[k] else 0.0) - pt_hi
+                    raise InfeasibleDesign(
+                        f"at t = {d.time_s[k]:.0f} s, SOC {q / q_max:.3f}, no EGU output keeps "
+                        f"the {b.name} within its limits (the bus needs {need_full / KW:.1f} kW, "
+                        f"{max(short, 0.0) / KW:.2f} kW more than the EGU and the {b.name} give)",
+                        hint="a larger EGU or buffer, or a higher equivalence factor",
+                    )
+                p_s = internal_from_terminal_power(
+                    np.where(ok, pts, 0.0),
+                    np.full(pts.shape, e_pack),
+                    scale=s_b,
+                    n_cells=b.n_cells,
+                    u0_v=b.cell_u0_v,
+                    capacitance_f=b.cell_capacitance_f,
+                    resistance_ohm=b.cell_resistance_ohm,
+                )
+                h = fuel_all + s_eq * p_s
+                if not on_prev and settings.start_penalty_j > 0:
+                    h = h + np.where(on_all, settings.start_penalty_j / dt, 0.0)
+                j = int(np.argmin(np.where(ok, h, np.inf)))
+                g_pick, fuel, on, pt = (
+                    float(g_all[j]),
+                    float(fuel_all[j]),
+                    bool(on_all[j]),
+                    float(pts[j]),
+                )
+            pt = float(np.clip(pt, pt_lo, pt_hi))
+            p_s_pick = float(
+                internal_from_terminal_power(
+                    np.array(pt),
+                    np.array(e_pack),
+                    scale=s_b,
+                    n_cells=b.n_cells,
+                    u0_v=b.cell_u0_v,
+                    capacitance_f=b.cell_capacitance_f,
+                    resistance_ohm=b.cell_resistance_ohm,
+                )
+            )
+            i_cell = p_s_pick / voc
+            p_me = pt + g_pick + pc - aux[k]
+            p_mm = (
+                _motor_mech_for_elec(prob, s_m, k, p_me, float(p_full[k]), mv)
+                if braking
+                else float(p_full[k])
+            )
+            wheel = eta * p_mm if p_mm >= 0 else p_mm / eta
+            if on and not on_prev:
+                starts += 1
+                on_time = 0.0
+            on_time = on_time + dt if on else 0.0
+            on_prev = on
+            w = dt / float(d.dt_s[k])
+            for key, val in (
+                ("engine_w", g_pick),
+                ("fuel_w", fuel),
+                ("internal_w", p_s_pick),
+                ("terminal_w", pt + pc),
+                ("grid_w", pc),
+                ("plug_w", pc / prob.charger.efficiency if prob.charger is not None else 0.0),
+                ("motor_mech_w", p_mm),
+                ("motor_elec_w", p_me),
+                ("wheel_w", max(wheel, demand[k]) if mv else 0.0),
+                ("cell_current_a", i_cell),
+                ("engine_on", float(on)),
+                ("equivalence", s_eq),
+            ):
+                out[key][k] += w * val
+            q -= i_cell * dt
+    soc_path[n] = q / q_max
+    return Run(
+        soc=soc_path,
+        demand_w=np.where(moving, demand, 0.0),
+        starts=starts,
+        scales=scales,
+        mass_kg=mass,
+        **out,
+    )
