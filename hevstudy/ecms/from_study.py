@@ -182,7 +182,8 @@ def solution(
     """The record of a simulated run: costs per 100 km (operational = fuel + electricity at the
     plug; component = the design's, eq. 31), the DP record's trajectory columns, and in
     ``extra`` the factor, the SOC at both ends and the fuel corrected for the SOC change
-    (``fuel_l_per_100km_soc_corrected``: the stored energy gained or lost valued at s0)."""
+    (``fuel_l_per_100km_soc_corrected``: the stored energy gained or lost valued at the EGU's
+    best fuel per electrical joule ``1 + a1 + 2 sqrt(a0 a2)``, ``soc_correction_j_per_j``)."""
     prob = inp.problem
     d = prob.demand
     eco = prob.economy
@@ -204,7 +205,12 @@ def solution(
     s_b = r.scales[nm]
     e = stored_energy_j(b, s_b, r.soc)
     d_stored_j = float(e[-1] - e[0])
-    fuel_corr_l = (fuel_j - s0 * d_stored_j) / eco.fuel_energy_j_per_l
+    eng = prob.engine
+    assert eng is not None  # check_problem
+    # a stored joule gained or lost is valued at the EGU's best fuel per electrical joule, as
+    # the series DP buys back a final shortfall (not at s0: the convex co-state lies above it)
+    best = 1.0 + eng.loss_a1 + 2.0 * np.sqrt(max(eng.loss_a0_w * eng.loss_a2_per_w, 0.0))
+    fuel_corr_l = (fuel_j - best * d_stored_j) / eco.fuel_energy_j_per_l
     eta = prob.final_drive_efficiency
     p_in = np.where(r.wheel_w >= 0, r.wheel_w / eta, r.wheel_w * eta)
     on = r.engine_on
@@ -251,6 +257,7 @@ def solution(
         f"soc_range_used_{nm}": [float(np.min(r.soc)), float(np.max(r.soc))],
         "stored_energy_change_kwh": d_stored_j / J_PER_KWH,
         "fuel_l_per_100km_soc_corrected": fuel_corr_l * per100,
+        "soc_correction_j_per_j": float(best),
         "engine_starts": int(r.starts),
         "engine_on_fraction": float(dt @ on) / float(np.sum(dt)),
         **dict(extra or {}),

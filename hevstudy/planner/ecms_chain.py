@@ -170,6 +170,8 @@ def solve_ecms_chain(
     )
     rows = []
     dp = _safe(dp_solve, as_method(study, "dp"), cycle, file, "dp") if opts.compare_dp else None
+    if opts.compare_dp and convex is None:  # the convex solution beside it on the design cycle
+        convex = _safe(convex_solve, as_method(study, "convex"), cycle, file, "convex")
     cx_row = convex if opts.compare_dp else None
     rows.append(compare_row(study.cycle.name or "design cycle", sol, dp, cx_row, battery))
     for name in opts.test_cycles:

@@ -1,0 +1,151 @@
+"""ECMS beside the DP optimum and the convex solution (issue 15; docs/ecms.md's table).
+
+Runs ``method: ecms`` on configs/series_phev_ecms.yaml (the series plug-in car at its convex
+sizes, charge-sustaining from SOC 0.5) with ``compare_dp: true`` at the study's DP grid
+(401 x 101), its design cycle WLTC 3b and the test cycles below, once per equivalence-factor
+source (the convex co-state, the charge-sustaining bisection on WLTC 3b). One JSON line per
+(source, cycle) with the figures of the three methods, then the Markdown table of docs/ecms.md.
+``--tuning`` instead sweeps the SOC feedback k and the least on-time at the convex factor on
+WLTC 3b and UDDS (docs/ecms.md, "Tuning"), one JSON line per setting.
+Usage: python benchmarks/ecms_compare.py [--sources convex bisection] [--cycles udds hwfet ...]
+       python benchmarks/ecms_compare.py --tuning
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+from hevstudy.planner.execute import method_entry
+from hevstudy.powertrain.mission import mission_cycle
+from hevstudy.schemas.load import load_study
+
+ROOT = Path(__file__).resolve().parent.parent
+STUDY = ROOT / "configs" / "series_phev_ecms.yaml"
+TEST_CYCLES = ["udds", "hwfet", "nedc", "ftp75"]
+
+
+def run(source: str, cycles: list[str]) -> list[dict]:
+    """The chain's rows for one factor source, flattened to one dict per cycle."""
+    st = load_study(STUDY)
+    opts = st.solver.ecms.model_copy(
+        update={"equivalence": source, "compare_dp": True, "test_cycles": cycles}
+    )
+    st = st.model_copy(update={"solver": st.solver.model_copy(update={"ecms": opts})})
+    cyc = mission_cycle(st, STUDY.parent)
+    t0 = time.perf_counter()
+    sol = method_entry("ecms").solve(st, cyc, str(STUDY))
+    wall = time.perf_counter() - t0
+    out = []
+    for row in sol.extra["ecms_check"]["rows"]:
+        e, d, c = row["ecms"], row.get("dp", {}), row.get("convex", {})
+        out.append(
+            {
+                "source": source,
+                "cycle": row["cycle"],
+                "equivalence_factor": sol.extra["equivalence_factor"],
+                "soc_feedback": sol.extra["soc_feedback"],
+                "ecms_status": e["status"],
+                "ecms_fuel_l_per_100km": e["fuel_l_per_100km"],
+                "ecms_fuel_soc_corrected": e.get("fuel_l_per_100km_soc_corrected"),
+                "ecms_soc": [e["initial_soc"], e["final_soc"]],
+                "ecms_starts": e["engine_starts"],
+                "dp_fuel_l_per_100km": d.get("fuel_l_per_100km"),
+                "dp_grid": d.get("dp_grid"),
+                "dp_starts": d.get("engine_starts"),
+                "convex_status": c.get("status"),
+                "convex_fuel_l_per_100km": c.get("fuel_l_per_100km"),
+                "fuel_gap_to_dp": row.get("fuel_gap_to_dp"),
+                "fuel_gap_to_dp_soc_corrected": row.get("fuel_gap_to_dp_soc_corrected"),
+                "chain_wall_s": wall,
+                "load_avg_1min": os.getloadavg()[0],
+            }
+        )
+    return out
+
+
+def _f(x: float | None, fmt: str) -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def table(rows: list[dict]) -> str:
+    """docs/ecms.md's table."""
+    head = (
+        "| factor from | cycle | s0 [-] | ECMS fuel [L/100 km] | SOC start -> end [-] "
+        "| ECMS SOC-corrected [L/100 km] | DP [L/100 km] | convex [L/100 km] "
+        "| gap to DP | gap SOC-corrected | starts ECMS / DP |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
+    lines = []
+    for r in rows:
+        soc = r["ecms_soc"]
+        lines.append(
+            f"| {r['source']} | {r['cycle']} | {r['equivalence_factor']:.3f} "
+            f"| {_f(r['ecms_fuel_l_per_100km'], '.3f')} "
+            f"| {_f(soc[0], '.3f')} -> {_f(soc[1], '.4f')} "
+            f"| {_f(r['ecms_fuel_soc_corrected'], '.3f')} | {_f(r['dp_fuel_l_per_100km'], '.3f')} "
+            f"| {_f(r['convex_fuel_l_per_100km'], '.3f') if r['convex_status'] == 'optimal' else r['convex_status'] or '-'} "
+            f"| {_f(None if r['fuel_gap_to_dp'] is None else 100 * r['fuel_gap_to_dp'], '+.2f')} % "
+            f"| {_f(None if r['fuel_gap_to_dp_soc_corrected'] is None else 100 * r['fuel_gap_to_dp_soc_corrected'], '+.2f')} % "
+            f"| {r['ecms_starts']} / {r['dp_starts']} |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def tuning() -> None:
+    """The feedback gain and least on-time against the DP, at the convex co-state's factor."""
+    from hevstudy.ecms import from_study as ecms
+    from hevstudy.planner.ecms_chain import as_method
+
+    st = load_study(STUDY)
+    cyc = mission_cycle(st, STUDY.parent)
+    convex = method_entry("convex").solve(as_method(st, "convex"), cyc, str(STUDY))
+    s0 = convex.extra["costate"]["battery"]["equivalence"]
+    for name in ("wltc_class3b", "udds"):
+        sc = as_method(st, "ecms", name)
+        cc = mission_cycle(sc, STUDY.parent)
+        dp = method_entry("dp").solve(as_method(sc, "dp"), cc, str(STUDY))
+        for k in (0.0, 10.0, 50.0, 100.0, 150.0, 300.0, 500.0):
+            for on_s in (0.0, 2.0, 5.0, 10.0):
+                o = sc.solver.ecms.model_copy(update={"soc_feedback": k, "min_on_s": on_s})
+                so = sc.model_copy(update={"solver": sc.solver.model_copy(update={"ecms": o})})
+                sol = ecms.solve_ecms_study(so, cc, None, s0=s0, source="convex co-state")
+                print(
+                    json.dumps(
+                        {
+                            "cycle": name,
+                            "s0": s0,
+                            "soc_feedback": k,
+                            "min_on_s": on_s,
+                            "fuel_l_per_100km": sol.fuel_l_per_100km,
+                            "fuel_gap_to_dp": sol.fuel_l_per_100km / dp.fuel_l_per_100km - 1,
+                            "final_soc": sol.extra["final_soc_battery"],
+                            "engine_starts": sol.extra["engine_starts"],
+                        }
+                    ),
+                    flush=True,
+                )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sources", nargs="+", default=["convex", "bisection"])
+    ap.add_argument("--cycles", nargs="+", default=TEST_CYCLES)
+    ap.add_argument("--tuning", action="store_true")
+    args = ap.parse_args()
+    if args.tuning:
+        tuning()
+        return
+    rows = []
+    for source in args.sources:
+        for r in run(source, args.cycles):
+            print(json.dumps(r), flush=True)
+            rows.append(r)
+    print(table(rows))
+
+
+if __name__ == "__main__":
+    main()
