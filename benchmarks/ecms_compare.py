@@ -9,6 +9,7 @@ source (the convex co-state, the charge-sustaining bisection on WLTC 3b). One JS
 WLTC 3b and UDDS (docs/ecms.md, "Tuning"), one JSON line per setting.
 Usage: python benchmarks/ecms_compare.py [--sources convex bisection] [--cycles udds hwfet ...]
        python benchmarks/ecms_compare.py --tuning
+       python benchmarks/ecms_compare.py --figure docs/ecms_soc.png   (docs/ecms.md's figure)
 """
 
 from __future__ import annotations
@@ -130,12 +131,57 @@ def tuning() -> None:
                 )
 
 
+def figure(path: Path) -> None:
+    """SOC and EGU power over time, ECMS (convex factor) beside the DP, on WLTC 3b and UDDS."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hevstudy.ecms import from_study as ecms
+    from hevstudy.planner.ecms_chain import as_method
+
+    st = load_study(STUDY)
+    cyc = mission_cycle(st, STUDY.parent)
+    convex = method_entry("convex").solve(as_method(st, "convex"), cyc, str(STUDY))
+    s0 = convex.extra["costate"]["battery"]["equivalence"]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 5.5), sharex="col")
+    for col, name in enumerate(("wltc_class3b", "udds")):
+        sc = as_method(st, "ecms", name)
+        cc = mission_cycle(sc, STUDY.parent)
+        e = ecms.solve_ecms_study(sc, cc, None, s0=s0, source="convex co-state")
+        d = method_entry("dp").solve(as_method(sc, "dp"), cc, str(STUDY))
+        for sol, label, style in ((d, "DP optimum", "-"), (e, f"ECMS (s0 = {s0:.2f})", "--")):
+            t = sol.trajectories["time_s"]
+            axes[0, col].plot(
+                t,
+                sol.trajectories["soc_battery"],
+                style,
+                lw=1,
+                label=f"{label}: {sol.fuel_l_per_100km:.2f} L/100 km",
+            )
+            axes[1, col].plot(t, sol.trajectories["P_engine_elec_kw"], style, lw=0.8, label=label)
+        axes[0, col].set_title(f"{name} (factor tuned on wltc_class3b)")
+        axes[0, col].set_ylabel("SOC [-]")
+        axes[1, col].set_ylabel("EGU electrical power [kW]")
+        axes[1, col].set_xlabel("time [s]")
+        axes[0, col].legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=80)
+    print(json.dumps({"figure": str(path), "s0": s0}))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sources", nargs="+", default=["convex", "bisection"])
     ap.add_argument("--cycles", nargs="+", default=TEST_CYCLES)
     ap.add_argument("--tuning", action="store_true")
+    ap.add_argument("--figure", type=Path, default=None)
     args = ap.parse_args()
+    if args.figure is not None:
+        figure(args.figure)
+        return
     if args.tuning:
         tuning()
         return
