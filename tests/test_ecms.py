@@ -198,3 +198,22 @@ def test_an_unknown_test_cycle_is_bad_input():
     with pytest.raises(ConfigError) as exc:
         build_solver_input(st, _cycle(st), "ecms", file=None)
     assert exc.value.path == "solver.ecms.test_cycles[1]"
+
+
+def test_a_parallel_study_is_bad_input_naming_the_topology():
+    st = load_study(ROOT / "configs" / "phev_parallel.yaml").model_copy(update={"method": "ecms"})
+    with pytest.raises(ConfigError) as exc:
+        build_solver_input(st, _cycle(st), "ecms", file=None)
+    assert exc.value.path == "topology"
+
+
+def test_no_fuel_price_gives_no_equivalence_factor():
+    # the co-state in EUR/J is still read, but with free fuel there is no fuel to convert it to
+    st = _study()
+    st = st.model_copy(update={"prices": st.prices.model_copy(update={"fuel_eur_per_l": 0.0})})
+    st = as_method(st, "convex", "jn1015").model_copy(
+        update={"solver": st.solver.model_copy(update={"engine_on_thresholds_kw": [5.0]})}
+    )
+    sol = method_entry("convex").solve(st, _cycle(st), None)
+    assert sol.ok
+    assert sol.extra["costate"]["battery"]["equivalence"] is None

@@ -56,7 +56,7 @@ def buffer_costates(m: Model) -> dict[str, dict[str, Any]]:
     [J fuel per J stored] (``eur_per_j`` over the fuel price per joule): its time-weighted
     median over the driving intervals (``equivalence``: what ECMS uses), first value, minimum,
     maximum, and the share of driving time within 1 % of the median (1 where the energy window
-    never binds)."""
+    never binds). ``equivalence`` is None when the fuel is free."""
     p = m.problem
     eco = p.economy
     fuel_eur_per_j = eco.fuel_price_eur_per_l / eco.fuel_energy_j_per_l
@@ -65,7 +65,7 @@ def buffer_costates(m: Model) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
     for b in p.buffers:
         lam = costate_eur_per_j(m, b.name)
-        if lam is None:
+        if lam is None or lam.size == 0:
             continue
         lam_d, w = (lam[keep], dt[keep]) if np.any(keep) else (lam, dt)
         order = np.argsort(lam_d)
@@ -79,6 +79,7 @@ def buffer_costates(m: Model) -> dict[str, dict[str, Any]]:
             "max_eur_per_j": float(np.max(lam)),
             "flat_share": flat,
             "fuel_eur_per_j": fuel_eur_per_j,
-            "equivalence": med / fuel_eur_per_j,
+            # no fuel price (a study of electricity alone): no fuel to compare with
+            "equivalence": med / fuel_eur_per_j if fuel_eur_per_j > 0 else None,
         }
     return out

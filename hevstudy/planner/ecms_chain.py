@@ -148,7 +148,7 @@ def solve_ecms_chain(
     if eq == "convex":
         convex = convex_solve(as_method(study, "convex"), cycle, file)
         costate = (convex.extra.get("costate") or {}).get(battery) if convex.ok else None
-        if costate is None:
+        if costate is None or costate.get("equivalence") is None:
             return Solution(
                 method="ecms",
                 status=convex.status if not convex.ok else "failed",
