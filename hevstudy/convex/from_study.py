@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from hevstudy.convex.sensitivity import study_sensitivities
 from hevstudy.convex.solve import is_qp_subcase, solve_convex
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
@@ -56,6 +57,7 @@ def solve_convex_study(study: Study, cycle: Cycle, file: str | None = None) -> S
     )
     # on the study's names, the charger on both sides, the cycle's own steps (if merged)
     sol = study_record(sol, prob, names, cycle, merge_exact=merge_is_exact(study))
+    sol = with_study_sensitivities(sol, study, prob, names)
     if sol.status in ("optimal", "optimal_inaccurate") and sol.trajectories:
         aux_kwh = (
             float(
@@ -73,6 +75,19 @@ def solve_convex_study(study: Study, cycle: Cycle, file: str | None = None) -> S
             extra.update(electric_range(prob, sol, names))
         sol = replace(sol, extra=extra)
     return sol
+
+
+def with_study_sensitivities(
+    sol: Solution, study: Study, prob: P.Problem, names: dict[str, str]
+) -> Solution:
+    """``sol`` with the solver's ``problem_sensitivities`` as ``sensitivities_eur_per_100km``,
+    keyed by the study's field paths (``convex.sensitivity.study_sensitivities``)."""
+    extra = dict(sol.extra)
+    ps = extra.pop("problem_sensitivities", None)
+    if ps is None:
+        return sol
+    extra["sensitivities_eur_per_100km"] = study_sensitivities(study, prob, names, ps)
+    return replace(sol, extra=extra)
 
 
 def electric_range(prob: P.Problem, sol: Solution, names: dict[str, str]) -> dict[str, Any]:

@@ -22,6 +22,7 @@ from hevstudy.convex.post import (
     motor_loss_exact_kw,
     postprocess,
 )
+from hevstudy.convex.sensitivity import problem_sensitivities
 from hevstudy.errors import ConfigError, HevstudyError, InfeasibleDesign, SolverFailure
 from hevstudy.powertrain.problem import Problem, SizedComponent
 from hevstudy.powertrain.schedule import engine_on_by_threshold
@@ -880,6 +881,8 @@ def _solution(
         "forward_simulation": fw,
         "accept_inaccurate": bool(accept_inaccurate),
         "objective": float(m.cvx.value),
+        # shadow prices at this schedule (convex.sensitivity; the adapter names them by field)
+        "problem_sensitivities": problem_sensitivities(m.cvx.objective.expr, [m]),
     }
     for nm, b in res.buffers.items():
         extra[f"final_soc_{nm}"] = b.final_soc

@@ -421,7 +421,7 @@ def series_racing_params(study: Study, cycle: Cycle):
         soc_final=(lo, hi),
         penalty_g=float(opts.get("penalty_g", 1e6)),
         start_penalty_g=egu.start_penalty_g,
-        laps=int(opts.get("laps", study.cycle.repeat)),
+        laps=int(opts.get("laps", study.cycle_spec.repeat)),
         target_laps=opts.get("target_laps"),
         endurance_soc_floor=float(opts.get("endurance_soc_floor", bat.soc_min)),
         endurance_soc_start=float(opts.get("endurance_soc_start", bat.soc_max)),

@@ -91,10 +91,14 @@ def job_id(data: dict[str, Any], method: str, inputs_digest: str = "") -> str:
 
 
 def inputs_digest(study: Study, base_dir: Path | None) -> str:
-    """Hash of the files a study reads (its cycle CSV), empty when it reads none."""
-    if study.cycle.file is None:
-        return ""
-    p = Path(study.cycle.file)
+    """Hash of the files a study reads (its cycle CSVs), empty when it reads none."""
+    specs = [study.cycle] if study.cycle is not None else list(study.cycles or [])
+    digests = [_file_digest(s.file, base_dir) for s in specs if s.file is not None]
+    return "+".join(digests) if len(digests) != 1 else digests[0]
+
+
+def _file_digest(file: str, base_dir: Path | None) -> str:
+    p = Path(file)
     if not p.is_absolute() and base_dir is not None:
         p = base_dir / p
     try:

@@ -31,7 +31,8 @@ def _cycle_key(study: Study) -> str:
     return json.dumps(
         {
             "name": study.name,
-            "cycle": study.cycle.model_dump(mode="json"),
+            "cycle": study.cycle.model_dump(mode="json") if study.cycle else None,
+            "cycles": [c.model_dump(mode="json") for c in study.cycles or []],
             "charging": study.charging.model_dump(mode="json"),
             "performance": study.performance.model_dump(mode="json"),
             "merge": standstill_merge_dt(study),

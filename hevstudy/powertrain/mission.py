@@ -16,7 +16,7 @@ from hevstudy.schemas.study import Study
 
 def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycle:
     """The cycle named by ``study.cycle`` with repeat, resampling and parking applied (no charging)."""
-    spec = study.cycle
+    spec = study.cycle_spec
     lim = study.limits
     if spec.bus_line is not None:
         b = spec.bus_line
@@ -107,7 +107,7 @@ def standstill_merge_dt(study: Study) -> float | None:
     ``cycle.standstill_max_dt_s``: a positive value merges (the user's choice, exact or not),
     0 never merges, omitted merges only where it is exact (``merge_is_exact``).
     """
-    given = study.cycle.standstill_max_dt_s
+    given = study.cycle_spec.standstill_max_dt_s
     if given is not None:
         return float(given) if given > 0 else None
     return AUTO_MERGE_MAX_DT_S if merge_is_exact(study) else None
@@ -288,11 +288,11 @@ def mission_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> C
         first_charging = cycle.charging.copy()
         first_charging[0] = True  # the joint sample belongs to the charging period
         cycle = cyc.concatenate([park, replace(cycle, charging=first_charging)])
-        cycle = replace(cycle, name=study.cycle.name or cycle.name)
+        cycle = replace(cycle, name=study.cycle_spec.name or cycle.name)
         parked = [(0.0, float(ch.duration_s))] + [
             (a + ch.duration_s, b + ch.duration_s) for a, b in parked
         ]
-    elif study.cycle.bus_line is None:  # mode "stops": it marks the bus-line builder's stops
+    elif study.cycle_spec.bus_line is None:  # mode "stops": it marks the bus-line builder's stops
         raise ConfigError(
             "charging at stops needs a bus_line cycle (stops are the builder's stops)",
             file=file,

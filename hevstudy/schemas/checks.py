@@ -15,7 +15,7 @@ from hevstudy.schemas.solver_options import (
     uses_convex,
     uses_dp,
 )
-from hevstudy.schemas.study import Study
+from hevstudy.schemas.study import CycleSpec, Study
 
 #: component types each topology needs (at least one of each group)
 REQUIRED: dict[str, list[tuple[str, ...]]] = {
@@ -27,6 +27,7 @@ REQUIRED: dict[str, list[tuple[str, ...]]] = {
 def check_study(study: Study, *, file: str | None = None, base_dir: Path | None = None) -> None:
     """All cross-field checks; the first failure raises ConfigError."""
     check_topology(study, file)
+    check_cycle_count(study, file)
     check_charging(study, file)
     check_cycle(study, file, base_dir)
     check_solver(study, file)
@@ -78,9 +79,9 @@ def check_charging(study: Study, file: str | None) -> None:
             file=file,
             path="charging.charger",
         )
-    if ch.mode == "stops":
-        bus = study.cycle.bus_line
-        if bus is not None:
+    for _at, spec in cycle_specs(study):
+        bus = spec.bus_line
+        if ch.mode == "stops" and bus is not None:
             n = len(bus.stop_positions_m)
             bad = [s for s in ch.stops if s >= n]
             if bad:
@@ -100,21 +101,43 @@ def check_charging(study: Study, file: str | None) -> None:
                 )
 
 
+def check_cycle_count(study: Study, file: str | None) -> None:
+    """Exactly one of ``cycle`` and ``cycles``."""
+    if (study.cycle is None) == (study.cycles is None):
+        raise ConfigError(
+            "give exactly one of cycle (one cycle) and cycles (several, weighted)"
+            + (" (got both)" if study.cycle is not None else ""),
+            file=file,
+            path="cycles" if study.cycles is not None else "cycle",
+        )
+
+
+def cycle_specs(study: Study) -> list[tuple[str, CycleSpec]]:
+    """(field path, spec) of each cycle the study names: ``cycle``, or ``cycles[i]``."""
+    if study.cycles is not None:
+        return [(f"cycles[{i}]", c) for i, c in enumerate(study.cycles)]
+    return [] if study.cycle is None else [("cycle", study.cycle)]
+
+
 def check_cycle(study: Study, file: str | None, base_dir: Path | None) -> None:
-    spec = study.cycle
+    for at, spec in cycle_specs(study):
+        _check_cycle_file(spec, at, file, base_dir)
+
+
+def _check_cycle_file(spec: CycleSpec, at: str, file: str | None, base_dir: Path | None) -> None:
     if spec.file is not None and base_dir is not None:
         p = Path(spec.file)
         if not p.is_absolute():
             p = base_dir / p
         if not p.exists():
             raise ConfigError(
-                f"cycle file {spec.file!r} not found (looked at {p})", file=file, path="cycle.file"
+                f"cycle file {spec.file!r} not found (looked at {p})", file=file, path=f"{at}.file"
             )
         if not p.is_file():
             raise ConfigError(
                 f"cycle file {spec.file!r} is not a regular file (a folder, device or pipe)",
                 file=file,
-                path="cycle.file",
+                path=f"{at}.file",
             )
 
 

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
+from hevstudy.errors import ConfigError
 from hevstudy.schemas.base import Model, NonNegFloat, PositiveFloat
 from hevstudy.schemas.components import Component
 from hevstudy.schemas.economy import Charging, Performance, Prices
@@ -104,6 +106,50 @@ class CycleSpec(Model):
         return self
 
 
+#: most cycles one study may weigh together (``cycles:``)
+MAX_CYCLES = 50
+#: the weights of ``cycles:`` must sum to 1 within this [-]
+WEIGHT_SUM_TOLERANCE = 1e-9
+
+
+class WeightedCycle(CycleSpec):
+    """One cycle of ``cycles:``: a cycle spec, its share of the yearly distance and its name."""
+
+    weight: float = Field(
+        ge=0, le=1, description="Share of the yearly distance driven on this cycle [-]."
+    )
+    label: Name | None = Field(
+        default=None,
+        description=(
+            "The cycle's name in the record and in trajectory file names; omitted = the "
+            "shipped cycle's name, the file's stem or 'bus_line' (then '-2', '-3', ... on repeats)."
+        ),
+    )
+
+    def default_label(self) -> str:
+        """The label given, else the shipped cycle's name, the file's stem or ``bus_line``."""
+        if self.label:
+            return self.label
+        if self.name:
+            return self.name
+        if self.file:
+            return self.file.replace("\\", "/").rsplit("/", 1)[-1].rsplit(".", 1)[0] or "file"
+        return "bus_line"
+
+
+def cycle_labels(cycles: list[WeightedCycle]) -> list[str]:
+    """Unique names of ``cycles`` in order (``default_label``, repeats numbered ``-2``, ``-3``)."""
+    out: list[str] = []
+    for c in cycles:
+        base = c.default_label()
+        name, k = base, 1
+        while name in out:
+            k += 1
+            name = f"{base}-{k}"
+        out.append(name)
+    return out
+
+
 class Solver(Model):
     """Solver options; each field applies to the method named in its description."""
 
@@ -196,7 +242,19 @@ class Study(Model):
     prices: Prices = Prices()
     charging: Charging = Charging()
     performance: Performance = Performance()
-    cycle: CycleSpec
+    cycle: CycleSpec | None = Field(
+        default=None, description="The drive cycle (or give cycles: several, weighted)."
+    )
+    cycles: Annotated[list[WeightedCycle], Field(min_length=1, max_length=MAX_CYCLES)] | None = (
+        Field(
+            default=None,
+            description=(
+                "Several cycles instead of cycle: one design over all of them, each cycle's "
+                "operating cost weighted by its share of the yearly distance (weights sum to 1; "
+                "docs/study-format.md)."
+            ),
+        )
+    )
     solver: Solver = Solver()
     sweep: Sweep | Annotated[list[Sweep], Field(min_length=1)] = Field(
         default=Sweep(),
@@ -215,6 +273,37 @@ class Study(Model):
         if any(ord(ch) < 32 for ch in v):
             raise ValueError("a name must not contain control characters")
         return v
+
+    @field_validator("cycles")
+    @classmethod
+    def _weights(cls, v: list[WeightedCycle] | None) -> list[WeightedCycle] | None:
+        if v is None:
+            return v
+        total = math.fsum(c.weight for c in v)
+        if abs(total - 1.0) > WEIGHT_SUM_TOLERANCE:
+            raise ValueError(
+                f"the weights of cycles must sum to 1 (shares of the yearly distance), got "
+                f"{total:.12g}"
+            )
+        for c in v:
+            if c.label is not None and (
+                "/" in c.label or "\\" in c.label or c.label.strip() in (".", "..")
+            ):
+                raise ValueError(
+                    f"cycle label {c.label!r} must not be '.', '..' or contain '/' or '\\' "
+                    "(it names trajectory files)"
+                )
+        return v
+
+    @property
+    def cycle_spec(self) -> CycleSpec:
+        """The study's one cycle; ConfigError for a study with ``cycles:`` (solve each cycle by
+        ``powertrain.multicycle.cycle_cases``)."""
+        if self.cycle is None:
+            raise ConfigError(
+                "this step takes one cycle; the study gives several (cycles:)", path="cycles"
+            )
+        return self.cycle
 
     def of_type(self, *types: str) -> dict[str, Any]:
         """Components whose ``type`` is one of ``types``, by name."""
