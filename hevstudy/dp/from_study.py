@@ -590,3 +590,21 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
         f"unknown DP formulation {form!r}; expected one of {', '.join(DP_FORMULATIONS)}",
         path="solver.formulation",
     )
+
+
+def prepare_cycles(study: Study, cases: list, file: str | None = None) -> object:
+    """``prepare`` on each cycle of a study with ``cycles:`` (``powertrain.multicycle``)."""
+    from hevstudy.powertrain.multicycle import call_on_case
+
+    return [call_on_case(case, prepare, case.study, cycle, file) for case, cycle in cases]
+
+
+def solve_dp_cycles_study(study: Study, cases: list, file: str | None = None) -> Solution:
+    """A study with ``cycles:``: the DP on each cycle (one fixed design), the results weighted
+    by the cycles' shares of the yearly distance (``powertrain.multicycle.weighted_solution``)."""
+    from hevstudy.powertrain.multicycle import call_on_case, weighted_solution
+
+    sols = [call_on_case(case, solve_dp_study, case.study, cycle, file) for case, cycle in cases]
+    return weighted_solution(
+        [c.name for c, _ in cases], [c.weight for c, _ in cases], sols, method="dp"
+    )

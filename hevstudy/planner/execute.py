@@ -13,6 +13,7 @@ from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
 from hevstudy.planner.crosscheck import fixed_sizes_at_lower_bound, solve_convex_then_dp
 from hevstudy.planner.jobs import Job
 from hevstudy.powertrain.mission import mission_cycle
+from hevstudy.powertrain.multicycle import mission_cases
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.study import Study
 
@@ -24,18 +25,33 @@ class MethodEntry:
 
     prepare: Callable[[Study, Cycle, str | None], object]
     solve: Callable[[Study, Cycle, str | None], Solution]
+    # a study with ``cycles:``: each cycle with its mission cycle (powertrain.multicycle);
+    # None: the method refuses several cycles (``cycles_refused`` says why)
+    prepare_cycles: Callable[[Study, list, str | None], object] | None = None
+    solve_cycles: Callable[[Study, list, str | None], Solution] | None = None
+    cycles_refused: str = ""
 
 
 def _convex() -> MethodEntry:
-    from hevstudy.convex import from_study
+    from hevstudy.convex import from_study, multicycle
 
-    return MethodEntry(from_study.prepare, from_study.solve_convex_study)
+    return MethodEntry(
+        from_study.prepare,
+        from_study.solve_convex_study,
+        multicycle.prepare_cycles,
+        multicycle.solve_convex_cycles_study,
+    )
 
 
 def _dp() -> MethodEntry:
     from hevstudy.dp import from_study
 
-    return MethodEntry(from_study.prepare, from_study.solve_dp_study)
+    return MethodEntry(
+        from_study.prepare,
+        from_study.solve_dp_study,
+        from_study.prepare_cycles,
+        from_study.solve_dp_cycles_study,
+    )
 
 
 def _convex_dp() -> MethodEntry:
@@ -53,7 +69,14 @@ def _convex_dp() -> MethodEntry:
     def solve(study: Study, cycle: Cycle, file: str | None) -> Solution:
         return solve_convex_then_dp(study, cycle, file, convex.solve, dp.solve)
 
-    return MethodEntry(prepare, solve)
+    return MethodEntry(
+        prepare,
+        solve,
+        cycles_refused=(
+            "method convex+dp checks a convex design on one cycle; with cycles: run method "
+            "convex, then method dp with the sizes fixed at its design (the DP weighs the cycles)"
+        ),
+    )
 
 
 #: method name -> its entry, imported when first used (``import hevstudy`` stays light). The
@@ -78,8 +101,25 @@ def method_entry(method: str, *, file: str | None = None) -> MethodEntry:
 
 def solve_job(job: Job, *, file: str | None = None) -> Solution:
     """Solve one job; raises HevstudyError subclasses for bad designs and bad input."""
+    entry = method_entry(job.method, file=file)
+    if job.study.cycles is not None:
+        cases = mission_cases(job.study, job.base_dir, file=file)
+        return cycles_entry(entry, job.method, file)[1](job.study, cases, file)
     cycle = mission_cycle(job.study, job.base_dir, file=file)
-    return method_entry(job.method, file=file).solve(job.study, cycle, file)
+    return entry.solve(job.study, cycle, file)
+
+
+def cycles_entry(entry: MethodEntry, method: str, file: str | None) -> tuple[Callable, Callable]:
+    """(prepare, solve) of ``method`` for a study with ``cycles:``; ConfigError when the method
+    refuses several cycles."""
+    if entry.prepare_cycles is None or entry.solve_cycles is None:
+        raise ConfigError(
+            entry.cycles_refused or f"method {method} takes one cycle, not cycles:",
+            file=file,
+            path="method",
+            hint="use method convex or dp with cycles:",
+        )
+    return entry.prepare_cycles, entry.solve_cycles
 
 
 BAD_INPUT = "bad_input"

@@ -15,6 +15,7 @@ import numpy as np
 from hevstudy.cycles.io import MAX_CYCLE_FILE_BYTES
 from hevstudy.errors import ConfigError
 from hevstudy.files import read_regular_file
+from hevstudy.planner.cycle_weights import complete_weights
 from hevstudy.schemas.limits import too_much
 from hevstudy.schemas.load import build_study, set_path
 from hevstudy.schemas.study import Study
@@ -184,6 +185,8 @@ def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Jo
         for path, value in zip(paths, combo):
             resolved = set_path(resolved, path, value)
             params[path] = value
+        # weights of cycles: the ones this job sets stay, the others fill up to 1
+        resolved = complete_weights(resolved, list(params))
         resolved = set_path(resolved, "method", method)
         if len(methods) > 1:
             params["method"] = method

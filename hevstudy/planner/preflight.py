@@ -49,11 +49,14 @@ def preflight(jobs: list[Job], *, file: str | None) -> list[Cycle]:
     out: list[Cycle] = []
     for job in jobs:
         try:
-            key = _cycle_key(job.study)
-            if key not in cycles:
-                cycles[key] = mission_cycle(job.study, job.base_dir, file=file)
-            cycle = cycles[key]
-            build_solver_input(job.study, cycle, job.method, file=file)
+            if job.study.cycles is not None:  # several cycles: each, then the method's check
+                cycle = _preflight_cycles(job, file)
+            else:
+                key = _cycle_key(job.study)
+                if key not in cycles:
+                    cycles[key] = mission_cycle(job.study, job.base_dir, file=file)
+                cycle = cycles[key]
+                build_solver_input(job.study, cycle, job.method, file=file)
         except ConfigError as exc:
             which = f" [job {job.name}, method {job.method}]" if len(jobs) > 1 else ""
             raise ConfigError(
@@ -61,3 +64,15 @@ def preflight(jobs: list[Job], *, file: str | None) -> list[Cycle]:
             ) from None
         out.append(cycle)
     return out
+
+
+def _preflight_cycles(job: Job, file: str | None) -> Cycle:
+    """A study with ``cycles:``: each cycle's mission cycle and the method's ``prepare`` on each
+    (``planner.execute.cycles_entry``); the first cycle (what ``validate`` shows)."""
+    from hevstudy.planner.execute import cycles_entry, method_entry
+    from hevstudy.powertrain.multicycle import mission_cases
+
+    prepare, _ = cycles_entry(method_entry(job.method, file=file), job.method, file)
+    cases = mission_cases(job.study, job.base_dir, file=file)
+    prepare(job.study, cases, file)
+    return cases[0][1]

@@ -18,7 +18,12 @@ from typing import Any
 
 from hevstudy.errors import OutputBusy
 from hevstudy.results.solution import Solution, is_success, jsonable, record_ok
-from hevstudy.results.writer import write_json_atomic, write_trajectories
+from hevstudy.results.writer import (
+    cycle_file_part,
+    split_cycle_trajectories,
+    write_json_atomic,
+    write_trajectories,
+)
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
@@ -128,7 +133,10 @@ class ResultStore:
         rec = solution.record(job_id=job_id, name=name, params=params)
         if scenario is not None:
             rec["scenario"] = scenario
-        if solution.trajectories:
+        per_cycle = split_cycle_trajectories(solution.trajectories)
+        if per_cycle is not None:  # several cycles: one file each, named with the cycle
+            self._put_cycle_trajectories(rec, job_id, per_cycle)
+        elif solution.trajectories:
             write_trajectories(self.out / "trajectories" / f"{job_id}.csv", solution.trajectories)
             rec["trajectory_file"] = f"trajectories/{job_id}.csv"
         error = None if solution.ok else solution.message
@@ -151,6 +159,21 @@ class ResultStore:
         )
         self._db.commit()
         return rec
+
+    def _put_cycle_trajectories(
+        self, rec: dict[str, Any], job_id: str, per_cycle: dict[str, dict[str, Any]]
+    ) -> None:
+        """``trajectories/<id>.<cycle>.csv`` per cycle; ``trajectory_files`` (cycle -> file) in
+        the record and ``trajectory_file`` in each ``cycles`` entry."""
+        files = {}
+        for cycle, traj in per_cycle.items():
+            rel = f"trajectories/{job_id}.{cycle_file_part(cycle)}.csv"
+            write_trajectories(self.out / rel, traj)
+            files[cycle] = rel
+        rec["trajectory_files"] = files
+        for entry in rec.get("cycles") or []:
+            if isinstance(entry, dict) and entry.get("name") in files:
+                entry["trajectory_file"] = files[entry["name"]]
 
     def records(self, ids: Iterable[str] | None = None) -> list[dict[str, Any]]:
         """Stored records, in the order of ``ids`` when given (missing ids skipped), else by time."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,28 @@ def write_trajectories(path: Path, trajectories: dict[str, np.ndarray]) -> None:
         csv.writer(fh).writerow(cols)
         fh.write("".join(",".join(row) + "\r\n" for row in zip(*columns)))
     os.replace(tmp, path)
+
+
+#: a multi-cycle Solution's trajectory columns are ``<cycle>/<column>`` (powertrain.multicycle)
+CYCLE_COLUMN_SEP = "/"
+
+
+def split_cycle_trajectories(
+    trajectories: dict[str, np.ndarray],
+) -> dict[str, dict[str, np.ndarray]] | None:
+    """``<cycle>/<column>`` columns grouped by cycle, in order; None for one cycle's columns."""
+    if not trajectories or not all(CYCLE_COLUMN_SEP in k for k in trajectories):
+        return None
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for key, arr in trajectories.items():
+        cycle, col = key.split(CYCLE_COLUMN_SEP, 1)
+        out.setdefault(cycle, {})[col] = arr
+    return out
+
+
+def cycle_file_part(name: str) -> str:
+    """A cycle's name as it appears in a file name (letters, digits, ``._-``; others ``_``)."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", name) or "cycle"
 
 
 def _column(a: np.ndarray, n: int) -> list[str]:
