@@ -250,6 +250,12 @@ def test_two_cycles_one_design_weighted_record(tmp_path):
         assert "soc_battery" in header and "time_s" in header
     assert rec["threshold_kw"] == 3.0 and rec["threshold_shared_by_cycles"]
     assert "components.battery.cost_eur_per_kwh" in rec["sensitivities_eur_per_100km"]
+    from hevstudy.report.tables import cycles_table
+
+    table = cycles_table([rec])
+    assert table is not None
+    assert [(row[1], row[2]) for row in table.rows] == [("JN1015", 0.3), ("HWFET", 0.7)]
+    assert guarded(app, ["validate", str(study)]) == 0
 
 
 # --- DP -------------------------------------------------------------------------------------

@@ -94,3 +94,17 @@ def test_sensitivity_agrees_with_central_finite_difference(base, key, value, ste
     fd = (at(value + step) - at(value - step)) / (2 * step)
     dual = base.extra["sensitivities_eur_per_100km"][key]
     assert dual == pytest.approx(fd, rel=0.03), (dual, fd)
+
+
+def test_report_shows_a_sensitivity_table(base):
+    from hevstudy.report.tables import render, report_tables
+
+    rec = base.record(job_id="x", name="jn1015", params={})
+    (table,) = [t for t in report_tables([rec]) if t.key == "sensitivities"]
+    rows = {row[0]: row for row in table.rows}
+    assert rows["prices.fuel_eur_per_l"][1] == "EUR/L"
+    assert rows["prices.fuel_eur_per_l"][2] == pytest.approx(base.fuel_l_per_100km, rel=1e-9)
+    assert rows["components.motor.scale.min"][1] == "scale [-]"
+    # a field at 0 (no grid energy: the electricity price) is left out
+    assert "prices.electricity_eur_per_kwh" not in rows
+    assert "components.battery.cost_eur_per_kwh" in render([table], "md")

@@ -15,7 +15,7 @@ import numpy as np
 from hevstudy.cycles.io import MAX_CYCLE_FILE_BYTES
 from hevstudy.errors import ConfigError
 from hevstudy.files import read_regular_file
-from hevstudy.planner.cycle_weights import complete_weights
+from hevstudy.planner.cycle_weights import complete_weights, weight_index
 from hevstudy.schemas.limits import too_much
 from hevstudy.schemas.load import build_study, set_path
 from hevstudy.schemas.study import Study
@@ -195,7 +195,10 @@ def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Jo
         except ConfigError as exc:
             raise ConfigError(f"in {at}: {exc.detail}", file=file, path=exc.path) from None
         parts = [scen] if scen else []
-        parts += [f"{p.split('.')[-1]}={_label(v)}" for p, v in zip(paths, combo)]
+        parts += [
+            f"{p if weight_index(p) is not None else p.split('.')[-1]}={_label(v)}"
+            for p, v in zip(paths, combo)
+        ]
         if len(methods) > 1:
             parts.append(method)
         name = "/".join(parts) or base.name

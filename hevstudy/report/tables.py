@@ -426,6 +426,11 @@ def pareto(records: list[dict[str, Any]]) -> TableData:
     )
 
 
+def _cost_weight(path: str) -> bool:
+    """A swept component-cost weight (a Pareto study), not a cycle's weight (``cycles[i].weight``)."""
+    return "weight" in path and not path.startswith("cycles")
+
+
 def report_tables(records: list[dict[str, Any]]) -> list[TableData]:
     """Every table that fits the records: summary, per-scenario, cost-versus-parameter, Pareto."""
     tables = [summary(records)]
@@ -437,14 +442,97 @@ def report_tables(records: list[dict[str, Any]]) -> list[TableData]:
         tables.append(scenario_summary(records))
         swept = swept_params(ok)
         for path in swept:
-            if "weight" not in path:
+            if not _cost_weight(path):
                 tables.append(cost_versus(records, path))
                 rk = range_key([r for r in ok if path in (r.get("params") or {})])
                 if rk is not None and path.endswith("battery.scale"):
                     tables.append(cost_versus(records, rk, group_by_exclude=path))
-        if any("weight" in p for p in swept):
+        if any(_cost_weight(p) for p in swept):
             tables.append(pareto(records))
+    tables += [t for t in (cycles_table(records), sensitivity_table(records)) if t is not None]
     return tables
+
+
+#: the unit of a study field, by the end of its path (the sensitivity table's "per" column)
+_FIELD_UNITS = (
+    ("cost_eur_per_kwh", "EUR/kWh"),
+    ("cost_eur_per_kw", "EUR/kW"),
+    ("cost_eur_per_cell", "EUR/cell"),
+    ("cost_fixed_eur", "EUR"),
+    ("fuel_eur_per_l", "EUR/L"),
+    ("electricity_eur_per_kwh", "EUR/kWh"),
+    ("interest_rate", "1 (= 100 %)"),
+    ("yearly_distance_km", "km/year"),
+    ("lifetime_years", "year"),
+    ("scale.min", "scale [-]"),
+    ("scale.max", "scale [-]"),
+)
+
+
+def sensitivity_table(records: list[dict[str, Any]]) -> TableData | None:
+    """Shadow prices (``sensitivities_eur_per_100km``): one row per study field, one column per
+    job; fields that are 0 in every job (a bound that does not bind, a price of nothing used)
+    are left out. None when no usable record has them."""
+    ok = [r for r in records if record_ok(r) and r.get("sensitivities_eur_per_100km")]
+    if not ok:
+        return None
+    keys: list[str] = []
+    for r in ok:
+        keys += [k for k in r["sensitivities_eur_per_100km"] if k not in keys]
+    rows = []
+    for k in keys:
+        vals = [r["sensitivities_eur_per_100km"].get(k) for r in ok]
+        if all(not v for v in vals):
+            continue
+        unit = next((u for end, u in _FIELD_UNITS if k.endswith(end)), "unit")
+        rows.append([k, unit, *vals])
+    return TableData(
+        "sensitivities",
+        "Shadow prices: change of the total cost per unit of each field [EUR/100km per unit]",
+        ["field", "per", *[r["name"] for r in ok]],
+        rows,
+        notes=[
+            "derivatives at each job's engine schedule and binding limits (docs/convex.md, "
+            "'Shadow prices'); fields at 0 in every job are left out"
+        ],
+    )
+
+
+def cycles_table(records: list[dict[str, Any]]) -> TableData | None:
+    """Each cycle of the jobs with ``cycles:``: its weight and its own figures per 100 km."""
+    rows = []
+    for r in records:
+        if not record_ok(r):
+            continue
+        for c in r.get("cycles") or []:
+            soc = [v for k, v in c.items() if k.startswith("soc_range_used_")]
+            rows.append(
+                [
+                    r["name"],
+                    c.get("name"),
+                    c.get("weight"),
+                    c.get("fuel_l_per_100km"),
+                    c.get("electricity_kwh_per_100km"),
+                    c.get("operational_cost_eur_per_100km"),
+                    "; ".join(f"{lo:.3f}-{hi:.3f}" for lo, hi in soc) if soc else None,
+                ]
+            )
+    if not rows:
+        return None
+    return TableData(
+        "cycles",
+        "Per cycle of a design over several cycles (weights: shares of the yearly distance)",
+        [
+            "job",
+            "cycle",
+            "weight [-]",
+            "fuel [L/100km]",
+            "electricity [kWh/100km]",
+            "operational cost [EUR/100km]",
+            "SOC used [-]",
+        ],
+        rows,
+    )
 
 
 # ---- renderings -------------------------------------------------------------------------------
