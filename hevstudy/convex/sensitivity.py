@@ -74,22 +74,35 @@ def _d_prices(p: Problem, move: Callable[[float], Problem], x0: float) -> dict[s
     return {k: (hi[k] - lo[k]) / (2.0 * h) for k in hi}
 
 
+def _terms(expr: cp.Expression) -> list[cp.Expression]:
+    """The summands of ``expr`` (nested sums flattened; anything else is one term)."""
+    if isinstance(expr, cp.atoms.affine.add_expr.AddExpression):
+        return [t for a in expr.args for t in _terms(a)]
+    return [expr]
+
+
 def _multiplicands(objective: cp.Expression, models: Sequence[Model]) -> list[dict[str, float]]:
     """Per model, d objective / d Parameter at the solution [EUR/100 km per Parameter unit]:
-    the objective is affine in each Parameter, so one forward difference is exact."""
+    the objective is affine in each Parameter, so one forward difference is exact. Only the
+    summands that hold the Parameter are evaluated (the loss-penalty sums over the cycle hold
+    none: on 18,000 steps 0.003 s instead of 0.07 s, measured)."""
     in_constraints = {id(q) for m in models for c in m.constraints for q in c.parameters()}
-    base = float(np.asarray(objective.value))
+    terms = [(t, {id(q) for q in t.parameters()}) for t in _terms(objective)]
     out = []
     for m in models:
         d: dict[str, float] = {}
         for name, prm in m.params.items():
             if id(prm) in in_constraints:
                 continue  # not an objective price: its derivative needs the constraint duals
+            holding = [t for t, ids in terms if id(prm) in ids]
+            if not holding:
+                continue
+            base = sum(float(np.asarray(t.value)) for t in holding)
             v0 = float(np.asarray(prm.value))
             h = max(abs(v0), 1.0)
             prm.value = v0 + h
             try:
-                d[name] = (float(np.asarray(objective.value)) - base) / h
+                d[name] = (sum(float(np.asarray(t.value)) for t in holding) - base) / h
             finally:
                 prm.value = v0
         out.append(d)
