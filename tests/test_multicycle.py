@@ -285,3 +285,55 @@ def test_dp_weights_each_cycles_result():
         highway.fuel_l_per_100km,
     ]
     assert set(sol.trajectories) >= {"JN1015/soc_battery", "HWFET/soc_battery"}
+
+
+def _fixed_at(data: dict, design) -> dict:
+    """``data`` with motor, EGU and battery fixed at ``design``'s scales."""
+    out = copy.deepcopy(data)
+    for name in ("motor", "egu", "battery"):
+        out["components"][name]["scale"] = float(design.sizes[name]["scale"])
+    return out
+
+
+def test_the_joint_design_beats_each_cycles_own_design(single):
+    """Over JN1015 (0.3) and HWFET (0.7), the joint optimum costs no more than the highway's
+    own optimum driven over both (the same joint program with the sizes fixed there); the
+    city's own design cannot drive the highway at all, and the error names the cycle."""
+    from hevstudy.errors import InfeasibleDesign
+
+    data = _data()
+    hw = copy.deepcopy(data)
+    hw["cycle"] = dict(HIGHWAY)
+    highway = _solve(hw)
+    assert highway.status == "optimal", highway.message
+    two = _with_cycles(data, (_jn(data), 0.3), (HIGHWAY, 0.7))
+    joint = _solve(two)
+    assert joint.status == "optimal", joint.message
+    fixed = _solve(_fixed_at(two, highway))
+    assert fixed.status == "optimal", fixed.message
+    assert joint.costs_eur_per_100km["total"] <= fixed.costs_eur_per_100km["total"] * (1 + 1e-7)
+    # the city's motor (scale 0.5, 17.5 kW: its lower bound) is short of HWFET's 21.2 kW peak
+    with pytest.raises(InfeasibleDesign, match="cycle 'HWFET': motor"):
+        _solve(_fixed_at(two, single))
+    # the motor: the joint design needs the highway's (its peak decides; 0.6096, measured);
+    # EGU and battery lie strictly between the two cycles' own (EGU 0.29 / 0.47 -> 0.466,
+    # battery 0.60 / 0.36 -> 0.381, measured): a design of its own
+    assert joint.sizes["motor"]["scale"] == pytest.approx(highway.sizes["motor"]["scale"], rel=1e-3)
+    for name in ("egu", "battery"):
+        lo, hi = sorted(s.sizes[name]["scale"] for s in (single, highway))
+        assert lo < joint.sizes[name]["scale"] < hi, name
+
+
+@pytest.mark.slow
+def test_shared_threshold_search_of_one_cycle_is_the_single_search():
+    """The multi-cycle search (scan, then golden-section refinement) over one cycle of weight
+    1 tries the same thresholds and picks the same one as ``solve_convex``'s."""
+    data = _data("solver.engine_on_thresholds_kw=[1, 4, 8, 1000]")
+    one = _solve(data)
+    multi = _solve(_with_cycles(data, (_jn(data), 1.0)))
+    assert multi.extra["threshold_kw"] == one.extra["threshold_kw"]
+    assert [r["threshold_kw"] for r in multi.extra["threshold_curve"]] == [
+        r["threshold_kw"] for r in one.extra["threshold_curve"]
+    ]
+    assert multi.extra["threshold_search_stop"] == one.extra["threshold_search_stop"]
+    _same_design(multi, one, rel=1e-9)
