@@ -324,6 +324,20 @@ def test_the_joint_design_beats_each_cycles_own_design(single):
         assert lo < joint.sizes[name]["scale"] < hi, name
 
 
+def test_a_cycle_of_weight_zero_constrains_the_design():
+    """Weight 0 on the highway: its cost does not count, but the design must drive it (the
+    motor the highway needs, against 0.5 for the city alone), and its energy
+    management is still an optimum (the forward simulation agrees: no free relaxation slack)."""
+    data = _data()
+    sol = _solve(_with_cycles(data, (_jn(data), 1.0), (HIGHWAY, 0.0)))
+    assert sol.status == "optimal", sol.message
+    city, highway = sol.extra["cycles"]
+    assert highway["weight"] == 0.0 and highway["forward_simulation"]["ok"]
+    assert sol.fuel_l_per_100km == pytest.approx(city["fuel_l_per_100km"], rel=1e-12)
+    # HWFET needs 21.2 kW of the motor at t = 300 s (the pre-check's figure for scale 0.5)
+    assert sol.sizes["motor"]["power_kw"] >= 21.2
+
+
 @pytest.mark.slow
 def test_shared_threshold_search_of_one_cycle_is_the_single_search():
     """The multi-cycle search (scan, then golden-section refinement) over one cycle of weight

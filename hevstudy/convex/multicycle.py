@@ -55,6 +55,18 @@ from hevstudy.powertrain.schedule import engine_on_by_threshold
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.study import Study
 
+#: the least weight of a cycle's fuel and electricity in the joint program [-]: a cycle of
+#: weight 0 still constrains the design, and with its fuel free its energy management would be
+#: any feasible one; at 1e-4 it is that cycle's optimum (resolved by the solver's 1e-7 gap) and
+#: moves the design by about 1e-4 of that cycle's operating cost. Reported costs use the
+#: weights as given.
+MIN_PROGRAM_WEIGHT = 1e-4
+#: the least weight of a cycle's loss penalty [-]: with the weight's own share (1e-4 for a
+#: cycle of weight 0) that cycle's relaxation was not tight (HWFET at weight 0 beside JN1015:
+#: the forward simulation's SOC drift 0.006, power balance 0.004 of the peak; measured);
+#: 0.01 keeps it tight. One cycle listed twice at 0.5 and 0.5 keeps the penalty of one cycle.
+MIN_PENALTY_WEIGHT = 1e-2
+
 
 @dataclass
 class Joint:
@@ -85,9 +97,14 @@ def build_joint(
         constraints += m.constraints
         # the cycle's operating cost per 100 km (fuel, electricity, loss penalty): its
         # objective without the design's component cost, counted once above
-        objective = objective + float(w) * (
-            m.expr["objective"] - m.cost_terms["component_weighted"]
-        )
+        w_p = max(float(w), MIN_PROGRAM_WEIGHT)
+        objective = objective + w_p * (m.expr["objective"] - m.cost_terms["component_weighted"])
+        # the loss penalty keeps each relaxation tight: a numerical device, not a cost
+        # (convex.build), so a light cycle keeps at least MIN_PENALTY_WEIGHT of it
+        if w_p < MIN_PENALTY_WEIGHT and loss_penalty_eur_per_kwh > 0:
+            top_up = (MIN_PENALTY_WEIGHT - w_p) * loss_penalty_eur_per_kwh * m.per_100km
+            for L in m.penalty_terms:
+                objective = objective + top_up * (m.dt_h @ L)
     for m in models[1:]:
         for name, v in m0.vars.items():
             if name.endswith("-scale"):
