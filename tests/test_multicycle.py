@@ -312,6 +312,10 @@ def test_the_joint_design_beats_each_cycles_own_design(single):
     fixed = _solve(_fixed_at(two, highway))
     assert fixed.status == "optimal", fixed.message
     assert joint.costs_eur_per_100km["total"] <= fixed.costs_eur_per_100km["total"] * (1 + 1e-7)
+    # and no less than the cycles' own optima weighted (each is the best for its cycle alone):
+    # 7.172 >= 0.3 x 6.068 + 0.7 x 7.435 = 7.025 (measured)
+    own = 0.3 * single.costs_eur_per_100km["total"] + 0.7 * highway.costs_eur_per_100km["total"]
+    assert joint.costs_eur_per_100km["total"] >= own * (1 - 1e-7)
     # the city's motor (scale 0.5, 17.5 kW: its lower bound) is short of HWFET's 21.2 kW peak
     with pytest.raises(InfeasibleDesign, match="cycle 'HWFET': motor"):
         _solve(_fixed_at(two, single))
