@@ -262,6 +262,7 @@ def solve_cycles(
 
     eng = problems[0].engine if problems[0].engine is not None else problems[0].combustion
     stop = "fixed"
+    top = np.inf
     if eng is None or eng.on is not None:
         ons = []
         for p in problems:
@@ -334,9 +335,12 @@ def solve_cycles(
             run(probe, schedules(probe), "refine")
     if not best:
         raise _infeasible(problems, names, tries)
-    return _result(
+    res = _result(
         problems, weights, names, best[0], tries, solver, accept_inaccurate, stop, threshold_rel_tol
     )
+    if best[0].threshold_w is not None:  # above every switching power: the engine never runs
+        res.search["threshold_never_on"] = bool(best[0].threshold_w >= top)
+    return res
 
 
 def _infeasible(
