@@ -173,7 +173,7 @@ def solve_ecms_chain(
     if opts.compare_dp and convex is None:  # the convex solution beside it on the design cycle
         convex = _safe(convex_solve, as_method(study, "convex"), cycle, file, "convex")
     cx_row = convex if opts.compare_dp else None
-    rows.append(compare_row(study.cycle.name or "design cycle", sol, dp, cx_row, battery))
+    rows.append(compare_row(study.cycle_spec.name or "design cycle", sol, dp, cx_row, battery))
     for name in opts.test_cycles:
         ts = as_method(study, "ecms", name)
         tc = mission_cycle(ts, Path("."), file=file)

@@ -15,6 +15,7 @@ import numpy as np
 from hevstudy.cycles.io import MAX_CYCLE_FILE_BYTES
 from hevstudy.errors import ConfigError
 from hevstudy.files import read_regular_file
+from hevstudy.planner.cycle_weights import complete_weights, weight_index
 from hevstudy.schemas.limits import too_much
 from hevstudy.schemas.load import build_study, set_path
 from hevstudy.schemas.study import Study
@@ -91,10 +92,14 @@ def job_id(data: dict[str, Any], method: str, inputs_digest: str = "") -> str:
 
 
 def inputs_digest(study: Study, base_dir: Path | None) -> str:
-    """Hash of the files a study reads (its cycle CSV), empty when it reads none."""
-    if study.cycle.file is None:
-        return ""
-    p = Path(study.cycle.file)
+    """Hash of the files a study reads (its cycle CSVs), empty when it reads none."""
+    specs = [study.cycle] if study.cycle is not None else list(study.cycles or [])
+    digests = [_file_digest(s.file, base_dir) for s in specs if s.file is not None]
+    return "+".join(digests) if len(digests) != 1 else digests[0]
+
+
+def _file_digest(file: str, base_dir: Path | None) -> str:
+    p = Path(file)
     if not p.is_absolute() and base_dir is not None:
         p = base_dir / p
     try:
@@ -180,6 +185,8 @@ def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Jo
         for path, value in zip(paths, combo):
             resolved = set_path(resolved, path, value)
             params[path] = value
+        # weights of cycles: the ones this job sets stay, the others fill up to 1
+        resolved = complete_weights(resolved, list(params))
         resolved = set_path(resolved, "method", method)
         if len(methods) > 1:
             params["method"] = method
@@ -188,7 +195,10 @@ def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Jo
         except ConfigError as exc:
             raise ConfigError(f"in {at}: {exc.detail}", file=file, path=exc.path) from None
         parts = [scen] if scen else []
-        parts += [f"{p.split('.')[-1]}={_label(v)}" for p, v in zip(paths, combo)]
+        parts += [
+            f"{p if weight_index(p) is not None else p.split('.')[-1]}={_label(v)}"
+            for p, v in zip(paths, combo)
+        ]
         if len(methods) > 1:
             parts.append(method)
         name = "/".join(parts) or base.name
