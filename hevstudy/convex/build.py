@@ -22,6 +22,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
+from hevstudy.convex.thermal import define_thermal
 from hevstudy.powertrain.problem import Buffer, Engine, EngineGenerator, Machine, Problem
 
 KW = 1e3  # W per kW
@@ -710,6 +711,7 @@ def build(
     define_engine(m, scales.get("engine", 1.0))
     for b in p.buffers:
         define_buffer(m, b, scales[b.name], charger_on)
+        define_thermal(m, b, scales[b.name])  # pack temperature and its limit (convex/thermal.py)
     define_charger(m, scales.get("charger", 1.0))
     define_bus(m, scales["motor"])
     define_electric_range(m, scales)

@@ -14,13 +14,14 @@ from typing import Any
 import numpy as np
 
 from hevstudy.convex.solve import is_qp_subcase, solve_convex
+from hevstudy.convex.thermal import check_thermal
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
 from hevstudy.physics.buffers import cell_current_a, charge_from_cell_energy
 from hevstudy.powertrain import problem as P
 from hevstudy.powertrain.mission import merge_is_exact
 from hevstudy.powertrain.model import electric_consumption, study_problem
-from hevstudy.powertrain.record import study_record
+from hevstudy.powertrain.record import study_record, thermal_record
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.study import Study
 
@@ -30,6 +31,7 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> P.Problem:
     checks before solving (``validate`` runs this on every job)."""
     prob, _ = study_problem(study, cycle)
     prob.check()
+    check_thermal(prob)
     if study.solver.backend == "osqp":
         why = is_qp_subcase(prob)
         if why:
@@ -45,6 +47,7 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> P.Problem:
 def solve_convex_study(study: Study, cycle: Cycle, file: str | None = None) -> Solution:
     """Build the convex problem of a study and solve it (engine threshold search included)."""
     prob, names = study_problem(study, cycle)
+    check_thermal(prob)
     thresholds = study.solver.engine_on_thresholds_kw
     sol = solve_convex(
         prob,
@@ -56,6 +59,7 @@ def solve_convex_study(study: Study, cycle: Cycle, file: str | None = None) -> S
     )
     # on the study's names, the charger on both sides, the cycle's own steps (if merged)
     sol = study_record(sol, prob, names, cycle, merge_exact=merge_is_exact(study))
+    sol = thermal_record(sol, prob, cycle)  # pack temperatures, from the solved losses
     if sol.status in ("optimal", "optimal_inaccurate") and sol.trajectories:
         aux_kwh = (
             float(

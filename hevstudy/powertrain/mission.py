@@ -96,7 +96,11 @@ def merge_is_exact(study: Study) -> bool:
     if study.method != "convex":
         return False
     return all(
-        getattr(b.cell, "kind", None) == "affine" and b.cell.capacitance_f is None
+        getattr(b.cell, "kind", None) == "affine"
+        and b.cell.capacitance_f is None
+        # a thermal limit can bind within a standstill, where a constant power is no longer
+        # optimal (the power may follow the limit): not exact (docs/convex.md, "Thermal state")
+        and getattr(b, "thermal", None) is None
         for b in study.of_type("battery", "supercapacitor").values()
     )
 

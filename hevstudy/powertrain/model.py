@@ -190,6 +190,22 @@ def buffer_problem(name: str, b: Any, study: Study) -> P.Buffer:
             mass_kg_per_scale=b.mass_kg_per_cell * b.packaging_mass_factor * n,
             cost_eur_per_scale=cost,
         ),
+        thermal=buffer_thermal(b.thermal),
+    )
+
+
+def buffer_thermal(th: Any) -> P.BufferThermal | None:
+    """A buffer's ``thermal`` block as the model's ``BufferThermal`` (None when absent)."""
+    if th is None:
+        return None
+    return P.BufferThermal(
+        heat_capacity_j_per_k=float(th.heat_capacity_j_per_k),
+        thermal_resistance_k_per_w=float(th.thermal_resistance_k_per_w),
+        ambient_c=float(th.ambient_c),
+        initial_c=float(th.initial_c),
+        max_temperature_c=float(th.max_temperature_c),
+        resistance_coefficient_per_k=float(th.resistance_temperature_coefficient_per_k),
+        resistance_reference_c=float(th.resistance_reference_c),
     )
 
 

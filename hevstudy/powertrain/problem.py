@@ -379,6 +379,33 @@ class Engine(Sized):
 
 
 @dataclass(frozen=True)
+class BufferThermal:
+    """Lumped pack temperature of a buffer (``physics.thermal``), nominal pack at scale 1.
+
+    ``C dT/dt = P_loss - (T - T_amb) / R_th``; a pack at scale s has ``s C`` and ``R_th / s``
+    (``physics.thermal.pack_parameters``).
+
+    Attributes
+    ----------
+    heat_capacity_j_per_k : C of the nominal pack [J/K].
+    thermal_resistance_k_per_w : R_th of the nominal pack to the ambient [K/W].
+    ambient_c, initial_c, max_temperature_c : ambient, initial and highest allowed pack
+        temperature [C].
+    resistance_coefficient_per_k : alpha of the cell resistance ``R (1 + alpha (T - T_ref))``,
+        0 for a constant R (the convex method needs 0) [1/K].
+    resistance_reference_c : T_ref [C].
+    """
+
+    heat_capacity_j_per_k: float
+    thermal_resistance_k_per_w: float
+    ambient_c: float
+    initial_c: float
+    max_temperature_c: float
+    resistance_coefficient_per_k: float = 0.0
+    resistance_reference_c: float = 25.0
+
+
+@dataclass(frozen=True)
 class Buffer(Sized):
     """An electric buffer of ``s * n_cells`` identical cells (battery or supercapacitor).
 
@@ -406,6 +433,7 @@ class Buffer(Sized):
     initial_cell_energy_j : None (default) for E(end) = E(start) at a free level; else the
         initial energy per cell [J], with E(end) >= E(start).
     sizing : as for ``Machine``.
+    thermal : the pack's temperature model and limit (``BufferThermal``), or None.
     """
 
     name: str
@@ -424,6 +452,7 @@ class Buffer(Sized):
     grid_power_min_w: float = 0.0
     initial_cell_energy_j: float | None = None
     sizing: Sizing = field(default_factory=Sizing)
+    thermal: BufferThermal | None = None
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from hevstudy.cycles.core import Cycle
+from hevstudy.physics.thermal import pack_parameters, temperature_trajectory
 from hevstudy.powertrain.mission import expand_trajectories, merge_summary
 from hevstudy.powertrain.problem import Problem
 from hevstudy.results.solution import Solution
@@ -63,3 +64,48 @@ def study_record(
         traj = expand_trajectories(traj, cycle, final) if traj else {}
         extra["standstill_merge"] = merge
     return replace(sol, sizes=sizes, trajectories=traj, extra=extra)
+
+
+def thermal_record(
+    sol: Solution,
+    prob: Problem,
+    cycle: Cycle,
+    temperatures_c: dict[str, np.ndarray] | None = None,
+) -> Solution:
+    """``sol`` with each thermal buffer's pack temperature (docs/results.md): the trajectory
+    column ``temperature_c_<buffer>`` (at each step's start) and in ``extra``
+    ``max_temperature_c_<buffer>`` (the highest reached), ``final_temperature_c_<buffer>`` and
+    ``temperature_limit_c_<buffer>`` [C].
+
+    ``temperatures_c`` gives a method's own temperature at the N + 1 step ends of
+    ``sol.trajectories`` (the DP's state); omitted, it is integrated exactly
+    (``physics.thermal``) from the solved loss ``P_<buffer>_loss_kw`` on the record's steps,
+    constant over each (a merged standstill step's loss on each of its original steps:
+    the exact step composes, so the merged step's ends are reproduced).
+    """
+    traj = dict(sol.trajectories)
+    extra = dict(sol.extra)
+    done = False
+    for b in prob.buffers:
+        th = b.thermal
+        loss_col = f"P_{b.name}_loss_kw"
+        if th is None or "time_s" not in traj:
+            continue
+        given = None if temperatures_c is None else temperatures_c.get(b.name)
+        if given is not None:
+            T = np.asarray(given, float)
+        elif loss_col in traj:
+            t = np.asarray(traj["time_s"], float)
+            dt = np.diff(np.append(t, float(cycle.time_s[-1])))
+            s = float(sol.sizes.get(b.name, {}).get("scale", b.scale.lower))
+            C, R = pack_parameters(th.heat_capacity_j_per_k, th.thermal_resistance_k_per_w, s)
+            loss_w = np.asarray(traj[loss_col], float) * 1e3
+            T = temperature_trajectory(loss_w, dt, C, R, th.ambient_c, th.initial_c)
+        else:
+            continue
+        traj[f"temperature_c_{b.name}"] = T[:-1]
+        extra[f"max_temperature_c_{b.name}"] = float(np.max(T))
+        extra[f"final_temperature_c_{b.name}"] = float(T[-1])
+        extra[f"temperature_limit_c_{b.name}"] = th.max_temperature_c
+        done = True
+    return replace(sol, trajectories=traj, extra=extra) if done else sol

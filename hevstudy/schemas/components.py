@@ -13,6 +13,7 @@ from pydantic import Field, model_validator
 from hevstudy.schemas.base import Model, Range, Scale, check_increasing, check_same_length
 from hevstudy.schemas.cells import CellModel
 from hevstudy.schemas.losses import LossModel
+from hevstudy.schemas.thermal import BufferThermal
 
 #: plausibility bounds shared by the components
 SpeedRpm = Annotated[float, Range(0, 1e5, "rpm")]
@@ -198,6 +199,11 @@ class _Buffer(_Sized):
     )
     cost_eur_per_cell: Annotated[float, Range(0, 1e6, "EUR")] | None = Field(
         default=None, description="Cost per cell [EUR]."
+    )
+    thermal: BufferThermal | None = Field(
+        default=None,
+        description="Lumped pack temperature with a maximum (pack level, nominal pack); "
+        "omitted = no thermal model.",
     )
 
     @model_validator(mode="after")

@@ -1,0 +1,32 @@
+# configs/series_phev.yaml at fixed sizes (its convex design rounded up, as
+# tests/test_dp_series_model.py: motor 1.19, EGU 0.68, battery 1.76) with a thermal model of the
+# battery pack (docs/convex.md, "Thermal state"; the convex paper's first extension, Egardt et
+# al. 2014, "Extensions: thermal states", after Murgovski et al., CDC 2012). The pack's
+# temperature follows C dT/dt = P_loss - (T - T_amb) / R_th; values are for the nominal pack of
+# 20 cells (scale 1) and scale with the cells (the 35.2-cell pack here: 1.76 C, R_th / 1.76).
+# "assumed, because ..." marks values that no source at hand gives.
+# The 27 C limit binds (25 C ambient); `--set components.battery.thermal.max_temperature_c=200`
+# leaves the answer of configs/series_phev.yaml at these sizes (tests/test_thermal.py).
+extends: series_phev.yaml
+name: series-phev-thermal
+description: Series PHEV car at fixed sizes with a battery temperature limit; two WLTC 3b trips
+
+components:
+  motor:
+    scale: 1.19
+  egu:
+    scale: 0.68
+  battery:
+    scale: 1.76
+    thermal:
+      # assumed, because no source at hand gives the pack's: 20 cells of 1.07 kg (Saft VL 45E
+      # datasheet mass, as mass_kg_per_cell) at 1000 J/(kg K), a typical specific heat of
+      # lithium-ion cells (published values 800-1100 J/(kg K)); the packaging is not counted
+      heat_capacity_j_per_k: 21400
+      # assumed, because the cooling is not specified: forced air at about 25 W/(m^2 K) over
+      # the 20 cells' mantles (cylinders of about 54 mm x 222 mm, 0.038 m^2 each: 0.75 m^2),
+      # 1 / (25 x 0.75) = 0.053 K/W; time constant R_th C = 1140 s
+      thermal_resistance_k_per_w: 0.053
+      ambient_c: 25                 # assumed, because the standard test temperature of WLTP (23 +- 5 C) rounded to the cells' rating temperature
+      initial_c: 25                 # assumed: the car has stood overnight at the ambient temperature
+      max_temperature_c: 27         # the issue's example of a binding limit (issue 12), not a cell rating (cells allow about 45-60 C)

@@ -1,0 +1,254 @@
+"""The battery thermal state (issue 12): the lumped pack model against its analytic solution,
+the schema's checks, and the fixed-size series plug-in study of configs/series_phev_thermal.yaml
+with a limit that cannot bind (200 C: the answer unchanged) and one that binds (27 C at 25 C
+ambient: respected, never cheaper), by the convex method.
+
+The study is reduced so that each solve takes about a second: one WLTC 3b trip and a 1 h
+charging park (600 s steps) instead of the day's two trips, one engine-on threshold (7 kW,
+the cheapest the threshold search finds with the 27 C limit: 6.9 kW; a threshold is needed at
+which the engine runs enough for the limit to hold, at 15 kW it cannot).
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hevstudy.convex.from_study import solve_convex_study
+from hevstudy.errors import ConfigError
+from hevstudy.physics import thermal as th
+from hevstudy.physics.buffers import dissipation_w
+from hevstudy.powertrain.mission import mission_cycle
+from hevstudy.schemas.load import build_study, load_study_data
+
+CONFIGS = Path(__file__).parent.parent / "configs"
+THERMAL = CONFIGS / "series_phev_thermal.yaml"
+
+# --------------------------------------------------------------------------------------------
+# the physics: C dT/dt = P - (T - T_amb) / R
+# --------------------------------------------------------------------------------------------
+
+C_J_PER_K = 21400.0  # the shipped pack's
+R_K_PER_W = 0.053
+TAU_S = C_J_PER_K * R_K_PER_W  # 1134.2 s
+
+
+def _analytic(t_s, loss_w, t_amb, t0):
+    """Hand-integrated solution at constant loss: T_amb + R P (1 - e^-t/tau) + (T0 - T_amb)
+    e^-t/tau (the homogeneous solution plus the particular one R P)."""
+    e = np.exp(-np.asarray(t_s) / TAU_S)
+    return t_amb + R_K_PER_W * loss_w * (1.0 - e) + (t0 - t_amb) * e
+
+
+def test_exact_step_is_the_analytic_solution():
+    # one step of any length from any start temperature, heating and cooling
+    for dt in (1.0, 60.0, 600.0, 5000.0):
+        for p, t0 in ((300.0, 25.0), (0.0, 40.0), (1500.0, 31.0)):
+            got = th.temperature_step(t0, p, dt, C_J_PER_K, R_K_PER_W, 25.0)
+            assert got == pytest.approx(_analytic(dt, p, 25.0, t0), abs=1e-12)
+    # 300 W for one time constant from 25 C: 25 + 15.9 x (1 - 1/e) = 35.05 C (hand)
+    T1 = th.temperature_step(25.0, 300.0, TAU_S, C_J_PER_K, R_K_PER_W, 25.0)
+    assert T1 == pytest.approx(25.0 + 0.053 * 300.0 * (1.0 - np.exp(-1.0)), abs=1e-12)
+
+
+def test_piecewise_trajectory_against_the_analytic_pieces_and_a_fine_integration():
+    # a loss profile of 1 s driving steps, a 600 s park and a 37 s tail
+    rng = np.random.default_rng(12)
+    loss = np.concatenate([rng.uniform(0, 900, 200), [0.0], rng.uniform(0, 400, 3)])
+    dt = np.concatenate([np.ones(200), [600.0], [10.0, 12.0, 15.0]])
+    T = th.temperature_trajectory(loss, dt, C_J_PER_K, R_K_PER_W, 25.0, 26.0)
+    # piece by piece by the analytic solution
+    ref = [26.0]
+    for p, h in zip(loss, dt):
+        ref.append(float(_analytic(h, p, 25.0, ref[-1])))
+    assert np.allclose(T, ref, rtol=0, atol=1e-10)
+    # an independent integration: forward Euler at 1 ms (first order: error ~ dt/tau x rise)
+    fine = [26.0]
+    for p, h in zip(loss, dt):
+        n = int(round(h / 1e-3))
+        x = fine[-1]
+        for _ in range(n):
+            x = x + 1e-3 / C_J_PER_K * (p - (x - 25.0) / R_K_PER_W)
+        fine.append(x)
+    assert np.max(np.abs(T - np.asarray(fine))) < 1e-4  # measured 3e-6 K
+    # the exact step composes: a merged step of 600 s equals 600 steps of 1 s at that loss
+    one = th.temperature_step(30.0, 500.0, 600.0, C_J_PER_K, R_K_PER_W, 25.0)
+    many = th.temperature_trajectory(np.full(600, 500.0), 1.0, C_J_PER_K, R_K_PER_W, 25.0, 30.0)
+    assert one == pytest.approx(many[-1], abs=1e-10)
+    # the explicit step is first order: at dt = 600 s it is off by about a degree here
+    ex = th.temperature_step_explicit(30.0, 500.0, 600.0, C_J_PER_K, R_K_PER_W, 25.0)
+    assert abs(ex - one) > 0.5
+
+
+def test_pack_scaling_keeps_the_time_constant():
+    C, R = th.pack_parameters(C_J_PER_K, R_K_PER_W, 1.76)
+    assert C * R == pytest.approx(TAU_S, rel=1e-15)
+    # s (T - T_amb) of the scaled pack follows the nominal pack driven by the whole loss
+    T = th.temperature_step(27.0, 700.0, 30.0, C, R, 25.0)
+    theta = th.temperature_step(1.76 * 2.0, 700.0, 30.0, C_J_PER_K, R_K_PER_W, 0.0)
+    assert 1.76 * (T - 25.0) == pytest.approx(theta, rel=1e-13)
+
+
+# --------------------------------------------------------------------------------------------
+# the schema
+# --------------------------------------------------------------------------------------------
+
+
+def _data(**thermal) -> dict:
+    d = load_study_data(THERMAL)
+    d["components"]["battery"]["thermal"].update(thermal)
+    return d
+
+
+@pytest.mark.parametrize(
+    "change, path, text",
+    [
+        (
+            {"heat_capacity_j_per_k": -1.0},
+            "components.battery.thermal.heat_capacity_j_per_k",
+            "J/K",
+        ),
+        (
+            {"thermal_resistance_k_per_w": 0.0},
+            "components.battery.thermal.thermal_resistance_k_per_w",
+            "K/W",
+        ),
+        ({"initial_c": 30.0}, "components.battery.thermal", "initial_c"),
+        ({"ambient_c": 28.0}, "components.battery.thermal", "ambient_c"),
+        ({"colour": "red"}, "components.battery.thermal.colour", ""),
+        (
+            {"resistance_temperature_coefficient_per_k": -0.5},
+            "components.battery.thermal",
+            "resistance <= 0",
+        ),
+    ],
+)
+def test_bad_thermal_values_name_the_field(change, path, text):
+    with pytest.raises(ConfigError) as exc:
+        build_study(_data(**change), file="x.yaml", base_dir=CONFIGS)
+    assert exc.value.path == path
+    assert text in str(exc.value)
+
+
+def test_convex_rejects_a_temperature_dependent_resistance_at_validate(cli):
+    code, _out, err = cli(
+        "validate",
+        THERMAL,
+        "--set",
+        "components.battery.thermal.resistance_temperature_coefficient_per_k=-0.005",
+    )
+    assert code == 2
+    assert "components.battery.thermal.resistance_temperature_coefficient_per_k" in err
+    assert "convex" in err
+    code, _out, err = cli("validate", THERMAL)
+    assert code == 0, err
+
+
+# --------------------------------------------------------------------------------------------
+# the fixed-size series plug-in study (convex)
+# --------------------------------------------------------------------------------------------
+
+
+def _reduced(tmax: float | None, merge: float = 0.0) -> dict:
+    """configs/series_phev_thermal.yaml on one trip and a 1 h charging park, at one engine-on
+    threshold; ``tmax`` None drops the thermal model."""
+    d = copy.deepcopy(load_study_data(THERMAL))
+    d["cycle"]["repeat"] = 1
+    d["cycle"]["parking"] = [{"at_s": 1800, "duration_s": 3600, "charging": True, "dt_s": 600}]
+    d["cycle"]["standstill_max_dt_s"] = merge
+    d["solver"]["engine_on_thresholds_kw"] = [7]
+    if tmax is None:
+        del d["components"]["battery"]["thermal"]
+    else:
+        d["components"]["battery"]["thermal"]["max_temperature_c"] = tmax
+    return d
+
+
+def _solve(d: dict):
+    study = build_study(d, file=str(THERMAL), base_dir=CONFIGS)
+    sol = solve_convex_study(study, mission_cycle(study, CONFIGS))
+    assert sol.status == "optimal", sol.message
+    return sol
+
+
+@pytest.fixture(scope="module")
+def convex_runs():
+    return {t: _solve(_reduced(t)) for t in (None, 200.0, 27.0)}
+
+
+def _exact_temperature(sol, cycle_end_s: float) -> np.ndarray:
+    """The pack temperature re-integrated from the exact dissipation of the solved internal
+    power and energy (eq. 18; not the model's relaxed loss variable) [C]."""
+    tr = sol.trajectories
+    s = sol.sizes["battery"]["scale"]
+    b = load_study_data(THERMAL)["components"]["battery"]
+    cell = b["cell"]
+    loss = dissipation_w(
+        np.asarray(tr["P_battery_internal_kw"]) * 1e3,
+        np.asarray(tr["E_battery_kwh"]) * 3.6e6,
+        scale=s,
+        n_cells=b["cells_series"],
+        u0_v=cell["u0_v"],
+        capacitance_f=cell["capacitance_f"],
+        resistance_ohm=cell["resistance_ohm"],
+    )
+    t = np.asarray(tr["time_s"])
+    dt = np.diff(np.append(t, cycle_end_s))
+    C, R = th.pack_parameters(21400.0, 0.053, s)
+    return th.temperature_trajectory(loss, dt, C, R, 25.0, 25.0)
+
+
+def test_a_limit_that_cannot_bind_leaves_the_answer(convex_runs):
+    free, loose = convex_runs[None], convex_runs[200.0]
+    # the issue's bound: 0.3 %; measured 5e-9 relative (the solver's tolerance)
+    assert loose.fuel_l_per_100km == pytest.approx(free.fuel_l_per_100km, rel=3e-3)
+    assert loose.costs_eur_per_100km["operational"] == pytest.approx(
+        free.costs_eur_per_100km["operational"], rel=1e-6
+    )
+    # the record carries the temperature; unconstrained the pack reaches 33.6 C (measured)
+    assert "max_temperature_c_battery" not in free.extra
+    peak = loose.extra["max_temperature_c_battery"]
+    assert 30.0 < peak < 200.0
+    assert loose.extra["temperature_limit_c_battery"] == 200.0
+    col = loose.trajectories["temperature_c_battery"]
+    assert col.shape == loose.trajectories["time_s"].shape
+    assert col[0] == 25.0  # initial_c
+    assert np.max(col) <= peak
+
+
+def test_a_binding_limit_is_respected_and_never_cheaper(convex_runs):
+    free, tight = convex_runs[None], convex_runs[27.0]
+    # binding: the unconstrained design reaches 33.6 C, this one rides 27 C
+    assert tight.extra["max_temperature_c_battery"] == pytest.approx(27.0, abs=0.5)
+    assert tight.extra["max_temperature_c_battery"] <= 27.0 + 1e-6
+    # respected to 0.5 K by the exact dissipation too (the loss relaxation is tight under it)
+    T = _exact_temperature(tight, 1800.0 + 3600.0)
+    assert np.max(T) <= 27.0 + 0.5
+    assert np.max(T) == pytest.approx(tight.extra["max_temperature_c_battery"], abs=1e-3)
+    # never cheaper: the same problem with one more constraint. Measured: 0.871 -> 2.604 L/100 km,
+    # operational 3.27 -> 5.25 EUR/100 km (the battery gives less, the engine makes up)
+    assert tight.fuel_l_per_100km >= free.fuel_l_per_100km
+    assert (
+        tight.costs_eur_per_100km["operational"] >= free.costs_eur_per_100km["operational"] - 1e-9
+    )
+
+
+def test_merged_standstills_integrate_the_temperature():
+    # merged 1 s standstill steps (120 s) against the cycle's own: the exact step composes, so
+    # the binding case moves by the solver's tolerance only (measured 1.2e-9 relative)
+    own, merged = _solve(_reduced(27.0, 0.0)), _solve(_reduced(27.0, 120.0))
+    assert "standstill_merge" not in own.extra
+    merge = merged.extra["standstill_merge"]
+    assert merge["steps_solved"] < merge["steps"]  # measured 1589 of 1806
+    assert merge["exact"] is False  # a thermal limit makes the merge the user's choice
+    assert merged.costs_eur_per_100km["operational"] == pytest.approx(
+        own.costs_eur_per_100km["operational"], rel=1e-6
+    )
+    assert merged.extra["max_temperature_c_battery"] <= 27.0 + 1e-6
+    assert (
+        merged.trajectories["temperature_c_battery"].shape
+        == own.trajectories["temperature_c_battery"].shape
+    )
