@@ -252,3 +252,120 @@ def test_merged_standstills_integrate_the_temperature():
         merged.trajectories["temperature_c_battery"].shape
         == own.trajectories["temperature_c_battery"].shape
     )
+
+
+# --------------------------------------------------------------------------------------------
+# the same study by the two-state DP (SOC x temperature, dp/formulations/series_thermal.py)
+# --------------------------------------------------------------------------------------------
+
+
+def _dp_data(tmax: float, n_temp: int, alpha: float = 0.0) -> dict:
+    d = _reduced(tmax)
+    d["method"] = "dp"
+    d["solver"] = {
+        "soc_points": 61,
+        "control_points": 31,
+        "options": {"temperature_points": n_temp, "brake_points": 10},
+    }
+    d["components"]["battery"]["thermal"]["resistance_temperature_coefficient_per_k"] = alpha
+    return d
+
+
+def _dp_solve(d: dict):
+    from hevstudy.dp.from_study import solve_dp_study
+
+    study = build_study(d, file=str(THERMAL), base_dir=CONFIGS)
+    sol = solve_dp_study(study, mission_cycle(study, CONFIGS))
+    assert sol.status == "optimal", sol.message
+    return sol
+
+
+def test_the_dp_route_validates(cli):
+    # a thermal battery routes a series DP study to the two-state formulation (validate builds
+    # it, unsolved); the DP takes a temperature-dependent resistance, the convex does not
+    args = ["validate", THERMAL, "--set", "method=dp", "--set", "solver.soc_points=61"]
+    code, _out, err = cli(*args)
+    assert code == 0, err
+    code, _out, err = cli(
+        *args, "--set", "components.battery.thermal.resistance_temperature_coefficient_per_k=0.01"
+    )
+    assert code == 0, err
+
+
+@pytest.mark.slow
+def test_dp_a_limit_that_cannot_bind_leaves_the_answer():
+    # the thermal DP at 200 C against the one-state series DP of the same study without the
+    # thermal model (its boundary line), at 241 SOC points: the n-state engine's level set
+    # needs that many here (at 61 points it is 27 % dearer on the SOC problem alone,
+    # /work/notes/thermal_requests.md); 2 temperature points up to the limit (+ 2 above)
+    d = _dp_data(200.0, 2)
+    d["solver"]["soc_points"] = 241
+    loose = _dp_solve(d)
+    del d["components"]["battery"]["thermal"]
+    free = _dp_solve(d)
+    assert "max_temperature_c_battery" not in free.extra
+    # the issue's bound 0.3 %; measured 0.79693 L/100 km both, operational 3.136703 and
+    # 3.136704 EUR/100 km
+    assert loose.fuel_l_per_100km == pytest.approx(free.fuel_l_per_100km, rel=3e-3)
+    assert loose.costs_eur_per_100km["operational"] == pytest.approx(
+        free.costs_eur_per_100km["operational"], rel=3e-3
+    )
+    assert 30.0 < loose.extra["max_temperature_c_battery"] < 200.0  # measured 33.4 C
+    assert loose.extra["temperature_penalty_eur"] == 0.0
+
+
+def _reintegration_gap_k(sol) -> float:
+    """Largest gap between the record's temperature and the one re-integrated from its loss
+    column (per model interval: 1 s steps, and the park's 600 s steps of 60 s DP stages) [K]."""
+    tr = sol.trajectories
+    dt = np.diff(np.append(np.asarray(tr["time_s"]), 1800.0 + 3600.0))
+    C, R = th.pack_parameters(21400.0, 0.053, sol.sizes["battery"]["scale"])
+    T = th.temperature_trajectory(np.asarray(tr["P_battery_loss_kw"]) * 1e3, dt, C, R, 25.0, 25.0)
+    return float(np.max(np.abs(T[:-1] - tr["temperature_c_battery"])))
+
+
+@pytest.fixture(scope="module")
+def dp_binding():
+    return _dp_solve(_dp_data(27.0, 21))
+
+
+@pytest.mark.slow
+def test_dp_a_binding_limit_is_respected_and_never_cheaper(dp_binding, convex_runs):
+    sol = dp_binding
+    # the DP state itself and the record's column: at most 27 C + 0.5 K (measured 26.99998)
+    assert sol.extra["max_temperature_c_battery"] <= 27.0 + 0.5
+    assert np.max(sol.trajectories["temperature_c_battery"]) <= 27.0 + 0.5
+    # binding: unconstrained the pack reaches 33.6 C
+    assert sol.extra["max_temperature_c_battery"] > 26.5
+    # the record's temperature re-integrated from its loss column (per interval: 1 s steps
+    # and the park's 600 s steps of 60 s stages) agrees with the DP's state
+    assert _reintegration_gap_k(sol) < 0.05  # measured 3e-4 K
+    # never cheaper than without the limit: the convex optimum without it (the DP optimises
+    # on/off, so it may undercut the convex's schedule, but not by the 38 % the limit costs)
+    free = convex_runs[None]
+    assert sol.fuel_l_per_100km > free.fuel_l_per_100km
+    assert sol.costs_eur_per_100km["operational"] > free.costs_eur_per_100km["operational"]
+
+
+@pytest.mark.slow
+def test_convex_and_dp_on_the_same_thermal_problem(dp_binding, convex_runs):
+    cv = convex_runs[27.0].costs_eur_per_100km["operational"]
+    dp = dp_binding.costs_eur_per_100km["operational"]
+    # measured (61 SOC x n temperature points up to the limit x 41 controls): DP - convex =
+    # +8.1 / +3.2 / +1.2 % at 11 / 21 / 41 points (0.2 / 0.1 / 0.05 K): first order in the
+    # temperature step, extrapolated to -0.9 % (the DP's free on/off against the convex's
+    # 7 kW threshold). Here 21 points: within [-5 %, +4 %]
+    assert -0.05 <= dp / cv - 1.0 <= 0.04
+
+
+@pytest.mark.slow
+def test_dp_takes_a_temperature_dependent_resistance():
+    # R(T) = R (1 + 0.2 (T - 25 C)): from 25 C up every loss is larger than at alpha = 0
+    # (x 1.4 at 27 C), so the same limit costs more; the record's loss is r(T) I^2 (its
+    # re-integration gives the DP's temperature, measured within 2e-4 K). Measured at 11 points:
+    # 2.98 -> 3.41 L/100 km
+    base = _dp_solve(_dp_data(27.0, 11))
+    hot = _dp_solve(_dp_data(27.0, 11, alpha=0.2))
+    assert hot.fuel_l_per_100km > base.fuel_l_per_100km
+    assert hot.extra["max_temperature_c_battery"] <= 27.5
+    assert _reintegration_gap_k(hot) < 0.05

@@ -533,8 +533,11 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
     check_dp_work(study, cycle, file=file)
     form = formulation(study)
     if form == "series":
+        from hevstudy.dp.formulations import series_thermal as sth
         from hevstudy.dp.formulations.series import prepare_series_study
 
+        if sth.has_thermal_buffer(study):  # SOC and pack temperature (series_thermal.py)
+            return sth.prepare_series_thermal_study(study, cycle, file)
         return prepare_series_study(study, cycle, file)
     if form == "parallel":
         from hevstudy.dp.formulations.parallel import prepare_parallel_study
@@ -566,8 +569,11 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
     form = formulation(study)
     sol_opts = study.solver
     if form == "series":
+        from hevstudy.dp.formulations import series_thermal as sth
         from hevstudy.dp.formulations.series import solve_series_study
 
+        if sth.has_thermal_buffer(study):  # SOC and pack temperature (series_thermal.py)
+            return sth.solve_series_thermal_study(study, cycle, file)
         return solve_series_study(study, cycle, file)
     if form == "parallel":
         from hevstudy.dp.formulations.parallel import solve_parallel_study

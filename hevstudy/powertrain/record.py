@@ -77,8 +77,9 @@ def thermal_record(
     ``max_temperature_c_<buffer>`` (the highest reached), ``final_temperature_c_<buffer>`` and
     ``temperature_limit_c_<buffer>`` [C].
 
-    ``temperatures_c`` gives a method's own temperature at the N + 1 step ends of
-    ``sol.trajectories`` (the DP's state); omitted, it is integrated exactly
+    ``temperatures_c`` gives a method's own temperature at the samples of ``cycle`` (the DP's
+    state; interpolated in time onto the record's steps where they differ, within a merged
+    standstill step); omitted, it is integrated exactly
     (``physics.thermal``) from the solved loss ``P_<buffer>_loss_kw`` on the record's steps,
     constant over each (a merged standstill step's loss on each of its original steps:
     the exact step composes, so the merged step's ends are reproduced).
@@ -94,6 +95,9 @@ def thermal_record(
         given = None if temperatures_c is None else temperatures_c.get(b.name)
         if given is not None:
             T = np.asarray(given, float)
+            t = np.asarray(traj["time_s"], float)
+            if T.size != t.size + 1:  # solved on merged steps: onto the record's own steps
+                T = np.interp(np.append(t, cycle.time_s[-1]), cycle.time_s, T)
         elif loss_col in traj:
             t = np.asarray(traj["time_s"], float)
             dt = np.diff(np.append(t, float(cycle.time_s[-1])))

@@ -80,6 +80,12 @@ class SeriesOptions(Model):
         le=1,
         description="Initial SOC when the buffer gives none; omitted = the window's middle [-].",
     )
+    temperature_points: int = Field(
+        default=21,
+        ge=2,
+        le=10_000,
+        description="Pack temperature grid points when the battery has a thermal model [-].",
+    )
 
 
 class ParallelOptions(Model):
