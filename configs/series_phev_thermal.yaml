@@ -5,8 +5,15 @@
 # temperature follows C dT/dt = P_loss - (T - T_amb) / R_th; values are for the nominal pack of
 # 20 cells (scale 1) and scale with the cells (the 35.2-cell pack here: 1.76 C, R_th / 1.76).
 # "assumed, because ..." marks values that no source at hand gives.
-# The 27 C limit binds (25 C ambient); `--set components.battery.thermal.max_temperature_c=200`
-# leaves the answer of configs/series_phev.yaml at these sizes (tests/test_thermal.py).
+# `hevstudy run configs/series_phev_thermal.yaml` (convex, clarabel, the engine-on threshold
+# search of configs/series_phev.yaml; 12 s on 2 shared cores): the 27 C limit binds (25 C
+# ambient; unconstrained the pack reaches 33.6 C): 2.65 L/100 km, 5.32 operational + 3.96
+# component = 9.29 EUR/100 km, engine on above 10 kW. `--set
+# components.battery.thermal.max_temperature_c=200`: 0.78 L/100 km, 3.12 operational, engine on
+# above 15.1 kW, as configs/series_phev.yaml's design. `--set method=dp` solves SOC x pack
+# temperature (docs/dp_model.md); a coarser grid than the default keeps it to minutes:
+# `--set solver.soc_points=241 --set solver.control_points=31`. tests/test_thermal.py runs a
+# reduced version (one trip).
 extends: series_phev.yaml
 name: series-phev-thermal
 description: Series PHEV car at fixed sizes with a battery temperature limit; two WLTC 3b trips

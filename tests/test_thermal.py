@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from hevstudy.convex.from_study import solve_convex_study
-from hevstudy.errors import ConfigError
+from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.physics import thermal as th
 from hevstudy.physics.buffers import dissipation_w
 from hevstudy.powertrain.mission import mission_cycle
@@ -236,6 +236,18 @@ def test_a_binding_limit_is_respected_and_never_cheaper(convex_runs):
     )
 
 
+def test_an_infeasible_limit_is_named():
+    # at a 15 kW engine-on threshold the engine is off where the battery alone would heat
+    # past 27 C (measured: infeasible from t = 727 s); the diagnosis names the limit
+    d = _reduced(27.0)
+    d["solver"]["engine_on_thresholds_kw"] = [15]
+    study = build_study(d, file=str(THERMAL), base_dir=CONFIGS)
+    with pytest.raises(InfeasibleDesign) as exc:
+        solve_convex_study(study, mission_cycle(study, CONFIGS))
+    assert "components.battery.thermal.max_temperature_c = 27 C" in exc.value.message
+    assert "engine_on_thresholds_kw" in (exc.value.hint or "")
+
+
 def test_merged_standstills_integrate_the_temperature():
     # merged 1 s standstill steps (120 s) against the cycle's own: the exact step composes, so
     # the binding case moves by the solver's tolerance only (measured 1.2e-9 relative)
@@ -297,7 +309,7 @@ def test_dp_a_limit_that_cannot_bind_leaves_the_answer():
     # the thermal DP at 200 C against the one-state series DP of the same study without the
     # thermal model (its boundary line), at 241 SOC points: the n-state engine's level set
     # needs that many here (at 61 points it is 27 % dearer on the SOC problem alone,
-    # /work/notes/thermal_requests.md); 2 temperature points up to the limit (+ 2 above)
+    # docs/dp_model.md); 2 temperature points up to the limit (+ 2 above)
     d = _dp_data(200.0, 2)
     d["solver"]["soc_points"] = 241
     loose = _dp_solve(d)

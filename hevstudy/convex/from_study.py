@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 
 from hevstudy.convex.solve import is_qp_subcase, solve_convex
-from hevstudy.convex.thermal import check_thermal
+from hevstudy.convex.thermal import check_thermal, thermal_infeasible
 from hevstudy.cycles.core import Cycle
-from hevstudy.errors import ConfigError
+from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.physics.buffers import cell_current_a, charge_from_cell_energy
 from hevstudy.powertrain import problem as P
 from hevstudy.powertrain.mission import merge_is_exact
@@ -49,14 +49,17 @@ def solve_convex_study(study: Study, cycle: Cycle, file: str | None = None) -> S
     prob, names = study_problem(study, cycle)
     check_thermal(prob)
     thresholds = study.solver.engine_on_thresholds_kw
-    sol = solve_convex(
-        prob,
-        solver=study.solver.backend,
-        thresholds_w=None if thresholds is None else [t * 1e3 for t in thresholds],
-        reuse=bool(study.solver.options.get("reuse_compiled", True)),
-        solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
-        accept_inaccurate=study.solver.accept_inaccurate,
-    )
+    try:
+        sol = solve_convex(
+            prob,
+            solver=study.solver.backend,
+            thresholds_w=None if thresholds is None else [t * 1e3 for t in thresholds],
+            reuse=bool(study.solver.options.get("reuse_compiled", True)),
+            solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
+            accept_inaccurate=study.solver.accept_inaccurate,
+        )
+    except InfeasibleDesign as exc:
+        raise thermal_infeasible(exc, prob) from None
     # on the study's names, the charger on both sides, the cycle's own steps (if merged)
     sol = study_record(sol, prob, names, cycle, merge_exact=merge_is_exact(study))
     sol = thermal_record(sol, prob, cycle)  # pack temperatures, from the solved losses

@@ -24,7 +24,7 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 
-from hevstudy.errors import ConfigError
+from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.physics.thermal import decay_factor
 from hevstudy.powertrain.problem import Buffer, Problem
 
@@ -66,4 +66,23 @@ def define_thermal(m: Any, b: Buffer, s_B: Any) -> None:
     m.expr[f"{nm}-thermal"] = th
 
 
-__all__ = ["check_thermal", "define_thermal"]
+def thermal_infeasible(exc: InfeasibleDesign, problem: Problem) -> InfeasibleDesign:
+    """``exc`` with a note when a buffer has a temperature limit: the diagnosis (unserved
+    power on the bus) relieves the buffers, so a shortfall it reports may be the limit's."""
+    limits = [
+        f"components.{b.name}.thermal.max_temperature_c = {b.thermal.max_temperature_c:g} C"
+        for b in problem.buffers
+        if b.thermal is not None
+    ]
+    if not limits:
+        return exc
+    return InfeasibleDesign(
+        exc.message + "; with the temperature limit " + ", ".join(limits) + " the shortfall "
+        "may be what the limit leaves the buffers (the diagnosis does not tell them apart)",
+        hint="run the engine more (lower engine_on_thresholds_kw) or raise the limit"
+        + (f"; {exc.hint}" if exc.hint else ""),
+        shortfall_kw=getattr(exc, "shortfall_kw", None),
+    )
+
+
+__all__ = ["check_thermal", "define_thermal", "thermal_infeasible"]
