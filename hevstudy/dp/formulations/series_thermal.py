@@ -60,6 +60,7 @@ from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.physics.thermal import pack_parameters, resistance_factor, temperature_step
 from hevstudy.powertrain.problem import Buffer, BufferThermal, Problem
 from hevstudy.results.solution import Solution
+from hevstudy.schemas.limits import check_dp_grid
 
 REASON_NAMES = dict(series.REASON_NAMES)
 
@@ -355,6 +356,16 @@ def prepare_series_thermal_study(
         dp = from_problem(prob, **kw)
     except ConfigError as exc:
         raise series._in_file(exc, file) from None
+    # the work: the one-state check (dp/from_study.py) counted the SOC points only
+    n_states = dp.problem.grids[0].n * dp.problem.grids[1].n
+    check_dp_grid(
+        dp.problem.n_stages,
+        dp.problem.modes.n,
+        n_states,
+        len(dp.problem.controls[0]),
+        study.limits,
+        file=file,
+    )
     need = memory_estimate_nd(dp.problem)
     limit = study.limits.dp_memory_mb * 1e6
     if need > limit:
