@@ -248,6 +248,7 @@ def test_an_infeasible_limit_is_named():
     assert "engine_on_thresholds_kw" in (exc.value.hint or "")
 
 
+@pytest.mark.slow
 def test_merged_standstills_integrate_the_temperature():
     # merged 1 s standstill steps (120 s) against the cycle's own: the exact step composes, so
     # the binding case moves by the solver's tolerance only (measured 1.2e-9 relative)
@@ -381,3 +382,18 @@ def test_dp_takes_a_temperature_dependent_resistance():
     assert hot.fuel_l_per_100km > base.fuel_l_per_100km
     assert hot.extra["max_temperature_c_battery"] <= 27.5
     assert _reintegration_gap_k(hot) < 0.05
+
+
+@pytest.mark.slow
+def test_a_free_battery_size_grows_under_the_limit():
+    # the scaled variable s (T - T_amb) keeps the sizing convex: a larger pack has more heat
+    # capacity and less thermal resistance per watt of loss. Measured: battery scale 1.744
+    # without the limit, 1.967 with 27 C (total 7.23 -> 9.19 EUR/100 km)
+    free_d, hot_d = _reduced(None), _reduced(27.0)
+    for d in (free_d, hot_d):
+        d["components"]["battery"]["scale"] = {"min": 1.0, "max": 4.0}
+    free, hot = _solve(free_d), _solve(hot_d)
+    assert hot.sizes["battery"]["scale"] > free.sizes["battery"]["scale"] + 0.1
+    # at the solved size (the exact dissipation, s C and R_th / s): within 0.5 K of 27 C
+    assert np.max(_exact_temperature(hot, 1800.0 + 3600.0)) <= 27.0 + 0.5
+    assert hot.costs_eur_per_100km["total"] >= free.costs_eur_per_100km["total"]
