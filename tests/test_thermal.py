@@ -397,3 +397,13 @@ def test_a_free_battery_size_grows_under_the_limit():
     # at the solved size (the exact dissipation, s C and R_th / s): within 0.5 K of 27 C
     assert np.max(_exact_temperature(hot, 1800.0 + 3600.0)) <= 27.0 + 0.5
     assert hot.costs_eur_per_100km["total"] >= free.costs_eur_per_100km["total"]
+
+
+def test_dp_formulations_without_a_temperature_state_refuse_it(cli):
+    block = (
+        "components.battery.thermal={heat_capacity_j_per_k: 10000, "
+        "thermal_resistance_k_per_w: 0.05, ambient_c: 25, initial_c: 25, max_temperature_c: 40}"
+    )
+    code, _out, err = cli("validate", CONFIGS / "p2_hev_nedc_dp.yaml", "--set", block)
+    assert code == 2
+    assert "components.battery.thermal" in err and "no temperature state" in err

@@ -525,6 +525,22 @@ def check_fixed_sizes(study: Study, file: str | None = None) -> None:
         )
 
 
+def check_thermal_formulation(study: Study, form: str, file: str | None = None) -> None:
+    """ConfigError naming the thermal block when a formulation other than ``series`` would
+    ignore a buffer's thermal model (only the series DP has the temperature state)."""
+    if form == "series":
+        return
+    for name, c in study.of_type("battery", "supercapacitor").items():
+        if getattr(c, "thermal", None) is not None:
+            raise ConfigError(
+                f"the {form} DP has no temperature state: a thermal model needs the series "
+                "DP (topology series) or the convex method; not yet for this formulation",
+                file=file,
+                path=f"components.{name}.thermal",
+                hint="drop the thermal block, or use method: convex",
+            )
+
+
 def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
     """The DP formulation's parameters as ``solve_dp_study`` builds them, not solved, after the
     sizes are checked to be fixed and the grid against ``limits`` (``validate`` runs this on
@@ -532,6 +548,7 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
     check_fixed_sizes(study, file)
     check_dp_work(study, cycle, file=file)
     form = formulation(study)
+    check_thermal_formulation(study, form, file)
     if form == "series":
         from hevstudy.dp.formulations import series_thermal as sth
         from hevstudy.dp.formulations.series import prepare_series_study
@@ -567,6 +584,7 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
     check_fixed_sizes(study, file)
     check_dp_work(study, cycle, file=file)  # limits.dp_grid_points, dp_memory_mb
     form = formulation(study)
+    check_thermal_formulation(study, form, file)
     sol_opts = study.solver
     if form == "series":
         from hevstudy.dp.formulations import series_thermal as sth
