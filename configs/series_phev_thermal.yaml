@@ -11,9 +11,11 @@
 # component = 9.29 EUR/100 km, engine on above 10 kW. `--set
 # components.battery.thermal.max_temperature_c=200`: 0.78 L/100 km, 3.12 operational, engine on
 # above 15.1 kW, as configs/series_phev.yaml's design. `--set method=dp` solves SOC x pack
-# temperature (docs/dp_model.md); a coarser grid than the default keeps it to minutes:
-# `--set solver.soc_points=241 --set solver.control_points=31`. tests/test_thermal.py runs a
-# reduced version (one trip).
+# temperature (docs/dp_model.md); a coarser grid than the default keeps it to minutes: with
+# `--set solver.soc_points=241 --set solver.control_points=31` (241 x 23 temperature points x
+# 41 controls x 4440 stages, 455 MB) 2.75 L/100 km, 5.41 operational (convex + 1.7 %), peak
+# 27.0 C, 420 s wall on the shared machine (100 s CPU). tests/test_thermal.py runs a reduced
+# version (one trip).
 extends: series_phev.yaml
 name: series-phev-thermal
 description: Series PHEV car at fixed sizes with a battery temperature limit; two WLTC 3b trips
