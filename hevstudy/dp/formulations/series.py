@@ -59,6 +59,7 @@ STUDY_OPTIONS: dict[str, Any] = {
     "max_stage_s": el.MAX_STAGE_S,  # longer standstill steps are split
     "penalty_eur": 1e4,  # cost of an infeasible step, cap of the cost-to-go [EUR]
     "soc_initial": None,  # initial SOC when the buffer has none
+    "temperature_points": 21,  # pack temperature grid with a thermal battery (series_thermal.py)
 }
 
 

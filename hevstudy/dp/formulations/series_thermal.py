@@ -66,7 +66,7 @@ REASON_NAMES = dict(series.REASON_NAMES)
 
 #: temperature grid points up to the limit when ``solver.options.temperature_points`` is not
 #: given [-]
-TEMPERATURE_POINTS = 21
+TEMPERATURE_POINTS = int(series.STUDY_OPTIONS["temperature_points"])
 #: grid steps of the temperature grid above the limit (module docstring, "The limit") [-]
 STEPS_ABOVE_LIMIT = 2
 #: price of a temperature above the limit [EUR per K and second]: an exact penalty, far above
