@@ -528,13 +528,15 @@ def check_fixed_sizes(study: Study, file: str | None = None) -> None:
 def check_thermal_formulation(study: Study, form: str, file: str | None = None) -> None:
     """ConfigError naming the thermal block when a formulation other than ``series`` would
     ignore a buffer's thermal model (only the series DP has the temperature state)."""
-    if form == "series":
+    buffers = study.of_type("battery", "supercapacitor")
+    if form == "series" and len(buffers) < 2:
         return
-    for name, c in study.of_type("battery", "supercapacitor").items():
+    what = "two-buffer series" if form == "series" else form
+    for name, c in buffers.items():
         if getattr(c, "thermal", None) is not None:
             raise ConfigError(
-                f"the {form} DP has no temperature state: a thermal model needs the series "
-                "DP (topology series) or the convex method; not yet for this formulation",
+                f"the {what} DP has no temperature state: a thermal model needs the one-buffer "
+                "series DP or the convex method; not yet for this formulation",
                 file=file,
                 path=f"components.{name}.thermal",
                 hint="drop the thermal block, or use method: convex",
