@@ -16,13 +16,14 @@ import numpy as np
 from hevstudy.convex.relinearise import solve_relinearised
 from hevstudy.convex.sensitivity import study_sensitivities
 from hevstudy.convex.solve import is_qp_subcase, solve_convex
+from hevstudy.convex.thermal import check_thermal, thermal_infeasible
 from hevstudy.cycles.core import Cycle
-from hevstudy.errors import ConfigError
+from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.physics.buffers import cell_current_a, charge_from_cell_energy
 from hevstudy.powertrain import problem as P
 from hevstudy.powertrain.mission import merge_is_exact
 from hevstudy.powertrain.model import electric_consumption, study_problem
-from hevstudy.powertrain.record import study_record
+from hevstudy.powertrain.record import study_record, thermal_record
 from hevstudy.powertrain.schedule import with_engine_schedule
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.study import Study
@@ -33,6 +34,7 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> P.Problem:
     checks before solving (``validate`` runs this on every job)."""
     prob, _ = study_problem(study, cycle)
     prob.check()
+    check_thermal(prob)
     if study.solver.backend == "osqp":
         why = is_qp_subcase(prob)
         if why:
@@ -55,20 +57,25 @@ def solve_convex_study(
     prob, names = study_problem(study, cycle)
     if engine_on is not None:
         prob = with_engine_schedule(prob, engine_on)
+    check_thermal(prob)
     thresholds = study.solver.engine_on_thresholds_kw
-    sol = solve_relinearised(
-        prob,
-        lambda p: solve_convex(
-            p,
-            solver=study.solver.backend,
-            thresholds_w=None if thresholds is None else [t * 1e3 for t in thresholds],
-            reuse=bool(study.solver.options.get("reuse_compiled", True)),
-            solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
-            accept_inaccurate=study.solver.accept_inaccurate,
-        ),
-    )
+    try:
+        sol = solve_relinearised(
+            prob,
+            lambda p: solve_convex(
+                p,
+                solver=study.solver.backend,
+                thresholds_w=None if thresholds is None else [t * 1e3 for t in thresholds],
+                reuse=bool(study.solver.options.get("reuse_compiled", True)),
+                solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
+                accept_inaccurate=study.solver.accept_inaccurate,
+            ),
+        )
+    except InfeasibleDesign as exc:
+        raise thermal_infeasible(exc, prob) from None
     # on the study's names, the charger on both sides, the cycle's own steps (if merged)
     sol = study_record(sol, prob, names, cycle, merge_exact=merge_is_exact(study))
+    sol = thermal_record(sol, prob, cycle)  # pack temperatures, from the solved losses
     sol = with_study_sensitivities(sol, study, prob, names)
     if sol.status in ("optimal", "optimal_inaccurate") and sol.trajectories:
         aux_kwh = (

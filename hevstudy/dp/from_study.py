@@ -525,6 +525,24 @@ def check_fixed_sizes(study: Study, file: str | None = None) -> None:
         )
 
 
+def check_thermal_formulation(study: Study, form: str, file: str | None = None) -> None:
+    """ConfigError naming the thermal block when a formulation other than ``series`` would
+    ignore a buffer's thermal model (only the series DP has the temperature state)."""
+    buffers = study.of_type("battery", "supercapacitor")
+    if form == "series" and len(buffers) < 2:
+        return
+    what = "two-buffer series" if form == "series" else form
+    for name, c in buffers.items():
+        if getattr(c, "thermal", None) is not None:
+            raise ConfigError(
+                f"the {what} DP has no temperature state: a thermal model needs the one-buffer "
+                "series DP or the convex method; not yet for this formulation",
+                file=file,
+                path=f"components.{name}.thermal",
+                hint="drop the thermal block, or use method: convex",
+            )
+
+
 def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
     """The DP formulation's parameters as ``solve_dp_study`` builds them, not solved, after the
     sizes are checked to be fixed and the grid against ``limits`` (``validate`` runs this on
@@ -532,9 +550,13 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
     check_fixed_sizes(study, file)
     check_dp_work(study, cycle, file=file)
     form = formulation(study)
+    check_thermal_formulation(study, form, file)
     if form == "series":
+        from hevstudy.dp.formulations import series_thermal as sth
         from hevstudy.dp.formulations.series import prepare_series_study
 
+        if sth.has_thermal_buffer(study):  # SOC and pack temperature (series_thermal.py)
+            return sth.prepare_series_thermal_study(study, cycle, file)
         return prepare_series_study(study, cycle, file)
     if form == "parallel":
         from hevstudy.dp.formulations.parallel import prepare_parallel_study
@@ -564,10 +586,14 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
     check_fixed_sizes(study, file)
     check_dp_work(study, cycle, file=file)  # limits.dp_grid_points, dp_memory_mb
     form = formulation(study)
+    check_thermal_formulation(study, form, file)
     sol_opts = study.solver
     if form == "series":
+        from hevstudy.dp.formulations import series_thermal as sth
         from hevstudy.dp.formulations.series import solve_series_study
 
+        if sth.has_thermal_buffer(study):  # SOC and pack temperature (series_thermal.py)
+            return sth.solve_series_thermal_study(study, cycle, file)
         return solve_series_study(study, cycle, file)
     if form == "parallel":
         from hevstudy.dp.formulations.parallel import solve_parallel_study
