@@ -134,35 +134,6 @@ def bisection_factor(inp: EcmsInput) -> tuple[float, dict[str, Any]]:
     return mid, {"steps": steps, "final_soc_error": f_mid, "bracket": [lo, hi]}
 
 
-def _sizes(prob: P.Problem, scales: dict[str, float]) -> dict[str, dict[str, float]]:
-    """The ``Solution.sizes`` of the fixed design, as the convex and DP records write them."""
-    out: dict[str, dict[str, float]] = {
-        "motor": {
-            "scale": scales["motor"],
-            "power_kw": prob.motor.rated_power_w / KW * scales["motor"],
-        }
-    }
-    if prob.engine is not None:
-        out["engine"] = {
-            "scale": scales["engine"],
-            "power_kw": prob.engine.power_max_w / KW * scales["engine"],
-        }
-    if prob.charger is not None:
-        out["charger"] = {
-            "scale": scales["charger"],
-            "power_kw": prob.charger.power_max_w / KW * scales["charger"],
-        }
-    for b in prob.buffers:
-        cells = scales[b.name] * b.n_cells
-        out[b.name] = {
-            "scale": scales[b.name],
-            "cells": cells,
-            "energy_kwh": cells * b.cell_energy_nominal_j / J_PER_KWH,
-            "usable_energy_kwh": cells * (b.cell_energy_max_j - b.cell_energy_min_j) / J_PER_KWH,
-        }
-    return out
-
-
 def stored_energy_j(b: P.Buffer, scale: float, soc: float | np.ndarray) -> np.ndarray:
     """Pack energy at SOC ``soc`` [J] (eq. 14)."""
     q = np.asarray(soc, float) * b.cell_charge_max_c
@@ -270,7 +241,7 @@ def solution(
     sol = Solution(
         method="ecms",
         status="optimal",
-        sizes=_sizes(prob, r.scales),
+        sizes=prob.size_record(r.scales),
         costs_eur_per_100km={"operational": op, "component": comp_total, "total": op + comp_total},
         fuel_l_per_100km=fuel_l * per100,
         electricity_kwh_per_100km=plug_j / J_PER_KWH * per100,

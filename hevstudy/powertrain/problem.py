@@ -611,6 +611,40 @@ class Problem:
         comps += [(b.name, b) for b in self.buffers]
         return [(n, c) for n, c in comps if c is not None]
 
+    def size_record(self, scales: Mapping[str, float]) -> dict[str, dict[str, float]]:
+        """The ``Solution.sizes`` of a design at ``scales`` (by model name), as every method's
+        record writes them: scale [-], power [kW], cells [-], energy [kWh]."""
+        out: dict[str, dict[str, float]] = {
+            "motor": {
+                "scale": scales["motor"],
+                "power_kw": self.motor.rated_power_w / 1e3 * scales["motor"],
+            }
+        }
+        if self.engine is not None:
+            out["engine"] = {
+                "scale": scales["engine"],
+                "power_kw": self.engine.power_max_w / 1e3 * scales["engine"],
+            }
+        if self.combustion is not None:
+            out["combustion"] = {
+                "scale": scales["combustion"],
+                "power_kw": self.combustion.rated_power_w / 1e3 * scales["combustion"],
+            }
+        if self.charger is not None:
+            out["charger"] = {
+                "scale": scales["charger"],
+                "power_kw": self.charger.power_max_w / 1e3 * scales["charger"],
+            }
+        for b in self.buffers:
+            cells = scales[b.name] * b.n_cells
+            out[b.name] = {
+                "scale": scales[b.name],
+                "cells": cells,
+                "energy_kwh": cells * b.cell_energy_nominal_j / 3.6e6,
+                "usable_energy_kwh": cells * (b.cell_energy_max_j - b.cell_energy_min_j) / 3.6e6,
+            }
+        return out
+
     def component_costs_eur_per_100km(self, scales: Mapping[str, float]) -> dict[str, float]:
         """Purchase cost per 100 km of each component at ``scales`` (eq. 31, unweighted; the
         true cost model, exponents included) by model name [EUR/100 km]."""

@@ -206,37 +206,9 @@ def component_costs(prob: Problem, scales: Mapping[str, float]) -> dict[str, flo
 
 
 def sizes(prob: Problem, scales: Mapping[str, float]) -> dict[str, dict[str, float]]:
-    """The ``Solution.sizes`` of the design, as the convex record writes them."""
-    out: dict[str, dict[str, float]] = {
-        "motor": {
-            "scale": scales["motor"],
-            "power_kw": prob.motor.rated_power_w / KW * scales["motor"],
-        }
-    }
-    if prob.engine is not None:
-        out["engine"] = {
-            "scale": scales["engine"],
-            "power_kw": prob.engine.power_max_w / KW * scales["engine"],
-        }
-    if prob.combustion is not None:
-        out["combustion"] = {
-            "scale": scales["combustion"],
-            "power_kw": prob.combustion.rated_power_w / KW * scales["combustion"],
-        }
-    if prob.charger is not None:
-        out["charger"] = {
-            "scale": scales["charger"],
-            "power_kw": prob.charger.power_max_w / KW * scales["charger"],
-        }
-    for b in prob.buffers:
-        cells = scales[b.name] * b.n_cells
-        out[b.name] = {
-            "scale": scales[b.name],
-            "cells": cells,
-            "energy_kwh": cells * b.cell_energy_nominal_j / J_PER_KWH,
-            "usable_energy_kwh": cells * (b.cell_energy_max_j - b.cell_energy_min_j) / J_PER_KWH,
-        }
-    return out
+    """The ``Solution.sizes`` of the design, as the convex record writes them
+    (``Problem.size_record``)."""
+    return prob.size_record(scales)
 
 
 def kernel_form(
