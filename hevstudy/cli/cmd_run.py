@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -10,7 +14,7 @@ import typer
 
 from hevstudy.cli.cmd_validate import SetOption
 from hevstudy.cli.output import EXIT_FAILED_JOBS, console, err_console, print_json
-from hevstudy.errors import ConfigError
+from hevstudy.errors import ConfigError, HevstudyError
 from hevstudy.planner.jobs import Job
 from hevstudy.planner.run import plan_jobs, run_study, slug
 from hevstudy.results.solution import Solution
@@ -131,6 +135,31 @@ class _Progress:
             self.bar.stop()
 
 
+class Terminated(HevstudyError):
+    """SIGTERM stopped the run: finished jobs are kept, the workers stopped (exit 143)."""
+
+    exit_code = 128 + 15
+
+
+@contextlib.contextmanager
+def _sigterm_stops(out_dir: Path) -> Iterator[None]:
+    """Turn SIGTERM into an exception for the time of a run, so the store is closed, results.json
+    written and the worker processes stopped on the way out (a SIGKILL they survive thanks to
+    their parent-death check, planner/executors.py)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, frame: object) -> None:
+        raise Terminated(f"terminated (SIGTERM); the finished jobs are kept in {out_dir}")
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run(
     study_file: Annotated[Path, typer.Argument(help="The study YAML file.")],
     out: Annotated[
@@ -169,20 +198,25 @@ def run(
     def finished(job: Job, sol: Solution) -> None:
         progress.finish(job, sol.status, sol.solve_time_s, sol.message, ok=sol.ok)
 
+    def event(message: str) -> None:
+        err_console.print(f"warning: {message}", markup=False, soft_wrap=True)
+
     try:
-        outcome = run_study(
-            jobs,
-            out_dir,
-            file=str(study_file),
-            workers=jobs_n,
-            executor=executor,
-            address=address,
-            force=force,
-            retry_failed=retry_failed,
-            on_plan=planned,
-            on_start=progress.start,
-            on_finish=finished,
-        )
+        with _sigterm_stops(out_dir):
+            outcome = run_study(
+                jobs,
+                out_dir,
+                file=str(study_file),
+                workers=jobs_n,
+                executor=executor,
+                address=address,
+                force=force,
+                retry_failed=retry_failed,
+                on_plan=planned,
+                on_start=progress.start,
+                on_finish=finished,
+                on_event=event,
+            )
     finally:
         progress.stop()
     records = outcome.records

@@ -14,10 +14,10 @@ from hevstudy.errors import HevstudyError
 
 
 def _console(stderr: bool) -> Console:
-    # in a pipe or CI log rich assumes 80 columns and squeezes tables; logs can be wider
-    c = Console(stderr=stderr, highlight=False)
+    # emoji=False: ":x" in an address is not an emoji. In a pipe or CI log rich assumes 80 columns and squeezes tables; logs can be wider
+    c = Console(stderr=stderr, highlight=False, emoji=False)
     if not c.is_terminal:
-        c = Console(stderr=stderr, highlight=False, width=160)
+        c = Console(stderr=stderr, highlight=False, emoji=False, width=160)
     return c
 
 

@@ -5,20 +5,66 @@ They take jobs and return Solutions; they never touch physics (DESIGN.md).
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import multiprocessing
 import os
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
-from hevstudy.errors import ConfigError
+from hevstudy.errors import ConfigError, HevstudyError
 from hevstudy.planner.execute import run_job
 from hevstudy.planner.jobs import Job
 from hevstudy.results.solution import Solution
 
 Finished = tuple[Job, Solution, float]
+
+#: Dask: how long to wait for a scheduler to answer when connecting [s]
+DASK_CONNECT_TIMEOUT_S = 20.0
+#: Dask: how long a run waits with no worker at all before it stops [s]
+DASK_NO_WORKER_TIMEOUT_S = 60.0
+#: Dask: how often the run asks the scheduler which workers it has [s]
+DASK_POLL_S = 1.0
+
+
+class ExecutorUnavailable(HevstudyError):
+    """The executor cannot run the jobs: the Dask scheduler is unreachable or lost, or every
+    worker is gone (exit 6, docs/cli.md). The jobs that finished are kept in the store."""
+
+    exit_code = 6
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Make a worker process end when the run that started it ends, even by SIGKILL: the
+    kernel's parent-death signal (Linux), and a thread that checks the parent every second
+    (elsewhere, and should the signal be tied to a thread that has ended)."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            pr_set_pdeathsig = 1
+            ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent_pid:  # the parent died before the signal was armed
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="hevstudy-parent-watch", daemon=True).start()
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Initializer of a local worker process: one thread, and gone with its parent."""
+    single_threaded()
+    _die_with_parent(parent_pid)
 
 
 def single_threaded() -> None:
@@ -53,12 +99,20 @@ def execute(
     address: str | None = None,
     file: str | None = None,
     on_start: Callable[[Job], None] | None = None,
-) -> Iterator[Finished]:
+    on_event: Callable[[str], None] | None = None,
+    connect_timeout_s: float = DASK_CONNECT_TIMEOUT_S,
+    no_worker_timeout_s: float = DASK_NO_WORKER_TIMEOUT_S,
+) -> Generator[Finished, None, None]:
     """Run ``jobs``; yield (job, solution, wall_s) in completion order.
 
-    executor: ``serial`` (in this process), ``process`` (a pool of ``workers`` local processes;
-    one worker runs in this process), ``dask`` (``address`` of a running scheduler, or a local
-    cluster of ``workers`` processes when no address is given).
+    executor: ``serial`` (in this process), ``process`` (a pool of ``workers`` local processes,
+    which end with this process even when it is killed), ``dask`` (``address`` of a running
+    scheduler, or a local cluster of ``workers`` processes when no address is given).
+    ``on_event(message)`` hears what the executor has to say (a Dask worker lost).
+
+    Dask: a job on a worker that dies is given to another by the scheduler (a job that kills
+    three workers is recorded as failed); with no worker for ``no_worker_timeout_s`` [s], or a
+    scheduler that does not answer within ``connect_timeout_s`` [s], ExecutorUnavailable.
     """
     if not jobs:
         return
@@ -73,7 +127,16 @@ def execute(
     if executor == "process":
         yield from _process_pool(jobs, workers, file, on_start)
     elif executor == "dask":
-        yield from _dask(jobs, workers, address, file, on_start)
+        yield from _dask(
+            jobs,
+            workers,
+            address,
+            file,
+            on_start,
+            on_event or (lambda _msg: None),
+            connect_timeout_s,
+            no_worker_timeout_s,
+        )
     else:
         raise ConfigError(
             f"unknown executor {executor!r}; expected serial, process or dask", path="--executor"
@@ -82,9 +145,14 @@ def execute(
 
 def _process_pool(jobs, workers, file, on_start) -> Iterator[Finished]:
     ctx = multiprocessing.get_context("spawn")  # no forked solver/numba thread state
-    with ProcessPoolExecutor(
-        max_workers=min(workers, len(jobs)), mp_context=ctx, initializer=single_threaded
-    ) as pool:
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(jobs)),
+        mp_context=ctx,
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
+    )
+    complete = False
+    try:
         pending: dict[Any, Job] = {}
         queue = list(jobs)
         # keep exactly `workers` jobs in flight so "running" is truthful
@@ -99,41 +167,137 @@ def _process_pool(jobs, workers, file, on_start) -> Iterator[Finished]:
                 job = pending.pop(fut)
                 sol, wall = fut.result()
                 yield job, sol, wall
+        complete = True
+    finally:
+        if complete:
+            pool.shutdown(wait=True)
+        else:  # stopped early (an error, Ctrl-C, SIGTERM): do not wait for running jobs
+            procs = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                with contextlib.suppress(Exception):
+                    proc.kill()
+            for proc in procs:
+                with contextlib.suppress(Exception):
+                    proc.join(5)
 
 
-def _dask(jobs, workers, address, file, on_start) -> Iterator[Finished]:
+def _dask(
+    jobs, workers, address, file, on_start, on_event, connect_timeout_s, no_worker_timeout_s
+) -> Iterator[Finished]:
     try:
-        from distributed import Client, LocalCluster, as_completed
+        from distributed import Client, LocalCluster
     except ImportError:
         raise ConfigError(
             "the dask executor needs the 'distributed' package",
             path="--executor",
             hint="pip install 'hevstudy[dask]'",
         ) from None
-    cluster = None
-    if address is None:
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            host="127.0.0.1",
-        )
-        client = Client(cluster)
-    else:
-        client = Client(address, timeout=30)
+    # the executor reports lost workers itself; distributed's own log lines (tracebacks of
+    # closed connections) would bury that message
+    log = logging.getLogger("distributed")
+    log_level = log.level
+    log.setLevel(logging.CRITICAL)
+    cluster = client = None
     try:
-        futures = {}
-        for job in jobs:
-            if on_start:
-                on_start(job)
-            fut = client.submit(timed_run, job, file, True, key=f"hevstudy-{job.id}", pure=False)
-            futures[fut] = job
-        for fut in as_completed(futures):
-            job = futures[fut]
-            sol, wall = fut.result()
-            yield job, sol, wall
+        if address is None:
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                host="127.0.0.1",
+            )
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(address, timeout=connect_timeout_s)
+            except Exception as exc:  # OSError, TimeoutError, ValueError of a bad address
+                raise ExecutorUnavailable(
+                    f"cannot reach the Dask scheduler at {address}: {exc}",
+                    hint="start one (`dask scheduler`, then `dask worker ADDRESS`) or check "
+                    "--address",
+                ) from None
+        yield from _dask_loop(
+            client, jobs, file, on_start, on_event, connect_timeout_s, no_worker_timeout_s
+        )
     finally:
-        client.close()
+        if client is not None:
+            with contextlib.suppress(Exception):
+                client.close(timeout=5)
         if cluster is not None:
-            cluster.close()
+            with contextlib.suppress(Exception):
+                cluster.close(timeout=10)
+        log.setLevel(log_level)
+
+
+def _dask_workers(client: Any, timeout_s: float) -> set[str]:
+    """The scheduler's workers now (a call to it); ExecutorUnavailable when it does not answer."""
+    try:
+        return set(client.sync(client.scheduler.ncores, workers=None, callback_timeout=timeout_s))
+    except Exception as exc:
+        raise ExecutorUnavailable(
+            f"lost the Dask scheduler ({type(exc).__name__}: {exc}); the finished jobs are kept",
+            hint="restart the scheduler and run again: only the jobs not stored are solved",
+        ) from None
+
+
+def _dask_loop(
+    client, jobs, file, on_start, on_event, connect_timeout_s, no_worker_timeout_s
+) -> Iterator[Finished]:
+    from distributed import KilledWorker
+    from distributed import wait as dask_wait
+
+    futures: dict[Any, Job] = {}
+    for job in jobs:
+        if on_start:
+            on_start(job)
+        fut = client.submit(timed_run, job, file, True, key=f"hevstudy-{job.id}", pure=False)
+        futures[fut] = job
+    pending = set(futures)
+    known = _dask_workers(client, connect_timeout_s)
+    no_worker_since: float | None = None
+    try:
+        while pending:
+            try:
+                done, _ = dask_wait(
+                    list(pending), timeout=DASK_POLL_S, return_when="FIRST_COMPLETED"
+                )
+            except TimeoutError:
+                done = set()
+            for fut in done:
+                pending.discard(fut)
+                job = futures[fut]
+                try:
+                    sol, wall = fut.result()
+                except KilledWorker as exc:
+                    sol = Solution(
+                        method=job.method,
+                        status="failed",
+                        message=f"every Dask worker that ran this job died ({exc}): out of "
+                        "memory, or killed",
+                    )
+                    wall = 0.0
+                yield job, sol, wall
+            if not pending:
+                break
+            now = _dask_workers(client, connect_timeout_s)
+            for worker in sorted(known - now):
+                on_event(f"Dask worker {worker} lost; its jobs are given to the other workers")
+            known = now
+            if now:
+                no_worker_since = None
+            elif no_worker_since is None:
+                no_worker_since = time.monotonic()
+                on_event(f"no Dask worker left; waiting up to {no_worker_timeout_s:.0f} s for one")
+            elif time.monotonic() - no_worker_since > no_worker_timeout_s:
+                raise ExecutorUnavailable(
+                    f"every Dask worker is gone; {len(pending)} job(s) not solved, "
+                    f"{len(futures) - len(pending)} finished and kept",
+                    hint="start workers (`dask worker ADDRESS`) and run again: only the rest "
+                    "is solved",
+                )
+    finally:
+        if pending:
+            with contextlib.suppress(Exception):
+                client.cancel(list(pending))

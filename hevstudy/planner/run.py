@@ -6,6 +6,7 @@ adds only the progress display, the summary table and the exit code.
 
 from __future__ import annotations
 
+import contextlib
 import re
 import time
 from collections.abc import Callable
@@ -68,18 +69,20 @@ def run_study(
     on_plan: Callable[[int, int, Path], None] | None = None,
     on_start: Callable[[Job], None] | None = None,
     on_finish: Callable[[Job, Solution], None] | None = None,
+    on_event: Callable[[str], None] | None = None,
 ) -> RunOutcome:
     """Solve the ``jobs`` not yet finished in ``out_dir``'s store (all with ``force``; failed
     ones again with ``retry_failed``); store each as it finishes; write results.json.
 
     A job whose own values make its input bad (status ``bad_input``) is not stored: its message
     is in ``RunOutcome.bad_input``. ``on_plan(to_solve, total, store_path)`` (once, before the
-    first job), ``on_start(job)`` and ``on_finish(job, solution)`` report progress.
+    first job), ``on_start(job)`` and ``on_finish(job, solution)`` report progress;
+    ``on_event(message)`` what the executor reports (a lost Dask worker).
     """
     if workers is not None and workers < 1:
         raise ConfigError(f"-j must be >= 1 (got {workers})", path="-j")
     study_name = jobs[0].study.name
-    with ResultStore(out_dir, lock=True) as store:
+    with ResultStore(out_dir, lock=True, fresh=force) as store:
         done_ids = set() if force else store.finished_ids(include_failed=not retry_failed)
         todo = [j for j in jobs if j.id not in done_ids]
         skipped = len(jobs) - len(todo)
@@ -90,33 +93,42 @@ def run_study(
         labels = {j.id: {"name": j.name, "params": j.params, "scenario": j.scenario} for j in jobs}
         bad_input: list[str] = []
         last_json = time.monotonic()
+        finished = execute(
+            todo,
+            executor=executor,
+            workers=workers or default_workers(),
+            address=address,
+            file=file,
+            on_start=on_start,
+            on_event=on_event,
+        )
         try:
-            for job, sol, wall in execute(
-                todo,
-                executor=executor,
-                workers=workers or default_workers(),
-                address=address,
-                file=file,
-                on_start=on_start,
-            ):
-                if sol.status == BAD_INPUT:  # not a result: nothing stored, reported at the end
-                    bad_input.append(f"{job.name}: {sol.message}")
-                else:
-                    store.put(
-                        job_id=job.id,
-                        name=job.name,
-                        params=job.params,
-                        solution=sol,
-                        inputs=job.study.model_dump(mode="json"),
-                        wall_time_s=wall,
-                        scenario=job.scenario,
-                    )
-                    if time.monotonic() - last_json >= RESULTS_JSON_EVERY_S:
-                        store.write_results_json(study_name, ids, labels)
-                        last_json = time.monotonic()
-                if on_finish is not None:
-                    on_finish(job, sol)
-        finally:
-            store.write_results_json(study_name, ids, labels)
+            # closing: an error here stops the executor (and its workers) at once
+            with contextlib.closing(finished):
+                for job, sol, wall in finished:
+                    if sol.status == BAD_INPUT:  # not a result: nothing stored, reported at the end
+                        bad_input.append(f"{job.name}: {sol.message}")
+                    else:
+                        store.put(
+                            job_id=job.id,
+                            name=job.name,
+                            params=job.params,
+                            solution=sol,
+                            inputs=job.study.model_dump(mode="json"),
+                            wall_time_s=wall,
+                            scenario=job.scenario,
+                        )
+                        if time.monotonic() - last_json >= RESULTS_JSON_EVERY_S:
+                            store.write_results_json(study_name, ids, labels)
+                            last_json = time.monotonic()
+                    if on_finish is not None:
+                        on_finish(job, sol)
+        except BaseException:
+            # keep what finished; a second failure writing results.json (a full disk) must not
+            # hide the first
+            with contextlib.suppress(Exception):
+                store.write_results_json(study_name, ids, labels)
+            raise
+        store.write_results_json(study_name, ids, labels)
         records = [dict(r, **labels[r["id"]]) for r in store.records(ids)]
     return RunOutcome(study_name, out_dir, records, skipped, bad_input)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import platform
 import sqlite3
 import time
@@ -16,7 +17,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from hevstudy.errors import OutputBusy
+from hevstudy.errors import ConfigError, OutputBusy
 from hevstudy.results.solution import Solution, is_success, jsonable, record_ok
 from hevstudy.results.writer import write_json_atomic, write_trajectories
 
@@ -37,11 +38,49 @@ CREATE TABLE IF NOT EXISTS jobs (
 );
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
+JOB_COLUMNS = (
+    "id",
+    "name",
+    "method",
+    "status",
+    "params_json",
+    "record_json",
+    "input_json",
+    "error",
+    "solve_time_s",
+    "wall_time_s",
+    "finished_at",
+    "versions_json",
+)
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+class OutputUnusable(ConfigError):
+    """The output folder cannot be created or written, or holds a store that is not one of
+    ours (exit 2, docs/cli.md): the message names the path and the way out."""
+
+
+def unwritable(path: Path | str, exc: BaseException) -> OutputUnusable:
+    """OutputUnusable for an OSError or SQLite error met writing ``path``."""
+    why = getattr(exc, "strerror", None) or str(exc)
+    return OutputUnusable(
+        f"cannot write the output folder: {why}",
+        file=str(path),
+        hint="choose another --out folder (writable, with free space)",
+    )
+
 
 #: statuses that are a success without the study's opt-in; ``optimal_inaccurate`` is one only
 #: with ``solver.accept_inaccurate`` (``results.solution.is_success``, ``record_ok``)
 OK_STATUSES = ("optimal",)
-__all__ = ["OK_STATUSES", "ResultStore", "is_success", "record_ok", "versions"]
+__all__ = [
+    "OK_STATUSES",
+    "OutputUnusable",
+    "ResultStore",
+    "is_success",
+    "record_ok",
+    "versions",
+]
 
 
 def versions() -> dict[str, str]:
@@ -61,25 +100,111 @@ class ResultStore:
     FILE = "results.sqlite"
     LOCK = ".hevstudy-run.lock"
 
-    def __init__(self, out: str | Path, *, lock: bool = False) -> None:
+    def __init__(self, out: str | Path, *, lock: bool = False, fresh: bool = False) -> None:
         """Open (or create) the store in folder ``out``.
 
         ``lock=True`` (``hevstudy run``) takes an exclusive lock on ``out/.hevstudy-run.lock``
         for as long as the store is open, so that a second run on the same folder stops with
         ``OutputBusy`` instead of solving the same jobs and racing on the files. The lock is
         the operating system's (``flock``): it goes away with the process, even on SIGKILL.
+        Holding it, the store also removes what a killed run can leave: temporary files and
+        trajectory files without their row.
+
+        A ``results.sqlite`` that is not a store of ours (empty, truncated, random bytes,
+        another program's database) raises OutputUnusable naming it; with ``fresh=True``
+        (``run --force``) it is renamed to ``results.sqlite.unreadable-<time>`` and a new
+        store started. A folder that cannot be created or written raises OutputUnusable.
         """
         self.out = Path(out)
-        self.out.mkdir(parents=True, exist_ok=True)
-        self._lock = self._take_lock() if lock else None
-        (self.out / "trajectories").mkdir(exist_ok=True)
         self.path = self.out / self.FILE
-        self._db = sqlite3.connect(self.path, timeout=30)
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")
-        self._db.executescript(SCHEMA)
-        self._db.commit()
+        self._lock = None
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputUnusable(
+                f"cannot create the output folder: {exc.strerror}",
+                file=str(self.out),
+                hint="choose another --out folder",
+            ) from None
+        try:
+            self._lock = self._take_lock() if lock else None
+            self._db = self._open_db(fresh)
+            (self.out / "trajectories").mkdir(exist_ok=True)
+        except OSError as exc:
+            self.close()
+            raise unwritable(self.out, exc) from None
+        except BaseException:
+            self.close()
+            raise
         self._versions = json.dumps(versions())
+        if self._lock is not None:
+            self._tidy()
+
+    def _open_db(self, fresh: bool) -> sqlite3.Connection:
+        why = self._unreadable_reason()
+        if why is not None and fresh:
+            stamp = time.strftime("%Y%m%d-%H%M%S")
+            for suffix in ("", "-wal", "-shm"):
+                old = self.out / f"{self.FILE}{suffix}"
+                if old.exists():
+                    os.replace(old, self.out / f"{self.FILE}{suffix}.unreadable-{stamp}")
+        elif why is not None:
+            raise OutputUnusable(
+                f"not a hevstudy result store ({why})",
+                file=str(self.path),
+                hint="run with --force to set it aside and start a new store (nothing is "
+                "deleted), or choose another --out folder",
+            )
+        try:
+            db = sqlite3.connect(self.path, timeout=30)
+            db.execute("PRAGMA journal_mode=WAL")
+            db.execute("PRAGMA synchronous=NORMAL")
+            db.executescript(SCHEMA)
+            db.commit()
+        except sqlite3.Error as exc:
+            raise unwritable(self.path, exc) from None
+        return db
+
+    def _unreadable_reason(self) -> str | None:
+        """Why ``results.sqlite`` is not a store of ours, or None (absent or readable)."""
+        if not self.path.exists():
+            return None
+        if not self.path.is_file():
+            return "not a regular file"
+        with self.path.open("rb") as fh:
+            head = fh.read(len(SQLITE_MAGIC))
+        if not head:
+            return "an empty file"
+        if head != SQLITE_MAGIC:
+            return "not an SQLite database"
+        try:
+            with contextlib.closing(sqlite3.connect(f"file:{self.path}?mode=ro", uri=True)) as db:
+                check = db.execute("PRAGMA quick_check").fetchone()
+                if check is None or check[0] != "ok":
+                    return f"damaged: {check[0] if check else 'no answer'}"
+                tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master")}
+                if not tables:
+                    return None
+                if "jobs" not in tables:
+                    return f"another program's database (tables: {', '.join(sorted(tables))})"
+                cols = tuple(r[1] for r in db.execute("PRAGMA table_info(jobs)"))
+                if cols != JOB_COLUMNS:
+                    return f"a table 'jobs' of other columns ({', '.join(cols)})"
+        except sqlite3.Error as exc:
+            return f"damaged or truncated: {exc}"
+        return None
+
+    def _tidy(self) -> None:
+        """Remove temporary files and trajectories without their row (a killed run's leftovers);
+        only while holding the run lock, so no other run is writing them."""
+        stored = self.finished_ids()
+        for tmp in (*self.out.glob("*.tmp"), *(self.out / "trajectories").glob("*.tmp")):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+        for csv_file in (self.out / "trajectories").glob("*.csv"):
+            if csv_file.stem not in stored:
+                with contextlib.suppress(OSError):
+                    csv_file.unlink()
 
     def _take_lock(self):
         import fcntl
@@ -96,7 +221,9 @@ class ResultStore:
         return f
 
     def close(self) -> None:
-        self._db.close()
+        if getattr(self, "_db", None) is not None:
+            self._db.close()
+            self._db = None  # type: ignore[assignment]
         if self._lock is not None:
             self._lock.close()  # releases the flock
             self._lock = None
@@ -128,28 +255,40 @@ class ResultStore:
         rec = solution.record(job_id=job_id, name=name, params=params)
         if scenario is not None:
             rec["scenario"] = scenario
-        if solution.trajectories:
-            write_trajectories(self.out / "trajectories" / f"{job_id}.csv", solution.trajectories)
-            rec["trajectory_file"] = f"trajectories/{job_id}.csv"
-        error = None if solution.ok else solution.message
-        self._db.execute(
-            "INSERT OR REPLACE INTO jobs VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
-            (
-                job_id,
-                name,
-                solution.method,
-                solution.status,
-                json.dumps(jsonable(params)),
-                json.dumps(rec),
-                json.dumps(jsonable(inputs), default=str),
-                error,
-                solution.solve_time_s,
-                wall_time_s,
-                time.time(),
-                self._versions,
-            ),
-        )
-        self._db.commit()
+        traj = self.out / "trajectories" / f"{job_id}.csv"
+        had_row = job_id in self.finished_ids()
+        try:
+            if solution.trajectories:
+                write_trajectories(traj, solution.trajectories)
+                rec["trajectory_file"] = f"trajectories/{job_id}.csv"
+            error = None if solution.ok else solution.message
+            self._db.execute(
+                "INSERT OR REPLACE INTO jobs VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
+                (
+                    job_id,
+                    name,
+                    solution.method,
+                    solution.status,
+                    json.dumps(jsonable(params)),
+                    json.dumps(rec),
+                    json.dumps(jsonable(inputs), default=str),
+                    error,
+                    solution.solve_time_s,
+                    wall_time_s,
+                    time.time(),
+                    self._versions,
+                ),
+            )
+            self._db.commit()
+        except (OSError, sqlite3.Error) as exc:
+            # a trajectory file is only ever left beside its row
+            with contextlib.suppress(sqlite3.Error):
+                self._db.rollback()
+            if not had_row:
+                with contextlib.suppress(OSError):
+                    traj.unlink()
+            where = traj if isinstance(exc, OSError) else self.path
+            raise unwritable(where, exc) from None
         return rec
 
     def records(self, ids: Iterable[str] | None = None) -> list[dict[str, Any]]:
@@ -187,5 +326,8 @@ class ResultStore:
         for rec in records:
             rec.update((labels or {}).get(rec["id"], {}))
         path = self.out / "results.json"
-        write_json_atomic(path, {"study": study, "jobs": records})
+        try:
+            write_json_atomic(path, {"study": study, "jobs": records})
+        except OSError as exc:
+            raise unwritable(path, exc) from None
         return path

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -22,12 +23,21 @@ def write_trajectories(path: Path, trajectories: dict[str, np.ndarray]) -> None:
     n = max(a.size for a in arrays)
     tmp = path.with_suffix(f".csv.{os.getpid()}.tmp")  # unique: two runs never share a temp file
     # formatted a column at a time (a csv.writer row per sample took 1.1 s for 83,042 x 19
-    # cells); the same text as the csv module writes: no value needs quoting, rows end in \r\n
+    # cells); the same text as the csv module writes: no value needs quoting; rows end in \n (LF)
     columns = [_column(a, n) for a in arrays]
-    with tmp.open("w", newline="") as fh:
-        csv.writer(fh).writerow(cols)
-        fh.write("".join(",".join(row) + "\r\n" for row in zip(*columns)))
-    os.replace(tmp, path)
+    try:
+        with tmp.open("w", newline="") as fh:
+            csv.writer(fh, lineterminator="\n").writerow(cols)
+            fh.write("".join(",".join(row) + "\n" for row in zip(*columns)))
+        os.replace(tmp, path)
+    finally:
+        _discard(tmp)
+
+
+def _discard(tmp: Path) -> None:
+    """Remove a temporary file left by a failed write (a full disk must not leave 0-byte files)."""
+    with contextlib.suppress(OSError):
+        tmp.unlink(missing_ok=True)
 
 
 def _column(a: np.ndarray, n: int) -> list[str]:
@@ -42,5 +52,8 @@ def _column(a: np.ndarray, n: int) -> list[str]:
 def write_json_atomic(path: Path, obj: Any) -> None:
     """Write JSON via a temporary file and rename, so a kill never leaves half a file."""
     tmp = path.with_suffix(f"{path.suffix}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(jsonable(obj), indent=2) + "\n")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(jsonable(obj), indent=2) + "\n")
+        os.replace(tmp, path)
+    finally:
+        _discard(tmp)
