@@ -6,7 +6,14 @@ import sys
 
 import typer
 
-from hevstudy.cli import cmd_cycles, cmd_report, cmd_run, cmd_schema, cmd_validate
+from hevstudy.cli import (
+    cmd_compare,
+    cmd_cycles,
+    cmd_report,
+    cmd_run,
+    cmd_schema,
+    cmd_validate,
+)
 
 app = typer.Typer(
     name="hevstudy",
@@ -40,6 +47,7 @@ app.command("run")(cmd_run.run)
 app.command("plan")(cmd_run.plan)
 app.command("report")(cmd_report.report)
 app.command("plot")(cmd_report.plot)
+app.command("compare")(cmd_compare.compare_runs)
 app.command("schema")(cmd_schema.schema)
 app.add_typer(cmd_cycles.app, name="cycles")
 

@@ -6,10 +6,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
 from hevstudy import cycles as cyc
-from hevstudy.cli.output import console, print_json
+from hevstudy.cli.output import JsonOption, cells, console, print_json, table
 from hevstudy.errors import ConfigError
 from hevstudy.powertrain.demand import wheel_demand
 from hevstudy.schemas.load import read_yaml_mapping
@@ -21,21 +20,25 @@ app = typer.Typer(
 
 
 @app.command("list")
-def list_(as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False) -> None:
+def list_(as_json: JsonOption = False) -> None:
     """List the shipped drive cycles with duration, distance and speeds."""
     rows = [cyc.cycle_stats(cyc.load_cycle(name)) for name in cyc.list_cycles()]
     if as_json:
         print_json(rows)
         return
-    t = Table("name", "duration [s]", "distance [km]", "max [km/h]", "mean [km/h]", "stops")
+    t = table("name", "duration [s]", "distance [km]", "max [km/h]", "mean [km/h]", "stops")
     for r in rows:
         t.add_row(
-            r["name"],
-            f"{r['duration_s']:.0f}",
-            f"{r['distance_km']:.2f}",
-            f"{r['max_speed_kmh']:.1f}",
-            f"{r['mean_speed_kmh']:.1f}",
-            str(r["stops"]),
+            *cells(
+                (
+                    r["name"],
+                    f"{r['duration_s']:.0f}",
+                    f"{r['distance_km']:.2f}",
+                    f"{r['max_speed_kmh']:.1f}",
+                    f"{r['mean_speed_kmh']:.1f}",
+                    r["stops"],
+                )
+            )
         )
     console.print(t)
 
@@ -81,7 +84,7 @@ def show(
     vehicle: Annotated[
         Path | None, typer.Option("--vehicle", help="Vehicle or study YAML: adds wheel energies.")
     ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print one flat JSON object.")] = False,
+    as_json: JsonOption = False,
 ) -> None:
     """Statistics of one cycle; with --vehicle also the traction and braking energy at the wheels."""
     cycle = cyc.load_cycle(name_or_path)
@@ -102,9 +105,9 @@ def show(
         "traction_energy_wh_per_km": "Wh/km",
         "braking_energy_wh_per_km": "Wh/km",
     }
-    t = Table("quantity", "value", "unit", title=f"cycle {stats.get('name', name_or_path)}")
+    t = table("quantity", "value", "unit", title=f"cycle {stats.get('name', name_or_path)}")
     for k, v in stats.items():
         if k == "name":
             continue
-        t.add_row(k, f"{v:.4g}" if isinstance(v, float) else str(v), units.get(k, ""))
+        t.add_row(*cells((k, f"{v:.4g}" if isinstance(v, float) else v, units.get(k, ""))))
     console.print(t)

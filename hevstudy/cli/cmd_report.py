@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from hevstudy.cli.output import console
+from hevstudy.cli.output import JsonOption, ReportFormat, console, print_json
 from hevstudy.errors import ConfigError
 from hevstudy.report.tables import render, report_tables, to_csv, to_rich
 from hevstudy.results.store import ResultStore
@@ -39,37 +39,36 @@ def load_records(out_dir: Path) -> tuple[str, list[dict]]:
 
 def report(
     out_dir: Annotated[Path, typer.Argument(help="Output folder of `hevstudy run`.")],
-    fmt: Annotated[
-        str | None,
-        typer.Option("--format", "-f", help="md, csv, latex or json (default: terminal tables)."),
+    format_: Annotated[
+        ReportFormat | None,
+        typer.Option("--format", "-f", help="The tables as a file format (default: terminal)."),
     ] = None,
     output: Annotated[
         Path | None,
         typer.Option("--output", help="Write to this file (csv: a folder, one file per table)."),
     ] = None,
+    as_json: JsonOption = False,
 ) -> None:
-    """Print the report tables: summary, Table-II per scenario, cost against swept values, Pareto."""
+    """Print the report tables: summary, failed jobs with their messages, Table-II per scenario,
+    cost against swept values, Pareto fronts (--json: the same as --format json)."""
     _, records = load_records(out_dir)
     tables = report_tables(records)
+    fmt = ReportFormat.json.value if as_json else (format_.value if format_ else None)
     if fmt is None:
         for t in tables:
             console.print(to_rich(t))
         return
-    if fmt not in ("md", "csv", "latex", "json"):
-        raise ConfigError(
-            f"unknown format {fmt!r}; expected md, csv, latex or json", path="--format"
-        )
     if fmt == "csv" and output is not None:
         output.mkdir(parents=True, exist_ok=True)
         for t in tables:
             (output / f"{t.key}.csv").write_text(to_csv(t))
-        console.print(f"wrote {len(tables)} CSV file(s) to {output}")
+        console.print(f"wrote {len(tables)} CSV file(s) to {output}", markup=False)
         return
     text = render(tables, fmt)
     if output is not None:
         output.parent.mkdir(parents=True, exist_ok=True)
         output.write_text(text)
-        console.print(f"wrote {output}")
+        console.print(f"wrote {output}", markup=False)
     else:
         import sys
 
@@ -81,11 +80,15 @@ def plot(
     job: Annotated[
         str | None, typer.Option("--job", help="Job id (or name) for trajectory plots.")
     ] = None,
+    as_json: JsonOption = False,
 ) -> None:
     """Draw Pareto fronts, cost against swept values and trajectories to DIR/plots (PNG and SVG)."""
     from hevstudy.report.plots import make_plots
 
     _, records = load_records(out_dir)
     files = make_plots(records, out_dir, job=job)
+    if as_json:
+        print_json({"files": [str(f) for f in files]})
+        return
     for f in files:
-        console.print(str(f))
+        console.print(str(f), markup=False)

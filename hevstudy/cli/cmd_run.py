@@ -13,23 +13,50 @@ from typing import Annotated, Any
 import typer
 
 from hevstudy.cli.cmd_validate import SetOption
-from hevstudy.cli.output import EXIT_FAILED_JOBS, console, err_console, print_json
+from hevstudy.cli.output import (
+    EXIT_FAILED_JOBS,
+    Executor,
+    JsonOption,
+    cells,
+    console,
+    err_console,
+    print_json,
+    table,
+)
 from hevstudy.errors import ConfigError, HevstudyError
 from hevstudy.planner.jobs import Job
-from hevstudy.planner.run import plan_jobs, run_study, slug
+from hevstudy.planner.run import plan_jobs, run_study, select_jobs, slug
 from hevstudy.results.solution import Solution
 from hevstudy.results.store import OK_STATUSES, record_ok
+
+OnlyOption = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--only", help="Only the job of this id or name (repeat for several).", metavar="ID|NAME"
+    ),
+]
+FilterOption = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--filter",
+        help="Only the jobs whose swept FIELD (path or last part, or method, scenario) has "
+        "VALUE, e.g. soc_initial=0.5 (repeat: all must hold).",
+        metavar="FIELD=VALUE",
+    ),
+]
 
 
 def plan(
     study_file: Annotated[Path, typer.Argument(help="The study YAML file.")],
     set_: SetOption = None,
-    as_json: Annotated[
-        bool, typer.Option("--json", help='Print {"jobs": [{"id", "name", "params"}]}.')
-    ] = False,
+    only: OnlyOption = None,
+    filter_: FilterOption = None,
+    as_json: JsonOption = False,
 ) -> None:
     """Print the jobs a study expands to, without solving."""
     jobs = plan_jobs(study_file, set_)
+    if only or filter_:
+        jobs = select_jobs(jobs, only, filter_, file=str(study_file))
     if as_json:
         print_json(
             {
@@ -47,22 +74,12 @@ def plan(
             }
         )
         return
-    from rich.markup import escape
-    from rich.table import Table
-
-    t = Table(
-        "id",
-        "name",
-        "method",
-        "varying values",
-        title=escape(f"{jobs[0].study.name}: {len(jobs)} job(s)"),
+    t = table(
+        "id", "name", "method", "varying values", title=f"{jobs[0].study.name}: {len(jobs)} job(s)"
     )
     for j in jobs:
         t.add_row(
-            j.id,
-            escape(j.name),
-            j.method,
-            escape(", ".join(f"{k}={v}" for k, v in j.params.items())),
+            *cells((j.id, j.name, j.method, ", ".join(f"{k}={v}" for k, v in j.params.items())))
         )
     console.print(t)
 
@@ -170,8 +187,8 @@ def run(
         int | None, typer.Option("-j", "--jobs", help="Parallel workers (default: cores).")
     ] = None,
     executor: Annotated[
-        str, typer.Option("--executor", help="process, serial or dask.")
-    ] = "process",
+        Executor, typer.Option("--executor", help="Where the jobs run.")
+    ] = Executor.process,
     address: Annotated[
         str | None, typer.Option("--address", help="Dask scheduler, e.g. tcp://HOST:8786.")
     ] = None,
@@ -182,9 +199,19 @@ def run(
         bool, typer.Option("--retry-failed", help="Solve again failed jobs.")
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only the summary.")] = False,
+    only: OnlyOption = None,
+    filter_: FilterOption = None,
+    as_json: JsonOption = False,
 ) -> None:
-    """Solve every job of a study not yet in DIR's store; write DIR/results.json and trajectories."""
+    """Solve every job of a study not yet in DIR's store; write DIR/results.json and trajectories.
+
+    With --json the records of the jobs (results.json's) go to stdout, progress to stderr."""
     jobs = plan_jobs(study_file, set_)
+    selected = (
+        None
+        if not (only or filter_)
+        else [j.id for j in select_jobs(jobs, only, filter_, file=str(study_file))]
+    )
     out_dir = out or Path("out") / slug(jobs[0].study.name)
     progress = _Progress(quiet)
 
@@ -208,7 +235,7 @@ def run(
                 out_dir,
                 file=str(study_file),
                 workers=jobs_n,
-                executor=executor,
+                executor=executor.value,
                 address=address,
                 force=force,
                 retry_failed=retry_failed,
@@ -216,14 +243,27 @@ def run(
                 on_start=progress.start,
                 on_finish=finished,
                 on_event=event,
+                solve_only=selected,
             )
     finally:
         progress.stop()
     records = outcome.records
-    from hevstudy.report.tables import summary_table
+    if as_json:
+        print_json(
+            {
+                "study": outcome.study,
+                "out_dir": str(out_dir),
+                "results_json": str(out_dir / "results.json"),
+                "skipped": outcome.skipped,
+                "bad_input": outcome.bad_input,
+                "jobs": records,
+            }
+        )
+    else:
+        from hevstudy.report.tables import summary_table
 
-    console.print(summary_table(records))
-    console.print(f"results: {out_dir / 'results.json'}")
+        console.print(summary_table(records))
+        console.print(f"results: {out_dir / 'results.json'}", markup=False)
     if outcome.bad_input:
         bad = outcome.bad_input
         shown = "\n  ".join(bad[:10]) + (

@@ -6,9 +6,8 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.table import Table
 
-from hevstudy.cli.output import console, print_json
+from hevstudy.cli.output import JsonOption, cells, console, print_json, table
 from hevstudy.cycles import cycle_stats
 from hevstudy.errors import ConfigError
 from hevstudy.planner.jobs import expand
@@ -30,7 +29,7 @@ SetOption = Annotated[
 def validate(
     study_file: Annotated[Path, typer.Argument(help="The study YAML file.")],
     set_: SetOption = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    as_json: JsonOption = False,
 ) -> None:
     """Check a study file and every job it expands to, as `run` does before solving: schema,
     cross-field checks, sweep, limits, each job's mission cycle and solver problem (built, not
@@ -68,20 +67,21 @@ def validate(
         print_json(summary)
         return
     console.print(
-        f"[bold]{study.name}[/bold]: {study.topology} powertrain, method {study.method}, valid"
+        f"{study.name}: {study.topology} powertrain, method {study.method}, valid", markup=False
     )
-    t = Table("component", "type", "scale")
+    t = table("component", "type", "scale")
     for row in comps:
         scale = (
             f"{row['scale_min']:g}"
             if row["scale_min"] == row["scale_max"]
             else f"{row['scale_min']:g} .. {row['scale_max']:g} (free)"
         )
-        t.add_row(row["name"], row["type"], scale)
+        t.add_row(*cells((row["name"], row["type"], scale)))
     console.print(t)
     console.print(
         f"cycle {stats['name']}: {stats['duration_s']:.0f} s, {stats['distance_km']:.2f} km, "
-        f"max {stats['max_speed_kmh']:.1f} km/h, {stats['stops']} stops"
+        f"max {stats['max_speed_kmh']:.1f} km/h, {stats['stops']} stops",
+        markup=False,
     )
     if merge is not None:
         console.print(

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Iterable
+from enum import StrEnum
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
+
+if TYPE_CHECKING:
+    from rich.table import Table
 
 from hevstudy.errors import HevstudyError
 
@@ -29,6 +33,48 @@ EXIT_OK = 0
 EXIT_FAILED_JOBS = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 70
+
+#: the one ``--json`` option of every command: the answer as JSON on stdout, for scripts;
+#: progress, warnings and errors go to stderr
+JsonOption = Annotated[
+    bool,
+    typer.Option(
+        "--json", help="Print the result as JSON on stdout; progress and messages go to stderr."
+    ),
+]
+
+
+class Executor(StrEnum):
+    """Where jobs run (``run --executor``)."""
+
+    process = "process"
+    serial = "serial"
+    dask = "dask"
+
+
+class ReportFormat(StrEnum):
+    """``report --format``."""
+
+    md = "md"
+    csv = "csv"
+    latex = "latex"
+    json = "json"
+
+
+def table(*columns: str, title: str | None = None) -> Table:
+    """A rich table whose headers and title are plain text: ``[kW]``, ``[s]`` are units, not
+    markup (Rich would drop them). Escape cells with ``cells``."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    return Table(*[escape(c) for c in columns], title=None if title is None else escape(title))
+
+
+def cells(values: Iterable[Any]) -> list[str]:
+    """Row cells as escaped plain text."""
+    from rich.markup import escape
+
+    return [escape(str(v)) for v in values]
 
 
 def print_json(obj: Any) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import contextlib
 import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -44,6 +44,83 @@ def plan_jobs(study_file: Path, overrides: list[str] | None) -> list[Job]:
     return jobs
 
 
+def select_jobs(
+    jobs: list[Job],
+    only: list[str] | None = None,
+    filters: list[str] | None = None,
+    *,
+    file: str | None = None,
+) -> list[Job]:
+    """The jobs named by ``only`` (ids or names, any of them) and matching every ``filters``
+    entry ``FIELD=VALUE``, in plan order.
+
+    FIELD is a swept field path (``components.battery.soc_initial``), its last part when that is
+    unambiguous (``soc_initial``), or ``method``, ``scenario``, ``name``, ``id``; VALUE is read as
+    YAML (``0.5``, ``dp``) and compared with the job's value (numbers within 1e-9 relative).
+    ConfigError for an unknown id, name or field, and when nothing is left.
+    """
+    import math
+
+    import yaml
+
+    picked = list(jobs)
+    if only:
+        keys = {j.id for j in jobs} | {j.name for j in jobs}
+        unknown = [k for k in only if k not in keys]
+        if unknown:
+            names = ", ".join(j.name for j in jobs[:10]) + (" ..." if len(jobs) > 10 else "")
+            raise ConfigError(
+                f"no job {', '.join(map(repr, unknown))} in this study; jobs: {names}",
+                file=file,
+                path="--only",
+                hint="`hevstudy plan STUDY` lists the ids and names",
+            )
+        picked = [j for j in picked if j.id in only or j.name in only]
+    for entry in filters or []:
+        field_name, sep, raw = entry.partition("=")
+        field_name = field_name.strip()
+        if not sep or not field_name:
+            raise ConfigError(f"expected FIELD=VALUE, got {entry!r}", file=file, path="--filter")
+        paths = sorted({p for j in jobs for p in j.params})
+        fixed = {"method", "scenario", "name", "id"}
+        if field_name in paths or field_name in fixed:
+            path = field_name
+        else:
+            tails = [p for p in paths if p.split(".")[-1] == field_name]
+            if len(tails) != 1:
+                why = "is ambiguous" if tails else "is not a field that varies between jobs"
+                raise ConfigError(
+                    f"{field_name!r} {why}; fields: {', '.join(paths + sorted(fixed))}",
+                    file=file,
+                    path="--filter",
+                )
+            path = tails[0]
+        try:
+            want = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            want = raw
+
+        def value(job: Job, path: str = path) -> Any:
+            if path in job.params:
+                return job.params[path]
+            return {"method": job.method, "scenario": job.scenario, "name": job.name}.get(
+                path, job.id
+            )
+
+        def same(a: Any, b: Any) -> bool:
+            num = (int, float)
+            if isinstance(a, num) and isinstance(b, num) and not isinstance(a, bool):
+                return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+            return a == b or str(a) == str(b)
+
+        picked = [j for j in picked if same(value(j), want)]
+    if not picked:
+        raise ConfigError(
+            "no job matches --only/--filter", file=file, hint="`hevstudy plan STUDY` lists them"
+        )
+    return picked
+
+
 @dataclass
 class RunOutcome:
     """What a run leaves: every job's record (stored ones included), in the study's order, the
@@ -70,6 +147,7 @@ def run_study(
     on_start: Callable[[Job], None] | None = None,
     on_finish: Callable[[Job, Solution], None] | None = None,
     on_event: Callable[[str], None] | None = None,
+    solve_only: Collection[str] | None = None,
 ) -> RunOutcome:
     """Solve the ``jobs`` not yet finished in ``out_dir``'s store (all with ``force``; failed
     ones again with ``retry_failed``); store each as it finishes; write results.json.
@@ -77,17 +155,23 @@ def run_study(
     A job whose own values make its input bad (status ``bad_input``) is not stored: its message
     is in ``RunOutcome.bad_input``. ``on_plan(to_solve, total, store_path)`` (once, before the
     first job), ``on_start(job)`` and ``on_finish(job, solution)`` report progress;
-    ``on_event(message)`` what the executor reports (a lost Dask worker).
+    ``on_event(message)`` what the executor reports (a lost Dask worker). ``solve_only``: the
+    ids to solve (``select_jobs``); results.json still lists every stored job of ``jobs``.
     """
     if workers is not None and workers < 1:
         raise ConfigError(f"-j must be >= 1 (got {workers})", path="-j")
     study_name = jobs[0].study.name
     with ResultStore(out_dir, lock=True, fresh=force) as store:
         done_ids = set() if force else store.finished_ids(include_failed=not retry_failed)
-        todo = [j for j in jobs if j.id not in done_ids]
-        skipped = len(jobs) - len(todo)
+        todo = [
+            j
+            for j in jobs
+            if j.id not in done_ids and (solve_only is None or j.id in solve_only)
+        ]
+        considered = len(jobs) if solve_only is None else len(set(solve_only))
+        skipped = considered - len(todo)
         if on_plan is not None:
-            on_plan(len(todo), len(jobs), store.path)
+            on_plan(len(todo), considered, store.path)
         store.set_meta("study", study_name)
         ids = [j.id for j in jobs]
         labels = {j.id: {"name": j.name, "params": j.params, "scenario": j.scenario} for j in jobs}

@@ -132,6 +132,21 @@ def summary(records: list[dict[str, Any]]) -> TableData:
     )
 
 
+def failures(records: list[dict[str, Any]]) -> TableData | None:
+    """Every job that is not a result (failed, infeasible, inexact, a missed terminal window, an
+    inaccurate solution not accepted) with its message in full; None when every job is one."""
+    rows = [
+        [r.get("name"), r.get("method"), status_cell(r), r.get("message") or ""]
+        for r in records
+        if not record_ok(r)
+    ]
+    if not rows:
+        return None
+    return TableData(
+        "failures", "Jobs without a result, and why", ["job", "method", "status", "message"], rows
+    )
+
+
 def scenario_summary(records: list[dict[str, Any]]) -> TableData:
     """Table-II style: one column per job, one row per quantity (sizes, costs, consumption)."""
     ok = [r for r in records if record_ok(r)]
@@ -429,6 +444,9 @@ def pareto(records: list[dict[str, Any]]) -> TableData:
 def report_tables(records: list[dict[str, Any]]) -> list[TableData]:
     """Every table that fits the records: summary, per-scenario, cost-versus-parameter, Pareto."""
     tables = [summary(records)]
+    failed = failures(records)
+    if failed is not None:
+        tables.append(failed)
     methods = method_comparison(records)
     if methods is not None:
         tables.append(methods)
