@@ -40,7 +40,7 @@ def test_pareto_table_marks_dominated_per_group():
     ]
     t = pareto(recs)
     marks = {row[1]: row[-1] for row in t.rows}
-    assert marks == {"a": "", "b": "", "c": "dominated", "d": ""}  # d is alone in its alpha_p group
+    assert marks == {"a": False, "b": False, "c": True, "d": False}  # d alone in its alpha_p group
 
 
 def test_cost_versus_marks_minimum():
@@ -50,7 +50,7 @@ def test_cost_versus_marks_minimum():
     ]
     # totals: 10, 10, 10, 8 -> minimum at 4
     t = cost_versus(recs, "components.battery.scale")
-    assert t.rows[-1][1] == "8.00*"
+    assert t.rows[-1][1] == 8 and t.marks == [(3, 1)]  # numbers stay numbers; the mark aside
     assert "at components.battery.scale = 4" in t.notes[0]
 
 
@@ -75,3 +75,14 @@ def test_terminal_tables_keep_their_bracketed_units():
     Console(file=buf, width=400).print(summary_table([rec]))
     text = buf.getvalue()
     assert "[EUR/100km]" in text and "[L/100km]" in text and "job [1]" in text
+
+
+def test_dominance_has_a_tolerance():
+    # the case of issue 14: (component, operational) 2e-5 EUR/100km apart on ~7 EUR/100km
+    # (3e-6 relative) is a tie at the default 1e-4; exact dominance still available
+    pts = np.array([[2.0, 7.0], [2.0, 7.00002], [1.0, 9.0]])
+    assert pareto_mask(pts).tolist() == [True, True, True]
+    assert pareto_mask(pts, rel_tol=0.0).tolist() == [True, False, True]
+    # a real difference: 1e-3 of the largest operational cost (9) is 9e-3 > 9e-4
+    pts = np.array([[2.0, 7.0], [2.0, 7.009], [1.0, 9.0]])
+    assert pareto_mask(pts).tolist() == [True, False, True]

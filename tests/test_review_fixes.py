@@ -110,7 +110,8 @@ def test_close_values_are_not_merged_in_report_columns():
     ]
     t = cost_versus(recs, "components.battery.scale")
     assert t.columns[1:] == ["interest_rate=0.051", "interest_rate=0.054"]
-    assert t.rows == [[1.0, 5.0, "3.00*"], [2.0, "4.00*", 6.0]]
+    assert t.rows == [[1.0, 5.0, 3.0], [2.0, 4.0, 6.0]]
+    assert t.marks == [(0, 2), (1, 1)]  # each column's minimum
 
 
 def test_a_job_with_bad_input_does_not_stop_the_study(cli, tmp_path):

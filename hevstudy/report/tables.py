@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,11 +30,16 @@ class TableData:
     columns: list[str]
     rows: list[list[Any]]
     notes: list[str] = field(default_factory=list)
+    #: (row, column) of cells to mark, e.g. each column's minimum: "*" after the value in text,
+    #: bold in LaTeX, ``marks`` in JSON; the cells themselves stay numbers
+    marks: list[tuple[int, int]] = field(default_factory=list)
 
 
 def _fmt(v: Any) -> str:
     if v is None:
         return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
     if isinstance(v, float):
         if v == 0:
             return "0"
@@ -372,11 +378,13 @@ def cost_versus(
     names = list(groups)
     minima = {g: min(groups[g].items(), key=lambda kv: kv[1])[0] for g in names if groups[g]}
     rows = []
-    for x in xs:
+    marks = []
+    for i, x in enumerate(xs):
         row: list[Any] = [x]
-        for g in names:
-            v = groups[g].get(x)
-            row.append(None if v is None else (f"{v:.2f}*" if minima.get(g) == x else v))
+        for j, g in enumerate(names):
+            row.append(groups[g].get(x))
+            if minima.get(g) == x:
+                marks.append((i, j + 1))
         rows.append(row)
     notes = [
         f"minimum of '{g}': {groups[g][minima[g]]:.2f} EUR/100km at {x_key} = {minima[g]:.4g}"
@@ -384,10 +392,11 @@ def cost_versus(
     ]
     return TableData(
         f"cost_vs_{x_key.split('.')[-1]}",
-        f"Total cost [EUR/100km] against {x_key}",
+        f"Total cost [EUR/100km] against {x_key}; marked: the minimum of each column",
         [x_key] + names,
         rows,
         notes,
+        marks,
     )
 
 
@@ -400,8 +409,9 @@ def _pareto_records(records: list[dict[str, Any]]) -> tuple[list[dict[str, Any]]
 
 
 def pareto(records: list[dict[str, Any]]) -> TableData:
-    """Component against operational cost; non-dominated points marked per group (the jobs that
-    sweep the component-cost weight, grouped by their other values, e.g. alpha_p)."""
+    """Component against operational cost; ``dominated`` (True/False) per group (the jobs that
+    sweep the component-cost weight, grouped by their other values, e.g. alpha_p), with the
+    tolerance of ``results.pareto.PARETO_REL_TOL``."""
     ok, weight = _pareto_records(records)
     groups: dict[str, list[dict[str, Any]]] = {}
     for r, label in zip(ok, group_labels(ok, weight) if weight else ["all"] * len(ok)):
@@ -423,7 +433,7 @@ def pareto(records: list[dict[str, Any]]) -> TableData:
                     float(pts[i, 0]),
                     float(pts[i, 1]),
                     recs[i]["costs_eur_per_100km"]["total"],
-                    "" if mask[i] else "dominated",
+                    not bool(mask[i]),
                 ]
             )
     return TableData(
@@ -472,11 +482,17 @@ def to_rich(t: TableData) -> RichTable:
     """The table for a terminal. Every text is escaped: Rich reads ``[kW]`` as markup and
     would drop the units of the headers."""
     rt = RichTable(*[escape(c) for c in t.columns], title=escape(t.title))
-    for row in t.rows:
-        rt.add_row(*[escape(_fmt(v)) for v in row])
+    for i, row in enumerate(t.rows):
+        rt.add_row(*[escape(_marked(t, i, j, v)) for j, v in enumerate(row)])
     if t.notes:
         rt.caption = escape("; ".join(t.notes))
     return rt
+
+
+def _marked(t: TableData, i: int, j: int, v: Any) -> str:
+    """A cell as text, with "*" when ``t.marks`` marks it."""
+    text = _fmt(v)
+    return f"{text}*" if (i, j) in t.marks else text
 
 
 def summary_table(records: list[dict[str, Any]]) -> RichTable:
@@ -490,7 +506,10 @@ def to_markdown(t: TableData) -> str:
         "| " + " | ".join(t.columns) + " |",
         "|" + "---|" * len(t.columns),
     ]
-    lines += ["| " + " | ".join(_fmt(v) for v in row) + " |" for row in t.rows]
+    lines += [
+        "| " + " | ".join(_marked(t, i, j, v) for j, v in enumerate(row)) + " |"
+        for i, row in enumerate(t.rows)
+    ]
     lines += [""] + [f"- {n}" for n in t.notes]
     return "\n".join(lines).rstrip() + "\n"
 
@@ -522,24 +541,63 @@ def _tex(s: Any) -> str:
     return "".join(_LATEX.get(ch, ch) for ch in _fmt(s))
 
 
+def _numeric_column(t: TableData, j: int) -> bool:
+    """Every filled cell of column ``j`` is a number (bools are not)."""
+    vals = [row[j] for row in t.rows if row[j] is not None]
+    return bool(vals) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in vals
+    )
+
+
 def to_latex(t: TableData) -> str:
-    cols = "l" + "r" * (len(t.columns) - 1)
+    """A booktabs table: text columns left-aligned, number columns siunitx ``S`` columns
+    (aligned on the decimal point), marked cells bold, ``\\label{tab:<key>}``. Needs
+    ``\\usepackage{booktabs,siunitx}`` and ``\\sisetup{detect-weight, mode=text}`` (bold numbers)."""
+    numeric = [_numeric_column(t, j) for j in range(len(t.columns))]
+    spec = "".join("S" if n else "l" for n in numeric)
+    caption = re.sub(r"\s*\(cf\. [^)]*\)", "", t.title)
+
+    def cell(i: int, j: int, v: Any) -> str:
+        if not numeric[j]:
+            return _tex(v)
+        if v is None:
+            return "{--}"
+        num = _fmt(v)
+        return rf"\bfseries {num}" if (i, j) in t.marks else num
+
     lines = [
+        "% needs \\usepackage{booktabs,siunitx}, \\sisetup{detect-weight, mode=text}",
         r"\begin{table}[ht]",
         r"\centering",
-        rf"\caption{{{_tex(t.title)}}}",
-        rf"\begin{{tabular}}{{{cols}}}",
-        r"\hline",
-        " & ".join(_tex(c) for c in t.columns) + r" \\",
-        r"\hline",
+        rf"\caption{{{_tex(caption)}}}",
+        rf"\label{{tab:{t.key}}}",
+        rf"\begin{{tabular}}{{{spec}}}",
+        r"\toprule",
+        " & ".join(f"{{{_tex(c)}}}" if n else _tex(c) for c, n in zip(t.columns, numeric)) + r" \\",
+        r"\midrule",
     ]
-    lines += [" & ".join(_tex(v) for v in row) + r" \\" for row in t.rows]
-    lines += [r"\hline", r"\end{tabular}", r"\end{table}"]
+    lines += [
+        " & ".join(cell(i, j, v) for j, v in enumerate(row)) + r" \\"
+        for i, row in enumerate(t.rows)
+    ]
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    if t.notes:
+        lines += [r"\par\smallskip\footnotesize " + _tex("; ".join(t.notes))]
+    lines += [r"\end{table}"]
     return "\n".join(lines) + "\n"
 
 
 def to_json(t: TableData) -> dict[str, Any]:
-    return {"key": t.key, "title": t.title, "columns": t.columns, "rows": t.rows, "notes": t.notes}
+    """Cells as they are: numbers stay numbers, flags booleans, absent values null; ``marks``
+    lists the [row, column] of marked cells (each column's minimum)."""
+    return {
+        "key": t.key,
+        "title": t.title,
+        "columns": t.columns,
+        "rows": t.rows,
+        "notes": t.notes,
+        "marks": [list(m) for m in t.marks],
+    }
 
 
 def render(tables: list[TableData], fmt: str) -> str:
