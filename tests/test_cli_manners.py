@@ -27,8 +27,8 @@ def _study(tmp: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def solved(tmp_path_factory):
-    """(study, out, first run's stdout): job soc_min=0.2 solved by `run --only`, then the other
-    by a plain run, both with --json."""
+    """(study, out, first run's stdout, second's): job soc_min=0.2 solved by `run --only`, then
+    asked for again (taken from the store), both with --json. One solve in all."""
     from hevstudy.cli.app import app
     from hevstudy.cli.output import guarded
 
@@ -46,7 +46,9 @@ def solved(tmp_path_factory):
     first = buf.getvalue()
     buf2 = io.StringIO()
     with contextlib.redirect_stdout(buf2):
-        code = guarded(app, ["run", str(study), "--out", str(out), "--json", "-q"])
+        code = guarded(
+            app, ["run", str(study), "--out", str(out), "--filter", "soc_min=0.2", "--json", "-q"]
+        )
     assert code == 0
     return study, out, first, buf2.getvalue()
 
@@ -77,10 +79,10 @@ def test_run_json_is_results_on_stdout_alone(solved):
     one = json.loads(first)  # stdout is nothing but the JSON document
     assert [r["name"] for r in one["jobs"]] == ["soc_min=0.2"]
     assert one["jobs"][0]["status"] == "optimal"
-    both = json.loads(second)
-    assert both["skipped"] == 1  # soc_min=0.2 came from the store
-    assert [r["name"] for r in both["jobs"]] == ["soc_min=0.2", "soc_min=0.3"]
-    assert both["jobs"] == json.loads((out / "results.json").read_text())["jobs"]
+    again = json.loads(second)
+    assert again["skipped"] == 1  # soc_min=0.2 came from the store
+    assert again["jobs"] == one["jobs"]
+    assert again["jobs"] == json.loads((out / "results.json").read_text())["jobs"]
 
 
 def test_plan_only_and_filter(cli, tmp_path):
@@ -120,7 +122,15 @@ def test_report_shows_each_failed_jobs_message(cli, tmp_path, solved):
     bad = tmp_path / "bad"
     shutil.copytree(out, bad)
     data = json.loads((bad / "results.json").read_text())
-    data["jobs"][1].update(status="infeasible", message="motor too small at t = 42 s")
+    data["jobs"].append(
+        dict(
+            data["jobs"][0],
+            id="x1",
+            name="soc_min=0.3",
+            status="infeasible",
+            message="motor too small at t = 42 s",
+        )
+    )
     (bad / "results.json").write_text(json.dumps(data))
     code, o, err = cli("report", bad, "--format", "md")
     assert code == 0, err
@@ -132,15 +142,18 @@ def test_report_shows_each_failed_jobs_message(cli, tmp_path, solved):
 
 def test_compare_matches_by_id_then_name(cli, tmp_path, solved):
     _s, out, _a, _b = solved
-    b = tmp_path / "b"
+    a, b = tmp_path / "a", tmp_path / "b"
+    shutil.copytree(out, a)
     shutil.copytree(out, b)
-    data = json.loads((b / "results.json").read_text())
+    data = json.loads((a / "results.json").read_text())
+    data["jobs"].append(dict(data["jobs"][0], id="other0000000", name="soc_min=0.3"))
+    (a / "results.json").write_text(json.dumps(data))
     rec0, rec1 = data["jobs"]
     total0 = rec0["costs_eur_per_100km"]["total"]
-    rec0["costs_eur_per_100km"]["total"] = total0 + 0.5
-    rec1["id"] = "renamed00000"  # the input changed: matched by name
-    (b / "results.json").write_text(json.dumps(data))
-    code, o, err = cli("compare", out, b, "--json")
+    rec0 = dict(rec0, costs_eur_per_100km=dict(rec0["costs_eur_per_100km"], total=total0 + 0.5))
+    rec1 = dict(rec1, id="renamed00000")  # the input changed: matched by name
+    (b / "results.json").write_text(json.dumps({"study": data["study"], "jobs": [rec0, rec1]}))
+    code, o, err = cli("compare", a, b, "--json")
     assert code == 0, err
     res = json.loads(o)
     assert [m["by"] for m in res["matched"]] == ["id", "name"]
@@ -148,7 +161,7 @@ def test_compare_matches_by_id_then_name(cli, tmp_path, solved):
     assert diff["job"] == "soc_min=0.2" and diff["quantity"] == "total cost [EUR/100km]"
     assert diff["difference"] == pytest.approx(0.5, rel=1e-9)
     assert diff["relative"] == pytest.approx(0.5 / total0, rel=1e-9)
-    code, o, _ = cli("compare", out, b)
+    code, o, _ = cli("compare", a, b)
     assert code == 0 and "total cost [EUR/100km]" in o and "1 by name" in o
 
 

@@ -249,7 +249,9 @@ def _wait_for(pred, limit_s: float = 60.0, step_s: float = 0.1):
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+@pytest.mark.parametrize(
+    "sig", [signal.SIGKILL, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)]
+)
 def test_killed_parallel_run_leaves_no_worker(tmp_path, sig):
     study, out = _study(tmp_path, n=4, cycle="nedc"), tmp_path / "out"
     proc = subprocess.Popen(
