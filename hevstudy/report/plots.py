@@ -1,17 +1,67 @@
-"""Figures with matplotlib (Agg backend): Pareto fronts, cost against swept values, trajectories."""
+"""Figures with matplotlib (Agg backend), in a style that reads in a two-column paper.
+
+Per study: Pareto fronts per group, total cost and optimal sizes against each swept value, cost
+against the all-electric range, convex against DP. Per job: state of charge and power flows
+against time (long standstills compressed), the engine's operating points, and for DP the gear
+and engine-state timeline. Each figure as PNG, SVG and PDF, named by what it shows and for
+which job (``soc_<job-name>.png``).
+"""
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import re
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hevstudy.errors import ConfigError
-from hevstudy.report.tables import _pareto_records, group_labels, range_key, swept_params, x_value
+from hevstudy.report.tables import (
+    _pareto_records,
+    group_labels,
+    method_comparison,
+    range_key,
+    swept_params,
+    x_value,
+)
 from hevstudy.results.pareto import pareto_mask
 from hevstudy.results.solution import record_ok
+
+#: figure widths [in]: one column and the full text width of a two-column paper (IEEE: 3.5
+#: and 7.16 in)
+COLUMN_IN = 3.5
+TEXT_IN = 7.16
+#: a standstill (or a single sample interval) longer than ``COMPRESS_ABOVE_S`` is drawn
+#: ``COMPRESS_STANDSTILL_S`` long on the time axis [s]
+COMPRESS_STANDSTILL_S = 60.0
+COMPRESS_ABOVE_S = 300.0
+#: per-job figures drawn when no --job is given (bounded work on a large sweep)
+MAX_JOB_FIGURES = 12
+
+PAPER_STYLE: dict[str, Any] = {
+    "font.size": 8,
+    "axes.titlesize": 8,
+    "axes.labelsize": 8,
+    "legend.fontsize": 7,
+    "xtick.labelsize": 7,
+    "ytick.labelsize": 7,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.5,
+    "lines.linewidth": 1.0,
+    "lines.markersize": 4,
+    "legend.frameon": False,
+    "savefig.dpi": 300,
+    "savefig.bbox": "tight",
+    "savefig.pad_inches": 0.02,
+    "svg.fonttype": "none",
+    "pdf.fonttype": 42,
+}
 
 
 def _plt():
@@ -23,13 +73,102 @@ def _plt():
     return plt
 
 
-def _save(fig, base: Path) -> list[Path]:
+@contextlib.contextmanager
+def paper_style() -> Iterator[Any]:
+    """matplotlib.pyplot with the paper style (``PAPER_STYLE``) for the time of the block."""
+    plt = _plt()
+    with plt.rc_context(PAPER_STYLE):
+        yield plt
+
+
+def _save(plt, fig, base: Path) -> list[Path]:
     out = []
-    for ext in ("png", "svg"):
-        p = base.with_suffix(f".{ext}")
-        fig.savefig(p, dpi=120, bbox_inches="tight")
+    for ext in ("png", "svg", "pdf"):
+        p = base.parent / f"{base.name}.{ext}"  # not with_suffix: "soc_x-0.55" has a dot
+        fig.savefig(p)
         out.append(p)
+    plt.close(fig)
     return out
+
+
+def file_stem(name: str) -> str:
+    """A job name as part of a file name: ``cheap/soc_initial=0.5`` -> ``cheap_soc_initial-0.5``."""
+    s = re.sub(r"[^A-Za-z0-9_.-]+", "_", name.replace("=", "-")).strip("_.")
+    return s[:80] or "job"
+
+
+_UNITS = (
+    ("_eur_per_kwh", "EUR/kWh"),
+    ("_eur_per_l", "EUR/L"),
+    ("_eur_per_100km", "EUR/100 km"),
+    ("_kwh", "kWh"),
+    ("_kw", "kW"),
+    ("_kg", "kg"),
+    ("_km", "km"),
+    ("_kmh", "km/h"),
+    ("_rpm", "rpm"),
+    ("_s", "s"),
+    ("_w", "W"),
+    ("_v", "V"),
+    ("_ah", "Ah"),
+)
+
+
+def field_label(path: str) -> str:
+    """An axis label for a swept field path, with its unit from the field's suffix:
+    ``components.battery.scale`` -> "battery scale [-]", ``prices.fuel_eur_per_l`` ->
+    "fuel price [EUR/L]"."""
+    known = {
+        "aer_km": "all-electric range [km]",
+        "equivalent_aer_km": "equivalent all-electric range [km]",
+    }
+    if path in known:
+        return known[path]
+    parts = path.split(".")
+    leaf = parts[-1]
+    # the component of components.<name>.<field>, or a section whose fields need it (charging)
+    owner = parts[-2] if len(parts) > 2 or parts[0] in ("charging", "vehicle") else ""
+    unit = "-"
+    for suffix, u in _UNITS:
+        if leaf.endswith(suffix):
+            leaf, unit = leaf[: -len(suffix)], u
+            break
+    if unit.startswith("EUR") and "price" not in leaf and "cost" not in leaf:
+        leaf += " price"
+    words = f"{owner} {leaf if leaf in _SYMBOLS else leaf.replace('_', ' ')}".strip()
+    return f"{words} [{unit}]"
+
+
+#: field names that are a paper's symbol, kept as written
+_SYMBOLS = {"alpha_p", "soc_min", "soc_max", "soc_initial"}
+
+
+_SIGNAL_WORDS = {
+    "mech": "mechanical",
+    "elec": "electrical",
+    "loss": "loss",
+    "internal": "internal",
+    "terminal": "at the terminals",
+    "grid": "from the grid",
+    "demand": "demand",
+    "fuel": "fuel",
+    "final": "final",
+    "drive": "drive",
+}
+
+
+def signal_label(column: str) -> str:
+    """A trajectory column in words with its unit: ``P_motor_elec_kw`` -> "motor, electrical
+    [kW]", ``soc_battery`` -> "battery SOC [-]"."""
+    if column.startswith("soc"):
+        who = column[4:] or "buffer"
+        return f"{who} SOC [-]"
+    m = re.fullmatch(r"P_([A-Za-z0-9]+)(?:_(.*))?_kw", column)
+    if m:
+        who, what = m.group(1), m.group(2) or ""
+        words = " ".join(_SIGNAL_WORDS.get(w, w) for w in what.split("_") if w)
+        return f"{who}, {words} [kW]" if words else f"{who} [kW]"
+    return column
 
 
 def read_trajectory(path: Path) -> dict[str, np.ndarray]:
@@ -41,123 +180,336 @@ def read_trajectory(path: Path) -> dict[str, np.ndarray]:
     return {c: data[:, i] for i, c in enumerate(cols)}
 
 
-def make_plots(
-    records: list[dict[str, Any]], out_dir: Path, *, job: str | None = None
-) -> list[Path]:
-    """Draw every figure that fits the records into ``out_dir/plots``; return the files."""
-    plt = _plt()
-    plots = out_dir / "plots"
-    plots.mkdir(exist_ok=True)
-    files: list[Path] = []
-    ok = [r for r in records if record_ok(r)]
-    costed = [r for r in ok if r.get("costs_eur_per_100km")]
-    if len(costed) > 1:
-        pts_recs, weight = _pareto_records(costed)
-        if weight:
-            fig, ax = plt.subplots(figsize=(6, 4.5))
-            groups: dict[str, list] = {}
-            for r, label in zip(pts_recs, group_labels(pts_recs, weight)):
-                groups.setdefault(label, []).append(r)
-            for label, recs in groups.items():
-                pts = np.array(
-                    [
-                        [
-                            r["costs_eur_per_100km"]["component"],
-                            r["costs_eur_per_100km"]["operational"],
-                        ]
-                        for r in recs
-                    ]
-                )
-                m = pareto_mask(pts)
-                order = np.argsort(pts[m, 0])
-                line = ax.plot(pts[m, 0][order], pts[m, 1][order], "o-", label=label)[0]
-                if (~m).any():
-                    ax.plot(pts[~m, 0], pts[~m, 1], "x", color=line.get_color(), alpha=0.6)
-            ax.set_xlabel("component cost [EUR/100 km]")
-            ax.set_ylabel("operational cost [EUR/100 km]")
-            ax.set_title("Pareto front (x: dominated)")
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8)
-            files += _save(fig, plots / "pareto")
-            plt.close(fig)
-        keys = [p for p in swept_params(costed) if "weight" not in p]
-        sized = [
-            r for r in costed if any(k.endswith("battery.scale") for k in (r.get("params") or {}))
-        ]
-        rk = range_key(sized)
-        if rk is not None:
-            keys.append(rk)
-        for key in keys:
-            excl = {key} | (
-                {k for k in keys if k.endswith("battery.scale")} if key == rk else set()
-            )
-            recs = [r for r in costed if x_value(r, key) is not None]
-            if key == rk:  # only the jobs that sweep the battery size
-                recs = [r for r in recs if excl & set(r.get("params") or {})]
-            fig, ax = plt.subplots(figsize=(6, 4.5))
-            series: dict[str, list[tuple[float, float]]] = {}
-            for r, label in zip(recs, group_labels(recs, excl)):
-                series.setdefault(label, []).append(
-                    (float(x_value(r, key)), r["costs_eur_per_100km"]["total"])
-                )
-            for label, points in series.items():
-                points.sort()
-                xs, ys = zip(*points)
-                line = ax.plot(xs, ys, "o-", label=label)[0]
-                i = int(np.argmin(ys))
-                ax.plot([xs[i]], [ys[i]], "*", ms=14, color=line.get_color())
-            axis_label = {
-                "aer_km": "all-electric range [km]",
-                "equivalent_aer_km": "equivalent all-electric range [km]",
-            }
-            ax.set_xlabel(axis_label.get(key, key))
-            ax.set_ylabel("total cost [EUR/100 km]")
-            ax.set_title(f"total cost against {key.split('.')[-1]} (star: minimum)")
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=8)
-            files += _save(fig, plots / f"cost_vs_{key.split('.')[-1]}")
-            plt.close(fig)
-    chosen = _pick(ok, job)
-    if chosen is not None and chosen.get("trajectory_file"):
-        files += _trajectory_plots(
-            plt, read_trajectory(out_dir / chosen["trajectory_file"]), chosen, plots
+def compressed_time(
+    t: np.ndarray,
+    speed: np.ndarray | None,
+    cap_s: float = COMPRESS_STANDSTILL_S,
+    above_s: float = COMPRESS_ABOVE_S,
+) -> tuple[np.ndarray, list[tuple[float, float]]]:
+    """A time axis on which each standstill longer than ``above_s`` [s] lasts ``cap_s`` [s],
+    and the (axis position [s], real duration [s]) of each compressed standstill. A sample
+    interval longer than ``above_s`` counts as standing still (parking is sampled coarsely).
+    Without speeds the axis is ``t`` itself."""
+    t = np.asarray(t, dtype=float)
+    if speed is None or t.size < 2:
+        return t, []
+    dt = np.diff(t)
+    still = ((np.abs(speed[:-1]) < 1e-6) & (np.abs(speed[1:]) < 1e-6)) | (dt > above_s)
+    new_dt = dt.copy()
+    gaps: list[tuple[int, float]] = []
+    i, n = 0, dt.size
+    while i < n:
+        if not still[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and still[j]:
+            j += 1
+        span = float(dt[i:j].sum())
+        if span > above_s:
+            new_dt[i:j] = dt[i:j] * (cap_s / span)
+            gaps.append((i, span))
+        i = j
+    axis = np.concatenate(([t[0]], t[0] + np.cumsum(new_dt)))
+    return axis, [(float(axis[k]) + cap_s / 2, span) for k, span in gaps]
+
+
+def _duration(s: float) -> str:
+    return f"{s / 3600:.1f} h" if s >= 5400 else f"{s / 60:.0f} min"
+
+
+def _legend_above(ax, ncol: int) -> None:
+    """The legend in a row above the axes, clear of the curves."""
+    ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.02), ncol=ncol, borderaxespad=0.0)
+
+
+def _time_axis(ax, gaps: list[tuple[float, float]]) -> None:
+    for x, span in gaps:
+        ax.axvline(x, color="0.6", lw=0.6, ls=":")
+        ax.annotate(
+            f"stopped {_duration(span)}",
+            (x, 0.98),
+            xycoords=("data", "axes fraction"),
+            fontsize=6,
+            ha="center",
+            va="top",
+            rotation=90,
+            bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5},
+            color="0.4",
         )
+    label = "driving time, long standstills compressed [s]" if gaps else "time [s]"
+    ax.set_xlabel(label)
+
+
+# ---- per study ---------------------------------------------------------------------------------
+
+
+def _pareto_figure(plt, costed, plots: Path) -> list[Path]:
+    pts_recs, weight = _pareto_records(costed)
+    if not weight:
+        return []
+    fig, ax = plt.subplots(figsize=(COLUMN_IN, 2.6))
+    groups: dict[str, list] = {}
+    for r, label in zip(pts_recs, group_labels(pts_recs, weight)):
+        groups.setdefault(label, []).append(r)
+    for label, recs in groups.items():
+        pts = np.array(
+            [
+                [r["costs_eur_per_100km"]["component"], r["costs_eur_per_100km"]["operational"]]
+                for r in recs
+            ]
+        )
+        m = pareto_mask(pts)
+        order = np.argsort(pts[m, 0])
+        line = ax.plot(pts[m, 0][order], pts[m, 1][order], "o-", label=label)[0]
+        if (~m).any():
+            ax.plot(pts[~m, 0], pts[~m, 1], "x", color=line.get_color(), alpha=0.6)
+    ax.set_xlabel("component cost [EUR/100 km]")
+    ax.set_ylabel("operational cost [EUR/100 km]")
+    if len(groups) > 1:
+        ax.legend()
+    return _save(plt, fig, plots / "pareto_fronts")
+
+
+def _versus_figures(plt, costed, plots: Path) -> list[Path]:
+    files: list[Path] = []
+    keys = [p for p in swept_params(costed) if "weight" not in p]
+    sized = [r for r in costed if any(k.endswith("battery.scale") for k in (r.get("params") or {}))]
+    rk = range_key(sized)
+    if rk is not None:
+        keys.append(rk)
+    for key in keys:
+        excl = {key} | ({k for k in keys if k.endswith("battery.scale")} if key == rk else set())
+        recs = [r for r in costed if x_value(r, key) is not None]
+        if key == rk:  # only the jobs that sweep the battery size, one line per scenario
+            recs = [r for r in recs if excl & set(r.get("params") or {})]
+        labels = group_labels(recs, excl)
+        stem = key.split(".")[-1]
+        fig, ax = plt.subplots(figsize=(COLUMN_IN, 2.6))
+        series: dict[str, list[tuple[float, float]]] = {}
+        for r, label in zip(recs, labels):
+            series.setdefault(label, []).append(
+                (float(x_value(r, key)), r["costs_eur_per_100km"]["total"])
+            )
+        for label, points in series.items():
+            points.sort()
+            xs, ys = zip(*points)
+            line = ax.plot(xs, ys, "o-", label=label)[0]
+            i = int(np.argmin(ys))
+            ax.plot([xs[i]], [ys[i]], "*", ms=9, color=line.get_color())
+        ax.set_xlabel(field_label(key))
+        ax.set_ylabel("total cost [EUR/100 km]")
+        if len(series) > 1:
+            ax.legend()
+        files += _save(plt, fig, plots / f"cost_vs_{stem}")
+        if key != rk:
+            files += _size_figure(plt, recs, labels, key, plots)
     return files
 
 
-def _pick(ok: list[dict[str, Any]], job: str | None) -> dict[str, Any] | None:
-    if job is None:
-        return ok[0] if ok else None
-    for r in ok:
-        if r["id"] == job or r["name"] == job:
-            return r
-    raise ConfigError(f"no finished job with id or name {job!r}", path="--job")
+def _size_figure(plt, recs, labels, key: str, plots: Path) -> list[Path]:
+    """The optimal sizes (energies [kWh] on the left axis, powers [kW] on the right) against a
+    swept value, one line per component and group."""
+    comps: dict[tuple[str, str], dict[str, list[tuple[float, float]]]] = {}
+    for r, label in zip(recs, labels):
+        for name, size in (r.get("sizes") or {}).items():
+            for q in ("energy_kwh", "power_kw"):
+                if size.get(q) is not None:
+                    comps.setdefault((name, q), {}).setdefault(label, []).append(
+                        (float(x_value(r, key)), float(size[q]))
+                    )
+    # a size that does not change over the sweep says nothing here
+    varying = {
+        k: v
+        for k, v in comps.items()
+        if any(np.ptp([y for _x, y in pts]) > 1e-9 * max(1.0, abs(pts[0][1])) for pts in v.values())
+    }
+    if not varying:
+        return []
+    fig, ax = plt.subplots(figsize=(COLUMN_IN, 2.6))
+    right = None
+    for (name, q), by_label in varying.items():
+        target = ax
+        if q == "power_kw" and any(qq == "energy_kwh" for _n, qq in varying):
+            right = right or ax.twinx()
+            target = right
+        for label, pts in by_label.items():
+            pts.sort()
+            xs, ys = zip(*pts)
+            what = "energy" if q == "energy_kwh" else "power"
+            tag = f"{name} {what}" + (f" ({label})" if len(by_label) > 1 else "")
+            target.plot(xs, ys, "s--" if target is right else "o-", label=tag)
+    ax.set_xlabel(field_label(key))
+    qs = {q for _n, q in varying}
+    ax.set_ylabel("nominal energy [kWh]" if "energy_kwh" in qs else "power [kW]")
+    handles, names = ax.get_legend_handles_labels()
+    if right is not None:
+        right.set_ylabel("power [kW]")
+        right.grid(False)
+        h2, n2 = right.get_legend_handles_labels()
+        handles, names = handles + h2, names + n2
+    ax.legend(handles, names)
+    return _save(plt, fig, plots / f"size_vs_{key.split('.')[-1]}")
 
 
-def _trajectory_plots(
-    plt, tr: dict[str, np.ndarray], rec: dict[str, Any], plots: Path
-) -> list[Path]:
+def _convex_vs_dp_figure(plt, records, plots: Path) -> list[Path]:
+    t = method_comparison(records)
+    if t is None:
+        return []
+    pts = [(row[1], row[2], row[0]) for row in t.rows if row[1] is not None and row[2] is not None]
+    if not pts:
+        return []
+    fig, ax = plt.subplots(figsize=(COLUMN_IN, 2.8))
+    c, d = np.array([p[0] for p in pts]), np.array([p[1] for p in pts])
+    lo, hi = float(min(c.min(), d.min())), float(max(c.max(), d.max()))
+    pad = 0.05 * (hi - lo or 1.0)
+    ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], color="0.5", lw=0.6, ls="--")
+    ax.plot(c, d, "o")
+    ax.set_xlabel("convex operational cost [EUR/100 km]")
+    ax.set_ylabel("DP operational cost, same design [EUR/100 km]")
+    ax.set_aspect("equal", adjustable="datalim")
+    return _save(plt, fig, plots / "convex_vs_dp")
+
+
+# ---- per job -----------------------------------------------------------------------------------
+
+
+def _main_powers(tr: dict[str, np.ndarray]) -> list[str]:
+    """The power flows worth a plot: the sources and sinks, not every loss."""
+    prefer = [
+        "P_wheel_demand_kw",
+        "P_engine_elec_kw",
+        "P_engine_mech_kw",
+        "P_motor_mech_kw",
+        "P_motor_elec_kw",
+        "P_battery_terminal_kw",
+        "P_supercapacitor_terminal_kw",
+        "P_battery_grid_kw",
+        "P_battery_kw",
+    ]
+    cols = [c for c in prefer if c in tr]
+    if not cols:
+        cols = [c for c in tr if c.startswith("P_") and c.endswith("_kw") and "loss" not in c]
+    return cols[:6]
+
+
+def _job_figures(plt, tr: dict[str, np.ndarray], rec: dict[str, Any], plots: Path) -> list[Path]:
     files: list[Path] = []
     t = tr.get("time_s")
     if t is None:
         return files
-    soc_cols = [c for c in tr if c.startswith("soc")]
-    power_cols = [c for c in tr if c.endswith("_kw") and c.startswith("P_")][:6]
-    panels = [  # columns, y label, title, file stem, line width, legend size
-        (soc_cols, "state of charge [-]", "state of charge", "soc", None, 8),
-        (power_cols, "power [kW]", "operating points (power flows)", "power", 0.8, 7),
-    ]
-    for cols, ylabel, title, stem, lw, legend in panels:
+    axis, gaps = compressed_time(t, tr.get("speed_mps"))
+    stem = file_stem(str(rec.get("name") or rec["id"]))
+    soc_cols = [c for c in tr if c == "soc" or c.startswith("soc_")]
+    power_cols = _main_powers(tr)
+    for cols, ylabel, kind in (
+        (soc_cols, "state of charge [-]", "soc"),
+        (power_cols, "power [kW]", "power"),
+    ):
         if not cols:
             continue
-        fig, ax = plt.subplots(figsize=(8, 3.5))
+        fig, ax = plt.subplots(figsize=(TEXT_IN, 2.2))
         for c in cols:
-            ax.plot(t[: tr[c].size], tr[c], label=c, **({} if lw is None else {"lw": lw}))
-        ax.set_xlabel("time [s]")
+            n = min(tr[c].size, axis.size)
+            ax.plot(axis[:n], tr[c][:n], label=signal_label(c), lw=0.8)
         ax.set_ylabel(ylabel)
-        ax.set_title(f"{rec['name']}: {title}")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=legend)
-        files += _save(fig, plots / f"{stem}_{rec['id']}")
-        plt.close(fig)
+        _time_axis(ax, gaps)
+        _legend_above(ax, ncol=min(len(cols), 3))
+        files += _save(plt, fig, plots / f"{kind}_{stem}")
+    files += _engine_points(plt, tr, stem, plots)
+    files += _dp_timeline(plt, tr, axis, gaps, stem, plots)
     return files
+
+
+def _engine_points(plt, tr: dict[str, np.ndarray], stem: str, plots: Path) -> list[Path]:
+    """The engine's operating points (speed [rpm], torque [N m]) where it runs, each cell of a
+    grid sized by the time spent in it."""
+    w, torque = tr.get("w_crank_rad_s"), tr.get("T_engine_Nm")
+    if w is None or torque is None or "time_s" not in tr:
+        return []
+    dt = np.diff(tr["time_s"])
+    w, torque = w[:-1], torque[:-1]
+    on = (torque > 1e-6) & (w > 1e-6) & np.isfinite(torque)
+    if not on.any():
+        return []
+    rpm = w[on] * 60 / (2 * np.pi)
+    tq, weights = torque[on], dt[on]
+    hist, xe, ye = np.histogram2d(rpm, tq, bins=(30, 30), weights=weights)
+    xc, yc = np.meshgrid(0.5 * (xe[1:] + xe[:-1]), 0.5 * (ye[1:] + ye[:-1]), indexing="ij")
+    keep = hist > 0
+    fig, ax = plt.subplots(figsize=(COLUMN_IN, 2.6))
+    ax.scatter(xc[keep], yc[keep], s=4 + 60 * hist[keep] / hist.max(), alpha=0.6)
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel("engine torque [N m]")
+    ax.set_title(f"engine operating points (area: time, {weights.sum():.0f} s in all)")
+    return _save(plt, fig, plots / f"engine_points_{stem}")
+
+
+def _dp_timeline(plt, tr, axis, gaps, stem: str, plots: Path) -> list[Path]:
+    """DP: the gear [-] and whether the engine runs, against time."""
+    gear = tr.get("gear")
+    if gear is None:
+        return []
+    running = None
+    if "T_engine_Nm" in tr:
+        running = tr["T_engine_Nm"] > 1e-6
+    elif "engine_on" in tr:
+        running = tr["engine_on"] > 0.5
+    fig, ax = plt.subplots(figsize=(TEXT_IN, 1.8))
+    n = min(gear.size, axis.size) - 1  # per-interval signals: the last row is padding
+    ax.step(axis[:n], gear[:n], where="post", lw=0.8, label="gear [-]")
+    ax.set_ylabel("gear [-]")
+    if running is not None:
+        top = float(np.nanmax(gear)) + 0.8
+        on = running[:n].astype(float)
+        ax.fill_between(
+            axis[:n],
+            top,
+            top + 0.4,
+            where=on > 0.5,
+            step="post",
+            color="C3",
+            lw=0,
+            label="engine running",
+        )
+    _time_axis(ax, gaps)
+    _legend_above(ax, ncol=2)
+    return _save(plt, fig, plots / f"gear_{stem}")
+
+
+# ---- entry point -------------------------------------------------------------------------------
+
+
+def make_plots(
+    records: list[dict[str, Any]], out_dir: Path, *, job: str | None = None
+) -> list[Path]:
+    """Draw every figure that fits the records into ``out_dir/plots``; return the files.
+
+    ``job`` (id or name): the per-job figures of that job only; else of every finished job, up
+    to ``MAX_JOB_FIGURES`` of them."""
+    plots = out_dir / "plots"
+    plots.mkdir(exist_ok=True)
+    files: list[Path] = []
+    ok = [r for r in records if record_ok(r)]
+    chosen = _pick(ok, job)
+    with paper_style() as plt:
+        if job is None:
+            costed = [r for r in ok if r.get("costs_eur_per_100km")]
+            if len(costed) > 1:
+                files += _pareto_figure(plt, costed, plots)
+                files += _versus_figures(plt, costed, plots)
+            files += _convex_vs_dp_figure(plt, records, plots)
+        for rec in chosen:
+            if rec.get("trajectory_file"):
+                tr = read_trajectory(out_dir / rec["trajectory_file"])
+                files += _job_figures(plt, tr, rec, plots)
+    return files
+
+
+def _pick(ok: list[dict[str, Any]], job: str | None) -> list[dict[str, Any]]:
+    if job is None:
+        return ok[:MAX_JOB_FIGURES]
+    for r in ok:
+        if r["id"] == job or r["name"] == job:
+            return [r]
+    raise ConfigError(f"no finished job with id or name {job!r}", path="--job")
