@@ -459,6 +459,9 @@ def _dp_timeline(plt, tr, axis, gaps, stem: str, plots: Path) -> list[Path]:
     n = min(gear.size, axis.size) - 1  # per-interval signals: the last row is padding
     ax.step(axis[:n], gear[:n], where="post", lw=0.8, label="gear [-]")
     ax.set_ylabel("gear [-]")
+    gears = np.unique(gear[:n][np.isfinite(gear[:n])])
+    if gears.size <= 12:  # integer ticks at the gears only, none beside the engine band
+        ax.set_yticks(gears)
     if running is not None:
         top = float(np.nanmax(gear)) + 0.8
         on = running[:n].astype(float)
