@@ -61,15 +61,19 @@ def run(
     executor: str = "process",
     overrides: Mapping[str, Any] | None = None,
     force: bool = False,
+    only: list[str] | None = None,
+    filters: list[str] | None = None,
 ) -> Results:
     """Run every job of a study not yet in ``out``'s store (default out/<study name>) and
     return its results. Jobs run in ``jobs`` workers (``executor``: process, serial, dask).
 
     A job whose own values are bad input is not solved; its message is in
     ``Results.bad_input``. Raises ConfigError for a study that is bad input as a whole.
+    ``only`` (ids or names) and ``filters`` (``"FIELD=VALUE"``) solve part of a sweep, as
+    ``run --only/--filter`` (``planner.run.select_jobs``).
     """
     from hevstudy.planner.jobs import expand
-    from hevstudy.planner.run import run_study, slug
+    from hevstudy.planner.run import run_study, select_jobs, slug
 
     loaded = (
         study_or_path
@@ -84,8 +88,19 @@ def run(
     if not job_list:
         raise ConfigError("the study expands to no job", file=loaded.file, path="sweep")
     out_dir = Path(out) if out is not None else Path("out") / slug(job_list[0].study.name)
+    selected = (
+        [j.id for j in select_jobs(job_list, only, filters, file=loaded.file)]
+        if only or filters
+        else None
+    )
     outcome = run_study(
-        job_list, out_dir, file=loaded.file, workers=jobs, executor=executor, force=force
+        job_list,
+        out_dir,
+        file=loaded.file,
+        workers=jobs,
+        executor=executor,
+        force=force,
+        solve_only=selected,
     )
     return Results(outcome.study, out_dir, outcome.records, bad_input=outcome.bad_input)
 

@@ -171,3 +171,18 @@ def test_terminal_tables_keep_their_units(cli, solved):
     _s, out, _a, _b = solved
     code, o, _ = cli("report", out)
     assert "[EUR/100km]" in o and "[L/100km]" in o
+
+
+def test_api_run_only_and_filters(tmp_path, solved):
+    """The API's only/filters select as the CLI's; the selected job is in the store already, so
+    nothing is solved here."""
+    import hevstudy
+    from hevstudy.errors import ConfigError
+
+    study, out, _a, _b = solved
+    copy = tmp_path / "out"
+    shutil.copytree(out, copy)
+    res = hevstudy.run(study, out=copy, filters=["soc_min=0.2"])
+    assert [r["name"] for r in res.records] == ["soc_min=0.2"]
+    with pytest.raises(ConfigError, match="no job matches"):
+        hevstudy.run(study, out=copy, only=["soc_min=0.2"], filters=["soc_min=0.3"])
