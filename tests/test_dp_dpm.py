@@ -64,7 +64,7 @@ def test_line_61x21_within_dpm(params):
         fuel / 1000 / FUEL_DENSITY_KG_PER_L / dist_km * 100, rel=1e-12
     )
     tr = sol.trajectories
-    assert {"time_s", "soc", "u", "fuel_g_per_s", "T_engine_Nm", "T_motor_Nm"} <= set(tr)
+    assert {"time_s", "speed_mps", "soc_battery", "u", "fuel_g_per_s", "T_engine_Nm", "T_motor_Nm"} <= set(tr)
     assert len({v.size for v in tr.values()}) == 1
     assert np.sum(tr["fuel_g_per_s"]) == pytest.approx(fuel, rel=1e-12)  # 1 s steps
     assert sol.extra["gear_shifts"] == 0

@@ -54,8 +54,8 @@ def test_shipped_config_gives_sane_results(shipped):
     assert 2.5 < job["fuel_l_per_100km"] < 6.0
     lo, hi = job["final_window"]
     assert lo == pytest.approx(0.6) and lo - 1e-9 <= job["final_soc"] <= hi + 1e-9
-    assert traj["soc"][0] == pytest.approx(0.6)
-    assert np.all((traj["soc"] >= 0.3 - 1e-9) & (traj["soc"] <= 0.9 + 1e-9))
+    assert traj["soc_battery"][0] == pytest.approx(0.6)
+    assert np.all((traj["soc_battery"] >= 0.3 - 1e-9) & (traj["soc_battery"] <= 0.9 + 1e-9))
     assert job["dp_grid"] == [201, 21, 10]
     # the fuel rate integrates to the fuel
     assert traj["fuel_g_per_s"].sum() * 1.0 == pytest.approx(job["fuel_g"], rel=1e-9)

@@ -64,7 +64,7 @@ def test_shipped_config_gives_sane_results(shipped):
     lo, hi = job["final_window"]
     assert lo == pytest.approx(0.37) and lo - 1e-9 <= job["final_soc"] <= hi + 1e-9
     assert job["soc_initial"] == pytest.approx(0.54)
-    assert np.all((traj["soc"] >= 0.09 - 1e-9) & (traj["soc"] <= 0.9 + 1e-9))
+    assert np.all((traj["soc_battery"] >= 0.09 - 1e-9) & (traj["soc_battery"] <= 0.9 + 1e-9))
     # EGU powers on the 5 kW operating-line grid, 0..50 kW
     p = traj["P_egu_kw"]
     assert np.allclose(p / 5.0, np.round(p / 5.0)) and p.min() >= 0 and p.max() <= 50 + 1e-9

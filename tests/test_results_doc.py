@@ -53,13 +53,14 @@ def records(tmp_path_factory):
         written = json.loads((tmp / name / "results.json").read_text())["jobs"]
         assert written == run.records and written[0]["status"] == "optimal"
         out[name] = written[0]
+        out[name]["_dir"] = str(tmp / name)
     return out
 
 
 @pytest.mark.parametrize("method", ["convex", "dp"])
 def test_every_field_of_a_real_record_is_documented(records, method):
     doc = [p for p, _m in _documented()]
-    missing = [k for k in records[method] if not any(_matches(p, k) for p in doc)]
+    missing = [k for k in records[method] if k != "_dir" and not any(_matches(p, k) for p in doc)]
     assert missing == [], f"fields of a {method} record not in docs/results.md: {missing}"
 
 
@@ -73,6 +74,19 @@ def test_every_field_documented_for_all_is_in_the_record(records, method):
 def test_convex_only_fields_are_documented_as_convex(records):
     by_pattern = dict(_documented())
     for key in records["convex"]:
-        if key not in records["dp"]:
+        if key not in records["dp"] and key != "_dir":
             methods = [m for p, m in by_pattern.items() if _matches(p, key)]
             assert any("convex" in m or m == "all" for m in methods), key
+
+
+def test_convex_and_dp_trajectories_share_the_column_names(records):
+    # issue 14: the same names from every method (docs/results.md, "Trajectories"); the DP
+    # record here is DPM's paper formulation, whose columns were `soc` and no speed before
+    heads = {}
+    for method in ("convex", "dp"):
+        path = Path(records[method]["_dir"]) / records[method]["trajectory_file"]
+        raw = path.read_bytes()
+        assert b"\r\n" not in raw  # LF line endings
+        heads[method] = set(raw.decode().splitlines()[0].split(","))
+    for column in ("time_s", "speed_mps", "soc_battery"):
+        assert column in heads["convex"] and column in heads["dp"], (column, heads)

@@ -573,6 +573,17 @@ def _terminal(study: Study) -> Method:
     return "line" if study.solver.terminal == "boundary_line" else "penalty"
 
 
+def _battery_named(sol: Solution, study: Study) -> Solution:
+    """A paper formulation's record with its battery's SOC column named as every record names
+    it, ``soc_<buffer>`` with the study's name of the battery (the formulations write
+    ``soc_battery``)."""
+    name, _ = one_of_type(study, "battery")
+    if name == "battery" or "soc_battery" not in sol.trajectories:
+        return sol
+    traj = {(f"soc_{name}" if k == "soc_battery" else k): v for k, v in sol.trajectories.items()}
+    return replace(sol, trajectories=traj)
+
+
 def _with_density(sol: Solution, study: Study, distance_m: float) -> Solution:
     fuel_g = sol.extra.get("fuel_g")
     if fuel_g is None or distance_m <= 0:
@@ -607,11 +618,11 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
             sol_opts.control_points if sol_opts.control_points % 2 else sol_opts.control_points + 1
         )
         sol = solve_dpm_parallel(p, n_soc=sol_opts.soc_points, n_u=n_u, method=_terminal(study))
-        return _with_density(sol, study, p.distance_m)
+        return _battery_named(_with_density(sol, study, p.distance_m), study)
     if form == "p2":
-        return solve_p2_study(study, cycle, _terminal(study))
+        return _battery_named(solve_p2_study(study, cycle, _terminal(study)), study)
     if form == "series_racing":
-        return solve_series_racing_study(study, cycle, _terminal(study))
+        return _battery_named(solve_series_racing_study(study, cycle, _terminal(study)), study)
     raise ConfigError(
         f"unknown DP formulation {form!r}; expected one of {', '.join(DP_FORMULATIONS)}",
         path="solver.formulation",

@@ -271,7 +271,8 @@ def to_solution(
     dist_km = p.distance_m / 1000.0
     traj = {
         "time_s": np.arange(n + 1) * p.dt_s,
-        "soc": res.x,
+        "speed_mps": np.append(p.speed_mps, 0.0),
+        "soc_battery": res.x,
         "u": np.append(res.u, 0.0),
         "gear": np.append(p.gear, 0).astype(float),
         "w_crank_rad_s": per_stage(sig["wg"]),

@@ -283,8 +283,8 @@ def to_solution(
     dist_km = p.distance_m / 1000.0
     traj = {
         "time_s": np.arange(n + 1) * p.dt_s,
-        "speed_kmh": np.append(p.speed_mps * 3.6, 0.0),
-        "soc": res.x,
+        "speed_mps": np.append(p.speed_mps, 0.0),
+        "soc_battery": res.x,
         "gear": gear,
         "engine_on": eng,
         "u": np.append(res.u, 0.0),

@@ -356,8 +356,8 @@ def solve_series_racing(
     starts = int(np.count_nonzero((res.u[1:] > 0) & (res.u[:-1] == 0)) + int(res.u[0] > 0))
     traj = {
         "time_s": np.arange(n + 1) * p.dt_s,
-        "speed_kmh": np.append(p.speed_mps * 3.6, 0.0),
-        "soc": res.x,
+        "speed_mps": np.append(p.speed_mps, 0.0),
+        "soc_battery": res.x,
         "P_request_kw": np.append(preq, 0.0) / 1e3,
         "P_egu_kw": np.append(res.u, 0.0) / 1e3,
         "P_buffer_kw": np.append(p_ess, 0.0) / 1e3,

@@ -167,7 +167,8 @@ def solve_shev(
     Pb = problem.tables.drive[np.arange(n), 0, res.u_index]
     traj = {
         "time_s": np.arange(n + 1) * p.dt_s,
-        "soc": res.x,
+        "speed_mps": np.append(p.speed_mps, 0.0),
+        "soc_battery": res.x,
         "u": np.append(res.u, 0.0),
         "fuel_g_per_s": np.append(res.stage_cost / p.dt_s, 0.0),
         "P_genset_kw": np.append(res.u * p.genset_max_power_W / 1000.0, 0.0),
