@@ -189,30 +189,167 @@ def backward(problem, windows, J, L, policy, penalty, threads) -> int:
             cost = np.ascontiguousarray(np.asarray(st.cost, float).reshape(n_m, n_u))
             J1 = np.ascontiguousarray(J[k + 1], dtype=np.float64).reshape(-1)
             L1 = np.ascontiguousarray(L[k + 1], dtype=np.float64).reshape(-1)
-            stage_backward(
-                idx,
-                wt,
-                nxt,
-                scost,
-                cost,
-                shape,
-                strides,
-                J1,
-                L1,
-                k == n - 1,
-                w_lo,
-                w_hi,
-                steps,
-                allowed,
-                switch,
-                float(penalty),
-                Jk,
-                Lk,
-                Pk,
-            )
+            if len(grids) == 2:
+                n1, n2 = int(shape[0]), int(shape[1])
+
+                def tr(a: np.ndarray, n2: int = n2) -> np.ndarray:
+                    return np.ascontiguousarray(a[1, :n2].transpose(1, 2, 0))
+
+                stage_backward_2d(
+                    np.ascontiguousarray(idx[0, :n1]),
+                    np.ascontiguousarray(wt[0, :n1]),
+                    np.ascontiguousarray(nxt[0, :n1]),
+                    np.ascontiguousarray(scost[0, :n1]),
+                    tr(idx),
+                    tr(wt),
+                    tr(nxt),
+                    tr(scost),
+                    cost,
+                    J1,
+                    L1,
+                    k == n - 1,
+                    w_lo,
+                    w_hi,
+                    steps,
+                    allowed,
+                    switch,
+                    float(penalty),
+                    Jk,
+                    Lk,
+                    Pk,
+                )
+            else:
+                stage_backward(
+                    idx,
+                    wt,
+                    nxt,
+                    scost,
+                    cost,
+                    shape,
+                    strides,
+                    J1,
+                    L1,
+                    k == n - 1,
+                    w_lo,
+                    w_hi,
+                    steps,
+                    allowed,
+                    switch,
+                    float(penalty),
+                    Jk,
+                    Lk,
+                    Pk,
+                )
             J[k] = Jk.reshape(J[k].shape)
             L[k] = Lk.reshape(L[k].shape)
             policy[k] = np.where(Pk < 0, sentinel, Pk).reshape(policy[k].shape)
     finally:
         numba.set_num_threads(before)
     return int(used)
+
+
+@njit(cache=True, parallel=True, fastmath=False)
+def stage_backward_2d(
+    idx1,  # (n1, n_m, n_u) int64 lower node of state 1's next cell, -1 infeasible
+    wt1,  # (n1, n_m, n_u) weight of its upper node
+    nx1,  # (n1, n_m, n_u) next state 1
+    sc1,  # (n1, n_m, n_u) state-1 part of the stage cost
+    idx2,  # (n_m, n_u, n2) the same for state 2, transposed: contiguous over state 2
+    wt2,
+    nx2,
+    sc2,
+    cost,  # (n_m, n_u)
+    J1,  # (n_m * n1 * n2,) flat cost-to-go of stage k+1
+    L1,  # (n_m * n1 * n2,) flat level of stage k+1
+    last,
+    w_lo,
+    w_hi,
+    steps,
+    allowed,
+    switch,
+    penalty,
+    Jk,  # out (n_m, n1 * n2)
+    Lk,
+    Pk,
+):
+    """``stage_backward`` for two states, the loops ordered for the memory: per row of state
+    1 (in parallel), per (mode, control), a contiguous sweep over state 2."""
+    n1 = idx1.shape[0]
+    n_m = cost.shape[0]
+    n_u = cost.shape[1]
+    n2 = idx2.shape[2]
+    n_s = n1 * n2
+    for s1 in prange(n1):
+        q_ok = np.full((n_m, n2), np.inf)
+        i_ok = np.full((n_m, n2), -1, np.int64)
+        q_lv = np.full((n_m, n2), np.inf)
+        l_min = np.full((n_m, n2), np.inf)
+        i_lv = np.full((n_m, n2), -1, np.int64)
+        for mp in range(n_m):
+            base_m = mp * n_s
+            for u in range(n_u):
+                a = idx1[s1, mp, u]
+                if a < 0:
+                    continue
+                t1 = wt1[s1, mp, u]
+                c1 = cost[mp, u] + sc1[s1, mp, u]
+                row = base_m + a * n2
+                x1 = nx1[s1, mp, u]
+                lv1 = max(w_lo[0] - x1, x1 - w_hi[0]) / steps[0]
+                for s2 in range(n2):
+                    b = idx2[mp, u, s2]
+                    if b < 0:
+                        continue
+                    t2 = wt2[mp, u, s2]
+                    p0 = row + b
+                    p1 = p0 + n2
+                    vj = (1.0 - t1) * ((1.0 - t2) * J1[p0] + t2 * J1[p0 + 1]) + t1 * (
+                        (1.0 - t2) * J1[p1] + t2 * J1[p1 + 1]
+                    )
+                    if last:
+                        x2 = nx2[mp, u, s2]
+                        vl = max(lv1, max(w_lo[1] - x2, x2 - w_hi[1]) / steps[1])
+                    else:
+                        vl = (1.0 - t1) * ((1.0 - t2) * L1[p0] + t2 * L1[p0 + 1]) + t1 * (
+                            (1.0 - t2) * L1[p1] + t2 * L1[p1 + 1]
+                        )
+                    val = c1 + sc2[mp, u, s2] + vj
+                    if vl <= LEVEL_TOL and val < q_ok[mp, s2]:
+                        q_ok[mp, s2] = val
+                        i_ok[mp, s2] = u
+                    if vl < l_min[mp, s2]:
+                        l_min[mp, s2] = vl
+                        q_lv[mp, s2] = val
+                        i_lv[mp, s2] = u
+        for s2 in range(n2):
+            s = s1 * n2 + s2
+            for m in range(n_m):
+                best = np.inf
+                bi = -1
+                lbest = np.inf
+                lval = 0.0
+                li = -1
+                for mp in range(n_m):
+                    if not allowed[m, mp]:
+                        continue
+                    if i_ok[mp, s2] >= 0:
+                        v = switch[m, mp] + q_ok[mp, s2]
+                        if v < best:
+                            best = v
+                            bi = mp * n_u + i_ok[mp, s2]
+                    if i_lv[mp, s2] >= 0 and l_min[mp, s2] < lbest:
+                        lbest = l_min[mp, s2]
+                        lval = switch[m, mp] + q_lv[mp, s2]
+                        li = mp * n_u + i_lv[mp, s2]
+                if bi >= 0:
+                    Jk[m, s] = min(best, penalty)
+                    Lk[m, s] = lbest
+                    Pk[m, s] = bi
+                elif li >= 0:
+                    Jk[m, s] = min(lval, penalty)
+                    Lk[m, s] = lbest
+                    Pk[m, s] = li
+                else:
+                    Jk[m, s] = penalty
+                    Lk[m, s] = LEVEL_DEAD
+                    Pk[m, s] = -1
