@@ -15,11 +15,12 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
 from hevstudy.dp import kernels as K
-from hevstudy.dp.engine import Modes, StateGrid
+from hevstudy.dp.engine import Modes, StateGrid, idle_cpus
 from hevstudy.errors import ConfigError, InfeasibleDesign
 
 ModelND = Callable[
@@ -31,6 +32,10 @@ TerminalCostND = Callable[[tuple[np.ndarray, ...], int], np.ndarray]
 LEVEL_TOL = 1e-9
 #: the level of a state from which no control is feasible at all [grid steps]
 LEVEL_DEAD = 1e30
+#: a stored level at or above this marks a dead grid point (left out of the interpolation)
+LEVEL_DEAD_AT = 1e29
+#: a stage with fewer evaluations runs on one thread (``solve_nd``, threads="auto")
+AUTO_THREADS_MIN_STAGE_EVALS = 2_000_000
 #: working memory of one numpy block (model outputs and their interpolation) [bytes]
 BLOCK_BYTES = 64 * 2**20
 #: arrays of the block's size the numpy path holds at once (next states, cost, reason,
@@ -249,11 +254,13 @@ def _interp2(J, L, mode_idx, xs, grids):
     n_s = math.prod(shape)
     Jf, Lf = J.reshape(-1), L.reshape(-1)
     cells = _cells(xs, grids)
+    l_dead = float(max(g.n for g in grids))  # kernels_nd.dead_level
     base = np.asarray(mode_idx) * n_s
     for (i0, _), st in zip(cells, strides):
         base = base + i0 * st
     vj = 0.0
     vl = 0.0
+    wsum = 0.0
     for corner in itertools.product((0, 1), repeat=len(grids)):
         idx = base
         w = 1.0
@@ -263,8 +270,16 @@ def _interp2(J, L, mode_idx, xs, grids):
                 w = w * t
             else:
                 w = w * (1.0 - t)
-        vj = vj + w * Jf[idx]
-        vl = vl + w * Lf[idx]
+        # a dead corner (no feasible control there) counts with the level ``dead_level`` and
+        # is left out of the cost-to-go, the others renormalised (kernels_nd.dead_level)
+        live = Lf[idx] < LEVEL_DEAD_AT
+        vj = vj + np.where(live, w, 0.0) * np.where(live, Jf[idx], 0.0)
+        vl = vl + w * np.where(live, Lf[idx], l_dead)
+        wsum = wsum + np.where(live, w, 0.0)
+    ok = np.asarray(wsum) > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vj = np.where(ok, vj / np.where(ok, wsum, 1.0), np.inf)
+        vl = np.where(ok, vl, np.inf)
     return np.asarray(vj, float), np.asarray(vl, float)
 
 
@@ -401,14 +416,18 @@ def solve_nd(
     *,
     memory_limit_bytes: int | None = None,
     penalty: float = 1e10,
-    threads: int | None = None,
+    threads: int | Literal["auto"] | None = "auto",
 ) -> DPResultND:
     """Solve an n-state problem; the final state must lie in every window.
 
     memory_limit_bytes : refuse (ConfigError at ``solver.dp_grid``) when the estimate
         (:func:`memory_estimate_nd`) exceeds it; default the memory available now.
     penalty : cost-to-go of a grid point from which no control is feasible [cost unit].
-    threads : numba threads of the fast path (None: numba's setting).
+    threads : numba threads of the fast path; None keeps numba's setting; "auto" (default)
+        runs one thread when a stage has fewer than ``AUTO_THREADS_MIN_STAGE_EVALS`` evaluations
+        (the per-stage barrier costs more than it saves: 14 ms against 0.5 ms per stage of a
+        31 x 21 x 176 bus grid on a loaded 2-core machine), else the CPUs idle now
+        (``engine.idle_cpus``), at most numba's setting.
 
     Raises InfeasibleDesign naming the stage and the reasons (histogram over the controls)
     when no control is feasible from the state the forward pass is in, and when the final
@@ -436,6 +455,9 @@ def solve_nd(
     n_threads = 1
     if isinstance(problem, SeparableProblemND):
         from hevstudy.dp import kernels_nd
+
+        if threads == "auto":
+            threads = _auto_threads(n_s * n_m * n_u)
 
         n_threads = kernels_nd.backward(problem, windows, J, L, policy, penalty, threads)
     else:
@@ -495,6 +517,19 @@ def solve_nd(
     )
 
 
+def _auto_threads(stage_evals: int) -> int | None:
+    """``threads="auto"``: 1 below ``AUTO_THREADS_MIN_STAGE_EVALS`` per stage, else the idle
+    CPUs (at most numba's setting, at least 1), None where that cannot be measured."""
+    import numba
+
+    if stage_evals < AUTO_THREADS_MIN_STAGE_EVALS:
+        return 1
+    idle = idle_cpus()
+    if idle is None:
+        return None
+    return max(1, min(numba.get_num_threads(), int(idle + 0.5)))
+
+
 def _eval_point(problem, k, x, J1, L1, windows, JN):
     """Stage evaluation at one continuous state: arrays of shape (n_modes, n_u)."""
     xs = tuple(np.array([v]) for v in x)
@@ -529,6 +564,9 @@ def _forward(problem, windows, J, L, penalty):
         val, lv, feas, nx, c, r = _eval_point(problem, k, xs[k], J1, L1, windows, JN)
         m = ms[k]
         feas = feas & allowed[m][:, None]
+        # a next state among dead grid points only: the final windows are out of reach there
+        r = np.where(feas & ~np.isfinite(lv), K.REASON_FINAL_WINDOW, r)
+        feas = feas & np.isfinite(lv)
         if not feas.any():
             hist = np.bincount(
                 np.where(allowed[m][:, None], r, 0).reshape(-1).astype(np.int64),

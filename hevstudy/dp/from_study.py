@@ -458,6 +458,11 @@ def formulation(study: Study) -> str:
     return study.solver.formulation or default_formulation(study.topology)
 
 
+def two_buffers(study: Study) -> bool:
+    """A series study with two buffers: the two-state DP (``formulations.buffers``)."""
+    return formulation(study) == "series" and len(study.of_type("battery", "supercapacitor")) == 2
+
+
 def dp_grid(study: Study, cycle: Cycle) -> DpGrid:
     """The grid the DP formulation solves on, as the adapters set it up: ``dpm_parallel`` and
     ``p2`` make the control count odd (u = 0 and 1 on the grid; p2 at least 3); ``p2`` and
@@ -479,6 +484,15 @@ def dp_grid(study: Study, cycle: Cycle) -> DpGrid:
         n_u = max(n_u, 3)
         gears = [c for c in study.components.values() if c.type == "gearbox"]
         n_modes = 2 * (len(gears[0].ratios) if gears else 1)
+    if form == "series" and two_buffers(study):
+        from hevstudy.dp.formulations import buffers
+        from hevstudy.dp.formulations.electric import split_stages
+
+        opts = {**buffers.STUDY_OPTIONS, **dict(sol.options or {})}
+        n_stages = split_stages(cycle.intervals().dt_s, float(opts["max_stage_s"])).n
+        n1, n2 = (int(v) for v in opts["buffer_soc_points"])
+        n_u = (int(opts["source_points"]) + int(opts["brake_points"])) * int(opts["split_points"])
+        return DpGrid(n_stages, 1, n1 * n2, n_u)
     if form == "series":
         from hevstudy.dp.formulations.electric import split_stages
         from hevstudy.dp.formulations.series import STUDY_OPTIONS
@@ -532,6 +546,10 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
     check_fixed_sizes(study, file)
     check_dp_work(study, cycle, file=file)
     form = formulation(study)
+    if form == "series" and two_buffers(study):
+        from hevstudy.dp.formulations.buffers import prepare_buffers_study
+
+        return prepare_buffers_study(study, cycle, file)
     if form == "series":
         from hevstudy.dp.formulations.series import prepare_series_study
 
@@ -565,6 +583,10 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
     check_dp_work(study, cycle, file=file)  # limits.dp_grid_points, dp_memory_mb
     form = formulation(study)
     sol_opts = study.solver
+    if form == "series" and two_buffers(study):
+        from hevstudy.dp.formulations.buffers import solve_buffers_study
+
+        return solve_buffers_study(study, cycle, file)
     if form == "series":
         from hevstudy.dp.formulations.series import solve_series_study
 

@@ -20,6 +20,8 @@ from hevstudy.dp import kernels as K
 
 LEVEL_TOL = 1e-9
 LEVEL_DEAD = 1e30
+#: a stored level at or above this marks a dead grid point
+LEVEL_DEAD_AT = 1e29
 
 
 @njit(cache=True, parallel=True, fastmath=False)
@@ -40,6 +42,7 @@ def stage_backward(
     allowed,  # (n_m, n_m) bool
     switch,  # (n_m, n_m) float64
     penalty,
+    l_dead,  # level a dead corner counts with [grid steps]
     Jk,  # out (n_m, n_s)
     Lk,  # out (n_m, n_s)
     Pk,  # out (n_m, n_s) int64 flat choice mp * n_u + u, -1 without a feasible one
@@ -73,6 +76,7 @@ def stage_backward(
                     continue
                 vj = 0.0
                 vl = 0.0
+                wsum = 0.0
                 for c in range(n_corner):
                     w = 1.0
                     off = 0
@@ -83,9 +87,18 @@ def stage_backward(
                             off += strides[i]
                         else:
                             w *= 1.0 - t
-                    if w != 0.0:
+                    if w == 0.0:
+                        continue
+                    lc = L1[base + off]
+                    if lc >= LEVEL_DEAD_AT:
+                        vl += w * l_dead
+                    else:
                         vj += w * J1[base + off]
-                        vl += w * L1[base + off]
+                        vl += w * lc
+                        wsum += w
+                if wsum <= 0.0:
+                    continue
+                vj /= wsum
                 if last:
                     vl = -np.inf
                     for i in range(d):
@@ -135,6 +148,15 @@ def stage_backward(
                 Pk[m, s] = -1
 
 
+def dead_level(grids) -> float:
+    """The level a dead grid point counts with in the interpolation [grid steps]: the largest
+    grid, about twice the deepest level inside a window. A finite value puts the edge of the
+    dead region inside the cell, between the dead point and its live neighbour; the marker
+    LEVEL_DEAD itself would spread backwards through every tiny move (found on the city bus:
+    the level at x0 reached 1e7 after 600 one-second charging stages)."""
+    return float(max(g.n for g in grids))
+
+
 def cell_tables(stage, grids, n_m: int, n_u: int):
     """(idx, wt, nxt, scost) arrays of ``stage_backward`` from a ``SeparableStage``."""
     d = len(grids)
@@ -174,6 +196,7 @@ def backward(problem, windows, J, L, policy, penalty, threads) -> int:
     w_hi = np.array([w[1] for w in windows], float)
     steps = np.array([g.step for g in grids], float)
     sentinel = np.iinfo(policy.dtype).max
+    l_dead = dead_level(grids)
     Jk = np.empty((n_m, n_s))
     Lk = np.empty((n_m, n_s))
     Pk = np.empty((n_m, n_s), np.int64)
@@ -214,6 +237,7 @@ def backward(problem, windows, J, L, policy, penalty, threads) -> int:
                     allowed,
                     switch,
                     float(penalty),
+                    l_dead,
                     Jk,
                     Lk,
                     Pk,
@@ -236,6 +260,7 @@ def backward(problem, windows, J, L, policy, penalty, threads) -> int:
                     allowed,
                     switch,
                     float(penalty),
+                    l_dead,
                     Jk,
                     Lk,
                     Pk,
@@ -268,6 +293,7 @@ def stage_backward_2d(
     allowed,
     switch,
     penalty,
+    l_dead,
     Jk,  # out (n_m, n1 * n2)
     Lk,
     Pk,
@@ -303,16 +329,42 @@ def stage_backward_2d(
                     t2 = wt2[mp, u, s2]
                     p0 = row + b
                     p1 = p0 + n2
-                    vj = (1.0 - t1) * ((1.0 - t2) * J1[p0] + t2 * J1[p0 + 1]) + t1 * (
-                        (1.0 - t2) * J1[p1] + t2 * J1[p1 + 1]
-                    )
+                    # a dead corner (no feasible control there) counts with the level
+                    # ``l_dead`` and is left out of the cost-to-go, the other corners
+                    # renormalised (docs/dp.md, "Dead grid points")
+                    w00 = (1.0 - t1) * (1.0 - t2)
+                    w01 = (1.0 - t1) * t2
+                    w10 = t1 * (1.0 - t2)
+                    w11 = t1 * t2
+                    a00 = L1[p0]
+                    a01 = L1[p0 + 1]
+                    a10 = L1[p1]
+                    a11 = L1[p1 + 1]
+                    v00 = w00
+                    v01 = w01
+                    v10 = w10
+                    v11 = w11
+                    if a00 >= LEVEL_DEAD_AT:
+                        v00 = 0.0
+                        a00 = l_dead
+                    if a01 >= LEVEL_DEAD_AT:
+                        v01 = 0.0
+                        a01 = l_dead
+                    if a10 >= LEVEL_DEAD_AT:
+                        v10 = 0.0
+                        a10 = l_dead
+                    if a11 >= LEVEL_DEAD_AT:
+                        v11 = 0.0
+                        a11 = l_dead
+                    wsum = v00 + v01 + v10 + v11
+                    if wsum <= 0.0:
+                        continue
+                    vj = (v00 * J1[p0] + v01 * J1[p0 + 1] + v10 * J1[p1] + v11 * J1[p1 + 1]) / wsum
                     if last:
                         x2 = nx2[mp, u, s2]
                         vl = max(lv1, max(w_lo[1] - x2, x2 - w_hi[1]) / steps[1])
                     else:
-                        vl = (1.0 - t1) * ((1.0 - t2) * L1[p0] + t2 * L1[p0 + 1]) + t1 * (
-                            (1.0 - t2) * L1[p1] + t2 * L1[p1 + 1]
-                        )
+                        vl = w00 * a00 + w01 * a01 + w10 * a10 + w11 * a11
                     val = c1 + sc2[mp, u, s2] + vj
                     if vl <= LEVEL_TOL and val < q_ok[mp, s2]:
                         q_ok[mp, s2] = val

@@ -8,7 +8,7 @@ the same defaults (tests/test_hostile_inputs.py compares them), so that a typo s
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError, model_validator
 
@@ -79,6 +79,24 @@ class SeriesOptions(Model):
         ge=0,
         le=1,
         description="Initial SOC when the buffer gives none; omitted = the window's middle [-].",
+    )
+    buffer_soc_points: tuple[
+        Annotated[int, Field(ge=3, le=100_000)], Annotated[int, Field(ge=3, le=100_000)]
+    ] = Field(
+        default=(101, 51),
+        description="Two buffers: SOC points of the first and the second buffer [-].",
+    )
+    source_points: int = Field(
+        default=21,
+        ge=2,
+        le=100_000,
+        description="Two buffers: EGU (or, charging, charger) power points [-].",
+    )
+    split_points: int = Field(
+        default=21,
+        ge=2,
+        le=100_000,
+        description="Two buffers: power points of the second buffer (the split) [-].",
     )
 
 

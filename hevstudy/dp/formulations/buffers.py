@@ -1,0 +1,723 @@
+"""The series topology with two buffers (battery + supercapacitor) as a two-state DP.
+
+Built from the method-neutral model (``Problem``) like ``series.py``, on the n-state engine
+(``engine_nd``, its separable numba path): the states are the two buffers' SOCs, the controls
+the tensor product of
+
+* the *source* axis: on driving stages the EGU's electrical power (column 0 off, the others
+  on, spread over the powers the two buffers can balance, within ``[P_min s, P_max s]``); on
+  charging stages the power the charger delivers to the electric bus (engine off); on braking
+  stages ``brake_points`` further columns with the engine off and the motor regenerating a
+  share ``r = i / brake_points`` of the full braking power (the friction brake takes the rest);
+* the *split* axis: the net power from storage ``P_s - L`` [W] of the buffer whose power range
+  is the narrower (the battery beside a supercapacitor, usually), per stage and source column
+  on a grid over the powers both buffers can take there (each within what it accepts somewhere
+  in its window and, on long stages, the window's energy over the stage); the other buffer
+  takes the rest of the bus balance exactly, ``P_other = P_need - P_source - P_split``.
+
+Each buffer moves with its own power (``electric.pack_transition``: the affine cell of
+``physics.buffers`` as a pack, the current limits), so the stage is separable and the kernel
+combines the two moves for every grid point. Stage cost: fuel + electricity at the plug [EUR].
+The charger feeds the bus (the convex's ``grid_on_bus``: no buffer limits its own grid power).
+
+Initial SOCs: each buffer's ``soc_initial`` (``convex+dp`` sets the convex's), else the middle of
+its window; final windows: each buffer at or above its initial SOC (the convex's
+E(end) >= E(start)); an initial SOC within one grid step of the top of the window ends in the
+top grid step with the shortfall bought back at the electricity price through the charger (as
+``electric.electric_side``). The motor, the auxiliary load, the stages (long standstill steps
+split), the charging, parked and braking stages are ``electric.py``'s, shared with ``series``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from hevstudy.dp import kernels as K
+from hevstudy.dp.engine import StateGrid
+from hevstudy.dp.engine_nd import (
+    DPResultND,
+    SeparableProblemND,
+    SeparableStage,
+    memory_estimate_nd,
+    solve_nd,
+)
+from hevstudy.dp.formulations import electric as el
+from hevstudy.errors import ConfigError, InfeasibleDesign
+from hevstudy.powertrain.problem import Buffer, Problem
+from hevstudy.results.solution import Solution
+
+REASON_EGU_MAX_POWER = el.FIRST_FORMULATION_REASON + 1
+REASON_NAMES = {
+    **el.REASON_NAMES,
+    REASON_EGU_MAX_POWER: "EGU above its highest power",
+}
+
+#: the options ``solve_buffers_study`` reads from ``solver.options``, with their defaults
+STUDY_OPTIONS: dict[str, Any] = {
+    "buffer_soc_points": [101, 51],  # SOC points of the first and the second buffer
+    "source_points": 21,  # EGU (or charger) power points
+    "split_points": 21,  # net power points of the second buffer
+    "brake_points": 10,  # friction-brake columns on braking stages
+    "max_stage_s": el.MAX_STAGE_S,
+    "penalty_eur": 1e4,
+}
+
+
+@dataclass(frozen=True)
+class BufferState:
+    """One buffer as a state of the DP: its pack transition, SOC grid, start and window."""
+
+    buffer: Buffer
+    scale: float
+    transition: Any  # engine.BatteryTransition
+    grid: StateGrid
+    x0: float
+    window: tuple[float, float]
+    shortfall_eur_per_soc: float
+    note: str
+
+
+@dataclass(frozen=True)
+class BuffersDP:
+    """The tabulated two-buffer problem and what its solution needs."""
+
+    side: el.ElectricSide  # the shared electric side (stages, motor, charging) of buffer 1
+    states: tuple[BufferState, BufferState]
+    problem: SeparableProblemND
+    split: int  # the buffer whose net power is the split axis (0 or 1)
+    p_split_w: np.ndarray  # (S, n_u) its net power per column [W]
+    p_rest_w: np.ndarray  # (S, n_u) the other buffer's net power per column [W]
+    source_w: np.ndarray  # (S, n_src) EGU or charger power [W]
+    fuel_w: np.ndarray  # (S, n_src)
+    grid_w: np.ndarray  # (S, n_src) charger power into the bus [W]
+    engine_on: np.ndarray  # (S, n_src) bool
+    motor_mech_w: np.ndarray  # (S, n_src)
+    motor_elec_w: np.ndarray  # (S, n_src)
+    wheel_w: np.ndarray  # (S, n_src)
+    cost: np.ndarray  # (S, n_u) [EUR]
+    reason: np.ndarray  # (S, n_u) int8
+    n_src: int
+    n_split: int
+
+
+def _grid_on_bus(prob: Problem) -> bool:
+    """The convex's ``grid_on_bus``: no buffer limits its own grid power."""
+    ch = prob.charger
+    if ch is None:
+        return True
+    hi, lo = ch.scale.upper * ch.power_max_w, ch.scale.upper * ch.power_min_w
+    return all(b.grid_power_max_w >= hi and b.grid_power_min_w <= lo for b in prob.buffers)
+
+
+def _buffer_state(
+    b: Buffer, scale: float, n: int, price_eur_per_j: float | None, prob: Problem
+) -> BufferState:
+    """The buffer's transition, grid, x0 and window, as ``electric.electric_side`` does."""
+    lo, hi = el.soc_window(b)
+    grid = StateGrid(lo, hi, int(n))
+    if b.initial_cell_energy_j is not None:
+        x0 = float(np.clip(el.soc_of_cell_energy(b, b.initial_cell_energy_j), lo, hi))
+        note = f"the {b.name} starts at its initial SOC {x0:.4g} and ends at or above it"
+    else:
+        x0 = 0.5 * (lo + hi)
+        note = f"the {b.name} starts at the middle of its window, SOC {x0:.4g}, ends at or above"
+    window = (x0, hi)
+    shortfall = 0.0
+    if hi - x0 < grid.step:
+        window = (hi - grid.step, hi)
+        if price_eur_per_j is None:
+            raise ConfigError(
+                f"the {b.name} starts at the top of its window: a final shortfall needs a "
+                "price (no charger)",
+                path=f"components.{b.name}.soc_initial",
+            )
+        inv_c = 0.0 if math.isinf(b.cell_capacitance_f) else 1.0 / b.cell_capacitance_f
+        u_top = b.cell_u0_v + x0 * b.cell_charge_max_c * inv_c
+        shortfall = float(price_eur_per_j) * scale * b.n_cells * b.cell_charge_max_c * u_top
+        note += (
+            f"; it ends in the top grid step [{window[0]:.4g}, {hi:.4g}], a final SOC below "
+            f"the initial bought back at {shortfall:.4g} EUR per unit SOC"
+        )
+    return BufferState(
+        buffer=b,
+        scale=scale,
+        transition=el.pack_transition(b, scale),
+        grid=grid,
+        x0=x0,
+        window=window,
+        shortfall_eur_per_soc=shortfall,
+        note=note,
+    )
+
+
+def _move(bs: BufferState, soc: np.ndarray, p_w: np.ndarray, dt_s: float):
+    """Next SOC and reason code of the buffer from SOCs ``soc`` (n,) at net powers ``p_w``
+    (any shape) over ``dt_s``: the kernel's battery equation and limits (engine.as_callback),
+    shape (n,) + p_w.shape."""
+    tr = bs.transition
+    x = np.asarray(soc, float).reshape((-1,) + (1,) * np.ndim(p_w))
+    p = np.asarray(p_w, float)[None]
+    i = el.pack_current_a(tr, x + 0 * p, p + 0 * x)
+    reason = np.zeros(i.shape, np.int8)
+    bad = ~np.isfinite(i)
+    reason[bad] = K.REASON_BATTERY_POWER
+    ia = np.where(bad, 0.0, i)
+    reason[~bad & (p + 0 * x > 0) & (np.abs(ia) > tr.i_max_dis_A)] = (
+        K.REASON_BATTERY_DISCHARGE_CURRENT
+    )
+    reason[~bad & (p + 0 * x <= 0) & (np.abs(ia) > tr.i_max_chg_A)] = (
+        K.REASON_BATTERY_CHARGE_CURRENT
+    )
+    nxt = x - ia * (dt_s / tr.capacity_As)
+    return nxt, reason
+
+
+def from_problem(
+    prob: Problem,
+    *,
+    names: Mapping[str, str] | None = None,
+    buffer_soc_points: tuple[int, int] = (101, 51),
+    source_points: int = 21,
+    split_points: int = 21,
+    brake_points: int = 10,
+    max_stage_s: float = el.MAX_STAGE_S,
+) -> BuffersDP:
+    """Tabulate the two-buffer series model for the n-state engine (module docstring)."""
+    if prob.topology != "series":
+        raise ConfigError("the two-buffer DP takes a series powertrain", path="topology")
+    if len(prob.buffers) != 2:
+        raise ConfigError(
+            f"the two-buffer DP takes two buffers, the study has {len(prob.buffers)}",
+            path="components",
+        )
+    if not _grid_on_bus(prob):
+        raise ConfigError(
+            "the two-buffer DP feeds the charger to the electric bus; a buffer with its own "
+            "grid power limit is not in it",
+            path="components",
+            hint="remove the buffers' own grid limits, or use method: convex",
+        )
+    n1, n2 = (int(v) for v in buffer_soc_points)
+    if min(n1, n2) < 3 or source_points < 2 or split_points < 2 or brake_points < 1:
+        raise ConfigError(
+            f"two-buffer DP grid too small: {n1} x {n2} SOC points, {source_points} source, "
+            f"{split_points} split points, {brake_points} brake columns",
+            path="solver.options.buffer_soc_points",
+        )
+    prob.check()
+    scales = el.fixed_scales(prob, names)
+    b1, b2 = prob.buffers
+    for b in (b1, b2):
+        if not b.cell_resistance_ohm > 0:
+            raise ConfigError(
+                "the DP's buffer model needs a cell resistance > 0",
+                path=f"components.{b.name}.cell.resistance_ohm",
+            )
+    # the shared electric side: the model with the first buffer, the second's mass kept
+    d = prob.demand
+    m2 = b2.mass_kg_fixed + b2.mass_kg_per_scale * scales[b2.name]
+    one = replace(prob, buffers=(b1,), demand=replace(d, mass_fixed_kg=d.mass_fixed_kg + m2))
+    side = el.electric_side(
+        one,
+        names=names,
+        n_soc=n1,
+        n_u=source_points,
+        n_brake=brake_points,
+        max_stage_s=max_stage_s,
+        energy_price_eur_per_j=None,
+    )
+    price = None
+    if prob.charger is not None:
+        price = prob.economy.electricity_price_eur_per_kwh / el.J_PER_KWH / prob.charger.efficiency
+    elif prob.engine is not None:
+        e = prob.engine
+        price = (
+            prob.economy.fuel_price_eur_per_l
+            / prob.economy.fuel_energy_j_per_l
+            * (1.0 + e.loss_a1 + 2.0 * np.sqrt(max(e.loss_a0_w * e.loss_a2_per_w, 0.0)))
+        )
+    st1 = _buffer_state(b1, scales[b1.name], n1, price, prob)
+    st2 = _buffer_state(b2, scales[b2.name], n2, price, prob)
+    S = side.n
+    n_g = int(source_points)
+    n_src = n_g + int(brake_points)
+
+    # the motor and the bus need with the engine off (series.py)
+    p_lo, p_hi = side.motor_bounds_w()
+    moving = side.moving
+    p_in = side.p_in_w
+    p_mm = np.where(p_in >= 0, p_in, np.maximum(p_in, np.minimum(p_lo, 0.0)))
+    p_mm = np.where(moving, p_mm, 0.0)
+    motor_ok = ~moving | (p_mm <= p_hi * (1 + 1e-9) + 1e-6)
+    p_me = el.motor_electric_w(side, p_mm, moving)
+    p_need = p_me + side.aux_w
+    wheel = np.where(moving, np.maximum(el.wheel_power_w(side, p_mm), side.demand_w), 0.0)
+
+    # what the two buffers accept together somewhere in their windows [W]
+    hulls = []
+    for bs in (st1, st2):
+        lo, hi = el.terminal_power_limits_w(bs.transition, np.array([bs.grid.lo, bs.grid.hi]))
+        hulls.append((float(np.min(lo)), float(np.max(hi))))
+    d_lo = hulls[0][0] + hulls[1][0]
+    d_hi = hulls[0][1] + hulls[1][1]
+
+    src = np.zeros((S, n_src))
+    fuel = np.zeros((S, n_src))
+    grid_w = np.zeros((S, n_src))
+    on = np.zeros((S, n_src), bool)
+    mech = np.repeat(p_mm[:, None], n_src, axis=1)
+    elec = np.repeat(p_me[:, None], n_src, axis=1)
+    whl = np.repeat(wheel[:, None], n_src, axis=1)
+    need = np.repeat(p_need[:, None], n_src, axis=1)  # bus draw before the source [W]
+    rsn = np.zeros((S, n_src), np.int8)
+    eng = prob.engine
+    driving = ~side.charging
+    given = eng is not None and eng.on is not None
+    on_given = side.stages.expand(np.asarray(eng.on, bool)) if given else None  # type: ignore[union-attr]
+    may_run = driving & ~side.parked if eng is not None else np.zeros(S, bool)
+    if on_given is not None:
+        must_run, may_run = on_given & driving, on_given & driving
+    else:
+        must_run = side.performance & may_run
+    if eng is not None:
+        s_g = scales["engine"]
+        g_lo = np.maximum(eng.power_min_w * s_g, p_need - d_hi)
+        g_hi = np.minimum(eng.power_max_w * s_g, p_need - d_lo)
+        g_hi = np.maximum(g_hi, g_lo)
+        t = np.where(
+            (g_lo > 0)[:, None],
+            np.linspace(0.0, 1.0, n_g - 1)[None, :],
+            np.linspace(0.0, 1.0, n_g)[None, 1:],
+        )
+        g = np.concatenate([np.zeros((S, 1)), g_lo[:, None] + (g_hi - g_lo)[:, None] * t], axis=1)
+        f_on = g + eng.loss_a0_w * s_g + eng.loss_a1 * g + eng.loss_a2_per_w * g * g / s_g
+        src[:, :n_g] = g
+        on[:, 1:n_g] = True
+        on[:, 0] = must_run
+        fuel[:, :n_g] = np.where(on[:, :n_g], f_on, 0.0)
+        rsn[:, :n_g][~may_run[:, None] & on[:, :n_g]] = el.REASON_ENGINE_OFF
+        rsn[:, :n_g][must_run[:, None] & ~on[:, :n_g] & (rsn[:, :n_g] == 0)] = el.REASON_ENGINE_ON
+        over = on[:, :n_g] & (g > eng.power_max_w * s_g * (1 + 1e-12)) & (rsn[:, :n_g] == 0)
+        rsn[:, :n_g][over] = REASON_EGU_MAX_POWER
+    else:
+        rsn[:, 1:n_g] = el.REASON_UNUSED
+    rsn[:, :n_g][~motor_ok[:, None] & (rsn[:, :n_g] == 0)] = el.REASON_MOTOR
+    # charging stages: the charger power into the bus, engine off
+    chg = np.flatnonzero(side.charging)
+    if chg.size:
+        u = el.charger_grid_w(side)
+        src[chg, :n_g] = u[None, :]
+        grid_w[chg, :n_g] = u[None, :]
+        fuel[chg, :n_g] = 0.0
+        on[chg, :n_g] = False
+        rsn[chg, :n_g] = np.where(motor_ok[chg, None], 0, el.REASON_MOTOR)
+    # braking stages: friction-brake columns, engine off (on at its lowest power where it must)
+    p_full = np.where(moving & (p_mm < 0), p_mm, 0.0)
+    brk = (p_full < 0) & ~side.charging
+    rsn[:, n_g:] = el.REASON_UNUSED
+    bi = np.flatnonzero(brk)
+    if bi.size:
+        r = np.arange(brake_points) / brake_points
+        pm = p_full[bi, None] * r[None, :]
+        pe = el.motor_electric_w(side, pm, moving[bi], bi)
+        mech[bi, n_g:] = pm
+        elec[bi, n_g:] = pe
+        whl[bi, n_g:] = el.wheel_power_w(side, pm)
+        need[bi, n_g:] = pe + side.aux_w[bi, None]
+        rsn[bi, n_g:] = 0
+        if eng is not None and np.any(must_run[bi]):
+            s_g = scales["engine"]
+            gm = eng.power_min_w * s_g
+            mr = bi[must_run[bi]]
+            src[mr, n_g:] = gm
+            on[mr, n_g:] = True
+            fuel[mr, n_g:] = (
+                gm + eng.loss_a0_w * s_g + eng.loss_a1 * gm + eng.loss_a2_per_w * gm**2 / s_g
+            )
+
+    # the split: the net power of the buffer with the narrower power range, per stage and
+    # source column on a grid over what both buffers can take there; the other buffer takes
+    # the rest of the bus balance exactly (with a tiny battery beside a large supercapacitor, a
+    # gridded supercapacitor power would leave the battery a rest it cannot take). On a long
+    # stage a buffer's average power is also bounded by its window's energy over the stage:
+    # without that bound a 60 s charging stage had two usable split points of 11
+    dt = side.stages.dt_s
+    widths = [h[1] - h[0] for h in hulls]
+    split = int(np.argmin(widths))
+    other = 1 - split
+
+    def bounds(i: int) -> tuple[np.ndarray, np.ndarray]:
+        bs = (st1, st2)[i]
+        e_lo, e_hi = el.pack_energy_j(bs.buffer, bs.scale, np.array([bs.grid.lo, bs.grid.hi]))
+        usable = float(e_hi - e_lo)
+        return np.maximum(hulls[i][0], -usable / dt), np.minimum(hulls[i][1], usable / dt)
+
+    s_lo, s_hi = bounds(split)
+    o_lo, o_hi = bounds(other)
+    bus = need - src  # (S, n_src): what the two buffers supply together [W]
+    lo = np.maximum(s_lo[:, None], bus - o_hi[:, None])
+    hi = np.minimum(s_hi[:, None], bus - o_lo[:, None])
+    hi = np.maximum(hi, lo)  # empty: the points collapse (and fail the limits)
+    t_s = np.linspace(0.0, 1.0, int(split_points))
+    p_split = lo[:, :, None] + (hi - lo)[:, :, None] * t_s[None, None, :]  # (S, n_src, n_split)
+    n_u = n_src * int(split_points)
+    p_rest = (bus[:, :, None] - p_split).reshape(S, n_u)
+    p_split_u = p_split.reshape(S, n_u)
+    eur = (
+        fuel * el.fuel_eur_per_j(side)
+        + el.plug_power_w(side, grid_w) * el.electricity_eur_per_j(side)
+    ) * dt[:, None]
+    cost = np.repeat(eur, int(split_points), axis=1)
+    reason = np.repeat(rsn, int(split_points), axis=1)
+    states = (st1, st2)
+
+    def power(k: int, i: int) -> np.ndarray:
+        """Net power of buffer i per column at stage k [W]."""
+        return p_split_u[k] if i == split else p_rest[k]
+
+    def stage(k: int) -> SeparableStage:
+        moves = [
+            _move(bs, bs.grid.points, power(k, i), float(dt[k])) for i, bs in enumerate(states)
+        ]
+        return SeparableStage(
+            next_states=tuple(m[0][:, None, :] for m in moves),
+            reasons=tuple(m[1][:, None, :] for m in moves),
+            cost=cost[k][None, :],
+            reason=reason[k][None, :],
+        )
+
+    def next_point(k: int, i: int, x: float):
+        nx, r = _move(states[i], np.array([x]), power(k, i), float(dt[k]))
+        return nx[0][None, :], r[0][None, :], 0.0
+
+    terminal = None
+    if st1.shortfall_eur_per_soc > 0 or st2.shortfall_eur_per_soc > 0:
+
+        def terminal(xs: tuple[np.ndarray, ...], mode: int) -> np.ndarray:
+            return st1.shortfall_eur_per_soc * np.maximum(
+                st1.x0 - np.asarray(xs[0], float), 0.0
+            ) + st2.shortfall_eur_per_soc * np.maximum(st2.x0 - np.asarray(xs[1], float), 0.0)
+
+    problem = SeparableProblemND(
+        grids=(st1.grid, st2.grid),
+        n_stages=S,
+        controls=(np.arange(n_src, dtype=float), t_s),
+        stage=stage,
+        next_point=next_point,
+        x0=(st1.x0, st2.x0),
+        windows=(st1.window, st2.window),
+        reason_names=REASON_NAMES,
+        terminal_cost=terminal,
+    )
+    return BuffersDP(
+        side=side,
+        states=(st1, st2),
+        problem=problem,
+        split=split,
+        p_split_w=p_split_u,
+        p_rest_w=p_rest,
+        source_w=src,
+        fuel_w=fuel,
+        grid_w=grid_w,
+        engine_on=on,
+        motor_mech_w=mech,
+        motor_elec_w=elec,
+        wheel_w=whl,
+        cost=cost,
+        reason=reason,
+        n_src=n_src,
+        n_split=int(split_points),
+    )
+
+
+def solve_buffers(
+    prob: Problem,
+    *,
+    names: Mapping[str, str] | None = None,
+    buffer_soc_points: tuple[int, int] = (101, 51),
+    source_points: int = 21,
+    split_points: int = 21,
+    brake_points: int = 10,
+    max_stage_s: float = el.MAX_STAGE_S,
+    penalty_eur: float = 1e4,
+    memory_limit_bytes: int | None = None,
+) -> Solution:
+    """Energy management of a fixed two-buffer series design by DP (module docstring)."""
+    t0 = time.perf_counter()
+    dp = from_problem(
+        prob,
+        names=names,
+        buffer_soc_points=buffer_soc_points,
+        source_points=source_points,
+        split_points=split_points,
+        brake_points=brake_points,
+        max_stage_s=max_stage_s,
+    )
+    try:
+        res = solve_nd(dp.problem, memory_limit_bytes=memory_limit_bytes, penalty=penalty_eur)
+    except InfeasibleDesign as exc:
+        raise InfeasibleDesign(_with_time(exc.message, dp.side), hint=exc.hint) from None
+    return solution(dp, res, solve_time_s=time.perf_counter() - t0)
+
+
+def _with_time(message: str, side: el.ElectricSide) -> str:
+    import re
+
+    m = re.match(r"stage (\d+):", message)
+    if not m or int(m.group(1)) >= side.n:
+        return message
+    k = int(m.group(1))
+    t = side.prob.demand.time_s[side.stages.interval[k]]
+    return f"stage {k} (t = {t:.0f} s):" + message[m.end() :]
+
+
+def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution:
+    """The ``Solution`` of a two-buffer solve, with the convex record's columns per buffer."""
+    side, st = dp.side, dp.side.stages
+    prob = side.prob
+    d = prob.demand
+    S = st.n
+    s_idx = np.arange(S)
+    src_i = res.u_index[:, 0].astype(np.int64)
+    spl_i = res.u_index[:, 1].astype(np.int64)
+    col = src_i * dp.n_split + spl_i
+
+    def pick(a: np.ndarray) -> np.ndarray:
+        return a[s_idx, src_i]
+
+    fuel = pick(dp.fuel_w)
+    grid = pick(dp.grid_w)
+    plug = el.plug_power_w(side, grid)
+    on = pick(dp.engine_on)
+    p_sp, p_re = dp.p_split_w[s_idx, col], dp.p_rest_w[s_idx, col]
+    p_net = (p_sp, p_re) if dp.split == 0 else (p_re, p_sp)
+    dt = st.dt_s
+    fuel_j = float(dt @ fuel)
+    plug_j = float(dt @ plug)
+    eco = prob.economy
+    per100 = 1e5 / d.distance_m
+    fuel_l = fuel_j / eco.fuel_energy_j_per_l
+    fuel_eur = fuel_l * eco.fuel_price_eur_per_l
+    elec_eur = plug_j / el.J_PER_KWH * eco.electricity_price_eur_per_kwh
+    short = [max(bs.x0 - float(res.x[-1, i]), 0.0) for i, bs in enumerate(dp.states)]
+    short_eur = sum(bs.shortfall_eur_per_soc * s for bs, s in zip(dp.states, short))
+    op = (fuel_eur + elec_eur + short_eur) * per100
+    full = prob
+    scales = {**side.scales}
+    for bs in dp.states:
+        scales[bs.buffer.name] = bs.scale
+    comp = el.component_costs(full, scales)
+    comp_total = float(sum(comp.values()))
+
+    def iv(a: np.ndarray) -> np.ndarray:
+        return st.per_interval(np.asarray(a, float))
+
+    wheel = pick(dp.wheel_w)
+    demand = side.demand_w
+    p_mm = pick(dp.motor_mech_w)
+    p_me = pick(dp.motor_elec_w)
+    eta = prob.final_drive_efficiency
+    p_in = np.where(wheel >= 0, wheel / eta, wheel * eta)
+    traj: dict[str, np.ndarray] = {
+        "time_s": d.time_s.copy(),
+        "speed_mps": d.speed_mps.copy(),
+        "P_wheel_demand_kw": iv(demand) / el.KW,
+        "P_wheel_kw": iv(wheel) / el.KW,
+        "P_brake_kw": iv(np.maximum(wheel - demand, 0.0)) / el.KW,
+        "P_final_drive_loss_kw": iv(p_in - wheel) / el.KW,
+        "P_motor_mech_kw": iv(p_mm) / el.KW,
+        "P_motor_loss_kw": iv(p_me - p_mm - side.kinetic_w) / el.KW,
+        "P_motor_elec_kw": iv(p_me) / el.KW,
+        "engine_on": iv(on.astype(float)),
+        "P_engine_elec_kw": iv(np.where(dp.grid_w[s_idx, src_i] != 0, 0.0, pick(dp.source_w)))
+        / el.KW,
+        "P_fuel_kw": iv(fuel) / el.KW,
+    }
+    if prob.charger is not None:
+        traj["P_charger_plug_kw"] = iv(plug) / el.KW
+        traj["P_charger_bus_kw"] = iv(grid) / el.KW
+    extra: dict[str, Any] = {}
+    x_iv_idx = np.append(st.start, S)
+    max_err = 0.0
+    for i, bs in enumerate(dp.states):
+        b, nm = bs.buffer, bs.buffer.name
+        soc = res.x[:-1, i]
+        fl = el.buffer_flows_w(b, bs.scale, soc, p_net[i])
+        x_iv = res.x[x_iv_idx, i]
+        traj[f"E_{nm}_kwh"] = el.pack_energy_j(b, bs.scale, x_iv)[:-1] / el.J_PER_KWH
+        traj[f"soc_{nm}"] = x_iv[:-1]
+        traj[f"P_{nm}_internal_kw"] = iv(fl["internal_w"]) / el.KW
+        traj[f"P_{nm}_loss_kw"] = iv(fl["loss_w"]) / el.KW
+        traj[f"P_{nm}_grid_kw"] = np.zeros(d.n)
+        traj[f"P_{nm}_terminal_kw"] = iv(p_net[i]) / el.KW
+        traj[f"I_{nm}_cell_a"] = iv(fl["current_a"])
+        extra[f"final_soc_{nm}"] = float(res.x[-1, i])
+        extra[f"initial_soc_{nm}"] = float(res.x[0, i])
+        extra[f"soc_range_used_{nm}"] = [float(np.min(res.x[:, i])), float(np.max(res.x[:, i]))]
+        extra[f"charged_energy_kwh_{nm}"] = (
+            float(dt @ (side.charging * np.maximum(-fl["internal_w"], 0.0))) / el.J_PER_KWH
+        )
+        extra[f"final_shortfall_soc_{nm}"] = short[i]
+        max_err = max(
+            max_err,
+            float(
+                np.nanmax(
+                    np.abs(fl["loss_w"] - fl["loss_convex_w"])
+                    / np.maximum(np.abs(fl["internal_w"]), 1.0)
+                )
+            ),
+        )
+    starts = int(np.sum(np.diff(on.astype(int)) > 0) + int(on[0])) if on.size else 0
+    g1, g2 = dp.problem.grids
+    extra.update(
+        {
+            "fuel_kwh": fuel_j / el.J_PER_KWH,
+            "plug_kwh": plug_j / el.J_PER_KWH,
+            "fuel_cost_eur_per_100km": fuel_eur * per100,
+            "electricity_cost_eur_per_100km": elec_eur * per100,
+            "component_costs_eur_per_100km": comp,
+            "distance_m": d.distance_m,
+            "vehicle_mass_kg": side.mass_kg,
+            "brake_energy_kwh": float(dt @ np.maximum(wheel - demand, 0.0)) / el.J_PER_KWH,
+            "engine_starts": starts,
+            "engine_on_fraction": float(dt @ on) / float(np.sum(dt)),
+            "terminal": "; ".join(bs.note for bs in dp.states),
+            "final_shortfall_eur": short_eur,
+            "dp_grid": [g1.n, g2.n, dp.n_src, dp.n_split],
+            "dp_brake_columns": dp.n_src - side.n_u,
+            "dp_stages": int(S),
+            "dp_max_loss_form_error": max_err,
+            "dp_method": res.method,
+            "dp_evals": res.evals,
+            "dp_backward_s": res.backward_s,
+            "dp_forward_s": res.forward_s,
+            "dp_setup_s": res.setup_s,
+            "dp_memory_bytes": res.memory_bytes,
+            "dp_threads": res.threads,
+            "dp_status": res.status,
+            "final_window": [list(bs.window) for bs in dp.states],
+            "engine_schedule": "given"
+            if prob.engine is not None and prob.engine.on is not None
+            else "free",
+            "start_penalty_eur": 0.0,
+        }
+    )
+    if res.notes:
+        extra["dp_notes"] = list(res.notes)
+    msg = "; ".join(
+        [
+            "series DP with two buffers (SOC x SOC; EGU or charger power x the "
+            f"{dp.states[dp.split].buffer.name}'s power; engine on/off free)",
+            *(bs.note for bs in dp.states),
+            *res.notes,
+        ]
+    )
+    return Solution(
+        method="dp",
+        status=res.status,
+        sizes=el.sizes(full, scales),
+        costs_eur_per_100km={"operational": op, "component": comp_total, "total": op + comp_total},
+        fuel_l_per_100km=fuel_l * per100,
+        electricity_kwh_per_100km=plug_j / el.J_PER_KWH * per100,
+        solve_time_s=solve_time_s,
+        trajectories=traj,
+        extra=extra,
+        message=msg,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# the study adapter
+# --------------------------------------------------------------------------------------------
+
+
+def study_arguments(
+    study: Any, cycle: Any, file: str | None = None
+) -> tuple[Problem, dict[str, str], dict[str, Any]]:
+    """The model of a two-buffer series study and the keyword arguments of
+    :func:`solve_buffers` from ``STUDY_OPTIONS`` in ``solver.options``."""
+    from hevstudy.powertrain.model import study_problem
+
+    if study.topology != "series":
+        raise ConfigError("the two-buffer DP takes a series powertrain", file=file, path="topology")
+    egu = [c for c in study.of_type("egu").values() if getattr(c, "start_penalty_g", 0.0) > 0]
+    if egu:
+        raise ConfigError(
+            "the two-buffer DP has no engine start penalty (it would make the engine state a mode)",
+            file=file,
+            path="components.egu.start_penalty_g",
+            hint="set it to 0 for the two-buffer DP",
+        )
+    prob, names = study_problem(study, cycle)
+    opts = {
+        **STUDY_OPTIONS,
+        **{k: v for k, v in dict(study.solver.options or {}).items() if k in STUDY_OPTIONS},
+    }
+    pts = opts["buffer_soc_points"]
+    kwargs = {
+        "names": names,
+        "buffer_soc_points": (int(pts[0]), int(pts[1])),
+        "source_points": int(opts["source_points"]),
+        "split_points": int(opts["split_points"]),
+        "brake_points": int(opts["brake_points"]),
+        "max_stage_s": float(opts["max_stage_s"]),
+        "penalty_eur": float(opts["penalty_eur"]),
+    }
+    return prob, names, kwargs
+
+
+def _in_file(exc: ConfigError, file: str | None) -> ConfigError:
+    if exc.file is None and file is not None:
+        return ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint)
+    return exc
+
+
+def prepare_buffers_study(study: Any, cycle: Any, file: str | None = None) -> BuffersDP:
+    """The tabulated problem of a two-buffer study, not solved (for ``validate``), with the
+    engine's memory estimate checked against the memory available."""
+    from hevstudy.dp.engine_nd import _check_memory
+
+    prob, _, kw = study_arguments(study, cycle, file)
+    kw.pop("penalty_eur")
+    try:
+        dp = from_problem(prob, **kw)
+        _check_memory(dp.problem, None)
+    except ConfigError as exc:
+        raise _in_file(exc, file) from None
+    return dp
+
+
+def solve_buffers_study(study: Any, cycle: Any, file: str | None = None) -> Solution:
+    """Solve a two-buffer series study by DP; the record as the convex adapter's."""
+    from hevstudy.powertrain.record import study_record
+
+    prob, names, kw = study_arguments(study, cycle, file)
+    try:
+        sol = solve_buffers(prob, **kw)
+    except ConfigError as exc:
+        raise _in_file(exc, file) from None
+    extra = dict(sol.extra)
+    extra["start_penalty_eur_total"] = 0.0
+    return study_record(replace(sol, extra=extra), prob, dict(names), cycle)
+
+
+def memory_bytes(dp: BuffersDP) -> int:
+    """What the solve of ``dp`` will need [bytes] (``engine_nd.memory_estimate_nd``)."""
+    return memory_estimate_nd(dp.problem)
+
+
+__all__ = [
+    "STUDY_OPTIONS",
+    "BuffersDP",
+    "from_problem",
+    "prepare_buffers_study",
+    "solve_buffers",
+    "solve_buffers_study",
+    "study_arguments",
+]
