@@ -254,13 +254,13 @@ def _interp2(J, L, mode_idx, xs, grids):
     n_s = math.prod(shape)
     Jf, Lf = J.reshape(-1), L.reshape(-1)
     cells = _cells(xs, grids)
-    l_dead = float(max(g.n for g in grids))  # kernels_nd.dead_level
+    l_dead = 1.0  # kernels_nd.dead_level
     base = np.asarray(mode_idx) * n_s
     for (i0, _), st in zip(cells, strides):
         base = base + i0 * st
-    vj = 0.0
-    vl = 0.0
-    wsum = 0.0
+    vj: np.ndarray | float = 0.0
+    vl: np.ndarray | float = 0.0
+    wsum: np.ndarray | float = 0.0
     for corner in itertools.product((0, 1), repeat=len(grids)):
         idx = base
         w = 1.0

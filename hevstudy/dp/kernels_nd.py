@@ -149,12 +149,13 @@ def stage_backward(
 
 
 def dead_level(grids) -> float:
-    """The level a dead grid point counts with in the interpolation [grid steps]: the largest
-    grid, about twice the deepest level inside a window. A finite value puts the edge of the
-    dead region inside the cell, between the dead point and its live neighbour; the marker
-    LEVEL_DEAD itself would spread backwards through every tiny move (found on the city bus:
-    the level at x0 reached 1e7 after 600 one-second charging stages)."""
-    return float(max(g.n for g in grids))
+    """The level a dead grid point (no feasible control) counts with in the interpolation
+    [grid steps]: one step outside the target set, which puts the edge of the dead region
+    inside the cell between the dead point and its live neighbour. The marker LEVEL_DEAD
+    itself spread backwards through every tiny move (city bus: the level at x0 reached 1e7
+    after 600 one-second charging stages); the largest grid size (31 steps) made the DP keep
+    clear of the dead region (the EGU ran on the all-electric one-long-charge bus, +37 %)."""
+    return 1.0
 
 
 def cell_tables(stage, grids, n_m: int, n_u: int):

@@ -9,6 +9,8 @@ the tensor product of
   charging stages the power the charger delivers to the electric bus (engine off); on braking
   stages ``brake_points`` further columns with the engine off and the motor regenerating a
   share ``r = i / brake_points`` of the full braking power (the friction brake takes the rest);
+  on charging stages those further columns give the narrower buffer's power crowded between
+  its charge limits, the split axis the other buffer's, and the charger takes the rest;
 * the *split* axis: the net power from storage ``P_s - L`` [W] of the buffer whose power range
   is the narrower (the battery beside a supercapacitor, usually), per stage and source column
   on a grid over the powers both buffers can take there (each within what it accepts somewhere
@@ -53,9 +55,11 @@ from hevstudy.powertrain.problem import Buffer, Problem
 from hevstudy.results.solution import Solution
 
 REASON_EGU_MAX_POWER = el.FIRST_FORMULATION_REASON + 1
+REASON_CHARGER = el.FIRST_FORMULATION_REASON + 2
 REASON_NAMES = {
     **el.REASON_NAMES,
     REASON_EGU_MAX_POWER: "EGU above its highest power",
+    REASON_CHARGER: "charger power outside its limits (the rest of the two buffers' powers)",
 }
 
 #: the options ``solve_buffers_study`` reads from ``solver.options``, with their defaults
@@ -93,10 +97,10 @@ class BuffersDP:
     split: int  # the buffer whose net power is the split axis (0 or 1)
     p_split_w: np.ndarray  # (S, n_u) its net power per column [W]
     p_rest_w: np.ndarray  # (S, n_u) the other buffer's net power per column [W]
-    source_w: np.ndarray  # (S, n_src) EGU or charger power [W]
-    fuel_w: np.ndarray  # (S, n_src)
-    grid_w: np.ndarray  # (S, n_src) charger power into the bus [W]
-    engine_on: np.ndarray  # (S, n_src) bool
+    source_w: np.ndarray  # (S, n_u) EGU or charger power [W]
+    fuel_w: np.ndarray  # (S, n_u) [W]
+    grid_w: np.ndarray  # (S, n_u) charger power into the bus [W]
+    engine_on: np.ndarray  # (S, n_u) bool
     motor_mech_w: np.ndarray  # (S, n_src)
     motor_elec_w: np.ndarray  # (S, n_src)
     wheel_w: np.ndarray  # (S, n_src)
@@ -127,6 +131,19 @@ def _buffer_state(
     else:
         x0 = 0.5 * (lo + hi)
         note = f"the {b.name} starts at the middle of its window, SOC {x0:.4g}, ends at or above"
+    j = int(round((hi - x0) / grid.step))
+    if j >= 1:
+        # x0 on a grid point, the top of the window on another: the interpolated level of a
+        # state in a cell whose lower point lies below the final window is positive, so with
+        # x0 inside a cell the DP had to end up to a cell above it (bought with fuel where no
+        # charger follows: +2.9 % on the one-long-charge bus at 61 x 31). The grid keeps its
+        # step as near as it can and loses less than a step at the bottom of the window.
+        h = (hi - x0) / j
+        n_al = int(np.floor((hi - lo) / h + 1e-9)) + 1  # at most 2n: h >= step / 2
+        grid = StateGrid(hi - (n_al - 1) * h, hi, n_al)
+        x0 = float(min(max(x0, grid.lo), grid.hi))
+        if grid.lo > lo + 1e-12:
+            note += f" (SOC grid from {grid.lo:.4g}, not {lo:.4g}: x0 on a grid point)"
     window = (x0, hi)
     shortfall = 0.0
     if hi - x0 < grid.step:
@@ -176,6 +193,29 @@ def _move(bs: BufferState, soc: np.ndarray, p_w: np.ndarray, dt_s: float):
     )
     nxt = x - ia * (dt_s / tr.capacity_As)
     return nxt, reason
+
+
+def _split_grid(lo: np.ndarray, hi: np.ndarray, bs: BufferState, n: int) -> np.ndarray:
+    """The split buffer's net powers per (stage, source column) [W], shape lo.shape + (n,):
+    a quarter of the points each in the bands where its discharge and its charge current
+    limits lie over its window (between the bottom and the top of the window), the rest
+    uniform over [lo, hi]. The optimum rides those limits: with a uniform 9-point grid the
+    battery of the reduced one-long-charge bus gave 26.7 kW where its limit is 34.3 kW, the
+    supercapacitor drained and the EGU ran."""
+    lim_lo, lim_hi = el.terminal_power_limits_w(bs.transition, np.array([bs.grid.lo, bs.grid.hi]))
+    nb = n // 4 if n >= 8 else 0
+    n_uni = n - 2 * nb
+    t = np.linspace(0.0, 1.0, n_uni)
+    parts = [lo[..., None] + (hi - lo)[..., None] * t]
+    if nb:
+        tb = np.linspace(0.0, 1.0, nb)
+        for a, b in (
+            (float(np.min(lim_hi)), float(np.max(lim_hi))),
+            (float(np.min(lim_lo)), float(np.max(lim_lo))),
+        ):
+            band = a + (b - a) * tb
+            parts.append(np.clip(band, lo[..., None], hi[..., None]))
+    return np.sort(np.concatenate(parts, axis=-1), axis=-1)
 
 
 def from_problem(
@@ -365,16 +405,55 @@ def from_problem(
     hi = np.minimum(s_hi[:, None], bus - o_lo[:, None])
     hi = np.maximum(hi, lo)  # empty: the points collapse (and fail the limits)
     t_s = np.linspace(0.0, 1.0, int(split_points))
-    p_split = lo[:, :, None] + (hi - lo)[:, :, None] * t_s[None, None, :]  # (S, n_src, n_split)
-    n_u = n_src * int(split_points)
-    p_rest = (bus[:, :, None] - p_split).reshape(S, n_u)
+    p_split = _split_grid(lo, hi, (st1, st2)[split], int(split_points))  # (S, n_src, n_split)
+    # the point where the narrower buffer takes the whole bus power (the other idles) in place
+    # of the nearest: without it the other buffer took every gridding rest, and the
+    # supercapacitor drifted empty before a peak on the one-long-charge bus (the EGU had to run)
+    inside = (bus >= lo) & (bus <= hi)
+    near = np.argmin(np.abs(p_split - bus[:, :, None]), axis=2)
+    si, ci = np.nonzero(inside)
+    p_split[si, ci, near[si, ci]] = bus[si, ci]
+    n_sp = int(split_points)
+    n_u = n_src * n_sp
+    p_rest = bus[:, :, None] - p_split
+
+    def per_u(a: np.ndarray) -> np.ndarray:
+        return np.repeat(a[:, :, None], n_sp, axis=2)
+
+    grid3, fuel3, src3, on3, rsn3 = (per_u(a) for a in (grid_w, fuel, src, on, rsn))
+    if chg.size:
+        # charging stages, the friction-brake slots: the narrower buffer's power crowded
+        # between its charge limits at the two ends of its window (the optimum charges at
+        # that limit; a gridded charger power beside it loses up to a step of charge), the
+        # other buffer's power on its grid (0 included), the charger takes the rest
+        bs = (st1, st2)[split]
+        lim, _ = el.terminal_power_limits_w(bs.transition, np.array([bs.grid.lo, bs.grid.hi]))
+        lv = np.linspace(float(np.min(lim)), float(np.max(lim)), n_src - n_g)
+        pb = np.maximum(lv[None, :], s_lo[chg, None])  # (n_chg, n_brake)
+        po = o_lo[chg, None] + (o_hi - o_lo)[chg, None] * t_s[None, :]  # (n_chg, n_split)
+        po[np.arange(chg.size), np.argmin(np.abs(po), axis=1)] = np.where(
+            (o_lo[chg] < 0) & (o_hi[chg] > 0), 0.0, po[np.arange(chg.size), 0]
+        )
+        p_split[chg, n_g:, :] = pb[:, :, None]
+        p_rest[chg, n_g:, :] = po[:, None, :]
+        ch_w = need[chg, n_g:, None] - pb[:, :, None] - po[:, None, :]
+        tol = 1e-9 * max(abs(side.p_grid_hi_w), 1.0)
+        ok = (ch_w >= side.p_grid_lo_w - tol) & (ch_w <= side.p_grid_hi_w + tol)
+        grid3[chg, n_g:, :] = ch_w
+        src3[chg, n_g:, :] = ch_w
+        fuel3[chg, n_g:, :] = 0.0
+        on3[chg, n_g:, :] = False
+        rsn3[chg, n_g:, :] = np.where(
+            ok & motor_ok[chg, None, None], 0, np.where(ok, el.REASON_MOTOR, REASON_CHARGER)
+        )
     p_split_u = p_split.reshape(S, n_u)
-    eur = (
-        fuel * el.fuel_eur_per_j(side)
-        + el.plug_power_w(side, grid_w) * el.electricity_eur_per_j(side)
+    p_rest = p_rest.reshape(S, n_u)
+    grid_u, fuel_u, src_u, on_u = (a.reshape(S, n_u) for a in (grid3, fuel3, src3, on3))
+    cost = (
+        fuel_u * el.fuel_eur_per_j(side)
+        + el.plug_power_w(side, grid_u) * el.electricity_eur_per_j(side)
     ) * dt[:, None]
-    cost = np.repeat(eur, int(split_points), axis=1)
-    reason = np.repeat(rsn, int(split_points), axis=1)
+    reason = rsn3.reshape(S, n_u).astype(np.int8)
     states = (st1, st2)
 
     def power(k: int, i: int) -> np.ndarray:
@@ -422,10 +501,10 @@ def from_problem(
         split=split,
         p_split_w=p_split_u,
         p_rest_w=p_rest,
-        source_w=src,
-        fuel_w=fuel,
-        grid_w=grid_w,
-        engine_on=on,
+        source_w=src_u,
+        fuel_w=fuel_u,
+        grid_w=grid_u,
+        engine_on=on_u,
         motor_mech_w=mech,
         motor_elec_w=elec,
         wheel_w=whl,
@@ -491,10 +570,13 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
     def pick(a: np.ndarray) -> np.ndarray:
         return a[s_idx, src_i]
 
-    fuel = pick(dp.fuel_w)
-    grid = pick(dp.grid_w)
+    def pick_u(a: np.ndarray) -> np.ndarray:
+        return a[s_idx, col]
+
+    fuel = pick_u(dp.fuel_w)
+    grid = pick_u(dp.grid_w)
     plug = el.plug_power_w(side, grid)
-    on = pick(dp.engine_on)
+    on = pick_u(dp.engine_on)
     p_sp, p_re = dp.p_split_w[s_idx, col], dp.p_rest_w[s_idx, col]
     p_net = (p_sp, p_re) if dp.split == 0 else (p_re, p_sp)
     dt = st.dt_s
@@ -535,8 +617,7 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
         "P_motor_loss_kw": iv(p_me - p_mm - side.kinetic_w) / el.KW,
         "P_motor_elec_kw": iv(p_me) / el.KW,
         "engine_on": iv(on.astype(float)),
-        "P_engine_elec_kw": iv(np.where(dp.grid_w[s_idx, src_i] != 0, 0.0, pick(dp.source_w)))
-        / el.KW,
+        "P_engine_elec_kw": iv(np.where(side.charging, 0.0, pick_u(dp.source_w))) / el.KW,
         "P_fuel_kw": iv(fuel) / el.KW,
     }
     if prob.charger is not None:

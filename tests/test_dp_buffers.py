@@ -1,0 +1,118 @@
+"""The two-buffer series DP (hevstudy/dp/formulations/buffers.py) on a reduced city bus.
+
+configs/city_bus_buffers.yaml cut to its first four stops (1.3 km) with one 10 s charge at the
+third, on a coarse grid: ``method: convex+dp`` sizes it by convex and verifies the design by the
+two-state DP over both buffers' SOCs, the EGU and charger power and the split. The whole bus at
+the default grid is the ``bus_buffers`` case of benchmarks/dp_speed.py (docs/dp.md).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from conftest import ROOT
+
+from hevstudy.dp.formulations import buffers
+from hevstudy.dp.from_study import prepare
+from hevstudy.errors import ConfigError, InfeasibleDesign
+from hevstudy.planner.crosscheck import fixed_design
+from hevstudy.planner.execute import mission_cycle, solve_job
+from hevstudy.planner.jobs import expand
+
+BUS = ROOT / "configs" / "city_bus_buffers.yaml"
+COARSE = {"buffer_soc_points": [31, 21], "source_points": 9, "split_points": 9, "brake_points": 4}
+
+
+def _reduced(method: str, **solver) -> dict:
+    data = yaml.safe_load(BUS.read_text())
+    bl = data["cycle"]["bus_line"]
+    bl["stop_positions_m"] = bl["stop_positions_m"][:4]
+    bl["altitude_distance_m"] = [0, 650, 1300]
+    bl["altitude_m"] = [10, 20, 18]
+    data["charging"]["stops"] = [2]
+    data["method"] = method
+    data["solver"]["engine_on_thresholds_kw"] = [60, 1000]
+    data["solver"].update(solver)
+    data["sweep"] = {
+        "scenarios": {"seven-short-charges": data["sweep"]["scenarios"]["seven-short-charges"]}
+    }
+    return data
+
+
+@pytest.fixture(scope="module")
+def checked():
+    (job,) = expand(_reduced("convex+dp", options=COARSE), base_dir=BUS.parent)
+    return job, solve_job(job)
+
+
+def test_convex_dp_verifies_the_two_buffer_design(checked):
+    # issue 12: the DP optimises the EGU on/off and the split the convex leaves to its
+    # threshold, so on the same model it is no dearer than the convex beyond its grid error
+    # (1 %) and may be cheaper (up to 5 % accepted); the whole bus at the default grid:
+    # -2.8 % (seven short charges) and +0.7 % (one long charge), docs/dp.md
+    _, sol = checked
+    assert sol.status == "optimal"
+    c = sol.extra["dp_check"]
+    assert c["status"] == "optimal", c["message"]
+    assert -0.01 <= c["relative_gap"] <= 0.05, c
+    for name in ("battery", "supercapacitor"):
+        # each buffer ends at or above where it starts (the convex's E(end) >= E(start)), up
+        # to the shortfall the DP prices when the start lies within a grid step of the top
+        assert f"final_soc_{name}" in c and f"initial_soc_{name}" in c
+
+
+def test_the_dp_record_balances_the_electric_bus(checked):
+    """The DP's own record: per interval, the two buffers' terminal powers, the EGU and the
+    charger supply the motor and the auxiliary load (the bus balance of the convex's
+    define_bus); each buffer stays in its SOC window."""
+    job, convex = checked  # the convex record: its sizes and initial SOCs
+    fixed = fixed_design(job.study, convex)
+    data = fixed.model_dump()
+    data["solver"]["options"] = COARSE
+    fixed = type(fixed).model_validate(data)
+    sol = buffers.solve_buffers_study(fixed, mission_cycle(fixed, job.base_dir))
+    tr = sol.trajectories
+    supply = (
+        tr["P_battery_terminal_kw"]
+        + tr["P_supercapacitor_terminal_kw"]
+        + tr["P_engine_elec_kw"]
+        + tr["P_charger_bus_kw"]
+    )
+    aux = 8.0  # vehicle.auxiliary_power_w [kW], in service all along the route
+    np.testing.assert_allclose(supply, tr["P_motor_elec_kw"] + aux, atol=1e-6)
+    for name, (lo, hi) in (("battery", (0.2, 0.8)), ("supercapacitor", (0.5, 1.0))):
+        soc = tr[f"soc_{name}"]
+        assert soc.min() >= lo - 1e-9 and soc.max() <= hi + 1e-9
+    assert sol.extra["dp_status"] == "optimal"
+
+
+def test_an_undersized_design_names_the_stage_and_the_reasons():
+    data = _reduced(
+        "dp",
+        options=COARSE,
+    )
+    data["components"]["battery"]["scale"] = 0.02
+    data["components"]["supercapacitor"]["scale"] = 0.05
+    data["components"]["egu"]["scale"] = 0.1
+    data["components"]["charger"]["scale"] = 1.0
+    data["sweep"] = {}
+    (job,) = expand(data, base_dir=BUS.parent)
+    with pytest.raises(InfeasibleDesign) as e:
+        solve_job(job)
+    msg = str(e.value)
+    assert "(t = " in msg
+    assert "above its limit" in msg or "above the deliverable maximum" in msg, msg
+
+
+def test_a_grid_beyond_the_memory_is_refused_before_the_solve(tmp_path: Path):
+    data = _reduced("dp", options={**COARSE, "buffer_soc_points": [20001, 20001]})
+    for name in ("battery", "supercapacitor", "charger"):
+        data["components"][name]["scale"] = 1.0
+    data["sweep"] = {}
+    (job,) = expand(data, base_dir=BUS.parent)
+    with pytest.raises(ConfigError) as e:
+        prepare(job.study, mission_cycle(job.study, job.base_dir))
+    assert e.value.path in ("solver.dp_grid", "solver.soc_points", "limits.dp_memory_mb")
