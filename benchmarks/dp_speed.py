@@ -11,6 +11,14 @@ p2 : a synthetic 3-state problem (SOC x 6 gears x engine off/on) on NEDC (cycles
     1179 stages), 1001 SOC x 101 split levels.
 shev_penalty, shev_numpy (not run by default) : the shev case with the plain penalty, in the
     numba kernels and in the plain-numpy path (``solve_numpy``, one run, no warm-up needed).
+nd2 (not run by default) : the n-state engine (``engine_nd``, separable numba path) on a
+    synthetic two-store problem, 101 x 101 states x 21 x 21 controls x 1800 stages (1.65e10
+    evaluations; target under 30 s on 2 cores, issue 12). ``nd2_small``: 41 x 41 x 11 x 11 x 300.
+bus_buffers (not run by default) : ``method: convex+dp`` on both scenarios of
+    configs/city_bus_buffers.yaml, the DP over both buffers at the default grid (101 x 51 SOC,
+    31 source x 21 split controls; target under 60 s and 2 GB): one line per scenario with the
+    convex and DP operational costs, the gap, the DP's times, its memory estimate and the
+    process's peak resident memory (run the case alone for that figure).
 
 ``wall_s`` is backward + forward pass of the fastest of ``--repeat`` runs after the first run,
 whose whole wall time (numba compilation or cache load included) is ``compile_s``; run with
@@ -157,6 +165,127 @@ CASES = {
 }
 
 
+def case_nd2(n_x: int = 101, n_u: int = 21, n_stages: int = 1800):
+    """Two stores moved by a source power P = u1 P_max and a split u2 of the rest of a
+    sinusoidal demand d_k: x1' = x1 - c1 (1 - u2) (d - P), x2' = x2 - c2 u2 (d - P) (each
+    store with its own share: separable), fuel a0 + a1 P + a2 P^2 while P > 0 [kg]."""
+    from hevstudy.dp.engine_nd import SeparableProblemND, SeparableStage
+
+    g = StateGrid(0.0, 1.0, n_x)
+    u1 = np.linspace(0.0, 1.0, n_u)
+    u2 = np.linspace(-0.5, 1.5, n_u)
+    k_ = np.arange(n_stages)
+    d = 40e3 * (0.6 + np.sin(2 * np.pi * k_ / 97.0) + 0.5 * np.sin(2 * np.pi * k_ / 13.0))
+    p_src = (u1 * 60e3)[:, None] + 0 * u2[None, :]  # (n_u, n_u) [W]
+    fuel = np.where(p_src > 0, 2e3 + 1.4 * p_src + 2e-6 * p_src**2, 0.0) / 42.5e6
+    c1, c2 = 1.0 / 5e7, 1.0 / 4e6  # [1/J]: two stores of 50 MJ and 4 MJ
+    zero_r = np.zeros((1, n_u * n_u), np.int8)
+
+    def moves(k: int, x: np.ndarray):
+        rest = (d[k] - p_src).reshape(1, -1)
+        share = np.broadcast_to(u2[None, :], (n_u, n_u)).reshape(1, -1)
+        x1 = x[:, None] - c1 * (1.0 - share) * rest
+        x2 = x[:, None] - c2 * share * rest
+        return x1[:, None, :], x2[:, None, :]
+
+    def stage(k: int) -> SeparableStage:
+        x1, x2 = moves(k, g.points)
+        r = np.zeros(x1.shape, np.int8)
+        return SeparableStage((x1, x2), (r, r), fuel.reshape(1, -1), zero_r)
+
+    def next_point(k: int, i: int, x: float):
+        nx = moves(k, np.array([x]))[i][0]
+        return nx, np.zeros(nx.shape, np.int8), 0.0
+
+    return SeparableProblemND(
+        grids=(g, g),
+        n_stages=n_stages,
+        controls=(u1, u2),
+        stage=stage,
+        next_point=next_point,
+        x0=(0.5, 0.5),
+        windows=((0.5, 1.0), (0.5, 1.0)),
+    )
+
+
+def run_nd(name: str, repeat: int, threads: int | None) -> dict:
+    from hevstudy.dp.engine_nd import solve_nd
+
+    problem = case_nd2() if name == "nd2" else case_nd2(41, 11, 300)
+    kw = {} if threads is None else {"threads": threads}
+    t0 = time.perf_counter()
+    res = solve_nd(problem, **kw)
+    compile_s = time.perf_counter() - t0
+    runs = [solve_nd(problem, **kw) for _ in range(max(repeat - 1, 0))] or [res]
+    best = min(runs, key=lambda r: r.backward_s + r.forward_s)
+    wall = best.backward_s + best.forward_s
+    return {
+        "case": name,
+        "n_x": [g.n for g in problem.grids],
+        "n_u": [len(c) for c in problem.controls],
+        "n_stages": problem.n_stages,
+        "compile_s": round(compile_s, 3),
+        "wall_s": round(wall, 4),
+        "backward_s": round(best.backward_s, 4),
+        "forward_s": round(best.forward_s, 4),
+        "setup_s": round(best.setup_s, 4),
+        "evals": best.evals,
+        "evals_per_s": float(f"{best.evals / best.backward_s:.3g}"),
+        "fuel_kg": round(best.total_cost, 6),
+        "final_x": [round(float(v), 6) for v in best.x[-1]],
+        "memory_estimate_mb": round(best.memory_bytes / 2**20, 1),
+        "peak_rss_mb": round(peak_rss_mb(), 1),
+        "threads": best.threads,
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+    }
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process so far [MiB] (Linux: ru_maxrss in KiB)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def run_bus_buffers(threads: int | None) -> list[dict]:
+    """``method: convex+dp`` on configs/city_bus_buffers.yaml: one line per scenario."""
+    import yaml
+
+    from hevstudy.planner.execute import solve_job
+    from hevstudy.planner.jobs import expand
+
+    data = yaml.safe_load((ROOT / "configs" / "city_bus_buffers.yaml").read_text())
+    data["method"] = "convex+dp"
+    out = []
+    for job in expand(data, base_dir=ROOT / "configs"):
+        t0 = time.perf_counter()
+        sol = solve_job(job)
+        c = sol.extra.get("dp_check", {})
+        out.append(
+            {
+                "case": "bus_buffers",
+                "scenario": job.name,
+                "convex_operational_eur_per_100km": round(
+                    sol.costs_eur_per_100km["operational"], 4
+                ),
+                "dp_operational_eur_per_100km": (c.get("costs_eur_per_100km") or {}).get(
+                    "operational"
+                ),
+                "relative_gap": c.get("relative_gap"),
+                "dp_status": c.get("status"),
+                "dp_grid": c.get("dp_grid"),
+                "dp_solve_s": round(c.get("solve_time_s") or 0.0, 2),
+                "dp_backward_s": c.get("dp_backward_s"),
+                "dp_forward_s": c.get("dp_forward_s"),
+                "dp_memory_estimate_mb": round((c.get("dp_memory_bytes") or 0) / 2**20, 1),
+                "peak_rss_mb": round(peak_rss_mb(), 1),
+                "job_s": round(time.perf_counter() - t0, 2),
+                "load_avg_1min": round(os.getloadavg()[0], 2),
+            }
+        )
+    return out
+
+
 def run(name: str, repeat: int, threads: int | None = None) -> dict:
     problem, window, kw, label, to_unit = CASES[name]()
     if threads and not name.endswith("_numpy"):
@@ -211,7 +340,14 @@ def main() -> None:
     )
     args = ap.parse_args()
     for name in args.cases.split(","):
-        print(json.dumps(run(name.strip(), args.repeat, args.threads)), flush=True)
+        name = name.strip()
+        if name in ("nd2", "nd2_small"):
+            print(json.dumps(run_nd(name, args.repeat, args.threads)), flush=True)
+        elif name == "bus_buffers":
+            for line in run_bus_buffers(args.threads):
+                print(json.dumps(line), flush=True)
+        else:
+            print(json.dumps(run(name, args.repeat, args.threads)), flush=True)
 
 
 if __name__ == "__main__":

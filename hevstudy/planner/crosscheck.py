@@ -76,7 +76,14 @@ def dp_check(convex: Solution, dp: Solution, buffers: list[str]) -> dict[str, An
         for key in (f"initial_soc_{name}", f"final_soc_{name}"):
             if key in dp.extra:
                 out[key] = dp.extra[key]
-    for key in ("dp_grid", "gear_shifts", "engine_starts"):
+    for key in (
+        "dp_grid",
+        "gear_shifts",
+        "engine_starts",
+        "dp_memory_bytes",
+        "dp_backward_s",
+        "dp_forward_s",
+    ):
         if key in dp.extra:
             out[key] = dp.extra[key]
     if c_op is not None and d_op is not None and abs(c_op) > 1e-12:
