@@ -52,7 +52,7 @@ def test_convex_dp_verifies_the_two_buffer_design(checked):
     # issue 12: the DP optimises the EGU on/off and the split the convex leaves to its
     # threshold, so on the same model it is no dearer than the convex beyond its grid error
     # (1 %) and may be cheaper (up to 5 % accepted); the whole bus at the default grid:
-    # -2.8 % (seven short charges) and +0.7 % (one long charge), docs/dp.md
+    # -2.5 % (seven short charges) and -0.6 % (one long charge), docs/dp.md
     _, sol = checked
     assert sol.status == "optimal"
     c = sol.extra["dp_check"]

@@ -649,15 +649,22 @@ class SeparableProblemND:
     mode0: int = 0
     reason_names: dict[int, str] = field(default_factory=dict)
     terminal_cost: TerminalCostND | None = None
+    #: optional ``k -> (cost, reason)`` of the stage, each (n_modes, n_u): the forward pass
+    #: then needs no grid moves (``stage(k)`` builds them all)
+    stage_costs: Callable[[int], tuple[np.ndarray, np.ndarray]] | None = None
 
 
 def _eval_separable_point(problem: SeparableProblemND, k, xs, J1, L1, windows, JN):
     """_eval_callback's output for a separable problem at one point (P = 1)."""
-    st = problem.stage(k)
-    n_m, n_u = st.cost.shape
+    if problem.stage_costs is not None:
+        cost, reason = problem.stage_costs(k)
+    else:
+        st = problem.stage(k)
+        cost, reason = st.cost, st.reason
+    n_m, n_u = np.shape(cost)
     nx = []
-    r = np.asarray(st.reason, np.int16).copy()
-    c = np.asarray(st.cost, float).copy()
+    r = np.asarray(reason, np.int16).copy()
+    c = np.asarray(cost, float).copy()
     for i, g in enumerate(problem.grids):
         a, ri, ci = problem.next_point(k, i, float(xs[i][0]))
         c = c + np.asarray(ci, float)

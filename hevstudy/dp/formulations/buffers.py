@@ -493,6 +493,7 @@ def from_problem(
         windows=(st1.window, st2.window),
         reason_names=REASON_NAMES,
         terminal_cost=terminal,
+        stage_costs=lambda k: (cost[k][None, :], reason[k][None, :]),
     )
     return BuffersDP(
         side=side,
