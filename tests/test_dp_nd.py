@@ -282,3 +282,40 @@ def test_separable_kernel_equals_brute_force(windows):
     assert fast.total_cost == pytest.approx(best, abs=1e-9)
     assert ND.solve_nd(cb).total_cost == pytest.approx(best, abs=1e-9)
     assert fast.threads >= 1
+
+
+@pytest.mark.parametrize("d", [1, 3])
+def test_generic_kernel_one_and_three_states(d):
+    """The d-state numba kernel (d != 2): d independent copies of a grid-aligned one-state
+    store cost d times the one-state optimum of engine.solve (boundary line)."""
+    n, u = 4, np.array([-1.0, 0.0, 1.0])
+    ck = np.array([0.5, 1.5, 1.0, 0.8])
+    g = E.StateGrid(0.0, 3.0, 4)
+    tables = E.StageTables(
+        drive=np.broadcast_to(u, (n, 1, 3)).copy(),
+        cost=(ck[:, None] * u**2)[:, None, :].copy(),
+        reason=np.zeros((n, 1, 3), np.int8),
+        dt_s=np.ones(n),
+        u=u,
+    )
+    ref = E.solve(E.TabulatedProblem(g, tables, E.AdditiveTransition(), x0=0.0), (2.0, 3.0))
+    shape = (3,) * d
+    grids_u = np.meshgrid(*([u] * d), indexing="ij")
+    flat_u = [a.reshape(-1) for a in grids_u]
+
+    def stage(k):
+        nxt = tuple((g.points[:, None] + fu[None, :])[:, None, :] for fu in flat_u)
+        cost = sum(ck[k] * fu**2 for fu in flat_u).reshape(1, -1)
+        zeros = tuple(np.zeros(a.shape, np.int8) for a in nxt)
+        return ND.SeparableStage(nxt, zeros, cost, np.zeros((1, 3**d), np.int8))
+
+    def next_point(k, i, x):
+        nx = (x + flat_u[i])[None, :]
+        return nx, np.zeros(nx.shape, np.int8), 0.0
+
+    p = ND.SeparableProblemND(
+        (g,) * d, n, (u,) * d, stage, next_point, (0.0,) * d, ((2.0, 3.0),) * d
+    )
+    res = ND.solve_nd(p)
+    assert res.total_cost == pytest.approx(d * ref.total_cost, abs=1e-9)
+    assert res.u_index.shape == (n, d) and np.prod(shape) == 3**d
