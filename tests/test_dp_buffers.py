@@ -116,3 +116,15 @@ def test_a_grid_beyond_the_memory_is_refused_before_the_solve(tmp_path: Path):
     with pytest.raises(ConfigError) as e:
         prepare(job.study, mission_cycle(job.study, job.base_dir))
     assert e.value.path in ("solver.dp_grid", "solver.soc_points", "limits.dp_memory_mb")
+
+
+def test_option_defaults_are_the_formulations_own():
+    from hevstudy.schemas.solver_options import SeriesBuffersOptions
+
+    assert SeriesBuffersOptions().model_dump() == buffers.STUDY_OPTIONS
+
+
+def test_a_series_option_of_one_buffer_is_refused_on_two(tmp_path: Path):
+    data = _reduced("convex+dp", options={"soc_initial": 0.5})
+    with pytest.raises(ConfigError, match="series_buffers"):
+        expand(data, base_dir=BUS.parent)

@@ -128,6 +128,8 @@ def study_methods(study: Study) -> list[str]:
 def option_kinds(study: Study) -> list[str]:
     """What reads ``solver.options`` in this study's jobs: ``convex`` and/or the DP formulation."""
     form = study.solver.formulation or default_formulation(study.topology)
+    if form == "series" and len(study.of_type("battery", "supercapacitor")) == 2:
+        form = "series_buffers"  # the two-state DP (dp/formulations/buffers.py)
     kinds = []
     for m in study_methods(study):
         kinds += (["convex"] if uses_convex(m) else []) + ([form] if uses_dp(m) else [])

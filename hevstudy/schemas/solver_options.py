@@ -80,23 +80,37 @@ class SeriesOptions(Model):
         le=1,
         description="Initial SOC when the buffer gives none; omitted = the window's middle [-].",
     )
+
+
+class SeriesBuffersOptions(Model):
+    """Options of the ``series`` formulation on a study with two buffers (the two-state DP,
+    ``dp/formulations/buffers.py``)."""
+
     buffer_soc_points: tuple[
         Annotated[int, Field(ge=3, le=100_000)], Annotated[int, Field(ge=3, le=100_000)]
-    ] = Field(
-        default=(101, 51),
-        description="Two buffers: SOC points of the first and the second buffer [-].",
-    )
+    ] = Field(default=(101, 51), description="SOC points of the first and the second buffer [-].")
     source_points: int = Field(
-        default=21,
-        ge=2,
-        le=100_000,
-        description="Two buffers: EGU (or, charging, charger) power points [-].",
+        default=21, ge=2, le=100_000, description="EGU (charging: charger) power points [-]."
     )
     split_points: int = Field(
         default=21,
         ge=2,
         le=100_000,
-        description="Two buffers: power points of the second buffer (the split) [-].",
+        description="Power points of the buffer with the narrower power range (the split) [-].",
+    )
+    brake_points: int = Field(
+        default=10, ge=1, le=1000, description="Friction-brake columns on braking stages [-]."
+    )
+    max_stage_s: float = Field(
+        default=60.0,
+        gt=0,
+        le=86_400,
+        description="Standstill steps longer than this are split into DP stages [s].",
+    )
+    penalty_eur: float = Field(
+        default=1e4,
+        gt=0,
+        description="Cost-to-go of a grid point without a feasible control [EUR].",
     )
 
 
@@ -272,6 +286,7 @@ def _rule_settings(kind: str, settings: dict[str, Any], where: str) -> None:
 OPTIONS: dict[str, type[Model]] = {
     "convex": ConvexOptions,
     "series": SeriesOptions,
+    "series_buffers": SeriesBuffersOptions,
     "parallel": ParallelOptions,
     "dpm_parallel": DpmParallelOptions,
     "p2": P2Options,

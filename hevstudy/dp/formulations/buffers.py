@@ -64,7 +64,7 @@ REASON_NAMES = {
 
 #: the options ``solve_buffers_study`` reads from ``solver.options``, with their defaults
 STUDY_OPTIONS: dict[str, Any] = {
-    "buffer_soc_points": [101, 51],  # SOC points of the first and the second buffer
+    "buffer_soc_points": (101, 51),  # SOC points of the first and the second buffer
     "source_points": 21,  # EGU (or charger) power points
     "split_points": 21,  # net power points of the second buffer
     "brake_points": 10,  # friction-brake columns on braking stages
