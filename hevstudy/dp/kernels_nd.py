@@ -306,6 +306,12 @@ def stage_backward_2d(
     n_u = cost.shape[1]
     n2 = idx2.shape[2]
     n_s = n1 * n2
+    fast = not last
+    if fast:
+        for i in range(L1.shape[0]):
+            if L1[i] >= LEVEL_DEAD_AT:
+                fast = False
+                break
     for s1 in prange(n1):
         q_ok = np.full((n_m, n2), np.inf)
         i_ok = np.full((n_m, n2), -1, np.int64)
@@ -330,6 +336,24 @@ def stage_backward_2d(
                     t2 = wt2[mp, u, s2]
                     p0 = row + b
                     p1 = p0 + n2
+                    if fast:  # no dead grid point, not the last stage: plain bilinear
+                        s0 = 1.0 - t2
+                        r0 = 1.0 - t1
+                        vj = r0 * (s0 * J1[p0] + t2 * J1[p0 + 1]) + t1 * (
+                            s0 * J1[p1] + t2 * J1[p1 + 1]
+                        )
+                        vl = r0 * (s0 * L1[p0] + t2 * L1[p0 + 1]) + t1 * (
+                            s0 * L1[p1] + t2 * L1[p1 + 1]
+                        )
+                        val = c1 + sc2[mp, u, s2] + vj
+                        if vl <= LEVEL_TOL and val < q_ok[mp, s2]:
+                            q_ok[mp, s2] = val
+                            i_ok[mp, s2] = u
+                        if vl < l_min[mp, s2]:
+                            l_min[mp, s2] = vl
+                            q_lv[mp, s2] = val
+                            i_lv[mp, s2] = u
+                        continue
                     # a dead corner (no feasible control there) counts with the level
                     # ``l_dead`` and is left out of the cost-to-go, the other corners
                     # renormalised (docs/dp.md, "Dead grid points")
