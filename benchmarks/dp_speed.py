@@ -168,7 +168,8 @@ CASES = {
 def case_nd2(n_x: int = 101, n_u: int = 21, n_stages: int = 1800):
     """Two stores moved by a source power P = u1 P_max and a split u2 of the rest of a
     sinusoidal demand d_k: x1' = x1 - c1 (1 - u2) (d - P), x2' = x2 - c2 u2 (d - P) (each
-    store with its own share: separable), fuel a0 + a1 P + a2 P^2 while P > 0 [kg]."""
+    store with its own share: separable), fuel a0 + a1 P + a2 P^2 while P > 0 [kg], P up to
+    100 kW."""
     from hevstudy.dp.engine_nd import SeparableProblemND, SeparableStage
 
     g = StateGrid(0.0, 1.0, n_x)
@@ -176,7 +177,9 @@ def case_nd2(n_x: int = 101, n_u: int = 21, n_stages: int = 1800):
     u2 = np.linspace(-0.5, 1.5, n_u)
     k_ = np.arange(n_stages)
     d = 40e3 * (0.6 + np.sin(2 * np.pi * k_ / 97.0) + 0.5 * np.sin(2 * np.pi * k_ / 13.0))
-    p_src = (u1 * 60e3)[:, None] + 0 * u2[None, :]  # (n_u, n_u) [W]
+    # the source covers the largest demand (84 kW): with 60 kW the forward pass reached a state
+    # with both stores empty at stage 1666 (the dead-corner rule of docs/dp.md is optimistic)
+    p_src = (u1 * 100e3)[:, None] + 0 * u2[None, :]  # (n_u, n_u) [W]
     fuel = np.where(p_src > 0, 2e3 + 1.4 * p_src + 2e-6 * p_src**2, 0.0) / 42.5e6
     c1, c2 = 1.0 / 5e7, 1.0 / 4e6  # [1/J]: two stores of 50 MJ and 4 MJ
     zero_r = np.zeros((1, n_u * n_u), np.int8)
