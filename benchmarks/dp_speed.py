@@ -236,6 +236,8 @@ def run_nd(name: str, repeat: int, threads: int | None) -> dict:
         "evals_per_s": float(f"{best.evals / best.backward_s:.3g}"),
         "fuel_kg": round(best.total_cost, 6),
         "final_x": [round(float(v), 6) for v in best.x[-1]],
+        "status": best.status,
+        "notes": list(best.notes),
         "memory_estimate_mb": round(best.memory_bytes / 2**20, 1),
         "peak_rss_mb": round(peak_rss_mb(), 1),
         "threads": best.threads,
