@@ -14,6 +14,11 @@ shev_penalty, shev_numpy (not run by default) : the shev case with the plain pen
 nd2 (not run by default) : the n-state engine (``engine_nd``, separable numba path) on a
     synthetic two-store problem, 101 x 101 states x 21 x 21 controls x 1800 stages (1.65e10
     evaluations; target under 30 s on 2 cores, issue 12). ``nd2_small``: 41 x 41 x 11 x 11 x 300.
+shev801_vs_numpy (not run by default) : the shev case at 801 x 81 with DPM's plain penalty,
+    the engine against a plain vectorised numpy DP of the same problem (``plain_numpy_dp``:
+    per stage, the battery equation over states x controls, ``np.interp`` of the cost-to-go,
+    an argmin), alternated ``--repeat`` times in this process; ``ratio`` = numpy / engine
+    (issue 12: at least 10).
 bus_buffers (not run by default) : ``method: convex+dp`` on both scenarios of
     configs/city_bus_buffers.yaml, the DP over both buffers at the default grid (101 x 51 SOC,
     31 source x 21 split controls; target under 60 s and 2 GB): one line per scenario with the
@@ -163,6 +168,63 @@ CASES = {
     "shev_penalty": case_shev_penalty,
     "shev_numpy": case_shev_penalty,
 }
+
+
+def plain_numpy_dp(problem, window: tuple[float, float], penalty: float) -> np.ndarray:
+    """The straightforward vectorised DP a user would write for a one-state tabulated problem
+    with a battery transition and one mode: the cost-to-go at the first stage [cost unit]."""
+    tr, g = problem.transition, problem.grid
+    x = g.points
+    drive, cost = problem.tables.drive[:, 0, :], problem.tables.cost[:, 0, :]
+    voc = np.interp(x, tr.soc, tr.voc_V)[:, None]
+    r = np.interp(x, tr.soc, tr.r_dis_ohm)[:, None]
+    J = np.where((x >= window[0]) & (x <= window[1]), 0.0, penalty)
+    rows = np.arange(x.size)
+    for k in range(drive.shape[0] - 1, -1, -1):
+        disc = voc * voc - 4.0 * r * drive[k][None, :]
+        ib = (voc - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * r)
+        xn = x[:, None] - ib * problem.tables.dt_s[k] / tr.capacity_As
+        v = cost[k][None, :] + np.interp(xn, x, J)
+        v = np.where((disc < 0) | (xn < g.lo) | (xn > g.hi), penalty, v)
+        J = np.minimum(v[rows, np.argmin(v, axis=1)], penalty)
+    return J
+
+
+def run_shev_vs_numpy(repeat: int, threads: int | None) -> dict:
+    """The engine and ``plain_numpy_dp`` on the shev problem at 801 x 81, alternated."""
+    p = shev.ShevParams.from_reference_json(DATA / "shev_wltc3.json")
+    problem = shev.build_problem(p, 801, 81)
+    kw = {"method": "penalty", "penalty": p.penalty}
+    if threads:
+        kw["threads"] = threads
+    window = p.soc_final
+    solve(problem, window, **kw)  # compile or load the cache
+    eng, nump = [], []
+    res = None
+    for _ in range(max(repeat, 1)):
+        t0 = time.perf_counter()
+        res = solve(problem, window, **kw)
+        eng.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        J = plain_numpy_dp(problem, window, p.penalty)
+        nump.append(time.perf_counter() - t0)
+    assert res is not None
+    i0 = int(np.argmin(np.abs(problem.grid.points - problem.x0)))
+    return {
+        "case": "shev801_vs_numpy",
+        "n_x": 801,
+        "n_u": 81,
+        "n_stages": int(problem.n_stages),
+        "engine_s": round(min(eng), 4),
+        "numpy_s": round(min(nump), 4),
+        "ratio": round(min(nump) / min(eng), 2),
+        "engine_s_all": [round(t, 4) for t in eng],
+        "numpy_s_all": [round(t, 4) for t in nump],
+        "threads": res.threads,
+        "engine_fuel_g": round(res.total_cost, 3),
+        "numpy_cost_to_go_at_x0_g": round(float(J[i0]), 3),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+    }
 
 
 def case_nd2(n_x: int = 101, n_u: int = 21, n_stages: int = 1800):
@@ -348,6 +410,8 @@ def main() -> None:
         name = name.strip()
         if name in ("nd2", "nd2_small"):
             print(json.dumps(run_nd(name, args.repeat, args.threads)), flush=True)
+        elif name == "shev801_vs_numpy":
+            print(json.dumps(run_shev_vs_numpy(args.repeat, args.threads)), flush=True)
         elif name == "bus_buffers":
             for line in run_bus_buffers(args.threads):
                 print(json.dumps(line), flush=True)
