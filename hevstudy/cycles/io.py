@@ -70,6 +70,21 @@ _SPECIAL = {
     "cycmps": ("speed", 1.0),
     "cycgrade": ("grade", "ratio"),
 }
+# Headers that are a unit alone (``mph``, ``km/h``, ``s``: spreadsheet and logger exports, FASTSim-
+# like files). Only units that can name nothing but a speed or a time in seconds: ``h``
+# (hours or height), ``min`` and ``m`` (metres or minutes) are not taken alone.
+_SPEED_ALONE = {
+    **dict.fromkeys(("mps", "m/s"), 1.0),
+    **dict.fromkeys(("kph", "kmh", "km/h", "kmph"), 1.0 / 3.6),
+    **dict.fromkeys(("mph", "mi/h"), MPH_TO_MPS),
+}
+_TIME_ALONE = ("s", "sec", "secs", "second", "seconds")
+# A grade column must say its unit unless the layout defines it: bare ``grade``/``road_grade``
+# is m/m (our format, FASTSim 3); a bare ``slope`` is percent as often as m/m, so it is refused.
+_GRADE_NEEDS_UNIT = ("slope",)
+#: steepest grade a grade column may hold [m/m] (45 degrees); a percent column read as m/m
+#: (named ``grade`` instead of ``grade_percent``) exceeds it on any real hill
+MAX_GRADE = 1.0
 _MARKS = ("stop", "charging", "gear")
 _TRUE = {"1", "true", "yes", "y", "t"}
 _FALSE = {"0", "false", "no", "n", "f", ""}
@@ -109,6 +124,12 @@ def classify_column(name: str) -> tuple[str, object] | tuple[str, None] | None:
         return _SPECIAL[norm]
     if norm in _MARKS:
         return (norm, None)
+    if norm in _SPEED_ALONE:
+        return ("speed", _SPEED_ALONE[norm])
+    if norm in _TIME_ALONE:
+        return ("time", 1.0)
+    if norm in _GRADE_NEEDS_UNIT:
+        return ("grade?", "")
     for qty, bases, units in (
         ("time", _TIME_BASES, _TIME_UNITS),
         ("speed", _SPEED_BASES, _SPEED_UNITS),
@@ -260,8 +281,11 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
     Recognised layouts: our format (``time_s,speed_kmh|speed_mps,grade`` plus optional
     ``altitude_m, stop, charging, gear`` and ``# key: value`` comment lines on top), FASTSim 2
     (``cycSecs,cycMps,cycGrade,cycRoadType``, with or without a byte-order mark), FASTSim 3
-    (``time_seconds,speed_meters_per_second,grade``) and any CSV whose column names follow
-    ``<quantity>_<unit>`` (see docs/cycles.md). Time is shifted to start at 0 [s].
+    (``time_seconds,speed_meters_per_second,grade``), any CSV whose column names follow
+    ``<quantity>_<unit>`` or are a unit alone (``s,mph``, ``kph;grade_percent``), separated by
+    ``,``, ``;`` or tab, with a decimal comma in ``;`` and tab files (see docs/cycles.md).
+    Without a time column, and only when every column is a known one, the samples are 1 s
+    apart. Time is shifted to start at 0 [s].
 
     Parameters
     ----------
@@ -272,22 +296,29 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
     -------
     Cycle with speed [m/s], grade [m/m], time [s]. ``meta`` holds the comment keys, the
     ``file``, the ``layout``, the ``columns`` used and any ``ignored_columns``, and
-    ``altitude_m`` when the file has altitude.
+    ``altitude_m`` when the file has altitude, ``grade_unit`` (the grade column's unit as
+    written), ``decimal_mark`` (``","`` when used) and ``time_assumed`` (1 Hz samples).
     """
     p = Path(path)
     text = _read_text(p)
     lines = text.splitlines()
     comments, header_idx = _comments_and_header(lines, p)
     header_line = lines[header_idx]
-    delim = next((d for d in (",", ";", "\t") if d in header_line), ",")
+    delim = _delimiter(header_line, header_idx, p)
     header = [h.strip().strip('"').strip() for h in header_line.split(delim)]
     quoted = '"' in text  # spreadsheet exports may quote every field; numbers hold no delimiter
     cols = _classify_header(header)
-    _check_columns(cols, header_line, p)
+    _check_columns(cols, header_line, header_idx, p)
     table = _read_rows(lines, header_idx, delim, quoted, header, cols, p)
 
     t, v = _time_and_speed(table, cols)
     meta: dict = dict(comments)
+    if "time" not in cols.used:
+        meta["time_assumed"] = "1 Hz: no time column, sample k at k s"
+    if table.decimal_comma:
+        meta["decimal_mark"] = ","
+    if "grade" in cols.used:
+        meta["grade_unit"] = _GRADE_KIND_TEXT[str(cols.used["grade"].unit)]
     alt = None
     if "altitude" in cols.used:
         alt = table.floats("altitude") * cols.factor("altitude")
@@ -320,6 +351,34 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
         source=comments.get("source", str(p)),
         meta=meta,
     )
+
+
+_GRADE_KIND_TEXT = {
+    "ratio": "m/m",
+    "percent": "percent",
+    "deg": "degrees",
+    "rad": "radians",
+}
+_DELIM_NAME = {",": "','", ";": "';'", "\t": "tab"}
+
+
+def _delimiter(header_line: str, header_idx: int, p: Path) -> str:
+    """The field separator the header uses: tab, ``;`` or ``,``.
+
+    Outside quotes, a header with ``;`` and another separator is refused (which one is meant
+    cannot be told); tab with ``,`` is tab (names such as ``Test Time, secs``).
+    """
+    bare = re.sub(r'"[^"]*"', "", header_line)
+    found = [d for d in ("\t", ";", ",") if d in bare]
+    if ";" in found and len(found) > 1:
+        names = " and ".join(_DELIM_NAME[d] for d in found)
+        raise _err(
+            f"header mixes separators {names}",
+            p,
+            f"line {header_idx + 1} (header)",
+            hint="separate every field by the same character (',', ';' or tab)",
+        )
+    return found[0] if found else ","
 
 
 def _comments_and_header(lines: list[str], p: Path) -> tuple[dict[str, str], int]:
@@ -358,6 +417,7 @@ class _Columns:
     extra_speed: list[tuple[int, float]] = field(default_factory=list)  # (index, factor)
     ignored: list[str] = field(default_factory=list)  # names of the columns not read
     unknown_unit: dict[str, tuple[str, object]] = field(default_factory=dict)  # (name, unit)
+    unnamed: int = 0  # columns with an empty name
 
     def factor(self, qty: str) -> float:
         """The factor from the file's unit of ``qty`` to SI."""
@@ -373,6 +433,8 @@ def _classify_header(header: list[str]) -> _Columns:
         if c is None:
             if h:
                 cols.ignored.append(h)
+            else:
+                cols.unnamed += 1
             continue
         qty, unit = c
         if qty.endswith("?"):
@@ -388,11 +450,14 @@ def _classify_header(header: list[str]) -> _Columns:
     return cols
 
 
-def _check_columns(cols: _Columns, header_line: str, p: Path) -> None:
-    """ConfigError unless the header has a time and a speed column, and every recognised
-    grade or altitude column a unit we know."""
+def _check_columns(cols: _Columns, header_line: str, header_idx: int, p: Path) -> None:
+    """ConfigError unless the header has a speed column, a time column (or no column that could
+    be one: then the samples are 1 s apart), and every recognised grade or altitude column a
+    unit we know."""
     used, unknown_unit = cols.used, cols.unknown_unit
-    if "time" not in used:
+    at_header = f"line {header_idx + 1} (header)"
+    one_hz = "speed" in used and not cols.ignored and not cols.unnamed
+    if "time" not in used and not (one_hz and "time" not in unknown_unit):
         if "time" in unknown_unit:
             h, u = unknown_unit["time"]
             hint = "use time_s, time_min or time_h"
@@ -402,9 +467,10 @@ def _check_columns(cols: _Columns, header_line: str, p: Path) -> None:
         raise _err(
             "no time column recognised",
             p,
-            "header",
+            at_header,
             hint=f"header is {_excerpt(header_line)}; "
-            "name the time column time_s (or time_min, time_h)",
+            "name the time column time_s (or s, time_min, time_h); without a time column the "
+            "samples are taken 1 s apart only when every column is a known one",
         )
     if "speed" not in used:
         if "speed" in unknown_unit:
@@ -418,19 +484,19 @@ def _check_columns(cols: _Columns, header_line: str, p: Path) -> None:
         raise _err(
             "no speed column recognised",
             p,
-            "header",
-            hint=f"header is {_excerpt(header_line)}; "
-            "name the speed column speed_kmh, speed_mps or speed_mph",
+            at_header,
+            hint=f"header is {_excerpt(header_line)}; name the speed column speed_kmh, "
+            "speed_mps or speed_mph, or by its unit alone: mps, m/s, kph, kmh, km/h, mph",
         )
     for qty in ("grade", "altitude"):
         if qty in unknown_unit and qty not in used:
             h, u = unknown_unit[qty]
             hints = {
-                "grade": "grade (m/m), grade_percent or grade_deg",
+                "grade": "grade (m/m), grade_percent, grade_deg or grade_rad",
                 "altitude": "altitude_m or altitude_ft",
             }
             raise _err(
-                f"unknown {qty} unit {_excerpt(str(u))}",
+                f"unknown {qty} unit {_excerpt(str(u))}" if u else f"{qty} column has no unit",
                 p,
                 f"column {_excerpt(h)}",
                 hint=f"use {hints[qty]}",
@@ -446,13 +512,17 @@ class _Table:
     cols: _Columns
     raw: dict[int, list[str]]
     line_no: list[int]
+    decimal_comma: bool = False  # numbers written 1,5 (a ';' or tab separated file)
 
     @property
     def n_rows(self) -> int:
         return len(self.line_no)
 
     def column(self, j: int) -> np.ndarray:
-        return _parse_float_column(self.raw[j], self.header[j], self.line_no, self.path)
+        raw = self.raw[j]
+        if self.decimal_comma:
+            raw = [s.replace(",", ".") for s in raw]
+        return _parse_float_column(raw, self.header[j], self.line_no, self.path)
 
     def floats(self, qty: str) -> np.ndarray:
         return self.column(self.cols.used[qty].index)
@@ -484,6 +554,7 @@ def _read_rows(
         line = lines[i]
         if not line.strip() or line.lstrip().startswith("#"):
             continue
+        _check_separator(line, i, delim, ncol, p)
         fields = line.split(delim)
         if quoted:
             fields = [f.strip().strip('"') for f in fields]
@@ -509,14 +580,68 @@ def _read_rows(
         raise _err("no data rows after the header", p, hint="a cycle needs >= 2 samples")
     if n == 1:
         raise _err("a cycle needs at least 2 samples, file has 1", p, f"line {line_no[0]}")
-    return _Table(p, header, cols, raw, line_no)
+    decimal_comma = delim != "," and _decimal_comma(raw, line_no, header, p)
+    return _Table(p, header, cols, raw, line_no, decimal_comma)
+
+
+def _check_separator(line: str, i: int, delim: str, ncol: int, p: Path) -> None:
+    """ConfigError when data line ``i`` (0-based) is separated otherwise than the header."""
+    bare = re.sub(r'"[^"]*"', "", line)
+    others = [d for d in ("\t", ";", ",") if d != delim and d in bare]
+    if delim == ",":
+        wrong = others  # a ',' file holds no ';' or tab
+    else:
+        # ',' is the decimal mark of a ';' or tab file; it separates only when the row has
+        # no header separator and splits into as many fields as the header has
+        wrong = [d for d in others if d != "," or (delim not in bare and ncol > 1)]
+        wrong = [d for d in wrong if d != "," or len(bare.split(",")) == ncol]
+    if wrong:
+        raise _err(
+            f"row separated by {_DELIM_NAME[wrong[0]]}, header by {_DELIM_NAME[delim]}",
+            p,
+            f"line {i + 1}",
+            hint="separate every field by the same character (',', ';' or tab)",
+        )
+
+
+def _decimal_comma(
+    raw: dict[int, list[str]], line_no: list[int], header: list[str], p: Path
+) -> bool:
+    """Whether the numbers of a ``;`` or tab separated file are written with a decimal comma.
+
+    ConfigError when one file uses both marks (``1,5`` and ``1.5``, or ``1.234,5``): whether
+    ``1.500`` is 1.5 or 1500 cannot be told.
+    """
+    comma = dot = None
+    for j, cells in raw.items():
+        for k, s in enumerate(cells):
+            if comma is None and "," in s:
+                comma = (k, j)
+            if dot is None and "." in s:
+                dot = (k, j)
+    if comma is None:
+        return False
+    if dot is not None:
+        (kc, jc), (kd, jd) = comma, dot
+        raise _err(
+            "mixed decimal marks: "
+            f"{_excerpt(raw[jc][kc])} at line {line_no[kc]}, "
+            f"{_excerpt(raw[jd][kd])} at line {line_no[kd]}",
+            p,
+            f"line {line_no[max(kc, kd)]}, column {_col(header[jc if kc > kd else jd])}",
+            hint="write every number with the same decimal mark, without thousands separators",
+        )
+    return True
 
 
 def _time_and_speed(table: _Table, cols: _Columns) -> tuple[np.ndarray, np.ndarray]:
     """(time [s], strictly increasing; speed [m/s], >= 0, agreeing with any second speed
     column)."""
     p, line_no = table.path, table.line_no
-    t = table.floats("time") * cols.factor("time")
+    if "time" not in cols.used:  # unambiguous: every column is known, none is a time
+        t = np.arange(table.n_rows, dtype=float)
+    else:
+        t = table.floats("time") * cols.factor("time")
     dt = np.diff(t)
     if np.any(dt <= 0):
         k = int(np.argmax(dt <= 0))
@@ -562,6 +687,16 @@ def _grade(
             g = np.tan(np.deg2rad(g))
         elif kind == "rad":
             g = np.tan(g)
+        steep = np.abs(g) > MAX_GRADE
+        if steep.any():
+            k = int(np.argmax(steep))
+            raise _err(
+                f"grade {g[k]:g} m/m is steeper than 45 degrees",
+                table.path,
+                f"line {table.line_no[k]}, {table.where('grade')}",
+                hint="a grade in percent needs a column named grade_percent (degrees: "
+                "grade_deg, radians: grade_rad); a bare grade column is m/m",
+            )
         return g
     if alt is not None:
         try:
