@@ -248,3 +248,16 @@ def test_validate_reads_a_decimal_comma_file(cli, tmp_path):
     code, out, err = cli("validate", _study(tmp_path, good), "--json")
     assert code == 0, err
     assert '"valid": true' in out
+
+
+def test_epa_schedule_text_file(tmp_path):
+    # the layout of EPA's dynamometer schedules (ftpcol.txt, uddscol.txt): a title line, then
+    # "Test Time, secs<TAB>Target Speed, mph", tab-separated rows, CRLF
+    text = "FTPCOL.TXT\tFederal Test Procedure\nTest Time, secs\tTarget Speed, mph\n"
+    text += "0\t0\n1\t0\n2\t3\n3\t5.9\n4\t8.6\n"
+    c = read_cycle_csv(write(tmp_path, "ftpcol.txt", text, crlf=True))
+    assert c.meta["layout"] == "epa"
+    assert c.meta["title"] == "FTPCOL.TXT\tFederal Test Procedure"
+    np.testing.assert_allclose(c.speed_mps, np.array([0, 0, 3, 5.9, 8.6]) * 0.44704, rtol=1e-15)
+    # trapezoids in mph s: 0 + 1.5 + 4.45 + 7.25 = 13.2 mph s = 5.900928 m
+    assert c.distance_m == pytest.approx(13.2 * 0.44704, rel=1e-14)

@@ -7,6 +7,7 @@ the column or row, and a hint; no raw Python exception escapes for bad input.
 
 from __future__ import annotations
 
+import csv
 import math
 import os
 import re
@@ -24,8 +25,9 @@ MPH_TO_MPS = 0.44704  # exact, international mile / 3600 s
 FT_TO_M = 0.3048  # exact, international foot
 
 # Base names (after normalisation, see ``_normalise``) for each quantity.
-_TIME_BASES = ("time", "t", "elapsed_time")
-_SPEED_BASES = ("speed", "v", "velocity", "vehicle_speed", "veh_speed")
+# "test_time", "target_speed": the EPA dynamometer schedules ("Test Time, secs", "Target Speed, mph")
+_TIME_BASES = ("time", "t", "elapsed_time", "test_time")
+_SPEED_BASES = ("speed", "v", "velocity", "vehicle_speed", "veh_speed", "target_speed")
 _GRADE_BASES = ("grade", "road_grade", "slope")
 _ALT_BASES = ("altitude", "elevation", "alt", "elev", "height")
 
@@ -98,7 +100,7 @@ def _normalise(name: str) -> str:
     s = name.strip().strip('"').strip("'").strip().lower()
     s = re.sub(r"[\[\(\{]", " ", s)
     s = re.sub(r"[\]\)\}]", " ", s)
-    s = re.sub(r"[\s\-\.]+", "_", s.strip())
+    s = re.sub(r"[\s\-\.,]+", "_", s.strip())  # "Test Time, secs" -> "test_time_secs"
     return re.sub(r"_+", "_", s).strip("_")
 
 
@@ -303,9 +305,13 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
     text = _read_text(p)
     lines = text.splitlines()
     comments, header_idx = _comments_and_header(lines, p)
+    title = None
+    below = _header_below_title(lines, header_idx)
+    if below is not None:
+        title, header_idx = lines[header_idx].strip(), below
     header_line = lines[header_idx]
     delim = _delimiter(header_line, header_idx, p)
-    header = [h.strip().strip('"').strip() for h in header_line.split(delim)]
+    header = [h.strip() for h in next(csv.reader([header_line], delimiter=delim))]
     quoted = '"' in text  # spreadsheet exports may quote every field; numbers hold no delimiter
     cols = _classify_header(header)
     _check_columns(cols, header_line, header_idx, p)
@@ -313,6 +319,8 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
 
     t, v = _time_and_speed(table, cols)
     meta: dict = dict(comments)
+    if title is not None:
+        meta["title"] = title
     if "time" not in cols.used:
         meta["time_assumed"] = "1 Hz: no time column, sample k at k s"
     if table.decimal_comma:
@@ -379,6 +387,31 @@ def _delimiter(header_line: str, header_idx: int, p: Path) -> str:
             hint="separate every field by the same character (',', ';' or tab)",
         )
     return found[0] if found else ","
+
+
+def _names_time_or_speed(line: str) -> bool:
+    """Whether ``line``, split at its likeliest separator, names a time or a speed column."""
+    bare = re.sub(r'"[^"]*"', "", line)
+    delim = next((d for d in ("\t", ";", ",") if d in bare), ",")
+    for name in next(csv.reader([line], delimiter=delim), []):
+        c = classify_column(name)
+        if c is not None and c[0] in ("time", "speed"):
+            return True
+    return False
+
+
+def _header_below_title(lines: list[str], idx: int) -> int | None:
+    """The header's index when line ``idx`` is a title above it, else None.
+
+    A title (``FTPCOL.TXT<TAB>Federal Test Procedure`` in the EPA schedules) is one line that
+    names no time or speed column, directly above (blank lines aside) one that does.
+    """
+    if _names_time_or_speed(lines[idx]):
+        return None
+    nxt = next((i for i in range(idx + 1, len(lines)) if lines[i].strip()), None)
+    if nxt is None or lines[nxt].lstrip().startswith("#") or not _names_time_or_speed(lines[nxt]):
+        return None
+    return nxt
 
 
 def _comments_and_header(lines: list[str], p: Path) -> tuple[dict[str, str], int]:
@@ -726,12 +759,14 @@ def _gear(table: _Table, cols: _Columns) -> np.ndarray:
 
 
 def _layout(header: list[str]) -> str:
-    """Which known layout the header is: fastsim2, fastsim3, hevstudy or generic."""
+    """Which known layout the header is: fastsim2, fastsim3, epa, hevstudy or generic."""
     norm_header = {_normalise(h) for h in header}
     if "cycsecs" in norm_header:
         return "fastsim2"
     if "time_seconds" in norm_header:
         return "fastsim3"
+    if "test_time_secs" in norm_header:
+        return "epa"
     if "time_s" in norm_header and ({"speed_kmh", "speed_mps"} & norm_header):
         return "hevstudy"
     return "generic"
