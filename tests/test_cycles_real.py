@@ -261,3 +261,15 @@ def test_epa_schedule_text_file(tmp_path):
     np.testing.assert_allclose(c.speed_mps, np.array([0, 0, 3, 5.9, 8.6]) * 0.44704, rtol=1e-15)
     # trapezoids in mph s: 0 + 1.5 + 4.45 + 7.25 = 13.2 mph s = 5.900928 m
     assert c.distance_m == pytest.approx(13.2 * 0.44704, rel=1e-14)
+
+
+def test_every_layout_example_in_the_docs_reads(tmp_path):
+    # docs/cycles.md "Layouts read": each example block is a file the reader takes
+    doc = (Path(__file__).parents[1] / "docs" / "cycles.md").read_text()
+    section = doc.split("### Layouts read")[1].split("### Column names and units")[0]
+    blocks = section.split("```")[1::2]
+    assert len(blocks) == 8
+    for k, block in enumerate(blocks):
+        p = write(tmp_path, f"example{k}.csv", block.lstrip("\n").replace("<TAB>", "\t"))
+        c = read_cycle_csv(p)
+        assert c.n_samples >= 2 and c.speed_mps.max() > 0, block
