@@ -80,6 +80,7 @@ def test_alternation_on_a_series_car_never_raises_the_cost(cli, tmp_path):
     _check_rounds(rec)
 
 
+@pytest.mark.slow  # about 16 s: the parallel DP twice
 def test_alternation_on_a_parallel_car_takes_the_dp_gears(cli, tmp_path):
     out = tmp_path / "out"
     sets = [a for s in ["method=alternate", *SHORT] for a in ("--set", s)]
