@@ -1864,6 +1864,22 @@ def _cell(s: str) -> str:
     return str(s).replace("|", "\\|").replace("\n", " ")
 
 
+#: a hand-written block of the page (a finding measured outside this script) starts and ends
+#: with these lines; ``write_markdown`` keeps every such block of the page it overwrites
+KEPT_START = "<!-- kept: written by hand, kept by benchmarks/references.py -->"
+KEPT_END = "<!-- end kept -->"
+
+
+def kept_blocks(text: str) -> list[str]:
+    """The hand-written blocks of a page (markers included), in their order."""
+    out, rest = [], text
+    while KEPT_START in rest and KEPT_END in rest.split(KEPT_START, 1)[1]:
+        _, tail = rest.split(KEPT_START, 1)
+        body, rest = tail.split(KEPT_END, 1)
+        out.append(KEPT_START + body + KEPT_END)
+    return out
+
+
 def write_markdown(rows: list[dict[str, Any]], ctx: Context, path: Path, argv: list[str]) -> None:
     fast = ctx.fast
     n_pass = sum(r["pass"] is True for r in rows)
@@ -1927,6 +1943,9 @@ def write_markdown(rows: list[dict[str, Any]], ctx: Context, path: Path, argv: l
                 + " |"
             )
         lines.append("")
+    old = path.read_text(encoding="utf-8") if path.exists() else ""
+    for block in kept_blocks(old):
+        lines += [block, ""]
     lines += [
         "## Runs",
         "",
