@@ -836,33 +836,8 @@ def _solution(
     total_time = float(sum(times))
     tried = [(t.threshold_w / 1e3, t.cost) for t in tries if t.threshold_w is not None]
     p = problem
-    sizes: dict[str, dict[str, float]] = {}
     sc = res.scales
-    sizes["motor"] = {"scale": sc["motor"], "power_kw": p.motor.rated_power_w / 1e3 * sc["motor"]}
-    if p.engine is not None:
-        sizes["engine"] = {
-            "scale": sc["engine"],
-            "power_kw": p.engine.power_max_w / 1e3 * sc["engine"],
-        }
-    if p.combustion is not None:
-        sizes["combustion"] = {
-            "scale": sc["combustion"],
-            "power_kw": p.combustion.rated_power_w / 1e3 * sc["combustion"],
-        }
-    if p.charger is not None:
-        sizes["charger"] = {
-            "scale": sc["charger"],
-            "power_kw": p.charger.power_max_w / 1e3 * sc["charger"],
-        }
-    for b in p.buffers:
-        s = sc[b.name]
-        cells = s * b.n_cells
-        sizes[b.name] = {
-            "scale": s,
-            "cells": cells,
-            "energy_kwh": cells * b.cell_energy_nominal_j / 3.6e6,
-            "usable_energy_kwh": cells * (b.cell_energy_max_j - b.cell_energy_min_j) / 3.6e6,
-        }
+    sizes = p.size_record(sc)  # the same record as every method writes
     extra: dict[str, Any] = {
         "solver": solver,
         "slack": res.slack,
