@@ -38,10 +38,10 @@ from hevstudy.convex.solve import (
     TIGHT_TOLERANCES,
     SolverName,
     _diagnose,
-    _gap_threshold,
     _solution,
     _success,
     _Try,
+    refinement_probe,
     solve_model,
 )
 from hevstudy.cycles.core import Cycle
@@ -306,32 +306,15 @@ def solve_cycles(
         resolution = THRESHOLD_RESOLUTION * max(abs(top), 1.0)
         stop = "scan only"
         while refine and len(scan) >= 2 and best and _success(best[0].status, accept_inaccurate):
-            b = best[0]
-            assert b.cost is not None
-            xb, cb = pos(b), float(b.cost)
-            pts = sorted({pos(t): t for t in tries if pos(t) != xb}.items())
-            sides = [
-                s
-                for s in ([p for p in pts if p[0] < xb][-1:], [p for p in pts if p[0] > xb][:1])
-                if s
-            ]
-            gaps, resolved = [], False
-            for ((x, t),) in sides:
-                if eligible(t) - cb <= threshold_rel_tol * abs(cb):
-                    continue
-                lo, hi = (x, xb) if x < xb else (xb, x)
-                probe = _gap_threshold(lo, hi, xb, values, resolution)
-                if probe is None:
-                    resolved = True
-                else:
-                    gaps.append((hi - lo, probe))
-            if not gaps:
-                stop = "resolution" if resolved else "converged"
+            probe, ends = refinement_probe(
+                tries, best[0], pos, eligible, values, resolution, threshold_rel_tol
+            )
+            if probe is None:
+                stop = ends
                 break
             if n_solves() >= max_threshold_solves:
                 stop = "max_solves"
                 break
-            probe = max(gaps)[1]
             run(probe, schedules(probe), "refine")
     if not best:
         raise _infeasible(problems, names, tries)

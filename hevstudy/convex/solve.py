@@ -7,8 +7,8 @@ import hashlib
 import time
 import warnings
 from collections import OrderedDict
-from collections.abc import Iterable
-from typing import Any, Literal
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any, Literal, TypeVar
 
 import cvxpy as cp
 import numpy as np
@@ -541,6 +541,46 @@ def _gap_threshold(
     return float(inside[j])
 
 
+_T = TypeVar("_T")
+
+
+def refinement_probe(
+    tries: Sequence[_T],
+    best: _T,
+    pos: Callable[[_T], float],
+    eligible_cost: Callable[[_T], float],
+    values: np.ndarray,
+    resolution: float,
+    rel_tol: float,
+) -> tuple[float | None, str]:
+    """The threshold refinement's next probe [W] around the cheapest try ``best`` (whose
+    ``cost`` is set): a point in the larger of the gaps to its neighbouring tries, on the sides
+    that are not flat to ``rel_tol``; or ``(None, why)`` when the search stops: "resolution"
+    (no other engine schedule in a gap, or the gap is narrower than ``resolution``) or
+    "converged" (flat on both sides). ``pos`` places a try on the threshold axis,
+    ``eligible_cost`` is its cost or inf; shared by one cycle and several (convex.multicycle)."""
+    cost = getattr(best, "cost", None)
+    assert cost is not None  # a successful try has its cost
+    xb, cb = pos(best), float(cost)
+    pts = sorted({pos(t): t for t in tries if pos(t) != xb}.items())
+    sides = [
+        s for s in ([p for p in pts if p[0] < xb][-1:], [p for p in pts if p[0] > xb][:1]) if s
+    ]
+    gaps, resolved = [], False
+    for ((x, t),) in sides:
+        if eligible_cost(t) - cb <= rel_tol * abs(cb):
+            continue  # flat to the tolerance on this side
+        lo, hi = (x, xb) if x < xb else (xb, x)
+        probe = _gap_threshold(lo, hi, xb, values, resolution)
+        if probe is None:
+            resolved = True  # no other engine schedule between the two, or a narrow gap
+        else:
+            gaps.append((hi - lo, probe))
+    if not gaps:
+        return None, "resolution" if resolved else "converged"
+    return max(gaps)[1], ""
+
+
 def solve_convex(
     problem: Problem,
     *,
@@ -752,30 +792,15 @@ def solve_convex(
     resolution = THRESHOLD_RESOLUTION * max(abs(top), 1.0)
     stop = "scan only"
     while refine and len(scan) >= 2 and best and _success(best[0].status, accept_inaccurate):
-        b = best[0]
-        assert b.cost is not None  # a successful try has its cost
-        xb, cb = pos(b), float(b.cost)
-        pts = sorted({pos(t): t for t in tries if pos(t) != xb}.items())
-        sides = [
-            s for s in ([p for p in pts if p[0] < xb][-1:], [p for p in pts if p[0] > xb][:1]) if s
-        ]
-        gaps, resolved = [], False
-        for ((x, t),) in sides:
-            if eligible_cost(t) - cb <= threshold_rel_tol * abs(cb):
-                continue  # flat to the tolerance on this side
-            lo, hi = (x, xb) if x < xb else (xb, x)
-            probe = _gap_threshold(lo, hi, xb, values, resolution)
-            if probe is None:
-                resolved = True  # no other engine schedule between the two, or a narrow gap
-            else:
-                gaps.append((hi - lo, probe))
-        if not gaps:
-            stop = "resolution" if resolved else "converged"
+        probe, ends = refinement_probe(
+            tries, best[0], pos, eligible_cost, values, resolution, threshold_rel_tol
+        )
+        if probe is None:
+            stop = ends
             break
         if n_solves() >= max_threshold_solves:
             stop = "max_solves"
             break
-        probe = max(gaps)[1]
         run(probe, schedule(probe), "refine")
     if not best:
         if any(t.status == "infeasible" for t in tries):
