@@ -41,6 +41,13 @@ class ConfigError(HevstudyError):
         self.path = path
         self.detail = message
 
+    def in_file(self, file: str | None) -> ConfigError:
+        """This error naming ``file`` when it names no file yet (a check deep in a method's
+        adapter that knows the field path, not the study file)."""
+        if self.file is None and file is not None:
+            return ConfigError(self.detail, file=file, path=self.path, hint=self.hint)
+        return self
+
 
 class InfeasibleDesign(HevstudyError):
     """The design cannot meet a requirement (a motor too small, an empty SOC window, ...).

@@ -52,12 +52,6 @@ class EcmsInput:
     options: Any
 
 
-def _in_file(exc: ConfigError, file: str | None) -> ConfigError:
-    if exc.file is None and file is not None:
-        return ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint)
-    return exc
-
-
 def prepare(study: Study, cycle: Cycle, file: str | None = None) -> EcmsInput:
     """The model and every check that needs no simulation (``validate``): series topology
     with an EGU, one buffer, every size fixed (bad input naming the free ones)."""
@@ -69,7 +63,7 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> EcmsInput:
     try:
         check_problem(prob, names)
     except ConfigError as exc:
-        raise _in_file(exc, file) from None
+        raise exc.in_file(file) from None
     b = prob.buffers[0]
     lo, hi = soc_window(b)
     bat = study.components[b.name]

@@ -754,12 +754,6 @@ def study_arguments(
     return prob, names, kwargs
 
 
-def _in_file(exc: ConfigError, file: str | None) -> ConfigError:
-    if exc.file is None and file is not None:
-        return ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint)
-    return exc
-
-
 def prepare_buffers_study(study: Any, cycle: Any, file: str | None = None) -> BuffersDP:
     """The tabulated problem of a two-buffer study, not solved (for ``validate``), with the
     engine's memory estimate checked against the memory available."""
@@ -771,7 +765,7 @@ def prepare_buffers_study(study: Any, cycle: Any, file: str | None = None) -> Bu
         dp = from_problem(prob, **kw)
         _check_memory(dp.problem, None)
     except ConfigError as exc:
-        raise _in_file(exc, file) from None
+        raise exc.in_file(file) from None
     return dp
 
 
@@ -783,7 +777,7 @@ def solve_buffers_study(study: Any, cycle: Any, file: str | None = None) -> Solu
     try:
         sol = solve_buffers(prob, **kw)
     except ConfigError as exc:
-        raise _in_file(exc, file) from None
+        raise exc.in_file(file) from None
     extra = dict(sol.extra)
     extra["start_penalty_eur_total"] = 0.0
     return study_record(replace(sol, extra=extra), prob, dict(names), cycle)

@@ -880,12 +880,6 @@ def parallel_dp_grid(study: Any, cycle: Any) -> tuple[int, int, int, int]:
     return st.n, 2 * n_g, study.solver.soc_points, n_cols
 
 
-def _in_file(exc: ConfigError, file: str | None) -> ConfigError:
-    if exc.file is None and file is not None:
-        return ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint)
-    return exc
-
-
 def study_parts(
     study: Any, cycle: Any, file: str | None = None
 ) -> tuple[ParallelParts, dict[str, Any]]:
@@ -928,7 +922,7 @@ def study_parts(
         else:
             parts = parallel_parts(study, cycle)
     except ConfigError as exc:
-        raise _in_file(exc, file) from None
+        raise exc.in_file(file) from None
     kwargs: dict[str, Any] = {
         "n_soc": study.solver.soc_points,
         "n_u": study.solver.control_points,
@@ -951,7 +945,7 @@ def prepare_parallel_study(study: Any, cycle: Any, file: str | None = None) -> B
     try:
         return build(parts, **kw)
     except ConfigError as exc:
-        raise _in_file(exc, file) from None
+        raise exc.in_file(file) from None
 
 
 def solve_parallel_study(study: Any, cycle: Any, file: str | None = None) -> Solution:
@@ -990,7 +984,7 @@ def solve_parallel_study(study: Any, cycle: Any, file: str | None = None) -> Sol
             kw["soc_initial"], search = search_initial_soc(parts, **common)
         b = build(parts, **kw)
     except ConfigError as exc:
-        raise _in_file(exc, file) from None
+        raise exc.in_file(file) from None
     window = None
     if given_window:
         lo, hi = b.side.window

@@ -406,12 +406,6 @@ def study_arguments(
     return prob, names, kwargs
 
 
-def _in_file(exc: ConfigError, file: str | None) -> ConfigError:
-    if exc.file is None and file is not None:
-        return ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint)
-    return exc
-
-
 def prepare_series_study(study: Any, cycle: Any, file: str | None = None) -> SeriesDP:
     """The tabulated problem of a series study, not solved (for ``validate``): every check
     of :func:`solve_series_study` that needs no solve (sizes fixed, one buffer, grids)."""
@@ -421,7 +415,7 @@ def prepare_series_study(study: Any, cycle: Any, file: str | None = None) -> Ser
     try:
         return from_problem(prob, **kw)
     except ConfigError as exc:
-        raise _in_file(exc, file) from None
+        raise exc.in_file(file) from None
 
 
 def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solution:
@@ -431,7 +425,7 @@ def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solut
     try:
         sol_dp = solve_series(prob, **kw)
     except ConfigError as exc:
-        raise _in_file(exc, file) from None
+        raise exc.in_file(file) from None
     return _study_record(sol_dp, prob, names, cycle)
 
 

@@ -355,7 +355,7 @@ def prepare_series_thermal_study(
     try:
         dp = from_problem(prob, **kw)
     except ConfigError as exc:
-        raise series._in_file(exc, file) from None
+        raise exc.in_file(file) from None
     # the work: the one-state check (dp/from_study.py) counted the SOC points only
     n_states = dp.problem.grids[0].n * dp.problem.grids[1].n
     check_dp_grid(
@@ -390,7 +390,7 @@ def solve_series_thermal_study(study: Any, cycle: Any, file: str | None = None) 
             prob, memory_limit_bytes=int(study.limits.dp_memory_mb * 1e6), **kw
         )
     except ConfigError as exc:
-        raise series._in_file(exc, file) from None
+        raise exc.in_file(file) from None
     sol = series._study_record(sol, prob, names, cycle)
     b = el.single_buffer(prob)
     return thermal_record(sol, prob, cycle, temperatures_c={b.name: temps})
