@@ -603,20 +603,8 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
 
     wheel = pick(dp.wheel_w)
     demand = side.demand_w
-    p_mm = pick(dp.motor_mech_w)
-    p_me = pick(dp.motor_elec_w)
-    eta = prob.final_drive_efficiency
-    p_in = np.where(wheel >= 0, wheel / eta, wheel * eta)
     traj: dict[str, np.ndarray] = {
-        "time_s": d.time_s.copy(),
-        "speed_mps": d.speed_mps.copy(),
-        "P_wheel_demand_kw": iv(demand) / el.KW,
-        "P_wheel_kw": iv(wheel) / el.KW,
-        "P_brake_kw": iv(np.maximum(wheel - demand, 0.0)) / el.KW,
-        "P_final_drive_loss_kw": iv(p_in - wheel) / el.KW,
-        "P_motor_mech_kw": iv(p_mm) / el.KW,
-        "P_motor_loss_kw": iv(p_me - p_mm - side.kinetic_w) / el.KW,
-        "P_motor_elec_kw": iv(p_me) / el.KW,
+        **el.drivetrain_columns(side, wheel, pick(dp.motor_mech_w), pick(dp.motor_elec_w)),
         "engine_on": iv(on.astype(float)),
         "P_engine_elec_kw": iv(np.where(side.charging, 0.0, pick_u(dp.source_w))) / el.KW,
         "P_fuel_kw": iv(fuel) / el.KW,

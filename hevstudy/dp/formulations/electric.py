@@ -648,6 +648,34 @@ def wheel_power_w(side: ElectricSide, p_in_w: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------------------------
 
 
+def drivetrain_columns(
+    side: ElectricSide, wheel_w: np.ndarray, motor_mech_w: np.ndarray, motor_elec_w: np.ndarray
+) -> dict[str, np.ndarray]:
+    """The record's trajectory columns from the wheels to the motor's electric side, per model
+    interval (the convex record's names): time [s], speed [m/s], wheel demand, wheel, friction
+    brake, final-drive loss, motor mechanical, loss and electric power [kW], from the chosen
+    stage signals [W]."""
+    d, st = side.prob.demand, side.stages
+
+    def iv(a: np.ndarray) -> np.ndarray:
+        return st.per_interval(np.asarray(a, float))
+
+    demand = side.demand_w
+    eta = side.prob.final_drive_efficiency
+    p_in = np.where(wheel_w >= 0, wheel_w / eta, wheel_w * eta)
+    return {
+        "time_s": d.time_s.copy(),
+        "speed_mps": d.speed_mps.copy(),
+        "P_wheel_demand_kw": iv(demand) / KW,
+        "P_wheel_kw": iv(wheel_w) / KW,
+        "P_brake_kw": iv(np.maximum(wheel_w - demand, 0.0)) / KW,
+        "P_final_drive_loss_kw": iv(p_in - wheel_w) / KW,
+        "P_motor_mech_kw": iv(motor_mech_w) / KW,
+        "P_motor_loss_kw": iv(motor_elec_w - motor_mech_w - side.kinetic_w) / KW,
+        "P_motor_elec_kw": iv(motor_elec_w) / KW,
+    }
+
+
 @dataclass
 class StageSignals:
     """Per (stage, mode, column) arrays of shape (S, n_modes, n_cols), SI units [W].
@@ -906,24 +934,12 @@ def solution(
 
     wheel = pick(sig.wheel_w)
     demand = side.demand_w
-    p_mm = pick(sig.motor_mech_w)
-    p_me = pick(sig.motor_elec_w)
     on = pick(sig.engine_on)
     x_iv = res.x[np.append(st.start, st.n)]
     e_kwh = pack_energy_j(b, side.scales[b.name], x_iv) / J_PER_KWH
-    eta = prob.final_drive_efficiency
-    p_in = np.where(wheel >= 0, wheel / eta, wheel * eta)
     nm = b.name
     traj = {
-        "time_s": d.time_s.copy(),
-        "speed_mps": d.speed_mps.copy(),
-        "P_wheel_demand_kw": iv(demand) / KW,
-        "P_wheel_kw": iv(wheel) / KW,
-        "P_brake_kw": iv(np.maximum(wheel - demand, 0.0)) / KW,
-        "P_final_drive_loss_kw": iv(p_in - wheel) / KW,
-        "P_motor_mech_kw": iv(p_mm) / KW,
-        "P_motor_loss_kw": iv(p_me - p_mm - side.kinetic_w) / KW,
-        "P_motor_elec_kw": iv(p_me) / KW,
+        **drivetrain_columns(side, wheel, pick(sig.motor_mech_w), pick(sig.motor_elec_w)),
         "engine_on": iv(on.astype(float)),
         engine_column: iv(pick(sig.engine_w)) / KW,
         "P_fuel_kw": iv(fuel) / KW,
