@@ -64,31 +64,9 @@ class Settings:
     control_points: int = 201
 
 
-def component_list(prob: Problem) -> list[tuple[str, Any]]:
-    """(model name, component) of every sized component present."""
-    comps: list[tuple[str, Any]] = [
-        ("motor", prob.motor),
-        ("engine", prob.engine),
-        ("charger", prob.charger),
-    ]
-    comps += [(b.name, b) for b in prob.buffers]
-    return [(n, c) for n, c in comps if c is not None]
-
-
 def fixed_scales(prob: Problem, names: dict[str, str] | None = None) -> dict[str, float]:
     """Every component's scale [-]; ConfigError naming every free one (ECMS runs one design)."""
-    names = names or {}
-    free = [
-        f"components.{names.get(n, n)}.scale" for n, c in component_list(prob) if not c.scale.fixed
-    ]
-    if free:
-        raise ConfigError(
-            "ECMS controls one fixed design, but these sizes are free: " + ", ".join(free),
-            path=free[0],
-            hint="fix each scale to one number (e.g. the convex method's sizes), or use "
-            "method: convex to size them",
-        )
-    return {n: float(c.scale.lower) for n, c in component_list(prob)}
+    return prob.fixed_scales("ECMS controls", names)
 
 
 def check_problem(prob: Problem, names: dict[str, str] | None = None) -> dict[str, float]:
@@ -122,11 +100,7 @@ def soc_window(b: Buffer) -> tuple[float, float]:
 
 def vehicle_mass_kg(prob: Problem, scales: dict[str, float]) -> float:
     """Vehicle mass of the fixed design [kg] (the charger is not on board)."""
-    mass = prob.demand.mass_fixed_kg
-    for n, c in component_list(prob):
-        if n != "charger":
-            mass += c.sizing.mass_kg(scales[n])
-    return float(mass)
+    return prob.vehicle_mass_kg(scales)
 
 
 @dataclass(frozen=True)

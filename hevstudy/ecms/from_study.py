@@ -22,7 +22,6 @@ from hevstudy.ecms.controller import (
     Run,
     Settings,
     check_problem,
-    component_list,
     simulate,
     soc_window,
 )
@@ -162,10 +161,7 @@ def solution(
     fuel_eur = fuel_l * eco.fuel_price_eur_per_l
     elec_eur = plug_j / J_PER_KWH * eco.electricity_price_eur_per_kwh
     op = (fuel_eur + elec_eur) * per100
-    comp = {
-        n: eco.per_100km_factor(c.lifetime_years) * c.sizing.cost_eur(r.scales[n])
-        for n, c in component_list(prob)
-    }
+    comp = prob.component_costs_eur_per_100km(r.scales)
     comp_total = float(sum(comp.values()))
     s_b = r.scales[nm]
     e = stored_energy_j(b, s_b, r.soc)

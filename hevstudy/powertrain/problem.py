@@ -671,6 +671,31 @@ class Problem:
             buffers=tuple(change(b, b.name) for b in self.buffers),
         )
 
+    def vehicle_mass_kg(self, scales: Mapping[str, float]) -> float:
+        """Vehicle mass at ``scales`` (by model name), as the convex's ``mass_expression``: the
+        fixed mass and each on-board component's (the charger is not on board) [kg]."""
+        mass = self.demand.mass_fixed_kg
+        for n, c in self.sized_components():
+            if n != "charger":
+                mass += c.sizing.mass_kg(scales[n])
+        return float(mass)
+
+    def fixed_scales(self, what: str, names: Mapping[str, str] | None = None) -> dict[str, float]:
+        """Every component's scale [-] by model name; ConfigError naming every free one in the
+        study (``names``: model name -> study name) for a method that takes one fixed design
+        (``what`` opens the message: "the DP optimises", "ECMS controls")."""
+        names = names or {}
+        comps = self.sized_components()
+        free = [f"components.{names.get(n, n)}.scale" for n, c in comps if not c.scale.fixed]
+        if free:
+            raise ConfigError(
+                f"{what} one fixed design, but these sizes are free: " + ", ".join(free),
+                path=free[0],
+                hint="fix each scale to one number (e.g. the convex method's sizes), or use "
+                "method: convex to size them",
+            )
+        return {n: float(c.scale.lower) for n, c in comps}
+
     @property
     def affine_sizing(self) -> bool:
         """True when every component's mass and cost are affine in its scale (eq. 1-2)."""

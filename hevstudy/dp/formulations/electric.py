@@ -140,32 +140,12 @@ MAX_STAGE_S = 60.0
 # --------------------------------------------------------------------------------------------
 
 
-def components(prob: Problem) -> list[tuple[str, Any]]:
-    """(model name, component) of every sized component present: motor, engine, combustion,
-    charger, then the buffers by their names (the convex method's names)."""
-    return list(prob.sized_components())
-
-
-def study_path(model_name: str, names: Mapping[str, str] | None) -> str:
-    """``components.<study name>`` of a model component (``names`` as ``study_problem``
-    returns it; buffers carry their study names already)."""
-    return f"components.{(names or {}).get(model_name, model_name)}"
-
-
 def fixed_scales(prob: Problem, names: Mapping[str, str] | None = None) -> dict[str, float]:
     """Every component's scale [-] by model name; ConfigError naming every free one.
 
     The DP optimises the energy management of one design: sizes are the convex method's job.
     """
-    free = [f"{study_path(n, names)}.scale" for n, c in components(prob) if not c.scale.fixed]
-    if free:
-        raise ConfigError(
-            "the DP optimises one fixed design, but these sizes are free: " + ", ".join(free),
-            path=free[0],
-            hint="fix each scale to one number (e.g. the convex method's sizes), or use "
-            "method: convex to size them",
-        )
-    return {n: float(c.scale.lower) for n, c in components(prob)}
+    return prob.fixed_scales("the DP optimises", names)
 
 
 def single_buffer(prob: Problem) -> Buffer:
@@ -193,11 +173,7 @@ def single_buffer(prob: Problem) -> Buffer:
 
 def vehicle_mass_kg(prob: Problem, scales: Mapping[str, float]) -> float:
     """Vehicle mass at the given scales, as the convex's ``mass_expression`` [kg]."""
-    mass = prob.demand.mass_fixed_kg
-    for name, c in components(prob):
-        if name != "charger":
-            mass += c.sizing.mass_kg(scales[name])
-    return float(mass)
+    return prob.vehicle_mass_kg(scales)
 
 
 def component_costs(prob: Problem, scales: Mapping[str, float]) -> dict[str, float]:
