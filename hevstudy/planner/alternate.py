@@ -36,7 +36,13 @@ import numpy as np
 
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
-from hevstudy.planner.crosscheck import SolveFn, dp_check, fixed_design
+from hevstudy.planner.crosscheck import (
+    SolveFn,
+    dp_check,
+    dp_on_design,
+    fixed_design,
+    flagged_message,
+)
 from hevstudy.powertrain.problem import performance_mask
 from hevstudy.powertrain.schedule import schedule_on_intervals
 from hevstudy.results.solution import Solution
@@ -93,17 +99,6 @@ def _dp_fields(dp: Solution) -> dict[str, Any]:
     return out
 
 
-def _dp_at(design: Study, cycle: Cycle, file: str | None, dp_solve: SolveFn) -> Solution:
-    try:
-        return dp_solve(design, cycle, file)
-    except ConfigError as exc:  # the design is fine; the DP cannot take it
-        return Solution(method="dp", status="bad_input", message=str(exc))
-    except InfeasibleDesign as exc:
-        return Solution(method="dp", status="infeasible", message=str(exc))
-    except SolverFailure as exc:
-        return Solution(method="dp", status="failed", message=str(exc))
-
-
 def solve_alternating(
     study: Study,
     cycle: Cycle,
@@ -128,7 +123,7 @@ def solve_alternating(
     best_dp: Solution | None = None
     stop = f"{max_rounds} rounds"
     for k in range(1, max_rounds + 1):
-        dp = _dp_at(fixed_design(study, best), cycle, file, dp_solve)
+        dp = dp_on_design(fixed_design(study, best), cycle, file, dp_solve)
         rounds[-1].update(_dp_fields(dp))
         best_dp = dp
         if not dp.ok:
@@ -153,7 +148,7 @@ def solve_alternating(
             stop = f"round {k} lowered the total cost by {gain:.2e} (<= {rel_tol:g})"
             break
     if best_dp is None:  # the DP on the final design, for its dp_check
-        best_dp = _dp_at(fixed_design(study, best), cycle, file, dp_solve)
+        best_dp = dp_on_design(fixed_design(study, best), cycle, file, dp_solve)
     check = dp_check(best, best_dp, buffers)
     first = rounds[0]["total_eur_per_100km"]
     alternation = {
@@ -163,9 +158,7 @@ def solve_alternating(
         "total_eur_per_100km": _total(best),
         "relative_gain": (first - _total(best)) / first if first else None,
     }
-    msg = best.message
-    if check["flagged"]:
-        msg = (msg + "; " if msg else "") + "dp_check: " + check["flag"]
+    msg = flagged_message(best.message, check)
     return replace(
         best,
         method="alternate",

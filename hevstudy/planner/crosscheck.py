@@ -106,6 +106,26 @@ def dp_check(convex: Solution, dp: Solution, buffers: list[str]) -> dict[str, An
 SolveFn = Callable[[Study, Cycle, "str | None"], Solution]
 
 
+def flagged_message(message: str, check: dict[str, Any]) -> str:
+    """A record's message with the ``dp_check`` flag appended when the check is flagged."""
+    if not check["flagged"]:
+        return message
+    return (message + "; " if message else "") + "dp_check: " + check["flag"]
+
+
+def dp_on_design(design: Study, cycle: Cycle, file: str | None, dp_solve: SolveFn) -> Solution:
+    """The DP on a fixed design; a design it cannot take or solve becomes a record with that
+    status (``bad_input``, ``infeasible``, ``failed``) instead of ending the job."""
+    try:
+        return dp_solve(design, cycle, file)
+    except ConfigError as exc:  # the design is fine; the DP cannot take it
+        return Solution(method="dp", status="bad_input", message=str(exc))
+    except InfeasibleDesign as exc:
+        return Solution(method="dp", status="infeasible", message=str(exc))
+    except SolverFailure as exc:
+        return Solution(method="dp", status="failed", message=str(exc))
+
+
 def solve_convex_then_dp(
     study: Study, cycle: Cycle, file: str | None, convex_solve: SolveFn, dp_solve: SolveFn
 ) -> Solution:
@@ -116,18 +136,9 @@ def solve_convex_then_dp(
         return replace(convex, method="convex+dp")
     fixed = fixed_design(study, convex)
     buffers = list(fixed.of_type("battery", "supercapacitor"))
-    try:
-        dp = dp_solve(fixed, cycle, file)
-    except ConfigError as exc:  # the design is fine; the DP cannot take it
-        dp = Solution(method="dp", status="bad_input", message=str(exc))
-    except InfeasibleDesign as exc:
-        dp = Solution(method="dp", status="infeasible", message=str(exc))
-    except SolverFailure as exc:
-        dp = Solution(method="dp", status="failed", message=str(exc))
+    dp = dp_on_design(fixed, cycle, file, dp_solve)
     check = dp_check(convex, dp, buffers)
-    msg = convex.message
-    if check["flagged"]:
-        msg = (msg + "; " if msg else "") + "dp_check: " + check["flag"]
+    msg = flagged_message(convex.message, check)
     return replace(
         convex,
         method="convex+dp",
