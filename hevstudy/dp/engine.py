@@ -11,6 +11,7 @@ vectorised model call per stage over (states, modes, controls). See docs/dp.md.
 from __future__ import annotations
 
 import os
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -238,23 +239,102 @@ class DPResult:
 AUTO_THREADS_MIN_EVALS = 2e7  # below this a solve takes ~0.1 s: not worth probing the CPUs
 
 
+def _proc_stat() -> tuple[float, float] | None:
+    """(idle + iowait, total) jiffies of all CPUs from /proc/stat (None where unavailable)."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [float(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return fields[3] + (fields[4] if len(fields) > 4 else 0.0), sum(fields)
+
+
+@dataclass
+class _LoadWindow:
+    """Bookkeeping that lets ``idle_cpus`` measure over the time since the last solve ended.
+
+    ``mark`` is the /proc/stat reading, the wall clock, the calling thread and its CPU time at
+    the end of the last solve run under :func:`watching_load`; ``started`` counts the solves
+    begun (a window that saw another solve start is not used); ``active`` those running now.
+    """
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    active: int = 0
+    started: int = 0
+    mark: tuple[tuple[float, float], float, int, float, int] | None = None
+
+
+_LOAD = _LoadWindow()
+#: a window older than this is stale for "idle right now": a fresh sample is taken instead
+LOAD_WINDOW_MAX_AGE_S = 5.0
+
+
+@contextmanager
+def watching_load() -> Iterator[None]:
+    """Register a solve for :func:`idle_cpus`: its end is where the next window starts."""
+    with _LOAD.lock:
+        _LOAD.active += 1
+        _LOAD.started += 1
+    try:
+        yield
+    finally:
+        stat = _proc_stat()
+        with _LOAD.lock:
+            _LOAD.active -= 1
+            _LOAD.mark = None
+            if stat is not None and _LOAD.active == 0:
+                _LOAD.mark = (
+                    stat,
+                    time.perf_counter(),
+                    threading.get_ident(),
+                    time.thread_time(),
+                    _LOAD.started,
+                )
+
+
+def _window_since_last_solve(sample_s: float) -> float | None:
+    """Idle CPUs since the last solve ended, when that window is clean: the same thread, no
+    solve begun or running since, younger than ``LOAD_WINDOW_MAX_AGE_S``; topped up by a sleep
+    to ``sample_s`` when shorter. The calling thread's own CPU time in the window (the user's
+    work between two solves, done by now) counts as idle. None when the window is not clean."""
+    with _LOAD.lock:
+        mark, started, active = _LOAD.mark, _LOAD.started, _LOAD.active
+    if mark is None or active > 1:  # the solve that asks is active itself
+        return None
+    stat0, wall0, thread, cpu0, started0 = mark
+    # the solve that asks has registered itself already, so one more start is its own
+    if thread != threading.get_ident() or started > started0 + 1:
+        return None
+    age = time.perf_counter() - wall0
+    if age > LOAD_WINDOW_MAX_AGE_S:
+        return None
+    if age < sample_s:
+        time.sleep(sample_s - age)
+    stat1 = _proc_stat()
+    wall = time.perf_counter() - wall0
+    if stat1 is None or stat1[1] <= stat0[1]:
+        return None
+    n_cpu = os.cpu_count() or 1
+    idle = n_cpu * (stat1[0] - stat0[0]) / (stat1[1] - stat0[1])
+    idle += (time.thread_time() - cpu0) / wall
+    return min(max(idle, 0.0), float(n_cpu))
+
+
 def idle_cpus(sample_s: float = 0.03) -> float | None:
-    """Number of CPUs idle over a short sample, from /proc/stat (None where unavailable)."""
+    """Number of CPUs idle now, from /proc/stat (None where unavailable).
 
-    def read() -> tuple[float, float] | None:
-        try:
-            with open("/proc/stat") as f:
-                fields = [float(v) for v in f.readline().split()[1:]]
-        except (OSError, ValueError):
-            return None
-        idle = fields[3] + (fields[4] if len(fields) > 4 else 0.0)  # idle + iowait
-        return idle, sum(fields)
-
-    a = read()
+    Measured over the time since the previous solve ended when that window is clean (see
+    ``_window_since_last_solve``: a sweep or a benchmark that calls ``solve`` repeatedly pays
+    no sampling delay), else over a fresh sample of ``sample_s`` [s].
+    """
+    idle = _window_since_last_solve(sample_s)
+    if idle is not None:
+        return idle
+    a = _proc_stat()
     if a is None:
         return None
     time.sleep(sample_s)
-    b = read()
+    b = _proc_stat()
     if b is None or b[1] <= a[1]:
         return None
     n_cpu = os.cpu_count() or 1
@@ -458,20 +538,21 @@ def solve(
 
     Raises InfeasibleDesign naming the first stage without a feasible control and why.
     """
-    if threads == "auto":
-        threads = _auto_threads(problem)
-    with numba_threads(threads):
-        return _solve(
-            problem,
-            window,
-            method=method,
-            penalty=penalty,
-            terminal_cost=terminal_cost,
-            grid_mode=grid_mode,
-            forward_margin_cells=forward_margin_cells,
-            line_samples=line_samples,
-            store_dtype=store_dtype,
-        )
+    with watching_load():
+        if threads == "auto":
+            threads = _auto_threads(problem)
+        with numba_threads(threads):
+            return _solve(
+                problem,
+                window,
+                method=method,
+                penalty=penalty,
+                terminal_cost=terminal_cost,
+                grid_mode=grid_mode,
+                forward_margin_cells=forward_margin_cells,
+                line_samples=line_samples,
+                store_dtype=store_dtype,
+            )
 
 
 def _auto_threads(problem: TabulatedProblem) -> int | None:

@@ -20,7 +20,7 @@ from typing import Literal
 import numpy as np
 
 from hevstudy.dp import kernels as K
-from hevstudy.dp.engine import Modes, StateGrid, idle_cpus
+from hevstudy.dp.engine import Modes, StateGrid, idle_cpus, watching_load
 from hevstudy.errors import ConfigError, InfeasibleDesign
 
 ModelND = Callable[
@@ -456,10 +456,10 @@ def solve_nd(
     if isinstance(problem, SeparableProblemND):
         from hevstudy.dp import kernels_nd
 
-        if threads == "auto":
-            threads = _auto_threads(n_s * n_m * n_u)
-
-        n_threads = kernels_nd.backward(problem, windows, J, L, policy, penalty, threads)
+        with watching_load():
+            if threads == "auto":
+                threads = _auto_threads(n_s * n_m * n_u)
+            n_threads = kernels_nd.backward(problem, windows, J, L, policy, penalty, threads)
     else:
         _backward_numpy(problem, windows, J, L, policy, penalty)
     t2 = time.perf_counter()

@@ -1,0 +1,84 @@
+"""threads="auto": the idle-CPU measurement of the DP engines (hevstudy.dp.engine.idle_cpus).
+
+A solve run under ``watching_load`` marks its end; the next solve in the same thread measures
+the idle CPUs over the time since then instead of sleeping for a fresh sample, and counts its
+own thread's work in between (done by then) as idle.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import pytest
+
+from hevstudy.dp import engine as E
+
+
+@pytest.fixture
+def fresh_load(monkeypatch):
+    monkeypatch.setattr(E, "_LOAD", E._LoadWindow())
+    return E._LOAD
+
+
+def test_fresh_sample_is_a_cpu_count(fresh_load):
+    idle = E.idle_cpus(0.02)
+    if idle is None:
+        pytest.skip("no /proc/stat here")
+    assert 0.0 <= idle <= (os.cpu_count() or 1)
+
+
+def test_window_after_a_solve_in_the_same_thread(fresh_load):
+    if E._proc_stat() is None:
+        pytest.skip("no /proc/stat here")
+    with E.watching_load():
+        pass
+    with E.watching_load():  # the next solve: its own start is the one allowed
+        idle = E._window_since_last_solve(0.02)
+    assert idle is not None and 0.0 <= idle <= (os.cpu_count() or 1)
+
+
+def test_window_is_not_used_across_threads_or_overlaps(fresh_load):
+    if E._proc_stat() is None:
+        pytest.skip("no /proc/stat here")
+    with E.watching_load():
+        pass
+    seen = []
+
+    def other() -> None:
+        with E.watching_load():
+            seen.append(E._window_since_last_solve(0.02))
+
+    t = threading.Thread(target=other)
+    t.start()
+    t.join()
+    assert seen == [None]  # another thread: a fresh sample
+    with E.watching_load():
+        pass
+    with E.watching_load(), E.watching_load():  # two solves at once
+        assert E._window_since_last_solve(0.02) is None
+
+
+def test_stale_window_is_not_used(fresh_load, monkeypatch):
+    if E._proc_stat() is None:
+        pytest.skip("no /proc/stat here")
+    with E.watching_load():
+        pass
+    monkeypatch.setattr(E, "LOAD_WINDOW_MAX_AGE_S", -1.0)
+    with E.watching_load():
+        assert E._window_since_last_solve(0.02) is None
+
+
+def test_window_arithmetic(fresh_load, monkeypatch):
+    """By hand: of 200 jiffies over all CPUs since the mark 50 were idle (n_cpu/4 idle), and
+    the calling thread worked 0.3 s of the 0.6 s window (0.5 CPU more idle)."""
+    n_cpu = os.cpu_count() or 1
+    # the last solve ended at t = 10 s, the thread's CPU clock at 1 s; one solve has begun
+    # since (the one asking) and it is the only one running
+    fresh_load.mark = ((100.0, 1000.0), 10.0, threading.get_ident(), 1.0, 1)
+    fresh_load.started, fresh_load.active = 2, 1
+    monkeypatch.setattr(E, "_proc_stat", lambda: (150.0, 1200.0))
+    monkeypatch.setattr(E.time, "perf_counter", lambda: 10.6)
+    monkeypatch.setattr(E.time, "thread_time", lambda: 1.3)
+    idle = E._window_since_last_solve(0.03)
+    assert idle == pytest.approx(min(n_cpu * 50.0 / 200.0 + 0.3 / 0.6, n_cpu))
