@@ -683,6 +683,7 @@ def _solve(
         J,
         Jlo,
         Jhi,
+        numba.get_num_threads(),
     )
     t2 = time.perf_counter()
 

@@ -255,6 +255,349 @@ def best_per_mode(
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
+def _cells(
+    kind,
+    xs,
+    voc,
+    voc2,
+    r4,
+    g,
+    imax,
+    p,
+    i_lo,
+    i_hi,
+    dt_over_q,
+    lo_ok,
+    hi_ok,
+    lo_next,
+    hi_next,
+    gx0n,
+    inv_h,
+    last,
+    ibuf,
+    tbuf,
+):
+    """Cell index (-1: infeasible) and position in it of the next state of the block's states
+    ``i_lo..i_hi-1`` under one control ``p`` (branch-free loops: vectorised), with the
+    arithmetic of ``best_per_mode``."""
+    if kind == KIND_ADDITIVE:
+        for ii in range(i_lo, i_hi):
+            xn = xs[ii] + p
+            ok = (xn >= lo_ok) & (xn <= hi_ok)
+            xq = xn if ok else lo_next
+            xq = lo_next if xq < lo_next else xq
+            xq = hi_next if xq > hi_next else xq
+            sv = (xq - gx0n) * inv_h
+            i0 = int(sv)
+            i0 = 0 if i0 < 0 else i0
+            i0 = last if i0 > last else i0
+            ibuf[ii] = i0 if ok else -1
+            tbuf[ii] = sv - i0
+        return
+    for ii in range(i_lo, i_hi):
+        ib = (voc[ii] - math.sqrt(voc2[ii] - r4[ii] * p)) * g[ii]
+        xn = xs[ii] - ib * dt_over_q
+        ok = (abs(ib) <= imax) & (xn >= lo_ok) & (xn <= hi_ok)
+        xq = xn if ok else lo_next
+        xq = lo_next if xq < lo_next else xq
+        xq = hi_next if xq > hi_next else xq
+        sv = (xq - gx0n) * inv_h
+        i0 = int(sv)
+        i0 = 0 if i0 < 0 else i0
+        i0 = last if i0 > last else i0
+        ibuf[ii] = i0 if ok else -1
+        tbuf[ii] = sv - i0
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _shifted_battery(
+    xs,
+    voc,
+    voc2,
+    r4,
+    g,
+    imax,
+    p,
+    c,
+    nb,
+    dt_over_q,
+    lo_ok,
+    hi_ok,
+    lo_next,
+    hi_next,
+    gx0n,
+    inv_h,
+    last,
+    seg,
+    off,
+    best,
+):
+    """best[ii] = min(best[ii], c + cost-to-go at the next state) for a block under one
+    battery power, where the next cell of state ii is ``ii + off`` give or take one.
+
+    ``seg[q]`` is the cost-to-go at cell ``q + off - 1`` (the padded row, so every load is in
+    bounds); the cell (-1, 0 or +1 off ``ii + off``) is picked by selects from contiguous loads,
+    so the loop vectorises (an index loaded from memory would make a gather: slower). Returns
+    the number of feasible states farther off, which are left to the caller's scalar pass."""
+    nbad = 0
+    for ii in range(nb):
+        ib = (voc[ii] - math.sqrt(voc2[ii] - r4[ii] * p)) * g[ii]
+        xn = xs[ii] - ib * dt_over_q
+        ok = (abs(ib) <= imax) & (xn >= lo_ok) & (xn <= hi_ok)
+        xq = xn if ok else lo_next
+        xq = lo_next if xq < lo_next else xq
+        xq = hi_next if xq > hi_next else xq
+        sv = (xq - gx0n) * inv_h
+        i0 = int(sv)
+        i0 = 0 if i0 < 0 else i0
+        i0 = last if i0 > last else i0
+        t = sv - i0
+        d = i0 - ii - off
+        j0 = seg[ii]
+        j1 = seg[ii + 1]
+        j2 = seg[ii + 2]
+        j3 = seg[ii + 3]
+        ja = j1 if d == 0 else (j0 if d == -1 else j2)
+        jb = j2 if d == 0 else (j1 if d == -1 else j3)
+        near = (d >= -1) & (d <= 1)
+        v = c + ja + (jb - ja) * t
+        bq = best[ii]
+        best[ii] = v if (ok & near & (v < bq)) else bq
+        nbad += ok & (not near)
+    return nbad
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _shifted_additive(
+    xs, p, c, nb, lo_ok, hi_ok, lo_next, hi_next, gx0n, inv_h, last, seg, off, best
+):
+    """``_shifted_battery`` for the additive transition x' = x + p."""
+    nbad = 0
+    for ii in range(nb):
+        xn = xs[ii] + p
+        ok = (xn >= lo_ok) & (xn <= hi_ok)
+        xq = xn if ok else lo_next
+        xq = lo_next if xq < lo_next else xq
+        xq = hi_next if xq > hi_next else xq
+        sv = (xq - gx0n) * inv_h
+        i0 = int(sv)
+        i0 = 0 if i0 < 0 else i0
+        i0 = last if i0 > last else i0
+        t = sv - i0
+        d = i0 - ii - off
+        j0 = seg[ii]
+        j1 = seg[ii + 1]
+        j2 = seg[ii + 2]
+        j3 = seg[ii + 3]
+        ja = j1 if d == 0 else (j0 if d == -1 else j2)
+        jb = j2 if d == 0 else (j1 if d == -1 else j3)
+        near = (d >= -1) & (d <= 1)
+        v = c + ja + (jb - ja) * t
+        bq = best[ii]
+        best[ii] = v if (ok & near & (v < bq)) else bq
+        nbad += ok & (not near)
+    return nbad
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def block_best(
+    kind,
+    p_row,
+    c_row,
+    n_u,
+    xs,
+    voc,
+    voc2,
+    r4d,
+    r4c,
+    gd,
+    gc,
+    nb,
+    i_max_dis,
+    i_max_chg,
+    dt_over_q,
+    jrow,
+    lo_ok,
+    hi_ok,
+    lo_next,
+    hi_next,
+    gx0n,
+    inv_h,
+    last,
+    penalty,
+    best,
+    ibuf,
+    tbuf,
+    jpad,
+    i_a,
+    shifted,
+):
+    """best[ii] = min(penalty, min over u of cost + cost-to-go(next state)) for the block of
+    states ``xs`` (grid indices ``i_a ..``), one next mode: the fast path of the backward pass.
+
+    One control at a time, the inner loops run over the block's states (long loops, the
+    control's power and cost hoisted). ``shifted``: the next stage's grid has this stage's
+    step, so a control moves the block's states by a number of cells that changes by a cell or
+    so along the block (``_shifted_battery``: one vectorised loop, the base shift taken at the
+    block's middle state); the states it leaves, and every state when not ``shifted``, get the
+    cell pass (vectorised) and a scalar lookup. ``jpad``: the cost-to-go row with ``n_x`` cells
+    of padding on each side. Every path does the arithmetic of ``best_per_mode`` and keeps the
+    first minimum over the controls in their order, so the values are the same bits.
+    """
+    n_x = jrow.size
+    for ii in range(nb):
+        best[ii] = penalty
+    for j in range(n_u):
+        p = p_row[j]
+        c = c_row[j]
+        pos = p > 0.0
+        r4 = r4d if pos else r4c
+        g = gd if pos else gc
+        imax = i_max_dis if pos else i_max_chg
+        sh = 0
+        done_near = False
+        have_cells = False
+        if shifted:
+            # the base shift: the middle state's cell (any feasible state would do)
+            mid = nb // 2
+            _cells(
+                kind,
+                xs,
+                voc,
+                voc2,
+                r4,
+                g,
+                imax,
+                p,
+                mid,
+                mid + 1,
+                dt_over_q,
+                lo_ok,
+                hi_ok,
+                lo_next,
+                hi_next,
+                gx0n,
+                inv_h,
+                last,
+                ibuf,
+                tbuf,
+            )
+            if ibuf[mid] < 0:
+                _cells(
+                    kind,
+                    xs,
+                    voc,
+                    voc2,
+                    r4,
+                    g,
+                    imax,
+                    p,
+                    0,
+                    nb,
+                    dt_over_q,
+                    lo_ok,
+                    hi_ok,
+                    lo_next,
+                    hi_next,
+                    gx0n,
+                    inv_h,
+                    last,
+                    ibuf,
+                    tbuf,
+                )
+                have_cells = True
+                mid = -1
+                for ii in range(nb):
+                    if ibuf[ii] >= 0:
+                        mid = ii
+                        break
+                if mid < 0:
+                    continue  # no state of the block has a feasible next state
+            sh = ibuf[mid] - (i_a + mid)
+            base = n_x + i_a + sh  # padded index of the cell of state 0 of the block
+            if base >= 1 and base + nb + 2 <= jpad.size:
+                seg = jpad[base - 1 : base + nb + 2]
+                if kind == KIND_ADDITIVE:
+                    nbad = _shifted_additive(
+                        xs,
+                        p,
+                        c,
+                        nb,
+                        lo_ok,
+                        hi_ok,
+                        lo_next,
+                        hi_next,
+                        gx0n,
+                        inv_h,
+                        last,
+                        seg,
+                        i_a + sh,
+                        best,
+                    )
+                else:
+                    nbad = _shifted_battery(
+                        xs,
+                        voc,
+                        voc2,
+                        r4,
+                        g,
+                        imax,
+                        p,
+                        c,
+                        nb,
+                        dt_over_q,
+                        lo_ok,
+                        hi_ok,
+                        lo_next,
+                        hi_next,
+                        gx0n,
+                        inv_h,
+                        last,
+                        seg,
+                        i_a + sh,
+                        best,
+                    )
+                if nbad == 0:
+                    continue
+                done_near = True
+        if not have_cells:
+            _cells(
+                kind,
+                xs,
+                voc,
+                voc2,
+                r4,
+                g,
+                imax,
+                p,
+                0,
+                nb,
+                dt_over_q,
+                lo_ok,
+                hi_ok,
+                lo_next,
+                hi_next,
+                gx0n,
+                inv_h,
+                last,
+                ibuf,
+                tbuf,
+            )
+        for ii in range(nb):
+            i0 = ibuf[ii]
+            if i0 < 0:
+                continue
+            if done_near:
+                d = i0 - (i_a + ii) - sh
+                if d >= -1 and d <= 1:
+                    continue
+            ja = jrow[i0]
+            v = c + ja + (jrow[i0 + 1] - ja) * tbuf[ii]
+            if v < best[ii]:
+                best[ii] = v
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
 def line_rows(jnext, jlo, jhi, lo_n, hi_n, x0n, hn, n_x):
     """Make plain interpolation of ``jnext`` equal ``lookup`` with the lines (fixed grid).
 
@@ -293,6 +636,134 @@ def line_rows(jnext, jlo, jhi, lo_n, hi_n, x0n, hn, n_x):
 
 
 @njit(parallel=True, cache=True, fastmath=False, error_model="numpy")
+def _stage_blocks(
+    k,
+    a,
+    b,
+    kind,
+    drive_c,
+    cost_c,
+    n_feasible,
+    dt_over_q,
+    bp,
+    voc_bp,
+    rdis_bp,
+    rchg_bp,
+    eta_chg,
+    i_max_dis,
+    i_max_chg,
+    x_min,
+    x_max,
+    h,
+    n_x,
+    allowed,
+    switch,
+    lo_n,
+    hi_n,
+    use_lines,
+    penalty,
+    gx0,
+    gh,
+    jnext,
+    jpad,
+    J,
+    n_threads,
+):
+    """Stage k of the backward pass on the fast path: the states ``a..b`` in one block per
+    thread (``block_best``), the others at ``penalty``. ``jnext`` holds J[k+1] (rows ready for
+    plain interpolation); ``jpad`` is filled here from it when the grid step does not change
+    between the stages (the shifted lookup)."""
+    n_m = jnext.shape[0]
+    for i in range(n_x):
+        if i < a or i > b:
+            for m in range(n_m):
+                J[k, m, i] = penalty
+    tol = TOL_STEPS * h
+    lo_ok = x_min - tol
+    hi_ok = x_max + tol
+    if use_lines:
+        lo_ok = max(lo_ok, lo_n - tol)
+        hi_ok = min(hi_ok, hi_n + tol)
+    ghn = gh[k + 1]
+    inv_h = 1.0 / ghn if ghn > 0.0 else 0.0
+    # the same step: along a block of n_x states the cells drift by under a quarter cell
+    shifted = ghn > 0.0 and abs(gh[k] - ghn) * (n_x - 1) <= 0.25 * ghn
+    if shifted:
+        for m in range(n_m):
+            for i in range(n_x):
+                jpad[m, n_x + i] = jnext[m, i]
+    n_c = max(n_threads, 1)
+    span = b - a + 1
+    for c in prange(n_c):
+        i_a = a + (span * c) // n_c
+        nb = a + (span * (c + 1)) // n_c - i_a
+        if nb <= 0:
+            continue
+        xs = np.empty(nb)
+        vv = np.empty(nb)
+        vv2 = np.empty(nb)
+        r4d = np.empty(nb)
+        r4c = np.empty(nb)
+        gd = np.empty(nb)
+        gc = np.empty(nb)
+        ibuf = np.empty(nb, np.int64)
+        tbuf = np.empty(nb)
+        qq = np.empty((n_m, nb))
+        for ii in range(nb):
+            x = gx0[k] + (i_a + ii) * gh[k]
+            voc, rd, rc = battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp)
+            xs[ii] = x
+            vv[ii] = voc
+            vv2[ii] = voc * voc
+            r4d[ii] = 4.0 * rd
+            r4c[ii] = 4.0 * rc
+            gd[ii] = 1.0 / (2.0 * rd)
+            gc[ii] = eta_chg / (2.0 * rc)
+        for mp in range(n_m):
+            block_best(
+                kind,
+                drive_c[k, mp],
+                cost_c[k, mp],
+                n_feasible[k, mp],
+                xs,
+                vv,
+                vv2,
+                r4d,
+                r4c,
+                gd,
+                gc,
+                nb,
+                i_max_dis,
+                i_max_chg,
+                dt_over_q,
+                jnext[mp],
+                lo_ok,
+                hi_ok,
+                lo_n,
+                hi_n,
+                gx0[k + 1],
+                inv_h,
+                n_x - 2,
+                penalty,
+                qq[mp],
+                ibuf,
+                tbuf,
+                jpad[mp],
+                i_a,
+                shifted,
+            )
+        for ii in range(nb):
+            for m in range(n_m):
+                v = penalty
+                for mp in range(n_m):
+                    if allowed[m, mp]:
+                        w = switch[m, mp] + qq[mp, ii]
+                        if w < v:
+                            v = w
+                J[k, m, i_a + ii] = min(v, penalty)
+
+
+@njit(parallel=True, cache=True, fastmath=False, error_model="numpy")
 def backward(
     kind,
     drive,
@@ -323,8 +794,10 @@ def backward(
     J,
     Jlo,
     Jhi,
+    n_threads,
 ):
     """Backward recursion over all stages; J[N], Jlo[N], Jhi[N] hold the terminal cost on entry.
+    ``n_threads``: numba's thread count (the fast path makes one block of states per thread).
 
     The grid of stage k is ``gx0[k] + i*gh[k]`` (uniform and fixed: gx0 = x_min, gh = h; or
     spanning the boundary lines, DPM's FixedGrid = 0); ``x_min``, ``h`` are the state bounds'
@@ -346,6 +819,7 @@ def backward(
     bufs = np.empty((n_x, n_u))
     ibufs = np.empty((n_x, n_u), np.int64)
     jnext = np.empty((n_m, n_x))
+    jpad = np.zeros((n_m, 3 * n_x))
     # compressed tables: the table-feasible controls of each (stage, mode) first
     drive_c = np.empty_like(drive)
     cost_c = np.empty_like(cost)
@@ -373,7 +847,42 @@ def backward(
             fast = line_rows(jnext, jlo_next, jhi_next, lo_n, hi_n, gx0[k + 1], gh[k + 1], n_x)
         a = i_first[k]
         b = i_last[k]
-        for i in prange(n_x):
+        if fast and b >= a:
+            _stage_blocks(
+                k,
+                a,
+                b,
+                kind,
+                drive_c,
+                cost_c,
+                n_feasible,
+                dt_over_q[k],
+                bp,
+                voc_bp,
+                rdis_bp,
+                rchg_bp,
+                eta_chg,
+                i_max_dis,
+                i_max_chg,
+                x_min,
+                x_max,
+                h,
+                n_x,
+                allowed,
+                switch,
+                lo_n,
+                hi_n,
+                use_lines,
+                penalty,
+                gx0,
+                gh,
+                jnext,
+                jpad,
+                J,
+                n_threads,
+            )
+        n_slow = 0 if (fast and b >= a) else n_x
+        for i in prange(n_slow):
             if i < a or i > b:
                 for m in range(n_m):
                     J[k, m, i] = penalty
