@@ -86,8 +86,10 @@ def _blocks(k, a, b, kind, tabs, bat, grids, jnext, allowed, switch, n_threads):
     x_min, h = gx0[k], gh[k]
     J = np.empty((2, N_M, N_X))
     lo_n, hi_n = gx0[k + 1], gx0[k + 1] + (N_X - 1) * gh[k + 1]
+    terms = np.empty((7, N_X))
+    K.state_terms(gx0[k], gh[k], N_X, bp, voc_bp, rd_bp, rc_bp, 0.95, terms)
     K._stage_blocks(
-        k, a, b, kind, drive_c, cost_c, n_feasible, DTQ, bp, voc_bp, rd_bp, rc_bp, 0.95,
+        k, a, b, kind, drive_c, cost_c, n_feasible, DTQ, terms,
         400.0, 300.0, x_min, x_min + (N_X - 1) * h, h, N_X, allowed, switch, lo_n, hi_n,
         False, PENALTY, gx0, gh, jnext.copy(), np.zeros((N_M, 3 * N_X)), J, n_threads,
     )  # fmt: skip

@@ -635,6 +635,24 @@ def line_rows(jnext, jlo, jhi, lo_n, hi_n, x0n, hn, n_x):
     return True
 
 
+@njit(cache=True, fastmath=False, error_model="numpy")
+def state_terms(x0, h, n_x, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, terms):
+    """Per grid state ``x0 + i h`` the terms of the battery transition that depend on the state
+    alone (rows: x, Voc, Voc^2, 4 R_dis, 4 R_chg, 1/(2 R_dis), eta_chg/(2 R_chg)), with the
+    arithmetic of ``best_per_mode``. The backward pass computes them again only when the
+    stage's grid changes (every stage with the lines' grids, once with a fixed grid)."""
+    for i in range(n_x):
+        x = x0 + i * h
+        voc, rd, rc = battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp)
+        terms[0, i] = x
+        terms[1, i] = voc
+        terms[2, i] = voc * voc
+        terms[3, i] = 4.0 * rd
+        terms[4, i] = 4.0 * rc
+        terms[5, i] = 1.0 / (2.0 * rd)
+        terms[6, i] = eta_chg / (2.0 * rc)
+
+
 @njit(parallel=True, cache=True, fastmath=False, error_model="numpy")
 def _stage_blocks(
     k,
@@ -645,11 +663,7 @@ def _stage_blocks(
     cost_c,
     n_feasible,
     dt_over_q,
-    bp,
-    voc_bp,
-    rdis_bp,
-    rchg_bp,
-    eta_chg,
+    terms,
     i_max_dis,
     i_max_chg,
     x_min,
@@ -670,7 +684,8 @@ def _stage_blocks(
     n_threads,
 ):
     """Stage k of the backward pass on the fast path: the states ``a..b`` in one block per
-    thread (``block_best``), the others at ``penalty``. ``jnext`` holds J[k+1] (rows ready for
+    thread (``block_best``), the others at ``penalty``. ``terms``: ``state_terms`` of this
+    stage's grid. ``jnext`` holds J[k+1] (rows ready for
     plain interpolation); ``jpad`` is filled here from it when the grid step does not change
     between the stages (the shifted lookup)."""
     n_m = jnext.shape[0]
@@ -699,26 +714,17 @@ def _stage_blocks(
         nb = a + (span * (c + 1)) // n_c - i_a
         if nb <= 0:
             continue
-        xs = np.empty(nb)
-        vv = np.empty(nb)
-        vv2 = np.empty(nb)
-        r4d = np.empty(nb)
-        r4c = np.empty(nb)
-        gd = np.empty(nb)
-        gc = np.empty(nb)
+        i_b = i_a + nb
+        xs = terms[0, i_a:i_b]
+        vv = terms[1, i_a:i_b]
+        vv2 = terms[2, i_a:i_b]
+        r4d = terms[3, i_a:i_b]
+        r4c = terms[4, i_a:i_b]
+        gd = terms[5, i_a:i_b]
+        gc = terms[6, i_a:i_b]
         ibuf = np.empty(nb, np.int64)
         tbuf = np.empty(nb)
         qq = np.empty((n_m, nb))
-        for ii in range(nb):
-            x = gx0[k] + (i_a + ii) * gh[k]
-            voc, rd, rc = battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp)
-            xs[ii] = x
-            vv[ii] = voc
-            vv2[ii] = voc * voc
-            r4d[ii] = 4.0 * rd
-            r4c[ii] = 4.0 * rc
-            gd[ii] = 1.0 / (2.0 * rd)
-            gc[ii] = eta_chg / (2.0 * rc)
         for mp in range(n_m):
             block_best(
                 kind,
@@ -820,6 +826,9 @@ def backward(
     ibufs = np.empty((n_x, n_u), np.int64)
     jnext = np.empty((n_m, n_x))
     jpad = np.zeros((n_m, 3 * n_x))
+    terms = np.empty((7, n_x))
+    terms_x0 = np.nan
+    terms_h = np.nan
     # compressed tables: the table-feasible controls of each (stage, mode) first
     drive_c = np.empty_like(drive)
     cost_c = np.empty_like(cost)
@@ -848,6 +857,10 @@ def backward(
         a = i_first[k]
         b = i_last[k]
         if fast and b >= a:
+            if gx0[k] != terms_x0 or gh[k] != terms_h:
+                state_terms(gx0[k], gh[k], n_x, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, terms)
+                terms_x0 = gx0[k]
+                terms_h = gh[k]
             _stage_blocks(
                 k,
                 a,
@@ -857,11 +870,7 @@ def backward(
                 cost_c,
                 n_feasible,
                 dt_over_q[k],
-                bp,
-                voc_bp,
-                rdis_bp,
-                rchg_bp,
-                eta_chg,
+                terms,
                 i_max_dis,
                 i_max_chg,
                 x_min,
