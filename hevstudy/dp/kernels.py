@@ -254,6 +254,42 @@ def best_per_mode(
         out[mp] = best
 
 
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _battery_next(x, voc, voc2, r4, g, imax, p, dt_over_q, lo_ok, hi_ok):
+    """Next state under battery power ``p`` and whether it is feasible (``transition``'s
+    arithmetic, branch-free; ``r4 = 4 R``, ``g = eta / (2 R)`` of the power's sign)."""
+    ib = (voc - math.sqrt(voc2 - r4 * p)) * g
+    xn = x - ib * dt_over_q
+    return xn, (abs(ib) <= imax) & (xn >= lo_ok) & (xn <= hi_ok)
+
+
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last):
+    """Cell index (in 0..last) of the next state and the position in it (``lookup``'s
+    arithmetic, branch-free; an infeasible next state gets cell 0, to be masked by ``ok``)."""
+    xq = xn if ok else lo_next
+    xq = lo_next if xq < lo_next else xq
+    xq = hi_next if xq > hi_next else xq
+    sv = (xq - gx0n) * inv_h
+    i0 = int(sv)
+    i0 = 0 if i0 < 0 else i0
+    i0 = last if i0 > last else i0
+    return i0, sv - i0
+
+
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _shifted_value(seg, ii, d, c, t):
+    """c + the cost-to-go interpolated in the cell ``d`` (-1, 0, +1) off the base cell of
+    state ``ii``, from four contiguous loads and selects (no gather)."""
+    j0 = seg[ii]
+    j1 = seg[ii + 1]
+    j2 = seg[ii + 2]
+    j3 = seg[ii + 3]
+    ja = j1 if d == 0 else (j0 if d == -1 else j2)
+    jb = j2 if d == 0 else (j1 if d == -1 else j3)
+    return c + ja + (jb - ja) * t
+
+
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _cells(
     kind,
@@ -264,8 +300,7 @@ def _cells(
     g,
     imax,
     p,
-    i_lo,
-    i_hi,
+    nb,
     dt_over_q,
     lo_ok,
     hi_ok,
@@ -277,40 +312,29 @@ def _cells(
     ibuf,
     tbuf,
 ):
-    """Cell index (-1: infeasible) and position in it of the next state of the block's states
-    ``i_lo..i_hi-1`` under one control ``p`` (branch-free loops: vectorised), with the
-    arithmetic of ``best_per_mode``."""
+    """Cell index (-1: infeasible) and position in it of the next state of each of the block's
+    ``nb`` states under one control ``p`` (branch-free loops: vectorised), with the
+    arithmetic of ``best_per_mode``. One loop per transition kind, so that each vectorises."""
     if kind == KIND_ADDITIVE:
-        for ii in range(i_lo, i_hi):
+        for ii in range(nb):
             xn = xs[ii] + p
             ok = (xn >= lo_ok) & (xn <= hi_ok)
-            xq = xn if ok else lo_next
-            xq = lo_next if xq < lo_next else xq
-            xq = hi_next if xq > hi_next else xq
-            sv = (xq - gx0n) * inv_h
-            i0 = int(sv)
-            i0 = 0 if i0 < 0 else i0
-            i0 = last if i0 > last else i0
+            i0, t = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
             ibuf[ii] = i0 if ok else -1
-            tbuf[ii] = sv - i0
+            tbuf[ii] = t
         return
-    for ii in range(i_lo, i_hi):
-        ib = (voc[ii] - math.sqrt(voc2[ii] - r4[ii] * p)) * g[ii]
-        xn = xs[ii] - ib * dt_over_q
-        ok = (abs(ib) <= imax) & (xn >= lo_ok) & (xn <= hi_ok)
-        xq = xn if ok else lo_next
-        xq = lo_next if xq < lo_next else xq
-        xq = hi_next if xq > hi_next else xq
-        sv = (xq - gx0n) * inv_h
-        i0 = int(sv)
-        i0 = 0 if i0 < 0 else i0
-        i0 = last if i0 > last else i0
+    for ii in range(nb):
+        xn, ok = _battery_next(
+            xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok, hi_ok
+        )
+        i0, t = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
         ibuf[ii] = i0 if ok else -1
-        tbuf[ii] = sv - i0
+        tbuf[ii] = t
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
-def _shifted_battery(
+def _shifted(
+    kind,
     xs,
     voc,
     voc2,
@@ -333,66 +357,34 @@ def _shifted_battery(
     best,
 ):
     """best[ii] = min(best[ii], c + cost-to-go at the next state) for a block under one
-    battery power, where the next cell of state ii is ``ii + off`` give or take one.
+    control ``p``, where the next cell of state ii is ``ii + off`` give or take one.
 
     ``seg[q]`` is the cost-to-go at cell ``q + off - 1`` (the padded row, so every load is in
     bounds); the cell (-1, 0 or +1 off ``ii + off``) is picked by selects from contiguous loads,
     so the loop vectorises (an index loaded from memory would make a gather: slower). Returns
-    the number of feasible states farther off, which are left to the caller's scalar pass."""
+    the number of feasible states farther off, which are left to the caller's scalar pass.
+    One loop per transition kind, so that each vectorises."""
     nbad = 0
+    if kind == KIND_ADDITIVE:
+        for ii in range(nb):
+            xn = xs[ii] + p
+            ok = (xn >= lo_ok) & (xn <= hi_ok)
+            i0, t = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
+            d = i0 - ii - off
+            near = (d >= -1) & (d <= 1)
+            v = _shifted_value(seg, ii, d, c, t)
+            bq = best[ii]
+            best[ii] = v if (ok & near & (v < bq)) else bq
+            nbad += ok & (not near)
+        return nbad
     for ii in range(nb):
-        ib = (voc[ii] - math.sqrt(voc2[ii] - r4[ii] * p)) * g[ii]
-        xn = xs[ii] - ib * dt_over_q
-        ok = (abs(ib) <= imax) & (xn >= lo_ok) & (xn <= hi_ok)
-        xq = xn if ok else lo_next
-        xq = lo_next if xq < lo_next else xq
-        xq = hi_next if xq > hi_next else xq
-        sv = (xq - gx0n) * inv_h
-        i0 = int(sv)
-        i0 = 0 if i0 < 0 else i0
-        i0 = last if i0 > last else i0
-        t = sv - i0
+        xn, ok = _battery_next(
+            xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok, hi_ok
+        )
+        i0, t = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
         d = i0 - ii - off
-        j0 = seg[ii]
-        j1 = seg[ii + 1]
-        j2 = seg[ii + 2]
-        j3 = seg[ii + 3]
-        ja = j1 if d == 0 else (j0 if d == -1 else j2)
-        jb = j2 if d == 0 else (j1 if d == -1 else j3)
         near = (d >= -1) & (d <= 1)
-        v = c + ja + (jb - ja) * t
-        bq = best[ii]
-        best[ii] = v if (ok & near & (v < bq)) else bq
-        nbad += ok & (not near)
-    return nbad
-
-
-@njit(cache=True, fastmath=False, error_model="numpy")
-def _shifted_additive(
-    xs, p, c, nb, lo_ok, hi_ok, lo_next, hi_next, gx0n, inv_h, last, seg, off, best
-):
-    """``_shifted_battery`` for the additive transition x' = x + p."""
-    nbad = 0
-    for ii in range(nb):
-        xn = xs[ii] + p
-        ok = (xn >= lo_ok) & (xn <= hi_ok)
-        xq = xn if ok else lo_next
-        xq = lo_next if xq < lo_next else xq
-        xq = hi_next if xq > hi_next else xq
-        sv = (xq - gx0n) * inv_h
-        i0 = int(sv)
-        i0 = 0 if i0 < 0 else i0
-        i0 = last if i0 > last else i0
-        t = sv - i0
-        d = i0 - ii - off
-        j0 = seg[ii]
-        j1 = seg[ii + 1]
-        j2 = seg[ii + 2]
-        j3 = seg[ii + 3]
-        ja = j1 if d == 0 else (j0 if d == -1 else j2)
-        jb = j2 if d == 0 else (j1 if d == -1 else j3)
-        near = (d >= -1) & (d <= 1)
-        v = c + ja + (jb - ja) * t
+        v = _shifted_value(seg, ii, d, c, t)
         bq = best[ii]
         best[ii] = v if (ok & near & (v < bq)) else bq
         nbad += ok & (not near)
@@ -438,7 +430,7 @@ def block_best(
     One control at a time, the inner loops run over the block's states (long loops, the
     control's power and cost hoisted). ``shifted``: the next stage's grid has this stage's
     step, so a control moves the block's states by a number of cells that changes by a cell or
-    so along the block (``_shifted_battery``: one vectorised loop, the base shift taken at the
+    so along the block (``_shifted``: one vectorised loop, the base shift taken at the
     block's middle state); the states it leaves, and every state when not ``shifted``, get the
     cell pass (vectorised) and a scalar lookup. ``jpad``: the cost-to-go row with ``n_x`` cells
     of padding on each side. Every path does the arithmetic of ``best_per_mode`` and keeps the
@@ -456,34 +448,31 @@ def block_best(
         imax = i_max_dis if pos else i_max_chg
         sh = 0
         done_near = False
-        have_cells = False
         if shifted:
-            # the base shift: the middle state's cell (any feasible state would do)
+            # the base shift: the cell of the block's middle state, or of the feasible state
+            # nearest above it (any feasible state would do)
+            i0m = -1
             mid = nb // 2
-            _cells(
-                kind,
-                xs,
-                voc,
-                voc2,
-                r4,
-                g,
-                imax,
-                p,
-                mid,
-                mid + 1,
-                dt_over_q,
-                lo_ok,
-                hi_ok,
-                lo_next,
-                hi_next,
-                gx0n,
-                inv_h,
-                last,
-                ibuf,
-                tbuf,
-            )
-            if ibuf[mid] < 0:
-                _cells(
+            for q in range(nb):
+                mid = (nb // 2 + q) % nb
+                if kind == KIND_ADDITIVE:
+                    xn = xs[mid] + p
+                    ok = (xn >= lo_ok) & (xn <= hi_ok)
+                else:
+                    xn, ok = _battery_next(
+                        xs[mid], voc[mid], voc2[mid], r4[mid], g[mid], imax, p, dt_over_q,
+                        lo_ok, hi_ok,
+                    )  # fmt: skip
+                if ok:
+                    i0m, _ = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
+                    break
+            if i0m < 0:
+                continue  # no state of the block has a feasible next state
+            sh = i0m - (i_a + mid)
+            base = n_x + i_a + sh  # padded index of the cell of state 0 of the block
+            if base >= 1 and base + nb + 2 <= jpad.size:
+                seg = jpad[base - 1 : base + nb + 2]
+                nbad = _shifted(
                     kind,
                     xs,
                     voc,
@@ -492,7 +481,7 @@ def block_best(
                     g,
                     imax,
                     p,
-                    0,
+                    c,
                     nb,
                     dt_over_q,
                     lo_ok,
@@ -502,87 +491,34 @@ def block_best(
                     gx0n,
                     inv_h,
                     last,
-                    ibuf,
-                    tbuf,
+                    seg,
+                    i_a + sh,
+                    best,
                 )
-                have_cells = True
-                mid = -1
-                for ii in range(nb):
-                    if ibuf[ii] >= 0:
-                        mid = ii
-                        break
-                if mid < 0:
-                    continue  # no state of the block has a feasible next state
-            sh = ibuf[mid] - (i_a + mid)
-            base = n_x + i_a + sh  # padded index of the cell of state 0 of the block
-            if base >= 1 and base + nb + 2 <= jpad.size:
-                seg = jpad[base - 1 : base + nb + 2]
-                if kind == KIND_ADDITIVE:
-                    nbad = _shifted_additive(
-                        xs,
-                        p,
-                        c,
-                        nb,
-                        lo_ok,
-                        hi_ok,
-                        lo_next,
-                        hi_next,
-                        gx0n,
-                        inv_h,
-                        last,
-                        seg,
-                        i_a + sh,
-                        best,
-                    )
-                else:
-                    nbad = _shifted_battery(
-                        xs,
-                        voc,
-                        voc2,
-                        r4,
-                        g,
-                        imax,
-                        p,
-                        c,
-                        nb,
-                        dt_over_q,
-                        lo_ok,
-                        hi_ok,
-                        lo_next,
-                        hi_next,
-                        gx0n,
-                        inv_h,
-                        last,
-                        seg,
-                        i_a + sh,
-                        best,
-                    )
                 if nbad == 0:
                     continue
                 done_near = True
-        if not have_cells:
-            _cells(
-                kind,
-                xs,
-                voc,
-                voc2,
-                r4,
-                g,
-                imax,
-                p,
-                0,
-                nb,
-                dt_over_q,
-                lo_ok,
-                hi_ok,
-                lo_next,
-                hi_next,
-                gx0n,
-                inv_h,
-                last,
-                ibuf,
-                tbuf,
-            )
+        _cells(
+            kind,
+            xs,
+            voc,
+            voc2,
+            r4,
+            g,
+            imax,
+            p,
+            nb,
+            dt_over_q,
+            lo_ok,
+            hi_ok,
+            lo_next,
+            hi_next,
+            gx0n,
+            inv_h,
+            last,
+            ibuf,
+            tbuf,
+        )
         for ii in range(nb):
             i0 = ibuf[ii]
             if i0 < 0:
