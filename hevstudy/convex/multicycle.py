@@ -31,18 +31,18 @@ from hevstudy.convex.from_study import buffer_sizing, electric_range, prepare
 from hevstudy.convex.post import Postprocessed, forward_message, forward_simulation, postprocess
 from hevstudy.convex.sensitivity import study_sensitivities
 from hevstudy.convex.solve import (
-    DEFAULT_SCAN_POINTS,
     MAX_THRESHOLD_SOLVES,
     THRESHOLD_REL_TOL,
-    THRESHOLD_RESOLUTION,
     TIGHT_TOLERANCES,
     SolverName,
     _diagnose,
     _solution,
-    _success,
     _Try,
-    refinement_probe,
+    keep_if_best,
     solve_model,
+    solve_tighter,
+    switching_values,
+    threshold_search,
 )
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError, HevstudyError, InfeasibleDesign, SolverFailure
@@ -229,15 +229,7 @@ def solve_cycles(
         ress, fws = read()
         if not all(f["ok"] for f in fws) and solver in TIGHT_TOLERANCES:
             # as for one cycle (solve.solve_convex): one tighter solve, kept when usable
-            tight = {**(solver_options or {}), **TIGHT_TOLERANCES[solver]}
-            try:
-                status2 = solve_model(joint.holder, solver, verbose, tight)
-            except SolverFailure:
-                status2 = "failed"
-            if status2 in ("optimal", "optimal_inaccurate"):
-                status = status2
-            else:
-                status = solve_model(joint.holder, solver, verbose, solver_options)
+            status = solve_tighter(joint.holder, solver, verbose, solver_options)
             ress, fws = read()
         t.solve_s = time.perf_counter() - t0
         op = sum(w * r.costs.operational for w, r in zip(weights, ress))
@@ -250,14 +242,7 @@ def solve_cycles(
             t.message = "; ".join(f"cycle {nm!r}: {forward_message(f)}" for nm, f in bad)
         elif status == "optimal_inaccurate":
             t.message = "solver status optimal_inaccurate"
-        b = best[0] if best else None
-        mine = _success(t.status, accept_inaccurate)
-        theirs = b is not None and _success(b.status, accept_inaccurate)
-        if b is None or (mine and not theirs) or (mine == theirs and (b.cost or np.inf) > t.cost):
-            if b is not None:
-                b.result = None
-            t.result = (joint, ress, fws)
-            best[:] = [t]
+        keep_if_best(best, t, (joint, ress, fws), accept_inaccurate)
         return t
 
     eng = problems[0].engine if problems[0].engine is not None else problems[0].combustion
@@ -272,50 +257,24 @@ def solve_cycles(
             )
         run(None, ons, "fixed")
     else:
-        frees = [
-            ~np.asarray(f, bool) if f is not None else np.ones(p.demand.n, bool)
-            for f, p in zip(forced, problems)
-        ]
-        parts = [b[f] for b, f in zip(baselines, frees) if np.any(f)]
-        values = np.unique(np.concatenate(parts)) if parts else np.zeros(1)
+        values = switching_values(baselines, forced)
         top = float(values[-1])
-        if thresholds_w is None:
-            thresholds_w = list(np.linspace(0.0, max(top, 0.0), DEFAULT_SCAN_POINTS)) + [np.inf]
-        scan = [float(x) for x in thresholds_w]
-        if not scan:
-            raise ConfigError(
-                "the engine-on threshold list is empty", path="solver.engine_on_thresholds_kw"
-            )
 
-        def schedules(thr: float) -> list[np.ndarray]:
-            return [engine_on_by_threshold(b, thr, force_on=f) for b, f in zip(baselines, forced)]
+        def solve_threshold(thr: float, stage: str) -> _JointTry:
+            ons = [engine_on_by_threshold(b, thr, force_on=f) for b, f in zip(baselines, forced)]
+            return run(thr, ons, stage)
 
-        def pos(t: _JointTry) -> float:
-            assert t.threshold_w is not None
-            return min(float(t.threshold_w), top)
-
-        def eligible(t: _JointTry) -> float:
-            ok = t.cost is not None and _success(t.status, accept_inaccurate)
-            return float(t.cost) if ok and t.cost is not None else np.inf
-
-        n_solves = lambda: sum(1 for t in tries if t.same_as is None)  # noqa: E731
-        for thr in scan:
-            if n_solves() >= max_threshold_solves:
-                break
-            run(thr, schedules(thr), "scan")
-        resolution = THRESHOLD_RESOLUTION * max(abs(top), 1.0)
-        stop = "scan only"
-        while refine and len(scan) >= 2 and best and _success(best[0].status, accept_inaccurate):
-            probe, ends = refinement_probe(
-                tries, best[0], pos, eligible, values, resolution, threshold_rel_tol
-            )
-            if probe is None:
-                stop = ends
-                break
-            if n_solves() >= max_threshold_solves:
-                stop = "max_solves"
-                break
-            run(probe, schedules(probe), "refine")
+        stop = threshold_search(
+            solve_threshold,
+            tries,
+            best,
+            values,
+            thresholds_w,
+            accept_inaccurate=accept_inaccurate,
+            refine=refine,
+            rel_tol=threshold_rel_tol,
+            max_solves=max_threshold_solves,
+        )
     if not best:
         raise _infeasible(problems, names, tries)
     res = _result(

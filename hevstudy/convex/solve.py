@@ -8,7 +8,7 @@ import time
 import warnings
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal, Protocol, TypeVar
 
 import cvxpy as cp
 import numpy as np
@@ -376,6 +376,23 @@ THRESHOLD_RESOLUTION = 5e-3
 GOLDEN = (3.0 - 5.0**0.5) / 2.0
 
 
+def solve_tighter(
+    m: Model, solver: SolverName, verbose: bool, options: dict[str, Any] | None
+) -> str:
+    """Solve a solved model ``m`` (one cycle's or a joint holder) once more with the solver's
+    ``TIGHT_TOLERANCES`` over ``options``; returns the status the model then holds. A usable
+    tighter solve is the answer (its values, its objective), whatever its forward simulation
+    says; else the first solve is put back into the model (solved again with ``options``)."""
+    tight = {**(options or {}), **TIGHT_TOLERANCES[solver]}
+    try:
+        status = solve_model(m, solver, verbose, tight)
+    except SolverFailure:
+        status = "failed"
+    if status in ("optimal", "optimal_inaccurate"):
+        return status
+    return solve_model(m, solver, verbose, options)
+
+
 @dataclasses.dataclass
 class _Try:
     """One engine schedule of the threshold search and what its solve gave."""
@@ -623,6 +640,114 @@ def refinement_probe(
     return max(gaps)[1], ""
 
 
+class _SearchTry(Protocol):
+    """What the threshold search reads of a try (``_Try``, ``convex.multicycle._JointTry``)."""
+
+    @property
+    def threshold_w(self) -> float | None: ...
+    @property
+    def status(self) -> str: ...
+    @property
+    def cost(self) -> float | None: ...
+    @property
+    def same_as(self) -> object: ...
+
+    result: Any
+
+
+_S = TypeVar("_S", bound=_SearchTry)
+
+
+def switching_values(
+    baselines: Sequence[np.ndarray], forced: Sequence[np.ndarray | None]
+) -> np.ndarray:
+    """The sorted distinct baseline powers [W] where the threshold rule can switch the engine:
+    those of every cycle's intervals not forced on (``forced`` None: none is); ``[0]`` when
+    every interval is forced."""
+    frees = [
+        ~np.asarray(f, bool) if f is not None else np.ones(np.shape(b), bool)
+        for b, f in zip(baselines, forced)
+    ]
+    parts = [np.asarray(b)[f] for b, f in zip(baselines, frees) if np.any(f)]
+    return np.unique(np.concatenate(parts)) if parts else np.zeros(1)
+
+
+def keep_if_best(best: list[_S], t: _S, result: Any, accept_inaccurate: bool) -> None:
+    """Make the solved try ``t`` (its ``cost`` set) the best, holding ``result``, when it is a
+    success and the best is not, or both are alike and ``t`` is cheaper; the try it displaces
+    drops its result (one solved model kept in memory). ``best`` holds 0 or 1 try."""
+    b = best[0] if best else None
+    mine = _success(t.status, accept_inaccurate)
+    theirs = b is not None and _success(b.status, accept_inaccurate)
+    assert t.cost is not None  # a solved try has its cost
+    if (
+        b is None
+        or (mine and not theirs)
+        or (mine == theirs and (b.cost is None or t.cost < b.cost))
+    ):
+        if b is not None:
+            b.result = None
+        t.result = result
+        best[:] = [t]
+
+
+def threshold_search(
+    run: Callable[[float, str], _S],
+    tries: list[_S],
+    best: list[_S],
+    values: np.ndarray,
+    thresholds_w: Iterable[float] | None,
+    *,
+    accept_inaccurate: bool,
+    refine: bool,
+    rel_tol: float,
+    max_solves: int,
+) -> str:
+    """The outer search over the engine-on threshold P_on [W] (eq. 47): the coarse scan
+    ``thresholds_w`` (None: ``DEFAULT_SCAN_POINTS`` from 0 to the largest switching value, plus
+    "never on"), then with ``refine`` the refinement around the cheapest try
+    (``refinement_probe``), at most ``max_solves`` solves in all. ``run(threshold, stage)``
+    solves one threshold's schedule (one cycle's or several cycles') and appends its try to
+    ``tries``, a repeated schedule as a try whose ``same_as`` is set; ``best`` is the list its
+    tries are kept in (``keep_if_best``). ``values`` are the switching values
+    (``switching_values``). Returns why the search stopped: "scan only", "resolution",
+    "converged" or "max_solves"."""
+    top = float(values[-1])
+    if thresholds_w is None:
+        thresholds_w = list(np.linspace(0.0, max(top, 0.0), DEFAULT_SCAN_POINTS)) + [np.inf]
+    scan = [float(x) for x in thresholds_w]
+    if not scan:
+        raise ConfigError(
+            "the engine-on threshold list is empty", path="solver.engine_on_thresholds_kw"
+        )
+
+    def eligible_cost(t: _S) -> float:
+        ok = t.cost is not None and _success(t.status, accept_inaccurate)
+        return t.cost if ok and t.cost is not None else np.inf
+
+    def pos(t: _S) -> float:  # thresholds above every switching value are all "never on"
+        assert t.threshold_w is not None  # every try of the search has a threshold
+        return min(float(t.threshold_w), top)
+
+    n_solves = lambda: sum(1 for t in tries if t.same_as is None)  # noqa: E731
+    for thr in scan:
+        if n_solves() >= max_solves:
+            break
+        run(thr, "scan")
+    resolution = THRESHOLD_RESOLUTION * max(abs(top), 1.0)
+    stop = "scan only"
+    while refine and len(scan) >= 2 and best and _success(best[0].status, accept_inaccurate):
+        probe, ends = refinement_probe(
+            tries, best[0], pos, eligible_cost, values, resolution, rel_tol
+        )
+        if probe is None:
+            return ends
+        if n_solves() >= max_solves:
+            return "max_solves"
+        run(probe, "refine")
+    return stop
+
+
 def solve_convex(
     problem: Problem,
     *,
@@ -751,24 +876,12 @@ def solve_convex(
             # limit binds during regeneration: the waste then spreads over the relaxed losses
             # instead of the friction brake (the PHEV on NEDC: slack 1.1e-3 at tol_gap 1e-7,
             # 6e-6 and "optimal" at 1e-9, cost 1.6e-5 lower; measured). One tighter solve.
-            tight = {**(solver_options or {}), **TIGHT_TOLERANCES[solver]}
             t0 = time.perf_counter()
-            try:
-                status2 = solve_model(m, solver, verbose, tight)
-            except SolverFailure:
-                status2 = "failed"
+            status = solve_tighter(m, solver, verbose, solver_options)
             t.solve_s = (t.solve_s or 0.0) + time.perf_counter() - t0
-            if status2 in ("optimal", "optimal_inaccurate"):
-                # the model now holds the tighter solve: it is the answer (its values, its
-                # objective), whatever its forward simulation says
-                status, res = status2, postprocess(m)
-                fw = forward_simulation(m, res)
-            else:
-                # nothing usable: the first solve back into the model
-                status = solve_model(m, solver, verbose, solver_options)
-                res = postprocess(m)
-                fw = forward_simulation(m, res)
-        cost = t.cost = res.costs.operational + weight * res.costs.component
+            res = postprocess(m)
+            fw = forward_simulation(m, res)
+        t.cost = res.costs.operational + weight * res.costs.component
         t.status = status
         if not fw["ok"]:
             t.status, t.message = "inexact", forward_message(fw)
@@ -776,20 +889,7 @@ def solve_convex(
             t.message = "solver status optimal_inaccurate" + (
                 " (accepted: solver.accept_inaccurate)" if accept_inaccurate else ""
             )
-        b = best[0] if best else None
-        mine, theirs = (
-            _success(t.status, accept_inaccurate),
-            b is not None and _success(b.status, accept_inaccurate),
-        )
-        if (
-            b is None
-            or (mine and not theirs)
-            or (mine == theirs and (b.cost is None or cost < b.cost))
-        ):
-            if b is not None:
-                b.result = None  # keep one solved model's results in memory
-            t.result = (m, res, fw)
-            best[:] = [t]
+        keep_if_best(best, t, (m, res, fw), accept_inaccurate)
         return t
 
     if eng is None or eng.on is not None:
@@ -805,45 +905,20 @@ def solve_convex(
             )
         return _solution(problem, best[0], tries, solver, accept_inaccurate, "fixed")
 
-    free = ~np.asarray(force_engine_on, bool) if force_engine_on is not None else np.ones(n, bool)
-    values = np.unique(baseline[free]) if np.any(free) else np.zeros(1)
-    top = float(values[-1])
-    if thresholds_w is None:
-        thresholds_w = list(np.linspace(0.0, max(top, 0.0), DEFAULT_SCAN_POINTS)) + [np.inf]
-    scan = [float(x) for x in thresholds_w]
-    if not scan:
-        raise ConfigError(
-            "the engine-on threshold list is empty", path="solver.engine_on_thresholds_kw"
-        )
-
-    def schedule(thr: float) -> np.ndarray:
-        return engine_on_by_threshold(baseline, thr, force_on=force_engine_on)
-
-    def eligible_cost(t: _Try) -> float:
-        return t.cost if t.cost is not None and _success(t.status, accept_inaccurate) else np.inf
-
-    def pos(t: _Try) -> float:  # thresholds above every switching value are all "never on"
-        assert t.threshold_w is not None  # every try of the search has a threshold
-        return min(float(t.threshold_w), top)
-
-    n_solves = lambda: sum(1 for t in tries if t.same_as is None)  # noqa: E731
-    for thr in scan:
-        if n_solves() >= max_threshold_solves:
-            break
-        run(thr, schedule(thr), "scan")
-    resolution = THRESHOLD_RESOLUTION * max(abs(top), 1.0)
-    stop = "scan only"
-    while refine and len(scan) >= 2 and best and _success(best[0].status, accept_inaccurate):
-        probe, ends = refinement_probe(
-            tries, best[0], pos, eligible_cost, values, resolution, threshold_rel_tol
-        )
-        if probe is None:
-            stop = ends
-            break
-        if n_solves() >= max_threshold_solves:
-            stop = "max_solves"
-            break
-        run(probe, schedule(probe), "refine")
+    values = switching_values([baseline], [force_engine_on])
+    stop = threshold_search(
+        lambda thr, stage: run(
+            thr, engine_on_by_threshold(baseline, thr, force_on=force_engine_on), stage
+        ),
+        tries,
+        best,
+        values,
+        thresholds_w,
+        accept_inaccurate=accept_inaccurate,
+        refine=refine,
+        rel_tol=threshold_rel_tol,
+        max_solves=max_threshold_solves,
+    )
     if not best:
         if any(t.status == "infeasible" for t in tries):
             raise _infeasible_error(problem, tries)
