@@ -51,6 +51,45 @@ def uses_convex(method: str) -> bool:
     return method in ("convex", *BOTH_METHODS, "ecms")
 
 
+#: the description of the topology formulations' ``penalty_eur`` and the papers' ``penalty_g``
+_INFEASIBLE_STEP = "Cost of an infeasible step, cap of the cost-to-go [EUR]."
+_DP_INFINITY_G = "Finite 'infinity' of the DP [g]."
+
+
+# The options that several methods and formulations read are declared once here, each a
+# function of what differs between them (the default, the wording): same bounds, same schema.
+def _points(default: int, description: str, *, le: int = 100_000) -> Any:
+    """A grid or control-set size option: a whole number from 2 to ``le`` [-]."""
+    return Field(default=default, ge=2, le=le, description=description)
+
+
+def _brake_points(
+    default: int, description: str = "Friction-brake columns on braking stages [-]."
+) -> Any:
+    """``brake_points``: friction-brake columns on braking stages, 1 to 1000 [-]."""
+    return Field(default=default, ge=1, le=1000, description=description)
+
+
+def _max_stage_s() -> Any:
+    """``max_stage_s``: the longest DP stage of a standstill step [s]."""
+    return Field(
+        default=60.0,
+        gt=0,
+        le=86_400,
+        description="Standstill steps longer than this are split into DP stages [s].",
+    )
+
+
+def _penalty(default: float, description: str) -> Any:
+    """A DP's finite 'infinity' (``penalty_eur``, ``penalty_kg``, ``penalty_g``): positive."""
+    return Field(default=default, gt=0, description=description)
+
+
+def _final_soc_tolerance() -> Any:
+    """``final_soc_tolerance`` of the papers' formulations: 0 to 0.1 [-]."""
+    return Field(default=5e-4, ge=0, le=0.1, description="Tolerance on the final SOC window [-].")
+
+
 class ConvexOptions(Model):
     """Options of the convex method."""
 
@@ -82,33 +121,21 @@ class AlternateOptions(Model):
 class SeriesOptions(Model):
     """Options of the ``series`` topology formulation (built from the study's model)."""
 
-    brake_points: int = Field(
-        default=20,
-        ge=1,
-        le=1000,
-        description="Friction-brake columns on braking stages (shares of the braking power "
+    brake_points: int = _brake_points(
+        20,
+        "Friction-brake columns on braking stages (shares of the braking power "
         "the motor regenerates) [-].",
     )
-    max_stage_s: float = Field(
-        default=60.0,
-        gt=0,
-        le=86_400,
-        description="Standstill steps longer than this are split into DP stages [s].",
-    )
-    penalty_eur: float = Field(
-        default=1e4, gt=0, description="Cost of an infeasible step, cap of the cost-to-go [EUR]."
-    )
+    max_stage_s: float = _max_stage_s()
+    penalty_eur: float = _penalty(1e4, _INFEASIBLE_STEP)
     soc_initial: float | None = Field(
         default=None,
         ge=0,
         le=1,
         description="Initial SOC when the buffer gives none; omitted = the window's middle [-].",
     )
-    temperature_points: int = Field(
-        default=21,
-        ge=2,
-        le=10_000,
-        description="Pack temperature grid points when the battery has a thermal model [-].",
+    temperature_points: int = _points(
+        21, "Pack temperature grid points when the battery has a thermal model [-].", le=10_000
     )
 
 
@@ -141,9 +168,7 @@ class EcmsOptions(Model):
         le=3600,
         description="Least time the EGU stays on once started (against chattering) [s].",
     )
-    control_points: int = Field(
-        default=201, ge=2, le=100_000, description="EGU power points per step while on [-]."
-    )
+    control_points: int = _points(201, "EGU power points per step while on [-].")
 
 
 class SeriesBuffersOptions(Model):
@@ -153,28 +178,14 @@ class SeriesBuffersOptions(Model):
     buffer_soc_points: tuple[
         Annotated[int, Field(ge=3, le=100_000)], Annotated[int, Field(ge=3, le=100_000)]
     ] = Field(default=(101, 51), description="SOC points of the first and the second buffer [-].")
-    source_points: int = Field(
-        default=21, ge=2, le=100_000, description="EGU (charging: charger) power points [-]."
+    source_points: int = _points(21, "EGU (charging: charger) power points [-].")
+    split_points: int = _points(
+        21, "Power points of the buffer with the narrower power range (the split) [-]."
     )
-    split_points: int = Field(
-        default=21,
-        ge=2,
-        le=100_000,
-        description="Power points of the buffer with the narrower power range (the split) [-].",
-    )
-    brake_points: int = Field(
-        default=10, ge=1, le=1000, description="Friction-brake columns on braking stages [-]."
-    )
-    max_stage_s: float = Field(
-        default=60.0,
-        gt=0,
-        le=86_400,
-        description="Standstill steps longer than this are split into DP stages [s].",
-    )
-    penalty_eur: float = Field(
-        default=1e4,
-        gt=0,
-        description="Cost-to-go of a grid point without a feasible control [EUR].",
+    brake_points: int = _brake_points(10)
+    max_stage_s: float = _max_stage_s()
+    penalty_eur: float = _penalty(
+        1e4, "Cost-to-go of a grid point without a feasible control [EUR]."
     )
 
 
@@ -190,44 +201,31 @@ class ParallelOptions(Model):
     performance_engine: Literal["on", "free"] = Field(
         default="on", description="Engine over the performance run: on (as the convex) or free."
     )
-    penalty_eur: float = Field(
-        default=1e4, gt=0, description="Cost of an infeasible step, cap of the cost-to-go [EUR]."
-    )
+    penalty_eur: float = _penalty(1e4, _INFEASIBLE_STEP)
     soc_initial: float | Literal["search", "middle"] = Field(
         default="search",
         description="Initial SOC when the battery gives none: a number [-], middle of the window, "
         "or search (the level of least cost, from coarse solves).",
     )
-    brake_points: int = Field(
-        default=20, ge=1, le=1000, description="Friction-brake columns on braking stages [-]."
-    )
+    brake_points: int = _brake_points(20)
     limit_levels: int = Field(
         default=10,
         ge=0,
         le=1000,
         description="SOC levels of the columns at the battery's current limits [-].",
     )
-    max_stage_s: float = Field(
-        default=60.0,
-        gt=0,
-        le=86_400,
-        description="Standstill steps longer than this are split into DP stages [s].",
-    )
+    max_stage_s: float = _max_stage_s()
     initial_gear: int = Field(
         default=1, ge=1, le=50, description="Gear before the first stage [-]."
     )
-    parked_control_points: int = Field(
-        default=26, ge=2, le=100_000, description="Charger power points on charging stages [-]."
-    )
+    parked_control_points: int = _points(26, "Charger power points on charging stages [-].")
 
 
 class DpmParallelOptions(Model):
     """Options of the ``dpm_parallel`` formulation."""
 
-    penalty_kg: float = Field(
-        default=1000.0,
-        gt=0,
-        description="Finite 'infinity' of an infeasible step (DPM's MyInf) [kg].",
+    penalty_kg: float = _penalty(
+        1000.0, "Finite 'infinity' of an infeasible step (DPM's MyInf) [kg]."
     )
 
 
@@ -240,10 +238,8 @@ class P2Options(Model):
         lt=1.0,
         description="Lowest torque-split factor u (u = 1: motor only) [-].",
     )
-    penalty_g: float = Field(default=1e5, gt=0, description="Finite 'infinity' of the DP [g].")
-    final_soc_tolerance: float = Field(
-        default=5e-4, ge=0, le=0.1, description="Tolerance on the final SOC window [-]."
-    )
+    penalty_g: float = _penalty(1e5, _DP_INFINITY_G)
+    final_soc_tolerance: float = _final_soc_tolerance()
 
 
 class PowerFollowerRule(Model):
@@ -279,14 +275,12 @@ class SeriesRacingOptions(Model):
         default=None,
         description="[a, b]: the OCV gets + a exp(b SOC), eq. (5)'s exponential [V], [-].",
     )
-    ocv_table_points: int = Field(
-        default=201, ge=2, le=100_000, description="Points of the OCV table over SOC [-]."
-    )
+    ocv_table_points: int = _points(201, "Points of the OCV table over SOC [-].")
     # omitted means the default named; an explicit null is an error (the adapter reads a number)
     max_regen_kw: float = Field(  # type: ignore[assignment]  # omitted: the default named
         default=None, ge=0, description="Cap on regeneration; omitted = the motor's power [kW]."
     )
-    penalty_g: float = Field(default=1e6, gt=0, description="Finite 'infinity' of the DP [g].")
+    penalty_g: float = _penalty(1e6, _DP_INFINITY_G)
     laps: int = Field(
         default=None,  # type: ignore[assignment]  # omitted: cycle.repeat
         ge=1,
@@ -314,9 +308,7 @@ class SeriesRacingOptions(Model):
     other_rules: dict[str, dict[str, Any]] = Field(
         default={}, description="More baselines: {rule kind: settings}."
     )
-    final_soc_tolerance: float = Field(
-        default=5e-4, ge=0, le=0.1, description="Tolerance on the final SOC window [-]."
-    )
+    final_soc_tolerance: float = _final_soc_tolerance()
 
     @model_validator(mode="after")
     def _rules(self) -> SeriesRacingOptions:
