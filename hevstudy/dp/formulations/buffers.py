@@ -50,6 +50,11 @@ from hevstudy.dp.engine_nd import (
     solve_nd,
 )
 from hevstudy.dp.formulations import electric as el
+from hevstudy.dp.formulations.common import (
+    egu_refuel_price_eur_per_j,
+    motor_need,
+    with_stage_time,
+)
 from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.powertrain.problem import Buffer, Problem
 from hevstudy.results.solution import Solution
@@ -276,12 +281,7 @@ def from_problem(
     if prob.charger is not None:
         price = prob.economy.electricity_price_eur_per_kwh / el.J_PER_KWH / prob.charger.efficiency
     elif prob.engine is not None:
-        e = prob.engine
-        price = (
-            prob.economy.fuel_price_eur_per_l
-            / prob.economy.fuel_energy_j_per_l
-            * (1.0 + e.loss_a1 + 2.0 * np.sqrt(max(e.loss_a0_w * e.loss_a2_per_w, 0.0)))
-        )
+        price = egu_refuel_price_eur_per_j(prob)
     st1 = _buffer_state(b1, scales[b1.name], n1, price, prob)
     st2 = _buffer_state(b2, scales[b2.name], n2, price, prob)
     S = side.n
@@ -289,15 +289,8 @@ def from_problem(
     n_src = n_g + int(brake_points)
 
     # the motor and the bus need with the engine off (series.py)
-    p_lo, p_hi = side.motor_bounds_w()
     moving = side.moving
-    p_in = side.p_in_w
-    p_mm = np.where(p_in >= 0, p_in, np.maximum(p_in, np.minimum(p_lo, 0.0)))
-    p_mm = np.where(moving, p_mm, 0.0)
-    motor_ok = ~moving | (p_mm <= p_hi * (1 + 1e-9) + 1e-6)
-    p_me = el.motor_electric_w(side, p_mm, moving)
-    p_need = p_me + side.aux_w
-    wheel = np.where(moving, np.maximum(el.wheel_power_w(side, p_mm), side.demand_w), 0.0)
+    p_mm, motor_ok, p_me, p_need, wheel = motor_need(side)
 
     # what the two buffers accept together somewhere in their windows [W]
     hulls = []
@@ -542,19 +535,8 @@ def solve_buffers(
     try:
         res = solve_nd(dp.problem, memory_limit_bytes=memory_limit_bytes, penalty=penalty_eur)
     except InfeasibleDesign as exc:
-        raise InfeasibleDesign(_with_time(exc.message, dp.side), hint=exc.hint) from None
+        raise InfeasibleDesign(with_stage_time(exc.message, dp.side), hint=exc.hint) from None
     return solution(dp, res, solve_time_s=time.perf_counter() - t0)
-
-
-def _with_time(message: str, side: el.ElectricSide) -> str:
-    import re
-
-    m = re.match(r"stage (\d+):", message)
-    if not m or int(m.group(1)) >= side.n:
-        return message
-    k = int(m.group(1))
-    t = side.prob.demand.time_s[side.stages.interval[k]]
-    return f"stage {k} (t = {t:.0f} s):" + message[m.end() :]
 
 
 def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution:

@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 
 from hevstudy.dp.engine import (
-    BatteryTransition,
     DPResult,
     Method,
     StageTables,
@@ -25,6 +24,7 @@ from hevstudy.dp.engine import (
     solve,
     with_notes,
 )
+from hevstudy.dp.formulations.common import bilinear, interp_extrap, tabulated_transition
 from hevstudy.results.solution import Solution
 
 FUEL_DENSITY_KG_PER_L = 0.745  # reference README: 3.87 L/100 km at 0.745 kg/L
@@ -134,29 +134,6 @@ class DpmParallelParams:
         return float(np.sum(self.speed_mps) * self.dt_s)
 
 
-def interp_extrap(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
-    """Linear interpolation with linear extrapolation beyond both ends (MATLAB 'extrap')."""
-    i = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, xp.size - 2)
-    t = (x - xp[i]) / (xp[i + 1] - xp[i])
-    return fp[i] + t * (fp[i + 1] - fp[i])
-
-
-def bilinear(x: np.ndarray, y: np.ndarray, xp: np.ndarray, yp: np.ndarray, f: np.ndarray):
-    """Bilinear interpolation of f[xp, yp] at points inside the table (caller masks the rest)."""
-    xc = np.clip(x, xp[0], xp[-1])
-    yc = np.clip(y, yp[0], yp[-1])
-    i = np.clip(np.searchsorted(xp, xc, side="right") - 1, 0, xp.size - 2)
-    j = np.clip(np.searchsorted(yp, yc, side="right") - 1, 0, yp.size - 2)
-    tx = (xc - xp[i]) / (xp[i + 1] - xp[i])
-    ty = (yc - yp[j]) / (yp[j + 1] - yp[j])
-    return (
-        (1 - tx) * (1 - ty) * f[i, j]
-        + tx * (1 - ty) * f[i + 1, j]
-        + (1 - tx) * ty * f[i, j + 1]
-        + tx * ty * f[i + 1, j + 1]
-    )
-
-
 def stage_signals(p: DpmParallelParams, u: np.ndarray) -> dict[str, np.ndarray]:
     """Every per-stage, per-control quantity of hev.m, arrays of shape (N, n_u).
 
@@ -234,16 +211,7 @@ def build_problem(
         u=u,
         reason_names=REASON_NAMES,
     )
-    transition = BatteryTransition(
-        soc=p.battery_soc,
-        voc_V=p.battery_voc_V,
-        r_dis_ohm=p.battery_r_dis_ohm,
-        r_chg_ohm=p.battery_r_chg_ohm,
-        capacity_As=p.battery_capacity_Ah * 3600.0,
-        eta_chg=p.battery_eta_chg,
-        i_max_dis_A=p.battery_i_max_dis_A,
-        i_max_chg_A=p.battery_i_max_chg_A,
-    )
+    transition = tabulated_transition(p)
     problem = TabulatedProblem(
         grid=StateGrid(p.soc_min, p.soc_max, n_soc),
         tables=tables,

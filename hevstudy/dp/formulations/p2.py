@@ -36,7 +36,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hevstudy.dp.engine import (
-    BatteryTransition,
     DPResult,
     Method,
     Modes,
@@ -48,7 +47,7 @@ from hevstudy.dp.engine import (
     solve_family,
     with_notes,
 )
-from hevstudy.dp.formulations.dpm_parallel import bilinear, interp_extrap
+from hevstudy.dp.formulations.common import bilinear, interp_extrap, tabulated_transition
 from hevstudy.errors import InfeasibleDesign
 from hevstudy.results.solution import Solution
 
@@ -230,16 +229,7 @@ def build_problem(
         u=u,
         reason_names=REASON_NAMES,
     )
-    tr = BatteryTransition(
-        soc=p.battery_soc,
-        voc_V=p.battery_voc_V,
-        r_dis_ohm=p.battery_r_dis_ohm,
-        r_chg_ohm=p.battery_r_chg_ohm,
-        capacity_As=p.battery_capacity_Ah * 3600.0,
-        eta_chg=p.battery_eta_chg,
-        i_max_dis_A=p.battery_i_max_dis_A,
-        i_max_chg_A=p.battery_i_max_chg_A,
-    )
+    tr = tabulated_transition(p)
     problem = TabulatedProblem(
         grid=StateGrid(p.soc_min, p.soc_max, n_soc),
         tables=tables,

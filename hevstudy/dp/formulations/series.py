@@ -32,7 +32,6 @@ Entry points: :func:`from_problem` (the tabulated problem, for inspection), :fun
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -42,6 +41,11 @@ import numpy as np
 
 from hevstudy.dp.engine import Method, Modes, TabulatedProblem, solve, with_notes
 from hevstudy.dp.formulations import electric as el
+from hevstudy.dp.formulations.common import (
+    egu_refuel_price_eur_per_j,
+    motor_need,
+    with_stage_time,
+)
 from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.powertrain.problem import Problem
 from hevstudy.results.solution import Solution
@@ -98,14 +102,7 @@ def from_problem(
         raise ConfigError("the series DP takes a series powertrain", path="topology")
     price = None
     if prob.charger is None and prob.engine is not None:
-        # a final shortfall bought back by the EGU at its best fuel per electrical energy,
-        # 1 + a1 + 2 sqrt(a0 a2) (at P = s sqrt(a0 / a2))
-        e = prob.engine
-        price = (
-            prob.economy.fuel_price_eur_per_l
-            / prob.economy.fuel_energy_j_per_l
-            * (1.0 + e.loss_a1 + 2.0 * np.sqrt(max(e.loss_a0_w * e.loss_a2_per_w, 0.0)))
-        )
+        price = egu_refuel_price_eur_per_j(prob)  # a final shortfall bought back by the EGU
     side = el.electric_side(
         prob,
         names=names,
@@ -133,15 +130,8 @@ def from_problem(
     sig = el.new_signals(side, n_m)
 
     # the motor: its mechanical power at full regeneration, its electrical power
-    p_lo, p_hi = side.motor_bounds_w()
     moving = side.moving
-    p_in = side.p_in_w
-    p_mm = np.where(p_in >= 0, p_in, np.maximum(p_in, np.minimum(p_lo, 0.0)))
-    p_mm = np.where(moving, p_mm, 0.0)
-    motor_ok = ~moving | (p_mm <= p_hi * (1 + 1e-9) + 1e-6)
-    p_me = el.motor_electric_w(side, p_mm, moving)
-    p_need = p_me + side.aux_w
-    wheel = np.where(moving, np.maximum(el.wheel_power_w(side, p_mm), side.demand_w), 0.0)
+    p_mm, motor_ok, p_me, p_need, wheel = motor_need(side)
 
     # the EGU's control grid per stage: 0, then n_u - 1 points over the powers the buffer can
     # take somewhere in its window (per-stage feasible bounds, state-independent: where the
@@ -272,16 +262,6 @@ def from_problem(
     )
 
 
-def _with_time(message: str, side: el.ElectricSide) -> str:
-    """The engine's "stage k: ..." with the model's time of that stage added."""
-    m = re.match(r"stage (\d+):", message)
-    if not m or int(m.group(1)) >= side.n:
-        return message
-    k = int(m.group(1))
-    t = side.prob.demand.time_s[side.stages.interval[k]]
-    return f"stage {k} (t = {t:.0f} s):" + message[m.end() :]
-
-
 def solve_series(
     prob: Problem,
     *,
@@ -324,7 +304,7 @@ def solve_series(
             terminal_cost=side.terminal_cost if side.shortfall_eur_per_soc > 0 else None,
         )
     except InfeasibleDesign as exc:
-        raise InfeasibleDesign(_with_time(exc.message, side), hint=exc.hint) from None
+        raise InfeasibleDesign(with_stage_time(exc.message, side), hint=exc.hint) from None
     what = (
         "the given engine schedule"
         if dp.schedule == "given"

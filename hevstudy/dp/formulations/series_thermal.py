@@ -56,6 +56,7 @@ from hevstudy.dp.engine_nd import (
 )
 from hevstudy.dp.formulations import electric as el
 from hevstudy.dp.formulations import series
+from hevstudy.dp.formulations.common import with_stage_time
 from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.physics.thermal import pack_parameters, resistance_factor, temperature_step
 from hevstudy.powertrain.problem import Buffer, BufferThermal, Problem
@@ -265,7 +266,7 @@ def solve_series_thermal(
     try:
         res = solve_nd(dp.problem, memory_limit_bytes=memory_limit_bytes, penalty=penalty_eur)
     except InfeasibleDesign as exc:
-        raise InfeasibleDesign(series._with_time(exc.message, side), hint=exc.hint) from None
+        raise InfeasibleDesign(with_stage_time(exc.message, side), hint=exc.hint) from None
     th = dp.thermal
     b = side.buffer
     nm = b.name

@@ -32,6 +32,7 @@ from hevstudy.dp.engine import (
     solve,
     with_notes,
 )
+from hevstudy.dp.formulations.common import bilinear
 from hevstudy.dp.formulations.dpm_parallel import FUEL_DENSITY_KG_PER_L
 from hevstudy.results.solution import Solution
 
@@ -102,19 +103,6 @@ class ShevParams:
         )
 
 
-def _bilinear_extrap(x, y, xp, yp, f):
-    i = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, xp.size - 2)
-    j = np.clip(np.searchsorted(yp, y, side="right") - 1, 0, yp.size - 2)
-    tx = (x - xp[i]) / (xp[i + 1] - xp[i])
-    ty = (y - yp[j]) / (yp[j + 1] - yp[j])
-    return (
-        (1 - tx) * (1 - ty) * f[i, j]
-        + tx * (1 - ty) * f[i + 1, j]
-        + (1 - tx) * ty * f[i, j + 1]
-        + tx * ty * f[i + 1, j + 1]
-    )
-
-
 def motor_power(p: ShevParams) -> np.ndarray:
     """Electrical power of the traction motor per stage [W] (module docstring)."""
     v, a = p.speed_mps, p.accel_mps2
@@ -122,7 +110,7 @@ def motor_power(p: ShevParams) -> np.ndarray:
     w = v * p.final_drive / p.wheel_radius_m
     T = F * p.wheel_radius_m / p.final_drive
     T = np.where(T < 0, p.brake_factor * T, T)
-    eta = _bilinear_extrap(w, T, p.motor_speed_rad_s, p.motor_torque_Nm, p.motor_eff)
+    eta = bilinear(w, T, p.motor_speed_rad_s, p.motor_torque_Nm, p.motor_eff, extrapolate=True)
     return np.where(T >= 0, T * w / eta, T * w * eta)
 
 

@@ -1,0 +1,136 @@
+"""What several DP formulations compute alike, written once: the interpolation of the papers'
+maps (``dpm_parallel``, ``p2``, ``shev``), their battery transition from tabulated cell data,
+and the series formulations' engine-off motor need, final-shortfall fuel price and the time
+in an infeasible stage's message (``series``, ``series_thermal``, ``buffers``)."""
+
+from __future__ import annotations
+
+import re
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from hevstudy.dp.engine import BatteryTransition
+from hevstudy.dp.formulations import electric as el
+from hevstudy.powertrain.problem import Problem
+
+
+def interp_extrap(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """Linear interpolation with linear extrapolation beyond both ends (MATLAB 'extrap')."""
+    i = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, xp.size - 2)
+    t = (x - xp[i]) / (xp[i + 1] - xp[i])
+    return fp[i] + t * (fp[i + 1] - fp[i])
+
+
+def bilinear(
+    x: np.ndarray,
+    y: np.ndarray,
+    xp: np.ndarray,
+    yp: np.ndarray,
+    f: np.ndarray,
+    *,
+    extrapolate: bool = False,
+):
+    """Bilinear interpolation of the table f[xp, yp] at (x, y): at points inside the table (the
+    caller masks the rest; points outside are clipped to its edge), or with ``extrapolate``
+    linear extrapolation from the edge cells."""
+    if not extrapolate:
+        x = np.clip(x, xp[0], xp[-1])
+        y = np.clip(y, yp[0], yp[-1])
+    i = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, xp.size - 2)
+    j = np.clip(np.searchsorted(yp, y, side="right") - 1, 0, yp.size - 2)
+    tx = (x - xp[i]) / (xp[i + 1] - xp[i])
+    ty = (y - yp[j]) / (yp[j + 1] - yp[j])
+    return (
+        (1 - tx) * (1 - ty) * f[i, j]
+        + tx * (1 - ty) * f[i + 1, j]
+        + (1 - tx) * ty * f[i, j + 1]
+        + tx * ty * f[i + 1, j + 1]
+    )
+
+
+class TabulatedBattery(Protocol):
+    """The battery fields of the papers' parameter sets (``DpmParallelParams``, ``P2Params``)."""
+
+    @property
+    def battery_soc(self) -> np.ndarray: ...  # [-]
+    @property
+    def battery_voc_V(self) -> np.ndarray: ...  # [V] over battery_soc
+    @property
+    def battery_r_dis_ohm(self) -> np.ndarray: ...  # [ohm] over battery_soc
+    @property
+    def battery_r_chg_ohm(self) -> np.ndarray: ...  # [ohm] over battery_soc
+    @property
+    def battery_capacity_Ah(self) -> float: ...
+    @property
+    def battery_eta_chg(self) -> float: ...  # [-]
+    @property
+    def battery_i_max_dis_A(self) -> float: ...
+    @property
+    def battery_i_max_chg_A(self) -> float: ...
+
+
+def tabulated_transition(p: TabulatedBattery) -> BatteryTransition:
+    """The SOC transition of a battery given as tables over SOC (OCV, resistances), its
+    capacity [Ah], charge efficiency [-] and current limits [A]."""
+    return BatteryTransition(
+        soc=p.battery_soc,
+        voc_V=p.battery_voc_V,
+        r_dis_ohm=p.battery_r_dis_ohm,
+        r_chg_ohm=p.battery_r_chg_ohm,
+        capacity_As=p.battery_capacity_Ah * 3600.0,
+        eta_chg=p.battery_eta_chg,
+        i_max_dis_A=p.battery_i_max_dis_A,
+        i_max_chg_A=p.battery_i_max_chg_A,
+    )
+
+
+def egu_refuel_price_eur_per_j(prob: Problem) -> float:
+    """The price of electrical energy [EUR/J] made by the EGU at its best fuel per electrical
+    energy, 1 + a1 + 2 sqrt(a0 a2) (at P = s sqrt(a0 / a2), eq. 46): what a final shortfall
+    of a buffer costs to buy back without a charger."""
+    e = prob.engine
+    assert e is not None
+    return float(
+        prob.economy.fuel_price_eur_per_l
+        / prob.economy.fuel_energy_j_per_l
+        * (1.0 + e.loss_a1 + 2.0 * np.sqrt(max(e.loss_a0_w * e.loss_a2_per_w, 0.0)))
+    )
+
+
+class MotorNeed(NamedTuple):
+    """Per stage, what the drive asks of a series powertrain's electric bus with the motor at
+    full regeneration: motor mechanical and electrical power [W], whether the motor can give
+    it, the bus draw (motor + auxiliaries) [W] and the wheel power [W]."""
+
+    mech_w: np.ndarray
+    ok: np.ndarray
+    elec_w: np.ndarray
+    need_w: np.ndarray
+    wheel_w: np.ndarray
+
+
+def motor_need(side: el.ElectricSide) -> MotorNeed:
+    """The series motor's need per stage (``MotorNeed``, unpacked in its field order): the
+    final-drive input the wheels ask for, braking regenerated down to the motor's lower bound
+    (the rest is friction)."""
+    p_lo, p_hi = side.motor_bounds_w()
+    moving = side.moving
+    p_in = side.p_in_w
+    p_mm = np.where(p_in >= 0, p_in, np.maximum(p_in, np.minimum(p_lo, 0.0)))
+    p_mm = np.where(moving, p_mm, 0.0)
+    motor_ok = ~moving | (p_mm <= p_hi * (1 + 1e-9) + 1e-6)
+    p_me = el.motor_electric_w(side, p_mm, moving)
+    p_need = p_me + side.aux_w
+    wheel = np.where(moving, np.maximum(el.wheel_power_w(side, p_mm), side.demand_w), 0.0)
+    return MotorNeed(p_mm, motor_ok, p_me, p_need, wheel)
+
+
+def with_stage_time(message: str, side: el.ElectricSide) -> str:
+    """The engine's "stage k: ..." with the model's time of that stage added [s]."""
+    m = re.match(r"stage (\d+):", message)
+    if not m or int(m.group(1)) >= side.n:
+        return message
+    k = int(m.group(1))
+    t = side.prob.demand.time_s[side.stages.interval[k]]
+    return f"stage {k} (t = {t:.0f} s):" + message[m.end() :]
