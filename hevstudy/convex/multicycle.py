@@ -34,6 +34,7 @@ from hevstudy.convex.solve import (
     MAX_THRESHOLD_SOLVES,
     THRESHOLD_REL_TOL,
     TIGHT_TOLERANCES,
+    SearchSettings,
     SolverName,
     _diagnose,
     _solution,
@@ -264,17 +265,10 @@ def solve_cycles(
             ons = [engine_on_by_threshold(b, thr, force_on=f) for b, f in zip(baselines, forced)]
             return run(thr, ons, stage)
 
-        stop = threshold_search(
-            solve_threshold,
-            tries,
-            best,
-            values,
-            thresholds_w,
-            accept_inaccurate=accept_inaccurate,
-            refine=refine,
-            rel_tol=threshold_rel_tol,
-            max_solves=max_threshold_solves,
+        settings = SearchSettings(
+            accept_inaccurate, refine, threshold_rel_tol, max_threshold_solves
         )
+        stop = threshold_search(solve_threshold, tries, best, values, thresholds_w, settings)
     if not best:
         raise _infeasible(problems, names, tries)
     res = _result(

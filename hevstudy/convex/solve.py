@@ -691,27 +691,35 @@ def keep_if_best(best: list[_S], t: _S, result: Any, accept_inaccurate: bool) ->
         best[:] = [t]
 
 
+@dataclasses.dataclass(frozen=True)
+class SearchSettings:
+    """The threshold search's settings (``solve_convex``'s arguments of the same names)."""
+
+    accept_inaccurate: bool  # optimal_inaccurate counts as a success
+    refine: bool  # refine around the cheapest scanned threshold
+    rel_tol: float  # the refinement's stopping tolerance on the cost [-]
+    max_solves: int  # cap on convex solves, coarse scan included
+
+
 def threshold_search(
     run: Callable[[float, str], _S],
     tries: list[_S],
     best: list[_S],
     values: np.ndarray,
     thresholds_w: Iterable[float] | None,
-    *,
-    accept_inaccurate: bool,
-    refine: bool,
-    rel_tol: float,
-    max_solves: int,
+    settings: SearchSettings,
 ) -> str:
     """The outer search over the engine-on threshold P_on [W] (eq. 47): the coarse scan
     ``thresholds_w`` (None: ``DEFAULT_SCAN_POINTS`` from 0 to the largest switching value, plus
-    "never on"), then with ``refine`` the refinement around the cheapest try
-    (``refinement_probe``), at most ``max_solves`` solves in all. ``run(threshold, stage)``
+    "never on"), then with ``settings.refine`` the refinement around the cheapest try
+    (``refinement_probe``), at most ``settings.max_solves`` solves in all. ``run(threshold, stage)``
     solves one threshold's schedule (one cycle's or several cycles') and appends its try to
     ``tries``, a repeated schedule as a try whose ``same_as`` is set; ``best`` is the list its
     tries are kept in (``keep_if_best``). ``values`` are the switching values
     (``switching_values``). Returns why the search stopped: "scan only", "resolution",
     "converged" or "max_solves"."""
+    accept_inaccurate, refine = settings.accept_inaccurate, settings.refine
+    rel_tol, max_solves = settings.rel_tol, settings.max_solves
     top = float(values[-1])
     if thresholds_w is None:
         thresholds_w = list(np.linspace(0.0, max(top, 0.0), DEFAULT_SCAN_POINTS)) + [np.inf]
@@ -914,10 +922,7 @@ def solve_convex(
         best,
         values,
         thresholds_w,
-        accept_inaccurate=accept_inaccurate,
-        refine=refine,
-        rel_tol=threshold_rel_tol,
-        max_solves=max_threshold_solves,
+        SearchSettings(accept_inaccurate, refine, threshold_rel_tol, max_threshold_solves),
     )
     if not best:
         if any(t.status == "infeasible" for t in tries):
