@@ -390,21 +390,30 @@ def build_study(
 
 
 def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """``over`` on top of ``base``: mappings merge key by key, anything else is replaced."""
+    """``over`` on top of ``base``: mappings merge key by key, anything else is replaced; a
+    mapping whose ``type`` differs from the base mapping's ``type`` replaces it whole (a
+    component of another kind keeps none of the base one's fields)."""
     out = copy.deepcopy(base)
     for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = deep_merge(out[key], value)
+        old = out.get(key)
+        if isinstance(value, dict) and isinstance(old, dict) and not _other_type(old, value):
+            out[key] = deep_merge(old, value)
         else:
             out[key] = copy.deepcopy(value)
     return out
+
+
+def _other_type(base: dict[str, Any], over: dict[str, Any]) -> bool:
+    """Both mappings name a ``type`` and the types differ."""
+    return "type" in base and "type" in over and over["type"] != base["type"]
 
 
 def read_study_mapping(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
     """A study file as a dict, with ``extends: OTHER.yaml`` resolved (relative to the file).
 
     The file's own keys are merged over the extended study's (mappings key by key, lists and
-    values replaced), so a sweep study can add only its ``sweep`` to a base case.
+    values replaced, a mapping of another ``type`` replaced whole: ``deep_merge``), so a sweep
+    study can add only its ``sweep`` to a base case.
     """
     data = read_yaml_mapping(path)
     if "extends" not in data:
