@@ -43,6 +43,7 @@ from hevstudy.convex.solve import (
     solve_model,
     solve_tighter,
     switching_values,
+    threshold_curve,
     threshold_search,
 )
 from hevstudy.cycles.core import Cycle
@@ -340,28 +341,14 @@ def _result(
             sens[k] = sens.get(k, 0.0) + v
         per_cycle.append(sol)
     solved = [t for t in tries if t.same_as is None]
-    rows = []
-    for t in tries:
-        frac = sum(
+
+    def on_fraction(t: _JointTry) -> float:  # weighted over the cycles [-]
+        return sum(
             w * float(p.demand.dt_s @ on) / float(np.sum(p.demand.dt_s))
             for w, p, on in zip(weights, problems, t.ons)
         )
-        row: dict[str, Any] = {
-            "threshold_kw": None if t.threshold_w is None else t.threshold_w / 1e3,
-            "cost_eur_per_100km": t.cost,
-            "status": t.status,
-            "stage": t.stage,
-            "engine_on_fraction": frac,
-            "solve_time_s": t.solve_s,
-        }
-        if t.same_as is not None:
-            row["same_schedule_as_kw"] = (
-                None if t.same_as.threshold_w is None else t.same_as.threshold_w / 1e3
-            )
-        if t.message and t.status != "optimal":
-            row["message"] = t.message
-        rows.append(row)
-    rows.sort(key=lambda r: np.inf if r["threshold_kw"] is None else r["threshold_kw"])
+
+    rows = threshold_curve(tries, on_fraction)
     thr = best.threshold_w
     search: dict[str, Any] = {
         "threshold_kw": None if thr is None else thr / 1e3,

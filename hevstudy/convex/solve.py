@@ -650,7 +650,13 @@ class _SearchTry(Protocol):
     @property
     def cost(self) -> float | None: ...
     @property
-    def same_as(self) -> object: ...
+    def same_as(self) -> _SearchTry | None: ...
+    @property
+    def stage(self) -> str: ...
+    @property
+    def message(self) -> str: ...
+    @property
+    def solve_s(self) -> float: ...
 
     result: Any
 
@@ -940,17 +946,19 @@ def solve_convex(
     )
 
 
-def _curve(tries: list[_Try], demand) -> list[dict[str, Any]]:
-    """The threshold curve for the record, sorted by threshold (never on last)."""
+def threshold_curve(
+    tries: Sequence[_S], on_fraction: Callable[[_S], float]
+) -> list[dict[str, Any]]:
+    """The threshold curve for the record, one row a try (``on_fraction``: its engine-on share
+    of the time [-]), sorted by threshold (never on last)."""
     rows = []
-    total_s = float(np.sum(demand.dt_s))
     for t in tries:
-        row = {
+        row: dict[str, Any] = {
             "threshold_kw": None if t.threshold_w is None else t.threshold_w / 1e3,
             "cost_eur_per_100km": t.cost,
             "status": t.status,
             "stage": t.stage,
-            "engine_on_fraction": float(demand.dt_s @ t.on) / total_s,
+            "engine_on_fraction": on_fraction(t),
             "solve_time_s": t.solve_s,
         }
         if t.same_as is not None:
@@ -1036,7 +1044,10 @@ def _solution(
     extra["loss_check"] = loss_check
     extra["warnings"] = warns
     if thr is not None or stop != "fixed":
-        extra["threshold_curve"] = _curve(tries, p.demand)
+        total_s = float(np.sum(p.demand.dt_s))
+        extra["threshold_curve"] = threshold_curve(
+            tries, lambda t: float(p.demand.dt_s @ t.on) / total_s
+        )
         # the rule switches the engine on nowhere (only where forced, e.g. a performance part)
         base = np.asarray(p.demand.baseline_power_w, float)
         perf = p.demand.performance
