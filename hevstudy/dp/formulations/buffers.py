@@ -563,16 +563,9 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
     p_sp, p_re = dp.p_split_w[s_idx, col], dp.p_rest_w[s_idx, col]
     p_net = (p_sp, p_re) if dp.split == 0 else (p_re, p_sp)
     dt = st.dt_s
-    fuel_j = float(dt @ fuel)
-    plug_j = float(dt @ plug)
-    eco = prob.economy
-    per100 = 1e5 / d.distance_m
-    fuel_l = fuel_j / eco.fuel_energy_j_per_l
-    fuel_eur = fuel_l * eco.fuel_price_eur_per_l
-    elec_eur = plug_j / el.J_PER_KWH * eco.electricity_price_eur_per_kwh
     short = [max(bs.x0 - float(res.x[-1, i]), 0.0) for i, bs in enumerate(dp.states)]
     short_eur = sum(bs.shortfall_eur_per_soc * s for bs, s in zip(dp.states, short))
-    op = (fuel_eur + elec_eur + short_eur) * per100
+    acc = el.operating(prob, dt, fuel, plug, short_eur)
     full = prob
     scales = {**side.scales}
     for bs in dp.states:
@@ -584,7 +577,6 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
         return st.per_interval(np.asarray(a, float))
 
     wheel = pick(dp.wheel_w)
-    demand = side.demand_w
     traj: dict[str, np.ndarray] = {
         **el.drivetrain_columns(side, wheel, pick(dp.motor_mech_w), pick(dp.motor_elec_w)),
         "engine_on": iv(on.astype(float)),
@@ -625,20 +617,11 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
                 )
             ),
         )
-    starts = int(np.sum(np.diff(on.astype(int)) > 0) + int(on[0])) if on.size else 0
     g1, g2 = dp.problem.grids
     extra.update(
         {
-            "fuel_kwh": fuel_j / el.J_PER_KWH,
-            "plug_kwh": plug_j / el.J_PER_KWH,
-            "fuel_cost_eur_per_100km": fuel_eur * per100,
-            "electricity_cost_eur_per_100km": elec_eur * per100,
-            "component_costs_eur_per_100km": comp,
-            "distance_m": d.distance_m,
-            "vehicle_mass_kg": side.mass_kg,
-            "brake_energy_kwh": float(dt @ np.maximum(wheel - demand, 0.0)) / el.J_PER_KWH,
-            "engine_starts": starts,
-            "engine_on_fraction": float(dt @ on) / float(np.sum(dt)),
+            **el.energy_record(side, acc, comp, dt, wheel),
+            **el.engine_record(on, dt),
             "terminal": "; ".join(bs.note for bs in dp.states),
             "final_shortfall_eur": short_eur,
             "dp_grid": [g1.n, g2.n, dp.n_src, dp.n_split],
@@ -674,9 +657,7 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
         method="dp",
         status=res.status,
         sizes=el.sizes(full, scales),
-        costs_eur_per_100km={"operational": op, "component": comp_total, "total": op + comp_total},
-        fuel_l_per_100km=fuel_l * per100,
-        electricity_kwh_per_100km=plug_j / el.J_PER_KWH * per100,
+        **acc.solution_fields(comp_total),
         solve_time_s=solve_time_s,
         trajectories=traj,
         extra=extra,

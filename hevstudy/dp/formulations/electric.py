@@ -858,6 +858,82 @@ def stage_tables(
 # --------------------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class Operating:
+    """A solved schedule's energies over the cycle and its operating cost (``operating``): fuel
+    and plug energy [J], fuel volume [L], fuel, electricity and final-shortfall cost [EUR],
+    ``per100`` [per 100 km of ``demand.distance_m``] and the operating cost ``op``
+    [EUR/100 km]."""
+
+    fuel_j: float
+    plug_j: float
+    per100: float
+    fuel_l: float
+    fuel_eur: float
+    elec_eur: float
+    op: float
+
+    def solution_fields(self, comp_total: float) -> dict[str, Any]:
+        """The ``Solution`` fields of the costs [EUR/100 km], fuel [L/100 km] and plug
+        electricity [kWh/100 km], with the design's component cost ``comp_total``."""
+        op = self.op
+        return {
+            "costs_eur_per_100km": {
+                "operational": op,
+                "component": comp_total,
+                "total": op + comp_total,
+            },
+            "fuel_l_per_100km": self.fuel_l * self.per100,
+            "electricity_kwh_per_100km": self.plug_j / J_PER_KWH * self.per100,
+        }
+
+
+def operating(
+    prob: Problem, dt_s: np.ndarray, fuel_w: np.ndarray, plug_w: np.ndarray, short_eur: float
+) -> Operating:
+    """The operating cost of a solved schedule: fuel power ``fuel_w`` and plug power
+    ``plug_w`` [W] per stage of ``dt_s`` [s] at the study's prices, plus the final-shortfall
+    cost ``short_eur`` [EUR]."""
+    fuel_j = float(dt_s @ fuel_w)
+    plug_j = float(dt_s @ plug_w)
+    eco = prob.economy
+    per100 = 1e5 / prob.demand.distance_m
+    fuel_l = fuel_j / eco.fuel_energy_j_per_l
+    fuel_eur = fuel_l * eco.fuel_price_eur_per_l
+    elec_eur = plug_j / J_PER_KWH * eco.electricity_price_eur_per_kwh
+    op = (fuel_eur + elec_eur + short_eur) * per100
+    return Operating(fuel_j, plug_j, per100, fuel_l, fuel_eur, elec_eur, op)
+
+
+def energy_record(
+    side: ElectricSide,
+    acc: Operating,
+    comp: dict[str, float],
+    dt_s: np.ndarray,
+    wheel_w: np.ndarray,
+) -> dict[str, Any]:
+    """The record keys every series-side DP writes alike: fuel and plug energy [kWh], their
+    costs and the component costs [EUR/100 km], distance [m], vehicle mass [kg] and the
+    friction-brake energy [kWh] (wheel power ``wheel_w`` above the demand)."""
+    return {
+        "fuel_kwh": acc.fuel_j / J_PER_KWH,
+        "plug_kwh": acc.plug_j / J_PER_KWH,
+        "fuel_cost_eur_per_100km": acc.fuel_eur * acc.per100,
+        "electricity_cost_eur_per_100km": acc.elec_eur * acc.per100,
+        "component_costs_eur_per_100km": comp,
+        "distance_m": side.prob.demand.distance_m,
+        "vehicle_mass_kg": side.mass_kg,
+        "brake_energy_kwh": float(dt_s @ np.maximum(wheel_w - side.demand_w, 0.0)) / J_PER_KWH,
+    }
+
+
+def engine_record(on: np.ndarray, dt_s: np.ndarray) -> dict[str, Any]:
+    """``engine_starts`` [-] and ``engine_on_fraction`` (of the time) [-] of an on/off
+    sequence per stage of ``dt_s`` [s]."""
+    starts = int(np.sum(np.diff(on.astype(int)) > 0) + int(on[0])) if on.size else 0
+    return {"engine_starts": starts, "engine_on_fraction": float(dt_s @ on) / float(np.sum(dt_s))}
+
+
 def solution(
     side: ElectricSide,
     sig: StageSignals,
@@ -877,7 +953,6 @@ def solution(
     ``P_engine_mech_kw`` for a parallel engine, as ``convex.post``).
     """
     prob, b, st = side.prob, side.buffer, side.stages
-    d = prob.demand
     s_idx = np.arange(st.n)
     m_idx = res.mode[1:].astype(np.int64)
     j_idx = res.u_index.astype(np.int64)
@@ -892,16 +967,9 @@ def solution(
     soc = res.x[:-1]
     fl = buffer_flows_w(b, side.scales[b.name], soc, drive)
     dt = st.dt_s
-    fuel_j = float(dt @ fuel)
-    plug_j = float(dt @ plug)
-    eco = prob.economy
-    per100 = 1e5 / d.distance_m
-    fuel_l = fuel_j / eco.fuel_energy_j_per_l
-    fuel_eur = fuel_l * eco.fuel_price_eur_per_l
-    elec_eur = plug_j / J_PER_KWH * eco.electricity_price_eur_per_kwh
     short_soc = max(side.x0 - float(res.x[-1]), 0.0) if side.shortfall_eur_per_soc > 0 else 0.0
     short_eur = side.shortfall_eur_per_soc * short_soc
-    op = (fuel_eur + elec_eur + short_eur) * per100
+    acc = operating(prob, dt, fuel, plug, short_eur)
     comp = component_costs(prob, side.scales)
     comp_total = float(sum(comp.values()))
 
@@ -909,7 +977,6 @@ def solution(
         return st.per_interval(np.asarray(a, float))
 
     wheel = pick(sig.wheel_w)
-    demand = side.demand_w
     on = pick(sig.engine_on)
     x_iv = res.x[np.append(st.start, st.n)]
     e_kwh = pack_energy_j(b, side.scales[b.name], x_iv) / J_PER_KWH
@@ -931,24 +998,15 @@ def solution(
         traj["P_charger_plug_kw"] = iv(plug) / KW
     for key, a in sig.extra.items():
         traj[key] = iv(pick(a))
-    starts = int(np.sum(np.diff(on.astype(int)) > 0) + int(on[0])) if on.size else 0
     chg = side.charging
     out_extra: dict[str, Any] = {
-        "fuel_kwh": fuel_j / J_PER_KWH,
-        "plug_kwh": plug_j / J_PER_KWH,
-        "fuel_cost_eur_per_100km": fuel_eur * per100,
-        "electricity_cost_eur_per_100km": elec_eur * per100,
-        "component_costs_eur_per_100km": comp,
-        "distance_m": d.distance_m,
-        "vehicle_mass_kg": side.mass_kg,
-        "brake_energy_kwh": float(dt @ np.maximum(wheel - demand, 0.0)) / J_PER_KWH,
+        **energy_record(side, acc, comp, dt, wheel),
         f"final_soc_{nm}": float(res.x[-1]),
         f"initial_soc_{nm}": float(res.x[0]),
         f"soc_range_used_{nm}": [float(np.min(res.x)), float(np.max(res.x))],
         f"charged_energy_kwh_{nm}": float(dt @ (chg * np.maximum(-fl["internal_w"], 0.0)))
         / J_PER_KWH,
-        "engine_starts": starts,
-        "engine_on_fraction": float(dt @ on) / float(np.sum(dt)),
+        **engine_record(on, dt),
         "terminal": side.terminal_note,
         "final_shortfall_soc": short_soc,
         "final_shortfall_eur": short_eur,
@@ -968,9 +1026,7 @@ def solution(
         method="dp",
         status=res.status,
         sizes=sizes(prob, side.scales),
-        costs_eur_per_100km={"operational": op, "component": comp_total, "total": op + comp_total},
-        fuel_l_per_100km=fuel_l * per100,
-        electricity_kwh_per_100km=plug_j / J_PER_KWH * per100,
+        **acc.solution_fields(comp_total),
         solve_time_s=solve_time_s,
         trajectories=traj,
         extra=out_extra,
