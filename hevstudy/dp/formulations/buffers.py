@@ -50,6 +50,11 @@ from hevstudy.dp.engine_nd import (
     solve_nd,
 )
 from hevstudy.dp.formulations import electric as el
+from hevstudy.dp.formulations.common import (
+    egu_refuel_price_eur_per_j,
+    motor_need,
+    with_stage_time,
+)
 from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.powertrain.problem import Buffer, Problem
 from hevstudy.results.solution import Solution
@@ -276,12 +281,7 @@ def from_problem(
     if prob.charger is not None:
         price = prob.economy.electricity_price_eur_per_kwh / el.J_PER_KWH / prob.charger.efficiency
     elif prob.engine is not None:
-        e = prob.engine
-        price = (
-            prob.economy.fuel_price_eur_per_l
-            / prob.economy.fuel_energy_j_per_l
-            * (1.0 + e.loss_a1 + 2.0 * np.sqrt(max(e.loss_a0_w * e.loss_a2_per_w, 0.0)))
-        )
+        price = egu_refuel_price_eur_per_j(prob)
     st1 = _buffer_state(b1, scales[b1.name], n1, price, prob)
     st2 = _buffer_state(b2, scales[b2.name], n2, price, prob)
     S = side.n
@@ -289,15 +289,8 @@ def from_problem(
     n_src = n_g + int(brake_points)
 
     # the motor and the bus need with the engine off (series.py)
-    p_lo, p_hi = side.motor_bounds_w()
     moving = side.moving
-    p_in = side.p_in_w
-    p_mm = np.where(p_in >= 0, p_in, np.maximum(p_in, np.minimum(p_lo, 0.0)))
-    p_mm = np.where(moving, p_mm, 0.0)
-    motor_ok = ~moving | (p_mm <= p_hi * (1 + 1e-9) + 1e-6)
-    p_me = el.motor_electric_w(side, p_mm, moving)
-    p_need = p_me + side.aux_w
-    wheel = np.where(moving, np.maximum(el.wheel_power_w(side, p_mm), side.demand_w), 0.0)
+    p_mm, motor_ok, p_me, p_need, wheel = motor_need(side)
 
     # what the two buffers accept together somewhere in their windows [W]
     hulls = []
@@ -542,19 +535,8 @@ def solve_buffers(
     try:
         res = solve_nd(dp.problem, memory_limit_bytes=memory_limit_bytes, penalty=penalty_eur)
     except InfeasibleDesign as exc:
-        raise InfeasibleDesign(_with_time(exc.message, dp.side), hint=exc.hint) from None
+        raise InfeasibleDesign(with_stage_time(exc.message, dp.side), hint=exc.hint) from None
     return solution(dp, res, solve_time_s=time.perf_counter() - t0)
-
-
-def _with_time(message: str, side: el.ElectricSide) -> str:
-    import re
-
-    m = re.match(r"stage (\d+):", message)
-    if not m or int(m.group(1)) >= side.n:
-        return message
-    k = int(m.group(1))
-    t = side.prob.demand.time_s[side.stages.interval[k]]
-    return f"stage {k} (t = {t:.0f} s):" + message[m.end() :]
 
 
 def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution:
@@ -581,16 +563,9 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
     p_sp, p_re = dp.p_split_w[s_idx, col], dp.p_rest_w[s_idx, col]
     p_net = (p_sp, p_re) if dp.split == 0 else (p_re, p_sp)
     dt = st.dt_s
-    fuel_j = float(dt @ fuel)
-    plug_j = float(dt @ plug)
-    eco = prob.economy
-    per100 = 1e5 / d.distance_m
-    fuel_l = fuel_j / eco.fuel_energy_j_per_l
-    fuel_eur = fuel_l * eco.fuel_price_eur_per_l
-    elec_eur = plug_j / el.J_PER_KWH * eco.electricity_price_eur_per_kwh
     short = [max(bs.x0 - float(res.x[-1, i]), 0.0) for i, bs in enumerate(dp.states)]
     short_eur = sum(bs.shortfall_eur_per_soc * s for bs, s in zip(dp.states, short))
-    op = (fuel_eur + elec_eur + short_eur) * per100
+    acc = el.operating(prob, dt, fuel, plug, short_eur)
     full = prob
     scales = {**side.scales}
     for bs in dp.states:
@@ -602,7 +577,6 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
         return st.per_interval(np.asarray(a, float))
 
     wheel = pick(dp.wheel_w)
-    demand = side.demand_w
     traj: dict[str, np.ndarray] = {
         **el.drivetrain_columns(side, wheel, pick(dp.motor_mech_w), pick(dp.motor_elec_w)),
         "engine_on": iv(on.astype(float)),
@@ -643,20 +617,11 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
                 )
             ),
         )
-    starts = int(np.sum(np.diff(on.astype(int)) > 0) + int(on[0])) if on.size else 0
     g1, g2 = dp.problem.grids
     extra.update(
         {
-            "fuel_kwh": fuel_j / el.J_PER_KWH,
-            "plug_kwh": plug_j / el.J_PER_KWH,
-            "fuel_cost_eur_per_100km": fuel_eur * per100,
-            "electricity_cost_eur_per_100km": elec_eur * per100,
-            "component_costs_eur_per_100km": comp,
-            "distance_m": d.distance_m,
-            "vehicle_mass_kg": side.mass_kg,
-            "brake_energy_kwh": float(dt @ np.maximum(wheel - demand, 0.0)) / el.J_PER_KWH,
-            "engine_starts": starts,
-            "engine_on_fraction": float(dt @ on) / float(np.sum(dt)),
+            **el.energy_record(side, acc, comp, dt, wheel),
+            **el.engine_record(on, dt),
             "terminal": "; ".join(bs.note for bs in dp.states),
             "final_shortfall_eur": short_eur,
             "dp_grid": [g1.n, g2.n, dp.n_src, dp.n_split],
@@ -692,9 +657,7 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
         method="dp",
         status=res.status,
         sizes=el.sizes(full, scales),
-        costs_eur_per_100km={"operational": op, "component": comp_total, "total": op + comp_total},
-        fuel_l_per_100km=fuel_l * per100,
-        electricity_kwh_per_100km=plug_j / el.J_PER_KWH * per100,
+        **acc.solution_fields(comp_total),
         solve_time_s=solve_time_s,
         trajectories=traj,
         extra=extra,
