@@ -76,6 +76,11 @@ CASES = {
         "cycle.standstill_max_dt_s=0",
     ],
 }
+#: the tool's long haul as before 2026-12-21 (third session): the current limit's hypograph
+#: cone kept where the engine is on (``limits.RELAXED_ROW_WHERE_ENGINE_ON`` False), for A/B
+#: runs against ``long_haul`` (``--pair 1 --reference long_haul_engine_on_cones``)
+CASES["long_haul_engine_on_cones"] = ["cycle.name=long_haul"]
+ENGINE_ON_CONES = {"long_haul_engine_on_cones"}
 #: cases run by straightforward_model instead of the tool
 STRAIGHTFORWARD = {"straightforward_long_haul", "straightforward_long_haul_simple"}
 PAIR = ("long_haul", "straightforward_long_haul")
@@ -254,6 +259,10 @@ def run_case(case: str, refinement: str = "auto") -> dict:
             cvx.solve(solver=cp.CLARABEL)
         status = str(cvx.status)
     else:
+        if case in ENGINE_ON_CONES:
+            from hevstudy.convex import limits
+
+            limits.RELAXED_ROW_WHERE_ENGINE_ON = False
         m = build(problem, on)
         build_s = time.perf_counter() - t0
         options = {} if refinement == "auto" else {"iterative_refinement_enable": True}
@@ -297,7 +306,11 @@ def run_case(case: str, refinement: str = "auto") -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--cases", nargs="*", default=[c for c in CASES if c not in STRAIGHTFORWARD])
+    ap.add_argument(
+        "--cases",
+        nargs="*",
+        default=[c for c in CASES if c not in STRAIGHTFORWARD | ENGINE_ON_CONES],
+    )
     ap.add_argument("--one", help=argparse.SUPPRESS)
     ap.add_argument(
         "--refinement",
@@ -313,7 +326,7 @@ def main() -> None:
     )
     ap.add_argument(
         "--reference",
-        choices=sorted(STRAIGHTFORWARD),
+        choices=sorted(STRAIGHTFORWARD | ENGINE_ON_CONES),
         default="straightforward_long_haul",
         help="the straightforward run paired with long_haul: the same physics, or the issue's "
         "simpler model (constant OCV, symmetric limit)",

@@ -39,6 +39,19 @@ def _every_cone(monkeypatch):
     monkeypatch.setattr(limits, "keep_cone", lambda m: np.ones(m.problem.demand.n, bool))
 
 
+def test_the_engine_on_cones_switch_keeps_them(monkeypatch):
+    """``RELAXED_ROW_WHERE_ENGINE_ON`` False (the benchmark's A/B reference) keeps the cone
+    where the engine is on, with the same optimum."""
+    p, on = _bus(Scale(0.05, 4.0))
+    _, value, _, cones = _solve(p, on)
+    with monkeypatch.context() as mp:
+        mp.setattr(limits, "RELAXED_ROW_WHERE_ENGINE_ON", False)
+        _, ref, m_ref, cones_ref = _solve(p, on)
+    assert np.array_equal(m_ref.expr["battery-current_limit"].cone, on)
+    assert cones_ref - cones == on.sum()
+    assert value == pytest.approx(ref, rel=1e-6)
+
+
 @pytest.mark.parametrize("scale", [Scale(0.05, 4.0), Scale.at(3.0)])
 def test_cone_free_rows_give_the_optimum_of_every_cone(monkeypatch, scale):
     """Free size (the optimum, 2.75 nominal packs, has both current limits binding: measured)
@@ -67,11 +80,53 @@ def test_a_failed_check_gives_the_cones_back(monkeypatch):
         _, ref, _, _ = _solve(p, on)
     with monkeypatch.context() as mp:
         mp.setattr(limits, "keep_cone", lambda m: np.zeros(m.problem.demand.n, bool))
-        mp.setattr(limits, "discharge_only", lambda m, n: np.zeros(n, bool))
+        mp.setattr(
+            limits,
+            "row_current",
+            lambda m, n, b: np.full(n, min(b.cell_i_max_a, -b.cell_i_min_a)),
+        )
         status, value, m, _ = _solve(p, on)
     assert status == "optimal"
     assert m.expr["limit_solves"] >= 2
     assert value == pytest.approx(ref, rel=1e-6)
+
+
+def test_an_exceeded_relaxed_row_gives_the_cone_back(monkeypatch):
+    """Every interval with the relaxed row (the discharge current, 150 A, for charging too):
+    the bus charges at its 112.5 A limit, the relaxed solve charges beyond it, the check's
+    true limits fail there, those intervals get their cone back and the next solve has the
+    optimum of every cone (the relaxation the engine-on intervals get by default)."""
+    p, on = _bus(Scale(0.05, 4.0))
+    with monkeypatch.context() as mp:
+        _every_cone(mp)
+        _, ref, _, _ = _solve(p, on)
+    with monkeypatch.context() as mp:
+        mp.setattr(
+            limits,
+            "row_current",
+            lambda m, n, b: np.full(n, max(b.cell_i_max_a, -b.cell_i_min_a)),
+        )
+        status, value, m, _ = _solve(p, on)
+    assert status == "optimal"
+    assert m.expr["limit_solves"] >= 2
+    assert value == pytest.approx(ref, rel=1e-6)
+
+
+def test_engine_on_intervals_get_the_relaxed_row():
+    """By default no interval keeps its cone; the engine-on intervals' row has the larger
+    current (a relaxation of both limits), the discharge-only intervals' the discharge one,
+    the others the smaller one (``limits.row_current``)."""
+    p, on = _bus(Scale(0.05, 4.0))
+    m = build(p, on)
+    lim = m.expr["battery-current_limit"]
+    b = p.buffers[0]
+    assert not lim.cone.any()
+    assert on.any()
+    assert np.all(lim.current_a[on] == max(b.cell_i_max_a, -b.cell_i_min_a))
+    sure = limits.discharge_only(m, p.demand.n)
+    assert np.all(lim.current_a[sure] == b.cell_i_max_a)
+    rest = ~on & ~sure
+    assert np.all(lim.current_a[rest] == min(b.cell_i_max_a, -b.cell_i_min_a))
 
 
 def test_discharge_only_on_the_bus():

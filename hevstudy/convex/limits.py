@@ -9,12 +9,13 @@ in the loss, as in the symmetric case (eq. 19):
 
 because ``k P_s^2 / D <= L <= beta_c s`` gives ``|P_s| <= n0 u_ref c sqrt(s D)``. Write
 ``c_hi = max(i_max, -i_min)`` and ``c_lo = min(i_max, -i_min)``: the row with ``c_hi`` is a
-relaxation of the pair of limits, the row with ``c_lo`` a restriction. Each interval without its
-cone gets one of them (``define_current_limit``): the current of the direction the buffer can
-only take there (discharge where the engine is off, no charger is connected and the wheels
-cannot give power back: the bus has no other source), ``c_lo`` elsewhere; intervals with the
-engine on keep their cone. That choice only decides speed; exactness comes from the check
-after the solve (``verify``).
+relaxation of the pair of limits, the row with ``c_lo`` a restriction. Every interval gets one
+of them instead of its cone (``row_current``): the current of the direction the buffer can only
+take there (discharge where the engine is off, no charger is connected and the wheels cannot
+give power back: the bus has no other source), ``c_hi`` where the engine is on (either limit
+can bind there, and a relaxation only fails its check where a true limit is exceeded), ``c_lo``
+elsewhere. That choice only decides speed; exactness comes from the check after the solve
+(``verify``). Only a diagnosis model keeps every cone (``keep_cone``).
 
 Why the check makes the answer exact. Let F be the program with every cone, R the one solved.
 
@@ -186,17 +187,41 @@ def discharge_only(m: Any, n: int) -> np.ndarray:
     return out
 
 
+#: intervals with the engine on get the relaxed row (``c_hi``) instead of their hypograph cone;
+#: False keeps the cone there (the formulation before 2026-12-21, third session; kept for the
+#: benchmark's A/B and the tests' reference)
+RELAXED_ROW_WHERE_ENGINE_ON = True
+
+
 def keep_cone(m: Any) -> np.ndarray:
     """Intervals that keep the hypograph cone: every one in a diagnosis model (its answer is
-    not verified), else those with an engine on."""
-    # an engine that is on can charge the buffer at its full power while the motor may drain
-    # it: either limit can bind (with the restricted row there, the long haul's optimum moved
-    # from 10.534 to 11.503 EUR/100 km: the discharge limit binds at t = 28,700 s, and each
-    # round of restoring found further intervals: 5 solves, measured)
+    not verified), else none (``RELAXED_ROW_WHERE_ENGINE_ON``; those with an engine on when it
+    is False)."""
     n = m.problem.demand.n
     if m.diagnose:
         return np.ones(n, bool)
+    if RELAXED_ROW_WHERE_ENGINE_ON:
+        return np.zeros(n, bool)
     return np.asarray(m.engine_on, bool).copy()
+
+
+def row_current(m: Any, n: int, b: Any) -> np.ndarray:
+    """The current of each interval's linear row [A] (a guess: ``verify`` decides).
+
+    ``i_max`` where the buffer can only discharge (``discharge_only``: the row is then exact);
+    ``c_hi = max(i_max, -i_min)`` where the engine is on, a relaxation of both limits, since
+    an engine that is on can charge the buffer at its full power while the motor may drain
+    it, so either limit can bind there (with the restricted row ``c_lo`` there instead, the
+    long haul's optimum moved from 10.534 to 11.503 EUR/100 km: the discharge limit binds at
+    t = 28,700 s with the engine on, and each round of restoring found further intervals: 5
+    solves, measured); ``c_lo`` elsewhere (engine off, a charger connected or the wheels
+    giving power back: the charge current is the one that can bind there).
+    """
+    c_lo = min(b.cell_i_max_a, -b.cell_i_min_a)
+    c_hi = max(b.cell_i_max_a, -b.cell_i_min_a)
+    on = np.asarray(m.engine_on, bool)
+    current = np.where(on, c_hi, c_lo)
+    return np.where(discharge_only(m, n), b.cell_i_max_a, current).astype(float)
 
 
 def define_current_limit(
@@ -205,8 +230,7 @@ def define_current_limit(
     """Buffer ``b``'s asymmetric current limit (eq. 22) with an SOC-dependent OCV: linear rows
     where the module docstring allows it, the hypograph cone where ``keep_cone`` says."""
     n = m.problem.demand.n
-    c_lo = min(b.cell_i_max_a, -b.cell_i_min_a)
-    current = np.where(discharge_only(m, n), b.cell_i_max_a, c_lo)
+    current = row_current(m, n, b)
     cone = keep_cone(m)
     lim = CurrentLimit(
         owner=m,
@@ -220,7 +244,7 @@ def define_current_limit(
         D=D,
         L=L,
         P_s=P_s,
-        current_a=current.astype(float),
+        current_a=current,
         cone=cone,
     )
     lim.constraints = lim.rows()
