@@ -76,11 +76,16 @@ CASES = {
         "cycle.standstill_max_dt_s=0",
     ],
 }
-#: the tool's long haul as before 2026-12-21 (third session): the current limit's hypograph
-#: cone kept where the engine is on (``limits.RELAXED_ROW_WHERE_ENGINE_ON`` False), for A/B
-#: runs against ``long_haul`` (``--pair 1 --reference long_haul_engine_on_cones``)
+#: the tool's long haul as before 2026-12-21 (third session), for A/B runs against
+#: ``long_haul`` (``--pair 1 --reference long_haul_engine_on_cones``): the current limit's
+#: hypograph cone kept where the engine is on (``limits.RELAXED_ROW_WHERE_ENGINE_ON`` False)
+#: and every energy-window row (``limits.PRUNE_IMPLIED_WINDOW`` False); the second case has
+#: only the window rows back
 CASES["long_haul_engine_on_cones"] = ["cycle.name=long_haul"]
+CASES["long_haul_every_window_row"] = ["cycle.name=long_haul"]
 ENGINE_ON_CONES = {"long_haul_engine_on_cones"}
+EVERY_WINDOW_ROW = {"long_haul_every_window_row"}
+AB_CASES = ENGINE_ON_CONES | EVERY_WINDOW_ROW
 #: cases run by straightforward_model instead of the tool
 STRAIGHTFORWARD = {"straightforward_long_haul", "straightforward_long_haul_simple"}
 PAIR = ("long_haul", "straightforward_long_haul")
@@ -259,10 +264,11 @@ def run_case(case: str, refinement: str = "auto") -> dict:
             cvx.solve(solver=cp.CLARABEL)
         status = str(cvx.status)
     else:
-        if case in ENGINE_ON_CONES:
+        if case in AB_CASES:
             from hevstudy.convex import limits
 
-            limits.RELAXED_ROW_WHERE_ENGINE_ON = False
+            limits.PRUNE_IMPLIED_WINDOW = False
+            limits.RELAXED_ROW_WHERE_ENGINE_ON = case not in ENGINE_ON_CONES
         m = build(problem, on)
         build_s = time.perf_counter() - t0
         options = {} if refinement == "auto" else {"iterative_refinement_enable": True}
@@ -309,7 +315,7 @@ def main() -> None:
     ap.add_argument(
         "--cases",
         nargs="*",
-        default=[c for c in CASES if c not in STRAIGHTFORWARD | ENGINE_ON_CONES],
+        default=[c for c in CASES if c not in STRAIGHTFORWARD | AB_CASES],
     )
     ap.add_argument("--one", help=argparse.SUPPRESS)
     ap.add_argument(
@@ -326,7 +332,7 @@ def main() -> None:
     )
     ap.add_argument(
         "--reference",
-        choices=sorted(STRAIGHTFORWARD | ENGINE_ON_CONES),
+        choices=sorted(STRAIGHTFORWARD | AB_CASES),
         default="straightforward_long_haul",
         help="the straightforward run paired with long_haul: the same physics, or the issue's "
         "simpler model (constant OCV, symmetric limit)",

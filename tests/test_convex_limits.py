@@ -11,11 +11,12 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
+from hevstudy.convex import build as build_module
 from hevstudy.convex import limits
 from hevstudy.convex.build import build
 from hevstudy.convex.solve import solve_model
 from hevstudy.powertrain.problem import Scale
-from tests.convex_examples import battery, city_bus_cycle, city_bus_problem
+from tests.convex_examples import battery, city_bus_cycle, city_bus_problem, supercap
 
 
 def _bus(scale: Scale):
@@ -141,3 +142,52 @@ def test_discharge_only_on_the_bus():
     assert not np.any(sure & on) and not np.any(sure & np.asarray(p.charger.available))
     P_s = np.asarray(m.vars["battery-P_s"].value)
     assert np.all(P_s[sure] >= -1e-6)
+
+
+def test_implied_window_rows_are_left_out_with_the_same_optimum(monkeypatch):
+    """Where the battery can only discharge the energy cannot rise, so the window rows that
+    ``limits.window_rows`` leaves out are implied: at the solved bus the energy is inside the
+    window everywhere and does not rise on those intervals, and the optimum is the one with
+    every window row (reference: the same program with ``PRUNE_IMPLIED_WINDOW`` False)."""
+    p, on = _bus(Scale(0.05, 4.0))
+    status, value, m, _ = _solve(p, on)
+    assert status == "optimal"
+    n = p.demand.n
+    keep_lo, keep_hi = limits.window_rows(m, n)
+    down = limits.discharge_only(m, n)
+    assert down.any()
+    assert (~keep_lo).sum() == down.sum() and (~keep_hi).sum() == down.sum()
+    assert keep_lo[n] and keep_hi[0]
+    E = np.asarray(m.vars["battery-E"].value)
+    s = float(m.vars["battery-scale"].value) / build_module.SCALE_VARIABLE_UNITS
+    k = build_module._buffer_consts(p.buffers[0])
+    width = (k["e_per_scale_max"] - k["e_per_scale_min"]) * s
+    assert np.all(E >= k["e_per_scale_min"] * s - 1e-7 * width)
+    assert np.all(E <= k["e_per_scale_max"] * s + 1e-7 * width)
+    assert np.all(np.diff(E)[down] <= 1e-9 * width)
+    with monkeypatch.context() as mp:
+        mp.setattr(limits, "PRUNE_IMPLIED_WINDOW", False)
+        status_ref, ref, m_ref, _ = _solve(p, on)
+        assert all(x.all() for x in limits.window_rows(m_ref, n))
+    assert status_ref == "optimal"
+    assert value == pytest.approx(ref, rel=1e-6)
+
+
+def test_no_window_row_is_left_out_in_a_diagnosis_model():
+    """A diagnosis model's unserved power can feed the bus, so no interval is sure to
+    discharge: every window row stays."""
+    p, on = _bus(Scale(0.05, 4.0))
+    m = build(p, on, diagnose=True)
+    assert all(x.all() for x in limits.window_rows(m, p.demand.n))
+
+
+def test_parallel_and_two_buffer_models_keep_the_engine_on_cones():
+    """The relaxed row where the engine is on is for a series car with one buffer; a bus
+    with battery and supercapacitor keeps the cone where the engine is on (the speed choice
+    of ``limits.keep_cone``, measured on the shipped studies)."""
+    cyc = city_bus_cycle("seven-short-charges", n_stops=8)
+    p = city_bus_problem("seven-short-charges", cyc, buffers=(battery(), supercap()))
+    on = np.asarray(p.demand.baseline_power_w) > 60e3
+    m = build(p, on)
+    assert on.any()
+    assert np.array_equal(m.expr["battery-current_limit"].cone, on)

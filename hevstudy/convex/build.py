@@ -22,7 +22,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from hevstudy.convex.limits import define_current_limit
+from hevstudy.convex.limits import define_current_limit, window_rows
 from hevstudy.convex.thermal import define_thermal
 from hevstudy.convex.wear import add_wear_cost, wear_price_values
 from hevstudy.powertrain.problem import Buffer, Engine, EngineGenerator, Machine, Problem
@@ -433,8 +433,13 @@ def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
     m.vars[f"{nm}-P_s"] = P_s
     m.constraints.append(E[1:] == E[:-1] - cp.multiply(dt_u, P_s))
     m.expr[f"{nm}-P_s"] = P_s
-    # energy window (eq. 20)
-    m.constraints += [E >= k["e_per_scale_min"] * s_B, E <= k["e_per_scale_max"] * s_B]
+    # energy window (eq. 20), without the rows that limits.window_rows proves implied (where
+    # the buffer can only discharge the energy cannot rise: 27,248 of 166,086 rows on the
+    # long haul, docs/convex.md "Conditioning")
+    keep_lo, keep_hi = window_rows(m, n)  # each keeps E[n] / E[0] at least
+    e_lo, e_hi = k["e_per_scale_min"] * s_B, k["e_per_scale_max"] * s_B
+    m.constraints.append((E if keep_lo.all() else E[np.flatnonzero(keep_lo)]) >= e_lo)
+    m.constraints.append((E if keep_hi.all() else E[np.flatnonzero(keep_hi)]) <= e_hi)
     if b.initial_cell_energy_j is None:
         m.constraints.append(E[n] == E[0])
     else:

@@ -15,7 +15,8 @@ take there (discharge where the engine is off, no charger is connected and the w
 give power back: the bus has no other source), ``c_hi`` where the engine is on (either limit
 can bind there, and a relaxation only fails its check where a true limit is exceeded), ``c_lo``
 elsewhere. That choice only decides speed; exactness comes from the check after the solve
-(``verify``). Only a diagnosis model keeps every cone (``keep_cone``).
+(``verify``). A diagnosis model keeps every cone; a parallel car or one with several buffers
+keeps the cones where the engine is on (``keep_cone``, measured).
 
 Why the check makes the answer exact. Let F be the program with every cone, R the one solved.
 
@@ -42,6 +43,9 @@ PHEV where the cone did not: a status short of optimal is solved again with ever
 
 The rows are found on the solved problem by an attribute on the constraint (``ROWS_ATTR``), so
 that a joint program of several models (``convex/multicycle.py``) is checked too.
+
+The same sign argument (``discharge_only``) also proves energy-window rows implied
+(``window_rows``): those are left out a priori, with no check needed.
 """
 
 from __future__ import annotations
@@ -187,20 +191,60 @@ def discharge_only(m: Any, n: int) -> np.ndarray:
     return out
 
 
-#: intervals with the engine on get the relaxed row (``c_hi``) instead of their hypograph cone;
+#: intervals with the engine on get the relaxed row (``c_hi``) instead of their hypograph cone
+#: (in a series car with one buffer, ``keep_cone``);
 #: False keeps the cone there (the formulation before 2026-12-21, third session; kept for the
 #: benchmark's A/B and the tests' reference)
 RELAXED_ROW_WHERE_ENGINE_ON = True
 
 
+#: leave out the energy-window rows that ``window_rows`` proves implied (False: every row, the
+#: formulation before 2026-12-21, third session; for the benchmark's A/B)
+PRUNE_IMPLIED_WINDOW = True
+
+
+def window_rows(m: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Energies ``E[0..n]`` whose lower / upper window row (eq. 20) is not implied by others.
+
+    Proof. On an interval k where ``discharge_only`` holds, every feasible point of the
+    program has ``P_s,k >= 0`` (its docstring: the bus balance there has no negative term,
+    the loss epigraph's cone gives ``L >= 0``, the motor-loss cone ``L_M >= a0 s + a1 P >= 0``,
+    the drive row ``P_Mm >= demand / eta >= 0``), hence ``E[k+1] = E[k] - dt P_s,k <= E[k]``.
+    These inequalities use no window row. So on a run of such intervals ``a..b-1`` the energy
+    does not rise, and ``E[a] <= e_max s`` implies the upper rows of ``E[a+1..b]``, ``E[b] >=
+    e_min s`` the lower rows of ``E[a..b-1]``: the upper row of ``E[k+1]`` and the lower row
+    of ``E[k]`` are left out for each such k. The feasible set is the same, so is the
+    optimum; no check after the solve is needed. Returns two boolean masks of length n + 1.
+    On the OSQP path (``quad_mode == "cuts"``) every row stays: its tangent planes do not give
+    ``L >= 0`` before the cuts have converged.
+    """
+    keep_lo = np.ones(n + 1, bool)
+    keep_hi = np.ones(n + 1, bool)
+    if not PRUNE_IMPLIED_WINDOW or getattr(m, "quad_mode", "cone") == "cuts":
+        return keep_lo, keep_hi
+    down = discharge_only(m, n)
+    keep_hi[1:][down] = False
+    keep_lo[:-1][down] = False
+    return keep_lo, keep_hi
+
+
 def keep_cone(m: Any) -> np.ndarray:
     """Intervals that keep the hypograph cone: every one in a diagnosis model (its answer is
-    not verified), else none (``RELAXED_ROW_WHERE_ENGINE_ON``; those with an engine on when it
-    is False)."""
+    not verified), none in a series car with one buffer (``RELAXED_ROW_WHERE_ENGINE_ON``),
+    those with an engine on otherwise.
+
+    A speed choice, measured on the shipped studies (``hevstudy run``, docs/benchmarks.md):
+    with the relaxed row where the engine is on, ``configs/phev_parallel.yaml`` needed a
+    second solve in each of its 11 schedules (11 -> 22 solves, 20.8 -> 31.2 s of CPU: the
+    engine charges the battery past its limit while driving the wheels) and
+    ``configs/city_bus_buffers.yaml`` (battery and supercapacitor) in 9 more of its 24
+    (42 -> 51 solves, 25.7 -> 31.0 s); the series cars with one battery solved as often as
+    with the cone (series_phev 8, series_phev_wear 71 solves) and the long haul in one."""
     n = m.problem.demand.n
     if m.diagnose:
         return np.ones(n, bool)
-    if RELAXED_ROW_WHERE_ENGINE_ON:
+    p = m.problem
+    if RELAXED_ROW_WHERE_ENGINE_ON and len(p.buffers) == 1 and p.combustion is None:
         return np.zeros(n, bool)
     return np.asarray(m.engine_on, bool).copy()
 
