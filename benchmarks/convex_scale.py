@@ -24,8 +24,12 @@ of the medians (tool / reference). Figures per case also: ``process_s`` (CPU tim
 process over ``wall_s``: robust on a busy machine), ``clarabel_s`` (the solver's own time of its
 last solve), ``per_iteration_s`` and ``limit_solves`` (solves of the tool's model: 2 or more
 when the current-limit check of ``hevstudy.convex.limits`` gave intervals their cone back).
+``--reference long_haul_engine_on_cones`` pairs the tool's long haul with its formulation
+before 2026-12-21 (third session: the current-limit cone where the engine is on, every
+energy-window row), ``long_haul_every_window_row`` with only the window rows back
+(docs/benchmarks.md).
 Usage: python benchmarks/convex_scale.py [--cases wltc wltc10 long_haul ...] [--refinement auto]
-       [--pair 2]
+       [--pair 2] [--reference CASE]
 """
 
 from __future__ import annotations
