@@ -24,8 +24,12 @@ of the medians (tool / reference). Figures per case also: ``process_s`` (CPU tim
 process over ``wall_s``: robust on a busy machine), ``clarabel_s`` (the solver's own time of its
 last solve), ``per_iteration_s`` and ``limit_solves`` (solves of the tool's model: 2 or more
 when the current-limit check of ``hevstudy.convex.limits`` gave intervals their cone back).
+``--reference long_haul_engine_on_cones`` pairs the tool's long haul with its formulation
+before 2026-12-21 (third session: the current-limit cone where the engine is on, every
+energy-window row), ``long_haul_every_window_row`` with only the window rows back
+(docs/benchmarks.md).
 Usage: python benchmarks/convex_scale.py [--cases wltc wltc10 long_haul ...] [--refinement auto]
-       [--pair 2]
+       [--pair 2] [--reference CASE]
 """
 
 from __future__ import annotations
@@ -76,6 +80,16 @@ CASES = {
         "cycle.standstill_max_dt_s=0",
     ],
 }
+#: the tool's long haul as before 2026-12-21 (third session), for A/B runs against
+#: ``long_haul`` (``--pair 1 --reference long_haul_engine_on_cones``): the current limit's
+#: hypograph cone kept where the engine is on (``limits.RELAXED_ROW_WHERE_ENGINE_ON`` False)
+#: and every energy-window row (``limits.PRUNE_IMPLIED_WINDOW`` False); the second case has
+#: only the window rows back
+CASES["long_haul_engine_on_cones"] = ["cycle.name=long_haul"]
+CASES["long_haul_every_window_row"] = ["cycle.name=long_haul"]
+ENGINE_ON_CONES = {"long_haul_engine_on_cones"}
+EVERY_WINDOW_ROW = {"long_haul_every_window_row"}
+AB_CASES = ENGINE_ON_CONES | EVERY_WINDOW_ROW
 #: cases run by straightforward_model instead of the tool
 STRAIGHTFORWARD = {"straightforward_long_haul", "straightforward_long_haul_simple"}
 PAIR = ("long_haul", "straightforward_long_haul")
@@ -254,6 +268,11 @@ def run_case(case: str, refinement: str = "auto") -> dict:
             cvx.solve(solver=cp.CLARABEL)
         status = str(cvx.status)
     else:
+        if case in AB_CASES:
+            from hevstudy.convex import limits
+
+            limits.PRUNE_IMPLIED_WINDOW = False
+            limits.RELAXED_ROW_WHERE_ENGINE_ON = case not in ENGINE_ON_CONES
         m = build(problem, on)
         build_s = time.perf_counter() - t0
         options = {} if refinement == "auto" else {"iterative_refinement_enable": True}
@@ -297,7 +316,11 @@ def run_case(case: str, refinement: str = "auto") -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--cases", nargs="*", default=[c for c in CASES if c not in STRAIGHTFORWARD])
+    ap.add_argument(
+        "--cases",
+        nargs="*",
+        default=[c for c in CASES if c not in STRAIGHTFORWARD | AB_CASES],
+    )
     ap.add_argument("--one", help=argparse.SUPPRESS)
     ap.add_argument(
         "--refinement",
@@ -313,7 +336,7 @@ def main() -> None:
     )
     ap.add_argument(
         "--reference",
-        choices=sorted(STRAIGHTFORWARD),
+        choices=sorted(STRAIGHTFORWARD | AB_CASES),
         default="straightforward_long_haul",
         help="the straightforward run paired with long_haul: the same physics, or the issue's "
         "simpler model (constant OCV, symmetric limit)",

@@ -9,12 +9,14 @@ in the loss, as in the symmetric case (eq. 19):
 
 because ``k P_s^2 / D <= L <= beta_c s`` gives ``|P_s| <= n0 u_ref c sqrt(s D)``. Write
 ``c_hi = max(i_max, -i_min)`` and ``c_lo = min(i_max, -i_min)``: the row with ``c_hi`` is a
-relaxation of the pair of limits, the row with ``c_lo`` a restriction. Each interval without its
-cone gets one of them (``define_current_limit``): the current of the direction the buffer can
-only take there (discharge where the engine is off, no charger is connected and the wheels
-cannot give power back: the bus has no other source), ``c_lo`` elsewhere; intervals with the
-engine on keep their cone. That choice only decides speed; exactness comes from the check
-after the solve (``verify``).
+relaxation of the pair of limits, the row with ``c_lo`` a restriction. Every interval gets one
+of them instead of its cone (``row_current``): the current of the direction the buffer can only
+take there (discharge where the engine is off, no charger is connected and the wheels cannot
+give power back: the bus has no other source), ``c_hi`` where the engine is on (either limit
+can bind there, and a relaxation only fails its check where a true limit is exceeded), ``c_lo``
+elsewhere. That choice only decides speed; exactness comes from the check after the solve
+(``verify``). A diagnosis model keeps every cone; a parallel car or one with several buffers
+keeps the cones where the engine is on (``keep_cone``, measured).
 
 Why the check makes the answer exact. Let F be the program with every cone, R the one solved.
 
@@ -41,6 +43,9 @@ PHEV where the cone did not: a status short of optimal is solved again with ever
 
 The rows are found on the solved problem by an attribute on the constraint (``ROWS_ATTR``), so
 that a joint program of several models (``convex/multicycle.py``) is checked too.
+
+The same sign argument (``discharge_only``) also proves energy-window rows implied
+(``window_rows``): those are left out a priori, with no check needed.
 """
 
 from __future__ import annotations
@@ -186,17 +191,81 @@ def discharge_only(m: Any, n: int) -> np.ndarray:
     return out
 
 
+#: intervals with the engine on get the relaxed row (``c_hi``) instead of their hypograph cone
+#: (in a series car with one buffer, ``keep_cone``);
+#: False keeps the cone there (the formulation before 2026-12-21, third session; kept for the
+#: benchmark's A/B and the tests' reference)
+RELAXED_ROW_WHERE_ENGINE_ON = True
+
+
+#: leave out the energy-window rows that ``window_rows`` proves implied (False: every row, the
+#: formulation before 2026-12-21, third session; for the benchmark's A/B)
+PRUNE_IMPLIED_WINDOW = True
+
+
+def window_rows(m: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Energies ``E[0..n]`` whose lower / upper window row (eq. 20) is not implied by others.
+
+    Proof. On an interval k where ``discharge_only`` holds, every feasible point of the
+    program has ``P_s,k >= 0`` (its docstring: the bus balance there has no negative term,
+    the loss epigraph's cone gives ``L >= 0``, the motor-loss cone ``L_M >= a0 s + a1 P >= 0``,
+    the drive row ``P_Mm >= demand / eta >= 0``), hence ``E[k+1] = E[k] - dt P_s,k <= E[k]``.
+    These inequalities use no window row. So on a run of such intervals ``a..b-1`` the energy
+    does not rise, and ``E[a] <= e_max s`` implies the upper rows of ``E[a+1..b]``, ``E[b] >=
+    e_min s`` the lower rows of ``E[a..b-1]``: the upper row of ``E[k+1]`` and the lower row
+    of ``E[k]`` are left out for each such k. The feasible set is the same, so is the
+    optimum; no check after the solve is needed. Returns two boolean masks of length n + 1.
+    On the OSQP path (``quad_mode == "cuts"``) every row stays: its tangent planes do not give
+    ``L >= 0`` before the cuts have converged.
+    """
+    keep_lo = np.ones(n + 1, bool)
+    keep_hi = np.ones(n + 1, bool)
+    if not PRUNE_IMPLIED_WINDOW or getattr(m, "quad_mode", "cone") == "cuts":
+        return keep_lo, keep_hi
+    down = discharge_only(m, n)
+    keep_hi[1:][down] = False
+    keep_lo[:-1][down] = False
+    return keep_lo, keep_hi
+
+
 def keep_cone(m: Any) -> np.ndarray:
     """Intervals that keep the hypograph cone: every one in a diagnosis model (its answer is
-    not verified), else those with an engine on."""
-    # an engine that is on can charge the buffer at its full power while the motor may drain
-    # it: either limit can bind (with the restricted row there, the long haul's optimum moved
-    # from 10.534 to 11.503 EUR/100 km: the discharge limit binds at t = 28,700 s, and each
-    # round of restoring found further intervals: 5 solves, measured)
+    not verified), none in a series car with one buffer (``RELAXED_ROW_WHERE_ENGINE_ON``),
+    those with an engine on otherwise.
+
+    A speed choice, measured on the shipped studies (``hevstudy run``, docs/benchmarks.md):
+    with the relaxed row where the engine is on, ``configs/phev_parallel.yaml`` needed a
+    second solve in each of its 11 schedules (11 -> 22 solves, 20.8 -> 31.2 s of CPU: the
+    engine charges the battery past its limit while driving the wheels) and
+    ``configs/city_bus_buffers.yaml`` (battery and supercapacitor) in 9 more of its 24
+    (42 -> 51 solves, 25.7 -> 31.0 s); the series cars with one battery solved as often as
+    with the cone (series_phev 8, series_phev_wear 71 solves) and the long haul in one."""
     n = m.problem.demand.n
     if m.diagnose:
         return np.ones(n, bool)
+    p = m.problem
+    if RELAXED_ROW_WHERE_ENGINE_ON and len(p.buffers) == 1 and p.combustion is None:
+        return np.zeros(n, bool)
     return np.asarray(m.engine_on, bool).copy()
+
+
+def row_current(m: Any, n: int, b: Any) -> np.ndarray:
+    """The current of each interval's linear row [A] (a guess: ``verify`` decides).
+
+    ``i_max`` where the buffer can only discharge (``discharge_only``: the row is then exact);
+    ``c_hi = max(i_max, -i_min)`` where the engine is on, a relaxation of both limits, since
+    an engine that is on can charge the buffer at its full power while the motor may drain
+    it, so either limit can bind there (with the restricted row ``c_lo`` there instead, the
+    long haul's optimum moved from 10.534 to 11.503 EUR/100 km: the discharge limit binds at
+    t = 28,700 s with the engine on, and each round of restoring found further intervals: 5
+    solves, measured); ``c_lo`` elsewhere (engine off, a charger connected or the wheels
+    giving power back: the charge current is the one that can bind there).
+    """
+    c_lo = min(b.cell_i_max_a, -b.cell_i_min_a)
+    c_hi = max(b.cell_i_max_a, -b.cell_i_min_a)
+    on = np.asarray(m.engine_on, bool)
+    current = np.where(on, c_hi, c_lo)
+    return np.where(discharge_only(m, n), b.cell_i_max_a, current).astype(float)
 
 
 def define_current_limit(
@@ -205,8 +274,7 @@ def define_current_limit(
     """Buffer ``b``'s asymmetric current limit (eq. 22) with an SOC-dependent OCV: linear rows
     where the module docstring allows it, the hypograph cone where ``keep_cone`` says."""
     n = m.problem.demand.n
-    c_lo = min(b.cell_i_max_a, -b.cell_i_min_a)
-    current = np.where(discharge_only(m, n), b.cell_i_max_a, c_lo)
+    current = row_current(m, n, b)
     cone = keep_cone(m)
     lim = CurrentLimit(
         owner=m,
@@ -220,7 +288,7 @@ def define_current_limit(
         D=D,
         L=L,
         P_s=P_s,
-        current_a=current.astype(float),
+        current_a=current,
         cone=cone,
     )
     lim.constraints = lim.rows()
