@@ -826,56 +826,56 @@ def backward(
                 J,
                 n_threads,
             )
-        n_slow = 0 if (fast and b >= a) else n_x
-        for i in prange(n_slow):
-            if i < a or i > b:
+        else:  # per state (lines without a grid node between them: ``lookup`` per control)
+            for i in prange(n_x):
+                if i < a or i > b:
+                    for m in range(n_m):
+                        J[k, m, i] = penalty
+                    continue
+                x = gx0[k] + i * gh[k]
+                row = q[i]
+                voc, rd, rc = battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp)
+                best_per_mode(
+                    k,
+                    x,
+                    voc,
+                    rd,
+                    rc,
+                    kind,
+                    drive_c,
+                    cost_c,
+                    reason,
+                    dt_over_q[k],
+                    eta_chg,
+                    i_max_dis,
+                    i_max_chg,
+                    x_min,
+                    x_max,
+                    h,
+                    n_x,
+                    jnext,
+                    jlo_next,
+                    jhi_next,
+                    lo_n,
+                    hi_n,
+                    use_lines,
+                    penalty,
+                    row,
+                    gx0[k + 1],
+                    gh[k + 1],
+                    bufs[i],
+                    ibufs[i],
+                    n_feasible,
+                    fast,
+                )
                 for m in range(n_m):
-                    J[k, m, i] = penalty
-                continue
-            x = gx0[k] + i * gh[k]
-            row = q[i]
-            voc, rd, rc = battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp)
-            best_per_mode(
-                k,
-                x,
-                voc,
-                rd,
-                rc,
-                kind,
-                drive_c,
-                cost_c,
-                reason,
-                dt_over_q[k],
-                eta_chg,
-                i_max_dis,
-                i_max_chg,
-                x_min,
-                x_max,
-                h,
-                n_x,
-                jnext,
-                jlo_next,
-                jhi_next,
-                lo_n,
-                hi_n,
-                use_lines,
-                penalty,
-                row,
-                gx0[k + 1],
-                gh[k + 1],
-                bufs[i],
-                ibufs[i],
-                n_feasible,
-                fast,
-            )
-            for m in range(n_m):
-                v = penalty
-                for mp in range(n_m):
-                    if allowed[m, mp]:
-                        w = switch[m, mp] + row[mp]
-                        if w < v:
-                            v = w
-                J[k, m, i] = min(v, penalty)
+                    v = penalty
+                    for mp in range(n_m):
+                        if allowed[m, mp]:
+                            w = switch[m, mp] + row[mp]
+                            if w < v:
+                                v = w
+                    J[k, m, i] = min(v, penalty)
         if b >= a:
             evals += (b - a + 1) * n_m * n_u
             computed += (b - a + 1) * n_feasible[k].sum()
