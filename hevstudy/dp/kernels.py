@@ -279,14 +279,14 @@ def _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last):
 
 @njit(inline="always", fastmath=False, error_model="numpy")
 def _shifted_value(seg, ii, d, c, t):
-    """c + the cost-to-go interpolated in the cell ``d`` (-1, 0, +1) off the base cell of
-    state ``ii``, from four contiguous loads and selects (no gather)."""
-    j0 = seg[ii]
+    """c + the cost-to-go interpolated in the cell ``d`` (0 or +1) off the base cell of state
+    ``ii``, from three contiguous loads and selects (no gather)."""
     j1 = seg[ii + 1]
     j2 = seg[ii + 2]
     j3 = seg[ii + 3]
-    ja = j1 if d == 0 else (j0 if d == -1 else j2)
-    jb = j2 if d == 0 else (j1 if d == -1 else j3)
+    z = d == 0
+    ja = j1 if z else j2
+    jb = j2 if z else j3
     return c + ja + (jb - ja) * t
 
 
@@ -357,10 +357,10 @@ def _shifted(
     best,
 ):
     """best[ii] = min(best[ii], c + cost-to-go at the next state) for a block under one
-    control ``p``, where the next cell of state ii is ``ii + off`` give or take one.
+    control ``p``, where the next cell of state ii is ``ii + off`` or the one above.
 
     ``seg[q]`` is the cost-to-go at cell ``q + off - 1`` (the padded row, so every load is in
-    bounds); the cell (-1, 0 or +1 off ``ii + off``) is picked by selects from contiguous loads,
+    bounds); the cell (0 or +1 off ``ii + off``) is picked by selects from contiguous loads,
     so the loop vectorises (an index loaded from memory would make a gather: slower). Returns
     the number of feasible states farther off, which are left to the caller's scalar pass.
     One loop per transition kind, so that each vectorises."""
@@ -371,7 +371,7 @@ def _shifted(
             ok = (xn >= lo_ok) & (xn <= hi_ok)
             i0, t = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
             d = i0 - ii - off
-            near = (d >= -1) & (d <= 1)
+            near = (d == 0) | (d == 1)
             v = _shifted_value(seg, ii, d, c, t)
             bq = best[ii]
             best[ii] = v if (ok & near & (v < bq)) else bq
@@ -383,7 +383,7 @@ def _shifted(
         )
         i0, t = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
         d = i0 - ii - off
-        near = (d >= -1) & (d <= 1)
+        near = (d == 0) | (d == 1)
         v = _shifted_value(seg, ii, d, c, t)
         bq = best[ii]
         best[ii] = v if (ok & near & (v < bq)) else bq
@@ -430,8 +430,8 @@ def block_best(
     One control at a time, the inner loops run over the block's states (long loops, the
     control's power and cost hoisted). ``shifted``: the next stage's grid has this stage's
     step, so a control moves the block's states by a number of cells that changes by a cell or
-    so along the block (``_shifted``: one vectorised loop, the base shift taken at the
-    block's middle state); the states it leaves, and every state when not ``shifted``, get the
+    so along the block (``_shifted``: one vectorised loop, the base shift the smallest at the
+    block's middle and end states); the states it leaves, and every state when not ``shifted``, get the
     cell pass (vectorised) and a scalar lookup. ``jpad``: the cost-to-go row with ``n_x`` cells
     of padding on each side. Every path does the arithmetic of ``best_per_mode`` and keeps the
     first minimum over the controls in their order, so the values are the same bits.
@@ -449,8 +449,10 @@ def block_best(
         sh = 0
         done_near = False
         if shifted:
-            # the base shift: the cell of the block's middle state, or of the feasible state
-            # nearest above it (any feasible state would do)
+            # the base shift: the smallest of the shifts of the block's middle state (or the
+            # feasible state nearest above it) and its two end states; the shift changes by
+            # a cell or so along a block, so most states are 0 or 1 off it (the others go to
+            # the scalar pass below)
             i0m = -1
             mid = nb // 2
             for q in range(nb):
@@ -469,6 +471,17 @@ def block_best(
             if i0m < 0:
                 continue  # no state of the block has a feasible next state
             sh = i0m - (i_a + mid)
+            for e in (0, nb - 1):
+                if kind == KIND_ADDITIVE:
+                    xn = xs[e] + p
+                    ok = (xn >= lo_ok) & (xn <= hi_ok)
+                else:
+                    xn, ok = _battery_next(
+                        xs[e], voc[e], voc2[e], r4[e], g[e], imax, p, dt_over_q, lo_ok, hi_ok
+                    )
+                if ok:
+                    i0e, _ = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
+                    sh = min(sh, i0e - (i_a + e))
             base = n_x + i_a + sh  # padded index of the cell of state 0 of the block
             if base >= 1 and base + nb + 2 <= jpad.size:
                 seg = jpad[base - 1 : base + nb + 2]
@@ -525,7 +538,7 @@ def block_best(
                 continue
             if done_near:
                 d = i0 - (i_a + ii) - sh
-                if d >= -1 and d <= 1:
+                if d == 0 or d == 1:
                     continue
             ja = jrow[i0]
             v = c + ja + (jrow[i0 + 1] - ja) * tbuf[ii]
