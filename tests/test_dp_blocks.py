@@ -50,7 +50,15 @@ def _battery():
     return bp, np.array([200.0, 300.0, 400.0]), np.full(3, 0.2), np.array([0.25, 0.25, 0.3])
 
 
-def _reference(k, a, b, kind, tabs, bat, grids, jnext, allowed, switch):
+def _lines(k, grids, lines):
+    """(lo, hi, J at lo, J at hi) of the next stage: its grid's ends without lines."""
+    gx0, gh = grids
+    if lines is None:
+        return gx0[k + 1], gx0[k + 1] + (N_X - 1) * gh[k + 1], np.zeros(N_M), np.zeros(N_M)
+    return lines
+
+
+def _reference(k, a, b, kind, tabs, bat, grids, jnext, allowed, switch, lines=None):
     drive_c, cost_c, reason, n_feasible = tabs
     bp, voc_bp, rd_bp, rc_bp = bat
     gx0, gh = grids
@@ -60,15 +68,14 @@ def _reference(k, a, b, kind, tabs, bat, grids, jnext, allowed, switch):
     out = np.empty(N_M)
     buf = np.empty(N_U)
     ibuf = np.empty(N_U, np.int64)
-    jl = np.zeros(N_M)
-    lo_n, hi_n = gx0[k + 1], gx0[k + 1] + (N_X - 1) * gh[k + 1]  # no lines: the next grid
+    lo_n, hi_n, jl, jh = _lines(k, grids, lines)
     for i in range(a, b + 1):
         x = gx0[k] + i * gh[k]
         voc, rd, rc = K.battery_terms(x, bp, voc_bp, rd_bp, rc_bp)
         K.best_per_mode(
             k, x, voc, rd, rc, kind, drive_c, cost_c, reason, DTQ, 0.95, 400.0, 300.0,
-            x_min, x_max, h, N_X, jnext, jl, jl, lo_n, hi_n, False, PENALTY, out,
-            gx0[k + 1], gh[k + 1], buf, ibuf, n_feasible, True,
+            x_min, x_max, h, N_X, jnext, jl, jh, lo_n, hi_n, lines is not None, PENALTY, out,
+            gx0[k + 1], gh[k + 1], buf, ibuf, n_feasible, lines is None,
         )  # fmt: skip
         for m in range(N_M):
             v = PENALTY
@@ -79,19 +86,20 @@ def _reference(k, a, b, kind, tabs, bat, grids, jnext, allowed, switch):
     return J
 
 
-def _blocks(k, a, b, kind, tabs, bat, grids, jnext, allowed, switch, n_threads):
+def _blocks(k, a, b, kind, tabs, bat, grids, jnext, allowed, switch, n_threads, lines=None):
     drive_c, cost_c, _, n_feasible = tabs
     bp, voc_bp, rd_bp, rc_bp = bat
     gx0, gh = grids
     x_min, h = gx0[k], gh[k]
     J = np.empty((2, N_M, N_X))
-    lo_n, hi_n = gx0[k + 1], gx0[k + 1] + (N_X - 1) * gh[k + 1]
+    lo_n, hi_n, jl, jh = _lines(k, grids, lines)
     terms = np.empty((7, N_X))
     K.state_terms(gx0[k], gh[k], N_X, bp, voc_bp, rd_bp, rc_bp, 0.95, terms)
     K._stage_blocks(
         k, a, b, kind, drive_c, cost_c, n_feasible, DTQ, terms,
         400.0, 300.0, x_min, x_min + (N_X - 1) * h, h, N_X, allowed, switch, lo_n, hi_n,
-        False, PENALTY, gx0, gh, jnext.copy(), np.zeros((N_M, 3 * N_X)), J, n_threads,
+        lines is not None, PENALTY, gx0, gh, jnext.copy(), np.zeros((N_M, 3 * N_X)), J,
+        n_threads, lines is None, jl, jh,
     )  # fmt: skip
     return J[k]
 
@@ -136,4 +144,27 @@ def test_block_kernel_where_the_middle_state_has_no_next_state():
     ref = _reference(0, 0, N_X - 1, K.KIND_ADDITIVE, tabs, bat, (gx0, gh), jnext, allowed, switch)
     new = _blocks(0, 0, N_X - 1, K.KIND_ADDITIVE, tabs, bat, (gx0, gh), jnext, allowed, switch, 1)
     assert (ref[:, :10] < PENALTY).all() and (ref[:, -10:] == PENALTY).all()
+    np.testing.assert_array_equal(new.view(np.int64), ref.view(np.int64))
+
+
+@pytest.mark.parametrize("kind", [K.KIND_BATTERY, K.KIND_ADDITIVE])
+def test_block_kernel_with_lines_between_two_grid_nodes(kind):
+    """Lines closer than a grid step (no node between them, ``line_rows`` False): every next
+    state is looked up with the lines, as the per-state kernel's slow path does."""
+    tabs = _tables(kind, seed=11)
+    bat = _battery()
+    h = 0.8 / (N_X - 1)
+    gx0 = np.array([0.1, 0.1])
+    gh = np.array([h, h])
+    rng = np.random.default_rng(2)
+    jnext = np.cumsum(rng.uniform(0.0, 1.0, (N_M, N_X)), axis=1)
+    lo_n = 0.1 + 100.2 * h  # both lines inside one cell
+    hi_n = 0.1 + 100.9 * h
+    lines = (lo_n, hi_n, np.array([3.0, 4.0]), np.array([2.0, 5.5]))
+    allowed = np.ones((N_M, N_M), bool)
+    switch = np.zeros((N_M, N_M))
+    args = (0, 0, N_X - 1, kind, tabs, bat, (gx0, gh), jnext, allowed, switch)
+    ref = _reference(*args, lines=lines)
+    new = _blocks(*args, 2, lines=lines)
+    assert (ref < PENALTY).any() and (ref == PENALTY).any()
     np.testing.assert_array_equal(new.view(np.int64), ref.view(np.int64))

@@ -171,7 +171,8 @@ def best_per_mode(
 ):
     """out[mp] = min over u of cost + cost-to-go(next state) at state x for each next mode.
 
-    The hot loop of the backward pass. ``drive`` and ``cost`` are the compressed tables: row
+    The backward pass's minimisation at one state (now used at the line states; the grid states
+    go through ``block_best``, which gives the same bits). ``drive`` and ``cost`` are the compressed tables: row
     (k, mp) holds its ``n_feasible[k, mp]`` table-feasible controls first. ``fast``: the rows
     ``jnext`` need no line handling (``line_rows``), else every lookup goes through ``lookup``.
     Passes per mode: next states of all controls (branch-free, so the compiler vectorises it;
@@ -423,9 +424,18 @@ def block_best(
     jpad,
     i_a,
     shifted,
+    fast,
+    jl,
+    jh,
+    ghn,
+    use_lines,
 ):
     """best[ii] = min(penalty, min over u of cost + cost-to-go(next state)) for the block of
-    states ``xs`` (grid indices ``i_a ..``), one next mode: the fast path of the backward pass.
+    states ``xs`` (grid indices ``i_a ..``), one next mode, in the backward pass.
+
+    Not ``fast`` (lines with no grid node between them): each feasible next state is looked up
+    by ``lookup`` with the lines (``jl``, ``jh``: the boundary states' costs; ``ghn``: the next
+    grid's step), a scalar loop.
 
     One control at a time, the inner loops run over the block's states (long loops, the
     control's power and cost hoisted). ``shifted``: the next stage's grid has this stage's
@@ -446,6 +456,21 @@ def block_best(
         r4 = r4d if pos else r4c
         g = gd if pos else gc
         imax = i_max_dis if pos else i_max_chg
+        if not fast:
+            for ii in range(nb):
+                if kind == KIND_ADDITIVE:
+                    xn = xs[ii] + p
+                    ok = (xn >= lo_ok) & (xn <= hi_ok)
+                else:
+                    xn, ok = _battery_next(
+                        xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok, hi_ok
+                    )
+                if not ok:
+                    continue
+                v = c + lookup(xn, jrow, jl, jh, lo_next, hi_next, gx0n, ghn, n_x, use_lines)
+                if v < best[ii]:
+                    best[ii] = v
+            continue
         sh = 0
         done_near = False
         if shifted:
@@ -631,9 +656,14 @@ def _stage_blocks(
     jpad,
     J,
     n_threads,
+    fast,
+    jlo_next,
+    jhi_next,
 ):
-    """Stage k of the backward pass on the fast path: the states ``a..b`` in one block per
-    thread (``block_best``), the others at ``penalty``. ``terms``: ``state_terms`` of this
+    """Stage k of the backward pass: the states ``a..b`` in one block per thread
+    (``block_best``), the others at ``penalty``. ``fast``: the rows of ``jnext`` need no line
+    handling (``line_rows``); else every next state is looked up with the lines (``lookup``,
+    with the boundary states' costs ``jlo_next``, ``jhi_next``). ``terms``: ``state_terms`` of this
     stage's grid. ``jnext`` holds J[k+1] (rows ready for
     plain interpolation); ``jpad`` is filled here from it when the grid step does not change
     between the stages (the shifted lookup)."""
@@ -651,7 +681,7 @@ def _stage_blocks(
     ghn = gh[k + 1]
     inv_h = 1.0 / ghn if ghn > 0.0 else 0.0
     # the same step: along a block of n_x states the cells drift by under a quarter cell
-    shifted = ghn > 0.0 and abs(gh[k] - ghn) * (n_x - 1) <= 0.25 * ghn
+    shifted = fast and ghn > 0.0 and abs(gh[k] - ghn) * (n_x - 1) <= 0.25 * ghn
     if shifted:
         for m in range(n_m):
             for i in range(n_x):
@@ -706,6 +736,11 @@ def _stage_blocks(
                 jpad[mp],
                 i_a,
                 shifted,
+                fast,
+                jlo_next[mp],
+                jhi_next[mp],
+                ghn,
+                use_lines,
             )
         for ii in range(nb):
             for m in range(n_m):
@@ -718,7 +753,7 @@ def _stage_blocks(
                 J[k, m, i_a + ii] = min(v, penalty)
 
 
-@njit(parallel=True, cache=True, fastmath=False, error_model="numpy")
+@njit(cache=True, fastmath=False, error_model="numpy")
 def backward(
     kind,
     drive,
@@ -770,9 +805,8 @@ def backward(
     x_max = x_min + (n_x - 1) * h
     evals = 0
     computed = 0
-    q = np.empty((n_x, n_m))
-    bufs = np.empty((n_x, n_u))
-    ibufs = np.empty((n_x, n_u), np.int64)
+    bufs = np.empty((1, n_u))  # scratch of ``best_per_mode`` at the line states
+    ibufs = np.empty((1, n_u), np.int64)
     jnext = np.empty((n_m, n_x))
     jpad = np.zeros((n_m, 3 * n_x))
     terms = np.empty((7, n_x))
@@ -805,90 +839,42 @@ def backward(
             fast = line_rows(jnext, jlo_next, jhi_next, lo_n, hi_n, gx0[k + 1], gh[k + 1], n_x)
         a = i_first[k]
         b = i_last[k]
-        if fast and b >= a:
-            if gx0[k] != terms_x0 or gh[k] != terms_h:
-                state_terms(gx0[k], gh[k], n_x, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, terms)
-                terms_x0 = gx0[k]
-                terms_h = gh[k]
-            _stage_blocks(
-                k,
-                a,
-                b,
-                kind,
-                drive_c,
-                cost_c,
-                n_feasible,
-                dt_over_q[k],
-                terms,
-                i_max_dis,
-                i_max_chg,
-                x_min,
-                x_max,
-                h,
-                n_x,
-                allowed,
-                switch,
-                lo_n,
-                hi_n,
-                use_lines,
-                penalty,
-                gx0,
-                gh,
-                jnext,
-                jpad,
-                J,
-                n_threads,
-            )
-        else:  # per state (lines without a grid node between them: ``lookup`` per control)
-            for i in prange(n_x):
-                if i < a or i > b:
-                    for m in range(n_m):
-                        J[k, m, i] = penalty
-                    continue
-                x = gx0[k] + i * gh[k]
-                row = q[i]
-                voc, rd, rc = battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp)
-                best_per_mode(
-                    k,
-                    x,
-                    voc,
-                    rd,
-                    rc,
-                    kind,
-                    drive_c,
-                    cost_c,
-                    reason,
-                    dt_over_q[k],
-                    eta_chg,
-                    i_max_dis,
-                    i_max_chg,
-                    x_min,
-                    x_max,
-                    h,
-                    n_x,
-                    jnext,
-                    jlo_next,
-                    jhi_next,
-                    lo_n,
-                    hi_n,
-                    use_lines,
-                    penalty,
-                    row,
-                    gx0[k + 1],
-                    gh[k + 1],
-                    bufs[i],
-                    ibufs[i],
-                    n_feasible,
-                    fast,
-                )
-                for m in range(n_m):
-                    v = penalty
-                    for mp in range(n_m):
-                        if allowed[m, mp]:
-                            w = switch[m, mp] + row[mp]
-                            if w < v:
-                                v = w
-                    J[k, m, i] = min(v, penalty)
+        if gx0[k] != terms_x0 or gh[k] != terms_h:
+            state_terms(gx0[k], gh[k], n_x, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, terms)
+            terms_x0 = gx0[k]
+            terms_h = gh[k]
+        _stage_blocks(
+            k,
+            a,
+            b,
+            kind,
+            drive_c,
+            cost_c,
+            n_feasible,
+            dt_over_q[k],
+            terms,
+            i_max_dis,
+            i_max_chg,
+            x_min,
+            x_max,
+            h,
+            n_x,
+            allowed,
+            switch,
+            lo_n,
+            hi_n,
+            use_lines,
+            penalty,
+            gx0,
+            gh,
+            jnext,
+            jpad,
+            J,
+            n_threads,
+            fast,
+            jlo_next,
+            jhi_next,
+        )
         if b >= a:
             evals += (b - a + 1) * n_m * n_u
             computed += (b - a + 1) * n_feasible[k].sum()
