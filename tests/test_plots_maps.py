@@ -285,3 +285,47 @@ def test_a_cycle_file_gone_is_a_note_not_a_failure(runs, tmp_path):
     maps, notes = PM.output_maps(out, [rec], read_trajectory)
     assert maps == {rec["id"]: []}
     assert len(notes) == 1 and "short.csv" in notes[0] and "cycle file not found" in notes[0]
+
+
+def test_a_study_with_cycles_gets_its_figures_and_maps_per_cycle(cli, tmp_path):
+    """A convex job of the series car over two weighted cycles (JN1015 at 3 s, HWFET at 5 s:
+    tests/test_multicycle.py's case): its trajectories are per cycle, and so are its figures
+    (``<kind>_<job>.<cycle>``) and maps; each map's operating points are that cycle's EGU and
+    motor operation, the time in them summing to the time the cycle's record says it ran."""
+    d = yaml.safe_load(SERIES.read_text())
+    d.pop("cycle")
+    d["cycles"] = [
+        {"name": "JN1015", "dt_s": 3, "weight": 0.5},
+        {"name": "HWFET", "dt_s": 5, "weight": 0.5},
+    ]
+    d["solver"]["engine_on_thresholds_kw"] = [3]
+    d["components"]["battery"]["soc_initial"] = None
+    study = tmp_path / "two.yaml"
+    study.write_text(yaml.safe_dump(d))
+    out = tmp_path / "out"
+    code, _, err = cli("run", study, "--out", out, "-j", "1", "-q")
+    assert code == 0, err
+    rec = _record(out)
+    assert set(rec["trajectory_files"]) == {"JN1015", "HWFET"}
+    code, stdout, err = cli("plot", out, "--json")
+    assert code == 0, err
+    listed = json.loads(stdout)
+    assert listed["notes"] == []
+    names = {p.split("/")[-1] for p in listed["files"]}
+    stem = rec["name"]
+    for cycle in ("JN1015", "HWFET"):
+        for kind in ("soc", "power", "map_egu", "map_motor"):
+            assert f"{kind}_{stem}.{cycle}.png" in names, (kind, cycle)
+    # the maps of one cycle: built from that cycle alone, the design's sizes
+    from hevstudy.report.plots import read_trajectory
+
+    maps, notes = PM.output_maps(out, [rec], read_trajectory)
+    assert notes == []
+    for cycle in ("JN1015", "HWFET"):
+        egu = next(m for m in maps[f"{rec['id']}.{cycle}"] if m.role == "egu")
+        traj = read_trajectory(out / rec["trajectory_files"][cycle])
+        on = traj["P_engine_elec_kw"] > PM.IDLE
+        dt = np.diff(traj["time_s"])[: on.size]
+        assert egu.point_time_s.sum() == pytest.approx(float(np.sum(dt[on[: dt.size]])))
+        assert egu.scale == pytest.approx(rec["sizes"]["egu"]["scale"])
+        assert egu.model.endswith(f"; cycle {cycle}")  # in the figure's title

@@ -11,6 +11,7 @@ axes: the machine speeds of the model at the job's gears, torque = power / speed
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +21,9 @@ from hevstudy.errors import ConfigError
 from hevstudy.physics.losses import quadrant_efficiency, quadratic_loss, willans_line
 from hevstudy.powertrain import model as M
 from hevstudy.powertrain.mission import mission_cycle
+from hevstudy.powertrain.multicycle import cycle_cases
 from hevstudy.powertrain.select import RPM, one_of_type
-from hevstudy.report.maps import ComponentMap
+from hevstudy.report.maps import ComponentMap, job_trajectories, map_key
 from hevstudy.results.store import ResultStore
 from hevstudy.schemas.base import scale_bounds
 from hevstudy.schemas.losses import EfficiencyMap, WillansLoss
@@ -244,7 +246,7 @@ def job_maps(
     """The engine/EGU and motor maps of a finished job with its operating points, and a note
     ("" or why some or all are missing)."""
     if study.cycles is not None:
-        return [], "maps are drawn for one-cycle studies only"
+        return [], "a study with cycles: has its maps per cycle (output_maps)"
     formulation = getattr(study.solver, "formulation", None) if study.method == "dp" else None
     paper = PAPER_FORMULATIONS.get(str(formulation)) if formulation else None
     if paper is not None:
@@ -318,7 +320,7 @@ def output_maps(
     """The maps of each record with a trajectory, by job id, from the studies in ``out_dir``'s
     store; and a note per job without them. ``read_trajectory(path)`` reads a trajectory file.
     """
-    ids = [r["id"] for r in records if r.get("trajectory_file")]
+    ids = [r["id"] for r in records if job_trajectories(r)]
     if not ids:
         return {}, []
     if not (out_dir / ResultStore.FILE).is_file():
@@ -339,11 +341,24 @@ def output_maps(
             continue
         try:
             study = Study.model_validate(rows[rec["id"]])
-            traj = read_trajectory(out_dir / rec["trajectory_file"])
-            maps, note = job_maps(study, rec, traj, base_dir)
         except ConfigError as exc:
-            maps, note = [], f"its model does not build ({exc.message})"
-        if note:
-            notes.append(f"{rec['name']}: no efficiency maps: {note}")
-        out[rec["id"]] = maps
+            notes.append(f"{rec['name']}: no efficiency maps: its study does not load ({exc})")
+            continue
+        # a study with cycles: one map set per cycle, each on its one-cycle study
+        one_cycle = {c.name: c.study for c in cycle_cases(study)} if study.cycles else {}
+        for cycle, rel in job_trajectories(rec):
+            name = rec["name"] if cycle is None else f"{rec['name']}, cycle {cycle}"
+            try:
+                traj = read_trajectory(out_dir / rel)
+                if cycle is not None and cycle not in one_cycle:
+                    raise ConfigError(f"the study has no cycle named {cycle!r}", path="cycles")
+                one = study if cycle is None else one_cycle[cycle]
+                maps, note = job_maps(one, rec, traj, base_dir)
+                if cycle is not None:  # the figure's title names the cycle
+                    maps = [replace(m, model=f"{m.model}; cycle {cycle}") for m in maps]
+            except ConfigError as exc:
+                maps, note = [], f"its model does not build ({exc.message})"
+            if note:
+                notes.append(f"{name}: no efficiency maps: {note}")
+            out[map_key(rec["id"], cycle)] = maps
     return out, notes

@@ -19,6 +19,23 @@ COLUMN_IN = 3.5
 ROLE_WORDS = {"engine": "engine", "motor": "motor", "egu": "EGU"}
 
 
+def map_key(job_id: str, cycle: str | None = None) -> str:
+    """The key of a job's maps in ``output_maps``' result: the job id, or for one cycle of a
+    study with ``cycles:`` the id and the cycle's name (``<id>.<cycle>``, as its trajectory
+    file is named)."""
+    return job_id if cycle is None else f"{job_id}.{cycle}"
+
+
+def job_trajectories(rec: dict[str, Any]) -> list[tuple[str | None, str]]:
+    """(cycle name or None, trajectory file relative to the output folder) of a record: its
+    ``trajectory_file``, or one per cycle of a study with ``cycles:`` (``trajectory_files``);
+    the per-job figures of a cycle are named ``<kind>_<job>.<cycle>``."""
+    if rec.get("trajectory_file"):
+        return [(None, str(rec["trajectory_file"]))]
+    files = rec.get("trajectory_files") or {}
+    return [(str(c), str(f)) for c, f in files.items()]
+
+
 @dataclass(frozen=True)
 class ComponentMap:
     """One component's efficiency model and where a job ran it.

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from hevstudy.errors import ConfigError
-from hevstudy.report.maps import ComponentMap, map_figure
+from hevstudy.report.maps import ComponentMap, job_trajectories, map_figure, map_key
 from hevstudy.report.tables import (
     _pareto_records,
     group_labels,
@@ -504,8 +504,9 @@ def make_plots(
 
     ``job`` (id or name): the per-job figures of that job only; else of every finished job, up
     to ``MAX_JOB_FIGURES`` of them. ``maps`` (job id -> its engine/EGU and motor maps with the
-    operating points, ``hevstudy.planner.maps.output_maps``): a ``map_<component>_<job>``
-    figure each."""
+    operating points, ``hevstudy.planner.maps.output_maps``, keyed by ``report.maps.map_key``):
+    a ``map_<component>_<job>`` figure each. A job of a study with ``cycles:`` gets its
+    figures per cycle (``<kind>_<job>.<cycle>``)."""
     plots = out_dir / "plots"
     plots.mkdir(exist_ok=True)
     files: list[Path] = []
@@ -519,9 +520,11 @@ def make_plots(
                 files += _versus_figures(plt, costed, plots)
             files += _convex_vs_dp_figure(plt, records, plots)
         for rec in chosen:
-            if rec.get("trajectory_file"):
-                tr = read_trajectory(out_dir / rec["trajectory_file"])
-                files += _job_figures(plt, tr, rec, plots, (maps or {}).get(rec["id"]))
+            for cycle, rel in job_trajectories(rec):
+                tr = read_trajectory(out_dir / rel)
+                figs = rec if cycle is None else {**rec, "name": f"{rec['name']}.{cycle}"}
+                key = map_key(rec["id"], cycle)
+                files += _job_figures(plt, tr, figs, plots, (maps or {}).get(key))
     return files
 
 
