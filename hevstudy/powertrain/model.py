@@ -565,30 +565,41 @@ def parallel_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, s
     _, gb = one_component(study, "gearbox")
     _, fd = one_of_type(study, "final_drive", required=False)
     parts = parallel_components(study, cycle, parallel_gears(study, cycle))
-    machine = parts.motor
+    names = {"motor": m_name, "combustion": e_name, "engine": e_name}
+    return _parallel_assembly(study, cycle, parts.motor, parts.engine, gb.efficiency, fd, names)
+
+
+def _parallel_assembly(
+    study: Study,
+    cycle: Cycle,
+    machine: P.Machine,
+    combustion: P.Engine,
+    gearbox_efficiency: float,
+    fd: Any,
+    names: dict[str, str],
+    cvt: P.Cvt | None = None,
+) -> tuple[P.Problem, dict[str, str]]:
+    """The parallel Problem around its motor and engine models (stepped gearbox or CVT): the
+    demand, buffers, charger, auxiliary load, the drivetrain efficiency (gearbox x final
+    drive) and the all-electric-range energy; ``names`` gains the charger."""
     demand = _demand(study, cycle)
-    buffers = _buffers(study)
     aux = auxiliary_power_profile(study, cycle)
-    eta = gb.efficiency * (fd.efficiency if fd is not None else 1.0)
+    eta = gearbox_efficiency * (fd.efficiency if fd is not None else 1.0)
     prob = P.Problem(
         name=study.name,
         demand=demand,
         motor=machine,
         economy=_economy(study),
-        buffers=buffers,
-        combustion=parts.engine,
+        buffers=_buffers(study),
+        combustion=combustion,
         charger=_charger(study, cycle),
         final_drive_efficiency=eta,
         min_usable_energy_j=aer_energy_j(study, demand, machine, eta, aux_w=aux),
         auxiliary_power_w=aux,
         topology="parallel",
+        cvt=cvt,
     )
-    return prob, {
-        "motor": m_name,
-        "combustion": e_name,
-        "engine": e_name,
-        "charger": study.charging.charger,
-    }
+    return prob, {**names, "charger": study.charging.charger}
 
 
 #: speed samples of the CVT engine's convex-in-x fit and its exact fuel map [-]
@@ -711,30 +722,11 @@ def cvt_parallel_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[st
             ),
         },
     )
-    demand = _demand(study, cycle)
-    aux = auxiliary_power_profile(study, cycle)
-    eta = gb.efficiency * (fd.efficiency if fd is not None else 1.0)
-    prob = P.Problem(
-        name=study.name,
-        demand=demand,
-        motor=machine,
-        economy=_economy(study),
-        buffers=_buffers(study),
-        combustion=combustion,
-        charger=_charger(study, cycle),
-        final_drive_efficiency=eta,
-        min_usable_energy_j=aer_energy_j(study, demand, machine, eta, aux_w=aux),
-        auxiliary_power_w=aux,
-        topology="parallel",
-        cvt=cvt,
+    names = {"motor": m_name, "combustion": e_name, "engine": e_name}
+    prob, names = _parallel_assembly(
+        study, cycle, machine, combustion, gb.efficiency, fd, names, cvt
     )
-    return prob, {
-        "motor": m_name,
-        "combustion": e_name,
-        "engine": e_name,
-        "charger": study.charging.charger,
-        "cvt": g_name or "cvt",
-    }
+    return prob, {**names, "cvt": g_name or "cvt"}
 
 
 def aer_energy_j(
