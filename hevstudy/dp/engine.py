@@ -310,14 +310,19 @@ def _window_since_last_solve(sample_s: float) -> float | None:
         return None
     if age < sample_s:
         time.sleep(sample_s - age)
-    stat1 = _proc_stat()
-    wall = time.perf_counter() - wall0
-    if stat1 is None or stat1[1] <= stat0[1]:
+    idle = _idle_between(stat0, _proc_stat())
+    if idle is None:
         return None
-    n_cpu = os.cpu_count() or 1
-    idle = n_cpu * (stat1[0] - stat0[0]) / (stat1[1] - stat0[1])
-    idle += (time.thread_time() - cpu0) / wall
-    return min(max(idle, 0.0), float(n_cpu))
+    idle += (time.thread_time() - cpu0) / (time.perf_counter() - wall0)
+    return min(max(idle, 0.0), float(os.cpu_count() or 1))
+
+
+def _idle_between(a: tuple[float, float] | None, b: tuple[float, float] | None) -> float | None:
+    """CPUs idle between two ``_proc_stat`` readings (None where either is missing or no time
+    passed)."""
+    if a is None or b is None or b[1] <= a[1]:
+        return None
+    return (os.cpu_count() or 1) * (b[0] - a[0]) / (b[1] - a[1])
 
 
 def idle_cpus(sample_s: float = 0.03) -> float | None:
@@ -334,11 +339,7 @@ def idle_cpus(sample_s: float = 0.03) -> float | None:
     if a is None:
         return None
     time.sleep(sample_s)
-    b = _proc_stat()
-    if b is None or b[1] <= a[1]:
-        return None
-    n_cpu = os.cpu_count() or 1
-    return n_cpu * (b[0] - a[0]) / (b[1] - a[1])
+    return _idle_between(a, _proc_stat())
 
 
 #: a transition as the kernels take it: SOC breakpoints [-], OCV [V], discharge and charge
