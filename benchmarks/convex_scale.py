@@ -24,12 +24,16 @@ of the medians (tool / reference). Figures per case also: ``process_s`` (CPU tim
 process over ``wall_s``: robust on a busy machine), ``clarabel_s`` (the solver's own time of its
 last solve), ``per_iteration_s`` and ``limit_solves`` (solves of the tool's model: 2 or more
 when the current-limit check of ``hevstudy.convex.limits`` gave intervals their cone back).
-``--reference long_haul_engine_on_cones`` pairs the tool's long haul with its formulation
-before 2026-12-21 (third session: the current-limit cone where the engine is on, every
-energy-window row), ``long_haul_every_window_row`` with only the window rows back
+``--reference`` takes several cases: each round runs ``long_haul`` and then each of them, and one
+ratio line per reference follows. ``straightforward_long_haul_refinement_off`` and
+``straightforward_long_haul_simple_refinement_off`` are the two yardsticks with Clarabel's
+iterative refinement off (cheaper iterations, both end "optimal_inaccurate"): the most generous
+yardsticks. ``--reference long_haul_engine_on_cones`` pairs the tool's long haul with its
+formulation before 2026-12-21 (third session: the current-limit cone where the engine is on,
+every energy-window row), ``long_haul_every_window_row`` with only the window rows back
 (docs/benchmarks.md).
 Usage: python benchmarks/convex_scale.py [--cases wltc wltc10 long_haul ...] [--refinement auto]
-       [--pair 2] [--reference CASE]
+       [--pair 2] [--reference CASE ...]
 """
 
 from __future__ import annotations
@@ -90,8 +94,18 @@ CASES["long_haul_every_window_row"] = ["cycle.name=long_haul"]
 ENGINE_ON_CONES = {"long_haul_engine_on_cones"}
 EVERY_WINDOW_ROW = {"long_haul_every_window_row"}
 AB_CASES = ENGINE_ON_CONES | EVERY_WINDOW_ROW
+#: the two yardsticks with Clarabel's iterative refinement off, the one setting a user who read
+#: Clarabel's documentation might change (the most generous yardsticks: each iteration is
+#: cheaper, but both end "optimal_inaccurate", measured 2026-12-21, fourth session)
+CASES["straightforward_long_haul_refinement_off"] = CASES["straightforward_long_haul"]
+CASES["straightforward_long_haul_simple_refinement_off"] = CASES["straightforward_long_haul_simple"]
 #: cases run by straightforward_model instead of the tool
-STRAIGHTFORWARD = {"straightforward_long_haul", "straightforward_long_haul_simple"}
+STRAIGHTFORWARD = {
+    "straightforward_long_haul",
+    "straightforward_long_haul_simple",
+    "straightforward_long_haul_refinement_off",
+    "straightforward_long_haul_simple_refinement_off",
+}
 PAIR = ("long_haul", "straightforward_long_haul")
 
 
@@ -259,13 +273,17 @@ def run_case(case: str, refinement: str = "auto") -> dict:
     t0 = time.perf_counter()
     limit_solves = 1
     if case in STRAIGHTFORWARD:
-        refinement = "cvxpy default"
+        off = case.endswith("_refinement_off")
+        refinement = "off" if off else "cvxpy default"
         cvx, _s = straightforward_model(problem, on)
         build_s = time.perf_counter() - t0
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-            cvx.solve(solver=cp.CLARABEL)
+            if off:
+                cvx.solve(solver=cp.CLARABEL, iterative_refinement_enable=False)
+            else:
+                cvx.solve(solver=cp.CLARABEL)
         status = str(cvx.status)
     else:
         if case in AB_CASES:
@@ -336,10 +354,12 @@ def main() -> None:
     )
     ap.add_argument(
         "--reference",
+        nargs="+",
         choices=sorted(STRAIGHTFORWARD | AB_CASES),
-        default="straightforward_long_haul",
-        help="the straightforward run paired with long_haul: the same physics, or the issue's "
-        "simpler model (constant OCV, symmetric limit)",
+        default=["straightforward_long_haul"],
+        help="the runs paired with long_haul (each round: long_haul, then each of them): the "
+        "same physics written straightforwardly, the issue's simpler model (constant OCV, "
+        "symmetric limit), either with Clarabel's refinement off, or an older formulation",
     )
     args = ap.parse_args()
     if args.one:
@@ -352,43 +372,48 @@ def main() -> None:
             continue
         for refinement in ("auto", "on") if args.refinement == "both" else (args.refinement,):
             _child(case, refinement)
-    pair = (PAIR[0], args.reference)
-    runs: dict[str, list[dict]] = {c: [] for c in pair}
+    tool = PAIR[0]
+    runs: dict[str, list[dict]] = {c: [] for c in (tool, *args.reference)}
     for _ in range(args.pair):
-        for case in pair:
+        for case in (tool, *args.reference):
             row = _child(case, "auto")
             if "error" not in row:
                 runs[case].append(row)
-    if all(runs.values()):
-        tool, ref = pair
+    for ref in args.reference:
+        if runs[tool] and runs[ref]:
+            _ratio_line(runs, tool, ref)
 
-        def ratio(key: str) -> float | None:
-            a = [r[key] for r in runs[tool] if r.get(key) is not None]
-            b = [r[key] for r in runs[ref] if r.get(key) is not None]
-            if not a or not b:
-                return None
-            return round(float(np.median(a)) / float(np.median(b)), 3)
 
-        line = {
-            "case": "ratio",
-            "tool": tool,
-            "reference": ref,
-            "rounds": len(runs[tool]),
-            "process_ratio": ratio("process_s"),
-            "clarabel_ratio": ratio("clarabel_s"),
-            "wall_ratio": ratio("wall_s"),
-            # the same optimum only where the reference is the same problem
-            "objective_rel_diff": (
-                float(
-                    abs(runs[tool][-1]["objective"] - runs[ref][-1]["objective"])
-                    / abs(runs[ref][-1]["objective"])
-                )
-                if CASES[ref] == CASES[tool]
-                else None
-            ),
-            "load_avg_1min": round(os.getloadavg()[0], 2),
-        }
-        print(json.dumps(line), flush=True)
+def _ratio_line(runs: dict[str, list[dict]], tool: str, ref: str) -> None:
+    """Print the ratio line of ``tool`` against ``ref``: medians of their alternated runs."""
+
+    def ratio(key: str) -> float | None:
+        a = [r[key] for r in runs[tool] if r.get(key) is not None]
+        b = [r[key] for r in runs[ref] if r.get(key) is not None]
+        if not a or not b:
+            return None
+        return round(float(np.median(a)) / float(np.median(b)), 3)
+
+    line = {
+        "case": "ratio",
+        "tool": tool,
+        "reference": ref,
+        "rounds": len(runs[tool]),
+        "process_ratio": ratio("process_s"),
+        "clarabel_ratio": ratio("clarabel_s"),
+        "wall_ratio": ratio("wall_s"),
+        # the same optimum only where the reference is the same problem
+        "objective_rel_diff": (
+            float(
+                abs(runs[tool][-1]["objective"] - runs[ref][-1]["objective"])
+                / abs(runs[ref][-1]["objective"])
+            )
+            if CASES[ref] == CASES[tool]
+            else None
+        ),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+    }
+    print(json.dumps(line), flush=True)
 
 
 def _child(case: str, refinement: str) -> dict:
