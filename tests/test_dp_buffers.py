@@ -16,6 +16,7 @@ import yaml
 from conftest import ROOT
 
 from hevstudy.dp.formulations import buffers
+from hevstudy.dp.formulations import electric as el
 from hevstudy.dp.from_study import prepare
 from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.planner.crosscheck import fixed_design
@@ -128,3 +129,35 @@ def test_a_series_option_of_one_buffer_is_refused_on_two(tmp_path: Path):
     data = _reduced("convex+dp", options={"soc_initial": 0.5})
     with pytest.raises(ConfigError, match="series_buffers"):
         expand(data, base_dir=BUS.parent)
+
+
+def test_a_stage_of_the_two_buffer_dp_balances_the_cells_energy():
+    # the DP's move over a stage of dt at constant current must take from the pack exactly the
+    # net power and the loss: E(soc) - E(soc') = (P_net + r I^2) dt, with the affine cell's
+    # energy E = s n0 (u0 q + q^2 / 2C) (eq. 14). The start-of-stage form (Voc at the stage's
+    # start) gave the bus's supercapacitor I^2 dt^2 / 2C per cell for free: 22 J per cell at
+    # 300 A over 1 s, 5 % of the stage's energy, and 0.18 kWh over the one-long-charge route
+    # (docs/validation.md)
+    from hevstudy.powertrain.mission import mission_cycle as base_mission
+    from hevstudy.powertrain.model import study_problem
+    from hevstudy.schemas.load import load_study
+
+    study = load_study(BUS, [])
+    prob, _ = study_problem(study, base_mission(study, BUS.parent))
+    for b, scale in zip(prob.buffers, (1.55, 0.89)):
+        bs = buffers._buffer_state(b, scale, 21, None, prob)
+        soc = np.linspace(bs.grid.lo, bs.grid.hi, 21)[2:-2]
+        n = scale * b.n_cells
+        r = n * b.cell_resistance_ohm
+        for dt in (1.0, 10.0):
+            for p_net in (-60e3, -5e3, 5e3, 60e3):
+                nxt, reason = buffers._move(bs, soc, np.array([p_net]), dt)
+                ok = reason[:, 0] == 0
+                assert ok.any()
+                x1 = nxt[ok, 0]
+                i = (soc[ok] - x1) * b.cell_charge_max_c / dt  # the stage's constant current
+                drawn = el.pack_energy_j(b, scale, soc[ok]) - el.pack_energy_j(b, scale, x1)
+                assert np.allclose(drawn, (p_net + r * i * i) * dt, rtol=1e-9, atol=1e-6)
+                fl = el.buffer_flows_w(b, scale, soc[ok], np.full(ok.sum(), p_net), dt)
+                assert np.allclose(fl["current_a"], i, rtol=1e-9)
+                assert np.allclose(fl["internal_w"] * dt, drawn, rtol=1e-9, atol=1e-6)

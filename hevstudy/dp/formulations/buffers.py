@@ -180,12 +180,14 @@ def _buffer_state(
 
 def _move(bs: BufferState, soc: np.ndarray, p_w: np.ndarray, dt_s: float):
     """Next SOC and reason code of the buffer from SOCs ``soc`` (n,) at net powers ``p_w``
-    (any shape) over ``dt_s``: the kernel's battery equation and limits (engine.as_callback),
-    shape (n,) + p_w.shape."""
+    (any shape) over ``dt_s``: the kernel's battery equation and limits (engine.as_callback)
+    with the stage's own OCV change (``electric.pack_current_a``: the stage's energy balance is
+    exact, where the kernel's start-of-stage form gave a supercapacitor at 400 A 5 % of a 1 s
+    stage's energy for free), shape (n,) + p_w.shape."""
     tr = bs.transition
     x = np.asarray(soc, float).reshape((-1,) + (1,) * np.ndim(p_w))
     p = np.asarray(p_w, float)[None]
-    i = el.pack_current_a(tr, x + 0 * p, p + 0 * x)
+    i = el.pack_current_a(tr, x + 0 * p, p + 0 * x, dt_s)
     reason = np.zeros(i.shape, np.int8)
     bad = ~np.isfinite(i)
     reason[bad] = K.REASON_BATTERY_POWER
@@ -200,24 +202,36 @@ def _move(bs: BufferState, soc: np.ndarray, p_w: np.ndarray, dt_s: float):
     return nxt, reason
 
 
-def _split_grid(lo: np.ndarray, hi: np.ndarray, bs: BufferState, n: int) -> np.ndarray:
+def _stage_limits_w(bs: BufferState, dt_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The buffer's current-limit powers at the bottom and the top of its window per stage of
+    ``dt_s`` (S,) [W], each shape (S, 2): ``electric.terminal_power_limits_w`` with the
+    stage's OCV change, as ``_move`` takes it."""
+    ends = np.array([bs.grid.lo, bs.grid.hi])
+    lo, hi = np.empty((dt_s.size, 2)), np.empty((dt_s.size, 2))
+    for d in np.unique(dt_s):  # few distinct stage lengths
+        at = dt_s == d
+        lo[at], hi[at] = el.terminal_power_limits_w(bs.transition, ends, float(d))
+    return lo, hi
+
+
+def _split_grid(
+    lo: np.ndarray, hi: np.ndarray, bs: BufferState, n: int, dt_s: np.ndarray
+) -> np.ndarray:
     """The split buffer's net powers per (stage, source column) [W], shape lo.shape + (n,):
     a quarter of the points each in the bands where its discharge and its charge current
-    limits lie over its window (between the bottom and the top of the window), the rest
-    uniform over [lo, hi]. The optimum rides those limits: with a uniform 9-point grid the
-    battery of the reduced one-long-charge bus gave 26.7 kW where its limit is 34.3 kW, the
-    supercapacitor drained and the EGU ran."""
-    lim_lo, lim_hi = el.terminal_power_limits_w(bs.transition, np.array([bs.grid.lo, bs.grid.hi]))
+    limits lie over its window (between the bottom and the top of the window, per stage of
+    ``dt_s``), the rest uniform over [lo, hi]. The optimum rides those limits: with a uniform
+    9-point grid the battery of the reduced one-long-charge bus gave 26.7 kW where its limit is
+    34.3 kW, the supercapacitor drained and the EGU ran."""
+    lim_lo, lim_hi = _stage_limits_w(bs, dt_s)
     nb = n // 4 if n >= 8 else 0
     n_uni = n - 2 * nb
     t = np.linspace(0.0, 1.0, n_uni)
     parts = [lo[..., None] + (hi - lo)[..., None] * t]
     if nb:
         tb = np.linspace(0.0, 1.0, nb)
-        for a, b in (
-            (float(np.min(lim_hi)), float(np.max(lim_hi))),
-            (float(np.min(lim_lo)), float(np.max(lim_lo))),
-        ):
+        for lim in (lim_hi, lim_lo):
+            a, b = lim.min(axis=1)[:, None, None], lim.max(axis=1)[:, None, None]
             band = a + (b - a) * tb
             parts.append(np.clip(band, lo[..., None], hi[..., None]))
     return np.sort(np.concatenate(parts, axis=-1), axis=-1)
@@ -292,11 +306,13 @@ def from_problem(
     moving = side.moving
     p_mm, motor_ok, p_me, p_need, wheel = motor_need(side)
 
-    # what the two buffers accept together somewhere in their windows [W]
+    # what the two buffers accept together somewhere in their windows, per stage [W] (the
+    # stage's OCV change makes a long stage's charge limit dearer, _move)
+    dt = side.stages.dt_s
     hulls = []
     for bs in (st1, st2):
-        lo, hi = el.terminal_power_limits_w(bs.transition, np.array([bs.grid.lo, bs.grid.hi]))
-        hulls.append((float(np.min(lo)), float(np.max(hi))))
+        lo, hi = _stage_limits_w(bs, dt)
+        hulls.append((lo.min(axis=1), hi.max(axis=1)))
     d_lo = hulls[0][0] + hulls[1][0]
     d_hi = hulls[0][1] + hulls[1][1]
 
@@ -380,8 +396,7 @@ def from_problem(
     # gridded supercapacitor power would leave the battery a rest it cannot take). On a long
     # stage a buffer's average power is also bounded by its window's energy over the stage:
     # without that bound a 60 s charging stage had two usable split points of 11
-    dt = side.stages.dt_s
-    widths = [h[1] - h[0] for h in hulls]
+    widths = [float(np.max(h[1] - h[0])) for h in hulls]
     split = int(np.argmin(widths))
     other = 1 - split
 
@@ -398,7 +413,7 @@ def from_problem(
     hi = np.minimum(s_hi[:, None], bus - o_lo[:, None])
     hi = np.maximum(hi, lo)  # empty: the points collapse (and fail the limits)
     t_s = np.linspace(0.0, 1.0, int(split_points))
-    p_split = _split_grid(lo, hi, (st1, st2)[split], int(split_points))  # (S, n_src, n_split)
+    p_split = _split_grid(lo, hi, (st1, st2)[split], int(split_points), dt)  # (S, n_src, n_split)
     # the point where the narrower buffer takes the whole bus power (the other idles) in place
     # of the nearest: without it the other buffer took every gridding rest, and the
     # supercapacitor drifted empty before a peak on the one-long-charge bus (the EGU had to run)
@@ -420,9 +435,10 @@ def from_problem(
         # that limit; a gridded charger power beside it loses up to a step of charge), the
         # other buffer's power on its grid (0 included), the charger takes the rest
         bs = (st1, st2)[split]
-        lim, _ = el.terminal_power_limits_w(bs.transition, np.array([bs.grid.lo, bs.grid.hi]))
-        lv = np.linspace(float(np.min(lim)), float(np.max(lim)), n_src - n_g)
-        pb = np.maximum(lv[None, :], s_lo[chg, None])  # (n_chg, n_brake)
+        lim = _stage_limits_w(bs, dt[chg])[0]  # (n_chg, 2): the charge limit per stage
+        tv = np.linspace(0.0, 1.0, n_src - n_g)
+        lv = lim.min(axis=1)[:, None] + (lim.max(axis=1) - lim.min(axis=1))[:, None] * tv
+        pb = np.maximum(lv, s_lo[chg, None])  # (n_chg, n_brake)
         po = o_lo[chg, None] + (o_hi - o_lo)[chg, None] * t_s[None, :]  # (n_chg, n_split)
         po[np.arange(chg.size), np.argmin(np.abs(po), axis=1)] = np.where(
             (o_lo[chg] < 0) & (o_hi[chg] > 0), 0.0, po[np.arange(chg.size), 0]
@@ -561,8 +577,8 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
     plug = el.plug_power_w(side, grid)
     on = pick_u(dp.engine_on)
     p_sp, p_re = dp.p_split_w[s_idx, col], dp.p_rest_w[s_idx, col]
-    p_net = (p_sp, p_re) if dp.split == 0 else (p_re, p_sp)
     dt = st.dt_s
+    p_net = (p_sp, p_re) if dp.split == 0 else (p_re, p_sp)
     short = [max(bs.x0 - float(res.x[-1, i]), 0.0) for i, bs in enumerate(dp.states)]
     short_eur = sum(bs.shortfall_eur_per_soc * s for bs, s in zip(dp.states, short))
     acc = el.operating(prob, dt, fuel, plug, short_eur)
@@ -592,7 +608,7 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
     for i, bs in enumerate(dp.states):
         b, nm = bs.buffer, bs.buffer.name
         soc = res.x[:-1, i]
-        fl = el.buffer_flows_w(b, bs.scale, soc, p_net[i])
+        fl = el.buffer_flows_w(b, bs.scale, soc, p_net[i], dt)
         x_iv = res.x[x_iv_idx, i]
         traj[f"E_{nm}_kwh"] = el.pack_energy_j(b, bs.scale, x_iv)[:-1] / el.J_PER_KWH
         traj[f"soc_{nm}"] = x_iv[:-1]

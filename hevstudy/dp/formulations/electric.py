@@ -273,22 +273,58 @@ def pack_transition(b: Buffer, scale: float) -> BatteryTransition:
     )
 
 
-def pack_current_a(tr: BatteryTransition, soc: np.ndarray, p_net_w: np.ndarray) -> np.ndarray:
-    """The kernel's current ``(Voc - sqrt(Voc^2 - 4 r P)) / (2 r)`` [A] (NaN where infeasible)."""
+def ocv_slope_v_per_as(tr: BatteryTransition, soc: np.ndarray | float) -> np.ndarray:
+    """The pack OCV's rise per unit of charge at SOC ``soc`` [V/(A s)]: the slope of the
+    ``voc_V`` table over SOC divided by the capacity (constant for the affine cell)."""
+    bp = np.asarray(tr.soc, float)
+    seg = np.diff(np.asarray(tr.voc_V, float)) / np.diff(bp) / tr.capacity_As
+    k = np.clip(np.searchsorted(bp, np.asarray(soc, float), side="right") - 1, 0, seg.size - 1)
+    return seg[k]
+
+
+def pack_current_a(
+    tr: BatteryTransition, soc: np.ndarray, p_net_w: np.ndarray, dt_s: float = 0.0
+) -> np.ndarray:
+    """Current of a stage of ``dt_s`` at net power ``p_net_w`` from SOC ``soc`` [A] (NaN
+    where infeasible): ``(Voc - sqrt(Voc^2 - 4 r' P)) / (2 r')``, ``r' = r + k dt / 2``.
+
+    Over a stage at constant current ``I`` the OCV moves by ``k I dt`` (``k`` from
+    ``ocv_slope_v_per_as``), so the terminal power is ``(Voc - k I dt / 2) I - r I^2``: the
+    OCV's change acts as a resistance ``k dt / 2``, and the stage's energy balance is exact
+    for the affine cell (module docstring, "The buffer"). ``dt_s = 0`` is the kernel's
+    start-of-stage form."""
     voc = np.interp(soc, tr.soc, tr.voc_V)
     r = np.interp(soc, tr.soc, tr.r_dis_ohm)
+    if dt_s:
+        r = r + 0.5 * dt_s * ocv_slope_v_per_as(tr, soc)
     disc = voc * voc - 4.0 * r * p_net_w
     with np.errstate(invalid="ignore"):
         return np.where(disc >= 0, 2.0 * p_net_w / (voc + np.sqrt(disc)), np.nan)
 
 
 def buffer_flows_w(
-    b: Buffer, scale: float, soc: np.ndarray, p_net_w: np.ndarray
+    b: Buffer,
+    scale: float,
+    soc: np.ndarray,
+    p_net_w: np.ndarray,
+    dt_s: np.ndarray | float = 0.0,
 ) -> dict[str, np.ndarray]:
-    """Internal power ``P_s = Voc Ib``, loss ``r Ib^2`` (the kernel's) and the convex form
-    ``R P_s^2 / (s n0 u0^2 + 2E/C)`` of the loss at the same state, per stage [W]."""
+    """Per stage [W]: the current, the internal power (the stage's mean ``Voc Ib``, the
+    energy's rate of change: ``Voc Ib - k dt Ib^2 / 2`` over a stage of ``dt_s``, see
+    ``pack_current_a``), the loss ``r Ib^2`` and the convex form ``R P_s^2 / (s n0 u0^2 +
+    2E/C)`` of the loss at the stage's start state, with ``P_s = Voc Ib`` there.
+
+    ``dt_s`` (a scalar or one per stage) as the formulation's moves take it: 0 for the kernel's
+    start-of-stage form."""
     tr = pack_transition(b, scale)
-    i = pack_current_a(tr, soc, p_net_w)
+    dt = np.broadcast_to(np.asarray(dt_s, float), np.shape(p_net_w))
+    if np.any(dt):
+        i = np.full(np.shape(p_net_w), np.nan)
+        for d in np.unique(dt):  # few distinct stage lengths
+            at = dt == d
+            i[at] = pack_current_a(tr, np.asarray(soc)[at], np.asarray(p_net_w)[at], float(d))
+    else:
+        i = pack_current_a(tr, soc, p_net_w)
     voc = np.interp(soc, tr.soc, tr.voc_V)
     p_s = voc * i
     e = pack_energy_j(b, scale, soc)
@@ -303,7 +339,7 @@ def buffer_flows_w(
     )
     return {
         "current_a": i,
-        "internal_w": p_s,
+        "internal_w": p_s - 0.5 * dt * ocv_slope_v_per_as(tr, soc) * i * i,
         "loss_w": tr.r_dis_ohm[0] * i * i,
         "loss_convex_w": convex,
         "denominator_v2": loss_denominator_v2(
@@ -313,12 +349,15 @@ def buffer_flows_w(
 
 
 def terminal_power_limits_w(
-    tr: BatteryTransition, soc: np.ndarray | float
+    tr: BatteryTransition, soc: np.ndarray | float, dt_s: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Lowest (charging, < 0) and highest net power from storage the kernel accepts at SOC
-    ``soc`` [W]: ``-(Voc I_chg + r I_chg^2)`` and ``min(Voc I_dis - r I_dis^2, Voc^2 / 4r)``."""
+    """Lowest (charging, < 0) and highest net power from storage accepted at SOC ``soc`` [W]:
+    ``-(Voc I_chg + r I_chg^2)`` and ``min(Voc I_dis - r I_dis^2, Voc^2 / 4r)``, with ``r`` the
+    stage's ``r + k dt / 2`` over a stage of ``dt_s`` (``pack_current_a``; 0: the kernel's)."""
     voc = np.interp(soc, tr.soc, tr.voc_V)
     r = np.interp(soc, tr.soc, tr.r_dis_ohm)
+    if dt_s:
+        r = r + 0.5 * dt_s * ocv_slope_v_per_as(tr, soc)
     top = voc * voc / (4.0 * r)
     i_d, i_c = tr.i_max_dis_A, tr.i_max_chg_A
     hi = np.minimum(voc * i_d - r * i_d * i_d, top) if np.isfinite(i_d) else top
