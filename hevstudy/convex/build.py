@@ -400,20 +400,47 @@ def _buffer_consts(b: Buffer) -> dict[str, float]:
     }
 
 
-def loss_energy_weight(p: Problem) -> np.ndarray | None:
-    """Where in each step a buffer's loss takes its energy: ``E_k + w (E_k+1 - E_k)`` [-].
+#: a step whose cell OCV can move by more than this share of itself (at the buffer's current
+#: limit, from the bottom of its window) takes the buffer's loss at the step's mid-point energy
+#: (``loss_energy_weight``); a battery's 1 s steps stay at the start (about 1.6e-4 for the
+#: city bus's Saft cells), a supercapacitor's move (0.15 at 400 A)
+MIDPOINT_OCV_SHARE = 1e-3
 
-    0 (the start, the convex paper's discrete form) on the cycle's own steps, 1/2 (the
-    mid-point) on merged standstill steps, where an SOC-dependent OCV changes over the step:
-    on a 2 h park merged into 60 / 600 / 3600 s steps the mid-point leaves the optimum within
-    2.7e-8 / 2.8e-8 / 1e-6 of the unmerged one, the start within 1.4e-6 / 1.5e-5 / 9e-5
-    (measured, tests/test_standstill.py). The current-limit hypograph uses the same energy.
-    None when no step is merged.
+
+def ocv_step_share(b: Buffer, dt_s: np.ndarray) -> np.ndarray:
+    """Largest relative change of the cell's OCV over each step of ``dt_s`` [-]: ``i dt / (C
+    u_min)`` at the larger current limit, ``u_min`` the OCV at the bottom of the window
+    (``u^2 = u0^2 + 2 E / C``, eq. 14); 0 for a constant OCV, inf without a current limit."""
+    dt = np.asarray(dt_s, float)
+    if np.isinf(b.cell_capacitance_f):
+        return np.zeros_like(dt)
+    i = max(b.cell_i_max_a, -b.cell_i_min_a)
+    u_min = np.sqrt(b.cell_u0_v**2 + 2.0 * b.cell_energy_min_j / b.cell_capacitance_f)
+    if not np.isfinite(i) or u_min <= 0:
+        return np.full_like(dt, np.inf)
+    return i * dt / (b.cell_capacitance_f * u_min)
+
+
+def loss_energy_weight(p: Problem, b: Buffer) -> np.ndarray | None:
+    """Where in each step buffer ``b``'s loss takes its energy: ``E_k + w (E_k+1 - E_k)`` [-].
+
+    0 (the start, the convex paper's discrete form) where the OCV hardly moves over a step,
+    1/2 (the mid-point) where it can move by more than ``MIDPOINT_OCV_SHARE``
+    (``ocv_step_share``) and on merged standstill steps. At the start the loss is first order
+    in the step: replaying the one-long-charge bus's powers in the exact cell left its
+    supercapacitor 0.0083 kWh short of the model, below its window; with the mid-point 0.0004
+    kWh (docs/validation.md). On a 2 h park merged into 60 / 600 / 3600 s steps the mid-point
+    leaves the optimum within 2.7e-8 / 2.8e-8 / 1e-6 of the unmerged one, the start within
+    1.4e-6 / 1.5e-5 / 9e-5 (measured, tests/test_standstill.py). The current-limit hypograph
+    uses the same energy. None when every step is at the start.
     """
+    mid = ocv_step_share(b, p.demand.dt_s) > MIDPOINT_OCV_SHARE
     merged = p.demand.merged
-    if merged is None or not np.any(merged):
+    if merged is not None:
+        mid = mid | np.asarray(merged, bool)
+    if not np.any(mid):
         return None
-    return np.where(merged, 0.5, 0.0)
+    return np.where(mid, 0.5, 0.0)
 
 
 def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
@@ -453,7 +480,7 @@ def define_buffer(m: Model, b: Buffer, s_B, charger_on: np.ndarray) -> None:
             m.constraints.append(E[n] >= E[0])
     # loss L >= k P_s^2 / D(s, E) (eq. 18) at the energy where it is evaluated: the start of
     # the step, or on a merged standstill step its mid-point (``loss_energy_weight``)
-    theta = loss_energy_weight(m.problem)
+    theta = loss_energy_weight(m.problem, b)
     if k["d_e"] == 0:
         D = k["d_s"] * s_B
     elif theta is None:

@@ -280,12 +280,12 @@ def _buffer_traces(
     p = m.problem
     d = p.demand
     n = d.n
-    theta = loss_energy_weight(p)
     buf_err = 0.0
     window_err = 0.0
     buffers: dict[str, BufferTrace] = {}
     for b in p.buffers:
         nm = b.name
+        theta = loss_energy_weight(p, b)
         sB = scales[nm]
         E = _val(m.vars[f"{nm}-E"]) * (m.expr[f"{nm}-e_unit_j"] / J_PER_KWH)  # [kWh]
         Ps = _val(m.expr[f"{nm}-P_s"])
@@ -553,11 +553,11 @@ def forward_simulation(m: Model, res: Postprocessed) -> dict[str, Any]:
                 "charger power",
             )
         )
-    theta = loss_energy_weight(p)
     drift: dict[str, float] = {}
     final_drift: dict[str, float] = {}
     for i, b in enumerate(p.buffers):
         nm = b.name
+        theta = loss_energy_weight(p, b)
         sB = sc[nm]
         cells = sB * b.n_cells
         E_sol = res.buffers[nm].E_kwh
