@@ -161,3 +161,19 @@ def test_a_stage_of_the_two_buffer_dp_balances_the_cells_energy():
                 fl = el.buffer_flows_w(b, scale, soc[ok], np.full(ok.sum(), p_net), dt)
                 assert np.allclose(fl["current_a"], i, rtol=1e-9)
                 assert np.allclose(fl["internal_w"] * dt, drawn, rtol=1e-9, atol=1e-6)
+
+
+def test_the_one_buffer_dp_warns_where_its_start_of_stage_update_is_off():
+    # the one-state kernel takes the OCV at the stage's start: off by half the OCV's move of a
+    # stage's energy. The bus's Saft cell moves 1.6e-4 per 1 s at 150 A (no warning), its
+    # supercapacitor 400 A / (2000 F x 1.35 V) = 14.8 % (a warning naming 14.8 % and 7.4 %)
+    from hevstudy.powertrain.mission import mission_cycle as base_mission
+    from hevstudy.powertrain.model import study_problem
+    from hevstudy.schemas.load import load_study
+
+    study = load_study(BUS, [])
+    prob, _ = study_problem(study, base_mission(study, BUS.parent))
+    battery, sc = prob.buffers
+    assert el.start_of_stage_warning(battery, np.ones(5)) == ""
+    w = el.start_of_stage_warning(sc, np.ones(5))
+    assert "14.81%" in w and "7.41%" in w and w.startswith("supercapacitor:")

@@ -25,6 +25,8 @@ import scipy.sparse as sp
 from hevstudy.convex.limits import define_current_limit, window_rows
 from hevstudy.convex.thermal import define_thermal
 from hevstudy.convex.wear import add_wear_cost, wear_price_values
+from hevstudy.physics.buffers import OCV_STEP_SHARE
+from hevstudy.physics.buffers import ocv_step_share as physics_ocv_step_share
 from hevstudy.powertrain.problem import Buffer, Engine, EngineGenerator, Machine, Problem
 
 KW = 1e3  # W per kW
@@ -404,21 +406,13 @@ def _buffer_consts(b: Buffer) -> dict[str, float]:
 #: limit, from the bottom of its window) takes the buffer's loss at the step's mid-point energy
 #: (``loss_energy_weight``); a battery's 1 s steps stay at the start (about 1.6e-4 for the
 #: city bus's Saft cells), a supercapacitor's move (0.15 at 400 A)
-MIDPOINT_OCV_SHARE = 1e-3
+MIDPOINT_OCV_SHARE = OCV_STEP_SHARE
 
 
 def ocv_step_share(b: Buffer, dt_s: np.ndarray) -> np.ndarray:
-    """Largest relative change of the cell's OCV over each step of ``dt_s`` [-]: ``i dt / (C
-    u_min)`` at the larger current limit, ``u_min`` the OCV at the bottom of the window
-    (``u^2 = u0^2 + 2 E / C``, eq. 14); 0 for a constant OCV, inf without a current limit."""
-    dt = np.asarray(dt_s, float)
-    if np.isinf(b.cell_capacitance_f):
-        return np.zeros_like(dt)
+    """``physics.buffers.ocv_step_share`` of buffer ``b``'s cell at its larger current limit [-]."""
     i = max(b.cell_i_max_a, -b.cell_i_min_a)
-    u_min = np.sqrt(b.cell_u0_v**2 + 2.0 * b.cell_energy_min_j / b.cell_capacitance_f)
-    if not np.isfinite(i) or u_min <= 0:
-        return np.full_like(dt, np.inf)
-    return i * dt / (b.cell_capacitance_f * u_min)
+    return physics_ocv_step_share(dt_s, i, b.cell_u0_v, b.cell_capacitance_f, b.cell_energy_min_j)
 
 
 def loss_energy_weight(p: Problem, b: Buffer) -> np.ndarray | None:

@@ -167,3 +167,30 @@ def power_limits_from_current_w(
         )
     )
     return n_cells * i_min_a * g, n_cells * i_max_a * g
+
+
+#: a step over which a cell's OCV can move by more than this share of itself (``ocv_step_share``)
+#: needs the step's OCV change in its update: the convex method takes such a step's loss at its
+#: mid-point energy, the one-buffer DP warns (its kernel takes the stage's start) [-]
+OCV_STEP_SHARE = 1e-3
+
+
+def ocv_step_share(
+    dt_s: npt.ArrayLike,
+    current_a: float,
+    u0_v: float,
+    capacitance_f: float,
+    energy_min_j: float,
+) -> np.ndarray:
+    """Largest relative change of a cell's OCV over steps of ``dt_s`` at ``current_a`` [-]:
+    ``i dt / (C u_min)``, ``u_min`` the OCV at the cell energy ``energy_min_j`` (the bottom of
+    the window, ``u^2 = u0^2 + 2 E / C``); 0 for a constant OCV (C = inf), inf for an
+    unlimited current. The city bus's Saft cell (270,000 F, 150 A): 1.6e-4 per 1 s; its
+    supercapacitor (2000 F, 400 A, from 1.35 V): 0.15."""
+    dt = np.asarray(dt_s, float)
+    if np.isinf(capacitance_f):
+        return np.zeros_like(dt)
+    u_min = float(np.sqrt(u0_v**2 + 2.0 * energy_min_j / capacitance_f))
+    if not np.isfinite(current_a) or u_min <= 0:
+        return np.full_like(dt, np.inf)
+    return current_a * dt / (capacitance_f * u_min)

@@ -107,10 +107,12 @@ from hevstudy.dp.engine import (
 )
 from hevstudy.errors import ConfigError
 from hevstudy.physics.buffers import (
+    OCV_STEP_SHARE,
     cell_energy_from_charge,
     charge_from_cell_energy,
     dissipation_w,
     loss_denominator_v2,
+    ocv_step_share,
 )
 from hevstudy.physics.losses import quadratic_loss
 from hevstudy.powertrain.problem import Buffer, Problem
@@ -280,6 +282,27 @@ def ocv_slope_v_per_as(tr: BatteryTransition, soc: np.ndarray | float) -> np.nda
     seg = np.diff(np.asarray(tr.voc_V, float)) / np.diff(bp) / tr.capacity_As
     k = np.clip(np.searchsorted(bp, np.asarray(soc, float), side="right") - 1, 0, seg.size - 1)
     return seg[k]
+
+
+def start_of_stage_warning(b: Buffer, dt_s: np.ndarray) -> str:
+    """The warning of a one-buffer DP whose kernel update (the OCV at the stage's start) is
+    off by more than ``OCV_STEP_SHARE`` / 2 of a stage's energy, else "".
+
+    Over a stage at constant current the OCV moves by ``k I dt``, so the start-of-stage form
+    gains ``k I^2 dt^2 / 2`` per stage: half the OCV's relative change, of the stage's energy.
+    ``pack_current_a`` with the stage length has it exact (the two-buffer DP uses it); the
+    one-state kernel takes the start. A battery's 1 s stages are far below the threshold."""
+    i = max(b.cell_i_max_a, -b.cell_i_min_a)
+    share = ocv_step_share(dt_s, i, b.cell_u0_v, b.cell_capacitance_f, b.cell_energy_min_j)
+    worst = float(np.max(share)) if np.size(share) else 0.0
+    if worst <= OCV_STEP_SHARE:
+        return ""
+    return (
+        f"{b.name}: the one-buffer DP takes the OCV at each stage's start; at its current limit "
+        f"the OCV moves by up to {worst:.2%} over a stage, so the DP's energy balance gains up "
+        f"to {worst / 2:.2%} of a stage's energy in charge and discharge alike (docs/dp_model.md). "
+        "The convex method takes such steps at their mid-point energy"
+    )
 
 
 def pack_current_a(
@@ -1061,6 +1084,9 @@ def solution(
         **diagnostics(res),
         **dict(extra or {}),
     }
+    warn = start_of_stage_warning(b, dt)
+    if warn:
+        out_extra["warnings"] = [*out_extra.get("warnings", []), warn]
     return Solution(
         method="dp",
         status=res.status,
