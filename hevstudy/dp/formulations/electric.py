@@ -54,12 +54,16 @@ pack current is the cell current; ``"symmetric"`` uses max(i_max, -i_min) both w
 the convex's (``buffer_flows_w`` computes both, tests compare them). Any series/parallel
 arrangement gives the same loss; this one keeps the kernel's numbers O(100 V).
 
-The kernel integrates the charge with the current at the start of the stage; the convex
-integrates the energy with ``P_s`` (and the loss at the step's mid-point energy on merged
-standstill steps). Both are consistent discretisations of the same cell; they differ by
-``s n0 (i dt)^2 / (2C)`` per stage, ``dU / (2u)`` of the stage's energy with dU the OCV change
-over the stage. On 1 s driving steps that is below 1e-5; on a 600 s charging step it reaches
-~1 %, so stages longer than ``max_stage_s`` (default 60 s) are split into equal sub-stages
+The kernel integrates the charge with the current at the start of the stage and takes the
+stage's power at the OCV of its start; the convex integrates the energy with ``P_s`` (and takes
+the loss at the step's mid-point energy where the OCV moves within a step,
+``build.loss_energy_weight``). The kernel's form is off by ``s n0 (i dt)^2 / (2C)`` per stage,
+``dU / (2u)`` of the stage's energy with dU the OCV change over the stage, in its favour both
+ways. For a battery's 1 s driving steps that is below 1e-4; a supercapacitor's reaches 7 %,
+and the one-buffer record warns (``start_of_stage_warning``). ``pack_current_a`` with the
+stage length takes the change exactly (an OCV moving by ``k I dt`` acts as a resistance
+``k dt / 2``): the two-buffer DP's moves use it. On a 600 s charging step the start form
+reaches ~1 %, so stages longer than ``max_stage_s`` (default 60 s) are split into equal sub-stages
 (same powers: the convex assumes constant power over its interval, the DP may choose one per
 sub-stage; on configs/series_phev.yaml, whose charger delivers at most 1.5 kW, splitting
 its 600 s steps moved the operational cost by 1.4e-4). The trajectories are reported per
