@@ -163,17 +163,52 @@ def test_a_stage_of_the_two_buffer_dp_balances_the_cells_energy():
                 assert np.allclose(fl["internal_w"] * dt, drawn, rtol=1e-9, atol=1e-6)
 
 
-def test_the_one_buffer_dp_warns_where_its_start_of_stage_update_is_off():
-    # the one-state kernel takes the OCV at the stage's start: off by half the OCV's move of a
-    # stage's energy. The bus's Saft cell moves 1.6e-4 per 1 s at 150 A (no warning), its
-    # supercapacitor 400 A / (2000 F x 1.35 V) = 14.8 % (a warning naming 14.8 % and 7.4 %)
+def _bus_buffers():
     from hevstudy.powertrain.mission import mission_cycle as base_mission
     from hevstudy.powertrain.model import study_problem
     from hevstudy.schemas.load import load_study
 
     study = load_study(BUS, [])
     prob, _ = study_problem(study, base_mission(study, BUS.parent))
-    battery, sc = prob.buffers
-    assert el.start_of_stage_warning(battery, np.ones(5)) == ""
-    w = el.start_of_stage_warning(sc, np.ones(5))
+    return prob
+
+
+def test_the_one_buffer_dp_warns_where_its_start_of_stage_update_is_off():
+    # the one-state kernel takes the OCV at the stage's start: off by half the OCV's move of a
+    # stage's energy, taken at the solution's currents. The bus's Saft cell at 150 A moves 1.6e-4
+    # per 1 s (no warning, nor over a 60 s charge at 5 A); its supercapacitor at 400 A from SOC
+    # 0.5 (1.35 V) moves 400 / (2000 x 1.35) = 14.8 % (a warning naming 14.81 % and 7.41 %)
+    battery, sc = _bus_buffers().buffers
+    dt = np.array([1.0, 1.0, 60.0])
+    assert (
+        el.start_of_stage_warning(battery, dt, np.array([150.0, -112.5, -5.0]), np.full(3, 0.2))
+        == ""
+    )
+    w = el.start_of_stage_warning(sc, dt, np.array([400.0, -10.0, 0.0]), np.full(3, 0.5))
     assert "14.81%" in w and "7.41%" in w and w.startswith("supercapacitor:")
+
+
+def test_a_move_at_the_stage_limits_carries_the_current_limit():
+    # the split grid's bands lie on the limits of the stage's own length (_stage_limits_w):
+    # a move at such a power carries exactly the cell's current limit, or on discharge the
+    # current of the pack's highest power Voc / 2r' where that is lower (the supercapacitor at
+    # the bottom of its window, u0 = 0), and is feasible
+    prob = _bus_buffers()
+    for b, scale in zip(prob.buffers, (1.55, 0.89)):
+        bs = buffers._buffer_state(b, scale, 21, None, prob)
+        tr = bs.transition
+        dt = np.array([1.0, 60.0])
+        lo, hi = buffers._stage_limits_w(bs, dt)
+        for k, d in enumerate(dt):
+            for j, x in enumerate((bs.grid.lo, bs.grid.hi)):
+                voc = np.interp(x, tr.soc, tr.voc_V)
+                r = tr.r_dis_ohm[0] + 0.5 * d * el.ocv_slope_v_per_as(tr, x)
+                i_top = voc / (2.0 * r)
+                for p, i_max in (
+                    (lo[k, j], -b.cell_i_min_a),
+                    (hi[k, j], min(b.cell_i_max_a, i_top)),
+                ):
+                    nxt, reason = buffers._move(bs, np.array([x]), np.array([p]), float(d))
+                    assert reason[0, 0] == 0, (b.name, d, x, p)
+                    i = (x - nxt[0, 0]) * b.cell_charge_max_c / d
+                    assert abs(abs(i) - i_max) <= 1e-6 * i_max, (b.name, d, x, i, i_max)

@@ -71,8 +71,10 @@ def simulate_buffer(
     return E, Ps
 
 
-#: fixed-point iterations for the mid-point energy of a merged step: each gains the relative
-#: change of the OCV over the step (< 1e-2 for steps of minutes), so 8 are far below 1e-12
+#: fixed-point iterations for the mid-point energy of a step (a merged one, or one whose OCV
+#: moves, ``build.loss_energy_weight``): each gains about the loss's share of the power times
+#: the OCV's relative move over the step (a supercapacitor at 400 A: ~0.07 x 0.15 = 1e-2; a
+#: merged step of minutes below that), so 8 are far below 1e-12
 MIDPOINT_ITERATIONS = 8
 
 

@@ -192,10 +192,11 @@ def _move(bs: BufferState, soc: np.ndarray, p_w: np.ndarray, dt_s: float):
     bad = ~np.isfinite(i)
     reason[bad] = K.REASON_BATTERY_POWER
     ia = np.where(bad, 0.0, i)
-    reason[~bad & (p + 0 * x > 0) & (np.abs(ia) > tr.i_max_dis_A)] = (
+    # a power put exactly on a limit (the split grid's bands) must pass it: 1e-12 of slack
+    reason[~bad & (p + 0 * x > 0) & (np.abs(ia) > tr.i_max_dis_A * (1.0 + 1e-12))] = (
         K.REASON_BATTERY_DISCHARGE_CURRENT
     )
-    reason[~bad & (p + 0 * x <= 0) & (np.abs(ia) > tr.i_max_chg_A)] = (
+    reason[~bad & (p + 0 * x <= 0) & (np.abs(ia) > tr.i_max_chg_A * (1.0 + 1e-12))] = (
         K.REASON_BATTERY_CHARGE_CURRENT
     )
     nxt = x - ia * (dt_s / tr.capacity_As)
@@ -206,12 +207,10 @@ def _stage_limits_w(bs: BufferState, dt_s: np.ndarray) -> tuple[np.ndarray, np.n
     """The buffer's current-limit powers at the bottom and the top of its window per stage of
     ``dt_s`` (S,) [W], each shape (S, 2): ``electric.terminal_power_limits_w`` with the
     stage's OCV change, as ``_move`` takes it."""
-    ends = np.array([bs.grid.lo, bs.grid.hi])
-    lo, hi = np.empty((dt_s.size, 2)), np.empty((dt_s.size, 2))
-    for d in np.unique(dt_s):  # few distinct stage lengths
-        at = dt_s == d
-        lo[at], hi[at] = el.terminal_power_limits_w(bs.transition, ends, float(d))
-    return lo, hi
+    ends = np.array([[bs.grid.lo, bs.grid.hi]])
+    lo, hi = el.terminal_power_limits_w(bs.transition, ends, np.asarray(dt_s, float)[:, None])
+    shape = (np.size(dt_s), 2)
+    return np.broadcast_to(lo, shape).copy(), np.broadcast_to(hi, shape).copy()
 
 
 def _split_grid(
@@ -396,7 +395,12 @@ def from_problem(
     # gridded supercapacitor power would leave the battery a rest it cannot take). On a long
     # stage a buffer's average power is also bounded by its window's energy over the stage:
     # without that bound a 60 s charging stage had two usable split points of 11
-    widths = [float(np.max(h[1] - h[0])) for h in hulls]
+    # the split buffer: the narrower power range at the kernel's form (dt = 0), as before the
+    # stage-length limits (a supercapacitor's charge limit grows with the stage's length)
+    widths = []
+    for bs in (st1, st2):
+        lo0, hi0 = el.terminal_power_limits_w(bs.transition, np.array([bs.grid.lo, bs.grid.hi]))
+        widths.append(float(np.max(hi0)) - float(np.min(lo0)))
     split = int(np.argmin(widths))
     other = 1 - split
 

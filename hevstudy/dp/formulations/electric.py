@@ -116,7 +116,6 @@ from hevstudy.physics.buffers import (
     charge_from_cell_energy,
     dissipation_w,
     loss_denominator_v2,
-    ocv_step_share,
 )
 from hevstudy.physics.losses import quadratic_loss
 from hevstudy.powertrain.problem import Buffer, Problem
@@ -288,29 +287,42 @@ def ocv_slope_v_per_as(tr: BatteryTransition, soc: np.ndarray | float) -> np.nda
     return seg[k]
 
 
-def start_of_stage_warning(b: Buffer, dt_s: np.ndarray) -> str:
-    """The warning of a one-buffer DP whose kernel update (the OCV at the stage's start) is
-    off by more than ``OCV_STEP_SHARE`` / 2 of a stage's energy, else "".
+def start_of_stage_warning(
+    b: Buffer, dt_s: np.ndarray, current_a: np.ndarray, soc: np.ndarray
+) -> str:
+    """The warning of a one-buffer DP solution whose kernel update (the OCV at the stage's
+    start) was off by more than ``OCV_STEP_SHARE`` / 2 of a stage's energy, else "".
 
     Over a stage at constant current the OCV moves by ``k I dt``, so the start-of-stage form
-    gains ``k I^2 dt^2 / 2`` per stage: half the OCV's relative change, of the stage's energy.
+    gains ``k I^2 dt^2 / 2`` per stage: half the OCV's relative move ``|I| dt / (C u)``, of the
+    stage's energy. Taken at the solution's own currents ``current_a`` and SOCs ``soc`` per
+    stage of ``dt_s`` (a charger-limited 60 s charge is not a current-limited one).
     ``pack_current_a`` with the stage length has it exact (the two-buffer DP uses it); the
     one-state kernel takes the start. A battery's 1 s stages are far below the threshold."""
-    i = max(b.cell_i_max_a, -b.cell_i_min_a)
-    share = ocv_step_share(dt_s, i, b.cell_u0_v, b.cell_capacitance_f, b.cell_energy_min_j)
-    worst = float(np.max(share)) if np.size(share) else 0.0
+    if np.isinf(b.cell_capacitance_f):
+        return ""
+    u = b.cell_u0_v + np.asarray(soc, float) * b.cell_charge_max_c / b.cell_capacitance_f
+    i = np.abs(np.asarray(current_a, float))
+    ok = (u > 0) & np.isfinite(i)
+    share = np.where(
+        ok, i * np.asarray(dt_s, float) / (b.cell_capacitance_f * np.where(ok, u, 1.0)), 0.0
+    )
+    worst = float(np.max(share)) if share.size else 0.0
     if worst <= OCV_STEP_SHARE:
         return ""
     return (
-        f"{b.name}: the one-buffer DP takes the OCV at each stage's start; at its current limit "
-        f"the OCV moves by up to {worst:.2%} over a stage, so the DP's energy balance gains up "
-        f"to {worst / 2:.2%} of a stage's energy in charge and discharge alike (docs/dp_model.md). "
-        "The convex method takes such steps at their mid-point energy"
+        f"{b.name}: the one-buffer DP takes the OCV at each stage's start; at the solution's "
+        f"currents the OCV moves by up to {worst:.2%} over a stage, so the DP's energy balance "
+        f"gains up to {worst / 2:.2%} of a stage's energy in charge and discharge alike "
+        "(docs/dp_model.md). The convex method takes such steps at their mid-point energy"
     )
 
 
 def pack_current_a(
-    tr: BatteryTransition, soc: np.ndarray, p_net_w: np.ndarray, dt_s: float = 0.0
+    tr: BatteryTransition,
+    soc: np.ndarray,
+    p_net_w: np.ndarray,
+    dt_s: np.ndarray | float = 0.0,
 ) -> np.ndarray:
     """Current of a stage of ``dt_s`` at net power ``p_net_w`` from SOC ``soc`` [A] (NaN
     where infeasible): ``(Voc - sqrt(Voc^2 - 4 r' P)) / (2 r')``, ``r' = r + k dt / 2``.
@@ -319,11 +331,11 @@ def pack_current_a(
     ``ocv_slope_v_per_as``), so the terminal power is ``(Voc - k I dt / 2) I - r I^2``: the
     OCV's change acts as a resistance ``k dt / 2``, and the stage's energy balance is exact
     for the affine cell (module docstring, "The buffer"). ``dt_s = 0`` is the kernel's
-    start-of-stage form."""
+    start-of-stage form; ``dt_s`` may be an array broadcast against ``soc`` and ``p_net_w``."""
     voc = np.interp(soc, tr.soc, tr.voc_V)
-    r = np.interp(soc, tr.soc, tr.r_dis_ohm)
-    if dt_s:
-        r = r + 0.5 * dt_s * ocv_slope_v_per_as(tr, soc)
+    r = np.interp(soc, tr.soc, tr.r_dis_ohm) + 0.5 * np.asarray(dt_s, float) * ocv_slope_v_per_as(
+        tr, soc
+    )
     disc = voc * voc - 4.0 * r * p_net_w
     with np.errstate(invalid="ignore"):
         return np.where(disc >= 0, 2.0 * p_net_w / (voc + np.sqrt(disc)), np.nan)
@@ -344,14 +356,8 @@ def buffer_flows_w(
     ``dt_s`` (a scalar or one per stage) as the formulation's moves take it: 0 for the kernel's
     start-of-stage form."""
     tr = pack_transition(b, scale)
-    dt = np.broadcast_to(np.asarray(dt_s, float), np.shape(p_net_w))
-    if np.any(dt):
-        i = np.full(np.shape(p_net_w), np.nan)
-        for d in np.unique(dt):  # few distinct stage lengths
-            at = dt == d
-            i[at] = pack_current_a(tr, np.asarray(soc)[at], np.asarray(p_net_w)[at], float(d))
-    else:
-        i = pack_current_a(tr, soc, p_net_w)
+    dt = np.asarray(dt_s, float)
+    i = pack_current_a(tr, soc, p_net_w, dt)
     voc = np.interp(soc, tr.soc, tr.voc_V)
     p_s = voc * i
     e = pack_energy_j(b, scale, soc)
@@ -376,19 +382,21 @@ def buffer_flows_w(
 
 
 def terminal_power_limits_w(
-    tr: BatteryTransition, soc: np.ndarray | float, dt_s: float = 0.0
+    tr: BatteryTransition, soc: np.ndarray | float, dt_s: np.ndarray | float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """Lowest (charging, < 0) and highest net power from storage accepted at SOC ``soc`` [W]:
     ``-(Voc I_chg + r I_chg^2)`` and ``min(Voc I_dis - r I_dis^2, Voc^2 / 4r)``, with ``r`` the
-    stage's ``r + k dt / 2`` over a stage of ``dt_s`` (``pack_current_a``; 0: the kernel's)."""
+    stage's ``r + k dt / 2`` over a stage of ``dt_s`` (``pack_current_a``; 0: the kernel's),
+    shape that of ``soc`` and ``dt_s`` broadcast."""
     voc = np.interp(soc, tr.soc, tr.voc_V)
-    r = np.interp(soc, tr.soc, tr.r_dis_ohm)
-    if dt_s:
-        r = r + 0.5 * dt_s * ocv_slope_v_per_as(tr, soc)
+    r = np.interp(soc, tr.soc, tr.r_dis_ohm) + 0.5 * np.asarray(dt_s, float) * ocv_slope_v_per_as(
+        tr, soc
+    )
+    voc = np.broadcast_to(voc, np.shape(r))
     top = voc * voc / (4.0 * r)
     i_d, i_c = tr.i_max_dis_A, tr.i_max_chg_A
     hi = np.minimum(voc * i_d - r * i_d * i_d, top) if np.isfinite(i_d) else top
-    lo = -(voc * i_c + r * i_c * i_c) if np.isfinite(i_c) else np.full_like(voc, -np.inf)
+    lo = -(voc * i_c + r * i_c * i_c) if np.isfinite(i_c) else np.full(np.shape(r), -np.inf)
     hi = np.where(np.isfinite(i_d) & (i_d > voc / (2.0 * r)), top, hi)
     return np.asarray(lo), np.asarray(hi)
 
@@ -1088,7 +1096,7 @@ def solution(
         **diagnostics(res),
         **dict(extra or {}),
     }
-    warn = start_of_stage_warning(b, dt)
+    warn = start_of_stage_warning(b, dt, fl["current_a"], soc)
     if warn:
         out_extra["warnings"] = [*out_extra.get("warnings", []), warn]
     return Solution(
