@@ -6,6 +6,7 @@ schedule and gears, so it can only be cheaper, up to its grid error (0.5 % allow
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -40,6 +41,11 @@ def test_gap_sign_and_flag():
     assert bad["flagged"] and "0.60%" in bad["flag"]
     failed = dp_check(_sol(10.0), _sol(0.0, status="infeasible"), [])
     assert failed["flagged"] and failed["relative_gap"] is None
+    # a DP that burns more fuel than the convex says so, with both figures and its starts
+    thirsty = dataclasses.replace(_sol(10.06, engine_starts=1), fuel_l_per_100km=1.454)
+    burn = dp_check(_sol(10.0), thirsty, [])
+    assert "burns 1.45 l/100 km against the convex's 1, 1 engine start(s)" in burn["flag"]
+    assert "burns" not in bad["flag"]
 
 
 def test_fixed_design_takes_the_convex_sizes_and_initial_soc():

@@ -96,11 +96,28 @@ def dp_check(convex: Solution, dp: Solution, buffers: list[str]) -> dict[str, An
                 f"solution (more than {DEAREST_DP:.1%}): on the same model it can only "
                 "improve on the convex's schedule, so the grid or a model difference is "
                 "to blame"
-            )
+            ) + _fuel_note(convex, dp)
     elif not dp.ok:
         out["flagged"] = True
         out["flag"] = f"the DP on the convex design did not solve: {dp.status}"
     return out
+
+
+def _fuel_note(convex: Solution, dp: Solution) -> str:
+    """ "" or, where the DP burns more fuel than the convex, a sentence with both figures: a
+    design without slack at a limit (the one-long-charge bus's 600 s charge, docs/validation.md)
+    leaves a gridded DP short, and the engine makes up the difference."""
+    c, d = convex.fuel_l_per_100km, dp.fuel_l_per_100km
+    if c is None or d is None or d <= c + 1e-9:
+        return ""
+    starts = dp.extra.get("engine_starts")
+    runs = "" if starts is None else f", {int(starts)} engine start(s)"
+    return (
+        f"; the DP burns {d:.3g} l/100 km against the convex's {c:.3g}{runs}: where the "
+        "convex design leaves no slack at a limit (a charge at its current limit for the whole "
+        "window), the DP's gridded controls fall short and the engine makes up the difference "
+        "(docs/validation.md)"
+    )
 
 
 SolveFn = Callable[[Study, Cycle, "str | None"], Solution]
