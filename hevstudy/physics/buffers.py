@@ -190,7 +190,7 @@ def ocv_step_share(
     dt = np.asarray(dt_s, float)
     if np.isinf(capacitance_f):
         return np.zeros_like(dt)
-    u_min = float(np.sqrt(u0_v**2 + 2.0 * energy_min_j / capacitance_f))
+    u_min = float(voltage_from_cell_energy(energy_min_j, u0_v, capacitance_f))
     if not np.isfinite(current_a) or u_min <= 0:
         return np.full_like(dt, np.inf)
     return current_a * dt / (capacitance_f * u_min)

@@ -182,7 +182,7 @@ def _move(bs: BufferState, soc: np.ndarray, p_w: np.ndarray, dt_s: float):
     """Next SOC and reason code of the buffer from SOCs ``soc`` (n,) at net powers ``p_w``
     (any shape) over ``dt_s``: the kernel's battery equation and limits (engine.as_callback)
     with the stage's own OCV change (``electric.pack_current_a``: the stage's energy balance is
-    exact, where the kernel's start-of-stage form gave a supercapacitor at 400 A 5 % of a 1 s
+    exact, where the kernel's start-of-stage form gave a supercapacitor at 400 A 7 % of a 1 s
     stage's energy for free), shape (n,) + p_w.shape."""
     tr = bs.transition
     x = np.asarray(soc, float).reshape((-1,) + (1,) * np.ndim(p_w))
@@ -399,7 +399,7 @@ def from_problem(
     # stage-length limits (a supercapacitor's charge limit grows with the stage's length)
     widths = []
     for bs in (st1, st2):
-        lo0, hi0 = el.terminal_power_limits_w(bs.transition, np.array([bs.grid.lo, bs.grid.hi]))
+        lo0, hi0 = _stage_limits_w(bs, np.zeros(1))
         widths.append(float(np.max(hi0)) - float(np.min(lo0)))
     split = int(np.argmin(widths))
     other = 1 - split

@@ -116,6 +116,7 @@ from hevstudy.physics.buffers import (
     charge_from_cell_energy,
     dissipation_w,
     loss_denominator_v2,
+    open_circuit_voltage,
 )
 from hevstudy.physics.losses import quadratic_loss
 from hevstudy.powertrain.problem import Buffer, Problem
@@ -301,7 +302,9 @@ def start_of_stage_warning(
     one-state kernel takes the start. A battery's 1 s stages are far below the threshold."""
     if np.isinf(b.cell_capacitance_f):
         return ""
-    u = b.cell_u0_v + np.asarray(soc, float) * b.cell_charge_max_c / b.cell_capacitance_f
+    u = open_circuit_voltage(
+        np.asarray(soc, float) * b.cell_charge_max_c, b.cell_u0_v, b.cell_capacitance_f
+    )
     i = np.abs(np.asarray(current_a, float))
     ok = (u > 0) & np.isfinite(i)
     share = np.where(
@@ -316,6 +319,15 @@ def start_of_stage_warning(
         f"gains up to {worst / 2:.2%} of a stage's energy in charge and discharge alike "
         "(docs/dp_model.md). The convex method takes such steps at their mid-point energy"
     )
+
+
+def stage_resistance_ohm(
+    tr: BatteryTransition, soc: np.ndarray | float, dt_s: np.ndarray | float = 0.0
+) -> np.ndarray:
+    """The pack resistance of a stage of ``dt_s`` at constant current [ohm]: ``r + k dt / 2``,
+    the OCV's change over the stage counted as a resistance (``pack_current_a``)."""
+    r = np.interp(soc, tr.soc, tr.r_dis_ohm)
+    return r + 0.5 * np.asarray(dt_s, float) * ocv_slope_v_per_as(tr, soc)
 
 
 def pack_current_a(
@@ -333,9 +345,7 @@ def pack_current_a(
     for the affine cell (module docstring, "The buffer"). ``dt_s = 0`` is the kernel's
     start-of-stage form; ``dt_s`` may be an array broadcast against ``soc`` and ``p_net_w``."""
     voc = np.interp(soc, tr.soc, tr.voc_V)
-    r = np.interp(soc, tr.soc, tr.r_dis_ohm) + 0.5 * np.asarray(dt_s, float) * ocv_slope_v_per_as(
-        tr, soc
-    )
+    r = stage_resistance_ohm(tr, soc, dt_s)
     disc = voc * voc - 4.0 * r * p_net_w
     with np.errstate(invalid="ignore"):
         return np.where(disc >= 0, 2.0 * p_net_w / (voc + np.sqrt(disc)), np.nan)
@@ -388,11 +398,8 @@ def terminal_power_limits_w(
     ``-(Voc I_chg + r I_chg^2)`` and ``min(Voc I_dis - r I_dis^2, Voc^2 / 4r)``, with ``r`` the
     stage's ``r + k dt / 2`` over a stage of ``dt_s`` (``pack_current_a``; 0: the kernel's),
     shape that of ``soc`` and ``dt_s`` broadcast."""
-    voc = np.interp(soc, tr.soc, tr.voc_V)
-    r = np.interp(soc, tr.soc, tr.r_dis_ohm) + 0.5 * np.asarray(dt_s, float) * ocv_slope_v_per_as(
-        tr, soc
-    )
-    voc = np.broadcast_to(voc, np.shape(r))
+    r = stage_resistance_ohm(tr, soc, dt_s)
+    voc = np.broadcast_to(np.interp(soc, tr.soc, tr.voc_V), np.shape(r))
     top = voc * voc / (4.0 * r)
     i_d, i_c = tr.i_max_dis_A, tr.i_max_chg_A
     hi = np.minimum(voc * i_d - r * i_d * i_d, top) if np.isfinite(i_d) else top
