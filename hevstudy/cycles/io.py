@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hevstudy.cycles import clean as cl
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
 from hevstudy.files import read_regular_file
@@ -93,6 +94,9 @@ _FALSE = {"0", "false", "no", "n", "f", ""}
 
 #: Speeds below this count as standstill [m/s]; used by the stats and the operations.
 STANDSTILL_MPS = 1e-3
+#: a negative speed down to this [km/h] is named as a sensor's noise around standstill in the
+#: refusal's hint (a logger's speed noise is a few tenths of a km/h; assumed)
+NOISE_NEGATIVE_KMH = 5.0
 
 
 def _normalise(name: str) -> str:
@@ -191,7 +195,26 @@ def _read_text(path: Path) -> str:
         ) from None
 
 
+def _plain_number_text(raw: list[str], col: str, line_no: list[int], path: Path) -> None:
+    """ConfigError at the first cell holding a character a number in a CSV never has, although
+    Python and numpy parse it: ``_`` (``7_5`` is 75), or any non-ASCII one (Arabic-Indic or
+    full-width digits, a no-break space)."""
+    joined = "".join(raw)
+    if joined.isascii() and "_" not in joined:
+        return
+    for i, s in enumerate(raw):
+        if "_" in s:
+            what, hint = "'_' in a number", "write the number without '_' (7_5 would be read as 75)"
+        elif not s.isascii():
+            what = "a non-ASCII character in a number"
+            hint = "write numbers with the ASCII digits 0-9, '.', '-', '+' and 'e' only"
+        else:
+            continue
+        raise _err(what, path, f"line {line_no[i]}, column {_col(col)}", hint=hint)
+
+
 def _parse_float_column(raw: list[str], col: str, first_line: list[int], path: Path) -> np.ndarray:
+    _plain_number_text(raw, col, first_line, path)
     try:
         arr = np.array(raw, dtype=float)
     except ValueError:
@@ -211,7 +234,7 @@ def _parse_float_column(raw: list[str], col: str, first_line: list[int], path: P
                     path,
                     f"line {first_line[i]}, column {_col(col)}",
                 ) from None
-        arr = np.array([float(s) for s in raw])  # e.g. "1_000": Python parses it, numpy not
+        arr = np.array([float(s) for s in raw])
     bad = ~np.isfinite(arr)
     if bad.any():
         i = int(np.argmax(bad))
@@ -277,7 +300,14 @@ def cumulative_distance(time_s: np.ndarray, speed_mps: np.ndarray) -> np.ndarray
     return np.concatenate(([0.0], np.cumsum(d)))
 
 
-def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle:
+def read_cycle_csv(
+    path: str | os.PathLike,
+    *,
+    name: str | None = None,
+    clip_negative_speed_mps: float = 0.0,
+    smooth_speed_s: float | None = None,
+    smooth_altitude_m: float | None = None,
+) -> Cycle:
     """Read a drive cycle from a CSV file whose header names the columns and their units.
 
     Recognised layouts: our format (``time_s,speed_kmh|speed_mps,grade`` plus optional
@@ -290,10 +320,22 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
     Without a time column, and only when every column is a known one, the samples are 1 s
     apart. Time is shifted to start at 0 [s].
 
+    A measured trace is cleaned when asked, in this order: speeds down to
+    ``-clip_negative_speed_mps`` become 0, the speed is smoothed over ``smooth_speed_s``
+    (``clean.smooth_segments``: a centred moving average in time, never across charging
+    samples), the altitude over ``smooth_altitude_m`` of distance before the grade is derived
+    from it. Then a cycle no vehicle can drive is refused, naming the line: a speed above
+    ``clean.MAX_SPEED_KMH``, charging marked on a moving sample, an acceleration beyond
+    ``clean.MAX_ACCEL_MPS2``, or accelerations that reverse like differentiated noise
+    (``clean.noise_reversals``); see docs/cycles.md, "What is refused".
+
     Parameters
     ----------
     path : the CSV file.
     name : cycle name; default the ``# name:`` comment, else the file stem.
+    clip_negative_speed_mps : speeds in [-this, 0) are set to 0 [m/s]; 0 = none.
+    smooth_speed_s : width of the speed's moving average [s]; None = no smoothing.
+    smooth_altitude_m : width of the altitude's moving average over distance [m]; None = none.
 
     Returns
     -------
@@ -313,7 +355,7 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
         title, header_idx = lines[header_idx].strip(), below
     header_line = lines[header_idx]
     delim = _delimiter(header_line, header_idx, p)
-    header = [h.strip() for h in next(csv.reader([header_line], delimiter=delim))]
+    header = [h.strip() for h in _csv_row(header_line, delim, p, header_idx)]
     quoted = '"' in text  # spreadsheet exports may quote every field; numbers hold no delimiter
     unit_idx = _unit_line(lines, header_idx, delim)
     named = header
@@ -324,7 +366,15 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
     first_row = header_idx + 1 if unit_idx is None else unit_idx + 1
     table = _read_rows(lines, first_row - 1, delim, quoted, header, cols, p)
 
-    t, v = _time_and_speed(table, cols)
+    t, v_raw = _time_and_speed(table, cols, clip_negative_speed_mps)
+    marks = {
+        mark: (table.marks(mark) if mark in cols.used else np.zeros(table.n_rows, dtype=bool))
+        for mark in ("stop", "charging")
+    }
+    v = v_raw
+    if smooth_speed_s is not None:
+        v = cl.smooth_segments(v_raw, t, smooth_speed_s, keep=marks["charging"])
+    _check_plausible(table, t, v_raw, v, marks["charging"])
     meta: dict = dict(comments)
     if title is not None:
         meta["title"] = title
@@ -336,15 +386,32 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Cycle
         meta["decimal_mark"] = ","
     if "grade" in cols.used:
         meta["grade_unit"] = _GRADE_KIND_TEXT[str(cols.used["grade"].unit)]
+    if smooth_altitude_m is not None and ("altitude" not in cols.used or "grade" in cols.used):
+        raise _err(
+            "altitude smoothing asked for, but the grade is not derived from an altitude column"
+            + (" (the file's grade column gives it)" if "grade" in cols.used else ""),
+            p,
+            hint="smooth_altitude_m applies to a file with an altitude column and no grade "
+            "column; leave it out for this file",
+        )
     alt = None
     if "altitude" in cols.used:
         alt = table.floats("altitude") * cols.factor("altitude")
+        if smooth_altitude_m is not None:
+            alt = cl.distance_mean(alt, cumulative_distance(t, v), smooth_altitude_m)
         meta["altitude_m"] = alt
     g = _grade(table, cols, t, v, alt)
-    marks = {
-        mark: (table.marks(mark) if mark in cols.used else np.zeros(table.n_rows, dtype=bool))
-        for mark in ("stop", "charging")
+    cleaning = {
+        k: x
+        for k, x in (
+            ("clip_negative_speed_mps", clip_negative_speed_mps),
+            ("smooth_speed_s", smooth_speed_s),
+            ("smooth_altitude_m", smooth_altitude_m),
+        )
+        if x
     }
+    if cleaning:
+        meta["cleaning"] = cleaning
     gear = _gear(table, cols) if "gear" in cols.used else None
 
     if t[0] != 0.0:
@@ -379,6 +446,33 @@ _GRADE_KIND_TEXT = {
 _DELIM_NAME = {",": "','", ";": "';'", "\t": "tab"}
 
 
+def _cells(line: str, delim: str) -> list[str]:
+    """``line`` split into its CSV fields; split at ``delim`` alone when the csv module refuses
+    it (a field over its size limit): for guessing what a line is, never for reading it."""
+    try:
+        return next(csv.reader([line], delimiter=delim), [])
+    except csv.Error:
+        return line.split(delim)
+
+
+def _csv_row(line: str, delim: str, p: Path, idx: int) -> list[str]:
+    """``line`` (line ``idx``, 0-based) split into its CSV fields; ConfigError naming the line
+    and the column when the csv module refuses it (a field over ``csv.field_size_limit()``)."""
+    try:
+        return next(csv.reader([line], delimiter=delim), [])
+    except csv.Error as exc:
+        limit = csv.field_size_limit()
+        naive = line.split(delim)
+        j = next((j for j, f in enumerate(naive) if len(f) > limit), None)
+        where = f"line {idx + 1}" + ("" if j is None else f", column {j + 1}")
+        raise _err(
+            f"not readable as CSV ({exc})",
+            p,
+            where,
+            hint=f"a cycle file's field is a number or a column name, far below {limit} characters",
+        ) from None
+
+
 def _delimiter(header_line: str, header_idx: int, p: Path) -> str:
     """The field separator the header uses: tab, ``;`` or ``,``.
 
@@ -402,7 +496,7 @@ def _names_time_or_speed(line: str) -> bool:
     """Whether ``line``, split at its likeliest separator, names a time or a speed column."""
     bare = re.sub(r'"[^"]*"', "", line)
     delim = next((d for d in ("\t", ";", ",") if d in bare), ",")
-    for name in next(csv.reader([line], delimiter=delim), []):
+    for name in _cells(line, delim):
         c = classify_column(name)
         if c is not None and c[0] in ("time", "speed"):
             return True
@@ -448,7 +542,7 @@ def _unit_line(lines: list[str], header_idx: int, delim: str) -> int | None:
     )
     if nxt is None:
         return None
-    cells = [c.strip() for c in next(csv.reader([lines[nxt]], delimiter=delim), [])]
+    cells = [c.strip() for c in _cells(lines[nxt], delim)]
     if not any(cells) or any(c and _is_number(c) for c in cells):
         return None
     return nxt
@@ -477,7 +571,7 @@ def _with_units(header: list[str], line: str, idx: int, delim: str, p: Path) -> 
     file and the line when the unit line has more cells than the header, when a unit is
     unknown for its quantity, or when it contradicts the unit in the column's name.
     """
-    units = [c.strip() for c in next(csv.reader([line], delimiter=delim), [])]
+    units = [c.strip() for c in _csv_row(line, delim, p, idx)]
     at = f"line {idx + 1} (units)"
     if len(units) > len(header) and any(units[len(header) :]):
         raise _err(
@@ -607,6 +701,16 @@ def _check_columns(cols: _Columns, header_line: str, header_idx: int, p: Path) -
     unit we know."""
     used, unknown_unit = cols.used, cols.unknown_unit
     at_header = f"line {header_idx + 1} (header)"
+    if not used and not unknown_unit:
+        # nothing on the line names a cycle's column: not a cycle file (perhaps not a CSV at
+        # all), so none of its text is quoted back
+        raise _err(
+            "not a drive-cycle CSV: its first line names no column of a cycle",
+            p,
+            at_header,
+            hint="a cycle file starts (after '# key: value' comments) with a header such as "
+            "time_s,speed_kmh,grade (docs/cycles.md); check that the path names a cycle file",
+        )
     one_hz = "speed" in used and not cols.ignored and not cols.unnamed
     if "time" not in used and not (one_hz and "time" not in unknown_unit):
         if "time" in unknown_unit:
@@ -785,10 +889,12 @@ def _decimal_comma(
     return True
 
 
-def _time_and_speed(table: _Table, cols: _Columns) -> tuple[np.ndarray, np.ndarray]:
+def _time_and_speed(
+    table: _Table, cols: _Columns, clip_mps: float
+) -> tuple[np.ndarray, np.ndarray]:
     """(time [s], strictly increasing; speed [m/s], >= 0, agreeing with any second speed
-    column)."""
-    p, line_no = table.path, table.line_no
+    column; speeds down to ``-clip_mps`` set to 0)."""
+    p, line_no, where = table.path, table.line_no, table.where("speed")
     if "time" not in cols.used:  # unambiguous: every column is known, none is a time
         t = np.arange(table.n_rows, dtype=float)
     else:
@@ -803,14 +909,6 @@ def _time_and_speed(table: _Table, cols: _Columns) -> tuple[np.ndarray, np.ndarr
             hint="time must be strictly increasing; remove duplicated rows",
         )
     v = table.floats("speed") * cols.factor("speed")
-    if np.any(v < 0):
-        k = int(np.argmax(v < 0))
-        raise _err(
-            f"negative speed {v[k]:g} m/s",
-            p,
-            f"line {line_no[k]}, {table.where('speed')}",
-            hint="speeds must be >= 0 (a cycle has no reversing)",
-        )
     speed_col = _col(table.header[cols.used["speed"].index])
     for j, f in cols.extra_speed:
         v2 = table.column(j) * f
@@ -822,7 +920,87 @@ def _time_and_speed(table: _Table, cols: _Columns) -> tuple[np.ndarray, np.ndarr
                 f"line {line_no[k]}",
                 hint="keep one speed column",
             )
-    return t, v
+    if np.any(v < -clip_mps):
+        k = int(np.argmax(v < -clip_mps))
+        hint = "speeds must be >= 0 (a cycle has no reversing)"
+        if v[k] >= -NOISE_NEGATIVE_KMH / 3.6:
+            hint += (
+                "; small negative speeds are a sensor's noise around standstill: "
+                "cycle.clip_negative_speed_kmh sets those down to minus its value to 0"
+            )
+        raise _err(f"negative speed {v[k]:g} m/s", p, f"line {line_no[k]}, {where}", hint=hint)
+    return t, np.maximum(v, 0.0)
+
+
+def _check_plausible(
+    table: _Table, t: np.ndarray, v_raw: np.ndarray, v: np.ndarray, charging: np.ndarray
+) -> None:
+    """ConfigError, naming the line, at the first sample a vehicle cannot drive (docs/cycles.md,
+    "What is refused"): ``v_raw`` is the file's speed (negatives clipped), ``v`` the speed the
+    cycle keeps (smoothed when asked) [m/s]."""
+    p, line_no, where = table.path, table.line_no, table.where("speed")
+    fast = v_raw > cl.MAX_SPEED_KMH / 3.6
+    if fast.any():
+        k = int(np.argmax(fast))
+        raise _err(
+            f"speed {v_raw[k] * 3.6:g} km/h is above {cl.MAX_SPEED_KMH:g} km/h",
+            p,
+            f"line {line_no[k]}, {where}",
+            hint="no road vehicle drives that fast: check the speed column's unit "
+            "(speed_kmh, speed_mps, speed_mph) and the value on that line",
+        )
+    moving = charging & (v_raw > STANDSTILL_MPS)
+    if moving.any():
+        k = int(np.argmax(moving))
+        j = table.cols.used["charging"].index
+        raise _err(
+            f"charging marked on a moving sample ({v_raw[k] * 3.6:g} km/h)",
+            p,
+            f"line {line_no[k]}, column {_col(table.header[j])}",
+            hint="a charger is connected only at standstill: mark charging on samples "
+            "whose speed is 0",
+        )
+    dt = np.diff(t)
+    a = np.diff(v) / dt
+    flips = cl.noise_reversals(t, v)
+    noisy = smooth_hint = ""
+    first = int(flips[0]) if flips.size else 0
+    if flips.size:
+        noisy = (
+            f"the speed looks like noisy measurements: its acceleration reverses from "
+            f"{a[first]:+.2f} to {a[first + 1]:+.2f} m/s^2 from one {dt[first]:g} s step to "
+            f"the next at line {line_no[first + 1]} ({flips.size} such reversals; "
+            "sample-to-sample noise "
+            f"about {cl.step_noise_kmh(v):.2g} km/h)"
+        )
+        smooth_hint = (
+            "smooth the trace: cycle.smooth_speed_s (a centred moving average over that many "
+            "seconds; 1-3 s for a 10 Hz logger), with cycle.clip_negative_speed_kmh and "
+            "cycle.smooth_altitude_m for the rest of a logger's noise (docs/cycles.md)"
+        )
+    steep = np.abs(a) > cl.MAX_ACCEL_MPS2
+    if steep.any():
+        k = int(np.argmax(steep))
+        raise _err(
+            f"acceleration {a[k]:+.3g} m/s^2 between lines {line_no[k]} and {line_no[k + 1]} "
+            f"is beyond the {cl.MAX_ACCEL_MPS2:g} m/s^2 a tyre transmits"
+            + (f"; {noisy}" if noisy else ""),
+            p,
+            f"line {line_no[k + 1]}, {where}",
+            hint=smooth_hint
+            if noisy
+            else "check the time and speed columns' units, and the samples on those lines",
+        )
+    if noisy:
+        peak = int(np.argmax(np.abs(a)))
+        raise _err(
+            f"{noisy}; differentiated, the noise makes accelerations of up to "
+            f"{abs(a[peak]):.3g} m/s^2 (line {line_no[peak + 1]}), which the solvers would "
+            "have to power and brake",
+            p,
+            f"line {line_no[first + 1]}, {where}",
+            hint=smooth_hint,
+        )
 
 
 def _grade(
@@ -857,7 +1035,8 @@ def _grade(
                 str(exc),
                 table.path,
                 table.where("altitude"),
-                hint="smooth the altitude, or give a grade column",
+                hint="smooth the altitude (cycle.smooth_altitude_m in a study), or give a "
+                "grade column",
             ) from None
     return np.zeros_like(t)
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from hevstudy.cycles.core import Cycle
 from hevstudy.cycles.io import read_cycle_csv
@@ -92,18 +93,19 @@ def cycle_path(name: str) -> Path:
     )
 
 
-def load_cycle(name_or_path: str | os.PathLike) -> Cycle:
+def load_cycle(name_or_path: str | os.PathLike, **cleaning: Any) -> Cycle:
     """Load a cycle by shipped name (``"wltc_class3b"``, ``"udds"``...) or from a CSV path.
 
     A string is taken as a path when it names an existing file, ends in ``.csv`` or contains a
-    path separator; otherwise as a shipped name.
+    path separator; otherwise as a shipped name. ``cleaning`` holds ``read_cycle_csv``'s
+    keywords (``clip_negative_speed_mps``, ``smooth_speed_s``, ``smooth_altitude_m``).
     """
     if isinstance(name_or_path, os.PathLike):
-        return read_cycle_csv(name_or_path)
+        return read_cycle_csv(name_or_path, **cleaning)
     s = str(name_or_path)
     if not s.strip():
         raise ConfigError("empty cycle name", path="cycle", hint="give a cycle name or a CSV path")
     p = Path(s).expanduser()
     if p.exists() or s.lower().endswith(".csv") or os.sep in s or "/" in s:
-        return read_cycle_csv(p)
-    return read_cycle_csv(cycle_path(s))
+        return read_cycle_csv(p, **cleaning)
+    return read_cycle_csv(cycle_path(s), **cleaning)

@@ -11,7 +11,7 @@ from hevstudy import cycles as cyc
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
 from hevstudy.schemas.limits import check_samples
-from hevstudy.schemas.study import Study
+from hevstudy.schemas.study import CycleSpec, Study
 
 
 def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycle:
@@ -42,12 +42,13 @@ def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycl
     else:
         ref = spec.name if spec.name is not None else str(_resolve(spec.file, base_dir))
         try:
-            cycle = cyc.load_cycle(ref)
+            cycle = cyc.load_cycle(ref, **cleaning_options(spec))
         except ConfigError as exc:
             # a cycle file's error names the study file and cycle.file, then the cycle file
-            # and its line (excerpts of its text are short: cycles.io)
+            # and its line (excerpts of its text are short: cycles.io); an unknown name's
+            # names no file
             raise ConfigError(
-                exc.detail if spec.name is not None else exc.message,
+                exc.message if exc.file else exc.detail,
                 file=file,
                 path="cycle.name" if spec.name is not None else "cycle.file",
                 hint=exc.hint,
@@ -55,6 +56,7 @@ def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycl
         check_samples(
             cycle.n_samples, lim, file=file, path="cycle.file" if spec.file else "cycle.name"
         )
+        _check_moves(cycle, spec, file, resampled=False)
     duration = float(cycle.time_s[-1] - cycle.time_s[0])
     if spec.repeat > 1:
         check_samples((cycle.n_samples - 1) * spec.repeat + 1, lim, file=file, path="cycle.repeat")
@@ -62,6 +64,7 @@ def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycl
     if spec.dt_s is not None:
         check_samples(duration * spec.repeat / spec.dt_s + 1, lim, file=file, path="cycle.dt_s")
         cycle = cyc.resample(cycle, spec.dt_s)
+        _check_moves(cycle, spec, file, resampled=True)
     for i, park in enumerate(spec.parking):
         check_samples(
             cycle.n_samples + park.duration_s / (park.dt_s or park.duration_s) + 1,
@@ -76,6 +79,39 @@ def base_cycle(study: Study, base_dir: Path, *, file: str | None = None) -> Cycl
         except ConfigError as exc:
             raise ConfigError(exc.detail, file=file, path=f"cycle.parking[{i}]") from None
     return cycle
+
+
+def cleaning_options(spec: CycleSpec) -> dict[str, float | None]:
+    """``read_cycle_csv``'s cleaning keywords from ``cycle.clip_negative_speed_kmh``,
+    ``smooth_speed_s`` and ``smooth_altitude_m`` (SI: the clip in m/s)."""
+    return {
+        "clip_negative_speed_mps": spec.clip_negative_speed_kmh / 3.6,
+        "smooth_speed_s": spec.smooth_speed_s,
+        "smooth_altitude_m": spec.smooth_altitude_m,
+    }
+
+
+def _check_moves(cycle: Cycle, spec: CycleSpec, file: str | None, *, resampled: bool) -> None:
+    """ConfigError unless the cycle (as read, or ``resampled`` at ``cycle.dt_s``) moves: a cycle
+    at standstill has no distance to price per 100 km and nothing for a powertrain to do."""
+    if float(np.max(cycle.speed_mps)) > cyc.STANDSTILL_MPS:
+        return
+    if resampled:
+        raise ConfigError(
+            f"resampled at {spec.dt_s:g} s the cycle has no motion left (its "
+            f"{cycle.n_samples} samples are all at standstill)",
+            file=file,
+            path="cycle.dt_s",
+            hint="use a step shorter than the cycle's runs, e.g. its own (1 s for the "
+            "shipped cycles), or leave dt_s out",
+        )
+    raise ConfigError(
+        "the cycle never moves (every speed is 0)",
+        file=file,
+        path="cycle.file" if spec.file is not None else "cycle.name",
+        hint="a drive cycle needs motion: give one that drives (parking is added with "
+        "cycle.parking or charging.mode)",
+    )
 
 
 #: the longest merged standstill step where the merge is automatic [s]: exact for any length,

@@ -94,6 +94,30 @@ class CycleSpec(Model):
             "the convex method with constant-OCV buffers. See docs/cycles.md."
         ),
     )
+    # Cleaning a measured trace (docs/cycles.md, "Measured traces"): all off by default.
+    # The bounds: a window longer than 60 s or 10 km, or a clip of more than 10 km/h, no longer
+    # removes noise but the driving itself.
+    smooth_speed_s: Annotated[float, Field(gt=0, le=60)] | None = Field(
+        default=None,
+        description=(
+            "Smooth the file's speed by a centred moving average over this many seconds "
+            "(1-3 s for a 10 Hz logger); omitted = no smoothing [s]."
+        ),
+    )
+    smooth_altitude_m: Annotated[float, Field(gt=0, le=10_000)] | None = Field(
+        default=None,
+        description=(
+            "Smooth the file's altitude by a centred moving average over this distance before "
+            "the grade is derived from it (100-300 m for GPS altitude); omitted = none [m]."
+        ),
+    )
+    clip_negative_speed_kmh: Annotated[float, Field(ge=0, le=10)] = Field(
+        default=0.0,
+        description=(
+            "Set the file's negative speeds down to minus this to 0 (a sensor's noise around "
+            "standstill); more negative ones are still refused; 0 = none [km/h]."
+        ),
+    )
 
     @model_validator(mode="after")
     def _one_source(self) -> CycleSpec:
@@ -102,6 +126,14 @@ class CycleSpec(Model):
             raise ValueError(
                 "give exactly one of name, file, bus_line"
                 + (f" (got {', '.join(given)})" if given else "")
+            )
+        cleaning = [
+            k for k in ("smooth_speed_s", "smooth_altitude_m") if getattr(self, k) is not None
+        ] + (["clip_negative_speed_kmh"] if self.clip_negative_speed_kmh else [])
+        if self.bus_line is not None and cleaning:
+            raise ValueError(
+                f"{', '.join(cleaning)} cleans a cycle read from a file (name or file); "
+                "the bus-line builder's cycle has no noise"
             )
         return self
 
