@@ -225,6 +225,19 @@ def test_cleaning_is_refused_where_it_cannot_apply(cli, tmp_path):
     assert code == 2 and "smooth_speed_s" in err, err
 
 
+def test_smoothing_never_moves_a_charging_sample(tmp_path):
+    # 10 s charging at rest, then 1 m/s^2 from 0 for 10 s at 10 Hz: a window reaching into
+    # the charging run would set its last samples moving (0.25 m/s at a 2 s window)
+    t = np.arange(0, 20.01, 0.1)
+    v_kmh = np.where(t > 10, (t - 10) * 3.6, 0.0)
+    rows = "".join(f"{a:.1f},{b:.3f},0,{int(a <= 10)}\n" for a, b in zip(t, v_kmh))
+    p = csv_file(tmp_path, "time_s,speed_kmh,grade,charging\n" + rows)
+    c = read_cycle_csv(p, smooth_speed_s=2.0)
+    assert np.all(c.speed_mps[c.charging] == 0.0)
+    # the ramp itself is unchanged: a centred window on a straight line (to the 3 decimals)
+    np.testing.assert_allclose(c.speed_mps, v_kmh / 3.6, atol=1e-3)
+
+
 def test_moving_average_keeps_a_ramp_and_the_ends():
     # a centred window on a ramp averages to the ramp itself (symmetric about each sample)
     t = np.arange(0.0, 10.01, 0.1)

@@ -28,7 +28,9 @@ NOISE_ACCEL_MPS2 = 2.0
 NOISE_JERK_MPS3 = 10.0
 
 
-def moving_average(x: np.ndarray, coord: np.ndarray, window: float) -> np.ndarray:
+def moving_average(
+    x: np.ndarray, coord: np.ndarray, window: float, runs: np.ndarray | None = None
+) -> np.ndarray:
     """Centred moving average of ``x`` over a window of ``window`` in ``coord`` (time [s] or
     distance [m]), with the window shrunk symmetrically near the ends.
 
@@ -37,11 +39,14 @@ def moving_average(x: np.ndarray, coord: np.ndarray, window: float) -> np.ndarra
     x : the samples [any unit].
     coord : the coordinate of each sample, non-decreasing (time or distance) [s or m].
     window : full width of the window [same unit as ``coord``], > 0.
+    runs : optional run label of each sample, non-decreasing: each run is averaged on its own,
+        its ends taken as the ends [-]; None = one run.
 
     Returns
     -------
     The mean of ``x`` over the samples ``j`` with ``|coord[j] - coord[i]| <= h_i`` for each
-    ``i``, where ``h_i = min(window / 2, coord[i] - coord[0], coord[-1] - coord[i])``.
+    ``i``, where ``h_i = min(window / 2, coord[i] - coord[start], coord[end] - coord[i])`` and
+    ``start``, ``end`` are the first and last samples of ``i``'s run.
 
     Notes
     -----
@@ -54,12 +59,21 @@ def moving_average(x: np.ndarray, coord: np.ndarray, window: float) -> np.ndarra
     c = np.asarray(coord, dtype=float)
     if x.size < 3:
         return x.copy()
-    half = np.minimum(0.5 * window, np.minimum(c - c[0], c[-1] - c))
+    idx = np.arange(c.size)
+    if runs is None:
+        start, end = np.zeros(c.size, dtype=int), np.full(c.size, c.size - 1)
+    else:
+        lab = np.asarray(runs)
+        first = np.concatenate(([True], lab[1:] != lab[:-1]))
+        start = np.maximum.accumulate(np.where(first, idx, 0))
+        last = np.concatenate((lab[1:] != lab[:-1], [True]))
+        end = np.minimum.accumulate(np.where(last, idx, c.size - 1)[::-1])[::-1]
+    half = np.minimum(0.5 * window, np.minimum(c - c[start], c[end] - c))
     # a sample at the window's edge is in on both sides however c +- half rounds (0.1 s
     # steps are not exact in binary): the window stays symmetric on a uniform grid
     eps = 1e-9 * max(float(window), float(c[-1] - c[0]))
-    lo = np.searchsorted(c, c - half - eps, side="left")
-    hi = np.searchsorted(c, c + half + eps, side="right")
+    lo = np.maximum(np.searchsorted(c, c - half - eps, side="left"), start)
+    hi = np.minimum(np.searchsorted(c, c + half + eps, side="right"), end + 1)
     csum = np.concatenate(([0.0], np.cumsum(x)))
     return (csum[hi] - csum[lo]) / (hi - lo)
 
@@ -114,12 +128,10 @@ def smooth_segments(x: np.ndarray, t: np.ndarray, window_s: float, keep: np.ndar
     """``moving_average`` over time of each run of samples where ``keep`` is False; samples
     where ``keep`` is True (a charger connected, at standstill) keep their values, and no
     window reaches across them."""
-    out = np.asarray(x, dtype=float).copy()
-    free = np.concatenate(([False], ~np.asarray(keep, dtype=bool), [False]))
-    edges = np.flatnonzero(np.diff(free.astype(np.int8)))
-    for a, b in zip(edges[::2], edges[1::2]):
-        out[a:b] = moving_average(out[a:b], t[a:b], window_s)
-    return out
+    keep = np.asarray(keep, dtype=bool)
+    runs = np.cumsum(np.concatenate(([0], keep[1:] != keep[:-1])))  # a label per run
+    out = moving_average(x, t, window_s, runs)
+    return np.where(keep, np.asarray(x, dtype=float), out)
 
 
 def noise_reversals(t: np.ndarray, v: np.ndarray) -> np.ndarray:
