@@ -158,6 +158,14 @@ def check_job_count(base: Study, file: str | None) -> int:
     return total
 
 
+def _set(data: dict[str, Any], path: str, value: Any, file: str | None, at: str) -> dict[str, Any]:
+    """``set_path`` with its error naming the study file and the sweep part that gave the path."""
+    try:
+        return set_path(data, path, value)
+    except ConfigError as exc:
+        raise ConfigError(exc.detail, file=file, path=at, hint=exc.hint) from None
+
+
 def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Job]:
     scenarios: list[tuple[str | None, dict[str, Any]]] = [
         (name, dict(over)) for name, over in sweep.scenarios.items()
@@ -180,10 +188,10 @@ def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Jo
         params: dict[str, Any] = {}
         at = f"{where}.scenarios.{scen}" if scen else where
         for path, value in overrides.items():
-            resolved = set_path(resolved, path, value)
+            resolved = _set(resolved, path, value, file, at)
             params[path] = value
         for path, value in zip(paths, combo):
-            resolved = set_path(resolved, path, value)
+            resolved = _set(resolved, path, value, file, f"{where}.grid")
             params[path] = value
         # weights of cycles: the ones this job sets stay, the others fill up to 1
         resolved = complete_weights(resolved, list(params))

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import re
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +20,7 @@ from pydantic_core import ErrorDetails
 from hevstudy.errors import ConfigError
 from hevstudy.files import read_regular_file
 from hevstudy.schemas.checks import check_study
-from hevstudy.schemas.study import Study
+from hevstudy.schemas.study import MAX_PATH_CHARS, Study
 
 #: the largest study file read [bytes]: real studies are a few kB; PyYAML parses about 1 MB/s
 MAX_STUDY_FILE_BYTES = 1_000_000
@@ -32,6 +34,10 @@ MAX_NUMBER_CHARS = 40
 MAX_INT = 2**53
 #: longest chain of ``extends`` [-]
 MAX_EXTENDS = 16
+#: longest ``--set`` value [characters]: as much as a study file
+MAX_SET_CHARS = MAX_STUDY_FILE_BYTES
+#: longest field path shown in a message [characters]
+SHOWN_PATH_CHARS = 120
 
 
 def _mark(event: Any) -> str:
@@ -110,12 +116,171 @@ def check_yaml_structure(text: str, file: str | None) -> None:
         return  # the loader reports syntax errors with their line
 
 
+#: what a study's YAML holds: mappings, lists, strings, numbers, booleans and null; these tags
+#: build other Python types (dates, bytes, sets, pairs) that no study field takes
+_REFUSED_TAGS = ("timestamp", "binary", "set", "omap", "pairs")
+_BOOL_WORDS = {"true", "false"}
+
+
+class YamlRefused(yaml.constructor.ConstructorError):
+    """A YAML form refused on purpose (a duplicate key, a YAML 1.1 surprise), with a hint."""
+
+    def __init__(self, problem: str, mark: Any, hint: str) -> None:
+        super().__init__(None, None, problem, mark)
+        self.hint = hint
+
+
+def _at(node: yaml.Node) -> str:
+    m = node.start_mark
+    return f"line {m.line + 1}, column {m.column + 1}"
+
+
+class StrictLoader(yaml.SafeLoader):
+    """PyYAML's SafeLoader, refusing what it would read as something other than what was
+    written (docs/study-format.md, "What the loader refuses"):
+
+    - a key given twice in one mapping (YAML keeps the last one silently): both lines named;
+    - the YAML 1.1 number forms a reader takes for something else: base 60 (``23:20`` is 1400),
+      digits joined by ``_`` (``1_000``), a leading 0 (``010`` is 8, octal), ``0x``/``0b``;
+    - ``yes``/``no``/``on``/``off`` (YAML 1.1 booleans, strings in YAML 1.2);
+    - the tags that build dates, bytes, sets and pairs (``!!timestamp``, ``!!binary``, ...).
+
+    A date written plainly (``2024-05-01``) stays a string, and ``1e3`` (YAML 1.1: a string)
+    is the number 1000, as in YAML 1.2.
+    """
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        # before the merge keys (<<) are flattened: a key merged from an alias and then given
+        # is an override, not a duplicate
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, yaml.Node] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge" or not isinstance(
+                    key_node, yaml.ScalarNode
+                ):
+                    continue
+                key = self.construct_object(key_node)
+                try:
+                    first = seen.get(key)
+                except TypeError:  # an unhashable key: the base class reports it
+                    continue
+                if first is not None:
+                    raise YamlRefused(
+                        f"key {str(key)[:60]!r} is given twice in one mapping, at "
+                        f"{_at(first)} and {_at(key_node)}",
+                        key_node.start_mark,
+                        "remove one of them: YAML would keep the last one silently",
+                    )
+                seen[key] = key_node
+        return super().construct_mapping(node, deep=deep)
+
+    def construct_yaml_int(self, node: yaml.ScalarNode) -> int:
+        _check_number_text(node, lambda: super(StrictLoader, self).construct_yaml_int(node))
+        text = str(node.value).lstrip("+-")
+        kind = {"x": "hexadecimal", "b": "binary"}.get(text[1:2].lower(), "octal")
+        if re.fullmatch(r"0[0-9]+|0[xXbB].*", text):
+            raise YamlRefused(
+                f"{str(node.value)[:40]!r} is read by YAML 1.1 as the {kind} number "
+                f"{super().construct_yaml_int(node)}",
+                node.start_mark,
+                "write the number in decimal without leading zeros, or quote it for text",
+            )
+        return int(super().construct_yaml_int(node))
+
+    def construct_yaml_float(self, node: yaml.ScalarNode) -> float:
+        _check_number_text(node, lambda: super(StrictLoader, self).construct_yaml_float(node))
+        return float(super().construct_yaml_float(node))
+
+    def construct_yaml_bool(self, node: yaml.ScalarNode) -> bool:
+        value = bool(super().construct_yaml_bool(node))
+        if str(node.value).lower() not in _BOOL_WORDS:
+            raise YamlRefused(
+                f"{str(node.value)!r} is read by YAML 1.1 as the boolean "
+                f"{str(value).lower()} (YAML 1.2: a string)",
+                node.start_mark,
+                f"write {str(value).lower()} for a yes/no field, or quote it "
+                f"('{node.value}') for text",
+            )
+        return value
+
+
+def _check_number_text(node: yaml.ScalarNode, value: Callable[[], Any]) -> None:
+    """YamlRefused for a number written in base 60 or with '_' (``value()``: what YAML 1.1
+    reads)."""
+    text = str(node.value)
+    if ":" in text:
+        # the value only for a short text: a long one costs quadratic time to convert
+        shown = f" {value()}" if len(text) <= MAX_NUMBER_CHARS else ""
+        raise YamlRefused(
+            f"{text[:40]!r} is read by YAML 1.1 as the base-60 number{shown}",
+            node.start_mark,
+            f"quote it ('{text[:40]}') for text, or write the number itself",
+        )
+    if "_" in text:
+        raise YamlRefused(
+            f"{text[:40]!r}: digits joined by '_' (YAML 1.1 drops them silently)",
+            node.start_mark,
+            f"write {text.replace('_', '')[:40]} without '_', or quote it for text",
+        )
+
+
+def _refuse_tag(loader: yaml.SafeLoader, node: yaml.Node) -> Any:
+    tag = str(node.tag).rsplit(":", 1)[-1]
+    raise YamlRefused(
+        f"the tag !!{tag} is not part of the study format",
+        node.start_mark,
+        "remove the tag: a study holds mappings, lists, strings, numbers and booleans",
+    )
+
+
+StrictLoader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in rules if tag != "tag:yaml.org,2002:timestamp"]
+    for first, rules in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+StrictLoader.add_constructor("tag:yaml.org,2002:int", StrictLoader.construct_yaml_int)
+StrictLoader.add_constructor("tag:yaml.org,2002:float", StrictLoader.construct_yaml_float)
+StrictLoader.add_constructor("tag:yaml.org,2002:bool", StrictLoader.construct_yaml_bool)
+for _tag in _REFUSED_TAGS:
+    StrictLoader.add_constructor(f"tag:yaml.org,2002:{_tag}", _refuse_tag)
+
+
+def refused(exc: YamlRefused, where: str | None) -> ConfigError:
+    """The ConfigError of a form ``StrictLoader`` refuses: where, the line, what, the hint."""
+    mark = exc.problem_mark
+    at = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    return ConfigError(f"{at}{exc.problem}", file=where, hint=exc.hint)
+
+
+def load_yaml_text(text: str, where: str | None) -> Any:
+    """``text`` read by ``StrictLoader``; ConfigError naming ``where`` and the line for a form
+    it refuses or a syntax error."""
+    try:
+        return yaml.load(text, Loader=StrictLoader)  # a SafeLoader: builds no Python objects
+    except YamlRefused as exc:
+        raise refused(exc, where) from None
+    except yaml.YAMLError as exc:
+        at = ""
+        mark = getattr(exc, "problem_mark", None)
+        if mark is not None:
+            at = f" at line {mark.line + 1}, column {mark.column + 1}"
+        problem = getattr(exc, "problem", None) or "syntax error"
+        raise ConfigError(f"invalid YAML{at}: {problem}", file=where) from None
+    except (ValueError, OverflowError, RecursionError, TypeError) as exc:
+        raise ConfigError(f"invalid value: {str(exc)[:100]}", file=where) from None
+
+
 def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
     """Read a YAML file that must hold a mapping; ConfigError for every way it can be wrong.
 
     Bounded: a regular file of at most ``MAX_STUDY_FILE_BYTES``, nesting, node count (aliases
-    expanded) and number lengths checked before the document is built, and no NaN, infinity or
-    whole number beyond ``MAX_INT`` anywhere (``check_finite``).
+    expanded) and number lengths checked before the document is built; read by
+    ``StrictLoader`` (no duplicate key, no YAML 1.1 surprise); no NaN, infinity, whole number
+    beyond ``MAX_INT`` or NUL character anywhere (``check_finite``).
     """
     file = str(path)
     raw = read_regular_file(path, max_bytes=MAX_STUDY_FILE_BYTES, what="a YAML study file")
@@ -130,17 +295,7 @@ def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
             "empty file, expected a YAML mapping (name, topology, vehicle, ...)", file=file
         )
     check_yaml_structure(text, file)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        where = ""
-        mark = getattr(exc, "problem_mark", None)
-        if mark is not None:
-            where = f" at line {mark.line + 1}, column {mark.column + 1}"
-        problem = getattr(exc, "problem", None) or "syntax error"
-        raise ConfigError(f"invalid YAML{where}: {problem}", file=file) from None
-    except (ValueError, OverflowError, RecursionError) as exc:  # e.g. a timestamp out of range
-        raise ConfigError(f"invalid value: {str(exc)[:100]}", file=file) from None
+    data = load_yaml_text(text, file)
     if data is None:
         raise ConfigError("empty document, expected a YAML mapping", file=file)
     if not isinstance(data, dict):
@@ -153,8 +308,9 @@ def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
 
 
 def check_finite(data: Any, file: str | None, prefix: str = "") -> None:
-    """ConfigError naming the field path of the first NaN, infinity or too large whole number
-    (|n| > ``MAX_INT``) in a plain YAML tree; keys that are not strings are refused too."""
+    """ConfigError naming the field path of the first NaN, infinity, too large whole number
+    (|n| > ``MAX_INT``) or string with a NUL character (no file name or text holds one; the OS
+    refuses it in a path) in a plain YAML tree; keys that are not strings are refused too."""
     stack: list[tuple[str, Any]] = [(prefix, data)]
     while stack:
         path, node = stack.pop()
@@ -166,12 +322,20 @@ def check_finite(data: Any, file: str | None, prefix: str = "") -> None:
                         file=file,
                         path=path or None,
                     )
+                if "\x00" in k:
+                    raise ConfigError(
+                        "a key holds a NUL character", file=file, path=_shown(path) or None
+                    )
                 stack.append((f"{path}.{k}" if path else k, v))
         elif isinstance(node, list):
             for i in reversed(range(len(node))):
                 stack.append((f"{path}[{i}]", node[i]))
         elif isinstance(node, bool):
             continue
+        elif isinstance(node, str) and "\x00" in node:
+            raise ConfigError(
+                "the value holds a NUL character", file=file, path=_shown(path) or None
+            )
         elif isinstance(node, float) and not math.isfinite(node):
             raise ConfigError(
                 f"not a finite number (got {node}); NaN and infinity are not allowed",
@@ -187,6 +351,11 @@ def check_finite(data: Any, file: str | None, prefix: str = "") -> None:
             )
 
 
+def _shown(path: str) -> str:
+    """A field path cut for a message (a hostile one may be thousands of characters long)."""
+    return path if len(path) <= SHOWN_PATH_CHARS else path[:SHOWN_PATH_CHARS] + "..."
+
+
 def _kind(value: Any) -> str:
     return {list: "list", str: "string", int: "number", float: "number", bool: "boolean"}.get(
         type(value), type(value).__name__
@@ -196,18 +365,32 @@ def _kind(value: Any) -> str:
 def parse_override(text: str) -> tuple[str, Any]:
     """``a.b[2].c=VALUE`` -> (path, value), the value parsed as YAML (so 3 is a number)."""
     if "=" not in text:
-        raise ConfigError(f"--set {text!r}: expected PATH=VALUE, e.g. solver.soc_points=61")
+        raise ConfigError(f"--set {text[:60]!r}: expected PATH=VALUE, e.g. solver.soc_points=61")
     path, _, value = text.partition("=")
     path = path.strip()
     if not path:
-        raise ConfigError(f"--set {text!r}: empty field path")
+        raise ConfigError(f"--set {text[:60]!r}: empty field path")
+    if len(path) > MAX_PATH_CHARS or "\x00" in path:
+        raise ConfigError(
+            f"--set {path[:60]!r}...: a field path of {len(path)} characters or with a NUL; "
+            f"a field path has at most {MAX_PATH_CHARS} printable characters"
+        )
     where = f"--set {path}"
+    if len(value) > MAX_SET_CHARS:
+        raise ConfigError(
+            f"a value of {len(value):,} characters; a --set value may have at most "
+            f"{MAX_SET_CHARS:,}",
+            file=where,
+            hint="put large values in the study file",
+        )
     check_yaml_structure(value, where)
     try:
-        parsed = yaml.safe_load(value) if value.strip() else ""
+        parsed = yaml.load(value, Loader=StrictLoader) if value.strip() else ""
+    except YamlRefused as exc:
+        raise refused(exc, where) from None
     except yaml.YAMLError:
-        parsed = value
-    except (ValueError, OverflowError, RecursionError) as exc:
+        parsed = value  # not YAML: the text itself (a description with ': ' in it)
+    except (ValueError, OverflowError, RecursionError, TypeError) as exc:
         raise ConfigError(f"invalid value: {str(exc)[:100]}", file=where) from None
     if isinstance(parsed, str) and _NUMBER.fullmatch(parsed.strip()):
         parsed = float(parsed)  # YAML 1.1 reads 1e-3 (no dot) as a string
@@ -215,7 +398,8 @@ def parse_override(text: str) -> tuple[str, Any]:
     return path, parsed
 
 
-_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)")
+#: ASCII digits only: Python's float() also reads other scripts' digits ("١٥e2" is 1500)
+_NUMBER = re.compile(r"[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]+)")
 
 
 _PATH_TOKEN = re.compile(r"([^.\[\]]+)|\[(-?\d+)\]|(\.)")
@@ -233,19 +417,21 @@ def split_path(path: str) -> list[str | int]:
         key, idx, _dot = m.groups()
         if key is not None:
             if not expect_key:
-                raise ConfigError(f"field path {path!r}: missing '.' before {key!r}")
+                raise ConfigError(f"field path {_shown(path)!r}: missing '.' before {key[:60]!r}")
             parts.append(key)
             expect_key = False
         elif idx is not None:
             if not parts:
-                raise ConfigError(f"field path {path!r}: starts with a list index")
+                raise ConfigError(f"field path {_shown(path)!r}: starts with a list index")
             parts.append(int(idx))
         else:
             if expect_key:
-                raise ConfigError(f"field path {path!r}: empty part")
+                raise ConfigError(f"field path {_shown(path)!r}: empty part")
             expect_key = True
     if pos != len(path) or expect_key or not parts:
-        raise ConfigError(f"field path {path!r}: expected names joined by '.', list items as [i]")
+        raise ConfigError(
+            f"field path {_shown(path)!r}: expected names joined by '.', list items as [i]"
+        )
     return parts
 
 
@@ -258,12 +444,12 @@ def set_path(data: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
         nxt = parts[i + 1]
         if isinstance(key, int):
             if not isinstance(node, list) or not (-len(node) <= key < len(node)):
-                raise ConfigError(f"field path {path!r}: no list item [{key}] there")
+                raise ConfigError(f"field path {_shown(path)!r}: no list item [{key}] there")
             node = node[key]
             continue
         if not isinstance(node, dict):
             raise ConfigError(
-                f"field path {path!r}: {key!r} is inside a value that is not a mapping"
+                f"field path {_shown(path)!r}: {key[:60]!r} is inside a value that is not a mapping"
             )
         if key not in node or node[key] is None:
             node[key] = [] if isinstance(nxt, int) else {}
@@ -271,11 +457,13 @@ def set_path(data: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
     last = parts[-1]
     if isinstance(last, int):
         if not isinstance(node, list) or not (-len(node) <= last < len(node)):
-            raise ConfigError(f"field path {path!r}: no list item [{last}] there")
+            raise ConfigError(f"field path {_shown(path)!r}: no list item [{last}] there")
         node[last] = value
     else:
         if not isinstance(node, dict):
-            raise ConfigError(f"field path {path!r}: the parent of {last!r} is not a mapping")
+            raise ConfigError(
+                f"field path {_shown(path)!r}: the parent of {str(last)[:60]!r} is not a mapping"
+            )
         node[last] = value
     return out
 
@@ -331,7 +519,7 @@ def describe_validation_error(exc: ValidationError, data: Any, file: str | None)
     seen: set[str] = set()
     first_path = None
     for err in exc.errors(include_url=False):
-        path = format_loc(tuple(err["loc"]), data)
+        path = _shown(format_loc(tuple(err["loc"]), data))
         msg = _message(err)
         line = f"{path}: {msg}"
         if line in seen:
@@ -413,44 +601,119 @@ def read_study_mapping(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[
 
     The file's own keys are merged over the extended study's (mappings key by key, lists and
     values replaced, a mapping of another ``type`` replaced whole: ``deep_merge``), so a sweep
-    study can add only its ``sweep`` to a base case.
+    study can add only its ``sweep`` to a base case. A relative cycle file the extended study
+    names (``cycle.file``, ``cycles[i].file``, and the same paths in its sweep) is relative to
+    that study's folder: it is rewritten relative to this file's folder (``rebase_files``), so a
+    same-named file next to this one is never read in its place.
     """
     data = read_yaml_mapping(path)
     if "extends" not in data:
         return data
     parent = data.pop("extends")
-    here = Path(path).resolve()
+    file = str(path)
     if not isinstance(parent, str) or not parent:
-        raise ConfigError("expected the path of a study file", file=str(path), path="extends")
-    target = (here.parent / parent).resolve()
-    if target in _chain + (here,):
-        raise ConfigError(f"extends {parent[:200]!r} makes a cycle", file=str(path), path="extends")
-    if len(_chain) >= MAX_EXTENDS:
+        raise ConfigError("expected the path of a study file", file=file, path="extends")
+    if len(parent) > MAX_PATH_CHARS:
         raise ConfigError(
-            f"more than {MAX_EXTENDS} studies extend each other", file=str(path), path="extends"
-        )
-    if not target.exists():
-        raise ConfigError(
-            f"extended study {parent[:200]!r} not found (looked at {str(target)[:200]})",
-            file=str(path),
+            f"a path of {len(parent)} characters; a path may have at most {MAX_PATH_CHARS}",
+            file=file,
             path="extends",
         )
-    if not target.is_file():
+    shown = parent[:200]
+    try:
+        here = Path(path).resolve()
+        target = (here.parent / parent).resolve()
+        found, regular = target.exists(), target.is_file()
+    except (OSError, RuntimeError, ValueError) as exc:
+        # a symlink loop (RuntimeError before Python 3.13, OSError after), a name too long
+        why = getattr(exc, "strerror", None) or str(exc)[:80]
         raise ConfigError(
-            f"extended study {parent[:200]!r} is not a regular file (a folder, device or pipe)",
-            file=str(path),
+            f"extended study {shown!r} cannot be read ({why})", file=file, path="extends"
+        ) from None
+    if target in _chain + (here,):
+        raise ConfigError(f"extends {shown!r} makes a cycle", file=file, path="extends")
+    if len(_chain) >= MAX_EXTENDS:
+        raise ConfigError(
+            f"more than {MAX_EXTENDS} studies extend each other", file=file, path="extends"
+        )
+    if not found:
+        raise ConfigError(
+            f"extended study {shown!r} not found (looked at {str(target)[:200]})",
+            file=file,
+            path="extends",
+        )
+    if not regular:
+        raise ConfigError(
+            f"extended study {shown!r} is not a regular file (a folder, device or pipe)",
+            file=file,
             path="extends",
         )
     base = read_study_mapping(target, _chain + (here,))
-    cycle = base.get("cycle")
-    if (
-        isinstance(cycle, dict)
-        and isinstance(cycle.get("file"), str)
-        and not Path(cycle["file"]).is_absolute()
-    ):
-        # a cycle file of the extended study is relative to that study's folder
-        cycle["file"] = str((target.parent / cycle["file"]).resolve())
+    rebase_files(base, target.parent, here.parent)
     return deep_merge(base, data)
+
+
+def _moved(file: Any, from_dir: Path, to_dir: Path) -> Any:
+    """``file``, a path relative to ``from_dir``, relative to ``to_dir`` (absolute when no
+    relative path joins them, another drive); anything else unchanged."""
+    if not isinstance(file, str) or not file or "\x00" in file or Path(file).is_absolute():
+        return file
+    target = Path(os.path.normpath(from_dir / file))
+    try:
+        return Path(os.path.relpath(target, to_dir)).as_posix()
+    except ValueError:
+        return str(target)
+
+
+def _rebase_at(parts: list[str | int], value: Any, move: Any) -> Any:
+    """``value`` as written at field path ``parts`` with the cycle files in it moved by ``move``:
+    ``cycle.file``, ``cycles[i].file`` and the mappings and lists holding them."""
+    head, rest = (parts[0], parts[1:]) if parts else (None, [])
+    if head == "cycle":
+        if rest == ["file"]:
+            return move(value)
+        if not rest and isinstance(value, dict) and "file" in value:
+            return {**value, "file": move(value["file"])}
+    elif head == "cycles":
+        if not rest and isinstance(value, list):
+            return [_rebase_at(["cycle"], c, move) for c in value]
+        if len(rest) == 1 and isinstance(rest[0], int):
+            return _rebase_at(["cycle"], value, move)
+        if len(rest) == 2 and isinstance(rest[0], int) and rest[1] == "file":
+            return move(value)
+    return value
+
+
+def rebase_files(data: dict[str, Any], from_dir: Path, to_dir: Path) -> None:
+    """In place: the relative cycle files of a study read from ``from_dir`` made relative to
+    ``to_dir``: ``cycle.file``, ``cycles[i].file`` and those paths set by its sweep's scenarios
+    and grid values."""
+
+    def move(file: Any) -> Any:
+        return _moved(file, from_dir, to_dir)
+
+    for key in ("cycle", "cycles"):
+        if key in data:
+            data[key] = _rebase_at([key], data[key], move)
+    sweeps = data.get("sweep")
+    for sweep in sweeps if isinstance(sweeps, list) else [sweeps]:
+        if not isinstance(sweep, dict):
+            continue
+        grid = sweep.get("grid")
+        scenarios = sweep.get("scenarios")
+        overrides = [grid] if isinstance(grid, dict) else []
+        if isinstance(scenarios, dict):
+            overrides += [o for o in scenarios.values() if isinstance(o, dict)]
+        for over in overrides:
+            for field_path, value in list(over.items()):
+                try:
+                    parts = split_path(str(field_path))
+                except ConfigError:
+                    continue  # the sweep's own check names it
+                if over is grid and isinstance(value, list):
+                    over[field_path] = [_rebase_at(parts, v, move) for v in value]
+                elif over is not grid:
+                    over[field_path] = _rebase_at(parts, value, move)
 
 
 def load_study_data(path: str | Path, overrides: list[str] | None = None) -> dict[str, Any]:
@@ -459,7 +722,10 @@ def load_study_data(path: str | Path, overrides: list[str] | None = None) -> dic
     data = read_study_mapping(path)
     for text in overrides or []:
         key, value = parse_override(text)
-        data = set_path(data, key, value)
+        try:
+            data = set_path(data, key, value)
+        except ConfigError as exc:
+            raise ConfigError(exc.detail, file=f"--set {_shown(key)}", hint=exc.hint) from None
     return data
 
 
