@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -13,12 +15,13 @@ from typing import Any
 import numpy as np
 
 from hevstudy.cycles.io import MAX_CYCLE_FILE_BYTES
+from hevstudy.cycles.library import cycle_path
 from hevstudy.errors import ConfigError
 from hevstudy.files import read_regular_file
 from hevstudy.planner.cycle_weights import complete_weights, weight_index
 from hevstudy.schemas.limits import too_much
 from hevstudy.schemas.load import build_study, set_path
-from hevstudy.schemas.study import Study
+from hevstudy.schemas.study import CycleSpec, Study
 
 
 @dataclass(frozen=True)
@@ -42,8 +45,18 @@ def _range_values(
             raise ConfigError("empty list of values", file=file, path=f"{where}.grid.{path}")
         return spec
     if isinstance(spec, dict) and set(spec) == {"start", "stop", "num"}:
+        raw_num = spec["num"]
+        # a whole number (3 or 3.0); int() would cut 2.5 to 2 and read True as 1
+        whole = isinstance(raw_num, int) or (isinstance(raw_num, float) and raw_num.is_integer())
+        if isinstance(raw_num, bool) or not whole:
+            raise ConfigError(
+                f"num must be a whole number of values (got {str(raw_num)[:40]!r})",
+                file=file,
+                path=f"{where}.grid.{path}.num",
+                hint="num counts the values from start to stop, both included",
+            )
         try:
-            num = int(spec["num"])
+            num = int(raw_num)
             start, stop = float(spec["start"]), float(spec["stop"])
         except (TypeError, ValueError, OverflowError):
             raise ConfigError(
@@ -81,33 +94,85 @@ def _content(obj: Any) -> Any:
 
 
 def job_id(data: dict[str, Any], method: str, inputs_digest: str = "") -> str:
-    """Deterministic id from the job's content: the resolved study and method, without the
-    sweep that produced it, the study name and the descriptive ``source``/``description`` texts;
-    ``inputs_digest`` stands for files the study reads (a cycle CSV), so editing them re-runs."""
+    """Deterministic id from everything that makes the job's result: the resolved study and
+    method (after ``extends`` and the sweep's values), without the sweep that produced it, the
+    study name and the descriptive ``source``/``description`` texts; ``inputs_digest`` stands
+    for the files the study reads (its cycle CSVs, however found: ``inputs_digest``), and
+    ``code_version()`` for the hevstudy that solves it. Editing any of them runs the job again;
+    a record of another hevstudy is never taken for this one's (docs/study-format.md, "Job
+    identity")."""
     body = _content({k: v for k, v in data.items() if k not in ("sweep", "name")})
     text = json.dumps(
-        {"study": body, "method": method, "files": inputs_digest}, sort_keys=True, default=str
+        {"study": body, "method": method, "files": inputs_digest, "code": code_version()},
+        sort_keys=True,
+        default=str,
     )
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
-def inputs_digest(study: Study, base_dir: Path | None) -> str:
-    """Hash of the files a study reads (its cycle CSVs), empty when it reads none."""
-    specs = [study.cycle] if study.cycle is not None else list(study.cycles or [])
-    digests = [_file_digest(s.file, base_dir) for s in specs if s.file is not None]
-    return "+".join(digests) if len(digests) != 1 else digests[0]
+@functools.cache
+def code_version() -> str:
+    """``VERSION+DIGEST``: hevstudy's version and a digest of its own source files
+    (``hevstudy/**/*.py``, their paths inside the package and their bytes), computed once per
+    process (about 1.5 MB of source, a few ms).
+
+    Read from the imported package's folder, so it is the code that runs whether the package
+    is a checkout, an editable or an installed one; a version bump or an edit of any module
+    changes it. A package without source files (zipped, compiled only) gives the version alone.
+    """
+    import hevstudy
+
+    root = Path(hevstudy.__file__).resolve().parent
+    digest = hashlib.sha256()
+    files = sorted((p.relative_to(root).as_posix(), p) for p in root.rglob("*.py"))
+    for rel, p in files:
+        digest.update(rel.encode() + b"\0")
+        digest.update(p.read_bytes())
+        digest.update(b"\0")
+    return f"{hevstudy.__version__}+{digest.hexdigest()[:16]}" if files else hevstudy.__version__
 
 
-def _file_digest(file: str, base_dir: Path | None) -> str:
-    p = Path(file)
-    if not p.is_absolute() and base_dir is not None:
-        p = base_dir / p
+def cycle_source(spec: CycleSpec, base_dir: Path | None) -> Path | None:
+    """The file ``powertrain.mission.base_cycle`` reads for a cycle spec, None for a bus line
+    (built, not read) or a name that is no file (reading the cycle then reports it).
+
+    ``file`` is relative to ``base_dir`` (the study's folder); ``name`` follows
+    ``cycles.load_cycle``: a path when it names an existing file, ends in ``.csv`` or holds a
+    separator, else a shipped cycle looked up by ``cycles.library.cycle_path`` (in
+    ``$HEVSTUDY_CYCLES_DIR`` when set).
+    """
+    if spec.file is not None:
+        p = Path(spec.file)
+        return base_dir / p if not p.is_absolute() and base_dir is not None else p
+    name = spec.name
+    if name is None or not name.strip():
+        return None
     try:
-        return hashlib.sha256(
-            read_regular_file(p, max_bytes=MAX_CYCLE_FILE_BYTES, what="a cycle file")
-        ).hexdigest()[:16]
+        p = Path(name).expanduser()
+        if p.exists() or name.lower().endswith(".csv") or os.sep in name or "/" in name:
+            return p
+        return cycle_path(name)
+    except (ConfigError, OSError, ValueError, RuntimeError):
+        return None
+
+
+def inputs_digest(study: Study, base_dir: Path | None) -> str:
+    """Digest of the files a study reads: the CSV of ``cycle`` or of each ``cycles[i]`` found by
+    ``cycle_source``, its file name (a cycle's default name) and bytes; empty when it reads none
+    (a bus line). A file that cannot be read gives an empty part: reading the cycle reports it."""
+    specs = [study.cycle] if study.cycle is not None else list(study.cycles or [])
+    digests = [_file_digest(cycle_source(s, base_dir)) for s in specs]
+    return "+".join(digests)
+
+
+def _file_digest(p: Path | None) -> str:
+    if p is None:
+        return ""
+    try:
+        raw = read_regular_file(p, max_bytes=MAX_CYCLE_FILE_BYTES, what="a cycle file")
     except ConfigError:
         return ""  # reading the cycle reports what is wrong with the file
+    return hashlib.sha256(p.name.encode() + b"\0" + raw).hexdigest()[:16]
 
 
 def _label(value: Any) -> str:
@@ -181,9 +246,16 @@ def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Jo
         combos = list(zip(*value_lists))
     else:
         combos = list(itertools.product(*value_lists))
-    methods = list(sweep.methods) or [base.method]
+    methods: list[str | None] = list(sweep.methods) or [None]  # None: the job's own method
+    if sweep.methods and ("method" in paths or any("method" in o for _, o in scenarios)):
+        raise ConfigError(
+            "the method is set twice: by sweep methods and by a grid or scenario",
+            file=file,
+            path=f"{where}.methods",
+            hint="vary the method in one place: methods: [...], or a grid/scenario value",
+        )
     jobs: list[Job] = []
-    for (scen, overrides), combo, method in itertools.product(scenarios, combos, methods):
+    for (scen, overrides), combo, swept in itertools.product(scenarios, combos, methods):
         resolved = data
         params: dict[str, Any] = {}
         at = f"{where}.scenarios.{scen}" if scen else where
@@ -195,13 +267,16 @@ def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Jo
             params[path] = value
         # weights of cycles: the ones this job sets stay, the others fill up to 1
         resolved = complete_weights(resolved, list(params))
-        resolved = set_path(resolved, "method", method)
+        if swept is not None:
+            # only a sweep's methods set the method here: one a scenario or grid sets stays
+            resolved = set_path(resolved, "method", swept)
         if len(methods) > 1:
-            params["method"] = method
+            params["method"] = swept
         try:
             study = build_study(resolved, file=file, base_dir=base_dir)
         except ConfigError as exc:
             raise ConfigError(f"in {at}: {exc.detail}", file=file, path=exc.path) from None
+        method = study.method
         parts = [scen] if scen else []
         parts += [
             f"{p if weight_index(p) is not None else p.split('.')[-1]}={_label(v)}"
@@ -213,7 +288,7 @@ def _expand_one(data, base: Study, sweep, where: str, file, base_dir) -> list[Jo
         digest = inputs_digest(study, base_dir)
         jobs.append(
             Job(
-                job_id(resolved, method, digest),
+                job_id({**resolved, "method": method}, method, digest),
                 name,
                 method,
                 params,
