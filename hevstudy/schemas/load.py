@@ -603,8 +603,8 @@ def read_study_mapping(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[
     values replaced, a mapping of another ``type`` replaced whole: ``deep_merge``), so a sweep
     study can add only its ``sweep`` to a base case. A relative cycle file the extended study
     names (``cycle.file``, ``cycles[i].file``, and the same paths in its sweep) is relative to
-    that study's folder: it is rewritten relative to this file's folder (``rebase_files``), so a
-    same-named file next to this one is never read in its place.
+    that study's folder: it is made absolute (``rebase_files``), so a same-named file next to
+    this one is never read in its place.
     """
     data = read_yaml_mapping(path)
     if "extends" not in data:
@@ -649,20 +649,19 @@ def read_study_mapping(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[
             path="extends",
         )
     base = read_study_mapping(target, _chain + (here,))
-    rebase_files(base, target.parent, here.parent)
+    rebase_files(base, target.parent)
     return deep_merge(base, data)
 
 
-def _moved(file: Any, from_dir: Path, to_dir: Path) -> Any:
-    """``file``, a path relative to ``from_dir``, relative to ``to_dir`` (absolute when no
-    relative path joins them, another drive); anything else unchanged."""
+def _moved(file: Any, from_dir: Path) -> Any:
+    """``file``, a path relative to ``from_dir``, as an absolute path; anything else unchanged.
+
+    Absolute, not relative to the extending file: the extending file may lie where no relative
+    path reaches (another drive), and what it reads is then plain in the resolved study.
+    """
     if not isinstance(file, str) or not file or "\x00" in file or Path(file).is_absolute():
         return file
-    target = Path(os.path.normpath(from_dir / file))
-    try:
-        return Path(os.path.relpath(target, to_dir)).as_posix()
-    except ValueError:
-        return str(target)
+    return os.path.normpath(from_dir / file)
 
 
 def _rebase_at(parts: list[str | int], value: Any, move: Any) -> Any:
@@ -684,13 +683,13 @@ def _rebase_at(parts: list[str | int], value: Any, move: Any) -> Any:
     return value
 
 
-def rebase_files(data: dict[str, Any], from_dir: Path, to_dir: Path) -> None:
-    """In place: the relative cycle files of a study read from ``from_dir`` made relative to
-    ``to_dir``: ``cycle.file``, ``cycles[i].file`` and those paths set by its sweep's scenarios
-    and grid values."""
+def rebase_files(data: dict[str, Any], from_dir: Path) -> None:
+    """In place: the relative cycle files of a study read from ``from_dir`` made absolute:
+    ``cycle.file``, ``cycles[i].file`` and those paths set by its sweep's scenarios and grid
+    values."""
 
     def move(file: Any) -> Any:
-        return _moved(file, from_dir, to_dir)
+        return _moved(file, from_dir)
 
     for key in ("cycle", "cycles"):
         if key in data:
