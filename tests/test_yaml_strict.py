@@ -117,6 +117,18 @@ def test_yaml_11_numbers_and_booleans_are_refused_with_a_hint(cli, tmp_path, cas
     assert "hint:" in err
 
 
+def test_a_boolean_is_no_number(cli, tmp_path):
+    # main: mass_kg: true validated as a 1 kg vehicle, c0_kw: [true] as a 1 kW loss
+    text = TEXT.replace("mass_kg: 1500", "mass_kg: true")
+    err = bad_input(cli, "validate", write(tmp_path, text))
+    assert "vehicle: mass_kg: true/false where a number is expected" in err
+    err = bad_input(cli, "validate", MIN, "--set", "components.egu.loss.c0_kw=[true]")
+    assert "components.egu.loss: c0_kw: true/false where a number" in err
+    # a yes/no field takes them
+    code, _, err = cli("validate", MIN, "--set", "solver.accept_inaccurate=true")
+    assert code == 0, err
+
+
 def test_dates_stay_text_and_1e3_is_a_number(cli, tmp_path):
     # main: a plain date became a datetime.date, refused as a description ("valid string")
     text = TEXT.replace("name: tiny-series", "name: tiny-series\ndescription: 2024-05-01")

@@ -2,20 +2,48 @@
 
 from __future__ import annotations
 
+import types
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
 from annotated_types import GroupedMetadata
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, JsonValue, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    JsonValue,
+    model_validator,
+)
 
 
 class Model(BaseModel):
-    """Frozen, strict-keys base of every schema: unknown keys are errors, instances immutable."""
+    """Frozen, strict-keys base of every schema: unknown keys are errors, instances immutable,
+    and a boolean is no number: ``mass_kg: true`` is refused, not read as 1 (pydantic's lax mode
+    takes true for 1 and false for 0 in a number field, a list of numbers included)."""
 
     model_config = ConfigDict(
         frozen=True, extra="forbid", populate_by_name=False, allow_inf_nan=False
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_boolean_numbers(cls, data: Any) -> Any:
+        if not isinstance(data, dict):
+            return data
+        for name, value in data.items():
+            field = cls.model_fields.get(name) if isinstance(name, str) else None
+            if (
+                isinstance(value, (bool, list))
+                and field is not None
+                and _bool_for_number(value, field.annotation)
+            ):
+                raise ValueError(
+                    f"{name}: true/false where a number is expected (a boolean is not "
+                    "read as 1 or 0)"
+                )
+        return data
 
 
 @dataclass(frozen=True)
@@ -51,6 +79,45 @@ class Range(GroupedMetadata):
         )
         yield AfterValidator(check)
         yield Field(json_schema_extra=extra)
+
+
+def _takes_bool(tp: Any) -> bool:
+    """True when a field of type ``tp`` accepts a boolean as itself (bool, Any, a Literal of
+    one, a union with one of them), or the type is one this check does not look into."""
+    origin = get_origin(tp)
+    if tp is bool or tp is Any:
+        return True
+    if origin is Annotated:
+        return _takes_bool(get_args(tp)[0])
+    if origin in (Union, types.UnionType):
+        return any(_takes_bool(a) for a in get_args(tp))
+    if origin is Literal:
+        return any(isinstance(a, bool) for a in get_args(tp))
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return False  # a mapping: pydantic reports a boolean there itself
+    return tp not in (int, float) and origin is not list
+
+
+def _list_item_types(tp: Any) -> list[Any]:
+    """The item types of the ``list[...]`` arms of ``tp``."""
+    origin = get_origin(tp)
+    if origin is Annotated:
+        return _list_item_types(get_args(tp)[0])
+    if origin in (Union, types.UnionType):
+        return [t for a in get_args(tp) for t in _list_item_types(a)]
+    if origin is list:
+        return list(get_args(tp)[:1])
+    return []
+
+
+def _bool_for_number(value: Any, tp: Any) -> bool:
+    """True when ``value`` is a boolean, or a list holding one, and ``tp`` takes numbers there."""
+    if isinstance(value, bool):
+        return not _takes_bool(tp)
+    items = _list_item_types(tp)
+    return bool(items) and any(
+        isinstance(v, bool) and not any(_takes_bool(t) for t in items) for v in value
+    )
 
 
 PositiveFloat = Annotated[float, Field(gt=0)]
