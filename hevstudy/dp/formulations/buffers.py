@@ -96,6 +96,7 @@ class BufferState:
 class BuffersDP:
     """The tabulated two-buffer problem and what its solution needs."""
 
+    prob: Problem  # the whole model, both buffers: the record's sizes and component costs
     side: el.ElectricSide  # the shared electric side (stages, motor, charging) of buffer 1
     states: tuple[BufferState, BufferState]
     problem: SeparableProblemND
@@ -509,6 +510,7 @@ def from_problem(
         stage_costs=lambda k: (cost[k][None, :], reason[k][None, :]),
     )
     return BuffersDP(
+        prob=prob,
         side=side,
         states=(st1, st2),
         problem=problem,
@@ -586,7 +588,10 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
     short = [max(bs.x0 - float(res.x[-1, i]), 0.0) for i, bs in enumerate(dp.states)]
     short_eur = sum(bs.shortfall_eur_per_soc * s for bs, s in zip(dp.states, short))
     acc = el.operating(prob, dt, fuel, plug, short_eur)
-    full = prob
+    # the sizes and component costs of the whole design: ``side.prob`` is the one-buffer copy
+    # (the second buffer only as mass), which left the supercapacitor's cost out of the city
+    # bus's total (16.71 EUR/100 km read where the design costs 17.39)
+    full = dp.prob
     scales = {**side.scales}
     for bs in dp.states:
         scales[bs.buffer.name] = bs.scale
