@@ -1,6 +1,8 @@
 """Records that tell the truth (issue 22): every figure a record gives is the design's.
 
-- the two-buffer DP's sizes and component costs count both buffers.
+- the two-buffer DP's sizes and component costs count both buffers;
+- the loss check and its warnings in the DP records as in the convex's, and the motor-asymmetry
+  warning only in the suspicious direction (generating more efficient than motoring).
 
 The studies: tests/data/studies/series_min.yaml and configs/city_bus_buffers.yaml cut to four
 stops (tests/test_dp_buffers.py's ``_reduced``), run through the real CLI and store.
@@ -9,6 +11,7 @@ stops (tests/test_dp_buffers.py's ``_reduced``), run through the real CLI and st
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from pathlib import Path
 
@@ -20,6 +23,11 @@ from test_dp_buffers import COARSE, _reduced
 
 from hevstudy.cli.app import app
 from hevstudy.cli.output import guarded
+from hevstudy.convex.checks import check_losses
+from hevstudy.physics.losses import quadrant_efficiency
+from hevstudy.powertrain.problem import Problem
+
+from test_convex_small import ECO, cv_battery, fixed_demand, lossless_motor
 
 SERIES_MIN = ROOT / "tests" / "data" / "studies" / "series_min.yaml"
 BUS = ROOT / "configs" / "city_bus_buffers.yaml"
@@ -80,3 +88,64 @@ def test_two_buffer_dp_record_costs_both_buffers(tmp_path: Path):
     costs = rec["costs_eur_per_100km"]
     assert costs["component"] == pytest.approx(sum(comp.values()), rel=1e-12)
     assert costs["total"] == pytest.approx(costs["operational"] + costs["component"], rel=1e-12)
+
+
+# ---- 2. the loss check in every record, the asymmetry warning's direction --------------------
+
+
+def _motor_problem(a1: float) -> Problem:
+    n = 3
+    mot = dataclasses.replace(
+        lossless_motor(n, p_max_w=40e3),
+        loss_a0_w=np.full(n, 100.0),
+        loss_a1=np.full(n, a1),
+        loss_a2_per_w=np.full(n, 1e-6),
+    )
+    return Problem(
+        name="asym", demand=fixed_demand([1e3] * n), motor=mot, economy=ECO, buffers=(cv_battery(),)
+    )
+
+
+def test_asymmetry_warning_only_where_generating_beats_motoring():
+    """At half the 40 kW limit, 20 kW, with a0 = 100 W, a2 = 1e-6 /W (a2 P^2 = 400 W):
+    a1 = +0.05: motoring loss 100 + 1000 + 400 = 1500 W (20 / 21.5 = 93.0 %), generating
+    100 - 1000 + 400 = -500 W ((20 + 0.5) / 20 = 102.5 %): generating ahead, suspicious;
+    a1 = -0.05: motoring -500 W (20 / 19.5 = 102.6 %), generating 1500 W (18.5 / 20 = 92.5 %):
+    the linear term overcounts the generating loss, no asymmetry warning (its negative
+    motoring loss is the negative-loss warning's). Before: both warned "generating losses are
+    undercounted by 2 a1 |P|"."""
+    for a1, gen, mot in ((0.05, 20.5 / 20, 20 / 21.5), (-0.05, 18.5 / 20, 20 / 19.5)):
+        assert quadrant_efficiency(np.array([-20e3, 20e3]), 100.0, a1, 1e-6) == pytest.approx(
+            [gen, mot]
+        )
+    _, warns = check_losses(_motor_problem(0.05))
+    assert any("credits a1 |P| as a gain when generating, 10.0 points" in w for w in warns)
+    figs, warns = check_losses(_motor_problem(-0.05))
+    assert figs["motor"]["generating_minus_motoring_at_equal_power"][1] == pytest.approx(
+        18.5 / 20 - 20 / 19.5
+    )
+    assert not any("linear term" in w or "quadrants" in w for w in warns), warns
+    assert any("goes negative" in w for w in warns)  # at +25 kW: 100 - 1250 + 625 = -525 W
+
+
+@pytest.fixture(scope="module")
+def series_min_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("records")
+    dp = _run(SERIES_MIN, out / "dp", "method=dp", "solver.soc_points=41")
+    both = _run(SERIES_MIN, out / "both", "method=convex+dp", "solver.soc_points=41")
+    return out, dp[0], both[0]
+
+
+def test_dp_record_carries_the_loss_check(series_min_runs):
+    """series_min's motor: c0 = 0.5 kW, c1 = 0.05, c2 = 0.001 /kW: the vertex -c1 / (2 c2) =
+    -25 kW, loss there 0.5 - 1.25 + 0.625 = -0.125 kW. The DP record flags it as the convex's
+    does, with the same figures (one check of the model); its cycle efficiency is its own."""
+    _, dp, both = series_min_runs
+    assert dp["method"] == "dp" and dp["status"] == "optimal"
+    assert any("goes negative (-0.125 kW at -25 kW" in w for w in dp["warnings"]), dp["warnings"]
+    lc_dp, lc_cx = dp["loss_check"], both["loss_check"]
+    ce = lc_dp["motor"].pop("cycle_efficiency")
+    lc_cx["motor"].pop("cycle_efficiency")
+    assert lc_dp == lc_cx
+    assert 0 < ce["motoring"] < 1 and 0 < ce["generating"]
+    assert set(both["warnings"]) <= set(dp["warnings"])

@@ -56,6 +56,7 @@ from hevstudy.dp.formulations.common import (
     with_stage_time,
 )
 from hevstudy.errors import ConfigError, InfeasibleDesign
+from hevstudy.powertrain.checks import loss_record
 from hevstudy.powertrain.problem import Buffer, Problem
 from hevstudy.results.solution import Solution
 
@@ -670,6 +671,8 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
     )
     if res.notes:
         extra["dp_notes"] = list(res.notes)
+    # the model's loss check, as the convex record has it
+    extra["loss_check"], extra["warnings"] = loss_record(full, traj)
     msg = "; ".join(
         [
             "series DP with two buffers (SOC x SOC; EGU or charger power x the "

@@ -119,6 +119,7 @@ from hevstudy.physics.buffers import (
     open_circuit_voltage,
 )
 from hevstudy.physics.losses import quadratic_loss
+from hevstudy.powertrain.checks import loss_record
 from hevstudy.powertrain.problem import Buffer, Problem
 from hevstudy.results.solution import Solution
 
@@ -1103,9 +1104,15 @@ def solution(
         **diagnostics(res),
         **dict(extra or {}),
     }
+    # the model's loss check, as the convex record has it (a loss model that creates energy is
+    # the study's, whichever method solves it)
+    loss_check, warns = loss_record(prob, traj)
+    out_extra["loss_check"] = loss_check
+    warns = [*warns, *out_extra.get("warnings", [])]
     warn = start_of_stage_warning(b, dt, fl["current_a"], soc)
     if warn:
-        out_extra["warnings"] = [*out_extra.get("warnings", []), warn]
+        warns.append(warn)
+    out_extra["warnings"] = warns
     return Solution(
         method="dp",
         status=res.status,
