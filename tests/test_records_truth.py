@@ -2,7 +2,8 @@
 
 - the two-buffer DP's sizes and component costs count both buffers;
 - the loss check and its warnings in the DP records as in the convex's, and the motor-asymmetry
-  warning only in the suspicious direction (generating more efficient than motoring).
+  warning only in the suspicious direction (generating more efficient than motoring);
+- ``convex+dp`` saves the DP's trajectory beside the convex's (``dp_`` columns).
 
 The studies: tests/data/studies/series_min.yaml and configs/city_bus_buffers.yaml cut to four
 stops (tests/test_dp_buffers.py's ``_reduced``), run through the real CLI and store.
@@ -149,3 +150,22 @@ def test_dp_record_carries_the_loss_check(series_min_runs):
     assert lc_dp == lc_cx
     assert 0 < ce["motoring"] < 1 and 0 < ce["generating"]
     assert set(both["warnings"]) <= set(dp["warnings"])
+
+
+# ---- 3. convex+dp saves the DP's trajectory ----------------------------------------------------
+
+
+def test_convex_dp_saves_the_dp_trajectory(series_min_runs):
+    out, _dp, both = series_min_runs
+    tr = _csv(out / "both" / both["trajectory_file"])
+    check = both["dp_check"]
+    cols = check["trajectory_columns"]
+    assert cols == [c for c in tr if c.startswith("dp_")]
+    assert {"dp_soc_battery", "dp_P_fuel_kw", "dp_P_engine_elec_kw", "dp_engine_on"} <= set(cols)
+    assert "dp_time_s" not in tr and "dp_speed_mps" not in tr  # the same cycle's
+    # the DP's own trajectory: it starts at the check's initial SOC (to the CSV's 10 digits)
+    assert tr["dp_soc_battery"][0] == pytest.approx(check["initial_soc_battery"], abs=1e-9)
+    # its fuel over the cycle is the check's: sum P dt in the same ratio as the fuel per 100 km
+    dt = np.append(np.diff(tr["time_s"]), 1.0)  # NEDC: 1 s steps
+    ratio = (dt @ tr["dp_P_fuel_kw"]) / (dt @ tr["P_fuel_kw"])
+    assert ratio == pytest.approx(check["fuel_l_per_100km"] / both["fuel_l_per_100km"], rel=1e-9)

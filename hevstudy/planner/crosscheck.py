@@ -18,6 +18,8 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
 from hevstudy.results.solution import Solution
@@ -155,11 +157,43 @@ def solve_convex_then_dp(
     buffers = list(fixed.of_type("battery", "supercapacitor"))
     dp = dp_on_design(fixed, cycle, file, dp_solve)
     check = dp_check(convex, dp, buffers)
+    traj, check["trajectory_columns"] = with_dp_columns(convex.trajectories, dp.trajectories)
     msg = flagged_message(convex.message, check)
     return replace(
         convex,
         method="convex+dp",
         solve_time_s=time.perf_counter() - t0,
+        trajectories=traj,
         extra=dict(convex.extra, dp_check=check),
         message=msg,
     )
+
+
+#: the DP's signals beside the convex's in a ``convex+dp`` record's trajectory file
+DP_COLUMN_PREFIX = "dp_"
+
+
+def with_dp_columns(
+    convex: dict[str, np.ndarray], dp: dict[str, np.ndarray]
+) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The convex trajectories with the DP's on the same rows as ``dp_<column>`` columns, and
+    the names added (docs/results.md): the check can be replayed and plotted from the one file.
+
+    ``time_s`` and ``speed_mps``, the same cycle's in both, are not repeated; a DP whose
+    columns do not have the convex's number of rows (a DP that did not solve has none) adds
+    nothing rather than rows a reader would misalign."""
+    if not convex or not dp:
+        return convex, []
+    rows = {np.size(v) for v in convex.values()}
+    out = dict(convex)
+    added: list[str] = []
+    for key, arr in dp.items():
+        a = np.asarray(arr)
+        same = key in convex and np.shape(convex[key]) == a.shape
+        if key in ("time_s", "speed_mps") and same and np.allclose(convex[key], a):
+            continue
+        if {a.size} != rows:
+            return convex, []
+        out[DP_COLUMN_PREFIX + key] = a
+        added.append(DP_COLUMN_PREFIX + key)
+    return out, added
