@@ -3,7 +3,9 @@
 - the two-buffer DP's sizes and component costs count both buffers;
 - the loss check and its warnings in the DP records as in the convex's, and the motor-asymmetry
   warning only in the suspicious direction (generating more efficient than motoring);
-- ``convex+dp`` saves the DP's trajectory beside the convex's (``dp_`` columns).
+- ``convex+dp`` saves the DP's trajectory beside the convex's (``dp_`` columns);
+- the convex's schedule replayed at constant power per step in the exact cell, with none of the
+  model's conventions, and a warning where it breaks a limit the model's own check passes.
 
 The studies: tests/data/studies/series_min.yaml and configs/city_bus_buffers.yaml cut to four
 stops (tests/test_dp_buffers.py's ``_reduced``), run through the real CLI and store.
@@ -14,6 +16,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -169,3 +172,103 @@ def test_convex_dp_saves_the_dp_trajectory(series_min_runs):
     dt = np.append(np.diff(tr["time_s"]), 1.0)  # NEDC: 1 s steps
     ratio = (dt @ tr["dp_P_fuel_kw"]) / (dt @ tr["P_fuel_kw"])
     assert ratio == pytest.approx(check["fuel_l_per_100km"] / both["fuel_l_per_100km"], rel=1e-9)
+
+
+# ---- 4. the exact replay -----------------------------------------------------------------------
+
+
+def test_exact_replay_of_a_constant_power_step_by_hand():
+    """A supercapacitor cell (u0 = 0, 2000 F, 0.35 mOhm) at 600 W for 1 s from 0.75 x 5400 C.
+    At constant p the current obeys p = u i - R i^2 with du/dt = -i / C, so
+    dt = -C (R / i - p / i^3) di: t = -C [R ln(i1 / i0) + p / 2 (1 / i1^2 - 1 / i0^2)] holds
+    between any two instants; and u1 = p / i1 + R i1 gives the charge at the end."""
+    from hevstudy.physics.buffers import replay_constant_power
+
+    C, R, p = 2000.0, 0.35e-3, 600.0
+    q0 = 0.75 * 5400.0
+    u0 = q0 / C
+    i0 = (u0 - math.sqrt(u0 * u0 - 4 * R * p)) / (2 * R)
+    rp = replay_constant_power(q0, [p], [1.0], u0_v=0.0, capacitance_f=C, resistance_ohm=R)
+    i1 = float(rp["current_max_a"][0])  # discharging: the current rises as the OCV falls
+    assert float(rp["current_min_a"][0]) == pytest.approx(i0, rel=1e-12)
+    t = -C * (R * math.log(i1 / i0) + p / 2 * (1 / i1**2 - 1 / i0**2))
+    assert t == pytest.approx(1.0, rel=1e-9)
+    assert float(rp["charge_c"][1]) == pytest.approx(C * (p / i1 + R * i1), rel=1e-9)
+    assert i1 > i0 * 1.05  # the OCV moves 7 % (296 A x 1 s / (2000 F x 2.025 V))
+
+
+def _independent_peak_current(tr: dict, name: str, n_cells: float, cell: dict) -> float:
+    """The largest cell current over the route at the record's terminal powers held constant
+    per step, by the test's own integrator (RK2, 200 sub-steps; E = u0 q + q^2 / 2C)."""
+    C, u0, R = cell["capacitance_f"], cell["u0_v"], cell["resistance_ohm"]
+    E = tr[f"E_{name}_kwh"] * 3.6e6 / n_cells
+    pt = tr[f"P_{name}_terminal_kw"] * 1e3 / n_cells
+    dt = np.diff(tr["time_s"])
+    q = (math.sqrt(u0**2 + 2 * E[0] / C) - u0) * C
+
+    def cur(q: float, p: float) -> float:
+        u = u0 + q / C
+        return 2 * p / (u + math.sqrt(u * u - 4 * R * p))
+
+    peak = -math.inf
+    for k in range(dt.size):
+        h = dt[k] / 200
+        for _ in range(200):
+            peak = max(peak, cur(q, pt[k]))
+            q -= h * cur(q - 0.5 * h * cur(q, pt[k]), pt[k])
+        peak = max(peak, cur(q, pt[k]))
+    return peak
+
+
+def test_convex_answer_at_a_current_limit_is_replayed_and_warned(tmp_path: Path):
+    """The reduced bus charged 120 s before the route with the supercapacitor's discharge
+    current limited to 150 A: the convex rides that limit with the current taken at a step's
+    mid-point energy; held at constant power over the 1 s step the cell's current rises above
+    it (its OCV moves by i dt / (C u), about 4 % at 150 A from 1.8 V, the current by about half
+    of that). The model's own check passes; the exact replay says otherwise, and the record
+    warns. Before: no replay, no warning."""
+    data = _reduced("convex")
+    data["charging"].update({"mode": "before_route", "duration_s": 120})
+    data["components"]["charger"].update({"scale": {"min": 0.05, "max": 1.5}})
+    data["components"]["charger"]["cost_eur_per_kw"] = 50
+    data["components"]["supercapacitor"]["max_discharge_current_a"] = 150
+    data["sweep"] = {}
+    out = tmp_path / "o"
+    (rec,) = _run(_write(tmp_path, data, "bus.yaml"), out)
+    fw = rec["forward_simulation"]
+    assert fw["ok"]  # the model's check, at its own mid-point convention
+    ex = fw["exact_replay"]
+    sc = ex["buffers"]["supercapacitor"]
+    assert not ex["ok"]
+    assert ex["worst_limit"].startswith("supercapacitor cell current")
+    assert sc["max_current_a"] > 150 * (1 + 1e-3)
+    assert sc["steps_over_current_limit"] >= 1
+    # the replay is the cell's: the test's own integration of the record's powers agrees
+    tr = _csv(out / rec["trajectory_file"])
+    n_cells = rec["sizes"]["supercapacitor"]["scale"] * 200
+    cell = data["components"]["supercapacitor"]["cell"]
+    cell = {**cell, "capacitance_f": float(cell["capacitance_f"])}
+    peak = _independent_peak_current(
+        {k: v[:-1] if k != "time_s" else v for k, v in tr.items()}, "supercapacitor", n_cells, cell
+    )
+    assert sc["max_current_a"] == pytest.approx(peak, rel=1e-4)
+    warns = [w for w in rec["warnings"] if w.startswith("exact replay")]
+    assert len(warns) == 1 and "supercapacitor cell current" in warns[0], rec["warnings"]
+    assert f"{sc['max_current_a']:.1f} A" in warns[0]
+
+
+@pytest.mark.slow
+def test_the_one_long_charge_bus_draws_421_a_in_the_exact_cell(tmp_path: Path):
+    """The shipped bus, one long charge: 421.7 A from the 400 A supercapacitor at t = 1819 s
+    (one more step at 400.05 A, within the 1e-3 tolerance), and the SOC ends 0.0015 below its
+    0.5 floor (measured, docs/validation.md; the model's own check says 400 A and 0.5)."""
+    (rec,) = _run(BUS, tmp_path / "o", only="one-long-charge")
+    assert rec["name"] == "one-long-charge"
+    ex = rec["forward_simulation"]["exact_replay"]
+    sc = ex["buffers"]["supercapacitor"]
+    assert sc["max_current_a"] == pytest.approx(421.7, abs=0.05)
+    assert sc["steps_over_current_limit"] == 1
+    assert sc["soc_min"] == pytest.approx(0.4985, abs=5e-5)
+    assert not ex["ok"] and ex["worst_limit"] == "supercapacitor cell current at t = 1819 s"
+    assert rec["forward_simulation"]["ok"] and rec["status"] == "optimal"
+    assert any(w.startswith("exact replay") for w in rec["warnings"])

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from hevstudy.convex.post import exact_replay_warning
 from hevstudy.convex.relinearise import solve_relinearised
 from hevstudy.convex.sensitivity import study_sensitivities
 from hevstudy.convex.solve import is_qp_subcase, solve_convex
@@ -79,6 +80,7 @@ def solve_convex_study(
     sol = study_record(sol, prob, names, cycle, merge_exact=merge_is_exact(study))
     sol = thermal_record(sol, prob, cycle)  # pack temperatures, from the solved losses
     sol = with_study_sensitivities(sol, study, prob, names)
+    sol = with_replay_warning(sol)
     if sol.status in ("optimal", "optimal_inaccurate") and sol.trajectories:
         aux_kwh = (
             float(
@@ -96,6 +98,16 @@ def solve_convex_study(
             extra.update(electric_range(prob, sol, names))
         sol = replace(sol, extra=extra)
     return sol
+
+
+def with_replay_warning(sol: Solution) -> Solution:
+    """``sol`` with the warning of its forward simulation's exact replay where that fails its
+    limits (``post.exact_replay_warning``): the record says so beside the model's own check."""
+    fw = sol.extra.get("forward_simulation")
+    warn = exact_replay_warning(fw) if isinstance(fw, dict) else ""
+    if not warn:
+        return sol
+    return replace(sol, extra=dict(sol.extra, warnings=[*sol.extra.get("warnings", []), warn]))
 
 
 def with_study_sensitivities(

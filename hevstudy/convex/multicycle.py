@@ -27,7 +27,7 @@ import numpy as np
 
 from hevstudy.convex.build import Model, build
 from hevstudy.convex.checks import check_problem
-from hevstudy.convex.from_study import buffer_sizing, electric_range, prepare
+from hevstudy.convex.from_study import buffer_sizing, electric_range, prepare, with_replay_warning
 from hevstudy.convex.post import Postprocessed, forward_message, forward_simulation, postprocess
 from hevstudy.convex.sensitivity import study_sensitivities
 from hevstudy.convex.solve import (
@@ -447,6 +447,7 @@ def solve_convex_cycles_study(
     sizing = []
     for (case, cycle), prob, sol in zip(cases, problems, res.per_cycle):
         sol = study_record(sol, prob, names_map, cycle, merge_exact=merge_is_exact(case.study))
+        sol = with_replay_warning(sol)
         extra = dict(sol.extra)
         extra.pop("problem_sensitivities", None)
         if sol.trajectories:

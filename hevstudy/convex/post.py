@@ -14,6 +14,7 @@ from hevstudy.physics.buffers import (
     cell_current_a,
     charge_from_cell_energy,
     dissipation_w,
+    replay_constant_power,
 )
 from hevstudy.physics.losses import quadratic_loss
 from hevstudy.powertrain.problem import Buffer
@@ -429,6 +430,55 @@ def _excess(value: np.ndarray, lo: Any, hi: Any, ref: Any) -> tuple[float, int]:
     return float(rel[k]), k
 
 
+def _excess_pair(hi_v: np.ndarray, lo_v: np.ndarray, lo: float, hi: float) -> tuple[float, int]:
+    """Largest relative excess of a per-step range [``lo_v``, ``hi_v``] outside [lo, hi]."""
+    ref = max(abs(hi), abs(lo))
+    a, ka = _excess(hi_v, -np.inf, hi, ref)
+    b, kb = _excess(lo_v, lo, np.inf, ref)
+    return (a, ka) if a >= b else (b, kb)
+
+
+def exact_replay(
+    b: Buffer, cells: float, p_net_kw: np.ndarray, e0_kwh: float, dt_s: np.ndarray
+) -> dict[str, Any]:
+    """Buffer ``b`` (``cells`` cells) replayed from ``e0_kwh`` at the net terminal power
+    ``p_net_kw`` [kW] held constant over each step of ``dt_s`` through the exact cell
+    (``physics.buffers.replay_constant_power``): ``soc`` at the n + 1 samples [-], the
+    largest and smallest current per step [A], and ``figures`` for the record (the extreme
+    currents [A], the lowest, highest and final SOC [-]; NaN from a step the cell cannot
+    deliver)."""
+    q0 = float(
+        charge_from_cell_energy(e0_kwh * J_PER_KWH / cells, b.cell_u0_v, b.cell_capacitance_f)
+    )
+    rp = replay_constant_power(
+        q0,
+        np.asarray(p_net_kw, float) * KW / cells,
+        dt_s,
+        u0_v=b.cell_u0_v,
+        capacitance_f=b.cell_capacitance_f,
+        resistance_ohm=b.cell_resistance_ohm,
+    )
+    soc = rp["charge_c"] / b.cell_charge_max_c
+    done = bool(np.all(np.isfinite(soc)))
+
+    def pick(f, a: np.ndarray) -> float | None:
+        return float(f(a)) if done and a.size else None
+
+    return {
+        "soc": soc,
+        "current_max_a": rp["current_max_a"],
+        "current_min_a": rp["current_min_a"],
+        "figures": {
+            "max_current_a": pick(np.max, rp["current_max_a"]),
+            "min_current_a": pick(np.min, rp["current_min_a"]),
+            "soc_min": pick(np.min, soc),
+            "soc_max": pick(np.max, soc),
+            "final_soc": pick(lambda a: a[-1], soc),
+            "delivered": done,
+        },
+    }
+
+
 def _soc_of_energy(b: Buffer, cells: float, e_kwh: np.ndarray) -> np.ndarray:
     """State of charge [-] of buffer ``b`` (``cells`` cells at its scale) holding ``e_kwh`` [kWh]."""
     q_c = charge_from_cell_energy(e_kwh * J_PER_KWH / cells, b.cell_u0_v, b.cell_capacitance_f)
@@ -456,6 +506,13 @@ def forward_simulation(m: Model, res: Postprocessed) -> dict[str, Any]:
       >= initial when ``soc_initial`` is set), ``worst_limit`` what and when;
     - ``soc_drift`` per buffer: the largest |SOC forward - SOC solved| [-], and
       ``final_soc_drift`` at the end of the cycle;
+    - ``exact_replay``: the same net terminal powers held constant over each step through the
+      exact cell (``exact_replay``, none of the model's conventions of where in a step the
+      energy is taken): per buffer its extreme currents [A], the steps over its current limit
+      by more than the limit tolerance and its lowest, highest and final SOC [-]; its own ``max_limit_violation``,
+      ``worst_limit`` and ``ok`` (cell current, SOC window, final SOC, at the limit tolerance).
+      It does not decide ``ok`` (the model's own agreement, which sets the status): where it
+      fails, the record carries a warning (``exact_replay_warning``);
     - ``ok``: every figure within ``FORWARD_TOLERANCES``.
     """
     p = m.problem
@@ -557,6 +614,8 @@ def forward_simulation(m: Model, res: Postprocessed) -> dict[str, Any]:
         )
     drift: dict[str, float] = {}
     final_drift: dict[str, float] = {}
+    replay: dict[str, dict[str, Any]] = {}
+    replay_limits: list[tuple[float, int, str]] = []  # (relative excess, interval, what)
     for i, b in enumerate(p.buffers):
         nm = b.name
         theta = loss_energy_weight(p, b)
@@ -580,6 +639,10 @@ def forward_simulation(m: Model, res: Postprocessed) -> dict[str, Any]:
         if b.initial_cell_energy_j is not None:
             short = max(float(soc_fw[0] - soc_fw[-1]), 0.0) / max(s_hi - s_lo, 1e-9)
             limits.append((short, n - 1, f"{nm} final SOC >= initial (soc_initial)"))
+        i_hi, i_lo = b.cell_i_max_a, b.cell_i_min_a
+        if b.current_limit == "symmetric":
+            i_hi = max(b.cell_i_max_a, -b.cell_i_min_a)
+            i_lo = -i_hi
         if b.current_limit != "none":
             E_at = E_fw[:-1] if theta is None else E_fw[:-1] + theta * np.diff(E_fw)
             i_cell = cell_current_a(
@@ -590,13 +653,41 @@ def forward_simulation(m: Model, res: Postprocessed) -> dict[str, Any]:
                 u0_v=b.cell_u0_v,
                 capacitance_f=b.cell_capacitance_f,
             )
-            i_hi, i_lo = b.cell_i_max_a, b.cell_i_min_a
-            if b.current_limit == "symmetric":
-                i_hi = max(b.cell_i_max_a, -b.cell_i_min_a)
-                i_lo = -i_hi
             limits.append(
                 (*_excess(i_cell, i_lo, i_hi, max(abs(i_hi), abs(i_lo))), f"{nm} cell current")
             )
+        # the cell itself at the same powers, none of the model's conventions: the energy at a
+        # step's mid-point (``theta``) met the bus's 400 A supercapacitor's limit on average
+        # over a 1 s step while its current at constant power rose to 421.7 A by the step's
+        # end, and its SOC ended 0.0015 below the floor (docs/validation.md)
+        ex = exact_replay(b, cells, p_net, float(E_sol[0]), d.dt_s)
+        replay[nm] = ex.pop("figures")
+        v, k = _excess(ex["soc"][1:], s_lo, s_hi, s_hi - s_lo)
+        replay_limits.append((v, k, f"{nm} SOC window"))
+        if b.initial_cell_energy_j is not None:
+            short = max(float(ex["soc"][0] - ex["soc"][-1]), 0.0) / max(s_hi - s_lo, 1e-9)
+            replay_limits.append((short, n - 1, f"{nm} final SOC >= initial (soc_initial)"))
+        if b.current_limit != "none":
+            v, k = _excess_pair(ex["current_max_a"], ex["current_min_a"], i_lo, i_hi)
+            # beyond the tolerance (the battery's 1 s steps at its limit come out 1.7e-4 over)
+            slack = FORWARD_TOLERANCES["limit"] * max(abs(i_hi), abs(i_lo))
+            replay[nm]["steps_over_current_limit"] = int(
+                np.sum(
+                    ~(ex["current_max_a"] <= i_hi + slack) | ~(ex["current_min_a"] >= i_lo - slack)
+                )
+            )
+            replay_limits.append((v, k, f"{nm} cell current"))
+    rworst = max(replay_limits, key=lambda x: x[0]) if replay_limits else (0.0, -1, "")
+    out["exact_replay"] = {
+        "buffers": replay,
+        "max_limit_violation": rworst[0],
+        "worst_limit": (
+            f"{rworst[2]} at t = {t[rworst[1]]:.0f} s"
+            if rworst[0] > 0 and 0 <= rworst[1] < n
+            else None
+        ),
+        "ok": bool(rworst[0] <= FORWARD_TOLERANCES["limit"]),
+    }
     worst = max(limits, key=lambda x: x[0]) if limits else (0.0, -1, "")
     out["max_limit_violation"] = worst[0]
     out["worst_limit"] = (
@@ -612,6 +703,34 @@ def forward_simulation(m: Model, res: Postprocessed) -> dict[str, Any]:
         and all(v <= tol["soc"] for v in drift.values())
     )
     return out
+
+
+def exact_replay_warning(fw: dict[str, Any]) -> str:
+    """The warning of a forward simulation whose exact replay fails its limits, else ""."""
+    ex = fw.get("exact_replay")
+    if not ex or ex.get("ok", True):
+        return ""
+    parts = []
+    for nm, f in ex["buffers"].items():
+        if not f.get("delivered", True):
+            parts.append(f"the {nm} cannot deliver the solved powers")
+            continue
+        parts.append(
+            f"{nm} current {f['min_current_a']:.1f} to {f['max_current_a']:.1f} A"
+            + (
+                f" ({f['steps_over_current_limit']} steps over its limit)"
+                if f.get("steps_over_current_limit")
+                else ""
+            )
+            + f", SOC {f['soc_min']:.4f} to {f['soc_max']:.4f}, final {f['final_soc']:.4f}"
+        )
+    return (
+        "exact replay: the solved powers held constant over each step in the exact cell "
+        f"(not the model's energy at a step's start or mid-point) exceed {ex['worst_limit']} "
+        f"by {ex['max_limit_violation']:.2g} of the limit: "
+        + "; ".join(parts)
+        + " (docs/validation.md)"
+    )
 
 
 def forward_message(fw: dict[str, Any]) -> str:

@@ -14,6 +14,8 @@ optimization", IEEE Control Systems Magazine, 2014, eq. (12)-(22).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 
@@ -194,3 +196,77 @@ def ocv_step_share(
     if not np.isfinite(current_a) or u_min <= 0:
         return np.full_like(dt, np.inf)
     return current_a * dt / (capacitance_f * u_min)
+
+
+#: the exact replay's sub-step: at most this share of the cell's OCV moves in one RK4 sub-step
+#: [-] (RK4's error is then of order 1e-10 of the step's charge)
+REPLAY_OCV_SUBSTEP = 1e-2
+
+
+def _constant_power_current(q: float, p: float, u0: float, inv_c: float, r: float) -> float:
+    """The cell current at charge ``q`` [C] delivering terminal power ``p`` [W] [A] (NaN past
+    the cell's largest power): the root ``i = (u - sqrt(u^2 - 4 R p)) / (2R)`` of
+    ``p = u i - R i^2``, ``u = u0 + q / C``, written ``2p / (u + sqrt(...))`` (no cancellation
+    at small p; ``p / u`` at R = 0)."""
+    u = u0 + q * inv_c
+    disc = u * u - 4.0 * r * p
+    if not disc >= 0.0 or u + math.sqrt(disc) <= 0.0:
+        return math.nan
+    return 2.0 * p / (u + math.sqrt(disc))
+
+
+def replay_constant_power(
+    charge0_c: float,
+    terminal_power_w: npt.ArrayLike,
+    dt_s: npt.ArrayLike,
+    *,
+    u0_v: float,
+    capacitance_f: float,
+    resistance_ohm: float,
+) -> dict[str, np.ndarray]:
+    """Replay a cell at a constant terminal power per step with the exact cell equation.
+
+    Over step k the cell delivers ``terminal_power_w[k]`` [W] (positive discharging) for
+    ``dt_s[k]`` [s]; its current follows from ``p = u i - R i^2`` at the charge of each instant
+    (``u = u0 + q / C``, eq. 12), and its charge from ``dq/dt = -i``, integrated by RK4 on
+    sub-steps over which the OCV moves by at most ``REPLAY_OCV_SUBSTEP``. This is the cell
+    itself, with none of a solver's conventions (no energy at a step's start or mid-point, no
+    loss form): a method-neutral check of a schedule of powers.
+
+    Returns ``charge_c`` at the n + 1 samples [C] and, per step, the largest
+    (``current_max_a``) and smallest (``current_min_a``) current over the step [A]; a step the
+    cell cannot deliver (the power beyond ``u^2 / 4R`` at some instant) is NaN from there on.
+    """
+    p = np.asarray(terminal_power_w, float).ravel()
+    dt = np.broadcast_to(np.asarray(dt_s, float), p.shape)
+    n = p.size
+    inv_c = _inv_c(capacitance_f)
+    r = float(resistance_ohm)
+    u0 = float(u0_v)
+    q_out = np.full(n + 1, np.nan)
+    i_hi = np.full(n, np.nan)
+    i_lo = np.full(n, np.nan)
+    q = float(charge0_c)
+    q_out[0] = q
+    for k in range(n):
+        pk, h_all = float(p[k]), float(dt[k])
+        i0 = _constant_power_current(q, pk, u0, inv_c, r)
+        if not math.isfinite(i0):
+            break
+        u = u0 + q * inv_c
+        move = abs(i0) * h_all * inv_c / u if u > 0 else math.inf
+        m = int(min(max(math.ceil(move / REPLAY_OCV_SUBSTEP), 1), 100_000))
+        h = h_all / m
+        lo = hi = i0
+        for _ in range(m):
+            k1 = _constant_power_current(q, pk, u0, inv_c, r)
+            k2 = _constant_power_current(q - 0.5 * h * k1, pk, u0, inv_c, r)
+            k3 = _constant_power_current(q - 0.5 * h * k2, pk, u0, inv_c, r)
+            k4 = _constant_power_current(q - h * k3, pk, u0, inv_c, r)
+            q -= h * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+            i_end = _constant_power_current(q, pk, u0, inv_c, r)
+            lo, hi = min(lo, k1, i_end), max(hi, k1, i_end)
+        if not (math.isfinite(q) and math.isfinite(lo) and math.isfinite(hi)):
+            break
+        q_out[k + 1], i_hi[k], i_lo[k] = q, hi, lo
+    return {"charge_c": q_out, "current_max_a": i_hi, "current_min_a": i_lo}
