@@ -56,6 +56,7 @@ from hevstudy.dp.formulations.common import (
     with_stage_time,
 )
 from hevstudy.errors import ConfigError, InfeasibleDesign
+from hevstudy.powertrain.checks import loss_record
 from hevstudy.powertrain.problem import Buffer, Problem
 from hevstudy.results.solution import Solution
 
@@ -96,6 +97,7 @@ class BufferState:
 class BuffersDP:
     """The tabulated two-buffer problem and what its solution needs."""
 
+    prob: Problem  # the whole model, both buffers: the record's sizes and component costs
     side: el.ElectricSide  # the shared electric side (stages, motor, charging) of buffer 1
     states: tuple[BufferState, BufferState]
     problem: SeparableProblemND
@@ -509,6 +511,7 @@ def from_problem(
         stage_costs=lambda k: (cost[k][None, :], reason[k][None, :]),
     )
     return BuffersDP(
+        prob=prob,
         side=side,
         states=(st1, st2),
         problem=problem,
@@ -586,7 +589,10 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
     short = [max(bs.x0 - float(res.x[-1, i]), 0.0) for i, bs in enumerate(dp.states)]
     short_eur = sum(bs.shortfall_eur_per_soc * s for bs, s in zip(dp.states, short))
     acc = el.operating(prob, dt, fuel, plug, short_eur)
-    full = prob
+    # the sizes and component costs of the whole design: ``side.prob`` is the one-buffer copy
+    # (the second buffer only as mass), which left the supercapacitor's cost out of the city
+    # bus's total (16.71 EUR/100 km read where the design costs 17.39)
+    full = dp.prob
     scales = {**side.scales}
     for bs in dp.states:
         scales[bs.buffer.name] = bs.scale
@@ -665,6 +671,8 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
     )
     if res.notes:
         extra["dp_notes"] = list(res.notes)
+    # the model's loss check, as the convex record has it
+    extra["loss_check"], extra["warnings"] = loss_record(full, traj)
     msg = "; ".join(
         [
             "series DP with two buffers (SOC x SOC; EGU or charger power x the "
