@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from hevstudy.errors import ConfigError, OutputBusy
+from hevstudy.results.reader import record_trajectory_files
 from hevstudy.results.solution import Solution, is_success, jsonable, record_ok
 from hevstudy.results.writer import (
     cycle_file_part,
@@ -84,6 +85,7 @@ __all__ = [
     "ResultStore",
     "is_success",
     "record_ok",
+    "record_trajectory_files",
     "versions",
 ]
 
@@ -201,15 +203,26 @@ class ResultStore:
 
     def _tidy(self) -> None:
         """Remove temporary files and trajectories without their row (a killed run's leftovers);
-        only while holding the run lock, so no other run is writing them."""
-        stored = self.finished_ids()
+        only while holding the run lock, so no other run is writing them.
+
+        A file is kept when a stored record names it (``trajectory_file``, the values of
+        ``trajectory_files``, a ``cycles`` entry's ``trajectory_file``): a study with
+        ``cycles:`` writes ``<id>.<cycle>.csv``, whose stem is no id."""
+        named = self.trajectory_names()
         for tmp in (*self.out.glob("*.tmp"), *(self.out / "trajectories").glob("*.tmp")):
             with contextlib.suppress(OSError):
                 tmp.unlink()
         for csv_file in (self.out / "trajectories").glob("*.csv"):
-            if csv_file.stem not in stored:
+            if f"trajectories/{csv_file.name}" not in named:
                 with contextlib.suppress(OSError):
                     csv_file.unlink()
+
+    def trajectory_names(self) -> set[str]:
+        """Every trajectory file the stored records name, relative to the output folder."""
+        names: set[str] = set()
+        for rec in self.records():
+            names.update(record_trajectory_files(rec))
+        return names
 
     def _take_lock(self):
         import fcntl
