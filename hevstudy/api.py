@@ -193,13 +193,35 @@ class Results:
             rows.append(row)
         return pd.DataFrame(rows)
 
-    def trajectory(self, job: str) -> pd.DataFrame:
+    def trajectory(self, job: str, cycle: str | None = None) -> pd.DataFrame:
         """The trajectories of the job with id or name ``job``: one column per signal, its unit
-        in its name (``time_s``, ``soc_battery``, ``P_motor_mech_kw``, ...)."""
+        in its name (``time_s``, ``soc_battery``, ``P_motor_mech_kw``, ...).
+
+        A job of a study with ``cycles:`` has one table per cycle: ``cycle`` names it (the
+        record's ``cycles[i].name``); ConfigError listing them when it is missing or unknown."""
         import pandas as pd
 
         rec = self.job(job)
-        rel = rec.get("trajectory_file")
-        if not rel:
-            raise KeyError(f"job {job!r} has no trajectories (status {rec.get('status')})")
+        per_cycle = rec.get("trajectory_files") or {}
+        if per_cycle and not rec.get("trajectory_file"):
+            names = ", ".join(map(str, per_cycle))
+            if cycle is None:
+                raise ConfigError(
+                    f"job {job!r} ran on several cycles; say which: cycle= one of {names}",
+                    path="cycle",
+                )
+            if cycle not in per_cycle:
+                raise ConfigError(
+                    f"job {job!r} has no cycle {cycle!r}; its cycles: {names}", path="cycle"
+                )
+            rel = per_cycle[cycle]
+        else:
+            rel = rec.get("trajectory_file")
+            if not rel:
+                raise KeyError(f"job {job!r} has no trajectories (status {rec.get('status')})")
+            if cycle is not None:
+                raise ConfigError(
+                    f"job {job!r} ran on one cycle; call trajectory({job!r}) without cycle",
+                    path="cycle",
+                )
         return pd.read_csv(self.out_dir / rel)

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 import hevstudy
+from hevstudy.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 CYCLES_MIN = ROOT / "tests" / "data" / "studies" / "series_cycles_min.yaml"
@@ -85,3 +86,23 @@ def test_run_twice_loses_nothing_and_rewrites_identical_results(cli, solved, tmp
     code, _, err = cli("plot", out)
     assert code == 0, err
     assert "internal error" not in err
+
+
+def test_trajectory_of_a_cycles_job_by_cycle(solved):
+    import pandas as pd
+
+    res = hevstudy.open_results(solved)
+    rec = res.records[0]
+    for cycle in CYCLES:
+        table = res.trajectory(rec["name"], cycle=cycle)
+        expected = pd.read_csv(solved / rec["trajectory_files"][cycle])
+        pd.testing.assert_frame_equal(table, expected)
+        assert "time_s" in table.columns
+    # the two cycles are different traces: JN1015 at 3 s steps, HWFET at 5 s
+    assert len(res.trajectory(rec["id"], cycle="JN1015")) != len(
+        res.trajectory(rec["id"], cycle="highway")
+    )
+    with pytest.raises(ConfigError, match="JN1015, highway"):
+        res.trajectory(rec["name"])
+    with pytest.raises(ConfigError, match="no cycle 'wltc'.*JN1015, highway"):
+        res.trajectory(rec["name"], cycle="wltc")
