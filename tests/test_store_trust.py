@@ -11,11 +11,18 @@ digest is another change's business).
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
+import sqlite3
+import subprocess
 import sys
+import time
 from pathlib import Path
+from typing import Any
 
 import pytest
+import yaml
 
 import hevstudy
 from hevstudy.errors import ConfigError
@@ -106,3 +113,108 @@ def test_trajectory_of_a_cycles_job_by_cycle(solved):
         res.trajectory(rec["name"])
     with pytest.raises(ConfigError, match="no cycle 'wltc'.*JN1015, highway"):
         res.trajectory(rec["name"], cycle="wltc")
+
+
+# -- item 2: SIGTERM and SIGINT with 1 and 2 workers, then a resume -----------------------------
+
+
+def _sweep(tmp_path: Path) -> Path:
+    """series_cycles_min.yaml as 6 jobs of three engine-on thresholds each (about 0.3 s a job
+    here), so that a signal sent when the first row is stored lands with jobs unfinished."""
+    data = yaml.safe_load(CYCLES_MIN.read_text())
+    data["solver"] = {"engine_on_thresholds_kw": [3, 5, 8]}
+    data["sweep"] = {"grid": {"components.battery.soc_min": [0.2, 0.22, 0.24, 0.26, 0.28, 0.3]}}
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _rows(out: Path) -> dict[str, tuple[str, float]]:
+    """id -> (status, finished_at) of the stored jobs (read-only, beside a running writer)."""
+    db = out / "results.sqlite"
+    if not db.exists():
+        return {}
+    try:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5) as con:
+            rows = con.execute("SELECT id, status, finished_at FROM jobs").fetchall()
+    except sqlite3.Error:  # created but no table yet
+        return {}
+    return {i: (s, t) for i, s, t in rows}
+
+
+def _without_timings(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _without_timings(v) for k, v in obj.items() if k not in TIMINGS}
+    if isinstance(obj, list):
+        return [_without_timings(v) for v in obj]
+    return obj
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> tuple[Path, Path]:
+    """(study, output folder) of the 6-job sweep run to the end without a signal."""
+    base = tmp_path_factory.mktemp("uninterrupted")
+    study, out = _sweep(base), base / "out"
+    done = subprocess.run(
+        [*HEVSTUDY, "run", str(study), "--out", str(out), "-q", "-j", "1"],
+        capture_output=True,
+        text=True,
+        timeout=HANG_GUARD_S,
+    )
+    assert done.returncode == 0, done.stderr
+    return study, out
+
+
+@pytest.mark.parametrize("workers", [1, pytest.param(2, marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    ("sig", "code", "says"),
+    [(signal.SIGTERM, 143, "terminated (SIGTERM)"), (signal.SIGINT, 130, "interrupted")],
+    ids=["SIGTERM", "SIGINT"],
+)
+def test_signal_then_resume_is_byte_identical(uninterrupted, tmp_path, workers, sig, code, says):
+    study, reference = uninterrupted
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [*HEVSTUDY, "run", str(study), "--out", str(out), "-q", "-j", str(workers)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        end = time.monotonic() + HANG_GUARD_S
+        while not _rows(out) and proc.poll() is None and time.monotonic() < end:
+            time.sleep(0.02)
+        assert proc.poll() is None, "the run ended before the first job was stored"
+        os.kill(proc.pid, sig)
+        _, err = proc.communicate(timeout=HANG_GUARD_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == code, err
+    assert says in err and "internal error" not in err, err
+    kept = _rows(out)
+    # the interrupted job is not stored (failed or otherwise): every row is a finished answer,
+    # and the sweep stopped (6 jobs in the study)
+    assert kept and all(status == "optimal" for status, _ in kept.values()), kept
+    assert len(kept) < 6, "the signal did not stop the sweep"
+    assert set(json.loads((out / "results.json").read_text())["jobs"][0]) >= {"id", "status"}
+
+    done = subprocess.run(
+        [*HEVSTUDY, "run", str(study), "--out", str(out), "-q", "-j", str(workers)],
+        capture_output=True,
+        text=True,
+        timeout=HANG_GUARD_S,
+    )
+    assert done.returncode == 0, done.stderr
+    after = _rows(out)
+    assert len(after) == 6
+    # nothing redone: the jobs finished before the signal keep their row (its finish time)
+    assert {i: after[i] for i in kept} == kept
+    # results.json: the same records as the uninterrupted run's, but for the measured times;
+    # every trajectory file the same bytes
+    mine = json.loads((out / "results.json").read_text())
+    theirs = json.loads((reference / "results.json").read_text())
+    assert _without_timings(mine) == _without_timings(theirs)
+    assert _files(out) == _files(reference)
+    assert len(_files(out)) == 12  # 6 jobs x 2 cycles

@@ -16,14 +16,16 @@ from hevstudy.cli.cmd_validate import SetOption
 from hevstudy.cli.output import (
     EXIT_FAILED_JOBS,
     Executor,
+    Interrupted,
     JsonOption,
+    Terminated,
     cells,
     console,
     err_console,
     print_json,
     table,
 )
-from hevstudy.errors import ConfigError, HevstudyError
+from hevstudy.errors import ConfigError
 from hevstudy.planner.jobs import Job
 from hevstudy.planner.run import plan_jobs, run_study, select_jobs, slug
 from hevstudy.results.solution import Solution
@@ -152,12 +154,6 @@ class _Progress:
             self.bar.stop()
 
 
-class Terminated(HevstudyError):
-    """SIGTERM stopped the run: finished jobs are kept, the workers stopped (exit 143)."""
-
-    exit_code = 128 + 15
-
-
 @contextlib.contextmanager
 def _sigterm_stops(out_dir: Path) -> Iterator[None]:
     """Turn SIGTERM into an exception for the time of a run, so the store is closed, results.json
@@ -245,6 +241,10 @@ def run(
                 on_event=event,
                 solve_only=selected,
             )
+    except KeyboardInterrupt:
+        raise Interrupted(
+            f"interrupted (Ctrl-C); the finished jobs are kept in {out_dir}"
+        ) from None
     finally:
         progress.stop()
     records = outcome.records

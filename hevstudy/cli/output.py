@@ -87,6 +87,36 @@ def error(message: str) -> None:
     err_console.print(f"[bold red]error:[/bold red] {message}", markup=True, soft_wrap=True)
 
 
+class Stopped(BaseException):
+    """A signal stopped the run: the finished jobs are kept, the workers stopped, nothing is
+    stored for the jobs that were running (``Terminated``: SIGTERM, exit 143; ``Interrupted``:
+    Ctrl-C or SIGINT, exit 130).
+
+    A BaseException, as KeyboardInterrupt is: a job solved in this process (``-j 1``, a
+    one-job study) catches ``Exception`` to record a bug as that job's failure, and the ECMS
+    chain catches HevstudyError to try its next step; either would store the interrupted job
+    as failed, go on with the next one, and a resume would skip it for good."""
+
+    exit_code = 1
+
+    def __init__(self, message: str) -> None:
+        super().__init__(message)
+        self.message = message
+
+
+class Terminated(Stopped):
+    """SIGTERM stopped the run (``cmd_run``'s handler raises it)."""
+
+    exit_code = 128 + 15
+
+
+class Interrupted(Stopped):
+    """Ctrl-C (SIGINT) stopped the run: ``cmd_run`` turns the KeyboardInterrupt into this one
+    so that it is reported as a SIGTERM is (typer would end it silently with 130)."""
+
+    exit_code = 128 + 2
+
+
 def guarded(app: Callable[..., Any], args: list[str] | None = None) -> int:
     """Run the typer app; map our exceptions to messages and exit codes, never a traceback."""
     try:
@@ -111,6 +141,9 @@ def guarded(app: Callable[..., Any], args: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         error("interrupted")
         return 130
+    except Stopped as exc:
+        error(_escape(exc.message))
+        return exc.exit_code
     except Exception as exc:  # a bug: say so plainly, without a traceback
         error(f"internal error ({type(exc).__name__}): {_escape(str(exc))}; please report it")
         return EXIT_INTERNAL

@@ -303,14 +303,22 @@ class ResultStore:
                 ),
             )
             self._db.commit()
-        except (OSError, sqlite3.Error) as exc:
-            # a trajectory file is only ever left beside its row
+        except BaseException as exc:
+            # a trajectory file is only ever left beside its row, also when SIGTERM or Ctrl-C
+            # lands between the file and the row's commit; a signal landing just after the
+            # commit leaves the row, so the store is asked, not assumed
             with contextlib.suppress(sqlite3.Error):
                 self._db.rollback()
-            if not had_row:
+            try:
+                stored = job_id in self.finished_ids()
+            except sqlite3.Error:
+                stored = False
+            if not had_row and not stored:
                 for path in written:
                     with contextlib.suppress(OSError):
                         path.unlink()
+            if not isinstance(exc, (OSError, sqlite3.Error)):
+                raise
             where = (written[-1] if written else traj) if isinstance(exc, OSError) else self.path
             raise unwritable(where, exc) from None
         return rec
