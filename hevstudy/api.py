@@ -11,7 +11,6 @@ only when called.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -106,7 +105,10 @@ def run(
 
 
 def open_results(out_dir: str | Path) -> Results:
-    """The results of a finished (or partly finished) run from its folder's results.json."""
+    """The results of a finished (or partly finished) run from its folder's results.json;
+    ConfigError naming the file and the entry when it is not of the shape hevstudy writes."""
+    from hevstudy.results.reader import read_results_json
+
     path = Path(out_dir) / "results.json"
     if not path.is_file():
         raise ConfigError(
@@ -114,8 +116,8 @@ def open_results(out_dir: str | Path) -> Results:
             path="out_dir",
             hint="run the study first: hevstudy run STUDY --out DIR",
         )
-    data = json.loads(path.read_text())
-    return Results(str(data.get("study", "")), Path(out_dir), list(data.get("jobs", [])))
+    study, records = read_results_json(path)
+    return Results(study, Path(out_dir), records)
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
@@ -198,8 +200,11 @@ class Results:
         in its name (``time_s``, ``soc_battery``, ``P_motor_mech_kw``, ...).
 
         A job of a study with ``cycles:`` has one table per cycle: ``cycle`` names it (the
-        record's ``cycles[i].name``); ConfigError listing them when it is missing or unknown."""
+        record's ``cycles[i].name``); ConfigError listing them when it is missing or unknown.
+        The file is read only from inside ``out_dir`` (``results.reader.inside``)."""
         import pandas as pd
+
+        from hevstudy.results.reader import inside
 
         rec = self.job(job)
         per_cycle = rec.get("trajectory_files") or {}
@@ -224,4 +229,12 @@ class Results:
                     f"job {job!r} ran on one cycle; call trajectory({job!r}) without cycle",
                     path="cycle",
                 )
-        return pd.read_csv(self.out_dir / rel)
+        file = str(self.out_dir / "results.json")
+        real = inside(self.out_dir, rel, file=file)
+        try:
+            return pd.read_csv(real)
+        except (ValueError, UnicodeDecodeError, pd.errors.ParserError, OSError) as exc:
+            # the file's text is not repeated: it may be anything a foreign results.json names
+            raise ConfigError(
+                f"not a trajectory CSV of hevstudy ({type(exc).__name__})", file=str(real)
+            ) from None

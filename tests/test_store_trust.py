@@ -218,3 +218,98 @@ def test_signal_then_resume_is_byte_identical(uninterrupted, tmp_path, workers, 
     assert _without_timings(mine) == _without_timings(theirs)
     assert _files(out) == _files(reference)
     assert len(_files(out)) == 12  # 6 jobs x 2 cycles
+
+
+# -- item 3: readers never leave the results folder ---------------------------------------------
+
+
+def _one_trajectory(out: Path, name: str) -> None:
+    """results.json with its first record naming ``name`` as its one trajectory file."""
+    data = json.loads((out / "results.json").read_text())
+    rec = data["jobs"][0]
+    rec.pop("trajectory_files", None)
+    rec["trajectory_file"] = name
+    (out / "results.json").write_text(json.dumps(data))
+
+
+ESCAPES = ["../../../../../../../../etc/passwd", "/etc/passwd", "trajectories/../../../x.csv"]
+
+
+@pytest.mark.parametrize("name", ESCAPES)
+def test_plot_and_api_refuse_a_file_outside_the_folder(cli, solved, tmp_path, name):
+    out = _copy(solved, tmp_path)
+    _one_trajectory(out, name)
+    code, stdout, err = cli("plot", out)
+    assert code == 2, err
+    assert "outside the results folder" in err and "Traceback" not in err
+    assert "root:" not in stdout + err
+    res = hevstudy.open_results(out)
+    with pytest.raises(ConfigError, match="outside the results folder") as exc:
+        res.trajectory(res.records[0]["name"])
+    assert "root:" not in str(exc.value)
+
+
+def test_a_symbolic_link_out_of_the_folder_is_refused(cli, solved, tmp_path):
+    out = _copy(solved, tmp_path)
+    for csv_file in (out / "trajectories").glob("*.csv"):
+        csv_file.unlink()
+        csv_file.symlink_to("/etc/passwd")
+    code, stdout, err = cli("plot", out)
+    assert code == 2, err
+    assert "symbolic link" in err and "root:" not in stdout + err
+    res = hevstudy.open_results(out)
+    with pytest.raises(ConfigError, match="symbolic link"):
+        res.trajectory(res.records[0]["name"], cycle="JN1015")
+
+
+def test_a_named_file_that_is_no_trajectory_is_not_quoted(cli, solved, tmp_path):
+    out = _copy(solved, tmp_path)
+    # inside the folder, but not a CSV of numbers: its first line must not be printed
+    (out / "trajectories" / "copied.csv").write_text("root:x:0:0:root:/root:/bin/bash\nsecret\n")
+    _one_trajectory(out, "trajectories/copied.csv")
+    code, stdout, err = cli("plot", out)
+    assert code == 2, err
+    assert "not a trajectory CSV" in err
+    assert "root:" not in stdout + err and "secret" not in stdout + err
+
+
+# -- item 4: foreign results.json and empty output paths ---------------------------------------
+
+
+FOREIGN = {
+    "a list": ("[]", "the top level is list"),
+    "jobs a text": ('{"jobs": "x"}', "jobs: expected a list"),
+    "jobs not objects": ('{"jobs": [1, 2]}', "jobs[0]: expected a job record"),
+    "no id": ('{"jobs": [{"name": "a", "method": "dp", "status": "optimal"}]}', "jobs[0].id"),
+    "invalid JSON": ('{"jobs": [', "not valid JSON"),
+    "binary": (b"\x89PNG\r\n\x1a\n\x00\xff\xfe", "not UTF-8"),
+    "costs a text": (
+        '{"jobs": [{"id": "a", "name": "a", "method": "dp", "status": "optimal", '
+        '"costs_eur_per_100km": "x"}]}',
+        "jobs[0].costs_eur_per_100km",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(FOREIGN))
+@pytest.mark.parametrize("command", ["report", "plot", "compare"])
+def test_foreign_results_json_is_bad_input(cli, tmp_path, command, case):
+    text, says = FOREIGN[case]
+    out = tmp_path / "foreign"
+    out.mkdir()
+    results = out / "results.json"
+    results.write_bytes(text if isinstance(text, bytes) else text.encode())
+    args = [command, out] + ([out] if command == "compare" else [])
+    code, stdout, err = cli(*args)
+    assert code == 2, err
+    assert str(results) in err and says in err, err
+    assert "Traceback" not in stdout + err and "internal error" not in err
+
+
+def test_empty_out_is_refused(cli, solved, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = cli("run", SERIES_MIN, "--out", "")
+    assert code == 2 and "--out" in err and "current folder" in err, err
+    code, _, err = cli("report", solved, "--format", "md", "--output", "")
+    assert code == 2 and "--output" in err, err
+    assert list(tmp_path.iterdir()) == []  # nothing written where the command ran

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from hevstudy.cli.cmd_report import load_records
+from hevstudy.cli.cmd_report import foreign_records, load_records
 from hevstudy.cli.output import JsonOption, console, print_json
 from hevstudy.report.compare import compare, comparison_table
 from hevstudy.report.tables import to_rich
@@ -25,7 +25,10 @@ def compare_runs(
     status, costs, fuel, electricity, sizes (B - A, and relative to A)."""
     _, a = load_records(out_a)
     _, b = load_records(out_b)
-    c = compare(a, b)
+    with foreign_records(out_a, out_b):
+        c = compare(a, b)
+        rows = c.rows(all_figures=all_figures)
+        table_ = comparison_table(c, str(out_a), str(out_b), all_figures=all_figures)
     if as_json:
         print_json(
             {
@@ -37,8 +40,8 @@ def compare_runs(
                 ],
                 "only_a": c.only_a,
                 "only_b": c.only_b,
-                "differences": c.rows(all_figures=all_figures),
+                "differences": rows,
             }
         )
         return
-    console.print(to_rich(comparison_table(c, str(out_a), str(out_b), all_figures=all_figures)))
+    console.print(to_rich(table_))

@@ -2,20 +2,31 @@
 
 from __future__ import annotations
 
-import json
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from hevstudy.cli.output import JsonOption, ReportFormat, console, err_console, print_json
+from hevstudy.cli.output import (
+    JsonOption,
+    ReportFormat,
+    console,
+    err_console,
+    output_path,
+    print_json,
+)
 from hevstudy.errors import ConfigError
 from hevstudy.report.tables import render, report_tables, to_csv, to_rich
-from hevstudy.results.store import ResultStore
+from hevstudy.results.reader import check_trajectory_files, read_results_json
+from hevstudy.results.store import ResultStore, unwritable
 
 
 def load_records(out_dir: Path) -> tuple[str, list[dict]]:
-    """(study name, records) from ``out_dir``'s results.json, else from its store."""
+    """(study name, records) from ``out_dir``'s results.json, else from its store; ConfigError
+    (exit 2) naming the file and the entry when results.json is not of the shape hevstudy
+    writes (``results.reader.read_results_json``)."""
     if not out_dir.exists():
         raise ConfigError(
             "output folder not found",
@@ -26,15 +37,28 @@ def load_records(out_dir: Path) -> tuple[str, list[dict]]:
         raise ConfigError("expected an output folder of `hevstudy run`", file=str(out_dir))
     rj = out_dir / "results.json"
     if rj.exists():
-        try:
-            data = json.loads(rj.read_text())
-            return str(data.get("study", "")), list(data["jobs"])
-        except (json.JSONDecodeError, KeyError, TypeError):
-            raise ConfigError("results.json is not a hevstudy results file", file=str(rj)) from None
+        return read_results_json(rj)
     if (out_dir / ResultStore.FILE).exists():
         with ResultStore(out_dir) as store:
             return str(store.get_meta("study", "")), store.records()
     raise ConfigError("no results.json or results.sqlite here", file=str(out_dir))
+
+
+@contextlib.contextmanager
+def foreign_records(*out_dirs: Path) -> Iterator[None]:
+    """Turn a TypeError, AttributeError, KeyError or ValueError met while reading records into
+    bad input naming results.json: ``results.reader.check_records`` checks the fields every
+    reader needs, not every nested field a table or figure looks into, and a results.json can
+    come from anywhere (a colleague, a CI artifact, a hand edit)."""
+    try:
+        yield
+    except (TypeError, AttributeError, KeyError, ValueError) as exc:
+        raise ConfigError(
+            f"a record holds a field of another shape than `hevstudy run` writes "
+            f"({type(exc).__name__}); expected the records of docs/results.md",
+            file=" or ".join(str(d / "results.json") for d in out_dirs),
+            hint="if `hevstudy run` wrote this folder unchanged, please report it",
+        ) from None
 
 
 def report(
@@ -43,31 +67,42 @@ def report(
         ReportFormat | None,
         typer.Option("--format", "-f", help="The tables as a file format (default: terminal)."),
     ] = None,
-    output: Annotated[
-        Path | None,
+    output_: Annotated[
+        str | None,
         typer.Option("--output", help="Write to this file (csv: a folder, one file per table)."),
     ] = None,
     as_json: JsonOption = False,
 ) -> None:
     """Print the report tables: summary, failed jobs with their messages, Table-II per scenario,
     cost against swept values, Pareto fronts (--json: the same as --format json)."""
+    output = output_path(output_, "--output")
     _, records = load_records(out_dir)
-    tables = report_tables(records)
     fmt = ReportFormat.json.value if as_json else (format_.value if format_ else None)
-    if fmt is None:
-        for t in tables:
-            console.print(to_rich(t))
-        return
+    with foreign_records(out_dir):
+        tables = report_tables(records)
+        if fmt is None:
+            for t in tables:
+                console.print(to_rich(t))
+            return
+        if fmt == "csv" and output is not None:
+            texts = {f"{t.key}.csv": to_csv(t) for t in tables}
+        else:
+            text = render(tables, fmt)
     if fmt == "csv" and output is not None:
-        output.mkdir(parents=True, exist_ok=True)
-        for t in tables:
-            (output / f"{t.key}.csv").write_text(to_csv(t))
+        try:
+            output.mkdir(parents=True, exist_ok=True)
+            for name, csv_text in texts.items():
+                (output / name).write_text(csv_text)
+        except OSError as exc:
+            raise unwritable(output, exc) from None
         console.print(f"wrote {len(tables)} CSV file(s) to {output}", markup=False)
         return
-    text = render(tables, fmt)
     if output is not None:
-        output.parent.mkdir(parents=True, exist_ok=True)
-        output.write_text(text)
+        try:
+            output.parent.mkdir(parents=True, exist_ok=True)
+            output.write_text(text)
+        except OSError as exc:
+            raise unwritable(output, exc) from None
         console.print(f"wrote {output}", markup=False)
     else:
         import sys
@@ -88,8 +123,12 @@ def plot(
     from hevstudy.report.plots import make_plots, pick_jobs, read_trajectory
 
     _, records = load_records(out_dir)
-    maps, notes = output_maps(out_dir, pick_jobs(records, job), read_trajectory)
-    files = make_plots(records, out_dir, job=job, maps=maps)
+    picked = pick_jobs(records, job)
+    # every file the drawn jobs name is checked before any is opened (results.reader.inside)
+    check_trajectory_files(out_dir, picked, file=str(out_dir / "results.json"))
+    with foreign_records(out_dir):
+        maps, notes = output_maps(out_dir, picked, read_trajectory)
+        files = make_plots(records, out_dir, job=job, maps=maps)
     if as_json:
         print_json({"files": [str(f) for f in files], "notes": notes})
         return

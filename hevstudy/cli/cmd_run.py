@@ -22,6 +22,7 @@ from hevstudy.cli.output import (
     cells,
     console,
     err_console,
+    output_path,
     print_json,
     table,
 )
@@ -176,7 +177,7 @@ def _sigterm_stops(out_dir: Path) -> Iterator[None]:
 def run(
     study_file: Annotated[Path, typer.Argument(help="The study YAML file.")],
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Output folder (default: out/<study name>).")
+        str | None, typer.Option("--out", "-o", help="Output folder (default: out/<study name>).")
     ] = None,
     set_: SetOption = None,
     jobs_n: Annotated[
@@ -202,13 +203,14 @@ def run(
     """Solve every job of a study not yet in DIR's store; write DIR/results.json and trajectories.
 
     With --json the records of the jobs (results.json's) go to stdout, progress to stderr."""
+    out_path = output_path(out, "--out")
     jobs = plan_jobs(study_file, set_)
     selected = (
         None
         if not (only or filter_)
         else [j.id for j in select_jobs(jobs, only, filter_, file=str(study_file))]
     )
-    out_dir = out or Path("out") / slug(jobs[0].study.name)
+    out_dir = out_path or Path("out") / slug(jobs[0].study.name)
     progress = _Progress(quiet)
 
     def planned(todo: int, total: int, where: Path) -> None:

@@ -6,6 +6,7 @@ import json
 import sys
 from collections.abc import Callable, Iterable
 from enum import StrEnum
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
@@ -14,7 +15,7 @@ from rich.console import Console
 if TYPE_CHECKING:
     from rich.table import Table
 
-from hevstudy.errors import HevstudyError
+from hevstudy.errors import ConfigError, HevstudyError
 
 
 def _console(stderr: bool) -> Console:
@@ -59,6 +60,20 @@ class ReportFormat(StrEnum):
     csv = "csv"
     latex = "latex"
     json = "json"
+
+
+def output_path(raw: str | None, option: str) -> Path | None:
+    """``raw`` (an ``--out``/``--output`` value) as a path; ConfigError for an empty one, which
+    would name the current folder (``--out "$UNSET_VARIABLE"``): say ``.`` to mean it."""
+    if raw is None:
+        return None
+    if not raw.strip():
+        raise ConfigError(
+            "an empty path would write into the current folder",
+            path=option,
+            hint=f"give a folder name; `{option} .` if the current folder is meant",
+        )
+    return Path(raw)
 
 
 def table(*columns: str, title: str | None = None) -> Table:

@@ -29,6 +29,7 @@ from hevstudy.report.tables import (
     x_value,
 )
 from hevstudy.results.pareto import pareto_mask
+from hevstudy.results.reader import inside
 from hevstudy.results.solution import record_ok
 
 #: figure widths [in]: one column and the full text width of a two-column paper (IEEE: 3.5
@@ -173,11 +174,35 @@ def signal_label(column: str) -> str:
 
 
 def read_trajectory(path: Path) -> dict[str, np.ndarray]:
-    """A trajectories/<id>.csv as columns of floats (blank cells as NaN)."""
-    with path.open() as fh:
-        rows = list(csv.reader(fh))
-    cols = rows[0]
-    data = np.array([[float(c) if c != "" else np.nan for c in r] for r in rows[1:]], dtype=float)
+    """A trajectories/<id>.csv as columns of floats (blank cells as NaN).
+
+    ConfigError naming the file when it is not such a CSV (a header, then rows of numbers of
+    the header's width); the message never quotes the file (it may be anything a foreign
+    results.json names: ``results.reader.inside`` keeps it inside the folder)."""
+    why = ""
+    try:
+        with path.open(encoding="utf-8", newline="") as fh:
+            rows = list(csv.reader(fh))
+        cols = rows[0] if rows else []
+        if not cols:
+            why = "no header"
+        elif any(len(r) != len(cols) for r in rows[1:]):
+            why = "rows of another width than the header"
+        else:
+            cells = [[float(c) if c != "" else np.nan for c in r] for r in rows[1:]]
+            data = np.array(cells, dtype=float).reshape(len(cells), len(cols))
+    except UnicodeDecodeError:
+        why = "not UTF-8 text"
+    except ValueError:  # float() of a cell: its text is not repeated here
+        why = "a cell that is not a number"
+    except (OSError, csv.Error) as exc:
+        why = type(exc).__name__
+    if why:
+        raise ConfigError(
+            f"not a trajectory CSV of hevstudy ({why}): expected a header of signal names, "
+            "then rows of numbers",
+            file=str(path),
+        )
     return {c: data[:, i] for i, c in enumerate(cols)}
 
 
@@ -521,7 +546,7 @@ def make_plots(
             files += _convex_vs_dp_figure(plt, records, plots)
         for rec in chosen:
             for cycle, rel in job_trajectories(rec):
-                tr = read_trajectory(out_dir / rel)
+                tr = read_trajectory(inside(out_dir, rel, file=str(out_dir / "results.json")))
                 figs = rec if cycle is None else {**rec, "name": f"{rec['name']}.{cycle}"}
                 key = map_key(rec["id"], cycle)
                 files += _job_figures(plt, tr, figs, plots, (maps or {}).get(key))
