@@ -11,6 +11,7 @@ only when called.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,108 @@ if TYPE_CHECKING:
     import pandas as pd
 
     from hevstudy.schemas.study import Study
+
+
+class BadArgument(ConfigError, TypeError):
+    """An argument of the Python API of the wrong type (a ConfigError, and a TypeError for
+    code that catches those): the message names the argument, what it got and what it takes."""
+
+
+EXECUTORS = ("process", "serial", "dask")
+
+
+def _got(value: Any) -> str:
+    text = repr(value)
+    return f"{type(value).__name__} {text if len(text) <= 60 else text[:57] + '...'}"
+
+
+def _path_arg(value: object, name: str) -> Path:
+    """``value`` as a Path: a str or os.PathLike, not empty (which would name the current
+    folder)."""
+    if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)):
+        raise BadArgument(f"expected a path (str or pathlib.Path), got {_got(value)}", path=name)
+    if not str(os.fspath(value)).strip():
+        raise ConfigError(
+            "an empty path would name the current folder",
+            path=name,
+            hint='give a file or folder name; "." if the current folder is meant',
+        )
+    return Path(value)
+
+
+def _run_args(out: object, jobs: object, executor: object, force: object) -> Path | None:
+    """Check ``run``'s plain arguments; ``out`` as a Path (None: the default folder)."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int):
+        raise BadArgument(f"expected a number of workers (int), got {_got(jobs)}", path="jobs")
+    if jobs < 1:
+        raise ConfigError(f"expected at least 1 worker, got {jobs}", path="jobs")
+    if not isinstance(executor, str):
+        raise BadArgument(
+            f"expected one of {', '.join(EXECUTORS)}, got {_got(executor)}", path="executor"
+        )
+    if executor not in EXECUTORS:
+        raise ConfigError(
+            f"expected one of {', '.join(EXECUTORS)}, got {executor!r}", path="executor"
+        )
+    if not isinstance(force, bool):
+        raise BadArgument(f"expected True or False, got {_got(force)}", path="force")
+    return None if out is None else _path_arg(out, "out")
+
+
+def _study_arg(study_or_path: object, overrides: object) -> LoadedStudy:
+    if isinstance(study_or_path, LoadedStudy):
+        if overrides:
+            raise ConfigError(
+                "give overrides to load_study, not to run, for a loaded study", path="overrides"
+            )
+        return study_or_path
+    if isinstance(study_or_path, (str, os.PathLike)) and not isinstance(study_or_path, bytes):
+        return load_study(study_or_path, overrides)  # type: ignore[arg-type]
+    raise BadArgument(
+        f"expected a study file's path or hevstudy.load_study's result, got {_got(study_or_path)}",
+        path="study_or_path",
+    )
+
+
+def _names_arg(value: Any, name: str, what: str) -> list[str] | None:
+    """None, one text (a list of one: ``only="name"`` is that job, not its letters), or a
+    list or tuple of texts."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        return [value]
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        return list(value)
+    raise BadArgument(f"expected {what} (a str or a list of str), got {_got(value)}", path=name)
+
+
+def _overrides_arg(value: Any) -> tuple[dict[str, Any], list[str]]:
+    """``overrides`` as (mapping of field path -> value, ``--set`` texts): a Mapping, or the
+    CLI's list form ``["components.battery.scale=2.0", ...]`` (values read as YAML, as
+    ``--set`` reads them)."""
+    if value is None:
+        return {}, []
+    if isinstance(value, Mapping):
+        bad = [k for k in value if not isinstance(k, str) or not k]
+        if bad:
+            raise BadArgument(
+                f"expected field paths (str) as keys, got {_got(bad[0])}", path="overrides"
+            )
+        return dict(value), []
+    if isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value):
+        bad_text = [v for v in value if "=" not in v]
+        if bad_text:
+            raise ConfigError(
+                f"expected PATH=VALUE, got {bad_text[0]!r}",
+                path="overrides",
+                hint='a mapping {"components.battery.scale": 2.0}, or texts as --set takes them',
+            )
+        return {}, list(value)
+    raise BadArgument(
+        "expected a mapping of field path -> value (or a list of 'PATH=VALUE' texts, as "
+        f"--set), got {_got(value)}",
+        path="overrides",
+    )
 
 
 @dataclass(frozen=True)
@@ -38,16 +141,21 @@ class LoadedStudy:
         return getattr(self.study, name)
 
 
-def load_study(path: str | Path, overrides: Mapping[str, Any] | None = None) -> LoadedStudy:
+def load_study(
+    path: str | Path, overrides: Mapping[str, Any] | list[str] | None = None
+) -> LoadedStudy:
     """Read and validate a study file; ``overrides`` maps field paths to values, as ``--set``
-    does (``{"components.battery.scale": 2.0, "sweep": {}}``). Raises ConfigError naming the
-    file and the field."""
+    does (``{"components.battery.scale": 2.0, "sweep": {}}``), or is a list of ``--set`` texts
+    (``["components.battery.scale=2.0"]``, values read as YAML). Raises ConfigError naming the
+    file and the field (BadArgument, a ConfigError, for an argument of the wrong type)."""
     from hevstudy.schemas.load import build_study, load_study_data, set_path
 
-    data = load_study_data(path)
-    for key, value in (overrides or {}).items():
-        data = set_path(data, str(key), value)
-    base_dir = Path(path).resolve().parent
+    file = _path_arg(path, "path")
+    mapping, texts = _overrides_arg(overrides)
+    data = load_study_data(file, texts)
+    for key, value in mapping.items():
+        data = set_path(data, key, value)
+    base_dir = file.resolve().parent
     study = build_study(data, file=str(path), base_dir=base_dir)
     return LoadedStudy(study, data, str(path), base_dir)
 
@@ -58,35 +166,31 @@ def run(
     *,
     jobs: int = 1,
     executor: str = "process",
-    overrides: Mapping[str, Any] | None = None,
+    overrides: Mapping[str, Any] | list[str] | None = None,
     force: bool = False,
-    only: list[str] | None = None,
-    filters: list[str] | None = None,
+    only: str | list[str] | None = None,
+    filters: str | list[str] | None = None,
 ) -> Results:
     """Run every job of a study not yet in ``out``'s store (default out/<study name>) and
     return its results. Jobs run in ``jobs`` workers (``executor``: process, serial, dask).
 
     A job whose own values are bad input is not solved; its message is in
     ``Results.bad_input``. Raises ConfigError for a study that is bad input as a whole.
-    ``only`` (ids or names) and ``filters`` (``"FIELD=VALUE"``) solve part of a sweep, as
-    ``run --only/--filter`` (``planner.run.select_jobs``).
+    ``only`` (an id or name, or a list of them) and ``filters`` (``"FIELD=VALUE"``, or a list)
+    solve part of a sweep, as ``run --only/--filter`` (``planner.run.select_jobs``).
+    Arguments of the wrong type raise BadArgument (a ConfigError and a TypeError).
     """
     from hevstudy.planner.jobs import expand
     from hevstudy.planner.run import run_study, select_jobs, slug
 
-    loaded = (
-        study_or_path
-        if isinstance(study_or_path, LoadedStudy)
-        else load_study(study_or_path, overrides)
-    )
-    if isinstance(study_or_path, LoadedStudy) and overrides:
-        raise ConfigError(
-            "give overrides to load_study, not to run, for a loaded study", path="overrides"
-        )
+    out_path = _run_args(out, jobs, executor, force)
+    only = _names_arg(only, "only", "job ids or names")
+    filters = _names_arg(filters, "filters", "'FIELD=VALUE' texts")
+    loaded = _study_arg(study_or_path, overrides)
     job_list = expand(loaded.data, file=loaded.file, base_dir=loaded.base_dir)
     if not job_list:
         raise ConfigError("the study expands to no job", file=loaded.file, path="sweep")
-    out_dir = Path(out) if out is not None else Path("out") / slug(job_list[0].study.name)
+    out_dir = out_path if out_path is not None else Path("out") / slug(job_list[0].study.name)
     selected = (
         [j.id for j in select_jobs(job_list, only, filters, file=loaded.file)]
         if only or filters
@@ -109,15 +213,16 @@ def open_results(out_dir: str | Path) -> Results:
     ConfigError naming the file and the entry when it is not of the shape hevstudy writes."""
     from hevstudy.results.reader import read_results_json
 
-    path = Path(out_dir) / "results.json"
+    out = _path_arg(out_dir, "out_dir")
+    path = out / "results.json"
     if not path.is_file():
         raise ConfigError(
-            f"no results.json in {out_dir}",
+            f"no results.json in {out}",
             path="out_dir",
             hint="run the study first: hevstudy run STUDY --out DIR",
         )
     study, records = read_results_json(path)
-    return Results(study, Path(out_dir), records)
+    return Results(study, out, records)
 
 
 def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
@@ -154,6 +259,8 @@ class Results:
 
     def job(self, key: str) -> dict[str, Any]:
         """The record of the job with id or name ``key``; KeyError listing the names if none."""
+        if not isinstance(key, str):
+            raise BadArgument(f"expected a job id or name (str), got {_got(key)}", path="job")
         for rec in self.records:
             if key in (rec.get("id"), rec.get("name")):
                 return rec
@@ -206,6 +313,10 @@ class Results:
 
         from hevstudy.results.reader import inside
 
+        if not isinstance(job, str):
+            raise BadArgument(f"expected a job id or name (str), got {_got(job)}", path="job")
+        if cycle is not None and not isinstance(cycle, str):
+            raise BadArgument(f"expected a cycle name (str), got {_got(cycle)}", path="cycle")
         rec = self.job(job)
         per_cycle = rec.get("trajectory_files") or {}
         if per_cycle and not rec.get("trajectory_file"):

@@ -313,3 +313,49 @@ def test_empty_out_is_refused(cli, solved, tmp_path, monkeypatch):
     code, _, err = cli("report", solved, "--format", "md", "--output", "")
     assert code == 2 and "--output" in err, err
     assert list(tmp_path.iterdir()) == []  # nothing written where the command ran
+    with pytest.raises(ConfigError, match="out"):
+        hevstudy.run(str(SERIES_MIN), out="")
+
+
+# -- item 5: the Python API checks its arguments ----------------------------------------------
+
+
+BAD_CALLS = [
+    ("load_study(5)", lambda: hevstudy.load_study(5), "path"),
+    ("load_study(None)", lambda: hevstudy.load_study(None), "path"),
+    ("overrides=5", lambda: hevstudy.load_study(CYCLES_MIN, 5), "overrides"),
+    ("overrides ['x']", lambda: hevstudy.load_study(CYCLES_MIN, ["x"]), "overrides"),
+    ("run(5)", lambda: hevstudy.run(5), "study_or_path"),
+    ("run(None)", lambda: hevstudy.run(None), "study_or_path"),
+    ("out=3", lambda: hevstudy.run(CYCLES_MIN, out=3), "out"),
+    ('jobs="two"', lambda: hevstudy.run(CYCLES_MIN, out="x", jobs="two"), "jobs"),
+    ("only=5", lambda: hevstudy.run(CYCLES_MIN, out="x", only=5), "only"),
+    ("filters=3", lambda: hevstudy.run(CYCLES_MIN, out="x", filters=3), "filters"),
+    ('executor="thread"', lambda: hevstudy.run(CYCLES_MIN, out="x", executor="thread"), "executor"),
+    ('force="yes"', lambda: hevstudy.run(CYCLES_MIN, out="x", force="yes"), "force"),
+    ("open_results(None)", lambda: hevstudy.open_results(None), "out_dir"),
+]
+
+
+@pytest.mark.parametrize(
+    ("call", "name"), [(f, n) for _, f, n in BAD_CALLS], ids=[c[0] for c in BAD_CALLS]
+)
+def test_api_arguments_of_the_wrong_type_are_config_errors(tmp_path, monkeypatch, call, name):
+    monkeypatch.chdir(tmp_path)  # out="x" would be written here, were anything solved
+    with pytest.raises(ConfigError) as exc:
+        call()
+    assert exc.value.path == name, str(exc.value)
+    assert not (tmp_path / "x").exists()
+
+
+def test_api_only_one_name_and_overrides_as_set_texts(tmp_path):
+    res = hevstudy.run(
+        str(CYCLES_MIN),
+        out=tmp_path / "out",
+        jobs=1,
+        only="soc_min=0.25",  # one name, not its 12 letters
+        overrides=["solver.engine_on_thresholds_kw=[5]"],  # the CLI's --set form
+    )
+    assert [r["name"] for r in res] == ["soc_min=0.25"]
+    study = hevstudy.load_study(CYCLES_MIN, ["components.battery.soc_max=0.75"])
+    assert study.components["battery"].soc_max == 0.75
