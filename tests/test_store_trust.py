@@ -359,3 +359,42 @@ def test_api_only_one_name_and_overrides_as_set_texts(tmp_path):
     assert [r["name"] for r in res] == ["soc_min=0.25"]
     study = hevstudy.load_study(CYCLES_MIN, ["components.battery.soc_max=0.75"])
     assert study.components["battery"].soc_max == 0.75
+
+
+def test_a_row_whose_record_does_not_parse_keeps_its_files(solved, tmp_path):
+    from hevstudy.results.store import ResultStore
+
+    out = _copy(solved, tmp_path)
+    before = _files(out)
+    with sqlite3.connect(out / ResultStore.FILE) as con:
+        (job_id,) = con.execute("SELECT id FROM jobs LIMIT 1").fetchone()
+        con.execute("UPDATE jobs SET record_json = '{not json' WHERE id = ?", (job_id,))
+    with ResultStore(out, lock=True):  # the run lock: the store tidies the folder
+        pass
+    # the other job's files are kept as its record names them, this one's by its id
+    assert _files(out) == before
+
+
+@pytest.mark.parametrize("record_json", ["{not json", "[1]"])
+def test_a_store_without_results_json_is_checked_too(cli, solved, tmp_path, record_json):
+    from hevstudy.results.store import ResultStore
+
+    out = _copy(solved, tmp_path)
+    (out / "results.json").unlink()
+    with sqlite3.connect(out / ResultStore.FILE) as con:
+        con.execute("UPDATE jobs SET record_json = ?", (record_json,))
+    for command in ("report", "plot"):
+        code, _, err = cli(command, out)
+        assert code == 2, err
+        assert str(out / ResultStore.FILE) in err and "internal error" not in err
+
+
+def test_a_fifo_as_results_json_is_refused_not_read(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "results.json")  # reading it would block until a writer comes
+    done = subprocess.run(
+        [*HEVSTUDY, "report", str(out)], capture_output=True, text=True, timeout=HANG_GUARD_S
+    )
+    assert done.returncode == 2, done.stderr
+    assert "not a regular file" in done.stderr

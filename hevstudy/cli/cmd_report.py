@@ -19,7 +19,7 @@ from hevstudy.cli.output import (
 )
 from hevstudy.errors import ConfigError
 from hevstudy.report.tables import render, report_tables, to_csv, to_rich
-from hevstudy.results.reader import check_trajectory_files, read_results_json
+from hevstudy.results.reader import check_records, check_trajectory_files, read_results_json
 from hevstudy.results.store import ResultStore, unwritable
 
 
@@ -39,8 +39,17 @@ def load_records(out_dir: Path) -> tuple[str, list[dict]]:
     if rj.exists():
         return read_results_json(rj)
     if (out_dir / ResultStore.FILE).exists():
+        db = str(out_dir / ResultStore.FILE)
         with ResultStore(out_dir) as store:
-            return str(store.get_meta("study", "")), store.records()
+            try:
+                study, records = store.get_meta("study", ""), store.records()
+            except (ValueError, TypeError):  # a row's JSON that is not JSON (json's ValueError)
+                raise ConfigError(
+                    "a stored record is not JSON; expected the records of docs/results.md",
+                    file=db,
+                ) from None
+        check_records(records, file=db)
+        return str(study), records
     raise ConfigError("no results.json or results.sqlite here", file=str(out_dir))
 
 

@@ -59,6 +59,8 @@ def record_trajectory_files(rec: dict[str, Any]) -> list[str]:
 def read_results_json(path: Path) -> tuple[str, list[dict[str, Any]]]:
     """(study name, records) of the results.json at ``path``; ConfigError naming the file and
     the entry when it is not valid UTF-8 JSON of the shape ``EXPECTED`` (``check_records``)."""
+    if not path.is_file():  # a FIFO would block the read; a folder has no text
+        raise ConfigError(f"not a regular file; expected {EXPECTED}", file=str(path))
     try:
         if path.stat().st_size > MAX_RESULTS_BYTES:
             raise ConfigError(

@@ -207,22 +207,36 @@ class ResultStore:
 
         A file is kept when a stored record names it (``trajectory_file``, the values of
         ``trajectory_files``, a ``cycles`` entry's ``trajectory_file``): a study with
-        ``cycles:`` writes ``<id>.<cycle>.csv``, whose stem is no id."""
-        named = self.trajectory_names()
+        ``cycles:`` writes ``<id>.<cycle>.csv``, whose stem is no id. A row whose record does
+        not parse keeps every ``<id>.*`` file: what it names is unknown, and a tidy never
+        removes a finished job's file."""
+        named, unknown = self._trajectory_names()
         for tmp in (*self.out.glob("*.tmp"), *(self.out / "trajectories").glob("*.tmp")):
             with contextlib.suppress(OSError):
                 tmp.unlink()
         for csv_file in (self.out / "trajectories").glob("*.csv"):
-            if f"trajectories/{csv_file.name}" not in named:
-                with contextlib.suppress(OSError):
-                    csv_file.unlink()
+            if f"trajectories/{csv_file.name}" in named:
+                continue
+            if csv_file.name.split(".", 1)[0] in unknown:
+                continue
+            with contextlib.suppress(OSError):
+                csv_file.unlink()
 
-    def trajectory_names(self) -> set[str]:
-        """Every trajectory file the stored records name, relative to the output folder."""
+    def _trajectory_names(self) -> tuple[set[str], set[str]]:
+        """(every trajectory file the stored records name, relative to the output folder; the
+        ids of rows whose record is not a JSON object)."""
         names: set[str] = set()
-        for rec in self.records():
-            names.update(record_trajectory_files(rec))
-        return names
+        unknown: set[str] = set()
+        for job_id, text in self._db.execute("SELECT id, record_json FROM jobs").fetchall():
+            try:
+                rec = json.loads(text)
+            except (ValueError, TypeError):
+                rec = None
+            if isinstance(rec, dict):
+                names.update(record_trajectory_files(rec))
+            else:
+                unknown.add(str(job_id))
+        return names, unknown
 
     def _take_lock(self):
         import fcntl
