@@ -21,17 +21,11 @@ EXPECTED = 'an object {"study": NAME, "jobs": [RECORD, ...]} as `hevstudy run` w
 REQUIRED_TEXT = ("id", "name", "method", "status")
 #: record fields that, when present, hold an object / numbers / text
 OBJECT_FIELDS = ("params", "sizes", "costs_eur_per_100km", "component_costs_eur_per_100km")
-NUMBER_FIELDS = (
-    "fuel_l_per_100km",
-    "electricity_kwh_per_100km",
-    "solve_time_s",
-    "threshold_kw",
-    "equivalent_aer_km",
-    "aer_km",
-)
+NUMBER_FIELDS = ("fuel_l_per_100km", "electricity_kwh_per_100km", "solve_time_s")
 TEXT_FIELDS = ("scenario", "message", "trajectory_file")
-#: a results.json larger than this is not one of ours to read whole [bytes] (a sweep of 10,000
-#: jobs writes about 200 MB; this bounds what a reader loads into memory)
+#: a results.json larger than this is not one of ours to read whole [bytes]: it bounds what a
+#: reader loads into memory. A record of tests/data/studies/series_cycles_min.yaml is 12.4 kB
+#: (24,801 bytes for its 2 jobs), so this is room for some 170,000 such jobs
 MAX_RESULTS_BYTES = 2 * 1024**3
 
 
