@@ -215,7 +215,10 @@ def test_signal_then_resume_is_byte_identical(uninterrupted, tmp_path, workers, 
     # every trajectory file the same bytes
     mine = json.loads((out / "results.json").read_text())
     theirs = json.loads((reference / "results.json").read_text())
-    assert _without_timings(mine) == _without_timings(theirs)
+    # as text, so that the order of the jobs and of their fields counts too
+    assert json.dumps(_without_timings(mine), indent=1) == json.dumps(
+        _without_timings(theirs), indent=1
+    )
     assert _files(out) == _files(reference)
     assert len(_files(out)) == 12  # 6 jobs x 2 cycles
 
