@@ -16,14 +16,17 @@ from hevstudy.cli.cmd_validate import SetOption
 from hevstudy.cli.output import (
     EXIT_FAILED_JOBS,
     Executor,
+    Interrupted,
     JsonOption,
+    Terminated,
     cells,
     console,
     err_console,
+    output_path,
     print_json,
     table,
 )
-from hevstudy.errors import ConfigError, HevstudyError
+from hevstudy.errors import ConfigError
 from hevstudy.planner.jobs import Job
 from hevstudy.planner.run import plan_jobs, run_study, select_jobs, slug
 from hevstudy.results.solution import Solution
@@ -152,12 +155,6 @@ class _Progress:
             self.bar.stop()
 
 
-class Terminated(HevstudyError):
-    """SIGTERM stopped the run: finished jobs are kept, the workers stopped (exit 143)."""
-
-    exit_code = 128 + 15
-
-
 @contextlib.contextmanager
 def _sigterm_stops(out_dir: Path) -> Iterator[None]:
     """Turn SIGTERM into an exception for the time of a run, so the store is closed, results.json
@@ -180,7 +177,7 @@ def _sigterm_stops(out_dir: Path) -> Iterator[None]:
 def run(
     study_file: Annotated[Path, typer.Argument(help="The study YAML file.")],
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Output folder (default: out/<study name>).")
+        str | None, typer.Option("--out", "-o", help="Output folder (default: out/<study name>).")
     ] = None,
     set_: SetOption = None,
     jobs_n: Annotated[
@@ -206,13 +203,14 @@ def run(
     """Solve every job of a study not yet in DIR's store; write DIR/results.json and trajectories.
 
     With --json the records of the jobs (results.json's) go to stdout, progress to stderr."""
+    out_path = output_path(out, "--out")
     jobs = plan_jobs(study_file, set_)
     selected = (
         None
         if not (only or filter_)
         else [j.id for j in select_jobs(jobs, only, filter_, file=str(study_file))]
     )
-    out_dir = out or Path("out") / slug(jobs[0].study.name)
+    out_dir = out_path or Path("out") / slug(jobs[0].study.name)
     progress = _Progress(quiet)
 
     def planned(todo: int, total: int, where: Path) -> None:
@@ -245,6 +243,10 @@ def run(
                 on_event=event,
                 solve_only=selected,
             )
+    except KeyboardInterrupt:
+        raise Interrupted(
+            f"interrupted (Ctrl-C); the finished jobs are kept in {out_dir}"
+        ) from None
     finally:
         progress.stop()
     records = outcome.records

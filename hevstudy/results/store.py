@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from hevstudy.errors import ConfigError, OutputBusy
+from hevstudy.results.reader import record_trajectory_files
 from hevstudy.results.solution import Solution, is_success, jsonable, record_ok
 from hevstudy.results.writer import (
     cycle_file_part,
@@ -84,6 +85,7 @@ __all__ = [
     "ResultStore",
     "is_success",
     "record_ok",
+    "record_trajectory_files",
     "versions",
 ]
 
@@ -201,15 +203,40 @@ class ResultStore:
 
     def _tidy(self) -> None:
         """Remove temporary files and trajectories without their row (a killed run's leftovers);
-        only while holding the run lock, so no other run is writing them."""
-        stored = self.finished_ids()
+        only while holding the run lock, so no other run is writing them.
+
+        A file is kept when a stored record names it (``trajectory_file``, the values of
+        ``trajectory_files``, a ``cycles`` entry's ``trajectory_file``): a study with
+        ``cycles:`` writes ``<id>.<cycle>.csv``, whose stem is no id. A row whose record does
+        not parse keeps every ``<id>.*`` file: what it names is unknown, and a tidy never
+        removes a finished job's file."""
+        named, unknown = self._trajectory_names()
         for tmp in (*self.out.glob("*.tmp"), *(self.out / "trajectories").glob("*.tmp")):
             with contextlib.suppress(OSError):
                 tmp.unlink()
         for csv_file in (self.out / "trajectories").glob("*.csv"):
-            if csv_file.stem not in stored:
-                with contextlib.suppress(OSError):
-                    csv_file.unlink()
+            if f"trajectories/{csv_file.name}" in named:
+                continue
+            if csv_file.name.split(".", 1)[0] in unknown:
+                continue
+            with contextlib.suppress(OSError):
+                csv_file.unlink()
+
+    def _trajectory_names(self) -> tuple[set[str], set[str]]:
+        """(every trajectory file the stored records name, relative to the output folder; the
+        ids of rows whose record is not a JSON object)."""
+        names: set[str] = set()
+        unknown: set[str] = set()
+        for job_id, text in self._db.execute("SELECT id, record_json FROM jobs").fetchall():
+            try:
+                rec = json.loads(text)
+            except (ValueError, TypeError):
+                rec = None
+            if isinstance(rec, dict):
+                names.update(record_trajectory_files(rec))
+            else:
+                unknown.add(str(job_id))
+        return names, unknown
 
     def _take_lock(self):
         import fcntl
@@ -290,14 +317,22 @@ class ResultStore:
                 ),
             )
             self._db.commit()
-        except (OSError, sqlite3.Error) as exc:
-            # a trajectory file is only ever left beside its row
+        except BaseException as exc:
+            # a trajectory file is only ever left beside its row, also when SIGTERM or Ctrl-C
+            # lands between the file and the row's commit; a signal landing just after the
+            # commit leaves the row, so the store is asked, not assumed
             with contextlib.suppress(sqlite3.Error):
                 self._db.rollback()
-            if not had_row:
+            try:
+                stored = job_id in self.finished_ids()
+            except sqlite3.Error:
+                stored = False
+            if not had_row and not stored:
                 for path in written:
                     with contextlib.suppress(OSError):
                         path.unlink()
+            if not isinstance(exc, (OSError, sqlite3.Error)):
+                raise
             where = (written[-1] if written else traj) if isinstance(exc, OSError) else self.path
             raise unwritable(where, exc) from None
         return rec
