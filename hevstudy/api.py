@@ -148,12 +148,14 @@ def load_study(
     does (``{"components.battery.scale": 2.0, "sweep": {}}``), or is a list of ``--set`` texts
     (``["components.battery.scale=2.0"]``, values read as YAML). Raises ConfigError naming the
     file and the field (BadArgument, a ConfigError, for an argument of the wrong type)."""
-    from hevstudy.schemas.load import build_study, load_study_data, set_path
+    from hevstudy.schemas.load import build_study, check_finite, load_study_data, set_path
 
     file = _path_arg(path, "path")
     mapping, texts = _overrides_arg(overrides)
     data = load_study_data(file, texts)
     for key, value in mapping.items():
+        # the checks --set applies to a value read from text: no inf, NaN, huge integer or NUL
+        check_finite(value, "overrides", key)
         data = set_path(data, key, value)
     base_dir = file.resolve().parent
     study = build_study(data, file=str(path), base_dir=base_dir)
