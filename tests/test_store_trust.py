@@ -401,3 +401,15 @@ def test_a_fifo_as_results_json_is_refused_not_read(tmp_path):
     )
     assert done.returncode == 2, done.stderr
     assert "not a regular file" in done.stderr
+
+
+@pytest.mark.parametrize("column", ["record_json", "params_json", "input_json", "versions_json"])
+def test_a_stored_row_whose_json_does_not_parse_is_a_damaged_store(cli, solved, tmp_path, column):
+    # on main a run on such a store ended "internal error (JSONDecodeError)", exit 70
+    out = _copy(solved, tmp_path)
+    with sqlite3.connect(out / "results.sqlite") as db:
+        db.execute(f"UPDATE jobs SET {column} = 'not json'")
+    code, _out, err = cli("run", str(CYCLES_MIN), "--out", str(out))
+    assert code == 2, err
+    assert "is not JSON" in err and "--force" in err
+    assert "Traceback" not in err

@@ -197,6 +197,15 @@ class ResultStore:
                 cols = tuple(r[1] for r in db.execute("PRAGMA table_info(jobs)"))
                 if cols != JOB_COLUMNS:
                     return f"a table 'jobs' of other columns ({', '.join(cols)})"
+                # every reader parses these columns: a row whose JSON does not parse would end a
+                # run or a report as an internal error (one scan of the store, milliseconds)
+                bad = db.execute(
+                    "SELECT id FROM jobs WHERE NOT (json_valid(record_json) AND "
+                    "json_valid(params_json) AND json_valid(input_json) AND "
+                    "json_valid(versions_json)) LIMIT 1"
+                ).fetchone()
+                if bad is not None:
+                    return f"damaged: the stored record of job {str(bad[0])[:40]!r} is not JSON"
         except sqlite3.Error as exc:
             return f"damaged or truncated: {exc}"
         return None
