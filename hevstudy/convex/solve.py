@@ -29,6 +29,7 @@ from hevstudy.errors import ConfigError, HevstudyError, InfeasibleDesign, Solver
 from hevstudy.powertrain.problem import Problem, SizedComponent
 from hevstudy.powertrain.schedule import engine_on_by_threshold
 from hevstudy.results.solution import Solution
+from hevstudy.schemas.solver_options import check_solver_settings
 
 SolverName = Literal["clarabel", "ecos", "osqp"]
 _CVXPY_NAMES = {"clarabel": cp.CLARABEL, "ecos": cp.ECOS, "osqp": cp.OSQP}
@@ -187,7 +188,13 @@ def _run(m: Model, solver: SolverName, verbose: bool, kwargs: dict[str, Any]) ->
     return str(m.cvx.status)
 
 
-def _solve_cuts(m: Model, verbose: bool, tol: float = 1e-7, max_rounds: int = 60) -> str:
+def _solve_cuts(
+    m: Model,
+    verbose: bool,
+    tol: float = 1e-7,
+    max_rounds: int = 60,
+    options: dict[str, Any] | None = None,
+) -> str:
     """OSQP on the QP sub-case: relaxed quadratic inequalities ``T >= c P^2`` by tangent cuts.
 
     OSQP takes only linear constraints, and the relaxed losses sit in constraints. Each round
@@ -217,7 +224,7 @@ def _solve_cuts(m: Model, verbose: bool, tol: float = 1e-7, max_rounds: int = 60
                 cons.append(q["T"] >= cp.multiply(2 * c * pbar, q["P"]) - c * pbar**2)
         prox = sum(cp.sum_squares(v - c0) for v, c0 in zip(variables, centre))
         m.cvx = cp.Problem(cp.Minimize(objective + 0.5 * mu * prox), cons)
-        status = solve_model(m, "osqp", verbose)
+        status = solve_model(m, "osqp", verbose, options)
         usable = status in ("optimal", "optimal_inaccurate", "user_limit")
         if not usable or variables[0].value is None:
             return status
@@ -326,7 +333,8 @@ def solve_fixed_schedule(
         m = build(
             problem, engine_on, quad_mode="cuts", loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh
         )
-        status = _solve_cuts(m, verbose)
+        # the study's solver.options.osqp reach OSQP on every round (they were dropped here)
+        status = _solve_cuts(m, verbose, options=solver_options)
         return m, status, time.perf_counter() - t0
     key = structure_key(problem, engine_on, solver, loss_penalty_eur_per_kwh) if reuse else None
     if key is not None and key in _COMPILED:
@@ -818,6 +826,9 @@ def solve_convex(
     problem.check()
     if solver not in _CVXPY_NAMES:
         raise ConfigError(f"unknown solver {solver!r}; use clarabel, ecos or osqp", path="solver")
+    if solver_options:
+        # the settings checked as a study's are (schemas/solver_options.py), before any solve
+        check_solver_settings(solver, solver_options, file=None, at="solver_options")
     if solver == "osqp":
         why = is_qp_subcase(problem)
         if why:

@@ -8,6 +8,9 @@ the same defaults (tests/test_hostile_inputs.py compares them), so that a typo s
 
 from __future__ import annotations
 
+import difflib
+import math
+import textwrap
 from typing import Annotated, Any, Literal
 
 from pydantic import Field, ValidationError, model_validator
@@ -385,3 +388,389 @@ def check_options(options: dict[str, Any], kinds: list[str], *, file: str | None
             raise ConfigError(
                 f"{msg}{got}", file=file, path="solver.options" + (f".{loc}" if loc else "")
             ) from None
+    if "convex" in kinds:
+        for backend in BACKENDS:
+            if backend in options:
+                check_solver_settings(backend, options[backend], file=file)
+
+
+# -------------------------------------------------------------------------------------------
+# settings of the convex solvers: solver.options.clarabel, .ecos, .osqp
+# -------------------------------------------------------------------------------------------
+#
+# cvxpy hands these mappings to the solver unchecked (``Problem.solve(**settings)``), so a key
+# or value the solver refuses used to pass ``validate`` and end the run in an internal error
+# (``max_iter: abc``, ``max_iter: -1``, ``foo: 1``; issue 22). They are checked here instead,
+# with the keys and types taken from the installed solvers wherever they expose them:
+#
+# * Clarabel: every attribute of ``clarabel.DefaultSettings()``, typed by its default value
+#   (bool, float, str, a list of ints); its whole numbers are Rust ``u32`` (the binding refuses
+#   -1 with an OverflowError, measured on 0.11.1). A string setting and then the settings as a
+#   whole are put to Clarabel itself, which builds a one-variable solver with them: it refuses
+#   what it does not know (``direct_solve_method: mkl`` where this build has no MKL).
+# * ECOS: its C extension does not list its keywords; they are the documented ones of
+#   ``ecos.solve`` (ecos-python README), without the mixed-integer ones (the tool's programs have
+#   no integer variables). ECOS refuses a tolerance <= 0 ("must be a positive float") and a
+#   negative count; the settings are then put to ECOS on a one-variable program.
+# * OSQP: every attribute of ``osqp.ext_builtin.OSQPSettings`` (what ``OSQP.update_settings``
+#   accepts), with the two enumerations spelt as the Python interface takes them
+#   (``solver_type``, ``cg_preconditioner``); the ranges are those of OSQP 1.x's C
+#   ``validate_settings`` (OSQP prints its refusal instead of raising a message, so it is not
+#   asked here).
+#
+# ``verbose`` is the tool's to set (off; the API's ``verbose=True``): cvxpy passes it beside
+# the settings, and a second one ends in a TypeError.
+
+#: the settings the tool sets itself
+TOOL_SET_SETTINGS = ("verbose",)
+#: the convex solvers that take ``solver.options.<name>``
+BACKENDS = ("clarabel", "ecos", "osqp")
+
+_U32 = 2**32 - 1
+_I32 = 2**31 - 1
+
+
+class Setting:
+    """One solver setting: its kind, default and range; ``problem`` says what is wrong with a
+    value (None when it is right)."""
+
+    def __init__(
+        self,
+        kind: str,
+        default: Any,
+        *,
+        ge: float | None = None,
+        gt: float | None = None,
+        le: float | None = None,
+        lt: float | None = None,
+        choices: tuple[Any, ...] | None = None,
+        length: int | None = None,
+    ) -> None:
+        self.kind, self.default = kind, default
+        self.ge, self.gt, self.le, self.lt = ge, gt, le, lt
+        self.choices, self.length = choices, length
+
+    def expected(self) -> str:
+        if self.choices is not None:
+            return "one of " + ", ".join("null" if c is None else str(c) for c in self.choices)
+        noun = {
+            "bool": "true or false",
+            "int": "a whole number",
+            "float": "a number",
+            "str": "a string",
+            "ints": f"a list of {self.length} whole numbers",
+        }[self.kind]
+        fmt = "d" if self.kind in ("int", "ints") else "g"
+        bounds = [
+            f"{op} {bound:{fmt}}"
+            for op, bound in ((">", self.gt), (">=", self.ge), ("<", self.lt), ("<=", self.le))
+            if bound is not None
+        ]
+        return noun + (" " + " and ".join(bounds) if bounds else "")
+
+    def _in_range(self, v: float) -> bool:
+        return not (
+            (self.ge is not None and v < self.ge)
+            or (self.gt is not None and v <= self.gt)
+            or (self.le is not None and v > self.le)
+            or (self.lt is not None and v >= self.lt)
+        )
+
+    def problem(self, v: Any) -> str | None:
+        if self.choices is not None:
+            return None if v in self.choices else self.expected()
+        ok: bool
+        if self.kind == "bool":
+            ok = isinstance(v, bool)
+        elif self.kind == "int":
+            ok = isinstance(v, int) and not isinstance(v, bool) and self._in_range(v)
+        elif self.kind == "float":
+            ok = (
+                isinstance(v, (int, float))
+                and not isinstance(v, bool)
+                and math.isfinite(v)
+                and self._in_range(float(v))
+            )
+        elif self.kind == "str":
+            ok = isinstance(v, str)
+        else:  # ints: a list of whole numbers of a fixed length
+            ok = (
+                isinstance(v, list)
+                and len(v) == self.length
+                and all(isinstance(x, int) and not isinstance(x, bool) for x in v)
+                and all(self._in_range(x) for x in v)
+            )
+        return None if ok else self.expected()
+
+
+# Ranges of Clarabel's settings. Clarabel checks no number (a negative tolerance ran to
+# "AlmostSolved", a step fraction of 2 to "NumericalError", measured): these are the domains
+# its documentation gives them (clarabel.org, "Settings": tolerances, regularisation
+# constants, step lengths as fractions of the step to the boundary, a time limit in seconds).
+_CLARABEL_RANGES: dict[str, dict[str, Any]] = {
+    **{
+        k: {"gt": 0.0}
+        for k in (
+            "tol_gap_abs",
+            "tol_gap_rel",
+            "tol_feas",
+            "tol_infeas_abs",
+            "tol_infeas_rel",
+            "tol_ktratio",
+            "reduced_tol_gap_abs",
+            "reduced_tol_gap_rel",
+            "reduced_tol_feas",
+            "reduced_tol_infeas_abs",
+            "reduced_tol_infeas_rel",
+            "reduced_tol_ktratio",
+            "equilibrate_min_scaling",
+            "equilibrate_max_scaling",
+            "iterative_refinement_stop_ratio",
+            "time_limit",
+        )
+    },
+    **{
+        k: {"ge": 0.0}
+        for k in (
+            "static_regularization_constant",
+            "static_regularization_proportional",
+            "dynamic_regularization_eps",
+            "dynamic_regularization_delta",
+            "iterative_refinement_reltol",
+            "iterative_refinement_abstol",
+        )
+    },
+    **{
+        k: {"gt": 0.0, "le": 1.0}
+        for k in (
+            "max_step_fraction",
+            "linesearch_backtrack_step",
+            "min_switch_step_length",
+            "min_terminate_step_length",
+        )
+    },
+}
+
+#: the values Clarabel's documentation gives its string settings; ``_clarabel_choices`` keeps
+#: those the installed build takes (faer, MKL and Panua Pardiso are build features)
+_CLARABEL_STRINGS: dict[str, tuple[str, ...]] = {
+    "direct_solve_method": ("auto", "qdldl", "faer", "mkl", "panua", "cudss"),
+    "chordal_decomposition_merge_method": ("none", "parent_child", "clique_graph"),
+}
+
+
+def _clarabel_probe(settings: dict[str, Any]) -> str | None:
+    """Clarabel's own refusal of ``settings`` (None if it builds a solver with them): a
+    one-variable LP, min x s.t. x >= 0, which costs microseconds."""
+    import clarabel
+    import numpy as np
+    import scipy.sparse as sp
+
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    for k, v in settings.items():
+        setattr(s, k, v)
+    try:
+        clarabel.DefaultSolver(
+            sp.csc_matrix((1, 1)),
+            np.array([1.0]),
+            sp.csc_matrix(np.array([[-1.0]])),
+            np.array([0.0]),
+            [clarabel.NonnegativeConeT(1)],
+            s,
+        )
+    except Exception as exc:  # Clarabel raises a bare Exception("Bad settings: ...")
+        return str(exc)[:200]
+    return None
+
+
+_SPECS: dict[str, dict[str, Setting]] = {}
+
+
+def _clarabel_specs() -> dict[str, Setting]:
+    import clarabel
+
+    defaults = clarabel.DefaultSettings()
+    out: dict[str, Setting] = {}
+    for name in dir(defaults):
+        value = getattr(defaults, name)
+        if name.startswith("_") or callable(value) or name in TOOL_SET_SETTINGS:
+            continue
+        rng = _CLARABEL_RANGES.get(name, {})
+        if isinstance(value, bool):
+            out[name] = Setting("bool", value)
+        elif isinstance(value, int):
+            out[name] = Setting("int", value, ge=0, le=_U32)
+        elif isinstance(value, float):
+            out[name] = Setting("float", value, **rng)
+        elif isinstance(value, str):
+            known = _CLARABEL_STRINGS.get(name)
+            choices = (
+                tuple(c for c in known if _clarabel_probe({name: c}) is None) if known else None
+            )
+            out[name] = Setting("str", value, choices=choices)
+        elif isinstance(value, list):  # pardiso_iparm: Pardiso's 64 integer parameters (i32)
+            out[name] = Setting("ints", value, ge=-(2**31), le=_I32, length=len(value))
+    return out
+
+
+def _ecos_specs() -> dict[str, Setting]:
+    # ECOS's defaults (ecos.h); a count is a C int
+    out = {
+        k: Setting("float", d, gt=0.0)
+        for k, d in (
+            ("feastol", 1e-8),
+            ("abstol", 1e-8),
+            ("reltol", 1e-8),
+            ("feastol_inacc", 1e-4),
+            ("abstol_inacc", 5e-5),
+            ("reltol_inacc", 5e-5),
+        )
+    }
+    out["max_iters"] = Setting("int", 100, ge=0, le=_I32)
+    out["nitref"] = Setting("int", 9, ge=0, le=_I32)
+    return out
+
+
+def _ecos_probe(settings: dict[str, Any]) -> str | None:
+    """ECOS's own refusal of ``settings``: a one-variable LP solved with them."""
+    import ecos
+    import numpy as np
+    import scipy.sparse as sp
+
+    try:
+        ecos.solve(
+            np.array([1.0]),
+            sp.csc_matrix(np.array([[-1.0]])),
+            np.array([0.0]),
+            {"l": 1, "q": [], "e": 0},
+            verbose=False,
+            **settings,
+        )
+    except (TypeError, ValueError) as exc:
+        return str(exc)[:200]
+    return None
+
+
+#: OSQP 1.x ``validate_settings``: the settings it holds to 0/1 (typed true/false here), and the
+#: bounds of the others
+_OSQP_FLAGS = (
+    "polishing",
+    "warm_starting",
+    "rho_is_vec",
+    "scaled_termination",
+    "check_dualgap",
+    "allocate_solution",
+)
+_OSQP_RANGES: dict[str, dict[str, Any]] = {
+    "rho": {"gt": 0.0},
+    "sigma": {"gt": 0.0},
+    "alpha": {"gt": 0.0, "lt": 2.0},
+    "cg_tol_fraction": {"gt": 0.0, "lt": 1.0},
+    "adaptive_rho_fraction": {"gt": 0.0},
+    "adaptive_rho_tolerance": {"ge": 1.0},
+    "eps_abs": {"ge": 0.0},
+    "eps_rel": {"ge": 0.0},
+    "eps_prim_inf": {"gt": 0.0},
+    "eps_dual_inf": {"gt": 0.0},
+    "time_limit": {"gt": 0.0},
+    "delta": {"gt": 0.0},
+    "max_iter": {"gt": 0},
+    "cg_max_iter": {"gt": 0},
+    "cg_tol_reduction": {"gt": 0},
+    "scaling": {"ge": 0},
+    "adaptive_rho_interval": {"ge": 0},
+    "check_termination": {"ge": 0},
+    "polish_refine_iter": {"ge": 0},
+    "device": {"ge": 0},
+    # 0 off, 1 every adaptive_rho_interval iterations, 2 by time, 3 by KKT error; OSQP refused
+    # 4 ("adaptive_rho not a valid choice", measured on 1.1.3)
+    "adaptive_rho": {"ge": 0, "le": 3},
+    "profiler_level": {"ge": 0, "le": 2},
+}
+#: OSQPSettings' enumerations: the Python interface takes them by these names instead
+_OSQP_ENUMS = ("linsys_solver", "cg_precond")
+
+
+def _osqp_specs() -> dict[str, Setting]:
+    import osqp
+    from osqp import ext_builtin
+
+    defaults = ext_builtin.OSQPSettings()
+    ext_builtin.osqp_set_default_settings(defaults)
+    out: dict[str, Setting] = {}
+    for name in dir(defaults):
+        if name.startswith("_") or name in TOOL_SET_SETTINGS or name in _OSQP_ENUMS:
+            continue
+        value = getattr(defaults, name)
+        if callable(value):
+            continue
+        rng = _OSQP_RANGES.get(name, {})
+        if name in _OSQP_FLAGS:
+            out[name] = Setting("bool", bool(value))
+        elif isinstance(value, int):
+            rng = {"ge": -(2**31), "le": _I32, **rng}
+            out[name] = Setting("int", value, **rng)
+        elif isinstance(value, float):
+            out[name] = Setting("float", value, **rng)
+    # the indirect (conjugate gradient) solver only where the algebra has one (the builtin
+    # algebra of the osqp wheel has not: "linsys_solver not recognized", measured)
+    solver = osqp.OSQP()
+    types = ["direct"]
+    if solver.has_capability("OSQP_CAPABILITY_INDIRECT_SOLVER"):
+        types.append("indirect")
+    out["solver_type"] = Setting("str", "direct", choices=tuple(types))
+    out["cg_preconditioner"] = Setting("str", "diagonal", choices=("diagonal", None))
+    return out
+
+
+def solver_settings(backend: str) -> dict[str, Setting]:
+    """The settings ``solver.options.<backend>`` may give, by name, from the installed solver
+    (read once per process)."""
+    if backend not in _SPECS:
+        maker = {"clarabel": _clarabel_specs, "ecos": _ecos_specs, "osqp": _osqp_specs}[backend]
+        _SPECS[backend] = maker()
+    return _SPECS[backend]
+
+
+def check_solver_settings(
+    backend: str, settings: Any, *, file: str | None, at: str | None = None
+) -> None:
+    """ConfigError for a setting of ``backend`` that the solver does not have (naming it and
+    listing the valid ones) or a value of the wrong type or range (saying what it expects).
+    ``at`` is the field path of the mapping (default ``solver.options.<backend>``)."""
+    at = at or f"solver.options.{backend}"
+    if not isinstance(settings, dict):
+        raise ConfigError(f"expected a mapping of {backend} settings", file=file, path=at)
+    specs = solver_settings(backend)
+    for key, value in settings.items():
+        spec = specs.get(key) if isinstance(key, str) else None
+        if spec is None:
+            if key in TOOL_SET_SETTINGS:
+                raise ConfigError(
+                    f"{key} is not a setting a study gives: the tool passes it to {backend} "
+                    "itself (solver output off)",
+                    file=file,
+                    path=f"{at}.{key}",
+                )
+            near = difflib.get_close_matches(str(key), list(specs), n=1)
+            raise ConfigError(
+                f"unknown {backend} setting"
+                + (f" (did you mean {near[0]}?)" if near else "")
+                + f"; the {len(specs)} valid ones are listed below",
+                file=file,
+                path=f"{at}.{str(key)[:60]}",
+                hint="valid: " + "\n    ".join(textwrap.wrap(", ".join(sorted(specs)), 96)),
+            )
+        bad = spec.problem(value)
+        if bad is not None:
+            got = repr(value) if not isinstance(value, (dict, list)) else type(value).__name__
+            raise ConfigError(
+                f"expected {bad} (got {got[:40]}; {backend}'s default: {spec.default!r:.40})",
+                file=file,
+                path=f"{at}.{key}",
+            )
+    probe = {"clarabel": _clarabel_probe, "ecos": _ecos_probe}.get(backend)
+    refused = probe(dict(settings)) if probe is not None and settings else None
+    if refused is not None:
+        raise ConfigError(f"{backend} refuses these settings: {refused}", file=file, path=at)

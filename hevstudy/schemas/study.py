@@ -202,9 +202,9 @@ class Solver(Model):
         default={},
         description=(
             "Options of the method and DP formulation, typed per method (unknown keys are errors; "
-            "docs/study-format.md lists them): convex: reuse_compiled, and a mapping under the "
-            "backend's name passed to that solver (e.g. clarabel: {iterative_refinement_enable: "
-            "true}); DP: the formulation's options (penalty_kg, penalty_g, target_laps, ...)."
+            "docs/study-format.md lists them): convex: reuse_compiled, and a mapping under each "
+            "backend's name passed to that solver, checked against the installed solver's "
+            "settings (e.g. clarabel: {iterative_refinement_enable: true}); DP: the formulation's options (penalty_kg, penalty_g, target_laps, ...)."
         ),
     )
     ecms: EcmsOptions = Field(
