@@ -191,6 +191,20 @@ def check_solver(study: Study, file: str | None) -> None:
                     file=file,
                     path=f"components.{name}.start_penalty_g",
                 )
+    if sol.rule_based:
+        dp_methods = [m for m in study_methods(study) if uses_dp(m)]
+        if form != "series_racing" or not dp_methods:
+            # only the series_racing formulation has a rule-based baseline (powertrain/rules.py,
+            # the paper's power follower and thermostat); the others ignored the flag silently
+            where = f"the {form} DP" if dp_methods else f"method {study.method}"
+            raise ConfigError(
+                f"{where} has no rule-based baseline; only the series_racing "
+                "formulation simulates one (power follower or thermostat, beside its DP)",
+                file=file,
+                path="solver.rule_based",
+                hint="remove solver.rule_based, or use method: dp with formulation: "
+                "series_racing (docs/dp_formulations.md)",
+            )
     lo, hi = sol.final_soc_min, sol.final_soc_max
     if (lo is None) != (hi is None):
         raise ConfigError(
