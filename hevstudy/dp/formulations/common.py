@@ -6,6 +6,7 @@ in an infeasible stage's message (``series``, ``series_thermal``, ``buffers``)."
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from typing import NamedTuple, Protocol
 
 import numpy as np
@@ -13,6 +14,7 @@ import numpy as np
 from hevstudy.dp.engine import BatteryTransition
 from hevstudy.dp.formulations import electric as el
 from hevstudy.powertrain.problem import Problem
+from hevstudy.results.solution import Solution
 
 
 def interp_extrap(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
@@ -134,3 +136,48 @@ def with_stage_time(message: str, side: el.ElectricSide) -> str:
     k = int(m.group(1))
     t = side.prob.demand.time_s[side.stages.interval[k]]
     return f"stage {k} (t = {t:.0f} s):" + message[m.end() :]
+
+
+def own_up_shortfall(sol: Solution, side: el.ElectricSide) -> Solution:
+    """``sol`` telling the truth about a final SOC below the start (``electric``: a start
+    within a grid step of the top of the window, whose shortfall is bought back in the
+    operational cost): the terminal note says where the SOC ended and how far short, and the
+    record gets the consumption corrected for the shortfall, valued as in the operational
+    cost. Without a charger the price is fuel's (the engine's best fuel per stored joule),
+    so the shortfall's cost over the fuel price is its equivalent fuel [L]; with one, the
+    cost over the electricity price is the plug energy [kWh]. ``sol`` unchanged otherwise."""
+    short_soc = float(sol.extra.get("final_shortfall_soc", 0.0) or 0.0)
+    if short_soc <= 0:
+        return sol
+    eur = float(sol.extra["final_shortfall_eur"])
+    eco = side.prob.economy
+    per100 = 1e5 / side.prob.demand.distance_m
+    nm = side.buffer.name
+    final = float(sol.extra[f"final_soc_{nm}"])
+    truth = (
+        f"it ends at SOC {final:.4g}, {short_soc:.2g} below its start {side.x0:.4g} (within the "
+        f"top grid step), the shortfall bought back at {eur:.3g} EUR in the operational cost"
+    )
+    extra = dict(sol.extra)
+    fuel, elec = sol.fuel_l_per_100km, sol.electricity_kwh_per_100km
+    if side.prob.charger is None and fuel is not None:
+        corr = fuel + eur / eco.fuel_price_eur_per_l * per100
+        extra["fuel_l_per_100km_soc_corrected"] = corr
+        truth += (
+            f"; fuel {fuel:.4g} L/100km as burnt, {corr:.4g} with the shortfall's equivalent "
+            "fuel (at the engine's best fuel per stored joule)"
+        )
+    elif elec is not None:
+        corr = elec + eur / eco.electricity_price_eur_per_kwh * per100
+        extra["electricity_kwh_per_100km_soc_corrected"] = corr
+        truth += (
+            f"; electricity {elec:.4g} kWh/100km as drawn, {corr:.4g} with the shortfall "
+            "bought back through the charger"
+        )
+    # the note ``electric`` wrote promised an end at or above the start
+    said = side.terminal_note.replace(" and ends at or above it", ", to end at or above it")
+    extra["terminal"] = f"{said}; {truth}"
+    message = sol.message.replace(side.terminal_note, extra["terminal"])
+    if extra["terminal"] not in message:
+        message = f"{message}; {truth}"
+    return replace(sol, message=message, extra=extra)

@@ -63,6 +63,7 @@ import numpy as np
 from hevstudy.dp import engine as dpe
 from hevstudy.dp.engine import Method, Modes, TabulatedProblem
 from hevstudy.dp.formulations import electric as E
+from hevstudy.dp.formulations.common import own_up_shortfall
 from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.powertrain.model import (
     one_component,
@@ -717,7 +718,8 @@ def solve_built(
     )
     traj = dict(sol.trajectories)
     traj["gear"] = gear_iv
-    return replace(sol, trajectories=traj)
+    sol = replace(sol, trajectories=traj)
+    return own_up_shortfall(sol, side) if window is None else sol
 
 
 def solve_parallel(

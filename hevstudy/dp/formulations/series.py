@@ -44,6 +44,7 @@ from hevstudy.dp.formulations import electric as el
 from hevstudy.dp.formulations.common import (
     egu_refuel_price_eur_per_j,
     motor_need,
+    own_up_shortfall,
     with_stage_time,
 )
 from hevstudy.errors import ConfigError, InfeasibleDesign
@@ -317,7 +318,7 @@ def solve_series(
         else (f"final SOC window [{win[0]:.4g}, {win[1]:.4g}] as given; starts at {side.x0:.4g}")
     )
     msg = with_notes(f"series DP on the model (SOC; EGU or charger power; {what}); {note}", res)
-    return el.solution(
+    sol = el.solution(
         side,
         dp.signals,
         res,
@@ -330,6 +331,7 @@ def solve_series(
             "dp_setup_s": res.setup_s,
         },
     )
+    return own_up_shortfall(sol, side) if window is None else sol
 
 
 def _study_record(sol: Solution, prob: Problem, names: Mapping[str, str], cycle: Any) -> Solution:
