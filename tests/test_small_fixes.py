@@ -78,3 +78,69 @@ def test_dp_below_its_start_says_so_and_corrects_the_fuel(cli, tmp_path):
     assert job["fuel_l_per_100km_soc_corrected"] == pytest.approx(
         job["fuel_l_per_100km"] + extra_l, rel=1e-12
     )
+
+
+# -------------------------------------------------------------------------------------------
+# numba's cache in a per-user folder, not in the package (dp/jit_cache.py)
+# -------------------------------------------------------------------------------------------
+
+PROBE = """
+import json
+from hevstudy.dp import jit_cache, kernels as K
+r = K.transition(0, 0.5, 0.1, 1.0, 0.1, 0.1, 1.0, 10.0, 10.0, 0.01)
+st = K.transition.stats
+print(json.dumps({"dir": jit_cache.CACHE_DIR, "path": K.transition._cache._cache_path,
+                  "hits": sum(st.cache_hits.values()), "misses": sum(st.cache_misses.values()),
+                  "next": float(r[0])}))
+"""
+
+
+def _probe(env: dict[str, str]) -> dict:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    full = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
+    full.update(env, PYTHONPATH=str(ROOT))
+    done = subprocess.run(
+        [sys.executable, "-c", PROBE], capture_output=True, text=True, env=full, timeout=300
+    )
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    # additive kind: x' = x + drive = 0.5 + 0.1
+    assert out["next"] == pytest.approx(0.6)
+    return out
+
+
+def test_numba_cache_is_per_user_and_reused(tmp_path):
+    env = {"XDG_CACHE_HOME": str(tmp_path / "xdg")}
+    first = _probe(env)
+    assert first["dir"] == str(tmp_path / "xdg" / "hevstudy" / "numba")
+    assert first["path"].startswith(first["dir"])
+    assert first["misses"] == 1 and first["hits"] == 0  # compiled, and written there
+    assert list(Path(first["path"]).glob("kernels.transition-*.nbi"))
+    second = _probe(env)
+    assert second["hits"] == 1 and second["misses"] == 0  # a second process does not compile
+    # nothing of this kernel's was written beside the source (numba's default)
+    line = Path(first["path"]).glob("kernels.transition-*.nbi").__next__().name.split("-")[1]
+    assert not list((ROOT / "hevstudy" / "dp" / "__pycache__").glob(f"kernels.transition-{line}"))
+
+
+def test_numba_cache_falls_back_when_the_folder_cannot_be_made(tmp_path):
+    # a file where the cache folder would go: it cannot be created, not even by root
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("")
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    out = _probe({"XDG_CACHE_HOME": str(blocker), "TMPDIR": str(tmp)})
+    assert out["dir"] is not None and out["dir"].startswith(str(tmp / "hevstudy-numba-"))
+    assert out["path"].startswith(out["dir"])
+
+
+def test_numba_cache_dir_the_user_sets_is_kept(tmp_path):
+    mine = tmp_path / "mine"
+    out = _probe({"NUMBA_CACHE_DIR": str(mine), "XDG_CACHE_HOME": str(tmp_path / "xdg")})
+    assert out["dir"] is None  # left to numba
+    assert out["path"].startswith(str(mine))
+    assert not (tmp_path / "xdg").exists()
