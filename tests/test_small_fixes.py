@@ -42,6 +42,18 @@ def test_rule_based_without_a_baseline_is_refused(cli, study, sets, fragment):
 def test_rule_based_stays_valid_where_there_is_a_baseline(cli):
     code, _, err = cli("validate", ROOT / "configs" / "series_racing_dp.yaml")
     assert code == 0, err
+    # ... and only there: the same study with the series formulation's model DP
+    code, out, err = cli(
+        "validate",
+        ROOT / "configs" / "series_racing_dp.yaml",
+        "--set",
+        "solver.formulation=series",
+        "--set",
+        "solver.options={}",
+    )
+    assert_bad_input(
+        code, out, err, ROOT / "configs" / "series_racing_dp.yaml", "solver.rule_based"
+    )
 
 
 # -------------------------------------------------------------------------------------------

@@ -76,19 +76,23 @@ def test_bad_ecos_and_osqp_settings_are_refused(cli, tmp_path, backend, settings
     assert_bad_input(code, out, err, p, path, fragment)
 
 
-def test_valid_settings_pass_and_reach_the_solve(cli, tmp_path):
-    p = study(
-        tmp_path,
-        options={
-            "clarabel": {"max_iter": 80, "iterative_refinement_enable": True},
-            "ecos": {"max_iters": 50, "nitref": 3},
-            "osqp": {"cg_preconditioner": None, "adaptive_rho": 3, "max_iter": 5000},
-        },
-    )
+def test_valid_settings_pass_and_solve_one_bad_value_does_not(cli, tmp_path):
+    good = {
+        "clarabel": {"max_iter": 80, "iterative_refinement_enable": True},
+        "ecos": {"max_iters": 50, "nitref": 3},
+        "osqp": {"cg_preconditioner": None, "adaptive_rho": 3, "max_iter": 5000},
+    }
+    p = study(tmp_path, options=good)
     code, _, err = cli("validate", p)
     assert code == 0, err
     code, _, err = cli("run", p, "--out", tmp_path / "out")
     assert code == 0, err
+    # the same settings with one value the binding refuses (OverflowError on main, at run)
+    bad = copy.deepcopy(good)
+    bad["clarabel"]["equilibrate_max_iter"] = -1
+    p = study(tmp_path, options=bad)
+    code, out, err = cli("validate", p)
+    assert_bad_input(code, out, err, p, "solver.options.clarabel.equilibrate_max_iter", ">= 0")
 
 
 def test_clarabel_keys_are_the_installed_solvers():
