@@ -156,3 +156,32 @@ def test_numba_cache_dir_the_user_sets_is_kept(tmp_path):
     assert out["dir"] is None  # left to numba
     assert out["path"].startswith(str(mine))
     assert not (tmp_path / "xdg").exists()
+
+
+def test_parallel_dp_below_its_start_with_a_charger_corrects_the_electricity(cli, tmp_path):
+    import json
+
+    study = ROOT / "configs" / "phev_parallel.yaml"
+    sets = [
+        "method=dp",
+        "components.battery.soc_initial=0.8",  # = soc_max: the top grid step [0.78, 0.8]
+        "solver.soc_points=31",
+        "solver.control_points=11",
+        "components.battery.scale=1",
+        "components.motor.scale=1",
+        "components.engine.scale=1",
+    ]
+    args = [a for s in sets for a in ("--set", s)]
+    code, _, err = cli("run", study, *args, "--out", tmp_path / "out")
+    assert code == 0, err
+    job = json.loads((tmp_path / "out" / "results.json").read_text())["jobs"][0]
+    assert job["final_soc_battery"] < 0.8
+    assert "below its start 0.8" in job["message"]
+    # a charger buys the shortfall back: its cost over the study's 0.15 EUR/kWh is the plug
+    # energy [kWh], per 100 km
+    extra_kwh = job["final_shortfall_eur"] / 0.15 * 1e5 / job["distance_m"]
+    assert extra_kwh > 0
+    assert job["electricity_kwh_per_100km_soc_corrected"] == pytest.approx(
+        job["electricity_kwh_per_100km"] + extra_kwh, rel=1e-12
+    )
+    assert "fuel_l_per_100km_soc_corrected" not in job
