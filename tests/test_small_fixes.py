@@ -1,0 +1,187 @@
+"""Smaller findings of issue 22, each through the real CLI: a flag that was silently ignored,
+a DP message that did not tell the truth, errors that did not name the study file, and numba's
+cache inside the package folder."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tests.test_hostile_inputs import GOOD, ROOT, assert_bad_input
+
+
+def write_study(tmp_path: Path, data: dict, name: str = "study.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+# -------------------------------------------------------------------------------------------
+# solver.rule_based: only series_racing has a baseline; elsewhere it was ignored silently
+# -------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("study", "sets", "fragment"),
+    [
+        ("tests/data/studies/series_min.yaml", ["method=dp"], "the series DP"),
+        ("tests/data/studies/series_min.yaml", [], "method convex"),
+        ("configs/phev_parallel.yaml", ["method=dp"], "the parallel DP"),
+        ("configs/p2_hev_nedc_dp.yaml", [], "the p2 DP"),
+    ],
+)
+def test_rule_based_without_a_baseline_is_refused(cli, study, sets, fragment):
+    args = [a for s in [*sets, "solver.rule_based=true"] for a in ("--set", s)]
+    code, out, err = cli("validate", ROOT / study, *args)
+    assert_bad_input(code, out, err, ROOT / study, "solver.rule_based", fragment, "series_racing")
+
+
+def test_rule_based_stays_valid_where_there_is_a_baseline(cli):
+    code, _, err = cli("validate", ROOT / "configs" / "series_racing_dp.yaml")
+    assert code == 0, err
+    # ... and only there: the same study with the series formulation's model DP
+    code, out, err = cli(
+        "validate",
+        ROOT / "configs" / "series_racing_dp.yaml",
+        "--set",
+        "solver.formulation=series",
+        "--set",
+        "solver.options={}",
+    )
+    assert_bad_input(
+        code, out, err, ROOT / "configs" / "series_racing_dp.yaml", "solver.rule_based"
+    )
+
+
+# -------------------------------------------------------------------------------------------
+# a DP that ends below its start (the top grid step) says so and corrects its fuel
+# -------------------------------------------------------------------------------------------
+
+
+def test_dp_below_its_start_says_so_and_corrects_the_fuel(cli, tmp_path):
+    import json
+
+    d = copy.deepcopy(GOOD)
+    d["method"] = "dp"
+    # a start at the top of the window (soc_max 0.8): on 31 SOC points the final window is the
+    # top grid step [0.78, 0.8] (step 0.6 / 30), and the DP ends inside it, below 0.8
+    d["components"]["battery"]["soc_initial"] = 0.8
+    d["solver"] = {"soc_points": 31, "control_points": 11}
+    d["prices"] = {"fuel_eur_per_l": 1.6}
+    p = write_study(tmp_path, d)
+    code, _, err = cli("run", p, "--out", tmp_path / "out")
+    assert code == 0, err
+    job = json.loads((tmp_path / "out" / "results.json").read_text())["jobs"][0]
+    final = job["final_soc_battery"]
+    assert 0.78 - 1e-9 <= final < 0.8
+    assert job["final_shortfall_soc"] == pytest.approx(0.8 - final)
+    # main said "ends at or above it" and reported only the fuel burnt
+    assert "ends at or above it" not in job["message"]
+    assert f"it ends at SOC {final:.4g}" in job["message"]
+    assert "below its start 0.8" in job["message"]
+    assert job["terminal"] in job["message"]
+    # no charger: the shortfall is bought back at fuel's price (the EGU's best fuel per stored
+    # joule), so its cost over the fuel price is its equivalent fuel [L], per 100 km
+    extra_l = job["final_shortfall_eur"] / 1.6 * 1e5 / job["distance_m"]
+    assert extra_l > 0
+    assert job["fuel_l_per_100km_soc_corrected"] == pytest.approx(
+        job["fuel_l_per_100km"] + extra_l, rel=1e-12
+    )
+
+
+# -------------------------------------------------------------------------------------------
+# numba's cache in a per-user folder, not in the package (dp/jit_cache.py)
+# -------------------------------------------------------------------------------------------
+
+PROBE = """
+import json
+from hevstudy.dp import jit_cache, kernels as K
+r = K.transition(0, 0.5, 0.1, 1.0, 0.1, 0.1, 1.0, 10.0, 10.0, 0.01)
+st = K.transition.stats
+print(json.dumps({"dir": jit_cache.CACHE_DIR, "path": K.transition._cache._cache_path,
+                  "hits": sum(st.cache_hits.values()), "misses": sum(st.cache_misses.values()),
+                  "next": float(r[0])}))
+"""
+
+
+def _probe(env: dict[str, str]) -> dict:
+    import json
+    import os
+    import subprocess
+    import sys
+
+    full = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
+    full.update(env, PYTHONPATH=str(ROOT))
+    done = subprocess.run(
+        [sys.executable, "-c", PROBE], capture_output=True, text=True, env=full, timeout=300
+    )
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    # additive kind: x' = x + drive = 0.5 + 0.1
+    assert out["next"] == pytest.approx(0.6)
+    return out
+
+
+def test_numba_cache_is_per_user_and_reused(tmp_path):
+    env = {"XDG_CACHE_HOME": str(tmp_path / "xdg")}
+    first = _probe(env)
+    assert first["dir"] == str(tmp_path / "xdg" / "hevstudy" / "numba")
+    assert first["path"].startswith(first["dir"])
+    assert first["misses"] == 1 and first["hits"] == 0  # compiled, and written there
+    assert list(Path(first["path"]).glob("kernels.transition-*.nbi"))
+    second = _probe(env)
+    assert second["hits"] == 1 and second["misses"] == 0  # a second process does not compile
+    # nothing of this kernel's was written beside the source (numba's default)
+    line = Path(first["path"]).glob("kernels.transition-*.nbi").__next__().name.split("-")[1]
+    assert not list((ROOT / "hevstudy" / "dp" / "__pycache__").glob(f"kernels.transition-{line}"))
+
+
+def test_numba_cache_falls_back_when_the_folder_cannot_be_made(tmp_path):
+    # a file where the cache folder would go: it cannot be created, not even by root
+    blocker = tmp_path / "not_a_folder"
+    blocker.write_text("")
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    out = _probe({"XDG_CACHE_HOME": str(blocker), "TMPDIR": str(tmp)})
+    assert out["dir"] is not None and out["dir"].startswith(str(tmp / "hevstudy-numba-"))
+    assert out["path"].startswith(out["dir"])
+
+
+def test_numba_cache_dir_the_user_sets_is_kept(tmp_path):
+    mine = tmp_path / "mine"
+    out = _probe({"NUMBA_CACHE_DIR": str(mine), "XDG_CACHE_HOME": str(tmp_path / "xdg")})
+    assert out["dir"] is None  # left to numba
+    assert out["path"].startswith(str(mine))
+    assert not (tmp_path / "xdg").exists()
+
+
+def test_parallel_dp_below_its_start_with_a_charger_corrects_the_electricity(cli, tmp_path):
+    import json
+
+    study = ROOT / "configs" / "phev_parallel.yaml"
+    sets = [
+        "method=dp",
+        "components.battery.soc_initial=0.8",  # = soc_max: the top grid step [0.78, 0.8]
+        "solver.soc_points=31",
+        "solver.control_points=11",
+        "components.battery.scale=1",
+        "components.motor.scale=1",
+        "components.engine.scale=1",
+    ]
+    args = [a for s in sets for a in ("--set", s)]
+    code, _, err = cli("run", study, *args, "--out", tmp_path / "out")
+    assert code == 0, err
+    job = json.loads((tmp_path / "out" / "results.json").read_text())["jobs"][0]
+    assert job["final_soc_battery"] < 0.8
+    assert "below its start 0.8" in job["message"]
+    # a charger buys the shortfall back: its cost over the study's 0.15 EUR/kWh is the plug
+    # energy [kWh], per 100 km
+    extra_kwh = job["final_shortfall_eur"] / 0.15 * 1e5 / job["distance_m"]
+    assert extra_kwh > 0
+    assert job["electricity_kwh_per_100km_soc_corrected"] == pytest.approx(
+        job["electricity_kwh_per_100km"] + extra_kwh, rel=1e-12
+    )
+    assert "fuel_l_per_100km_soc_corrected" not in job
