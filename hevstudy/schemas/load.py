@@ -720,11 +720,18 @@ def load_study_data(path: str | Path, overrides: list[str] | None = None) -> dic
     validated)."""
     data = read_study_mapping(path)
     for text in overrides or []:
-        key, value = parse_override(text)
+        # an override's error names the study it overrides as well as the --set it came from
+        try:
+            key, value = parse_override(text)
+        except ConfigError as exc:
+            file = f"{path}, {exc.file}" if exc.file else str(path)
+            raise ConfigError(exc.detail, file=file, path=exc.path, hint=exc.hint) from None
         try:
             data = set_path(data, key, value)
         except ConfigError as exc:
-            raise ConfigError(exc.detail, file=f"--set {_shown(key)}", hint=exc.hint) from None
+            raise ConfigError(
+                exc.detail, file=f"{path}, --set {_shown(key)}", hint=exc.hint
+            ) from None
     return data
 
 
