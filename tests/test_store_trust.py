@@ -372,9 +372,12 @@ def test_a_row_whose_record_does_not_parse_keeps_its_files(solved, tmp_path):
     with sqlite3.connect(out / ResultStore.FILE) as con:
         (job_id,) = con.execute("SELECT id FROM jobs LIMIT 1").fetchone()
         con.execute("UPDATE jobs SET record_json = '{not json' WHERE id = ?", (job_id,))
-    with ResultStore(out, lock=True):  # the run lock: the store tidies the folder
+    from hevstudy.results.store import OutputUnusable
+
+    # the run lock would let the store tidy the folder; a row that does not parse makes the
+    # store damaged instead (exit 2, --force sets it aside), and nothing is deleted
+    with pytest.raises(OutputUnusable, match="is not JSON"), ResultStore(out, lock=True):
         pass
-    # the other job's files are kept as its record names them, this one's by its id
     assert _files(out) == before
 
 
