@@ -113,24 +113,18 @@ def check_records(jobs: Any, *, file: str) -> None:
                     file=file,
                     path=f"{where}.{key}",
                 )
-        for key in OBJECT_FIELDS:
-            if rec.get(key) is not None and not isinstance(rec[key], dict):
-                raise ConfigError(
-                    f"expected an object, got {type(rec[key]).__name__}",
-                    file=file,
-                    path=f"{where}.{key}",
-                )
+        for keys, kind, what in ((OBJECT_FIELDS, dict, "an object"), (TEXT_FIELDS, str, "text")):
+            for key in keys:
+                if rec.get(key) is not None and not isinstance(rec[key], kind):
+                    raise ConfigError(
+                        f"expected {what}, got {type(rec[key]).__name__}",
+                        file=file,
+                        path=f"{where}.{key}",
+                    )
         for key in NUMBER_FIELDS:
             _check_number(rec.get(key), file, f"{where}.{key}")
         for key, value in (rec.get("costs_eur_per_100km") or {}).items():
             _check_number(value, file, f"{where}.costs_eur_per_100km.{key}")
-        for key in TEXT_FIELDS:
-            if rec.get(key) is not None and not isinstance(rec[key], str):
-                raise ConfigError(
-                    f"expected text, got {type(rec[key]).__name__}",
-                    file=file,
-                    path=f"{where}.{key}",
-                )
         sizes = rec.get("sizes") or {}
         for key, value in sizes.items():
             if not isinstance(value, dict):
