@@ -420,6 +420,7 @@ def lagrangian(
     sustains the charge, and that sequence, if it keeps within the SOC bounds, is feasible: its
     fuel is an upper bound.
     """
+    t0 = time.perf_counter()
     u = engine_controls(model, engine_step_w)
     dsoc, fuel, _ = transitions(model, demand, u, generating)
     rate = model.fc_p_max_w / model.fc_ramp_lag_s
@@ -478,6 +479,7 @@ def lagrangian(
         "within_soc_bounds": bool(soc.min() >= model.soc_min and soc.max() <= model.soc_max),
         "ramp_violations": ramp_violations(model, p_fc, demand.dt_s),
         "controls": int(u.size),
+        "wall_s": time.perf_counter() - t0,
     }
 
 
@@ -533,6 +535,7 @@ def lagrangian_line(cycle: str, res: dict, demand: Demand, soc0: float) -> dict:
         "engine_on_s": float(np.sum(res["p_fc_w"] > 0)),
         "engine_ramp_violations": res["ramp_violations"],
         "dist_m": round(demand.dist_m, 2),
+        "wall_s": round(res["wall_s"], 3),
     }
 
 
