@@ -184,10 +184,10 @@ class HevModel:
 class Demand:
     """What both FASTSim's controller and the DP must deliver, from FASTSim's own trace."""
 
-    p_trans_out_w: (
-        np.ndarray
-    )  # tractive power at the wheels (``transmission.pwr_out``), rows 1..N-1
-    p_aux_w: np.ndarray  # auxiliaries on the battery (``veh.pwr_aux``), rows 1..N-1
+    #: tractive power at the wheels [W] (``transmission.pwr_out``), rows 1..N-1 of the trace
+    p_trans_out_w: np.ndarray
+    #: the auxiliary load [W] (``veh.pwr_aux``), rows 1..N-1
+    p_aux_w: np.ndarray
     dt_s: np.ndarray
     dist_m: float
 
@@ -227,6 +227,9 @@ def run_fastsim(cycle: str) -> tuple[dict, HevModel, Demand]:
     p_aux_fc = col(hev + "fc.history.pwr_aux_watts")[1:]
     # the model of this script fed FASTSim's own engine powers must give FASTSim's fuel and SOC
     rep = replay(model, demand, p_fc, p_aux_fc, float(soc[0]))
+    if abs(rep["fuel_j"] / fuel_j - 1.0) > 1e-9 or np.max(np.abs(rep["soc"] - soc)) > 1e-9:
+        # the DP would then solve another model than FASTSim's: say so beside the figures
+        print(f"fastsim_peer.py: the replay of FASTSim's {cycle} run differs", file=sys.stderr)
     d = sd.to_dict()["veh"]["pt_type"]["HEV"]
     line = {
         "case": f"prius_{cycle}_fastsim_controller",
