@@ -23,6 +23,7 @@ from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.physics.buffers import cell_current_a, charge_from_cell_energy
 from hevstudy.powertrain import problem as P
+from hevstudy.powertrain.checks import with_model_fit
 from hevstudy.powertrain.mission import merge_is_exact
 from hevstudy.powertrain.model import electric_consumption, study_problem
 from hevstudy.powertrain.record import study_record, thermal_record
@@ -81,6 +82,7 @@ def solve_convex_study(
     sol = thermal_record(sol, prob, cycle)  # pack temperatures, from the solved losses
     sol = with_study_sensitivities(sol, study, prob, names)
     sol = with_replay_warning(sol)
+    sol = with_model_fit(sol, study)  # the fit of an efficiency_map, as the DP records have it
     if sol.status in ("optimal", "optimal_inaccurate") and sol.trajectories:
         aux_kwh = (
             float(

@@ -2,17 +2,25 @@
 
 The convex record and the DP records alike carry ``extra["loss_check"]`` and its
 ``warnings`` (docs/results.md, "Checks"): a loss model that goes negative or credits energy
-when generating is a property of the study's model, not of the method that solved it.
+when generating is a property of the study's model, not of the method that solved it. So is
+the fit of an ``efficiency_map`` (``extra["model_fit"]``, :func:`model_fit`): how far the
+fitted model departs from the map it was fitted to.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
+from hevstudy.physics.fit_report import OVERRATE_TOLERANCE, FitReport, fit_report
 from hevstudy.physics.losses import minimum_loss, quadrant_efficiency
+from hevstudy.powertrain.model import loss_map
 from hevstudy.powertrain.problem import Problem
+from hevstudy.powertrain.select import RPM
+from hevstudy.results.solution import Solution
+from hevstudy.schemas.losses import EfficiencyMap
 
 #: the loss check warns when a machine's linear loss term moves more than this much efficiency
 #: [-] (2 percentage points, ``2 a1``) from motoring to generating at equal |P|
@@ -190,9 +198,181 @@ def loss_record(
     return check, warns
 
 
+#: the record lists at most this many map points over the tolerance (the worst first; the
+#: map figure marks them), beside their count
+MAX_LISTED_POINTS = 100
+
+
+def _rpm(w_rad_s: float) -> float:
+    # back to the map's own rpm figures (6000, not 6000.000000000001)
+    return float(np.round(w_rad_s / RPM, 6))
+
+
+def _at(rep: FitReport, k: tuple[int, int] | None) -> dict[str, float] | None:
+    if k is None:
+        return None
+    return {
+        "speed_rpm": _rpm(rep.speed_rad_s[k[0]]),
+        "torque_nm": float(rep.torque_nm[k[1]]),
+    }
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def fit_figures(rep: FitReport) -> dict[str, Any]:
+    """The record's ``model_fit.<component>`` of a fit report (speeds in rpm, efficiencies
+    [-], the over-estimate in percentage points)."""
+    k = rep.overestimate_at
+    over = rep.over_tolerance
+    idx = np.argwhere(over)
+    worst = idx[np.argsort(-rep.overestimate[over], kind="stable")][:MAX_LISTED_POINTS]
+    zero = np.argwhere(rep.zero_power)
+    return {
+        "points": int(np.sum(np.isfinite(rep.model_efficiency))),
+        "rms_error_w": rep.rms_error_w,
+        "max_error_w": rep.max_error_w,
+        "max_error_at": _at(rep, rep.max_error_at),
+        "max_overestimate_points": _finite(100 * rep.max_overestimate),
+        "overestimate_at": None
+        if k is None
+        else {
+            **(_at(rep, k) or {}),
+            "model_efficiency": float(rep.model_efficiency[k]),
+            "map_efficiency": float(rep.map_efficiency[k]),
+        },
+        "tolerance_points": 100 * rep.tolerance,
+        "points_over_tolerance": int(np.sum(over)),
+        # [speed rpm, torque N m, model - map in points], the worst first
+        "over_tolerance_points": [
+            [
+                _rpm(rep.speed_rad_s[i]),
+                float(rep.torque_nm[j]),
+                float(100 * rep.overestimate[i, j]),
+            ]
+            for i, j in worst
+        ],
+        "best_efficiency": {
+            "model": _finite(rep.best_model),
+            "model_at": _at(rep, rep.best_model_at),
+            "map": _finite(rep.best_map),
+            "map_at": _at(rep, rep.best_map_at),
+            # the model between the map's points (mid-points of speeds and torques)
+            "model_between_points": _finite(rep.best_between),
+            "model_between_points_at": None
+            if rep.best_between_at is None
+            else {
+                "speed_rpm": _rpm(rep.best_between_at[0]),
+                "torque_nm": rep.best_between_at[1],
+            },
+        },
+        # the map's efficiency at zero mechanical power gives no loss: not scored, listed
+        "zero_power_points": [
+            {
+                "speed_rpm": _rpm(rep.speed_rad_s[i]),
+                "torque_nm": float(rep.torque_nm[j]),
+                "model_loss_w": float(rep.model_loss_w[i, j]),
+            }
+            for i, j in zero
+        ],
+        "standstill_zero_loss": bool(rep.standstill_zero_loss),
+    }
+
+
+def fit_warnings(name: str, rep: FitReport) -> list[str]:
+    """The warnings of a fit report: a model that rates the machine better than its map
+    beyond the tolerance, at the worst point; a model whose best efficiency between the map's
+    points passes the map's best by more than the tolerance; a 0 rpm row that fits as zero
+    loss."""
+    warn: list[str] = []
+    if rep.overrates and rep.overestimate_at is not None:
+        k = rep.overestimate_at
+        at = _at(rep, k) or {}
+        warn.append(
+            f"{name}: the loss model fitted to its efficiency_map rates it better than the map "
+            f"by {100 * rep.max_overestimate:.2f} points at {at['speed_rpm']:.0f} rpm, "
+            f"{at['torque_nm']:.4g} N m (model {100 * rep.model_efficiency[k]:.2f} % against "
+            f"map {100 * rep.map_efficiency[k]:.2f} %; {int(np.sum(rep.over_tolerance))} of "
+            f"{int(np.sum(np.isfinite(rep.model_efficiency)))} map points beyond the tolerance "
+            f"of {100 * rep.tolerance:.2g} points): its results are better than its data"
+        )
+    gain = rep.best_between - rep.best_map
+    if rep.best_between_at is not None and np.isfinite(gain) and gain > rep.tolerance:
+        w, t = rep.best_between_at
+        warn.append(
+            f"{name}: between its efficiency_map's points the fitted loss model reaches "
+            f"{100 * rep.best_between:.2f} % (at {_rpm(w):.0f} rpm, {t:.4g} N m), "
+            f"{100 * gain:.2f} points above the map's best ({100 * rep.best_map:.2f} %)"
+        )
+    if rep.standstill_zero_loss:  # one row at most: the speeds increase strictly
+        nxt = rep.speed_rad_s[rep.speed_rad_s > 0]
+        below = (
+            f", and the losses interpolated towards that row fall towards zero below "
+            f"{_rpm(nxt[0]):.0f} rpm"
+            if nxt.size
+            else ""
+        )
+        warn.append(
+            f"{name}: its efficiency_map's 0 rpm row fits as zero loss (no mechanical power "
+            f"there, so the map's efficiencies give no loss): torque at standstill costs "
+            f"nothing in the model{below}"
+        )
+    return warn
+
+
+def fitted_components(study: Any) -> dict[str, Any]:
+    """The study's components whose loss model is fitted (an ``efficiency_map``), by name."""
+    return {
+        n: c
+        for n, c in study.components.items()
+        if isinstance(getattr(c, "loss", None), EfficiencyMap)
+    }
+
+
+def model_fit(
+    study: Any, *, tolerance: float = OVERRATE_TOLERANCE
+) -> tuple[dict[str, dict[str, Any]], list[str]]:
+    """``extra["model_fit"]`` and its warnings: per fitted component (:func:`fitted_components`)
+    the fit report (``physics.fit_report.fit_report``) of the model ``powertrain.model.loss_map``
+    fits, at the map's points as written (:func:`fit_figures`, :func:`fit_warnings`)."""
+    out: dict[str, dict[str, Any]] = {}
+    warn: list[str] = []
+    for name, comp in fitted_components(study).items():
+        loss: EfficiencyMap = comp.loss
+        rep = fit_report(
+            np.asarray(loss.speed_rpm, float) * RPM,
+            np.asarray(loss.torque_nm, float),
+            np.asarray(loss.efficiency, float),
+            loss_map(loss, f"components.{name}.loss"),
+            tolerance=tolerance,
+        )
+        out[name] = fit_figures(rep)
+        warn += fit_warnings(name, rep)
+    return out, warn
+
+
+def with_model_fit(sol: Solution, study: Any) -> Solution:
+    """``sol`` with ``extra["model_fit"]`` and its warnings (after the record's own) when the
+    study has a fitted component; ``sol`` itself otherwise."""
+    fit, warns = model_fit(study)
+    if not fit:
+        return sol
+    extra = dict(sol.extra)
+    extra["model_fit"] = fit
+    extra["warnings"] = [*extra.get("warnings", []), *warns]
+    return replace(sol, extra=extra)
+
+
 __all__ = [
+    "MAX_LISTED_POINTS",
     "QUADRANT_ASYMMETRY_WARN",
     "check_losses",
+    "fit_figures",
+    "fit_warnings",
+    "fitted_components",
     "loss_record",
+    "model_fit",
     "motor_cycle_efficiency",
+    "with_model_fit",
 ]

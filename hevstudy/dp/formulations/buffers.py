@@ -56,7 +56,7 @@ from hevstudy.dp.formulations.common import (
     with_stage_time,
 )
 from hevstudy.errors import ConfigError, InfeasibleDesign
-from hevstudy.powertrain.checks import loss_record
+from hevstudy.powertrain.checks import loss_record, with_model_fit
 from hevstudy.powertrain.problem import Buffer, Problem
 from hevstudy.results.solution import Solution
 
@@ -759,7 +759,7 @@ def solve_buffers_study(study: Any, cycle: Any, file: str | None = None) -> Solu
         raise exc.in_file(file) from None
     extra = dict(sol.extra)
     extra["start_penalty_eur_total"] = 0.0
-    return study_record(replace(sol, extra=extra), prob, dict(names), cycle)
+    return with_model_fit(study_record(replace(sol, extra=extra), prob, dict(names), cycle), study)
 
 
 def memory_bytes(dp: BuffersDP) -> int:

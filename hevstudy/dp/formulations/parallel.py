@@ -65,6 +65,7 @@ from hevstudy.dp.engine import Method, Modes, TabulatedProblem
 from hevstudy.dp.formulations import electric as E
 from hevstudy.dp.formulations.common import own_up_shortfall
 from hevstudy.errors import ConfigError, InfeasibleDesign
+from hevstudy.powertrain.checks import with_model_fit
 from hevstudy.powertrain.model import (
     one_component,
     parallel_components,
@@ -1004,7 +1005,7 @@ def solve_parallel_study(study: Any, cycle: Any, file: str | None = None) -> Sol
             f"at SOC {b.side.x0:.4g}, the least costly level of a coarse search "
             "(soc_initial_search), and ends at or above it"
         )
-    return _study_record(replace(sol, extra=extra), parts, cycle)
+    return with_model_fit(_study_record(replace(sol, extra=extra), parts, cycle), study)
 
 
 def _study_record(sol: Solution, parts: ParallelParts, cycle: Any) -> Solution:

@@ -48,6 +48,7 @@ from hevstudy.dp.formulations.common import (
     with_stage_time,
 )
 from hevstudy.errors import ConfigError, InfeasibleDesign
+from hevstudy.powertrain.checks import with_model_fit
 from hevstudy.powertrain.problem import Problem
 from hevstudy.results.solution import Solution
 
@@ -408,7 +409,7 @@ def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solut
         sol_dp = solve_series(prob, **kw)
     except ConfigError as exc:
         raise exc.in_file(file) from None
-    return _study_record(sol_dp, prob, names, cycle)
+    return with_model_fit(_study_record(sol_dp, prob, names, cycle), study)
 
 
 __all__ = [

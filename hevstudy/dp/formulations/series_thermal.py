@@ -59,6 +59,7 @@ from hevstudy.dp.formulations import series
 from hevstudy.dp.formulations.common import with_stage_time
 from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.physics.thermal import pack_parameters, resistance_factor, temperature_step
+from hevstudy.powertrain.checks import with_model_fit
 from hevstudy.powertrain.problem import Buffer, BufferThermal, Problem
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.limits import check_dp_grid
@@ -394,7 +395,8 @@ def solve_series_thermal_study(study: Any, cycle: Any, file: str | None = None) 
         raise exc.in_file(file) from None
     sol = series._study_record(sol, prob, names, cycle)
     b = el.single_buffer(prob)
-    return thermal_record(sol, prob, cycle, temperatures_c={b.name: temps})
+    sol = thermal_record(sol, prob, cycle, temperatures_c={b.name: temps})
+    return with_model_fit(sol, study)
 
 
 def has_thermal_buffer(study: Any) -> bool:
