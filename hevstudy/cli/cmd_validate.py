@@ -7,11 +7,12 @@ from typing import Annotated, Any
 
 import typer
 
-from hevstudy.cli.output import JsonOption, cells, console, print_json, table
+from hevstudy.cli.output import JsonOption, cells, console, err_console, print_json, table
 from hevstudy.cycles import cycle_stats
 from hevstudy.errors import ConfigError
 from hevstudy.planner.jobs import expand
 from hevstudy.planner.preflight import preflight
+from hevstudy.powertrain.checks import fitted_components, model_fit
 from hevstudy.powertrain.mission import merge_summary
 from hevstudy.schemas.base import scale_bounds
 from hevstudy.schemas.load import load_study_data
@@ -51,6 +52,7 @@ def validate(
     for name, c in study.components.items():
         lo, hi = scale_bounds(c.scale) if hasattr(c, "scale") else (1.0, 1.0)
         comps.append({"name": name, "type": c.type, "scale_min": lo, "scale_max": hi})
+    fits, fit_warns = _model_fits(jobs)
     summary = {
         "study": study.name,
         "file": str(study_file),
@@ -61,6 +63,8 @@ def validate(
         "steps": cycle.n_samples - 1 if merge is None else merge["steps"],
         "jobs": len(jobs),
         "standstill_merge": merge,
+        "model_fit": fits,
+        "warnings": fit_warns,
         "valid": True,
     }
     if as_json:
@@ -88,4 +92,75 @@ def validate(
             f"convex: standstills merged into steps of at most {merge['max_dt_s']:g} s: "
             f"{merge['steps_solved']} steps solved instead of {merge['steps']}"
         )
+    if fits:
+        console.print(_fit_table(fits))
+    for w in fit_warns:
+        err_console.print(f"warning: {w}", markup=False, soft_wrap=True)
     console.print(f"{len(jobs)} job(s)")
+
+
+def _model_fits(jobs: list) -> tuple[dict[str, Any], list[str]]:
+    """``model_fit`` of every fitted component, as the records carry it
+    (``powertrain.checks.model_fit``), and its warnings. A sweep that changes a component's
+    map gives one entry per distinct map, named ``<component> (job <i>)`` after the first."""
+    fits: dict[str, Any] = {}
+    warns: list[str] = []
+    seen: dict[str, list[str]] = {}
+    for i, job in enumerate(jobs):
+        new = {
+            n: key
+            for n, c in fitted_components(job.study).items()
+            if (key := c.loss.model_dump_json()) not in seen.get(n, [])
+        }
+        if not new:
+            continue
+        fig, w = model_fit(job.study)
+        for n, key in new.items():
+            label = n if not seen.get(n) else f"{n} (job {i})"
+            seen.setdefault(n, []).append(key)
+            fits[label] = fig[n]
+            warns += [x for x in w if x.startswith(f"{n}:")]
+    return fits, warns
+
+
+def _fit_table(fits: dict[str, Any]) -> Any:
+    """The fit of each fitted loss model: loss error [W], the worst over-estimate of the
+    map's efficiency [points] and where, the best efficiency of the model (at the map's
+    points and between them) and of the map [%]."""
+    t = table(
+        "fitted loss",
+        "RMS [W]",
+        "max [W]",
+        "worst over-estimate [points]",
+        "at [rpm, N m]",
+        "best: model at / between points, map [%]",
+        title="efficiency_map fits (the model at the map's points)",
+    )
+    for name, f in fits.items():
+        at = f["overestimate_at"]
+        best = f["best_efficiency"]
+        over = f["max_overestimate_points"]
+        t.add_row(
+            *cells(
+                (
+                    name,
+                    f"{f['rms_error_w']:.4g}",
+                    f"{f['max_error_w']:.4g}",
+                    "-"
+                    if over is None
+                    else f"{over:+.2f}"
+                    + (f" (> {f['tolerance_points']:g})" if over > f["tolerance_points"] else ""),
+                    "-" if at is None else f"{at['speed_rpm']:.0f}, {at['torque_nm']:.4g}",
+                    "-"
+                    if best["model"] is None
+                    else f"{100 * best['model']:.2f} / "
+                    + (
+                        "-"
+                        if best["model_between_points"] is None
+                        else f"{100 * best['model_between_points']:.2f}"
+                    )
+                    + f", {100 * best['map']:.2f}",
+                )
+            )
+        )
+    return t

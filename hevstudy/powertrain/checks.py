@@ -21,6 +21,7 @@ from hevstudy.powertrain.problem import Problem
 from hevstudy.powertrain.select import RPM
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.losses import EfficiencyMap
+from hevstudy.schemas.solver_options import MODEL_FORMULATIONS, default_formulation
 
 #: the loss check warns when a machine's linear loss term moves more than this much efficiency
 #: [-] (2 percentage points, ``2 a1``) from motoring to generating at equal |P|
@@ -322,7 +323,13 @@ def fit_warnings(name: str, rep: FitReport) -> list[str]:
 
 
 def fitted_components(study: Any) -> dict[str, Any]:
-    """The study's components whose loss model is fitted (an ``efficiency_map``), by name."""
+    """The study's components whose loss model is fitted (an ``efficiency_map``), by name;
+    none when the study's method solves the maps as tables instead (a DP formulation not built
+    on the method-neutral model: ``dpm_parallel``, ``p2``, ``series_racing``)."""
+    if study.method == "dp":
+        form = study.solver.formulation or default_formulation(study.topology)
+        if form not in MODEL_FORMULATIONS:
+            return {}
     return {
         n: c
         for n, c in study.components.items()
