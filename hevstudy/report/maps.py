@@ -2,7 +2,8 @@
 
 The report layer has no component models: ``hevstudy.planner.maps`` builds a ``ComponentMap``
 (efficiency on a speed x torque grid, or against power where the model has no speed, with the
-limit curves and the job's operating points) from the stored study, and ``map_figure`` draws it.
+limit curves and the job's operating points) from the stored study, and ``map_figure`` draws it,
+with the fit of an ``efficiency_map`` from the job's record (``model_fit``, docs/results.md).
 """
 
 from __future__ import annotations
@@ -109,9 +110,105 @@ def _area(t: np.ndarray) -> np.ndarray:
     return 4.0 + 60.0 * t / t.max()
 
 
-def map_figure(plt: Any, m: ComponentMap, stem: str, plots: Path, save) -> list[Path]:
+def fit_title(fit: dict[str, Any]) -> str:
+    """The figure's line on the fit of an ``efficiency_map`` (a record's
+    ``model_fit.<component>``): loss error and the worst over-estimate with where."""
+    line = (
+        f"fit: loss error RMS {fit['rms_error_w'] / 1e3:.3g} kW, "
+        f"max {fit['max_error_w'] / 1e3:.3g} kW"
+    )
+    best = fit.get("best_efficiency") or {}
+    if best.get("model_between_points") is not None and best.get("map") is not None:
+        line += f"; best {100 * best['model_between_points']:.1f} % (map {100 * best['map']:.1f} %)"
+    over, at = fit.get("max_overestimate_points"), fit.get("overestimate_at")
+    if over is None or at is None:
+        return line
+    return (
+        f"{line}\nworst over-estimate {over:+.2f} points at {at['speed_rpm']:.0f} rpm, "
+        f"{at['torque_nm']:.4g} N m"
+    )
+
+
+def _fit_marks(ax: Any, m: ComponentMap, fit: dict[str, Any]) -> None:
+    """The map points where the fitted model rates the machine better than its map beyond the
+    tolerance, and the worst one annotated, on the axes of ``m``. A map point (w, T) of the
+    nominal machine is the scaled machine's (w, s T) at the same efficiency (eq. 7)."""
+    pts = np.asarray(fit.get("over_tolerance_points") or [], float).reshape(-1, 3)
+    best = fit.get("best_efficiency") or {}
+    at = fit.get("overestimate_at")
+    tol = fit.get("tolerance_points", 0.5)
+
+    def place(rpm: np.ndarray, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if m.kind == "speed_torque":
+            return rpm, torque * m.scale
+        assert m.power_kw is not None
+        p_kw = rpm * (2 * np.pi / 60) * torque * m.scale / 1e3
+        return p_kw, np.interp(p_kw, m.power_kw, m.efficiency)
+
+    if pts.size:
+        x, y = place(pts[:, 0], pts[:, 1])
+        more = int(fit.get("points_over_tolerance", len(pts))) - len(pts)
+        ax.scatter(
+            x,
+            y,
+            s=18,
+            marker="s",
+            facecolors="none",
+            edgecolors="C0",
+            lw=0.8,
+            zorder=4,
+            clip_on=False,
+            label=f"map points the fit over-rates by > {tol:g} points"
+            + (f" ({more} more not listed)" if more > 0 else ""),
+        )
+    top, top_at, ref = (
+        best.get("model_between_points"),
+        best.get("model_between_points_at"),
+        best.get("map"),
+    )
+    if top is not None and top_at is not None and ref is not None and 100 * (top - ref) > tol:
+        x, y = place(np.array([top_at["speed_rpm"]]), np.array([top_at["torque_nm"]]))
+        ax.scatter(
+            x,
+            y,
+            s=30,
+            marker="X",
+            color="C1",
+            zorder=5,
+            clip_on=False,
+            label=f"model's best {100 * top:.1f} %, above the map's {100 * ref:.1f} %",
+        )
+    over = fit.get("max_overestimate_points")
+    if at is not None and over is not None and over > tol:
+        x, y = place(np.array([at["speed_rpm"]]), np.array([at["torque_nm"]]))
+        ax.scatter(
+            x, y, s=40, marker="*", color="C0", zorder=5, clip_on=False, label="worst over-estimate"
+        )
+        ax.annotate(
+            f"{100 * at['model_efficiency']:.1f} vs {100 * at['map_efficiency']:.1f} %",
+            (float(x[0]), float(y[0])),
+            xytext=(-4, 6),
+            textcoords="offset points",
+            ha="right",
+            fontsize=5.5,
+            color="C0",
+            zorder=5,
+        )
+
+
+def map_figure(
+    plt: Any,
+    m: ComponentMap,
+    stem: str,
+    plots: Path,
+    save,
+    fit: dict[str, Any] | None = None,
+) -> list[Path]:
     """The map of ``m`` with its operating points (area: time spent) into ``plots``;
-    ``save(plt, fig, base)`` writes the formats."""
+    ``save(plt, fig, base)`` writes the formats. ``fit``: the record's ``model_fit`` of the
+    component when its loss model was fitted to an ``efficiency_map``: a title line with the
+    fit error, the map points the model over-rates beyond the tolerance marked, the worst
+    annotated."""
     if m.point_x.size == 0:
         return []
     fig, ax = plt.subplots(figsize=(COLUMN_IN, 2.6))
@@ -157,11 +254,12 @@ def map_figure(plt: Any, m: ComponentMap, stem: str, plots: Path, save) -> list[
         )
         ax.set_xlabel(m.power_label)
         ax.set_ylabel("efficiency [-]")
-    ax.set_title(
-        f"{who}: {m.model}\nscale {m.scale:.3g}; point area: time spent ({total:.0f} s in all)",
-        fontsize=7,
-        loc="left",
-    )
+    if fit:
+        _fit_marks(ax, m, fit)
+    title = f"{who}: {m.model}\nscale {m.scale:.3g}; point area: time spent ({total:.0f} s in all)"
+    if fit:
+        title += "\n" + fit_title(fit)
+    ax.set_title(title, fontsize=7, loc="left")
     if m.kind == "speed_torque":
         assert m.torque_nm is not None
         pad = 0.04 * float(np.ptp(m.torque_nm))

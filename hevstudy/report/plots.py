@@ -448,8 +448,9 @@ def _job_figures(
         _time_axis(ax, gaps)
         _legend_above(ax, ncol=min(len(cols), 3))
         files += _save(plt, fig, plots / f"{kind}_{stem}")
+    fits = rec.get("model_fit") or {}
     for m in maps or []:
-        files += map_figure(plt, m, stem, plots, _save)
+        files += map_figure(plt, m, stem, plots, _save, fits.get(m.component))
     if not any(m.role == "engine" for m in maps or []):
         files += _engine_points(plt, tr, stem, plots)
     files += _dp_timeline(plt, tr, axis, gaps, stem, plots)
