@@ -210,7 +210,9 @@ def assert_warned_iff_over(warnings: list[str], fig: dict, name: str = "motor") 
         assert f"map {100 * at['map_efficiency']:.2f} %" in over[0]
     best = fig["best_efficiency"]
     high = best["model_between_points"] - best["map"] > fig["tolerance_points"] / 100
-    assert any("between its efficiency_map's points" in w for w in warnings) == high
+    assert (
+        any(w.startswith(f"{name}: between its efficiency_map's points") for w in warnings) == high
+    )
 
 
 @pytest.mark.parametrize("loss", [FLAT, HILL], ids=["flat", "hill"])
@@ -313,16 +315,37 @@ def test_the_map_of_a_quadratic_loss_has_no_fit_line(cli, tmp_path):
     assert "fit: loss error" not in svg.read_text()
 
 
+#: an EGU map at one speed (the EGU's model has no speed): efficiency against output power
+EGU_MAP = {
+    "kind": "efficiency_map",
+    "speed_rpm": [3000.0],
+    "torque_nm": [20.0, 60.0, 100.0, 160.0],
+    "efficiency": [[0.25, 0.33, 0.36, 0.34]],
+}
+
+
 def test_dp_run_records_the_same_model_fit(cli, tmp_path):
-    """The DP record of the same study carries the same ``model_fit`` (one function of the
-    study, whichever method solves it)."""
+    """The DP record of a study with two fitted components carries validate's ``model_fit``
+    (one function of the study, whichever method solves it); ``plot`` puts each fit on its
+    figure, the EGU's on its efficiency-against-power curve."""
     f = study(tmp_path, HILL, method="dp")
+    d = yaml.safe_load(f.read_text())
+    d["components"]["egu"]["loss"] = EGU_MAP
+    f.write_text(yaml.safe_dump(d))
     code, out, err = cli("validate", f, "--json")
     assert code == 0, err
     checked = json.loads(out)
+    assert set(checked["model_fit"]) == {"egu", "motor"}
     code, _, err = cli("run", f, "--out", tmp_path / "out", "-q")
     assert code == 0, err
     rec = json.loads((tmp_path / "out" / "results.json").read_text())["jobs"][0]
     assert rec["method"] == "dp"
     assert rec["model_fit"] == checked["model_fit"]
-    assert_warned_iff_over(rec["warnings"], rec["model_fit"]["motor"])
+    for name in ("egu", "motor"):
+        assert_warned_iff_over(rec["warnings"], rec["model_fit"][name], name)
+    code, _, err = cli("plot", tmp_path / "out")
+    assert code == 0, err
+    for name in ("egu", "motor"):
+        svg = (tmp_path / "out" / "plots" / f"map_{name}_tiny-series.svg").read_text()
+        rms = rec["model_fit"][name]["rms_error_w"]
+        assert f"fit: loss error RMS {rms / 1e3:.3g} kW" in svg

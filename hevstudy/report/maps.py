@@ -132,7 +132,9 @@ def fit_title(fit: dict[str, Any]) -> str:
 def _fit_marks(ax: Any, m: ComponentMap, fit: dict[str, Any]) -> None:
     """The map points where the fitted model rates the machine better than its map beyond the
     tolerance, and the worst one annotated, on the axes of ``m``. A map point (w, T) of the
-    nominal machine is the scaled machine's (w, s T) at the same efficiency (eq. 7)."""
+    nominal machine is the scaled machine's (w, s T) at the same efficiency (eq. 7). On an
+    efficiency-against-power curve the points are drawn at the map's efficiency (the model's
+    less the over-estimate), each with a line up to the model's curve: the fit error itself."""
     pts = np.asarray(fit.get("over_tolerance_points") or [], float).reshape(-1, 3)
     best = fit.get("best_efficiency") or {}
     at = fit.get("overestimate_at")
@@ -147,6 +149,9 @@ def _fit_marks(ax: Any, m: ComponentMap, fit: dict[str, Any]) -> None:
 
     if pts.size:
         x, y = place(pts[:, 0], pts[:, 1])
+        if m.kind == "power":
+            ax.vlines(x, y - pts[:, 2] / 100, y, color="C0", lw=0.6, zorder=4)
+            y = y - pts[:, 2] / 100
         more = int(fit.get("points_over_tolerance", len(pts))) - len(pts)
         ax.scatter(
             x,
@@ -181,6 +186,8 @@ def _fit_marks(ax: Any, m: ComponentMap, fit: dict[str, Any]) -> None:
     over = fit.get("max_overestimate_points")
     if at is not None and over is not None and over > tol:
         x, y = place(np.array([at["speed_rpm"]]), np.array([at["torque_nm"]]))
+        if m.kind == "power":
+            y = y - over / 100
         ax.scatter(
             x, y, s=40, marker="*", color="C0", zorder=5, clip_on=False, label="worst over-estimate"
         )
