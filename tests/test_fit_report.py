@@ -65,6 +65,18 @@ def hand_efficiency(p: np.ndarray, loss: np.ndarray) -> np.ndarray:
     return out
 
 
+def loss_w(fitted, p: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The fitted model's loss at the powers ``p`` (speeds ``w`` by row) [W], asked one point
+    at a time as 1-D arrays."""
+    ws = np.broadcast_to(w[:, None], p.shape)
+    return np.array(
+        [
+            float(fitted.loss_w(np.array([a]), np.array([b]))[0])
+            for a, b in zip(p.ravel(), ws.ravel())
+        ]
+    ).reshape(p.shape)
+
+
 def expected(loss: dict) -> dict:
     """The report's figures recomputed from the map and the fitted model's ``loss_w``."""
     m = EfficiencyMap.model_validate(loss)
@@ -73,7 +85,7 @@ def expected(loss: dict) -> dict:
     eta = np.asarray(m.efficiency)
     fitted = loss_map(m, "components.motor.loss")
     p = w[:, None] * t[None, :]
-    model = fitted.loss_w(p, np.broadcast_to(w[:, None], p.shape))
+    model = loss_w(fitted, p, w)
     scored = p != 0
     err = (model - hand_map_loss(w, t, eta))[scored]
     over = hand_efficiency(p, model) - np.where(scored, eta, np.nan)
@@ -81,7 +93,7 @@ def expected(loss: dict) -> dict:
     # the model between the map's points: mid-points of speeds and torques
     wm, tm = (np.concatenate([x, 0.5 * (x[1:] + x[:-1])]) for x in (w, t))
     pm = wm[:, None] * tm[None, :]
-    between = hand_efficiency(pm, fitted.loss_w(pm, np.broadcast_to(wm[:, None], pm.shape)))
+    between = hand_efficiency(pm, loss_w(fitted, pm, wm))
     return {
         "rms": float(np.sqrt(np.mean(err**2))),
         "max": float(np.max(np.abs(err))),

@@ -89,6 +89,16 @@ class FitReport:
         return bool(np.any(self.over_tolerance))
 
 
+def model_loss_w(
+    fitted: QuadraticLossMap, power_w: np.ndarray, speed_rad_s: np.ndarray
+) -> np.ndarray:
+    """``fitted.loss_w`` at scale 1 on a grid of points, asked point by point as 1-D arrays
+    (the shape every loss model takes) [W]."""
+    p = np.asarray(power_w, dtype=float)
+    w = np.broadcast_to(np.asarray(speed_rad_s, dtype=float), p.shape)
+    return np.asarray(fitted.loss_w(p.ravel(), w.ravel()), dtype=float).reshape(p.shape)
+
+
 def _argmax(x: np.ndarray) -> tuple[int, int] | None:
     if not np.any(np.isfinite(x)):
         return None
@@ -122,8 +132,8 @@ def _best_between(
     tr, tlo, thi = _refined(t)
     inside = data[wlo][:, tlo] & data[whi][:, tlo] & data[wlo][:, thi] & data[whi][:, thi]
     p = wr[:, None] * tr[None, :]
-    loss = np.asarray(fitted.loss_w(p, np.broadcast_to(wr[:, None], p.shape)), float)
-    eff = np.where(inside & (p != 0.0), machine_efficiency(p, loss.reshape(p.shape)), np.nan)
+    loss = model_loss_w(fitted, p, wr[:, None])
+    eff = np.where(inside & (p != 0.0), machine_efficiency(p, loss), np.nan)
     k = _argmax(eff)
     if k is None:
         return float("nan"), None
@@ -161,8 +171,7 @@ def fit_report(
     t = np.asarray(torque_nm, dtype=float)
     eta = np.asarray(efficiency, dtype=float)
     p_m, map_loss = loss_from_efficiency_map(w, t, eta)
-    w2 = np.broadcast_to(w[:, None], eta.shape)
-    model_loss = np.asarray(fitted.loss_w(p_m, w2), dtype=float).reshape(eta.shape)
+    model_loss = model_loss_w(fitted, p_m, w[:, None])
     data = np.isfinite(eta) & np.isfinite(map_loss) & (eta > 0)
     zero = data & (p_m == 0.0)
     scored = data & ~zero
