@@ -361,3 +361,20 @@ def test_dp_run_records_the_same_model_fit(cli, tmp_path):
         svg = (tmp_path / "out" / "plots" / f"map_{name}_tiny-series.svg").read_text()
         rms = rec["model_fit"][name]["rms_error_w"]
         assert f"fit: loss error RMS {rms / 1e3:.3g} kW" in svg
+
+
+CYCLES_MIN = ROOT / "tests" / "data" / "studies" / "series_cycles_min.yaml"
+
+
+def test_a_cycles_study_records_model_fit_too(cli, tmp_path):
+    """The planner adds model_fit to every method's record: a cycles: study (convex) carries it
+    as a one-cycle study does (on a266ed9 the multi-cycle records had none)."""
+    d = copy.deepcopy(yaml.safe_load(CYCLES_MIN.read_text()))
+    d["components"]["motor"]["loss"] = HILL
+    d.pop("sweep", None)
+    p = tmp_path / "cycles_fit.yaml"
+    p.write_text(yaml.safe_dump(d))
+    code, _out, err = cli("run", str(p), "--out", str(tmp_path / "out"), "-q")
+    assert code in (0, 1), err
+    recs = json.loads((tmp_path / "out" / "results.json").read_text())["jobs"]
+    assert recs and all("motor" in r.get("model_fit", {}) for r in recs)

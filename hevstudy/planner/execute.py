@@ -15,6 +15,7 @@ from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
 from hevstudy.planner.alternate import solve_alternating
 from hevstudy.planner.crosscheck import fixed_sizes_at_lower_bound, solve_convex_then_dp
 from hevstudy.planner.jobs import Job
+from hevstudy.powertrain.checks import with_model_fit
 from hevstudy.powertrain.mission import mission_cycle
 from hevstudy.powertrain.multicycle import mission_cases
 from hevstudy.results.solution import Solution
@@ -138,9 +139,12 @@ def solve_job(job: Job, *, file: str | None = None) -> Solution:
     entry = method_entry(job.method, file=file)
     if job.study.cycles is not None:
         cases = mission_cases(job.study, job.base_dir, file=file)
-        return cycles_entry(entry, job.method, file)[1](job.study, cases, file)
-    cycle = mission_cycle(job.study, job.base_dir, file=file)
-    return entry.solve(job.study, cycle, file)
+        sol = cycles_entry(entry, job.method, file)[1](job.study, cases, file)
+    else:
+        cycle = mission_cycle(job.study, job.base_dir, file=file)
+        sol = entry.solve(job.study, cycle, file)
+    # the fit of every fitted loss model, in every method's record (cycles: and ECMS included)
+    return with_model_fit(sol, job.study)
 
 
 def cycles_entry(entry: MethodEntry, method: str, file: str | None) -> tuple[Callable, Callable]:

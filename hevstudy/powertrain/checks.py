@@ -361,7 +361,10 @@ def model_fit(
 
 def with_model_fit(sol: Solution, study: Any) -> Solution:
     """``sol`` with ``extra["model_fit"]`` and its warnings (after the record's own) when the
-    study has a fitted component; ``sol`` itself otherwise."""
+    study has a fitted component; ``sol`` itself otherwise, and when it has them already (the
+    planner adds them to every method's record, some adapters before it)."""
+    if "model_fit" in sol.extra:
+        return sol
     fit, warns = model_fit(study)
     if not fit:
         return sol
