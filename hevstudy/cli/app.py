@@ -9,6 +9,7 @@ import typer
 from hevstudy.cli import (
     cmd_compare,
     cmd_cycles,
+    cmd_import,
     cmd_report,
     cmd_run,
     cmd_schema,
@@ -50,6 +51,7 @@ app.command("plot")(cmd_report.plot)
 app.command("compare")(cmd_compare.compare_runs)
 app.command("schema")(cmd_schema.schema)
 app.add_typer(cmd_cycles.app, name="cycles")
+app.add_typer(cmd_import.app, name="import")
 
 
 def main() -> None:

@@ -1,0 +1,1 @@
+"""Vehicle files of other tools turned into commented hevstudy study files (docs/import.md)."""

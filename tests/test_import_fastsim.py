@@ -1,0 +1,232 @@
+"""``hevstudy import fastsim``: FASTSim 3.1.0's shipped vehicle files (tests/data/fastsim, with
+their origin and licence in its README.md) imported through the real CLI (issue 23, item 3).
+
+The values checked by hand are read from tests/data/fastsim/2016_TOYOTA_Prius_Two.yaml, the
+line quoted beside each. Fuel figures are not asserted: the loss-model fits are being changed
+(issue 23, item 1); docs/import.md records what the import gives.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tests.conftest import DATA
+from tests.test_hostile_inputs import assert_bad_input, run_cli
+
+FASTSIM = DATA / "fastsim"
+PRIUS = FASTSIM / "2016_TOYOTA_Prius_Two.yaml"
+FUSION = FASTSIM / "2012_Ford_Fusion.yaml"
+ZOE = FASTSIM / "2022_Renault_Zoe_ZE50_R135.yaml"
+
+
+def _import(cli, vehicle: Path, out: Path, *extra: str) -> tuple[int, str, str]:
+    return cli("import", "fastsim", str(vehicle), "--out", str(out), *extra)
+
+
+@pytest.fixture
+def prius_study(cli, tmp_path) -> Path:
+    out = tmp_path / "prius.yaml"
+    code, stdout, err = _import(cli, PRIUS, out)
+    assert code == 0, err
+    assert "FASTSim HEV" in stdout
+    return out
+
+
+def test_the_shipped_files_are_fastsims_own():
+    # the sha256 of each file as stated in tests/data/fastsim/README.md (the wheel's bytes)
+    import hashlib
+
+    readme = (FASTSIM / "README.md").read_text()
+    for f in (PRIUS, FUSION, ZOE):
+        digest = hashlib.sha256(f.read_bytes()).hexdigest()
+        assert f"{digest}  {f.name}" in readme
+    assert "Apache License" in (FASTSIM / "LICENSE").read_text()
+    assert (FASTSIM / "NOTICE").is_file()
+
+
+def test_the_imported_prius_validates_as_a_parallel_dp_study(cli, prius_study):
+    code, out, err = cli("validate", str(prius_study), "--json")
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["topology"] == "parallel"
+    assert summary["method"] == "dp"
+    assert {c["type"] for c in summary["components"]} == {
+        "engine",
+        "electric_machine",
+        "gearbox",
+        "battery",
+    }
+    assert summary["cycle"]["name"].lower() == "udds"
+
+
+def test_mapped_values_match_the_fastsim_file(prius_study):
+    s = yaml.safe_load(prius_study.read_text())
+    veh = s["vehicle"]
+    assert veh["mass_kg"] == 1635.0  # "mass_kilograms: 1635.0"
+    # "drag_coef: 0.306", "frontal_area_square_meters: 2.22": drag area 0.67932 m^2
+    drag_area = veh["aero"]["drag_coefficient"] * veh["aero"]["frontal_area_m2"]
+    assert drag_area == pytest.approx(0.306 * 2.22, rel=1e-12)
+    assert veh["rolling_resistance_coefficient"] == 0.0064  # "wheel_rr_coef: 0.0064"
+    assert veh["wheel_radius_m"] == 0.3175  # "wheel_radius_meters: 0.3175"
+    # "wheel_inertia_kilogram_square_meters: 0.815" x "num_wheels: 4"
+    assert veh["rotating_inertia"]["wheels_kgm2"] == pytest.approx(3.26)
+    assert veh["auxiliary_power_w"] == 1050.0  # "pwr_aux_base_watts: 1050.0"
+    comps = s["components"]
+    assert comps["engine"]["max_power_kw"] == 71.0  # fc "pwr_out_max_watts: 71000.0"
+    assert comps["motor"]["max_power_kw"] == 53.0  # em "pwr_out_max_watts: 53000.0"
+    assert comps["gearbox"]["efficiency"] == 0.98  # transmission "eff_interp: 0.98"
+    bat = comps["battery"]
+    # res "energy_capacity_joules: 2700000.0" = 0.75 kWh = cells x u0 x capacity
+    cell = bat["cell"]
+    energy_kwh = bat["cells_series"] * cell["u0_v"] * cell["capacity_ah"] / 1e3
+    assert energy_kwh == pytest.approx(2.7e6 / 3.6e6, rel=1e-9)
+    assert (bat["soc_min"], bat["soc_max"]) == (0.25, 0.95)  # "min_soc: 0.25", "max_soc: 0.95"
+
+
+def test_the_fits_follow_fastsims_curves(prius_study):
+    # the engine's fuel power at 20 % of 71 kW: FASTSim eta(0.2) = 0.38 ("- 0.2" -> "- 0.38"),
+    # 14.2 kW / 0.38 = 37.37 kW; the fitted quadratic within 3 % of it (its stated RMS error is
+    # 0.6 points of efficiency, about 1.7 % of the fuel at 38 %)
+    s = yaml.safe_load(prius_study.read_text())
+    loss = s["components"]["engine"]["loss"]
+    p = 14.2
+    fuel = p + loss["c0_kw"][0] + loss["c1"][0] * p + loss["c2_per_kw"][0] * p * p
+    assert fuel == pytest.approx(14.2 / 0.38, rel=0.03)
+    # the pack's loss at its 1-way efficiency 0.98489 ("Constant: 0.9848857801796105") on
+    # 30 kW: 30 x (1/0.98489 - 1) = 0.460 kW; the equivalent resistance's R P^2 / U^2 within
+    # a factor 2 of it (one quadratic for a loss proportional to |P|, docs/import.md)
+    cell = s["components"]["battery"]["cell"]
+    r_loss_kw = cell["resistance_ohm"] * (30e3 / cell["u0_v"]) ** 2 / 1e3
+    assert 0.23 < r_loss_kw < 0.92
+
+
+def test_every_value_line_names_its_source(prius_study):
+    text = prius_study.read_text()
+    values = 0
+    for line in text.splitlines():
+        body = line.split("#", 1)[0] if not line.lstrip().startswith("#") else ""
+        if not re.match(r"^\s*[A-Za-z_0-9]+:\s*\S", body):
+            continue  # a comment, a section header (key with nothing after the colon)
+        values += 1
+        assert re.search(r"#\s*(fastsim: \S|assumed, because \S)", line), line
+    assert values >= 40  # every field written, not a vacuous pass
+    # every FASTSim path named exists in the file
+    vehicle = yaml.safe_load(PRIUS.read_text())
+    for path in set(re.findall(r"fastsim: ((?:pt_type|chassis)[A-Za-z_.]*[A-Za-z_])", text)):
+        node = vehicle
+        for key in path.split("."):
+            assert isinstance(node, dict) and key in node, path
+            node = node[key]
+
+
+def test_yaml_tags_read_as_fastsims_tagged_variants(cli, tmp_path):
+    # serde_yaml writes an externally tagged enum as a YAML tag: "pt_type: !HEV" and
+    # "eff_interp: !Constant 0.98..." read as the one-key mappings FASTSim writes otherwise
+    text = PRIUS.read_text()
+    tagged = text.replace("pt_type:\n  HEV:\n", "pt_type: !HEV\n", 1).replace(
+        "eff_interp:\n        Constant: ", "eff_interp: !Constant ", 1
+    )
+    assert tagged.count("!") == 2
+    src = tmp_path / "tagged.yaml"
+    src.write_text(tagged)
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    assert _import(cli, PRIUS, a)[0] == 0
+    code, _, err = _import(cli, src, b)
+    assert code == 0, err
+    strip = lambda t: [ln for ln in t.splitlines() if "sha256" not in ln and "tagged" not in ln]  # noqa: E731
+    assert strip(a.read_text().replace(PRIUS.name, "X")) == strip(
+        b.read_text().replace(src.name, "X")
+    )
+
+
+@pytest.mark.parametrize(
+    ("vehicle", "fragments"),
+    [
+        (FUSION, ("pt_type.Conv", "conventional", "no hevstudy topology")),
+        (ZOE, ("pt_type.BEV", "battery-electric", "no hevstudy topology")),
+    ],
+)
+def test_conventional_and_electric_vehicles_are_refused(tmp_path, vehicle, fragments):
+    out = tmp_path / "x.yaml"
+    code, stdout, err = run_cli("import", "fastsim", vehicle, "--out", out)
+    assert_bad_input(code, stdout, err, vehicle, *fragments)
+    assert not out.exists()
+
+
+_PRIUS_TEXT = PRIUS.read_text()
+# the engine's power line, once in the file: "      pwr_out_max_watts: 71000.0"
+_FC_POWER = "      pwr_out_max_watts: 71000.0\n"
+# the engine's efficiency at 20 % ("- 0.38", its first of two) made 1.38
+_FC_ETA = "              - 0.38\n"
+
+
+@pytest.mark.parametrize(
+    ("text", "fragments"),
+    [
+        ("pt_type: [unclosed\n", ("invalid YAML",)),
+        ((DATA / "studies" / "series_min.yaml").read_text(), ("not a FASTSim 3 vehicle file",)),
+        (
+            _PRIUS_TEXT.replace(_FC_POWER, ""),
+            ("pt_type.HEV.fc.pwr_out_max_watts", "missing field"),
+        ),
+        (
+            _PRIUS_TEXT.replace("pt_type:\n  HEV:\n", "pt_type:\n  FCEV:\n", 1),
+            ("pt_type.FCEV", "unknown FASTSim powertrain"),
+        ),
+        (
+            _PRIUS_TEXT.replace(_FC_ETA, "              - 1.38\n", 1),
+            ("pt_type.HEV.fc.eff_interp_from_pwr_out", "(0, 1]"),
+        ),
+        (
+            _PRIUS_TEXT.replace("mass_kilograms: 1635.0", "mass_kilograms: ~"),
+            ("mass_kilograms", "empty"),
+        ),
+    ],
+    ids=["not_yaml", "a_study", "missing_field", "unknown_powertrain", "bad_curve", "no_mass"],
+)
+def test_bad_input_names_the_file_and_field(cli, tmp_path, text, fragments):
+    assert _PRIUS_TEXT.count(_FC_POWER) == 1 and _PRIUS_TEXT.count(_FC_ETA) == 2
+    src = tmp_path / "vehicle.yaml"
+    src.write_text(text)
+    out = tmp_path / "out.yaml"
+    assert_bad_input(*_import(cli, src, out), src, *fragments)
+    assert not out.exists()
+
+
+def test_an_existing_out_is_kept_without_force(cli, tmp_path):
+    out = tmp_path / "study.yaml"
+    out.write_text("mine\n")
+    code, stdout, err = run_cli("import", "fastsim", PRIUS, "--out", out)
+    assert_bad_input(code, stdout, err, out, "--out", "--force")
+    assert out.read_text() == "mine\n"
+    code, _, err = _import(cli, PRIUS, out, "--force")
+    assert code == 0, err
+    assert out.read_text().startswith("# Imported from the FASTSim 3 vehicle file")
+
+
+def test_the_imported_prius_runs_charge_sustaining_to_optimal(cli, prius_study, tmp_path):
+    # a coarse grid (the study's own is 1201 x 201): about 1 s of DP once numba is compiled
+    out = tmp_path / "run"
+    code, _, err = cli(
+        "run",
+        str(prius_study),
+        "--out",
+        str(out),
+        "--set",
+        "solver.soc_points=201",
+        "--set",
+        "solver.control_points=51",
+    )
+    assert code == 0, err
+    job = json.loads((out / "results.json").read_text())["jobs"][0]
+    assert job["status"] == "optimal"
+    # charge-sustaining: starts at FASTSim's res.state.soc ("soc: 0.5") and ends at or above
+    # it, within one step of the 201-point grid over the 0.25..0.95 window (0.0035)
+    assert job["initial_soc_battery"] == 0.5
+    assert 0.5 <= job["final_soc_battery"] <= 0.5 + 0.7 / 200 + 1e-9
+    assert job["fuel_l_per_100km"] > 0
