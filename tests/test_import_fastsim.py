@@ -186,8 +186,21 @@ _FC_ETA = "              - 0.38\n"
             _PRIUS_TEXT.replace("mass_kilograms: 1635.0", "mass_kilograms: ~"),
             ("mass_kilograms", "empty"),
         ),
+        (
+            # 1 cm: hevstudy's plausibility bound on a wheel radius is [0.05, 3] m
+            _PRIUS_TEXT.replace("wheel_radius_meters: 0.3175", "wheel_radius_meters: 0.01"),
+            ("chassis.wheel_radius_meters", "vehicle.wheel_radius_m", "[0.05, 3]"),
+        ),
     ],
-    ids=["not_yaml", "a_study", "missing_field", "unknown_powertrain", "bad_curve", "no_mass"],
+    ids=[
+        "not_yaml",
+        "a_study",
+        "missing_field",
+        "unknown_powertrain",
+        "bad_curve",
+        "no_mass",
+        "implausible",
+    ],
 )
 def test_bad_input_names_the_file_and_field(cli, tmp_path, text, fragments):
     assert _PRIUS_TEXT.count(_FC_POWER) == 1 and _PRIUS_TEXT.count(_FC_ETA) == 2

@@ -152,7 +152,7 @@ class _File:
             return node, None
         if isinstance(node, dict) and len(node) == 1:
             ((name, body),) = node.items()
-            return str(name), body
+            return str(name)[:80], body
         raise self.fail(path, f"expected one FASTSim variant (Name: ...), got {_kind(node)}")
 
     def efficiency(self, node: Any, path: str) -> float:
@@ -243,6 +243,11 @@ def _kind(value: Any) -> str:
 def read_vehicle(path: str | Path) -> dict[str, Any]:
     """A FASTSim 3 vehicle file as a mapping; ConfigError naming the file for anything that is
     not YAML or not a vehicle (bounded as a study file is read)."""
+    return _read(path)[0]
+
+
+def _read(path: str | Path) -> tuple[dict[str, Any], str]:
+    """``read_vehicle`` and the sha256 of the file's bytes."""
     file = str(path)
     raw = read_regular_file(path, max_bytes=MAX_STUDY_FILE_BYTES, what="a FASTSim vehicle file")
     try:
@@ -269,7 +274,7 @@ def read_vehicle(path: str | Path) -> dict[str, Any]:
             file=file,
             hint="export the vehicle with fastsim.Vehicle.to_yaml() (FASTSim 3)",
         )
-    return data
+    return data, hashlib.sha256(raw).hexdigest()
 
 
 # -------------------------------------------------------------------------------------------
@@ -378,15 +383,22 @@ class _Out:
 
     def __init__(self) -> None:
         self.lines: list[str] = []
+        self.keys: list[str] = []  # the open sections, one per indent level
+        #: study field path -> the FASTSim field it comes from (for errors)
+        self.origin: dict[str, str] = {}
 
     def comment(self, text: str, indent: int = 0) -> None:
         for line in text.splitlines() or [""]:
             self.lines.append(f"{'  ' * indent}# {line}".rstrip())
 
     def section(self, indent: int, key: str, why: str | None = None) -> None:
+        self.keys[indent:] = [key]
         self.lines.append(f"{'  ' * indent}{key}:" + (f"  # {why}" if why else ""))
 
     def value(self, indent: int, key: str, value: Any, why: str) -> None:
+        m = re.match(r"fastsim: ([A-Za-z_][A-Za-z_0-9.]*)", why)
+        if m:
+            self.origin[".".join([*self.keys[:indent], key])] = m.group(1).rstrip(".")
         self.lines.append(f"{'  ' * indent}{key}: {_yaml(value)}  # {why}")
 
     def text(self) -> str:
@@ -437,7 +449,7 @@ def import_fastsim(path: str | Path, *, cycle: str = "udds") -> ImportedStudy:
     for a file that is not a FASTSim vehicle, a powertrain hevstudy has no topology for, or a
     missing or out-of-range field."""
     file = str(path)
-    data = read_vehicle(path)
+    data, sha256 = _read(path)
     src = _File(file)
     pt_name, pt = src.variant(data["pt_type"], "pt_type")
     where = f"pt_type.{pt_name}"
@@ -456,21 +468,18 @@ def import_fastsim(path: str | Path, *, cycle: str = "udds") -> ImportedStudy:
             f"unknown FASTSim powertrain {pt_name[:60]!r}: expected HEV (imported), Conv or "
             "BEV (refused)",
         )
-    raw = read_regular_file(path, max_bytes=MAX_STUDY_FILE_BYTES, what="a FASTSim vehicle file")
     out = _Out()
-    fits = _write(
-        out, src, data, pt, where, cycle, Path(file).name, hashlib.sha256(raw).hexdigest()
-    )
+    fits = _write(out, src, data, pt, where, cycle, Path(file).name, sha256)
     text = out.text()
     study = load_yaml_text(text, file)
     try:
         build_study(study, file=None)
     except ConfigError as exc:
         raise ConfigError(
-            f"the imported study is refused by hevstudy at {exc.path}: {exc.detail}",
+            f"hevstudy refuses the value it gives to {exc.path}: {exc.detail}",
             file=file,
-            path=where,
-            hint="a FASTSim value outside hevstudy's plausibility bounds (hevstudy schema)",
+            path=out.origin.get(str(exc.path), where),
+            hint="a value outside hevstudy's plausibility bounds (hevstudy schema)",
         ) from None
     return ImportedStudy(text, str(study["name"]), pt_name, fits)
 
