@@ -243,3 +243,15 @@ def test_the_imported_prius_runs_charge_sustaining_to_optimal(cli, prius_study, 
     assert job["initial_soc_battery"] == 0.5
     assert 0.5 <= job["final_soc_battery"] <= 0.5 + 0.7 / 200 + 1e-9
     assert job["fuel_l_per_100km"] > 0
+
+
+def test_cycle_and_json_options(cli, tmp_path):
+    out = tmp_path / "hwfet.yaml"
+    code, stdout, err = _import(cli, PRIUS, out, "--cycle", "hwfet", "--json")
+    assert code == 0, err
+    summary = json.loads(stdout)
+    assert summary["powertrain"] == "HEV" and summary["cycle"] == "hwfet"
+    assert set(summary["fit_efficiency_error"]) == {"engine", "motor", "battery"}
+    assert yaml.safe_load(out.read_text())["cycle"] == {"name": "hwfet"}
+    code, stdout, err = _import(cli, PRIUS, tmp_path / "x.yaml", "--cycle", "nowhere")
+    assert_bad_input(code, stdout, err, "--cycle", "nowhere", "cycles list")
