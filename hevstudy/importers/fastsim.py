@@ -47,8 +47,10 @@ HYBRID = ("HEV", "HybridElectricVehicle")
 CONVENTIONAL = ("Conv", "ConventionalVehicle")
 ELECTRIC = ("BEV", "BatteryElectricVehicle")
 
-#: FASTSim's gravitational acceleration, uc::ACC_GRAV in fastsim-core/src/uc.rs [m/s^2]
-FASTSIM_GRAVITY_MPS2 = 9.80154849496314
+#: FASTSim 3.1.0's gravitational acceleration [m/s^2]: its rolling-resistance energy over UDDS
+#: for the Prius, energy_rr_joules / (mass_kilograms x wheel_rr_coef x dist_meters) = 9.8000
+#: (measured with fastsim 3.1.0, SimDrive.walk())
+FASTSIM_GRAVITY_MPS2 = 9.8
 #: FASTSim's air density when the simulation gives no temperature or elevation,
 #: air_properties::get_density_air(None, None) (as fastsim-2) [kg/m^3]
 FASTSIM_AIR_DENSITY_KG_PER_M3 = 1.2
@@ -439,8 +441,8 @@ class ImportedStudy:
 #: DP grid of the imported study: SOC points and motor-power points (see ``_solver``)
 DP_SOC_POINTS = 1201
 DP_CONTROL_POINTS = 201
-#: measured on the imported 2016 Prius (docs/import.md): UDDS 3.02946 / 3.02934 / 3.02932 and
-#: HWFET 3.24984 / 3.24964 / 3.24957 L/100 km at 401 x 101 / 1201 x 201 / 2401 x 401
+#: measured on the imported 2016 Prius (docs/import.md): UDDS 3.02945 / 3.02915 / 3.02912 and
+#: HWFET 3.24978 / 3.24946 / 3.24943 L/100 km at 401 x 101 / 1201 x 201 / 2401 x 401
 
 
 def import_fastsim(path: str | Path, *, cycle: str = "udds") -> ImportedStudy:
@@ -651,7 +653,7 @@ def _write(
         1,
         "gravity_mps2",
         FASTSIM_GRAVITY_MPS2,
-        "assumed, because FASTSim's is a constant, not a field: uc::ACC_GRAV",
+        "assumed, because FASTSim's is a constant, not a field: 9.8 in FASTSim 3.1.0's rolling resistance",
     )
     o.value(
         1,
