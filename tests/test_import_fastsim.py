@@ -255,3 +255,19 @@ def test_cycle_and_json_options(cli, tmp_path):
     assert yaml.safe_load(out.read_text())["cycle"] == {"name": "hwfet"}
     code, stdout, err = _import(cli, PRIUS, tmp_path / "x.yaml", "--cycle", "nowhere")
     assert_bad_input(code, stdout, err, "--cycle", "nowhere", "cycles list")
+
+
+@pytest.mark.parametrize(
+    ("cycle", "fastsim_j"),
+    # FASTSim 3.1.0's own run of this vehicle file (fastsim.SimDrive(Vehicle.from_resource(
+    # "2016_TOYOTA_Prius_Two.yaml"), Cycle.from_resource("udds.csv")).walk(), 2026-12-24):
+    # veh.state.energy_tractive_joules, the net wheel energy (drag + rolling; flat, no net
+    # acceleration); its cycles are hevstudy's (same distance, 11990.433 / 16506.817 m)
+    [("udds", 2276453.925037022), ("hwfet", 5094735.988114748)],
+)
+def test_the_road_load_is_fastsims(cli, prius_study, cycle, fastsim_j):
+    code, out, err = cli("cycles", "show", cycle, "--vehicle", str(prius_study), "--json")
+    assert code == 0, err
+    s = json.loads(out)
+    net_j = (s["traction_energy_kwh"] - s["braking_energy_kwh"]) * 3.6e6
+    assert net_j == pytest.approx(fastsim_j, rel=1e-8)

@@ -51,9 +51,11 @@ ELECTRIC = ("BEV", "BatteryElectricVehicle")
 #: for the Prius, energy_rr_joules / (mass_kilograms x wheel_rr_coef x dist_meters) = 9.8000
 #: (measured with fastsim 3.1.0, SimDrive.walk())
 FASTSIM_GRAVITY_MPS2 = 9.8
-#: FASTSim's air density when the simulation gives no temperature or elevation,
-#: air_properties::get_density_air(None, None) (as fastsim-2) [kg/m^3]
-FASTSIM_AIR_DENSITY_KG_PER_M3 = 1.2
+#: FASTSim 3.1.0's air density in a drive simulation [kg/m^3]: air_properties::get_density_air
+#: at its default elevation 180 m and 22 C (the NASA standard-atmosphere formula it cites);
+#: measured with fastsim 3.1.0 on the Prius: its drag energy over UDDS and over HWFET /
+#: (1/2 c_d A sum(v_mean^3 dt)) = 1.1728477 both (the vehicle state's 1.2 is not used)
+FASTSIM_AIR_DENSITY_KG_PER_M3 = 1.1728477
 #: energy of a US gallon of gasoline equivalent (EPA; fastsim-2's kwh_per_gge) [MJ/L]:
 #: 33.7 kWh x 3.6 MJ/kWh / 3.785411784 L
 GGE_MJ_PER_L = 33.7 * 3.6 / 3.785411784
@@ -441,8 +443,8 @@ class ImportedStudy:
 #: DP grid of the imported study: SOC points and motor-power points (see ``_solver``)
 DP_SOC_POINTS = 1201
 DP_CONTROL_POINTS = 201
-#: measured on the imported 2016 Prius (docs/import.md): UDDS 3.02945 / 3.02915 / 3.02912 and
-#: HWFET 3.24978 / 3.24946 / 3.24943 L/100 km at 401 x 101 / 1201 x 201 / 2401 x 401
+#: measured on the imported 2016 Prius (docs/import.md): UDDS 3.01235 / 3.01219 / 3.01209 and
+#: HWFET 3.20924 / 3.20898 / 3.20891 L/100 km at 401 x 101 / 1201 x 201 / 2401 x 401
 
 
 def import_fastsim(path: str | Path, *, cycle: str = "udds") -> ImportedStudy:
@@ -647,7 +649,7 @@ def _write(
         1,
         "air_density_kg_per_m3",
         FASTSIM_AIR_DENSITY_KG_PER_M3,
-        "assumed, because the density is FASTSim's simulation's, not the vehicle's: its default (get_density_air(None, None))",
+        "assumed, because the density is FASTSim's simulation's, not the vehicle's: FASTSim 3.1.0's at 180 m, 22 C",
     )
     o.value(
         1,
