@@ -109,11 +109,12 @@ def test_every_value_line_names_its_source(prius_study):
     text = prius_study.read_text()
     values = 0
     for line in text.splitlines():
-        body = line.split("#", 1)[0] if not line.lstrip().startswith("#") else ""
-        if not re.match(r"^\s*[A-Za-z_0-9]+:\s*\S", body):
-            continue  # a comment, a section header (key with nothing after the colon)
-        values += 1
-        assert re.search(r"#\s*(fastsim: \S|assumed, because \S)", line), line
+        if line.lstrip().startswith("#"):
+            continue  # a comment line
+        # every key line, a value or a section header, names its source
+        assert re.search(r"  # (fastsim: \S|assumed, because \S)", line), line
+        body = line.split("  #", 1)[0]
+        values += bool(re.match(r"^\s*[A-Za-z_0-9]+:\s*\S", body))
     assert values >= 40  # every field written, not a vacuous pass
     # every FASTSim path named exists in the file
     vehicle = yaml.safe_load(PRIUS.read_text())

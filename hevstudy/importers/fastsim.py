@@ -589,14 +589,14 @@ def _write(
         "dp",
         "assumed, because every size is FASTSim's (fixed): the DP gives the optimal energy management",
     )
-    o.section(0, "vehicle")
+    o.section(0, "vehicle", "fastsim: chassis and the top level (the body)")
     o.value(
         1,
         "mass_kg",
         mass,
         "fastsim: mass_kilograms (the whole vehicle with cargo; the components carry no mass of their own here)",
     )
-    o.section(1, "aero")
+    o.section(1, "aero", "fastsim: chassis")
     o.value(
         2, "kind", "drag_area", "fastsim: chassis.drag_coef, chassis.frontal_area_square_meters"
     )
@@ -626,7 +626,7 @@ def _write(
     )
     i_wheel = src.num(chassis, "chassis", "wheel_inertia_kilogram_square_meters", positive=False)
     n_wheels = src.num(chassis, "chassis", "num_wheels")
-    o.section(1, "rotating_inertia")
+    o.section(1, "rotating_inertia", "fastsim: chassis")
     o.value(
         2,
         "kind",
@@ -664,9 +664,9 @@ def _write(
         "fastsim: the file imported",
     )
 
-    o.section(0, "components")
+    o.section(0, "components", f"fastsim: {where}")
     # engine
-    o.section(1, "engine")
+    o.section(1, "engine", f"fastsim: {w_fc}")
     o.value(2, "type", "engine", f"fastsim: {w_fc} (fuel converter)")
     o.value(2, "source", f"FASTSim {w_fc} of {file_name[:100]}", f"fastsim: {w_fc}")
     o.value(2, "max_power_kw", p_fc / 1e3, f"fastsim: {w_fc}.pwr_out_max_watts / 1000")
@@ -689,7 +689,7 @@ def _write(
         "fuel power minus output power",
     )
     # motor
-    o.section(1, "motor")
+    o.section(1, "motor", f"fastsim: {w_em}")
     o.value(2, "type", "electric_machine", f"fastsim: {w_em} (electric machine)")
     o.value(2, "source", f"FASTSim {w_em} of {file_name[:100]}", f"fastsim: {w_em}")
     o.value(
@@ -704,7 +704,7 @@ def _write(
     )
     _loss(o, em_fit, f"fastsim: {w_em}.{em_key}", "electrical minus mechanical power")
     # transmission
-    o.section(1, "gearbox")
+    o.section(1, "gearbox", f"fastsim: {w_tx}")
     o.value(2, "type", "gearbox", f"fastsim: {w_tx}")
     o.value(
         2,
@@ -716,7 +716,7 @@ def _write(
     o.value(2, "source", f"FASTSim {w_tx} of {file_name[:100]}", f"fastsim: {w_tx}")
     # battery
     cap_ah = energy / (u * 3600.0)
-    o.section(1, "battery")
+    o.section(1, "battery", f"fastsim: {w_res}")
     o.value(2, "type", "battery", f"fastsim: {w_res} (reversible energy storage)")
     o.value(
         2,
@@ -738,7 +738,7 @@ def _write(
         1,
         "assumed, because FASTSim has no cells: one equivalent cell for the pack",
     )
-    o.section(2, "cell")
+    o.section(2, "cell", "assumed, because FASTSim has no cell model (above)")
     o.value(
         3,
         "kind",
@@ -790,7 +790,7 @@ def _write(
         f"fastsim: {w_res}.pwr_out_max_watts (the current taking it at the terminals)",
     )
 
-    o.section(0, "prices")
+    o.section(0, "prices", f"fastsim: {where}.fs, and assumptions")
     if lhv_j is not None:
         lhv = src.num(fs, f"{where}.fs", "specific_energy_joules_per_kilogram") / 1e6
         lhv_why = f"fastsim: {where}.fs.specific_energy_joules_per_kilogram / 1e6"
@@ -814,7 +814,7 @@ def _write(
         "assumed, because FASTSim has no price (hevstudy's default); charge-sustaining, the cost is proportional to the fuel",
     )
 
-    o.section(0, "cycle")
+    o.section(0, "cycle", "assumed, because a FASTSim vehicle file names no cycle")
     o.value(
         1,
         "name",
@@ -822,7 +822,7 @@ def _write(
         "assumed, because a FASTSim vehicle file names no cycle (hevstudy import --cycle)",
     )
 
-    o.section(0, "solver")
+    o.section(0, "solver", "assumed, because the DP's settings are no FASTSim field")
     o.value(
         1,
         "soc_points",
@@ -839,7 +839,7 @@ def _write(
 
 
 def _loss(o: _Out, fit: Fit, source: str, what: str) -> None:
-    o.section(2, "loss", f"{what}, c0 + c1 P + c2 P^2 (P output power); {source}")
+    o.section(2, "loss", f"{source}: {what}, c0 + c1 P + c2 P^2, P the shaft power")
     o.comment(f"fit: {fit.errors()}", 3)
     o.value(
         3,
