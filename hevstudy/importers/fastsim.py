@@ -57,7 +57,8 @@ FASTSIM_GRAVITY_MPS2 = 9.8
 #: (1/2 c_d A sum(v_mean^3 dt)) = 1.1728477 both (the vehicle state's 1.2 is not used)
 FASTSIM_AIR_DENSITY_KG_PER_M3 = 1.1728477
 #: energy of a US gallon of gasoline equivalent (EPA; fastsim-2's kwh_per_gge) [MJ/L]:
-#: 33.7 kWh x 3.6 MJ/kWh / 3.785411784 L
+#: 33.7 kWh x 3.6 MJ/kWh / 3.785411784 L. FASTSim 3.1.0's Prius burns 14.256 MJ over UDDS's
+#: 11.990 km: 3.7097 L/100 km by this factor, the figure issue 23 quotes
 GGE_MJ_PER_L = 33.7 * 3.6 / 3.785411784
 #: lower heating value of gasoline when the file gives none [MJ/kg]: the specific energy of
 #: FASTSim 3.1.0's own gasoline vehicle (2012_Ford_Fusion.yaml, fs.specific_energy_joules_per_kilogram)
