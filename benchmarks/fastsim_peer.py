@@ -10,10 +10,13 @@ FASTSim is an optional extra of hevstudy, never a dependency of the tool, and th
 its own environment:
     python3 -m venv /work/peer-venv && /work/peer-venv/bin/pip install fastsim==3.1.0 numpy
     /work/peer-venv/bin/python benchmarks/fastsim_peer.py [--cycles udds hwfet] [--check]
-        [--soc-points 401] [--engine-step-w 250] [--study STUDY.yaml]
+        [--soc-points 401] [--engine-step-w 250] [--study STUDY.yaml --hevstudy PATH]
 ``--check`` adds the DP's own checks (brute force on short horizons, finer grids on the whole
-cycle). ``--study`` is the hook for hevstudy's DP and convex on the study that
-``hevstudy import fastsim`` writes (not there yet: see ``hevstudy_cases``).
+cycle). ``--study STUDY --hevstudy PATH`` adds hevstudy's DP and convex on the study that
+``hevstudy import fastsim`` writes from the same vehicle (``hevstudy_cases``), e.g.
+    .venv/bin/hevstudy import fastsim tests/data/fastsim/2016_TOYOTA_Prius_Two.yaml --out prius.yaml
+    /work/peer-venv/bin/python benchmarks/fastsim_peer.py --study prius.yaml \
+        --hevstudy .venv/bin/hevstudy
 
 Line fields: case, cycle, method, fuel_j, fuel_l, fuel_l_per_100km, fuel_l_per_100km_soc_corrected,
 soc_initial, soc_final, dist_m, wall_s, date, machine, load_avg_1min, and per method its checks.
@@ -630,21 +633,58 @@ def grid_lines(cycle: str, model: HevModel, demand: Demand, soc0: float) -> list
 # ---------------------------------------------------------------------------------------------
 
 
-def hevstudy_cases(study_path: Path) -> list[dict]:
-    """hevstudy's DP and convex results on a study imported from the same FASTSim vehicle.
+def hevstudy_cases(study_path: Path, hevstudy: str, cycles: list[str]) -> list[dict]:
+    """hevstudy's DP and convex results on ``study_path``, a study that ``hevstudy import
+    fastsim`` wrote from the same FASTSim vehicle, one line per (cycle, method).
 
-    To be written once ``hevstudy import fastsim`` lands (issue 23, item 3): import
-    ``VEHICLE`` (``fastsim.Vehicle.to_yaml()``) with the project's own interpreter (hevstudy is
-    not installed in FASTSim's environment, and FASTSim is not a dependency of hevstudy), run
-    ``method: dp`` and the convex method charge-sustaining on UDDS and HWFET through
-    ``hevstudy run``, and return one line per (cycle, method) with the fields of ``dp_line``,
-    so that docs/validation.md can set them beside the independent DP. No figures are made up
-    here in the meantime.
+    hevstudy runs in its own environment (``hevstudy``: its console script; FASTSim is not one
+    of its dependencies, nor is hevstudy installed beside FASTSim): each case is ``hevstudy run
+    STUDY --set cycle.name=CYCLE --set method=METHOD`` into a temporary folder, and the line is
+    read from its results.json. The fuel is hevstudy's (its own litres: the imported fuel's
+    heating value and density, 33.7 kWh per US gallon as FASTSim's).
     """
-    raise NotImplementedError(
-        f"hevstudy's DP/convex on {study_path} are not wired yet: they wait for "
-        "`hevstudy import fastsim` (issue 23, item 3)"
-    )
+    import subprocess
+    import tempfile
+
+    lines = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for cycle in cycles:
+            for method in ("dp", "convex"):
+                out = Path(tmp) / f"{cycle}_{method}"
+                t0 = time.perf_counter()
+                done = subprocess.run(
+                    [
+                        hevstudy,
+                        "run",
+                        str(study_path),
+                        "--out",
+                        str(out),
+                        "-q",
+                        "--set",
+                        f"cycle.name={cycle}",
+                        "--set",
+                        f"method={method}",
+                    ],
+                    capture_output=True,
+                    text=True,
+                )
+                wall = time.perf_counter() - t0
+                if done.returncode != 0:
+                    sys.exit(f"fastsim_peer.py: hevstudy {method} on {cycle}: {done.stderr[-500:]}")
+                rec = json.loads((out / "results.json").read_text())["jobs"][0]
+                lines.append(
+                    {
+                        "case": f"prius_{cycle}_hevstudy_{method}",
+                        "cycle": cycle,
+                        "method": f"hevstudy {method} on the imported study",
+                        "status": rec["status"],
+                        "fuel_l_per_100km": round(rec["fuel_l_per_100km"], 4),
+                        "soc_initial": round(rec.get("initial_soc_battery", float("nan")), 6),
+                        "soc_final": round(rec.get("final_soc_battery", float("nan")), 6),
+                        "wall_s": round(wall, 2),
+                    }
+                )
+    return lines
 
 
 def main() -> None:
@@ -654,6 +694,9 @@ def main() -> None:
     ap.add_argument("--engine-step-w", type=float, default=250.0)
     ap.add_argument("--check", action="store_true", help="brute-force and finer-grid checks")
     ap.add_argument("--study", type=Path, help="a study written by `hevstudy import fastsim`")
+    ap.add_argument(
+        "--hevstudy", default="hevstudy", help="hevstudy's console script (its own environment)"
+    )
     args = ap.parse_args()
     _need_fastsim()
     for cycle in args.cycles:
@@ -699,11 +742,8 @@ def main() -> None:
             for line in checks + grid_lines(cycle, model, demand, soc0):
                 print(json.dumps(line), flush=True)
     if args.study is not None:
-        try:
-            for line in hevstudy_cases(args.study):
-                print(json.dumps({**line, **_stamp()}), flush=True)
-        except NotImplementedError as err:
-            sys.exit(f"fastsim_peer.py: {err}")
+        for line in hevstudy_cases(args.study, args.hevstudy, args.cycles):
+            print(json.dumps({**line, **_stamp()}), flush=True)
 
 
 if __name__ == "__main__":
