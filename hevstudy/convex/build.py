@@ -285,7 +285,11 @@ def define_motor(m: Model, s_M) -> None:
 
 def define_motor_loss(m: Model, s_M, L_M) -> None:
     """Motor loss (eq. 7, 42): ``L_M - a0 s - a1 P >= a2 P^2 / s`` where the machine can turn,
-    ``L_M >= a0 s`` where it stands still; ``L_M`` is the bus surplus (``define_bus``)."""
+    ``L_M >= a0 s`` where it stands still; ``L_M`` is the bus surplus (``define_bus``).
+
+    With a generating branch (``Machine.two_branch``) the loss is the larger of two pieces:
+    ``L_M`` is above each piece's perspective, one cone per piece (the epigraph of a maximum
+    is the intersection of the epigraphs)."""
     mot = m.problem.motor
     n = m.problem.demand.n
     P_Mm = m.expr["motor-P_Mm"]
@@ -298,6 +302,16 @@ def define_motor_loss(m: Model, s_M, L_M) -> None:
         T = L_M[act] - cp.multiply(a0[act], s_M * np.ones(act.size)) - cp.multiply(a1[act], P)
         p_ref = np.broadcast_to(mot.power_max_w / KW, (n,))[act]
         quad_over_lin_epigraph(m, "motor", T, a2[act], P, s_M, p_ref=p_ref)
+        if mot.loss_a1_gen is not None and mot.loss_a2_gen_per_w is not None:
+            a1g = np.broadcast_to(mot.loss_a1_gen, (n,))
+            a2g = np.broadcast_to(mot.loss_a2_gen_per_w * KW, (n,))
+            T_g = (
+                L_M[act] - cp.multiply(a0[act], s_M * np.ones(act.size)) - cp.multiply(a1g[act], P)
+            )
+            p_ref_g = np.broadcast_to(np.abs(mot.power_min_w) / KW, (n,))[act]
+            quad_over_lin_epigraph(
+                m, "motor-generating", T_g, a2g[act], P, s_M, p_ref=np.maximum(p_ref_g, p_ref)
+            )
     rest = np.setdiff1d(np.arange(n), act)
     if rest.size:
         m.constraints.append(L_M[rest] >= cp.multiply(a0[rest], s_M * np.ones(rest.size)))

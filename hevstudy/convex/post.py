@@ -409,7 +409,14 @@ def motor_loss_exact_kw(m: Model, p_mech_kw: np.ndarray, scale: float) -> np.nda
     """
     mot = m.problem.motor
     full = (
-        quadratic_loss(p_mech_kw * KW, mot.loss_a0_w, mot.loss_a1, mot.loss_a2_per_w, scale=scale)
+        quadratic_loss(
+            p_mech_kw * KW,
+            mot.loss_a0_w,
+            mot.loss_a1,
+            mot.loss_a2_per_w,
+            scale=scale,
+            **mot.generating_kw(),
+        )
         / KW
     )
     act = np.zeros(m.problem.demand.n, bool)

@@ -131,7 +131,8 @@ def _motor_elec_w(prob: Problem, s: float, k: int, p: np.ndarray | float, moving
     mot = prob.motor
     a0, a1, a2 = mot.loss_a0_w[k], mot.loss_a1[k], mot.loss_a2_per_w[k]
     p = np.asarray(p, float)
-    loss = quadratic_loss(p, a0, a1, a2, scale=s) if moving else a0 * s + 0.0 * p
+    gen = mot.generating_kw(k)
+    loss = quadratic_loss(p, a0, a1, a2, scale=s, **gen) if moving else a0 * s + 0.0 * p
     inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * s
     return p + loss + inertia * mot.kinetic_rate_rad2_s3[k]
 
@@ -140,19 +141,26 @@ def _motor_mech_for_elec(
     prob: Problem, s: float, k: int, target_w: float, p_full: float, moving: bool
 ) -> float:
     """The braking motor power in [p_full, 0] whose electrical power is ``target_w`` [W]
-    (the friction brake takes the rest): the root of the quadratic nearest 0."""
+    (the friction brake takes the rest): the root of the quadratic nearest 0 (with a
+    generating branch, of the larger piece: the smaller of the two pieces' roots)."""
     if not moving:
         return 0.0
     mot = prob.motor
     a0, a1, a2 = mot.loss_a0_w[k], mot.loss_a1[k], mot.loss_a2_per_w[k]
     inertia = mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * s
     c = a0 * s + inertia * mot.kinetic_rate_rad2_s3[k] - target_w
-    qa, qb = a2 / s, 1.0 + a1
-    if qa > 0:
-        disc = max(qb * qb - 4.0 * qa * c, 0.0)
-        p = (-qb + math.sqrt(disc)) / (2.0 * qa)
-    else:
-        p = -c / qb
+
+    def root(a1: float, a2: float) -> float:
+        qa, qb = a2 / s, 1.0 + a1
+        if qa > 0:
+            disc = max(qb * qb - 4.0 * qa * c, 0.0)
+            return (-qb + math.sqrt(disc)) / (2.0 * qa)
+        return -c / qb
+
+    p = root(a1, a2)
+    gen = mot.generating_kw(k)
+    if gen:
+        p = min(p, root(float(gen["a1_gen"]), float(gen["a2_gen_per_w"])))
     return float(min(max(p, p_full), 0.0))
 
 

@@ -4,6 +4,13 @@ These are the dissipation functions ``f^omega(P)`` of the convex paper (eq. 5, 4
 machine at speed omega the loss is ``a0 + a1 P + a2 P^2`` with ``a2 >= 0`` (convex in P), and
 the scaled machine of size ``s`` loses ``s f(P / s) = a0 s + a1 P + a2 P^2 / s`` (eq. 7).
 
+A machine may have a second, generating branch ``a0 + a1g P + a2g P^2`` (same ``a0``); its
+loss is then the larger of the two pieces, ``max(a0 + a1 P + a2 P^2, a0 + a1g P + a2g P^2)``:
+a maximum of convex functions is convex, and its perspective is the maximum of the pieces'
+perspectives, so the sizing form of eq. (7) is kept (two epigraph cones instead of one). With
+``a1g <= a1`` the motoring piece is the larger for small P > 0 and the generating one for small
+P < 0; a loss proportional to ``|P|`` is ``a1 = +k``, ``a1g = -k``.
+
 References
 ----------
 B. Egardt, N. Murgovski, M. Pourabdollah, L. Johannesson, "Electromobility studies based on
@@ -14,6 +21,7 @@ L. Guzzella, A. Sciarretta, Vehicle Propulsion Systems, 3rd ed., Springer, 2013 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -21,21 +29,27 @@ import numpy.typing as npt
 
 @dataclass(frozen=True)
 class QuadraticLossMap:
-    """Loss ``a0(w) + a1(w) P + a2(w) P^2`` of a nominal machine on a speed grid.
+    """Loss ``a0(w) + a1(w) P + a2(w) P^2`` of a nominal machine on a speed grid, with an
+    optional generating branch ``a0(w) + a1g(w) P + a2g(w) P^2`` (the loss is then the larger
+    of the two pieces; module docstring).
 
     Attributes
     ----------
     speed_grid_rad_s : strictly increasing speeds [rad/s], length M.
     a0_w : loss at zero power at each grid speed [W].
-    a1 : linear coefficient [-].
-    a2_per_w : quadratic coefficient, >= 0 [1/W].
+    a1 : linear coefficient (of the motoring branch) [-].
+    a2_per_w : quadratic coefficient (of the motoring branch), >= 0 [1/W].
     rms_error_w, max_error_w : fit error per grid speed when the map came from
         ``fit_quadratic_loss`` [W]; zeros otherwise.
+    a1_gen, a2_gen_per_w : the generating branch's linear [-] and quadratic (>= 0) [1/W]
+        coefficients; None (both) for a one-branch model, the form of every model before
+        issue 23 and of every engine.
 
     Between grid speeds the coefficients are interpolated linearly (convex paper, case study 1:
     "obtained for several discrete (gridded) values of the EM speed and linearly interpolated");
     outside the grid they are held at the end values. A linear interpolation of convex quadratics
-    with nonnegative weights is again a convex quadratic, so convexity survives.
+    with nonnegative weights is again a convex quadratic, so convexity survives; the maximum of
+    two such interpolated pieces is again convex.
     """
 
     speed_grid_rad_s: np.ndarray
@@ -44,19 +58,46 @@ class QuadraticLossMap:
     a2_per_w: np.ndarray
     rms_error_w: np.ndarray | None = None
     max_error_w: np.ndarray | None = None
+    a1_gen: np.ndarray | None = None
+    a2_gen_per_w: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if (self.a1_gen is None) != (self.a2_gen_per_w is None):
+            raise ValueError("give both generating coefficients (a1_gen, a2_gen_per_w) or neither")
+
+    @property
+    def two_branch(self) -> bool:
+        """True when the map has its own generating branch."""
+        return self.a1_gen is not None
 
     def coefficients(self, speed_rad_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(a0 [W], a1 [-], a2 [1/W]) at the given speeds, by linear interpolation."""
+        """(a0 [W], a1 [-], a2 [1/W]) of the motoring branch at the given speeds, by linear
+        interpolation (the only branch of a one-branch model)."""
         return interpolate_coefficients(
             self.speed_grid_rad_s, self.a0_w, self.a1, self.a2_per_w, speed_rad_s
         )
+
+    def generating_coefficients(
+        self, speed_rad_s: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """(a1g [-], a2g [1/W]) of the generating branch at the given speeds, None for a
+        one-branch model."""
+        if self.a1_gen is None or self.a2_gen_per_w is None:
+            return None
+        _, a1g, a2g = interpolate_coefficients(
+            self.speed_grid_rad_s, self.a0_w, self.a1_gen, self.a2_gen_per_w, speed_rad_s
+        )
+        return a1g, a2g
 
     def loss_w(
         self, power_w: np.ndarray, speed_rad_s: np.ndarray, scale: float = 1.0
     ) -> np.ndarray:
         """Loss of a machine of size ``scale`` at ``power_w`` and ``speed_rad_s`` [W]."""
         a0, a1, a2 = self.coefficients(speed_rad_s)
-        return quadratic_loss(power_w, a0, a1, a2, scale=scale)
+        gen = self.generating_coefficients(speed_rad_s)
+        if gen is None:
+            return quadratic_loss(power_w, a0, a1, a2, scale=scale)
+        return quadratic_loss(power_w, a0, a1, a2, scale=scale, a1_gen=gen[0], a2_gen_per_w=gen[1])
 
 
 def interpolate_coefficients(
@@ -87,6 +128,8 @@ def quadratic_loss(
     a2_per_w: np.ndarray | float,
     *,
     scale: float = 1.0,
+    a1_gen: np.ndarray | float | None = None,
+    a2_gen_per_w: np.ndarray | float | None = None,
 ) -> np.ndarray:
     """Perspective of a quadratic loss, ``s f(P/s) = a0 s + a1 P + a2 P^2 / s`` [W].
 
@@ -95,13 +138,20 @@ def quadratic_loss(
     power_w : machine power (mechanical output for a motor, electrical output for a generator) [W].
     a0_w, a1, a2_per_w : coefficients of the nominal machine [W], [-], [1/W].
     scale : size factor s > 0 [-].
+    a1_gen, a2_gen_per_w : the generating branch [-], [1/W]; when given, the loss is the
+        larger of the two pieces' perspectives (module docstring). None: one branch.
 
     Notes
     -----
     Eq. (7) with the quadratic loss (45)/(46) of the convex paper.
     """
     p = np.asarray(power_w, dtype=float)
-    return a0_w * scale + a1 * p + a2_per_w * p * p / scale
+    loss = a0_w * scale + a1 * p + a2_per_w * p * p / scale
+    if a1_gen is None and a2_gen_per_w is None:
+        return loss
+    a1g = a1 if a1_gen is None else a1_gen
+    a2g = a2_per_w if a2_gen_per_w is None else a2_gen_per_w
+    return np.maximum(loss, a0_w * scale + a1g * p + a2g * p * p / scale)
 
 
 def willans_line(power_out_w: np.ndarray, efficiency: float, loss0_w: float) -> np.ndarray:
@@ -145,14 +195,22 @@ def loss_from_efficiency_map(
     return np.broadcast_to(p_m, eta.shape).copy(), loss
 
 
+#: the fit's bound on over-rating [efficiency points]: at every point of the map the fitted
+#: model's efficiency is at most this far above the map's (``fit_quadratic_loss``); half the
+#: 0.5-point agreement issue 23 asks of a fit, so that a fit at its bound still meets it
+FIT_TOLERANCE_POINTS = 0.25
+
+
 def fit_quadratic_loss(
     speed_rad_s: np.ndarray,
     torque_nm: np.ndarray,
     efficiency: np.ndarray,
     *,
     valid: np.ndarray | None = None,
+    branches: Literal["both", "motoring"] = "both",
+    tolerance_points: float = FIT_TOLERANCE_POINTS,
 ) -> QuadraticLossMap:
-    """Least-squares convex quadratic ``a0 + a1 P + a2 P^2`` of the loss at each map speed.
+    """Constrained least-squares convex loss model of an efficiency map, per map speed.
 
     Parameters
     ----------
@@ -160,49 +218,154 @@ def fit_quadratic_loss(
     torque_nm : map torques [N m], length K (negative = generating).
     efficiency : machine efficiency [-], shape (M, K); NaN marks points outside the envelope.
     valid : optional boolean mask (M, K) of points to use.
+    branches : "both" for an electric machine: a motoring branch fitted on the points with
+        P > 0 and a generating branch on those with P < 0 (``QuadraticLossMap.a1_gen``); a
+        speed with points on one side only gets the other branch from the same efficiency at
+        the same |T| (the map mirrored, ``eta_gen(|T|) = eta_mot(|T|)``). "motoring" for an
+        engine: one branch, fitted on P > 0 only (the points with T <= 0 are not used).
+    tolerance_points : the model may rate the machine better than the map by at most this
+        many efficiency points at any point used [points].
 
     Returns
     -------
-    QuadraticLossMap with the RMS and maximum absolute fit error per speed [W].
+    QuadraticLossMap with the RMS and maximum absolute fit error per speed [W] (of the model,
+    the larger of its pieces, at the points used, mirrored ones included).
 
     Notes
     -----
-    Per speed, ordinary least squares on ``[1, P, P^2]``; if that gives ``a2 < 0`` (not convex)
-    the fit is redone with ``a2 = 0`` (the best convex fit then lies on that boundary, since the
-    least-squares objective is a convex quadratic in the coefficients). Speeds with fewer than
-    three valid points get a straight line through the available points (or zeros).
+    Per speed the coefficients ``(a0, a1, a2[, a1g, a2g])`` minimise the squared loss error
+    subject to (all linear in the coefficients, so a small QP):
+
+    * ``a2 >= 0``, ``a2g >= 0`` (convex in P);
+    * at every point, the loss at least the loss at the map's efficiency plus the tolerance:
+      ``L >= P (1 / (eta + tol) - 1)`` motoring, ``L >= |P| (1 - eta - tol)`` generating;
+    * at every point, the other branch's piece at most the own one's, so the model (the larger
+      piece) equals the branch fitted there.
+
+    The unconstrained least-squares solution is kept when it meets them (a map made from a
+    convex quadratic comes back exactly); otherwise the QP is solved (cvxpy, Clarabel).
+    Points at P = 0 (zero torque or zero speed) say nothing about the loss (``P (1/eta - 1)
+    = 0`` whatever eta) and are not used; a speed without any other point (a 0 rpm row) takes
+    the coefficients of the nearest speed that has points.
     """
     w = np.asarray(speed_rad_s, dtype=float)
     eta = np.asarray(efficiency, dtype=float)
     p_m, loss = loss_from_efficiency_map(w, torque_nm, eta)
-    ok = np.isfinite(loss) & np.isfinite(eta) & (eta > 0)
+    ok = np.isfinite(loss) & np.isfinite(eta) & (eta > 0) & (p_m != 0)
     if valid is not None:
         ok &= np.asarray(valid, dtype=bool)
+    if branches == "motoring":
+        ok &= p_m > 0
+    two = branches == "both"
+    tol = tolerance_points / 100.0
     m = w.size
-    a0 = np.zeros(m)
-    a1 = np.zeros(m)
-    a2 = np.zeros(m)
+    coef = np.full((m, 5), np.nan)
     rms = np.zeros(m)
     mx = np.zeros(m)
     for i in range(m):  # loop over map speeds (tens), not over time steps
-        p = p_m[i, ok[i]]
-        y = loss[i, ok[i]]
+        p, e = p_m[i, ok[i]], eta[i, ok[i]]
         if p.size == 0:
             continue
-        if p.size >= 3 and np.ptp(p) > 0:
-            A = np.column_stack([np.ones_like(p), p, p * p])
-            c, *_ = np.linalg.lstsq(A, y, rcond=None)
-            if c[2] < 0:
-                c = np.append(np.linalg.lstsq(A[:, :2], y, rcond=None)[0], 0.0)
-        elif p.size >= 2 and np.ptp(p) > 0:
-            c = np.append(np.polyfit(p, y, 1)[::-1], 0.0)
-        else:
-            c = np.array([float(np.mean(y)), 0.0, 0.0])
-        a0[i], a1[i], a2[i] = c
-        err = c[0] + c[1] * p + c[2] * p * p - y
+        if two and not np.any(p < 0):
+            p, e = np.concatenate([-p[::-1], p]), np.concatenate([e[::-1], e])
+        elif two and not np.any(p > 0):
+            p, e = np.concatenate([p, -p[::-1]]), np.concatenate([e, e[::-1]])
+        y = np.where(p > 0, p * (1.0 / e - 1.0), -p * (1.0 - e))
+        bound = np.where(p > 0, p * (1.0 / (e + tol) - 1.0), -p * (1.0 - e - tol))
+        coef[i] = _fit_branches(p, y, bound, two)
+        a0, a1, a2, a1g, a2g = coef[i]
+        model = quadratic_loss(p, a0, a1, a2, a1_gen=a1g if two else None, a2_gen_per_w=a2g)
+        err = model - y
         rms[i] = float(np.sqrt(np.mean(err * err)))
         mx[i] = float(np.max(np.abs(err)))
-    return QuadraticLossMap(w, a0, a1, a2, rms_error_w=rms, max_error_w=mx)
+    have = np.flatnonzero(np.isfinite(coef[:, 0]))
+    if have.size == 0:
+        raise ValueError(
+            "the efficiency map has no point with nonzero power (speed and torque both "
+            "nonzero): at 0 rpm or 0 N m the loss P (1/eta - 1) is 0 whatever eta, so the map "
+            "says nothing about the loss; give at least one row at a turning speed"
+        )
+    for hole in np.flatnonzero(~np.isfinite(coef[:, 0])):
+        j = have[np.argmin(np.abs(w[have] - w[hole]))]
+        coef[hole] = coef[j]
+        rms[hole], mx[hole] = rms[j], mx[j]
+    return QuadraticLossMap(
+        w,
+        coef[:, 0],
+        coef[:, 1],
+        coef[:, 2],
+        rms_error_w=rms,
+        max_error_w=mx,
+        a1_gen=coef[:, 3] if two else None,
+        a2_gen_per_w=coef[:, 4] if two else None,
+    )
+
+
+def _fit_branches(p: np.ndarray, y: np.ndarray, bound: np.ndarray, two: bool) -> np.ndarray:
+    """(a0, a1, a2, a1g, a2g) of one map speed (``fit_quadratic_loss``'s Notes) [W, -, 1/W];
+    a1g, a2g are a1, a2 when ``two`` is False (one branch)."""
+    ps = float(np.max(np.abs(p)))
+    ls = max(float(np.max(np.abs(y))), float(np.max(np.abs(bound))), 1e-12)
+    u, yn, bn = p / ps, y / ls, bound / ls
+    mot = u > 0 if two else np.ones(u.shape, bool)
+    gen = ~mot
+    # columns (a0, a1, a2, a1g, a2g) in units of (ls, ls/ps, ls/ps^2); a branch with fewer
+    # than three distinct powers gets no curvature, and with too few points for the rest a0
+    # goes first, so that the least-squares problem has a unique solution
+    A = np.zeros((u.size, 5))
+    A[:, 0] = 1.0
+    A[mot, 1], A[mot, 2] = u[mot], u[mot] ** 2
+    A[gen, 3], A[gen, 4] = u[gen], u[gen] ** 2
+    free = np.ones(5, bool)
+    for side, cols in ((mot, (1, 2)), (gen, (3, 4))):
+        k = np.unique(u[side]).size
+        if k < 3:
+            free[cols[1]] = False
+        if k < 1:
+            free[cols[0]] = False
+    if not two:
+        free[3:] = False
+    if int(free.sum()) > u.size:  # one point per branch: constant efficiency, a line through 0
+        free[0] = False
+    while int(free.sum()) > u.size:
+        free[1 if free[1] and np.unique(u[mot]).size < 2 else 3] = False
+    Af = A[:, free]
+    # rows of the constraints G x >= h: curvature, the over-rating bound, own piece >= other
+    other = np.zeros_like(A)
+    other[mot, 0], other[mot, 3], other[mot, 4] = 1.0, u[mot], u[mot] ** 2
+    other[gen, 0], other[gen, 1], other[gen, 2] = 1.0, u[gen], u[gen] ** 2
+    curv = np.zeros((2, 5))
+    curv[0, 2] = curv[1, 4] = 1.0
+    G = np.vstack([curv, A, (A - other) if two else np.zeros((0, 5))])[:, free]
+    h = np.concatenate([np.zeros(2), bn, np.zeros(u.size if two else 0)])
+    keep = np.any(G != 0, axis=1)
+    G, h = G[keep], h[keep]
+    x, *_ = np.linalg.lstsq(Af, yn, rcond=None)
+    if np.any(G @ x < h - 1e-9):
+        x = _constrained_lstsq(Af, yn, G, h)
+    full = np.zeros(5)
+    full[free] = x
+    # solver and rounding noise: a2 < 0 is not convex, a0 ~ -1e-13 W would read as energy made
+    full = np.where(np.abs(full) < 1e-10, 0.0, full)
+    full[[2, 4]] = np.maximum(full[[2, 4]], 0.0)
+    # raising a0 moves both pieces alike: it restores the over-rating bound after that rounding
+    short = bn - A @ full
+    full[0] += max(float(np.max(short)), 0.0)
+    if not two:
+        full[3:] = full[1:3]
+    return full * np.array([ls, ls / ps, ls / ps**2, ls / ps, ls / ps**2])
+
+
+def _constrained_lstsq(A: np.ndarray, y: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """``argmin ||A x - y||^2`` subject to ``G x >= h`` (a few unknowns: cvxpy + Clarabel)."""
+    import cvxpy as cp  # the fit runs once per study; the physics layer stays numpy otherwise
+
+    x = cp.Variable(A.shape[1])
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(A @ x - y)), [G @ x >= h])
+    prob.solve(solver=cp.CLARABEL)
+    if x.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
+        raise ValueError(f"the constrained loss fit did not solve ({prob.status})")
+    return np.asarray(x.value, dtype=float)
 
 
 def power_limits_from_torque(
@@ -218,19 +381,32 @@ def quadrant_efficiency(
     a0_w: np.ndarray | float,
     a1: np.ndarray | float,
     a2_per_w: np.ndarray | float,
+    *,
+    a1_gen: np.ndarray | float | None = None,
+    a2_gen_per_w: np.ndarray | float | None = None,
 ) -> np.ndarray:
     """Efficiency a quadratic loss implies at mechanical power ``power_w`` [-] (NaN at P = 0).
 
     Motoring (P > 0, electric in, mechanical out): ``P / (P + L(P))``; generating (P < 0,
-    mechanical in, electric out): ``(|P| - L(P)) / |P|``, with ``L = a0 + a1 P + a2 P^2``.
-    The linear term adds ``a1 |P|`` to the loss when motoring and takes it off when generating,
-    so at equal |P| the two differ by ``2 a1 |P|`` of loss besides the even terms. Scale-free:
-    a machine of size s at power s P has the nominal machine's efficiency at P (eq. 7).
+    mechanical in, electric out): ``(|P| - L(P)) / |P|``, with ``L = a0 + a1 P + a2 P^2``
+    (the larger of the two pieces with a generating branch ``a1_gen``, ``a2_gen_per_w``).
+    With one branch the linear term adds ``a1 |P|`` to the loss when motoring and takes it off
+    when generating, so at equal |P| the two differ by ``2 a1 |P|`` of loss besides the even
+    terms. Scale-free: a machine of size s at power s P has the nominal machine's efficiency at
+    P (eq. 7).
     """
     p = np.asarray(power_w, dtype=float)
-    loss = quadratic_loss(p, a0_w, a1, a2_per_w)
+    loss = quadratic_loss(p, a0_w, a1, a2_per_w, a1_gen=a1_gen, a2_gen_per_w=a2_gen_per_w)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(p > 0, p / (p + loss), np.where(p < 0, (-p - loss) / -p, np.nan))
+
+
+def _vertex(a1: np.ndarray, a2: np.ndarray) -> np.ndarray:
+    """Minimiser ``-a1 / (2 a2)`` of ``a1 P + a2 P^2`` (+-inf where a2 = 0) [W]."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(
+            a2 > 0, -a1 / (2.0 * np.where(a2 > 0, a2, 1.0)), np.where(a1 > 0, -np.inf, np.inf)
+        )
 
 
 def minimum_loss(
@@ -239,23 +415,36 @@ def minimum_loss(
     a0_w: np.ndarray | float,
     a1: np.ndarray | float,
     a2_per_w: np.ndarray | float,
+    *,
+    a1_gen: np.ndarray | float | None = None,
+    a2_gen_per_w: np.ndarray | float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Smallest loss ``a0 + a1 P + a2 P^2`` over ``P`` in [p_lo, p_hi] and where it is [W, W].
 
     The quadratic is convex (a2 >= 0): its minimum is at the vertex ``-a1 / (2 a2)`` clipped
-    to the interval (an end when a2 = 0). A negative value is a loss model that creates energy
-    there.
+    to the interval (an end when a2 = 0). With a generating branch the loss is the larger of
+    two convex pieces; its minimum is at a piece's clipped vertex or where the pieces cross
+    (P = 0 or ``-(a1 - a1g) / (a2 - a2g)``), so the smallest of the loss at those candidates is
+    it. A negative value is a loss model that creates energy there.
     """
     lo = np.asarray(p_lo_w, dtype=float)
     hi = np.asarray(p_hi_w, dtype=float)
     a1 = np.asarray(a1, dtype=float)
     a2 = np.asarray(a2_per_w, dtype=float)
+    if a1_gen is None and a2_gen_per_w is None:
+        p = np.clip(_vertex(a1, a2), lo, hi)
+        return quadratic_loss(p, a0_w, a1, a2), p
+    a1g = np.asarray(a1 if a1_gen is None else a1_gen, dtype=float)
+    a2g = np.asarray(a2 if a2_gen_per_w is None else a2_gen_per_w, dtype=float)
+    d1, d2 = a1 - a1g, a2 - a2g
     with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.where(
-            a2 > 0, -a1 / (2.0 * np.where(a2 > 0, a2, 1.0)), np.where(a1 > 0, -np.inf, np.inf)
-        )
-    p = np.clip(vertex, lo, hi)
-    return quadratic_loss(p, a0_w, a1, a2), p
+        cross = np.where(d2 != 0, -d1 / np.where(d2 != 0, d2, 1.0), 0.0)
+    cands = [_vertex(a1, a2), _vertex(a1g, a2g), np.zeros_like(cross), cross]
+    pts = np.stack(np.broadcast_arrays(*[np.clip(c, lo, hi) for c in cands]))
+    loss = quadratic_loss(pts, a0_w, a1, a2, a1_gen=a1g, a2_gen_per_w=a2g)
+    best = np.argmin(loss, axis=0)
+    pick = lambda a: np.take_along_axis(a, best[None], axis=0)[0]  # noqa: E731
+    return pick(loss), pick(pts)
 
 
 def no_load_loss_where_turning(

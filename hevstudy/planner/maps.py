@@ -71,7 +71,7 @@ def engine_model_map(name: str, eng: Any, study: Study, scale: float) -> dict[st
     t_max = hi * scale / w
     torque = np.linspace(0.0, float(t_max.max()), N_GRID)[1:]
     p = w[:, None] * torque[None, :]
-    lm = M.loss_map(eng.loss, f"components.{name}.loss")
+    lm = M.loss_map(eng.loss, f"components.{name}.loss", engine=True)
     c0, c1, c2 = (c[:, None] for c in lm.coefficients(w))
     fuel = p + quadratic_loss(p, c0, c1, c2, scale=scale)
     eff = np.where(torque[None, :] <= t_max[:, None] * (1 + 1e-9), p / fuel, np.nan)
@@ -101,7 +101,8 @@ def engine_willans_map(eng: Any, scale: float) -> dict[str, Any]:
 
 def motor_model_map(name: str, motor: Any, study: Study, scale: float) -> dict[str, Any]:
     """The electric machine as the model has it (``powertrain.model._machine``): loss ``a0(w)
-    s + a1(w) P + a2(w) P^2 / s`` per speed, mechanical power between the generating limit
+    s + a1(w) P + a2(w) P^2 / s`` per speed (the larger of it and the generating branch's
+    piece when the model has one), mechanical power between the generating limit
     (``generating_limit_w``) and ``min(T_max w, P_max)``, times the scale; efficiency =
     mechanical / electrical power motoring, electrical / mechanical generating
     (``physics.losses.quadrant_efficiency``) [-]."""
@@ -115,7 +116,10 @@ def motor_model_map(name: str, motor: Any, study: Study, scale: float) -> dict[s
     a0, a1, a2 = (
         np.asarray(c)[:, None] for c in (mach.loss_a0_w, mach.loss_a1, mach.loss_a2_per_w)
     )
-    eff = quadrant_efficiency(p, a0 * scale, a1, a2 / scale)
+    gen = {key: np.asarray(v)[:, None] for key, v in mach.generating_kw().items()}
+    if gen:
+        gen["a2_gen_per_w"] = gen["a2_gen_per_w"] / scale
+    eff = quadrant_efficiency(p, a0 * scale, a1, a2 / scale, **gen)
     inside = (torque[None, :] <= t_max[:, None] * (1 + 1e-9)) & (
         torque[None, :] >= t_min[:, None] * (1 + 1e-9)
     )
@@ -154,7 +158,7 @@ def egu_curve(name: str, egu: Any, scale: float) -> dict[str, Any]:
     s + a1 P + a2 P^2 / s`` of the electrical output P, no speed; efficiency = output / fuel
     power [-] from its smallest output while on (or 1 % of the largest) to the largest, times
     the scale [kW]."""
-    lm = M.loss_map(egu.loss, f"components.{name}.loss")
+    lm = M.loss_map(egu.loss, f"components.{name}.loss", engine=True)
     p_hi = egu.max_power_kw * 1e3 * scale
     p_lo = max(egu.min_power_kw * 1e3 * scale, 0.01 * p_hi)
     p = np.linspace(p_lo, p_hi, N_GRID)

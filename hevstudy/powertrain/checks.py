@@ -62,35 +62,40 @@ def check_losses(p: Problem) -> tuple[dict[str, Any], list[str]]:
     a2 = np.broadcast_to(np.asarray(mot.loss_a2_per_w, float), (n,))
     hi = np.broadcast_to(np.asarray(mot.power_max_w, float), (n,))
     lo = np.broadcast_to(np.asarray(mot.power_min_w, float), (n,))
+    # the generating branch (the motoring one for a one-branch model): its slope a1g takes
+    # a1g |P| off the generating loss, so the linear terms' share at equal |P| is a1 + a1g
+    two = mot.two_branch
+    a1g = np.broadcast_to(np.asarray(mot.loss_a1_gen if two else mot.loss_a1, float), (n,))
+    a2g = np.broadcast_to(
+        np.asarray(mot.loss_a2_gen_per_w if two else mot.loss_a2_per_w, float), (n,)
+    )
+
+    def motor_eff(p_w: np.ndarray, m: np.ndarray) -> np.ndarray:
+        branch = {"a1_gen": a1g[m], "a2_gen_per_w": a2g[m]} if two else {}
+        return quadrant_efficiency(p_w, a0[m], a1[m], a2[m], **branch)
+
     fig: dict[str, Any] = {}
     if np.any(turning):
         i = turning
-        fig["motoring_efficiency_at_limit"] = _spread(
-            quadrant_efficiency(hi[i], a0[i], a1[i], a2[i])
-        )
-        fig["motoring_efficiency_at_half_limit"] = _spread(
-            quadrant_efficiency(hi[i] / 2, a0[i], a1[i], a2[i])
-        )
+        fig["motoring_efficiency_at_limit"] = _spread(motor_eff(hi[i], i))
+        fig["motoring_efficiency_at_half_limit"] = _spread(motor_eff(hi[i] / 2, i))
         gen = i & (lo < 0)
         if np.any(gen):
-            fig["generating_efficiency_at_limit"] = _spread(
-                quadrant_efficiency(lo[gen], a0[gen], a1[gen], a2[gen])
-            )
-            fig["generating_efficiency_at_half_limit"] = _spread(
-                quadrant_efficiency(lo[gen] / 2, a0[gen], a1[gen], a2[gen])
-            )
+            fig["generating_efficiency_at_limit"] = _spread(motor_eff(lo[gen], gen))
+            fig["generating_efficiency_at_half_limit"] = _spread(motor_eff(lo[gen] / 2, gen))
             same = np.minimum(hi[gen], -lo[gen]) / 2
             ok = same > 0
             if np.any(ok):
-                g = quadrant_efficiency(-same[ok], a0[gen][ok], a1[gen][ok], a2[gen][ok])
-                mo = quadrant_efficiency(same[ok], a0[gen][ok], a1[gen][ok], a2[gen][ok])
+                both = np.flatnonzero(gen)[ok]
+                g = motor_eff(-same[ok], both)
+                mo = motor_eff(same[ok], both)
                 diff = g - mo
                 fig["generating_minus_motoring_at_equal_power"] = _spread(diff)
-                fig["linear_term_share"] = _spread(2 * a1[gen][ok])
-                # signed: only a1 > 0 moves efficiency from motoring to generating (the
+                # signed: only a1 + a1g > 0 moves efficiency from motoring to generating (the
                 # suspicious direction, docstring); 2 |a1| warned of a1 < 0 as well, with the
                 # claim that it undercounts generating losses, which it overcounts
-                lin = 2 * a1[gen][ok]
+                lin = a1[both] + a1g[both]
+                fig["linear_term_share"] = _spread(lin)
                 if np.max(lin) > QUADRANT_ASYMMETRY_WARN:
                     k = int(np.argmax(lin))
                     warn.append(
@@ -102,7 +107,8 @@ def check_losses(p: Problem) -> tuple[dict[str, Any], list[str]]:
                         f"stands for a loss proportional to |P| (a converter), generating losses "
                         f"are undercounted by 2 a1 |P|"
                     )
-        lmin, at = minimum_loss(lo[i], hi[i], a0[i], a1[i], a2[i])
+        branch = {"a1_gen": a1g[i], "a2_gen_per_w": a2g[i]} if two else {}
+        lmin, at = minimum_loss(lo[i], hi[i], a0[i], a1[i], a2[i], **branch)
         fig["min_loss_kw"] = float(np.min(lmin)) / 1e3
         neg = lmin < -1e-9 * np.maximum(np.abs(hi[i]), 1.0)
         if np.any(neg):

@@ -37,14 +37,36 @@ from hevstudy.schemas.losses import EfficiencyMap, QuadraticLoss, WillansLoss
 from hevstudy.schemas.study import Study
 
 
-def loss_map(loss: Any, where: str) -> QuadraticLossMap:
-    """The convex quadratic loss map (per speed, SI units) of a schema loss model."""
+def loss_map(loss: Any, where: str, *, engine: bool = False) -> QuadraticLossMap:
+    """The convex loss map (per speed, SI units) of a schema loss model.
+
+    ``engine``: the model of an engine or an EGU, whose output power is never negative: an
+    efficiency map is fitted on its positive torques only (never mirrored), and a quadratic
+    model's generating fields are refused (they could only be ignored).
+    """
     if isinstance(loss, QuadraticLoss):
+        if loss.two_branch and engine:
+            raise ConfigError(
+                "an engine's output power is never negative: it has no generating branch",
+                path=where,
+                hint="drop c1_generating / c2_generating_per_kw / c1_abs (add c1_abs to c1)",
+            )
+        if not loss.two_branch:
+            return QuadraticLossMap(
+                np.asarray(loss.speed_rpm) * RPM,
+                np.asarray(loss.c0_kw) * 1e3,
+                np.asarray(loss.c1, dtype=float),
+                np.asarray(loss.c2_per_kw) / 1e3,
+            )
+        c1_mot, c1_gen = loss.branch_slopes()
+        c2_gen = loss.c2_per_kw if loss.c2_generating_per_kw is None else loss.c2_generating_per_kw
         return QuadraticLossMap(
             np.asarray(loss.speed_rpm) * RPM,
             np.asarray(loss.c0_kw) * 1e3,
-            np.asarray(loss.c1, dtype=float),
+            np.asarray(c1_mot, dtype=float),
             np.asarray(loss.c2_per_kw) / 1e3,
+            a1_gen=np.asarray(c1_gen, dtype=float),
+            a2_gen_per_w=np.asarray(c2_gen, dtype=float) / 1e3,
         )
     if isinstance(loss, WillansLoss):
         w = np.asarray(loss.speed_rpm) * RPM
@@ -55,13 +77,15 @@ def loss_map(loss: Any, where: str) -> QuadraticLossMap:
         a0, a1, a2 = (np.array(c) for c in zip(*coeffs))
         return QuadraticLossMap(w, a0, a1, a2)
     if isinstance(loss, EfficiencyMap):
-        torque = np.asarray(loss.torque_nm, dtype=float)
-        eff = np.asarray(loss.efficiency, dtype=float)
-        if torque[0] >= 0:  # mirror a motoring-only map into generating
-            keep = torque > 0
-            torque = np.concatenate([-torque[keep][::-1], torque])
-            eff = np.concatenate([eff[:, keep][:, ::-1], eff], axis=1)
-        return fit_quadratic_loss(np.asarray(loss.speed_rpm) * RPM, torque, eff)
+        try:
+            return fit_quadratic_loss(
+                np.asarray(loss.speed_rpm) * RPM,
+                np.asarray(loss.torque_nm, dtype=float),
+                np.asarray(loss.efficiency, dtype=float),
+                branches="motoring" if engine else "both",
+            )
+        except ValueError as exc:
+            raise ConfigError(str(exc), path=where) from exc
     raise ConfigError(f"unsupported loss model {type(loss).__name__}", path=where)
 
 
@@ -161,16 +185,28 @@ def _power_limits(
     return hi, lo
 
 
-def generating_limit_w(p_min_w: np.ndarray, a1: np.ndarray, a2_per_w: np.ndarray) -> np.ndarray:
+def generating_limit_w(
+    p_min_w: np.ndarray,
+    a1: np.ndarray,
+    a2_per_w: np.ndarray,
+    a1_gen: np.ndarray | None = None,
+    a2_gen_per_w: np.ndarray | None = None,
+) -> np.ndarray:
     """Generating limit clipped where harder braking would only add loss [W].
 
     Electrical power P + a0 + a1 P + a2 P^2 has its vertex at P = -(1 + a1) / (2 a2): beyond it,
     more braking torque returns less power, the loss is not increasing there and the relaxed
     loss would not be tight (the convex paper's relaxation argument needs it increasing). The
-    limit stops at 90 % of the vertex; the friction brake takes the rest.
+    limit stops at 90 % of the vertex; the friction brake takes the rest. With a generating
+    branch the electrical power is the larger of two such pieces, increasing beyond the vertex
+    nearer to zero: that one counts.
     """
     with np.errstate(divide="ignore"):
         vertex = np.where(a2_per_w > 0, (1.0 + a1) / (2.0 * a2_per_w), np.inf)
+        if a1_gen is not None and a2_gen_per_w is not None:
+            vertex = np.minimum(
+                vertex, np.where(a2_gen_per_w > 0, (1.0 + a1_gen) / (2.0 * a2_gen_per_w), np.inf)
+            )
     return np.maximum(p_min_w, -0.9 * vertex)
 
 
@@ -332,6 +368,7 @@ def _machine(
     lm = loss_map(motor.loss, f"components.{name}.loss")
     a0, a1, a2 = lm.coefficients(w)
     a0 = no_load_loss_where_turning(a0, w0, w1)
+    a1g, a2g = lm.generating_coefficients(w) or (None, None)
     hi, lo = _power_limits(motor, w, lower_default_neg=True)
     return P.Machine(
         speed_rad_s=w,
@@ -340,10 +377,12 @@ def _machine(
         loss_a1=a1,
         loss_a2_per_w=a2,
         power_max_w=hi,
-        power_min_w=generating_limit_w(lo, a1, a2),
+        power_min_w=generating_limit_w(lo, a1, a2, a1g, a2g),
         rated_power_w=motor.max_power_kw * 1e3,
         inertia_kgm2_per_scale=motor.inertia_kgm2,
         sizing=_rated_sizing(motor, study),
+        loss_a1_gen=a1g,
+        loss_a2_gen_per_w=a2g,
     )
 
 
@@ -394,7 +433,7 @@ def series_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[str, str
     )
     engine = None
     if egu is not None:
-        gm = loss_map(egu.loss, f"components.{g_name}.loss")
+        gm = loss_map(egu.loss, f"components.{g_name}.loss", engine=True)
         if gm.a0_w.size != 1:
             raise ConfigError(
                 "an engine-generator unit runs on its optimal line: give a speed-independent loss "
@@ -538,7 +577,7 @@ def parallel_components(study: Study, cycle: Cycle, gear: np.ndarray) -> Paralle
     w, w0, w1 = iv.speed_mps * k, iv.v_start_mps * k, iv.v_end_mps * k
     machine = _machine(m_name, motor, study, w, w0, w1, iv.dt_s)
     we, k = _clutch_slip(w, eng.idle_speed_rpm * RPM)
-    em = loss_map(eng.loss, f"components.{e_name}.loss")
+    em = loss_map(eng.loss, f"components.{e_name}.loss", engine=True)
     hi, _ = _power_limits(eng, we, lower_default_neg=False)
     hi = np.where(w > 0, hi / k, 0.0)
     combustion = _slipping_engine(eng, study, em, we, k, hi)
@@ -631,7 +670,7 @@ def cvt_parallel_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[st
     w_out, w0, w1 = iv.speed_mps * k_out, iv.v_start_mps * k_out, iv.v_end_mps * k_out
     r_m = gb.motor_ratio
     machine = _machine(m_name, motor, study, w_out * r_m, w0 * r_m, w1 * r_m, iv.dt_s)
-    em = loss_map(eng.loss, f"components.{e_name}.loss")
+    em = loss_map(eng.loss, f"components.{e_name}.loss", engine=True)
     idle = eng.idle_speed_rpm * RPM
     if not idle > 0:
         raise ConfigError(
@@ -783,6 +822,8 @@ def electric_consumption(
         return float("nan"), note
     p_mm = np.clip(p_mm, np.broadcast_to(motor.power_min_w, p_mm.shape) * s, None)
     p_me = p_mm + motor.loss_a0_w * s + motor.loss_a1 * p_mm + motor.loss_a2_per_w * p_mm**2 / s
+    if motor.two_branch:
+        p_me = p_mm + motor.loss_w(p_mm, s)
     p_me = p_me + np.broadcast_to(np.asarray(aux_w, float), p_me.shape)
     energy = float(np.sum((p_me * demand.dt_s)[keep]))
     dist = float(np.sum((demand.speed_mps * demand.dt_s)[keep]))

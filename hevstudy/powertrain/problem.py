@@ -24,6 +24,7 @@ from typing import Any, Literal, Self, TypeVar
 import numpy as np
 
 from hevstudy.errors import ConfigError
+from hevstudy.physics.losses import quadratic_loss
 from hevstudy.physics.road import road_load_force
 
 
@@ -343,6 +344,9 @@ class Machine(Sized):
         machine's inertial power is ``J(s) * kinetic_rate`` (eq. 39).
     loss_a0_w, loss_a1, loss_a2_per_w : loss ``a0 + a1 P + a2 P^2`` of the nominal machine at
         the interval's speed, P the mechanical power [W], [-], [1/W] (eq. 45); a2 >= 0.
+    loss_a1_gen, loss_a2_gen_per_w : the generating branch ``a0 + a1g P + a2g P^2`` [-],
+        [1/W], a2g >= 0, or None (both) for one branch; with it the loss is the larger of the
+        two pieces (``physics.losses``; ``loss_w``).
     power_max_w : largest mechanical power of the nominal machine at that speed, >= 0 [W].
     power_min_w : smallest (most negative, generating) mechanical power, <= 0 [W] (eq. 9).
     rated_power_w : rated power of the nominal machine [W] (reporting only).
@@ -362,6 +366,36 @@ class Machine(Sized):
     inertia_kgm2_fixed: float = 0.0
     inertia_kgm2_per_scale: float = 0.0
     sizing: Sizing = field(default_factory=Sizing)
+    loss_a1_gen: np.ndarray | None = None
+    loss_a2_gen_per_w: np.ndarray | None = None
+
+    @property
+    def two_branch(self) -> bool:
+        """True when the loss model has its own generating branch."""
+        return self.loss_a1_gen is not None
+
+    def generating_kw(self, index: Any = None) -> dict[str, Any]:
+        """The generating branch as ``quadratic_loss``'s keywords (``a1_gen``, ``a2_gen_per_w``)
+        at the intervals ``index`` (all when None); empty for one branch."""
+        if self.loss_a1_gen is None or self.loss_a2_gen_per_w is None:
+            return {}
+        a1g, a2g = np.asarray(self.loss_a1_gen, float), np.asarray(self.loss_a2_gen_per_w, float)
+        if index is not None:
+            a1g = a1g if a1g.ndim == 0 else a1g[index]
+            a2g = a2g if a2g.ndim == 0 else a2g[index]
+        return {"a1_gen": a1g, "a2_gen_per_w": a2g}
+
+    def loss_w(self, power_w: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """Loss ``s f(P / s)`` at mechanical power ``power_w`` (one per interval, or
+        broadcasting against the coefficients) of the machine at size ``scale`` [W]."""
+        return quadratic_loss(
+            power_w,
+            self.loss_a0_w,
+            self.loss_a1,
+            self.loss_a2_per_w,
+            scale=scale,
+            **self.generating_kw(),
+        )
 
 
 @dataclass(frozen=True)
@@ -853,6 +887,22 @@ class Problem:
             raise ConfigError(
                 "quadratic loss coefficient must be >= 0 (convexity)", path="motor.loss_a2_per_w"
             )
+        if (self.motor.loss_a1_gen is None) != (self.motor.loss_a2_gen_per_w is None):
+            raise ConfigError(
+                "give both generating coefficients or neither", path="motor.loss_a1_gen"
+            )
+        if self.motor.loss_a1_gen is not None:
+            for name in ("loss_a1_gen", "loss_a2_gen_per_w"):
+                if np.shape(getattr(self.motor, name)) != (n,):
+                    raise ConfigError(
+                        f"length {np.shape(getattr(self.motor, name))} != ({n},)",
+                        path=f"motor.{name}",
+                    )
+            if np.any(np.asarray(self.motor.loss_a2_gen_per_w) < 0):
+                raise ConfigError(
+                    "quadratic loss coefficient must be >= 0 (convexity)",
+                    path="motor.loss_a2_gen_per_w",
+                )
         if self.engine is not None:
             if self.engine.loss_a2_per_w < 0:
                 raise ConfigError("must be >= 0 (convexity)", path="engine.loss_a2_per_w")

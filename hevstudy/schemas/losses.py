@@ -17,6 +17,11 @@ class QuadraticLoss(Model):
     P is the component's output power (mechanical for motors and engines, electrical for an
     engine-generator unit), convex paper eqs. (45), (46), (49). For an engine or an EGU the loss
     is the fuel power minus the output power. A one-point speed grid means speed-independent.
+
+    An electric machine may have its own generating branch: ``c0 + c1_generating P +
+    c2_generating_per_kw P^2`` (each defaulting to the motoring value), and ``c1_abs`` adds a
+    loss ``c1_abs |P|`` (+c1_abs on the motoring slope, -c1_abs on the generating one). The
+    loss is then the larger of the two pieces (convex; ``physics.losses``).
     """
 
     kind: Literal["quadratic"]
@@ -32,25 +37,71 @@ class QuadraticLoss(Model):
     c2_per_kw: list[Annotated[float, Range(-1e3, 1e3, "1/kW")]] = Field(
         min_length=1, description="Quadratic coefficient at each speed, >= 0 for convexity [1/kW]."
     )
+    c1_generating: list[Annotated[float, Range(-10, 100)]] | None = Field(
+        default=None,
+        min_length=1,
+        description="Linear coefficient of the generating branch (P <= 0) at each speed; "
+        "default c1 [-].",
+    )
+    c2_generating_per_kw: list[Annotated[float, Range(0, 1e3, "1/kW")]] | None = Field(
+        default=None,
+        min_length=1,
+        description="Quadratic coefficient of the generating branch at each speed; "
+        "default c2_per_kw [1/kW].",
+    )
+    c1_abs: list[Annotated[float, Range(0, 10)]] | None = Field(
+        default=None,
+        min_length=1,
+        description="Loss proportional to |P| at each speed: + on the motoring slope, - on "
+        "the generating slope [-].",
+    )
+
+    @property
+    def two_branch(self) -> bool:
+        """True when a generating branch or an |P| term is given."""
+        return any(
+            v is not None for v in (self.c1_generating, self.c2_generating_per_kw, self.c1_abs)
+        )
+
+    def branch_slopes(self) -> tuple[list[float], list[float]]:
+        """(motoring, generating) linear coefficients at each speed [-]."""
+        k = self.c1_abs or [0.0] * len(self.c1)
+        gen = self.c1_generating or self.c1
+        return [c + a for c, a in zip(self.c1, k)], [c - a for c, a in zip(gen, k)]
 
     @model_validator(mode="after")
     def _check(self) -> QuadraticLoss:
         check_same_length(
             speed_rpm=self.speed_rpm, c0_kw=self.c0_kw, c1=self.c1, c2_per_kw=self.c2_per_kw
         )
+        for name in ("c1_generating", "c2_generating_per_kw", "c1_abs"):
+            if getattr(self, name) is not None:
+                check_same_length(speed_rpm=self.speed_rpm, **{name: getattr(self, name)})
         check_increasing("speed_rpm", self.speed_rpm)
         if any(c < 0 for c in self.c2_per_kw):
             raise ValueError("c2_per_kw must be >= 0 at every speed (a concave loss is not convex)")
+        mot, gen = self.branch_slopes()
+        bad = [i for i, (m, g) in enumerate(zip(mot, gen)) if g > m]
+        if bad:
+            i = bad[0]
+            raise ValueError(
+                f"at {self.speed_rpm[i]:g} rpm the generating slope ({gen[i]:g}) exceeds the "
+                f"motoring one ({mot[i]:g}): a loss whose slope drops at P = 0 is not convex; "
+                "give c1_generating - c1_abs <= c1 + c1_abs"
+            )
         return self
 
 
 class EfficiencyMap(Model):
-    """Efficiency table over speed x torque; hevstudy fits a convex quadratic per speed.
+    """Efficiency table over speed x torque; hevstudy fits a convex loss model per speed.
 
     ``efficiency[i][j]`` is the efficiency at ``speed_rpm[i]`` and ``torque_nm[j]``. Negative
-    torques mean generating; if only non-negative torques are given the map is mirrored
-    (generating efficiency equal to motoring efficiency at |torque|). Power out = eta * power in
-    when motoring, power in = eta * power out when generating.
+    torques mean generating. For an electric machine the fit has a motoring branch (T > 0) and
+    a generating branch (T < 0); if only non-negative torques are given the generating branch
+    is fitted to the same efficiency at |torque|. An engine's map is fitted on T > 0 only.
+    Power out = eta * power in when motoring, power in = eta * power out when generating.
+    Points at zero torque or zero speed carry no loss information and are not fitted
+    (``physics.losses.fit_quadratic_loss``).
     """
 
     kind: Literal["efficiency_map"]

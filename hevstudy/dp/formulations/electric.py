@@ -689,8 +689,9 @@ def motor_electric_w(
         return (np.full(k.size, float(a)) if a.ndim == 0 else a[k]).reshape(shape)
 
     a0, a1, a2 = per(mot.loss_a0_w), per(mot.loss_a1), per(mot.loss_a2_per_w)
+    gen = {key: per(v) for key, v in mot.generating_kw().items()}
     act = np.asarray(active, bool).reshape(shape)
-    loss = np.where(act, quadratic_loss(p, a0, a1, a2, scale=s), a0 * s)
+    loss = np.where(act, quadratic_loss(p, a0, a1, a2, scale=s, **gen), a0 * s)
     kin = side.kinetic_w if idx is None else side.kinetic_w[idx]
     return p + loss + kin.reshape(shape)
 

@@ -174,8 +174,9 @@ def parallel_parts(study, cycle) -> ParallelParts:
 @dataclass(frozen=True)
 class GearArrays:
     """The per-gear models at the fixed sizes, stacked to shape (n_gears, N) [SI units]:
-    motor loss coefficients of ``s f(P / s)`` (a0 s, a1, a2 / s), limits, inertial power;
-    engine fuel coefficients (c0 s, c1, c2 / s) and limit; the over-speed masks."""
+    motor loss coefficients of ``s f(P / s)`` (a0 s, a1, a2 / s; the generating branch's
+    a1g, a2g / s or None), limits, inertial power; engine fuel coefficients (c0 s, c1, c2 / s)
+    and limit; the over-speed masks."""
 
     a0: np.ndarray
     a1: np.ndarray
@@ -189,6 +190,8 @@ class GearArrays:
     e_max: np.ndarray
     motor_over: np.ndarray
     engine_over: np.ndarray
+    a1g: np.ndarray | None = None
+    a2g: np.ndarray | None = None
 
 
 def gear_arrays(parts: ParallelParts, scales: dict[str, float]) -> GearArrays:
@@ -223,6 +226,8 @@ def gear_arrays(parts: ParallelParts, scales: dict[str, float]) -> GearArrays:
         e_max=st(es, "power_max_w", s_e),
         motor_over=np.asarray(parts.motor_over_speed, bool),
         engine_over=np.asarray(parts.engine_over_speed, bool),
+        a1g=st(ms, "loss_a1_gen") if ms[0].two_branch else None,
+        a2g=st(ms, "loss_a2_gen_per_w", 1.0 / s_m) if ms[0].two_branch else None,
     )
 
 
@@ -239,7 +244,10 @@ def motor_and_engine(
     interval ``k``, gear index ``g``, engine state ``on``, where the machine can carry power
     (``active``), for motor and engine powers ``p_mm``, ``p_e`` [W] (arrays that broadcast)."""
     a0, a1, a2 = ga.a0[g, k], ga.a1[g, k], ga.a2[g, k]
-    loss = np.where(active, a0 + a1 * p_mm + a2 * p_mm * p_mm, a0)
+    piece = a0 + a1 * p_mm + a2 * p_mm * p_mm
+    if ga.a1g is not None and ga.a2g is not None:
+        piece = np.maximum(piece, a0 + ga.a1g[g, k] * p_mm + ga.a2g[g, k] * p_mm * p_mm)
+    loss = np.where(active, piece, a0)
     fuel = np.where(on, ga.c0[g, k] + ga.c1[g, k] * p_e + ga.c2[g, k] * p_e * p_e, 0.0)
     return {"motor_elec": p_mm + loss + ga.inertia_w[g, k], "motor_loss": loss, "fuel": fuel}
 
@@ -329,14 +337,22 @@ def battery_limit_powers_w(side: E.ElectricSide, n_levels: int) -> tuple[np.ndar
 def _motor_power_for_elec(ga: GearArrays, k: np.ndarray, g: int, p_elec: np.ndarray) -> np.ndarray:
     """The mechanical power at which the turning motor of gear index ``g`` draws ``p_elec``
     (inertia included) on intervals ``k`` [W]: the root of ``a2 P^2 + (1 + a1) P + a0 +
-    inertia - p_elec = 0`` on the loss model's increasing branch (NaN where none)."""
+    inertia - p_elec = 0`` on the loss model's increasing branch (NaN where none). With a
+    generating branch the electrical power is the larger of two increasing pieces there, which
+    reaches ``p_elec`` at the smaller of the two pieces' roots."""
     a0, a1, a2 = ga.a0[g, k], ga.a1[g, k], ga.a2[g, k]
     c = a0 + ga.inertia_w[g, k] - p_elec
-    b = 1.0 + a1
-    with np.errstate(invalid="ignore", divide="ignore"):
-        disc = b * b - 4.0 * a2 * c
-        root = np.where(a2 > 0, -2.0 * c / (b + np.sqrt(disc)), -c / b)
-    return np.where(disc >= 0, root, np.nan)
+
+    def root_of(a1: np.ndarray, a2: np.ndarray) -> np.ndarray:
+        b = 1.0 + a1
+        with np.errstate(invalid="ignore", divide="ignore"):
+            disc = b * b - 4.0 * a2 * c
+            root = np.where(a2 > 0, -2.0 * c / (b + np.sqrt(disc)), -c / b)
+        return np.where(disc >= 0, root, np.nan)
+
+    if ga.a1g is None or ga.a2g is None:
+        return root_of(a1, a2)
+    return np.minimum(root_of(a1, a2), root_of(ga.a1g[g, k], ga.a2g[g, k]))
 
 
 def brake_columns(

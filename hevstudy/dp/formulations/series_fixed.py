@@ -68,6 +68,8 @@ def motor_electric_power_w(p: Problem) -> np.ndarray:
     if np.any(p_mm > mot.power_max_w * s_m * (1 + 1e-9)):
         raise ConfigError("the motor cannot drive the cycle", path="motor.power_max_w")
     loss = mot.loss_a0_w * s_m + mot.loss_a1 * p_mm + mot.loss_a2_per_w * p_mm**2 / s_m
+    if mot.two_branch:
+        loss = mot.loss_w(p_mm, s_m)
     inertia = (mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * s_m) * mot.kinetic_rate_rad2_s3
     return p_mm + loss + inertia
 
