@@ -77,7 +77,9 @@ def check_problem(p: Problem, engine_on: np.ndarray) -> None:
             "allow a larger motor scale or a gentler cycle",
             (need_mech[k] - cap[k]) / 1e3,
         )
-    # electric power the motor needs at its least lossy admissible size
+    # electric power the motor needs at its least lossy admissible size; the motoring piece
+    # alone (a generating branch can only add to it: the loss is the larger piece), so this
+    # stays a lower bound and the check never refuses a feasible design
     lo, hi = mot.scale.lower, mot.scale.upper
     a0, a1, a2 = mot.loss_a0_w, mot.loss_a1, mot.loss_a2_per_w
     with np.errstate(divide="ignore", invalid="ignore"):
