@@ -241,3 +241,56 @@ def test_convex_dp_cli_on_a_two_branch_motor(cli, tmp_path):
     chk = rec["dp_check"]
     assert chk["status"] == "optimal" and not chk["flagged"]
     assert abs(chk["relative_gap"]) < 0.005
+
+
+def test_ecms_inverse_follows_the_larger_piece(abs_problem):
+    # the ECMS's braking inverse on series_min's |P| motor (a0 = 500 W, slopes +-0.05,
+    # a2 = 1e-6 /W, size 1, no inertia on a steady interval): returning 10 kW takes the root of
+    # the generating piece, 1e-6 P^2 + 0.95 P + 500 + 10000 = 0, P = -11.18 kW; the electric
+    # power at that P is -10 kW again
+    from hevstudy.ecms.controller import _motor_elec_w, _motor_mech_for_elec
+
+    mot = abs_problem.motor
+    steady = np.flatnonzero((mot.speed_rad_s > 0) & (mot.kinetic_rate_rad2_s3 == 0))
+    k = int(steady[0])
+    p = _motor_mech_for_elec(abs_problem, 1.0, k, -10e3, -80e3, True)
+    b, c = 0.95, 10500.0
+    assert p == pytest.approx((-b + np.sqrt(b * b - 4e-6 * c)) / 2e-6)
+    assert float(_motor_elec_w(abs_problem, 1.0, k, p, True)) == pytest.approx(-10e3)
+
+
+@pytest.mark.slow
+def test_parallel_convex_dp_on_a_two_branch_motor(cli, tmp_path):
+    # configs/phev_parallel.yaml's motor (c1 = 0.02 at every speed, "converter 2 %") written as
+    # the |P| loss it stands for (c1 0, c1_abs 0.02), on tests/test_convex_dp.py's one-trip
+    # setup. Measured: convex+dp gap +1.69 % (as shipped: +1.64 %), the DP no dearer than the
+    # convex; the quadrant-asymmetry warning of the shipped model is gone.
+    out = tmp_path / "out"
+    n = 16  # the config's speed grid
+    code, _, err = cli(
+        "run",
+        Path(__file__).resolve().parent.parent / "configs" / "phev_parallel.yaml",
+        "--out",
+        out,
+        "-q",
+        "-j",
+        "1",
+        "--set",
+        "method=convex+dp",
+        "--set",
+        "cycle.repeat=1",
+        "--set",
+        "cycle.parking=[{at_s: 1800, duration_s: 3600, charging: true, dt_s: 600}]",
+        "--set",
+        "solver.engine_on_thresholds_kw=[15, 20]",
+        "--set",
+        f"components.motor.loss.c1=[{', '.join(['0.0'] * n)}]",
+        "--set",
+        f"components.motor.loss.c1_abs=[{', '.join(['0.02'] * n)}]",
+    )
+    assert code == 0, err
+    rec = json.loads((out / "results.json").read_text())["jobs"][0]
+    chk = rec["dp_check"]
+    assert chk["status"] == "optimal" and not chk["flagged"]
+    assert chk["costs_eur_per_100km"]["operational"] <= rec["costs_eur_per_100km"]["operational"]
+    assert not [w for w in rec.get("warnings", []) if "linear term" in w]
