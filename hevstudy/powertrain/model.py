@@ -10,6 +10,7 @@ imports neither solver.
 
 from __future__ import annotations
 
+import functools
 from typing import Any, Literal, NamedTuple
 
 import numpy as np
@@ -78,15 +79,37 @@ def loss_map(loss: Any, where: str, *, engine: bool = False) -> QuadraticLossMap
         return QuadraticLossMap(w, a0, a1, a2)
     if isinstance(loss, EfficiencyMap):
         try:
-            return fit_quadratic_loss(
-                np.asarray(loss.speed_rpm) * RPM,
-                np.asarray(loss.torque_nm, dtype=float),
-                np.asarray(loss.efficiency, dtype=float),
-                branches="motoring" if engine else "both",
+            return _fitted_map(
+                tuple(loss.speed_rpm),
+                tuple(loss.torque_nm),
+                tuple(tuple(row) for row in loss.efficiency),
+                engine,
             )
         except ValueError as exc:
             raise ConfigError(str(exc), path=where) from exc
     raise ConfigError(f"unsupported loss model {type(loss).__name__}", path=where)
+
+
+@functools.lru_cache(maxsize=32)
+def _fitted_map(
+    speed_rpm: tuple[float, ...],
+    torque_nm: tuple[float, ...],
+    efficiency: tuple[tuple[float, ...], ...],
+    engine: bool,
+) -> QuadraticLossMap:
+    """``fit_quadratic_loss`` of an efficiency map, once per map: a parallel study builds its
+    machines once per gear, and each fit is a QP per speed (about 0.1 s each). The arrays are
+    read-only, the map being shared."""
+    fit = fit_quadratic_loss(
+        np.asarray(speed_rpm) * RPM,
+        np.asarray(torque_nm, dtype=float),
+        np.asarray(efficiency, dtype=float),
+        branches="motoring" if engine else "both",
+    )
+    for value in vars(fit).values():
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+    return fit
 
 
 def _lifetime(comp: Any, study: Study) -> float:
