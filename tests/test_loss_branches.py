@@ -294,3 +294,24 @@ def test_parallel_convex_dp_on_a_two_branch_motor(cli, tmp_path):
     assert chk["status"] == "optimal" and not chk["flagged"]
     assert chk["costs_eur_per_100km"]["operational"] <= rec["costs_eur_per_100km"]["operational"]
     assert not [w for w in rec.get("warnings", []) if "linear term" in w]
+
+
+def test_motor_map_figure_shows_the_two_branch_model():
+    # the map figure's efficiency is the model's: for series_min's |P| motor (a0 500 W, slopes
+    # +-0.05, a2 1e-6 /W) at scale 1, P = w T: motoring P / (P + 500 + 0.05 P + 1e-6 P^2),
+    # generating (|P| - 500 - 0.05 |P| - 1e-6 P^2) / |P|; at 20 kW 20 / 21.9 = 91.3 % motoring
+    # and 18.1 / 20 = 90.5 % generating (series_min's signed c1 = 0.05 gives a loss of
+    # 500 - 1000 + 400 = -100 W there: 100.5 % generating)
+    from hevstudy.planner.maps import motor_model_map
+
+    study = load_study(SERIES, ABS_MOTOR)
+    arrays = motor_model_map("motor", study.components["motor"], study, 1.0)
+    w = np.asarray(arrays["speed_rpm"])[:, None] * RPM
+    p = w * np.asarray(arrays["torque_nm"])[None, :]
+    loss = 500.0 + 0.05 * np.abs(p) + 1e-6 * p * p
+    with np.errstate(divide="ignore", invalid="ignore"):
+        by_hand = np.where(p > 0, p / (p + loss), (np.abs(p) - loss) / np.abs(p))
+    eff = np.asarray(arrays["efficiency"])
+    ok = np.isfinite(eff)
+    assert ok.sum() > 100 and np.allclose(eff[ok], by_hand[ok])
+    assert 20e3 / 21.9e3 == pytest.approx(0.913, abs=1e-3)
