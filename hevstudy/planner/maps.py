@@ -20,7 +20,7 @@ import numpy as np
 from hevstudy.errors import ConfigError
 from hevstudy.physics.losses import quadrant_efficiency, quadratic_loss, willans_line
 from hevstudy.powertrain import model as M
-from hevstudy.powertrain.mission import mission_cycle
+from hevstudy.powertrain.mission import mission_cycle, standstill_merge_dt
 from hevstudy.powertrain.multicycle import cycle_cases
 from hevstudy.powertrain.select import RPM, one_of_type
 from hevstudy.report.maps import ComponentMap, job_trajectories, map_key
@@ -50,22 +50,25 @@ def _scale(study: Study, record: dict[str, Any], name: str) -> float:
     return float(lo) if lo == hi else 1.0
 
 
-def _speed_range_rpm(comp: Any, low_rpm: float) -> np.ndarray:
-    """A speed grid from ``low_rpm`` to the component's top speed [rpm]."""
+def _speed_range_rpm(comp: Any, low_rpm: float, seen_rpm: float = 0.0) -> np.ndarray:
+    """A speed grid from ``low_rpm`` to the component's top speed [rpm]; without a stated top
+    speed, to the highest of its loss model's grid and the speeds it ran at (``seen_rpm``)."""
     top = comp.max_speed_rpm
     if top is None and comp.limits is not None:
         top = max(comp.limits.speed_rpm)
     if top is None:
-        top = max(getattr(comp.loss, "speed_rpm", [0.0]) or [0.0]) or 6000.0
+        top = max(max(getattr(comp.loss, "speed_rpm", [0.0]) or [0.0]), seen_rpm) or 6000.0
     return np.linspace(max(low_rpm, 1e-3 * top), top, N_GRID)
 
 
-def engine_model_map(name: str, eng: Any, study: Study, scale: float) -> dict[str, Any]:
+def engine_model_map(
+    name: str, eng: Any, study: Study, scale: float, seen_rpm: float = 0.0
+) -> dict[str, Any]:
     """The engine of a parallel powertrain as the model has it: fuel power ``P + c0(w) s +
     c1(w) P + c2(w) P^2 / s`` (eq. 49, ``powertrain.model.parallel_components``) over the
     speeds from idle to the top speed [rpm] and the torques up to the limit [N m]; efficiency
     = shaft / fuel power [-], NaN beyond the torque limit ``min(T_max, P_max / w) s``."""
-    rpm = _speed_range_rpm(eng, eng.idle_speed_rpm)
+    rpm = _speed_range_rpm(eng, eng.idle_speed_rpm, seen_rpm)
     w = rpm * RPM
     hi, _ = M._power_limits(eng, w, lower_default_neg=False)
     t_max = hi * scale / w
@@ -99,19 +102,25 @@ def engine_willans_map(eng: Any, scale: float) -> dict[str, Any]:
     return {"speed_rpm": rpm, "torque_nm": torque, "efficiency": eff, "max_torque_nm": t_max}
 
 
-def motor_model_map(name: str, motor: Any, study: Study, scale: float) -> dict[str, Any]:
+def motor_model_map(
+    name: str, motor: Any, study: Study, scale: float, seen_rpm: float = 0.0
+) -> dict[str, Any]:
     """The electric machine as the model has it (``powertrain.model._machine``): loss ``a0(w)
     s + a1(w) P + a2(w) P^2 / s`` per speed (the larger of it and the generating branch's
     piece when the model has one), mechanical power between the generating limit
     (``generating_limit_w``) and ``min(T_max w, P_max)``, times the scale; efficiency =
     mechanical / electrical power motoring, electrical / mechanical generating
     (``physics.losses.quadrant_efficiency``) [-]."""
-    rpm = _speed_range_rpm(motor, 0.0)
+    rpm = _speed_range_rpm(motor, 0.0, seen_rpm)
     w = rpm * RPM
     mach = M._machine(name, motor, study, w, w, w, np.ones_like(w))
     t_max = mach.power_max_w * scale / w
     t_min = mach.power_min_w * scale / w
-    torque = np.linspace(float(t_min.min()), float(t_max.max()), 2 * N_GRID + 1)
+    # a machine limited by power alone has a torque limit P / w that grows without bound
+    # towards standstill: the grid spans the limits from a tenth of the top speed up (the
+    # figure's axis then also takes in every operating point)
+    span = rpm >= 0.1 * rpm[-1]
+    torque = np.linspace(float(t_min[span].min()), float(t_max[span].max()), 2 * N_GRID + 1)
     p = w[:, None] * torque[None, :]
     a0, a1, a2 = (
         np.asarray(c)[:, None] for c in (mach.loss_a0_w, mach.loss_a1, mach.loss_a2_per_w)
@@ -257,6 +266,14 @@ def _racing_points(
     return {"egu": (p[on], np.zeros(0), dt[on])}
 
 
+def _unmerged(study: Study) -> Study:
+    """``study`` with its cycle's standstills left unmerged (``standstill_max_dt_s: 0``)."""
+    if study.cycle is None or standstill_merge_dt(study) is None:
+        return study
+    spec = study.cycle.model_copy(update={"standstill_max_dt_s": 0})
+    return study.model_copy(update={"cycle": spec})
+
+
 # ---- a job ------------------------------------------------------------------------------------
 
 
@@ -276,7 +293,9 @@ def job_maps(
     elif formulation is not None and formulation not in MODEL_FORMULATIONS:
         return [], f"the DP formulation {formulation!r} has no map here"
     else:
-        cycle = mission_cycle(study, base_dir)
+        # the trajectory is on the cycle's own grid (merged standstills expanded, docs/results.md):
+        # the operating points come from the same cycle without the merge
+        cycle = mission_cycle(_unmerged(study), base_dir)
         points = _model_points(study, cycle, traj)
     if isinstance(points, str):
         return [], points
@@ -312,7 +331,7 @@ def job_maps(
                 arrays = engine_willans_map(comp, s)
                 what = f"Willans line per speed{where}"
             else:
-                arrays = engine_model_map(name, comp, study, s)
+                arrays = engine_model_map(name, comp, study, s, float(np.max(x, initial=0.0)))
                 what = f"fuel power quadratic per speed{where}"
             label = "efficiency = shaft / fuel power [-]"
         else:
@@ -320,7 +339,7 @@ def job_maps(
                 arrays = motor_table_map(comp)
                 what = f"efficiency table as given{where}"
             else:
-                arrays = motor_model_map(name, comp, study, s)
+                arrays = motor_model_map(name, comp, study, s, float(np.max(x, initial=0.0)))
                 what = f"loss quadratic in power per speed{where}"
             label = "efficiency [-]: mech./elec. motoring, elec./mech. generating"
         maps.append(

@@ -268,8 +268,10 @@ def map_figure(
         title += "\n" + fit_title(fit)
     ax.set_title(title, fontsize=7, loc="left")
     if m.kind == "speed_torque":
-        assert m.torque_nm is not None
-        pad = 0.04 * float(np.ptp(m.torque_nm))
-        ax.set_ylim(float(m.torque_nm.min()) - pad, float(m.torque_nm.max()) + pad)
+        assert m.torque_nm is not None and m.point_y is not None
+        lo = min(float(m.torque_nm.min()), float(m.point_y.min()))
+        hi = max(float(m.torque_nm.max()), float(m.point_y.max()))
+        pad = 0.04 * (hi - lo)
+        ax.set_ylim(lo - pad, hi + pad)
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.2), ncol=1, fontsize=6)
     return save(plt, fig, plots / f"map_{m.component}_{stem}")
