@@ -2,8 +2,9 @@
 their origin and licence in its README.md) imported through the real CLI (issue 23, item 3).
 
 The values checked by hand are read from tests/data/fastsim/2016_TOYOTA_Prius_Two.yaml, the
-line quoted beside each. Fuel figures are not asserted: the loss-model fits are being changed
-(issue 23, item 1); docs/import.md records what the import gives.
+line quoted beside each. The fuel figures asserted are the optimum of FASTSim's own model of
+that vehicle, from benchmarks/fastsim_peer.py's independent DP (docs/validation.md, "FASTSim
+peer (issue 23)"); docs/import.md records what the import gives.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -88,21 +90,121 @@ def test_mapped_values_match_the_fastsim_file(prius_study):
     assert (bat["soc_min"], bat["soc_max"]) == (0.25, 0.95)  # "min_soc: 0.25", "max_soc: 0.95"
 
 
-def test_the_fits_follow_fastsims_curves(prius_study):
-    # the engine's fuel power at 20 % of 71 kW: FASTSim eta(0.2) = 0.38 ("- 0.2" -> "- 0.38"),
-    # 14.2 kW / 0.38 = 37.37 kW; the fitted quadratic within 3 % of it (its stated RMS error is
-    # 0.6 points of efficiency, about 1.7 % of the fuel at 38 %)
-    s = yaml.safe_load(prius_study.read_text())
-    loss = s["components"]["engine"]["loss"]
-    p = 14.2
-    fuel = p + loss["c0_kw"][0] + loss["c1"][0] * p + loss["c2_per_kw"][0] * p * p
-    assert fuel == pytest.approx(14.2 / 0.38, rel=0.03)
-    # the pack's loss at its 1-way efficiency 0.98489 ("Constant: 0.9848857801796105") on
-    # 30 kW: 30 x (1/0.98489 - 1) = 0.460 kW; the equivalent resistance's R P^2 / U^2 within
-    # a factor 2 of it (one quadratic for a loss proportional to |P|, docs/import.md)
-    cell = s["components"]["battery"]["cell"]
-    r_loss_kw = cell["resistance_ohm"] * (30e3 / cell["u0_v"]) ** 2 / 1e3
-    assert 0.23 < r_loss_kw < 0.92
+#: FASTSim's fuel-converter curve, fc.eff_interp_from_pwr_out of the Prius file: "grid:" under
+#: "data:" (power fractions) and "values:" (efficiencies), as the file lists them
+FC_GRID = [0.0, 0.005, 0.015, 0.04, 0.06, 0.1, 0.14, 0.2, 0.4, 0.6, 0.8, 1.0]
+FC_ETA = [0.08, 0.1, 0.26, 0.33, 0.355, 0.37, 0.38, 0.38, 0.35, 0.34, 0.33, 0.32]
+#: the Prius' em.eff_interp_achieved, the same way (grid 0.0 .. 1.0)
+EM_GRID = [0.0, 0.02, 0.04, 0.06, 0.08, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0]
+EM_ETA = [0.85, 0.85, 0.87, 0.89, 0.9, 0.91, 0.93, 0.94, 0.94, 0.93, 0.92]
+#: res "eff_interp: Constant: 0.9848857801796105" (one way; sqrt(0.97))
+RES_ETA = 0.9848857801796105
+
+
+def _engine_eta(loss: dict, p_kw: float) -> float:
+    return p_kw / (p_kw + loss["c0_kw"][0] + loss["c1"][0] * p_kw + loss["c2_per_kw"][0] * p_kw**2)
+
+
+def test_the_engine_fit_never_over_rates_fastsims_curve(prius_study):
+    # at every point of FASTSim's curve with output (fraction > 0) of 71 kW ("pwr_out_max_watts:
+    # 71000.0"), the model's efficiency P / (P + c0 + c1 P + c2 P^2) is at most FASTSim's + 0.25
+    # points (hevstudy.physics.losses.FIT_TOLERANCE_POINTS, the fit's stated bound; 1e-5 for the
+    # file's 6 significant digits)
+    fc = yaml.safe_load(PRIUS.read_text())["pt_type"]["HEV"]["fc"]["eff_interp_from_pwr_out"]
+    assert (fc["data"]["grid"][0]["data"], fc["data"]["values"]["data"]) == (FC_GRID, FC_ETA)
+    loss = yaml.safe_load(prius_study.read_text())["components"]["engine"]["loss"]
+    assert loss["kind"] == "quadratic" and loss["c2_per_kw"][0] >= 0 and loss["c0_kw"][0] >= 0
+    worst = -1.0
+    for f, eta in zip(FC_GRID[1:], FC_ETA[1:], strict=True):
+        over = _engine_eta(loss, f * 71.0) - eta
+        assert over <= 0.0025 + 1e-5, (f, eta, over)
+        worst = max(worst, over)
+    # and between the breakpoints (FASTSim's eta is linear in the fraction there)
+    for k in range(1, 1001):
+        f = k / 1000
+        eta = float(np.interp(f, FC_GRID, FC_ETA))
+        assert _engine_eta(loss, f * 71.0) - eta <= 0.0025 + 1e-5, f
+    # where FASTSim's optimum runs the engine (0.06..0.2 of 71 kW, docs/import.md) the fit is
+    # within 1 point of the curve, below it (burning more) or at most the 0.25 above
+    for f, eta in ((0.06, 0.355), (0.1, 0.37), (0.14, 0.38), (0.2, 0.38)):
+        assert -0.01 <= _engine_eta(loss, f * 71.0) - eta <= 0.0025 + 1e-5, f
+
+
+def test_the_motor_generates_by_fastsims_rule(prius_study):
+    # FASTSim 3.1.0 converts every generating power at the table's value at fraction 0 ("- 0.0"
+    # -> "- 0.85"), and the battery stores that at its one-way 0.98489 (folded into the motor):
+    # stored = 0.85 x 0.98489 x |P|, a loss (1 - 0.837153) |P| = 0.162847 |P|
+    hev = yaml.safe_load(PRIUS.read_text())["pt_type"]["HEV"]
+    em = hev["em"]["eff_interp_achieved"]["data"]
+    assert (em["grid"][0]["data"], em["values"]["data"]) == (EM_GRID, EM_ETA)
+    assert hev["res"]["eff_interp"] == {"Constant": RES_ETA}
+    loss = yaml.safe_load(prius_study.read_text())["components"]["motor"]["loss"]
+    assert loss["c0_kw"] == [0.0]
+    assert loss["c1_generating"][0] == pytest.approx(-(1 - 0.85 * RES_ETA), rel=1e-9)
+    assert loss["c2_generating_per_kw"] == [0.0]
+    assert "c1_abs" not in loss
+
+    def model_kw(p_kw: float) -> float:
+        c1, c2 = loss["c1"][0], loss["c2_per_kw"][0]
+        return max(c1 * p_kw + c2 * p_kw**2, loss["c1_generating"][0] * p_kw)
+
+    # generating 20 kW at the shaft: FASTSim stores 20 x 0.85 x 0.98489 = 16.7431 kW
+    assert 20.0 - model_kw(-20.0) == pytest.approx(20 * 0.85 * RES_ETA, rel=1e-9)
+    # motoring 5.3 kW (fraction 0.1, "- 0.1" -> "- 0.91"): FASTSim draws 5.3 / (0.91 x 0.98489)
+    # = 5.9135 kW from storage; the motoring branch (a line: FASTSim's loss is concave there)
+    # within 1 % of it. Its stated error over fractions up to 0.15: RMS 1.0 points, at most 1.5
+    # below, and above by up to 5.4 points toward zero power (3.4 at 0.04)
+    assert 5.3 + model_kw(5.3) == pytest.approx(5.3 / (0.91 * RES_ETA), rel=0.01)
+    # the pack's own loss is a token: R (50 kW / u0)^2 below 10 W (its loss is the motor's)
+    cell = yaml.safe_load(prius_study.read_text())["components"]["battery"]["cell"]
+    assert cell["resistance_ohm"] * (50e3 / cell["u0_v"]) ** 2 < 10.0
+
+
+@pytest.mark.parametrize(
+    ("cycle", "optimum_l_per_100km"),
+    # the optimum of FASTSim 3.1.0's own model of the Prius, charge-sustaining: the independent
+    # DP of benchmarks/fastsim_peer.py (401 SOC x 285 engine powers), docs/validation.md
+    [("udds", 3.0739), ("hwfet", 3.1248)],
+)
+def test_the_imported_prius_dp_lands_within_1pct_of_fastsims_optimum(
+    cli, prius_study, tmp_path, cycle, optimum_l_per_100km
+):
+    # the study's own grid (1201 x 201): measured 3.0695 (UDDS) and 3.1427 (HWFET), -0.14 % and
+    # +0.57 % (docs/import.md); hevstudy cannot put the auxiliaries on the engine as FASTSim's
+    # model may, which alone is about +0.4 % / +0.5 %
+    out = tmp_path / "run"
+    code, _, err = cli("run", str(prius_study), "--out", str(out), "--set", f"cycle.name={cycle}")
+    assert code == 0, err
+    job = json.loads((out / "results.json").read_text())["jobs"][0]
+    assert job["status"] == "optimal" and job["method"] == "dp"
+    assert job["fuel_l_per_100km"] == pytest.approx(optimum_l_per_100km, rel=0.01)
+
+
+@pytest.mark.parametrize(("cycle", "optimum_l_per_100km"), [("udds", 3.0739), ("hwfet", 3.1248)])
+def test_the_imported_prius_convex_lands_within_1pct_of_the_optimum_and_the_dp(
+    cli, prius_study, tmp_path, cycle, optimum_l_per_100km
+):
+    # the optimum as above (benchmarks/fastsim_peer.py, docs/validation.md); measured: convex
+    # 3.0669 / 3.1409, 0.08 % / 0.06 % below the DP (its SOC grid)
+    fuel = {}
+    for method in ("dp", "convex"):
+        out = tmp_path / method
+        code, _, err = cli(
+            "run",
+            str(prius_study),
+            "--out",
+            str(out),
+            "--set",
+            f"cycle.name={cycle}",
+            "--set",
+            f"method={method}",
+        )
+        assert code == 0, err
+        job = json.loads((out / "results.json").read_text())["jobs"][0]
+        assert job["status"] == "optimal"
+        fuel[method] = job["fuel_l_per_100km"]
+    assert fuel["convex"] == pytest.approx(optimum_l_per_100km, rel=0.01)
+    assert fuel["convex"] == pytest.approx(fuel["dp"], rel=0.01)
 
 
 def test_every_value_line_names_its_source(prius_study):
@@ -252,7 +354,7 @@ def test_cycle_and_json_options(cli, tmp_path):
     assert code == 0, err
     summary = json.loads(stdout)
     assert summary["powertrain"] == "HEV" and summary["cycle"] == "hwfet"
-    assert set(summary["fit_efficiency_error"]) == {"engine", "motor", "battery"}
+    assert set(summary["fit_efficiency_error"]) == {"engine", "motor"}
     assert yaml.safe_load(out.read_text())["cycle"] == {"name": "hwfet"}
     code, stdout, err = _import(cli, PRIUS, tmp_path / "x.yaml", "--cycle", "nowhere")
     assert_bad_input(code, stdout, err, "--cycle", "nowhere", "cycles list")

@@ -10,8 +10,9 @@ References
 ----------
 FASTSim 3.1.0 (NREL, Apache-2.0): fastsim-core, ``vehicle/powertrain/*.rs`` for the meaning of
 the fields: fuel power ``(P_out + P_aux) / eta(P_out / P_max)``, at least ``pwr_idle_fuel``;
-machine electrical power ``P_mech / eta(|P_mech| / P_max)`` motoring, ``P_mech eta`` generating;
-battery chemical power ``P / eta`` discharging, ``P eta`` charging.
+machine electrical power ``P_mech / eta(P_mech / P_max)`` motoring, ``P_mech eta(0)``
+generating (3.1.0 clamps a negative power fraction to 0 for a table over [0, 1]: the replay in
+benchmarks/fastsim_peer.py); battery chemical power ``P / eta`` discharging, ``P eta`` charging.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import hashlib
 import json
 import math
 import re
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,6 +31,7 @@ import yaml
 
 from hevstudy.errors import ConfigError
 from hevstudy.files import read_regular_file
+from hevstudy.physics.losses import FIT_TOLERANCE_POINTS
 from hevstudy.schemas.load import (
     MAX_STUDY_FILE_BYTES,
     StrictLoader,
@@ -65,8 +68,24 @@ GGE_MJ_PER_L = 33.7 * 3.6 / 3.785411784
 GASOLINE_LHV_MJ_PER_KG = 43.2
 #: the equivalent pack's open-circuit voltage: FASTSim's battery has no voltage [V]
 PACK_VOLTAGE_V = 200.0
+#: the equivalent cell's series resistance [Ohm]: a token, since the battery's constant
+#: efficiency is folded into the motor's loss (``fit_machine``'s eta_chain) and hevstudy needs
+#: R > 0; 1e-4 Ohm at 200 V loses 6 W at 50 kW (0.01 %)
+TOKEN_RESISTANCE_OHM = 1e-4
 #: power-fraction samples per unit of the fits [-]
 FIT_SAMPLES = 400
+#: the engine fit weighs the power fractions from where FASTSim's efficiency first reaches this
+#: share of its peak to ENGINE_FIT_TOP_OVER_PEAK x the last fraction at the peak [-]: the
+#: Prius' 0.0375..0.4 (eta 0.323 rising, peak 0.38 at 0.14..0.2). The optimum of FASTSim's own
+#: model of the Prius (the Lagrangian of benchmarks/fastsim_peer.py's model, 50 W engine steps,
+#: on hevstudy's demand) runs the engine there: 5-95 % of its engine-on seconds at 4.5-14.9 kW
+#: (UDDS) and 5.2-16.3 kW (HWFET) of 71 kW, fractions 0.063-0.23. Any window from 0.035-0.06
+#: to 0.3-0.4 gives the same fuel to 0.05 % (measured by that Lagrangian)
+ENGINE_FIT_PEAK_SHARE = 0.85
+ENGINE_FIT_TOP_OVER_PEAK = 2.0
+#: the motoring branch weighs the power fractions up to this [-]: the same optimum motors at
+#: up to 5.6 kW (UDDS) and 7.8 kW (HWFET) 95 % of its motoring seconds, 0.11 / 0.15 of 53 kW
+MOTOR_FIT_TOP_FRACTION = 0.15
 
 
 class FastsimLoader(StrictLoader):
@@ -95,11 +114,13 @@ FastsimLoader.add_multi_constructor("!", _tagged)
 
 @dataclass(frozen=True)
 class Fit:
-    """A quadratic loss ``c0 + c1 P + c2 P^2`` fitted to an efficiency curve, and its error.
+    """A loss ``c0 + c1 P + c2 P^2`` fitted to an efficiency curve (with a generating branch
+    ``c0 + c1_gen P + c2_gen P^2`` for a machine), and its error [points of efficiency].
 
-    ``rms_points`` is the RMS efficiency error over the fitted power fractions, ``over_points``
-    the largest over-estimate of the efficiency (the fit rating the machine better than its
-    data) at power fraction ``over_at``, ``under_points`` the largest under-estimate [points].
+    ``rms_points`` and ``under_points`` (the largest under-estimate of the efficiency) are over
+    the power fractions the fit weighs, ``lo..hi`` (negative: generating); ``over_points`` is
+    the largest over-estimate (the fit rating the machine better than its data) over all
+    fractions checked, at power fraction ``over_at``.
     """
 
     c0_w: float
@@ -111,12 +132,14 @@ class Fit:
     under_points: float
     lo: float
     hi: float
+    c1_gen: float | None = None
+    c2_gen_per_w: float | None = None
 
     def errors(self) -> str:
         return (
-            f"efficiency error over power fractions {self.lo:g}..{self.hi:g}: RMS "
-            f"{self.rms_points:.2f} points, at most {self.over_points:.2f} points above the data "
-            f"(at {self.over_at:+.3g}), {self.under_points:.2f} below"
+            f"efficiency error over the power fractions weighed, {self.lo:g}..{self.hi:g}: RMS "
+            f"{self.rms_points:.2f} points, at most {self.under_points:.2f} below the data; at "
+            f"most {self.over_points:.2f} above it anywhere (at {self.over_at:+.3g})"
         )
 
 
@@ -288,94 +311,167 @@ def _read(path: str | Path) -> tuple[dict[str, Any], str]:
 
 
 def _fractions(x: np.ndarray) -> np.ndarray:
-    """Power fractions to fit on: a uniform grid from the first positive breakpoint to 1, with
-    the breakpoints (a machine at zero output has no efficiency to fit)."""
-    lo = float(x[x > 0][0])
-    return np.union1d(np.linspace(lo, 1.0, FIT_SAMPLES + 1), x[(x >= lo) & (x <= 1)])
+    """Power fractions to fit and check on: a uniform grid over (0, 1] with the curve's
+    positive breakpoints (a machine at zero output has no efficiency to fit)."""
+    grid = np.linspace(0.0, 1.0, FIT_SAMPLES + 1)[1:]
+    return np.union1d(grid, x[(x > 0) & (x <= 1)])
 
 
-def _lsq(p: np.ndarray, target: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """``c0 + c1 P + c2 P^2`` closest to ``target`` in weighted least squares with c0, c2 >= 0
-    (no loss below zero at zero power; convex in power)."""
-    from scipy.optimize import lsq_linear
-
-    a = np.column_stack([np.ones_like(p), p, p * p])
-    scale = np.array([1.0, 1.0 / np.max(np.abs(p)), 1.0 / np.max(p * p)])  # conditioning
-    res = lsq_linear(
-        (a * scale) * weight[:, None],
-        target * weight,
-        bounds=([0.0, -np.inf, 0.0], [np.inf, np.inf, np.inf]),
-    )
-    return np.asarray(res.x) * scale
-
-
-def _fit_result(c: np.ndarray, f: np.ndarray, eta: np.ndarray, eta_fit: np.ndarray) -> Fit:
+def _fit_result(
+    c: np.ndarray,
+    f: np.ndarray,
+    eta: np.ndarray,
+    eta_fit: np.ndarray,
+    window: np.ndarray,
+    generating: tuple[float, float] | None = None,
+) -> Fit:
     err = eta_fit - eta
     k = int(np.argmax(err))
+    w = err[window]
     return Fit(
         c0_w=float(c[0]),
         c1=float(c[1]),
         c2_per_w=float(c[2]),
-        rms_points=float(100 * np.sqrt(np.mean(err * err))),
+        rms_points=float(100 * np.sqrt(np.mean(w * w))),
         over_points=float(max(100 * err[k], 0.0)),
         over_at=float(f[k]),
-        under_points=float(max(-100 * np.min(err), 0.0)),
-        lo=float(np.min(f)),
-        hi=float(np.max(f)),
+        under_points=float(max(-100 * np.min(w), 0.0)),
+        lo=float(np.min(f[window])),
+        hi=float(np.max(f[window])),
+        c1_gen=None if generating is None else generating[0],
+        c2_gen_per_w=None if generating is None else generating[1],
     )
 
 
-def fit_engine(x: np.ndarray, eta: np.ndarray, p_max_w: float, idle_fuel_w: float) -> Fit:
+def engine_fit_window(x: np.ndarray, eta: np.ndarray) -> tuple[float, float]:
+    """The power fractions the engine fit weighs [-]: from where FASTSim's efficiency first
+    reaches ``ENGINE_FIT_PEAK_SHARE`` of its peak to ``ENGINE_FIT_TOP_OVER_PEAK`` times the
+    last fraction at the peak (at most 1). The optimum of FASTSim's own model runs the engine
+    there (``ENGINE_FIT_PEAK_SHARE``)."""
+    peak = float(np.max(eta))
+    i = int(np.argmax(eta >= ENGINE_FIT_PEAK_SHARE * peak))
+    if i == 0:
+        lo = float(x[0])
+    else:  # where the linear piece before breakpoint i crosses the share
+        t = (ENGINE_FIT_PEAK_SHARE * peak - eta[i - 1]) / (eta[i] - eta[i - 1])
+        lo = float(x[i - 1] + t * (x[i] - x[i - 1]))
+    top = float(x[np.flatnonzero(eta == peak)[-1]])
+    return max(lo, float(x[x > 0][0])), min(1.0, ENGINE_FIT_TOP_OVER_PEAK * top)
+
+
+def fit_engine(
+    x: np.ndarray,
+    eta: np.ndarray,
+    p_max_w: float,
+    idle_fuel_w: float,
+    tolerance_points: float = FIT_TOLERANCE_POINTS,
+) -> Fit:
     """Fuel power minus output power of a FASTSim fuel converter as ``c0 + c1 P + c2 P^2`` [W].
 
     FASTSim's fuel power at output P is ``max(P / eta(P / P_max), P_idle)`` (aux power on the
-    engine left out: hevstudy's auxiliary load is electrical). The fit is least squares in
-    efficiency points over the power fractions from the first positive breakpoint to 1
-    (weights ``P / F^2``, the efficiency's sensitivity to the fuel power F), c0, c2 >= 0.
+    engine left out: hevstudy's auxiliary load is electrical), eta linear in the power fraction.
+    The fit is constrained least squares: at every power fraction of ``_fractions`` (the
+    breakpoints among them) the model's efficiency is at most ``tolerance_points`` above
+    FASTSim's (it never over-rates the engine by more), c0 >= 0, c2 >= 0 (convex); the squared
+    efficiency error (weights ``P / F^2``, the efficiency's sensitivity to the fuel power F) is
+    minimised over ``engine_fit_window``. FASTSim's fuel is concave in P at low power (12.5 x P
+    at the Prius' eta(0) = 0.08), which no convex model follows from above without a c0: the
+    fit pays it at the powers the optimum does not use (hevstudy's DP switches the engine off
+    rather than idle it, so c0 is paid only while the engine delivers power).
     """
     f = _fractions(x)
     p = f * p_max_w
-    e = np.interp(f, x, eta)
-    fuel = np.maximum(p / e, idle_fuel_w)
-    c = _lsq(p, fuel - p, p / fuel**2)
-    fit_fuel = p + c[0] + c[1] * p + c[2] * p * p
-    return _fit_result(c, f, p / fuel, p / fit_fuel)
+    fuel = np.maximum(p / np.interp(f, x, eta), idle_fuel_w)
+    eta_data = p / fuel
+    lo, hi = engine_fit_window(x, eta)
+    window = (f >= lo - 1e-12) & (f <= hi + 1e-12)
+    # in kW: the QP's numbers near 1
+    pk, fk = p / 1e3, fuel / 1e3
+    bound = pk / (eta_data + tolerance_points / 100.0)  # the least fuel the model may burn
+    a = np.column_stack([np.ones_like(pk), pk, pk * pk])
+    weight = np.where(window, pk / fk**2, 0.0)
+    weight /= np.max(weight)
+    c = _constrained_lstsq(a, fk - pk, weight, a, bound - pk, nonneg=(0, 2))
+    c[0] += max(float(np.max(bound - pk - a @ c)), 0.0)  # the solver's tolerance, taken up
+    fit_fuel = pk + a @ c
+    return _fit_result(c * np.array([1e3, 1.0, 1e-3]), f, eta_data, pk / fit_fuel, window)
 
 
-def fit_machine(x: np.ndarray, eta: np.ndarray, p_max_w: float) -> Fit:
-    """Electrical minus mechanical power of a FASTSim electric machine as ``c0 + c1 P + c2 P^2``
-    in the signed mechanical power P [W], motoring and generating.
+def fit_machine(x: np.ndarray, eta: np.ndarray, p_max_w: float, eta_chain: float = 1.0) -> Fit:
+    """Electrical minus mechanical power of a FASTSim electric machine, with the constant
+    efficiency ``eta_chain`` of what lies between it and the stored energy folded in, as a
+    motoring branch ``c1 P + c2 P^2`` and a generating branch ``c1_gen P`` (c0 = 0) [W].
 
-    FASTSim's loss is ``|P| (1/eta - 1)`` motoring and ``|P| (1 - eta)`` generating with
-    ``eta(|P| / P_max)``: proportional to |P|, with a kink at 0 that one quadratic cannot
-    follow. The fit is least squares in efficiency points over the power fractions of both
-    directions (weights ``P / (P + L)^2`` motoring, ``1 / |P|`` generating), c0, c2 >= 0.
+    FASTSim 3.1.0's machine (``ElectricMachine``): electrical power ``P / eta(P / P_max)``
+    motoring and ``P eta(0)`` generating: it clamps a negative power fraction to 0 for a table
+    given over [0, 1], so every generating power is converted at the table's value at zero
+    power (benchmarks/fastsim_peer.py replays FASTSim's trace with that rule to 1e-14;
+    docs/validation.md, "FASTSim peer"). With ``eta_chain``: stored power ``P / (eta
+    eta_chain)`` motoring, ``P eta(0) eta_chain`` generating.
+
+    Generating, the loss is ``(1 - eta(0) eta_chain) |P|``: ``c1_gen = -(1 - eta(0)
+    eta_chain)``, exactly. Motoring, FASTSim's loss ``P (1 / (eta eta_chain) - 1)`` is concave
+    in P wherever eta rises (the Prius' whole range of use): a convex ``c1 P + c2 P^2`` from 0
+    is at best a line there. The motoring branch is least squares in efficiency points
+    (weights ``P / (P + L)^2``) over the power fractions up to ``MOTOR_FIT_TOP_FRACTION``,
+    c2 >= 0; c0 = 0, since the generating branch shares it and FASTSim's loses nothing at 0.
     """
-    pos = _fractions(x)
-    f = np.concatenate([-pos[::-1], pos])
+    f = _fractions(x)
     p = f * p_max_w
-    e = np.interp(np.abs(f), x, eta)
-    loss = np.where(p > 0, p * (1.0 / e - 1.0), -p * (1.0 - e))
-    weight = np.where(p > 0, p / (p + loss) ** 2, 1.0 / np.abs(p))
-    c = _lsq(p, loss, weight)
-    fl = c[0] + c[1] * p + c[2] * p * p
-    eta_fit = np.where(p > 0, p / (p + fl), (-p - fl) / -p)
-    return _fit_result(c, f, e, eta_fit)
+    e = np.interp(f, x, eta) * eta_chain
+    loss = p * (1.0 / e - 1.0)
+    window = f <= MOTOR_FIT_TOP_FRACTION + 1e-12
+    weight = np.where(window, p / (p + loss) ** 2, 0.0)
+    from scipy.optimize import lsq_linear  # bounds only: an exact active set
+
+    u = p / p_max_w  # in units of P_max: the numbers near 1
+    sw = np.sqrt(weight / np.max(weight))
+    a = np.column_stack([u, u * u]) * sw[:, None]
+    c12 = lsq_linear(
+        a, loss / p_max_w * sw, bounds=([-np.inf, 0.0], [np.inf, np.inf]), method="bvls"
+    ).x
+    c = np.array([0.0, float(c12[0]), float(c12[1]) / p_max_w])
+    c1_gen = -(1.0 - float(eta[0]) * eta_chain)
+    fl = c[1] * p + c[2] * p * p
+    # the table at every positive fraction, and generating at eta(0) over the same |P|
+    eta_both = np.concatenate([e, np.full(f.size, float(eta[0]) * eta_chain)])
+    eta_fit = np.concatenate([p / (p + fl), np.full(f.size, 1.0 + c1_gen)])
+    return _fit_result(
+        c,
+        np.concatenate([f, -f]),
+        eta_both,
+        eta_fit,
+        np.concatenate([window, np.ones(f.size, bool)]),
+        generating=(c1_gen, 0.0),
+    )
 
 
-def fit_pack_resistance(eta: float, p_range_w: float, voltage_v: float) -> tuple[float, Fit]:
-    """Series resistance [Ohm] of a constant-OCV pack whose loss ``R P^2 / U^2`` follows
-    FASTSim's constant one-way efficiency ``eta`` (loss ``k |P|``, k = 1/eta - 1 discharging,
-    1 - eta charging) in least squares in efficiency points over terminal powers up to
-    ``p_range_w`` [W] both ways: ``R / U^2 = sum(k |P|) / sum(P^2)``."""
-    pos = np.linspace(p_range_w / FIT_SAMPLES, p_range_w, FIT_SAMPLES)
-    p = np.concatenate([-pos[::-1], pos])
-    k = np.where(p > 0, 1.0 / eta - 1.0, 1.0 - eta)
-    a = float(np.sum(k * np.abs(p)) / np.sum(p * p))
-    loss = a * p * p
-    eta_fit = np.where(p > 0, p / (p + loss), (-p - loss) / -p)
-    data = np.full(p.shape, eta)
-    return a * voltage_v**2, _fit_result(np.array([0.0, 0.0, a]), p / p_range_w, data, eta_fit)
+def _constrained_lstsq(
+    a: np.ndarray,
+    y: np.ndarray,
+    weight: np.ndarray,
+    g: np.ndarray | None,
+    h: np.ndarray | None,
+    *,
+    nonneg: tuple[int, ...],
+) -> np.ndarray:
+    """``argmin sum(weight (a c - y)^2)`` subject to ``g c >= h`` and ``c[i] >= 0`` for i in
+    ``nonneg`` (three unknowns: cvxpy + Clarabel, a dependency of the convex method)."""
+    import cvxpy as cp  # the fit runs once per import
+
+    c = cp.Variable(a.shape[1])
+    cons = [c[i] >= 0 for i in nonneg]
+    if g is not None and h is not None:
+        cons.append(g @ c >= h)
+    sw = np.sqrt(weight)
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(cp.multiply(sw, a @ c - y))), cons)
+    prob.solve(solver=cp.CLARABEL)
+    if c.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
+        raise RuntimeError(f"the loss fit did not solve ({prob.status})")
+    out = np.asarray(c.value, dtype=float)
+    for i in nonneg:
+        out[i] = max(out[i], 0.0)
+    return out
 
 
 # -------------------------------------------------------------------------------------------
@@ -540,10 +636,9 @@ def _write(
         raise src.fail("pwr_aux_base_watts", f"expected >= 0, got {aux}")
 
     fe_fit = fit_engine(fx, fe, p_fc, idle_fuel)
-    em_fit = fit_machine(mx, me, p_em)
-    # the battery serves the motor and the auxiliary load: its power range is theirs
-    p_batt = p_em / float(me[-1]) + aux
-    r_pack, res_fit = fit_pack_resistance(eta_res, p_batt, PACK_VOLTAGE_V)
+    # the battery's constant efficiency rides on the motor's loss (the battery section's comment)
+    em_fit = fit_machine(mx, me, p_em, eta_chain=eta_res)
+    r_pack = TOKEN_RESISTANCE_OHM
     u = PACK_VOLTAGE_V
 
     fs = pt.get("fs") if isinstance(pt, dict) else None
@@ -562,9 +657,10 @@ def _write(
         "depend on the power fraction only: a quadratic in power per speed is hevstudy's one\n"
         "form that is a function of power alone (an efficiency_map needs a speed x torque\n"
         "grid FASTSim does not have, and hevstudy mirrors an engine map into generating; a\n"
-        "Willans line is affine in power). The fits are least squares in efficiency points\n"
-        "over the power fractions; their errors are given beside each. FASTSim's motor loses a\n"
-        "share of |P| (a kink at zero power): one quadratic cannot follow it (see the motor).\n"
+        "Willans line is affine in power). The engine's is a constrained least-squares fit\n"
+        "(never above FASTSim's efficiency by more than the stated tolerance); the motor has a\n"
+        "motoring and a generating branch (FASTSim 3.1.0's rule), with the battery's constant\n"
+        "efficiency folded in; their errors are given beside each (docs/import.md).\n"
         "Not imported: the rule-based controller (pt_cntrl, replaced by the DP's optimum),\n"
         "the engine's power ramp (fc.pwr_out_max_init_watts, fc.pwr_ramp_lag_seconds), the fuel\n"
         "storage (fs: tank, fuel power limit), thermal models (thrml, cabin, hvac), the\n"
@@ -683,6 +779,20 @@ def _write(
         0.0,
         "assumed, because FASTSim burns no fuel to start (its fc_min_time_on is a rule of its controller)",
     )
+    o.comment(
+        _para(
+            f"FASTSim's fuel is P / eta(P / P_max), eta linear in the power fraction: concave at "
+            f"low power (eta(0) = {float(fe[0]):g}), which no convex model follows from above "
+            f"without a c0. The fit never rates the engine more than {FIT_TOLERANCE_POINTS:g} points "
+            f"above FASTSim's efficiency at any power fraction (each breakpoint among them) and is "
+            f"least squares in efficiency points over {fe_fit.lo:.4g}..{fe_fit.hi:.4g}, from "
+            f"{ENGINE_FIT_PEAK_SHARE:g} x the peak efficiency to {ENGINE_FIT_TOP_OVER_PEAK:g} x the "
+            f"end of the peak, where FASTSim's optimum runs it (docs/import.md); below, it burns "
+            f"more than FASTSim. The DP switches the engine off rather than idle it, so c0 is paid "
+            f"only while the engine delivers power.",
+        ),
+        2,
+    )
     _loss(
         o,
         fe_fit,
@@ -697,13 +807,29 @@ def _write(
         2, "max_power_kw", p_em / 1e3, f"fastsim: {w_em}.pwr_out_max_watts / 1000 (both directions)"
     )
     o.comment(
-        "FASTSim's loss is a share of |P| (a kink at zero power) that one quadratic in signed\n"
-        "power cannot follow: the fit misses at low power in both directions and is high\n"
-        "or low elsewhere; a model with separate motoring and generating branches would\n"
-        "follow it (docs/import.md).",
+        _para(
+            f"Two branches, the loss the larger of them, both including the battery's constant "
+            f"efficiency {eta_res:.6g} ({w_res}.eff_interp, one way: see the battery): "
+            f"generating, FASTSim 3.1.0 converts every power at its table's value at zero power, "
+            f"eta(0) = {float(me[0]):g} (it clamps a negative power fraction to 0 for a table over "
+            f"[0, 1]; benchmarks/fastsim_peer.py replays FASTSim's trace by that rule to 1e-14): "
+            f"stored power = {float(me[0]):g} x {eta_res:.6g} |P|, a loss (1 - {float(me[0]):g} x "
+            f"{eta_res:.6g}) |P|, exactly. Motoring, FASTSim's loss P (1/eta(P/P_max) - 1) is concave "
+            f"where eta rises: no convex model follows it; the branch is least squares in "
+            f"efficiency points over the power fractions up to {MOTOR_FIT_TOP_FRACTION:g}, where "
+            f"FASTSim's optimum motors (docs/import.md). c0 = 0: FASTSim's machine loses nothing at "
+            f"zero power, and the generating branch shares c0.",
+        ),
         2,
     )
-    _loss(o, em_fit, f"fastsim: {w_em}.{em_key}", "electrical minus mechanical power")
+    _loss(
+        o,
+        em_fit,
+        f"fastsim: {w_em}.{em_key}",
+        "electrical minus mechanical power",
+        f"fastsim: {w_em}.{em_key} at power fraction 0 and {w_res}.eff_interp",
+        "assumed, because FASTSim's machine loses nothing at zero power (and both branches share c0)",
+    )
     # transmission
     o.section(1, "gearbox", f"fastsim: {w_tx}")
     o.value(2, "type", "gearbox", f"fastsim: {w_tx}")
@@ -726,11 +852,17 @@ def _write(
         f"fastsim: {w_res}",
     )
     o.comment(
-        "FASTSim's battery has energy, power and a constant efficiency, no voltage, no cells:\n"
-        "one equivalent cell of constant open-circuit voltage holds the pack's energy; its\n"
-        "resistance follows FASTSim's efficiency over terminal powers up to\n"
-        f"{p_batt / 1e3:.1f} kW (the motor's and the auxiliaries'; fractions of that below).\n"
-        f"fit: {res_fit.errors()}",
+        _para(
+            "FASTSim's battery has energy, power and a constant efficiency, no voltage, no cells: "
+            "one equivalent cell of constant open-circuit voltage holds the pack's energy. Its "
+            f"constant efficiency ({eta_res:.6g} each way) is a loss proportional to |P|, which a "
+            "cell's R I^2 cannot follow; it is folded into the motor's loss instead (motor above), "
+            "exact for the motor's power. Assumed: the auxiliaries' own share of the battery's loss "
+            f"is left out, at most {aux * (1.0 / eta_res - 1.0):.0f} W ({aux:g} W x (1/eta - 1));"
+            " the cell's "
+            f"resistance is a token {r_pack:g} Ohm (hevstudy needs R > 0), "
+            f"{r_pack * (50e3 / u) ** 2:.0f} W at 50 kW.",
+        ),
         2,
     )
     o.value(
@@ -762,7 +894,7 @@ def _write(
         3,
         "resistance_ohm",
         float(f"{r_pack:.6g}"),
-        f"fastsim: {w_res}.eff_interp = {eta_res:.6g} one way, fitted as R P^2 / u0_v^2",
+        f"assumed, because {w_res}.eff_interp = {eta_res:.6g} one way is in the motor's loss: a token resistance",
     )
     o.value(2, "soc_min", soc_lo, f"fastsim: {w_res}.min_soc")
     o.value(2, "soc_max", soc_hi, f"fastsim: {w_res}.max_soc")
@@ -836,11 +968,24 @@ def _write(
         DP_CONTROL_POINTS,
         "assumed, because the DP's grid is no FASTSim field: 2x the default; fuel within 0.01 % of 401 points (docs/import.md)",
     )
-    return {"engine": fe_fit, "motor": em_fit, "battery": res_fit}
+    return {"engine": fe_fit, "motor": em_fit}
 
 
-def _loss(o: _Out, fit: Fit, source: str, what: str) -> None:
-    o.section(2, "loss", f"{source}: {what}, c0 + c1 P + c2 P^2, P the shaft power")
+def _para(text: str) -> str:
+    """A comment paragraph, wrapped to the file's width."""
+    return textwrap.fill(" ".join(text.split()), 92)
+
+
+def _loss(
+    o: _Out,
+    fit: Fit,
+    source: str,
+    what: str,
+    generating: str | None = None,
+    c0_why: str | None = None,
+) -> None:
+    form = "c0 + c1 P + c2 P^2" if generating is None else "max(motoring, generating)"
+    o.section(2, "loss", f"{source}: {what}, {form}, P the shaft power")
     o.comment(f"fit: {fit.errors()}", 3)
     o.value(
         3,
@@ -854,9 +999,22 @@ def _loss(o: _Out, fit: Fit, source: str, what: str) -> None:
         [0.0],
         "assumed, because FASTSim's efficiency has no speed: one point = any speed",
     )
-    o.value(3, "c0_kw", [float(f"{fit.c0_w / 1e3:.6g}")], f"{source}, fitted")
+    o.value(3, "c0_kw", [float(f"{fit.c0_w / 1e3:.6g}")], c0_why or f"{source}, fitted")
     o.value(3, "c1", [float(f"{fit.c1:.6g}")], f"{source}, fitted")
     o.value(3, "c2_per_kw", [float(f"{fit.c2_per_w * 1e3:.6g}")], f"{source}, fitted")
+    if generating is not None and fit.c1_gen is not None and fit.c2_gen_per_w is not None:
+        o.value(
+            3,
+            "c1_generating",
+            [float(f"{fit.c1_gen:.10g}")],
+            f"{generating}: -(1 - eta(0) x battery efficiency), FASTSim's generating rule",
+        )
+        o.value(
+            3,
+            "c2_generating_per_kw",
+            [float(f"{fit.c2_gen_per_w * 1e3:.6g}")],
+            f"{generating}: a constant efficiency, no curvature",
+        )
 
 
 def _aux_control(pt: Any) -> str:
