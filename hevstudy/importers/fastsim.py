@@ -540,8 +540,8 @@ class ImportedStudy:
 #: DP grid of the imported study: SOC points and motor-power points (see ``_solver``)
 DP_SOC_POINTS = 1201
 DP_CONTROL_POINTS = 201
-#: measured on the imported 2016 Prius (docs/import.md): UDDS 3.01235 / 3.01219 / 3.01209 and
-#: HWFET 3.20924 / 3.20898 / 3.20891 L/100 km at 401 x 101 / 1201 x 201 / 2401 x 401
+#: measured on the imported 2016 Prius (docs/import.md): UDDS 3.07268 / 3.06950 / 3.06828 and
+#: HWFET 3.14526 / 3.14270 / 3.14181 L/100 km at 401 x 101 / 1201 x 201 / 2401 x 401
 
 
 def import_fastsim(path: str | Path, *, cycle: str = "udds") -> ImportedStudy:
@@ -960,13 +960,13 @@ def _write(
         1,
         "soc_points",
         DP_SOC_POINTS,
-        "assumed, because the DP's grid is no FASTSim field: 3.5x finer than the default; fuel within 0.01 % of 2401 points (docs/import.md)",
+        "assumed, because the DP's grid is no FASTSim field: 3.5x finer than the default; fuel within 0.04 % of 2401 x 401 points (docs/import.md)",
     )
     o.value(
         1,
         "control_points",
         DP_CONTROL_POINTS,
-        "assumed, because the DP's grid is no FASTSim field: 2x the default; fuel within 0.01 % of 401 points (docs/import.md)",
+        "assumed, because the DP's grid is no FASTSim field: 2x the default; fuel within 0.04 % of 2401 x 401 points (docs/import.md)",
     )
     return {"engine": fe_fit, "motor": em_fit}
 
