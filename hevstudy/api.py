@@ -25,6 +25,14 @@ if TYPE_CHECKING:
     from hevstudy.schemas.study import Study
 
 
+class NoSuchJob(ConfigError, KeyError):
+    """No job of that id or name in a results folder, or none with trajectories (a ConfigError,
+    and a KeyError for code that catches those): the message lists the jobs there are."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return ConfigError.__str__(self)
+
+
 class BadArgument(ConfigError, TypeError):
     """An argument of the Python API of the wrong type (a ConfigError, and a TypeError for
     code that catches those): the message names the argument, what it got and what it takes."""
@@ -43,6 +51,8 @@ def _path_arg(value: object, name: str) -> Path:
     folder)."""
     if isinstance(value, bytes) or not isinstance(value, (str, os.PathLike)):
         raise BadArgument(f"expected a path (str or pathlib.Path), got {_got(value)}", path=name)
+    if "\x00" in str(os.fspath(value)):
+        raise ConfigError("a path with a NUL character (no file name holds one)", path=name)
     if not str(os.fspath(value)).strip():
         raise ConfigError(
             "an empty path would name the current folder",
@@ -260,14 +270,15 @@ class Results:
         return iter(self.records)
 
     def job(self, key: str) -> dict[str, Any]:
-        """The record of the job with id or name ``key``; KeyError listing the names if none."""
+        """The record of the job with id or name ``key``; NoSuchJob (a ConfigError and a KeyError)
+        listing the names if none."""
         if not isinstance(key, str):
             raise BadArgument(f"expected a job id or name (str), got {_got(key)}", path="job")
         for rec in self.records:
             if key in (rec.get("id"), rec.get("name")):
                 return rec
         names = ", ".join(str(r.get("name")) for r in self.records[:20])
-        raise KeyError(f"no job {key!r} in {self.out_dir}; jobs: {names}")
+        raise NoSuchJob(f"no job {key!r} in {self.out_dir}; jobs: {names}", path="job")
 
     def to_dataframe(self) -> pd.DataFrame:
         """One row per job: ``id``, ``name``, ``method``, ``status``, ``scenario``, each swept
@@ -336,7 +347,9 @@ class Results:
         else:
             rel = rec.get("trajectory_file")
             if not rel:
-                raise KeyError(f"job {job!r} has no trajectories (status {rec.get('status')})")
+                raise NoSuchJob(
+                    f"job {job!r} has no trajectories (status {rec.get('status')})", path="job"
+                )
             if cycle is not None:
                 raise ConfigError(
                     f"job {job!r} ran on one cycle; call trajectory({job!r}) without cycle",

@@ -20,7 +20,18 @@ from hevstudy.cli.output import (
 from hevstudy.errors import ConfigError
 from hevstudy.report.tables import render, report_tables, to_csv, to_rich
 from hevstudy.results.reader import check_records, check_trajectory_files, read_results_json
-from hevstudy.results.store import ResultStore, unwritable
+from hevstudy.results.store import ResultStore
+
+#: ``report --output FILE`` without ``--format``: the format its suffix names (else Markdown)
+SUFFIX_FORMATS = {".md": "md", ".csv": "csv", ".tex": "latex", ".json": "json"}
+
+
+def _unwritable(output: Path, exc: OSError) -> ConfigError:
+    return ConfigError(
+        f"cannot write the report: {exc.strerror or exc}",
+        file=str(output),
+        hint="choose another --output file (writable, with free space)",
+    )
 
 
 def load_records(out_dir: Path) -> tuple[str, list[dict]]:
@@ -87,6 +98,8 @@ def report(
     output = output_path(output_, "--output")
     _, records = load_records(out_dir)
     fmt = ReportFormat.json.value if as_json else (format_.value if format_ else None)
+    if fmt is None and output is not None:  # --output alone: the format its suffix names
+        fmt = SUFFIX_FORMATS.get(output.suffix.lower(), ReportFormat.md.value)
     with foreign_records(out_dir):
         tables = report_tables(records)
         if fmt is None:
@@ -103,7 +116,7 @@ def report(
             for name, csv_text in texts.items():
                 (output / name).write_text(csv_text)
         except OSError as exc:
-            raise unwritable(output, exc) from None
+            raise _unwritable(output, exc) from None
         console.print(f"wrote {len(tables)} CSV file(s) to {output}", markup=False)
         return
     if output is not None:
@@ -111,7 +124,7 @@ def report(
             output.parent.mkdir(parents=True, exist_ok=True)
             output.write_text(text)
         except OSError as exc:
-            raise unwritable(output, exc) from None
+            raise _unwritable(output, exc) from None
         console.print(f"wrote {output}", markup=False)
     else:
         import sys

@@ -99,6 +99,14 @@ STANDSTILL_MPS = 1e-3
 NOISE_NEGATIVE_KMH = 5.0
 
 
+#: shortest time step a cycle CSV may have [s]: a 10 kHz logger; shorter is a unit error
+MIN_STEP_S = 1e-4
+#: latest time a cycle CSV may reach [s]: about three years of driving and parking
+MAX_TIME_S = 1e8
+#: highest gear number a cycle CSV may give [-]: gearboxes have at most a few dozen
+MAX_GEAR = 100
+
+
 def _normalise(name: str) -> str:
     """``'Speed [km/h]'`` -> ``'speed_km/h'``; ``'Grade (%)'`` -> ``'grade_%'``."""
     s = name.strip().strip('"').strip("'").strip().lower()
@@ -908,6 +916,19 @@ def _time_and_speed(
             f"line {line_no[k + 1]}, {table.where('time')}",
             hint="time must be strictly increasing; remove duplicated rows",
         )
+    # bounds on the clock, not on the driving: no logger samples faster than MIN_STEP_S, and a
+    # cycle past MAX_TIME_S (about 3 years) is a unit or a column error; either would reach the
+    # solvers as numbers they cannot scale (a 1e300 s step ended in a Clarabel failure)
+    off = (np.abs(t) > MAX_TIME_S) | np.append(False, dt < MIN_STEP_S)
+    if off.any():
+        k = int(np.argmax(off))
+        raise _err(
+            f"time {t[k]:.6g} s is outside what a drive cycle spans (steps of at least "
+            f"{MIN_STEP_S:g} s, times within {MAX_TIME_S:.3g} s)",
+            p,
+            f"line {line_no[k]}, {table.where('time')}",
+            hint="check the time column's unit (its header names it) and the value there",
+        )
     v = table.floats("speed") * cols.factor("speed")
     speed_col = _col(table.header[cols.used["speed"].index])
     for j, f in cols.extra_speed:
@@ -1045,10 +1066,11 @@ def _gear(table: _Table, cols: _Columns) -> np.ndarray:
     """The gear column as whole numbers >= 0."""
     j = cols.used["gear"].index
     gf = table.column(j)
-    if np.any(gf < 0) or np.any(gf != np.round(gf)):
-        k = int(np.argmax((gf < 0) | (gf != np.round(gf))))
+    bad = (gf < 0) | (gf != np.round(gf)) | (gf > MAX_GEAR)
+    if np.any(bad):
+        k = int(np.argmax(bad))
         raise _err(
-            f"gear must be a whole number >= 0, got {_excerpt(table.raw[j][k])}",
+            f"gear must be a whole number from 0 to {MAX_GEAR}, got {_excerpt(table.raw[j][k])}",
             table.path,
             f"line {table.line_no[k]}, column {_col(table.header[j])}",
         )

@@ -49,7 +49,16 @@ def cycles_dir() -> Path:
     env = os.environ.get(ENV_VAR)
     if env:
         d = Path(env).expanduser()
-        if not d.is_dir():
+        try:
+            is_dir = d.is_dir()
+        except (OSError, ValueError) as exc:  # a name too long, a NUL
+            raise ConfigError(
+                f"not a usable folder name ({getattr(exc, 'strerror', None) or exc})",
+                file=env[:200],
+                path=ENV_VAR,
+                hint=f"unset {ENV_VAR} or point it at a folder of cycle CSVs",
+            ) from None
+        if not is_dir:
             raise ConfigError(
                 "not a directory",
                 file=env,

@@ -99,6 +99,10 @@ def select_jobs(
             want = yaml.safe_load(raw)
         except yaml.YAMLError:
             want = raw
+        except (ValueError, OverflowError, RecursionError):  # e.g. 5000 digits
+            raise ConfigError(
+                f"{raw[:40]!r}...: not a value a job can have", file=file, path="--filter"
+            ) from None
 
         def value(job: Job, path: str = path) -> Any:
             if path in job.params:

@@ -534,7 +534,14 @@ def make_plots(
     a ``map_<component>_<job>`` figure each. A job of a study with ``cycles:`` gets its
     figures per cycle (``<kind>_<job>.<cycle>``)."""
     plots = out_dir / "plots"
-    plots.mkdir(exist_ok=True)
+    try:
+        plots.mkdir(exist_ok=True)
+    except OSError as exc:  # a file named plots, a read-only folder
+        raise ConfigError(
+            f"cannot create the figures' folder: {exc.strerror}",
+            file=str(plots),
+            hint="move the file called plots aside, or copy the results folder somewhere writable",
+        ) from None
     files: list[Path] = []
     ok = [r for r in records if record_ok(r)]
     chosen = pick_jobs(records, job)

@@ -26,7 +26,7 @@ TEXT_FIELDS = ("scenario", "message", "trajectory_file")
 #: a results.json larger than this is not one of ours to read whole [bytes]: it bounds what a
 #: reader loads into memory. A record of tests/data/studies/series_cycles_min.yaml is 12.4 kB
 #: (24,801 bytes for its 2 jobs), so this is room for some 170,000 such jobs
-MAX_RESULTS_BYTES = 2 * 1024**3
+MAX_RESULTS_BYTES = 512 * 1024**2  # 10,000 jobs of 50 kB each; a larger one is not ours
 
 
 def _short(value: Any, limit: int = 80) -> str:
@@ -73,6 +73,10 @@ def read_results_json(path: Path) -> tuple[str, list[dict[str, Any]]]:
         ) from None
     except RecursionError:
         raise ConfigError(f"nested too deeply; expected {EXPECTED}", file=str(path)) from None
+    except ValueError as exc:  # e.g. a whole number of more than 4300 digits
+        raise ConfigError(
+            f"a value JSON cannot read ({str(exc)[:80]}); expected {EXPECTED}", file=str(path)
+        ) from None
     except OSError as exc:
         raise ConfigError(f"cannot read it: {exc.strerror}", file=str(path)) from None
     if not isinstance(data, dict):

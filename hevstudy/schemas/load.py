@@ -28,6 +28,8 @@ MAX_STUDY_FILE_BYTES = 1_000_000
 MAX_NESTING = 40
 #: most nodes of the document with aliases expanded [-]: bounds a "billion laughs" document
 MAX_NODES = 200_000
+#: the deepest nesting of a plain tree check_finite walks (a study is a few levels deep)
+MAX_DEPTH = 1000
 #: longest number written in a study file [characters]
 MAX_NUMBER_CHARS = 40
 #: largest whole number accepted anywhere [-]: beyond it a float loses whole numbers
@@ -310,10 +312,22 @@ def read_yaml_mapping(path: str | Path) -> dict[str, Any]:
 def check_finite(data: Any, file: str | None, prefix: str = "") -> None:
     """ConfigError naming the field path of the first NaN, infinity, too large whole number
     (|n| > ``MAX_INT``) or string with a NUL character (no file name or text holds one; the OS
-    refuses it in a path) in a plain YAML tree; keys that are not strings are refused too."""
-    stack: list[tuple[str, Any]] = [(prefix, data)]
+    refuses it in a path) in a plain YAML tree; keys that are not strings are refused too. A
+    tree of more than ``MAX_NODES`` values is refused as a YAML document is (a value the
+    Python API builds may share or even contain itself)."""
+    stack: list[tuple[str, Any, int]] = [(prefix, data, 0)]
+    seen = 0
     while stack:
-        path, node = stack.pop()
+        path, node, depth = stack.pop()
+        seen += 1
+        if seen > MAX_NODES or depth > MAX_DEPTH:
+            raise ConfigError(
+                f"more than {MAX_NODES} values or nested more than {MAX_DEPTH} deep (or a value "
+                "that contains itself)",
+                file=file,
+                path=_shown(prefix) or None,
+                hint="a study is far smaller: give the values, not a structure that repeats them",
+            )
         if isinstance(node, dict):
             for k, v in reversed(list(node.items())):
                 if not isinstance(k, str):
@@ -326,10 +340,10 @@ def check_finite(data: Any, file: str | None, prefix: str = "") -> None:
                     raise ConfigError(
                         "a key holds a NUL character", file=file, path=_shown(path) or None
                     )
-                stack.append((f"{path}.{k}" if path else k, v))
+                stack.append((f"{path}.{k}" if path else k, v, depth + 1))
         elif isinstance(node, list):
             for i in reversed(range(len(node))):
-                stack.append((f"{path}[{i}]", node[i]))
+                stack.append((f"{path}[{i}]", node[i], depth + 1))
         elif isinstance(node, bool):
             continue
         elif isinstance(node, str) and "\x00" in node:
@@ -648,7 +662,19 @@ def read_study_mapping(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[
             file=file,
             path="extends",
         )
-    base = read_study_mapping(target, _chain + (here,))
+    try:
+        base = read_study_mapping(target, _chain + (here,))
+    except ConfigError as exc:
+        # the parent's own error, and which file extends it: "/etc/passwd: the top level is a
+        # string" alone does not say where /etc/passwd came from
+        if exc.file is None or exc.file == file or "(extended by " in exc.file:
+            raise
+        raise ConfigError(
+            exc.detail,
+            file=f"{exc.file} (extended by {file})",
+            path=exc.path,
+            hint=exc.hint,
+        ) from None
     rebase_files(base, target.parent)
     return deep_merge(base, data)
 
