@@ -4,6 +4,7 @@ that ended in exit 70, a hang or a raw Python exception there, through the real 
 from __future__ import annotations
 
 import copy
+import json
 import shutil
 from pathlib import Path
 
@@ -115,3 +116,22 @@ def test_an_extends_error_names_the_extending_file(cli, tmp_path):
     child = tmp_path / "child.yaml"
     child.write_text("extends: /etc/passwd\nname: x\n")
     _bad(*cli("validate", str(child)), "/etc/passwd (extended by", str(child))
+
+
+def test_a_sweep_range_at_the_float_limits(cli):
+    # on 7007714: two numpy RuntimeWarnings, then "scale: ... (got nan)"
+    grid = "sweep={grid: {components.battery.scale: {start: -1e308, stop: 1e308, num: 3}}}"
+    code, out, err = cli("plan", str(MIN), "--set", grid)
+    _bad(code, out, err, "beyond what a number holds")
+    assert "RuntimeWarning" not in err
+
+
+def test_control_characters_of_a_foreign_name_do_not_reach_the_terminal(cli, solved, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(solved, out)
+    data = json.loads((out / "results.json").read_text())
+    data["jobs"][0]["name"] = "\x1b[31mRED\x07"
+    (out / "results.json").write_text(json.dumps(data))
+    code, text, err = cli("report", str(out))
+    assert code == 0, err
+    assert "\x1b" not in text and "\x07" not in text and "?[31mRED?" in text

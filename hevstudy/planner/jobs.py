@@ -75,7 +75,15 @@ def _range_values(
                 file=file,
                 path=f"{where}.grid.{path}.num",
             )
-        return [round(float(v), 12) for v in np.linspace(start, stop, num)]
+        with np.errstate(over="ignore", invalid="ignore"):  # stop - start beyond a float
+            values = np.linspace(start, stop, num)
+        if not np.all(np.isfinite(values)):
+            raise ConfigError(
+                f"the range from {start:g} to {stop:g} is beyond what a number holds",
+                file=file,
+                path=f"{where}.grid.{path}",
+            )
+        return [round(float(v), 12) for v in values]
     raise ConfigError(
         "expected a list of values or {start, stop, num}", file=file, path=f"{where}.grid.{path}"
     )

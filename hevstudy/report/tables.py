@@ -566,14 +566,24 @@ def cycles_table(records: list[dict[str, Any]]) -> TableData | None:
 # ---- renderings -------------------------------------------------------------------------------
 
 
+#: control characters (C0, DEL, C1): a name from a foreign results.json must not move the
+#: cursor or recolour the terminal (ESC [31m)
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+
+
+def _shown(text: str) -> str:
+    """``text`` for a terminal: Rich markup escaped, control characters shown as ``?``."""
+    return escape(_CONTROL.sub("?", text))
+
+
 def to_rich(t: TableData) -> RichTable:
     """The table for a terminal. Every text is escaped: Rich reads ``[kW]`` as markup and
-    would drop the units of the headers."""
-    rt = RichTable(*[escape(c) for c in t.columns], title=escape(t.title))
+    would drop the units of the headers; control characters are shown as ``?``."""
+    rt = RichTable(*[_shown(c) for c in t.columns], title=_shown(t.title))
     for i, row in enumerate(t.rows):
-        rt.add_row(*[escape(_marked(t, i, j, v)) for j, v in enumerate(row)])
+        rt.add_row(*[_shown(_marked(t, i, j, v)) for j, v in enumerate(row)])
     if t.notes:
-        rt.caption = escape("; ".join(t.notes))
+        rt.caption = _shown("; ".join(t.notes))
     return rt
 
 
