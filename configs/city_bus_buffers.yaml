@@ -44,12 +44,16 @@ components:
     inertia_kgm2: 1.0            # assumed: rotor of a 200 kW machine
     # assumed, because the paper's Figure 9 is not in the text: copper loss 1.5e-3 T^2, iron and
     # friction 0.5 kW + 20 W per rad/s, converter 2 % of the power; with T = P / w this is, per
-    # speed, c0 = 0.5 + 0.02 w [kW], c1 = 0.02, c2 = 1.5 / w^2 [1/kW] (w floored at 5 rad/s)
+    # speed, c0 = 0.5 + 0.02 w [kW], c2 = 1.5 / w^2 [1/kW] (w floored at 5 rad/s), and the
+    # converter's 2 % a loss in |P| (it loses 2 % whichever way the power flows): c1_abs = 0.02,
+    # c1 = 0 (paper eq. 45 per branch: b1 = +0.02 motoring, -0.02 generating). Written as a
+    # signed c1 = 0.02 before, it credited the 2 % as a gain when generating
     loss:
       kind: quadratic
       speed_rpm: [0, 190.986, 381.972, 572.958, 763.944, 954.93, 1145.92, 1336.9, 1527.89, 1718.87, 1909.86, 2100.85, 2291.83, 2482.82, 2673.8, 2864.79, 3055.77, 3246.76, 3437.75, 3628.73, 3819.72]
       c0_kw: [0.5, 0.9, 1.3, 1.7, 2.1, 2.5, 2.9, 3.3, 3.7, 4.1, 4.5, 4.9, 5.3, 5.7, 6.1, 6.5, 6.9, 7.3, 7.7, 8.1, 8.5]
-      c1: [0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02]
+      c1: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+      c1_abs: [0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02]
       c2_per_kw: [0.06, 0.00375, 0.0009375, 0.000416667, 0.000234375, 0.00015, 0.000104167, 7.65306e-05, 5.85938e-05, 4.62963e-05, 3.75e-05, 3.09917e-05, 2.60417e-05, 2.21893e-05, 1.91327e-05, 1.66667e-05, 1.46484e-05, 1.29758e-05, 1.15741e-05, 1.03878e-05, 9.375e-06]
     scale: 1.0                   # paper: s_M = 1
   final_drive:

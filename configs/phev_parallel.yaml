@@ -46,12 +46,16 @@ components:
     max_speed_rpm: 8594          # assumed: 900 rad/s
     limits: {speed_rpm: [0, 8594], max_torque_nm: [200, 200]}   # assumed 200 N m, capped at 35 kW
     # assumed: copper loss 3e-3 T^2 (200 N m machine), iron/friction 0.15 kW + 3 W per rad/s,
-    # converter 2 %: c0 = 0.15 + 0.003 w [kW], c1 = 0.02, c2 = 3 / w^2 [1/kW] (w floored at 10 rad/s)
+    # converter 2 % of |P| (lost whichever way the power flows): c0 = 0.15 + 0.003 w [kW],
+    # c1_abs = 0.02 and c1 = 0 (paper eq. 45 per branch: b1 = +0.02 motoring, -0.02 generating;
+    # a signed c1 = 0.02 credited the 2 % as a gain when generating), c2 = 3 / w^2 [1/kW]
+    # (w floored at 10 rad/s)
     loss:
       kind: quadratic
       speed_rpm: [0, 572.958, 1145.92, 1718.87, 2291.83, 2864.79, 3437.75, 4010.7, 4583.66, 5156.62, 5729.58, 6302.54, 6875.49, 7448.45, 8021.41, 8594.37]
       c0_kw: [0.15, 0.33, 0.51, 0.69, 0.87, 1.05, 1.23, 1.41, 1.59, 1.77, 1.95, 2.13, 2.31, 2.49, 2.67, 2.85]
-      c1: [0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02]
+      c1: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+      c1_abs: [0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02]
       c2_per_kw: [0.03, 0.000833333, 0.000208333, 9.25926e-05, 5.20833e-05, 3.33333e-05, 2.31481e-05, 1.70068e-05, 1.30208e-05, 1.02881e-05, 8.33333e-06, 6.88705e-06, 5.78704e-06, 4.93097e-06, 4.2517e-06, 3.7037e-06]
     mass_kg_per_kw: 1.0          # assumed
     cost_eur_per_kw: 20          # assumed: motor and inverter at volume

@@ -5,10 +5,12 @@
 # is the city bus's of configs/city_bus_buffers.yaml scaled by the perspective to 40 kW.
 # "assumed, because ..." marks values that no source at hand gives.
 # `hevstudy run configs/series_phev.yaml` (convex, clarabel; 8 solves of 1.5-6.6 s, 30 s in all
-# on 2 shared cores): motor 1.187 (41.5 kW), EGU 0.676 (27.0 kW), battery 1.758 (35.2 cells,
-# 5.86 kWh, 3.51 usable), engine on above 15 kW; 3.12 operational + 3.96 component = 7.07
-# EUR/100 km, 0.78 L and 12.44 kWh per 100 km. tests/test_dp_series_model.py solves the DP at
-# these sizes (rounded up: motor 1.19, EGU 0.68, battery 1.76).
+# on 2 shared cores): motor 1.187 (41.5 kW), EGU 0.676 (27.0 kW), battery 1.760 (35.2 cells,
+# 5.86 kWh, 3.52 usable), engine on above 15 kW; 3.14 operational + 3.96 component = 7.09
+# EUR/100 km, 0.78 L and 12.56 kWh per 100 km (2026-12-24, the motor's converter loss as
+# c1_abs; with the signed c1 shipped before: battery 1.758, 3.12 + 3.96 = 7.07 EUR/100 km,
+# 12.44 kWh). tests/test_dp_series_model.py solves the DP at these sizes (rounded up: motor
+# 1.19, EGU 0.68, battery 1.76).
 name: series-phev
 description: Series PHEV car sizing motor, EGU and battery; two WLTC 3b trips, charging while parked
 topology: series
@@ -44,11 +46,12 @@ components:
     scale: {min: 0.5, max: 4.0}  # sized: in a series car the motor alone follows the cycle
     max_speed_rpm: 8594          # as configs/phev_parallel.yaml: 900 rad/s
     limits: {speed_rpm: [0, 8594], max_torque_nm: [200, 200]}   # as configs/phev_parallel.yaml
-    loss:                        # as configs/phev_parallel.yaml: c0 = 0.15 + 0.003 w [kW], c1 = 0.02, c2 = 3 / w^2 [1/kW]
+    loss:                        # as configs/phev_parallel.yaml: c0 = 0.15 + 0.003 w [kW], c1_abs = 0.02 (a 2 % converter loss in |P|), c1 = 0, c2 = 3 / w^2 [1/kW]
       kind: quadratic
       speed_rpm: [0, 572.958, 1145.92, 1718.87, 2291.83, 2864.79, 3437.75, 4010.7, 4583.66, 5156.62, 5729.58, 6302.54, 6875.49, 7448.45, 8021.41, 8594.37]
       c0_kw: [0.15, 0.33, 0.51, 0.69, 0.87, 1.05, 1.23, 1.41, 1.59, 1.77, 1.95, 2.13, 2.31, 2.49, 2.67, 2.85]
-      c1: [0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02]
+      c1: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+      c1_abs: [0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02]
       c2_per_kw: [0.03, 0.000833333, 0.000208333, 9.25926e-05, 5.20833e-05, 3.33333e-05, 2.31481e-05, 1.70068e-05, 1.30208e-05, 1.02881e-05, 8.33333e-06, 6.88705e-06, 5.78704e-06, 4.93097e-06, 4.2517e-06, 3.7037e-06]
     mass_kg_per_kw: 1.0          # as configs/phev_parallel.yaml
     cost_eur_per_kw: 20          # as configs/phev_parallel.yaml

@@ -1,5 +1,6 @@
 # The series plug-in car of configs/series_phev.yaml with its sizes fixed at that study's convex
-# optimum (motor 1.19, EGU 0.676, battery 1.758: the header of configs/series_phev.yaml) on one
+# optimum (motor 1.19, EGU 0.676, battery 1.758: the header of configs/series_phev.yaml, 1.760 since
+# the motor's converter loss became c1_abs) on one
 # WLTC 3b trip without charging and the battery starting mid-window: the charge-sustaining
 # operation of the plug-in after its electric range, where an online controller (ECMS, issue 15)
 # is judged against the DP optimum on the same model (docs/ecms.md). Everything else is
@@ -41,11 +42,12 @@ components:
     scale: 1.19                  # configs/series_phev.yaml convex optimum (1.187, rounded up)
     max_speed_rpm: 8594          # as configs/phev_parallel.yaml: 900 rad/s
     limits: {speed_rpm: [0, 8594], max_torque_nm: [200, 200]}   # as configs/phev_parallel.yaml
-    loss:                        # as configs/phev_parallel.yaml: c0 = 0.15 + 0.003 w [kW], c1 = 0.02, c2 = 3 / w^2 [1/kW]
+    loss:                        # as configs/phev_parallel.yaml: c0 = 0.15 + 0.003 w [kW], c1_abs = 0.02 (a 2 % converter loss in |P|), c1 = 0, c2 = 3 / w^2 [1/kW]
       kind: quadratic
       speed_rpm: [0, 572.958, 1145.92, 1718.87, 2291.83, 2864.79, 3437.75, 4010.7, 4583.66, 5156.62, 5729.58, 6302.54, 6875.49, 7448.45, 8021.41, 8594.37]
       c0_kw: [0.15, 0.33, 0.51, 0.69, 0.87, 1.05, 1.23, 1.41, 1.59, 1.77, 1.95, 2.13, 2.31, 2.49, 2.67, 2.85]
-      c1: [0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02]
+      c1: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+      c1_abs: [0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.02]
       c2_per_kw: [0.03, 0.000833333, 0.000208333, 9.25926e-05, 5.20833e-05, 3.33333e-05, 2.31481e-05, 1.70068e-05, 1.30208e-05, 1.02881e-05, 8.33333e-06, 6.88705e-06, 5.78704e-06, 4.93097e-06, 4.2517e-06, 3.7037e-06]
     mass_kg_per_kw: 1.0          # as configs/phev_parallel.yaml
     cost_eur_per_kw: 20          # as configs/phev_parallel.yaml
@@ -57,7 +59,7 @@ components:
   battery:
     type: battery
     source: "Saft VL 45E cells as configs/phev_parallel.yaml and configs/city_bus_buffers.yaml"
-    scale: 1.758                 # configs/series_phev.yaml convex optimum (35.2 cells, 5.86 kWh)
+    scale: 1.758                 # configs/series_phev.yaml convex optimum (35.2 cells, 5.86 kWh) with the signed motor c1 shipped before issue 23; 1.760 since (c1_abs), kept: 0.1 % apart
     cells_series: 20             # nominal pack, as configs/phev_parallel.yaml (a choice, not a datum)
     cell: {kind: affine, u0_v: 3.4, capacitance_f: 270000, capacity_ah: 45, resistance_ohm: 0.0012}   # as configs/city_bus_buffers.yaml
     soc_min: 0.2                 # as configs/phev_parallel.yaml (paper)

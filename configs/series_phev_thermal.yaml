@@ -7,8 +7,10 @@
 # "assumed, because ..." marks values that no source at hand gives.
 # `hevstudy run configs/series_phev_thermal.yaml` (convex, clarabel, the engine-on threshold
 # search of configs/series_phev.yaml; 12 s on 2 shared cores): the 27 C limit binds (25 C
-# ambient; unconstrained the pack reaches 33.6 C): 2.65 L/100 km, 5.32 operational + 3.96
-# component = 9.29 EUR/100 km, engine on above 10 kW. `--set
+# ambient; unconstrained the pack reaches 33.6 C): 2.65 L/100 km, 5.33 operational + 3.97
+# component = 9.29 EUR/100 km, engine on above 10 kW (2026-12-24, the motor's converter loss as
+# c1_abs; 5.32 operational with the signed c1 shipped before issue 23, which the figures
+# below are measured on). `--set
 # components.battery.thermal.max_temperature_c=200`: 0.78 L/100 km, 3.12 operational, engine on
 # above 15.1 kW, as configs/series_phev.yaml's design. `--set method=dp` solves SOC x pack
 # temperature (docs/dp_model.md); a coarser grid than the default keeps it to minutes: with

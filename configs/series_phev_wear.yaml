@@ -20,7 +20,9 @@
 # because no cycle-life data of the VL 45E is at hand.
 #
 # `hevstudy run configs/series_phev_wear.yaml` (8 jobs, all optimal; 2026-12-21, 220-400 s a
-# job on the heavily shared machine): at the fitted wear the design is configs/series_phev.yaml's
+# job on the heavily shared machine; with the signed motor c1 shipped before issue 23, not
+# re-measured since: configs/series_phev.yaml itself went from 7.075 to 7.094 EUR/100 km with
+# c1_abs): at the fitted wear the design is configs/series_phev.yaml's
 # (battery 5.86 kWh, 7.075 EUR/100 km; the pack wears out in 0.79 of the 12-year vehicle life,
 # less than the 1.2 packs its 10-year calendar life buys); where the wear binds (k = 2, half the
 # cycle life, the harsh cell) the battery grows to where it wears out exactly with its calendar

@@ -282,19 +282,26 @@ def test_loss_check_warns_on_negative_and_asymmetric_losses():
 
 def test_city_bus_motor_figures_per_quadrant():
     """configs/city_bus_buffers.yaml's motor at 1909.86 rpm (200 rad/s, a grid speed):
-    c0 = 0.5 + 0.02 x 200 = 4.5 kW, c1 = 0.02, c2 = 1.5 / 200^2 = 3.75e-5 /kW. At 100 kW (half
-    its 200 kW limit): motoring loss 4.5 + 2 + 0.375 = 6.875 kW (100 / 106.875 = 93.6 %),
-    generating 4.5 - 2 + 0.375 = 2.875 kW (97.1 %): 4 of the 3.6 points between them come
-    from the signed linear term (2 c1)."""
+    c0 = 0.5 + 0.02 x 200 = 4.5 kW, c1 = 0, c1_abs = 0.02 (its converter's 2 % of |P|),
+    c2 = 1.5 / 200^2 = 3.75e-5 /kW. At 100 kW (half its 200 kW limit) the loss is
+    4.5 + 2 + 0.375 = 6.875 kW in both quadrants: motoring 100 / 106.875 = 93.6 %, generating
+    (100 - 6.875) / 100 = 93.1 %. Written as a signed c1 = 0.02 (as shipped before issue 23)
+    the generating loss was 4.5 - 2 + 0.375 = 2.875 kW (97.1 %) and the run warned; the
+    shipped model now runs without the warning."""
     from hevstudy.powertrain.model import loss_map
     from hevstudy.schemas.load import load_study
 
     study = load_study(ROOT / "configs" / "city_bus_buffers.yaml")
     lm = loss_map(study.components["motor"].loss, "components.motor.loss")
-    a0, a1, a2 = lm.coefficients(np.array([200.0]))
+    w = np.array([200.0])
+    a0, a1, a2 = lm.coefficients(w)
+    gen = lm.generating_coefficients(w)
+    assert gen is not None
+    a1g, a2g = gen
     assert (a0[0], a1[0], a2[0]) == pytest.approx((4.5e3, 0.02, 3.75e-8), rel=1e-5)
-    eta = quadrant_efficiency(np.array([100e3, -100e3]), a0, a1, a2)
-    assert eta == pytest.approx([100 / 106.875, 97.125 / 100], rel=1e-5)
+    assert (a1g[0], a2g[0]) == pytest.approx((-0.02, 3.75e-8), rel=1e-5)
+    eta = quadrant_efficiency(np.array([100e3, -100e3]), a0, a1, a2, a1_gen=a1g, a2_gen_per_w=a2g)
+    assert eta == pytest.approx([100 / 106.875, 93.125 / 100], rel=1e-5)
 
 
 def test_solver_settings_do_not_leak_into_the_next_solve():
@@ -321,3 +328,24 @@ def test_solver_settings_do_not_leak_into_the_next_solve():
     settings = prob._solver_cache["CLARABEL"].get_settings()
     assert settings.tol_feas == 1e-8 and settings.static_regularization_constant == 1e-8
     assert settings.tol_gap_rel == 1e-7  # the tool's own gap (solve_model's comment)
+
+
+@pytest.mark.parametrize(
+    "config",
+    ["city_bus_buffers.yaml", "phev_parallel.yaml", "series_phev.yaml", "series_phev_ecms.yaml"],
+)
+def test_shipped_motors_pass_the_loss_check(config):
+    """Issue 23: the shipped motor loss models (a 2 % converter loss, now ``c1_abs``) lose in
+    both quadrants: no negative loss and no quadrant-asymmetry warning on the shipped cycle.
+    As shipped before (signed ``c1 = 0.02``) each of these warned ("credits a1 |P| as a gain
+    when generating", 3.6-4 points at half the limit)."""
+    from hevstudy.powertrain.mission import mission_cycle
+    from hevstudy.powertrain.model import study_problem
+    from hevstudy.schemas.load import load_study
+
+    path = ROOT / "configs" / config
+    study = load_study(path)
+    p, _ = study_problem(study, mission_cycle(study, path.parent))
+    figs, warns = check_losses(p)
+    assert figs["motor"]["min_loss_kw"] > 0
+    assert not [w for w in warns if w.startswith("motor:")], warns

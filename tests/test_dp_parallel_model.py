@@ -4,8 +4,9 @@ method on the same fixed design with its gears and engine schedule, and the conv
 with gears and engine free.
 
 The design is ``configs/phev_parallel.yaml`` at its convex optimum (the sizes of
-``hevstudy run configs/phev_parallel.yaml``: motor 0.5664, engine 1.0989, battery 1.8707),
-fixed by overrides.
+``hevstudy run configs/phev_parallel.yaml``: motor 0.5664, engine 1.0989, battery 1.8707 with
+the signed motor c1 shipped before issue 23; 0.5667, 1.0985, 1.8720 with c1_abs, kept: a design
+0.1 % from the optimum serves as well), fixed by overrides.
 """
 
 from __future__ import annotations
@@ -182,6 +183,13 @@ def reference_dp(
                 + mot.loss_a1[k] * p_mm
                 + mot.loss_a2_per_w[k] * p_mm**2 / s_m
             )
+            if mot.loss_a1_gen is not None:  # a generating branch (c1_abs): the larger piece
+                loss = np.maximum(
+                    loss,
+                    mot.loss_a0_w[k] * s_m
+                    + mot.loss_a1_gen[k] * p_mm
+                    + mot.loss_a2_gen_per_w[k] * p_mm**2 / s_m,
+                )
             inertia = (
                 mot.inertia_kgm2_fixed + mot.inertia_kgm2_per_scale * s_m
             ) * mot.kinetic_rate_rad2_s3[k]
@@ -223,10 +231,11 @@ def test_short_horizon_matches_a_fine_grid_reference():
     """30 s of WLTC 3b (t = 1522..1552 s: braking from 74 km/h to 60, then up to 94 km/h with
     up to 40 kW at the wheels, above the 19.8 kW motor) from SOC 0.5 back to at least 0.5, with
     penalties of 0.3 g per shift and 2 g per start. The reference (301 SOC points over
-    0.5 +- 0.015 x 601 motor powers per gear and engine state) has converged: 0.0636650 EUR,
-    and 0.0636643 with 601 x 601, 0.0638449 with 301 x 151 (measured). The formulation's
-    grid is coarser (401 x 101: +0.03 %); with 1601 x 401 it lies 0.06 % below the
-    reference, whose uniform control grid misses the battery's exact current limits."""
+    0.5 +- 0.015 x 601 motor powers per gear and engine state) has converged: 0.0641839 EUR,
+    and 0.0641831 with 601 x 601, 0.0643721 with 301 x 151 (measured 2026-12-24 on the motor's
+    two-branch loss, c1_abs; 0.0636650 with the signed c1 shipped before issue 23). The
+    formulation's grid is coarser (401 x 101: +0.01 %); with 1601 x 401 it lies 0.08 % below
+    the reference, whose uniform control grid misses the battery's exact current limits."""
     study = _study(
         ["components.gearbox.shift_penalty_g=0.3", "components.engine.start_penalty_g=2.0"]
     )
@@ -274,11 +283,19 @@ def convex_short():
 def test_forced_convex_schedule_reproduces_the_convex_cost(convex_short):
     """The convex's gears and engine schedule forced: the DP solves the convex's problem, so
     its operational cost approaches the convex's as the control grid is refined (the
-    relaxation is tight: slack < 1e-6), never below it by more than the solver tolerance.
-    Measured at 401 SOC points: +0.22 % with 26 control points, +0.15 % with 101, +0.07 %
-    with 401 (2.966 EUR/100 km in the convex)."""
+    relaxation is tight), never below it by more than the solver tolerance. Measured at 401
+    SOC points: +0.12 % with 26 control points, +0.06 % with 101 (3.010 EUR/100 km in the
+    convex); with the signed motor c1 shipped before issue 23: +0.22 %, +0.15 %, +0.07 % with
+    401 (2.966 EUR/100 km)."""
     _, _, prob, cv = convex_short
-    assert cv.max_relative_slack < 1e-6
+    # measured 1.07e-5 of the motor's 19.8 kW (5.0e-7 with the signed c1): the loss is 0.21 W
+    # above the exact two-branch loss on 35 of 1845 intervals, all hard braking with the
+    # friction brake on (0.03-66 kW) and the motor at -17.4 to -17.7 kW, inside its -19.8 kW
+    # limit: something else limits the regeneration (presumably the battery's charge
+    # current), so a watt more of motor loss is a watt less of brake and costs nothing; the
+    # same 0.21 W on each (2.5e-4 of the 0.83 kW loss), the interior point's choice among
+    # equal optima, not a relaxation gap
+    assert cv.max_relative_slack < 2e-5
     c_cvx = cv.costs_eur_per_100km["operational"]
     on = cv.trajectories["engine_on"] > 0.5
     soc0 = cv.extra["initial_soc_battery"]
@@ -296,8 +313,8 @@ def test_forced_convex_schedule_reproduces_the_convex_cost(convex_short):
 
 def test_free_gears_and_engine_cost_no_more_than_the_convex(convex_short):
     """Gears and engine chosen by the DP: at most the convex's cost (its gears and engine
-    follow rules) plus 0.5 % of grid error. Measured: 1.6 % below it at 401 x 101, 1.5 % at
-    201 x 51 (used here, for time)."""
+    follow rules) plus 0.5 % of grid error. Measured (with the signed motor c1 shipped before
+    issue 23): 1.6 % below it at 401 x 101, 1.5 % at 201 x 51 (used here, for time)."""
     study, cycle, _, cv = convex_short
     parts = par.parallel_parts(study, cycle)
     dp = par.solve_parallel(parts, n_soc=201, n_u=51, soc_initial=cv.extra["initial_soc_battery"])

@@ -3,7 +3,7 @@ independent references on the same ``Problem``: the convex cell's loss, a brute 
 short horizon, and the convex method itself (its engine schedule forced, then free).
 
 The study is ``configs/series_phev.yaml`` with its sizes fixed near the convex method's
-(``hevstudy run configs/series_phev.yaml``: motor 1.187, EGU 0.676, battery 1.758; rounded up
+(``hevstudy run configs/series_phev.yaml``: motor 1.187, EGU 0.676, battery 1.760; rounded up
 so that the motor still follows the cycle).
 """
 
@@ -118,6 +118,8 @@ def _window(prob, k0: int, n: int, soc0: float, stretch: float = 1.0):
             "loss_a0_w",
             "loss_a1",
             "loss_a2_per_w",
+            "loss_a1_gen",
+            "loss_a2_gen_per_w",
             "power_max_w",
             "power_min_w",
         ),
@@ -161,13 +163,15 @@ def _brute_force(prob, egu_w, regen_share, ok):
         opts = [o for o, keep in zip(opts, ok[k]) if keep]
         p_mm = np.array([p_full * r for _, r in opts])
         p_ge = np.array([g for g, _ in opts])
-        p_me = (
-            p_mm
-            + mot.loss_a0_w[k] * s_m
-            + mot.loss_a1[k] * p_mm
-            + mot.loss_a2_per_w[k] * p_mm**2 / s_m
-            + mot.inertia_kgm2_per_scale * s_m * mot.kinetic_rate_rad2_s3[k]
-        )
+        loss = mot.loss_a0_w[k] * s_m + mot.loss_a1[k] * p_mm + mot.loss_a2_per_w[k] * p_mm**2 / s_m
+        if mot.loss_a1_gen is not None:  # a generating branch (c1_abs): the larger piece
+            loss = np.maximum(
+                loss,
+                mot.loss_a0_w[k] * s_m
+                + mot.loss_a1_gen[k] * p_mm
+                + mot.loss_a2_gen_per_w[k] * p_mm**2 / s_m,
+            )
+        p_me = p_mm + loss + mot.inertia_kgm2_per_scale * s_m * mot.kinetic_rate_rad2_s3[k]
         p_net = p_me + prob.auxiliary_power_w[k] - p_ge  # from storage [W]
         fuel = np.where(
             p_ge > 0,

@@ -261,12 +261,11 @@ def test_ecms_inverse_follows_the_larger_piece(abs_problem):
 
 @pytest.mark.slow
 def test_parallel_convex_dp_on_a_two_branch_motor(cli, tmp_path):
-    # configs/phev_parallel.yaml's motor (c1 = 0.02 at every speed, "converter 2 %") written as
-    # the |P| loss it stands for (c1 0, c1_abs 0.02), on tests/test_convex_dp.py's one-trip
-    # setup. Measured: convex+dp gap +1.69 % (as shipped: +1.64 %), the DP no dearer than the
-    # convex; the quadrant-asymmetry warning of the shipped model is gone.
+    # configs/phev_parallel.yaml's motor, its "converter 2 %" written as the |P| loss it stands
+    # for (c1 0, c1_abs 0.02: shipped so since issue 23), on tests/test_convex_dp.py's one-trip
+    # setup. Measured: convex+dp gap +1.69 % (with the signed c1 = 0.02 shipped before:
+    # +1.64 %), the DP no dearer than the convex; no quadrant-asymmetry warning.
     out = tmp_path / "out"
-    n = 16  # the config's speed grid
     code, _, err = cli(
         "run",
         Path(__file__).resolve().parent.parent / "configs" / "phev_parallel.yaml",
@@ -283,10 +282,6 @@ def test_parallel_convex_dp_on_a_two_branch_motor(cli, tmp_path):
         "cycle.parking=[{at_s: 1800, duration_s: 3600, charging: true, dt_s: 600}]",
         "--set",
         "solver.engine_on_thresholds_kw=[15, 20]",
-        "--set",
-        f"components.motor.loss.c1=[{', '.join(['0.0'] * n)}]",
-        "--set",
-        f"components.motor.loss.c1_abs=[{', '.join(['0.02'] * n)}]",
     )
     assert code == 0, err
     rec = json.loads((out / "results.json").read_text())["jobs"][0]

@@ -258,15 +258,17 @@ def test_convex_answer_at_a_current_limit_is_replayed_and_warned(tmp_path: Path)
 
 
 @pytest.mark.slow
-def test_the_one_long_charge_bus_draws_421_a_in_the_exact_cell(tmp_path: Path):
-    """The shipped bus, one long charge: 421.7 A from the 400 A supercapacitor at t = 1819 s
-    (one more step at 400.05 A, within the 1e-3 tolerance), and the SOC ends 0.0015 below its
-    0.5 floor (measured, docs/validation.md; the model's own check says 400 A and 0.5)."""
+def test_the_one_long_charge_bus_draws_402_a_in_the_exact_cell(tmp_path: Path):
+    """The shipped bus, one long charge: 402.2 A from the 400 A supercapacitor at t = 1819 s,
+    and the SOC ends 0.0015 below its 0.5 floor (measured 2026-12-24 with `hevstudy run`; the
+    model's own check says 400 A and 0.5). With the signed motor c1 shipped before issue 23:
+    421.7 A at the same step (one more step at 400.05 A, within the 1e-3 tolerance), the
+    same SOC floor."""
     (rec,) = _run(BUS, tmp_path / "o", only="one-long-charge")
     assert rec["name"] == "one-long-charge"
     ex = rec["forward_simulation"]["exact_replay"]
     sc = ex["buffers"]["supercapacitor"]
-    assert sc["max_current_a"] == pytest.approx(421.7, abs=0.05)
+    assert sc["max_current_a"] == pytest.approx(402.2, abs=0.05)
     assert sc["steps_over_current_limit"] == 1
     assert sc["soc_min"] == pytest.approx(0.4985, abs=5e-5)
     assert not ex["ok"] and ex["worst_limit"] == "supercapacitor cell current at t = 1819 s"
