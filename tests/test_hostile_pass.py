@@ -135,3 +135,16 @@ def test_control_characters_of_a_foreign_name_do_not_reach_the_terminal(cli, sol
     code, text, err = cli("report", str(out))
     assert code == 0, err
     assert "\x1b" not in text and "\x07" not in text and "?[31mRED?" in text
+
+
+def test_a_validator_message_on_a_list_is_not_suffixed(cli, tmp_path):
+    # on 7007714: "... must sum to 1 (...), got 0.5 (got a list)"
+    study = tmp_path / "w.yaml"
+    cycles_min = MIN.parent / "series_cycles_min.yaml"
+    study.write_text(
+        f"extends: {cycles_min}\ncycles:\n  - {{name: JN1015, dt_s: 3, weight: 0.2}}\n"
+        "  - {name: hwfet, dt_s: 5, weight: 0.3}\n"
+    )
+    code, out, err = cli("validate", str(study))
+    _bad(code, out, err, "must sum to 1", "got 0.5")
+    assert "(got a list)" not in err

@@ -568,7 +568,8 @@ def _message(err: ErrorDetails) -> str:
         if len(shown) > 60:
             shown = f"{shown[:40]}... ({len(str(inp))} characters)"
         return f"{msg} (got {shown})"
-    if isinstance(inp, list):
+    if isinstance(inp, list) and typ not in {"value_error", "assertion_error"}:
+        # a validator's own message already says what is wrong with the list
         return f"{msg} (got a list)"
     if isinstance(inp, dict) and typ not in {"value_error", "assertion_error"}:
         return f"{msg} (got a mapping)"
