@@ -111,10 +111,17 @@ def load_cycle(name_or_path: str | os.PathLike, **cleaning: Any) -> Cycle:
     """
     if isinstance(name_or_path, os.PathLike):
         return read_cycle_csv(name_or_path, **cleaning)
-    s = str(name_or_path)
+    return read_cycle_csv(cycle_file(str(name_or_path)), **cleaning)
+
+
+def cycle_file(name_or_path: str) -> Path:
+    """The CSV ``load_cycle`` reads for ``name_or_path``: the path itself when it names an
+    existing file, ends in ``.csv`` or contains a path separator, else the shipped cycle of
+    that name (``cycle_path``). ConfigError for an empty or unknown name."""
+    s = name_or_path
     if not s.strip():
         raise ConfigError("empty cycle name", path="cycle", hint="give a cycle name or a CSV path")
     p = Path(s).expanduser()
     if p.exists() or s.lower().endswith(".csv") or os.sep in s or "/" in s:
-        return read_cycle_csv(p, **cleaning)
-    return read_cycle_csv(cycle_path(s), **cleaning)
+        return p
+    return cycle_path(s)

@@ -7,7 +7,6 @@ import hashlib
 import itertools
 import json
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from hevstudy.cycles.io import MAX_CYCLE_FILE_BYTES
-from hevstudy.cycles.library import cycle_path
+from hevstudy.cycles.library import cycle_file
 from hevstudy.errors import ConfigError
 from hevstudy.files import read_regular_file
 from hevstudy.planner.cycle_weights import complete_weights, weight_index
@@ -144,22 +143,17 @@ def cycle_source(spec: CycleSpec, base_dir: Path | None) -> Path | None:
     """The file ``powertrain.mission.base_cycle`` reads for a cycle spec, None for a bus line
     (built, not read) or a name that is no file (reading the cycle then reports it).
 
-    ``file`` is relative to ``base_dir`` (the study's folder); ``name`` follows
-    ``cycles.load_cycle``: a path when it names an existing file, ends in ``.csv`` or holds a
-    separator, else a shipped cycle looked up by ``cycles.library.cycle_path`` (in
+    ``file`` is relative to ``base_dir`` (the study's folder); ``name`` is resolved by
+    ``cycles.library.cycle_file``, the rule ``cycles.load_cycle`` reads it by (a shipped name in
     ``$HEVSTUDY_CYCLES_DIR`` when set).
     """
     if spec.file is not None:
         p = Path(spec.file)
         return base_dir / p if not p.is_absolute() and base_dir is not None else p
-    name = spec.name
-    if name is None or not name.strip():
+    if spec.name is None:
         return None
     try:
-        p = Path(name).expanduser()
-        if p.exists() or name.lower().endswith(".csv") or os.sep in name or "/" in name:
-            return p
-        return cycle_path(name)
+        return cycle_file(spec.name)
     except (ConfigError, OSError, ValueError, RuntimeError):
         return None
 
