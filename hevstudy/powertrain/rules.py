@@ -7,7 +7,9 @@ vectorised over a batch of runs (several initial SOCs or rule settings at once) 
 grid of EGU operating points.
 
 Battery model (the same as the DP's ``BatteryTransition``): terminal power P, current
-``I = (Voc - sqrt(Voc^2 - 4 R P)) / (2 R)``, ``SOC' = SOC - I dt / Q``; Voc(SOC) linear in a table.
+``I = (Voc - sqrt(Voc^2 - 4 R P)) / (2 R)``, ``SOC' = SOC - I dt / Q`` (``eta_chg I`` while
+charging); Voc(SOC) and R(SOC) linear in a table, R the discharge or the charge resistance by
+the sign of P. :func:`series_battery` takes the DP's own transition.
 
 Controllers
 -----------
@@ -33,23 +35,53 @@ import numpy as np
 
 @dataclass(frozen=True)
 class SeriesBattery:
-    """Pack model of the causal simulation (pack-level values)."""
+    """Pack model of the causal simulation (pack-level values): OCV [V] and resistances [Ohm]
+    on the SOC table ``soc`` [-] (a number: the same at every SOC), capacity [A s]."""
 
     soc: np.ndarray  # table breakpoints [-]
     voc_V: np.ndarray
-    r_ohm: float
+    r_ohm: float | np.ndarray  # discharge
     capacity_As: float
     soc_min: float
     soc_max: float
     i_max_dis_A: float = np.inf
     i_max_chg_A: float = np.inf
+    r_chg_ohm: float | np.ndarray | None = None  # None: r_ohm
+    eta_chg: float = 1.0  # share of the charging current stored [-]
+
+    def _r(self, soc: np.ndarray, r: float | np.ndarray) -> np.ndarray:
+        return np.interp(soc, self.soc, np.broadcast_to(np.asarray(r, float), self.soc.shape))
 
     def current(self, soc: np.ndarray, p_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(current [A], Voc [V]) at terminal power ``p_w`` (NaN current where undeliverable)."""
         voc = np.interp(soc, self.soc, self.voc_V)
-        disc = voc * voc - 4.0 * self.r_ohm * p_w
-        i = (voc - np.sqrt(np.where(disc >= 0, disc, np.nan))) / (2.0 * self.r_ohm)
+        r = self._r(soc, self.r_ohm)
+        if self.r_chg_ohm is not None:
+            r = np.where(np.asarray(p_w) >= 0, r, self._r(soc, self.r_chg_ohm))
+        disc = voc * voc - 4.0 * r * p_w
+        i = (voc - np.sqrt(np.where(disc >= 0, disc, np.nan))) / (2.0 * r)
         return i, voc
+
+    def soc_step(self, i: np.ndarray, dt_s: float | np.ndarray) -> np.ndarray:
+        """SOC change of current ``i`` [A] over ``dt_s`` [s] (charging stores ``eta_chg``)."""
+        stored = np.where(i < 0, self.eta_chg * i, i) if self.eta_chg != 1.0 else i
+        return -stored * dt_s / self.capacity_As
+
+
+def series_battery(tr, soc_min: float, soc_max: float) -> SeriesBattery:
+    """The causal simulation's pack from a DP ``BatteryTransition`` ``tr`` (the same tables)."""
+    return SeriesBattery(
+        soc=np.asarray(tr.soc, float),
+        voc_V=np.asarray(tr.voc_V, float),
+        r_ohm=np.asarray(tr.r_dis_ohm, float),
+        capacity_As=float(tr.capacity_As),
+        soc_min=soc_min,
+        soc_max=soc_max,
+        i_max_dis_A=float(tr.i_max_dis_A),
+        i_max_chg_A=float(tr.i_max_chg_A),
+        r_chg_ohm=np.asarray(tr.r_chg_ohm, float),
+        eta_chg=float(tr.eta_chg),
+    )
 
 
 @dataclass(frozen=True)
@@ -111,7 +143,7 @@ class RuleRun:
 
 def simulate_series(
     p_req_W: np.ndarray,
-    dt_s: float,
+    dt_s: float | np.ndarray,
     soc0: float | np.ndarray,
     battery: SeriesBattery,
     controller,
@@ -119,12 +151,13 @@ def simulate_series(
     *,
     aux_W: float = 0.0,
 ) -> RuleRun:
-    """Forward simulation of ``controller`` on the electrical power request ``p_req_W`` (N,).
+    """Forward simulation of ``controller`` on the electrical power request ``p_req_W`` (N,)
+    over steps of ``dt_s`` [s] (one number, or one per step).
 
-    ``soc0`` may be an array: a batch of runs simulated together. ``egu_grid_W`` holds the EGU's
-    operating points (0 = off first); the controller's wish is rounded to it, then moved to the
-    nearest point that keeps SOC and current within the limits (if none does, the wish stays and
-    the run is marked infeasible). Step k uses only p_req_W[k] and the SOC at its start.
+        ``soc0`` may be an array: a batch of runs simulated together. ``egu_grid_W`` holds the EGU's
+        operating points (0 = off first); the controller's wish is rounded to it, then moved to the
+        nearest point that keeps SOC and current within the limits (if none does, the wish stays and
+        the run is marked infeasible). Step k uses only p_req_W[k] and the SOC at its start.
     """
     p_req = np.asarray(p_req_W, float)
     soc_now = np.atleast_1d(np.asarray(soc0, float)).copy()
@@ -138,7 +171,7 @@ def simulate_series(
     vocs = np.empty((b, n))
     ok_all = np.ones(b, dtype=bool)
     state = controller.init(b)
-    q = battery.capacity_As
+    dts = np.broadcast_to(np.asarray(dt_s, float), (n,))
     for k in range(n):  # causal: step k sees p_req[k] and soc[:, k] only
         wish, state = controller(float(p_req[k]), soc_now, state)
         wish = np.clip(np.asarray(wish, float) * np.ones(b), grid[0], grid[-1])
@@ -146,7 +179,7 @@ def simulate_series(
         p_ess = p_req[k] + aux_W - grid[None, :]
         i, voc = battery.current(soc_now[:, None], p_ess)
         voc = np.broadcast_to(voc, i.shape)
-        nxt = soc_now[:, None] - i * dt_s / q
+        nxt = soc_now[:, None] + battery.soc_step(i, dts[k])
         good = (
             np.isfinite(i)
             & (i <= battery.i_max_dis_A)
