@@ -5,7 +5,10 @@
 # equation numbers below are the paper's.
 # Paper's Table 2 (regular cycle, SOC 0.54 -> 0.37): RB 1.914 kg fuel, DP 1.729 kg (-9.7 %);
 # DP endurance (final SOC 0.42, "20 turns") 1.913 kg. Results here: docs/dp_formulations.md.
-# Grid: 401 SOC x 11 EGU powers (0, 5, ..., 50 kW) runs in well under a second; finer with
+# An ordinary series study on the series DP built from the model (docs/dp.md): the paper's
+# Table 2 is the record's energy balance, its rule-based controller the DP's baseline
+# (solver.rule_based), its endurance question the DP's endurance run (solver.options.target_laps).
+# Grid: 401 SOC x 11 EGU powers (0, 5, ..., 50 kW); finer with
 # --set solver.soc_points=1601 --set solver.control_points=51.
 name: series-racing-noao-magny-cours
 description: Noao series racing HEV, 4 laps of Magny-Cours (regular), DP on SOC with EGU power control
@@ -37,7 +40,7 @@ components:
       calibrated so that eta_EG(50 kW) = 0.275, near the tables' highest mean 0.2708, and
       eta_EG(20 kW) = 0.23
     max_power_kw: 50                   # assumed, because P_EG,max is not stated: the engine's 50 kW nominal (the generator's 54 kW is not the limit)
-    min_power_kw: 5                    # Sec. 2.1.2: operating line "traced along an increment of 5kW"
+    min_power_kw: 5                    # Sec. 2.1.2: operating line "traced along an increment of 5kW"; with it the DP's powers are 0, 5, ..., 50 kW
     loss:                              # loss = fuel power - electrical power = 7.5/0.316 kW + (1/0.316 - 1) P
       kind: quadratic
       c0_kw: [23.734177]               # 7.5 / 0.316
@@ -51,10 +54,24 @@ components:
       press); eta_EM of eq. (1) has no value in the paper
     max_power_kw: 167                  # public peak power (not in the paper)
     loss:                              # assumed, because eq. (1)'s eta_EM has no value: 0.92 constant (motor + power conditioner, typical cycle average)
-      kind: efficiency_map
-      speed_rpm: [0]
-      torque_nm: [0, 400]
-      efficiency: [[0.92, 0.92]]
+      kind: efficiency_map             # read as a table (solver.options.dp_losses: map): P_elec = P / 0.92 driving, 0.92 P braking
+      speed_rpm: [1000, 5000]          # the lap's motor speeds, 1180 to 4810 rpm (47 to 194 km/h)
+      torque_nm: [0, 1500]             # every torque the lap asks (up to 1355 N m, 167 kW at 1180 rpm): eq. (1) has no torque limit, the public 400 N m peak is not applied
+      efficiency: [[0.92, 0.92], [0.92, 0.92]]
+    limits:                            # only the regeneration cap: driving is limited by the 167 kW alone
+      # assumed, calibrated: regeneration capped at 52 kW electrical (52 / 0.92 = 56.52 kW at the shaft)
+      # so that 4 laps need the paper's sum P_req = 32.448 MJ (net); as a generating torque curve
+      # -56.52 kW / w on 33 speeds 5 % apart (linear in between: at most 0.06 % above the cap)
+      speed_rpm: [1100, 1155, 1212.8, 1273.4, 1337.1, 1403.9, 1474.1, 1547.8, 1625.2, 1706.5, 1791.8,
+        1881.4, 1975.4, 2074.2, 2177.9, 2286.8, 2401.2, 2521.2, 2647.3, 2779.6, 2918.6, 3064.6,
+        3217.8, 3378.7, 3547.6, 3725, 3911.2, 4106.8, 4312.1, 4527.7, 4754.1, 4991.8, 5241.4]
+      max_torque_nm: [1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500,
+        1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500, 1500,
+        1500, 1500, 1500, 1500, 1500]
+      min_torque_nm: [-490.68, -467.31, -445.04, -423.86, -403.67, -384.46, -366.15, -348.72, -332.11,
+        -316.29, -301.23, -286.88, -273.23, -260.22, -247.83, -236.03, -224.78, -214.08,
+        -203.88, -194.18, -184.93, -176.12, -167.74, -159.75, -152.14, -144.9, -138, -131.43,
+        -125.17, -119.21, -113.53, -108.13, -102.98]
   final_drive:
     type: final_drive
     ratio: 2.9                         # Sec. 2.1
@@ -67,9 +84,25 @@ components:
       SOC in [0.09, 0.9] (13). Cell count, capacity and resistance are not stated
     cells_series: 132                  # assumed, because n_cell is not stated: 500 V / 3.80 V (eq. (5) at SOC 0.5)
     cell:
-      kind: polynomial
-      ocv_coefficients_v: [3.685, 0.2156, -0.1178, 0.321]   # eq. (5) without its exponential term (solver.options.ocv_exp_term)
-      resistance_ohm: 0.00114          # assumed, because R is not stated: 0.15 ohm per pack / 132 cells (a ~44 Ah high-power pack); eta_ESS ~ 1 in the tables shows R hardly matters
+      kind: tabulated
+      # eq. (5): u = 3.685 + 0.2156 SOC - 0.1178 SOC^2 + 0.321 SOC^3 - 1.031 exp(-35 SOC) [V],
+      # tabulated every 0.025 in SOC (41 points, linear in between)
+      soc: [0, 0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2, 0.225, 0.25, 0.275, 0.3, 0.325,
+        0.35, 0.375, 0.4, 0.425, 0.45, 0.475, 0.5, 0.525, 0.55, 0.575, 0.6, 0.625, 0.65, 0.675,
+        0.7, 0.725, 0.75, 0.775, 0.8, 0.825, 0.85, 0.875, 0.9, 0.925, 0.95, 0.975, 1]
+      ocv_v: [2.654, 3.260537, 3.516365, 3.625957, 3.674569, 3.697758, 3.710363, 3.718587, 3.725036,
+        3.730811, 3.73639, 3.741989, 3.747717, 3.753635, 3.759787, 3.76621, 3.772935, 3.779994,
+        3.787416, 3.795233, 3.803475, 3.812171, 3.821352, 3.831047, 3.841288, 3.852104,
+        3.863524, 3.87558, 3.888301, 3.901717, 3.915859, 3.930757, 3.94644, 3.962939, 3.980284,
+        3.998504, 4.017631, 4.037694, 4.058723, 4.080748, 4.1038]
+      # assumed, because R is not stated: 0.15 ohm per pack / 132 cells (a ~44 Ah high-power pack);
+      # eta_ESS ~ 1 in the tables shows R hardly matters
+      r_discharge_ohm: &r_cell [0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114,
+        0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114,
+        0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114,
+        0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114, 0.00114,
+        0.00114, 0.00114, 0.00114, 0.00114, 0.00114]
+      r_charge_ohm: *r_cell
       capacity_ah: 37.77               # assumed: C_t = 68 MJ, the value every table row implies (sum P_bat / delta SOC), / (132 x 3.8035 V) / 3600
     soc_min: 0.09                      # eq. (13)
     soc_max: 0.9                       # eq. (13)
@@ -84,20 +117,17 @@ cycle:
   repeat: 4                            # Sec. 2.1 / Fig. 3: "four turns of the racing circuit", 610 s
   dt_s: 1.0                            # Sec. 2.1.2: "discrete time optimization of 1s interval"
 solver:
-  formulation: series_racing
   soc_points: 401                      # assumed; the paper gives no grid (about 20 M points over 611 steps)
   control_points: 11                   # 0, 5, ..., 50 kW: the 5 kW steps of Sec. 2.1.2
   terminal: boundary_line
   final_soc_min: 0.37                  # Table 2: DP to SOC final 0.37, as the RB run
-  final_soc_max: 0.3705               # a window, not a point: the EGU power is gridded
+  final_soc_max: 0.3705                # a window, not a point: the EGU power is gridded
   rule_based: true                     # the baseline, with the DP at its own final SOC
   options:
-    ocv_exp_term: [-1.031, -35.0]      # eq. (5)'s term -1.031 exp(-35 SOC), which a polynomial cell cannot hold
-    max_regen_kw: 52                   # assumed, calibrated: regeneration capped at 52 kW electrical so that 4 laps need the paper's sum P_req = 32.448 MJ (net)
+    dp_losses: map                     # the motor's constant 0.92 read as a table (its fitted model has no kink at 0)
     target_laps: 20                    # Sec. 3.3: endurance target, 20 turns
     endurance_soc_start: 0.9           # Sec. 3.3: "SOC depletion from 0.9 to 0.3"
     endurance_soc_floor: 0.3
-    penalty_g: 1.0e6                   # finite 'infinity' of the DP [g], far above the cycle's fuel
     rule_kind: power_follower          # Sec. 3.2 / Fig. 9: EG power follows the request
     rule:                              # docs/references/series_racing.md section 5 (Fig. 9 thresholds); the ramp and the regen value are assumed
       p_idle_kw: 20                    # Fig. 9: 0 kW for -20 <= P_req <= 20 kW
@@ -107,5 +137,5 @@ solver:
       k_soc_kw: 200                    # SOC correction k (soc_ref - SOC) [kW per unit SOC]: not in the paper; assumed, because with
       soc_ref: 0.5                     # Fig. 9's thresholds alone the rule makes only 15.8 MJ on this lap (SOC 0.54 -> 0.28); calibrated to
                                        # give SOC 0.54 -> 0.37 and sum P_EG 21.8 MJ (paper: 0.37, 20.894 MJ)
-    other_rules:                       # more baselines, reported in extra.rule_based.others (not in the paper)
+    other_rules:                       # more baselines, reported in rule_based.others (not in the paper)
       thermostat: {soc_low: 0.5, soc_high: 0.55, power_kw: 40}   # assumed: EGU at the RB's 40 kW level below SOC 0.5, off above 0.55 (ends at 0.376)

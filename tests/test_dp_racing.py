@@ -1,5 +1,7 @@
-"""The Noao series racing HEV (Asus et al. 2013): config through the CLI, the paper's table
-arithmetic, DP vs the rule-based controller, endurance, eq. (2) and the built lap."""
+"""The Noao series racing HEV (Asus et al. 2013) as an ordinary series study on the series DP
+built from the model: config through the CLI, the paper's table arithmetic (the record's energy
+balance), DP vs the rule-based controllers, endurance, eq. (2) and the built lap, and the
+figures of the removed ``series_racing`` formulation kept within 0.1 %."""
 
 from __future__ import annotations
 
@@ -11,8 +13,9 @@ import numpy as np
 import pytest
 
 from hevstudy.cycles import load_cycle, repeat, resample
-from hevstudy.dp.formulations import series_racing as sr
+from hevstudy.cycles.laps import LapSpec, lap_cycle
 from hevstudy.schemas.vehicle import Inertias, Vehicle
+from tests.test_hostile_inputs import assert_bad_input
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "series_racing_dp.yaml"
@@ -23,19 +26,91 @@ CONFIG = ROOT / "configs" / "series_racing_dp.yaml"
 PAPER_RB_KG, PAPER_DP_KG, PAPER_REQ_MJ = 1.914, 1.729, 32.448
 PAPER_SAVING = 1 - PAPER_DP_KG / PAPER_RB_KG  # 0.0967
 
+# measured on main 7bf88cf by the series_racing formulation (configs/series_racing_dp.yaml as
+# shipped there, 401 x 11): record path -> value
+TODAY = {
+    "fuel_g": 1792.2900050681817,
+    "sum_requested_power_mj": 32.47884051602608,
+    "sum_generator_power_mj": 21.665,
+    "sum_fuel_power_mj": 78.860760223,
+    "sum_buffer_power_mj": 10.813840516026076,
+    "sum_battery_power_mj": 11.563447634544563,
+    "mean_generator_efficiency": 0.274724716560383,
+    "mean_buffer_efficiency": 0.935174427021305,
+    "system_efficiency": 0.3591830250500359,
+    "laps_reached": 14.11831431747323,
+    "rule_based.soc_final": 0.36842610977689166,
+    "rule_based.fuel_kg": 1.8850690608409089,
+    "rule_based.sum_generator_power_mj": 21.815,
+    "rule_based.sum_battery_power_mj": 11.670553576497998,
+    "rule_based.system_efficiency": 0.34327880109451503,
+    "rule_based.laps_reached": 13.988142350092597,
+    "rule_based.dp_same_final_soc.fuel_kg": 1.7836593950909092,
+    "rule_based.dp_same_final_soc.system_efficiency": 0.36028532224587173,
+    "rule_based.dp_fuel_saving": 0.05379626023078532,
+    "rule_based.others.thermostat.soc_final": 0.37625574321446004,
+    "rule_based.others.thermostat.fuel_kg": 1.9404488085454539,
+    "rule_based.others.thermostat.dp_same_final_soc.fuel_kg": 1.8278912712272728,
+    "endurance.final_soc": 0.42004997860042254,
+    "endurance.laps_reached": 20.008333237433284,
+    "endurance.highest_reachable_final_soc": 0.49411941899408385,
+    "endurance.table.fuel_kg": 2.078358764909091,
+    "endurance.table.sum_generator_power_mj": 25.125,
+    "endurance.table.sum_battery_power_mj": 8.176003061646337,
+    "endurance.table.system_efficiency": 0.3260149100339637,
+}
+# the same on the aggressive lap from SOC 0.38 to [0.14, 0.1405], 10 laps' endurance, no
+# baseline (measured on main 7bf88cf by the series_racing formulation)
+TODAY_AGGRESSIVE = {
+    "fuel_g": 1982.5230332954545,
+    "sum_requested_power_mj": 38.349344032841756,
+    "endurance.highest_reachable_final_soc": 0.2100779107217344,
+    "endurance.laps_reached": 10.002270802531209,
+    "endurance.table.fuel_kg": 1.9825230332954547,
+}
 
-@pytest.fixture(scope="module")
-def shipped(tmp_path_factory):
+
+def _run(tmp_path: Path, *sets: str) -> dict:
     from hevstudy.cli.app import app
     from hevstudy.cli.output import guarded
 
-    out = tmp_path_factory.mktemp("racing")
-    assert guarded(app, ["run", str(CONFIG), "--out", str(out), "-q"]) == 0
-    job = json.loads((out / "results.json").read_text())["jobs"][0]
+    args = ["run", str(CONFIG), "--out", str(tmp_path), "-q"]
+    for s in sets:
+        args += ["--set", s]
+    assert guarded(app, args) == 0
+    job = json.loads((tmp_path / "results.json").read_text())["jobs"][0]
     assert job["status"] == "optimal", job.get("message")
+    return job
+
+
+@pytest.fixture(scope="module")
+def shipped(tmp_path_factory):
+    out = tmp_path_factory.mktemp("racing")
+    job = _run(out)
     with open(out / job["trajectory_file"], newline="") as fh:
         rows = list(csv.DictReader(fh))
     return job, {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+@pytest.fixture(scope="module")
+def aggressive(tmp_path_factory):
+    # Sec. 3.4 / 4, Table 3: 4 aggressive laps in 580 s; from SOC 0.38 to the paper's 0.14
+    return _run(
+        tmp_path_factory.mktemp("racing_aggr"),
+        "cycle.file=../cycles/magny_cours_lap_aggressive.csv",
+        "components.battery.soc_initial=0.38",
+        "solver.final_soc_min=0.14",
+        "solver.final_soc_max=0.1405",
+        "solver.rule_based=false",
+        "solver.options={dp_losses: map, target_laps: 10, endurance_soc_start: 0.9, "
+        "endurance_soc_floor: 0.3}",
+    )
+
+
+def _at(rec: dict, path: str):
+    for key in path.split("."):
+        rec = rec[key]
+    return rec
 
 
 def _check_table(t: dict, lhv_mj_per_kg: float = 44.0) -> None:
@@ -58,18 +133,30 @@ def _check_table(t: dict, lhv_mj_per_kg: float = 44.0) -> None:
     assert 0.2 < t["system_efficiency"] < 0.6
 
 
+def test_the_study_is_an_ordinary_series_study():
+    import yaml
+
+    data = yaml.safe_load(CONFIG.read_text())
+    assert data["topology"] == "series" and "formulation" not in data["solver"]
+
+
 def test_shipped_config_gives_sane_results(shipped):
     job, traj = shipped
     assert job["fuel_g"] > 0 and job["fuel_kg"] == pytest.approx(job["fuel_g"] / 1e3)
     lo, hi = job["final_window"]
     assert lo == pytest.approx(0.37) and lo - 1e-9 <= job["final_soc"] <= hi + 1e-9
-    assert job["soc_initial"] == pytest.approx(0.54)
+    assert job["initial_soc_battery"] == pytest.approx(0.54)
     assert np.all((traj["soc_battery"] >= 0.09 - 1e-9) & (traj["soc_battery"] <= 0.9 + 1e-9))
     # EGU powers on the 5 kW operating-line grid, 0..50 kW
-    p = traj["P_egu_kw"]
+    p = traj["P_engine_elec_kw"]
     assert np.allclose(p / 5.0, np.round(p / 5.0)) and p.min() >= 0 and p.max() <= 50 + 1e-9
-    assert traj["fuel_g_per_s"].sum() == pytest.approx(job["fuel_g"], rel=1e-9)
-    assert job["engine_starts"] == int(np.count_nonzero((p[1:-1] > 0) & (p[:-2] == 0)) + (p[0] > 0))
+    dt = np.diff(np.append(traj["time_s"], 610.0))
+    assert np.all(dt == 1.0)  # 4 laps of 152.5 s at 1 s steps
+    # fuel power [kW] over 1 s steps at 44 MJ/kg
+    assert float(traj["P_fuel_kw"] @ dt) / 44.0 == pytest.approx(job["fuel_g"], rel=1e-9)
+    on = p > 0
+    assert job["engine_starts"] == int(np.count_nonzero(on[1:] & ~on[:-1]) + on[0])
+    assert job["energy_balance_units"].startswith("sums in MJ")
     _check_table(job)
 
 
@@ -81,7 +168,7 @@ def test_requested_energy_matches_the_paper(shipped):
 
 
 def test_dp_beats_rule_based_at_the_same_final_soc(shipped):
-    job, _ = shipped
+    job, traj = shipped
     rb = job["rule_based"]
     assert rb["feasible"] and rb["controller"] == "power_follower"
     _check_table(rb)
@@ -101,6 +188,9 @@ def test_dp_beats_rule_based_at_the_same_final_soc(shipped):
     # the rule-based run itself is close to the paper's RB column (calibrated SOC swing)
     assert rb["soc_final"] == pytest.approx(0.37, abs=0.01)
     assert rb["fuel_kg"] == pytest.approx(PAPER_RB_KG, rel=0.05)
+    # its trajectory beside the DP's: on the EGU grid, from the same start
+    assert traj["soc_rule"][0] == pytest.approx(0.54)
+    assert np.allclose(traj["P_egu_rule_kw"] / 5.0, np.round(traj["P_egu_rule_kw"] / 5.0))
 
 
 def test_endurance_answer(shipped):
@@ -119,42 +209,34 @@ def test_endurance_answer(shipped):
     assert job["rule_based"]["laps_reached"] == pytest.approx(14, abs=0.5)
 
 
-def test_unreachable_endurance_target_reports_the_laps_reached(cli, tmp_path):
-    code, _, err = cli(
-        "run",
-        CONFIG,
-        "--out",
-        tmp_path,
-        "-q",
-        "--set",
-        "solver.rule_based=false",
-        "--set",
-        "solver.options.target_laps=200",
-    )
-    assert code == 0, err
-    job = json.loads((tmp_path / "results.json").read_text())["jobs"][0]
+def test_figures_equal_the_removed_formulations_within_0_1_percent(shipped, aggressive):
+    job, _ = shipped
+    for path, today in TODAY.items():
+        assert _at(job, path) == pytest.approx(today, rel=1e-3), path
+    for path, today in TODAY_AGGRESSIVE.items():
+        assert _at(aggressive, path) == pytest.approx(today, rel=1e-3), path
+
+
+def test_unreachable_endurance_target_reports_the_laps_reached(tmp_path):
+    job = _run(tmp_path, "solver.rule_based=false", "solver.options.target_laps=200")
     end = job["endurance"]
     assert not end["feasible"]
     assert end["final_soc_needed"] > end["highest_reachable_final_soc"]
-    assert end["laps_reached"] < 200 and end["laps_reached"] > 20
+    # today's 51.78 laps (the EGU at 50 kW throughout), docs/dp_formulations.md
+    assert 20 < end["laps_reached"] < 200
+    assert end["laps_reached"] == pytest.approx(51.78333368956221, rel=1e-3)
     assert "rule_based" not in job
 
 
-def test_grid_sizes_can_be_changed(cli, tmp_path):
-    code, _, err = cli(
-        "run",
-        CONFIG,
-        "--out",
+def test_grid_sizes_can_be_changed(tmp_path):
+    job = _run(
         tmp_path,
-        "-q",
-        "--set",
         "solver.soc_points=201",
-        "--set",
         "solver.control_points=21",
+        "solver.rule_based=false",
+        "solver.options={dp_losses: map}",
     )
-    assert code == 0, err
-    job = json.loads((tmp_path / "results.json").read_text())["jobs"][0]
-    assert job["status"] == "optimal" and job["dp_grid"] == [201, 21]
+    assert job["dp_grid"] == [201, 21]
 
 
 def test_rotating_mass_from_eq_2():
@@ -194,7 +276,7 @@ def test_lap_file_is_the_built_lap(name, power, a, seconds):
     assert lap.duration_s == seconds
     assert lap.distance_m == pytest.approx(4411, abs=2)  # GP circuit, 4.411 km
     assert lap.speed_mps[0] == pytest.approx(lap.speed_mps[-1])  # a flying lap
-    built = sr.lap_cycle(sr.LapSpec(wheel_power_W=power, a_lat_mps2=a, a_brake_mps2=a))
+    built = lap_cycle(LapSpec(wheel_power_W=power, a_lat_mps2=a, a_brake_mps2=a))
     assert np.allclose(built.time_s, lap.time_s)
     assert np.allclose(built.speed_mps * 3.6, lap.speed_mps * 3.6, atol=6e-4)
     four = resample(repeat(lap, 4), 1.0)
@@ -210,35 +292,62 @@ def test_thermostat_baseline_is_reported_and_beaten(shipped):
     assert th["dp_same_final_soc"]["soc_final"] >= th["soc_final"] - 1e-9
 
 
-def test_aggressive_lap_final_soc_026_is_unattainable(cli, tmp_path):
+def test_aggressive_lap_final_soc_026_is_unattainable(aggressive):
     # Sec. 3.4 / 4, Table 3: 4 aggressive laps in 580 s need 38.342 MWs; from SOC 0.38 a final
     # SOC of 0.26 "turns out to be unattainable" (the paper reaches 0.14, "only 10 turns").
     lap = load_cycle(str(ROOT / "cycles" / "magny_cours_lap_aggressive.csv"))
     assert lap.duration_s == 145.0 and lap.distance_m == pytest.approx(4411, abs=2)
-    code, _, err = cli(
-        "run",
-        CONFIG,
-        "--out",
-        tmp_path,
-        "-q",
-        "--set",
-        "cycle.file=../cycles/magny_cours_lap_aggressive.csv",
-        "--set",
-        "components.battery.soc_initial=0.38",
-        "--set",
-        "solver.final_soc_min=0.14",
-        "--set",
-        "solver.final_soc_max=0.1405",
-        "--set",
-        "solver.rule_based=false",
-        "--set",
-        "solver.options.target_laps=10",
-    )
-    assert code == 0, err
-    job = json.loads((tmp_path / "results.json").read_text())["jobs"][0]
-    assert job["status"] == "optimal", job.get("message")
+    job = aggressive
     assert job["sum_requested_power_mj"] == pytest.approx(38.342, rel=0.003)
-    assert job["highest_reachable_final_soc"] < 0.26
+    assert job["reachable_final_state"][1] < 0.26
+    assert job["highest_reachable_final_soc"] == job["reachable_final_state"][1]
     end = job["endurance"]
     assert end["final_soc_needed"] == pytest.approx(0.14) and end["feasible"]
     assert end["laps_reached"] == pytest.approx(10, abs=0.05)
+
+
+def test_the_removed_formulation_is_refused_with_what_to_use(cli):
+    code, out, err = cli("validate", CONFIG, "--set", "solver.formulation=series_racing")
+    assert_bad_input(code, out, err, CONFIG, "solver.formulation", "removed", "omit")
+
+
+@pytest.mark.parametrize(
+    ("sets", "path", "fragment"),
+    [
+        # the two-buffer DP has no baselines: a supercapacitor beside the battery
+        (
+            [
+                "components.sc={type: supercapacitor, cells_series: 10, soc_min: 0.5, "
+                "cell: {kind: affine, u0_v: 0, capacitance_f: 3000, capacity_ah: 2.25, "
+                "resistance_ohm: 0.0003}}",
+                "solver.options={}",
+            ],
+            "solver.rule_based",
+            "two-buffer",
+        ),
+        (["method=convex", "solver.options={}"], "solver.rule_based", "method convex"),
+    ],
+)
+def test_baselines_and_endurance_where_nothing_runs_them_are_refused(cli, sets, path, fragment):
+    args = [a for s in sets for a in ("--set", s)]
+    code, out, err = cli("validate", CONFIG, *args)
+    assert_bad_input(code, out, err, CONFIG, path, fragment)
+
+
+@pytest.mark.parametrize(
+    ("sets", "path", "fragment"),
+    [
+        (["solver.options.rule.p_idel_kw=20"], "solver.options", "p_idel_kw"),
+        (["solver.options.other_rules={bang_bang: {}}"], "solver.options", "bang_bang"),
+        (["solver.options.target_laps=-1"], "solver.options.target_laps", "greater than 0"),
+        (
+            ["solver.options.endurance_soc_floor=0.95"],
+            "solver.options",
+            "below endurance_soc_start",
+        ),
+    ],
+)
+def test_bad_baseline_and_endurance_options_name_the_field(cli, sets, path, fragment):
+    args = [a for s in sets for a in ("--set", s)]
+    code, out, err = cli("validate", CONFIG, *args)
+    assert_bad_input(code, out, err, CONFIG, path, fragment)

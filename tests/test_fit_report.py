@@ -258,12 +258,14 @@ def test_a_study_without_a_fitted_loss_has_no_model_fit(cli, tmp_path):
     assert summary["warnings"] == []
 
 
-def test_a_dp_formulation_on_the_raw_table_has_no_model_fit(cli):
-    """series_racing takes its motor's efficiency_map as a table: nothing is fitted (the
-    series DP, which fits it, is the last test's)."""
+def test_the_racing_study_on_the_model_reports_its_motor_fit(cli):
+    """The racing study runs on the series model DP (it once had a formulation of its own,
+    which read the map as a table and fitted nothing): the motor's constant 0.92 map is fitted
+    as for every model study, exactly (a constant efficiency is a loss linear in power)."""
     code, out, err = cli("validate", ROOT / "configs" / "series_racing_dp.yaml", "--json")
     assert code == 0, err
-    assert json.loads(out)["model_fit"] == {}
+    fit = json.loads(out)["model_fit"]
+    assert list(fit) == ["motor"] and fit["motor"]["points"] > 0
 
 
 def test_the_p2_study_on_the_model_reports_its_motor_fit(cli):

@@ -214,7 +214,7 @@ CASES = [
         edited(method="dp", solver={"formulation": "serial"}),
         [
             "solver.formulation",
-            "'series', 'parallel', 'dpm_parallel', 'p2', 'series_racing' or 'power_split'",
+            "'series', 'parallel', 'dpm_parallel', 'p2' or 'power_split'",
         ],
     ),
     (
@@ -379,13 +379,14 @@ def _study_and_cycle(cfg: str, drop_options: bool = True):
 
 
 def test_typed_option_defaults_are_what_the_adapters_use():
-    from hevstudy.dp.from_study import dpm_parallel_params, p2_params, series_racing_params
+    from hevstudy.dp.formulations.series import study_extras
+    from hevstudy.dp.from_study import dpm_parallel_params, p2_params
     from hevstudy.powertrain import rules
     from hevstudy.schemas.solver_options import (
         DpmParallelOptions,
         P2Options,
         PowerFollowerRule,
-        SeriesRacingOptions,
+        SeriesOptions,
         ThermostatRule,
     )
 
@@ -398,19 +399,15 @@ def test_typed_option_defaults_are_what_the_adapters_use():
         d.penalty_g,
         d.final_soc_tolerance,
     )
+    # the series DP's baselines and endurance run (the racing study without its options)
     study, cycle = _study_and_cycle("series_racing_dp.yaml")
-    p, d = series_racing_params(study, cycle), SeriesRacingOptions()
-    assert (p.penalty_g, p.final_soc_tolerance, p.rule_kind) == (
-        d.penalty_g,
-        d.final_soc_tolerance,
-        d.rule_kind,
-    )
-    assert p.battery_soc.size == d.ocv_table_points
+    ex, d2 = study_extras(study), SeriesOptions()
+    assert (ex.final_soc_tolerance, ex.rule_kind) == (d2.final_soc_tolerance, d2.rule_kind)
     assert (
-        p.laps == study.cycle.repeat and p.target_laps is None
+        ex.laps == study.cycle.repeat and ex.target_laps is None
     )  # the documented 'omitted' meanings
     bat = study.components["battery"]
-    assert (p.endurance_soc_floor, p.endurance_soc_start) == (bat.soc_min, bat.soc_max)
+    assert (ex.endurance_soc_floor, ex.endurance_soc_start) == (bat.soc_min, bat.soc_max)
     pf, r = rules.make_controller("power_follower", {}), PowerFollowerRule()
     assert (pf.p_idle_W, pf.p_full_W, pf.p_high_W, pf.p_regen_W, pf.k_soc_W, pf.soc_ref) == (
         r.p_idle_kw * 1e3,
@@ -445,7 +442,7 @@ def test_series_option_defaults_are_the_formulations_own():
             "penalty_kg",
             "unknown option of the parallel formulation; accepted: gears, shifts",
         ),
-        (
+        (  # the racing study runs on the series model DP, whose baselines read this
             "series_racing_dp.yaml",
             "rule.p_idel_kw",
             "unknown setting 'p_idel_kw' of the power_follower rule",
@@ -458,7 +455,7 @@ def test_unknown_dp_option(cli, cfg, key, fragment):
     assert_bad_input(code, out, err, path, "solver.options", fragment)
 
 
-@pytest.mark.parametrize("key", ["max_regen_kw", "endurance_soc_start", "laps"])
+@pytest.mark.parametrize("key", ["max_stage_s", "final_soc_tolerance", "penalty_eur"])
 def test_null_option_is_not_the_default(cli, key):
     # found by fuzzing every field with null: the adapter read None and ended in exit 70
     path = ROOT / "configs" / "series_racing_dp.yaml"

@@ -338,10 +338,10 @@ def test_a_study_with_cycles_gets_its_figures_and_maps_per_cycle(cli, tmp_path):
 
 
 def test_series_racing_gets_its_egu_map(cli, tmp_path):
-    """The racing car's DP (configs/series_racing_dp.yaml): the EGU's map with the DP's points;
-    its efficiency at 50 kW is the config's calibration, 50 / (50 + 23.734177 + 2.164557 x 50)
-    = 0.2748 (the paper's highest table mean 0.2708); the formulation's motor has one constant
-    efficiency and no speed, so there is no motor map."""
+    """The racing car's DP (configs/series_racing_dp.yaml, a series study on the model's series
+    DP): the EGU's map with the DP's points; its efficiency at 50 kW is the config's
+    calibration, 50 / (50 + 23.734177 + 2.164557 x 50) = 0.2748 (the paper's highest table mean
+    0.2708); the motor's constant 0.92 map beside it."""
     cfg = ROOT / "configs" / "series_racing_dp.yaml"
     out = tmp_path / "race"
     code, _, err = cli("run", cfg, "--out", out, "-j", "1", "-q")
@@ -351,14 +351,15 @@ def test_series_racing_gets_its_egu_map(cli, tmp_path):
 
     maps, notes = PM.output_maps(out, [rec], read_trajectory)
     assert notes == []
-    (egu,) = maps[rec["id"]]
-    assert egu.role == "egu" and "series_racing" in egu.model
+    by_role = {m.role: m for m in maps[rec["id"]]}
+    egu = by_role["egu"]
+    assert "the model" in egu.model and "motor" in by_role
     eta_50 = float(np.interp(50.0, egu.power_kw, egu.efficiency))
     assert eta_50 == pytest.approx(50.0 / (50.0 + 23.734177 + 2.164557 * 50.0), rel=1e-4)
+    # every row is an interval of 1 s (the last one's end is not a row): the EGU's on-time
     traj = read_trajectory(out / rec["trajectory_file"])
-    dt = np.diff(traj["time_s"])
-    on = traj["P_egu_kw"][: dt.size] > PM.IDLE
-    assert egu.point_time_s.sum() == pytest.approx(float(dt[on].sum()))
+    on = traj["P_engine_elec_kw"] > PM.IDLE
+    assert egu.point_time_s.sum() == pytest.approx(float(on.sum())) == rec["engine_on_time_s"]
     code, stdout, err = cli("plot", out, "--format", "png", "--json")
     assert code == 0, err
     names = {p.split("/")[-1] for p in json.loads(stdout)["files"]}

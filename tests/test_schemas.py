@@ -296,11 +296,10 @@ def test_options_of_a_method_sweep_are_the_union():
     d = minimal()
     d["sweep"] = {"methods": ["convex", "dp"]}
     d["solver"] = {
-        "formulation": "series_racing",
-        "options": {"reuse_compiled": False, "penalty_g": 1e6},
-    }  # convex + series_racing
+        "options": {"reuse_compiled": False, "target_laps": 20},
+    }  # convex + the series DP (its endurance run)
     build_study(d)
     d["method"] = "convex"
     d["sweep"] = {}
-    with pytest.raises(ConfigError, match="penalty_g: unknown option of the convex method"):
+    with pytest.raises(ConfigError, match="target_laps: unknown option of the convex method"):
         build_study(d)

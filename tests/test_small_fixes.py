@@ -20,14 +20,15 @@ def write_study(tmp_path: Path, data: dict, name: str = "study.yaml") -> Path:
 
 
 # -------------------------------------------------------------------------------------------
-# solver.rule_based: only series_racing has a baseline; elsewhere it was ignored silently
+# solver.rule_based: only the one-buffer series DP has a baseline; elsewhere it was ignored
+# silently
 # -------------------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize(
     ("study", "sets", "fragment"),
     [
-        ("tests/data/studies/series_min.yaml", ["method=dp"], "the series DP"),
+        ("tests/data/studies/series_plugin_min.yaml", ["method=dp"], "charger"),
         ("tests/data/studies/series_min.yaml", [], "method convex"),
         ("configs/phev_parallel.yaml", ["method=dp"], "the parallel DP"),
         ("configs/p2_hev_nedc_dp.yaml", [], "the parallel DP"),  # the P2 study on the model
@@ -36,24 +37,16 @@ def write_study(tmp_path: Path, data: dict, name: str = "study.yaml") -> Path:
 def test_rule_based_without_a_baseline_is_refused(cli, study, sets, fragment):
     args = [a for s in [*sets, "solver.rule_based=true"] for a in ("--set", s)]
     code, out, err = cli("validate", ROOT / study, *args)
-    assert_bad_input(code, out, err, ROOT / study, "solver.rule_based", fragment, "series_racing")
+    assert_bad_input(code, out, err, ROOT / study, "solver.rule_based", fragment, "docs/dp.md")
 
 
 def test_rule_based_stays_valid_where_there_is_a_baseline(cli):
     code, _, err = cli("validate", ROOT / "configs" / "series_racing_dp.yaml")
     assert code == 0, err
-    # ... and only there: the same study with the series formulation's model DP
-    code, out, err = cli(
-        "validate",
-        ROOT / "configs" / "series_racing_dp.yaml",
-        "--set",
-        "solver.formulation=series",
-        "--set",
-        "solver.options={}",
-    )
-    assert_bad_input(
-        code, out, err, ROOT / "configs" / "series_racing_dp.yaml", "solver.rule_based"
-    )
+    # ... and on any one-buffer series study without a charger (the series model DP's)
+    study = ROOT / "tests" / "data" / "studies" / "series_min.yaml"
+    code, _, err = cli("validate", study, "--set", "method=dp", "--set", "solver.rule_based=true")
+    assert code == 0, err
 
 
 # -------------------------------------------------------------------------------------------

@@ -380,11 +380,11 @@ def test_a_conventional_dp_refuses_least_times(cli):
 
 
 def test_a_papers_formulation_refuses_a_least_on_time(cli):
-    # the racing paper's own EGU model has no on/off counter: 5 s would be ignored silently
+    # the racing study runs on the series model DP, whose counter modes hold a least on-time
+    # (its own formulation, which had none and refused it, is gone)
     study = ROOT / "configs" / "series_racing_dp.yaml"
     code, _o, err = cli("validate", study, "--set", "components.egu.min_on_s=5")
-    assert code == 2, err
-    assert "components.egu.min_on_s" in err and "series_racing formulation" in err
+    assert code == 0, err
     # the P2 study runs on the parallel model DP, whose counter modes hold it
     p2 = ROOT / "configs" / "p2_hev_nedc_dp.yaml"
     code, _o, err = cli("validate", p2, "--set", "components.engine.min_on_s=5")

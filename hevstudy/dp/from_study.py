@@ -1,7 +1,7 @@
 """The DP method's adapter: Study + mission cycle -> a DP formulation's parameters, solved.
 
 Units are converted here, once: rpm -> rad/s, kW -> W, cell -> pack. The paper formulations
-(``dpm_parallel``, ``p2``, ``series_racing``) take their parameters from the study's components
+(``dpm_parallel``, ``p2``) take their parameters from the study's components
 here; the topology formulations generated from the method-neutral model
 (``hevstudy.powertrain.model``) take the model itself. The shipped DPM, P2 and SHEV studies run
 on the latter (docs/dp_formulations.md); ``dpm_parallel`` and ``p2`` stay selectable until
@@ -11,7 +11,6 @@ and benchmarks/dp_speed.py) move off them.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -25,9 +24,9 @@ from hevstudy.powertrain.demand import road_coefficients, wheel_demand
 from hevstudy.powertrain.select import ON_BOARD, RPM, one_of_type
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.base import scale_bounds
-from hevstudy.schemas.cells import PolynomialCell, TabulatedCell
+from hevstudy.schemas.cells import TabulatedCell
 from hevstudy.schemas.limits import check_dp_grid
-from hevstudy.schemas.losses import EfficiencyMap, QuadraticLoss, WillansLoss
+from hevstudy.schemas.losses import EfficiencyMap, WillansLoss
 from hevstudy.schemas.solver_options import DP_FORMULATIONS, default_formulation
 from hevstudy.schemas.study import Study
 
@@ -317,137 +316,6 @@ def solve_p2_study(study: Study, cycle: Cycle, method: Method):
 
 
 # --------------------------------------------------------------------------------------------
-# series racing HEV
-# --------------------------------------------------------------------------------------------
-
-
-def _egu_fuel_fn(name: str, egu) -> tuple[Callable[[np.ndarray], np.ndarray], str]:
-    """Fuel power [W] as a function of electrical power [W] (0 at P = 0: the unit is off).
-
-    A unit of size s loses ``s f(P / s)`` (components.py: sizes scale linearly)."""
-    loss = egu.loss
-    if isinstance(loss, QuadraticLoss):
-        if len(loss.speed_rpm) != 1:
-            raise ConfigError(
-                "the EGU runs on its optimal line: give a speed-independent loss (one speed point)",
-                path=f"components.{name}.loss.speed_rpm",
-            )
-        sc = egu.scale
-        c0, c1, c2 = loss.c0_kw[0] * 1e3 * sc, loss.c1[0], loss.c2_per_kw[0] / 1e3 / sc
-
-        def fuel(P):
-            P = np.asarray(P, float)
-            return np.where(P > 0, P + c0 + c1 * P + c2 * P * P, 0.0)
-
-        return fuel, f"quadratic loss {c0 / 1e3:g} kW + {c1:g} P + {c2 * 1e3:g} P^2/kW"
-    raise ConfigError(
-        "the series_racing formulation takes the EGU loss as kind: quadratic "
-        "(speed-independent: the unit runs on its optimal operating line)",
-        path=f"components.{name}.loss.kind",
-    )
-
-
-def series_racing_params(study: Study, cycle: Cycle):
-    """Series racing-HEV parameters (SOC state, EGU power control)."""
-    from hevstudy.dp.formulations.series_racing import RacingParams
-
-    veh = study.vehicle
-    dt = constant_dt(cycle)
-    g_name, egu = one_of_type(study, "egu")
-    m_name, mot = one_of_type(study, "electric_machine")
-    b_name, bat = one_of_type(study, "battery")
-    _, fd = one_of_type(study, "final_drive", required=False)
-    _, gb = one_of_type(study, "gearbox", required=False)
-    cell = bat.cell
-    if not isinstance(cell, PolynomialCell):
-        raise ConfigError(
-            "the series_racing formulation takes a polynomial cell "
-            "(kind: polynomial, the paper's eq. 5)",
-            path=f"components.{b_name}.cell.kind",
-        )
-    if not isinstance(mot.loss, EfficiencyMap):
-        raise ConfigError(
-            "the series_racing formulation takes the motor as an efficiency map "
-            "(kind: efficiency_map; one speed and two torques = a constant)",
-            path=f"components.{m_name}.loss.kind",
-        )
-    eff_m = np.asarray(mot.loss.efficiency, float)
-    if np.ptp(eff_m) > 0:
-        raise ConfigError(
-            "the series_racing formulation takes a constant motor efficiency "
-            "(eq. 1's eta_EM); give one value in the whole map",
-            path=f"components.{m_name}.loss.efficiency",
-        )
-    eta_trans = (fd.efficiency if fd is not None else 1.0) * (
-        gb.efficiency if gb is not None else 1.0
-    )
-    wd = wheel_demand(cycle, veh, extra_mass_kg=fixed_component_mass(study))
-    fuel_fn, fuel_desc = _egu_fuel_fn(g_name, egu)
-    opts = study.solver.options
-    soc0, lo, hi = soc_setup(study, bat)
-    coeffs = np.asarray(cell.ocv_coefficients_v, float)
-    exp_term = opts.get("ocv_exp_term")  # [a, b]: + a exp(b SOC), eq. (5)'s exponential
-    soc_tab = np.linspace(0.0, 1.0, int(opts.get("ocv_table_points", 201)))
-    ocv = np.polynomial.polynomial.polyval(soc_tab, coeffs)
-    if exp_term is not None:
-        ocv = ocv + float(exp_term[0]) * np.exp(float(exp_term[1]) * soc_tab)
-    ns, npar = bat.cells_series, bat.cells_parallel
-    p_egu_max = egu.max_power_kw * egu.scale * 1e3
-    p_em_max = mot.max_power_kw * mot.scale * 1e3
-    lhv = study.prices.fuel_lhv_mj_per_kg * 1e6
-    return RacingParams(
-        wheel_power_W=wd.power_w,
-        speed_mps=wd.speed_mps,
-        dt_s=dt,
-        eta_trans=eta_trans,
-        eta_em=float(eff_m.flat[0]),
-        em_max_power_W=p_em_max,
-        em_max_regen_W=float(opts.get("max_regen_kw", mot.max_power_kw * mot.scale)) * 1e3,
-        egu_max_power_W=p_egu_max,
-        egu_min_power_W=egu.min_power_kw * egu.scale * 1e3,
-        egu_fuel_W=fuel_fn,
-        egu_fuel_desc=fuel_desc,
-        lhv_J_per_kg=lhv,
-        battery_soc=soc_tab,
-        battery_voc_V=ocv * ns,
-        battery_r_ohm=cell.resistance_ohm * ns / npar,
-        battery_capacity_Ah=cell.capacity_ah * npar,
-        battery_i_max_dis_A=(
-            np.inf if bat.max_discharge_current_a is None else bat.max_discharge_current_a * npar
-        ),
-        battery_i_max_chg_A=(
-            np.inf if bat.max_charge_current_a is None else bat.max_charge_current_a * npar
-        ),
-        aux_power_W=veh.auxiliary_power_w,
-        soc_min=bat.soc_min,
-        soc_max=bat.soc_max,
-        soc0=soc0,
-        soc_final=(lo, hi),
-        penalty_g=float(opts.get("penalty_g", 1e6)),
-        start_penalty_g=egu.start_penalty_g,
-        laps=int(opts.get("laps", study.cycle_spec.repeat)),
-        target_laps=opts.get("target_laps"),
-        endurance_soc_floor=float(opts.get("endurance_soc_floor", bat.soc_min)),
-        endurance_soc_start=float(opts.get("endurance_soc_start", bat.soc_max)),
-        rule=dict(opts.get("rule", {})),
-        rule_kind=str(opts.get("rule_kind", "power_follower")),
-        other_rules={str(k): dict(v) for k, v in dict(opts.get("other_rules", {})).items()},
-        fuel_density_kg_per_l=study.prices.fuel_density_kg_per_l,
-        final_soc_tolerance=float(opts.get("final_soc_tolerance", 5e-4)),
-    )
-
-
-def solve_series_racing_study(study: Study, cycle: Cycle, method: Method):
-    from hevstudy.dp.formulations.series_racing import solve_series_racing
-
-    p = series_racing_params(study, cycle)
-    sol = study.solver
-    return solve_series_racing(
-        p, n_soc=sol.soc_points, n_u=sol.control_points, method=method, rule_based=sol.rule_based
-    )
-
-
-# --------------------------------------------------------------------------------------------
 # solver.options.dp_losses: the raw efficiency maps instead of the fitted models
 # --------------------------------------------------------------------------------------------
 
@@ -632,7 +500,10 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
         return dpm_parallel_params(study, cycle)
     if form == "p2":
         return p2_params(study, cycle)
-    return series_racing_params(study, cycle)
+    raise ConfigError(
+        f"unknown DP formulation {form!r}; expected one of {', '.join(DP_FORMULATIONS)}",
+        path="solver.formulation",
+    )
 
 
 def _terminal(study: Study) -> Method:
@@ -718,8 +589,6 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
         return _battery_named(_with_density(sol, study, p.distance_m), study)
     if form == "p2":
         return _battery_named(solve_p2_study(study, cycle, _terminal(study)), study)
-    if form == "series_racing":
-        return _battery_named(solve_series_racing_study(study, cycle, _terminal(study)), study)
     raise ConfigError(
         f"unknown DP formulation {form!r}; expected one of {', '.join(DP_FORMULATIONS)}",
         path="solver.formulation",

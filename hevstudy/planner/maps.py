@@ -250,22 +250,6 @@ def _paper_points(
     return out
 
 
-def _racing_points(
-    traj: dict[str, np.ndarray],
-) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | str:
-    """The EGU's operating points of the ``series_racing`` formulation's trajectory (row k
-    applies to [t_k, t_k+1]; the last row is padding): its electrical power where it runs. The
-    formulation's motor has one constant efficiency and no speed, so it has no map."""
-    t = traj.get("time_s")
-    p = traj.get("P_egu_kw")
-    if t is None or p is None or t.size < 2:
-        return "its trajectory has no EGU power"
-    dt = np.diff(t)
-    p = p[: dt.size]
-    on = p > IDLE
-    return {"egu": (p[on], np.zeros(0), dt[on])}
-
-
 def _unmerged(study: Study) -> Study:
     """``study`` with its cycle's standstills left unmerged (``standstill_max_dt_s: 0``)."""
     if study.cycle is None or standstill_merge_dt(study) is None:
@@ -288,8 +272,6 @@ def job_maps(
     paper = PAPER_FORMULATIONS.get(str(formulation)) if formulation else None
     if paper is not None:
         points = _paper_points(study, traj, paper)
-    elif formulation == "series_racing":
-        points = _racing_points(traj)
     elif formulation is not None and formulation not in MODEL_FORMULATIONS:
         return [], f"the DP formulation {formulation!r} has no map here"
     else:

@@ -426,6 +426,57 @@ def option_kinds(study: Study) -> list[str]:
     return list(dict.fromkeys(kinds))
 
 
+#: the ``solver.options`` of the series DP's baselines and endurance run (docs/dp.md)
+SERIES_EXTRA_OPTIONS = (
+    "rule_kind",
+    "rule",
+    "other_rules",
+    "laps",
+    "target_laps",
+    "endurance_soc_start",
+    "endurance_soc_floor",
+)
+
+
+def check_series_extras(study: Study, form: str, file: str | None) -> None:
+    """ConfigError naming ``solver.rule_based`` or the option when a study asks for a
+    rule-based baseline or an endurance run that nothing would run: only the one-buffer
+    series DP on a car without a charger has them (``dp.formulations.series``); elsewhere they
+    were ignored silently. (The baseline's settings without ``solver.rule_based`` stay valid:
+    ``--set solver.rule_based=false`` turns the baseline off.)"""
+    sol = study.solver
+    given = [k for k in SERIES_EXTRA_OPTIONS if k in sol.options]
+    if not sol.rule_based and not given:
+        return
+    path = "solver.rule_based" if sol.rule_based else f"solver.options.{given[0]}"
+    what = "a rule-based baseline" if sol.rule_based else f"{given[0]} (baselines, endurance)"
+    dp_methods = [m for m in study_methods(study) if m == "dp"]
+    buffers = study.of_type("battery", "supercapacitor")
+    why = None
+    if not dp_methods:
+        why = f"method {study.method} runs none (they run beside the DP of method: dp)"
+    elif form != "series" or study.topology != "series":
+        why = f"the {form} DP has none"
+    elif len(buffers) != 1:
+        why = "the two-buffer series DP has none"
+    elif any(getattr(c, "thermal", None) is not None for c in buffers.values()):
+        why = "the thermal series DP has none"
+    elif study.emissions.catalyst is not None:
+        why = "the catalyst DP has none"
+    elif study.charging.mode != "none":
+        why = "the baselines do not model a charger (charging.mode)"
+    elif any(getattr(c, "always_on", False) for c in study.of_type("egu").values()):
+        why = "the EGU runs always_on, a fixed schedule no baseline chooses"
+    if why is not None:
+        raise ConfigError(
+            f"{what}: only the one-buffer series DP runs it; {why}",
+            file=file,
+            path=path,
+            hint="drop it, or use method: dp on a series study with one buffer "
+            '(docs/dp.md, "Baselines and endurance")',
+        )
+
+
 def check_solver(study: Study, file: str | None) -> None:
     sol = study.solver
     check_options(sol.options, option_kinds(study), file=file)
@@ -448,11 +499,7 @@ def check_solver(study: Study, file: str | None) -> None:
             file=file,
             path="solver.formulation",
         )
-    if any(uses_dp(m) for m in study_methods(study)) and form in (
-        "dpm_parallel",
-        "p2",
-        "series_racing",
-    ):
+    if any(uses_dp(m) for m in study_methods(study)) and form in ("dpm_parallel", "p2"):
         # the papers' formulations have their own engine models: a least on/off time would be
         # ignored there, silently
         for name, c in study.of_type("engine", "egu").items():
@@ -466,29 +513,7 @@ def check_solver(study: Study, file: str | None) -> None:
                         hint="set it to 0, or use the formulation built from the model "
                         "(omit solver.formulation)",
                     )
-    if any(uses_dp(m) for m in study_methods(study)) and form == "series_racing":
-        for name, c in study.of_type("egu").items():
-            if c.start_penalty_g > 0:
-                raise ConfigError(
-                    "the series_racing formulation has no EGU start penalty (the paper "
-                    "neglects EG dynamics); set it to 0",
-                    file=file,
-                    path=f"components.{name}.start_penalty_g",
-                )
-    if sol.rule_based:
-        dp_methods = [m for m in study_methods(study) if uses_dp(m)]
-        if form != "series_racing" or not dp_methods:
-            # only the series_racing formulation has a rule-based baseline (powertrain/rules.py,
-            # the paper's power follower and thermostat); the others ignored the flag silently
-            where = f"the {form} DP" if dp_methods else f"method {study.method}"
-            raise ConfigError(
-                f"{where} has no rule-based baseline; only the series_racing "
-                "formulation simulates one (power follower or thermostat, beside its DP)",
-                file=file,
-                path="solver.rule_based",
-                hint="remove solver.rule_based, or use method: dp with formulation: "
-                "series_racing (docs/dp_formulations.md)",
-            )
+    check_series_extras(study, form, file)
     lo, hi = sol.final_soc_min, sol.final_soc_max
     if (lo is None) != (hi is None):
         raise ConfigError(

@@ -13,16 +13,35 @@ import math
 import textwrap
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import BeforeValidator, Field, ValidationError, model_validator
 
 from hevstudy.errors import ConfigError
 from hevstudy.schemas.base import Model
 
 #: the DP formulations a study can name in ``solver.formulation``: the topology formulations
 #: generated from the study's powertrain model (``series``, ``parallel``: any study with fixed
-#: sizes) and the papers' own (``dpm_parallel``, ``p2``, ``series_racing``)
-DP_FORMULATIONS = ("series", "parallel", "dpm_parallel", "p2", "series_racing", "power_split")
-Formulation = Literal["series", "parallel", "dpm_parallel", "p2", "series_racing", "power_split"]
+#: sizes) and the papers' own (``dpm_parallel``, ``p2``)
+DP_FORMULATIONS = ("series", "parallel", "dpm_parallel", "p2", "power_split")
+#: formulations that are gone, and what a study uses instead (``check_removed_formulation``)
+REMOVED_FORMULATIONS: dict[str, str] = {
+    "series_racing": "the series racing car is an ordinary series study now: omit "
+    "solver.formulation (the series DP built from the model); its rule-based baselines, "
+    "endurance run and energy balance are the series DP's (solver.rule_based, "
+    "solver.options.target_laps; configs/series_racing_dp.yaml, docs/dp.md)",
+}
+
+
+def check_removed_formulation(value: Any) -> Any:
+    """``solver.formulation``'s value, or a ValueError saying what replaced a removed one."""
+    if isinstance(value, str) and value in REMOVED_FORMULATIONS:
+        raise ValueError(f"the {value} formulation was removed; {REMOVED_FORMULATIONS[value]}")
+    return value
+
+
+Formulation = Annotated[
+    Literal["series", "parallel", "dpm_parallel", "p2", "power_split"],
+    BeforeValidator(check_removed_formulation),
+]
 #: the formulations built from the method-neutral model (the ones ``convex+dp`` can use)
 MODEL_FORMULATIONS = ("series", "parallel")
 
@@ -184,6 +203,55 @@ class SeriesOptions(Model):
         le=10_000,
     )
     dp_losses: DpLosses = _dp_losses()
+    final_soc_tolerance: float = _final_soc_tolerance()
+    # the rule-based baselines of solver.rule_based and the endurance run (docs/dp.md)
+    rule_kind: Literal["power_follower", "thermostat"] = Field(
+        default="power_follower",
+        description="The rule-based baseline of solver.rule_based (powertrain/rules.py).",
+    )
+    rule: dict[str, Any] = Field(
+        default={}, description="Settings of the baseline rule (by rule_kind) [kW, -]."
+    )
+    other_rules: dict[str, dict[str, Any]] = Field(
+        default={}, description="More baselines: {rule kind: settings}."
+    )
+    laps: int | None = Field(
+        default=None, ge=1, description="Laps in the cycle; omitted = cycle.repeat [-]."
+    )
+    target_laps: float | None = Field(
+        default=None,
+        gt=0,
+        le=1e4,
+        description="Endurance target; omitted = no endurance run [laps].",
+    )
+    endurance_soc_start: float | None = Field(
+        default=None,
+        ge=0,
+        le=1,
+        description="Endurance: the SOC the laps start from; omitted = the buffer's soc_max [-].",
+    )
+    endurance_soc_floor: float | None = Field(
+        default=None,
+        ge=0,
+        le=1,
+        description="Endurance: the SOC the laps end at; omitted = the buffer's soc_min [-].",
+    )
+
+    @model_validator(mode="after")
+    def _rules(self) -> SeriesOptions:
+        _rule_settings(self.rule_kind, self.rule, "rule")
+        for kind, settings in self.other_rules.items():
+            if kind not in RULES:
+                raise ValueError(
+                    f"other_rules: unknown rule {kind!r}; expected one of {', '.join(RULES)}"
+                )
+            _rule_settings(kind, settings, f"other_rules.{kind}")
+        start, floor = self.endurance_soc_start, self.endurance_soc_floor
+        if start is not None and floor is not None and not floor < start:
+            raise ValueError(
+                f"endurance_soc_floor {floor} must lie below endurance_soc_start {start}"
+            )
+        return self
 
 
 class EcmsOptions(Model):
@@ -329,60 +397,6 @@ class ThermostatRule(Model):
 RULES: dict[str, type[Model]] = {"power_follower": PowerFollowerRule, "thermostat": ThermostatRule}
 
 
-class SeriesRacingOptions(Model):
-    """Options of the ``series_racing`` formulation."""
-
-    ocv_exp_term: tuple[float, float] | None = Field(
-        default=None,
-        description="[a, b]: the OCV gets + a exp(b SOC), eq. (5)'s exponential [V], [-].",
-    )
-    ocv_table_points: int = _points(201, "Points of the OCV table over SOC [-].")
-    # omitted means the default named; an explicit null is an error (the adapter reads a number)
-    max_regen_kw: float = Field(  # type: ignore[assignment]  # omitted: the default named
-        default=None, ge=0, description="Cap on regeneration; omitted = the motor's power [kW]."
-    )
-    penalty_g: float = _penalty(1e6, _DP_INFINITY_G)
-    laps: int = Field(
-        default=None,  # type: ignore[assignment]  # omitted: cycle.repeat
-        ge=1,
-        description="Laps in the cycle; omitted = cycle.repeat [-].",
-    )
-    target_laps: float | None = Field(default=None, gt=0, description="Endurance target [laps].")
-    endurance_soc_floor: float = Field(  # type: ignore[assignment]  # omitted: soc_min
-        default=None,
-        ge=0,
-        le=1,
-        description="Endurance: lowest SOC; omitted = the battery's soc_min [-].",
-    )
-    endurance_soc_start: float = Field(  # type: ignore[assignment]  # omitted: soc_max
-        default=None,
-        ge=0,
-        le=1,
-        description="Endurance: starting SOC; omitted = the battery's soc_max [-].",
-    )
-    rule_kind: Literal["power_follower", "thermostat"] = Field(
-        default="power_follower", description="The rule-based baseline."
-    )
-    rule: dict[str, Any] = Field(
-        default={}, description="Settings of the baseline rule (by rule_kind)."
-    )
-    other_rules: dict[str, dict[str, Any]] = Field(
-        default={}, description="More baselines: {rule kind: settings}."
-    )
-    final_soc_tolerance: float = _final_soc_tolerance()
-
-    @model_validator(mode="after")
-    def _rules(self) -> SeriesRacingOptions:
-        _rule_settings(self.rule_kind, self.rule, "rule")
-        for kind, settings in self.other_rules.items():
-            if kind not in RULES:
-                raise ValueError(
-                    f"other_rules: unknown rule {kind!r}; expected one of {', '.join(RULES)}"
-                )
-            _rule_settings(kind, settings, f"other_rules.{kind}")
-        return self
-
-
 def _rule_settings(kind: str, settings: dict[str, Any], where: str) -> None:
     model = RULES[kind]
     unknown = sorted(set(settings) - set(model.model_fields))
@@ -409,7 +423,6 @@ OPTIONS: dict[str, type[Model]] = {
     "power_split": PowerSplitOptions,
     "dpm_parallel": DpmParallelOptions,
     "p2": P2Options,
-    "series_racing": SeriesRacingOptions,
 }
 
 

@@ -225,10 +225,12 @@ class Solver(Model):
         default=None,
         description="DP: model variant: series or parallel (generated from the study's components, "
         "the same model as the convex method; omitted = the study's topology), or one of the "
-        "papers' formulations dpm_parallel, p2, series_racing.",
+        "papers' formulations dpm_parallel, p2.",
     )
     rule_based: bool = Field(
-        default=False, description="DP: also simulate a rule-based controller as a baseline."
+        default=False,
+        description="DP (one-buffer series): also simulate a rule-based controller as a "
+        "baseline (solver.options.rule_kind, rule, other_rules), with the DP at its final SOC.",
     )
     options: dict[str, Any] = Field(
         default={},

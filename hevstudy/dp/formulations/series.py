@@ -26,6 +26,13 @@ equality an equality and the engine's on/off decided by the DP:
   default ``performance_engine="on"``). On a braking stage where the engine must run, the
   friction-brake columns run it at its lowest power.
 
+Beside the optimum the record carries the energy balance of the run (:func:`energy_balance`:
+sums of the bus's request, the EGU's output and fuel, the buffer's terminal and internal power,
+mean efficiencies; the racing paper's Table 2, docs/dp.md "Energy balance"), and on request
+(:class:`SeriesExtras`) rule-based baselines (``powertrain.rules``) on the same request, each
+with the DP at the baseline's own final SOC, and an endurance run: the final SOC that lets the
+cycle be repeated ``target_laps`` times over an SOC window at constant depletion, solved.
+
 Entry points: :func:`from_problem` (the tabulated problem, for inspection), :func:`solve_series`
 (a ``Problem``), :func:`solve_series_study` (a study and its mission cycle).
 """
@@ -34,12 +41,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from hevstudy.dp.engine import (
+    DPResult,
     HeldModes,
     Method,
     Modes,
@@ -59,6 +67,7 @@ from hevstudy.dp.formulations.common import (
 )
 from hevstudy.errors import ConfigError, InfeasibleDesign
 from hevstudy.physics.losses import InterpolatedEfficiencyMap
+from hevstudy.powertrain import rules
 from hevstudy.powertrain.checks import with_model_fit
 from hevstudy.powertrain.problem import Problem
 from hevstudy.results.solution import Solution
@@ -81,6 +90,14 @@ STUDY_OPTIONS: dict[str, Any] = {
     "temperature_points": 21,  # pack temperature grid with a thermal battery (series_thermal.py)
     "catalyst_temperature_points": 41,  # catalyst temperature grid (catalyst.py)
     "dp_losses": "model",  # "model": the fitted loss models; "map": the raw efficiency maps
+    "final_soc_tolerance": 5e-4,  # width of the window [t, t + tol] of a baseline's or endurance SOC
+    "rule_kind": "power_follower",  # the baseline of solver.rule_based (powertrain.rules)
+    "rule": {},  # its settings [kW, -]
+    "other_rules": {},  # more baselines: {rule kind: settings}
+    "laps": None,  # repeats of the lap in the cycle; None: cycle.repeat
+    "target_laps": None,  # endurance target [laps]; None: no endurance run
+    "endurance_soc_start": None,  # endurance window start; None: the buffer's soc_max
+    "endurance_soc_floor": None,  # endurance window floor; None: the buffer's soc_min
 }
 
 
@@ -340,10 +357,13 @@ def solve_series(
     egu_map: InterpolatedEfficiencyMap | None = None,
     min_on_s: float = 0.0,
     min_off_s: float = 0.0,
+    extras: SeriesExtras | None = None,
 ) -> Solution:
     """Energy management of a fixed series design by DP; the ``Solution`` of ``electric``.
 
     ``window`` overrides the final SOC window (default: at or above the initial SOC).
+    ``extras``: the energy balance, baselines and endurance run of :func:`series_extras` in the
+    record (the baseline's EGU power and SOC as the columns ``P_egu_rule_kw``, ``soc_rule``).
     Raises ConfigError (free sizes, several buffers, ...) and InfeasibleDesign (from the
     engine: the first stage without a feasible control and why).
     """
@@ -375,6 +395,11 @@ def solve_series(
             else None,
         )
         res = unhold(res, dp.held)
+        more, cols = (
+            series_extras(dp, res, extras, method, penalty_eur, egu_map)
+            if extras is not None
+            else ({}, {})
+        )
     except InfeasibleDesign as exc:
         raise InfeasibleDesign(with_stage_time(exc.message, side), hint=exc.hint) from None
     what = (
@@ -408,9 +433,295 @@ def solve_series(
             "min_off_s": dp.min_off_s,
             "dp_setup_s": res.setup_s,
             **losses_record(side.names, motor_map, egu_map, prob.engine is not None),
+            **more,
         },
     )
+    if cols:
+        st = side.stages
+        traj = dict(sol.trajectories)
+        traj["P_egu_rule_kw"] = st.per_interval(cols["P_egu_rule_kw"])
+        traj["soc_rule"] = cols["soc_rule"][st.start]
+        sol = replace(sol, trajectories=traj)
     return own_up_shortfall(sol, side) if window is None else sol
+
+
+# --------------------------------------------------------------------------------------------
+# the energy balance, rule-based baselines and the endurance run
+# --------------------------------------------------------------------------------------------
+
+#: what the sums of ``energy_balance`` are in
+ENERGY_BALANCE_UNITS = (
+    "sums in MJ over the cycle, signed (regeneration and charging count negative)"
+)
+
+
+@dataclass(frozen=True)
+class SeriesExtras:
+    """What a series study asks of its DP beyond the optimum (module docstring), SI units.
+
+    fuel_lhv_j_per_kg : the fuel's heating value [J/kg]; rule_based : run the baselines;
+    rule_kind, rule : the baseline and its settings (``rules.make_controller``, kW and SOC);
+    other_rules : more baselines {kind: settings}; laps : repeats of the lap in the cycle [-];
+    target_laps : endurance target [laps] or None; endurance_soc_start, endurance_soc_floor :
+    the SOC window the laps are counted over [-]; final_soc_tolerance : width of the final
+    window ``[t, t + tol]`` of a DP run to a target SOC t (a gridded control meets no point).
+    """
+
+    fuel_lhv_j_per_kg: float
+    rule_based: bool = False
+    rule_kind: str = "power_follower"
+    rule: Mapping[str, Any] = field(default_factory=dict)
+    other_rules: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    laps: int = 1
+    target_laps: float | None = None
+    endurance_soc_start: float = 1.0
+    endurance_soc_floor: float = 0.0
+    final_soc_tolerance: float = 5e-4
+
+
+def energy_balance(
+    dt_s: np.ndarray,
+    p_req_w: np.ndarray,
+    p_egu_w: np.ndarray,
+    fuel_w: np.ndarray,
+    p_ess_w: np.ndarray,
+    p_bat_w: np.ndarray,
+    soc: tuple[float, float],
+    lhv_j_per_kg: float,
+) -> dict[str, float | None]:
+    """Sums of a run over stages of ``dt_s`` [s] in MJ (the racing paper's Table 2; signed):
+    ``p_req_w`` the bus's load (motor electrical power and auxiliaries, eq. 8's P_req),
+    ``p_egu_w`` the EGU's electrical output, ``fuel_w`` its fuel power, ``p_ess_w`` the buffer's
+    net power to the bus (terminal power; a charger's, where connected, not in it), ``p_bat_w``
+    its internal power Voc I [W]; ``soc`` (initial, final) [-].
+
+    mean_generator_efficiency = sum P_EG / sum P_fuel; fuel_kg = sum P_fuel / LHV;
+    mean_buffer_efficiency = sum P_ESS / sum P_bat (the paper's eta_ESS); system_efficiency =
+    sum P_req / (sum P_fuel + sum P_bat); egu_on_s the time the EGU delivers power [s].
+    """
+    dt = np.asarray(dt_s, float)
+
+    def mj(a: np.ndarray) -> float:
+        return float(np.sum(np.asarray(a, float) * dt) / 1e6)
+
+    s_req, s_eg, s_fuel, s_ess, s_bat = (
+        mj(a) for a in (p_req_w, p_egu_w, fuel_w, p_ess_w, p_bat_w)
+    )
+    return {
+        "soc_initial": float(soc[0]),
+        "soc_final": float(soc[1]),
+        "sum_requested_power_mj": s_req,
+        "sum_generator_power_mj": s_eg,
+        "sum_fuel_power_mj": s_fuel,
+        "mean_generator_efficiency": s_eg / s_fuel if s_fuel > 0 else None,
+        "fuel_kg": s_fuel * 1e6 / lhv_j_per_kg,
+        "sum_buffer_power_mj": s_ess,
+        "sum_battery_power_mj": s_bat,
+        "mean_buffer_efficiency": s_ess / s_bat if s_bat != 0 else None,
+        "system_efficiency": s_req / (s_fuel + s_bat) if (s_fuel + s_bat) > 0 else None,
+        "egu_on_s": float(dt @ (np.asarray(p_egu_w) > 0)),
+    }
+
+
+def _dp_balance(dp: SeriesDP, res: DPResult, lhv: float) -> dict[str, float | None]:
+    """``energy_balance`` of a DP run (the columns it chose per stage)."""
+    side, sig = dp.side, dp.signals
+    s_idx = np.arange(side.n)
+    m_idx, j_idx = res.mode[1:].astype(np.int64), res.u_index.astype(np.int64)
+
+    def pick(a: np.ndarray) -> np.ndarray:
+        return a[s_idx, m_idx, j_idx]
+
+    drive = pick(sig.drive_w)  # the buffer's net power to the bus (the charger's not in it)
+    b = side.buffer
+    flows = el.buffer_flows_w(b, side.scales[b.name], res.x[:-1], drive)
+    return energy_balance(
+        side.stages.dt_s,
+        pick(sig.motor_elec_w) + side.aux_w,
+        pick(sig.engine_w) * pick(sig.engine_on),
+        pick(sig.fuel_w),
+        drive,
+        flows["internal_w"],
+        (float(res.x[0]), float(res.x[-1])),
+        lhv,
+    )
+
+
+def _solve_to(dp: SeriesDP, window: tuple[float, float], method: Method, penalty: float):
+    """The DP of ``dp`` to ``window`` as :func:`solve_series` solves it."""
+    side = dp.side
+    res = solve(
+        dp.problem,
+        window,
+        method=method,
+        penalty=penalty,
+        terminal_cost=held_terminal(side.terminal_cost, dp.held)
+        if side.shortfall_eur_per_soc > 0
+        else None,
+    )
+    return unhold(res, dp.held)
+
+
+def _target_window(side: el.ElectricSide, t: float, tol: float) -> tuple[float, float]:
+    """[t, t + tol] clipped to the SOC grid: a point window no gridded control meets."""
+    lo = min(max(t, side.grid.lo), side.grid.hi)
+    return lo, min(lo + tol, side.grid.hi)
+
+
+def _laps_reached(ex: SeriesExtras, x0: float, final: float) -> float | None:
+    """Laps over ``endurance_soc_start -> endurance_soc_floor`` at this cycle's SOC drop per
+    ``ex.laps`` laps, depleting at a constant rate (the racing paper's Sec. 3.3); None when the
+    cycle ends at or above its start (the buffer does not limit the laps)."""
+    drop = x0 - final
+    if drop <= 0:
+        return None
+    return (ex.endurance_soc_start - ex.endurance_soc_floor) / drop * ex.laps
+
+
+def _same_soc(
+    dp: SeriesDP, ex: SeriesExtras, final: float, method: Method, penalty: float
+) -> dict[str, Any]:
+    """The DP to a run's final SOC (or just above it): its table and the fuel it saves."""
+    try:
+        res = _solve_to(dp, _target_window(dp.side, final, ex.final_soc_tolerance), method, penalty)
+    except InfeasibleDesign as exc:
+        return {"dp_same_final_soc": None, "dp_same_final_soc_message": str(exc)}
+    return {
+        "dp_same_final_soc": {**_dp_balance(dp, res, ex.fuel_lhv_j_per_kg), "dp_status": res.status}
+    }
+
+
+def _baseline(
+    dp: SeriesDP,
+    ex: SeriesExtras,
+    kind: str,
+    settings: Mapping[str, Any],
+    method: Method,
+    penalty: float,
+    egu_map: InterpolatedEfficiencyMap | None,
+) -> tuple[dict[str, Any], rules.RuleRun]:
+    """A rule-based run on the bus's request at full regeneration (the EGU on its grid of the
+    DP, 0 and ``n_u - 1`` points from its lowest to its highest power), its table and the DP
+    at its own final SOC."""
+    side = dp.side
+    prob = side.prob
+    eng = prob.engine
+    assert eng is not None
+    s_g = side.scales["engine"]
+    lo, hi = eng.power_min_w * s_g, eng.power_max_w * s_g
+    grid = (
+        np.concatenate([[0.0], np.linspace(lo, hi, side.n_u - 1)])
+        if lo > 0
+        else np.linspace(0.0, hi, side.n_u)
+    )
+    p_need = motor_need(side).need_w
+    battery = rules.series_battery(side.transition, side.grid.lo, side.grid.hi)
+    run = rules.simulate_series(
+        p_need,
+        side.stages.dt_s,
+        side.x0,
+        battery,
+        rules.make_controller(kind, dict(settings)),
+        grid,
+    )
+    p_egu = run.p_egu_W[0]
+    fuel = np.where(p_egu > 0, _fuel_w(prob, s_g, p_egu, egu_map), 0.0)
+    soc = run.soc[0]
+    out: dict[str, Any] = energy_balance(
+        side.stages.dt_s,
+        p_need,
+        p_egu,
+        fuel,
+        run.p_ess_W[0],
+        run.voc_V[0] * run.current_A[0],
+        (float(soc[0]), float(soc[-1])),
+        ex.fuel_lhv_j_per_kg,
+    )
+    out.update(
+        controller=kind,
+        settings=dict(settings),
+        feasible=bool(run.feasible[0]),
+        fuel_g=out["fuel_kg"] * 1e3,
+    )
+    if ex.target_laps is not None:
+        out["laps_reached"] = _laps_reached(ex, side.x0, float(soc[-1]))
+    out.update(_same_soc(dp, ex, float(soc[-1]), method, penalty))
+    same = out["dp_same_final_soc"]
+    if same is not None:
+        out["dp_fuel_saving"] = 1.0 - same["fuel_kg"] / out["fuel_kg"] if out["fuel_kg"] else None
+    return out, run
+
+
+def _endurance(
+    dp: SeriesDP, ex: SeriesExtras, res: DPResult, method: Method, penalty: float
+) -> dict[str, Any]:
+    """The final SOC that lets the cycle run ``target_laps`` times over the endurance window
+    at constant depletion, the DP to it, and the laps that run reaches. Above the highest
+    final SOC the DP can reach, the DP runs to just below that one instead (``feasible``
+    false)."""
+    assert ex.target_laps is not None
+    side = dp.side
+    target = float(ex.target_laps)
+    needed = side.x0 - (ex.endurance_soc_start - ex.endurance_soc_floor) * ex.laps / target
+    reach_hi = float(res.reach[1][-1])
+    out: dict[str, Any] = {
+        "target_laps": target,
+        "final_soc_needed": needed,
+        "soc_window_for_laps": [ex.endurance_soc_start, ex.endurance_soc_floor],
+        "highest_reachable_final_soc": reach_hi,
+        "feasible": needed <= reach_hi,
+    }
+    final = needed if needed <= reach_hi else reach_hi - ex.final_soc_tolerance
+    try:
+        run = _solve_to(dp, _target_window(side, final, ex.final_soc_tolerance), method, penalty)
+    except InfeasibleDesign as exc:
+        out.update(feasible=False, message=str(exc))
+        return out
+    out.update(
+        dp_status=run.status,
+        final_soc=float(run.x[-1]),
+        laps_reached=_laps_reached(ex, side.x0, float(run.x[-1])),
+        table=_dp_balance(dp, run, ex.fuel_lhv_j_per_kg),
+    )
+    return out
+
+
+def series_extras(
+    dp: SeriesDP,
+    res: DPResult,
+    ex: SeriesExtras,
+    method: Method,
+    penalty: float,
+    egu_map: InterpolatedEfficiencyMap | None = None,
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The record keys of ``ex`` for the DP run ``res`` (module docstring) and the baseline's
+    trajectory columns per stage (EGU power [kW], SOC at the stage's start [-])."""
+    bal = _dp_balance(dp, res, ex.fuel_lhv_j_per_kg)
+    # the initial and final SOC, the EGU's on-time are in the record already
+    out: dict[str, Any] = {
+        k: v for k, v in bal.items() if k not in ("soc_initial", "soc_final", "egu_on_s")
+    }
+    out["energy_balance_units"] = ENERGY_BALANCE_UNITS
+    cols: dict[str, np.ndarray] = {}
+    if ex.target_laps is not None:
+        out["laps"] = ex.laps
+        out["laps_reached"] = _laps_reached(ex, dp.side.x0, float(res.x[-1]))
+        # the range of final SOCs the endurance run chooses within (reachable_final_state)
+        out["lowest_reachable_final_soc"] = float(res.reach[0][-1])
+        out["highest_reachable_final_soc"] = float(res.reach[1][-1])
+    if ex.rule_based:
+        rb, run = _baseline(dp, ex, ex.rule_kind, ex.rule, method, penalty, egu_map)
+        others = {
+            kind: _baseline(dp, ex, kind, settings, method, penalty, egu_map)[0]
+            for kind, settings in ex.other_rules.items()
+        }
+        if others:
+            rb["others"] = others
+        out["rule_based"] = rb
+        cols = {"P_egu_rule_kw": run.p_egu_W[0] / 1e3, "soc_rule": run.soc[0][:-1]}
+    if ex.target_laps is not None:
+        out["endurance"] = _endurance(dp, ex, res, method, penalty)
+    return out, cols
 
 
 def losses_record(
@@ -433,8 +744,6 @@ def losses_record(
 def _study_record(sol: Solution, prob: Problem, names: Mapping[str, str], cycle: Any) -> Solution:
     """As the convex adapter (``powertrain.record.study_record``: the study's component names,
     the charger on both sides, the cycle's own steps), and the start penalties paid."""
-    from dataclasses import replace
-
     from hevstudy.powertrain.record import study_record
 
     extra = dict(sol.extra)
@@ -494,6 +803,34 @@ def study_arguments(
     return prob, names, kwargs
 
 
+def study_extras(study: Any) -> SeriesExtras:
+    """The ``SeriesExtras`` of a series study: ``solver.rule_based`` and the options of
+    ``STUDY_OPTIONS``; the laps default to ``cycle.repeat``, the endurance window to the
+    buffer's SOC window."""
+    opts = {
+        **STUDY_OPTIONS,
+        **{k: v for k, v in dict(study.solver.options or {}).items() if k in STUDY_OPTIONS},
+    }
+    buffers = list(study.of_type("battery", "supercapacitor").values())
+    b = buffers[0] if buffers else None
+    start, floor = opts["endurance_soc_start"], opts["endurance_soc_floor"]
+    laps = opts["laps"]
+    if laps is None:
+        laps = study.cycle.repeat if study.cycle is not None else 1
+    return SeriesExtras(
+        fuel_lhv_j_per_kg=study.prices.fuel_lhv_mj_per_kg * 1e6,
+        rule_based=bool(study.solver.rule_based),
+        rule_kind=str(opts["rule_kind"]),
+        rule=dict(opts["rule"]),
+        other_rules={str(k): dict(v) for k, v in dict(opts["other_rules"]).items()},
+        laps=int(laps),
+        target_laps=None if opts["target_laps"] is None else float(opts["target_laps"]),
+        endurance_soc_start=float(start if start is not None else getattr(b, "soc_max", 1.0)),
+        endurance_soc_floor=float(floor if floor is not None else getattr(b, "soc_min", 0.0)),
+        final_soc_tolerance=float(opts["final_soc_tolerance"]),
+    )
+
+
 def prepare_series_study(study: Any, cycle: Any, file: str | None = None) -> SeriesDP:
     """The tabulated problem of a series study, not solved (for ``validate``): every check
     of :func:`solve_series_study` that needs no solve (sizes fixed, one buffer, grids)."""
@@ -511,7 +848,7 @@ def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solut
     as the convex adapter's (study component names, plug-side charger size)."""
     prob, names, kw = study_arguments(study, cycle, file)
     try:
-        sol_dp = solve_series(prob, **kw)
+        sol_dp = solve_series(prob, **kw, extras=study_extras(study))
     except ConfigError as exc:
         raise exc.in_file(file) from None
     return with_model_fit(_study_record(sol_dp, prob, names, cycle), study)
@@ -520,9 +857,13 @@ def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solut
 __all__ = [
     "STUDY_OPTIONS",
     "SeriesDP",
+    "SeriesExtras",
+    "energy_balance",
     "from_problem",
     "prepare_series_study",
     "solve_series",
+    "series_extras",
     "solve_series_study",
     "study_arguments",
+    "study_extras",
 ]
