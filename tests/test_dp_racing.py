@@ -351,3 +351,27 @@ def test_bad_baseline_and_endurance_options_name_the_field(cli, sets, path, frag
     args = [a for s in sets for a in ("--set", s)]
     code, out, err = cli("validate", CONFIG, *args)
     assert_bad_input(code, out, err, CONFIG, path, fragment)
+
+
+def test_several_cycles_have_their_balance_per_cycle_and_no_baseline(cli, tmp_path):
+    # tests/data/studies/series_cycles_min.yaml: JN10-15 and a highway cycle, one design; the
+    # sums of two different cycles would not add up to a year's, so each cycle has its own
+    study = ROOT / "tests" / "data" / "studies" / "series_cycles_min.yaml"
+    grid = [
+        "--set",
+        "method=dp",
+        "--set",
+        "solver.soc_points=51",
+        "--set",
+        "solver.control_points=11",
+    ]
+    code, _, err = cli("run", study, *grid, "--out", tmp_path, "-q")
+    assert code == 0, err
+    job = json.loads((tmp_path / "results.json").read_text())["jobs"][0]
+    assert "sum_requested_power_mj" not in job
+    for entry in job["cycles"]:
+        assert entry["sum_generator_power_mj"] + entry["sum_buffer_power_mj"] == pytest.approx(
+            entry["sum_requested_power_mj"], abs=1e-9
+        )
+    code, out, err = cli("validate", study, *grid, "--set", "solver.rule_based=true")
+    assert_bad_input(code, out, err, study, "solver.rule_based", "several cycles")

@@ -612,7 +612,23 @@ def solve_dp_cycles_study(study: Study, cases: list, file: str | None = None) ->
     sol = weighted_solution([c.name for c, _ in cases], weights, sols, method="dp")
     if study.topology == "conventional" and all("rule_based" in s.extra for s in sols):
         sol = replace(sol, extra=dict(sol.extra, rule_based=_weighted_rule(sols, weights)))
+    if study.topology == "series":
+        sol = _balance_per_cycle(sol, sols)
     return sol
+
+
+def _balance_per_cycle(sol: Solution, sols: list[Solution]) -> Solution:
+    """The series DP's energy balance (``series.BALANCE_KEYS``) of each cycle in its ``cycles``
+    entry, not the first cycle's at the top (sums over different cycles do not add up to a
+    year's)."""
+    from hevstudy.dp.formulations.series import BALANCE_KEYS
+
+    extra = {k: v for k, v in sol.extra.items() if k not in BALANCE_KEYS}
+    extra["cycles"] = [
+        {**entry, **{k: s.extra[k] for k in BALANCE_KEYS if k in s.extra}}
+        for entry, s in zip(sol.extra["cycles"], sols)
+    ]
+    return replace(sol, extra=extra)
 
 
 def _weighted_rule(sols: list[Solution], weights: list[float]) -> dict[str, Any]:

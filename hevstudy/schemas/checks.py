@@ -463,6 +463,8 @@ def check_series_extras(study: Study, form: str, file: str | None) -> None:
         why = "the thermal series DP has none"
     elif study.emissions.catalyst is not None:
         why = "the catalyst DP has none"
+    elif study.cycles is not None:
+        why = "a study with several cycles (cycles:) has none yet"
     elif study.charging.mode != "none":
         why = "the baselines do not model a charger (charging.mode)"
     elif any(getattr(c, "always_on", False) for c in study.of_type("egu").values()):

@@ -453,6 +453,19 @@ def solve_series(
 ENERGY_BALANCE_UNITS = (
     "sums in MJ over the cycle, signed (regeneration and charging count negative)"
 )
+#: the record keys of the energy balance (flat, as the racing formulation wrote them)
+BALANCE_KEYS = (
+    "sum_requested_power_mj",
+    "sum_generator_power_mj",
+    "sum_fuel_power_mj",
+    "mean_generator_efficiency",
+    "fuel_kg",
+    "sum_buffer_power_mj",
+    "sum_battery_power_mj",
+    "mean_buffer_efficiency",
+    "system_efficiency",
+    "energy_balance_units",
+)
 
 
 @dataclass(frozen=True)
