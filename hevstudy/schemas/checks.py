@@ -466,7 +466,9 @@ def check_series_extras(study: Study, form: str, file: str | None) -> None:
     elif study.cycles is not None:
         why = "a study with several cycles (cycles:) has none yet"
     elif study.charging.mode != "none":
-        why = "the baselines do not model a charger (charging.mode)"
+        why = (
+            "a study with a charger (charging.mode) has neither yet: the baselines do not model it"
+        )
     elif any(getattr(c, "always_on", False) for c in study.of_type("egu").values()):
         why = "the EGU runs always_on, a fixed schedule no baseline chooses"
     if why is not None:
@@ -475,7 +477,7 @@ def check_series_extras(study: Study, form: str, file: str | None) -> None:
             file=file,
             path=path,
             hint="drop it, or use method: dp on a series study with one buffer "
-            '(docs/dp.md, "Baselines and endurance")',
+            '(docs/dp.md, "Energy balance, baselines and endurance")',
         )
 
 
