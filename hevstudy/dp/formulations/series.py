@@ -857,8 +857,9 @@ def prepare_series_study(study: Any, cycle: Any, file: str | None = None) -> Ser
 
 
 def solve_series_study(study: Any, cycle: Any, file: str | None = None) -> Solution:
-    """Solve a series study by DP with the arguments of :func:`study_arguments`; the record
-    as the convex adapter's (study component names, plug-side charger size)."""
+    """Solve a series study by DP with the arguments of :func:`study_arguments` and the
+    energy balance, baselines and endurance run of :func:`study_extras`; the record as the
+    convex adapter's (study component names, plug-side charger size)."""
     prob, names, kw = study_arguments(study, cycle, file)
     try:
         sol_dp = solve_series(prob, **kw, extras=study_extras(study))
