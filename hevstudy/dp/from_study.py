@@ -480,7 +480,7 @@ def dp_grid(study: Study, cycle: Cycle) -> DpGrid:
     ``p2`` make the control count odd (u = 0 and 1 on the grid; p2 at least 3); ``p2`` and
     ``parallel`` have a mode per gear and engine state; ``series`` splits long standstill steps
     into stages of at most ``max_stage_s``, adds the friction-brake columns to the controls and
-    has two modes (engine off, on) when the EGU has a start penalty."""
+    has the EGU's engine-state modes (``series_engine_modes``), as the two-buffer series DP."""
     sol = study.solver
     form = formulation(study)
     if study.topology == "conventional":  # a shortest path over the gears, no SOC state
@@ -510,20 +510,38 @@ def dp_grid(study: Study, cycle: Cycle) -> DpGrid:
         from hevstudy.dp.formulations.electric import split_stages
 
         opts = {**buffers.STUDY_OPTIONS, **dict(sol.options or {})}
-        n_stages = split_stages(cycle.intervals().dt_s, float(opts["max_stage_s"])).n
         n1, n2 = (int(v) for v in opts["buffer_soc_points"])
         n_u = (int(opts["source_points"]) + int(opts["brake_points"])) * int(opts["split_points"])
-        return DpGrid(n_stages, 1, n1 * n2, n_u)
+        st = split_stages(cycle.intervals().dt_s, float(opts["max_stage_s"]))
+        return DpGrid(st.n, series_engine_modes(study, st.dt_s), n1 * n2, n_u)
     if form == "series":
         from hevstudy.dp.formulations.electric import split_stages
         from hevstudy.dp.formulations.series import STUDY_OPTIONS
 
         opts = {**STUDY_OPTIONS, **dict(sol.options or {})}
-        n_stages = split_stages(cycle.intervals().dt_s, float(opts["max_stage_s"])).n
+        st = split_stages(cycle.intervals().dt_s, float(opts["max_stage_s"]))
+        n_stages = st.n
         n_u += int(opts["brake_points"])
-        if any(c.start_penalty_g > 0 for c in study.of_type("egu").values()):
-            n_modes = 2
+        n_modes = series_engine_modes(study, st.dt_s)
     return DpGrid(n_stages, n_modes, sol.soc_points, n_u)
+
+
+def series_engine_modes(study: Study, stage_dt_s: np.ndarray) -> int:
+    """Modes of the series DPs (one- and two-buffer, thermal, catalyst) on stages of
+    ``stage_dt_s`` [s], as ``series.from_problem`` and ``buffers`` build them: one without an
+    EGU or with its schedule given (``always_on``); with a start penalty or a least on/off time
+    the engine state is a mode, and each state has a counter of the stages since the last
+    switch (``dp.engine.held_modes``: ``hold_stages`` levels per state, 1 without a least
+    time), so off + on levels in all."""
+    from hevstudy.dp.engine import hold_stages
+
+    egu = next(iter(study.of_type("egu").values()), None)
+    if egu is None or egu.always_on:
+        return 1
+    on_s, off_s = float(egu.min_on_s), float(egu.min_off_s)
+    if egu.start_penalty_g <= 0 and on_s <= 0 and off_s <= 0:
+        return 1
+    return hold_stages(on_s, stage_dt_s) + hold_stages(off_s, stage_dt_s)
 
 
 def check_dp_work(study: Study, cycle: Cycle, *, file: str | None) -> DpGrid:
