@@ -1,13 +1,16 @@
 """Switching costs, what issue 25 item 1 left (tests/test_switching.py has the rest): the work
-bound of the DPs with least on/off times counts the counter modes the solver builds.
+bound of the DPs with least on/off times counts the counter modes the solver builds, and a
+study with ``cycles:`` carries the starts, shifts and engine-on time of its year.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from hevstudy.dp.from_study import dp_grid, prepare
 from hevstudy.powertrain.mission import mission_cycle
@@ -152,3 +155,59 @@ def test_validate_refuses_a_grid_whose_counter_modes_exceed_the_limit(cli):
     # and at the default limit it validates
     code, out, err = cli("validate", CONFIGS / "series_phev.yaml", *args[:-2])
     assert code == 0, out + err
+
+
+# --------------------------------------------------------------------------------------------
+# cycles: the year's starts, shifts and engine-on time
+# --------------------------------------------------------------------------------------------
+
+
+def _per_100km(rec: dict, key: str) -> float:
+    """The weighted sum of each cycle's count per 100 km of its own distance, read from the
+    record's ``cycles`` entries: the convention of the fuel, the weights being shares of the
+    yearly distance (powertrain/multicycle.py)."""
+    return sum(c["weight"] * c[key] / c["distance_m"] * 1e5 for c in rec["cycles"])
+
+
+def _run(cli, tmp_path, data: dict) -> dict:
+    study = tmp_path / "study.yaml"
+    study.write_text(yaml.safe_dump(data, sort_keys=False))
+    code, _out, err = cli("run", study, "-o", tmp_path / "out", "-j", "1", "-q")
+    assert code == 0, err
+    return json.loads((tmp_path / "out" / "results.json").read_text())["jobs"][0]
+
+
+def _check_counts(rec: dict, keys: tuple[str, ...]) -> None:
+    assert len(rec["cycles"]) == 2
+    for key in keys:
+        # each cycle's count stays in its entry (a count on that cycle's distance) ...
+        assert all(isinstance(c[key], (int, float)) for c in rec["cycles"])
+        assert key not in rec
+        # ... and the record carries the year's rate, weighted as the fuel is
+        assert rec[f"{key}_per_100km"] == pytest.approx(_per_100km(rec, key), rel=1e-12)
+    assert rec["engine_starts_per_100km"] > 0 and rec["engine_on_time_s_per_100km"] > 0
+
+
+def test_dp_over_cycles_carries_the_years_starts_and_engine_on_time(cli, tmp_path):
+    # tests/data/studies/series_min.yaml on JN1015 (3 s steps, weight 0.6) and HWFET (5 s,
+    # 0.4) at its fixed sizes by the series DP; a series car has no gears, so no shift count
+    data = yaml.safe_load((ROOT / "tests/data/studies/series_cycles_min.yaml").read_text())
+    data.pop("sweep")
+    data["method"] = "dp"
+    data["solver"] = {"soc_points": 41, "control_points": 11}
+    rec = _run(cli, tmp_path, data)
+    assert rec["method"] == "dp" and rec["status"] == "optimal"
+    _check_counts(rec, ("engine_starts", "engine_on_time_s"))
+    assert "gear_shifts_per_100km" not in rec
+
+
+def test_ecms_over_cycles_carries_the_years_starts_and_engine_on_time(cli, tmp_path):
+    # configs/series_phev_ecms.yaml's controller at a given factor on JN1015 (weight 0.7) and
+    # WLTC class 1 (0.3), as tests/test_ecms_cycles.py
+    data = yaml.safe_load((CONFIGS / "series_phev_ecms.yaml").read_text())
+    data.pop("cycle")
+    data["cycles"] = [{"name": "jn1015", "weight": 0.7}, {"name": "wltc_class1", "weight": 0.3}]
+    data["solver"]["ecms"].update({"equivalence": 3.0, "compare_dp": False, "test_cycles": []})
+    rec = _run(cli, tmp_path, data)
+    assert rec["method"] == "ecms" and rec["status"] == "optimal"
+    _check_counts(rec, ("engine_starts", "engine_on_time_s"))

@@ -12,6 +12,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError
 from hevstudy.powertrain.mission import mission_cycle
@@ -150,6 +152,29 @@ def _weighted(values: list[float | None], weights: list[float]) -> float | None:
     return float(sum(w * float(v) for v, w in zip(values, weights) if v is not None))
 
 
+#: counts of one cycle's record (``extra``) whose year figure is a rate per 100 km: each
+#: cycle's count stays in its ``cycles`` entry (a count on one cycle's distance), and the record
+#: carries ``<key>_per_100km``, the weighted sum of the cycles' counts per 100 km
+COUNT_KEYS = ("engine_starts", "gear_shifts", "engine_on_time_s")
+
+
+def weighted_counts(weights: list[float], sols: list[Solution]) -> dict[str, float]:
+    """``<key>_per_100km`` of every ``COUNT_KEYS`` count that each cycle's record carries with
+    its distance: sum of w_i c_i / d_i x 1e5 [1/100 km; s/100 km for the on-time], the weights
+    being shares of the yearly distance as for the fuel."""
+    out: dict[str, float] = {}
+    raw = [s.extra.get("distance_m") for s in sols]
+    if not all(isinstance(d, (int, float)) and d > 0 for d in raw):
+        return out
+    dist = [float(d) for d in raw if d is not None]
+    for key in COUNT_KEYS:
+        vals = [s.extra.get(key) for s in sols]
+        if all(isinstance(v, (int, float)) for v in vals):
+            rates = [float(v) / d * 1e5 for v, d in zip(vals, dist) if v is not None]
+            out[f"{key}_per_100km"] = float(np.dot(weights, rates))
+    return out
+
+
 def weighted_solution(
     names: list[str],
     weights: list[float],
@@ -161,7 +186,8 @@ def weighted_solution(
     """One record of a design over several cycles from each cycle's solution of that design.
 
     Sizes and component cost are the first cycle's (the same design on each); fuel,
-    electricity and operating cost per 100 km the weighted sums; the status the first
+    electricity and operating cost per 100 km the weighted sums, and so the starts, shifts and
+    engine-on time per 100 km (``weighted_counts``); the status the first
     unsuccessful cycle's (else the first cycle's); ``cycles`` lists each cycle
     (``cycle_entry``); trajectories are ``prefixed_trajectories``.
     """
@@ -181,6 +207,7 @@ def weighted_solution(
         for k, v in first.extra.items()
         if k not in CYCLE_KEYS and not k.startswith(CYCLE_KEY_PREFIXES)
     }
+    rec_extra.update(weighted_counts(weights, sols))
     rec_extra.update(extra or {})
     rec_extra["cycles"] = [cycle_entry(n, w, s) for n, w, s in zip(names, weights, sols)]
     rec_extra["accept_inaccurate"] = bool(first.extra.get("accept_inaccurate"))
