@@ -35,6 +35,11 @@ components:
     # scale 1 by the perspective s f(P/s): c0 = 10 / 3.75, c1 = 1.4, c2 = 2.6e-3 x 3.75; about
     # 36 % efficient at 10-25 kW and 35 % at 40 kW
     loss: {kind: quadratic, c0_kw: [2.6667], c1: [1.4], c2_per_kw: [0.00975]}
+    # a warm restart costs the fuel of about 9 s of idling (Gaines, Rask, Keller, Argonne, TRB
+    # 2013: 10.2 cm3 per restart against 11.3 cm3 per 10 s of idling, a 2011 Ford Fusion 2.5 L;
+    # US DOE Fact of the Week #1239, 2022); here 9 s of this EGU's no-load fuel at scale 1 (c0,
+    # 2.667 kW): 9 s x 2.667 kW / 42.9 MJ/kg
+    start_penalty_g: 0.56        # DP and ECMS only; docs/validation.md, "Switching costs"
     scale: {min: 0.25, max: 3.0}   # sized
     mass_kg_per_kw: 1.5          # as the engine of configs/phev_parallel.yaml (assumed there: engine with its systems)
     cost_eur_per_kw: 43          # convex.md: 43 EUR/kW (the group's EGU figure), as configs/phev_parallel.yaml

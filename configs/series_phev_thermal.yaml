@@ -15,9 +15,10 @@
 # above 15.1 kW, as configs/series_phev.yaml's design. `--set method=dp` solves SOC x pack
 # temperature (docs/dp_model.md); a coarser grid than the default keeps it to minutes: with
 # `--set solver.soc_points=241 --set solver.control_points=31` (241 x 23 temperature points x
-# 41 controls x 4440 stages, 455 MB) 2.75 L/100 km, 5.41 operational (convex + 1.7 %), peak
-# 27.0 C, 420 s wall on the shared machine (100 s CPU). tests/test_thermal.py runs a reduced
-# version (one trip).
+# 41 controls x 4440 stages x 2 modes: the EGU's 0.56 g start penalty of configs/series_phev.yaml,
+# 837 MB) 2.78 L/100 km, 5.48 operational (convex + 2.7 %), 28 starts, peak 27.0 C, 102 s wall
+# on the shared machine (24 s CPU; 2026-12-25); without the penalty 2.75 L/100 km, 5.42, 98
+# starts. tests/test_thermal.py runs a reduced version (one trip, without the penalty).
 extends: series_phev.yaml
 name: series-phev-thermal
 description: Series PHEV car at fixed sizes with a battery temperature limit; two WLTC 3b trips

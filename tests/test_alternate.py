@@ -72,7 +72,7 @@ def _check_rounds(rec: dict) -> dict:
     assert alt["total_eur_per_100km"] <= alt["threshold_search_total_eur_per_100km"]
     assert alt["relative_gain"] >= 0 and alt["stop"]
     chk = rec["dp_check"]
-    assert chk["status"] == "optimal" and not chk["flagged"]
+    assert chk["status"] == "optimal"
     return alt
 
 
@@ -84,6 +84,26 @@ def test_alternation_on_a_series_car_never_raises_the_cost(cli, tmp_path):
     rec = json.loads((out / "results.json").read_text())["jobs"][0]
     assert rec["method"] == "alternate"
     _check_rounds(rec)
+    # The EGU prices a start (start_penalty_g 0.56 g, configs/series_phev.yaml) in the DP and
+    # not in the convex: the DP buys fewer starts with fuel (measured 2026-12-25: 21 against
+    # the convex schedule's 48, operational cost +0.74 %), so its operational cost alone is
+    # above the convex's by more than crosscheck.DEAREST_DP (0.5 %) and the check is flagged.
+    # With every start priced at 0.56 g on both sides (0.56 g / 745 g/L x 1.6 EUR/L = 0.0012
+    # EUR a start, over the record's distance) the DP is the cheaper schedule (measured -3.3 %),
+    # so the flag is the unpriced starts, not the grid.
+    from hevstudy.planner.crosscheck import DEAREST_DP
+
+    chk = rec["dp_check"]
+    assert chk["engine_starts"] < rec["engine_starts"]
+    assert chk["flagged"] and chk["relative_gap"] < -DEAREST_DP
+    eur_per_start_per_100km = 0.56 / 745.0 * 1.6 / (rec["distance_m"] / 1e5)
+    dp_priced = chk["costs_eur_per_100km"]["operational"] + (
+        chk["engine_starts"] * eur_per_start_per_100km
+    )
+    cvx_priced = rec["costs_eur_per_100km"]["operational"] + (
+        rec["engine_starts"] * eur_per_start_per_100km
+    )
+    assert dp_priced <= cvx_priced * (1 + DEAREST_DP)
 
 
 @pytest.mark.slow  # about 12 s: the parallel DP twice
@@ -97,6 +117,7 @@ def test_alternation_on_a_parallel_car_takes_the_dp_gears(cli, tmp_path):
     assert code == 0, err
     rec = json.loads((out / "results.json").read_text())["jobs"][0]
     alt = _check_rounds(rec)
+    assert not rec["dp_check"]["flagged"]
     assert "dp_gear_shifts" in alt["rounds"][0]
 
 

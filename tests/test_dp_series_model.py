@@ -367,9 +367,11 @@ def test_study_entry_reads_the_solver_section():
         CONFIGS / "series_phev.yaml", FIXED + ["solver.soc_points=101", "solver.control_points=21"]
     )
     tab = prepare_series_study(study, mission_cycle(study, CONFIGS)).problem.tables
-    # 21 controls + 20 friction-brake columns; the 12 h park's 600 s steps in 60 s stages
+    # 21 controls + 20 friction-brake columns; the 12 h park's 600 s steps in 60 s stages; two
+    # modes, engine off and on, because the study's EGU prices a start (start_penalty_g 0.56 g,
+    # configs/series_phev.yaml) and no least on/off time adds counter modes
     n_iv = mission_cycle(study, CONFIGS).n_samples - 1
-    assert tab.drive.shape == (n_iv + 72 * 9, 1, 41)
+    assert tab.drive.shape == (n_iv + 72 * 9, 2, 41)
     sol = solve_series_study(study, mission_cycle(study, CONFIGS))
     assert sol.method == "dp" and sol.status == "optimal"
     assert sol.extra["dp_grid"] == [101, 21]

@@ -291,8 +291,10 @@ def test_the_ecms_record_carries_the_engine_on_time():
 
 def test_thermal_dp_keeps_the_least_on_time():
     # configs/series_phev_thermal.yaml (the series plug-in car with a thermal battery, the
-    # two-state DP SOC x temperature) on one NEDC at a coarse grid: free, 35 starts with on
-    # runs under 3 s; with min_on_s 3, 28 starts (measured), every on run 3 s or more
+    # two-state DP SOC x temperature) on one NEDC at a coarse grid, without the shipped start
+    # penalty (0.56 g, configs/series_phev.yaml: with it no on run is under 3 s to begin with):
+    # free, 35 starts with on runs under 3 s; with min_on_s 3, 28 starts (measured), every on
+    # run 3 s or more
     from hevstudy.dp.from_study import solve_dp_study
     from hevstudy.powertrain.mission import mission_cycle
 
@@ -306,6 +308,7 @@ def test_thermal_dp_keeps_the_least_on_time():
                 "solver.soc_points=41",
                 "solver.control_points=11",
                 "solver.options={temperature_points: 4, brake_points: 5}",
+                "components.egu.start_penalty_g=0",
                 *extra,
             ],
         )

@@ -281,6 +281,11 @@ def _dp_data(tmax: float, n_temp: int, alpha: float = 0.0) -> dict:
         "options": {"temperature_points": n_temp, "brake_points": 10},
     }
     d["components"]["battery"]["thermal"]["resistance_temperature_coefficient_per_k"] = alpha
+    # without the shipped start penalty (0.56 g, configs/series_phev.yaml), which the convex
+    # does not price: the DP and the convex then solve the same problem, and the figures below
+    # were measured so (with it the DP buys fewer starts with fuel: measured +4.3 % over the
+    # convex at 21 points instead of +3.2 %)
+    d["components"]["egu"]["start_penalty_g"] = 0.0
     return d
 
 
