@@ -211,3 +211,20 @@ def test_ecms_over_cycles_carries_the_years_starts_and_engine_on_time(cli, tmp_p
     rec = _run(cli, tmp_path, data)
     assert rec["method"] == "ecms" and rec["status"] == "optimal"
     _check_counts(rec, ("engine_starts", "engine_on_time_s"))
+
+
+@pytest.mark.slow  # about 35 s wall on the shared machine: the parallel DP on two cycles
+def test_parallel_dp_over_cycles_carries_the_years_shifts(cli, tmp_path):
+    # configs/phev_parallel.yaml at tests/test_dp_parallel_model.py's sizes on HWFET (weight
+    # 0.6) and WLTC class 1 (0.4), a coarse grid: the gear shifts too (measured 50 and 164)
+    data = yaml.safe_load((CONFIGS / "phev_parallel.yaml").read_text())
+    data.pop("cycle")
+    data.pop("sweep", None)
+    data["method"] = "dp"
+    for name, scale in (("motor", 0.566), ("engine", 1.099), ("battery", 1.871)):
+        data["components"][name]["scale"] = scale
+    data["cycles"] = [{"name": "hwfet", "weight": 0.6}, {"name": "wltc_class1", "weight": 0.4}]
+    data["solver"] = {"soc_points": 21, "control_points": 5}
+    rec = _run(cli, tmp_path, data)
+    assert rec["method"] == "dp" and rec["status"] == "optimal"
+    _check_counts(rec, ("engine_starts", "gear_shifts", "engine_on_time_s"))
