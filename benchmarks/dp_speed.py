@@ -4,9 +4,13 @@
 
 Cases
 -----
-shev : series HEV on WLTC3 (tests/data/shev_wltc3.json), 1001 SOC x 101 controls x 1800 stages,
-    boundary line. Figures to beat (docs/dp.md): plain numpy 3.1 s, DynaProg ~3 s, numba 0.25 s.
-dpm : DPM's parallel HEV on JN1015, 601 x 201, boundary line (DPM under Octave: 74 s).
+shev : DynaProg's series HEV on WLTC3, configs/shev_wltc3_dp.yaml, as the study's series DP
+    builds it (``dp.from_study.prepare``: the model's tables, 101 EGU powers + 20 brake columns),
+    1001 SOC x 1800 stages, boundary line. Figures to beat (docs/dp.md, measured on the former
+    formulation of its own, 101 columns): plain numpy 3.1 s, DynaProg ~3 s, numba 0.25 s.
+dpm : DPM's parallel HEV on JN1015, configs/dpm_parallel_hev_jn1015.yaml as the study's parallel
+    DP builds it, 601 SOC x 201 motor powers (+ the battery-limit and brake columns) x engine
+    off/on, boundary line (DPM under Octave: 74 s).
 p2 : a synthetic 3-state problem (SOC x 6 gears x engine off/on) on NEDC (cycles/nedc.csv,
     1179 stages), 1001 SOC x 101 split levels.
 shev_penalty, shev_numpy (not run by default) : the shev case with the plain penalty, in the
@@ -18,11 +22,11 @@ nd2_vs_cells (not run by default) : nd2's backward pass with the row kernel
     (``kernels_nd.stage_backward_2d_rows``, the default) and with the per-point kernel it
     replaced (``stage_backward_2d``), alternated ``--repeat`` times in this process; ``ratio`` =
     cells / rows, ``identical`` = cost-to-go, level and policy equal to the last bit.
-shev801_vs_numpy (not run by default) : the shev case at 801 x 81 with DPM's plain penalty,
-    the engine against a plain vectorised numpy DP of the same problem (``plain_numpy_dp``:
-    per stage, the battery equation over states x controls, ``np.interp`` of the cost-to-go,
-    an argmin), alternated ``--repeat`` times in this process; ``ratio`` = numpy / engine
-    (issue 12: at least 10).
+shev801_vs_numpy (not run by default) : the shev case at 801 x 81 with the plain penalty, the
+    engine against the yardstick ../shared/reference/yardsticks/shev_dp_reference.py (a plain
+    vectorised numpy DP of the same problem read from ../shared/reference/shev_wltc3.json,
+    ``--motor-convention physical``), run in a subprocess, alternated ``--repeat`` times;
+    ``ratio`` = yardstick's backward pass / engine's backward + forward (issue 12: at least 10).
 shev801_old_vs_new (not run by default) : the shev801_vs_numpy problem solved by this
     checkout's kernels and by another checkout's ``hevstudy/dp/kernels.py`` (``--old-kernels
     PATH``, e.g. main's), loaded as a second module, the engine's ``K`` swapped per solve,
@@ -68,21 +72,43 @@ from hevstudy.dp import (  # noqa: E402
     solve_numpy,
 )
 from hevstudy.dp.engine import BatteryTransition  # noqa: E402
-from hevstudy.dp.formulations import dpm_parallel, shev  # noqa: E402
 
 DATA = ROOT / "tests" / "data"
+SHEV = ROOT / "configs" / "shev_wltc3_dp.yaml"
+DPM = ROOT / "configs" / "dpm_parallel_hev_jn1015.yaml"
+YARDSTICK = ROOT.parent / "shared" / "reference" / "yardsticks" / "shev_dp_reference.py"
+
+
+def study_problem(config: Path, n_soc: int, n_u: int):
+    """A shipped study's DP problem as its own DP builds it (``dp.from_study.prepare``), its
+    final window, its cost of an infeasible step [EUR] and grams of fuel per EUR of stage cost
+    (the stage cost of these studies is their fuel at the fuel's price)."""
+    from hevstudy.api import load_study
+    from hevstudy.dp.from_study import prepare
+    from hevstudy.powertrain.mission import mission_cycle
+
+    loaded = load_study(config, [f"solver.soc_points={n_soc}", f"solver.control_points={n_u}"])
+    study = loaded.study
+    built = prepare(study, mission_cycle(study, loaded.base_dir))
+    sol, (lo, hi) = study.solver, built.side.window
+    window = (
+        lo if sol.final_soc_min is None else float(sol.final_soc_min),
+        hi if sol.final_soc_max is None else float(sol.final_soc_max),
+    )
+    penalty = float(dict(sol.options or {}).get("penalty_eur", 1e4))
+    pr = study.prices
+    g_per_eur = pr.fuel_density_kg_per_l * 1e3 / pr.fuel_eur_per_l
+    return built.problem, window, penalty, g_per_eur
 
 
 def case_shev():
-    p = shev.ShevParams.from_reference_json(DATA / "shev_wltc3.json")
-    problem = shev.build_problem(p, 1001, 101)
-    return problem, p.soc_final, {"penalty": p.penalty}, "fuel_g", 1.0
+    problem, window, penalty, g_per_eur = study_problem(SHEV, 1001, 101)
+    return problem, window, {"penalty": penalty}, "fuel_g", g_per_eur
 
 
 def case_dpm():
-    p = dpm_parallel.DpmParallelParams.from_reference_json(DATA / "dpm_parallel_hev_jn1015.json")
-    problem, _ = dpm_parallel.build_problem(p, 601, 201)
-    return problem, p.soc_final, {"penalty": p.penalty}, "fuel_g", 1000.0
+    problem, window, penalty, g_per_eur = study_problem(DPM, 601, 201)
+    return problem, window, {"penalty": penalty}, "fuel_g", g_per_eur
 
 
 def nedc_intervals():
@@ -146,12 +172,12 @@ def case_p2(n_soc: int = 1001, n_u: int = 101):
     tables = StageTables(
         drive=drive, cost=cost, reason=reason, dt_s=dt, u=u, reason_names={8: "synthetic limit"}
     )
-    dp = dpm_parallel.DpmParallelParams.from_reference_json(DATA / "dpm_parallel_hev_jn1015.json")
+    bat = json.loads((DATA / "dpm_parallel_hev_jn1015.json").read_text())["battery"]  # hev.m's
     tr = BatteryTransition(
-        soc=dp.battery_soc,
-        voc_V=dp.battery_voc_V,
-        r_dis_ohm=dp.battery_r_dis_ohm,
-        r_chg_ohm=dp.battery_r_chg_ohm,
+        soc=np.asarray(bat["soc"], float),
+        voc_V=np.asarray(bat["Voc_V"], float),
+        r_dis_ohm=np.asarray(bat["R_dis_ohm"], float),
+        r_chg_ohm=np.asarray(bat["R_chg_ohm"], float),
         capacity_As=6.5 * 3600.0,
         eta_chg=0.95,
     )
@@ -180,59 +206,47 @@ CASES = {
 }
 
 
-def plain_numpy_dp(problem, window: tuple[float, float], penalty: float) -> np.ndarray:
-    """The straightforward vectorised DP a user would write for a one-state tabulated problem
-    with a battery transition and one mode: the cost-to-go at the first stage [cost unit]."""
-    tr, g = problem.transition, problem.grid
-    x = g.points
-    drive, cost = problem.tables.drive[:, 0, :], problem.tables.cost[:, 0, :]
-    voc = np.interp(x, tr.soc, tr.voc_V)[:, None]
-    r = np.interp(x, tr.soc, tr.r_dis_ohm)[:, None]
-    J = np.where((x >= window[0]) & (x <= window[1]), 0.0, penalty)
-    rows = np.arange(x.size)
-    for k in range(drive.shape[0] - 1, -1, -1):
-        disc = voc * voc - 4.0 * r * drive[k][None, :]
-        ib = (voc - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * r)
-        xn = x[:, None] - ib * problem.tables.dt_s[k] / tr.capacity_As
-        v = cost[k][None, :] + np.interp(xn, x, J)
-        v = np.where((disc < 0) | (xn < g.lo) | (xn > g.hi), penalty, v)
-        J = np.minimum(v[rows, np.argmin(v, axis=1)], penalty)
-    return J
+def run_yardstick(n_x: int, n_u: int) -> dict:
+    """The yardstick ``shev_dp_reference.py --motor-convention physical`` in a subprocess: its
+    JSON line (fuel_g, backward_s, total_s, ...)."""
+    import subprocess
+
+    if not YARDSTICK.is_file():
+        raise SystemExit(f"the yardstick is not on this machine: {YARDSTICK}")
+    args = [str(YARDSTICK), "--nx", str(n_x), "--nu", str(n_u), "--motor-convention", "physical"]
+    done = subprocess.run([sys.executable, *args], capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def run_shev_vs_numpy(repeat: int, threads: int | None) -> dict:
-    """The engine and ``plain_numpy_dp`` on the shev problem at 801 x 81, alternated."""
-    p = shev.ShevParams.from_reference_json(DATA / "shev_wltc3.json")
-    problem = shev.build_problem(p, 801, 81)
-    kw = {"method": "penalty", "penalty": p.penalty}
+    """The engine on the shev study's problem and the yardstick at 801 x 81, alternated."""
+    problem, window, penalty, g_per_eur = study_problem(SHEV, 801, 81)
+    kw: dict = {"method": "penalty", "penalty": penalty}
     if threads:
         kw["threads"] = threads
-    window = p.soc_final
     solve(problem, window, **kw)  # compile or load the cache
-    eng, nump = [], []
-    res = None
+    eng, yard = [], []
+    res, ys = None, {}
     for _ in range(max(repeat, 1)):
-        t0 = time.perf_counter()
         res = solve(problem, window, **kw)
-        eng.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        J = plain_numpy_dp(problem, window, p.penalty)
-        nump.append(time.perf_counter() - t0)
+        eng.append(res.backward_s + res.forward_s)
+        ys = run_yardstick(801, 81)
+        yard.append(float(ys["backward_s"]))
     assert res is not None
-    i0 = int(np.argmin(np.abs(problem.grid.points - problem.x0)))
     return {
         "case": "shev801_vs_numpy",
         "n_x": 801,
         "n_u": 81,
+        "n_cols": int(problem.tables.drive.shape[2]),
         "n_stages": int(problem.n_stages),
         "engine_s": round(min(eng), 4),
-        "numpy_s": round(min(nump), 4),
-        "ratio": round(min(nump) / min(eng), 2),
+        "yardstick_backward_s": round(min(yard), 4),
+        "ratio": round(min(yard) / min(eng), 2),
         "engine_s_all": [round(t, 4) for t in eng],
-        "numpy_s_all": [round(t, 4) for t in nump],
+        "yardstick_s_all": [round(t, 4) for t in yard],
         "threads": res.threads,
-        "engine_fuel_g": round(res.total_cost, 3),
-        "numpy_cost_to_go_at_x0_g": round(float(J[i0]), 3),
+        "engine_fuel_g": round(res.total_cost * g_per_eur, 3),
+        "yardstick_fuel_g": round(float(ys["fuel_g"]), 3),
         "load_avg_1min": round(os.getloadavg()[0], 2),
     }
 
@@ -248,9 +262,8 @@ def run_shev_old_vs_new(repeat: int, threads: int | None, old_path: str) -> dict
     old = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(old)
     new = E.K
-    p = shev.ShevParams.from_reference_json(DATA / "shev_wltc3.json")
-    problem = shev.build_problem(p, 801, 81)
-    kw = {"method": "penalty", "penalty": p.penalty}
+    problem, window, penalty, g_per_eur = study_problem(SHEV, 801, 81)
+    kw: dict = {"method": "penalty", "penalty": penalty}
     if threads:
         kw["threads"] = threads
     out: dict = {"case": "shev801_old_vs_new", "old_kernels": str(old_path)}
@@ -259,12 +272,12 @@ def run_shev_old_vs_new(repeat: int, threads: int | None, old_path: str) -> dict
     try:
         for mod in (old, new):
             E.K = mod
-            solve(problem, p.soc_final, **kw)  # compile or load the cache
+            solve(problem, window, **kw)  # compile or load the cache
         for _ in range(max(repeat, 1)):
             for name, mod in (("old", old), ("new", new)):
                 E.K = mod
                 t0, c0 = time.perf_counter(), time.process_time()
-                res = solve(problem, p.soc_final, **kw)
+                res = solve(problem, window, **kw)
                 t = times.setdefault(name, {"wall": [], "cpu": []})
                 t["wall"].append(time.perf_counter() - t0)
                 t["cpu"].append(time.process_time() - c0)
@@ -278,7 +291,7 @@ def run_shev_old_vs_new(repeat: int, threads: int | None, old_path: str) -> dict
         out[f"{name}_cpu_s_all"] = [round(v, 4) for v in t["cpu"]]
     out["ratio_cpu"] = round(min(times["old"]["cpu"]) / min(times["new"]["cpu"]), 3)
     out["ratio_wall"] = round(min(times["old"]["wall"]) / min(times["new"]["wall"]), 3)
-    out["fuel_g"] = round(costs["new"], 6)
+    out["fuel_g"] = round(costs["new"] * g_per_eur, 6)
     out["same_cost"] = costs["old"] == costs["new"]
     out["load_avg_1min"] = round(os.getloadavg()[0], 2)
     return out

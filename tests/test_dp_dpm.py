@@ -16,9 +16,6 @@ CONFIG = ROOT / "configs" / "dpm_parallel_hev_jn1015.yaml"
 DATA = ROOT / "tests" / "data" / "dpm_parallel_hev_jn1015.json"
 REF = json.loads(DATA.read_text())["reference_results"]
 COARSE = ("--set", "solver.soc_points=61", "--set", "solver.control_points=21")
-#: the former formulation of its own (dp/formulations/dpm_parallel.py) on the shipped
-#: 601 x 201 grid, measured at 58c10b3: the figure the model's DP must keep within 0.1 %
-FORMER_FUEL_G = 120.1083
 
 
 def _run(cli, out: Path, *args: str) -> tuple[int, dict, dict[str, np.ndarray]]:
@@ -51,10 +48,9 @@ def test_shipped_grid_gives_dpm_optimum(shipped):
     # the parallel DP of every parallel study, not a formulation of its own
     assert job["dp_options"]["gears"] == "schedule" and job["dp_losses"] == "map"
     fuel = job["fuel_g"]
-    # DPM's converged optimum, 120.1 g (reference README; Line 601x201), to 0.1 %, and the
-    # former formulation's 120.108 g to 0.1 % (measured 120.08 g)
+    # DPM's converged optimum, 120.1 g (reference README; Line 601x201), to 0.1 % (measured
+    # 120.08 g; the former formulation of its own gave 120.108 g, docs/dp_formulations.md)
     assert fuel == pytest.approx(REF["Line"]["601x201"], rel=1e-3)
-    assert fuel == pytest.approx(FORMER_FUEL_G, rel=1e-3)
     assert 0.55 - 1e-9 <= job["final_soc_battery"] <= 0.56 + 1e-9
     # JN1015 is 4.164 km (reference README); the litres follow from the grams at 0.745 kg/L
     assert job["distance_m"] == pytest.approx(4164, abs=1)

@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import json
 from pathlib import Path
@@ -26,12 +25,10 @@ from hevstudy.dp import (
     TabulatedProblem,
     solve,
 )
-from hevstudy.dp.formulations.dpm_parallel import DpmParallelParams, solve_dpm_parallel
 from hevstudy.errors import InfeasibleDesign
 from hevstudy.powertrain import rules
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT / "tests" / "data"
 CONFIGS = ROOT / "configs"
 
 # --------------------------------------------------------------------------------------------
@@ -332,31 +329,51 @@ def test_racing_aggressive_lap_reaches_the_soc_floor(cli, tmp_path):
 # --------------------------------------------------------------------------------------------
 
 
+def _dpm_study(*sets: str):
+    """DPM's example (configs/dpm_parallel_hev_jn1015.yaml) on DPM's coarse 61 x 21 grid, on
+    the parallel model DP, and its mission cycle."""
+    from hevstudy.api import load_study
+    from hevstudy.powertrain.mission import mission_cycle
+
+    grid = ["solver.soc_points=61", "solver.control_points=21"]
+    loaded = load_study(CONFIGS / "dpm_parallel_hev_jn1015.yaml", [*grid, *sets])
+    return loaded.study, mission_cycle(loaded.study, loaded.base_dir)
+
+
 def test_dpm_fuel_rises_with_the_auxiliary_load_by_hand_estimate():
     # E_aux = 2 kW x 661 s = 1.322 MJ must come from fuel: through the engine (DPM's map:
     # indicated efficiency about 0.40 where it runs, 0.446 at best) and the motor as generator
     # (about 0.85, 0.89 at best): 1.322e6 / (42.5e6 x 0.40 x 0.85) = 91.5 g more fuel (hand
     # estimate), and at least 1.322e6 / (42.5e6 x 0.446) = 69.7 g (the engine's best alone).
-    # Both runs end at the same final window [0.55, 0.56]. DPM's coarse 61 x 21 grid.
-    p = DpmParallelParams.from_reference_json(DATA / "dpm_parallel_hev_jn1015.json")
-    fuel = {
-        a: solve_dpm_parallel(dataclasses.replace(p, aux_power_W=a), 61, 21).extra["fuel_g"]
-        for a in (0.0, 500.0, 2000.0)
-    }
-    e_aux = 2000.0 * p.speed_mps.size * p.dt_s
+    # Every run ends in the final window [0.55, 0.56]. The parallel model DP on DPM's coarse
+    # grid measured 120.50, 143.54 and 213.48 g at 0, 0.5 and 2 kW: a rise of 93.0 g.
+    from hevstudy.dp.from_study import solve_dp_study
+
+    fuel = {}
+    for a in (0.0, 500.0, 2000.0):
+        study, cycle = _dpm_study(f"vehicle.auxiliary_power_w={a}")
+        sol = solve_dp_study(study, cycle)
+        assert sol.status == "optimal" and 0.55 - 1e-9 <= sol.extra["final_soc"] <= 0.56 + 1e-9
+        fuel[a] = sol.extra["fuel_g"]
+    e_aux = 2000.0 * float(np.sum(cycle.intervals().dt_s))
     assert e_aux == pytest.approx(1.322e6)
+    lhv = study.prices.fuel_lhv_mj_per_kg * 1e6
     rise = fuel[2000.0] - fuel[0.0]
-    assert rise >= e_aux / (p.lhv_J_per_kg * p.engine_eff.max()) * 1e3
-    assert rise == pytest.approx(e_aux / (p.lhv_J_per_kg * 0.40 * 0.85) * 1e3, rel=0.05)
+    assert rise >= e_aux / (lhv * max(study.components["engine"].loss.efficiency)) * 1e3
+    assert rise == pytest.approx(e_aux / (lhv * 0.40 * 0.85) * 1e3, rel=0.05)
     # linear in the load: a quarter of the load costs a quarter of the fuel (within 2 %)
     assert fuel[500.0] - fuel[0.0] == pytest.approx(rise / 4, rel=0.02)
 
 
 def test_dpm_absurd_auxiliary_load_is_infeasible():
-    # 1e12 W is far above what the pack can deliver (Voc^2 / 4R = 250^2 / 1.2 = 52 kW)
-    p = DpmParallelParams.from_reference_json(DATA / "dpm_parallel_hev_jn1015.json")
+    # 1e12 W is far above what the pack can deliver (Voc^2 / 4R = 250^2 / 1.2 = 52 kW); the
+    # schema refuses it (at most 1 MW), so it is set past the schema, on the loaded study
+    from hevstudy.dp.from_study import solve_dp_study
+
+    study, cycle = _dpm_study()
+    absurd = study.vehicle.model_copy(update={"auxiliary_power_w": 1e12})
     with pytest.raises(InfeasibleDesign, match="battery power above the deliverable maximum"):
-        solve_dpm_parallel(dataclasses.replace(p, aux_power_W=1e12), 61, 21)
+        solve_dp_study(study.model_copy(update={"vehicle": absurd}), cycle)
 
 
 @pytest.mark.parametrize(

@@ -1,8 +1,8 @@
 """The P2 parallel HEV (Marroquin 2016) on the NEDC: an ordinary parallel study, solved by the
 parallel DP built from the model (SOC x gear x engine, hevstudy/dp/formulations/parallel.py):
-config through the CLI, mode rules, penalties, and the family of final SOC targets. The last
-tests check the former formulation of its own (dp/formulations/p2.py), which the study no
-longer uses."""
+config through the CLI, mode rules, penalties, and the family of final SOC targets; the last
+tests read the DP's stage tables by hand (they checked the former formulation of its own,
+dp/formulations/p2.py, before it was removed)."""
 
 from __future__ import annotations
 
@@ -13,15 +13,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hevstudy.dp.formulations import p2
+from hevstudy.powertrain.select import RPM
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "p2_hev_nedc_dp.yaml"
 IDLE_RAD_S = 850 * 2 * np.pi / 60  # the report's omega_ICE,MIN: 89 rad/s "or 850 RPM"
 RATIOS = np.array([17.0, 9.6, 6.3, 4.6, 3.7])  # the config's overall ratios (DPM's)
 COARSE = ("--set", "solver.soc_points=121", "--set", "solver.control_points=11")
-#: the former formulation (dp/formulations/p2.py) on the shipped grid, measured at 58c10b3
-#: (docs/dp_formulations.md): charge-sustaining fuel and the family at 0.4 .. 0.8 [g]
+#: the study's figures before it moved onto the model: the former formulation of its own
+#: (dp/formulations/p2.py, removed) on the shipped grid, measured at 58c10b3
+#: (docs/dp_formulations.md): charge-sustaining fuel and the family at 0.4 .. 0.8 [g]. The
+#: report's own figures are not comparable (docs/references/p2_report.md section 4), so these
+#: are what the study keeps (issue 25: unchanged within 0.1 %)
 FORMER_CS_G = 345.99
 FORMER_FAMILY_G = [264.5, 304.4, 346.0, 390.0, 436.4]
 
@@ -156,68 +159,48 @@ def test_grid_sizes_can_be_changed(cli, tmp_path):
     assert job["family"][0]["fuel_g"] < job["family"][1]["fuel_g"]
 
 
-def _toy() -> p2.P2Params:
-    """A tiny hand-made P2 problem: constant 10 m/s, then standstill."""
-    n = 6
-    v = np.array([10.0, 10.0, 10.0, 5.0, 0.0, 0.0])
-    return p2.P2Params(
-        wheel_torque_Nm=np.array([150.0, 150.0, -50.0, -300.0, 0.0, 0.0]),
-        wheel_speed_rad_s=v / 0.3,
-        wheel_accel_rad_s2=np.zeros(n),
-        speed_mps=v,
-        dt_s=1.0,
-        gear_ratios=np.array([17.0, 9.6, 6.3, 4.6, 3.7]),
-        gearbox_eff=0.95,
-        engine_speed_rad_s=np.array([80.0, 600.0]),
-        engine_max_torque_Nm=np.array([120.0, 150.0]),
-        engine_drag_Nm=np.array([20.0, 30.0]),
-        engine_eff=np.array([0.4, 0.4]),
-        engine_inertia_kgm2=0.0,
-        engine_idle_rad_s=IDLE_RAD_S,
-        engine_max_rad_s=503.0,
-        lhv_J_per_kg=42.5e6,
-        motor_speed_rad_s=np.array([0.0, 700.0]),
-        motor_torque_abs_Nm=np.array([0.0, 200.0]),
-        motor_eff_map=np.full((2, 2), 0.9),
-        motor_max_torque_Nm=np.array([130.0, 130.0]),
-        motor_inertia_kgm2=0.0,
-        battery_soc=np.array([0.0, 1.0]),
-        battery_voc_V=np.array([250.0, 250.0]),
-        battery_r_dis_ohm=np.array([0.3, 0.3]),
-        battery_r_chg_ohm=np.array([0.3, 0.3]),
-        battery_capacity_Ah=6.0,
-        battery_eta_chg=1.0,
-        battery_i_max_dis_A=np.inf,
-        battery_i_max_chg_A=np.inf,
-        aux_power_W=300.0,
-        soc_min=0.3,
-        soc_max=0.9,
-        soc0=0.6,
-        soc_final=(0.3, 0.9),
-    )
+@pytest.fixture(scope="module")
+def built():
+    """The P2 study's DP tables as the parallel model DP builds them (``dp.from_study.prepare``)
+    on the coarse grid, and the study."""
+    from hevstudy.api import load_study
+    from hevstudy.dp.from_study import prepare
+    from hevstudy.powertrain.mission import mission_cycle
+
+    grid = ["solver.soc_points=121", "solver.control_points=11", "solver.final_soc_targets=[]"]
+    loaded = load_study(CONFIG, grid)
+    cycle = mission_cycle(loaded.study, loaded.base_dir)
+    return prepare(loaded.study, cycle), loaded.study, cycle
 
 
-def test_tables_forbid_the_engine_below_idle_and_split_when_off():
-    p = _toy()
-    u = p2.split_grid(11)
-    assert 0.0 in u and u[-1] == 1.0 and u[0] == -1.0
-    sig = p2.stage_signals(p, u)
-    w = sig["w"][:, 1::2, :]  # engine-on modes
-    r_on = sig["reason"][:, 1::2, :]
-    assert np.all(r_on[w < IDLE_RAD_S] != 0)
-    assert np.all(sig["fuel_g"][:, 0::2, :] == 0)  # engine off burns nothing
-    # engine off while driving: only u = 1 (the motor takes everything)
-    r_off = sig["reason"][0, 0::2, :]
-    assert np.all(r_off[:, :-1] == p2.REASON_ENGINE_OFF_SPLIT)
-    # the battery sees the auxiliary load at standstill
-    assert np.allclose(sig["Pb"][4], 300.0)
+def test_tables_forbid_the_engine_below_idle_and_burn_nothing_when_off(built):
+    b, study, cycle = built
+    sig, iv = b.sig, cycle.intervals()
+    assert b.problem.modes.n == 10 and sig.reason.shape[0] == iv.n  # 1 s steps: a stage each
+    # (4): crank speed = interval-mean speed x overall ratio / r; below idle every engine-on
+    # column of that gear is infeasible (below_idle: off)
+    w = iv.speed_mps[:, None] * RATIOS[None, :] / 0.3
+    for g in range(RATIOS.size):
+        assert np.all(sig.reason[w[:, g] < IDLE_RAD_S, 2 * g + 1, :] != 0)
+    # engine off (even modes): no engine power, no fuel
+    assert np.all(sig.fuel_w[:, 0::2, :] == 0) and np.all(sig.engine_w[:, 0::2, :] == 0)
+    # the battery sees the auxiliary load (300 W, the config's eq. (9) P_AUX) at standstill
+    stand = (iv.v_start_mps == 0) & (iv.v_end_mps == 0)
+    ok = sig.reason[stand][:, 0::2, :] == 0
+    assert ok.any()
+    assert np.allclose(sig.drive_w[stand][:, 0::2, :][ok], study.vehicle.auxiliary_power_w)
 
 
 def test_modes_allow_adjacent_shifts_only_and_price_switches():
-    p = _toy()
-    from dataclasses import replace
+    from hevstudy.api import load_study
+    from hevstudy.dp.formulations import parallel
+    from hevstudy.powertrain.mission import mission_cycle
 
-    m = p2.modes(replace(p, shift_penalty_g=0.2, start_penalty_g=0.5))
+    pens = ["components.gearbox.shift_penalty_g=0.2", "components.engine.start_penalty_g=0.5"]
+    loaded = load_study(CONFIG, pens)
+    parts, _ = parallel.study_parts(loaded.study, mission_cycle(loaded.study, loaded.base_dir))
+    m = parallel.modes(parts)
+    eur_g = parallel.penalty_eur_per_g(parts)  # the fuel's price per gram
     assert m.n == 10
     for a in range(10):
         for b in range(10):
@@ -226,31 +209,28 @@ def test_modes_allow_adjacent_shifts_only_and_price_switches():
             assert m.allowed[a, b] == (abs(ga - gb) <= 1)
             if m.allowed[a, b]:
                 cost = 0.2 * abs(ga - gb) + 0.5 * (ea == 0 and eb == 1)
-                assert m.switch_cost[a, b] == pytest.approx(cost)
-    assert p2.count_switches(np.array([0, 1, 3, 2, 0, 1])) == (2, 2)
+                assert m.switch_cost[a, b] == pytest.approx(cost * eur_g)
+    assert parallel.count_switches(np.array([0, 1, 3, 2, 0, 1])) == (2, 2)
 
 
-def test_one_stage_by_hand():
-    p = _toy()
-    u = p2.split_grid(11)
-    sig = p2.stage_signals(p, u)
-    k, g, j0, j1 = 0, 2, int(np.flatnonzero(u == 0.0)[0]), int(np.flatnonzero(u == 1.0)[0])
-    on, off = 2 * g + 1, 2 * g
-    w = 10.0 / 0.3 * 6.3  # (4): 210 rad/s in third gear
-    t_crs = 150.0 / 6.3 / 0.95  # (6a), driving
-    drag = 20.0 + (w - 80.0) / 520.0 * 10.0
-    assert sig["w"][k, on, j0] == pytest.approx(w)
-    assert sig["Tcrs"][k, on, j0] == pytest.approx(t_crs)
-    # u = 0, engine on: the engine takes all; Willans fuel (T + T_drag) w / (eta LHV)
-    assert sig["reason"][k, on, j0] == 0
-    assert sig["Tice"][k, on, j0] == pytest.approx(t_crs)
-    assert sig["fuel_g"][k, on, j0] == pytest.approx((t_crs + drag) * w / (0.4 * 42.5e6) * 1e3)
-    assert sig["Pb"][k, on, j0] == pytest.approx(300.0)  # only the auxiliaries
-    # u = 1, engine off: the motor takes all at eta 0.9
-    assert sig["reason"][k, off, j1] == 0 and sig["fuel_g"][k, off, j1] == 0
-    assert sig["Pb"][k, off, j1] == pytest.approx(t_crs * w / 0.9 + 300.0)
-    # braking at stage 3 (5 m/s, -300 N m at the wheel): u = 1 regenerates all, eta applied
-    w3 = 5.0 / 0.3 * 6.3
-    t3 = -300.0 / 6.3 * 0.95
-    assert sig["Pb"][3, off, j1] == pytest.approx(t3 * w3 * 0.9 + 300.0)
-    assert sig["Tbrake"][3, off, j0] == pytest.approx(t3)  # u = 0: all on the friction brake
+def test_one_stage_by_hand(built):
+    b, study, cycle = built
+    sig, iv = b.sig, cycle.intervals()
+    # NEDC's first 32 km/h cruise (8.89 m/s, no acceleration: the crank's inertia is idle)
+    k = int(np.flatnonzero((np.abs(iv.accel_mps2) < 1e-12) & (iv.speed_mps > 5))[0])
+    assert iv.speed_mps[k] == pytest.approx(32 / 3.6)
+    g = 2
+    on, ok = 2 * g + 1, sig.reason[k, 2 * g + 1] == 0
+    assert ok.sum() > 3
+    w = iv.speed_mps[k] * 6.3 / 0.3  # (4): 186.7 rad/s in third gear
+    # engine + motor give the wheels' power through the gearbox's 0.95 (6a), driving
+    shaft = sig.engine_w[k, on, ok] + sig.motor_mech_w[k, on, ok]
+    assert np.allclose(shaft, sig.wheel_w[k, on, ok] / 0.95)
+    # fuel: the Willans line P_f = (P + T_drag w) / e, as a0 + (1 + a1) P with a0 = T_drag w / e
+    # and a1 = 1 / e - 1 at the map's speeds, linear in between (physics.losses)
+    loss = study.components["engine"].loss
+    wg = np.asarray(loss.speed_rpm) * RPM
+    e, drag = np.asarray(loss.efficiency), np.asarray(loss.drag_torque_nm)
+    a0, a1 = np.interp(w, wg, drag * wg / e), np.interp(w, wg, 1 / e - 1)
+    p = sig.engine_w[k, on, ok]
+    np.testing.assert_allclose(sig.fuel_w[k, on, ok], p + a0 + a1 * p, rtol=1e-12)

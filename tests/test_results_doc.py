@@ -81,7 +81,8 @@ def test_convex_only_fields_are_documented_as_convex(records):
 
 def test_convex_and_dp_trajectories_share_the_column_names(records):
     # issue 14: the same names from every method (docs/results.md, "Trajectories"); the DP
-    # record here is DPM's paper formulation, whose columns were `soc` and no speed before
+    # record here is DPM's study (on the parallel model DP since issue 25; the formulation of
+    # its own it had then wrote `soc` and no speed)
     heads = {}
     for method in ("convex", "dp"):
         path = Path(records[method]["_dir"]) / records[method]["trajectory_file"]
