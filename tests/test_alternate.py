@@ -101,7 +101,9 @@ def test_alternation_on_a_parallel_car_takes_the_dp_gears(cli, tmp_path):
 
 
 def test_alternate_refuses_a_paper_formulation_and_bad_options():
-    with pytest.raises(ConfigError, match="alternate runs the DP on the convex model"):
+    # the P2 report's formulation of its own was removed (issue 25): its study runs on the
+    # parallel formulation built from the model, which alternate uses; the name is refused
+    with pytest.raises(ConfigError, match="the p2 formulation was removed.*formulation: parallel"):
         load_study(PHEV, ["method=alternate", "solver.formulation=p2"])
     with pytest.raises(ConfigError, match="alternate_max_rounds"):
         load_study(PHEV, ["method=alternate", "solver.options={alternate_max_rounds: 0}"])

@@ -79,7 +79,9 @@ def test_dp_on_free_sizes_is_bad_input_naming_every_free_field(cli, tmp_path):
 
 
 def test_convex_dp_refuses_a_paper_formulation(tmp_path):
-    with pytest.raises(ConfigError, match="convex\\+dp runs the DP on the convex model"):
+    # the P2 report's formulation of its own was removed (issue 25): its study runs on the
+    # parallel formulation built from the model, which convex+dp uses; the name is refused
+    with pytest.raises(ConfigError, match="the p2 formulation was removed.*formulation: parallel"):
         load_study(PHEV, ["method=convex+dp", "solver.formulation=p2"])
 
 

@@ -214,7 +214,7 @@ CASES = [
         edited(method="dp", solver={"formulation": "serial"}),
         [
             "solver.formulation",
-            "'series', 'parallel', 'dpm_parallel', 'p2', 'series_racing' or 'power_split'",
+            "'series', 'parallel', 'series_racing' or 'power_split'",
         ],
     ),
     (
@@ -326,7 +326,7 @@ def test_validate_refuses_what_run_would(cli, tmp_path):
     two = write(tmp_path, "two.csv", "time_s,speed_kmh\n0,0\n1,3\n")
     code, out, err = cli("validate", cfg, "--set", f"cycle={{file: {two}}}")
     assert_bad_input(code, out, err, cfg, "performance segment starts from standstill")
-    # a dpm_parallel study on a cycle without a gear column
+    # DPM's study (gears: schedule, the gear from the cycle) on a cycle without a gear column
     dpm = ROOT / "configs" / "dpm_parallel_hev_jn1015.yaml"
     code, out, err = cli("validate", dpm, "--set", f"cycle={{file: {two}}}")
     assert_bad_input(code, out, err, dpm, "needs a gear column")
@@ -379,25 +379,16 @@ def _study_and_cycle(cfg: str, drop_options: bool = True):
 
 
 def test_typed_option_defaults_are_what_the_adapters_use():
-    from hevstudy.dp.from_study import dpm_parallel_params, p2_params, series_racing_params
+    # (DPM's and the P2 study run on the parallel formulation: its defaults are
+    # test_parallel_option_defaults_are_the_formulations_own's)
+    from hevstudy.dp.from_study import series_racing_params
     from hevstudy.powertrain import rules
     from hevstudy.schemas.solver_options import (
-        DpmParallelOptions,
-        P2Options,
         PowerFollowerRule,
         SeriesRacingOptions,
         ThermostatRule,
     )
 
-    study, cycle = _study_and_cycle("dpm_parallel_hev_jn1015.yaml")
-    assert dpm_parallel_params(study, cycle).penalty == DpmParallelOptions().penalty_kg
-    study, cycle = _study_and_cycle("p2_hev_nedc_dp.yaml")
-    p, d = p2_params(study, cycle), P2Options()
-    assert (p.u_min, p.penalty_g, p.final_soc_tolerance) == (
-        d.split_min,
-        d.penalty_g,
-        d.final_soc_tolerance,
-    )
     study, cycle = _study_and_cycle("series_racing_dp.yaml")
     p, d = series_racing_params(study, cycle), SeriesRacingOptions()
     assert (p.penalty_g, p.final_soc_tolerance, p.rule_kind) == (
@@ -471,3 +462,26 @@ def test_parallel_option_defaults_are_the_formulations_own():
     from hevstudy.schemas.solver_options import ParallelOptions
 
     assert ParallelOptions().model_dump() == STUDY_OPTIONS
+
+
+@pytest.mark.parametrize(
+    "cfg, removed",
+    [("dpm_parallel_hev_jn1015.yaml", "dpm_parallel"), ("p2_hev_nedc_dp.yaml", "p2")],
+)
+def test_a_removed_formulation_is_refused_with_the_one_to_use(cli, cfg, removed):
+    # issue 25, "one DP world": DPM's and the P2 report's formulations of their own were
+    # removed; their studies run on the parallel formulation built from the model
+    path = ROOT / "configs" / cfg
+    code, out, err = cli("validate", path, "--set", f"solver.formulation={removed}")
+    assert_bad_input(
+        code,
+        out,
+        err,
+        path,
+        "solver.formulation",
+        f"the {removed} formulation was removed",
+        "write formulation: parallel or omit it",
+    )
+    # the same study with the formulation it names is valid
+    code, _out, err = cli("validate", path, "--set", "solver.formulation=parallel")
+    assert code == 0, err

@@ -1,12 +1,11 @@
-"""The DP method's adapter: Study + mission cycle -> a DP formulation's parameters, solved.
+"""The DP method's adapter: Study + mission cycle -> a DP formulation, solved.
 
-Units are converted here, once: rpm -> rad/s, kW -> W, cell -> pack. The paper formulations
-(``dpm_parallel``, ``p2``, ``series_racing``) take their parameters from the study's components
-here; the topology formulations generated from the method-neutral model
-(``hevstudy.powertrain.model``) take the model itself. The shipped DPM, P2 and SHEV studies run
-on the latter (docs/dp_formulations.md); ``dpm_parallel`` and ``p2`` stay selectable until
-their last users (tests/test_hostile_inputs.py, tests/test_dp_honest.py, the kernels' tests
-and benchmarks/dp_speed.py) move off them.
+Every formulation but ``series_racing`` is built from the study's method-neutral model
+(``hevstudy.powertrain.model``): the topology formulations ``series`` (one buffer, two buffers,
+with a thermal or a catalyst state), ``parallel``, ``power_split`` and the conventional car.
+The papers' DP studies (DPM's example, the P2 report, DynaProg's series HEV) are ordinary
+studies on them (docs/dp_formulations.md). ``series_racing`` takes its parameters from the
+study's components here; units are converted once: rpm -> rad/s, kW -> W, cell -> pack.
 """
 
 from __future__ import annotations
@@ -21,36 +20,15 @@ from hevstudy.cycles.core import Cycle
 from hevstudy.dp.engine import Method
 from hevstudy.dp.formulations.common import dp_losses, loss_maps  # noqa: F401 (re-exported)
 from hevstudy.errors import ConfigError
-from hevstudy.powertrain.demand import road_coefficients, wheel_demand
-from hevstudy.powertrain.select import ON_BOARD, RPM, one_of_type
+from hevstudy.powertrain.demand import wheel_demand
+from hevstudy.powertrain.select import ON_BOARD, one_of_type
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.base import scale_bounds
-from hevstudy.schemas.cells import PolynomialCell, TabulatedCell
+from hevstudy.schemas.cells import PolynomialCell
 from hevstudy.schemas.limits import check_dp_grid
-from hevstudy.schemas.losses import EfficiencyMap, QuadraticLoss, WillansLoss
+from hevstudy.schemas.losses import EfficiencyMap, QuadraticLoss
 from hevstudy.schemas.solver_options import DP_FORMULATIONS, default_formulation
 from hevstudy.schemas.study import Study
-
-
-def _pack_tables(name: str, b) -> dict[str, np.ndarray | float]:
-    """Pack-level OCV [V], resistances [Ohm], capacity [Ah] and current limits [A] of a battery."""
-    cell = b.cell
-    if not isinstance(cell, TabulatedCell):
-        raise ConfigError(
-            f"this DP formulation needs a tabulated cell (kind: tabulated), got {cell.kind!r}",
-            path=f"components.{name}.cell.kind",
-        )
-    ns, npar = b.cells_series, b.cells_parallel
-    return {
-        "soc": np.asarray(cell.soc, float),
-        "voc": np.asarray(cell.ocv_v, float) * ns,
-        "r_dis": np.asarray(cell.r_discharge_ohm, float) * ns / npar,
-        "r_chg": np.asarray(cell.r_charge_ohm, float) * ns / npar,
-        "capacity_ah": cell.capacity_ah * npar,
-        "eta_chg": cell.coulombic_efficiency_charge,
-        "i_dis": np.inf if b.max_discharge_current_a is None else b.max_discharge_current_a * npar,
-        "i_chg": np.inf if b.max_charge_current_a is None else b.max_charge_current_a * npar,
-    }
 
 
 def constant_dt(cycle: Cycle) -> float:
@@ -83,237 +61,6 @@ def soc_setup(study: Study, bat) -> tuple[float, float, float]:
     lo = sol.final_soc_min if sol.final_soc_min is not None else soc0
     hi = sol.final_soc_max if sol.final_soc_max is not None else soc0
     return soc0, lo, hi
-
-
-def battery_fields(pk: dict[str, Any]) -> dict[str, Any]:
-    """The tabulated-battery fields the DP formulations share, from ``_pack_tables``."""
-    return {
-        "battery_soc": pk["soc"],
-        "battery_voc_V": pk["voc"],
-        "battery_r_dis_ohm": pk["r_dis"],
-        "battery_r_chg_ohm": pk["r_chg"],
-        "battery_capacity_Ah": pk["capacity_ah"],
-        "battery_eta_chg": pk["eta_chg"],
-        "battery_i_max_dis_A": pk["i_dis"],
-        "battery_i_max_chg_A": pk["i_chg"],
-    }
-
-
-@dataclass(frozen=True)
-class ParallelParts:
-    """The components of a parallel DP formulation, checked, with their tables in SI units."""
-
-    engine: Any
-    motor: Any
-    gearbox: Any
-    battery: Any
-    engine_name: str
-    battery_name: str
-    gear_ratios: np.ndarray  # crank / wheel per gear, final drive included [-]
-    efficiency: float  # gearbox x final drive [-]
-    engine_speed_rad_s: np.ndarray
-    engine_max_torque_nm: np.ndarray  # on engine_speed_rad_s
-    motor_speed_rad_s: np.ndarray
-    motor_torque_abs_nm: np.ndarray
-    motor_max_torque_nm: np.ndarray  # on motor_speed_rad_s
-    pack: dict[str, Any]
-
-
-def parallel_parts(study: Study, formulation: str) -> ParallelParts:
-    """Engine (Willans line), motor (efficiency map over |torque|), gearbox, battery (tables)."""
-    e_name, eng = one_of_type(study, "engine")
-    m_name, mot = one_of_type(study, "electric_machine")
-    _, gb = one_of_type(study, "gearbox")
-    b_name, bat = one_of_type(study, "battery")
-    _, fd = one_of_type(study, "final_drive", required=False)
-    if not isinstance(eng.loss, WillansLoss):
-        raise ConfigError(
-            f"the {formulation} formulation takes the engine as a Willans line (kind: willans)",
-            path=f"components.{e_name}.loss.kind",
-        )
-    if not isinstance(mot.loss, EfficiencyMap):
-        raise ConfigError(
-            f"the {formulation} formulation takes the motor as an efficiency map "
-            "(kind: efficiency_map)",
-            path=f"components.{m_name}.loss.kind",
-        )
-    for name, c in ((e_name, eng), (m_name, mot)):
-        if c.limits is None:
-            raise ConfigError(
-                f"the {formulation} formulation needs torque limits",
-                path=f"components.{name}.limits",
-            )
-    tq = np.asarray(mot.loss.torque_nm, float)
-    if tq[0] < 0:
-        raise ConfigError(
-            f"the {formulation} formulation takes the motor map over |torque| >= 0",
-            path=f"components.{m_name}.loss.torque_nm",
-        )
-    w_e = np.asarray(eng.loss.speed_rpm, float) * RPM
-    w_m = np.asarray(mot.loss.speed_rpm, float) * RPM
-    return ParallelParts(
-        engine=eng,
-        motor=mot,
-        gearbox=gb,
-        battery=bat,
-        engine_name=e_name,
-        battery_name=b_name,
-        gear_ratios=np.asarray(gb.ratios, float) * (fd.ratio if fd is not None else 1.0),
-        efficiency=gb.efficiency * (fd.efficiency if fd is not None else 1.0),
-        engine_speed_rad_s=w_e,
-        engine_max_torque_nm=np.interp(
-            w_e, np.asarray(eng.limits.speed_rpm) * RPM, eng.limits.max_torque_nm
-        ),
-        motor_speed_rad_s=w_m,
-        motor_torque_abs_nm=tq,
-        motor_max_torque_nm=np.interp(
-            w_m, np.asarray(mot.limits.speed_rpm) * RPM, mot.limits.max_torque_nm
-        ),
-        pack=_pack_tables(b_name, bat),
-    )
-
-
-def dpm_parallel_params(study: Study, cycle: Cycle):
-    """DPM-style parallel HEV parameters (one SOC state, torque split, gear from the cycle)."""
-    from hevstudy.dp.formulations.dpm_parallel import DpmParallelParams
-
-    veh = study.vehicle
-    coeff = road_coefficients(veh)
-    if coeff["b_n_per_mps"] != 0:
-        raise ConfigError(
-            "this formulation takes F = A + C v^2: set b_n_per_mps to 0",
-            path="vehicle.aero.b_n_per_mps",
-        )
-    iv = cycle.intervals()
-    if np.any(iv.grade != 0):
-        raise ConfigError(
-            "the dpm_parallel formulation has no grade term; use a level cycle", path="cycle"
-        )
-    if iv.gear is None:
-        raise ConfigError(
-            "the dpm_parallel formulation takes the gear from the cycle: the cycle "
-            "needs a gear column",
-            path="cycle",
-            hint="use a cycle with a gear column",
-        )
-    dt = constant_dt(cycle)
-    parts = parallel_parts(study, "dpm_parallel")
-    eng, mot, bat, pk = parts.engine, parts.motor, parts.battery, parts.pack
-    gear = np.asarray(iv.gear, int)
-    if gear.min() < 1 or gear.max() > parts.gear_ratios.size:
-        raise ConfigError(f"cycle gears must lie in 1..{parts.gear_ratios.size}", path="cycle")
-    soc0, lo, hi = soc_setup(study, bat)
-    return DpmParallelParams(
-        mass_kg=veh.mass_kg + veh.rotating_mass_kg() + fixed_component_mass(study),
-        rolling_N=coeff["a_n"]
-        + veh.rolling_resistance_coefficient
-        * (veh.mass_kg + fixed_component_mass(study))
-        * veh.gravity_mps2,
-        aero_Ns2_per_m2=coeff["c_n_per_mps2"],
-        wheel_radius_m=veh.wheel_radius_m,
-        gear_ratios=parts.gear_ratios,
-        gearbox_eff=parts.efficiency,
-        engine_speed_rad_s=parts.engine_speed_rad_s,
-        engine_drag_Nm=np.asarray(eng.loss.drag_torque_nm, float),
-        engine_eff=np.asarray(eng.loss.efficiency, float),
-        engine_max_torque_Nm=parts.engine_max_torque_nm,
-        engine_inertia_kgm2=eng.inertia_kgm2,
-        lhv_J_per_kg=study.prices.fuel_lhv_mj_per_kg * 1e6,
-        min_fire_speed_rad_s=eng.idle_speed_rpm * RPM,
-        motor_inertia_kgm2=mot.inertia_kgm2,
-        motor_speed_rad_s=parts.motor_speed_rad_s,
-        motor_torque_abs_Nm=parts.motor_torque_abs_nm,
-        motor_eff_map=np.asarray(mot.loss.efficiency, float),
-        motor_max_torque_Nm=parts.motor_max_torque_nm,
-        **battery_fields(pk),
-        speed_mps=iv.speed_mps.copy(),
-        accel_mps2=iv.accel_mps2.copy(),
-        gear=gear,
-        dt_s=dt,
-        soc_min=bat.soc_min,
-        soc_max=bat.soc_max,
-        soc0=soc0,
-        soc_final=(lo, hi),
-        penalty=float(study.solver.options.get("penalty_kg", 1000.0)),
-        aux_power_W=veh.auxiliary_power_w,
-    )
-
-
-# --------------------------------------------------------------------------------------------
-# P2
-# --------------------------------------------------------------------------------------------
-
-
-def p2_params(study: Study, cycle: Cycle):
-    """P2 parallel-HEV parameters (SOC x gear x engine modes, torque-split control)."""
-    from hevstudy.dp.formulations.p2 import P2Params
-
-    veh = study.vehicle
-    dt = constant_dt(cycle)
-    parts = parallel_parts(study, "p2")
-    eng, mot, gb, bat = parts.engine, parts.motor, parts.gearbox, parts.battery
-    e_name = parts.engine_name
-    if eng.idle_speed_rpm <= 0:
-        raise ConfigError(
-            "the p2 formulation needs the engine's idle speed (> 0)",
-            path=f"components.{e_name}.idle_speed_rpm",
-        )
-    w_e = parts.engine_speed_rad_s
-    if w_e.size < 2:
-        raise ConfigError(
-            "the p2 formulation needs the engine's Willans line on a speed grid",
-            path=f"components.{e_name}.loss.speed_rpm",
-        )
-    pk = parts.pack
-    wd = wheel_demand(cycle, veh, extra_mass_kg=fixed_component_mass(study))
-    soc0, lo, hi = soc_setup(study, bat)
-    sol = study.solver
-    opts = sol.options
-    e_max = eng.max_speed_rpm * RPM if eng.max_speed_rpm is not None else float(w_e[-1])
-    return P2Params(
-        wheel_torque_Nm=wd.torque_nm,
-        wheel_speed_rad_s=wd.wheel_speed_rad_s,
-        wheel_accel_rad_s2=wd.accel_mps2 / veh.wheel_radius_m,
-        speed_mps=wd.speed_mps,
-        dt_s=dt,
-        gear_ratios=parts.gear_ratios,
-        gearbox_eff=parts.efficiency,
-        engine_speed_rad_s=w_e,
-        engine_max_torque_Nm=parts.engine_max_torque_nm,
-        engine_drag_Nm=np.asarray(eng.loss.drag_torque_nm, float),
-        engine_eff=np.asarray(eng.loss.efficiency, float),
-        engine_inertia_kgm2=eng.inertia_kgm2,
-        engine_idle_rad_s=eng.idle_speed_rpm * RPM,
-        engine_max_rad_s=e_max,
-        lhv_J_per_kg=study.prices.fuel_lhv_mj_per_kg * 1e6,
-        motor_speed_rad_s=parts.motor_speed_rad_s,
-        motor_torque_abs_Nm=parts.motor_torque_abs_nm,
-        motor_eff_map=np.asarray(mot.loss.efficiency, float),
-        motor_max_torque_Nm=parts.motor_max_torque_nm,
-        motor_inertia_kgm2=mot.inertia_kgm2,
-        **battery_fields(pk),
-        aux_power_W=veh.auxiliary_power_w,
-        soc_min=bat.soc_min,
-        soc_max=bat.soc_max,
-        soc0=soc0,
-        soc_final=(lo, hi),
-        shift_penalty_g=gb.shift_penalty_g,
-        start_penalty_g=eng.start_penalty_g,
-        u_min=float(opts.get("split_min", -1.0)),
-        penalty_g=float(opts.get("penalty_g", 1e5)),
-        final_soc_targets=tuple(float(t) for t in sol.final_soc_targets),
-        final_soc_tolerance=float(opts.get("final_soc_tolerance", 5e-4)),
-        fuel_density_kg_per_l=study.prices.fuel_density_kg_per_l,
-    )
-
-
-def solve_p2_study(study: Study, cycle: Cycle, method: Method):
-    from hevstudy.dp.formulations.p2 import solve_p2
-
-    p = p2_params(study, cycle)
-    sol = study.solver
-    n_u = sol.control_points if sol.control_points % 2 else sol.control_points + 1
-    return solve_p2(p, n_soc=sol.soc_points, n_u=max(n_u, 3), method=method)
 
 
 # --------------------------------------------------------------------------------------------
@@ -476,9 +223,8 @@ def two_buffers(study: Study) -> bool:
 
 
 def dp_grid(study: Study, cycle: Cycle) -> DpGrid:
-    """The grid the DP formulation solves on, as the adapters set it up: ``dpm_parallel`` and
-    ``p2`` make the control count odd (u = 0 and 1 on the grid; p2 at least 3); ``p2`` and
-    ``parallel`` have a mode per gear and engine state; ``series`` splits long standstill steps
+    """The grid the DP formulation solves on, as the adapters set it up: ``parallel`` has a
+    mode per gear and engine state; ``series`` splits long standstill steps
     into stages of at most ``max_stage_s``, adds the friction-brake columns to the controls and
     has two modes (engine off, on) when the EGU has a start penalty."""
     sol = study.solver
@@ -495,16 +241,10 @@ def dp_grid(study: Study, cycle: Cycle) -> DpGrid:
     n_u = sol.control_points
     n_modes = 1
     n_stages = cycle.n_samples - 1
-    if form in ("dpm_parallel", "p2"):
-        n_u = n_u if n_u % 2 else n_u + 1
     if form == "parallel":
         from hevstudy.dp.formulations.parallel import parallel_dp_grid
 
         return DpGrid(*parallel_dp_grid(study, cycle))
-    if form == "p2":
-        n_u = max(n_u, 3)
-        gears = [c for c in study.components.values() if c.type == "gearbox"]
-        n_modes = 2 * (len(gears[0].ratios) if gears else 1)
     if form == "series" and two_buffers(study):
         from hevstudy.dp.formulations import buffers
         from hevstudy.dp.formulations.electric import split_stages
@@ -628,10 +368,6 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
         from hevstudy.dp.formulations.parallel import prepare_parallel_study
 
         return prepare_parallel_study(study, cycle, file)
-    if form == "dpm_parallel":
-        return dpm_parallel_params(study, cycle)
-    if form == "p2":
-        return p2_params(study, cycle)
     return series_racing_params(study, cycle)
 
 
@@ -664,14 +400,6 @@ def with_fuel_mass(sol: Solution, study: Study) -> Solution:
     return replace(sol, extra=extra)
 
 
-def _with_density(sol: Solution, study: Study, distance_m: float) -> Solution:
-    fuel_g = sol.extra.get("fuel_g")
-    if fuel_g is None or distance_m <= 0:
-        return sol
-    litres = fuel_g / 1000.0 / study.prices.fuel_density_kg_per_l
-    return replace(sol, fuel_l_per_100km=litres / (distance_m / 1e5))
-
-
 def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solution:
     """Solve a DP study with the formulation its solver section (or its topology) names."""
     check_no_cvt(study, file)
@@ -679,7 +407,6 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
     check_dp_work(study, cycle, file=file)  # limits.dp_grid_points, dp_memory_mb
     form = formulation(study)
     check_thermal_formulation(study, form, file)
-    sol_opts = study.solver
     if study.topology == "conventional":
         from hevstudy.dp.formulations.conventional import solve_conventional_study
 
@@ -707,17 +434,6 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
         from hevstudy.dp.formulations.parallel import solve_parallel_study
 
         return with_fuel_mass(solve_parallel_study(study, cycle, file), study)
-    if form == "dpm_parallel":
-        from hevstudy.dp.formulations.dpm_parallel import solve_dpm_parallel
-
-        p = dpm_parallel_params(study, cycle)
-        n_u = (
-            sol_opts.control_points if sol_opts.control_points % 2 else sol_opts.control_points + 1
-        )
-        sol = solve_dpm_parallel(p, n_soc=sol_opts.soc_points, n_u=n_u, method=_terminal(study))
-        return _battery_named(_with_density(sol, study, p.distance_m), study)
-    if form == "p2":
-        return _battery_named(solve_p2_study(study, cycle, _terminal(study)), study)
     if form == "series_racing":
         return _battery_named(solve_series_racing_study(study, cycle, _terminal(study)), study)
     raise ConfigError(

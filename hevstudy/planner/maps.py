@@ -4,9 +4,9 @@ The report layer draws plain arrays (``hevstudy.report.maps.ComponentMap``); thi
 rebuilds what the job's method used from the study stored with it (the store's ``input_json``):
 the method-neutral model (``powertrain.model``: quadratic losses per speed from
 ``physics.losses``, the power limits, the gears) for the convex method and the DP formulations
-built on it, the tabulated map and Willans line for DP formulations that take those
-(``dpm_parallel``, ``p2``). The operating points are the job's trajectory placed on the model's
-axes: the machine speeds of the model at the job's gears, torque = power / speed.
+built on it, the EGU's power curve for ``series_racing``. The operating points are the job's
+trajectory placed on the model's axes: the machine speeds of the model at the job's gears,
+torque = power / speed.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from hevstudy.errors import ConfigError
-from hevstudy.physics.losses import quadrant_efficiency, quadratic_loss, willans_line
+from hevstudy.physics.losses import quadrant_efficiency, quadratic_loss
 from hevstudy.powertrain import model as M
 from hevstudy.powertrain.mission import mission_cycle, standstill_merge_dt
 from hevstudy.powertrain.multicycle import cycle_cases
@@ -26,15 +26,12 @@ from hevstudy.powertrain.select import RPM, one_of_type
 from hevstudy.report.maps import ComponentMap, job_trajectories, map_key
 from hevstudy.results.store import ResultStore
 from hevstudy.schemas.base import scale_bounds
-from hevstudy.schemas.losses import EfficiencyMap, WillansLoss
+from hevstudy.schemas.losses import EfficiencyMap
 from hevstudy.schemas.solver_options import MODEL_FORMULATIONS
 from hevstudy.schemas.study import Study
 
 #: grid points per axis of a speed x torque map, and of an efficiency-against-power curve
 N_GRID = 80
-#: DP formulations that take the engine as a Willans line and the motor as its tabulated map
-#: (``dp.from_study.parallel_parts``), with their engine-torque column's meaning
-PAPER_FORMULATIONS = {"dpm_parallel": "indicated", "p2": "brake"}
 #: powers [kW] and torques [N m] below this count as the machine idle (no operating point)
 IDLE = 1e-6
 
@@ -81,27 +78,6 @@ def engine_model_map(
     return {"speed_rpm": rpm, "torque_nm": torque, "efficiency": eff, "max_torque_nm": t_max}
 
 
-def engine_willans_map(eng: Any, scale: float) -> dict[str, Any]:
-    """The engine as a paper DP formulation has it: the Willans line ``P_f = (P + T_drag(w) w)
-    / e(w)`` (``physics.losses.willans_line``) with drag torque and slope interpolated in speed
-    (``dp.formulations.dpm_parallel.stage_signals``); efficiency = shaft / fuel power [-]."""
-    loss: WillansLoss = eng.loss
-    rpm = _speed_range_rpm(eng, eng.idle_speed_rpm)
-    w = rpm * RPM
-    grid = np.asarray(loss.speed_rpm) * RPM
-    hi, _ = M._power_limits(eng, w, lower_default_neg=False)
-    t_max = hi * scale / w
-    torque = np.linspace(0.0, float(t_max.max()), N_GRID)[1:]
-    e = np.interp(w, grid, loss.efficiency)[:, None]
-    drag_w = (np.interp(w, grid, loss.drag_torque_nm) * w)[:, None] * scale
-    p = w[:, None] * torque[None, :]
-    fuel = np.asarray(
-        [willans_line(p[i], float(e[i, 0]), float(drag_w[i, 0])) for i in range(w.size)]
-    )
-    eff = np.where(torque[None, :] <= t_max[:, None] * (1 + 1e-9), p / fuel, np.nan)
-    return {"speed_rpm": rpm, "torque_nm": torque, "efficiency": eff, "max_torque_nm": t_max}
-
-
 def motor_model_map(
     name: str, motor: Any, study: Study, scale: float, seen_rpm: float = 0.0
 ) -> dict[str, Any]:
@@ -139,26 +115,6 @@ def motor_model_map(
         "efficiency": eff,
         "max_torque_nm": t_max,
         "min_torque_nm": t_min,
-    }
-
-
-def motor_table_map(motor: Any) -> dict[str, Any]:
-    """The electric machine as a paper DP formulation has it: its efficiency table over speed
-    and |torque| (generating at the efficiency of motoring at |T|), inside ``limits`` [-]."""
-    loss: EfficiencyMap = motor.loss
-    rpm = np.asarray(loss.speed_rpm, float)
-    t_abs = np.asarray(loss.torque_nm, float)
-    eff_abs = np.asarray(loss.efficiency, float)
-    torque = np.concatenate([-t_abs[:0:-1], t_abs])
-    eff = np.concatenate([eff_abs[:, :0:-1], eff_abs], axis=1)
-    t_max = np.interp(rpm, motor.limits.speed_rpm, motor.limits.max_torque_nm)
-    eff = np.where(np.abs(torque)[None, :] <= t_max[:, None] * (1 + 1e-9), eff, np.nan)
-    return {
-        "speed_rpm": rpm,
-        "torque_nm": torque,
-        "efficiency": eff,
-        "max_torque_nm": t_max,
-        "min_torque_nm": -t_max,
     }
 
 
@@ -219,37 +175,6 @@ def _model_points(
     return out
 
 
-def _paper_points(
-    study: Study, traj: dict[str, np.ndarray], torque_is: str
-) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | str:
-    """Operating points of a paper DP formulation's trajectory (row k applies to
-    [t_k, t_k+1]; the last row is padding): crank speed and the engine's shaft torque (the
-    indicated torque less the drag for ``dpm_parallel``), the motor's torque."""
-    t = traj.get("time_s")
-    w = traj.get("w_crank_rad_s")
-    if t is None or w is None or t.size < 2:
-        return "its trajectory has no crank speed"
-    dt = np.diff(t)
-    w = w[:-1]
-    out = {}
-    te = traj.get("T_engine_Nm")
-    if te is not None:
-        te = te[:-1]
-        on = (te > IDLE) & (w > 0)
-        _, eng = one_of_type(study, "engine")
-        if torque_is == "indicated":
-            loss: WillansLoss = eng.loss
-            grid = np.asarray(loss.speed_rpm) * RPM
-            te = te - np.interp(w, grid, loss.drag_torque_nm)
-        out["engine"] = (w[on] / RPM, te[on], dt[on])
-    tm = traj.get("T_motor_Nm")
-    if tm is not None:
-        tm = tm[:-1]
-        run = (np.abs(tm) > IDLE) & (w > 0)
-        out["motor"] = (w[run] / RPM, tm[run], dt[run])
-    return out
-
-
 def _racing_points(
     traj: dict[str, np.ndarray],
 ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | str:
@@ -285,10 +210,7 @@ def job_maps(
     if study.cycles is not None:
         return [], "a study with cycles: has its maps per cycle (output_maps)"
     formulation = getattr(study.solver, "formulation", None) if study.method == "dp" else None
-    paper = PAPER_FORMULATIONS.get(str(formulation)) if formulation else None
-    if paper is not None:
-        points = _paper_points(study, traj, paper)
-    elif formulation == "series_racing":
+    if formulation == "series_racing":
         points = _racing_points(traj)
     elif formulation is not None and formulation not in MODEL_FORMULATIONS:
         return [], f"the DP formulation {formulation!r} has no map here"
@@ -327,22 +249,14 @@ def job_maps(
             )
             continue
         if role == "engine":
-            if paper:
-                arrays = engine_willans_map(comp, s)
-                what = f"Willans line per speed{where}"
-            else:
-                arrays = engine_model_map(name, comp, study, s, float(np.max(x, initial=0.0)))
-                what = f"fuel power quadratic per speed{where}"
+            arrays = engine_model_map(name, comp, study, s, float(np.max(x, initial=0.0)))
+            what = f"fuel power quadratic per speed{where}"
             label = "efficiency = shaft / fuel power [-]"
         else:
-            if paper:
-                arrays = motor_table_map(comp)
-                what = f"efficiency table as given{where}"
-            else:
-                arrays = motor_model_map(name, comp, study, s, float(np.max(x, initial=0.0)))
-                what = f"loss quadratic in power per speed{where}"
+            arrays = motor_model_map(name, comp, study, s, float(np.max(x, initial=0.0)))
+            what = f"loss quadratic in power per speed{where}"
             label = "efficiency [-]: mech./elec. motoring, elec./mech. generating"
-        if not paper and isinstance(comp.loss, EfficiencyMap):
+        if isinstance(comp.loss, EfficiencyMap):
             arrays.update(fitted_map_data(comp.loss, s, motor=role == "motor"))
         maps.append(
             ComponentMap(

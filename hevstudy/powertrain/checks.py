@@ -331,7 +331,7 @@ def fit_warnings(name: str, rep: FitReport) -> list[str]:
 def fitted_components(study: Any) -> dict[str, Any]:
     """The study's components whose loss model is fitted (an ``efficiency_map``), by name;
     none when the study's method solves the maps as tables instead (a DP formulation not built
-    on the method-neutral model: ``dpm_parallel``, ``p2``, ``series_racing``)."""
+    on the method-neutral model: ``series_racing``)."""
     if study.method == "dp":
         form = study.solver.formulation or default_formulation(study.topology)
         if form not in MODEL_FORMULATIONS:

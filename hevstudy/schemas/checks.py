@@ -448,11 +448,7 @@ def check_solver(study: Study, file: str | None) -> None:
             file=file,
             path="solver.formulation",
         )
-    if any(uses_dp(m) for m in study_methods(study)) and form in (
-        "dpm_parallel",
-        "p2",
-        "series_racing",
-    ):
+    if any(uses_dp(m) for m in study_methods(study)) and form in ("series_racing",):
         # the papers' formulations have their own engine models: a least on/off time would be
         # ignored there, silently
         for name, c in study.of_type("engine", "egu").items():

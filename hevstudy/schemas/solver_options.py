@@ -13,16 +13,35 @@ import math
 import textwrap
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import BeforeValidator, Field, ValidationError, model_validator
 
 from hevstudy.errors import ConfigError
 from hevstudy.schemas.base import Model
 
 #: the DP formulations a study can name in ``solver.formulation``: the topology formulations
 #: generated from the study's powertrain model (``series``, ``parallel``: any study with fixed
-#: sizes) and the papers' own (``dpm_parallel``, ``p2``, ``series_racing``)
-DP_FORMULATIONS = ("series", "parallel", "dpm_parallel", "p2", "series_racing", "power_split")
-Formulation = Literal["series", "parallel", "dpm_parallel", "p2", "series_racing", "power_split"]
+#: sizes) and the papers' own (``series_racing``)
+DP_FORMULATIONS = ("series", "parallel", "series_racing", "power_split")
+#: formulations of their own that were removed, and the model formulation their studies run
+#: on now (issue 25, "one DP world"; docs/dp_formulations.md)
+REMOVED_FORMULATIONS = {"dpm_parallel": "parallel", "p2": "parallel"}
+
+
+def _refuse_removed(value: Any) -> Any:
+    """A removed formulation's name is refused with the formulation to write instead."""
+    if isinstance(value, str) and value in REMOVED_FORMULATIONS:
+        instead = REMOVED_FORMULATIONS[value]
+        raise ValueError(
+            f"the {value} formulation was removed: its studies run on the {instead} formulation "
+            f"built from the model; write formulation: {instead} or omit it "
+            "(docs/dp_formulations.md)"
+        )
+    return value
+
+
+Formulation = Annotated[
+    Literal["series", "parallel", "series_racing", "power_split"], BeforeValidator(_refuse_removed)
+]
 #: the formulations built from the method-neutral model (the ones ``convex+dp`` can use)
 MODEL_FORMULATIONS = ("series", "parallel")
 
@@ -282,27 +301,6 @@ class PowerSplitOptions(Model):
     )
 
 
-class DpmParallelOptions(Model):
-    """Options of the ``dpm_parallel`` formulation."""
-
-    penalty_kg: float = _penalty(
-        1000.0, "Finite 'infinity' of an infeasible step (DPM's MyInf) [kg]."
-    )
-
-
-class P2Options(Model):
-    """Options of the ``p2`` formulation."""
-
-    split_min: float = Field(
-        default=-1.0,
-        ge=-10.0,
-        lt=1.0,
-        description="Lowest torque-split factor u (u = 1: motor only) [-].",
-    )
-    penalty_g: float = _penalty(1e5, _DP_INFINITY_G)
-    final_soc_tolerance: float = _final_soc_tolerance()
-
-
 class PowerFollowerRule(Model):
     """Settings of the power-follower rule (``powertrain.rules.PowerFollower``)."""
 
@@ -407,8 +405,6 @@ OPTIONS: dict[str, type[Model]] = {
     "series_buffers": SeriesBuffersOptions,
     "parallel": ParallelOptions,
     "power_split": PowerSplitOptions,
-    "dpm_parallel": DpmParallelOptions,
-    "p2": P2Options,
     "series_racing": SeriesRacingOptions,
 }
 

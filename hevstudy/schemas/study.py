@@ -225,7 +225,7 @@ class Solver(Model):
         default=None,
         description="DP: model variant: series or parallel (generated from the study's components, "
         "the same model as the convex method; omitted = the study's topology), or one of the "
-        "papers' formulations dpm_parallel, p2, series_racing.",
+        "papers' formulations series_racing.",
     )
     rule_based: bool = Field(
         default=False, description="DP: also simulate a rule-based controller as a baseline."
@@ -236,7 +236,7 @@ class Solver(Model):
             "Options of the method and DP formulation, typed per method (unknown keys are errors; "
             "docs/study-format.md lists them): convex: reuse_compiled, and a mapping under each "
             "backend's name passed to that solver, checked against the installed solver's "
-            "settings (e.g. clarabel: {iterative_refinement_enable: true}); DP: the formulation's options (penalty_kg, penalty_g, target_laps, ...)."
+            "settings (e.g. clarabel: {iterative_refinement_enable: true}); DP: the formulation's options (penalty_eur, gears, dp_losses, ...)."
         ),
     )
     ecms: EcmsOptions = Field(

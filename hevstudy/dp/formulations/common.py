@@ -1,17 +1,16 @@
-"""What several DP formulations compute alike, written once: the interpolation of the papers'
-maps (``dpm_parallel``, ``p2``, ``shev``), their battery transition from tabulated cell data,
-and the series formulations' engine-off motor need, final-shortfall fuel price and the time
-in an infeasible stage's message (``series``, ``series_thermal``, ``buffers``)."""
+"""What several DP formulations compute alike, written once: the series formulations'
+engine-off motor need, final-shortfall fuel price and the time in an infeasible stage's
+message (``series``, ``series_thermal``, ``buffers``), and the raw efficiency maps of
+``dp_losses: map``."""
 
 from __future__ import annotations
 
 import re
 from dataclasses import replace
-from typing import NamedTuple, Protocol
+from typing import NamedTuple
 
 import numpy as np
 
-from hevstudy.dp.engine import BatteryTransition
 from hevstudy.dp.formulations import electric as el
 from hevstudy.errors import ConfigError
 from hevstudy.physics.losses import InterpolatedEfficiencyMap
@@ -20,76 +19,6 @@ from hevstudy.powertrain.select import RPM
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.losses import EfficiencyMap
 from hevstudy.schemas.study import Study
-
-
-def interp_extrap(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
-    """Linear interpolation with linear extrapolation beyond both ends (MATLAB 'extrap')."""
-    i = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, xp.size - 2)
-    t = (x - xp[i]) / (xp[i + 1] - xp[i])
-    return fp[i] + t * (fp[i + 1] - fp[i])
-
-
-def bilinear(
-    x: np.ndarray,
-    y: np.ndarray,
-    xp: np.ndarray,
-    yp: np.ndarray,
-    f: np.ndarray,
-    *,
-    extrapolate: bool = False,
-):
-    """Bilinear interpolation of the table f[xp, yp] at (x, y): at points inside the table (the
-    caller masks the rest; points outside are clipped to its edge), or with ``extrapolate``
-    linear extrapolation from the edge cells."""
-    if not extrapolate:
-        x = np.clip(x, xp[0], xp[-1])
-        y = np.clip(y, yp[0], yp[-1])
-    i = np.clip(np.searchsorted(xp, x, side="right") - 1, 0, xp.size - 2)
-    j = np.clip(np.searchsorted(yp, y, side="right") - 1, 0, yp.size - 2)
-    tx = (x - xp[i]) / (xp[i + 1] - xp[i])
-    ty = (y - yp[j]) / (yp[j + 1] - yp[j])
-    return (
-        (1 - tx) * (1 - ty) * f[i, j]
-        + tx * (1 - ty) * f[i + 1, j]
-        + (1 - tx) * ty * f[i, j + 1]
-        + tx * ty * f[i + 1, j + 1]
-    )
-
-
-class TabulatedBattery(Protocol):
-    """The battery fields of the papers' parameter sets (``DpmParallelParams``, ``P2Params``)."""
-
-    @property
-    def battery_soc(self) -> np.ndarray: ...  # [-]
-    @property
-    def battery_voc_V(self) -> np.ndarray: ...  # [V] over battery_soc
-    @property
-    def battery_r_dis_ohm(self) -> np.ndarray: ...  # [ohm] over battery_soc
-    @property
-    def battery_r_chg_ohm(self) -> np.ndarray: ...  # [ohm] over battery_soc
-    @property
-    def battery_capacity_Ah(self) -> float: ...
-    @property
-    def battery_eta_chg(self) -> float: ...  # [-]
-    @property
-    def battery_i_max_dis_A(self) -> float: ...
-    @property
-    def battery_i_max_chg_A(self) -> float: ...
-
-
-def tabulated_transition(p: TabulatedBattery) -> BatteryTransition:
-    """The SOC transition of a battery given as tables over SOC (OCV, resistances), its
-    capacity [Ah], charge efficiency [-] and current limits [A]."""
-    return BatteryTransition(
-        soc=p.battery_soc,
-        voc_V=p.battery_voc_V,
-        r_dis_ohm=p.battery_r_dis_ohm,
-        r_chg_ohm=p.battery_r_chg_ohm,
-        capacity_As=p.battery_capacity_Ah * 3600.0,
-        eta_chg=p.battery_eta_chg,
-        i_max_dis_A=p.battery_i_max_dis_A,
-        i_max_chg_A=p.battery_i_max_chg_A,
-    )
 
 
 def egu_refuel_price_eur_per_j(prob: Problem) -> float:
