@@ -9,7 +9,8 @@
 # every parallel study: gears from the cycle (gears: schedule), the motor read on its map
 # (dp_losses: map, DPM's bilinear interpolation), the engine's Willans line, the crank's inertia
 # while the engine runs, no firing below 100 rad/s (below_idle: off), the tabulated pack.
-# 120.09 g on the shipped grid (DPM: 120.1; docs/validation.md, "DPM's parallel HEV").
+# 120.08 g on the shipped grid (DPM: 120.1; docs/validation.md, "DPM's parallel HEV";
+# docs/dp_formulations.md; tests/test_dp_dpm.py).
 name: dpm-parallel-hev-jn1015
 description: DPM example, 1800 kg parallel HEV on JN1015, SOC state, torque-split control
 topology: parallel

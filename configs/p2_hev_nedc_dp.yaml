@@ -12,9 +12,11 @@
 # adjacent shifts, the shift and start penalties the modes' switching costs, the motor read on
 # its map (dp_losses: map), the crank's inertia while the engine runs, no firing below idle.
 # Grid: 201 SOC points x 21 motor powers x 10 modes runs in seconds; change it with
-# --set solver.soc_points=401 --set solver.control_points=41.
+# --set solver.soc_points=401 --set solver.control_points=41. Charge-sustaining 345.74 g
+# (4.21 L/100 km), the figure of the study's former formulation of its own (345.99 g, removed in
+# issue 25) to 0.07 %; docs/dp_formulations.md, "The P2 report"; tests/test_dp_p2.py.
 name: p2-hev-nedc
-description: P2 parallel HEV on NEDC, DP over SOC x gear x engine on/off with a torque-split control
+description: P2 parallel HEV on NEDC, DP over SOC x gear x engine on/off with the motor's power as the control
 topology: parallel
 method: dp
 vehicle:

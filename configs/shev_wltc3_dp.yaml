@@ -5,7 +5,10 @@
 # The reference gives the problem, not a result. Solved by the series DP built from the model
 # (hevstudy/dp/formulations/series.py): the genset always on (always_on), 70 % of the braking on
 # the motor (regen_share), the motor read on its map (dp_losses: map), the OCV table as it is.
-# docs/dp_formulations.md, section 3; docs/validation.md.
+# 746.96 g on the shipped grid; the independent numpy DP of the same problem
+# (shared/reference/yardsticks/shev_dp_reference.py, --motor-convention physical) 745.78 g: the
+# model's intervals against the reference's samples, +0.16 % (docs/dp_formulations.md,
+# "DynaProg's series HEV"; docs/validation.md; tests/test_dp_shev.py).
 name: shev-wltc3
 description: DynaProg's series HEV on WLTC 3, genset always on, SOC state, genset power control
 topology: series
