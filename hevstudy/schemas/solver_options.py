@@ -19,11 +19,15 @@ from hevstudy.errors import ConfigError
 from hevstudy.schemas.base import Model
 
 #: the DP formulations a study can name in ``solver.formulation``: the topology formulations
-#: generated from the study's powertrain model (``series``, ``parallel``: any study with fixed
-#: sizes) and the papers' own (``dpm_parallel``, ``p2``)
-DP_FORMULATIONS = ("series", "parallel", "dpm_parallel", "p2", "power_split")
-#: formulations that are gone, and what a study uses instead (``check_removed_formulation``)
+#: generated from the study's powertrain model (any study with fixed sizes)
+DP_FORMULATIONS = ("series", "parallel", "power_split")
+#: formulations of their own that were removed (issue 25, "one DP world";
+#: docs/dp_formulations.md), and what their studies use instead
 REMOVED_FORMULATIONS: dict[str, str] = {
+    "dpm_parallel": "its studies run on the parallel formulation built from the model; write "
+    "formulation: parallel or omit it (docs/dp_formulations.md)",
+    "p2": "its studies run on the parallel formulation built from the model; write "
+    "formulation: parallel or omit it (docs/dp_formulations.md)",
     "series_racing": "the series racing car is an ordinary series study now: omit "
     "solver.formulation (the series DP built from the model); its rule-based baselines, "
     "endurance run and energy balance are the series DP's (solver.rule_based, "
@@ -39,7 +43,7 @@ def check_removed_formulation(value: Any) -> Any:
 
 
 Formulation = Annotated[
-    Literal["series", "parallel", "dpm_parallel", "p2", "power_split"],
+    Literal["series", "parallel", "power_split"],
     BeforeValidator(check_removed_formulation),
 ]
 #: the formulations built from the method-neutral model (the ones ``convex+dp`` can use)
@@ -350,27 +354,6 @@ class PowerSplitOptions(Model):
     )
 
 
-class DpmParallelOptions(Model):
-    """Options of the ``dpm_parallel`` formulation."""
-
-    penalty_kg: float = _penalty(
-        1000.0, "Finite 'infinity' of an infeasible step (DPM's MyInf) [kg]."
-    )
-
-
-class P2Options(Model):
-    """Options of the ``p2`` formulation."""
-
-    split_min: float = Field(
-        default=-1.0,
-        ge=-10.0,
-        lt=1.0,
-        description="Lowest torque-split factor u (u = 1: motor only) [-].",
-    )
-    penalty_g: float = _penalty(1e5, _DP_INFINITY_G)
-    final_soc_tolerance: float = _final_soc_tolerance()
-
-
 class PowerFollowerRule(Model):
     """Settings of the power-follower rule (``powertrain.rules.PowerFollower``)."""
 
@@ -421,8 +404,6 @@ OPTIONS: dict[str, type[Model]] = {
     "series_buffers": SeriesBuffersOptions,
     "parallel": ParallelOptions,
     "power_split": PowerSplitOptions,
-    "dpm_parallel": DpmParallelOptions,
-    "p2": P2Options,
 }
 
 

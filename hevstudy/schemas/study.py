@@ -223,9 +223,9 @@ class Solver(Model):
     )
     formulation: Formulation | None = Field(
         default=None,
-        description="DP: model variant: series or parallel (generated from the study's components, "
-        "the same model as the convex method; omitted = the study's topology), or one of the "
-        "papers' formulations dpm_parallel, p2.",
+        description="DP: model variant: series, parallel or power_split (generated from the "
+        "study's components, the same model as the convex method; omitted = the study's "
+        "topology).",
     )
     rule_based: bool = Field(
         default=False,
@@ -238,7 +238,7 @@ class Solver(Model):
             "Options of the method and DP formulation, typed per method (unknown keys are errors; "
             "docs/study-format.md lists them): convex: reuse_compiled, and a mapping under each "
             "backend's name passed to that solver, checked against the installed solver's "
-            "settings (e.g. clarabel: {iterative_refinement_enable: true}); DP: the formulation's options (penalty_kg, penalty_g, target_laps, ...)."
+            "settings (e.g. clarabel: {iterative_refinement_enable: true}); DP: the formulation's options (penalty_eur, gears, dp_losses, ...)."
         ),
     )
     ecms: EcmsOptions = Field(
