@@ -251,7 +251,14 @@ def solve_cycles(
             ress, fws = read()
         t.solve_s = time.perf_counter() - t0
         t.runs = memory.runs - runs0
-        op = sum(w * r.costs.operational for w, r in zip(weights, ress))
+        eco = problems[0].economy  # the objective's operational part (EUR under cost)
+        op = sum(
+            w
+            * eco.objective_operational(
+                r.costs.operational, r.fuel_l_per_100km, r.electricity_kwh_per_100km
+            )
+            for w, r in zip(weights, ress)
+        )
         t.cost = op + cc_weight * ress[0].costs.component
         t.status = status
         t.cycle_status = [status if f["ok"] else "inexact" for f in fws]
@@ -371,7 +378,7 @@ def _result(
         "threshold_kw": None if thr is None else thr / 1e3,
         "threshold_shared_by_cycles": True,
         "solve_times_s": [t.solve_s for t in solved],
-        "objective": float(np.asarray(joint.holder.cvx.value)) if joint.holder.cvx else None,
+        "solver_objective": float(np.asarray(joint.holder.cvx.value)) if joint.holder.cvx else None,
     }
     if thr is not None:
         search.update(

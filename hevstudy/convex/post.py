@@ -365,8 +365,8 @@ def _costs(m: Model, fuel_kwh: float, plug_kwh: float) -> tuple[Costs, dict[str,
     per100 = m.per_100km
     eco = p.economy
     fuel_l = fuel_kwh * J_PER_KWH / eco.fuel_energy_j_per_l
-    fuel_eur = fuel_l * eco.fuel_price_eur_per_l
-    elec_eur = plug_kwh * eco.electricity_price_eur_per_kwh
+    fuel_eur = fuel_l * eco.fuel_eur_per_l
+    elec_eur = plug_kwh * eco.electricity_eur_per_kwh
     comp = {}
     for name in ["motor", "engine", "combustion", "charger"] + [b.name for b in p.buffers]:
         key = f"{name}-cost_per_100km"

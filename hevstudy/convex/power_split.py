@@ -597,7 +597,7 @@ def split_record(
     per100 = 1e5 / m.demand.distance_m
     fuel_j = float(dt @ F)
     fuel_l100 = fuel_j / eco.fuel_energy_j_per_l * per100
-    op = fuel_l100 * eco.fuel_price_eur_per_l
+    op = fuel_l100 * eco.fuel_eur_per_l
     comp = float(_v(prog.expr["component_eur_per_100km"], 1)[0])
     b = d.battery
     cells = b.n_cells * sc["battery"]

@@ -1046,7 +1046,10 @@ def solve_convex(
             t.runs = memory.runs - runs0
             res = postprocess(m)
             fw = forward_simulation(m, res)
-        t.cost = res.costs.operational + weight * res.costs.component
+        op = problem.economy.objective_operational(
+            res.costs.operational, res.fuel_l_per_100km, res.electricity_kwh_per_100km
+        )
+        t.cost = op + weight * res.costs.component  # the objective's, EUR under cost
         t.status = status
         if not fw["ok"]:
             t.status, t.message = "inexact", forward_message(fw)
@@ -1167,7 +1170,7 @@ def _solution(
         "solve_times_s": times,
         "forward_simulation": fw,
         "accept_inaccurate": bool(accept_inaccurate),
-        "objective": float(m.cvx.value),
+        "solver_objective": float(m.cvx.value),
         # the buffers' energy-balance co-states (docs/ecms.md: the ECMS equivalence factor)
         "costate": buffer_costates(m),
         # shadow prices at this schedule (convex.sensitivity; the adapter names them by field)

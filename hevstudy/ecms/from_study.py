@@ -406,8 +406,8 @@ def solution(
     fuel_j = float(dt @ r.fuel_w)
     plug_j = float(dt @ r.plug_w)
     fuel_l = fuel_j / eco.fuel_energy_j_per_l
-    fuel_eur = fuel_l * eco.fuel_price_eur_per_l
-    elec_eur = plug_j / J_PER_KWH * eco.electricity_price_eur_per_kwh
+    fuel_eur = fuel_l * eco.fuel_eur_per_l
+    elec_eur = plug_j / J_PER_KWH * eco.electricity_eur_per_kwh
     op = (fuel_eur + elec_eur) * per100
     comp = prob.component_costs_eur_per_100km(r.scales)
     comp_total = float(sum(comp.values()))
@@ -640,7 +640,7 @@ def split_solution(
         comp = getattr(m, role) if role == "engine" else getattr(m, role).comp
         sizes[m.names[role]]["power_kw"] = float(comp.max_power_kw)
     sizes[m.names["battery"]]["cells"] = float(b.n_cells)
-    op = fuel_l * per100 * eco.fuel_price_eur_per_l
+    op = fuel_l * per100 * eco.fuel_eur_per_l
     return Solution(
         method="ecms",
         status="optimal",

@@ -23,6 +23,7 @@ from hevstudy.powertrain.checks import with_model_fit
 from hevstudy.powertrain.co2 import with_co2
 from hevstudy.powertrain.mission import mission_cycle
 from hevstudy.powertrain.multicycle import call_on_case, mission_cases, weighted_solution
+from hevstudy.powertrain.objective import with_objective
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.study import Study
 
@@ -207,7 +208,7 @@ def solve_job(job: Job, *, file: str | None = None) -> Solution:
         sol = entry.solve(job.study, cycle, file)
     # the fit of every fitted loss model, and the CO2 of every fuel figure, in every method's
     # record (cycles: and ECMS included)
-    sol = with_co2(with_model_fit(sol, job.study), job.study)
+    sol = with_objective(with_co2(with_model_fit(sol, job.study), job.study), job.study)
     return with_baseline(sol, job, file=file)
 
 

@@ -26,13 +26,14 @@ from hevstudy.physics.losses import (
     willans_coefficients,
 )
 from hevstudy.powertrain import problem as P
-from hevstudy.powertrain.co2 import co2_cap, co2_price_adders
+from hevstudy.powertrain.co2 import co2_cap
 from hevstudy.powertrain.demand import road_coefficients
 from hevstudy.powertrain.mission import (
     auxiliary_power_profile,
     merged_intervals,
     parked_intervals,
 )
+from hevstudy.powertrain.objective import cost_prices, objective_prices
 from hevstudy.powertrain.select import ON_BOARD, RPM, one_of_type
 from hevstudy.schemas.base import scale_bounds
 from hevstudy.schemas.components import Charger
@@ -470,15 +471,19 @@ def _charger(study: Study, cycle: Cycle) -> P.Charger | None:
 
 def _economy(study: Study) -> P.Economy:
     pr = study.prices
-    # a CO2 price is paid with the energy bought (a carbon tax): every method prices it
-    co2_fuel_eur_per_l, co2_grid_eur_per_kwh = co2_price_adders(study)
+    # every method minimises with the objective's prices (a CO2 price is paid with the energy
+    # bought, a carbon tax, so ``cost`` includes it); the records' costs with the real ones
+    obj, cost = objective_prices(study), cost_prices(study)
+    real = study.objective != "cost"
     return P.Economy(
-        fuel_price_eur_per_l=pr.fuel_eur_per_l + co2_fuel_eur_per_l,
+        fuel_price_eur_per_l=obj.fuel_per_l,
         fuel_energy_j_per_l=pr.fuel_lhv_mj_per_kg * 1e6 * pr.fuel_density_kg_per_l,
-        electricity_price_eur_per_kwh=pr.electricity_eur_per_kwh + co2_grid_eur_per_kwh,
+        electricity_price_eur_per_kwh=obj.electricity_per_kwh,
         interest_rate=pr.interest_rate,
         yearly_distance_m=pr.yearly_distance_km * 1e3,
-        component_cost_weight=pr.component_cost_weight,
+        component_cost_weight=obj.component_weight,
+        real_fuel_eur_per_l=cost.fuel_per_l if real else None,
+        real_electricity_eur_per_kwh=cost.electricity_per_kwh if real else None,
     )
 
 

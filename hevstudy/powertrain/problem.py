@@ -672,13 +672,22 @@ class Charger(Sized):
 class Economy:
     """Prices and the depreciation model (eq. 34, 40, 48).
 
+    The three prices every method minimises with are the objective's (``powertrain.objective``:
+    the study's ``objective``): in EUR under ``objective: cost`` (the default), in kg of fuel
+    or CO2 (or a weighted sum) otherwise; the records' costs use ``fuel_eur_per_l`` and
+    ``electricity_eur_per_kwh``, the real prices, whatever the objective.
+
     Attributes
     ----------
-    fuel_price_eur_per_l [EUR/L], fuel_energy_j_per_l : lower heating value per litre [J/L].
-    electricity_price_eur_per_kwh : price at the plug [EUR/kWh].
+    fuel_price_eur_per_l : what a litre of fuel costs in the objective [EUR/L under ``cost``];
+        fuel_energy_j_per_l : lower heating value per litre [J/L].
+    electricity_price_eur_per_kwh : what a kWh at the plug costs in the objective [EUR/kWh
+        under ``cost``].
     interest_rate : yearly rate i [-]; yearly_distance_m : distance driven per year [m].
     component_cost_weight : weight on the component cost in the objective (1 = total cost of
-        ownership; sweep it for a Pareto front) [-].
+        ownership; sweep it for a Pareto front; 0 under ``fuel`` and ``co2``) [-].
+    real_fuel_eur_per_l, real_electricity_eur_per_kwh : the prices (CO2 price included) when
+        the objective is not cost [EUR/L, EUR/kWh]; None: the objective's prices are these.
 
     Component cost per 100 km of a component with purchase cost c and life n years:
     ``c (1 + i (n + 1) / 2) / (n * yearly_distance_m) * 1e5``.
@@ -690,6 +699,53 @@ class Economy:
     interest_rate: float = 0.05
     yearly_distance_m: float = 70_000e3
     component_cost_weight: float = 1.0
+    real_fuel_eur_per_l: float | None = None
+    real_electricity_eur_per_kwh: float | None = None
+
+    @property
+    def fuel_eur_per_l(self) -> float:
+        """The fuel price the records' costs use (CO2 price included) [EUR/L]."""
+        r = self.real_fuel_eur_per_l
+        return self.fuel_price_eur_per_l if r is None else r
+
+    @property
+    def electricity_eur_per_kwh(self) -> float:
+        """The plug price the records' costs use (CO2 price included) [EUR/kWh]."""
+        r = self.real_electricity_eur_per_kwh
+        return self.electricity_price_eur_per_kwh if r is None else r
+
+    def objective_operational(
+        self,
+        operational_eur: float,
+        fuel_l_per_100km: float,
+        electricity_kwh_per_100km: float,
+    ) -> float:
+        """The operational part of the objective per 100 km of a result: its operational
+        cost ``operational_eur`` [EUR/100 km] itself under ``objective: cost``, else its fuel
+        [L/100 km] and plug energy [kWh/100 km] at the objective's prices."""
+        if self.real_fuel_eur_per_l is None and self.real_electricity_eur_per_kwh is None:
+            return operational_eur
+        return (
+            fuel_l_per_100km * self.fuel_price_eur_per_l
+            + electricity_kwh_per_100km * self.electricity_price_eur_per_kwh
+        )
+
+    def fuel_price_per_g(self, fuel_density_kg_per_l: float) -> float:
+        """What one gram of fuel costs in the objective [EUR/g under ``cost``]: how every
+        method values a start or shift penalty in fuel-equivalent grams."""
+        return self.fuel_price_eur_per_l / (fuel_density_kg_per_l * 1e3)
+
+    def to_eur(self, amount: float, *, electricity: bool) -> float:
+        """An ``amount`` in the objective's unit, bought as fuel (or with ``electricity``
+        at the plug), in EUR at the real prices (0 when the objective does not price it)."""
+        obj, real = (
+            (self.electricity_price_eur_per_kwh, self.electricity_eur_per_kwh)
+            if electricity
+            else (self.fuel_price_eur_per_l, self.fuel_eur_per_l)
+        )
+        if obj == real:
+            return amount
+        return amount / obj * real if obj > 0 else 0.0
 
     def interest_factor(self, lifetime_years: float) -> float:
         """``1 + i (n + 1) / 2`` of eq. 31 for a life of n years [-]."""

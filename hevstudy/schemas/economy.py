@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Discriminator, Field, Tag, model_validator
 
 from hevstudy.schemas.base import Model, Range, check_increasing, check_same_length
 
@@ -46,6 +46,46 @@ class Prices(Model):
         ),
     )
     source: str = ""
+
+
+class ObjectiveWeights(Model):
+    """A weighted sum as the objective: weight x quantity per 100 km, each weight per unit of
+    its quantity (docs/study-format.md, ``objective``)."""
+
+    cost_per_eur: Annotated[float, Range(0, 1e6, "1/EUR")] = Field(
+        default=0.0,
+        description="Weight on the cost the ``cost`` objective minimises (operational, CO2 "
+        "price included, plus prices.component_cost_weight x component cost) [1/EUR].",
+    )
+    fuel_per_kg: Annotated[float, Range(0, 1e6, "1/kg")] = Field(
+        default=0.0, description="Weight on the fuel burned [1/kg]."
+    )
+    co2_per_kg: Annotated[float, Range(0, 1e6, "1/kg")] = Field(
+        default=0.0,
+        description="Weight on the CO2 on emissions.basis (the fuel's, and for wtw the plug "
+        "electricity's grid CO2) [1/kg].",
+    )
+
+    @model_validator(mode="after")
+    def _not_all_zero(self) -> ObjectiveWeights:
+        if self.cost_per_eur == 0 and self.fuel_per_kg == 0 and self.co2_per_kg == 0:
+            raise ValueError(
+                "expected at least one weight above 0 (cost_per_eur, fuel_per_kg, co2_per_kg): "
+                "an objective of all-zero weights minimises nothing"
+            )
+        return self
+
+
+def _objective_kind(v: Any) -> str:
+    return "ObjectiveWeights" if isinstance(v, (dict, ObjectiveWeights)) else "ObjectiveName"
+
+
+#: what every method minimises: a name, or a weighted sum (one branch's error, not both)
+Objective = Annotated[
+    Annotated[Literal["cost", "fuel", "co2"], Tag("ObjectiveName")]
+    | Annotated[ObjectiveWeights, Tag("ObjectiveWeights")],
+    Discriminator(_objective_kind),
+]
 
 
 #: kg of CO2 per kg of fuel burned: the carbon mass fraction 0.866 of the carbon balance of

@@ -10,7 +10,7 @@ from pydantic import Field, field_validator, model_validator
 from hevstudy.errors import ConfigError
 from hevstudy.schemas.base import Model, NonNegFloat, PositiveFloat
 from hevstudy.schemas.components import Component
-from hevstudy.schemas.economy import Charging, Emissions, Performance, Prices
+from hevstudy.schemas.economy import Charging, Emissions, Objective, Performance, Prices
 from hevstudy.schemas.limits import Limits
 from hevstudy.schemas.solver_options import EcmsOptions, Formulation, Method
 from hevstudy.schemas.vehicle import Vehicle
@@ -291,6 +291,16 @@ class Study(Model):
     emissions: Emissions = Field(
         default=Emissions(),
         description="Carbon content of the fuel for the records' CO2 (docs/results.md).",
+    )
+    objective: Objective = Field(
+        default="cost",
+        description=(
+            "What every method minimises: cost (operational cost, CO2 price included, plus "
+            "prices.component_cost_weight x component cost; the default), fuel (fuel mass "
+            "only: no component or electricity cost), co2 (CO2 on emissions.basis), or a "
+            "weighted sum {cost_per_eur, fuel_per_kg, co2_per_kg}; the record reports the "
+            "costs, fuel and CO2 either way, and objective_value (docs/study-format.md)."
+        ),
     )
     performance: Performance = Performance()
     cycle: CycleSpec | None = Field(

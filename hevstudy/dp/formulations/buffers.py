@@ -708,7 +708,7 @@ def solution(dp: BuffersDP, res: DPResultND, *, solve_time_s: float) -> Solution
             **el.energy_record(side, acc, comp, dt, wheel),
             **el.engine_record(on, dt),
             "terminal": "; ".join(bs.note for bs in dp.states),
-            "final_shortfall_eur": short_eur,
+            "final_shortfall_eur": el.shortfall_eur(prob, short_eur),
             "dp_grid": [g1.n, g2.n, dp.n_src, dp.n_split],
             "dp_brake_columns": dp.n_src - side.n_u,
             "dp_stages": int(S),
@@ -772,9 +772,9 @@ def study_arguments(
     egu = study.components.get(names.get("engine", ""))
     pen_eur, min_on, min_off = 0.0, 0.0, 0.0
     if egu is not None:
-        pr = study.prices
-        # the start penalty in EUR at the fuel price, as the one-buffer series DP
-        pen_eur = float(egu.start_penalty_g) / 1e3 / pr.fuel_density_kg_per_l * pr.fuel_eur_per_l
+        # the start penalty as that many grams of fuel in the objective, as the series DP
+        per_g = prob.economy.fuel_price_per_g(study.prices.fuel_density_kg_per_l)
+        pen_eur = float(egu.start_penalty_g) * per_g
         min_on, min_off = float(egu.min_on_s), float(egu.min_off_s)
     opts = {
         **STUDY_OPTIONS,

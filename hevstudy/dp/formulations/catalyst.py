@@ -449,7 +449,9 @@ def solve_catalyst(
         k: (None if v is None or first is None else float(v) - first)
         for k, v in em["catalyst_light_off_s"].items()
     }
-    extra["emission_cost_eur"] = float(em["emission_weighted_g_fuel_eq"] * dp.fuel_eur_per_g)
+    extra["emission_cost_eur"] = side.prob.economy.to_eur(
+        float(em["emission_weighted_g_fuel_eq"] * dp.fuel_eur_per_g), electricity=False
+    )
     extra["final_window"] = list(win)
     extra["dp_grid"] = [int(side.grid.n), int(dp.problem.grids[1].n), int(side.n_u)]
     extra["dp_memory_bytes"] = int(res.memory_bytes)
@@ -483,8 +485,8 @@ def _arguments(study: Any, cycle: Any, file: str | None) -> tuple[Problem, dict,
     kw["n_temp"] = int(opts.get("catalyst_temperature_points", TEMPERATURE_POINTS))
     kw["t_top_c"] = temperature_top_c(study)
     kw["weights_g_per_g"] = weights_of_study(study)
-    pr = study.prices
-    kw["fuel_eur_per_g"] = float(pr.fuel_eur_per_l) / (float(pr.fuel_density_kg_per_l) * 1e3)
+    # a gram of fuel as the objective values it (the start penalty's price, series DP)
+    kw["fuel_eur_per_g"] = prob.economy.fuel_price_per_g(float(study.prices.fuel_density_kg_per_l))
     return prob, names, kw
 
 

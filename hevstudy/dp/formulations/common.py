@@ -171,15 +171,17 @@ def own_up_shortfall(sol: Solution, side: el.ElectricSide) -> Solution:
     )
     extra = dict(sol.extra)
     fuel, elec = sol.fuel_l_per_100km, sol.electricity_kwh_per_100km
+    # ``final_shortfall_eur`` is in EUR at the real prices (``electric.shortfall_eur``)
     if side.prob.charger is None and fuel is not None:
-        corr = fuel + eur / eco.fuel_price_eur_per_l * per100
+        corr = fuel + (eur / eco.fuel_eur_per_l * per100 if eco.fuel_eur_per_l > 0 else 0.0)
         extra["fuel_l_per_100km_soc_corrected"] = corr
         truth += (
             f"; fuel {fuel:.4g} L/100km as burnt, {corr:.4g} with the shortfall's equivalent "
             "fuel (at the engine's best fuel per stored joule)"
         )
     elif elec is not None:
-        corr = elec + eur / eco.electricity_price_eur_per_kwh * per100
+        price = eco.electricity_eur_per_kwh
+        corr = elec + (eur / price * per100 if price > 0 else 0.0)
         extra["electricity_kwh_per_100km_soc_corrected"] = corr
         truth += (
             f"; electricity {elec:.4g} kWh/100km as drawn, {corr:.4g} with the shortfall "

@@ -220,7 +220,7 @@ def replay(t: GearTables, gear: np.ndarray, initial_gear: int = 1) -> dict[str, 
     on = t.engine_on
     starts = int(np.count_nonzero(on[1:] & ~on[:-1]) + int(on[0]))
     litres = fuel_j / prob.economy.fuel_energy_j_per_l
-    op = litres * prob.economy.fuel_price_eur_per_l * per100
+    op = litres * prob.economy.fuel_eur_per_l * per100
     comp = float(sum(prob.component_costs_eur_per_100km(t.scales).values()))
     out: dict[str, Any] = {
         "fuel_l_per_100km": litres * per100,

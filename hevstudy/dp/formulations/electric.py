@@ -1001,19 +1001,27 @@ class Operating:
         }
 
 
+def shortfall_eur(prob: Problem, amount: float) -> float:
+    """A final shortfall's cost ``amount`` in the objective's unit, in EUR at the real prices:
+    bought back through the charger if there is one, else as fuel (as the DP prices it)."""
+    return prob.economy.to_eur(amount, electricity=prob.charger is not None)
+
+
 def operating(
     prob: Problem, dt_s: np.ndarray, fuel_w: np.ndarray, plug_w: np.ndarray, short_eur: float
 ) -> Operating:
     """The operating cost of a solved schedule: fuel power ``fuel_w`` and plug power
     ``plug_w`` [W] per stage of ``dt_s`` [s] at the study's prices, plus the final-shortfall
-    cost ``short_eur`` [EUR]."""
+    cost ``short_eur`` [in the objective's unit: EUR under ``objective: cost``], bought back
+    through the charger if there is one, else as fuel (``shortfall_eur``)."""
     fuel_j = float(dt_s @ fuel_w)
     plug_j = float(dt_s @ plug_w)
     eco = prob.economy
+    short_eur = shortfall_eur(prob, short_eur)
     per100 = 1e5 / prob.demand.distance_m
     fuel_l = fuel_j / eco.fuel_energy_j_per_l
-    fuel_eur = fuel_l * eco.fuel_price_eur_per_l
-    elec_eur = plug_j / J_PER_KWH * eco.electricity_price_eur_per_kwh
+    fuel_eur = fuel_l * eco.fuel_eur_per_l
+    elec_eur = plug_j / J_PER_KWH * eco.electricity_eur_per_kwh
     op = (fuel_eur + elec_eur + short_eur) * per100
     return Operating(fuel_j, plug_j, per100, fuel_l, fuel_eur, elec_eur, op)
 
@@ -1127,7 +1135,7 @@ def solution(
         **engine_record(on, dt),
         "terminal": side.terminal_note,
         "final_shortfall_soc": short_soc,
-        "final_shortfall_eur": short_eur,
+        "final_shortfall_eur": shortfall_eur(prob, short_eur),
         "dp_grid": [int(side.grid.n), int(side.n_u)],
         "dp_brake_columns": int(side.n_brake),
         "dp_stages": int(st.n),

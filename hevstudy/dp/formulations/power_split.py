@@ -250,7 +250,7 @@ def solve_power_split_study(study: Any, cycle: Any, file: str | None = None) -> 
     m = b.model
     d = m.demand
     per100 = 1e5 / d.distance_m
-    op = fig["fuel_l_per_100km"] * m.economy.fuel_price_eur_per_l
+    op = fig["fuel_l_per_100km"] * m.economy.fuel_eur_per_l
     traj: dict[str, np.ndarray] = {
         "time_s": d.time_s.copy(),
         "speed_mps": d.speed_mps.copy(),

@@ -449,7 +449,7 @@ def study_arguments(
     and the keyword arguments of :func:`solve_series` the study sets: the grid from
     ``solver.soc_points`` / ``control_points``, the terminal method from ``solver.terminal``,
     the final window from ``solver.final_soc_min`` / ``_max`` if given, the EGU's
-    ``start_penalty_g`` in EUR at the fuel price, and ``STUDY_OPTIONS`` from
+    ``start_penalty_g`` priced as that many grams of fuel in the objective, and ``STUDY_OPTIONS`` from
     ``solver.options``."""
     from hevstudy.powertrain.model import study_problem
 
@@ -464,8 +464,9 @@ def study_arguments(
     pen_eur = 0.0
     egu = study.components.get(names.get("engine", ""))
     if egu is not None and getattr(egu, "start_penalty_g", 0.0) > 0:
-        pr = study.prices
-        pen_eur = egu.start_penalty_g / 1e3 / pr.fuel_density_kg_per_l * pr.fuel_eur_per_l
+        # as that many grams of fuel in the objective (the CO2 price included under cost)
+        per_g = prob.economy.fuel_price_per_g(study.prices.fuel_density_kg_per_l)
+        pen_eur = egu.start_penalty_g * per_g
     min_on = float(getattr(egu, "min_on_s", 0.0)) if egu is not None else 0.0
     min_off = float(getattr(egu, "min_off_s", 0.0)) if egu is not None else 0.0
     window = None

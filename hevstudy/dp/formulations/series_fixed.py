@@ -136,7 +136,7 @@ def solve_series_fixed(p: Problem, n_x: int = 401, n_u: int = 101) -> Solution:
     eco = p.economy
     km100 = p.demand.distance_m / 1e5
     fuel_l = fuel_kwh * 3.6e6 / eco.fuel_energy_j_per_l
-    op = fuel_l * eco.fuel_price_eur_per_l / km100
+    op = fuel_l * eco.fuel_eur_per_l / km100
     n = res.u_index.size
     kk = np.arange(n)
     traj = {
