@@ -69,7 +69,8 @@ def _no_co2_cap(method: str, fn: Callable) -> Callable:
                 f"method {method} does not take a CO2 cap (a constraint of the convex sizing)",
                 file=file,
                 path="emissions.co2_cap_g_per_km",
-                hint="use method convex or convex+dp, or price CO2 with prices.co2_eur_per_t",
+                hint="use method convex or convex+dp, or price CO2 with prices.co2_eur_per_t "
+                "or weigh it with objective (co2, or {cost_per_eur, co2_per_kg})",
             )
         return fn(study, cases, file)
 
