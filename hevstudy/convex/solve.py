@@ -369,6 +369,9 @@ _PRICE_FIELDS = {
     "interest_rate",
     "yearly_distance_m",
     "component_cost_weight",
+    # the records' prices under a non-cost objective: post-processing only
+    "real_fuel_eur_per_l",
+    "real_electricity_eur_per_kwh",
     "cost_eur_fixed",
     "cost_eur_per_scale",
     "lifetime_years",

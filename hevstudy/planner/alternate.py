@@ -11,8 +11,8 @@ method-neutral model:
    gears free) gives an engine schedule (and, for a parallel car, a gear sequence);
 2. the convex method on that schedule, sizes free, gives s_{k+1} and C_{k+1};
 
-and stops when a round lowers the total cost by less than ``alternate_rel_tol`` (share of the
-cost), when the DP or the convex solve fails, or after ``alternate_max_rounds`` rounds. The
+and stops when a round lowers the total cost (under another ``objective``, its value) by less
+than ``alternate_rel_tol`` (share of the cost), when the DP or the convex solve fails, or after ``alternate_max_rounds`` rounds. The
 answer is the cheapest convex design found, its record with ``alternation`` (every round) and
 the ``dp_check`` of the DP run on that design.
 
@@ -43,6 +43,7 @@ from hevstudy.planner.crosscheck import (
     fixed_design,
     flagged_message,
 )
+from hevstudy.powertrain.objective import objective_value
 from hevstudy.powertrain.problem import performance_mask
 from hevstudy.powertrain.schedule import schedule_on_intervals
 from hevstudy.results.solution import Solution
@@ -56,6 +57,16 @@ def _total(sol: Solution) -> float:
     costs = sol.costs_eur_per_100km or {}
     total = costs.get("total")
     return float(total) if total is not None else float("inf")
+
+
+def _minimised(sol: Solution, study: Study) -> float:
+    """What the rounds compare: the total cost, or under another ``objective`` its value."""
+    if study.objective == "cost" or sol.fuel_l_per_100km is None:
+        return _total(sol)
+    v = objective_value(
+        study, sol.fuel_l_per_100km, sol.electricity_kwh_per_100km, sol.costs_eur_per_100km
+    )
+    return float("inf") if v is None else v
 
 
 def dp_schedule(dp: Solution, cycle: Cycle) -> tuple[np.ndarray, Cycle]:
@@ -140,7 +151,8 @@ def solve_alternating(
         if not nxt.ok:
             stop = f"the convex solve on the DP's schedule ended {nxt.status}"
             break
-        gain = (_total(best) - _total(nxt)) / max(abs(_total(best)), 1e-12)
+        was, now = _minimised(best, study), _minimised(nxt, study)
+        gain = (was - now) / max(abs(was), 1e-12)
         rounds[-1]["gain"] = gain
         if gain > 0:
             best, best_dp = nxt, None
