@@ -59,6 +59,17 @@ def true_totals(prob: Problem, sol: Solution) -> tuple[float, float]:
     return comp, float(costs.get("operational", 0.0)) + comp
 
 
+def _minimised(prob: Problem, sol: Solution, comp: float, total: float) -> float:
+    """What the iterations compare: the true total cost, or under another ``objective`` than
+    cost its value (the objective's prices, ``Economy``) at the true component cost."""
+    eco = prob.economy
+    if eco.real_fuel_eur_per_l is None and eco.real_electricity_eur_per_kwh is None:
+        return total
+    op = float((sol.costs_eur_per_100km or {}).get("operational", 0.0))
+    fuel, elec = sol.fuel_l_per_100km or 0.0, sol.electricity_kwh_per_100km or 0.0
+    return eco.objective_operational(op, fuel, elec) + eco.component_cost_weight * comp
+
+
 def tangent_problem(prob: Problem, at: dict[str, float]) -> Problem:
     """The convex program's problem: each size model replaced by its tangent at ``at``, except
     the cost's intercept, which keeps the component's own fixed cost. The intercept is a
@@ -112,6 +123,7 @@ def solve_relinearised(
         first = first or sol
         new = _scales(prob, sol)
         comp, total = true_totals(prob, sol)
+        rank = _minimised(prob, sol, comp, total)
         change = max(
             (abs(new[n] - at[n]) / max(abs(at[n]), 1e-9) for n in new if n in at), default=0.0
         )
@@ -127,16 +139,16 @@ def solve_relinearised(
                 "step": step,
             }
         )
-        if best is None or total < best[0]:
-            best = (total, sol)
+        if best is None or rank < best[0]:
+            best = (rank, sol)
         if change <= rel_tol:
             converged = True
             break
-        if total > last_total * (1 + 1e-9):
+        if rank > last_total * (1 + 1e-9):
             step *= 0.5
             if step < MIN_STEP:
                 break
-        last_total = min(last_total, total)
+        last_total = min(last_total, rank)
         at = {n: at[n] + step * (new[n] - at[n]) if n in new else at[n] for n in at}
     if not converged and best is not None:
         sol = best[1]
