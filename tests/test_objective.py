@@ -62,6 +62,15 @@ def test_validate_names_the_field_of_a_bad_objective(cli, tmp_path, value, says)
     assert says in out + err
 
 
+def test_validate_refuses_fuel_alone_for_a_battery_electric_car(cli, tmp_path):
+    study = tmp_path / "s.yaml"
+    for value in ("fuel", "{fuel_per_kg: 1}"):
+        study.write_text(f"extends: {DATA / 'studies' / 'bev_min.yaml'}\nobjective: {value}\n")
+        code, _out, err = cli("validate", study)
+        assert code == 2
+        assert "objective: objective fuel on a battery-electric car minimises nothing" in err
+
+
 def test_validate_takes_each_objective(cli, tmp_path):
     for value in ("cost", "fuel", "co2", "{cost_per_eur: 1, fuel_per_kg: 2, co2_per_kg: 0.5}"):
         study = tmp_path / "s.yaml"

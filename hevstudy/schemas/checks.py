@@ -129,7 +129,8 @@ def check_topology(study: Study, file: str | None) -> None:
 
 
 def check_electric(study: Study, types: set, file: str | None) -> None:
-    """A battery-electric study: no engine of any kind, one traction motor, method convex."""
+    """A battery-electric study: no engine of any kind, one traction motor, method convex, an
+    objective that is not fuel alone."""
     for t in ("egu", "engine"):
         if t in types:
             name = next(n for n, c in study.components.items() if c.type == t)
@@ -149,6 +150,14 @@ def check_electric(study: Study, types: set, file: str | None) -> None:
                 path="method",
                 hint="use method: convex",
             )
+    o = study.objective
+    if o == "fuel" or (not isinstance(o, str) and o.cost_per_eur == 0 and o.co2_per_kg == 0):
+        raise ConfigError(
+            "objective fuel on a battery-electric car minimises nothing: it burns no fuel",
+            file=file,
+            path="objective",
+            hint="use cost, co2 or a weighted sum with cost_per_eur or co2_per_kg",
+        )
 
 
 def check_method_topology(study: Study, file: str | None) -> None:
