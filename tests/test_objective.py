@@ -64,11 +64,17 @@ def test_validate_names_the_field_of_a_bad_objective(cli, tmp_path, value, says)
 
 def test_validate_refuses_fuel_alone_for_a_battery_electric_car(cli, tmp_path):
     study = tmp_path / "s.yaml"
-    for value in ("fuel", "{fuel_per_kg: 1}"):
-        study.write_text(f"extends: {DATA / 'studies' / 'bev_min.yaml'}\nobjective: {value}\n")
+    bev = DATA / "studies" / "bev_min.yaml"
+    for value in ("fuel", "{fuel_per_kg: 1}", "co2\nemissions: {basis: ttw}"):
+        study.write_text(f"extends: {bev}\nobjective: {value}\n")
         code, _out, err = cli("validate", study)
         assert code == 2
-        assert "objective: objective fuel on a battery-electric car minimises nothing" in err
+        assert "alone) on a battery-electric car minimises nothing" in err
+        assert "objective:" in err
+    # well-to-wheel CO2 counts the grid's: that one is minimised
+    study.write_text(f"extends: {bev}\nobjective: co2\n")
+    code, out, err = cli("validate", study)
+    assert code == 0, out + err
 
 
 def test_validate_takes_each_objective(cli, tmp_path):

@@ -151,12 +151,20 @@ def check_electric(study: Study, types: set, file: str | None) -> None:
                 hint="use method: convex",
             )
     o = study.objective
-    if o == "fuel" or (not isinstance(o, str) and o.cost_per_eur == 0 and o.co2_per_kg == 0):
+    w_cost, w_co2 = (
+        {"cost": (1, 0), "fuel": (0, 0), "co2": (0, 1)}.get(o, (0, 0))
+        if isinstance(o, str)
+        else (o.cost_per_eur, o.co2_per_kg)
+    )
+    ttw = study.emissions.basis == "ttw"
+    if w_cost == 0 and (w_co2 == 0 or ttw):
+        what = "fuel" if w_co2 == 0 else "tank-to-wheel CO2"
         raise ConfigError(
-            "objective fuel on a battery-electric car minimises nothing: it burns no fuel",
+            f"the objective ({what} alone) on a battery-electric car minimises nothing: it "
+            "burns no fuel",
             file=file,
             path="objective",
-            hint="use cost, co2 or a weighted sum with cost_per_eur or co2_per_kg",
+            hint="use cost, or co2 on emissions.basis: wtw (the grid's CO2)",
         )
 
 
