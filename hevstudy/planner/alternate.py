@@ -12,8 +12,8 @@ method-neutral model:
 2. the convex method on that schedule, sizes free, gives s_{k+1} and C_{k+1};
 
 and stops when a round lowers the total cost (under another ``objective``, its value) by less
-than ``alternate_rel_tol`` (share of the cost), when the DP or the convex solve fails, or after ``alternate_max_rounds`` rounds. The
-answer is the cheapest convex design found, its record with ``alternation`` (every round) and
+than ``alternate_rel_tol`` (share of the cost), when the DP or the convex solve fails, or
+after ``alternate_max_rounds`` rounds. The answer is the cheapest convex design found, its record with ``alternation`` (every round) and
 the ``dp_check`` of the DP run on that design.
 
 Each round can only lower the cost up to the DP's grid error: the convex solve of round k+1 may

@@ -449,8 +449,8 @@ def study_arguments(
     and the keyword arguments of :func:`solve_series` the study sets: the grid from
     ``solver.soc_points`` / ``control_points``, the terminal method from ``solver.terminal``,
     the final window from ``solver.final_soc_min`` / ``_max`` if given, the EGU's
-    ``start_penalty_g`` priced as that many grams of fuel in the objective, and ``STUDY_OPTIONS`` from
-    ``solver.options``."""
+    ``start_penalty_g`` priced as that many grams of fuel in the objective, and
+    ``STUDY_OPTIONS`` from ``solver.options``."""
     from hevstudy.powertrain.model import study_problem
 
     if study.topology != "series":
