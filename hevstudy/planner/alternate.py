@@ -13,8 +13,8 @@ method-neutral model:
 
 and stops when a round lowers the total cost (under another ``objective``, its value) by less
 than ``alternate_rel_tol`` (share of the cost), when the DP or the convex solve fails, or
-after ``alternate_max_rounds`` rounds. The answer is the cheapest convex design found, its record with ``alternation`` (every round) and
-the ``dp_check`` of the DP run on that design.
+after ``alternate_max_rounds`` rounds. The answer is the cheapest convex design found, its
+record with ``alternation`` (every round) and the ``dp_check`` of the DP run on that design.
 
 Each round can only lower the cost up to the DP's grid error: the convex solve of round k+1 may
 keep the sizes of round k, and at those sizes the DP's schedule costs (on the DP's grid) no
