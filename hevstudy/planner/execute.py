@@ -23,6 +23,7 @@ from hevstudy.powertrain.checks import with_model_fit
 from hevstudy.powertrain.co2 import with_co2
 from hevstudy.powertrain.mission import mission_cycle
 from hevstudy.powertrain.multicycle import call_on_case, mission_cases, weighted_solution
+from hevstudy.powertrain.objective import with_objective
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.study import Study
 
@@ -68,7 +69,8 @@ def _no_co2_cap(method: str, fn: Callable) -> Callable:
                 f"method {method} does not take a CO2 cap (a constraint of the convex sizing)",
                 file=file,
                 path="emissions.co2_cap_g_per_km",
-                hint="use method convex or convex+dp, or price CO2 with prices.co2_eur_per_t",
+                hint="use method convex or convex+dp, or price CO2 with prices.co2_eur_per_t "
+                "or weigh it with objective (co2, or {cost_per_eur, co2_per_kg})",
             )
         return fn(study, cases, file)
 
@@ -207,7 +209,7 @@ def solve_job(job: Job, *, file: str | None = None) -> Solution:
         sol = entry.solve(job.study, cycle, file)
     # the fit of every fitted loss model, and the CO2 of every fuel figure, in every method's
     # record (cycles: and ECMS included)
-    sol = with_co2(with_model_fit(sol, job.study), job.study)
+    sol = with_objective(with_co2(with_model_fit(sol, job.study), job.study), job.study)
     return with_baseline(sol, job, file=file)
 
 

@@ -129,7 +129,8 @@ def check_topology(study: Study, file: str | None) -> None:
 
 
 def check_electric(study: Study, types: set, file: str | None) -> None:
-    """A battery-electric study: no engine of any kind, one traction motor, method convex."""
+    """A battery-electric study: no engine of any kind, one traction motor, method convex, an
+    objective that is not fuel alone."""
     for t in ("egu", "engine"):
         if t in types:
             name = next(n for n, c in study.components.items() if c.type == t)
@@ -149,6 +150,22 @@ def check_electric(study: Study, types: set, file: str | None) -> None:
                 path="method",
                 hint="use method: convex",
             )
+    o = study.objective
+    w_cost, w_co2 = (
+        {"cost": (1, 0), "fuel": (0, 0), "co2": (0, 1)}.get(o, (0, 0))
+        if isinstance(o, str)
+        else (o.cost_per_eur, o.co2_per_kg)
+    )
+    ttw = study.emissions.basis == "ttw"
+    if w_cost == 0 and (w_co2 == 0 or ttw):
+        what = "fuel" if w_co2 == 0 else "tank-to-wheel CO2"
+        raise ConfigError(
+            f"the objective ({what} alone) on a battery-electric car minimises nothing: it "
+            "burns no fuel",
+            file=file,
+            path="objective",
+            hint="use cost, or co2 on emissions.basis: wtw (the grid's CO2)",
+        )
 
 
 def check_method_topology(study: Study, file: str | None) -> None:
