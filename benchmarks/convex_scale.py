@@ -32,6 +32,8 @@ yardsticks. ``--reference long_haul_engine_on_cones`` pairs the tool's long haul
 formulation before 2026-12-21 (third session: the current-limit cone where the engine is on,
 every energy-window row), ``long_haul_every_window_row`` with only the window rows back
 (docs/benchmarks.md).
+``--cases long_haul_banded`` (or ``wltc10_banded``) solves the tool's conic data by Clarabel
+and by the experimental banded interior-point solver in one process (``run_banded_case``).
 Usage: python benchmarks/convex_scale.py [--cases wltc wltc10 long_haul ...] [--refinement auto]
        [--pair 2] [--reference CASE ...]
 """
@@ -99,6 +101,12 @@ AB_CASES = ENGINE_ON_CONES | EVERY_WINDOW_ROW
 #: cheaper, but both end "optimal_inaccurate", measured 2026-12-21, fourth session)
 CASES["straightforward_long_haul_refinement_off"] = CASES["straightforward_long_haul"]
 CASES["straightforward_long_haul_simple_refinement_off"] = CASES["straightforward_long_haul_simple"]
+#: the tool's conic data solved by Clarabel and by the experimental banded interior-point
+#: solver (hevstudy.convex.ipm_banded) one after the other in one process (run_banded_case;
+#: docs/benchmarks.md "Convex: a banded interior-point path"); not in the default run
+CASES["long_haul_banded"] = CASES["long_haul"]
+CASES["wltc10_banded"] = CASES["wltc10"]
+BANDED = {"long_haul_banded", "wltc10_banded"}
 #: cases run by straightforward_model instead of the tool
 STRAIGHTFORWARD = {
     "straightforward_long_haul",
@@ -250,6 +258,69 @@ def _geo_mean_limit(cp, b, s, D, n):
     )
 
 
+def run_banded_case(case: str) -> dict:
+    """The tool's model of ``case`` as cvxpy's Clarabel-form data, solved by Clarabel (the
+    tool's settings, refinement off as in its first solve) and then by the banded solver, in
+    this process: CPU seconds, iterations, statuses and the objectives' relative difference."""
+    import clarabel
+    import cvxpy as cp
+    import scipy.sparse as sp
+
+    from hevstudy.convex.build import build
+    from hevstudy.convex.ipm_banded import solve_conic
+    from hevstudy.powertrain.mission import mission_cycle
+    from hevstudy.powertrain.model import study_problem
+    from hevstudy.powertrain.schedule import engine_on_by_threshold
+    from hevstudy.schemas.load import load_study
+
+    study = load_study(STUDY, CASES[case])
+    cycle = mission_cycle(study, STUDY.parent)
+    problem, _ = study_problem(study, cycle)
+    on = engine_on_by_threshold(problem.demand.baseline_power_w, 10e3)
+    m = build(problem, on)
+    t0 = time.process_time()
+    data, _, _ = m.cvx.get_problem_data(cp.CLARABEL, canon_backend=cp.SCIPY_CANON_BACKEND)
+    canon_s = time.process_time() - t0
+    d = data["dims"]
+    cones = [clarabel.ZeroConeT(d.zero), clarabel.NonnegativeConeT(d.nonneg)]
+    cones += [clarabel.SecondOrderConeT(k) for k in d.soc]
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.tol_feas, st.static_regularization_constant, st.max_iter = 1e-8, 1e-8, 200
+    st.tol_gap_abs = st.tol_gap_rel = 1e-7
+    st.iterative_refinement_enable = False
+    t0 = time.process_time()
+    solver = clarabel.DefaultSolver(
+        sp.triu(data["P"]).tocsc(), data["c"], data["A"].tocsc(), data["b"], cones, st
+    )
+    t1 = time.process_time()
+    ref = solver.solve()
+    t2 = time.process_time()
+    r = solve_conic(data["P"], data["c"], data["A"], data["b"], d.zero, d.nonneg, d.soc)
+    its = max(r.iterations, 1)
+    return {
+        "case": case,
+        "n_steps": int(problem.demand.n),
+        "canon_s": round(canon_s, 3),
+        "clarabel_status": str(ref.status),
+        "clarabel_iterations": int(ref.iterations),
+        "clarabel_setup_s": round(t1 - t0, 3),
+        "clarabel_solve_s": round(t2 - t1, 3),
+        "clarabel_per_iteration_s": round((t2 - t1) / max(ref.iterations, 1), 4),
+        "banded_status": r.status,
+        "banded_iterations": r.iterations,
+        "banded_setup_s": round(r.setup_s, 3),
+        "banded_solve_s": round(r.solve_s, 3),
+        "banded_per_iteration_s": round(r.solve_s / its, 4),
+        "banded_factor_per_iteration_s": round(r.factor_s / (its + 1), 4),
+        "banded_assemble_per_iteration_s": round(r.assemble_s / (its + 1), 4),
+        "objective_rel_diff": float((r.objective - ref.obj_val) / abs(ref.obj_val)),
+        "banded_gap": r.gap,
+        "peak_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+    }
+
+
 def run_case(case: str, refinement: str = "auto") -> dict:
     """One case in this process. ``refinement``: "auto" is the tool's default (Clarabel without
     iterative refinement, solved again with it when the status is short of optimal); "on"
@@ -264,6 +335,8 @@ def run_case(case: str, refinement: str = "auto") -> dict:
     from hevstudy.powertrain.schedule import engine_on_by_threshold
     from hevstudy.schemas.load import load_study
 
+    if case in BANDED:
+        return run_banded_case(case)
     t_wall = time.perf_counter()
     t_cpu = time.process_time()
     study = load_study(STUDY, CASES[case])
@@ -337,7 +410,7 @@ def main() -> None:
     ap.add_argument(
         "--cases",
         nargs="*",
-        default=[c for c in CASES if c not in STRAIGHTFORWARD | AB_CASES],
+        default=[c for c in CASES if c not in STRAIGHTFORWARD | AB_CASES | BANDED],
     )
     ap.add_argument("--one", help=argparse.SUPPRESS)
     ap.add_argument(
@@ -367,7 +440,7 @@ def main() -> None:
         print(json.dumps(run_case(args.one, refinement=refinement)), flush=True)
         return
     for case in args.cases:
-        if case in STRAIGHTFORWARD:
+        if case in STRAIGHTFORWARD | BANDED:
             _child(case, "auto")
             continue
         for refinement in ("auto", "on") if args.refinement == "both" else (args.refinement,):
