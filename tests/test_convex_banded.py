@@ -54,7 +54,7 @@ def _clarabel(data):
     return sol
 
 
-@pytest.mark.slow  # the numba kernels compile on first use (about 15 s), then well under 1 s
+@pytest.mark.slow  # numba compiles the kernels on first use (25 s, measured), then 1 s each
 @pytest.mark.parametrize(
     ("study", "status"),
     [

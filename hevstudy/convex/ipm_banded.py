@@ -8,18 +8,24 @@ The problem is Clarabel's standard form
 
 K = {0}^m0 x R+^m1 x SOC(d_1) x ... (cvxpy's order). Method (CVXOPT's ``coneqp`` and ECOS
 follow the same lines): an infeasible start, Nesterov-Todd scaling, Mehrotra's predictor-
-corrector with Clarabel's centring ``sigma = (1 - alpha_affine)^3``. The zero-cone rows stay
-as equality rows; the cone rows are eliminated, so each Newton step solves the quasi-definite
+corrector with Clarabel's centring ``sigma = (1 - alpha_affine)^3``. The nonneg rows are
+eliminated (their W^-2 is diagonal); the zero-cone rows and the second-order-cone rows stay,
+so each Newton step solves the quasi-definite
 
-    [P + G' W^-2 G + d I   Ae' ] [dx]   [r_x]
-    [Ae                  -d I ] [dy] = [r_y]
+    [P + Gn' W^-2 Gn + d I   Ae'     Gq'       ] [dx ]   [r_x]
+    [Ae                     -d I    0         ] [dy ] = [r_y]
+    [Gq                      0      -W^2 - d I] [dzq]   [r_q]
 
 with a static regularisation ``d`` and iterative refinement against the unregularised matrix.
 The rows and columns are ordered by reverse Cuthill-McKee with the dense columns (degree above
 ``DENSE_DEGREE``) last, and factored as a skyline (profile) LDL': the band of a time-stepped
-model stays a band (bandwidth 9 on WLTC 3b x 10 and 7 on the 83,042-step long haul, measured),
-the dense rows are full rows at the end (a bordered banded solve), so a factorisation costs a
-few million flops. Ruiz equilibration (one factor per cone) scales the data first.
+model stays a band (bandwidth 14 on WLTC 3b x 10 and on the 83,042-step long haul, measured),
+the dense rows are full rows at the end (a bordered banded solve), so a factorisation costs
+9 (WLTC x 10) to 27 (long haul) million flops. Ruiz equilibration (one factor per cone)
+scales the data first.
+
+An experiment, not a path of the tool: it matches Clarabel's optimum but neither its
+termination nor its speed (docs/benchmarks.md "Convex: a banded interior-point path").
 
 ``solve_conic(P, q, A, b, zero, nonneg, soc)`` returns ``BandedResult(x, y, s, status,
 iterations, ...)``: ``y`` Clarabel's dual (``z``) of every row. Exponential, power and PSD
