@@ -86,12 +86,13 @@ def test_dp_below_its_start_says_so_and_corrects_the_fuel(cli, tmp_path):
 
 
 # -------------------------------------------------------------------------------------------
-# numba's cache in a per-user folder, not in the package (dp/jit_cache.py)
+# numba's cache in a per-user folder, not in the package (hevstudy/jit_cache.py)
 # -------------------------------------------------------------------------------------------
 
 PROBE = """
 import json
-from hevstudy.dp import jit_cache, kernels as K
+from hevstudy import jit_cache
+from hevstudy.dp import kernels as K
 r = K.transition(0, 0.5, 0.1, 1.0, 0.1, 0.1, 1.0, 10.0, 10.0, 0.01)
 st = K.transition.stats
 print(json.dumps({"dir": jit_cache.CACHE_DIR, "path": K.transition._cache._cache_path,

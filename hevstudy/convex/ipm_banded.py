@@ -42,7 +42,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from hevstudy.dp import jit_cache  # noqa: F401  (numba's cache folder, before any kernel)
+from hevstudy import jit_cache  # noqa: F401  (numba's cache folder, before any kernel)
 
 #: a column of the reduced KKT matrix with more nonzeros than this is ordered last and kept as
 #: a full row of the skyline (the battery size touches 199,574 rows of the long haul's; every

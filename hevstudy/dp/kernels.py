@@ -19,8 +19,8 @@ import numpy as np
 from numba import njit, prange
 
 # before the first ``cache=True`` kernel below: numba's cache in a per-user folder, not beside
-# this file (dp/jit_cache.py)
-from hevstudy.dp import jit_cache  # noqa: F401
+# this file (see hevstudy/jit_cache.py)
+from hevstudy import jit_cache  # noqa: F401
 
 KIND_ADDITIVE = 0  # x' = x + drive
 KIND_BATTERY = 1  # x' = x - Ib(x, P=drive) * dt / Q

@@ -2,7 +2,7 @@
 
 numba's default puts the cache beside the source, in the package's ``__pycache__``: an
 editable install (or a checkout on ``PYTHONPATH``) then gets compiled files written into the
-package folder (issue 22). Imported by ``dp/kernels.py`` before its first kernel is defined
+package folder (issue 22). Imported by ``dp/kernels.py`` (and the experimental ``convex/ipm_banded.py``) before its first kernel is defined
 (``dp/kernels_nd.py`` imports that module before its own).
 
 The folder is, in order:
