@@ -2,9 +2,20 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+
+# numba's OpenMP threads wait for each other at every DP stage; libgomp's default wait spins.
+# The suite runs one process per core (README: -n 2 on 2 cores), so a DP's second thread
+# shares a core with the other worker and the spinning burns it: measured 2026-12-25 at load
+# 12, a 12-job DP sweep (tests/test_studies.py) took 10.9 s of CPU spinning, 4.3 s passive,
+# 4.1 s on one thread. Passive waiting keeps the threads (and the code paths) the same; set
+# here, before numba's thread pool starts, and inherited by every CLI subprocess. A user's
+# own setting wins. (The engine does not set it: idle, a passive wait is slower per stage,
+# docs/benchmarks.md.)
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"
