@@ -14,7 +14,6 @@ from hevstudy.dp import engine as dpe
 from hevstudy.dp.formulations import power_split as PS
 from hevstudy.powertrain import planetary as PL
 from hevstudy.schemas.load import load_study
-from tests.test_hostile_inputs import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 PRIUS = ROOT / "configs" / "prius_power_split.yaml"
@@ -134,8 +133,9 @@ def test_dp_matches_brute_force_on_a_short_horizon():
 # --------------------------------------------------------------------------------------------
 
 
-def test_shipped_prius_validates():
-    code, out, err = run_cli("validate", PRIUS)
+def test_shipped_prius_validates(cli):
+    # every method of the sweep (dp, ecms, convex, convex+dp) on each of the three cycles
+    code, out, err = cli("validate", PRIUS)
     assert code == 0, err
     assert "power_split powertrain, method dp, valid" in out
 
@@ -149,82 +149,83 @@ def _study_file(tmp_path: Path, edit) -> Path:
 
 
 @pytest.mark.parametrize("method", ["dp", "ecms", "convex", "convex+dp", "alternate"])
-def test_every_method_validates_on_the_power_split(tmp_path, method):
-    # the topology x method table of docs/study-format.md: power_split takes every method
+def test_every_method_validates_on_the_power_split(cli, tmp_path, method):
+    # the topology x method table of docs/study-format.md: power_split takes every method.
+    # On UDDS alone: the alternation takes one cycle, and the shipped study's three cycles
+    # under dp, ecms, convex and convex+dp are test_shipped_prius_validates' (its sweep)
     def one_method(d):
         d.pop("sweep", None)  # the shipped study's sweep.methods would replace method:
         d["method"] = method
         if method == "convex":  # the DP's grid options are not the convex's (exit 2 at them)
             del d["solver"]["options"]
-        if method == "alternate":  # the alternation takes one cycle
-            del d["cycles"]
-            d["cycle"] = {"name": "udds"}
+        del d["cycles"]
+        d["cycle"] = {"name": "udds"}
 
-    code, out, err = run_cli("validate", _study_file(tmp_path, one_method))
+    code, out, err = cli("validate", _study_file(tmp_path, one_method))
     assert code == 0, out + err
     assert f"power_split powertrain, method {method}, valid" in out
 
 
-def test_ecms_on_the_power_split_refuses_the_convex_costate(tmp_path):
+def test_ecms_on_the_power_split_refuses_the_convex_costate(cli, tmp_path):
     def convex_factor(d):
         d.pop("sweep", None)
         d["method"] = "ecms"
         d["solver"]["ecms"]["equivalence"] = "convex"
 
-    code, out, err = run_cli("validate", _study_file(tmp_path, convex_factor))
+    code, out, err = cli("validate", _study_file(tmp_path, convex_factor))
     assert code == 2, out + err
     assert "solver.ecms.equivalence" in err and "Traceback" not in err
 
 
-def test_missing_parts_are_refused(tmp_path):
+def test_missing_parts_are_refused(cli, tmp_path):
     def no_planetary(d):
         del d["components"]["planetary"]
 
-    code, _, err = run_cli("validate", _study_file(tmp_path, no_planetary))
+    code, _, err = cli("validate", _study_file(tmp_path, no_planetary))
     assert code == 2 and "needs a component of type planetary" in err
 
     def no_role(d):
         del d["components"]["mg1"]["role"]
 
-    code, _, err = run_cli("validate", _study_file(tmp_path, no_role))
+    code, _, err = cli("validate", _study_file(tmp_path, no_role))
     assert code == 2 and "exactly one electric machine with role: mg1" in err
 
     def two_mg2(d):
         d["components"]["mg1"]["role"] = "mg2"
 
-    code, _, err = run_cli("validate", _study_file(tmp_path, two_mg2))
+    code, _, err = cli("validate", _study_file(tmp_path, two_mg2))
     assert code == 2 and "role: mg1" in err
 
     def with_gearbox(d):
         d["components"]["gearbox"] = {"type": "gearbox", "ratios": [1.0], "efficiency": 0.97}
 
-    code, _, err = run_cli("validate", _study_file(tmp_path, with_gearbox))
+    code, _, err = cli("validate", _study_file(tmp_path, with_gearbox))
     assert code == 2 and "a power-split powertrain has no gearbox" in err
 
     def other_formulation(d):
         d["solver"]["formulation"] = "parallel"
 
-    code, _, err = run_cli("validate", _study_file(tmp_path, other_formulation))
+    code, _, err = cli("validate", _study_file(tmp_path, other_formulation))
     assert code == 2 and "solved by the power_split formulation, not parallel" in err
 
 
-def test_planetary_outside_power_split_is_refused(tmp_path):
+def test_planetary_outside_power_split_is_refused(cli, tmp_path):
     cfg = ROOT / "tests" / "data" / "studies" / "series_min.yaml"
     data = yaml.safe_load(cfg.read_text())
     data["components"]["pg"] = {"type": "planetary", "sun_teeth": 30, "ring_teeth": 78}
     p = tmp_path / "series.yaml"
     p.write_text(yaml.safe_dump(data, sort_keys=False))
-    code, _, err = run_cli("validate", p)
+    code, _, err = cli("validate", p)
     assert code == 2 and "belongs to topology power_split only" in err
 
 
-def test_planetary_ring_must_exceed_sun(tmp_path):
+def test_planetary_ring_must_exceed_sun(cli, tmp_path):
     p = _study_file(tmp_path, lambda d: d["components"]["planetary"].update(ring_teeth=20))
-    code, _, err = run_cli("validate", p)
+    code, _, err = cli("validate", p)
     assert code == 2 and "ring_teeth must exceed sun_teeth" in err
 
 
-def test_short_dp_run(tmp_path):
+def test_short_dp_run(cli, tmp_path):
     # the first 300 s of UDDS, coarse grids (51 SOC x 6 speeds x 5 torques): charge-sustaining,
     # the engine on part of the time, MG1 spinning backwards while it is off and the car moves
     rows = np.loadtxt(ROOT / "cycles" / "udds.csv", delimiter=",", skiprows=4)[:301]
@@ -242,7 +243,7 @@ def test_short_dp_run(tmp_path):
 
     p = _study_file(tmp_path, short)
     out_dir = tmp_path / "out"
-    code, out, err = run_cli("run", p, "--out", out_dir)
+    code, out, err = cli("run", p, "--out", out_dir)
     assert code == 0, out + err
     import json
 
