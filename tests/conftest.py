@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 from pathlib import Path
 
@@ -33,6 +35,30 @@ def cli(capsys):
         return code, out.out, out.err
 
     return run
+
+
+def run_in_process(*args: object) -> tuple[int, str, str]:
+    """(exit_code, stdout, stderr) of ``hevstudy ARGS`` run in this process, for fixtures wider
+    than a test (capsys is a test's): the CLI's consoles write to ``sys.stdout``/``stderr``."""
+    from hevstudy.cli.app import app
+    from hevstudy.cli.output import guarded
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = guarded(app, [str(a) for a in args])
+    return code, out.getvalue(), err.getvalue()
+
+
+#: the xdist group of the tests that read ``prius_validate`` (one worker validates it once)
+PRIUS_VALIDATE = pytest.mark.xdist_group("prius-validate")
+
+
+@pytest.fixture(scope="session")
+def prius_validate() -> tuple[int, str, str]:
+    """``hevstudy validate configs/prius_power_split.yaml``, once: its four jobs (dp, ecms,
+    convex, convex+dp) each prepared on its three cycles, about 5 s of CPU. Tests that read
+    it are marked ``PRIUS_VALIDATE``."""
+    return run_in_process("validate", ROOT / "configs" / "prius_power_split.yaml")
 
 
 def pytest_collection_modifyitems(config, items):

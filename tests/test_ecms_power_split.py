@@ -17,7 +17,6 @@ from hevstudy.physics.buffers import replay_constant_power
 from hevstudy.powertrain.mission import mission_cycle
 from hevstudy.powertrain.planetary import power_split_model, sun_speed
 from hevstudy.schemas.load import load_study
-from tests.test_hostile_inputs import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
 PRIUS = ROOT / "configs" / "prius_power_split.yaml"
@@ -48,31 +47,31 @@ def _study_file(tmp_path: Path, *, seconds: int | None = 300, **ecms_opts) -> Pa
     return p
 
 
-def test_validate_accepts_ecms_on_power_split(tmp_path):
+def test_validate_accepts_ecms_on_power_split(cli, tmp_path):
     p = _study_file(tmp_path, equivalence="bisection")
-    code, out, err = run_cli("validate", p)
+    code, out, err = cli("validate", p)
     assert code == 0, err
     assert "power_split powertrain, method ecms, valid" in out
 
 
-def test_validate_refuses_the_convex_costate_on_power_split(tmp_path):
+def test_validate_refuses_the_convex_costate_on_power_split(cli, tmp_path):
     # the default source is the convex co-state; the power split's convex relaxation records
     # none (its program is a relaxation: docs/convex.md)
     p = _study_file(tmp_path)
-    code, _, err = run_cli("validate", p)
+    code, _, err = cli("validate", p)
     assert code == 2
     assert "solver.ecms.equivalence" in err and "equivalence: bisection" in err
     assert "Traceback" not in err
 
 
-def test_short_run_ends_at_its_initial_soc_and_its_record_replays(tmp_path):
+def test_short_run_ends_at_its_initial_soc_and_its_record_replays(cli, tmp_path):
     # 300 s of UDDS, the factor by bisection on that stretch: the run ends at the initial SOC
     # 0.6, at or above it as the DP must (the DP beside it on the same grid). The final SOC
     # jumps across 0.6 between two factors 5e-12 apart here (a start more or less: -0.0014 at
     # 5.19858, measured): the bisection takes the side at or above
     p = _study_file(tmp_path, equivalence="bisection", soc_feedback=50, compare_dp=True)
     out_dir = tmp_path / "out"
-    code, out, err = run_cli("run", p, "--out", out_dir)
+    code, out, err = cli("run", p, "--out", out_dir)
     assert code == 0, out + err
     job = json.loads((out_dir / "results.json").read_text())["jobs"][0]
     assert job["method"] == "ecms" and job["status"] == "optimal"

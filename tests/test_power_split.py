@@ -14,6 +14,7 @@ from hevstudy.dp import engine as dpe
 from hevstudy.dp.formulations import power_split as PS
 from hevstudy.powertrain import planetary as PL
 from hevstudy.schemas.load import load_study
+from tests.conftest import PRIUS_VALIDATE
 
 ROOT = Path(__file__).resolve().parents[1]
 PRIUS = ROOT / "configs" / "prius_power_split.yaml"
@@ -133,9 +134,10 @@ def test_dp_matches_brute_force_on_a_short_horizon():
 # --------------------------------------------------------------------------------------------
 
 
-def test_shipped_prius_validates(cli):
+@PRIUS_VALIDATE
+def test_shipped_prius_validates(prius_validate):
     # every method of the sweep (dp, ecms, convex, convex+dp) on each of the three cycles
-    code, out, err = cli("validate", PRIUS)
+    code, out, err = prius_validate
     assert code == 0, err
     assert "power_split powertrain, method dp, valid" in out
 

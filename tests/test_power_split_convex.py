@@ -22,6 +22,7 @@ from hevstudy.dp.formulations import power_split as PS
 from hevstudy.physics.buffers import replay_constant_power
 from hevstudy.powertrain import planetary as PL
 from hevstudy.schemas.load import build_study, load_study
+from tests.conftest import PRIUS_VALIDATE
 from tests.test_hostile_inputs import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -233,15 +234,16 @@ def _short_study(tmp_path: Path, seconds: int, methods: list[str]) -> Path:
 
 
 @pytest.mark.parametrize("method", ["convex", "convex+dp", "alternate"])
-def test_validate_accepts_the_convex_methods_on_power_split(tmp_path, method):
-    code, out, err = run_cli("validate", _short_study(tmp_path, 60, [method]))
+def test_validate_accepts_the_convex_methods_on_power_split(cli, tmp_path, method):
+    code, out, err = cli("validate", _short_study(tmp_path, 60, [method]))
     assert code == 0, out + err
     assert "power_split" in out
 
 
-def test_shipped_prius_runs_dp_ecms_convex_and_convex_dp():
+@PRIUS_VALIDATE
+def test_shipped_prius_runs_dp_ecms_convex_and_convex_dp(prius_validate):
     # configs/prius_power_split.yaml's sweep.methods: one job per method (issue 24's done-when)
-    code, out, err = run_cli("validate", PRIUS)
+    code, out, err = prius_validate
     assert code == 0, out + err
     assert "4 job(s)" in out
     study = load_study(PRIUS)
