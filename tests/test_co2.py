@@ -104,24 +104,33 @@ def test_well_to_wheel_below_burning_alone_is_refused(cli, tmp_path):
 PLUGIN = DATA / "studies" / "series_plugin_min.yaml"
 
 
+SWEEP = DATA / "studies" / "series_plugin_co2_sweep.yaml"
+
+
 @pytest.fixture(scope="module")
-def priced(tmp_path_factory):
-    """The plug-in study at CO2 prices 0 and 1000 EUR/t, and capped at 38 g/km, by convex."""
+def front(tmp_path_factory):
+    """The plug-in study swept over CO2 prices 0, 300, 1000 EUR/t and caps 37.5, 37 g/km, by
+    convex at one engine-on threshold (series_plugin_co2_sweep.yaml): the results folder and
+    its records."""
     from hevstudy.cli.app import app
     from hevstudy.cli.output import guarded
 
-    root = tmp_path_factory.mktemp("co2")
-    runs = {
-        "free": [],
-        "price": ["--set", "prices.co2_eur_per_t=1000"],
-        "cap": ["--set", "emissions.co2_cap_g_per_km=38"],
+    out = tmp_path_factory.mktemp("front") / "o"
+    assert guarded(app, ["run", str(SWEEP), "--out", str(out), "-q"]) == 0
+    return out, json.loads((out / "results.json").read_text())["jobs"]
+
+
+@pytest.fixture(scope="module")
+def priced(front):
+    """The plug-in study at CO2 prices 0 and 1000 EUR/t, and capped at 37.5 g/km: the front's
+    own jobs (one solve each at its one threshold, where the free optimum is 37.9 g/km)."""
+    _out, jobs = front
+    by = {r["name"]: r for r in jobs}
+    return {
+        "free": by["co2_eur_per_t=0"],
+        "price": by["co2_eur_per_t=1000"],
+        "cap": by["co2_cap_g_per_km=37.5"],
     }
-    out = {}
-    for key, sets in runs.items():
-        code = guarded(app, ["run", str(PLUGIN), "--out", str(root / key), "-q", *sets])
-        assert code == 0, key
-        out[key] = _record(root / key)
-    return out
 
 
 def test_a_co2_price_is_paid_with_the_energy_bought(priced):
@@ -145,7 +154,7 @@ def test_a_co2_price_is_paid_with_the_energy_bought(priced):
 def test_a_co2_price_trades_cost_for_co2(priced):
     free, price = priced["free"], priced["price"]
     # a weight on CO2 cannot raise the optimum's CO2 (each is optimal for its own weights);
-    # here it buys a larger battery (measured: 2.69 -> 3.89 kWh, 39.6 -> 35.7 g/km)
+    # here it buys a larger battery (measured: 3.06 -> 3.89 kWh, 37.9 -> 35.8 g/km)
     assert price["co2_wtw_g_per_km"] < free["co2_wtw_g_per_km"] - 1.0
     assert price["sizes"]["battery"]["energy_kwh"] > free["sizes"]["battery"]["energy_kwh"]
     # and its cost without the CO2 price is above the free optimum's
@@ -155,8 +164,8 @@ def test_a_co2_price_trades_cost_for_co2(priced):
 
 def test_a_co2_cap_holds_and_costs(priced):
     free, cap = priced["free"], priced["cap"]
-    assert free["co2_wtw_g_per_km"] > 38.0  # the cap binds (measured 39.6 g/km free)
-    assert cap["co2_wtw_g_per_km"] == pytest.approx(38.0, rel=1e-6)
+    assert free["co2_wtw_g_per_km"] > 37.5  # the cap binds (measured 37.9 g/km free)
+    assert cap["co2_wtw_g_per_km"] == pytest.approx(37.5, rel=1e-6)
     assert cap["costs_eur_per_100km"]["total"] > free["costs_eur_per_100km"]["total"]
 
 
@@ -218,18 +227,6 @@ def test_the_dp_pays_the_co2_price_too(cli, tmp_path):
 # -------------------------------------------------------------------------------------------
 # the cost-vs-CO2 front of a sweep: table, figure, and the two methods of tracing it agree
 # -------------------------------------------------------------------------------------------
-
-SWEEP = DATA / "studies" / "series_plugin_co2_sweep.yaml"
-
-
-@pytest.fixture(scope="module")
-def front(tmp_path_factory):
-    from hevstudy.cli.app import app
-    from hevstudy.cli.output import guarded
-
-    out = tmp_path_factory.mktemp("front") / "o"
-    assert guarded(app, ["run", str(SWEEP), "--out", str(out), "-q"]) == 0
-    return out, json.loads((out / "results.json").read_text())["jobs"]
 
 
 def _own(rec):
