@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from tests.conftest import DATA
-from tests.test_hostile_inputs import assert_bad_input, run_cli
+from tests.test_hostile_inputs import assert_bad_input
 
 FASTSIM = DATA / "fastsim"
 PRIUS = FASTSIM / "2016_TOYOTA_Prius_Two.yaml"
@@ -255,10 +255,10 @@ def test_yaml_tags_read_as_fastsims_tagged_variants(cli, tmp_path):
     )
 
 
-def test_a_conventional_vehicle_is_refused(tmp_path):
+def test_a_conventional_vehicle_is_refused(cli, tmp_path):
     # a battery-electric vehicle is imported (tests/test_import_fastsim_bev.py)
     out = tmp_path / "x.yaml"
-    code, stdout, err = run_cli("import", "fastsim", FUSION, "--out", out)
+    code, stdout, err = cli("import", "fastsim", FUSION, "--out", out)
     assert_bad_input(
         code, stdout, err, FUSION, "pt_type.Conv", "conventional", "no hevstudy topology"
     )
@@ -321,7 +321,7 @@ def test_bad_input_names_the_file_and_field(cli, tmp_path, text, fragments):
 def test_an_existing_out_is_kept_without_force(cli, tmp_path):
     out = tmp_path / "study.yaml"
     out.write_text("mine\n")
-    code, stdout, err = run_cli("import", "fastsim", PRIUS, "--out", out)
+    code, stdout, err = cli("import", "fastsim", PRIUS, "--out", out)
     assert_bad_input(code, stdout, err, out, "--out", "--force")
     assert out.read_text() == "mine\n"
     code, _, err = _import(cli, PRIUS, out, "--force")

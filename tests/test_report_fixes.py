@@ -1,7 +1,7 @@
 """The figures, tables, ``compare`` and documentation a reviewer sent back (issue 26, item 5).
 
-Each study is series_min (tests/data/studies/series_min.yaml) solved by the real CLI in a
-fresh interpreter (``run_cli``), once per module; the figures are the report layer's own
+Each study is series_min (tests/data/studies/series_min.yaml) solved by the real CLI in this
+process, once per module; the figures are the report layer's own
 Figure objects (``soc_figure``, ``power_figure``, ``convex_vs_dp_figure``, ``map_figure``)
 built from what ``hevstudy plot`` reads (the trajectory CSV, the store's study), so the
 assertions look at titles, labels, lines and axis limits instead of pixels.
@@ -41,7 +41,6 @@ from hevstudy.report.tables import (
     scenario_summary,
     to_latex,
 )
-from tests.test_hostile_inputs import run_cli
 
 ROOT = Path(__file__).resolve().parent.parent
 MIN = ROOT / "tests" / "data" / "studies" / "series_min.yaml"
@@ -337,12 +336,12 @@ def test_convex_vs_dp_points_named_and_diagonal_across_the_axes(convex_dp_out):
         plt.close(fig)
 
 
-def test_plot_cli_draws_every_fixed_figure(perf_out, convex_dp_out):
+def test_plot_cli_draws_every_fixed_figure(cli, perf_out, convex_dp_out):
     for out, names in (
         (perf_out, ["soc_tiny-series", "power_tiny-series"]),
         (convex_dp_out, ["convex_vs_dp", "soc_tiny-series", "power_tiny-series"]),
     ):
-        code, _o, err = run_cli("plot", out, "--format", "png")
+        code, _o, err = cli("plot", out, "--format", "png")
         assert code == 0, err
         for n in names:
             assert (out / "plots" / f"{n}.png").stat().st_size > 0
@@ -536,10 +535,10 @@ def test_compare_ignores_differences_below_the_solvers_accuracy(cli, convex_out,
     assert code == 2 and "--rel-tol" in err
 
 
-def test_compare_shows_a_change_of_method(convex_out, convex_dp_out):
+def test_compare_shows_a_change_of_method(cli, convex_out, convex_dp_out):
     """The same study by convex and by convex+dp: matched by name (the method is part of a
     job's content, so the ids differ), the method row and a note say so."""
-    code, out, err = run_cli("compare", convex_out, convex_dp_out, "--json")
+    code, out, err = cli("compare", convex_out, convex_dp_out, "--json")
     assert code == 0, err
     data = json.loads(out)
     assert data["matched"][0]["by"] == "name"
@@ -548,7 +547,7 @@ def test_compare_shows_a_change_of_method(convex_out, convex_dp_out):
     assert data["method_changes"] == [{"name": "tiny-series", "a": "convex", "b": "convex+dp"}]
     c = compare(_records(convex_out), _records(convex_dp_out))
     assert c.method_changes() == [("tiny-series", "convex", "convex+dp")]
-    code, out, err = run_cli("compare", convex_out, convex_dp_out)
+    code, out, err = cli("compare", convex_out, convex_dp_out)
     assert "method changed for 1 job(s): tiny-series (convex -> convex+dp)" in " ".join(out.split())
 
 
@@ -603,13 +602,13 @@ def test_paper_style_is_documented_and_works_as_a_context_manager():
         assert plt.rcParams["font.size"] == 8
 
 
-def test_study_format_says_the_exit_code_the_cli_gives_an_infeasible_job(tmp_path):
+def test_study_format_says_the_exit_code_the_cli_gives_an_infeasible_job(cli, tmp_path):
     """series_min's motor at 10 kW cannot follow NEDC: the job is infeasible, and ``run``
     exits 1 (not 3), as docs/study-format.md now says."""
     text = " ".join((ROOT / "docs" / "study-format.md").read_text().split())
     assert "exit 3" not in text
     assert "and `run` exits 1" in text
-    code, _out, err = run_cli(
+    code, _out, err = cli(
         "run", MIN, "--set", "components.motor.max_power_kw=10", "--out", tmp_path / "o", "-q"
     )
     assert code == 1, err

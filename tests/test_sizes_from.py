@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.test_hostile_inputs import DATA, MIN, ROOT, run_cli
+from tests.conftest import run_in_process
+from tests.test_hostile_inputs import DATA, MIN, ROOT
 
 CYCLES = DATA / "series_cycles_min.yaml"
 PARALLEL = ROOT / "configs" / "phev_parallel.yaml"
@@ -27,7 +28,7 @@ DP = ["--set", "method=dp"]
 def convex_dir(tmp_path_factory) -> Path:
     """The output folder of one convex job of series_min.yaml with free battery and motor."""
     out = tmp_path_factory.mktemp("convex")
-    code, _, err = run_cli("run", MIN, *FREE, "--out", out, "-q", "--executor", "serial")
+    code, _, err = run_in_process("run", MIN, *FREE, "--out", out, "-q", "--executor", "serial")
     assert code == 0, err
     return out
 
@@ -68,7 +69,7 @@ def test_dp_ecms_and_convex_dp_take_the_convex_sizes(convex_dir, tmp_path, cli):
     # the sizes and ids are checked, not the DP's cost: a coarse grid (default 401 x 101)
     methods += ["--set", "solver.soc_points=101", "--set", "solver.control_points=21"]
     spec = f"{convex_dir}:{src['name']}"
-    code, out, err = run_cli(
+    code, out, err = cli(
         "run", MIN, *methods, "--sizes-from", spec, "--out", tmp_path, "-q", "--json",
         "--executor", "serial",
     )  # fmt: skip
@@ -195,7 +196,7 @@ def test_convex_dp_on_several_cycles(tmp_path, cli):
     cycle at it; the weighted gap is recomputed here from the record's own figures."""
     one = ["--set", "method=convex+dp", "--set", "sweep={}"]
     assert cli("validate", CYCLES, *one)[0] == 0  # no longer refused
-    code, out, err = run_cli(
+    code, out, err = cli(
         "run", CYCLES, *one, "--out", tmp_path, "-q", "--json", "--executor", "serial"
     )
     assert code == 0, err
