@@ -8,9 +8,14 @@ top-level modules (``hevstudy.errors``); a module's imports of its own package a
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent / "hevstudy"
+#: one xdist worker for the module: the package is parsed once there (``_parsed_imports``)
+pytestmark = pytest.mark.xdist_group("tests/test_imports.py")
 
 
 def _module_name(path: Path) -> str:
@@ -23,6 +28,13 @@ def _module_name(path: Path) -> str:
 
 def _imports(path: Path) -> set[str]:
     """Every hevstudy module ``path`` imports, anywhere in the file."""
+    return set(_parsed_imports(path, path.stat().st_mtime_ns))
+
+
+@functools.cache
+def _parsed_imports(path: Path, _mtime_ns: int) -> frozenset[str]:
+    """``_imports`` of one version of the file: each test reads the whole package (about 1.5 s
+    of parsing per test), so each file is parsed once per session (the key has its mtime)."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     me = _module_name(path)
     pkg = me if path.name == "__init__.py" else me.rpartition(".")[0]
@@ -40,7 +52,7 @@ def _imports(path: Path) -> set[str]:
             if mod.startswith("hevstudy"):
                 out.add(mod)
                 out.update(f"{mod}.{a.name}" for a in node.names)  # "from pkg import module"
-    return out
+    return frozenset(out)
 
 
 def _package(module: str) -> str:
