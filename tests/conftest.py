@@ -61,6 +61,33 @@ def prius_validate() -> tuple[int, str, str]:
     return run_in_process("validate", ROOT / "configs" / "prius_power_split.yaml")
 
 
+#: one engine-on threshold (the shipped search's best region at present prices) keeps a solve of
+#: configs/phev_parallel.yaml (the commuter day) to one convex program
+PHEV_ONE_THRESHOLD = "solver.engine_on_thresholds_kw=[17.5]"
+#: the xdist group of the modules that read ``phev_one_threshold`` (one worker solves it once)
+PHEV_DAY = pytest.mark.xdist_group("phev-parallel-17.5")
+
+
+def solve_phev(*overrides: str):
+    """configs/phev_parallel.yaml at ``PHEV_ONE_THRESHOLD`` and ``overrides``, solved in this
+    process (the planner's ``solve_job``): its Solution."""
+    from hevstudy.planner.execute import solve_job
+    from hevstudy.planner.jobs import expand
+    from hevstudy.schemas.load import load_study_data
+
+    phev = ROOT / "configs" / "phev_parallel.yaml"
+    data = load_study_data(phev, [PHEV_ONE_THRESHOLD, *overrides])
+    (job,) = expand(data, file=str(phev), base_dir=phev.parent)
+    return solve_job(job)
+
+
+@pytest.fixture(scope="session")
+def phev_one_threshold():
+    """``solve_phev()``: the shipped PHEV's day at 17.5 kW with nothing else changed, once for
+    tests/test_parked.py and tests/test_price_direction.py (both marked ``PHEV_DAY``)."""
+    return solve_phev()
+
+
 def pytest_collection_modifyitems(config, items):
     """Keep each module that shares a solve between its tests on one xdist worker.
 

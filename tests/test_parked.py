@@ -15,23 +15,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hevstudy.planner.execute import solve_job
-from hevstudy.planner.jobs import expand
 from hevstudy.powertrain.mission import mission_cycle, parked_intervals
 from hevstudy.powertrain.model import study_problem
-from hevstudy.schemas.load import load_study, load_study_data
+from hevstudy.schemas.load import load_study
+from tests.conftest import PHEV_DAY, solve_phev
 
 ROOT = Path(__file__).resolve().parent.parent
 PHEV = ROOT / "configs" / "phev_parallel.yaml"
 
-#: one threshold (the shipped search's best region) keeps each solve to a few seconds
-ONE_THRESHOLD = "solver.engine_on_thresholds_kw=[17.5]"
+#: one xdist worker with tests/test_price_direction.py: both read the same solve
+pytestmark = PHEV_DAY
 
 
 def _solve(overrides: list[str]):
-    data = load_study_data(PHEV, overrides)
-    (job,) = expand(data, file=str(PHEV), base_dir=PHEV.parent)
-    return solve_job(job)
+    """The shipped day at one threshold (``solve_phev``, a few seconds) with ``overrides``."""
+    return solve_phev(*overrides)
 
 
 def test_machine_loses_nothing_standing_still():
@@ -64,11 +62,11 @@ def test_parked_intervals_cover_the_inserted_parking():
 
 
 @pytest.fixture(scope="module")
-def overnight():
-    """The same day with 12 h and with 6 h of overnight parking."""
-    long_ = _solve([ONE_THRESHOLD])
-    short = _solve([ONE_THRESHOLD, "cycle.parking[1].duration_s=21600"])
-    return long_, short
+def overnight(phev_one_threshold):
+    """The same day with 12 h (the shipped day, solved once for the session) and with 6 h of
+    overnight parking."""
+    short = _solve(["cycle.parking[1].duration_s=21600"])
+    return phev_one_threshold, short
 
 
 def test_parking_length_does_not_change_the_answer(overnight):
@@ -107,7 +105,7 @@ def test_parking_length_does_not_change_the_answer(overnight):
 def test_auxiliary_load_while_parked_is_a_choice():
     """A 1 kW auxiliary load: while parked for 14 h it costs 14 kWh at the vehicle, i.e.
     14 / 0.95 kWh at the plug (charger efficiency 95 %), per 47.3 km day; off by default."""
-    base = [ONE_THRESHOLD, "vehicle.auxiliary_power_w=1000"]
+    base = ["vehicle.auxiliary_power_w=1000"]
     off = _solve(base)
     on = _solve(base + ["charging.auxiliary_while_parked=true"])
     assert off.status == on.status == "optimal"

@@ -11,30 +11,27 @@ day's two 23.6 km trips each start from a charged battery (docs/convex.md).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
-from hevstudy.planner.execute import solve_job
-from hevstudy.planner.jobs import expand
-from hevstudy.schemas.load import load_study_data
+from tests.conftest import PHEV_DAY, solve_phev
 
-PHEV = Path(__file__).resolve().parent.parent / "configs" / "phev_parallel.yaml"
-ONE_THRESHOLD = "solver.engine_on_thresholds_kw=[17.5]"
+#: one xdist worker with tests/test_parked.py: both read the same solve
+pytestmark = PHEV_DAY
 
 
 def _solve(*overrides: str):
-    data = load_study_data(PHEV, [ONE_THRESHOLD, *overrides])
-    (job,) = expand(data, file=str(PHEV), base_dir=PHEV.parent)
-    sol = solve_job(job)
+    """configs/phev_parallel.yaml at one threshold (17.5 kW, ``solve_phev``) and ``overrides``."""
+    sol = solve_phev(*overrides)
     assert sol.status == "optimal", sol.message
     return sol
 
 
 @pytest.fixture(scope="module")
-def designs():
+def designs(phev_one_threshold):
+    present = phev_one_threshold
+    assert present.status == "optimal", present.message
     return {
-        "present": _solve(),
+        "present": present,
         "cheaper batteries": _solve("components.battery.cost_eur_per_kwh=350"),
         "dearer fuel": _solve("prices.fuel_eur_per_l=2.08"),
     }
