@@ -51,8 +51,10 @@ NOT_RUN_TAGS = {"text", "yaml", "csv", "json", "toml", "latex"}
 BLOCK_TIMEOUT_S = 900
 
 # A small parallel plug-in car with phev_parallel_sweep.yaml's sweep: WLTC class 1 (1022 s)
-# once, an hour parked and charging after it, two engine-on thresholds. The examples that
-# override the sweep get 3 jobs of about 3 s (a job of the shipped commuter day: about 50 s).
+# once, an hour parked and charging after it, one engine-on threshold (10 kW: what the search
+# over [10, 1000] kW picked for each of the api.md example's three fuel prices, the same
+# answers, measured 2026-12-25; one convex solve a job instead of two). The examples that
+# override the sweep get 3 jobs of about 1 s (a job of the shipped commuter day: about 50 s).
 PHEV_SWEEP_SMALL = """\
 extends: configs/phev_parallel_sweep.yaml
 name: phev-parallel-sweep
@@ -60,14 +62,14 @@ cycle:
   name: wltc_class1
   repeat: 1
   parking: [{at_s: 1022, duration_s: 3600, charging: true, dt_s: 600}]
-solver: {engine_on_thresholds_kw: [10, 1000]}
+solver: {engine_on_thresholds_kw: [10]}
 """
 
 
 #: {page: {text in the page's blocks: what runs instead}}; see the module docstring
 STAND_INS: dict[str, dict[str, str]] = {
     # the 36-job sweep of Figures 13-15 on its 17-hour commuter day: 160 s for the 3 jobs of the
-    # example on the loaded machine; the small car: 21 s
+    # example on the loaded machine; the small car: 21 s (10 s at its one threshold, load 4)
     "docs/api.md": {"configs/phev_parallel_sweep.yaml": "phev_parallel_sweep_small.yaml"},
     # the city bus's first scenario: 69 s for the two solves; the tiny series car: 9 s. Its
     # engine must come on below the bus's 64 kW threshold (at 64 kW it never does, and its
