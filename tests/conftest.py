@@ -2,9 +2,22 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import os
 from pathlib import Path
 
 import pytest
+
+# numba's OpenMP threads wait for each other at every DP stage; libgomp's default wait spins.
+# The suite runs one process per core (README: -n 2 on 2 cores), so a DP's second thread
+# shares a core with the other worker and the spinning burns it: measured 2026-12-25 at load
+# 12, a 12-job DP sweep (tests/test_studies.py) took 10.9 s of CPU spinning, 4.3 s passive,
+# 4.1 s on one thread. Passive waiting keeps the threads (and the code paths) the same; set
+# here, before numba's thread pool starts, and inherited by every CLI subprocess. A user's
+# own setting wins. (The engine does not set it: idle, a passive wait is slower per stage,
+# docs/benchmarks.md.)
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"
@@ -22,6 +35,57 @@ def cli(capsys):
         return code, out.out, out.err
 
     return run
+
+
+def run_in_process(*args: object) -> tuple[int, str, str]:
+    """(exit_code, stdout, stderr) of ``hevstudy ARGS`` run in this process, for fixtures wider
+    than a test (capsys is a test's): the CLI's consoles write to ``sys.stdout``/``stderr``."""
+    from hevstudy.cli.app import app
+    from hevstudy.cli.output import guarded
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = guarded(app, [str(a) for a in args])
+    return code, out.getvalue(), err.getvalue()
+
+
+#: the xdist group of the tests that read ``prius_validate`` (one worker validates it once)
+PRIUS_VALIDATE = pytest.mark.xdist_group("prius-validate")
+
+
+@pytest.fixture(scope="session")
+def prius_validate() -> tuple[int, str, str]:
+    """``hevstudy validate configs/prius_power_split.yaml``, once: its four jobs (dp, ecms,
+    convex, convex+dp) each prepared on its three cycles, about 5 s of CPU. Tests that read
+    it are marked ``PRIUS_VALIDATE``."""
+    return run_in_process("validate", ROOT / "configs" / "prius_power_split.yaml")
+
+
+#: one engine-on threshold (the shipped search's best region at present prices) keeps a solve of
+#: configs/phev_parallel.yaml (the commuter day) to one convex program
+PHEV_ONE_THRESHOLD = "solver.engine_on_thresholds_kw=[17.5]"
+#: the xdist group of the modules that read ``phev_one_threshold`` (one worker solves it once)
+PHEV_DAY = pytest.mark.xdist_group("phev-parallel-17.5")
+
+
+def solve_phev(*overrides: str):
+    """configs/phev_parallel.yaml at ``PHEV_ONE_THRESHOLD`` and ``overrides``, solved in this
+    process (the planner's ``solve_job``): its Solution."""
+    from hevstudy.planner.execute import solve_job
+    from hevstudy.planner.jobs import expand
+    from hevstudy.schemas.load import load_study_data
+
+    phev = ROOT / "configs" / "phev_parallel.yaml"
+    data = load_study_data(phev, [PHEV_ONE_THRESHOLD, *overrides])
+    (job,) = expand(data, file=str(phev), base_dir=phev.parent)
+    return solve_job(job)
+
+
+@pytest.fixture(scope="session")
+def phev_one_threshold():
+    """``solve_phev()``: the shipped PHEV's day at 17.5 kW with nothing else changed, once for
+    tests/test_parked.py and tests/test_price_direction.py (both marked ``PHEV_DAY``)."""
+    return solve_phev()
 
 
 def pytest_collection_modifyitems(config, items):
