@@ -101,7 +101,13 @@ def dp_grid(study: Study, cycle: Cycle) -> DpGrid:
 
         o = ps_options(study)
         n_cols = int(o["engine_speed_points"]) * int(o["engine_torque_points"])
-        return DpGrid(cycle.n_samples - 1, 2, sol.soc_points, n_cols)
+        # off + on, each with its least-time counter (``dp.engine.hold_problem``)
+        from hevstudy.dp.engine import hold_stages
+
+        eng = next(iter(study.of_type("engine").values()))
+        dt = cycle.intervals().dt_s
+        n_modes = hold_stages(float(eng.min_on_s), dt) + hold_stages(float(eng.min_off_s), dt)
+        return DpGrid(cycle.n_samples - 1, n_modes, sol.soc_points, n_cols)
     n_u = sol.control_points
     n_modes = 1
     n_stages = cycle.n_samples - 1

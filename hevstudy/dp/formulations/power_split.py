@@ -3,6 +3,9 @@
 
 State: the battery's SOC (``electric.pack_transition``: the buffer's affine cell, its current
 limits). Modes: engine off (0) and on (1); a start costs ``engine.start_penalty_g`` of fuel.
+With ``engine.min_on_s`` / ``min_off_s`` each state carries a counter of the stages since the
+last switch (``dp.engine.hold_problem``, as the series and parallel DPs): ``hold_stages(on) +
+hold_stages(off)`` modes in all, 2 without a least time.
 Controls, engine on: the engine's speed (``engine_speed_points`` from idle to its top speed)
 times its torque (``engine_torque_points`` from 0 to its limit at that speed), one column
 per pair; the planetary then sets the rest (``powertrain.planetary``):
@@ -78,6 +81,11 @@ class Built:
     fuel_eur_per_j: float
     start_eur: float
     points: dict[str, np.ndarray]
+    #: the counter of the least on/off times (None without one): ``problem``'s modes map to
+    #: the base modes (0 off, 1 on) by ``held.base``
+    held: dpe.HeldModes | None = None
+    min_on_s: float = 0.0
+    min_off_s: float = 0.0
 
 
 def stage_points(m: PowerSplitModel, w_e: np.ndarray, t_e: np.ndarray) -> dict[str, np.ndarray]:
@@ -97,8 +105,11 @@ def build(
     soc_initial: float | None = None,
     fuel_density_kg_per_l: float = 0.745,
     start_penalty_g: float = 0.0,
+    min_on_s: float = 0.0,
+    min_off_s: float = 0.0,
 ) -> Built:
-    """The tabulated DP of a power-split model (module docstring)."""
+    """The tabulated DP of a power-split model (module docstring); ``min_on_s`` and
+    ``min_off_s`` [s] the engine's least on and off times."""
     w_e, t_e = engine_grid(m, n_w, n_t)
     pts = stage_points(m, w_e, t_e)
     eco = m.economy
@@ -134,7 +145,19 @@ def build(
         modes=modes,
         mode0=0,
     )
-    return Built(m, problem, (x0, hi), fuel_eur_per_j, start_eur, pts)
+    # the engine is on in base mode 1; the stage tables of every counter level are its mode's
+    problem, held = dpe.hold_problem(problem, (False, True), min_on_s, min_off_s)
+    return Built(
+        m,
+        problem,
+        (x0, hi),
+        fuel_eur_per_j,
+        start_eur,
+        pts,
+        held,
+        float(min_on_s),
+        float(min_off_s),
+    )
 
 
 def brute_force(b: Built) -> tuple[float, list[tuple[int, int]]]:
@@ -143,6 +166,8 @@ def brute_force(b: Built) -> tuple[float, list[tuple[int, int]]]:
     all along: the check of the DP on a short horizon (the number of sequences is
     (2 n_u) ^ N: keep N and the grid small). Returns (cost, [(mode, column), ...])."""
     p = b.problem
+    if b.held is not None:
+        raise ValueError("brute_force enumerates the two base modes: build without least times")
     tr = p.transition
     assert isinstance(tr, dpe.BatteryTransition)
     tb = p.tables
@@ -196,7 +221,7 @@ def _battery_step(
 
 def solve_built(b: Built, *, penalty_eur: float = 1e4) -> tuple[dpe.DPResult, dict[str, Any]]:
     """Solve the tables by the DP engine; (the engine's result, the record's figures)."""
-    res = dpe.solve(b.problem, b.window, method="line", penalty=penalty_eur)
+    res = dpe.unhold(dpe.solve(b.problem, b.window, method="line", penalty=penalty_eur), b.held)
     m = b.model
     n = m.demand.n
     k = np.arange(n)
@@ -236,6 +261,8 @@ def prepare_power_split_study(study: Any, cycle: Any, file: str | None = None) -
             soc_initial=opts["soc_initial"],
             fuel_density_kg_per_l=float(study.prices.fuel_density_kg_per_l),
             start_penalty_g=float(eng.start_penalty_g),
+            min_on_s=float(eng.min_on_s),
+            min_off_s=float(eng.min_off_s),
         )
     except ConfigError as exc:
         raise exc.in_file(file) from None
@@ -280,9 +307,11 @@ def solve_power_split_study(study: Any, cycle: Any, file: str | None = None) -> 
         "distance_m": d.distance_m,
         "vehicle_mass_kg": m.vehicle_mass_kg,
         "penalty_eur_per_100km": fig["engine_starts"] * b.start_eur * per100,
+        "min_on_s": b.min_on_s,
+        "min_off_s": b.min_off_s,
         "dp_grid": {
             "stages": int(d.n),
-            "modes": 2,
+            "modes": int(grid.modes.n),
             "soc_points": int(grid.grid.n),
             "columns": int(grid.tables.u.size),
         },
