@@ -101,6 +101,12 @@ def dp_check(convex: Solution, dp: Solution, buffers: list[str]) -> dict[str, An
     for key in _PER_RUN:
         if key in dp.extra:
             out[key] = dp.extra[key]
+    penalty = dp_penalty_eur_per_100km(dp) if dp.ok else None
+    if penalty is not None:
+        out["penalty_eur_per_100km"] = penalty
+    # the gap compares operational costs (fuel + electricity), which leave the DP's switching
+    # penalties out: the convex prices no start, so the penalty itself is no part of a fair
+    # comparison; the fuel the DP spends to avoid starts is, and the flag says so
     if c_op is not None and d_op is not None and abs(c_op) > 1e-12:
         gap = (c_op - d_op) / c_op
         out["relative_gap"] = gap
@@ -117,6 +123,15 @@ def dp_check(convex: Solution, dp: Solution, buffers: list[str]) -> dict[str, An
                     "the DP solved on the raw efficiency maps (dp_losses: map), not on the "
                     "convex's fitted model: the difference is what the fit costs, or the grid's"
                 )
+            elif penalty is not None and penalty > 0:
+                starts = dp.extra.get("engine_starts")
+                over = "" if starts is None else f" over {int(starts)} start(s)"
+                why = (
+                    f"the DP pays start (and shift) penalties the convex does not price "
+                    f"({penalty:.3g} EUR/100 km{over}, left out of both operational costs): "
+                    "it burns more fuel to start less, so a DP above the convex is expected; "
+                    "the gap holds that trade and the grid's error"
+                )
             else:
                 why = (
                     "on the same model it can only improve on the convex's schedule, so the "
@@ -130,6 +145,22 @@ def dp_check(convex: Solution, dp: Solution, buffers: list[str]) -> dict[str, An
         out["flagged"] = True
         out["flag"] = f"the DP on the convex design did not solve: {dp.status}"
     return out
+
+
+def dp_penalty_eur_per_100km(dp: Solution) -> float | None:
+    """The switching penalties [EUR/100 km] a DP record paid in its objective but not in its
+    operational cost (starts, and shifts in the parallel DP), None where the record has none:
+    the parallel DP's ``penalty_cost_eur_per_100km``, the power-split and conventional DPs'
+    ``penalty_eur_per_100km``, the series DPs' ``start_penalty_eur_total`` over the cycle's
+    ``distance_m``."""
+    e = dp.extra
+    for key in ("penalty_cost_eur_per_100km", "penalty_eur_per_100km"):
+        if e.get(key) is not None:
+            return float(e[key])
+    total, dist = e.get("start_penalty_eur_total"), e.get("distance_m")
+    if total is not None and dist:
+        return float(total) * 1e5 / float(dist)
+    return None
 
 
 def _fuel_note(convex: Solution, dp: Solution) -> str:
