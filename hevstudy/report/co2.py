@@ -3,7 +3,9 @@
 
 A sweep of ``prices.co2_eur_per_t`` traces the front by weighting (every method; each job the
 optimum of cost + price x CO2), a sweep of ``emissions.co2_cap_g_per_km`` by epsilon-constraint
-(convex; each job the cheapest design under its cap). Either way a point is the job's own cost
+(convex; each job the cheapest design under its cap), a sweep of ``objective.co2_per_kg`` by a
+weighted-sum objective (``{cost_per_eur: 1, co2_per_kg: w}``, as a CO2 price of 1000 w EUR/t
+that is in no record's cost). Either way a point is the job's own cost
 (the CO2 price taken out: ``costs_eur_per_100km.total`` - ``co2_cost_eur_per_100km``) against
 its CO2 on the basis the study counts (``co2_basis``: well- or tank-to-wheel).
 """
@@ -15,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from hevstudy.report.tables import _co2_points, co2_of, co2_sweeps, own_cost
+from hevstudy.report.tables import _co2_points, co2_of, co2_sweep_how, co2_sweeps, own_cost
 from hevstudy.results.pareto import pareto_mask
 
 
@@ -32,7 +34,7 @@ def co2_front_figure(plt, records: list[dict[str, Any]], key: str, plots: Path, 
     if not groups or sum(len(g) for g in groups.values()) < 2:
         return []
     fig, ax = plt.subplots(figsize=(3.5, 2.6))
-    unit = "EUR/t" if key.endswith("eur_per_t") else "g/km"
+    unit, _how = co2_sweep_how(key)
     basis = "/".join(sorted({r.get("co2_basis", "wtw") for g in groups.values() for r in g}))
     for label, recs in groups.items():
         pts = np.array([[co2_of(r), own_cost(r)] for r in recs], dtype=float)

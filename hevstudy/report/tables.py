@@ -565,7 +565,16 @@ def baseline_savings(records: list[dict[str, Any]]) -> TableData | None:
 # ---- the cost-versus-CO2 front of a CO2 price or cap sweep (figure: report.co2) ----
 
 #: the swept fields that trace a cost-versus-CO2 front
-CO2_SWEEPS = ("prices.co2_eur_per_t", "emissions.co2_cap_g_per_km")
+CO2_SWEEPS = ("prices.co2_eur_per_t", "emissions.co2_cap_g_per_km", "objective.co2_per_kg")
+
+
+def co2_sweep_how(key: str) -> tuple[str, str]:
+    """(unit of the swept value, how it traces the front) of a ``CO2_SWEEPS`` field."""
+    if key.endswith("eur_per_t"):
+        return "EUR/t", "weighting (a CO2 price)"
+    if key.endswith("co2_per_kg"):
+        return "1/kg", "weighting (a weighted-sum objective's CO2 weight)"
+    return "g/km", "epsilon-constraint (a CO2 cap)"
 
 
 def co2_sweeps(records: list[dict[str, Any]]) -> list[str]:
@@ -635,8 +644,7 @@ def co2_front(records: list[dict[str, Any]], key: str) -> TableData | None:
                     not bool(mask[i]),
                 ]
             )
-    unit = "EUR/t" if key.endswith("eur_per_t") else "g/km"
-    how = "weighting (a CO2 price)" if unit == "EUR/t" else "epsilon-constraint (a CO2 cap)"
+    unit, how = co2_sweep_how(key)
     b = "/".join(sorted(basis))
     return TableData(
         f"co2_front_{key.split('.')[-1]}",
@@ -675,6 +683,36 @@ _FIELD_UNITS = (
 )
 
 
+def _objective_label(rec: dict[str, Any]) -> str:
+    """A record's ``objective`` as text: its name, or its weights (``cost_per_eur=1,
+    co2_per_kg=0.3``); ``cost`` for a record from before the field."""
+    o = rec.get("objective", "cost")
+    if isinstance(o, dict):
+        return ", ".join(f"{k}={v:g}" for k, v in o.items() if v)
+    return str(o)
+
+
+def _objective_heading(records: list[dict[str, Any]]) -> str:
+    """The shadow-price table's title: the change of the total cost [EUR/100km per unit]
+    under ``objective: cost``; else of the objective the convex program minimised, by name
+    and unit, in EUR-equivalent (``powertrain.objective.objective_prices``: the objective
+    scaled so a litre of fuel costs its price)."""
+    # a weighted sum of the cost alone is the cost objective (its record is the default's)
+    labels = {"cost" if (lb := _objective_label(r)) == "cost_per_eur=1" else lb for r in records}
+    if labels == {"cost"}:
+        return "Shadow prices: change of the total cost per unit of each field [EUR/100km per unit]"
+    units = {str(r.get("objective_unit", "EUR/100km")) for r in records}
+    unit = units.pop() if len(units) == 1 else "its unit"
+    if len(labels) > 1:
+        what = f"each job's objective ({'; '.join(sorted(labels))}) [{unit}]"
+    else:
+        what = f"the objective {labels.pop()} [{unit}]"
+    return (
+        f"Shadow prices: change of {what} per unit of each field, in EUR-equivalent (the "
+        "objective scaled so a litre of fuel costs its price) [EUR-eq/100km per unit]"
+    )
+
+
 def sensitivity_table(records: list[dict[str, Any]]) -> TableData | None:
     """Shadow prices (``sensitivities_eur_per_100km``): one row per study field, one column per
     job; fields that are 0 in every job (a bound that does not bind, a price of nothing used)
@@ -694,7 +732,7 @@ def sensitivity_table(records: list[dict[str, Any]]) -> TableData | None:
         rows.append([k, unit, *vals])
     return TableData(
         "sensitivities",
-        "Shadow prices: change of the total cost per unit of each field [EUR/100km per unit]",
+        _objective_heading(ok),
         ["field", "per", *[r["name"] for r in ok]],
         rows,
         notes=[
