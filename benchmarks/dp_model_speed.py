@@ -1,6 +1,8 @@
 """Speed of the DP formulations built from the study model: one JSON line per case.
 
     python benchmarks/dp_model_speed.py [--repeat 3] [--cases series_vs_fixed,phev,series_phev]
+        (cases: series_vs_fixed, series_phev, series_phev_start_penalty, phev,
+        series_phev_thermal)
 
 Cases
 -----
@@ -9,13 +11,17 @@ series_vs_fixed : the convex cross-check problem of tests/test_dp_vs_convex.py (
     powers) by the series topology formulation (``dp.formulations.series``, with its 20 brake
     columns) and by ``series_fixed``, the cross-check formulation it replaces; one line each
     and their ratio (issue 11: within 20 %).
-series_phev : configs/series_phev.yaml at its convex optimum, engine free, default grid.
+series_phev : configs/series_phev.yaml at its convex optimum, engine free, default grid, the
+    EGU's start penalty pinned to 0 (``NO_START_PENALTY``: the case as measured before the
+    study shipped one).
+series_phev_start_penalty : the same with the shipped 0.56 g start penalty (the engine state a
+    mode of the DP: twice the modes).
 phev : configs/phev_parallel.yaml at its convex optimum (the sizes of docs/convex.md), engine
     and gears free, default grid (issue 11: under 30 s on 2 cores).
 series_phev_thermal : configs/series_phev_thermal.yaml by the two-state DP (SOC x pack
     temperature, the compiled ``engine_nd.PackThermalProblemND``) at ``--thermal-grid``
     SOC x temperature points (default 101 x 101: 99 temperature points up to the limit and the
-    two above it), one solve; with ``--thermal-callback`` the same problem on the callback
+    two above it), the start penalty pinned to 0 as in series_phev, one solve; with ``--thermal-callback`` the same problem on the callback
     path (``engine_nd.callback_view``, the numpy model the formulation used before) in the same
     process, and their ratio (issue 27: under 30 s at 101 x 101).
 
@@ -133,6 +139,7 @@ def case_series_phev_thermal(repeat: int, grid=(101, 101), callback: bool = Fals
         "method=dp",
         f"solver.soc_points={grid[0]}",
         f"solver.options.temperature_points={grid[1] - stm.STEPS_ABOVE_LIMIT}",
+        *NO_START_PENALTY,
     ]
     data = load_study_data(path, sets)
     job = expand(data, file=str(path), base_dir=path.parent)[0]
@@ -192,6 +199,11 @@ SERIES_PHEV = [
     "components.egu.scale=0.676",
     "components.battery.scale=1.758",
 ]
+#: configs/series_phev.yaml ships a 0.56 g start penalty on the EGU since 2026-12-25, which
+#: makes the engine state a DP mode (2 modes in place of 1: twice the work); the series_phev
+#: and thermal cases were measured without it, so they pin it to 0 to stay comparable
+#: (series_phev_start_penalty measures the shipped study)
+NO_START_PENALTY = ["components.egu.start_penalty_g=0"]
 PHEV = [
     "components.motor.scale=0.6215",
     "components.engine.scale=1.0412",
@@ -201,7 +213,10 @@ PHEV = [
 CASES = {
     "series_vs_fixed": case_series_vs_fixed,
     "series_phev": lambda r: _study_case(
-        "series_phev", ROOT / "configs" / "series_phev.yaml", SERIES_PHEV, r
+        "series_phev", ROOT / "configs" / "series_phev.yaml", SERIES_PHEV + NO_START_PENALTY, r
+    ),
+    "series_phev_start_penalty": lambda r: _study_case(
+        "series_phev_start_penalty", ROOT / "configs" / "series_phev.yaml", SERIES_PHEV, r
     ),
     "phev": lambda r: _study_case("phev", ROOT / "configs" / "phev_parallel.yaml", PHEV, r),
     "series_phev_thermal": case_series_phev_thermal,
