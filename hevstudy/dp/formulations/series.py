@@ -385,16 +385,7 @@ def solve_series(
     side = dp.side
     win = side.window if window is None else (float(window[0]), float(window[1]))
     try:
-        res = solve(
-            dp.problem,
-            win,
-            method=method,
-            penalty=penalty_eur,
-            terminal_cost=held_terminal(side.terminal_cost, dp.held)
-            if side.shortfall_eur_per_soc > 0
-            else None,
-        )
-        res = unhold(res, dp.held)
+        res = _solve_to(dp, win, method, penalty_eur)
         more, cols = (
             series_extras(dp, res, extras, method, penalty_eur, egu_map)
             if extras is not None
