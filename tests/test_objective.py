@@ -166,3 +166,19 @@ def test_the_start_penalty_is_priced_as_grams_of_fuel_in_the_objective(cli, tmp_
     # under the fuel objective (EUR-equivalent: a litre at its price) the same gram
     fuel = _run(cli, tmp_path, SERIES, *sets, "--set", "objective=fuel")
     assert fuel["start_penalty_eur"] == pytest.approx(per_g, rel=1e-12)
+
+
+def test_price_rows_of_the_shadow_prices_follow_the_objective(cli, tmp_path):
+    # the shadow prices are derivatives of the objective the program minimised with respect to
+    # the study's fields: under co2 the study's fuel and electricity prices are in no price of
+    # the objective (0); under cost they are the litres and kWh used per 100 km (d cost /
+    # d price, the envelope theorem: docs/convex.md, "Shadow prices")
+    cost = _run(cli, tmp_path, PLUGIN, *FIXED, "--set", "method=convex")
+    co2 = _run(cli, tmp_path, PLUGIN, *FIXED, "--set", "method=convex", "--set", "objective=co2")
+    s_cost, s_co2 = cost["sensitivities_eur_per_100km"], co2["sensitivities_eur_per_100km"]
+    assert s_cost["prices.fuel_eur_per_l"] == pytest.approx(cost["fuel_l_per_100km"], rel=1e-4)
+    assert s_cost["prices.electricity_eur_per_kwh"] == pytest.approx(
+        cost["electricity_kwh_per_100km"], rel=1e-4, abs=1e-9
+    )
+    assert s_co2["prices.fuel_eur_per_l"] == 0.0
+    assert s_co2["prices.electricity_eur_per_kwh"] == 0.0

@@ -30,6 +30,7 @@ import cvxpy as cp
 import numpy as np
 
 from hevstudy.convex.build import J_PER_KWH, SCALE_VARIABLE_UNITS, Model, price_values
+from hevstudy.powertrain.objective import energy_price_factor
 from hevstudy.powertrain.problem import Buffer, Economy, Problem, replace_sized
 from hevstudy.schemas.components import Charger
 from hevstudy.schemas.study import Study
@@ -187,9 +188,13 @@ def study_sensitivities(
     energy, ``cost_eur_per_cell`` times the cells: how ``powertrain.model`` prices a scale),
     ``lifetime_years`` (where the component gives one, else summed into
     ``prices.lifetime_years``) and ``scale.min`` / ``scale.max`` of a free size."""
+    # the Economy's energy prices are the objective's (powertrain/objective.py): the study's
+    # price fields enter them times this factor (1 for cost, 0 for fuel and co2)
+    f_price = energy_price_factor(study)
     out: dict[str, float] = {
-        "prices.fuel_eur_per_l": ps.get("economy.fuel_price_eur_per_l", 0.0),
-        "prices.electricity_eur_per_kwh": ps.get("economy.electricity_price_eur_per_kwh", 0.0),
+        "prices.fuel_eur_per_l": f_price * ps.get("economy.fuel_price_eur_per_l", 0.0),
+        "prices.electricity_eur_per_kwh": f_price
+        * ps.get("economy.electricity_price_eur_per_kwh", 0.0),
         "prices.interest_rate": ps.get("economy.interest_rate", 0.0),
         "prices.yearly_distance_km": ps.get("economy.yearly_distance_m", 0.0) * 1e3,
     }

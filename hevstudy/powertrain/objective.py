@@ -59,6 +59,30 @@ def _weights(study: Study) -> tuple[float, float, float]:
     return {"cost": (1.0, 0.0, 0.0), "fuel": (0.0, 1.0, 0.0), "co2": (0.0, 0.0, 1.0)}[o]
 
 
+def _fuel_weight(study: Study) -> float:
+    """What a litre of fuel weighs in the (unscaled) objective [objective unit/L]."""
+    wc, wf, wco2 = _weights(study)
+    co2_l, _ = co2_kg_per_unit(study)
+    return (
+        wc * cost_prices(study).fuel_per_l + wf * study.prices.fuel_density_kg_per_l + wco2 * co2_l
+    )
+
+
+def _scale(study: Study) -> float:
+    """The one positive constant of ``objective_prices``: EUR-equivalent per objective unit."""
+    fuel, price = _fuel_weight(study), cost_prices(study).fuel_per_l
+    return price / fuel if fuel > 0 and price > 0 else 1.0
+
+
+def energy_price_factor(study: Study) -> float:
+    """How the study's fuel and electricity prices enter ``objective_prices``: d (objective's
+    price) / d (study's price) at the objective's scale [-]; 1 for ``cost``, 0 for ``fuel`` and
+    ``co2`` (no price in them), k x the cost weight for a weighted sum."""
+    if study.objective == "cost":
+        return 1.0
+    return _scale(study) * _weights(study)[0]
+
+
 def objective_prices(study: Study) -> ObjectivePrices:
     """The prices every method minimises with (module docstring), in EUR-equivalent: the
     objective times the one positive constant that makes a litre of fuel cost its price (CO2
@@ -69,11 +93,10 @@ def objective_prices(study: Study) -> ObjectivePrices:
     cost = cost_prices(study)
     if study.objective == "cost":
         return cost  # the very floats of before the field existed
-    wc, wf, wco2 = _weights(study)
-    rho = study.prices.fuel_density_kg_per_l
-    co2_l, co2_kwh = co2_kg_per_unit(study)
-    fuel = wc * cost.fuel_per_l + wf * rho + wco2 * co2_l
-    k = cost.fuel_per_l / fuel if fuel > 0 and cost.fuel_per_l > 0 else 1.0
+    wc, _wf, wco2 = _weights(study)
+    _co2_l, co2_kwh = co2_kg_per_unit(study)
+    fuel = _fuel_weight(study)
+    k = _scale(study)
     return ObjectivePrices(
         k * fuel,
         k * (wc * cost.electricity_per_kwh + wco2 * co2_kwh),
