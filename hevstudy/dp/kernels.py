@@ -141,38 +141,10 @@ def battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp):
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def best_per_mode(
-    k,
-    x,
-    voc,
-    r_dis,
-    r_chg,
-    kind,
-    drive,
-    cost,
-    reason,
-    dt_over_q,
-    eta_chg,
-    i_max_dis,
-    i_max_chg,
-    x_min,
-    x_max,
-    h,
-    n_x,
-    jnext,
-    jlo_next,
-    jhi_next,
-    lo_next,
-    hi_next,
-    use_lines,
-    penalty,
-    out,
-    gx0n,
-    ghn,
-    buf,
-    ibuf,
-    n_feasible,
-    fast,
-):
+    k, x, voc, r_dis, r_chg, kind, drive, cost, reason, dt_over_q, eta_chg, i_max_dis, i_max_chg,
+    x_min, x_max, h, n_x, jnext, jlo_next, jhi_next, lo_next, hi_next, use_lines, penalty, out,
+    gx0n, ghn, buf, ibuf, n_feasible, fast,
+):  # fmt: skip
     """out[mp] = min over u of cost + cost-to-go(next state) at state x for each next mode.
 
     The backward pass's minimisation at one state (now used at the line states; the grid states
@@ -269,6 +241,16 @@ def _battery_next(x, voc, voc2, r4, g, imax, p, dt_over_q, lo_ok, hi_ok):
 
 
 @njit(inline="always", fastmath=False, error_model="numpy")
+def _next_state(kind, x, voc, voc2, r4, g, imax, p, dt_over_q, lo_ok, hi_ok):
+    """Next state and whether it is feasible under either transition kind (the scalar loops;
+    the vectorised ones keep one loop per kind)."""
+    if kind == KIND_ADDITIVE:
+        xn = x + p
+        return xn, (xn >= lo_ok) & (xn <= hi_ok)
+    return _battery_next(x, voc, voc2, r4, g, imax, p, dt_over_q, lo_ok, hi_ok)
+
+
+@njit(inline="always", fastmath=False, error_model="numpy")
 def _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last):
     """Cell index (in 0..last) of the next state and the position in it (``lookup``'s
     arithmetic, branch-free; an infeasible next state gets cell 0, to be masked by ``ok``)."""
@@ -315,26 +297,9 @@ def _position(xn, lo_next, hi_next, gx0n, inv_h):
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _cells(
-    kind,
-    xs,
-    voc,
-    voc2,
-    r4,
-    g,
-    imax,
-    p,
-    nb,
-    dt_over_q,
-    lo_ok,
-    hi_ok,
-    lo_next,
-    hi_next,
-    gx0n,
-    inv_h,
-    last,
-    ibuf,
-    tbuf,
-):
+    kind, xs, voc, voc2, r4, g, imax, p, nb, dt_over_q, lo_ok, hi_ok, lo_next, hi_next, gx0n, inv_h,
+    last, ibuf, tbuf,
+):  # fmt: skip
     """Cell index (-1: infeasible) and position in it of the next state of each of the block's
     ``nb`` states under one control ``p`` (branch-free loops: vectorised), with the
     arithmetic of ``best_per_mode``. One loop per transition kind, so that each vectorises."""
@@ -357,28 +322,9 @@ def _cells(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _shifted(
-    kind,
-    xs,
-    voc,
-    voc2,
-    r4,
-    g,
-    imax,
-    p,
-    c,
-    nb,
-    dt_over_q,
-    lo_ok,
-    hi_ok,
-    lo_next,
-    hi_next,
-    gx0n,
-    inv_h,
-    last,
-    seg,
-    off,
-    best,
-):
+    kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok, lo_next, hi_next, gx0n,
+    inv_h, last, seg, off, best,
+):  # fmt: skip
     """best[ii] = min(best[ii], c + cost-to-go at the next state) for a block under one
     control ``p``, where the next cell of state ii is ``ii + off`` or the one above.
 
@@ -415,42 +361,18 @@ def _shifted(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _far(
-    kind,
-    xs,
-    voc,
-    voc2,
-    r4,
-    g,
-    imax,
-    p,
-    c,
-    nb,
-    dt_over_q,
-    lo_ok,
-    hi_ok,
-    lo_next,
-    hi_next,
-    gx0n,
-    inv_h,
-    last,
-    seg,
-    off,
-    jrow,
-    best,
-):
+    kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok, lo_next, hi_next, gx0n,
+    inv_h, last, seg, off, jrow, best,
+):  # fmt: skip
     """The states ``_shifted`` left (feasible, not near): the same next state and cell test
     (the same arithmetic, so the same split), then ``_cell`` and the interpolation of
     ``lookup`` on ``jrow``, a scalar loop."""
     top = float(last + 1)
     foff = float(off)
     for ii in range(nb):
-        if kind == KIND_ADDITIVE:
-            xn = xs[ii] + p
-            ok = (xn >= lo_ok) & (xn <= hi_ok)
-        else:
-            xn, ok = _battery_next(
-                xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok, hi_ok
-            )
+        xn, ok = _next_state(
+            kind, xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok, hi_ok
+        )
         if not ok:
             continue
         sv = _position(xn, lo_next, hi_next, gx0n, inv_h)
@@ -466,86 +388,30 @@ def _far(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _state_cells(
-    kind,
-    p_row,
-    n_u,
-    x,
-    voc,
-    voc2,
-    r4d,
-    r4c,
-    gd,
-    gc,
-    i_max_dis,
-    i_max_chg,
-    dt_over_q,
-    lo_ok,
-    hi_ok,
-    lo_next,
-    hi_next,
-    gx0n,
-    inv_h,
-    last,
-    out,
-):
+    kind, p_row, n_u, x, voc, voc2, r4d, r4c, gd, gc, i_max_dis, i_max_chg, dt_over_q, lo_ok, hi_ok,
+    lo_next, hi_next, gx0n, inv_h, last, out,
+):  # fmt: skip
     """out[j] = the next cell of one state (``x`` and its battery terms) under each control
     ``p_row[j]``, -1 where infeasible: ``_battery_next`` and ``_cell`` over the controls in one
     loop (vectorised), for the base shifts of ``block_best``, which took them one control at a
     time (scalar square roots: 15 % of shev's backward pass, 2026-12-25)."""
     for j in range(n_u):
         p = p_row[j]
-        if kind == KIND_ADDITIVE:
-            xn = x + p
-            ok = (xn >= lo_ok) & (xn <= hi_ok)
-        else:
-            pos = p > 0.0
-            r4 = r4d if pos else r4c
-            g = gd if pos else gc
-            imax = i_max_dis if pos else i_max_chg
-            xn, ok = _battery_next(x, voc, voc2, r4, g, imax, p, dt_over_q, lo_ok, hi_ok)
+        pos = p > 0.0
+        r4 = r4d if pos else r4c
+        g = gd if pos else gc
+        imax = i_max_dis if pos else i_max_chg
+        xn, ok = _next_state(kind, x, voc, voc2, r4, g, imax, p, dt_over_q, lo_ok, hi_ok)
         i0, _ = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
         out[j] = i0 if ok else -1
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def block_best(
-    kind,
-    p_row,
-    c_row,
-    n_u,
-    xs,
-    voc,
-    voc2,
-    r4d,
-    r4c,
-    gd,
-    gc,
-    nb,
-    i_max_dis,
-    i_max_chg,
-    dt_over_q,
-    jrow,
-    lo_ok,
-    hi_ok,
-    lo_next,
-    hi_next,
-    gx0n,
-    inv_h,
-    last,
-    penalty,
-    best,
-    ibuf,
-    tbuf,
-    jpad,
-    i_a,
-    shifted,
-    fast,
-    jl,
-    jh,
-    ghn,
-    use_lines,
-    cells,
-):
+    kind, p_row, c_row, n_u, xs, voc, voc2, r4d, r4c, gd, gc, nb, i_max_dis, i_max_chg, dt_over_q,
+    jrow, lo_ok, hi_ok, lo_next, hi_next, gx0n, inv_h, last, penalty, best, ibuf, tbuf, jpad, i_a,
+    shifted, fast, jl, jh, ghn, use_lines, cells,
+):  # fmt: skip
     """best[ii] = min(penalty, min over u of cost + cost-to-go(next state)) for the block of
     states ``xs`` (grid indices ``i_a ..``), one next mode, in the backward pass.
 
@@ -585,13 +451,10 @@ def block_best(
         imax = i_max_dis if pos else i_max_chg
         if not fast:
             for ii in range(nb):
-                if kind == KIND_ADDITIVE:
-                    xn = xs[ii] + p
-                    ok = (xn >= lo_ok) & (xn <= hi_ok)
-                else:
-                    xn, ok = _battery_next(
-                        xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok, hi_ok
-                    )
+                xn, ok = _next_state(
+                    kind, xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok,
+                    hi_ok,
+                )  # fmt: skip
                 if not ok:
                     continue
                 v = c + lookup(xn, jrow, jl, jh, lo_next, hi_next, gx0n, ghn, n_x, use_lines)
@@ -607,14 +470,10 @@ def block_best(
             mid = mid0
             for q in range(1, nb if i0m < 0 else 1):  # the nearest feasible state above
                 mid = (nb // 2 + q) % nb
-                if kind == KIND_ADDITIVE:
-                    xn = xs[mid] + p
-                    ok = (xn >= lo_ok) & (xn <= hi_ok)
-                else:
-                    xn, ok = _battery_next(
-                        xs[mid], voc[mid], voc2[mid], r4[mid], g[mid], imax, p, dt_over_q,
-                        lo_ok, hi_ok,
-                    )  # fmt: skip
+                xn, ok = _next_state(
+                    kind, xs[mid], voc[mid], voc2[mid], r4[mid], g[mid], imax, p, dt_over_q,
+                    lo_ok, hi_ok,
+                )  # fmt: skip
                 if ok:
                     i0m, _ = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
                     break
@@ -629,75 +488,19 @@ def block_best(
             if base >= 1 and base + nb + 2 <= jpad.size:
                 seg = jpad[base - 1 : base + nb + 2]
                 nbad = _shifted(
-                    kind,
-                    xs,
-                    voc,
-                    voc2,
-                    r4,
-                    g,
-                    imax,
-                    p,
-                    c,
-                    nb,
-                    dt_over_q,
-                    lo_ok,
-                    hi_ok,
-                    lo_next,
-                    hi_next,
-                    gx0n,
-                    inv_h,
-                    last,
-                    seg,
-                    i_a + sh,
-                    best,
-                )
+                    kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok, lo_next,
+                    hi_next, gx0n, inv_h, last, seg, i_a + sh, best,
+                )  # fmt: skip
                 if nbad > 0:
                     _far(
-                        kind,
-                        xs,
-                        voc,
-                        voc2,
-                        r4,
-                        g,
-                        imax,
-                        p,
-                        c,
-                        nb,
-                        dt_over_q,
-                        lo_ok,
-                        hi_ok,
-                        lo_next,
-                        hi_next,
-                        gx0n,
-                        inv_h,
-                        last,
-                        seg,
-                        i_a + sh,
-                        jrow,
-                        best,
-                    )
+                        kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok,
+                        lo_next, hi_next, gx0n, inv_h, last, seg, i_a + sh, jrow, best,
+                    )  # fmt: skip
                 continue
         _cells(
-            kind,
-            xs,
-            voc,
-            voc2,
-            r4,
-            g,
-            imax,
-            p,
-            nb,
-            dt_over_q,
-            lo_ok,
-            hi_ok,
-            lo_next,
-            hi_next,
-            gx0n,
-            inv_h,
-            last,
-            ibuf,
-            tbuf,
-        )
+            kind, xs, voc, voc2, r4, g, imax, p, nb, dt_over_q, lo_ok, hi_ok, lo_next, hi_next,
+            gx0n, inv_h, last, ibuf, tbuf,
+        )  # fmt: skip
         for ii in range(nb):
             i0 = ibuf[ii]
             if i0 < 0:
@@ -766,37 +569,10 @@ def state_terms(x0, h, n_x, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, terms):
 
 @njit(parallel=True, cache=True, fastmath=False, error_model="numpy")
 def _stage_blocks(
-    k,
-    a,
-    b,
-    kind,
-    drive_c,
-    cost_c,
-    n_feasible,
-    dt_over_q,
-    terms,
-    i_max_dis,
-    i_max_chg,
-    x_min,
-    x_max,
-    h,
-    n_x,
-    allowed,
-    switch,
-    lo_n,
-    hi_n,
-    use_lines,
-    penalty,
-    gx0,
-    gh,
-    jnext,
-    jpad,
-    J,
-    n_threads,
-    fast,
-    jlo_next,
-    jhi_next,
-):
+    k, a, b, kind, drive_c, cost_c, n_feasible, dt_over_q, terms, i_max_dis, i_max_chg, x_min,
+    x_max, h, n_x, allowed, switch, lo_n, hi_n, use_lines, penalty, gx0, gh, jnext, jpad, J,
+    n_threads, fast, jlo_next, jhi_next,
+):  # fmt: skip
     """Stage k of the backward pass: the states ``a..b`` in one block per thread
     (``block_best``), the others at ``penalty``. ``fast``: the rows of ``jnext`` need no line
     handling (``line_rows``); else every next state is looked up with the lines (``lookup``,
@@ -844,43 +620,11 @@ def _stage_blocks(
         cells = np.empty((3, drive_c.shape[2]), np.int64)
         for mp in range(n_m):
             block_best(
-                kind,
-                drive_c[k, mp],
-                cost_c[k, mp],
-                n_feasible[k, mp],
-                xs,
-                vv,
-                vv2,
-                r4d,
-                r4c,
-                gd,
-                gc,
-                nb,
-                i_max_dis,
-                i_max_chg,
-                dt_over_q,
-                jnext[mp],
-                lo_ok,
-                hi_ok,
-                lo_n,
-                hi_n,
-                gx0[k + 1],
-                inv_h,
-                n_x - 2,
-                penalty,
-                qq[mp],
-                ibuf,
-                tbuf,
-                jpad[mp],
-                i_a,
-                shifted,
-                fast,
-                jlo_next[mp],
-                jhi_next[mp],
-                ghn,
-                use_lines,
-                cells,
-            )
+                kind, drive_c[k, mp], cost_c[k, mp], n_feasible[k, mp], xs, vv, vv2, r4d, r4c, gd,
+                gc, nb, i_max_dis, i_max_chg, dt_over_q, jnext[mp], lo_ok, hi_ok, lo_n, hi_n,
+                gx0[k + 1], inv_h, n_x - 2, penalty, qq[mp], ibuf, tbuf, jpad[mp], i_a, shifted,
+                fast, jlo_next[mp], jhi_next[mp], ghn, use_lines, cells,
+            )  # fmt: skip
         for ii in range(nb):
             for m in range(n_m):
                 v = penalty
@@ -894,37 +638,10 @@ def _stage_blocks(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def backward(
-    kind,
-    drive,
-    cost,
-    reason,
-    dt_over_q,
-    bp,
-    voc_bp,
-    rdis_bp,
-    rchg_bp,
-    eta_chg,
-    i_max_dis,
-    i_max_chg,
-    x_min,
-    h,
-    n_x,
-    allowed,
-    switch,
-    lines_lo,
-    lines_hi,
-    use_lines,
-    penalty,
-    i_first,
-    i_last,
-    gx0,
-    gh,
-    lines_grid,
-    J,
-    Jlo,
-    Jhi,
-    n_threads,
-):
+    kind, drive, cost, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis,
+    i_max_chg, x_min, h, n_x, allowed, switch, lines_lo, lines_hi, use_lines, penalty, i_first,
+    i_last, gx0, gh, lines_grid, J, Jlo, Jhi, n_threads,
+):  # fmt: skip
     """Backward recursion over all stages; J[N], Jlo[N], Jhi[N] hold the terminal cost on entry.
     ``n_threads``: numba's thread count (the fast path makes one block of states per thread).
 
@@ -983,37 +700,10 @@ def backward(
             terms_x0 = gx0[k]
             terms_h = gh[k]
         _stage_blocks(
-            k,
-            a,
-            b,
-            kind,
-            drive_c,
-            cost_c,
-            n_feasible,
-            dt_over_q[k],
-            terms,
-            i_max_dis,
-            i_max_chg,
-            x_min,
-            x_max,
-            h,
-            n_x,
-            allowed,
-            switch,
-            lo_n,
-            hi_n,
-            use_lines,
-            penalty,
-            gx0,
-            gh,
-            jnext,
-            jpad,
-            J,
-            n_threads,
-            fast,
-            jlo_next,
-            jhi_next,
-        )
+            k, a, b, kind, drive_c, cost_c, n_feasible, dt_over_q[k], terms, i_max_dis, i_max_chg,
+            x_min, x_max, h, n_x, allowed, switch, lo_n, hi_n, use_lines, penalty, gx0, gh, jnext,
+            jpad, J, n_threads, fast, jlo_next, jhi_next,
+        )  # fmt: skip
         if b >= a:
             evals += (b - a + 1) * n_m * n_u
             computed += (b - a + 1) * n_feasible[k].sum()
@@ -1022,38 +712,11 @@ def backward(
                 xb = lines_lo[k] if side == 0 else lines_hi[k]
                 voc, rd, rc = battery_terms(xb, bp, voc_bp, rdis_bp, rchg_bp)
                 best_per_mode(
-                    k,
-                    xb,
-                    voc,
-                    rd,
-                    rc,
-                    kind,
-                    drive_c,
-                    cost_c,
-                    reason,
-                    dt_over_q[k],
-                    eta_chg,
-                    i_max_dis,
-                    i_max_chg,
-                    x_min,
-                    x_max,
-                    h,
-                    n_x,
-                    jnext,
-                    jlo_next,
-                    jhi_next,
-                    lo_n,
-                    hi_n,
-                    use_lines,
-                    penalty,
-                    qb,
-                    gx0[k + 1],
-                    gh[k + 1],
-                    bufs[0],
-                    ibufs[0],
-                    n_feasible,
-                    fast,
-                )
+                    k, xb, voc, rd, rc, kind, drive_c, cost_c, reason, dt_over_q[k], eta_chg,
+                    i_max_dis, i_max_chg, x_min, x_max, h, n_x, jnext, jlo_next, jhi_next, lo_n,
+                    hi_n, use_lines, penalty, qb, gx0[k + 1], gh[k + 1], bufs[0], ibufs[0],
+                    n_feasible, fast,
+                )  # fmt: skip
                 for m in range(n_m):
                     v = penalty
                     for mp in range(n_m):
@@ -1071,26 +734,14 @@ def backward(
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
-def _extreme_next(
-    k,
-    x,
-    kind,
-    drive,
-    reason,
-    dt_over_q,
-    bp,
-    voc_bp,
-    rdis_bp,
-    rchg_bp,
-    eta_chg,
-    i_max_dis,
-    i_max_chg,
-    x_min,
-    x_max,
-    h,
-    modes_ok,
-):
-    """(lowest, highest) feasible next state from x over all modes allowed by modes_ok."""
+def _extreme_next(k, x, st):
+    """(lowest, highest) feasible next state from x over all modes allowed by modes_ok.
+
+    ``st``: the stage's problem as ``boundary_lines`` packs it, ``(kind, drive, reason,
+    dt_over_q, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg, x_min, x_max, h,
+    modes_ok)`` (one argument for the bisections that pass it on)."""
+    kind, drive, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp = st[:8]
+    eta_chg, i_max_dis, i_max_chg, x_min, x_max, h, modes_ok = st[8:]
     n_m = drive.shape[1]
     n_u = drive.shape[2]
     tol = TOL_STEPS * h
@@ -1114,111 +765,26 @@ def _extreme_next(
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
-def _bisect_lower_end(
-    k,
-    a,
-    b,
-    t_lo,
-    kind,
-    drive,
-    reason,
-    dq,
-    bp,
-    voc_bp,
-    rdis_bp,
-    rchg_bp,
-    eta_chg,
-    i_max_dis,
-    i_max_chg,
-    x_min,
-    x_max,
-    h,
-    all_modes,
-):
-    """Bisection between ``a`` (fails) and ``b`` (holds) on "the highest next state reaches
-    ``t_lo``": the lowest state that holds, to machine precision."""
+def _bisect_end(k, a, b, target, upper, st):
+    """Bisection to machine precision. Lower end (not ``upper``): between ``a`` (fails) and
+    ``b`` (holds) on "the highest next state reaches ``target``", the lowest state that holds.
+    Upper end: between ``a`` (holds) and ``b`` (fails) on "the lowest next state stays below
+    ``target``", the highest state that holds."""
     for _ in range(200):
         c = 0.5 * (a + b)
         if c <= a or c >= b:
             break
-        lo_c, hi_c = _extreme_next(
-            k,
-            c,
-            kind,
-            drive,
-            reason,
-            dq,
-            bp,
-            voc_bp,
-            rdis_bp,
-            rchg_bp,
-            eta_chg,
-            i_max_dis,
-            i_max_chg,
-            x_min,
-            x_max,
-            h,
-            all_modes,
-        )
-        if hi_c >= t_lo and hi_c >= lo_c:
+        lo_c, hi_c = _extreme_next(k, c, st)
+        if upper:
+            if lo_c <= target and hi_c >= lo_c:
+                a = c
+            else:
+                b = c
+        elif hi_c >= target and hi_c >= lo_c:
             b = c
         else:
             a = c
-    return b
-
-
-@njit(cache=True, fastmath=False, error_model="numpy")
-def _bisect_upper_end(
-    k,
-    a,
-    b,
-    t_hi,
-    kind,
-    drive,
-    reason,
-    dq,
-    bp,
-    voc_bp,
-    rdis_bp,
-    rchg_bp,
-    eta_chg,
-    i_max_dis,
-    i_max_chg,
-    x_min,
-    x_max,
-    h,
-    all_modes,
-):
-    """Bisection between ``a`` (holds) and ``b`` (fails) on "the lowest next state stays
-    below ``t_hi``": the highest state that holds, to machine precision."""
-    for _ in range(200):
-        c = 0.5 * (a + b)
-        if c <= a or c >= b:
-            break
-        lo_c, hi_c = _extreme_next(
-            k,
-            c,
-            kind,
-            drive,
-            reason,
-            dq,
-            bp,
-            voc_bp,
-            rdis_bp,
-            rchg_bp,
-            eta_chg,
-            i_max_dis,
-            i_max_chg,
-            x_min,
-            x_max,
-            h,
-            all_modes,
-        )
-        if lo_c <= t_hi and hi_c >= lo_c:
-            a = c
-        else:
-            b = c
-    return a
+    return a if upper else b
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
@@ -1228,185 +794,40 @@ def _in_window(lo, hi, t_lo, t_hi):
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
-def _narrow_lines(
-    k,
-    kind,
-    drive,
-    reason,
-    dq,
-    bp,
-    voc_bp,
-    rdis_bp,
-    rchg_bp,
-    eta_chg,
-    i_max_dis,
-    i_max_chg,
-    x_min,
-    x_max,
-    h,
-    all_modes,
-    t_lo,
-    t_hi,
-):
+def _narrow_lines(k, st, t_lo, t_hi):
     """Ends of the set of states that reach [t_lo, t_hi] in one step, found without a state
     inside it: for a set narrower than the sampling (a window narrower than a grid step when
     every control leads to about the same next state, e.g. at standstill with the engine
     off). With next states non-decreasing in the state, the lower end is the first state whose
     highest next state reaches t_lo, the upper end the last whose lowest next state stays
-    below t_hi: two bisections over the whole state range. Returns (lower, upper, found)."""
-    lo, hi = _extreme_next(
-        k,
-        x_max,
-        kind,
-        drive,
-        reason,
-        dq,
-        bp,
-        voc_bp,
-        rdis_bp,
-        rchg_bp,
-        eta_chg,
-        i_max_dis,
-        i_max_chg,
-        x_min,
-        x_max,
-        h,
-        all_modes,
-    )
+    below t_hi: two bisections over the whole state range. ``st``: as ``_extreme_next``.
+    Returns (lower, upper, found)."""
+    x_min = st[11]
+    x_max = st[12]
+    lo, hi = _extreme_next(k, x_max, st)
     if not (hi >= lo and hi >= t_lo):
         return x_min, x_max, False
-    lo, hi = _extreme_next(
-        k,
-        x_min,
-        kind,
-        drive,
-        reason,
-        dq,
-        bp,
-        voc_bp,
-        rdis_bp,
-        rchg_bp,
-        eta_chg,
-        i_max_dis,
-        i_max_chg,
-        x_min,
-        x_max,
-        h,
-        all_modes,
-    )
+    lo, hi = _extreme_next(k, x_min, st)
     if hi >= lo and hi >= t_lo:
         xl = x_min
     else:
-        xl = _bisect_lower_end(
-            k,
-            x_min,
-            x_max,
-            t_lo,
-            kind,
-            drive,
-            reason,
-            dq,
-            bp,
-            voc_bp,
-            rdis_bp,
-            rchg_bp,
-            eta_chg,
-            i_max_dis,
-            i_max_chg,
-            x_min,
-            x_max,
-            h,
-            all_modes,
-        )
-    lo, hi = _extreme_next(
-        k,
-        x_max,
-        kind,
-        drive,
-        reason,
-        dq,
-        bp,
-        voc_bp,
-        rdis_bp,
-        rchg_bp,
-        eta_chg,
-        i_max_dis,
-        i_max_chg,
-        x_min,
-        x_max,
-        h,
-        all_modes,
-    )
+        xl = _bisect_end(k, x_min, x_max, t_lo, False, st)
+    lo, hi = _extreme_next(k, x_max, st)
     if hi >= lo and lo <= t_hi:
         xh = x_max
     else:
-        xh = _bisect_upper_end(
-            k,
-            xl,
-            x_max,
-            t_hi,
-            kind,
-            drive,
-            reason,
-            dq,
-            bp,
-            voc_bp,
-            rdis_bp,
-            rchg_bp,
-            eta_chg,
-            i_max_dis,
-            i_max_chg,
-            x_min,
-            x_max,
-            h,
-            all_modes,
-        )
+        xh = _bisect_end(k, xl, x_max, t_hi, True, st)
     if xh < xl:
         return x_min, x_max, False
-    lo, hi = _extreme_next(
-        k,
-        0.5 * (xl + xh),
-        kind,
-        drive,
-        reason,
-        dq,
-        bp,
-        voc_bp,
-        rdis_bp,
-        rchg_bp,
-        eta_chg,
-        i_max_dis,
-        i_max_chg,
-        x_min,
-        x_max,
-        h,
-        all_modes,
-    )
+    lo, hi = _extreme_next(k, 0.5 * (xl + xh), st)
     return xl, xh, _in_window(lo, hi, t_lo, t_hi)
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def boundary_lines(
-    kind,
-    drive,
-    reason,
-    dt_over_q,
-    bp,
-    voc_bp,
-    rdis_bp,
-    rchg_bp,
-    eta_chg,
-    i_max_dis,
-    i_max_chg,
-    x_min,
-    h,
-    n_x,
-    final_lo,
-    final_hi,
-    n_samples,
-    lines_lo,
-    lines_hi,
-):
+    kind, drive, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg,
+    x_min, h, n_x, final_lo, final_hi, n_samples, lines_lo, lines_hi,
+):  # fmt: skip
     """Auxiliary backward pass of the boundary-line method (one continuous state).
 
     lines_lo[k] is the lowest state from which the window [lines_lo[k+1], lines_hi[k+1]] can be
@@ -1428,7 +849,8 @@ def boundary_lines(
     for k in range(n_stages - 1, -1, -1):
         t_lo = lines_lo[k + 1] - tol
         t_hi = lines_hi[k + 1] + tol
-        dq = dt_over_q[k]
+        st = (kind, drive, reason, dt_over_q[k], bp, voc_bp, rdis_bp, rchg_bp, eta_chg,
+              i_max_dis, i_max_chg, x_min, x_max, h, all_modes)  # fmt: skip
         # a state inside the set, and the nearest sampled states outside it on either side
         inside = np.nan
         below = -np.inf
@@ -1437,25 +859,7 @@ def boundary_lines(
             ns = n_samples if attempt == 0 else n_x
             for s in range(ns):
                 x = x_min + (x_max - x_min) * s / (ns - 1)
-                lo, hi = _extreme_next(
-                    k,
-                    x,
-                    kind,
-                    drive,
-                    reason,
-                    dq,
-                    bp,
-                    voc_bp,
-                    rdis_bp,
-                    rchg_bp,
-                    eta_chg,
-                    i_max_dis,
-                    i_max_chg,
-                    x_min,
-                    x_max,
-                    h,
-                    all_modes,
-                )
+                lo, hi = _extreme_next(k, x, st)
                 if _in_window(lo, hi, t_lo, t_hi):
                     if np.isnan(inside):
                         inside = x
@@ -1468,26 +872,7 @@ def boundary_lines(
             below = -np.inf
             above = np.inf
         if np.isnan(inside):
-            xl, xh, found = _narrow_lines(
-                k,
-                kind,
-                drive,
-                reason,
-                dq,
-                bp,
-                voc_bp,
-                rdis_bp,
-                rchg_bp,
-                eta_chg,
-                i_max_dis,
-                i_max_chg,
-                x_min,
-                x_max,
-                h,
-                all_modes,
-                t_lo,
-                t_hi,
-            )
+            xl, xh, found = _narrow_lines(k, st, t_lo, t_hi)
             if not found:
                 return k
             lines_lo[k] = xl
@@ -1497,63 +882,23 @@ def boundary_lines(
         if below == -np.inf:
             xl = x_min
         else:
-            xl = _bisect_lower_end(
-                k,
-                below,
-                inside,
-                t_lo,
-                kind,
-                drive,
-                reason,
-                dq,
-                bp,
-                voc_bp,
-                rdis_bp,
-                rchg_bp,
-                eta_chg,
-                i_max_dis,
-                i_max_chg,
-                x_min,
-                x_max,
-                h,
-                all_modes,
-            )
+            xl = _bisect_end(k, below, inside, t_lo, False, st)
         # upper line: bisection on "the lowest next state stays below t_hi"
         if above == np.inf:
             xh = x_max
         else:
-            xh = _bisect_upper_end(
-                k,
-                inside,
-                above,
-                t_hi,
-                kind,
-                drive,
-                reason,
-                dq,
-                bp,
-                voc_bp,
-                rdis_bp,
-                rchg_bp,
-                eta_chg,
-                i_max_dis,
-                i_max_chg,
-                x_min,
-                x_max,
-                h,
-                all_modes,
-            )
+            xh = _bisect_end(k, inside, above, t_hi, True, st)
         lines_lo[k] = xl
         lines_hi[k] = xh
     return -1
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
-def _feasible_end(
-    kind, x_inf, x_ok, p, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg, dt_over_q
-):
+def _feasible_end(kind, x_inf, x_ok, p, bat, dt_over_q):
     """The state nearest ``x_inf`` between ``x_inf`` (control infeasible there) and ``x_ok``
-    (feasible there) at which the control is feasible, and its next state (bisection)."""
+    (feasible there) at which the control is feasible, and its next state (bisection).
+    ``bat``: ``(bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg)``."""
+    bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg = bat
     a = x_inf
     b = x_ok
     voc, rd, rc = battery_terms(b, bp, voc_bp, rdis_bp, rchg_bp)
@@ -1574,29 +919,9 @@ def _feasible_end(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def forward_reach(
-    kind,
-    drive,
-    reason,
-    dt_over_q,
-    bp,
-    voc_bp,
-    rdis_bp,
-    rchg_bp,
-    eta_chg,
-    i_max_dis,
-    i_max_chg,
-    x_min,
-    h,
-    n_x,
-    x0,
-    mode0,
-    allowed,
-    reach_lo,
-    reach_hi,
-    mode_lo,
-    mode_hi,
-    hist,
-):
+    kind, drive, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg,
+    x_min, h, n_x, x0, mode0, allowed, reach_lo, reach_hi, mode_lo, mode_hi, hist,
+):  # fmt: skip
     """Range of states reachable from (x0, mode0), per stage and per mode (interval hulls).
 
     ``mode_lo[k, m]``, ``mode_hi[k, m]`` bound the states in which mode m can be entered at
@@ -1618,6 +943,7 @@ def forward_reach(
     n_u = drive.shape[2]
     x_max = x_min + (n_x - 1) * h
     tol = TOL_STEPS * h
+    bat = (bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis, i_max_chg)
     for m in range(n_m):
         mode_lo[0, m] = np.inf
         mode_hi[0, m] = -np.inf
@@ -1654,35 +980,9 @@ def forward_reach(
                     if ra != 0 and rb != 0:
                         continue
                     if ra != 0:
-                        _, xa = _feasible_end(
-                            kind,
-                            s_lo,
-                            s_hi,
-                            p,
-                            bp,
-                            voc_bp,
-                            rdis_bp,
-                            rchg_bp,
-                            eta_chg,
-                            i_max_dis,
-                            i_max_chg,
-                            dq,
-                        )
+                        _, xa = _feasible_end(kind, s_lo, s_hi, p, bat, dq)
                     elif rb != 0:
-                        _, xb = _feasible_end(
-                            kind,
-                            s_hi,
-                            s_lo,
-                            p,
-                            bp,
-                            voc_bp,
-                            rdis_bp,
-                            rchg_bp,
-                            eta_chg,
-                            i_max_dis,
-                            i_max_chg,
-                            dq,
-                        )
+                        _, xb = _feasible_end(kind, s_hi, s_lo, p, bat, dq)
                     a = min(xa, xb)
                     b = max(xa, xb)
                     if b < x_min - tol or a > x_max + tol:
@@ -1709,17 +1009,9 @@ def forward_reach(
                                 hist[r0] += 1
                                 continue
                             _, rs = transition(
-                                kind,
-                                x,
-                                drive[k, mp, j],
-                                voc,
-                                rd,
-                                rc,
-                                eta_chg,
-                                i_max_dis,
-                                i_max_chg,
-                                dq,
-                            )
+                                kind, x, drive[k, mp, j], voc, rd, rc, eta_chg, i_max_dis,
+                                i_max_chg, dq,
+                            )  # fmt: skip
                             if rs != 0:
                                 hist[rs] += 1
                             else:
@@ -1734,39 +1026,10 @@ def forward_reach(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def forward(
-    kind,
-    drive,
-    cost,
-    reason,
-    dt_over_q,
-    bp,
-    voc_bp,
-    rdis_bp,
-    rchg_bp,
-    eta_chg,
-    i_max_dis,
-    i_max_chg,
-    x_min,
-    h,
-    n_x,
-    allowed,
-    switch,
-    lines_lo,
-    lines_hi,
-    use_lines,
-    penalty,
-    gx0,
-    gh,
-    J,
-    Jlo,
-    Jhi,
-    x0,
-    mode0,
-    xs,
-    ms,
-    js,
-    stage_cost,
-):
+    kind, drive, cost, reason, dt_over_q, bp, voc_bp, rdis_bp, rchg_bp, eta_chg, i_max_dis,
+    i_max_chg, x_min, h, n_x, allowed, switch, lines_lo, lines_hi, use_lines, penalty, gx0, gh, J,
+    Jlo, Jhi, x0, mode0, xs, ms, js, stage_cost,
+):  # fmt: skip
     """Forward pass with the continuous state, re-minimising at each stage against the
     interpolated cost-to-go. Returns the first stage with no feasible control, or -1."""
     n_stages = drive.shape[0]
@@ -1786,6 +1049,7 @@ def forward(
         lo_n = lines_lo[k + 1]
         hi_n = lines_hi[k + 1]
         voc, rd, rc = battery_terms(x, bp, voc_bp, rdis_bp, rchg_bp)
+        dq = dt_over_q[k]
         best = np.inf
         bm = -1
         bj = -1
@@ -1797,37 +1061,17 @@ def forward(
                 if reason[k, mp, j] != 0:
                     continue
                 xn, rs = transition(
-                    kind,
-                    x,
-                    drive[k, mp, j],
-                    voc,
-                    rd,
-                    rc,
-                    eta_chg,
-                    i_max_dis,
-                    i_max_chg,
-                    dt_over_q[k],
+                    kind, x, drive[k, mp, j], voc, rd, rc, eta_chg, i_max_dis, i_max_chg, dq
                 )
                 if rs != 0 or xn < x_min - tol or xn > x_max + tol:
                     continue
                 if use_lines and (xn < lo_n - tol or xn > hi_n + tol):
                     continue
-                v = (
-                    switch[m, mp]
-                    + cost[k, mp, j]
-                    + lookup(
-                        xn,
-                        jnext[mp],
-                        Jlo[k + 1, mp],
-                        Jhi[k + 1, mp],
-                        lo_n,
-                        hi_n,
-                        gx0[k + 1],
-                        gh[k + 1],
-                        n_x,
-                        use_lines,
-                    )
-                )
+                q = lookup(
+                    xn, jnext[mp], Jlo[k + 1, mp], Jhi[k + 1, mp], lo_n, hi_n, gx0[k + 1],
+                    gh[k + 1], n_x, use_lines,
+                )  # fmt: skip
+                v = switch[m, mp] + cost[k, mp, j] + q
                 if v < best:
                     best = v
                     bm = mp
