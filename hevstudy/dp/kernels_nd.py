@@ -66,6 +66,21 @@ def _best_of_modes(s, c, i_ok, q_ok, i_lv, q_lv, l_min, allowed, switch, penalty
             Pk[m, s] = -1
 
 
+@njit(inline="always", fastmath=False)
+def _keep(vl, val, u, j, q_ok, i_ok, q_lv, l_min, i_lv):
+    """Update the running minima at index ``j`` with control ``u`` of level ``vl`` and value
+    ``val``: the cheapest value among the controls keeping the windows reachable (level within
+    ``LEVEL_TOL``; ``q_ok``, ``i_ok``) and the least level (``l_min``, its value and control
+    ``q_lv``, ``i_lv``), the first control on ties. One rule for the per-point kernels."""
+    if vl <= LEVEL_TOL and val < q_ok[j]:
+        q_ok[j] = val
+        i_ok[j] = u
+    if vl < l_min[j]:
+        l_min[j] = vl
+        q_lv[j] = val
+        i_lv[j] = u
+
+
 @njit(cache=True, parallel=True, fastmath=False)
 def stage_backward(
     idx,  # (d, n_max, n_m, n_u) int64: lower node of the next state's cell, -1 if infeasible
@@ -151,29 +166,12 @@ def stage_backward(
                 val = cost[mp, u] + vj
                 for i in range(d):
                     val += scost[i, sub[i], mp, u]
-                if vl <= LEVEL_TOL and val < q_ok[mp]:
-                    q_ok[mp] = val
-                    i_ok[mp] = u
-                if vl < l_min[mp]:
-                    l_min[mp] = vl
-                    q_lv[mp] = val
-                    i_lv[mp] = u
+                _keep(vl, val, u, mp, q_ok, i_ok, q_lv, l_min, i_lv)
         _best_of_modes(
-            s,
-            0,
-            i_ok.reshape((n_m, 1)),
-            q_ok.reshape((n_m, 1)),
-            i_lv.reshape((n_m, 1)),
-            q_lv.reshape((n_m, 1)),
-            l_min.reshape((n_m, 1)),
-            allowed,
-            switch,
-            penalty,
-            n_u,
-            Jk,
-            Lk,
+            s, 0, i_ok.reshape((n_m, 1)), q_ok.reshape((n_m, 1)), i_lv.reshape((n_m, 1)),
+            q_lv.reshape((n_m, 1)), l_min.reshape((n_m, 1)), allowed, switch, penalty, n_u, Jk, Lk,
             Pk,
-        )
+        )  # fmt: skip
 
 
 def dead_level(grids) -> float:
@@ -246,25 +244,14 @@ def backward(problem, windows, J, L, policy, penalty, threads, rows=True) -> int
                 n1, n2 = int(shape[0]), int(shape[1])
                 if rows and k < n - 1:
                     stage_backward_2d_rows(
-                        np.ascontiguousarray(idx[0, :n1]),
-                        np.ascontiguousarray(wt[0, :n1]),
+                        np.ascontiguousarray(idx[0, :n1]), np.ascontiguousarray(wt[0, :n1]),
                         np.ascontiguousarray(scost[0, :n1]),
                         np.ascontiguousarray(idx[1, :n2].transpose(1, 2, 0)),
                         np.ascontiguousarray(wt[1, :n2].transpose(1, 2, 0)),
-                        np.ascontiguousarray(scost[1, :n2].transpose(1, 2, 0)),
-                        cost,
-                        J1,
-                        L1,
-                        bool(L1.max() >= LEVEL_DEAD_AT),
-                        ROWS_BLOCK,
-                        l_dead,
-                        allowed,
-                        switch,
-                        float(penalty),
-                        Jk,
-                        Lk,
-                        Pk,
-                    )
+                        np.ascontiguousarray(scost[1, :n2].transpose(1, 2, 0)), cost, J1, L1,
+                        bool(L1.max() >= LEVEL_DEAD_AT), ROWS_BLOCK, l_dead, allowed, switch,
+                        float(penalty), Jk, Lk, Pk,
+                    )  # fmt: skip
                     J[k] = Jk.reshape(J[k].shape)
                     L[k] = Lk.reshape(L[k].shape)
                     policy[k] = np.where(Pk < 0, sentinel, Pk).reshape(policy[k].shape)
@@ -274,52 +261,16 @@ def backward(problem, windows, J, L, policy, penalty, threads, rows=True) -> int
                     return np.ascontiguousarray(a[1, :n2].transpose(1, 2, 0))
 
                 stage_backward_2d(
-                    np.ascontiguousarray(idx[0, :n1]),
-                    np.ascontiguousarray(wt[0, :n1]),
-                    np.ascontiguousarray(nxt[0, :n1]),
-                    np.ascontiguousarray(scost[0, :n1]),
-                    tr(idx),
-                    tr(wt),
-                    tr(nxt),
-                    tr(scost),
-                    cost,
-                    J1,
-                    L1,
-                    k == n - 1,
-                    w_lo,
-                    w_hi,
-                    steps,
-                    allowed,
-                    switch,
-                    float(penalty),
-                    l_dead,
-                    Jk,
-                    Lk,
-                    Pk,
-                )
+                    np.ascontiguousarray(idx[0, :n1]), np.ascontiguousarray(wt[0, :n1]),
+                    np.ascontiguousarray(nxt[0, :n1]), np.ascontiguousarray(scost[0, :n1]), tr(idx),
+                    tr(wt), tr(nxt), tr(scost), cost, J1, L1, k == n - 1, w_lo, w_hi, steps,
+                    allowed, switch, float(penalty), l_dead, Jk, Lk, Pk,
+                )  # fmt: skip
             else:
                 stage_backward(
-                    idx,
-                    wt,
-                    nxt,
-                    scost,
-                    cost,
-                    shape,
-                    strides,
-                    J1,
-                    L1,
-                    k == n - 1,
-                    w_lo,
-                    w_hi,
-                    steps,
-                    allowed,
-                    switch,
-                    float(penalty),
-                    l_dead,
-                    Jk,
-                    Lk,
-                    Pk,
-                )
+                    idx, wt, nxt, scost, cost, shape, strides, J1, L1, k == n - 1, w_lo, w_hi,
+                    steps, allowed, switch, float(penalty), l_dead, Jk, Lk, Pk,
+                )  # fmt: skip
             J[k] = Jk.reshape(J[k].shape)
             L[k] = Lk.reshape(L[k].shape)
             policy[k] = np.where(Pk < 0, sentinel, Pk).reshape(policy[k].shape)
@@ -400,13 +351,7 @@ def stage_backward_2d(
                             s0 * L1[p1] + t2 * L1[p1 + 1]
                         )
                         val = c1 + sc2[mp, u, s2] + vj
-                        if vl <= LEVEL_TOL and val < q_ok[mp, s2]:
-                            q_ok[mp, s2] = val
-                            i_ok[mp, s2] = u
-                        if vl < l_min[mp, s2]:
-                            l_min[mp, s2] = vl
-                            q_lv[mp, s2] = val
-                            i_lv[mp, s2] = u
+                        _keep(vl, val, u, (mp, s2), q_ok, i_ok, q_lv, l_min, i_lv)
                         continue
                     # a dead corner (no feasible control there) counts with the level
                     # ``l_dead`` and is left out of the cost-to-go, the other corners
@@ -445,13 +390,7 @@ def stage_backward_2d(
                     else:
                         vl = w00 * a00 + w01 * a01 + w10 * a10 + w11 * a11
                     val = c1 + sc2[mp, u, s2] + vj
-                    if vl <= LEVEL_TOL and val < q_ok[mp, s2]:
-                        q_ok[mp, s2] = val
-                        i_ok[mp, s2] = u
-                    if vl < l_min[mp, s2]:
-                        l_min[mp, s2] = vl
-                        q_lv[mp, s2] = val
-                        i_lv[mp, s2] = u
+                    _keep(vl, val, u, (mp, s2), q_ok, i_ok, q_lv, l_min, i_lv)
         for s2 in range(n2):
             s = s1 * n2 + s2
             _best_of_modes(
@@ -737,23 +676,9 @@ def stage_backward_2d_rows(
                         Pk[m, s] = bi
                     elif lmp >= 0:
                         _, qv, iu = _least_level_2d(
-                            s1,
-                            s2,
-                            lmp,
-                            dead,
-                            idx1,
-                            wt1,
-                            sc1,
-                            idx2,
-                            wt2,
-                            sc2,
-                            cost,
-                            J1,
-                            L1,
-                            n2,
-                            n_s,
-                            l_dead,
-                        )
+                            s1, s2, lmp, dead, idx1, wt1, sc1, idx2, wt2, sc2, cost, J1, L1, n2,
+                            n_s, l_dead,
+                        )  # fmt: skip
                         Jk[m, s] = min(switch[m, lmp] + qv, penalty)
                         Lk[m, s] = lbest
                         Pk[m, s] = lmp * n_u + iu
@@ -887,29 +812,12 @@ def stage_backward_pack_thermal(
                         continue
                     vj = vj / wsum
                 val = val + vj
-                if vl <= LEVEL_TOL and val < q_ok[mp]:
-                    q_ok[mp] = val
-                    i_ok[mp] = u
-                if vl < l_min[mp]:
-                    l_min[mp] = vl
-                    q_lv[mp] = val
-                    i_lv[mp] = u
+                _keep(vl, val, u, mp, q_ok, i_ok, q_lv, l_min, i_lv)
         _best_of_modes(
-            s,
-            0,
-            i_ok.reshape((n_m, 1)),
-            q_ok.reshape((n_m, 1)),
-            i_lv.reshape((n_m, 1)),
-            q_lv.reshape((n_m, 1)),
-            l_min.reshape((n_m, 1)),
-            allowed,
-            switch,
-            penalty,
-            n_u,
-            Jk,
-            Lk,
+            s, 0, i_ok.reshape((n_m, 1)), q_ok.reshape((n_m, 1)), i_lv.reshape((n_m, 1)),
+            q_lv.reshape((n_m, 1)), l_min.reshape((n_m, 1)), allowed, switch, penalty, n_u, Jk, Lk,
             Pk,
-        )
+        )  # fmt: skip
 
 
 def backward_pack_thermal(problem, windows, J, L, policy, penalty, threads, rows=True) -> int:
@@ -949,49 +857,14 @@ def backward_pack_thermal(problem, windows, J, L, policy, penalty, threads, rows
             last = k == n - 1
             J1 = empty if last else np.ascontiguousarray(J[k + 1], dtype=np.float64).reshape(-1)
             L1 = empty if last else np.ascontiguousarray(L[k + 1], dtype=np.float64).reshape(-1)
+            head = (drive[k], cost[k], reason[k], problem.pack_vector(k), g1, g2, J1, L1)
+            tail = (allowed, switch, float(penalty), l_dead, Jk, Lk, Pk)
             if rows and not last and problem.alpha_per_k == 0.0:
-                stage_backward_pack_thermal_rows(
-                    drive[k],
-                    cost[k],
-                    reason[k],
-                    problem.pack_vector(k),
-                    g1,
-                    g2,
-                    J1,
-                    L1,
-                    np.concatenate((zpad, J1, zpad)),
-                    np.concatenate((zpad, L1, zpad)),
-                    pad,
-                    allowed,
-                    switch,
-                    float(penalty),
-                    l_dead,
-                    Jk,
-                    Lk,
-                    Pk,
-                )
+                J1p = np.concatenate((zpad, J1, zpad))
+                L1p = np.concatenate((zpad, L1, zpad))
+                stage_backward_pack_thermal_rows(*head, J1p, L1p, pad, *tail)
             else:
-                stage_backward_pack_thermal(
-                    drive[k],
-                    cost[k],
-                    reason[k],
-                    problem.pack_vector(k),
-                    g1,
-                    g2,
-                    J1,
-                    L1,
-                    last,
-                    w_lo,
-                    w_hi,
-                    term,
-                    allowed,
-                    switch,
-                    float(penalty),
-                    l_dead,
-                    Jk,
-                    Lk,
-                    Pk,
-                )
+                stage_backward_pack_thermal(*head, last, w_lo, w_hi, term, *tail)
             J[k] = Jk.reshape(J[k].shape)
             L[k] = Lk.reshape(L[k].shape)
             policy[k] = np.where(Pk < 0, sentinel, Pk).reshape(policy[k].shape)
@@ -1133,13 +1006,7 @@ def _pack_thermal_row(
         if not wsum > 0.0:
             continue
         val = val + vj / wsum
-        if vl <= LEVEL_TOL and val < qo[i2]:
-            qo[i2] = val
-            io[i2] = u
-        if vl < lm[i2]:
-            lm[i2] = vl
-            ql[i2] = val
-            il[i2] = u
+        _keep(vl, val, u, i2, qo, io, ql, lm, il)
 
 
 @njit(cache=True, parallel=True, fastmath=False, error_model="numpy")
