@@ -279,6 +279,44 @@ def backward(problem, windows, J, L, policy, penalty, threads, rows=True) -> int
     return int(used)
 
 
+@njit(inline="always", fastmath=False)
+def _bilinear(r0, t1, s0, t2, a, p0, p1):
+    """Plain bilinear interpolation of the flat array ``a`` between the corners ``p0``,
+    ``p0 + 1`` (one row) and ``p1``, ``p1 + 1`` (the next), weights ``r0 = 1 - t1``, ``t1``
+    across the rows and ``s0 = 1 - t2``, ``t2`` along them."""
+    return r0 * (s0 * a[p0] + t2 * a[p0 + 1]) + t1 * (s0 * a[p1] + t2 * a[p1 + 1])
+
+
+@njit(inline="always", fastmath=False)
+def _dead_bilinear(r0, t1, t2, J1, L1, p0, p1, l_dead):
+    """(cost-to-go, level, live weight) of the bilinear point with the dead-corner rule: a
+    dead corner (no feasible control there) counts with the level ``l_dead`` and is left out
+    of the cost-to-go, the other corners renormalised (docs/dp.md, "Dead grid points"); the
+    cost-to-go is 0 without a live corner (``wsum <= 0``: not a candidate)."""
+    w00 = r0 * (1.0 - t2)
+    w01 = r0 * t2
+    w10 = t1 * (1.0 - t2)
+    w11 = t1 * t2
+    a00 = L1[p0]
+    a01 = L1[p0 + 1]
+    a10 = L1[p1]
+    a11 = L1[p1 + 1]
+    v00 = 0.0 if a00 >= LEVEL_DEAD_AT else w00
+    v01 = 0.0 if a01 >= LEVEL_DEAD_AT else w01
+    v10 = 0.0 if a10 >= LEVEL_DEAD_AT else w10
+    v11 = 0.0 if a11 >= LEVEL_DEAD_AT else w11
+    a00 = l_dead if a00 >= LEVEL_DEAD_AT else a00
+    a01 = l_dead if a01 >= LEVEL_DEAD_AT else a01
+    a10 = l_dead if a10 >= LEVEL_DEAD_AT else a10
+    a11 = l_dead if a11 >= LEVEL_DEAD_AT else a11
+    wsum = v00 + v01 + v10 + v11
+    vl = w00 * a00 + w01 * a01 + w10 * a10 + w11 * a11
+    if wsum <= 0.0:
+        return 0.0, vl, wsum
+    vj = (v00 * J1[p0] + v01 * J1[p0 + 1] + v10 * J1[p1] + v11 * J1[p1 + 1]) / wsum
+    return vj, vl, wsum
+
+
 @njit(cache=True, parallel=True, fastmath=False)
 def stage_backward_2d(
     idx1,  # (n1, n_m, n_u) int64 lower node of state 1's next cell, -1 infeasible
@@ -341,54 +379,20 @@ def stage_backward_2d(
                     t2 = wt2[mp, u, s2]
                     p0 = row + b
                     p1 = p0 + n2
+                    r0 = 1.0 - t1
                     if fast:  # no dead grid point, not the last stage: plain bilinear
                         s0 = 1.0 - t2
-                        r0 = 1.0 - t1
-                        vj = r0 * (s0 * J1[p0] + t2 * J1[p0 + 1]) + t1 * (
-                            s0 * J1[p1] + t2 * J1[p1 + 1]
-                        )
-                        vl = r0 * (s0 * L1[p0] + t2 * L1[p0 + 1]) + t1 * (
-                            s0 * L1[p1] + t2 * L1[p1 + 1]
-                        )
+                        vj = _bilinear(r0, t1, s0, t2, J1, p0, p1)
+                        vl = _bilinear(r0, t1, s0, t2, L1, p0, p1)
                         val = c1 + sc2[mp, u, s2] + vj
                         _keep(vl, val, u, (mp, s2), q_ok, i_ok, q_lv, l_min, i_lv)
                         continue
-                    # a dead corner (no feasible control there) counts with the level
-                    # ``l_dead`` and is left out of the cost-to-go, the other corners
-                    # renormalised (docs/dp.md, "Dead grid points")
-                    w00 = (1.0 - t1) * (1.0 - t2)
-                    w01 = (1.0 - t1) * t2
-                    w10 = t1 * (1.0 - t2)
-                    w11 = t1 * t2
-                    a00 = L1[p0]
-                    a01 = L1[p0 + 1]
-                    a10 = L1[p1]
-                    a11 = L1[p1 + 1]
-                    v00 = w00
-                    v01 = w01
-                    v10 = w10
-                    v11 = w11
-                    if a00 >= LEVEL_DEAD_AT:
-                        v00 = 0.0
-                        a00 = l_dead
-                    if a01 >= LEVEL_DEAD_AT:
-                        v01 = 0.0
-                        a01 = l_dead
-                    if a10 >= LEVEL_DEAD_AT:
-                        v10 = 0.0
-                        a10 = l_dead
-                    if a11 >= LEVEL_DEAD_AT:
-                        v11 = 0.0
-                        a11 = l_dead
-                    wsum = v00 + v01 + v10 + v11
+                    vj, vl, wsum = _dead_bilinear(r0, t1, t2, J1, L1, p0, p1, l_dead)
                     if wsum <= 0.0:
                         continue
-                    vj = (v00 * J1[p0] + v01 * J1[p0 + 1] + v10 * J1[p1] + v11 * J1[p1 + 1]) / wsum
                     if last:
                         x2 = nx2[mp, u, s2]
                         vl = max(lv1, max(w_lo[1] - x2, x2 - w_hi[1]) / steps[1])
-                    else:
-                        vl = w00 * a00 + w01 * a01 + w10 * a10 + w11 * a11
                     val = c1 + sc2[mp, u, s2] + vj
                     _keep(vl, val, u, (mp, s2), q_ok, i_ok, q_lv, l_min, i_lv)
         for s2 in range(n2):
@@ -420,34 +424,13 @@ def _least_level_2d(
         p0 = mp * n_s + a * n2 + b
         p1 = p0 + n2
         if not dead:
-            vj = r0 * ((1.0 - t2) * J1[p0] + t2 * J1[p0 + 1]) + t1 * (
-                (1.0 - t2) * J1[p1] + t2 * J1[p1 + 1]
-            )
-            vl = r0 * ((1.0 - t2) * L1[p0] + t2 * L1[p0 + 1]) + t1 * (
-                (1.0 - t2) * L1[p1] + t2 * L1[p1 + 1]
-            )
+            s0 = 1.0 - t2
+            vj = _bilinear(r0, t1, s0, t2, J1, p0, p1)
+            vl = _bilinear(r0, t1, s0, t2, L1, p0, p1)
         else:
-            w00 = r0 * (1.0 - t2)
-            w01 = r0 * t2
-            w10 = t1 * (1.0 - t2)
-            w11 = t1 * t2
-            a00 = L1[p0]
-            a01 = L1[p0 + 1]
-            a10 = L1[p1]
-            a11 = L1[p1 + 1]
-            v00 = 0.0 if a00 >= LEVEL_DEAD_AT else w00
-            v01 = 0.0 if a01 >= LEVEL_DEAD_AT else w01
-            v10 = 0.0 if a10 >= LEVEL_DEAD_AT else w10
-            v11 = 0.0 if a11 >= LEVEL_DEAD_AT else w11
-            a00 = l_dead if a00 >= LEVEL_DEAD_AT else a00
-            a01 = l_dead if a01 >= LEVEL_DEAD_AT else a01
-            a10 = l_dead if a10 >= LEVEL_DEAD_AT else a10
-            a11 = l_dead if a11 >= LEVEL_DEAD_AT else a11
-            wsum = v00 + v01 + v10 + v11
+            vj, vl, wsum = _dead_bilinear(r0, t1, t2, J1, L1, p0, p1, l_dead)
             if wsum <= 0.0:
                 continue
-            vj = (v00 * J1[p0] + v01 * J1[p0 + 1] + v10 * J1[p1] + v11 * J1[p1 + 1]) / wsum
-            vl = w00 * a00 + w01 * a01 + w10 * a10 + w11 * a11
         if vl < best_l:
             best_l = vl
             best_v = cost[mp, u] + sc1[s1, mp, u] + sc2[mp, u, s2] + vj
@@ -693,6 +676,18 @@ def stage_backward_2d_rows(
 # --------------------------------------------------------------------------------------------
 
 
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _pack_current(p, voc, r, i_dis, i_chg):
+    """The pack's current at net power ``p`` (``engine_nd.pack_thermal_model``'s arithmetic)
+    and whether it is feasible: the power deliverable (Voc^2 >= 4 R P) and the current within
+    the limit of its sign."""
+    disc = voc * voc - 4.0 * r * p
+    if disc < 0.0:
+        return 0.0, False
+    ib = 2.0 * p / (voc + math.sqrt(disc))
+    return ib, not (abs(ib) > (i_dis if p > 0.0 else i_chg))
+
+
 @njit(cache=True, parallel=True, fastmath=False, error_model="numpy")
 def stage_backward_pack_thermal(
     p_net,  # (n_m, n_u) net power from storage [W]
@@ -753,15 +748,8 @@ def stage_backward_pack_thermal(
             for u in range(n_u):
                 if reason[mp, u] != 0:
                     continue
-                p = p_net[mp, u]
-                disc = voc * voc - 4.0 * r * p
-                if disc < 0.0:
-                    continue
-                ib = 2.0 * p / (voc + math.sqrt(disc))
-                if p > 0.0:
-                    if abs(ib) > i_dis:
-                        continue
-                elif abs(ib) > i_chg:
+                ib, ok = _pack_current(p_net[mp, u], voc, r, i_dis, i_chg)
+                if not ok:
                     continue
                 x1 = soc - ib * dtq
                 loss = r * ib * ib
@@ -1064,15 +1052,8 @@ def stage_backward_pack_thermal_rows(
             for u in range(n_u):
                 if reason[mp, u] != 0:
                     continue
-                p = p_net[mp, u]
-                disc = voc * voc - 4.0 * r * p
-                if disc < 0.0:
-                    continue
-                ib = 2.0 * p / (voc + math.sqrt(disc))
-                if p > 0.0:
-                    if abs(ib) > i_dis:
-                        continue
-                elif abs(ib) > i_chg:
+                ib, ok = _pack_current(p_net[mp, u], voc, r, i_dis, i_chg)
+                if not ok:
                     continue
                 x1 = soc - ib * dtq
                 if x1 < lo1 - tol1 or x1 > hi1 + tol1:
