@@ -66,6 +66,21 @@ def _best_of_modes(s, c, i_ok, q_ok, i_lv, q_lv, l_min, allowed, switch, penalty
             Pk[m, s] = -1
 
 
+@njit(inline="always", fastmath=False)
+def _keep(vl, val, u, j, q_ok, i_ok, q_lv, l_min, i_lv):
+    """Update the running minima at index ``j`` with control ``u`` of level ``vl`` and value
+    ``val``: the cheapest value among the controls keeping the windows reachable (level within
+    ``LEVEL_TOL``; ``q_ok``, ``i_ok``) and the least level (``l_min``, its value and control
+    ``q_lv``, ``i_lv``), the first control on ties. One rule for the per-point kernels."""
+    if vl <= LEVEL_TOL and val < q_ok[j]:
+        q_ok[j] = val
+        i_ok[j] = u
+    if vl < l_min[j]:
+        l_min[j] = vl
+        q_lv[j] = val
+        i_lv[j] = u
+
+
 @njit(cache=True, parallel=True, fastmath=False)
 def stage_backward(
     idx,  # (d, n_max, n_m, n_u) int64: lower node of the next state's cell, -1 if infeasible
@@ -151,29 +166,12 @@ def stage_backward(
                 val = cost[mp, u] + vj
                 for i in range(d):
                     val += scost[i, sub[i], mp, u]
-                if vl <= LEVEL_TOL and val < q_ok[mp]:
-                    q_ok[mp] = val
-                    i_ok[mp] = u
-                if vl < l_min[mp]:
-                    l_min[mp] = vl
-                    q_lv[mp] = val
-                    i_lv[mp] = u
+                _keep(vl, val, u, mp, q_ok, i_ok, q_lv, l_min, i_lv)
         _best_of_modes(
-            s,
-            0,
-            i_ok.reshape((n_m, 1)),
-            q_ok.reshape((n_m, 1)),
-            i_lv.reshape((n_m, 1)),
-            q_lv.reshape((n_m, 1)),
-            l_min.reshape((n_m, 1)),
-            allowed,
-            switch,
-            penalty,
-            n_u,
-            Jk,
-            Lk,
+            s, 0, i_ok.reshape((n_m, 1)), q_ok.reshape((n_m, 1)), i_lv.reshape((n_m, 1)),
+            q_lv.reshape((n_m, 1)), l_min.reshape((n_m, 1)), allowed, switch, penalty, n_u, Jk, Lk,
             Pk,
-        )
+        )  # fmt: skip
 
 
 def dead_level(grids) -> float:
@@ -246,25 +244,14 @@ def backward(problem, windows, J, L, policy, penalty, threads, rows=True) -> int
                 n1, n2 = int(shape[0]), int(shape[1])
                 if rows and k < n - 1:
                     stage_backward_2d_rows(
-                        np.ascontiguousarray(idx[0, :n1]),
-                        np.ascontiguousarray(wt[0, :n1]),
+                        np.ascontiguousarray(idx[0, :n1]), np.ascontiguousarray(wt[0, :n1]),
                         np.ascontiguousarray(scost[0, :n1]),
                         np.ascontiguousarray(idx[1, :n2].transpose(1, 2, 0)),
                         np.ascontiguousarray(wt[1, :n2].transpose(1, 2, 0)),
-                        np.ascontiguousarray(scost[1, :n2].transpose(1, 2, 0)),
-                        cost,
-                        J1,
-                        L1,
-                        bool(L1.max() >= LEVEL_DEAD_AT),
-                        ROWS_BLOCK,
-                        l_dead,
-                        allowed,
-                        switch,
-                        float(penalty),
-                        Jk,
-                        Lk,
-                        Pk,
-                    )
+                        np.ascontiguousarray(scost[1, :n2].transpose(1, 2, 0)), cost, J1, L1,
+                        bool(L1.max() >= LEVEL_DEAD_AT), ROWS_BLOCK, l_dead, allowed, switch,
+                        float(penalty), Jk, Lk, Pk,
+                    )  # fmt: skip
                     J[k] = Jk.reshape(J[k].shape)
                     L[k] = Lk.reshape(L[k].shape)
                     policy[k] = np.where(Pk < 0, sentinel, Pk).reshape(policy[k].shape)
@@ -274,58 +261,60 @@ def backward(problem, windows, J, L, policy, penalty, threads, rows=True) -> int
                     return np.ascontiguousarray(a[1, :n2].transpose(1, 2, 0))
 
                 stage_backward_2d(
-                    np.ascontiguousarray(idx[0, :n1]),
-                    np.ascontiguousarray(wt[0, :n1]),
-                    np.ascontiguousarray(nxt[0, :n1]),
-                    np.ascontiguousarray(scost[0, :n1]),
-                    tr(idx),
-                    tr(wt),
-                    tr(nxt),
-                    tr(scost),
-                    cost,
-                    J1,
-                    L1,
-                    k == n - 1,
-                    w_lo,
-                    w_hi,
-                    steps,
-                    allowed,
-                    switch,
-                    float(penalty),
-                    l_dead,
-                    Jk,
-                    Lk,
-                    Pk,
-                )
+                    np.ascontiguousarray(idx[0, :n1]), np.ascontiguousarray(wt[0, :n1]),
+                    np.ascontiguousarray(nxt[0, :n1]), np.ascontiguousarray(scost[0, :n1]), tr(idx),
+                    tr(wt), tr(nxt), tr(scost), cost, J1, L1, k == n - 1, w_lo, w_hi, steps,
+                    allowed, switch, float(penalty), l_dead, Jk, Lk, Pk,
+                )  # fmt: skip
             else:
                 stage_backward(
-                    idx,
-                    wt,
-                    nxt,
-                    scost,
-                    cost,
-                    shape,
-                    strides,
-                    J1,
-                    L1,
-                    k == n - 1,
-                    w_lo,
-                    w_hi,
-                    steps,
-                    allowed,
-                    switch,
-                    float(penalty),
-                    l_dead,
-                    Jk,
-                    Lk,
-                    Pk,
-                )
+                    idx, wt, nxt, scost, cost, shape, strides, J1, L1, k == n - 1, w_lo, w_hi,
+                    steps, allowed, switch, float(penalty), l_dead, Jk, Lk, Pk,
+                )  # fmt: skip
             J[k] = Jk.reshape(J[k].shape)
             L[k] = Lk.reshape(L[k].shape)
             policy[k] = np.where(Pk < 0, sentinel, Pk).reshape(policy[k].shape)
     finally:
         numba.set_num_threads(before)
     return int(used)
+
+
+@njit(inline="always", fastmath=False)
+def _bilinear(r0, t1, s0, t2, a, p0, p1):
+    """Plain bilinear interpolation of the flat array ``a`` between the corners ``p0``,
+    ``p0 + 1`` (one row) and ``p1``, ``p1 + 1`` (the next), weights ``r0 = 1 - t1``, ``t1``
+    across the rows and ``s0 = 1 - t2``, ``t2`` along them."""
+    return r0 * (s0 * a[p0] + t2 * a[p0 + 1]) + t1 * (s0 * a[p1] + t2 * a[p1 + 1])
+
+
+@njit(inline="always", fastmath=False)
+def _dead_bilinear(r0, t1, t2, J1, L1, p0, p1, l_dead):
+    """(cost-to-go, level, live weight) of the bilinear point with the dead-corner rule: a
+    dead corner (no feasible control there) counts with the level ``l_dead`` and is left out
+    of the cost-to-go, the other corners renormalised (docs/dp.md, "Dead grid points"); the
+    cost-to-go is 0 without a live corner (``wsum <= 0``: not a candidate)."""
+    w00 = r0 * (1.0 - t2)
+    w01 = r0 * t2
+    w10 = t1 * (1.0 - t2)
+    w11 = t1 * t2
+    a00 = L1[p0]
+    a01 = L1[p0 + 1]
+    a10 = L1[p1]
+    a11 = L1[p1 + 1]
+    v00 = 0.0 if a00 >= LEVEL_DEAD_AT else w00
+    v01 = 0.0 if a01 >= LEVEL_DEAD_AT else w01
+    v10 = 0.0 if a10 >= LEVEL_DEAD_AT else w10
+    v11 = 0.0 if a11 >= LEVEL_DEAD_AT else w11
+    a00 = l_dead if a00 >= LEVEL_DEAD_AT else a00
+    a01 = l_dead if a01 >= LEVEL_DEAD_AT else a01
+    a10 = l_dead if a10 >= LEVEL_DEAD_AT else a10
+    a11 = l_dead if a11 >= LEVEL_DEAD_AT else a11
+    wsum = v00 + v01 + v10 + v11
+    vl = w00 * a00 + w01 * a01 + w10 * a10 + w11 * a11
+    if wsum <= 0.0:
+        return 0.0, vl, wsum
+    vj = (v00 * J1[p0] + v01 * J1[p0 + 1] + v10 * J1[p1] + v11 * J1[p1 + 1]) / wsum
+    return vj, vl, wsum
 
 
 @njit(cache=True, parallel=True, fastmath=False)
@@ -390,68 +379,22 @@ def stage_backward_2d(
                     t2 = wt2[mp, u, s2]
                     p0 = row + b
                     p1 = p0 + n2
+                    r0 = 1.0 - t1
                     if fast:  # no dead grid point, not the last stage: plain bilinear
                         s0 = 1.0 - t2
-                        r0 = 1.0 - t1
-                        vj = r0 * (s0 * J1[p0] + t2 * J1[p0 + 1]) + t1 * (
-                            s0 * J1[p1] + t2 * J1[p1 + 1]
-                        )
-                        vl = r0 * (s0 * L1[p0] + t2 * L1[p0 + 1]) + t1 * (
-                            s0 * L1[p1] + t2 * L1[p1 + 1]
-                        )
+                        vj = _bilinear(r0, t1, s0, t2, J1, p0, p1)
+                        vl = _bilinear(r0, t1, s0, t2, L1, p0, p1)
                         val = c1 + sc2[mp, u, s2] + vj
-                        if vl <= LEVEL_TOL and val < q_ok[mp, s2]:
-                            q_ok[mp, s2] = val
-                            i_ok[mp, s2] = u
-                        if vl < l_min[mp, s2]:
-                            l_min[mp, s2] = vl
-                            q_lv[mp, s2] = val
-                            i_lv[mp, s2] = u
+                        _keep(vl, val, u, (mp, s2), q_ok, i_ok, q_lv, l_min, i_lv)
                         continue
-                    # a dead corner (no feasible control there) counts with the level
-                    # ``l_dead`` and is left out of the cost-to-go, the other corners
-                    # renormalised (docs/dp.md, "Dead grid points")
-                    w00 = (1.0 - t1) * (1.0 - t2)
-                    w01 = (1.0 - t1) * t2
-                    w10 = t1 * (1.0 - t2)
-                    w11 = t1 * t2
-                    a00 = L1[p0]
-                    a01 = L1[p0 + 1]
-                    a10 = L1[p1]
-                    a11 = L1[p1 + 1]
-                    v00 = w00
-                    v01 = w01
-                    v10 = w10
-                    v11 = w11
-                    if a00 >= LEVEL_DEAD_AT:
-                        v00 = 0.0
-                        a00 = l_dead
-                    if a01 >= LEVEL_DEAD_AT:
-                        v01 = 0.0
-                        a01 = l_dead
-                    if a10 >= LEVEL_DEAD_AT:
-                        v10 = 0.0
-                        a10 = l_dead
-                    if a11 >= LEVEL_DEAD_AT:
-                        v11 = 0.0
-                        a11 = l_dead
-                    wsum = v00 + v01 + v10 + v11
+                    vj, vl, wsum = _dead_bilinear(r0, t1, t2, J1, L1, p0, p1, l_dead)
                     if wsum <= 0.0:
                         continue
-                    vj = (v00 * J1[p0] + v01 * J1[p0 + 1] + v10 * J1[p1] + v11 * J1[p1 + 1]) / wsum
                     if last:
                         x2 = nx2[mp, u, s2]
                         vl = max(lv1, max(w_lo[1] - x2, x2 - w_hi[1]) / steps[1])
-                    else:
-                        vl = w00 * a00 + w01 * a01 + w10 * a10 + w11 * a11
                     val = c1 + sc2[mp, u, s2] + vj
-                    if vl <= LEVEL_TOL and val < q_ok[mp, s2]:
-                        q_ok[mp, s2] = val
-                        i_ok[mp, s2] = u
-                    if vl < l_min[mp, s2]:
-                        l_min[mp, s2] = vl
-                        q_lv[mp, s2] = val
-                        i_lv[mp, s2] = u
+                    _keep(vl, val, u, (mp, s2), q_ok, i_ok, q_lv, l_min, i_lv)
         for s2 in range(n2):
             s = s1 * n2 + s2
             _best_of_modes(
@@ -481,34 +424,13 @@ def _least_level_2d(
         p0 = mp * n_s + a * n2 + b
         p1 = p0 + n2
         if not dead:
-            vj = r0 * ((1.0 - t2) * J1[p0] + t2 * J1[p0 + 1]) + t1 * (
-                (1.0 - t2) * J1[p1] + t2 * J1[p1 + 1]
-            )
-            vl = r0 * ((1.0 - t2) * L1[p0] + t2 * L1[p0 + 1]) + t1 * (
-                (1.0 - t2) * L1[p1] + t2 * L1[p1 + 1]
-            )
+            s0 = 1.0 - t2
+            vj = _bilinear(r0, t1, s0, t2, J1, p0, p1)
+            vl = _bilinear(r0, t1, s0, t2, L1, p0, p1)
         else:
-            w00 = r0 * (1.0 - t2)
-            w01 = r0 * t2
-            w10 = t1 * (1.0 - t2)
-            w11 = t1 * t2
-            a00 = L1[p0]
-            a01 = L1[p0 + 1]
-            a10 = L1[p1]
-            a11 = L1[p1 + 1]
-            v00 = 0.0 if a00 >= LEVEL_DEAD_AT else w00
-            v01 = 0.0 if a01 >= LEVEL_DEAD_AT else w01
-            v10 = 0.0 if a10 >= LEVEL_DEAD_AT else w10
-            v11 = 0.0 if a11 >= LEVEL_DEAD_AT else w11
-            a00 = l_dead if a00 >= LEVEL_DEAD_AT else a00
-            a01 = l_dead if a01 >= LEVEL_DEAD_AT else a01
-            a10 = l_dead if a10 >= LEVEL_DEAD_AT else a10
-            a11 = l_dead if a11 >= LEVEL_DEAD_AT else a11
-            wsum = v00 + v01 + v10 + v11
+            vj, vl, wsum = _dead_bilinear(r0, t1, t2, J1, L1, p0, p1, l_dead)
             if wsum <= 0.0:
                 continue
-            vj = (v00 * J1[p0] + v01 * J1[p0 + 1] + v10 * J1[p1] + v11 * J1[p1 + 1]) / wsum
-            vl = w00 * a00 + w01 * a01 + w10 * a10 + w11 * a11
         if vl < best_l:
             best_l = vl
             best_v = cost[mp, u] + sc1[s1, mp, u] + sc2[mp, u, s2] + vj
@@ -737,23 +659,9 @@ def stage_backward_2d_rows(
                         Pk[m, s] = bi
                     elif lmp >= 0:
                         _, qv, iu = _least_level_2d(
-                            s1,
-                            s2,
-                            lmp,
-                            dead,
-                            idx1,
-                            wt1,
-                            sc1,
-                            idx2,
-                            wt2,
-                            sc2,
-                            cost,
-                            J1,
-                            L1,
-                            n2,
-                            n_s,
-                            l_dead,
-                        )
+                            s1, s2, lmp, dead, idx1, wt1, sc1, idx2, wt2, sc2, cost, J1, L1, n2,
+                            n_s, l_dead,
+                        )  # fmt: skip
                         Jk[m, s] = min(switch[m, lmp] + qv, penalty)
                         Lk[m, s] = lbest
                         Pk[m, s] = lmp * n_u + iu
@@ -766,6 +674,18 @@ def stage_backward_2d_rows(
 # --------------------------------------------------------------------------------------------
 # the compiled two-state pack model: SOC x pack temperature (engine_nd.PackThermalProblemND)
 # --------------------------------------------------------------------------------------------
+
+
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _pack_current(p, voc, r, i_dis, i_chg):
+    """The pack's current at net power ``p`` (``engine_nd.pack_thermal_model``'s arithmetic)
+    and whether it is feasible: the power deliverable (Voc^2 >= 4 R P) and the current within
+    the limit of its sign."""
+    disc = voc * voc - 4.0 * r * p
+    if disc < 0.0:
+        return 0.0, False
+    ib = 2.0 * p / (voc + math.sqrt(disc))
+    return ib, not (abs(ib) > (i_dis if p > 0.0 else i_chg))
 
 
 @njit(cache=True, parallel=True, fastmath=False, error_model="numpy")
@@ -828,15 +748,8 @@ def stage_backward_pack_thermal(
             for u in range(n_u):
                 if reason[mp, u] != 0:
                     continue
-                p = p_net[mp, u]
-                disc = voc * voc - 4.0 * r * p
-                if disc < 0.0:
-                    continue
-                ib = 2.0 * p / (voc + math.sqrt(disc))
-                if p > 0.0:
-                    if abs(ib) > i_dis:
-                        continue
-                elif abs(ib) > i_chg:
+                ib, ok = _pack_current(p_net[mp, u], voc, r, i_dis, i_chg)
+                if not ok:
                     continue
                 x1 = soc - ib * dtq
                 loss = r * ib * ib
@@ -887,29 +800,12 @@ def stage_backward_pack_thermal(
                         continue
                     vj = vj / wsum
                 val = val + vj
-                if vl <= LEVEL_TOL and val < q_ok[mp]:
-                    q_ok[mp] = val
-                    i_ok[mp] = u
-                if vl < l_min[mp]:
-                    l_min[mp] = vl
-                    q_lv[mp] = val
-                    i_lv[mp] = u
+                _keep(vl, val, u, mp, q_ok, i_ok, q_lv, l_min, i_lv)
         _best_of_modes(
-            s,
-            0,
-            i_ok.reshape((n_m, 1)),
-            q_ok.reshape((n_m, 1)),
-            i_lv.reshape((n_m, 1)),
-            q_lv.reshape((n_m, 1)),
-            l_min.reshape((n_m, 1)),
-            allowed,
-            switch,
-            penalty,
-            n_u,
-            Jk,
-            Lk,
+            s, 0, i_ok.reshape((n_m, 1)), q_ok.reshape((n_m, 1)), i_lv.reshape((n_m, 1)),
+            q_lv.reshape((n_m, 1)), l_min.reshape((n_m, 1)), allowed, switch, penalty, n_u, Jk, Lk,
             Pk,
-        )
+        )  # fmt: skip
 
 
 def backward_pack_thermal(problem, windows, J, L, policy, penalty, threads, rows=True) -> int:
@@ -949,49 +845,14 @@ def backward_pack_thermal(problem, windows, J, L, policy, penalty, threads, rows
             last = k == n - 1
             J1 = empty if last else np.ascontiguousarray(J[k + 1], dtype=np.float64).reshape(-1)
             L1 = empty if last else np.ascontiguousarray(L[k + 1], dtype=np.float64).reshape(-1)
+            head = (drive[k], cost[k], reason[k], problem.pack_vector(k), g1, g2, J1, L1)
+            tail = (allowed, switch, float(penalty), l_dead, Jk, Lk, Pk)
             if rows and not last and problem.alpha_per_k == 0.0:
-                stage_backward_pack_thermal_rows(
-                    drive[k],
-                    cost[k],
-                    reason[k],
-                    problem.pack_vector(k),
-                    g1,
-                    g2,
-                    J1,
-                    L1,
-                    np.concatenate((zpad, J1, zpad)),
-                    np.concatenate((zpad, L1, zpad)),
-                    pad,
-                    allowed,
-                    switch,
-                    float(penalty),
-                    l_dead,
-                    Jk,
-                    Lk,
-                    Pk,
-                )
+                J1p = np.concatenate((zpad, J1, zpad))
+                L1p = np.concatenate((zpad, L1, zpad))
+                stage_backward_pack_thermal_rows(*head, J1p, L1p, pad, *tail)
             else:
-                stage_backward_pack_thermal(
-                    drive[k],
-                    cost[k],
-                    reason[k],
-                    problem.pack_vector(k),
-                    g1,
-                    g2,
-                    J1,
-                    L1,
-                    last,
-                    w_lo,
-                    w_hi,
-                    term,
-                    allowed,
-                    switch,
-                    float(penalty),
-                    l_dead,
-                    Jk,
-                    Lk,
-                    Pk,
-                )
+                stage_backward_pack_thermal(*head, last, w_lo, w_hi, term, *tail)
             J[k] = Jk.reshape(J[k].shape)
             L[k] = Lk.reshape(L[k].shape)
             policy[k] = np.where(Pk < 0, sentinel, Pk).reshape(policy[k].shape)
@@ -1133,13 +994,7 @@ def _pack_thermal_row(
         if not wsum > 0.0:
             continue
         val = val + vj / wsum
-        if vl <= LEVEL_TOL and val < qo[i2]:
-            qo[i2] = val
-            io[i2] = u
-        if vl < lm[i2]:
-            lm[i2] = vl
-            ql[i2] = val
-            il[i2] = u
+        _keep(vl, val, u, i2, qo, io, ql, lm, il)
 
 
 @njit(cache=True, parallel=True, fastmath=False, error_model="numpy")
@@ -1197,15 +1052,8 @@ def stage_backward_pack_thermal_rows(
             for u in range(n_u):
                 if reason[mp, u] != 0:
                     continue
-                p = p_net[mp, u]
-                disc = voc * voc - 4.0 * r * p
-                if disc < 0.0:
-                    continue
-                ib = 2.0 * p / (voc + math.sqrt(disc))
-                if p > 0.0:
-                    if abs(ib) > i_dis:
-                        continue
-                elif abs(ib) > i_chg:
+                ib, ok = _pack_current(p_net[mp, u], voc, r, i_dis, i_chg)
+                if not ok:
                     continue
                 x1 = soc - ib * dtq
                 if x1 < lo1 - tol1 or x1 > hi1 + tol1:
