@@ -26,6 +26,7 @@ import yaml
 
 import hevstudy
 from hevstudy.errors import ConfigError
+from tests.conftest import run_in_process
 
 ROOT = Path(__file__).resolve().parent.parent
 CYCLES_MIN = ROOT / "tests" / "data" / "studies" / "series_cycles_min.yaml"
@@ -156,16 +157,13 @@ def _without_timings(obj: Any) -> Any:
 
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory) -> tuple[Path, Path]:
-    """(study, output folder) of the 6-job sweep run to the end without a signal."""
+    """(study, output folder) of the 6-job sweep run to the end without a signal. In this
+    process: the reference only has to be the same study's answers, and a fresh interpreter
+    (its imports, about 2.5 s of CPU) is not what the signal tests check."""
     base = tmp_path_factory.mktemp("uninterrupted")
     study, out = _sweep(base), base / "out"
-    done = subprocess.run(
-        [*HEVSTUDY, "run", str(study), "--out", str(out), "-q", "-j", "1"],
-        capture_output=True,
-        text=True,
-        timeout=HANG_GUARD_S,
-    )
-    assert done.returncode == 0, done.stderr
+    code, _out, err = run_in_process("run", study, "--out", out, "-q", "-j", "1")
+    assert code == 0, err
     return study, out
 
 
@@ -213,13 +211,10 @@ def test_signal_then_resume_is_byte_identical(uninterrupted, tmp_path, workers, 
     assert len(kept) < 6, "the signal did not stop the sweep"
     assert set(json.loads((out / "results.json").read_text())["jobs"][0]) >= {"id", "status"}
 
-    done = subprocess.run(
-        [*HEVSTUDY, "run", str(study), "--out", str(out), "-q", "-j", str(workers)],
-        capture_output=True,
-        text=True,
-        timeout=HANG_GUARD_S,
-    )
-    assert done.returncode == 0, done.stderr
+    # the resume in this process (the signal is the subprocess's business; what the resume
+    # reads is the folder the signal left)
+    done, _out, err = run_in_process("run", study, "--out", out, "-q", "-j", str(workers))
+    assert done == 0, err
     after = _rows(out)
     assert len(after) == 6
     # nothing redone: the jobs finished before the signal keep their row (its finish time)
