@@ -18,6 +18,7 @@ import yaml
 
 from hevstudy.planner.jobs import expand
 from hevstudy.schemas.load import load_study_data
+from tests.conftest import run_in_process
 
 ROOT = Path(__file__).resolve().parent.parent
 DPM = ROOT / "configs" / "dpm_parallel_hev_jn1015.yaml"
@@ -213,8 +214,10 @@ def test_sigkill_loses_no_finished_job(tmp_path):
     assert len(kept) >= 2
     for job_id in kept:  # every stored job has its trajectory file
         assert (out / "trajectories" / f"{job_id}.csv").exists()
-    done = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path)
-    assert done.returncode == 0, done.stderr
+    # the resume in this process: the kill is the subprocess's business, the resume reads only
+    # the folder it left (a fresh interpreter, about 2.5 s of CPU, is not what is checked)
+    code, _out, err = run_in_process(*cmd[3:])
+    assert code == 0, err
     with sqlite3.connect(db) as c:
         after = dict(c.execute("SELECT id, finished_at FROM jobs").fetchall())
     assert len(after) == 12
