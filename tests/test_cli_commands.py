@@ -89,7 +89,14 @@ def test_report_csv_folder(cli, small_sweep_out, tmp_path):
 
 
 def test_plot_writes_png_and_svg(cli, small_sweep_out):
-    code, _out, err = cli("plot", small_sweep_out, "--format", "png", "--format", "svg")
+    # one job's figures (its SOC and power, each in both formats) are what is checked: the
+    # sweep's other two jobs and its study figures drawn too took about half the test's CPU.
+    # The whole folder's drawing is tests/test_store_trust.py's resumed two-job folder and
+    # tests/test_plot_formats.py's; the study figures tests/test_report_plots.py's.
+    job = json.loads((small_sweep_out / "results.json").read_text())["jobs"][1]["name"]
+    code, _out, err = cli(
+        "plot", small_sweep_out, "--job", job, "--format", "png", "--format", "svg"
+    )
     assert code == 0, err
     pngs = list((small_sweep_out / "plots").glob("*.png"))
     svgs = list((small_sweep_out / "plots").glob("*.svg"))
