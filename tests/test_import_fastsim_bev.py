@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 import yaml
 
-from tests.conftest import DATA
-from tests.test_hostile_inputs import assert_bad_input, run_cli
+from tests.conftest import DATA, run_in_process
+from tests.test_hostile_inputs import assert_bad_input
 
 FASTSIM = DATA / "fastsim"
 ZOE = FASTSIM / "2022_Renault_Zoe_ZE50_R135.yaml"
@@ -36,21 +36,22 @@ RES_ETA = 0.9848857801796105
 
 @pytest.fixture(scope="module")
 def zoe(tmp_path_factory) -> tuple[Path, str]:
-    """The imported study (``hevstudy import fastsim ZOE --out X.yaml --json``, a subprocess)
-    and the command's JSON summary."""
+    """The imported study (``hevstudy import fastsim ZOE --out X.yaml --json``, in this process:
+    what is checked is the file and the summary, not a fresh interpreter's start) and the
+    command's JSON summary."""
     out = tmp_path_factory.mktemp("zoe") / "zoe.yaml"
-    code, stdout, err = run_cli("import", "fastsim", ZOE, "--out", out, "--json")
+    code, stdout, err = run_in_process("import", "fastsim", ZOE, "--out", out, "--json")
     assert code == 0, err
     return out, stdout
 
 
 @pytest.fixture(scope="module")
 def zoe_run(zoe) -> dict:
-    """``hevstudy run X.yaml`` of the imported study (UDDS, its --cycle default), a subprocess:
-    the job's record."""
+    """``hevstudy run X.yaml`` of the imported study (UDDS, its --cycle default), in this
+    process: the job's record."""
     study, _ = zoe
     out = study.parent / "run"
-    code, _, err = run_cli("run", study, "--out", out, "-q")
+    code, _, err = run_in_process("run", study, "--out", out, "-q")
     assert code == 0, err
     return json.loads((out / "results.json").read_text())["jobs"][0]
 
@@ -223,9 +224,9 @@ def test_the_consumption_equals_a_hand_replay(zoe, zoe_run):
     assert stored_kwh / (zoe_run["distance_m"] / 1e5) == pytest.approx(11.62, rel=0.02)
 
 
-def test_a_conventional_vehicle_is_still_refused(tmp_path):
+def test_a_conventional_vehicle_is_still_refused(cli, tmp_path):
     out = tmp_path / "x.yaml"
-    code, stdout, err = run_cli("import", "fastsim", FUSION, "--out", out)
+    code, stdout, err = cli("import", "fastsim", FUSION, "--out", out)
     # the refusal names the topologies hevstudy has, the electric one among them, and what
     # can be imported instead
     assert_bad_input(
