@@ -27,7 +27,6 @@ commands and options the CLI has (``test_cli_lines_use_real_commands_and_options
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import re
 import shlex
@@ -296,22 +295,27 @@ def test_page_examples_run(page, workspace):
 # CLI lines in every block, run or not: real commands and options
 # -------------------------------------------------------------------------------------------
 
-#: the CLI's command tree from the real app: {"run": [options], "cycles show": [...], ...}
-_TREE = """\
-import json, typer.main
-from hevstudy.cli.app import app
 
-def walk(cmd, prefix, out):  # a group has commands (typer's click may be its own copy)
-    if hasattr(cmd, "commands"):
-        for name, sub in cmd.commands.items():
-            walk(sub, (prefix + " " + name).strip(), out)
-    else:
-        out[prefix] = sorted(o for p in cmd.params for o in (*p.opts, *p.secondary_opts))
+def command_tree() -> dict[str, list[str]]:
+    """The CLI's command tree from the real app: {"run": [options], "cycles show": [...], ...}.
+    In this process: the tree is the app's, whichever interpreter imports it (a fresh one cost
+    about 1 s of CPU for its imports)."""
+    import typer.main
 
-tree = {}
-walk(typer.main.get_command(app), "", tree)
-print(json.dumps(tree))
-"""
+    from hevstudy.cli.app import app
+
+    def walk(cmd, prefix: str, out: dict[str, list[str]]) -> None:
+        # a group has commands (typer's click may be its own copy)
+        if hasattr(cmd, "commands"):
+            for name, sub in cmd.commands.items():
+                walk(sub, (prefix + " " + name).strip(), out)
+        else:
+            out[prefix] = sorted(o for p in cmd.params for o in (*p.opts, *p.secondary_opts))
+
+    tree: dict[str, list[str]] = {}
+    walk(typer.main.get_command(app), "", tree)
+    return tree
+
 
 #: ``hevstudy`` where a command starts: a line (a prompt, a CI step's ``run:``), after ``&&``,
 #: ``|`` or ``;``, or a venv's ``bin/``; not an argument (``ruff check hevstudy tests``)
@@ -331,11 +335,7 @@ def cli_lines() -> list[tuple[Block, str]]:
 
 
 def test_cli_lines_use_real_commands_and_options():
-    done = subprocess.run(
-        [sys.executable, "-c", _TREE], env=_env(), capture_output=True, text=True, timeout=120
-    )
-    assert done.returncode == 0, done.stderr
-    tree: dict[str, list[str]] = json.loads(done.stdout)
+    tree = command_tree()
     lines = cli_lines()
     assert len(lines) >= 20  # README's synopsis, the CI workflows' steps, ...
     bad = []
