@@ -201,9 +201,15 @@ def best_per_mode(
             for j in range(n_u):
                 xn = buf[j]
                 ok = (xn >= lo_ok) & (xn <= hi_ok)
-                i0, t = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
+                xq = xn if ok else lo_next
+                xq = lo_next if xq < lo_next else xq
+                xq = hi_next if xq > hi_next else xq
+                sv = (xq - gx0n) * inv_h
+                i0 = int(sv)
+                i0 = 0 if i0 < 0 else i0
+                i0 = last if i0 > last else i0
                 ibuf[j] = i0 if ok else -1
-                buf[j] = t
+                buf[j] = sv - i0
             for j in range(n_u):
                 i0 = ibuf[j]
                 if i0 < 0:
