@@ -260,6 +260,9 @@ def run_shev_old_vs_new(repeat: int, threads: int | None, old_path: str) -> dict
     spec = importlib.util.spec_from_file_location("hevstudy_old_kernels", old_path)
     assert spec is not None and spec.loader is not None
     old = importlib.util.module_from_spec(spec)
+    # numba's cache finds a kernel's module by name (sys.modules): without the entry a warm
+    # cache raises ModuleNotFoundError '<dynamic>'
+    sys.modules[spec.name] = old
     spec.loader.exec_module(old)
     new = E.K
     problem, window, penalty, g_per_eur = study_problem(SHEV, 801, 81)
