@@ -15,48 +15,13 @@ from typing import Any
 import numpy as np
 
 from hevstudy.cycles.core import Cycle
-from hevstudy.dp.engine import Method
 from hevstudy.dp.formulations.common import dp_losses, loss_maps  # noqa: F401 (re-exported)
 from hevstudy.errors import ConfigError
-from hevstudy.powertrain.select import ON_BOARD, one_of_type
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.base import scale_bounds
 from hevstudy.schemas.limits import check_dp_grid
 from hevstudy.schemas.solver_options import DP_FORMULATIONS, default_formulation
 from hevstudy.schemas.study import Study
-
-
-def constant_dt(cycle: Cycle) -> float:
-    """The cycle's one time step [s]; ConfigError if the steps differ."""
-    dt = np.unique(np.round(np.diff(cycle.time_s), 9))
-    if dt.size != 1:
-        raise ConfigError(
-            "the DP formulation needs a constant time step",
-            path="cycle.dt_s",
-            hint="set cycle.dt_s to resample",
-        )
-    return float(dt[0])
-
-
-def fixed_component_mass(study: Study) -> float:
-    """Mass the on-board components add to the vehicle in a DP study (sizes fixed there) [kg]."""
-    return float(
-        sum(
-            getattr(c, "mass_fixed_kg", 0.0)
-            for c in study.components.values()
-            if c.type in ON_BOARD
-        )
-    )
-
-
-def soc_setup(study: Study, bat) -> tuple[float, float, float]:
-    """(initial SOC, final window low, high): the window defaults to the initial SOC [-]."""
-    sol = study.solver
-    soc0 = bat.soc_initial if bat.soc_initial is not None else 0.5 * (bat.soc_min + bat.soc_max)
-    lo = sol.final_soc_min if sol.final_soc_min is not None else soc0
-    hi = sol.final_soc_max if sol.final_soc_max is not None else soc0
-    return soc0, lo, hi
-
 
 # --------------------------------------------------------------------------------------------
 # solver.options.dp_losses: the raw efficiency maps instead of the fitted models
@@ -260,21 +225,6 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
         f"unknown DP formulation {form!r}; expected one of {', '.join(DP_FORMULATIONS)}",
         path="solver.formulation",
     )
-
-
-def _terminal(study: Study) -> Method:
-    return "line" if study.solver.terminal == "boundary_line" else "penalty"
-
-
-def _battery_named(sol: Solution, study: Study) -> Solution:
-    """A paper formulation's record with its battery's SOC column named as every record names
-    it, ``soc_<buffer>`` with the study's name of the battery (the formulations write
-    ``soc_battery``)."""
-    name, _ = one_of_type(study, "battery")
-    if name == "battery" or "soc_battery" not in sol.trajectories:
-        return sol
-    traj = {(f"soc_{name}" if k == "soc_battery" else k): v for k, v in sol.trajectories.items()}
-    return replace(sol, trajectories=traj)
 
 
 def with_fuel_mass(sol: Solution, study: Study) -> Solution:
