@@ -322,8 +322,8 @@ def _cells(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _shifted(
-    kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok, lo_next, hi_next, gx0n,
-    inv_h, last, seg, off, best,
+    kind, xs, voc, voc2, r4, g, imax, p, c, i_lo, i_hi, dt_over_q, lo_ok, hi_ok, lo_next, hi_next,
+    gx0n, inv_h, last, seg, off, best,
 ):  # fmt: skip
     """best[ii] = min(best[ii], c + cost-to-go at the next state) for a block under one
     control ``p``, where the next cell of state ii is ``ii + off`` or the one above.
@@ -338,7 +338,7 @@ def _shifted(
     top = float(last + 1)
     foff = float(off)
     if kind == KIND_ADDITIVE:
-        for ii in range(nb):
+        for ii in range(i_lo, i_hi):
             xn = xs[ii] + p
             ok = (xn >= lo_ok) & (xn <= hi_ok)
             sv = _position(xn, lo_next, hi_next, gx0n, inv_h)
@@ -347,7 +347,7 @@ def _shifted(
             best[ii] = v if (near & (v < bq)) else bq
             nbad += ok & (not near)
         return nbad
-    for ii in range(nb):
+    for ii in range(i_lo, i_hi):
         xn, ok = _battery_next(
             xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok, hi_ok
         )
@@ -361,15 +361,15 @@ def _shifted(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _far(
-    kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok, lo_next, hi_next, gx0n,
-    inv_h, last, seg, off, jrow, best,
+    kind, xs, voc, voc2, r4, g, imax, p, c, i_lo, i_hi, dt_over_q, lo_ok, hi_ok, lo_next, hi_next,
+    gx0n, inv_h, last, seg, off, jrow, best,
 ):  # fmt: skip
     """The states ``_shifted`` left (feasible, not near): the same next state and cell test
     (the same arithmetic, so the same split), then ``_cell`` and the interpolation of
     ``lookup`` on ``jrow``, a scalar loop."""
     top = float(last + 1)
     foff = float(off)
-    for ii in range(nb):
+    for ii in range(i_lo, i_hi):
         xn, ok = _next_state(
             kind, xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok, hi_ok
         )
@@ -384,6 +384,153 @@ def _far(
         v = c + ja + (jrow[i0 + 1] - ja) * t
         if v < best[ii]:
             best[ii] = v
+
+
+# margin [cells] of the feasible runs (``_run_range``): the rounding of a next state's position
+# is of the order of 1e-15 of the terms it is computed from, so the margin is 1e-6 cells plus
+# 1e-9 of those terms (``_run_range``'s ``scale``)
+RUN_MARGIN_CELLS = 1e-6
+RUN_MARGIN_REL = 1e-9
+# fewer states in a run: the block's tested loops take them all
+RUN_MIN_STATES = 8
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _run(kind, xs, voc, voc2, r4, g, p, c, i_lo, i_hi, dt_over_q, gx0n, inv_h, seg, off, best,
+         two):  # fmt: skip
+    """best[ii] = min(best[ii], c + cost-to-go at the next state) for the states ``i_lo ..
+    i_hi - 1`` of a block that ``_run_range`` has shown to be feasible, inside the next grid
+    (no clamping), below its last point and in the cell ``ii + off`` (``two``: that cell or
+    the one above): ``_shifted``'s arithmetic without its tests, so the same bits. ``seg`` and
+    ``off`` as in ``_shifted``. The loops run from 0 over views that start at ``i_lo``: an
+    index that numba cannot prove non-negative gets a wraparound test, which stopped the loop
+    from vectorising (3.2 against 0.37 ns per state and control, 2026-12-25)."""
+    n = i_hi - i_lo
+    if n <= 0:
+        return
+    x_ = xs[i_lo:i_hi]
+    v_ = voc[i_lo:i_hi]
+    v2_ = voc2[i_lo:i_hi]
+    s_ = seg[i_lo:]
+    b_ = best[i_lo:i_hi]
+    foff = float(off + i_lo)  # an integer: foff + ii is the exact float(off + i_lo + ii)
+    if kind == KIND_ADDITIVE:
+        if two:
+            for ii in range(n):
+                sv = (x_[ii] + p - gx0n) * inv_h
+                v, _ = _near_value(s_, ii, sv, foff + ii, True, np.inf, c)
+                bq = b_[ii]
+                b_[ii] = v if v < bq else bq
+            return
+        for ii in range(n):
+            sv = (x_[ii] + p - gx0n) * inv_h
+            ja = s_[ii + 1]
+            v = c + ja + (s_[ii + 2] - ja) * (sv - (foff + ii))
+            bq = b_[ii]
+            b_[ii] = v if v < bq else bq
+        return
+    # r4 and g are constant along the block (``_run_range``'s premise): scalars, and r4 * p
+    # once (the same product, so the same bits)
+    rp = r4[i_lo] * p
+    gg = g[i_lo]
+    if two:
+        for ii in range(n):
+            ib = (v_[ii] - math.sqrt(v2_[ii] - rp)) * gg
+            sv = (x_[ii] - ib * dt_over_q - gx0n) * inv_h
+            v, _ = _near_value(s_, ii, sv, foff + ii, True, np.inf, c)
+            bq = b_[ii]
+            b_[ii] = v if v < bq else bq
+        return
+    for ii in range(n):
+        ib = (v_[ii] - math.sqrt(v2_[ii] - rp)) * gg
+        sv = (x_[ii] - ib * dt_over_q - gx0n) * inv_h
+        ja = s_[ii + 1]
+        v = c + ja + (s_[ii + 2] - ja) * (sv - (foff + ii))
+        bq = b_[ii]
+        b_[ii] = v if v < bq else bq
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _tested(
+    kind, xs, voc, voc2, r4, g, imax, p, c, i_lo, i_hi, dt_over_q, lo_ok, hi_ok, lo_next, hi_next,
+    gx0n, inv_h, last, jrow, best,
+):  # fmt: skip
+    """best[ii] = min(best[ii], c + cost-to-go at the next state) for the states ``i_lo ..
+    i_hi - 1`` with every test, one state at a time: ``_next_state``, ``_cell`` and the
+    interpolation of ``_far`` (which gives the bits of ``_shifted`` for a near state too: the
+    same position, the same cell, ``sv - i0`` the same as ``sv - fo``)."""
+    for ii in range(i_lo, i_hi):
+        xn, ok = _next_state(
+            kind, xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok, hi_ok
+        )
+        if not ok:
+            continue
+        i0, t = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
+        ja = jrow[i0]
+        v = c + ja + (jrow[i0 + 1] - ja) * t
+        if v < best[ii]:
+            best[ii] = v
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _run_range(kind, xs, voc, voc2, r4, g, imax, p, nb, dt_over_q, inv_h, i_a, a_lo, a_hi, s_lo,
+               s_hi, s_out_lo, s_out_hi, scale):  # fmt: skip
+    """The run of a block's states that ``_run`` may take under one control ``p``, from the
+    block's two end states alone: (first, end, off, two), end <= first when there is none.
+
+    The premise (``block_best`` checks it per block): along the block the OCV and its square
+    are monotone and the resistance terms ``r4``, ``g`` constant, so the current is monotone
+    in the state. Then the next position's offset from the state's index,
+    ``sv - (i_a + ii) = A(ii) + B(ii)``, is bounded by the ends: ``A`` (the grids' part,
+    ``(x - gx0n)/h_next - (i_a + ii)``, no control in it) lies in ``[a_lo, a_hi]``, measured
+    at every state of the block, and ``B = -Ib dt/Q / h_next`` (``p / h_next``: additive) is
+    monotone, so it lies between its end values; widened by a margin far above the rounding
+    (``RUN_MARGIN_*``, ``scale``: the size of the terms). From those bounds: the cell
+    (``off`` + ii, or that and the one above: ``two``) and the states whose position lies
+    above ``s_lo`` and below ``s_hi`` (the positions of the lowest and highest next state
+    that is feasible, inside the next grid without clamping and below its last point: a
+    position is non-decreasing in the next state, so above ``s_lo`` means feasible), with
+    the current limit met at both ends (the current is monotone). A square root argument
+    under 1e-6 of Voc^2 at an end (near the deliverable power, where its rounding grows) or
+    a spread of two cells or more gives no run.
+
+    Also ``(out_lo, out_hi)``: the states below ``out_lo`` and from ``out_hi`` on have no
+    feasible next state (their positions lie below ``s_out_lo`` or above ``s_out_hi``, the
+    positions of the state bounds: the next state is outside them), so that only the few
+    states between them and the run need the per-state tests (``_tested``). Returns
+    ``(first, end, off, two, out_lo, out_hi)``."""
+    e1 = nb - 1
+    if kind == KIND_ADDITIVE:
+        b0 = p * inv_h
+        b1 = b0
+    else:
+        w0 = voc2[0] - r4[0] * p
+        w1 = voc2[e1] - r4[e1] * p
+        if not (w0 >= 1e-6 * voc2[0] and w1 >= 1e-6 * voc2[e1]):
+            return 0, 0, 0, False, 0, nb
+        ib0 = (voc[0] - math.sqrt(w0)) * g[0]
+        ib1 = (voc[e1] - math.sqrt(w1)) * g[e1]
+        if not (abs(ib0) * (1.0 + 1e-9) <= imax and abs(ib1) * (1.0 + 1e-9) <= imax):
+            return 0, 0, 0, False, 0, nb
+        b0 = -(ib0 * dt_over_q) * inv_h
+        b1 = -(ib1 * dt_over_q) * inv_h
+    mu = RUN_MARGIN_CELLS + RUN_MARGIN_REL * (scale + abs(b0) + abs(b1))
+    d_lo = a_lo + min(b0, b1) - mu
+    d_hi = a_hi + max(b0, b1) + mu
+    if not (abs(d_lo) < 1e15 and abs(d_hi) < 1e15):
+        return 0, 0, 0, False, 0, nb
+    fl = math.floor(d_lo)
+    if not d_hi < fl + 2.0:
+        return 0, 0, 0, False, 0, nb
+    two = not d_hi < fl + 1.0
+    fnb = float(nb)
+    # first: i_a + ii + d_lo > s_lo; end: i_a + ii + d_hi < s_hi
+    first = int(min(max(math.floor(s_lo - i_a - d_lo) + 1.0, 0.0), fnb))
+    end = int(min(max(math.ceil(s_hi - i_a - d_hi), 0.0), fnb))
+    # out below: i_a + ii + d_hi < s_out_lo; out above: i_a + ii + d_lo > s_out_hi
+    out_lo = int(min(max(math.ceil(s_out_lo - i_a - d_hi), 0.0), fnb))
+    out_hi = int(min(max(math.floor(s_out_hi - i_a - d_lo) + 1.0, 0.0), fnb))
+    return first, end, int(fl), two, min(out_lo, first), max(out_hi, end)
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
@@ -433,6 +580,46 @@ def block_best(
     for ii in range(nb):
         best[ii] = penalty
     mid0 = nb // 2
+    # the runs (``_run_range``): the premise per sign of the power, the grids' offsets A, the
+    # positions of the lowest and highest feasible next state
+    run_dis = False
+    run_chg = False
+    a_lo = np.inf
+    a_hi = -np.inf
+    s_lo = 0.0
+    s_hi = 0.0
+    s_out_lo = 0.0
+    s_out_hi = 0.0
+    scale = 0.0
+    if shifted and fast and nb >= 2:
+        up = voc[nb - 1] >= voc[0]
+        mono = True
+        same_d = True
+        same_c = True
+        for ii in range(nb):
+            a = (xs[ii] - gx0n) * inv_h - (i_a + ii)
+            a_lo = min(a_lo, a)
+            a_hi = max(a_hi, a)
+            if ii > 0:
+                if up:
+                    mono &= (voc[ii] >= voc[ii - 1]) & (voc2[ii] >= voc2[ii - 1])
+                else:
+                    mono &= (voc[ii] <= voc[ii - 1]) & (voc2[ii] <= voc2[ii - 1])
+                same_d &= (r4d[ii] == r4d[0]) & (gd[ii] == gd[0])
+                same_c &= (r4c[ii] == r4c[0]) & (gc[ii] == gc[0])
+        additive = kind == KIND_ADDITIVE
+        run_dis = additive or (mono and same_d)
+        run_chg = additive or (mono and same_c)
+        s_lo = (max(lo_ok, lo_next) - gx0n) * inv_h
+        s_hi = min((min(hi_ok, hi_next) - gx0n) * inv_h, float(last + 1))
+        s_out_lo = (lo_ok - gx0n) * inv_h
+        s_out_hi = (hi_ok - gx0n) * inv_h
+        scale = n_x + (abs(xs[0]) + abs(xs[nb - 1]) + abs(gx0n)) * inv_h
+        scale += abs(a_lo) + abs(a_hi)
+        if not additive:
+            vmax = max(abs(voc[0]), abs(voc[nb - 1]))
+            gmax = max(abs(gd[0]), abs(gd[nb - 1]), abs(gc[0]), abs(gc[nb - 1]))
+            scale += vmax * gmax * dt_over_q * inv_h
     if shifted and fast:
         # the cells of the middle and the end states under every control, in three
         # vectorised loops (``_state_cells``; the same arithmetic as one control at a time)
@@ -461,6 +648,26 @@ def block_best(
                 if v < best[ii]:
                     best[ii] = v
             continue
+        if shifted and (run_dis if pos else run_chg):
+            # a run of states with no tests (``_run_range``, ``_run``); the block's other
+            # states by ``_shifted`` (and ``_far``) with the run's cell offset
+            first, end, fl, two, out_lo, out_hi = _run_range(
+                kind, xs, voc, voc2, r4, g, imax, p, nb, dt_over_q, inv_h, i_a, a_lo, a_hi,
+                s_lo, s_hi, s_out_lo, s_out_hi, scale,
+            )  # fmt: skip
+            base = n_x + i_a + fl
+            if end - first >= RUN_MIN_STATES and base >= 1 and base + nb + 2 <= jpad.size:
+                _run(
+                    kind, xs, voc, voc2, r4, g, p, c, first, end, dt_over_q, gx0n, inv_h,
+                    jpad[base - 1 : base + nb + 2], i_a + fl, best, two,
+                )  # fmt: skip
+                for lo_i, hi_i in ((out_lo, first), (end, out_hi)):
+                    if hi_i > lo_i:
+                        _tested(
+                            kind, xs, voc, voc2, r4, g, imax, p, c, lo_i, hi_i, dt_over_q,
+                            lo_ok, hi_ok, lo_next, hi_next, gx0n, inv_h, last, jrow, best,
+                        )  # fmt: skip
+                continue
         if shifted:
             # the base shift: the smallest of the shifts of the block's middle state (or the
             # feasible state nearest above it) and its two end states; the shift changes by
@@ -488,12 +695,12 @@ def block_best(
             if base >= 1 and base + nb + 2 <= jpad.size:
                 seg = jpad[base - 1 : base + nb + 2]
                 nbad = _shifted(
-                    kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok, lo_next,
-                    hi_next, gx0n, inv_h, last, seg, i_a + sh, best,
+                    kind, xs, voc, voc2, r4, g, imax, p, c, 0, nb, dt_over_q, lo_ok, hi_ok,
+                    lo_next, hi_next, gx0n, inv_h, last, seg, i_a + sh, best,
                 )  # fmt: skip
                 if nbad > 0:
                     _far(
-                        kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok,
+                        kind, xs, voc, voc2, r4, g, imax, p, c, 0, nb, dt_over_q, lo_ok, hi_ok,
                         lo_next, hi_next, gx0n, inv_h, last, seg, i_a + sh, jrow, best,
                     )  # fmt: skip
                 continue
