@@ -473,6 +473,40 @@ def _tested(
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
+def _run_premise(xs, voc, voc2, r4d, r4c, gd, gc, nb, gx0n, inv_h, i_a):
+    """What ``_run_range`` needs of a block, once per block: the bounds of the grids' part of
+    the offset, ``A = (x - gx0n)/h_next - (i_a + ii)``, over its states, whether the OCV and
+    its square are monotone along it (the same way), and whether the discharge and the charge
+    terms (``r4``, ``g``) are constant along it. Counting loops, so that they vectorise."""
+    a_lo = np.inf
+    a_hi = -np.inf
+    for ii in range(nb):
+        a = (xs[ii] - gx0n) * inv_h - (i_a + ii)
+        a_lo = min(a_lo, a)
+        a_hi = max(a_hi, a)
+    n_up = 0
+    n_down = 0
+    n_d = 0
+    n_c = 0
+    v0 = voc[1:nb]
+    v1 = voc[0 : nb - 1]
+    w0 = voc2[1:nb]
+    w1 = voc2[0 : nb - 1]
+    for ii in range(nb - 1):
+        n_up += (v0[ii] >= v1[ii]) & (w0[ii] >= w1[ii])
+        n_down += (v0[ii] <= v1[ii]) & (w0[ii] <= w1[ii])
+    rd0 = r4d[0]
+    gd0 = gd[0]
+    rc0 = r4c[0]
+    gc0 = gc[0]
+    for ii in range(nb):
+        n_d += (r4d[ii] == rd0) & (gd[ii] == gd0)
+        n_c += (r4c[ii] == rc0) & (gc[ii] == gc0)
+    mono = n_up == nb - 1 or n_down == nb - 1
+    return a_lo, a_hi, mono, n_d == nb, n_c == nb
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
 def _run_range(kind, xs, voc, voc2, r4, g, imax, p, nb, dt_over_q, inv_h, i_a, a_lo, a_hi, s_lo,
                s_hi, s_out_lo, s_out_hi, scale):  # fmt: skip
     """The run of a block's states that ``_run`` may take under one control ``p``, from the
@@ -592,21 +626,9 @@ def block_best(
     s_out_hi = 0.0
     scale = 0.0
     if shifted and fast and nb >= 2:
-        up = voc[nb - 1] >= voc[0]
-        mono = True
-        same_d = True
-        same_c = True
-        for ii in range(nb):
-            a = (xs[ii] - gx0n) * inv_h - (i_a + ii)
-            a_lo = min(a_lo, a)
-            a_hi = max(a_hi, a)
-            if ii > 0:
-                if up:
-                    mono &= (voc[ii] >= voc[ii - 1]) & (voc2[ii] >= voc2[ii - 1])
-                else:
-                    mono &= (voc[ii] <= voc[ii - 1]) & (voc2[ii] <= voc2[ii - 1])
-                same_d &= (r4d[ii] == r4d[0]) & (gd[ii] == gd[0])
-                same_c &= (r4c[ii] == r4c[0]) & (gc[ii] == gc[0])
+        a_lo, a_hi, mono, same_d, same_c = _run_premise(
+            xs, voc, voc2, r4d, r4c, gd, gc, nb, gx0n, inv_h, i_a
+        )
         additive = kind == KIND_ADDITIVE
         run_dis = additive or (mono and same_d)
         run_chg = additive or (mono and same_c)
@@ -620,15 +642,7 @@ def block_best(
             vmax = max(abs(voc[0]), abs(voc[nb - 1]))
             gmax = max(abs(gd[0]), abs(gd[nb - 1]), abs(gc[0]), abs(gc[nb - 1]))
             scale += vmax * gmax * dt_over_q * inv_h
-    if shifted and fast:
-        # the cells of the middle and the end states under every control, in three
-        # vectorised loops (``_state_cells``; the same arithmetic as one control at a time)
-        for r, e in enumerate((mid0, 0, nb - 1)):
-            _state_cells(
-                kind, p_row, n_u, xs[e], voc[e], voc2[e], r4d[e], r4c[e], gd[e], gc[e],
-                i_max_dis, i_max_chg, dt_over_q, lo_ok, hi_ok, lo_next, hi_next, gx0n, inv_h,
-                last, cells[r],
-            )  # fmt: skip
+    cells_done = False
     for j in range(n_u):
         p = p_row[j]
         c = c_row[j]
@@ -668,6 +682,17 @@ def block_best(
                             lo_ok, hi_ok, lo_next, hi_next, gx0n, inv_h, last, jrow, best,
                         )  # fmt: skip
                 continue
+        if shifted and not cells_done:
+            # the cells of the middle and the end states under every control, in three
+            # vectorised loops (``_state_cells``; the same arithmetic as one control at a
+            # time), when the first control without a run needs them
+            for r, e in enumerate((mid0, 0, nb - 1)):
+                _state_cells(
+                    kind, p_row, n_u, xs[e], voc[e], voc2[e], r4d[e], r4c[e], gd[e], gc[e],
+                    i_max_dis, i_max_chg, dt_over_q, lo_ok, hi_ok, lo_next, hi_next, gx0n,
+                    inv_h, last, cells[r],
+                )  # fmt: skip
+            cells_done = True
         if shifted:
             # the base shift: the smallest of the shifts of the block's middle state (or the
             # feasible state nearest above it) and its two end states; the shift changes by
