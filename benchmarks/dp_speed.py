@@ -27,6 +27,8 @@ shev801_vs_numpy (not run by default) : the shev case at 801 x 81 with the plain
     vectorised numpy DP of the same problem read from ../shared/reference/shev_wltc3.json,
     ``--motor-convention physical``), run in a subprocess, alternated ``--repeat`` times;
     ``ratio`` = yardstick's backward pass / engine's backward + forward (issue 12: at least 10).
+    The engine runs with 1 and 2 threads fixed (``--threads N``: N only), each with its own
+    figures (``engine_s_1t``, ``ratio_1t``, ...).
 shev801_old_vs_new (not run by default) : the shev801_vs_numpy problem solved by this
     checkout's kernels and by another checkout's ``hevstudy/dp/kernels.py`` (``--old-kernels
     PATH``, e.g. main's), loaded as a second module, the engine's ``K`` swapped per solve,
@@ -219,36 +221,54 @@ def run_yardstick(n_x: int, n_u: int) -> dict:
 
 
 def run_shev_vs_numpy(repeat: int, threads: int | None) -> dict:
-    """The engine on the shev study's problem and the yardstick at 801 x 81, alternated."""
+    """The engine on the shev study's problem and the yardstick at 801 x 81, alternated.
+
+    The engine runs at each thread count of ``--threads`` (default: 1 and 2, at most numba's
+    setting), fixed per solve: with ``threads="auto"`` the engine would measure the idle CPUs
+    over the time since its last solve, and that window holds the yardstick's subprocess, so
+    it picked one thread every time. ``engine_s``/``ratio`` are those of the fastest thread
+    count; ``engine_s_<n>t``/``ratio_<n>t`` those of each."""
     problem, window, penalty, g_per_eur = study_problem(SHEV, 801, 81)
-    kw: dict = {"method": "penalty", "penalty": penalty}
-    if threads:
-        kw["threads"] = threads
-    solve(problem, window, **kw)  # compile or load the cache
-    eng, yard = [], []
+    counts = [threads] if threads else sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)})
+    kws = {n: {"method": "penalty", "penalty": penalty, "threads": n} for n in counts}
+    for kw in kws.values():
+        solve(problem, window, **kw)  # compile or load the cache
+    eng: dict[int, list[float]] = {n: [] for n in counts}
+    yard: list[float] = []
     res, ys = None, {}
     for _ in range(max(repeat, 1)):
-        res = solve(problem, window, **kw)
-        eng.append(res.backward_s + res.forward_s)
+        for n, kw in kws.items():
+            res = solve(problem, window, **kw)
+            assert res.threads == n
+            eng[n].append(res.backward_s + res.forward_s)
         ys = run_yardstick(801, 81)
         yard.append(float(ys["backward_s"]))
     assert res is not None
-    return {
+    fastest = min(counts, key=lambda n: min(eng[n]))
+    out = {
         "case": "shev801_vs_numpy",
         "n_x": 801,
         "n_u": 81,
         "n_cols": int(problem.tables.drive.shape[2]),
         "n_stages": int(problem.n_stages),
-        "engine_s": round(min(eng), 4),
+        "engine_s": round(min(eng[fastest]), 4),
         "yardstick_backward_s": round(min(yard), 4),
-        "ratio": round(min(yard) / min(eng), 2),
-        "engine_s_all": [round(t, 4) for t in eng],
-        "yardstick_s_all": [round(t, 4) for t in yard],
-        "threads": res.threads,
-        "engine_fuel_g": round(res.total_cost * g_per_eur, 3),
-        "yardstick_fuel_g": round(float(ys["fuel_g"]), 3),
-        "load_avg_1min": round(os.getloadavg()[0], 2),
+        "ratio": round(min(yard) / min(eng[fastest]), 2),
+        "threads": fastest,
     }
+    for n in counts:
+        out[f"engine_s_{n}t"] = round(min(eng[n]), 4)
+        out[f"ratio_{n}t"] = round(min(yard) / min(eng[n]), 2)
+        out[f"engine_s_{n}t_all"] = [round(t, 4) for t in eng[n]]
+    out.update(
+        {
+            "yardstick_s_all": [round(t, 4) for t in yard],
+            "engine_fuel_g": round(res.total_cost * g_per_eur, 3),
+            "yardstick_fuel_g": round(float(ys["fuel_g"]), 3),
+            "load_avg_1min": round(os.getloadavg()[0], 2),
+        }
+    )
+    return out
 
 
 def run_shev_old_vs_new(repeat: int, threads: int | None, old_path: str) -> dict:
