@@ -3,6 +3,9 @@
 * the one-state block kernel's shifted lookup tests its cell in floating point
   (``kernels._near_value``) and leaves the states it cannot take (the last grid point, the
   clamped edges, farther cells) to ``kernels._far``: the same bits as the per-state kernel;
+* its runs of states with no per-state tests (``kernels._run_range``, ``_run``: a premise per
+  block, bounds from the block's end states) give the bits of the per-state kernel, on
+  battery packs that take the runs and on packs that break their premise;
 * the two-state battery-with-temperature model runs compiled
   (``engine_nd.PackThermalProblemND``, ``kernels_nd.stage_backward_pack_thermal``) and gives
   the callback path's policy and cost (``engine_nd.callback_view``, the numpy model the
@@ -220,3 +223,203 @@ def test_the_bus_long_charge_columns_cannot_follow_the_batterys_charge_limit():
     # table over its own SOC only
     st = dp.problem.stage(k)
     assert st.next_states[1].shape[0] == dp.states[1].grid.n
+
+
+# --------------------------------------------------------------------------------------------
+# one state: the runs of states with no per-state tests (``kernels._run_range``, ``_run``)
+# --------------------------------------------------------------------------------------------
+
+RUN_NX = 201
+RUN_NU = 41
+RUN_PENALTY = 1e6
+RUN_DTQ = 2e-4  # dt / Q [1/A]: 60 kW moves the state by about 15 cells at 200 V
+
+
+def _run_tables(kind: int, seed: int):
+    """One stage, two modes, table-masked controls, compressed as ``kernels.backward`` does."""
+    from hevstudy.dp import kernels as K
+
+    rng = np.random.default_rng(seed)
+    if kind == K.KIND_BATTERY:
+        drive = np.sort(rng.uniform(-60e3, 60e3, RUN_NU))  # battery power [W]
+        drive[RUN_NU // 2] = 0.0  # a zero power: next state = state (a run of two cells)
+    else:
+        drive = np.sort(rng.uniform(-0.08, 0.08, RUN_NU))  # state change [state unit]
+    drive = np.stack([drive, drive[::-1] * 0.5])[None]  # (1 stage, 2 modes, RUN_NU)
+    cost = rng.uniform(0.0, 3.0, drive.shape)
+    reason = (rng.uniform(size=drive.shape) < 0.15).astype(np.int8)
+    n_m = drive.shape[1]
+    drive_c = np.empty_like(drive)
+    cost_c = np.empty_like(cost)
+    n_feasible = np.zeros((1, n_m), np.int64)
+    for m in range(n_m):
+        ok = np.flatnonzero(reason[0, m] == 0)
+        drive_c[0, m, : ok.size] = drive[0, m, ok]
+        cost_c[0, m, : ok.size] = cost[0, m, ok]
+        n_feasible[0, m] = ok.size
+    return drive_c, cost_c, reason, n_feasible
+
+
+def _run_stage(kind, bat, i_max, lines, n_threads, seed=3):
+    """J of one stage by the block kernel (``_stage_blocks``) and by the per-state kernel
+    (``best_per_mode``, every test per state and control), a fixed grid of the same step."""
+    from hevstudy.dp import kernels as K
+
+    drive_c, cost_c, reason, n_feasible = _run_tables(kind, seed)
+    bp, voc_bp, rd_bp, rc_bp = bat
+    n_m = drive_c.shape[1]
+    x_min, h = 0.1, 0.8 / (RUN_NX - 1)
+    x_max = x_min + (RUN_NX - 1) * h
+    gx0 = np.array([x_min, x_min])
+    gh = np.array([h, h])
+    rng = np.random.default_rng(7)
+    jnext = np.cumsum(rng.uniform(-1.0, 1.0, (n_m, RUN_NX)), axis=1) + 50.0
+    jnext[:, :30] = RUN_PENALTY  # a penalty plateau, as the penalty method makes
+    allowed = np.array([[True, True], [False, True]])
+    switch = np.array([[0.0, 0.4], [0.0, 0.0]])
+    if lines is None:
+        lo_n, hi_n, jl, jh, fast = x_min, x_max, np.zeros(n_m), np.zeros(n_m), True
+    else:
+        lo_n, hi_n = lines
+        jl, jh = np.array([70.0, 71.0]), np.array([40.0, 41.0])
+        fast = K.line_rows(jnext, jl, jh, lo_n, hi_n, x_min, h, RUN_NX)
+        assert fast
+    a, b = 0, RUN_NX - 1
+    ref = np.full((n_m, RUN_NX), RUN_PENALTY)
+    out = np.empty(n_m)
+    buf = np.empty(RUN_NU)
+    ibuf = np.empty(RUN_NU, np.int64)
+    for i in range(a, b + 1):
+        x = x_min + i * h
+        voc, rd, rc = K.battery_terms(x, bp, voc_bp, rd_bp, rc_bp)
+        K.best_per_mode(
+            0, x, voc, rd, rc, kind, drive_c, cost_c, reason, RUN_DTQ, 0.95, i_max, i_max,
+            x_min, x_max, h, RUN_NX, jnext, jl, jh, lo_n, hi_n, lines is not None,
+            RUN_PENALTY, out, x_min, h, buf, ibuf, n_feasible, fast,
+        )  # fmt: skip
+        for m in range(n_m):
+            v = RUN_PENALTY
+            for mp in range(n_m):
+                if allowed[m, mp] and switch[m, mp] + out[mp] < v:
+                    v = switch[m, mp] + out[mp]
+            ref[m, i] = min(v, RUN_PENALTY)
+    terms = np.empty((7, RUN_NX))
+    K.state_terms(x_min, h, RUN_NX, bp, voc_bp, rd_bp, rc_bp, 0.95, terms)
+    J = np.empty((2, n_m, RUN_NX))
+    K._stage_blocks(
+        0, a, b, kind, drive_c, cost_c, n_feasible, RUN_DTQ, terms, i_max, i_max, x_min, x_max,
+        h, RUN_NX, allowed, switch, lo_n, hi_n, lines is not None, RUN_PENALTY, gx0, gh,
+        jnext.copy(), np.zeros((n_m, 3 * RUN_NX)), J, n_threads, fast, jl, jh,
+    )  # fmt: skip
+    return J[0], ref, (drive_c, n_feasible, terms, x_min, h, lo_n, hi_n)
+
+
+def _runs_taken(kind, stage, i_max):
+    """(one-cell runs, two-cell runs, controls without a run) of the whole grid as one block,
+    from ``_run_range`` with ``block_best``'s arguments (what the kernel does per control)."""
+    from hevstudy.dp import kernels as K
+
+    drive_c, n_feasible, terms, x_min, h, lo_n, hi_n = stage
+    xs, voc, voc2, r4d, r4c, gd, gc = terms
+    inv_h = 1.0 / h
+    tol = K.TOL_STEPS * h
+    x_max = x_min + (RUN_NX - 1) * h
+    lo_ok, hi_ok = max(x_min - tol, lo_n - tol), min(x_max + tol, hi_n + tol)
+    a_lo, a_hi, mono, same_d, same_c = K._run_premise(
+        xs, voc, voc2, r4d, r4c, gd, gc, RUN_NX, x_min, inv_h, 0
+    )
+    s_lo = (max(lo_ok, lo_n) - x_min) * inv_h
+    s_hi = min((min(hi_ok, hi_n) - x_min) * inv_h, float(RUN_NX - 1))
+    scale = RUN_NX + (abs(xs[0]) + abs(xs[-1]) + abs(x_min)) * inv_h + abs(a_lo) + abs(a_hi)
+    if kind == K.KIND_BATTERY:
+        scale += max(voc[0], voc[-1]) * max(gd[0], gd[-1], gc[0], gc[-1]) * RUN_DTQ * inv_h
+    counts = [0, 0, 0]
+    for mp in range(drive_c.shape[1]):
+        for p in drive_c[0, mp, : n_feasible[0, mp]]:
+            pos = p > 0.0
+            premise = kind == K.KIND_ADDITIVE or (mono and (same_d if pos else same_c))
+            r4, g = (r4d, gd) if pos else (r4c, gc)
+            first, end, _, two, _, _ = K._run_range(
+                kind, xs, voc, voc2, r4, g, i_max, p, RUN_NX, RUN_DTQ, inv_h, 0, a_lo, a_hi,
+                s_lo, s_hi, (lo_ok - x_min) * inv_h, (hi_ok - x_min) * inv_h, scale,
+            )  # fmt: skip
+            if premise and end - first >= K.RUN_MIN_STATES:
+                counts[1 if two else 0] += 1
+            else:
+                counts[2] += 1
+    return counts
+
+
+# a mild OCV (runs: the cell offset drifts by well under a cell along the grid), constant
+# resistances (the runs' premise), a steep one (offsets drifting by several cells: no run),
+# a falling OCV (no run for the charge powers, whose resistance varies) and one with a dip
+# (not monotone: no run)
+_MILD = (
+    np.array([0.0, 0.5, 1.0]),
+    np.array([200.0, 205.0, 212.0]),
+    np.full(3, 0.2),
+    np.full(3, 0.25),
+)
+_STEEP = (
+    np.array([0.0, 0.5, 1.0]),
+    np.array([200.0, 300.0, 400.0]),
+    np.full(3, 0.2),
+    np.full(3, 0.25),
+)
+_FALLING = (
+    np.array([0.0, 0.5, 1.0]),
+    np.array([212.0, 205.0, 200.0]),
+    np.full(3, 0.2),
+    np.array([0.25, 0.25, 0.3]),
+)
+_DIP = (
+    np.array([0.0, 0.4, 0.6, 1.0]),
+    np.array([200.0, 210.0, 204.0, 212.0]),
+    np.full(4, 0.2),
+    np.full(4, 0.25),
+)
+
+
+@pytest.mark.parametrize(
+    ("name", "bat", "i_max", "lines"),
+    [
+        ("mild", _MILD, np.inf, None),
+        # a current limit met inside the grid by the largest powers (about 290 A): no run
+        # for those, runs for the others
+        ("mild, current limit", _MILD, 250.0, None),
+        # the fixed grid with the lines inside it (``line_rows``): the feasible states end
+        # between grid points, off the state bounds
+        ("mild, lines", _MILD, np.inf, (0.1 + 20.4 * 0.004, 0.1 + 180.7 * 0.004)),
+        ("steep", _STEEP, np.inf, None),
+        ("falling", _FALLING, np.inf, None),
+        ("dip", _DIP, np.inf, None),
+    ],
+)
+@pytest.mark.parametrize("n_threads", [1, 3])
+def test_runs_give_the_bits_of_the_per_state_kernel(name, bat, i_max, lines, n_threads):
+    from hevstudy.dp import kernels as K
+
+    new, ref, stage = _run_stage(K.KIND_BATTERY, bat, i_max, lines, n_threads)
+    assert (ref < RUN_PENALTY).any() and (ref == RUN_PENALTY).any()
+    np.testing.assert_array_equal(new.view(np.int64), ref.view(np.int64))
+    one, two, none = _runs_taken(K.KIND_BATTERY, stage, i_max)
+    # which paths the case takes (counted with ``_run_range`` as the kernel calls it)
+    if name.startswith("mild"):
+        assert one > 0 and two > 0  # runs of one cell and of two
+        if i_max < np.inf:  # the limit takes some controls off the runs
+            assert none > _runs_taken(K.KIND_BATTERY, stage, np.inf)[2]
+    elif name == "dip":
+        assert one == two == 0  # not monotone: the tested path only
+    else:  # steep: runs for the small powers only; falling: for the discharge powers only
+        assert one + two > 0 and none > 0
+
+
+@pytest.mark.parametrize("n_threads", [1, 3])
+def test_runs_of_the_additive_transition_give_the_same_bits(n_threads):
+    from hevstudy.dp import kernels as K
+
+    new, ref, stage = _run_stage(K.KIND_ADDITIVE, _MILD, np.inf, None, n_threads, seed=5)
+    assert (ref < RUN_PENALTY).any()
+    np.testing.assert_array_equal(new.view(np.int64), ref.view(np.int64))
+    one, two, _ = _runs_taken(K.KIND_ADDITIVE, stage, np.inf)
+    assert one + two > 0
