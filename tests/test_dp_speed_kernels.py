@@ -333,16 +333,28 @@ def _runs_taken(kind, stage, i_max):
     scale = RUN_NX + (abs(xs[0]) + abs(xs[-1]) + abs(x_min)) * inv_h + abs(a_lo) + abs(a_hi)
     if kind == K.KIND_BATTERY:
         scale += max(voc[0], voc[-1]) * max(gd[0], gd[-1], gc[0], gc[-1]) * RUN_DTQ * inv_h
+    s_out = ((lo_ok - x_min) * inv_h, (hi_ok - x_min) * inv_h)
     counts = [0, 0, 0]
+    ends = np.empty((2, RUN_NU))
     for mp in range(drive_c.shape[1]):
-        for p in drive_c[0, mp, : n_feasible[0, mp]]:
+        n_u = n_feasible[0, mp]
+        # the kernel's vectorised ends (``_run_ends``, ``_run_bounds``)
+        K._run_ends(
+            kind, drive_c[0, mp], n_u, voc, voc2, r4d, r4c, gd, gc, RUN_NX, i_max, i_max,
+            RUN_DTQ, inv_h, ends,
+        )  # fmt: skip
+        for j, p in enumerate(drive_c[0, mp, :n_u]):
             pos = p > 0.0
             premise = kind == K.KIND_ADDITIVE or (mono and (same_d if pos else same_c))
             r4, g = (r4d, gd) if pos else (r4c, gc)
-            first, end, _, two, _, _ = K._run_range(
+            run = K._run_range(
                 kind, xs, voc, voc2, r4, g, i_max, p, RUN_NX, RUN_DTQ, inv_h, 0, a_lo, a_hi,
-                s_lo, s_hi, (lo_ok - x_min) * inv_h, (hi_ok - x_min) * inv_h, scale,
+                s_lo, s_hi, *s_out, scale,
             )  # fmt: skip
+            bounds = K._run_bounds(ends[0, j], ends[1, j], RUN_NX, 0, a_lo, a_hi, s_lo, s_hi,
+                                   *s_out, scale)  # fmt: skip
+            assert bounds == run  # one control at a time or all at once: the same run
+            first, end, _, two, _, _ = run
             if premise and end - first >= K.RUN_MIN_STATES:
                 counts[1 if two else 0] += 1
             else:

@@ -548,6 +548,46 @@ def _run_range(kind, xs, voc, voc2, r4, g, imax, p, nb, dt_over_q, inv_h, i_a, a
             return 0, 0, 0, False, 0, nb
         b0 = -(ib0 * dt_over_q) * inv_h
         b1 = -(ib1 * dt_over_q) * inv_h
+    return _run_bounds(b0, b1, nb, i_a, a_lo, a_hi, s_lo, s_hi, s_out_lo, s_out_hi, scale)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _run_ends(kind, p_row, n_u, voc, voc2, r4d, r4c, gd, gc, nb, i_max_dis, i_max_chg, dt_over_q,
+              inv_h, out):  # fmt: skip
+    """``B`` at the block's two end states under every control (``out[0, j]``, ``out[1, j]``),
+    NaN where ``_run_range`` gives no run for them (its tests, its arithmetic), in one loop
+    over the controls, which vectorises (``block_best``; ``_run_range`` is the same for one
+    control)."""
+    e1 = nb - 1
+    nan = np.nan
+    for j in range(n_u):
+        p = p_row[j]
+        if kind == KIND_ADDITIVE:
+            b = p * inv_h
+            out[0, j] = b
+            out[1, j] = b
+            continue
+        pos = p > 0.0
+        r40 = r4d[0] if pos else r4c[0]
+        r41 = r4d[e1] if pos else r4c[e1]
+        g0 = gd[0] if pos else gc[0]
+        g1 = gd[e1] if pos else gc[e1]
+        imax = i_max_dis if pos else i_max_chg
+        w0 = voc2[0] - r40 * p
+        w1 = voc2[e1] - r41 * p
+        ok = (w0 >= 1e-6 * voc2[0]) & (w1 >= 1e-6 * voc2[e1])
+        ib0 = (voc[0] - math.sqrt(max(w0, 0.0))) * g0
+        ib1 = (voc[e1] - math.sqrt(max(w1, 0.0))) * g1
+        ok &= (abs(ib0) * (1.0 + 1e-9) <= imax) & (abs(ib1) * (1.0 + 1e-9) <= imax)
+        out[0, j] = -(ib0 * dt_over_q) * inv_h if ok else nan
+        out[1, j] = -(ib1 * dt_over_q) * inv_h if ok else nan
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _run_bounds(b0, b1, nb, i_a, a_lo, a_hi, s_lo, s_hi, s_out_lo, s_out_hi, scale):
+    """``_run_range`` from the end values ``b0``, ``b1`` of ``B`` on (NaN: no run)."""
+    if not (b0 == b0 and b1 == b1):
+        return 0, 0, 0, False, 0, nb
     mu = RUN_MARGIN_CELLS + RUN_MARGIN_REL * (scale + abs(b0) + abs(b1))
     d_lo = a_lo + min(b0, b1) - mu
     d_hi = a_hi + max(b0, b1) + mu
@@ -643,6 +683,8 @@ def block_best(
             gmax = max(abs(gd[0]), abs(gd[nb - 1]), abs(gc[0]), abs(gc[nb - 1]))
             scale += vmax * gmax * dt_over_q * inv_h
     cells_done = False
+    ends_done = False
+    ends = np.empty((2, n_u))
     for j in range(n_u):
         p = p_row[j]
         c = c_row[j]
@@ -665,9 +707,15 @@ def block_best(
         if shifted and (run_dis if pos else run_chg):
             # a run of states with no tests (``_run_range``, ``_run``); the block's other
             # states by ``_shifted`` (and ``_far``) with the run's cell offset
-            first, end, fl, two, out_lo, out_hi = _run_range(
-                kind, xs, voc, voc2, r4, g, imax, p, nb, dt_over_q, inv_h, i_a, a_lo, a_hi,
-                s_lo, s_hi, s_out_lo, s_out_hi, scale,
+            if not ends_done:
+                _run_ends(
+                    kind, p_row, n_u, voc, voc2, r4d, r4c, gd, gc, nb, i_max_dis, i_max_chg,
+                    dt_over_q, inv_h, ends,
+                )  # fmt: skip
+                ends_done = True
+            first, end, fl, two, out_lo, out_hi = _run_bounds(
+                ends[0, j], ends[1, j], nb, i_a, a_lo, a_hi, s_lo, s_hi, s_out_lo, s_out_hi,
+                scale,
             )  # fmt: skip
             base = n_x + i_a + fl
             if end - first >= RUN_MIN_STATES and base >= 1 and base + nb + 2 <= jpad.size:
