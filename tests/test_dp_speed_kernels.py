@@ -325,7 +325,7 @@ def _runs_taken(kind, stage, i_max):
     tol = K.TOL_STEPS * h
     x_max = x_min + (RUN_NX - 1) * h
     lo_ok, hi_ok = max(x_min - tol, lo_n - tol), min(x_max + tol, hi_n + tol)
-    a_lo, a_hi, mono, same_d, same_c = K._run_premise(
+    a_lo, a_hi, run_dis, run_chg = K._run_premise(
         xs, voc, voc2, r4d, r4c, gd, gc, RUN_NX, x_min, inv_h, 0
     )
     s_lo = (max(lo_ok, lo_n) - x_min) * inv_h
@@ -345,7 +345,7 @@ def _runs_taken(kind, stage, i_max):
         )  # fmt: skip
         for j, p in enumerate(drive_c[0, mp, :n_u]):
             pos = p > 0.0
-            premise = kind == K.KIND_ADDITIVE or (mono and (same_d if pos else same_c))
+            premise = kind == K.KIND_ADDITIVE or (run_dis if pos else run_chg)
             r4, g = (r4d, gd) if pos else (r4c, gc)
             run = K._run_range(
                 kind, xs, voc, voc2, r4, g, i_max, p, RUN_NX, RUN_DTQ, inv_h, 0, a_lo, a_hi,
@@ -384,6 +384,21 @@ _FALLING = (
     np.full(3, 0.2),
     np.array([0.25, 0.25, 0.3]),
 )
+# DPM's way (configs/dpm_parallel_hev_jn1015.yaml's pack): the OCV and R_chg rising with the
+# state, R_dis falling (runs for both signs); and R_dis rising with the OCV (the discharge
+# current not monotone: runs for the charge powers only)
+_DPM_LIKE = (
+    np.array([0.0, 0.5, 1.0]),
+    np.array([200.0, 205.0, 212.0]),
+    np.array([0.3, 0.22, 0.2]),
+    np.array([0.2, 0.25, 0.4]),
+)
+_WRONG_WAY = (
+    np.array([0.0, 0.5, 1.0]),
+    np.array([200.0, 205.0, 212.0]),
+    np.array([0.2, 0.22, 0.3]),
+    np.full(3, 0.25),
+)
 _DIP = (
     np.array([0.0, 0.4, 0.6, 1.0]),
     np.array([200.0, 210.0, 204.0, 212.0]),
@@ -402,6 +417,8 @@ _DIP = (
         # the fixed grid with the lines inside it (``line_rows``): the feasible states end
         # between grid points, off the state bounds
         ("mild, lines", _MILD, np.inf, (0.1 + 20.4 * 0.004, 0.1 + 180.7 * 0.004)),
+        ("dpm-like", _DPM_LIKE, np.inf, None),
+        ("wrong way", _WRONG_WAY, np.inf, None),
         ("steep", _STEEP, np.inf, None),
         ("falling", _FALLING, np.inf, None),
         ("dip", _DIP, np.inf, None),
@@ -416,13 +433,14 @@ def test_runs_give_the_bits_of_the_per_state_kernel(name, bat, i_max, lines, n_t
     np.testing.assert_array_equal(new.view(np.int64), ref.view(np.int64))
     one, two, none = _runs_taken(K.KIND_BATTERY, stage, i_max)
     # which paths the case takes (counted with ``_run_range`` as the kernel calls it)
-    if name.startswith("mild"):
+    if name.startswith("mild") or name == "dpm-like":
         assert one > 0 and two > 0  # runs of one cell and of two
         if i_max < np.inf:  # the limit takes some controls off the runs
             assert none > _runs_taken(K.KIND_BATTERY, stage, np.inf)[2]
     elif name == "dip":
         assert one == two == 0  # not monotone: the tested path only
-    else:  # steep: runs for the small powers only; falling: for the discharge powers only
+    else:  # steep: runs for the small powers only; falling: for the discharge powers only;
+        # wrong way: for the charge powers only
         assert one + two > 0 and none > 0
 
 

@@ -429,20 +429,18 @@ def _run(kind, xs, voc, voc2, r4, g, p, c, i_lo, i_hi, dt_over_q, gx0n, inv_h, s
             bq = b_[ii]
             b_[ii] = v if v < bq else bq
         return
-    # r4 and g are constant along the block (``_run_range``'s premise): scalars, and r4 * p
-    # once (the same product, so the same bits)
-    rp = r4[i_lo] * p
-    gg = g[i_lo]
+    r_ = r4[i_lo:i_hi]
+    g_ = g[i_lo:i_hi]
     if two:
         for ii in range(n):
-            ib = (v_[ii] - math.sqrt(v2_[ii] - rp)) * gg
+            ib = (v_[ii] - math.sqrt(v2_[ii] - r_[ii] * p)) * g_[ii]
             sv = (x_[ii] - ib * dt_over_q - gx0n) * inv_h
             v, _ = _near_value(s_, ii, sv, foff + ii, True, np.inf, c)
             bq = b_[ii]
             b_[ii] = v if v < bq else bq
         return
     for ii in range(n):
-        ib = (v_[ii] - math.sqrt(v2_[ii] - rp)) * gg
+        ib = (v_[ii] - math.sqrt(v2_[ii] - r_[ii] * p)) * g_[ii]
         sv = (x_[ii] - ib * dt_over_q - gx0n) * inv_h
         ja = s_[ii + 1]
         v = c + ja + (s_[ii + 2] - ja) * (sv - (foff + ii))
@@ -475,35 +473,55 @@ def _tested(
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _run_premise(xs, voc, voc2, r4d, r4c, gd, gc, nb, gx0n, inv_h, i_a):
     """What ``_run_range`` needs of a block, once per block: the bounds of the grids' part of
-    the offset, ``A = (x - gx0n)/h_next - (i_a + ii)``, over its states, whether the OCV and
-    its square are monotone along it (the same way), and whether the discharge and the charge
-    terms (``r4``, ``g``) are constant along it. Counting loops, so that they vectorise."""
+    the offset, ``A = (x - gx0n)/h_next - (i_a + ii)``, over its states, and whether the
+    current is monotone in the state along it for a discharge and for a charge power.
+
+    ``Ib = 2 P / (Voc + sqrt(Voc^2 - 4 R P))`` (times eta for a charge) falls in magnitude
+    as Voc rises, and for a discharge rises with R_dis, for a charge falls with R_chg. So
+    with the OCV and its square monotone along the block (one way or the other), the
+    discharge current is monotone where R_dis moves against the OCV (or is constant), the
+    charge current where R_chg moves with it (DPM's pack: Voc and R_chg rising, R_dis
+    falling with SOC; shev's: constant resistances). The terms as the kernel stores them:
+    ``r4 = 4 R`` and ``g = eta / (2 R)``, each checked. Counting loops, so that they
+    vectorise. Returns ``(a_lo, a_hi, runs for discharge powers, runs for charge powers)``."""
     a_lo = np.inf
     a_hi = -np.inf
     for ii in range(nb):
         a = (xs[ii] - gx0n) * inv_h - (i_a + ii)
         a_lo = min(a_lo, a)
         a_hi = max(a_hi, a)
-    n_up = 0
-    n_down = 0
-    n_d = 0
-    n_c = 0
-    v0 = voc[1:nb]
-    v1 = voc[0 : nb - 1]
-    w0 = voc2[1:nb]
-    w1 = voc2[0 : nb - 1]
-    for ii in range(nb - 1):
-        n_up += (v0[ii] >= v1[ii]) & (w0[ii] >= w1[ii])
-        n_down += (v0[ii] <= v1[ii]) & (w0[ii] <= w1[ii])
-    rd0 = r4d[0]
-    gd0 = gd[0]
-    rc0 = r4c[0]
-    gc0 = gc[0]
-    for ii in range(nb):
-        n_d += (r4d[ii] == rd0) & (gd[ii] == gd0)
-        n_c += (r4c[ii] == rc0) & (gc[ii] == gc0)
-    mono = n_up == nb - 1 or n_down == nb - 1
-    return a_lo, a_hi, mono, n_d == nb, n_c == nb
+    m = nb - 1
+    v1 = voc[1:nb]
+    v0 = voc[0:m]
+    w1 = voc2[1:nb]
+    w0 = voc2[0:m]
+    n_up = 0  # steps along which the OCV and its square do not fall
+    n_down = 0  # ... do not rise
+    for ii in range(m):
+        n_up += (v1[ii] >= v0[ii]) & (w1[ii] >= w0[ii])
+        n_down += (v1[ii] <= v0[ii]) & (w1[ii] <= w0[ii])
+    rd1 = r4d[1:nb]
+    rd0 = r4d[0:m]
+    gd1 = gd[1:nb]
+    gd0 = gd[0:m]
+    rc1 = r4c[1:nb]
+    rc0 = r4c[0:m]
+    gc1 = gc[1:nb]
+    gc0 = gc[0:m]
+    d_fall = 0  # steps along which R_dis does not rise (r4 does not rise, g does not fall)
+    d_rise = 0
+    c_fall = 0
+    c_rise = 0
+    for ii in range(m):
+        d_fall += (rd1[ii] <= rd0[ii]) & (gd1[ii] >= gd0[ii])
+        d_rise += (rd1[ii] >= rd0[ii]) & (gd1[ii] <= gd0[ii])
+        c_fall += (rc1[ii] <= rc0[ii]) & (gc1[ii] >= gc0[ii])
+        c_rise += (rc1[ii] >= rc0[ii]) & (gc1[ii] <= gc0[ii])
+    up = n_up == m
+    down = n_down == m
+    run_dis = (up and d_fall == m) or (down and d_rise == m)
+    run_chg = (up and c_rise == m) or (down and c_fall == m)
+    return a_lo, a_hi, run_dis, run_chg
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
@@ -512,9 +530,9 @@ def _run_range(kind, xs, voc, voc2, r4, g, imax, p, nb, dt_over_q, inv_h, i_a, a
     """The run of a block's states that ``_run`` may take under one control ``p``, from the
     block's two end states alone: (first, end, off, two), end <= first when there is none.
 
-    The premise (``block_best`` checks it per block): along the block the OCV and its square
-    are monotone and the resistance terms ``r4``, ``g`` constant, so the current is monotone
-    in the state. Then the next position's offset from the state's index,
+    The premise (``_run_premise``, per block): the current is monotone in the state along the
+    block (the OCV monotone, the resistance constant or moving the right way). Then the next
+    position's offset from the state's index,
     ``sv - (i_a + ii) = A(ii) + B(ii)``, is bounded by the ends: ``A`` (the grids' part,
     ``(x - gx0n)/h_next - (i_a + ii)``, no control in it) lies in ``[a_lo, a_hi]``, measured
     at every state of the block, and ``B = -Ib dt/Q / h_next`` (``p / h_next``: additive) is
@@ -666,12 +684,12 @@ def block_best(
     s_out_hi = 0.0
     scale = 0.0
     if shifted and fast and nb >= 2:
-        a_lo, a_hi, mono, same_d, same_c = _run_premise(
+        a_lo, a_hi, run_dis, run_chg = _run_premise(
             xs, voc, voc2, r4d, r4c, gd, gc, nb, gx0n, inv_h, i_a
         )
         additive = kind == KIND_ADDITIVE
-        run_dis = additive or (mono and same_d)
-        run_chg = additive or (mono and same_c)
+        run_dis |= additive
+        run_chg |= additive
         s_lo = (max(lo_ok, lo_next) - gx0n) * inv_h
         s_hi = min((min(hi_ok, hi_next) - gx0n) * inv_h, float(last + 1))
         s_out_lo = (lo_ok - gx0n) * inv_h
