@@ -322,8 +322,8 @@ def _cells(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _shifted(
-    kind, xs, voc, voc2, r4, g, imax, p, c, i_lo, i_hi, dt_over_q, lo_ok, hi_ok, lo_next, hi_next,
-    gx0n, inv_h, last, seg, off, best,
+    kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok, lo_next, hi_next, gx0n,
+    inv_h, last, seg, off, best,
 ):  # fmt: skip
     """best[ii] = min(best[ii], c + cost-to-go at the next state) for a block under one
     control ``p``, where the next cell of state ii is ``ii + off`` or the one above.
@@ -338,7 +338,7 @@ def _shifted(
     top = float(last + 1)
     foff = float(off)
     if kind == KIND_ADDITIVE:
-        for ii in range(i_lo, i_hi):
+        for ii in range(nb):
             xn = xs[ii] + p
             ok = (xn >= lo_ok) & (xn <= hi_ok)
             sv = _position(xn, lo_next, hi_next, gx0n, inv_h)
@@ -347,7 +347,7 @@ def _shifted(
             best[ii] = v if (near & (v < bq)) else bq
             nbad += ok & (not near)
         return nbad
-    for ii in range(i_lo, i_hi):
+    for ii in range(nb):
         xn, ok = _battery_next(
             xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok, hi_ok
         )
@@ -361,15 +361,15 @@ def _shifted(
 
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _far(
-    kind, xs, voc, voc2, r4, g, imax, p, c, i_lo, i_hi, dt_over_q, lo_ok, hi_ok, lo_next, hi_next,
-    gx0n, inv_h, last, seg, off, jrow, best,
+    kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok, lo_next, hi_next, gx0n,
+    inv_h, last, seg, off, jrow, best,
 ):  # fmt: skip
     """The states ``_shifted`` left (feasible, not near): the same next state and cell test
     (the same arithmetic, so the same split), then ``_cell`` and the interpolation of
     ``lookup`` on ``jrow``, a scalar loop."""
     top = float(last + 1)
     foff = float(off)
-    for ii in range(i_lo, i_hi):
+    for ii in range(nb):
         xn, ok = _next_state(
             kind, xs[ii], voc[ii], voc2[ii], r4[ii], g[ii], imax, p, dt_over_q, lo_ok, hi_ok
         )
@@ -786,12 +786,12 @@ def block_best(
             if base >= 1 and base + nb + 2 <= jpad.size:
                 seg = jpad[base - 1 : base + nb + 2]
                 nbad = _shifted(
-                    kind, xs, voc, voc2, r4, g, imax, p, c, 0, nb, dt_over_q, lo_ok, hi_ok,
-                    lo_next, hi_next, gx0n, inv_h, last, seg, i_a + sh, best,
+                    kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok, lo_next,
+                    hi_next, gx0n, inv_h, last, seg, i_a + sh, best,
                 )  # fmt: skip
                 if nbad > 0:
                     _far(
-                        kind, xs, voc, voc2, r4, g, imax, p, c, 0, nb, dt_over_q, lo_ok, hi_ok,
+                        kind, xs, voc, voc2, r4, g, imax, p, c, nb, dt_over_q, lo_ok, hi_ok,
                         lo_next, hi_next, gx0n, inv_h, last, seg, i_a + sh, jrow, best,
                     )  # fmt: skip
                 continue
