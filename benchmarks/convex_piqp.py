@@ -291,19 +291,30 @@ def _stuffing_inverse(inv: list, n_x: int):
     raise RuntimeError("no variable offsets of the QP's size in cvxpy's inverse data")
 
 
-def affine_map(expr, stuffing) -> tuple[Any, np.ndarray]:
-    """(M, c) with ``expr == M x + c`` in the columns of cvxpy's QP data (``stuffing``: its
-    InverseData); ``expr`` must hold no Parameter."""
-    from cvxpy.cvxcore.python import canonInterface
-    from cvxpy.utilities.coeff_extractor import CoeffExtractor
+def affine_maps(m, exprs: list, n_eq: int) -> list[tuple[Any, np.ndarray]]:
+    """(M, c) per expression, ``expr == M x + c`` in the columns of the cut model's QP data
+    (its ``n_eq`` equality rows), read from cvxpy's data of the same program with
+    ``expr == 0`` appended: cvxpy keeps the columns (no new variable) and writes the added
+    rows last among the equalities as ``M x = -c``. (cvxpy's CoeffExtractor builds a
+    tensor of (rows x (columns + 1)) rows: 40 s for one loss on WLTC x 10, measured.)"""
+    import cvxpy as cp
+    import scipy.sparse as sp
 
     from hevstudy.convex.solve import CANON_BACKEND
 
-    tensor = CoeffExtractor(stuffing, CANON_BACKEND).affine(expr)
-    pvec = np.zeros(tensor.shape[1])
-    pvec[-1] = 1.0  # the constant slice
-    M, c = canonInterface.get_matrix_from_tensor(tensor, pvec, stuffing.x_length)
-    return M.tocsr(), np.asarray(c).ravel()
+    assert m.cvx is not None
+    probe = cp.Problem(m.cvx.objective, [*m.cvx.constraints, *[e == 0 for e in exprs]])
+    data, _chain, _inv = probe.get_problem_data(cp.PIQP, canon_backend=CANON_BACKEND)
+    A = sp.csr_matrix(data["A"])
+    b = np.asarray(data["b"], float)
+    out = []
+    row = n_eq
+    for e in exprs:
+        out.append((A[row : row + e.size], -b[row : row + e.size]))
+        row += e.size
+    if row != A.shape[0]:
+        raise RuntimeError("cvxpy did not put the probe rows last")
+    return out
 
 
 def solve_piqp_cuts(problem, on, multistage: bool, max_rounds: int = 60, tol: float = 1e-7):
@@ -318,7 +329,7 @@ def solve_piqp_cuts(problem, on, multistage: bool, max_rounds: int = 60, tol: fl
     ``extract_quadratic_coeffs``), 4.5 GB at 16 slots on WLTC and 31.8 GiB at 128 (measured),
     beyond memory on the long haul. So the cut model without cuts is canonicalised once
     (its QP data: P0, q0, A, b, F0, g0), each loss's ``T`` and ``P`` are mapped to the same
-    columns (``affine_map``), and each round appends the cut rows ``a P(x) - T(x) <= b`` and
+    columns (``affine_maps``), and each round appends the cut rows ``a P(x) - T(x) <= b`` and
     the proximal term in numpy before handing PIQP the data."""
     import cvxpy as cp
     import scipy.sparse as sp
@@ -334,7 +345,8 @@ def solve_piqp_cuts(problem, on, multistage: bool, max_rounds: int = 60, tol: fl
     if n_x != sum(v.size for v in m.cvx.variables()):
         raise RuntimeError("cvxpy added columns: the proximal term would differ from the tool's")
     offset = float(inv[-1][cp.settings.OFFSET])
-    maps = [(affine_map(q["P"], stuffing), affine_map(q["T"], stuffing)) for q in m.quads]
+    flat = affine_maps(m, [e for q in m.quads for e in (q["P"], q["T"])], data["A"].shape[0])
+    maps = [(flat[2 * k], flat[2 * k + 1]) for k in range(len(m.quads))]
     perm: np.ndarray | None = None
     arrow = 0
     P0 = sp.csc_matrix(data["P"])
