@@ -5,7 +5,8 @@ The problem: benchmarks/studies/series_plugin_scale.yaml made the QP sub-case
 benchmarks/convex_scale.py (``CONSTANT_OCV``) and the battery size fixed at scale 1 (96 cells,
 15.6 kWh), the engine on above 10 kW of baseline power; on WLTC class 3b (``wltc``), WLTC 3b
 x 10 (``wltc10``) and the 83,042-step long haul (``long_haul``; with a constant OCV the tool
-merges standstills into steps of at most 120 s, docs/cycles.md, so it has fewer intervals).
+merges standstills into steps of at most 120 s, docs/cycles.md: 33,916 intervals;
+``long_haul_every_step``, not in the default run, keeps all 83,042).
 
 Even there the tool's model is not a QP: the battery loss ``L >= k P_s^2 / D`` and the motor
 loss ``L_M - a0 - a1 P >= a2 P^2`` are quadratic *constraints* (``build.quad_over_lin_epigraph``
@@ -78,7 +79,10 @@ CASES = {
     "wltc": ["cycle.name=wltc_class3b"],
     "wltc10": ["cycle.name=wltc_class3b", "cycle.repeat=10"],
     "long_haul": ["cycle.name=long_haul"],
+    # every 1 s step of the long haul, no standstill merge (83,042 intervals)
+    "long_haul_every_step": ["cycle.name=long_haul", "cycle.standstill_max_dt_s=0"],
 }
+DEFAULT_CASES = ["wltc", "wltc10", "long_haul"]
 SOLVERS = ["clarabel", "osqp_cuts", "piqp_cuts", "piqp_multistage_cuts"]
 #: the default run leaves out the tool's OSQP path: its first round on WLTC ran for more than
 #: 120 s of CPU without finishing (ADMM at eps 1e-8; faulthandler, 2026-12-25)
@@ -444,7 +448,7 @@ def run(case: str, solver: str, problem, on, max_cut_rounds: int = 60) -> dict[s
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--cases", nargs="*", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--cases", nargs="*", default=DEFAULT_CASES, choices=list(CASES))
     ap.add_argument("--solvers", nargs="*", default=DEFAULT_SOLVERS, choices=SOLVERS)
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument(
