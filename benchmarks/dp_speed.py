@@ -28,7 +28,11 @@ shev801_vs_numpy (not run by default) : the shev case at 801 x 81 with the plain
     ``--motor-convention physical``), run in a subprocess, alternated ``--repeat`` times;
     ``ratio`` = yardstick's backward pass / engine's backward + forward (issue 12: at least 10).
     The engine runs with 1 and 2 threads fixed (``--threads N``: N only), each with its own
-    figures (``engine_s_1t``, ``ratio_1t``, ...).
+    figures (``engine_s_1t``, ``ratio_1t``, ...). The fuels differ by 0.15 %: the reference
+    takes stage k at sample k (v_k, central-difference acceleration), the study's model at
+    interval k (mean speed, end-to-end acceleration); ``yardstick_fuel_g_intervals`` is the
+    yardstick once more (untimed) on its data file with the intervals' speeds and
+    accelerations, like with like (the engine's to 1e-12; tests/test_shev_yardstick.py).
 shev801_old_vs_new (not run by default) : the shev801_vs_numpy problem solved by this
     checkout's kernels and by another checkout's ``hevstudy/dp/kernels.py`` (``--old-kernels
     PATH``, e.g. main's), loaded as a second module, the engine's ``K`` swapped per solve,
@@ -208,16 +212,35 @@ CASES = {
 }
 
 
-def run_yardstick(n_x: int, n_u: int) -> dict:
-    """The yardstick ``shev_dp_reference.py --motor-convention physical`` in a subprocess: its
-    JSON line (fuel_g, backward_s, total_s, ...)."""
+def run_yardstick(n_x: int, n_u: int, data: Path | None = None) -> dict:
+    """The yardstick ``shev_dp_reference.py --motor-convention physical`` in a subprocess (on
+    its own data file, or ``data``): its JSON line (fuel_g, backward_s, total_s, ...)."""
     import subprocess
 
     if not YARDSTICK.is_file():
         raise SystemExit(f"the yardstick is not on this machine: {YARDSTICK}")
     args = [str(YARDSTICK), "--nx", str(n_x), "--nu", str(n_u), "--motor-convention", "physical"]
+    if data is not None:
+        args += ["--data", str(data)]
     done = subprocess.run([sys.executable, *args], capture_output=True, text=True, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def yardstick_on_intervals(n_x: int, n_u: int) -> float:
+    """The yardstick's fuel [g] on the study's stages: its data file with stage k's speed the
+    interval's mean (v_k + v_k+1) / 2 and its acceleration v_k+1 - v_k (the model's cycle, as
+    every study's), the last sample (no stage) 0."""
+    import tempfile
+
+    ref = json.loads((YARDSTICK.parent.parent / "shev_wltc3.json").read_text())
+    v = np.asarray(ref["cycle"]["speed_mps"], float)
+    dt = float(ref["problem"]["dt_s"])
+    ref["cycle"]["speed_mps"] = [*(0.5 * (v[1:] + v[:-1])), 0.0]
+    ref["cycle"]["accel_mps2"] = [*(np.diff(v) / dt), 0.0]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "shev_wltc3_intervals.json"
+        path.write_text(json.dumps(ref))
+        return float(run_yardstick(n_x, n_u, path)["fuel_g"])
 
 
 def run_shev_vs_numpy(repeat: int, threads: int | None) -> dict:
@@ -265,6 +288,9 @@ def run_shev_vs_numpy(repeat: int, threads: int | None) -> dict:
             "yardstick_s_all": [round(t, 4) for t in yard],
             "engine_fuel_g": round(res.total_cost * g_per_eur, 3),
             "yardstick_fuel_g": round(float(ys["fuel_g"]), 3),
+            "yardstick_fuel_g_intervals": round(yardstick_on_intervals(801, 81), 3),
+            "fuel_note": "yardstick_fuel_g: stage k at sample k (the reference's); "
+            "engine_fuel_g and yardstick_fuel_g_intervals: at interval k (the study's model)",
             "load_avg_1min": round(os.getloadavg()[0], 2),
         }
     )
