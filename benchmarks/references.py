@@ -462,9 +462,14 @@ EXPLAIN: dict[str, str] = {
     "crosscheck.shev": "The reference file gives the problem only (no result); ours, the study "
     "configs/shev_wltc3_dp.yaml on the series DP built from the model, on its own grid "
     "(801 SOC x 81 controls, boundary line), final SOC {final_soc:.4f} in "
-    "[0.6, 0.601]; on 201 x 21 it is {coarse:.2f} g. The model takes each stage on its "
-    "interval (mean speed), the reference at its first sample with the central-difference "
-    "acceleration: +0.16 % fuel (docs/validation.md).",
+    "[0.6, 0.601]; on 201 x 21 it is {coarse:.2f} g. The yardstick shev_dp_reference.py "
+    "(801 x 81, penalty) gives 745.78 g: the model takes stage k on its interval (mean speed, "
+    "end-to-end acceleration), the reference at sample k (v_k, central-difference "
+    "acceleration): the motor draws 3.385 against 3.371 kWh (+0.41 %), and the fuel is +0.15 % "
+    "(746.93 g with the penalty, +0.16 % on the boundary line). Nothing else differs: the "
+    "yardstick on the intervals gives 746.93 g, the study's penalty DP to 1e-12, and the "
+    "study's DP with the stages on the samples the yardstick's 745.78 g "
+    "(tests/test_shev_yardstick.py).",
 }
 
 #: Cases known to fail on main when this page was written (issue 10), shown beside a failing row.
