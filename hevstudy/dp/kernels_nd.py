@@ -24,6 +24,12 @@ LEVEL_DEAD = 1e30
 LEVEL_DEAD_AT = 1e29
 #: rows of state 1 per work item of ``stage_backward_2d_rows``
 ROWS_BLOCK = 8
+#: the drift of the next temperature's cell offset over a segment of
+#: ``_pack_thermal_row`` ((1 - decay) x points [grid steps]) below which it is one cell or the
+#: next: a row in one segment when ``(1 - decay) n2`` is below it (1 s stages of the shipped
+#: study: 0.09 over 101 points), else segments of a multiple of 8 points (60 s stages,
+#: decay 0.948: 16 points)
+SEG_DRIFT = 0.9
 
 
 @njit(inline="always", fastmath=False)
@@ -833,7 +839,7 @@ def backward_pack_thermal(problem, windows, J, L, policy, penalty, threads, rows
     Lk = np.empty((n_m, n_s))
     Pk = np.empty((n_m, n_s), np.int64)
     empty = np.zeros(1)
-    pad = g_t.n + 2  # the shifted loads of _pack_thermal_row stay inside the padded rows
+    pad = g_t.n + 10  # the shifted loads of _pack_thermal_row stay inside the padded rows
     zpad = np.zeros(pad)
     before = numba.get_num_threads()
     if threads is not None:
@@ -867,9 +873,50 @@ def _pick(a0, a1, a2, z):
     return (a0 if z else a1), (a1 if z else a2)
 
 
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _corners(w00, w01, w10, w11, j00, j01, j10, j11, l00, l01, l10, l11, l_dead):
+    """(sum of weight x cost-to-go, level, live weight) over the four corners of a bilinear
+    point in engine_nd._interp2's order (0, 0), (0, 1), (1, 0), (1, 1): a dead corner (level
+    >= LEVEL_DEAD_AT) counts with the level ``l_dead`` and is left out of the cost-to-go
+    (adds 0.0 * 0.0), the per-point kernel's sums to the bit. Selects, no branch."""
+    a00 = l00 < LEVEL_DEAD_AT
+    a01 = l01 < LEVEL_DEAD_AT
+    a10 = l10 < LEVEL_DEAD_AT
+    a11 = l11 < LEVEL_DEAD_AT
+    vj = 0.0 + (w00 * j00 if a00 else 0.0 * 0.0)
+    vl = 0.0 + w00 * (l00 if a00 else l_dead)
+    wsum = 0.0 + (w00 if a00 else 0.0)
+    vj = vj + (w01 * j01 if a01 else 0.0 * 0.0)
+    vl = vl + w01 * (l01 if a01 else l_dead)
+    wsum = wsum + (w01 if a01 else 0.0)
+    vj = vj + (w10 * j10 if a10 else 0.0 * 0.0)
+    vl = vl + w10 * (l10 if a10 else l_dead)
+    wsum = wsum + (w10 if a10 else 0.0)
+    vj = vj + (w11 * j11 if a11 else 0.0 * 0.0)
+    vl = vl + w11 * (l11 if a11 else l_dead)
+    wsum = wsum + (w11 if a11 else 0.0)
+    return vj, vl, wsum
+
+
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _temperature_cell(T, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, two_n2):
+    """(stage value before the cost-to-go, inside the grid, lower node j2 as a float, weight
+    t2 of the upper node) of the next temperature from temperature ``T``: the per-point
+    kernel's arithmetic (``np.floor`` of the clamped position: ``math.floor``'s value)."""
+    x2 = t_ss + (T - t_ss) * decay
+    val = c0 + excess_k * max(x2 - t_hi, 0.0)
+    x2 = min(x2, t_top)
+    ok = (x2 >= lo2 - tol2) & (x2 <= hi2 + tol2)
+    c2 = min(max(x2, lo2), hi2)
+    a2 = (c2 - lo2) / h2
+    j2 = min(max(np.floor(a2), 0.0), two_n2)
+    t2 = min(max(a2 - j2, 0.0), 1.0)
+    return val, ok, j2, t2
+
+
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _pack_thermal_row(
-    Ts, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, n2, s1, t1, J1p, L1p,
+    Ts, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, n2, seg, s1, t1, J1p, L1p,
     r0, r1, u, qo, io, ql, lm, il, l_dead,
 ):  # fmt: skip
     """The running minima of ``stage_backward_pack_thermal_rows`` (``qo``, ``io``: the
@@ -878,123 +925,89 @@ def _pack_thermal_row(
     ``u`` of one (SOC point, mode): the stage value (cost + interpolated cost-to-go) and the
     interpolated level, by the per-point kernel's rules (dead corners included).
 
-    The next temperature rises with the temperature at a slope below 1, so the next cell of
-    point i2 is ``i2 + base`` or the one above, ``base`` the smallest offset (at the first or
-    the last point): the cells are picked by selects from contiguous loads of the padded rows
-    ``J1p[r0 ..]``, ``J1p[r1 ..]`` (no gather), and the loop vectorises. The cell test compares
-    the position with the float integers (exact), so where it holds the cell is
-    ``floor(position)`` unclamped and the arithmetic is the per-point kernel's, to the bit; the
-    other points (the clamped top, farther cells) are done one by one after the loop."""
+    The next temperature rises with the temperature at a slope ``decay`` below 1 [grid steps
+    per step], so over a segment of ``seg`` points with ``seg (1 - decay) < 1`` the next cell
+    of point i2 is ``i2 + b`` or the one above, ``b`` the least offset at the segment's ends:
+    the corners are picked by selects from contiguous loads of the padded rows ``J1p[r0 ..]``,
+    ``J1p[r1 ..]`` (no gather), and the loop vectorises. The cell and weight are the per-point
+    kernel's (``_temperature_cell``, clamped edges included), so the picked cell is that
+    kernel's wherever it is one of the two; the other points (a cell two or more away, rare)
+    are done one by one after their segment. ``Ts`` holds the ``n2`` temperatures and NaN up to
+    its length, a multiple of 8 (no candidate; the loops run whole vectors)."""
     two_n2 = n2 - 2.0
-    top = n2 - 1.0
-    # the offsets of the first and the last point (the per-point arithmetic)
-    b = 0.0
-    for e in (0, n2 - 1):
-        x2 = min(t_ss + (Ts[e] - t_ss) * decay, t_top)
-        a2 = (min(max(x2, lo2), hi2) - lo2) / h2
-        o = min(max(math.floor(a2), 0.0), two_n2) - e
-        b = o if e == 0 else min(b, o)
-    nfar = 0
-    ib = int(b)
-    if ib < -n2 or ib > n2:
-        nfar = n2  # far shifts: every point one by one
-    else:
-        j0 = J1p[r0 + ib : r0 + ib + n2 + 2]
-        j1 = J1p[r1 + ib : r1 + ib + n2 + 2]
-        l0 = L1p[r0 + ib : r0 + ib + n2 + 2]
-        l1 = L1p[r1 + ib : r1 + ib + n2 + 2]
-        for i2 in range(n2):
-            x2 = t_ss + (Ts[i2] - t_ss) * decay
-            val = c0 + excess_k * max(x2 - t_hi, 0.0)
-            x2 = min(x2, t_top)
-            ok = (x2 >= lo2 - tol2) & (x2 <= hi2 + tol2)
-            c2 = min(max(x2, lo2), hi2)
-            a2 = (c2 - lo2) / h2
-            fo = b + i2
-            f1 = fo + 1.0
-            z = a2 < f1
-            near = ok & (a2 >= fo) & (a2 < f1 + 1.0) & (a2 < top)
-            t2 = a2 - (fo if z else f1)
+    n2p = Ts.shape[0]
+    for e0 in range(0, n2, seg):
+        e1 = min(e0 + seg, n2)  # the segment's grid points
+        m = min(e0 + seg, n2p) - e0  # its loop, whole vectors
+        b = 0.0
+        for e in (e0, e1 - 1):
+            _, _, j2, _ = _temperature_cell(
+                Ts[e], t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, two_n2
+            )
+            b = j2 - e if e == e0 else min(b, j2 - e)
+        if not (b >= -n2 and b <= n2):  # no cell (NaN): every point one by one
+            b = 0.0
+            m = 0
+        ib = int(b)
+        nfar = 1 if m == 0 else 0
+        q0 = r0 + ib + e0
+        q1 = r1 + ib + e0
+        j0 = J1p[q0 : q0 + m + 2]
+        j1 = J1p[q1 : q1 + m + 2]
+        l0 = L1p[q0 : q0 + m + 2]
+        l1 = L1p[q1 : q1 + m + 2]
+        tq = Ts[e0 : e0 + m]
+        qos = qo[e0 : e0 + m]
+        ios = io[e0 : e0 + m]
+        qls = ql[e0 : e0 + m]
+        lms = lm[e0 : e0 + m]
+        ils = il[e0 : e0 + m]
+        for i in range(m):
+            val, ok, j2, t2 = _temperature_cell(
+                tq[i], t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, two_n2
+            )
+            fo = b + (e0 + i)
+            z = j2 == fo
+            near = ok & (z | (j2 == fo + 1.0))
             s2 = 1.0 - t2
-            ja0, ja1 = _pick(j0[i2], j0[i2 + 1], j0[i2 + 2], z)
-            jb0, jb1 = _pick(j1[i2], j1[i2 + 1], j1[i2 + 2], z)
-            la0, la1 = _pick(l0[i2], l0[i2 + 1], l0[i2 + 2], z)
-            lb0, lb1 = _pick(l1[i2], l1[i2 + 1], l1[i2 + 2], z)
-            w00 = s1 * s2
-            w01 = s1 * t2
-            w10 = t1 * s2
-            w11 = t1 * t2
-            # a dead corner counts with the level l_dead and is left out of the cost-to-go
-            # (selects: the per-point kernel's sums to the bit, dead corners or not)
-            d00 = la0 < LEVEL_DEAD_AT
-            d01 = la1 < LEVEL_DEAD_AT
-            d10 = lb0 < LEVEL_DEAD_AT
-            d11 = lb1 < LEVEL_DEAD_AT
-            vj = 0.0 + (w00 * ja0 if d00 else 0.0 * 0.0)
-            vl = 0.0 + w00 * (la0 if d00 else l_dead)
-            wsum = 0.0 + (w00 if d00 else 0.0)
-            vj = vj + (w01 * ja1 if d01 else 0.0 * 0.0)
-            vl = vl + w01 * (la1 if d01 else l_dead)
-            wsum = wsum + (w01 if d01 else 0.0)
-            vj = vj + (w10 * jb0 if d10 else 0.0 * 0.0)
-            vl = vl + w10 * (lb0 if d10 else l_dead)
-            wsum = wsum + (w10 if d10 else 0.0)
-            vj = vj + (w11 * jb1 if d11 else 0.0 * 0.0)
-            vl = vl + w11 * (lb1 if d11 else l_dead)
-            wsum = wsum + (w11 if d11 else 0.0)
+            ja0, ja1 = _pick(j0[i], j0[i + 1], j0[i + 2], z)
+            jb0, jb1 = _pick(j1[i], j1[i + 1], j1[i + 2], z)
+            la0, la1 = _pick(l0[i], l0[i + 1], l0[i + 2], z)
+            lb0, lb1 = _pick(l1[i], l1[i + 1], l1[i + 2], z)
+            vj, vl, wsum = _corners(
+                s1 * s2, s1 * t2, t1 * s2, t1 * t2, ja0, ja1, jb0, jb1, la0, la1, lb0, lb1,
+                l_dead,
+            )  # fmt: skip
+            nfar += ok & (not near)
             near = near & (wsum > 0.0)
             val = val + vj / wsum
-            take = near & (vl <= LEVEL_TOL) & (val < qo[i2])
-            qo[i2] = val if take else qo[i2]
-            io[i2] = u if take else io[i2]
-            least = near & (vl < lm[i2])
-            lm[i2] = vl if least else lm[i2]
-            ql[i2] = val if least else ql[i2]
-            il[i2] = u if least else il[i2]
-            nfar += ok & (not near)
-    if nfar == 0:
-        return
-    for i2 in range(n2):
-        x2 = t_ss + (Ts[i2] - t_ss) * decay
-        val = c0 + excess_k * max(x2 - t_hi, 0.0)
-        x2 = min(x2, t_top)
-        if x2 < lo2 - tol2 or x2 > hi2 + tol2:
+            take = near & (vl <= LEVEL_TOL) & (val < qos[i])
+            qos[i] = val if take else qos[i]
+            ios[i] = u if take else ios[i]
+            least = near & (vl < lms[i])
+            lms[i] = vl if least else lms[i]
+            qls[i] = val if least else qls[i]
+            ils[i] = u if least else ils[i]
+        if nfar == 0:
             continue
-        c2 = min(max(x2, lo2), hi2)
-        a2 = (c2 - lo2) / h2
-        if ib >= -n2 and ib <= n2:
+        for i2 in range(e0, e1):
+            val, ok, j2, t2 = _temperature_cell(
+                Ts[i2], t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, two_n2
+            )
             fo = b + i2
-            if (a2 >= fo) & (a2 < fo + 2.0) & (a2 < top):
-                continue  # done in the loop above
-        j2 = min(max(math.floor(a2), 0.0), two_n2)
-        t2 = min(max(a2 - j2, 0.0), 1.0)
-        s2 = 1.0 - t2
-        k2 = int(j2)
-        w00 = s1 * s2
-        w01 = s1 * t2
-        w10 = t1 * s2
-        w11 = t1 * t2
-        q0 = r0 + k2
-        q1 = r1 + k2
-        vj = 0.0
-        vl = 0.0
-        wsum = 0.0
-        for c in range(4):
-            w = w00 if c == 0 else (w01 if c == 1 else (w10 if c == 2 else w11))
-            idx = (q0 if c < 2 else q1) + (c & 1)
-            lc = L1p[idx]
-            if lc < LEVEL_DEAD_AT:
-                vj = vj + w * J1p[idx]
-                vl = vl + w * lc
-                wsum = wsum + w
-            else:
-                vj = vj + 0.0 * 0.0
-                vl = vl + w * l_dead
-                wsum = wsum + 0.0
-        if not wsum > 0.0:
-            continue
-        val = val + vj / wsum
-        _keep(vl, val, u, i2, qo, io, ql, lm, il)
+            if not ok or j2 == fo or j2 == fo + 1.0:
+                continue  # out of the grid, or done in the loop above
+            s2 = 1.0 - t2
+            p0 = r0 + int(j2)
+            p1 = r1 + int(j2)
+            vj, vl, wsum = _corners(
+                s1 * s2, s1 * t2, t1 * s2, t1 * t2, J1p[p0], J1p[p0 + 1], J1p[p1],
+                J1p[p1 + 1], L1p[p0], L1p[p0 + 1], L1p[p1], L1p[p1 + 1], l_dead,
+            )  # fmt: skip
+            if not wsum > 0.0:
+                continue
+            val = val + vj / wsum
+            _keep(vl, val, u, i2, qo, io, ql, lm, il)
 
 
 @njit(cache=True, parallel=True, fastmath=False, error_model="numpy")
@@ -1035,18 +1048,20 @@ def stage_backward_pack_thermal_rows(
     dtq, i_dis, i_chg, decay, r_th, amb = pack[6], pack[7], pack[8], pack[9], pack[10], pack[11]
     excess_k, t_hi, t_top = pack[12], pack[13], pack[14]
     two_n1 = n1 - 2.0
+    n2p = (n2 + 7) // 8 * 8
+    seg = n2p if (1.0 - decay) * n2 < SEG_DRIFT else max(8, int(SEG_DRIFT / (1.0 - decay)) // 8 * 8)
     for i1 in prange(n1):
         soc = lo1 + h1 * i1
         voc = voc_ref + dvoc * (soc - soc_ref)
         r = r0
-        Ts = np.empty(n2)
+        Ts = np.full(n2p, np.nan)
         for i2 in range(n2):
             Ts[i2] = lo2 + h2 * i2
-        q_ok = np.full((n_m, n2), np.inf)
-        i_ok = np.full((n_m, n2), -1, np.int64)
-        q_lv = np.full((n_m, n2), np.inf)
-        l_min = np.full((n_m, n2), np.inf)
-        i_lv = np.full((n_m, n2), -1, np.int64)
+        q_ok = np.full((n_m, n2p), np.inf)
+        i_ok = np.full((n_m, n2p), -1, np.int64)
+        q_lv = np.full((n_m, n2p), np.inf)
+        l_min = np.full((n_m, n2p), np.inf)
+        i_lv = np.full((n_m, n2p), -1, np.int64)
         for mp in range(n_m):
             base_m = mp * n_s
             for u in range(n_u):
@@ -1074,7 +1089,7 @@ def stage_backward_pack_thermal_rows(
                 lm = l_min[mp]
                 il = i_lv[mp]
                 _pack_thermal_row(
-                    Ts, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, n2,
+                    Ts, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, n2, seg,
                     s1, t1, J1p, L1p, row0 + pad, row1 + pad, u, qo, io, ql, lm, il, l_dead,
                 )  # fmt: skip
         for i2 in range(n2):
