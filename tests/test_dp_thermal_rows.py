@@ -76,8 +76,11 @@ def test_thermal_rows_kernel_equals_point_kernel_bit_for_bit(max_stage_s):
     old = _backward_arrays(p, rows=False)
     for a, b in zip(new, old):
         assert np.array_equal(a, b)
-    # stages with dead grid points at the next stage (the dead-corner rule compared as well)
-    # and with points from which no control keeps the windows reachable
-    lv = old[1][1:-1]
-    assert (lv >= KN.LEVEL_DEAD_AT).any()
-    assert ((lv > KN.LEVEL_TOL) & (lv < KN.LEVEL_DEAD_AT)).any()
+    # the rows kernel runs stages 0 .. n - 2 (the last: the per-point kernel): some with dead
+    # grid points at the next stage (the dead-corner rule; 108 stages, measured) and with
+    # points from which no control keeps the windows reachable (the least-level choice
+    # recomputed by _least_level_pack; tens of thousands of points, measured)
+    n = p.n_stages
+    lv = old[1]
+    assert (lv[1:n] >= KN.LEVEL_DEAD_AT).any()
+    assert ((lv[: n - 1] > KN.LEVEL_TOL) & (lv[: n - 1] < KN.LEVEL_DEAD_AT)).any()
