@@ -23,7 +23,12 @@ series_phev_thermal : configs/series_phev_thermal.yaml by the two-state DP (SOC 
     SOC x temperature points (default 101 x 101: 99 temperature points up to the limit and the
     two above it), the start penalty pinned to 0 as in series_phev, one solve; with ``--thermal-callback`` the same problem on the callback
     path (``engine_nd.callback_view``, the numpy model the formulation used before) in the same
-    process, and their ratio (issue 27: under 30 s at 101 x 101).
+    process, and their ratio (issue 27: under 30 s at 101 x 101). With ``--thermal-old-kernels
+    PATH`` (another checkout's ``hevstudy/dp/kernels_nd.py``, e.g. ``git show
+    20ee88a:hevstudy/dp/kernels_nd.py > /tmp/kernels_nd_old.py``) the same problem solved by it
+    and by this checkout's kernels, alternated ``--repeat`` times in this process (the engine's
+    ``kernels_nd`` swapped per solve): CPU and wall time of each solve, ``ratio_cpu`` = old /
+    new of the least CPU times, whether the policy and the cost are the same to the bit.
 
 ``wall_s`` is the fastest of ``--repeat`` solves after a warm-up solve (numba's cache load);
 ``cpu_s`` the process's CPU time (user + system) of the same solves.
@@ -125,10 +130,8 @@ def _study_case(name: str, path: Path, sets: list[str], repeat: int) -> list[dic
     ]
 
 
-def case_series_phev_thermal(repeat: int, grid=(101, 101), callback: bool = False) -> list[dict]:
-    import numpy as np
-
-    from hevstudy.dp.engine_nd import callback_view, solve_nd
+def _thermal_problem(grid):
+    """The thermal case's PackThermalProblemND at ``grid`` (SOC x temperature points)."""
     from hevstudy.dp.formulations import series_thermal as stm
     from hevstudy.planner.jobs import expand
     from hevstudy.powertrain.mission import mission_cycle
@@ -144,11 +147,19 @@ def case_series_phev_thermal(repeat: int, grid=(101, 101), callback: bool = Fals
     data = load_study_data(path, sets)
     job = expand(data, file=str(path), base_dir=path.parent)[0]
     cycle = mission_cycle(job.study, job.base_dir)
-    dp = stm.prepare_series_thermal_study(job.study, cycle, str(path))
+    return stm.prepare_series_thermal_study(job.study, cycle, str(path)).problem
+
+
+def case_series_phev_thermal(repeat: int, grid=(101, 101), callback: bool = False) -> list[dict]:
+    import numpy as np
+
+    from hevstudy.dp.engine_nd import callback_view, solve_nd
+
+    problem = _thermal_problem(grid)
     out = []
-    runs = [("compiled", dp.problem)]
+    runs = [("compiled", problem)]
     if callback:
-        runs.append(("callback", callback_view(dp.problem)))
+        runs.append(("callback", callback_view(problem)))
     res = {}
     for name, problem in runs:
         if name == "compiled":
@@ -193,6 +204,55 @@ def case_series_phev_thermal(repeat: int, grid=(101, 101), callback: bool = Fals
     return out
 
 
+def thermal_old_vs_new(repeat: int, grid, old_path: str, threads) -> dict:
+    """``--thermal-old-kernels``: the thermal case by the kernels_nd module at ``old_path`` and
+    by this checkout's, alternated (module docstring)."""
+    import importlib.util
+    import sys
+
+    import numpy as np
+
+    import hevstudy.dp as dp_pkg
+    from hevstudy.dp import kernels_nd as new
+    from hevstudy.dp.engine_nd import solve_nd
+
+    spec = importlib.util.spec_from_file_location("hevstudy_old_kernels_nd", old_path)
+    assert spec is not None and spec.loader is not None
+    old = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = old  # numba's cache finds a kernel's module by name
+    spec.loader.exec_module(old)
+    problem = _thermal_problem(grid)
+    mods = {"old": old, "new": new}
+    times: dict[str, dict[str, list[float]]] = {k: {"cpu_s": [], "wall_s": []} for k in mods}
+    res = {}
+    try:
+        for mod in mods.values():  # warm-up: numba's cache load (or compile)
+            dp_pkg.kernels_nd = mod  # type: ignore[attr-defined]
+            solve_nd(problem, penalty=1e4, threads=threads)
+        for r in range(max(repeat, 1)):
+            for name in ("old", "new") if r % 2 == 0 else ("new", "old"):
+                dp_pkg.kernels_nd = mods[name]  # type: ignore[attr-defined]
+                t0, c0 = time.perf_counter(), time.process_time()
+                res[name] = solve_nd(problem, penalty=1e4, threads=threads)
+                times[name]["wall_s"].append(round(time.perf_counter() - t0, 3))
+                times[name]["cpu_s"].append(round(time.process_time() - c0, 3))
+    finally:
+        dp_pkg.kernels_nd = new  # type: ignore[attr-defined]
+    a, b = res["old"], res["new"]
+    return {
+        "case": "series_phev_thermal/old_vs_new",
+        "old_kernels": old_path,
+        "grid": [g.n for g in problem.grids] + [len(problem.controls[0])],
+        "threads": [a.threads, b.threads],
+        **{f"{k}_{q}": v for k in mods for q, v in times[k].items()},
+        "ratio_cpu": round(min(times["old"]["cpu_s"]) / min(times["new"]["cpu_s"]), 3),
+        "same_policy": bool(np.array_equal(a.policy, b.policy)),
+        "same_cost": a.total_cost == b.total_cost,
+        "total_cost_eur": b.total_cost,
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+    }
+
+
 #: sizes at the shipped studies' convex optima (hevstudy run, 2026-12-17)
 SERIES_PHEV = [
     "components.motor.scale=1.19",
@@ -229,9 +289,21 @@ def main() -> None:
     ap.add_argument("--cases", default=",".join(c for c in CASES if c != "series_phev_thermal"))
     ap.add_argument("--thermal-grid", default="101x101", help="SOC x temperature points")
     ap.add_argument("--thermal-callback", action="store_true", help="also the callback path")
+    ap.add_argument(
+        "--thermal-old-kernels",
+        default=None,
+        help="series_phev_thermal: only the old-vs-new comparison with this kernels_nd.py",
+    )
+    ap.add_argument(
+        "--threads", type=int, default=None, help="--thermal-old-kernels: threads (default auto)"
+    )
     args = ap.parse_args()
     for name in args.cases.split(","):
-        if name == "series_phev_thermal":
+        if name == "series_phev_thermal" and args.thermal_old_kernels:
+            grid = tuple(int(v) for v in args.thermal_grid.split("x"))
+            th = "auto" if args.threads is None else args.threads
+            lines = [thermal_old_vs_new(args.repeat, grid, args.thermal_old_kernels, th)]
+        elif name == "series_phev_thermal":
             grid = tuple(int(v) for v in args.thermal_grid.split("x"))
             lines = case_series_phev_thermal(args.repeat, grid, args.thermal_callback)
         else:
