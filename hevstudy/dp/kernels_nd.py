@@ -683,6 +683,31 @@ def stage_backward_2d_rows(
 
 
 @njit(inline="always", fastmath=False, error_model="numpy")
+def _corners(w00, w01, w10, w11, j00, j01, j10, j11, l00, l01, l10, l11, l_dead):
+    """(sum of weight x cost-to-go, level, live weight) over the four corners of a bilinear
+    point in engine_nd._interp2's order (0, 0), (0, 1), (1, 0), (1, 1): a dead corner (level
+    >= LEVEL_DEAD_AT) counts with the level ``l_dead`` and is left out of the cost-to-go
+    (adds 0.0 * 0.0), the per-point kernel's sums to the bit. Selects, no branch."""
+    a00 = l00 < LEVEL_DEAD_AT
+    a01 = l01 < LEVEL_DEAD_AT
+    a10 = l10 < LEVEL_DEAD_AT
+    a11 = l11 < LEVEL_DEAD_AT
+    vj = 0.0 + (w00 * j00 if a00 else 0.0 * 0.0)
+    vl = 0.0 + w00 * (l00 if a00 else l_dead)
+    wsum = 0.0 + (w00 if a00 else 0.0)
+    vj = vj + (w01 * j01 if a01 else 0.0 * 0.0)
+    vl = vl + w01 * (l01 if a01 else l_dead)
+    wsum = wsum + (w01 if a01 else 0.0)
+    vj = vj + (w10 * j10 if a10 else 0.0 * 0.0)
+    vl = vl + w10 * (l10 if a10 else l_dead)
+    wsum = wsum + (w10 if a10 else 0.0)
+    vj = vj + (w11 * j11 if a11 else 0.0 * 0.0)
+    vl = vl + w11 * (l11 if a11 else l_dead)
+    wsum = wsum + (w11 if a11 else 0.0)
+    return vj, vl, wsum
+
+
+@njit(inline="always", fastmath=False, error_model="numpy")
 def _pack_current(p, voc, r, i_dis, i_chg):
     """The pack's current at net power ``p`` (``engine_nd.pack_thermal_model``'s arithmetic)
     and whether it is feasible: the power deliverable (Voc^2 >= 4 R P) and the current within
@@ -786,6 +811,9 @@ def stage_backward_pack_thermal(
                     vl = 0.0
                     wsum = 0.0
                     # corners in engine_nd._interp2's order: (0, 0), (0, 1), (1, 0), (1, 1)
+                    # (branches, not _corners' selects: 12.0-13.4 against 13.5-15.8 s of CPU
+                    # for every stage of 41 x 23 on this kernel, 3 runs each alternated, load
+                    # 6.5, same bits, 2026-12-25)
                     for c in range(4):
                         b1 = c >> 1
                         b2 = c & 1
@@ -871,31 +899,6 @@ def backward_pack_thermal(problem, windows, J, L, policy, penalty, threads, rows
 def _pick(a0, a1, a2, z):
     """(value at the cell, at the cell + 1) from three contiguous values: cell 0 or 1."""
     return (a0 if z else a1), (a1 if z else a2)
-
-
-@njit(inline="always", fastmath=False, error_model="numpy")
-def _corners(w00, w01, w10, w11, j00, j01, j10, j11, l00, l01, l10, l11, l_dead):
-    """(sum of weight x cost-to-go, level, live weight) over the four corners of a bilinear
-    point in engine_nd._interp2's order (0, 0), (0, 1), (1, 0), (1, 1): a dead corner (level
-    >= LEVEL_DEAD_AT) counts with the level ``l_dead`` and is left out of the cost-to-go
-    (adds 0.0 * 0.0), the per-point kernel's sums to the bit. Selects, no branch."""
-    a00 = l00 < LEVEL_DEAD_AT
-    a01 = l01 < LEVEL_DEAD_AT
-    a10 = l10 < LEVEL_DEAD_AT
-    a11 = l11 < LEVEL_DEAD_AT
-    vj = 0.0 + (w00 * j00 if a00 else 0.0 * 0.0)
-    vl = 0.0 + w00 * (l00 if a00 else l_dead)
-    wsum = 0.0 + (w00 if a00 else 0.0)
-    vj = vj + (w01 * j01 if a01 else 0.0 * 0.0)
-    vl = vl + w01 * (l01 if a01 else l_dead)
-    wsum = wsum + (w01 if a01 else 0.0)
-    vj = vj + (w10 * j10 if a10 else 0.0 * 0.0)
-    vl = vl + w10 * (l10 if a10 else l_dead)
-    wsum = wsum + (w10 if a10 else 0.0)
-    vj = vj + (w11 * j11 if a11 else 0.0 * 0.0)
-    vl = vl + w11 * (l11 if a11 else l_dead)
-    wsum = wsum + (w11 if a11 else 0.0)
-    return vj, vl, wsum
 
 
 @njit(inline="always", fastmath=False, error_model="numpy")
