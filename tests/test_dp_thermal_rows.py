@@ -3,9 +3,9 @@
 the per-point kernel's cost-to-go, level and policy to the last bit at every stage
 (``kernels_nd.stage_backward_pack_thermal``, itself pinned to the callback path's numpy model
 by tests/test_dp_speed_kernels.py), with the temperature points in one segment per row
-(1 s stages), in several (60 s stages: the next cell's offset drifts by more than
-``SEG_DRIFT`` over the row) and with cells two or more away within a segment (600 s stages),
-done one by one after it.
+(1 s stages), in several with the cell picked among three (60 s stages: the next cell's
+offset drifts by more than ``SEG_DRIFT`` over the row) and with cells farther than that within
+a segment (600 s stages), done one by one after it.
 """
 
 from __future__ import annotations
@@ -69,9 +69,9 @@ def test_thermal_rows_kernel_equals_point_kernel_bit_for_bit(max_stage_s):
     assert (drift < KN.SEG_DRIFT).any() and (drift >= KN.SEG_DRIFT).any()
     if max_stage_s == 600.0:
         # 600 s stages (decay 0.59, the thermal time constant about 1130 s): the offset moves
-        # by 0.41 cell per point, 3.3 over a segment of 8, so most points of a segment are two
-        # or more cells from its base: the one-by-one path
-        assert (drift / n2 * 8 > 2.0).any()
+        # by 0.41 cell per point, 3.3 over a segment of 8 (the least), so points of a segment
+        # lie three or more cells above its base: the one-by-one path
+        assert (drift / n2 * 8 > 3.0).any()
     new = _backward_arrays(p, rows=True)
     old = _backward_arrays(p, rows=False)
     for a, b in zip(new, old):

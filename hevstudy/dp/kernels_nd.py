@@ -27,9 +27,12 @@ ROWS_BLOCK = 8
 #: the drift of the next temperature's cell offset over a segment of
 #: ``_pack_thermal_row`` ((1 - decay) x points [grid steps]) below which it is one cell or the
 #: next: a row in one segment when ``(1 - decay) n2`` is below it (1 s stages of the shipped
-#: study: 0.09 over 101 points), else segments of a multiple of 8 points (60 s stages,
-#: decay 0.948: 16 points)
+#: study: 0.09 over 101 points)
 SEG_DRIFT = 0.9
+#: else segments of a multiple of 8 points drifting below this, the cell picked among three
+#: (60 s stages, decay 0.948: 32 points; 4.4-4.9 in place of 5.2-6.1 ns of CPU per evaluation
+#: against two cells in segments of 16, one thread, 2026-12-25)
+SEG_DRIFT_WIDE = 1.8
 
 
 @njit(inline="always", fastmath=False)
@@ -938,10 +941,19 @@ def _soc_move(p, c0, voc, r, soc, dtq, i_dis, i_chg, r_th, amb, lo1, h1, hi1, to
     return True, t_ss, c0, 1.0 - t1, t1, int(j1)
 
 
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _pick3(a0, a1, a2, a3, z1, z2):
+    """(value at the cell, at the cell + 1) from four contiguous values: cell 0, 1 (``z1``)
+    or 2 (``z2``)."""
+    lo = a2 if z2 else (a1 if z1 else a0)
+    hi = a3 if z2 else (a2 if z1 else a1)
+    return lo, hi
+
+
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _pack_thermal_row(
     Ts, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, n2, seg, s1, t1, J1p, L1p,
-    r0, r1, u, qo, io, lm, l_dead,
+    r0, r1, u, qo, io, lm, l_dead, wide,
 ):  # fmt: skip
     """The running minima of ``stage_backward_pack_thermal_rows`` (``qo``, ``io``: the
     cheapest value keeping the windows reachable and its control; ``lm``: the least level) at
@@ -954,7 +966,8 @@ def _pack_thermal_row(
 
     The next temperature rises with the temperature at a slope ``decay`` below 1 [grid steps
     per step], so over a segment of ``seg`` points with ``seg (1 - decay) < 1`` the next cell
-    of point i2 is ``i2 + b`` or the one above, ``b`` the least offset at the segment's ends:
+    of point i2 is ``i2 + b`` or the one above (``wide``: or the one above that, segments
+    drifting below 2), ``b`` the least offset at the segment's ends:
     the corners are picked by selects from contiguous loads of the padded rows ``J1p[r0 ..]``,
     ``J1p[r1 ..]`` (no gather), and the loop vectorises. The cell and weight are the per-point
     kernel's (``_temperature_cell``, clamped edges included), so the picked cell is that
@@ -980,10 +993,10 @@ def _pack_thermal_row(
         nfar = 1 if m == 0 else 0
         q0 = r0 + ib + e0
         q1 = r1 + ib + e0
-        j0 = J1p[q0 : q0 + m + 2]
-        j1 = J1p[q1 : q1 + m + 2]
-        l0 = L1p[q0 : q0 + m + 2]
-        l1 = L1p[q1 : q1 + m + 2]
+        j0 = J1p[q0 : q0 + m + 3]
+        j1 = J1p[q1 : q1 + m + 3]
+        l0 = L1p[q0 : q0 + m + 3]
+        l1 = L1p[q1 : q1 + m + 3]
         tq = Ts[e0 : e0 + m]
         qos = qo[e0 : e0 + m]
         ios = io[e0 : e0 + m]
@@ -994,12 +1007,21 @@ def _pack_thermal_row(
             )
             fo = b + (e0 + i)
             z = j2 == fo
-            near = ok & (z | (j2 == fo + 1.0))
+            z1 = j2 == fo + 1.0
             s2 = 1.0 - t2
-            ja0, ja1 = _pick(j0[i], j0[i + 1], j0[i + 2], z)
-            jb0, jb1 = _pick(j1[i], j1[i + 1], j1[i + 2], z)
-            la0, la1 = _pick(l0[i], l0[i + 1], l0[i + 2], z)
-            lb0, lb1 = _pick(l1[i], l1[i + 1], l1[i + 2], z)
+            if wide:
+                z2 = j2 == fo + 2.0
+                near = ok & (z | z1 | z2)
+                ja0, ja1 = _pick3(j0[i], j0[i + 1], j0[i + 2], j0[i + 3], z1, z2)
+                jb0, jb1 = _pick3(j1[i], j1[i + 1], j1[i + 2], j1[i + 3], z1, z2)
+                la0, la1 = _pick3(l0[i], l0[i + 1], l0[i + 2], l0[i + 3], z1, z2)
+                lb0, lb1 = _pick3(l1[i], l1[i + 1], l1[i + 2], l1[i + 3], z1, z2)
+            else:
+                near = ok & (z | z1)
+                ja0, ja1 = _pick(j0[i], j0[i + 1], j0[i + 2], z)
+                jb0, jb1 = _pick(j1[i], j1[i + 1], j1[i + 2], z)
+                la0, la1 = _pick(l0[i], l0[i + 1], l0[i + 2], z)
+                lb0, lb1 = _pick(l1[i], l1[i + 1], l1[i + 2], z)
             vj, vl, wsum = _corners(
                 s1 * s2, s1 * t2, t1 * s2, t1 * t2, ja0, ja1, jb0, jb1, la0, la1, lb0, lb1,
                 l_dead,
@@ -1018,7 +1040,7 @@ def _pack_thermal_row(
                 Ts[i2], t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, two_n2
             )
             fo = b + i2
-            if m > 0 and (not ok or j2 == fo or j2 == fo + 1.0):
+            if m > 0 and (not ok or j2 == fo or j2 == fo + 1.0 or (wide and j2 == fo + 2.0)):
                 continue  # out of the grid, or done in the loop above
             vl, val = _point_value(val, ok, j2, t2, s1, t1, J1p, L1p, r0, r1, l_dead)
             if vl == np.inf:
@@ -1134,7 +1156,8 @@ def stage_backward_pack_thermal_rows(
     n_s = n1 * n2
     two_n1 = n1 - 2.0
     n2p = (n2 + 7) // 8 * 8
-    seg = n2p if (1.0 - decay) * n2 < SEG_DRIFT else max(8, int(SEG_DRIFT / (1.0 - decay)) // 8 * 8)
+    wide = (1.0 - decay) * n2 >= SEG_DRIFT
+    seg = n2p if not wide else max(8, int(SEG_DRIFT_WIDE / (1.0 - decay)) // 8 * 8)
     for i1 in prange(n1):
         soc = lo1 + h1 * i1
         voc = voc_ref + dvoc * (soc - soc_ref)
@@ -1159,6 +1182,7 @@ def stage_backward_pack_thermal_rows(
                 _pack_thermal_row(
                     Ts, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, n2, seg,
                     s1, t1, J1p, L1p, row0, row0 + n2, u, q_ok[mp], i_ok[mp], l_min[mp], l_dead,
+                    wide,
                 )  # fmt: skip
         for i2 in range(n2):
             s = i1 * n2 + i2
