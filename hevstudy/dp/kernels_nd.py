@@ -24,6 +24,15 @@ LEVEL_DEAD = 1e30
 LEVEL_DEAD_AT = 1e29
 #: rows of state 1 per work item of ``stage_backward_2d_rows``
 ROWS_BLOCK = 8
+#: the drift of the next temperature's cell offset over a segment of
+#: ``_pack_thermal_row`` ((1 - decay) x points [grid steps]) below which it is one cell or the
+#: next: a row in one segment when ``(1 - decay) n2`` is below it (1 s stages of the shipped
+#: study: 0.09 over 101 points)
+SEG_DRIFT = 0.9
+#: else segments of a multiple of 8 points drifting below this, the cell picked among three
+#: (60 s stages, decay 0.948: 32 points; 4.4-4.9 in place of 5.2-6.1 ns of CPU per evaluation
+#: against two cells in segments of 16, one thread, 2026-12-25)
+SEG_DRIFT_WIDE = 1.8
 
 
 @njit(inline="always", fastmath=False)
@@ -677,6 +686,31 @@ def stage_backward_2d_rows(
 
 
 @njit(inline="always", fastmath=False, error_model="numpy")
+def _corners(w00, w01, w10, w11, j00, j01, j10, j11, l00, l01, l10, l11, l_dead):
+    """(sum of weight x cost-to-go, level, live weight) over the four corners of a bilinear
+    point in engine_nd._interp2's order (0, 0), (0, 1), (1, 0), (1, 1): a dead corner (level
+    >= LEVEL_DEAD_AT) counts with the level ``l_dead`` and is left out of the cost-to-go
+    (adds 0.0 * 0.0), the per-point kernel's sums to the bit. Selects, no branch."""
+    a00 = l00 < LEVEL_DEAD_AT
+    a01 = l01 < LEVEL_DEAD_AT
+    a10 = l10 < LEVEL_DEAD_AT
+    a11 = l11 < LEVEL_DEAD_AT
+    vj = 0.0 + (w00 * j00 if a00 else 0.0 * 0.0)
+    vl = 0.0 + w00 * (l00 if a00 else l_dead)
+    wsum = 0.0 + (w00 if a00 else 0.0)
+    vj = vj + (w01 * j01 if a01 else 0.0 * 0.0)
+    vl = vl + w01 * (l01 if a01 else l_dead)
+    wsum = wsum + (w01 if a01 else 0.0)
+    vj = vj + (w10 * j10 if a10 else 0.0 * 0.0)
+    vl = vl + w10 * (l10 if a10 else l_dead)
+    wsum = wsum + (w10 if a10 else 0.0)
+    vj = vj + (w11 * j11 if a11 else 0.0 * 0.0)
+    vl = vl + w11 * (l11 if a11 else l_dead)
+    wsum = wsum + (w11 if a11 else 0.0)
+    return vj, vl, wsum
+
+
+@njit(inline="always", fastmath=False, error_model="numpy")
 def _pack_current(p, voc, r, i_dis, i_chg):
     """The pack's current at net power ``p`` (``engine_nd.pack_thermal_model``'s arithmetic)
     and whether it is feasible: the power deliverable (Voc^2 >= 4 R P) and the current within
@@ -780,6 +814,9 @@ def stage_backward_pack_thermal(
                     vl = 0.0
                     wsum = 0.0
                     # corners in engine_nd._interp2's order: (0, 0), (0, 1), (1, 0), (1, 1)
+                    # (branches, not _corners' selects: 12.0-13.4 against 13.5-15.8 s of CPU
+                    # for every stage of 41 x 23 on this kernel, 3 runs each alternated, load
+                    # 6.5, same bits, 2026-12-25)
                     for c in range(4):
                         b1 = c >> 1
                         b2 = c & 1
@@ -833,7 +870,7 @@ def backward_pack_thermal(problem, windows, J, L, policy, penalty, threads, rows
     Lk = np.empty((n_m, n_s))
     Pk = np.empty((n_m, n_s), np.int64)
     empty = np.zeros(1)
-    pad = g_t.n + 2  # the shifted loads of _pack_thermal_row stay inside the padded rows
+    pad = g_t.n + 10  # the shifted loads of _pack_thermal_row stay inside the padded rows
     zpad = np.zeros(pad)
     before = numba.get_num_threads()
     if threads is not None:
@@ -867,134 +904,215 @@ def _pick(a0, a1, a2, z):
     return (a0 if z else a1), (a1 if z else a2)
 
 
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _temperature_cell(T, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, two_n2):
+    """(stage value before the cost-to-go, inside the grid, lower node j2 as a float, weight
+    t2 of the upper node) of the next temperature from temperature ``T``: the per-point
+    kernel's arithmetic (``np.floor`` of the clamped position: ``math.floor``'s value)."""
+    x2 = t_ss + (T - t_ss) * decay
+    val = c0 + excess_k * max(x2 - t_hi, 0.0)
+    x2 = min(x2, t_top)
+    ok = (x2 >= lo2 - tol2) & (x2 <= hi2 + tol2)
+    c2 = min(max(x2, lo2), hi2)
+    a2 = (c2 - lo2) / h2
+    j2 = min(max(np.floor(a2), 0.0), two_n2)
+    t2 = min(max(a2 - j2, 0.0), 1.0)
+    return val, ok, j2, t2
+
+
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _soc_move(p, c0, voc, r, soc, dtq, i_dis, i_chg, r_th, amb, lo1, h1, hi1, tol1, two_n1):
+    """(feasible, steady-state temperature, stage cost, 1 - t1, t1, lower node j1) of one
+    (SOC point, mode, control) at net power ``p`` of a temperature-independent resistance
+    ``r``: the current, the next SOC and its cell, the loss heating the pack (the per-point
+    kernel's arithmetic)."""
+    ib, ok = _pack_current(p, voc, r, i_dis, i_chg)
+    if not ok:
+        return False, 0.0, 0.0, 0.0, 0.0, 0
+    x1 = soc - ib * dtq
+    if x1 < lo1 - tol1 or x1 > hi1 + tol1:
+        return False, 0.0, 0.0, 0.0, 0.0, 0
+    loss = r * ib * ib
+    t_ss = amb + r_th * loss
+    c1 = min(max(x1, lo1), hi1)
+    a1 = (c1 - lo1) / h1
+    j1 = min(max(math.floor(a1), 0.0), two_n1)
+    t1 = min(max(a1 - j1, 0.0), 1.0)
+    return True, t_ss, c0, 1.0 - t1, t1, int(j1)
+
+
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _pick3(a0, a1, a2, a3, z1, z2):
+    """(value at the cell, at the cell + 1) from four contiguous values: cell 0, 1 (``z1``)
+    or 2 (``z2``)."""
+    lo = a2 if z2 else (a1 if z1 else a0)
+    hi = a3 if z2 else (a2 if z1 else a1)
+    return lo, hi
+
+
 @njit(cache=True, fastmath=False, error_model="numpy")
 def _pack_thermal_row(
-    Ts, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, n2, s1, t1, J1p, L1p,
-    r0, r1, u, qo, io, ql, lm, il, l_dead,
+    Ts, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, n2, seg, s1, t1, J1p, L1p,
+    r0, r1, u, qo, io, lm, l_dead, wide,
 ):  # fmt: skip
     """The running minima of ``stage_backward_pack_thermal_rows`` (``qo``, ``io``: the
-    cheapest value keeping the windows reachable and its control; ``lm``, ``ql``, ``il``: the
-    least level, its value and control) at every temperature point i2, updated by control
-    ``u`` of one (SOC point, mode): the stage value (cost + interpolated cost-to-go) and the
-    interpolated level, by the per-point kernel's rules (dead corners included).
+    cheapest value keeping the windows reachable and its control; ``lm``: the least level) at
+    every temperature point i2, updated by control ``u`` of one (SOC point, mode): the stage
+    value (cost + interpolated cost-to-go) and the interpolated level, by the per-point
+    kernel's rules (dead corners included). The least level's value and control are not kept
+    (two running arrays fewer: 3.1 in place of 4.2 ns per evaluation of a 1 s stage, 4.5 in
+    place of 10.1 of a 60 s one, one thread, 2026-12-25): ``_least_level_pack`` recomputes
+    them where they are the choice.
 
-    The next temperature rises with the temperature at a slope below 1, so the next cell of
-    point i2 is ``i2 + base`` or the one above, ``base`` the smallest offset (at the first or
-    the last point): the cells are picked by selects from contiguous loads of the padded rows
-    ``J1p[r0 ..]``, ``J1p[r1 ..]`` (no gather), and the loop vectorises. The cell test compares
-    the position with the float integers (exact), so where it holds the cell is
-    ``floor(position)`` unclamped and the arithmetic is the per-point kernel's, to the bit; the
-    other points (the clamped top, farther cells) are done one by one after the loop."""
+    The next temperature rises with the temperature at a slope ``decay`` below 1 [grid steps
+    per step], so over a segment of ``seg`` points with ``seg (1 - decay) < 1`` the next cell
+    of point i2 is ``i2 + b`` or the one above (``wide``: or the one above that, segments
+    drifting below 2), ``b`` the least offset at the segment's ends:
+    the corners are picked by selects from contiguous loads of the padded rows ``J1p[r0 ..]``,
+    ``J1p[r1 ..]`` (no gather), and the loop vectorises. The cell and weight are the per-point
+    kernel's (``_temperature_cell``, clamped edges included), so the picked cell is that
+    kernel's wherever it is one of the two; the other points (a cell two or more away: rows
+    whose next temperature is held at the top of the grid) are done one by one after their
+    segment. ``Ts`` holds the ``n2`` temperatures and NaN up to its length, a multiple of 8
+    (no candidate; the loops run whole vectors)."""
     two_n2 = n2 - 2.0
-    top = n2 - 1.0
-    # the offsets of the first and the last point (the per-point arithmetic)
-    b = 0.0
-    for e in (0, n2 - 1):
-        x2 = min(t_ss + (Ts[e] - t_ss) * decay, t_top)
-        a2 = (min(max(x2, lo2), hi2) - lo2) / h2
-        o = min(max(math.floor(a2), 0.0), two_n2) - e
-        b = o if e == 0 else min(b, o)
-    nfar = 0
-    ib = int(b)
-    if ib < -n2 or ib > n2:
-        nfar = n2  # far shifts: every point one by one
-    else:
-        j0 = J1p[r0 + ib : r0 + ib + n2 + 2]
-        j1 = J1p[r1 + ib : r1 + ib + n2 + 2]
-        l0 = L1p[r0 + ib : r0 + ib + n2 + 2]
-        l1 = L1p[r1 + ib : r1 + ib + n2 + 2]
-        for i2 in range(n2):
-            x2 = t_ss + (Ts[i2] - t_ss) * decay
-            val = c0 + excess_k * max(x2 - t_hi, 0.0)
-            x2 = min(x2, t_top)
-            ok = (x2 >= lo2 - tol2) & (x2 <= hi2 + tol2)
-            c2 = min(max(x2, lo2), hi2)
-            a2 = (c2 - lo2) / h2
-            fo = b + i2
-            f1 = fo + 1.0
-            z = a2 < f1
-            near = ok & (a2 >= fo) & (a2 < f1 + 1.0) & (a2 < top)
-            t2 = a2 - (fo if z else f1)
+    n2p = Ts.shape[0]
+    for e0 in range(0, n2, seg):
+        e1 = min(e0 + seg, n2)  # the segment's grid points
+        m = min(e0 + seg, n2p) - e0  # its loop, whole vectors
+        b = 0.0
+        for e in (e0, e1 - 1):
+            _, _, j2, _ = _temperature_cell(
+                Ts[e], t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, two_n2
+            )
+            b = j2 - e if e == e0 else min(b, j2 - e)
+        if not (b >= -n2 and b <= n2):  # no cell (NaN): every point one by one
+            b = 0.0
+            m = 0
+        ib = int(b)
+        nfar = 1 if m == 0 else 0
+        q0 = r0 + ib + e0
+        q1 = r1 + ib + e0
+        j0 = J1p[q0 : q0 + m + 3]
+        j1 = J1p[q1 : q1 + m + 3]
+        l0 = L1p[q0 : q0 + m + 3]
+        l1 = L1p[q1 : q1 + m + 3]
+        tq = Ts[e0 : e0 + m]
+        qos = qo[e0 : e0 + m]
+        ios = io[e0 : e0 + m]
+        lms = lm[e0 : e0 + m]
+        for i in range(m):
+            val, ok, j2, t2 = _temperature_cell(
+                tq[i], t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, two_n2
+            )
+            fo = b + (e0 + i)
+            z = j2 == fo
+            z1 = j2 == fo + 1.0
             s2 = 1.0 - t2
-            ja0, ja1 = _pick(j0[i2], j0[i2 + 1], j0[i2 + 2], z)
-            jb0, jb1 = _pick(j1[i2], j1[i2 + 1], j1[i2 + 2], z)
-            la0, la1 = _pick(l0[i2], l0[i2 + 1], l0[i2 + 2], z)
-            lb0, lb1 = _pick(l1[i2], l1[i2 + 1], l1[i2 + 2], z)
-            w00 = s1 * s2
-            w01 = s1 * t2
-            w10 = t1 * s2
-            w11 = t1 * t2
-            # a dead corner counts with the level l_dead and is left out of the cost-to-go
-            # (selects: the per-point kernel's sums to the bit, dead corners or not)
-            d00 = la0 < LEVEL_DEAD_AT
-            d01 = la1 < LEVEL_DEAD_AT
-            d10 = lb0 < LEVEL_DEAD_AT
-            d11 = lb1 < LEVEL_DEAD_AT
-            vj = 0.0 + (w00 * ja0 if d00 else 0.0 * 0.0)
-            vl = 0.0 + w00 * (la0 if d00 else l_dead)
-            wsum = 0.0 + (w00 if d00 else 0.0)
-            vj = vj + (w01 * ja1 if d01 else 0.0 * 0.0)
-            vl = vl + w01 * (la1 if d01 else l_dead)
-            wsum = wsum + (w01 if d01 else 0.0)
-            vj = vj + (w10 * jb0 if d10 else 0.0 * 0.0)
-            vl = vl + w10 * (lb0 if d10 else l_dead)
-            wsum = wsum + (w10 if d10 else 0.0)
-            vj = vj + (w11 * jb1 if d11 else 0.0 * 0.0)
-            vl = vl + w11 * (lb1 if d11 else l_dead)
-            wsum = wsum + (w11 if d11 else 0.0)
+            if wide:
+                z2 = j2 == fo + 2.0
+                near = ok & (z | z1 | z2)
+                ja0, ja1 = _pick3(j0[i], j0[i + 1], j0[i + 2], j0[i + 3], z1, z2)
+                jb0, jb1 = _pick3(j1[i], j1[i + 1], j1[i + 2], j1[i + 3], z1, z2)
+                la0, la1 = _pick3(l0[i], l0[i + 1], l0[i + 2], l0[i + 3], z1, z2)
+                lb0, lb1 = _pick3(l1[i], l1[i + 1], l1[i + 2], l1[i + 3], z1, z2)
+            else:
+                near = ok & (z | z1)
+                ja0, ja1 = _pick(j0[i], j0[i + 1], j0[i + 2], z)
+                jb0, jb1 = _pick(j1[i], j1[i + 1], j1[i + 2], z)
+                la0, la1 = _pick(l0[i], l0[i + 1], l0[i + 2], z)
+                lb0, lb1 = _pick(l1[i], l1[i + 1], l1[i + 2], z)
+            vj, vl, wsum = _corners(
+                s1 * s2, s1 * t2, t1 * s2, t1 * t2, ja0, ja1, jb0, jb1, la0, la1, lb0, lb1,
+                l_dead,
+            )  # fmt: skip
+            nfar += ok & (not near)
             near = near & (wsum > 0.0)
             val = val + vj / wsum
-            take = near & (vl <= LEVEL_TOL) & (val < qo[i2])
-            qo[i2] = val if take else qo[i2]
-            io[i2] = u if take else io[i2]
-            least = near & (vl < lm[i2])
-            lm[i2] = vl if least else lm[i2]
-            ql[i2] = val if least else ql[i2]
-            il[i2] = u if least else il[i2]
-            nfar += ok & (not near)
-    if nfar == 0:
-        return
-    for i2 in range(n2):
-        x2 = t_ss + (Ts[i2] - t_ss) * decay
-        val = c0 + excess_k * max(x2 - t_hi, 0.0)
-        x2 = min(x2, t_top)
-        if x2 < lo2 - tol2 or x2 > hi2 + tol2:
+            take = near & (vl <= LEVEL_TOL) & (val < qos[i])
+            qos[i] = val if take else qos[i]
+            ios[i] = u if take else ios[i]
+            lms[i] = vl if near & (vl < lms[i]) else lms[i]
+        if nfar == 0:
             continue
-        c2 = min(max(x2, lo2), hi2)
-        a2 = (c2 - lo2) / h2
-        if ib >= -n2 and ib <= n2:
+        for i2 in range(e0, e1):
+            val, ok, j2, t2 = _temperature_cell(
+                Ts[i2], t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, two_n2
+            )
             fo = b + i2
-            if (a2 >= fo) & (a2 < fo + 2.0) & (a2 < top):
-                continue  # done in the loop above
-        j2 = min(max(math.floor(a2), 0.0), two_n2)
-        t2 = min(max(a2 - j2, 0.0), 1.0)
-        s2 = 1.0 - t2
-        k2 = int(j2)
-        w00 = s1 * s2
-        w01 = s1 * t2
-        w10 = t1 * s2
-        w11 = t1 * t2
-        q0 = r0 + k2
-        q1 = r1 + k2
-        vj = 0.0
-        vl = 0.0
-        wsum = 0.0
-        for c in range(4):
-            w = w00 if c == 0 else (w01 if c == 1 else (w10 if c == 2 else w11))
-            idx = (q0 if c < 2 else q1) + (c & 1)
-            lc = L1p[idx]
-            if lc < LEVEL_DEAD_AT:
-                vj = vj + w * J1p[idx]
-                vl = vl + w * lc
-                wsum = wsum + w
-            else:
-                vj = vj + 0.0 * 0.0
-                vl = vl + w * l_dead
-                wsum = wsum + 0.0
-        if not wsum > 0.0:
+            if m > 0 and (not ok or j2 == fo or j2 == fo + 1.0 or (wide and j2 == fo + 2.0)):
+                continue  # out of the grid, or done in the loop above
+            vl, val = _point_value(val, ok, j2, t2, s1, t1, J1p, L1p, r0, r1, l_dead)
+            if vl == np.inf:
+                continue
+            if vl <= LEVEL_TOL and val < qo[i2]:
+                qo[i2] = val
+                io[i2] = u
+            if vl < lm[i2]:
+                lm[i2] = vl
+
+
+@njit(inline="always", fastmath=False, error_model="numpy")
+def _point_value(val, ok, j2, t2, s1, t1, J1p, L1p, r0, r1, l_dead):
+    """(level, value) of one point from ``_temperature_cell``'s (val, ok, j2, t2) and the
+    SOC cell's weights and padded rows, one by one; level inf when it is no candidate (out of
+    the grid, no live corner)."""
+    if not ok:
+        return np.inf, 0.0
+    s2 = 1.0 - t2
+    p0 = r0 + int(j2)
+    p1 = r1 + int(j2)
+    vj, vl, wsum = _corners(
+        s1 * s2, s1 * t2, t1 * s2, t1 * t2, J1p[p0], J1p[p0 + 1], J1p[p1], J1p[p1 + 1],
+        L1p[p0], L1p[p0 + 1], L1p[p1], L1p[p1 + 1], l_dead,
+    )  # fmt: skip
+    if not wsum > 0.0:
+        return np.inf, 0.0
+    return vl, val + vj / wsum
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _least_level_pack(
+    i1, i2, mp, p_net, cost, reason, pack, g1, g2, J1p, L1p, pad, l_dead
+):  # fmt: skip
+    """(value, control) of the least-level control of next mode ``mp`` at grid point
+    (i1, i2), the first on ties: ``stage_backward_pack_thermal``'s choice where no control
+    keeps the windows reachable, recomputed with ``stage_backward_pack_thermal_rows``'s
+    operations (``_soc_move``, ``_temperature_cell``, ``_corners``): the same bits."""
+    n_u = cost.shape[1]
+    lo1, h1, n1, hi1 = g1[0], g1[1], int(g1[2]), g1[3]
+    lo2, h2, n2, hi2 = g2[0], g2[1], int(g2[2]), g2[3]
+    tol1 = K.TOL_STEPS * h1
+    tol2 = K.TOL_STEPS * h2
+    voc_ref, soc_ref, dvoc, r = pack[0], pack[1], pack[2], pack[3]
+    dtq, i_dis, i_chg, decay, r_th, amb = pack[6], pack[7], pack[8], pack[9], pack[10], pack[11]
+    excess_k, t_hi, t_top = pack[12], pack[13], pack[14]
+    soc = lo1 + h1 * i1
+    voc = voc_ref + dvoc * (soc - soc_ref)
+    T = lo2 + h2 * i2
+    base_m = mp * n1 * n2
+    best_l = np.inf
+    best_v = np.inf
+    best_u = -1
+    for u in range(n_u):
+        if reason[mp, u] != 0:
             continue
-        val = val + vj / wsum
-        _keep(vl, val, u, i2, qo, io, ql, lm, il)
+        ok, t_ss, c0, s1, t1, j1 = _soc_move(
+            p_net[mp, u], cost[mp, u], voc, r, soc, dtq, i_dis, i_chg, r_th, amb, lo1, h1, hi1,
+            tol1, n1 - 2.0,
+        )  # fmt: skip
+        if not ok:
+            continue
+        val, ok2, j2, t2 = _temperature_cell(
+            T, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, n2 - 2.0
+        )
+        r0 = pad + base_m + j1 * n2
+        vl, v = _point_value(val, ok2, j2, t2, s1, t1, J1p, L1p, r0, r0 + n2, l_dead)
+        if vl < best_l:
+            best_l = vl
+            best_v = v
+            best_u = u
+    return best_v, best_u
 
 
 @njit(cache=True, parallel=True, fastmath=False, error_model="numpy")
@@ -1023,62 +1141,79 @@ def stage_backward_pack_thermal_rows(
     its cell, the loss and the steady-state temperature depend on the SOC and the control only,
     so they are computed once per (SOC point, mode, control) and the loop over the temperature
     points runs inside, with running minima per temperature point. The same operations in the
-    same order per (point, mode, control) as the per-point kernel: the same bits."""
+    same order per (point, mode, control) as the per-point kernel: the same bits; the reduction
+    over the next modes is ``_best_of_modes``'s, the least level's value and control
+    recomputed (``_least_level_pack``) where no control keeps the windows reachable."""
     n_m = cost.shape[0]
     n_u = cost.shape[1]
     lo1, h1, n1, hi1 = g1[0], g1[1], int(g1[2]), g1[3]
     lo2, h2, n2, hi2 = g2[0], g2[1], int(g2[2]), g2[3]
     tol1 = K.TOL_STEPS * h1
     tol2 = K.TOL_STEPS * h2
-    n_s = n1 * n2
     voc_ref, soc_ref, dvoc, r0 = pack[0], pack[1], pack[2], pack[3]
     dtq, i_dis, i_chg, decay, r_th, amb = pack[6], pack[7], pack[8], pack[9], pack[10], pack[11]
     excess_k, t_hi, t_top = pack[12], pack[13], pack[14]
+    n_s = n1 * n2
     two_n1 = n1 - 2.0
+    n2p = (n2 + 7) // 8 * 8
+    wide = (1.0 - decay) * n2 >= SEG_DRIFT
+    seg = n2p if not wide else max(8, int(SEG_DRIFT_WIDE / (1.0 - decay)) // 8 * 8)
     for i1 in prange(n1):
         soc = lo1 + h1 * i1
         voc = voc_ref + dvoc * (soc - soc_ref)
-        r = r0
-        Ts = np.empty(n2)
+        Ts = np.full(n2p, np.nan)
         for i2 in range(n2):
             Ts[i2] = lo2 + h2 * i2
-        q_ok = np.full((n_m, n2), np.inf)
-        i_ok = np.full((n_m, n2), -1, np.int64)
-        q_lv = np.full((n_m, n2), np.inf)
-        l_min = np.full((n_m, n2), np.inf)
-        i_lv = np.full((n_m, n2), -1, np.int64)
+        q_ok = np.full((n_m, n2p), np.inf)
+        i_ok = np.full((n_m, n2p), -1, np.int64)
+        l_min = np.full((n_m, n2p), np.inf)
         for mp in range(n_m):
             base_m = mp * n_s
             for u in range(n_u):
                 if reason[mp, u] != 0:
                     continue
-                ib, ok = _pack_current(p_net[mp, u], voc, r, i_dis, i_chg)
+                ok, t_ss, c0, s1, t1, j1 = _soc_move(
+                    p_net[mp, u], cost[mp, u], voc, r0, soc, dtq, i_dis, i_chg, r_th, amb, lo1,
+                    h1, hi1, tol1, two_n1,
+                )  # fmt: skip
                 if not ok:
                     continue
-                x1 = soc - ib * dtq
-                if x1 < lo1 - tol1 or x1 > hi1 + tol1:
-                    continue
-                loss = r * ib * ib
-                t_ss = amb + r_th * loss
-                c0 = cost[mp, u]
-                c1 = min(max(x1, lo1), hi1)
-                a1 = (c1 - lo1) / h1
-                j1 = min(max(math.floor(a1), 0.0), two_n1)
-                t1 = min(max(a1 - j1, 0.0), 1.0)
-                s1 = 1.0 - t1
-                row0 = base_m + int(j1) * n2
-                row1 = row0 + n2
-                qo = q_ok[mp]
-                io = i_ok[mp]
-                ql = q_lv[mp]
-                lm = l_min[mp]
-                il = i_lv[mp]
+                row0 = pad + base_m + j1 * n2
                 _pack_thermal_row(
-                    Ts, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, n2,
-                    s1, t1, J1p, L1p, row0 + pad, row1 + pad, u, qo, io, ql, lm, il, l_dead,
+                    Ts, t_ss, decay, c0, excess_k, t_hi, t_top, lo2, hi2, h2, tol2, n2, seg,
+                    s1, t1, J1p, L1p, row0, row0 + n2, u, q_ok[mp], i_ok[mp], l_min[mp], l_dead,
+                    wide,
                 )  # fmt: skip
         for i2 in range(n2):
             s = i1 * n2 + i2
-            _best_of_modes(
-                s, i2, i_ok, q_ok, i_lv, q_lv, l_min, allowed, switch, penalty, n_u, Jk, Lk, Pk
-            )
+            for m in range(n_m):
+                best = np.inf
+                bi = -1
+                lbest = np.inf
+                lmp = -1
+                for mp in range(n_m):
+                    if not allowed[m, mp]:
+                        continue
+                    if i_ok[mp, i2] >= 0:
+                        v = switch[m, mp] + q_ok[mp, i2]
+                        if v < best:
+                            best = v
+                            bi = mp * n_u + i_ok[mp, i2]
+                    if l_min[mp, i2] < lbest:
+                        lbest = l_min[mp, i2]
+                        lmp = mp
+                if bi >= 0:
+                    Jk[m, s] = min(best, penalty)
+                    Lk[m, s] = lbest
+                    Pk[m, s] = bi
+                elif lmp >= 0:
+                    qv, iu = _least_level_pack(
+                        i1, i2, lmp, p_net, cost, reason, pack, g1, g2, J1p, L1p, pad, l_dead
+                    )
+                    Jk[m, s] = min(switch[m, lmp] + qv, penalty)
+                    Lk[m, s] = lbest
+                    Pk[m, s] = lmp * n_u + iu
+                else:
+                    Jk[m, s] = penalty
+                    Lk[m, s] = LEVEL_DEAD
+                    Pk[m, s] = -1
