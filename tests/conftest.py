@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -18,6 +19,15 @@ import pytest
 # own setting wins. (The engine does not set it: idle, a passive wait is slower per stage,
 # docs/benchmarks.md.)
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+# pytest rewrites the asserts of every test module it imports and caches the result as
+# bytecode in tests/__pycache__ (gitignored), unless bytecode writing is off: this machine's
+# environment sets PYTHONDONTWRITEBYTECODE=1, so each xdist worker parsed, rewrote and
+# compiled all 110 test modules again, measured 2026-12-25: collection 9.0 s of CPU per
+# worker, 3.3 s from the cache. Set here, after pytest's own imports and before the test
+# modules'; only this process (and the workers, which load this file) writes: the CLI
+# subprocesses of the tests inherit the environment unchanged.
+sys.dont_write_bytecode = False
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"
