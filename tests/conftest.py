@@ -116,3 +116,40 @@ def pytest_collection_modifyitems(config, items):
         defs = info.name2fixturedefs.values() if info is not None else ()
         if any(d[-1].scope != "function" and d[-1].baseid == module for d in defs if d):
             item.add_marker(pytest.mark.xdist_group(module))
+
+
+#: a minimal series car on NEDC (numbers assumed, for tests only): one convex job
+SERIES_MIN = DATA / "studies" / "series_min.yaml"
+
+
+def _solved_once(tmp_path_factory, name: str, *args: str) -> Path:
+    """``hevstudy run SERIES_MIN ARGS --out DIR -q`` in this process: the results folder."""
+    out = tmp_path_factory.mktemp(name) / "out"
+    code, _out, err = run_in_process("run", SERIES_MIN, *args, "--out", out, "-q")
+    assert code == 0, err
+    return out
+
+
+@pytest.fixture(scope="session")
+def series_min_solved(tmp_path_factory) -> Path:
+    """``hevstudy run tests/data/studies/series_min.yaml -q``, once per xdist worker: its
+    results folder. Six modules read this same run (about 0.7 s of CPU each once warm);
+    a test that writes into a results folder (``plot``, a resumed run) copies it first
+    (``copy_results``), so each test starts from the folder the run left."""
+    return _solved_once(tmp_path_factory, "series-min")
+
+
+@pytest.fixture(scope="session")
+def series_min_convex_dp_solved(tmp_path_factory) -> Path:
+    """``series_min_solved`` by ``--set method=convex+dp``: the convex design checked by the
+    DP, once per xdist worker (tests/test_co2.py and tests/test_report_fixes.py read it)."""
+    return _solved_once(tmp_path_factory, "series-min-convex-dp", "--set", "method=convex+dp")
+
+
+def copy_results(solved: Path, into: Path) -> Path:
+    """A copy of the results folder ``solved`` as ``into/out``, for a test that writes to it."""
+    import shutil
+
+    out = into / "out"
+    shutil.copytree(solved, out)
+    return out

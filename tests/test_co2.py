@@ -40,10 +40,9 @@ def _record(out):
     return json.loads((out / "results.json").read_text())["jobs"][0]
 
 
-def test_a_convex_dp_record_and_its_dp_check_carry_their_own(cli, tmp_path):
-    code, _out, err = cli("run", SERIES, "--out", tmp_path / "o", "-q", "--set", "method=convex+dp")
-    assert code == 0, err
-    rec = _record(tmp_path / "o")
+def test_a_convex_dp_record_and_its_dp_check_carry_their_own(series_min_convex_dp_solved):
+    # ``hevstudy run SERIES -q --set method=convex+dp``: the session's run (tests/conftest.py)
+    rec = _record(series_min_convex_dp_solved)
     for part in (rec, rec["dp_check"]):
         ttw, wtw = _hand(part["fuel_l_per_100km"], part["electricity_kwh_per_100km"] or 0.0)
         assert part["co2_ttw_g_per_km"] == pytest.approx(ttw, rel=1e-12)

@@ -13,19 +13,16 @@ import yaml
 
 import hevstudy
 from hevstudy.errors import ConfigError
+from tests.conftest import copy_results
 
 MIN = Path(__file__).resolve().parent / "data" / "studies" / "series_min.yaml"
 LONG = "1" * 5000  # a whole number of 5000 digits: Python's int() refuses more than 4300
 
 
 @pytest.fixture(scope="module")
-def solved(tmp_path_factory) -> Path:
-    from hevstudy.cli.app import app
-    from hevstudy.cli.output import guarded
-
-    out = tmp_path_factory.mktemp("solved") / "out"
-    assert guarded(app, ["run", str(MIN), "--out", str(out), "-q"]) == 0
-    return out
+def solved(series_min_solved, tmp_path_factory) -> Path:
+    """``hevstudy run`` of MIN (the session's run, tests/conftest.py), copied for this module."""
+    return copy_results(series_min_solved, tmp_path_factory.mktemp("solved"))
 
 
 def _bad(code: int, out: str, err: str, *fragments: str) -> None:

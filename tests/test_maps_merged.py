@@ -5,18 +5,19 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import pytest
 
-MIN = Path(__file__).resolve().parent / "data" / "studies" / "series_min.yaml"
+from tests.conftest import copy_results
 
 
-def test_a_merged_convex_job_gets_its_maps_on_a_bounded_torque_axis(cli, tmp_path):
+def test_a_merged_convex_job_gets_its_maps_on_a_bounded_torque_axis(
+    cli, series_min_solved, tmp_path
+):
     # on 43d8e1a: no maps ("its trajectory's rows are not the model's intervals"), since the
-    # map rebuilt the merged cycle while the trajectory is on the cycle's own grid
-    out = tmp_path / "out"
-    assert cli("run", str(MIN), "--out", str(out), "-q")[0] == 0
+    # map rebuilt the merged cycle while the trajectory is on the cycle's own grid. tests/data/studies/series_min.yaml's
+    # run: the session's (tests/conftest.py), copied since plot writes into the folder
+    out = copy_results(series_min_solved, tmp_path)
     code, stdout, err = cli("plot", str(out), "--format", "svg", "--json")
     assert code == 0, err
     files = json.loads(stdout)["files"]

@@ -18,13 +18,9 @@ MIN = DATA / "studies" / "series_min.yaml"
 
 
 @pytest.fixture(scope="module")
-def solved(tmp_path_factory) -> Path:
-    from hevstudy.cli.app import app
-    from hevstudy.cli.output import guarded
-
-    out = tmp_path_factory.mktemp("formats") / "out"
-    assert guarded(app, ["run", str(MIN), "--out", str(out), "-q"]) == 0
-    return out
+def solved(series_min_solved) -> Path:
+    """``hevstudy run`` of MIN: the session's run (tests/conftest.py); ``_plot`` copies it."""
+    return series_min_solved
 
 
 def _plot(solved: Path, into: Path, *args: str) -> tuple[list[Path], Path]:

@@ -41,6 +41,7 @@ from hevstudy.report.tables import (
     scenario_summary,
     to_latex,
 )
+from tests.conftest import copy_results
 
 ROOT = Path(__file__).resolve().parent.parent
 MIN = ROOT / "tests" / "data" / "studies" / "series_min.yaml"
@@ -106,13 +107,16 @@ def perf_out(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def convex_out(tmp_path_factory) -> Path:
-    return _run(MIN, tmp_path_factory.mktemp("convex") / "out")
+def convex_out(series_min_solved, tmp_path_factory) -> Path:
+    """``_run(MIN, ...)``: the session's run of MIN (tests/conftest.py), copied for this module."""
+    return copy_results(series_min_solved, tmp_path_factory.mktemp("convex"))
 
 
 @pytest.fixture(scope="module")
-def convex_dp_out(tmp_path_factory) -> Path:
-    return _run(MIN, tmp_path_factory.mktemp("convexdp") / "out", "method=convex+dp")
+def convex_dp_out(series_min_convex_dp_solved, tmp_path_factory) -> Path:
+    """``_run(MIN, ..., "method=convex+dp")``: the session's (tests/conftest.py), copied (a test
+    plots into it)."""
+    return copy_results(series_min_convex_dp_solved, tmp_path_factory.mktemp("convexdp"))
 
 
 def _view(out: Path) -> tuple[TrajectoryView, dict]:
