@@ -153,3 +153,50 @@ def copy_results(solved: Path, into: Path) -> Path:
     out = into / "out"
     shutil.copytree(solved, out)
     return out
+
+
+#: the xdist group of tests/test_dp_buffers.py and tests/test_switching.py: one worker solves
+#: the reduced bus (``reduced_bus_checked``) once for both
+REDUCED_BUS = pytest.mark.xdist_group("city-bus-reduced")
+BUS = ROOT / "configs" / "city_bus_buffers.yaml"
+#: the two-buffer DP's coarse grid of the reduced bus
+BUS_COARSE = {
+    "buffer_soc_points": [31, 21],
+    "source_points": 9,
+    "split_points": 9,
+    "brake_points": 4,
+}
+
+
+def reduced_bus(method: str, **solver) -> dict:
+    """configs/city_bus_buffers.yaml cut to its first four stops (1.3 km) with one 10 s charge
+    at the third, two engine-on thresholds and the seven-short-charges scenario, by ``method``
+    with ``solver`` fields: the study's data."""
+    import yaml
+
+    data = yaml.safe_load(BUS.read_text())
+    bl = data["cycle"]["bus_line"]
+    bl["stop_positions_m"] = bl["stop_positions_m"][:4]
+    bl["altitude_distance_m"] = [0, 650, 1300]
+    bl["altitude_m"] = [10, 20, 18]
+    data["charging"]["stops"] = [2]
+    data["method"] = method
+    data["solver"]["engine_on_thresholds_kw"] = [60, 1000]
+    data["solver"].update(solver)
+    data["sweep"] = {
+        "scenarios": {"seven-short-charges": data["sweep"]["scenarios"]["seven-short-charges"]}
+    }
+    return data
+
+
+@pytest.fixture(scope="session")
+def reduced_bus_checked():
+    """``reduced_bus("convex+dp", options=BUS_COARSE)`` solved once: (job, Solution), the convex
+    design and its DP check. tests/test_switching.py fixes its design from the same convex
+    record (the convex does not read the DP's options: the same program as ``method: convex``);
+    both modules are marked ``REDUCED_BUS``."""
+    from hevstudy.planner.execute import solve_job
+    from hevstudy.planner.jobs import expand
+
+    (job,) = expand(reduced_bus("convex+dp", options=BUS_COARSE), base_dir=BUS.parent)
+    return job, solve_job(job)

@@ -12,8 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
-from conftest import ROOT
+from conftest import BUS, BUS_COARSE, REDUCED_BUS, reduced_bus
 
 from hevstudy.dp.formulations import buffers
 from hevstudy.dp.formulations import electric as el
@@ -23,30 +22,16 @@ from hevstudy.planner.crosscheck import fixed_design
 from hevstudy.planner.execute import mission_cycle, solve_job
 from hevstudy.planner.jobs import expand
 
-BUS = ROOT / "configs" / "city_bus_buffers.yaml"
-COARSE = {"buffer_soc_points": [31, 21], "source_points": 9, "split_points": 9, "brake_points": 4}
-
-
-def _reduced(method: str, **solver) -> dict:
-    data = yaml.safe_load(BUS.read_text())
-    bl = data["cycle"]["bus_line"]
-    bl["stop_positions_m"] = bl["stop_positions_m"][:4]
-    bl["altitude_distance_m"] = [0, 650, 1300]
-    bl["altitude_m"] = [10, 20, 18]
-    data["charging"]["stops"] = [2]
-    data["method"] = method
-    data["solver"]["engine_on_thresholds_kw"] = [60, 1000]
-    data["solver"].update(solver)
-    data["sweep"] = {
-        "scenarios": {"seven-short-charges": data["sweep"]["scenarios"]["seven-short-charges"]}
-    }
-    return data
+#: one xdist worker with tests/test_switching.py: both read the same convex design
+pytestmark = REDUCED_BUS
+COARSE = BUS_COARSE
+_reduced = reduced_bus  # tests/test_convex_midpoint.py reads the same reduced bus
 
 
 @pytest.fixture(scope="module")
-def checked():
-    (job,) = expand(_reduced("convex+dp", options=COARSE), base_dir=BUS.parent)
-    return job, solve_job(job)
+def checked(reduced_bus_checked):
+    """The reduced bus by convex+dp on the coarse grid (tests/conftest.py, once a session)."""
+    return reduced_bus_checked
 
 
 def test_convex_dp_verifies_the_two_buffer_design(checked):

@@ -30,7 +30,10 @@ from hevstudy.dp.engine import (
 from hevstudy.powertrain.mission import mission_cycle
 from hevstudy.powertrain.model import study_problem
 from hevstudy.schemas.load import load_study
-from tests.conftest import ROOT
+from tests.conftest import REDUCED_BUS, ROOT
+
+#: one xdist worker with tests/test_dp_buffers.py: both read the same convex design
+pytestmark = REDUCED_BUS
 
 CONFIGS = Path(__file__).parent.parent / "configs"
 #: the series plug-in car at the convex method's sizes, as tests/test_dp_series_model.py
@@ -206,33 +209,14 @@ def test_parallel_dp_keeps_the_least_times_and_reports_starts_and_shifts():
         assert s.extra["engine_starts"] == s.extra["engine_starts_dp"]
 
 
-#: configs/city_bus_buffers.yaml cut to four stops, as tests/test_dp_buffers.py
-def _bus_fixed():
-    import yaml
-
-    from hevstudy.planner.crosscheck import fixed_design
-    from hevstudy.planner.execute import solve_job
-    from hevstudy.planner.jobs import expand
-
-    bus = CONFIGS / "city_bus_buffers.yaml"
-    data = yaml.safe_load(bus.read_text())
-    bl = data["cycle"]["bus_line"]
-    bl["stop_positions_m"] = bl["stop_positions_m"][:4]
-    bl["altitude_distance_m"] = [0, 650, 1300]
-    bl["altitude_m"] = [10, 20, 18]
-    data["charging"]["stops"] = [2]
-    data["method"] = "convex"
-    data["solver"]["engine_on_thresholds_kw"] = [60, 1000]
-    data["sweep"] = {
-        "scenarios": {"seven-short-charges": data["sweep"]["scenarios"]["seven-short-charges"]}
-    }
-    (job,) = expand(data, base_dir=bus.parent)
-    return job, fixed_design(job.study, solve_job(job))
-
-
 @pytest.fixture(scope="module")
-def bus():
-    return _bus_fixed()
+def bus(reduced_bus_checked):
+    """configs/city_bus_buffers.yaml cut to four stops, as tests/test_dp_buffers.py, at its
+    convex design: the job and the fixed design (the session's convex, tests/conftest.py)."""
+    from hevstudy.planner.crosscheck import fixed_design
+
+    job, convex = reduced_bus_checked
+    return job, fixed_design(job.study, convex)
 
 
 def _bus_solve(bus, **egu):
