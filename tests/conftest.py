@@ -133,9 +133,10 @@ def _solved_once(tmp_path_factory, name: str, *args: str) -> Path:
 @pytest.fixture(scope="session")
 def series_min_solved(tmp_path_factory) -> Path:
     """``hevstudy run tests/data/studies/series_min.yaml -q``, once per xdist worker: its
-    results folder. Six modules read this same run (about 0.7 s of CPU each once warm);
-    a test that writes into a results folder (``plot``, a resumed run) copies it first
-    (``copy_results``), so each test starts from the folder the run left."""
+    results folder. Four modules read this same run (about 0.7 s of CPU once warm):
+    tests/test_hostile_pass.py, test_maps_merged.py, test_plot_formats.py and
+    test_report_fixes.py. A test that writes into a results folder (``plot``, a resumed run)
+    copies it first (``copy_results``), so each test starts from the folder the run left."""
     return _solved_once(tmp_path_factory, "series-min")
 
 
