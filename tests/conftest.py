@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -18,6 +19,15 @@ import pytest
 # own setting wins. (The engine does not set it: idle, a passive wait is slower per stage,
 # docs/benchmarks.md.)
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+# pytest rewrites the asserts of every test module it imports and caches the result as
+# bytecode in tests/__pycache__ (gitignored), unless bytecode writing is off: this machine's
+# environment sets PYTHONDONTWRITEBYTECODE=1, so each xdist worker parsed, rewrote and
+# compiled all 110 test modules again, measured 2026-12-25: collection 9.0 s of CPU per
+# worker, 3.3 s from the cache. Set here, after pytest's own imports and before the test
+# modules'; only this process (and the workers, which load this file) writes: the CLI
+# subprocesses of the tests inherit the environment unchanged.
+sys.dont_write_bytecode = False
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"
@@ -106,3 +116,88 @@ def pytest_collection_modifyitems(config, items):
         defs = info.name2fixturedefs.values() if info is not None else ()
         if any(d[-1].scope != "function" and d[-1].baseid == module for d in defs if d):
             item.add_marker(pytest.mark.xdist_group(module))
+
+
+#: a minimal series car on NEDC (numbers assumed, for tests only): one convex job
+SERIES_MIN = DATA / "studies" / "series_min.yaml"
+
+
+def _solved_once(tmp_path_factory, name: str, *args: str) -> Path:
+    """``hevstudy run SERIES_MIN ARGS --out DIR -q`` in this process: the results folder."""
+    out = tmp_path_factory.mktemp(name) / "out"
+    code, _out, err = run_in_process("run", SERIES_MIN, *args, "--out", out, "-q")
+    assert code == 0, err
+    return out
+
+
+@pytest.fixture(scope="session")
+def series_min_solved(tmp_path_factory) -> Path:
+    """``hevstudy run tests/data/studies/series_min.yaml -q``, once per xdist worker: its
+    results folder. Four modules read this same run (about 0.7 s of CPU once warm):
+    tests/test_hostile_pass.py, test_maps_merged.py, test_plot_formats.py and
+    test_report_fixes.py. A test that writes into a results folder (``plot``, a resumed run)
+    copies it first (``copy_results``), so each test starts from the folder the run left."""
+    return _solved_once(tmp_path_factory, "series-min")
+
+
+@pytest.fixture(scope="session")
+def series_min_convex_dp_solved(tmp_path_factory) -> Path:
+    """``series_min_solved`` by ``--set method=convex+dp``: the convex design checked by the
+    DP, once per xdist worker (tests/test_co2.py and tests/test_report_fixes.py read it)."""
+    return _solved_once(tmp_path_factory, "series-min-convex-dp", "--set", "method=convex+dp")
+
+
+def copy_results(solved: Path, into: Path) -> Path:
+    """A copy of the results folder ``solved`` as ``into/out``, for a test that writes to it."""
+    import shutil
+
+    out = into / "out"
+    shutil.copytree(solved, out)
+    return out
+
+
+#: the xdist group of tests/test_dp_buffers.py and tests/test_switching.py: one worker solves
+#: the reduced bus (``reduced_bus_checked``) once for both
+REDUCED_BUS = pytest.mark.xdist_group("city-bus-reduced")
+BUS = ROOT / "configs" / "city_bus_buffers.yaml"
+#: the two-buffer DP's coarse grid of the reduced bus
+BUS_COARSE = {
+    "buffer_soc_points": [31, 21],
+    "source_points": 9,
+    "split_points": 9,
+    "brake_points": 4,
+}
+
+
+def reduced_bus(method: str, **solver) -> dict:
+    """configs/city_bus_buffers.yaml cut to its first four stops (1.3 km) with one 10 s charge
+    at the third, two engine-on thresholds and the seven-short-charges scenario, by ``method``
+    with ``solver`` fields: the study's data."""
+    import yaml
+
+    data = yaml.safe_load(BUS.read_text())
+    bl = data["cycle"]["bus_line"]
+    bl["stop_positions_m"] = bl["stop_positions_m"][:4]
+    bl["altitude_distance_m"] = [0, 650, 1300]
+    bl["altitude_m"] = [10, 20, 18]
+    data["charging"]["stops"] = [2]
+    data["method"] = method
+    data["solver"]["engine_on_thresholds_kw"] = [60, 1000]
+    data["solver"].update(solver)
+    data["sweep"] = {
+        "scenarios": {"seven-short-charges": data["sweep"]["scenarios"]["seven-short-charges"]}
+    }
+    return data
+
+
+@pytest.fixture(scope="session")
+def reduced_bus_checked():
+    """``reduced_bus("convex+dp", options=BUS_COARSE)`` solved once: (job, Solution), the convex
+    design and its DP check. tests/test_switching.py fixes its design from the same convex
+    record (the convex does not read the DP's options: the same program as ``method: convex``);
+    both modules are marked ``REDUCED_BUS``."""
+    from hevstudy.planner.execute import solve_job
+    from hevstudy.planner.jobs import expand
+
+    (job,) = expand(reduced_bus("convex+dp", options=BUS_COARSE), base_dir=BUS.parent)
+    return job, solve_job(job)
