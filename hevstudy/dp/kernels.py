@@ -287,6 +287,16 @@ def _near_value(seg, ii, sv, fo, ok, top, c):
 
 
 @njit(inline="always", fastmath=False, error_model="numpy")
+def _keep_lookup(best, ii, c, jrow, i0, t):
+    """best[ii] = min(best[ii], c + the cost-to-go at position ``t`` of cell ``i0`` of ``jrow``)
+    (``lookup``'s interpolation without the lines: the scalar passes of ``block_best``)."""
+    ja = jrow[i0]
+    v = c + ja + (jrow[i0 + 1] - ja) * t
+    if v < best[ii]:
+        best[ii] = v
+
+
+@njit(inline="always", fastmath=False, error_model="numpy")
 def _position(xn, lo_next, hi_next, gx0n, inv_h):
     """The next state's position in cells of the next grid, clamped to the lines as ``_cell``
     clamps it (the same arithmetic)."""
@@ -380,10 +390,7 @@ def _far(
         if near:
             continue
         i0, t = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
-        ja = jrow[i0]
-        v = c + ja + (jrow[i0 + 1] - ja) * t
-        if v < best[ii]:
-            best[ii] = v
+        _keep_lookup(best, ii, c, jrow, i0, t)
 
 
 # margin [cells] of the feasible runs (``_run_range``): the rounding of a next state's position
@@ -464,10 +471,7 @@ def _tested(
         if not ok:
             continue
         i0, t = _cell(xn, ok, lo_next, hi_next, gx0n, inv_h, last)
-        ja = jrow[i0]
-        v = c + ja + (jrow[i0 + 1] - ja) * t
-        if v < best[ii]:
-            best[ii] = v
+        _keep_lookup(best, ii, c, jrow, i0, t)
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
@@ -803,10 +807,7 @@ def block_best(
             i0 = ibuf[ii]
             if i0 < 0:
                 continue
-            ja = jrow[i0]
-            v = c + ja + (jrow[i0 + 1] - ja) * tbuf[ii]
-            if v < best[ii]:
-                best[ii] = v
+            _keep_lookup(best, ii, c, jrow, i0, tbuf[ii])
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")

@@ -76,6 +76,31 @@ def _best_of_modes(s, c, i_ok, q_ok, i_lv, q_lv, l_min, allowed, switch, penalty
 
 
 @njit(inline="always", fastmath=False)
+def _modes_reduce(m, c, i_ok, q_ok, l_min, allowed, switch, n_u):
+    """Mode ``m``'s reduction over the next modes at column ``c`` of the (n_m, ...) running
+    minima of the rows kernels: the least cost among controls keeping the windows reachable
+    with its switching cost and policy index (``best``, ``bi``; -1: none), the least level and
+    its next mode (``lbest``, ``lmp``; -1: none), whose value and control the caller
+    recomputes where ``bi`` is -1 (``_least_level_2d``, ``_least_level_pack``)."""
+    best = np.inf
+    bi = -1
+    lbest = np.inf
+    lmp = -1
+    for mp in range(allowed.shape[0]):
+        if not allowed[m, mp]:
+            continue
+        if i_ok[mp, c] >= 0:
+            v = switch[m, mp] + q_ok[mp, c]
+            if v < best:
+                best = v
+                bi = mp * n_u + i_ok[mp, c]
+        if l_min[mp, c] < lbest:
+            lbest = l_min[mp, c]
+            lmp = mp
+    return best, bi, lbest, lmp
+
+
+@njit(inline="always", fastmath=False)
 def _keep(vl, val, u, j, q_ok, i_ok, q_lv, l_min, i_lv):
     """Update the running minima at index ``j`` with control ``u`` of level ``vl`` and value
     ``val``: the cheapest value among the controls keeping the windows reachable (level within
@@ -644,24 +669,13 @@ def stage_backward_2d_rows(
                         lm[s2] = lv if lv < lmin else lmin
         for s1 in range(r_lo, r_hi):
             j = s1 - r_lo
+            io_j, qo_j, lm_j = i_ok[j], q_ok[j], l_min[j]
             for s2 in range(n2):
                 s = s1 * n2 + s2
                 for m in range(n_m):
-                    best = np.inf
-                    bi = -1
-                    lbest = np.inf
-                    lmp = -1
-                    for mp in range(n_m):
-                        if not allowed[m, mp]:
-                            continue
-                        if i_ok[j, mp, s2] >= 0:
-                            v = switch[m, mp] + q_ok[j, mp, s2]
-                            if v < best:
-                                best = v
-                                bi = mp * n_u + i_ok[j, mp, s2]
-                        if l_min[j, mp, s2] < lbest:
-                            lbest = l_min[j, mp, s2]
-                            lmp = mp
+                    best, bi, lbest, lmp = _modes_reduce(
+                        m, s2, io_j, qo_j, lm_j, allowed, switch, n_u
+                    )
                     if bi >= 0:
                         Jk[m, s] = min(best, penalty)
                         Lk[m, s] = lbest
@@ -1187,21 +1201,7 @@ def stage_backward_pack_thermal_rows(
         for i2 in range(n2):
             s = i1 * n2 + i2
             for m in range(n_m):
-                best = np.inf
-                bi = -1
-                lbest = np.inf
-                lmp = -1
-                for mp in range(n_m):
-                    if not allowed[m, mp]:
-                        continue
-                    if i_ok[mp, i2] >= 0:
-                        v = switch[m, mp] + q_ok[mp, i2]
-                        if v < best:
-                            best = v
-                            bi = mp * n_u + i_ok[mp, i2]
-                    if l_min[mp, i2] < lbest:
-                        lbest = l_min[mp, i2]
-                        lmp = mp
+                best, bi, lbest, lmp = _modes_reduce(m, i2, i_ok, q_ok, l_min, allowed, switch, n_u)
                 if bi >= 0:
                     Jk[m, s] = min(best, penalty)
                     Lk[m, s] = lbest
