@@ -14,18 +14,31 @@ The folder is, in order:
 * else ``<temp dir>/hevstudy-numba-<user>``, when it can;
 * else numba's own choice (beside the source, else its user-wide folder).
 
-numba keys its cache files by the source file's folder (one subfolder per checkout) and
-checks each against the source's content hash, so several checkouts or versions share the
-folder without mixing their kernels.
+In a folder this module chose, the package's own kernels are filed by what they were compiled
+from, not by where the checkout lies (``PackageLocator``): under ``hevstudy-<hash>/<subpackage>``,
+the hash taken over every module of the package that uses numba. A fresh clone of the same code
+(CI clones the repository for every run) or a second virtual environment then loads the kernels
+an earlier one compiled instead of compiling them again (``hevstudy run
+configs/dpm_parallel_hev_jn1015.yaml`` in a second copy of the package at another path: 3.4 s
+against the first copy's 26.2 s, measured 2026-12-25), and the folder no longer grows by a
+subfolder per clone. A change to any of those modules gives a new hash, so
+kernels that call kernels of another module are never loaded against an older callee (the
+kernels, in ``dp/kernels.py`` and ``dp/kernels_nd.py``, import nothing else of the package). Other
+code's numba functions, and every function when the user set ``NUMBA_CACHE_DIR``, keep numba's
+own locators (numba keys those by the source file's folder and checks the source's content
+hash).
 """
 
 from __future__ import annotations
 
+import functools
 import getpass
+import hashlib
 import os
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 #: the folder ``configure`` chose, None when numba keeps its own
 CACHE_DIR: str | None = None
@@ -62,25 +75,94 @@ def candidates() -> list[Path]:
     return out
 
 
+#: set beside ``NUMBA_CACHE_DIR`` when this module chose the folder, so that a worker process,
+#: which inherits both, knows the folder is this module's and not the user's
+_MARK = "HEVSTUDY_NUMBA_CACHE_DIR"
+
+
 def configure() -> str | None:
     """Point numba's cache at the first writable folder of ``candidates`` unless the user set
     ``NUMBA_CACHE_DIR``; returns the folder (None: numba's default). Sets the environment
     variable too, so that worker processes use the same folder."""
     global CACHE_DIR
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return None
-    for folder in candidates():
+    mine = os.environ.get("NUMBA_CACHE_DIR")
+    if mine and mine != os.environ.get(_MARK):
+        return None  # the user's folder, the user's numba
+    for folder in [Path(mine)] if mine else candidates():
         if _writable(folder):
             CACHE_DIR = str(folder)
-            os.environ["NUMBA_CACHE_DIR"] = CACHE_DIR
+            os.environ["NUMBA_CACHE_DIR"] = os.environ[_MARK] = CACHE_DIR
             if "numba" in sys.modules:
                 # numba read its environment when it was imported: its locator reads
                 # ``config.CACHE_DIR`` when a cached function is defined, after this
                 from numba.core import config
 
                 config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]
+            _install_locator()
             return CACHE_DIR
     return None
+
+
+#: the package folder, whose numba modules ``PackageLocator`` files by content
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+
+@functools.lru_cache(maxsize=4)
+def package_kernel_hash(folder: Path = PACKAGE_DIR) -> str:
+    """SHA-256 (16 hex digits) over the relative path and bytes of every module of the package
+    in ``folder`` that mentions numba: the kernels and everything they can call or inline."""
+    h = hashlib.sha256()
+    for path in sorted(folder.rglob("*.py")):
+        data = path.read_bytes()
+        if b"numba" in data:
+            h.update(path.relative_to(folder).as_posix().encode() + b"\0")
+            h.update(data + b"\0")
+    return h.hexdigest()[:16]
+
+
+def _install_locator() -> None:
+    """Put ``PackageLocator`` first among numba's cache locators (in this process; every
+    process that defines the kernels imports this module first)."""
+    try:
+        from numba.core import caching
+    except ImportError:  # numba missing: the kernels' own import fails with its message
+        return
+    impl = getattr(caching, "CacheImpl", None)
+    classes = getattr(impl, "_locator_classes", None)
+    if not isinstance(classes, list):  # another numba: its own locators
+        return
+    locator = _locator_class(caching)
+    if not any(getattr(c, "__name__", "") == locator.__name__ for c in classes):
+        classes.insert(0, locator)
+
+
+@functools.lru_cache(maxsize=1)
+def _locator_class(caching: Any) -> type:
+    base = caching.UserProvidedCacheLocator
+
+    class PackageLocator(base):  # type: ignore[misc, valid-type]
+        """numba's user-folder locator for this package's modules, filed under
+        ``<CACHE_DIR>/hevstudy-<package_kernel_hash>/<subpackage>`` instead of a folder named
+        by the checkout's path; the source stamp stays numba's (the file's content hash)."""
+
+        def __init__(self, py_func: Any, py_file: str) -> None:
+            super().__init__(py_func, py_file)
+            rel = Path(py_file).resolve().parent.relative_to(PACKAGE_DIR)
+            self._cache_path = os.path.join(
+                str(CACHE_DIR), f"hevstudy-{package_kernel_hash()}", *rel.parts
+            )
+
+        @classmethod
+        def from_function(cls, py_func: Any, py_file: str) -> Any:
+            if CACHE_DIR is None:
+                return None
+            try:
+                Path(py_file).resolve().relative_to(PACKAGE_DIR)
+            except (ValueError, OSError):
+                return None  # not this package's: numba's next locator
+            return super().from_function(py_func, py_file)
+
+    return PackageLocator
 
 
 configure()

@@ -95,22 +95,28 @@ from hevstudy import jit_cache
 from hevstudy.dp import kernels as K
 r = K.transition(0, 0.5, 0.1, 1.0, 0.1, 0.1, 1.0, 10.0, 10.0, 0.01)
 st = K.transition.stats
-print(json.dumps({"dir": jit_cache.CACHE_DIR, "path": K.transition._cache._cache_path,
+print(json.dumps({"dir": jit_cache.CACHE_DIR, "package": jit_cache.__file__, "path": K.transition._cache._cache_path,
                   "hits": sum(st.cache_hits.values()), "misses": sum(st.cache_misses.values()),
                   "next": float(r[0])}))
 """
 
 
-def _probe(env: dict[str, str]) -> dict:
+def _probe(env: dict[str, str], package_root: Path = ROOT) -> dict:
     import json
     import os
     import subprocess
     import sys
 
-    full = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
-    full.update(env, PYTHONPATH=str(ROOT))
+    drop = ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME", "HEVSTUDY_NUMBA_CACHE_DIR")
+    full = {k: v for k, v in os.environ.items() if k not in drop}
+    full.update(env, PYTHONPATH=str(package_root))
     done = subprocess.run(
-        [sys.executable, "-c", PROBE], capture_output=True, text=True, env=full, timeout=300
+        [sys.executable, "-c", PROBE],
+        capture_output=True,
+        text=True,
+        env=full,
+        timeout=300,
+        cwd=package_root,  # "-c" puts the working folder first on the path
     )
     assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout.strip().splitlines()[-1])
@@ -131,6 +137,54 @@ def test_numba_cache_is_per_user_and_reused(tmp_path):
     # nothing of this kernel's was written beside the source (numba's default)
     line = Path(first["path"]).glob("kernels.transition-*.nbi").__next__().name.split("-")[1]
     assert not list((ROOT / "hevstudy" / "dp" / "__pycache__").glob(f"kernels.transition-{line}"))
+
+
+def _package_copy(dest: Path) -> Path:
+    """The package's sources (no compiled files) in ``dest``/hevstudy, as a fresh clone has it."""
+    import shutil
+
+    shutil.copytree(
+        ROOT / "hevstudy", dest / "hevstudy", ignore=shutil.ignore_patterns("__pycache__")
+    )
+    return dest
+
+
+def test_numba_cache_is_shared_by_clones_of_the_same_code(tmp_path):
+    """A fresh clone at another path loads the kernels an earlier clone compiled (CI clones
+    for every run; before, each clone compiled them again into a folder named by its path:
+    configs/dpm_parallel_hev_jn1015.yaml 26.2 s in the first copy, 3.4 s in a second,
+    measured), and a clone whose numba modules differ
+    compiles its own, in its own folder (jit_cache.PackageLocator)."""
+    from hevstudy.jit_cache import package_kernel_hash
+
+    env = {"XDG_CACHE_HOME": str(tmp_path / "xdg")}
+    one, two = _package_copy(tmp_path / "one"), _package_copy(tmp_path / "two")
+    first = _probe(env, one)
+    assert first["package"] == str(one / "hevstudy" / "jit_cache.py")  # the copy's code
+    assert first["misses"] == 1 and first["hits"] == 0
+    second = _probe(env, two)
+    assert second["hits"] == 1 and second["misses"] == 0  # not compiled again
+    assert second["path"] == first["path"]
+    # filed by the code: hevstudy-<hash over the numba modules>/dp under the user's folder
+    digest = package_kernel_hash(one / "hevstudy")
+    assert first["path"] == str(
+        tmp_path / "xdg" / "hevstudy" / "numba" / f"hevstudy-{digest}" / "dp"
+    )
+    assert digest == package_kernel_hash(ROOT / "hevstudy")
+    # any numba module changed: another hash, so another folder and a compile of its own
+    # (kernels_nd's kernels call kernels' and must not load against an older callee)
+    three = _package_copy(tmp_path / "three")
+    with open(three / "hevstudy" / "dp" / "kernels_nd.py", "a") as f:
+        f.write("\n# changed\n")
+    assert package_kernel_hash(three / "hevstudy") != digest
+    third = _probe(env, three)
+    assert third["misses"] == 1 and third["hits"] == 0
+    assert third["path"] != first["path"]
+    # a module without numba does not take part (editing it keeps the compiled kernels)
+    four = _package_copy(tmp_path / "four")
+    with open(four / "hevstudy" / "errors.py", "a") as f:
+        f.write("\n# changed\n")
+    assert package_kernel_hash(four / "hevstudy") == digest
 
 
 def test_numba_cache_falls_back_when_the_folder_cannot_be_made(tmp_path):
