@@ -129,11 +129,11 @@ def test_osqp_cut_loop_compiles_its_program_once_and_lands_where_it_did():
     m, status, _ = solve_fixed_schedule(p, off, solver="osqp")
     assert status == "optimal"
     rounds, compiles = m.expr["cut_rounds"], m.expr["cut_compiles"]
-    # 7 starting tangents and one more per round: compiled with CUT_SLOTS slots, then once
-    # with twice as many when the cuts outgrow them (the loop rebuilt cvxpy's problem in
-    # every one of its 26 rounds before)
+    # 7 starting tangents and the latest CUT_SLOTS - 7 iterates: compiled once with CUT_SLOTS
+    # slots, also when the rounds outnumber the slots (the loop rebuilt cvxpy's problem in
+    # every one of its 26 rounds before, then doubled the slots as the cuts outgrew them)
     assert rounds > CUT_SLOTS - 7
-    assert compiles == 1 + (7 + rounds - 1 > CUT_SLOTS)
+    assert compiles == 1
     # the optimum of the SOCP itself (Clarabel, the reference path) to the solvers' tolerance,
     # as tests/test_convex_small.py::test_solver_backends_agree_on_the_qp_subcase asks of the
     # cut loop

@@ -43,16 +43,35 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> P.Problem:
     prob, _ = study_problem(study, cycle)
     prob.check()
     check_thermal(prob)
-    if study.solver.backend == "osqp":
-        why = is_qp_subcase(prob)
-        if why:
-            raise ConfigError(
-                "solver 'osqp' handles only the QP sub-case (all sizes fixed, "
-                "constant OCV), but " + "; ".join(why),
-                path="solver.backend",
-                hint="use backend: clarabel or ecos (SOCP)",
-            )
+    check_osqp(study, prob, file)
     return prob
+
+
+def check_osqp(study: Study, prob: P.Problem, file: str | None) -> None:
+    """With backend osqp: ConfigError unless ``prob`` is the QP sub-case and has at most
+    ``limits.osqp_intervals`` intervals (its cut loop is a cross-check for small problems)."""
+    if study.solver.backend != "osqp":
+        return
+    why = is_qp_subcase(prob)
+    if why:
+        raise ConfigError(
+            "solver 'osqp' handles only the QP sub-case (all sizes fixed, "
+            "constant OCV), but " + "; ".join(why),
+            file=file,
+            path="solver.backend",
+            hint="use backend: clarabel or ecos (SOCP)",
+        )
+    n, limit = prob.demand.n, study.limits.osqp_intervals
+    if n > limit:
+        raise ConfigError(
+            f"backend osqp would solve {n:,} intervals, more than limits.osqp_intervals = "
+            f"{limit:,}: its loop of OSQP solves with tangent cuts is a cross-check for small "
+            "problems (measured: 100 intervals still 0.75 % above Clarabel after 60 rounds "
+            "and 220 s; docs/convex.md)",
+            file=file,
+            path="solver.backend",
+            hint="use backend: clarabel or ecos, or set limits.osqp_intervals higher to try",
+        )
 
 
 def solve_convex_study(
@@ -71,6 +90,7 @@ def solve_convex_study(
     if engine_on is not None:
         prob = with_engine_schedule(prob, engine_on)
     check_thermal(prob)
+    check_osqp(study, prob, file)
     thresholds = study.solver.engine_on_thresholds_kw
     try:
         sol = solve_relinearised(

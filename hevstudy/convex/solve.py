@@ -98,11 +98,14 @@ def solve_model(
     verbose: bool = False,
     options: dict[str, Any] | None = None,
     memory: SolveMemory | None = None,
+    *,
+    warm_start: bool = False,
 ) -> str:
     """Solve a built model with ``solver`` and the tool's settings; returns the cvxpy status.
 
     ``options`` are passed to the solver and override the defaults; ``memory`` (one search's
-    ``SolveMemory``) says whether to start without iterative refinement. A buffer's cone-free
+    ``SolveMemory``) says whether to start without iterative refinement; ``warm_start``
+    starts from the previous solve of the same compiled problem (the OSQP cut loop's rounds). A buffer's cone-free
     current-limit rows (``convex.limits``) are checked at the answer: where the check fails
     those intervals get their hypograph cone back and the model is solved again (``m.cvx`` is
     then a new problem), so the answer is always that of the program with every cone.
@@ -111,7 +114,7 @@ def solve_model(
     assert m.cvx is not None
     solves = 1
     try:
-        status = _solve_settings(m, solver, verbose, options, memory)
+        status = _solve_settings(m, solver, verbose, options, memory, warm_start)
     except SolverFailure:
         if not limit_rows(m.cvx):
             raise
@@ -128,7 +131,7 @@ def solve_model(
             break
         m.cvx = new
         solves += 1
-        status = _solve_settings(m, solver, verbose, options, memory)
+        status = _solve_settings(m, solver, verbose, options, memory, warm_start)
     if isinstance(getattr(m, "expr", None), dict):  # duck-typed holders have none
         m.expr["limit_solves"] = solves
     return status
@@ -140,6 +143,7 @@ def _solve_settings(
     verbose: bool,
     options: dict[str, Any] | None,
     memory: SolveMemory | None = None,
+    warm_start: bool = False,
 ) -> str:
     """``solve_model`` without the current-limit check: the tool's settings and retries."""
     assert m.cvx is not None
@@ -162,7 +166,7 @@ def _solve_settings(
     def run(settings: dict[str, Any]) -> str:
         if memory is not None:
             memory.runs += 1
-        return _run(m, solver, verbose, settings)
+        return _run(m, solver, verbose, settings, warm_start)
 
     # Clarabel without iterative refinement first (each iteration 30-45 % cheaper, measured in
     # docs/benchmarks.md); the convergence test uses the true residuals, so "optimal" means
@@ -209,7 +213,9 @@ def _solve_settings(
     return run({**kwargs, "iterative_refinement_enable": True})
 
 
-def _run(m: Model, solver: SolverName, verbose: bool, kwargs: dict[str, Any]) -> str:
+def _run(
+    m: Model, solver: SolverName, verbose: bool, kwargs: dict[str, Any], warm_start: bool = False
+) -> str:
     assert m.cvx is not None
     try:
         with warnings.catch_warnings():
@@ -220,12 +226,13 @@ def _run(m: Model, solver: SolverName, verbose: bool, kwargs: dict[str, Any]) ->
             # 6.8e-9 (relative) away from a fresh one's on a price-swept job reusing another's
             # compiled program: the record then depended on the job solved before, beyond
             # store.MERGE_REL_TOL (tests/test_convex_param_reuse.py); fresh, the two agree to
-            # the last digit
+            # the last digit. Only the OSQP cut loop's rounds warm-start, each from the round
+            # before it in the same loop, so its record does not depend on other jobs either
             m.cvx.solve(
                 solver=_CVXPY_NAMES[solver],
                 verbose=verbose,
                 canon_backend=CANON_BACKEND,
-                warm_start=False,
+                warm_start=warm_start,
                 **kwargs,
             )
     except cp.error.SolverError as exc:
@@ -235,9 +242,13 @@ def _run(m: Model, solver: SolverName, verbose: bool, kwargs: dict[str, Any]) ->
     return str(m.cvx.status)
 
 
-#: tangent-cut slots per relaxed loss in the OSQP cut loop's program (``_solve_cuts``): it is
-#: compiled with this many and compiled again with twice as many when the cuts outgrow them
+#: tangent-cut slots per relaxed loss in the OSQP cut loop's program (``_solve_cuts``), compiled
+#: once: the 7 starting tangents and the latest iterates. The program grew with the rounds
+#: before (16, 32, 64, 128 slots); at 128 on WLTC cvxpy's coefficient extraction asked for
+#: 31.8 GiB (MemoryError, measured 2026-12-25), so its size is now fixed before the first round
 CUT_SLOTS = 16
+#: the starting tangents of each relaxed loss, as fractions of its reference power
+_START_TANGENTS = (-1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0)
 
 
 @dataclasses.dataclass
@@ -295,51 +306,49 @@ def _solve_cuts(
 
     OSQP takes only linear constraints, and the relaxed losses sit in constraints. Each round
     solves a QP whose constraint set holds the tangent planes ``T >= c (2 p P - p^2)`` at
-    previous solutions ``p`` (an outer approximation), plus a proximal term
-    ``mu/2 ||x - x_prev||^2`` on every variable (a proximal bundle method: ADMM on the bare
-    cutting-plane LP oscillated without converging, measured). It stops when the relative
-    cut violation ``(c P^2 - T) / (c p_ref^2)`` and the step are below ``tol``. The rounds
-    share one compiled program (``_CutProgram``; ``m.expr["cut_rounds"]`` and
-    ``m.expr["cut_compiles"]`` count rounds and compilations): rebuilding cvxpy's problem each
-    round was most of the time on small problems.
+    the starting points and the latest ``CUT_SLOTS - 7`` solutions ``p`` (an outer
+    approximation), plus a proximal term ``mu/2 ||x - x_prev||^2`` on every variable (a
+    proximal bundle method: ADMM on the bare cutting-plane LP oscillated without converging,
+    measured). It stops when the relative cut violation ``(c P^2 - T) / (c p_ref^2)`` and the
+    step are below ``tol``, or after ``max_rounds``. The rounds share one compiled program of
+    fixed size (``_CutProgram``; ``m.expr["cut_rounds"]`` and ``m.expr["cut_compiles"]``
+    count rounds and compilations), and each round after the first starts OSQP from the
+    previous round's iterate (the sequence of rounds is the same on every run).
     """
     assert m.cvx is not None
     variables = m.cvx.variables()
-    cuts: list[list[np.ndarray]] = []
+    start: list[list[np.ndarray]] = []
+    latest: list[list[np.ndarray]] = []
     for q in m.quads:
         # start from tangents spread over the reference power range
-        cuts.append([f * q["p_ref"] for f in (-1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0)])
+        start.append([f * q["p_ref"] for f in _START_TANGENTS])
+        latest.append([])
+    keep = CUT_SLOTS - len(_START_TANGENTS)
     status = "unknown"
     base = list(m.constraints)
     objective = m.cvx.objective.expr
     centre = [np.zeros(v.shape) for v in variables]
     mu = 1e-2
     converged = False
-    program: _CutProgram | None = None
-    rounds = compiles = 0
+    program = _CutProgram.build(m, objective, base, variables, CUT_SLOTS, mu)
+    rounds = 0
     for _ in range(max_rounds):
-        need = max((len(pts) for pts in cuts), default=0)
-        if program is None or need > program.slots:
-            slots = CUT_SLOTS if program is None else program.slots
-            while slots < need:
-                slots *= 2
-            program = _CutProgram.build(m, objective, base, variables, slots, mu)
-            compiles += 1
-        program.set(m, cuts, centre)
+        program.set(m, [s + t for s, t in zip(start, latest)], centre)
         m.cvx = program.problem
         rounds += 1
-        status = solve_model(m, "osqp", verbose, options)
+        status = solve_model(m, "osqp", verbose, options, warm_start=rounds > 1)
         usable = status in ("optimal", "optimal_inaccurate", "user_limit")
         if not usable or variables[0].value is None:
-            m.expr.update(cut_rounds=rounds, cut_compiles=compiles)
+            m.expr.update(cut_rounds=rounds, cut_compiles=1)
             return status
         worst = 0.0
-        for q, pts in zip(m.quads, cuts):
+        for q, pts in zip(m.quads, latest):
             P = np.asarray(q["P"].value, float)
             T = np.asarray(q["T"].value, float)
             ref = np.maximum(q["coef"] * q["p_ref"] ** 2, 1e-9)
             worst = max(worst, float(np.max((q["coef"] * P * P - T) / ref)))
             pts.append(P.copy())
+            del pts[:-keep]
         step = max(
             float(np.max(np.abs(np.asarray(v.value, float) - c0)))
             for v, c0 in zip(variables, centre)
@@ -350,9 +359,8 @@ def _solve_cuts(
         if worst <= tol and step <= 1e3 * tol:
             converged = True
             break
-    m.expr.update(cut_rounds=rounds, cut_compiles=compiles)
-    cons = [] if program is None else program.problem.constraints
-    m.cvx = cp.Problem(cp.Minimize(objective), cons)  # report the true objective value
+    m.expr.update(cut_rounds=rounds, cut_compiles=1)
+    m.cvx = cp.Problem(cp.Minimize(objective), program.problem.constraints)  # true objective
     # the value of the last iterate (cvxpy has no setter; its stub types the cache as None)
     m.cvx._value = float(objective.value)  # type: ignore[assignment]
     if not converged and status == "optimal":

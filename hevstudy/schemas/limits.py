@@ -45,6 +45,16 @@ class Limits(Model):
             "control points) [MB]."
         ),
     )
+    osqp_intervals: Annotated[int, Field(ge=1)] = Field(
+        default=50,
+        description=(
+            "Most intervals of a convex program solved by backend osqp, whose loop of OSQP "
+            "solves with tangent cuts is a cross-check for small problems: measured, 10 "
+            "intervals end optimal in 4 s, 30 optimal_inaccurate (8e-5 above Clarabel) in 29 s, "
+            "100 still 0.75 % above after 60 rounds and 220 s, NEDC's 914 7.4 % above after "
+            "340 s (docs/convex.md) [-]."
+        ),
+    )
 
 
 def too_much(

@@ -1,0 +1,68 @@
+"""Backend osqp's work is bounded before it starts (limits.osqp_intervals) and its cut loop's
+program has a fixed size.
+
+The loop of OSQP solves with tangent cuts (convex.solve._solve_cuts) is a cross-check for small
+problems. Measured on 2026-12-25 (docs/convex.md, "OSQP"): 10 intervals end optimal in 4 s, 30
+optimal_inaccurate 8e-5 above Clarabel, 100 still 0.75 % above after 60 rounds and 220 s;
+tests/data/studies/series_min.yaml on NEDC (914 intervals) ran 336 s and ended 7.4 % above
+Clarabel, and before its program had a fixed size, WLTC's asked cvxpy for 31.8 GiB. The
+figures: ``python benchmarks/convex_osqp.py``."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+SERIES_MIN = ROOT / "tests" / "data" / "studies" / "series_min.yaml"
+
+
+def test_validate_refuses_osqp_on_a_whole_cycle_and_names_the_limit(cli):
+    code, out, err = cli("validate", SERIES_MIN, "--set", "solver.backend=osqp")
+    assert code == 2, out + err
+    assert "Traceback" not in out + err
+    assert str(SERIES_MIN) in err and "solver.backend" in err
+    # the count is the prepared program's (NEDC after the standstill merge), above the default
+    assert re.search(r"would solve [\d,]+ intervals, more than limits\.osqp_intervals = 50", err)
+    assert "clarabel" in err
+
+
+def test_the_limit_is_osqp_s_only_objection_to_that_study(cli):
+    # raised, the same study validates: nothing else about it stops OSQP (every size fixed,
+    # constant OCV), so the refusal above is the bound and not a wrong diagnosis
+    code, out, err = cli(
+        "validate",
+        SERIES_MIN,
+        "--set",
+        "solver.backend=osqp",
+        "--set",
+        "limits.osqp_intervals=100000",
+    )
+    assert code == 0, out + err
+
+
+def test_a_bad_limit_is_refused(cli):
+    code, out, err = cli("validate", SERIES_MIN, "--set", "limits.osqp_intervals=0")
+    assert code == 2, out + err
+    assert "limits.osqp_intervals" in err and "Traceback" not in out + err
+
+
+def test_cut_rounds_beyond_the_slots_keep_one_program_and_repeat_bit_for_bit():
+    """More rounds than slots (the hand problem of tests/test_convex_small.py takes 27, the
+    program has CUT_SLOTS = 16): one compilation, the latest iterates replacing the oldest,
+    and the warm-started rounds give the same bits on a second run (each loop starts cold)."""
+    from hevstudy.convex.solve import CUT_SLOTS, solve_fixed_schedule
+    from tests.test_convex_small import battery_and_charger_problem
+
+    p = battery_and_charger_problem()
+    off = np.zeros(p.demand.n, bool)
+    a, status_a, _ = solve_fixed_schedule(p, off, solver="osqp")
+    b, status_b, _ = solve_fixed_schedule(p, off, solver="osqp")
+    assert status_a == status_b == "optimal"
+    assert a.expr["cut_rounds"] > CUT_SLOTS
+    assert a.expr["cut_compiles"] == b.expr["cut_compiles"] == 1
+    assert float(a.cvx.value) == float(b.cvx.value)
+    for x, y in zip(a.cvx.variables(), b.cvx.variables()):
+        assert np.array_equal(np.asarray(x.value), np.asarray(y.value))
