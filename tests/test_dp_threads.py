@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 
 import pytest
 
@@ -70,15 +71,52 @@ def test_stale_window_is_not_used(fresh_load, monkeypatch):
 
 
 def test_window_arithmetic(fresh_load, monkeypatch):
-    """By hand: of 200 jiffies over all CPUs since the mark 50 were idle (n_cpu/4 idle), and
-    the calling thread worked 0.3 s of the 0.6 s window (0.5 CPU more idle)."""
+    """By hand: of 200 jiffies over all CPUs since the mark 50 were idle (n_cpu/4 idle), the
+    calling thread worked 0.3 s of the 0.6 s window (0.5 CPU more idle) and a child process
+    that ended in it 0.12 s (0.2 CPU more)."""
     n_cpu = os.cpu_count() or 1
-    # the last solve ended at t = 10 s, the thread's CPU clock at 1 s; one solve has begun
-    # since (the one asking) and it is the only one running
-    fresh_load.mark = ((100.0, 1000.0), 10.0, threading.get_ident(), 1.0, 1)
+    # the last solve ended at t = 10 s, the thread's CPU clock at 1 s, the ended children's at
+    # 4 s; one solve has begun since (the one asking) and it is the only one running
+    fresh_load.mark = ((100.0, 1000.0), 10.0, threading.get_ident(), 1.0, 1, 4.0)
     fresh_load.started, fresh_load.active = 2, 1
     monkeypatch.setattr(E, "_proc_stat", lambda: (150.0, 1200.0))
     monkeypatch.setattr(E.time, "perf_counter", lambda: 10.6)
     monkeypatch.setattr(E.time, "thread_time", lambda: 1.3)
+    monkeypatch.setattr(E, "_children_cpu", lambda: 4.12)
     idle = E._window_since_last_solve(0.03)
-    assert idle == pytest.approx(min(n_cpu * 50.0 / 200.0 + 0.3 / 0.6, n_cpu))
+    assert idle == pytest.approx(min(n_cpu * 50.0 / 200.0 + 0.3 / 0.6 + 0.12 / 0.6, n_cpu))
+
+
+def test_a_subprocess_between_two_solves_counts_as_done_work(fresh_load):
+    """A CPU-bound child process run and waited for between two solves (the DP benchmark's
+    yardstick did that) is this process's finished work, not another's load: the window
+    counts its CPU time as idle, so the measurement exceeds the window's /proc/stat figure by
+    about the child's share. Compared with /proc/stat read at the same two moments, so the
+    machine's other load cancels out."""
+    import subprocess
+    import sys
+
+    if E._proc_stat() is None:
+        pytest.skip("no /proc/stat here")
+    with E.watching_load():
+        pass
+    t0, a = time.perf_counter(), E._proc_stat()  # the window's start, as the mark has it
+    before = E._children_cpu()
+    subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import time\nt = time.process_time()\nwhile time.process_time() - t < 0.4: pass",
+        ],
+        check=True,
+    )
+    child = E._children_cpu() - before
+    assert child >= 0.35  # the child's own CPU, as the OS accounts it
+    with E.watching_load():
+        idle = E._window_since_last_solve(0.0)
+        b, wall = E._proc_stat(), time.perf_counter() - t0
+    raw = E._idle_between(a, b)
+    assert idle is not None and raw is not None
+    n_cpu = os.cpu_count() or 1
+    # the child's share of the window (its CPU over the window's length) added, up to n_cpu
+    assert idle >= min(raw + 0.5 * child / wall, n_cpu - 0.05)

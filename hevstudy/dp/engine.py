@@ -397,7 +397,7 @@ class _LoadWindow:
     lock: threading.Lock = field(default_factory=threading.Lock)
     active: int = 0
     started: int = 0
-    mark: tuple[tuple[float, float], float, int, float, int] | None = None
+    mark: tuple[tuple[float, float], float, int, float, int, float] | None = None
 
 
 _LOAD = _LoadWindow()
@@ -425,19 +425,29 @@ def watching_load() -> Iterator[None]:
                     threading.get_ident(),
                     time.thread_time(),
                     _LOAD.started,
+                    _children_cpu(),
                 )
+
+
+def _children_cpu() -> float:
+    """CPU time [s] of this process's child processes that have ended and been waited for."""
+    t = os.times()
+    return t.children_user + t.children_system
 
 
 def _window_since_last_solve(sample_s: float) -> float | None:
     """Idle CPUs since the last solve ended, when that window is clean: the same thread, no
     solve begun or running since, younger than ``LOAD_WINDOW_MAX_AGE_S``; topped up by a sleep
-    to ``sample_s`` when shorter. The calling thread's own CPU time in the window (the user's
-    work between two solves, done by now) counts as idle. None when the window is not clean."""
+    to ``sample_s`` when shorter. The calling thread's own CPU time in the window and that of
+    the child processes that ended in it (the user's work between two solves, a CLI run or a
+    benchmark's yardstick, done by now) count as idle: a subprocess run between two solves
+    made the second take one thread on an idle 2-core machine (found in the fifth session's
+    benchmarks). None when the window is not clean."""
     with _LOAD.lock:
         mark, started, active = _LOAD.mark, _LOAD.started, _LOAD.active
     if mark is None or active > 1:  # the solve that asks is active itself
         return None
-    stat0, wall0, thread, cpu0, started0 = mark
+    stat0, wall0, thread, cpu0, started0, children0 = mark
     # the solve that asks has registered itself already, so one more start is its own
     if thread != threading.get_ident() or started > started0 + 1:
         return None
@@ -449,7 +459,8 @@ def _window_since_last_solve(sample_s: float) -> float | None:
     idle = _idle_between(stat0, _proc_stat())
     if idle is None:
         return None
-    idle += (time.thread_time() - cpu0) / (time.perf_counter() - wall0)
+    done = (time.thread_time() - cpu0) + (_children_cpu() - children0)
+    idle += done / (time.perf_counter() - wall0)
     return min(max(idle, 0.0), float(os.cpu_count() or 1))
 
 
