@@ -14,6 +14,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SERIES_MIN = ROOT / "tests" / "data" / "studies" / "series_min.yaml"
@@ -66,3 +67,26 @@ def test_cut_rounds_beyond_the_slots_keep_one_program_and_repeat_bit_for_bit():
     assert float(a.cvx.value) == float(b.cvx.value)
     for x, y in zip(a.cvx.variables(), b.cvx.variables()):
         assert np.array_equal(np.asarray(x.value), np.asarray(y.value))
+
+
+def test_the_python_api_is_bounded_too():
+    """``solve_convex(problem, solver="osqp")`` refuses 60 intervals before any solve (its
+    ``osqp_max_intervals`` defaults to limits.osqp_intervals' 50), naming the argument."""
+    from hevstudy.convex import solve_convex
+    from hevstudy.errors import ConfigError
+    from hevstudy.powertrain.problem import Charger, Problem
+    from tests.test_convex_small import ECO, cv_battery, fixed_demand, lossless_motor, sized
+
+    n = 60
+    p = Problem(
+        name="sixty",
+        demand=fixed_demand(np.full(n, 1e3)),
+        motor=lossless_motor(n),
+        economy=ECO,
+        buffers=(cv_battery(),),
+        charger=sized(Charger, available=np.ones(n, bool), power_max_w=1e5, efficiency=0.9),
+    )
+    with pytest.raises(ConfigError, match=r"60 intervals, more than osqp_max_intervals = 50"):
+        solve_convex(p, solver="osqp")
+    with pytest.raises(ConfigError, match=r"more than osqp_max_intervals = 10"):
+        solve_convex(p, solver="osqp", osqp_max_intervals=10)

@@ -16,7 +16,7 @@ import numpy as np
 from hevstudy.convex.post import exact_replay_warning
 from hevstudy.convex.relinearise import solve_relinearised
 from hevstudy.convex.sensitivity import study_sensitivities
-from hevstudy.convex.solve import is_qp_subcase, solve_convex
+from hevstudy.convex.solve import check_osqp_size, is_qp_subcase, solve_convex
 from hevstudy.convex.thermal import check_thermal, thermal_infeasible
 from hevstudy.convex.wear import wear_record
 from hevstudy.cycles.core import Cycle
@@ -61,17 +61,13 @@ def check_osqp(study: Study, prob: P.Problem, file: str | None) -> None:
             path="solver.backend",
             hint="use backend: clarabel or ecos (SOCP)",
         )
-    n, limit = prob.demand.n, study.limits.osqp_intervals
-    if n > limit:
-        raise ConfigError(
-            f"backend osqp would solve {n:,} intervals, more than limits.osqp_intervals = "
-            f"{limit:,}: its loop of OSQP solves with tangent cuts is a cross-check for small "
-            "problems (measured: 100 intervals still 0.75 % above Clarabel after 60 rounds "
-            "and 220 s; docs/convex.md)",
-            file=file,
-            path="solver.backend",
-            hint="use backend: clarabel or ecos, or set limits.osqp_intervals higher to try",
-        )
+    check_osqp_size(
+        prob.demand.n,
+        study.limits.osqp_intervals,
+        raise_with="limits.osqp_intervals",
+        file=file,
+        path="solver.backend",
+    )
 
 
 def solve_convex_study(
@@ -102,6 +98,7 @@ def solve_convex_study(
                 reuse=bool(study.solver.options.get("reuse_compiled", True)),
                 solver_options=dict(study.solver.options.get(study.solver.backend, {}) or {}),
                 accept_inaccurate=study.solver.accept_inaccurate,
+                osqp_max_intervals=study.limits.osqp_intervals,
             ),
         )
     except InfeasibleDesign as exc:

@@ -29,6 +29,7 @@ from hevstudy.errors import ConfigError, HevstudyError, InfeasibleDesign, Solver
 from hevstudy.powertrain.problem import Problem, SizedComponent
 from hevstudy.powertrain.schedule import engine_on_by_threshold
 from hevstudy.results.solution import Solution
+from hevstudy.schemas.limits import OSQP_INTERVALS
 from hevstudy.schemas.solver_options import check_solver_settings
 
 SolverName = Literal["clarabel", "ecos", "osqp"]
@@ -36,6 +37,25 @@ _CVXPY_NAMES = {"clarabel": cp.CLARABEL, "ecos": cp.ECOS, "osqp": cp.OSQP}
 #: cvxpy's canonicalisation backend: "SCIPY" took 1.3 s where the default "CPP" took 1.5-1.9 s
 #: on the 83k-step long haul, 0.7 s against 1.5 s on the merged one (measured)
 CANON_BACKEND = cp.SCIPY_CANON_BACKEND
+
+
+def check_osqp_size(
+    n: int, limit: int | None, *, raise_with: str, file: str | None = None, path: str = "solver"
+) -> None:
+    """ConfigError when backend osqp would solve ``n`` intervals, more than ``limit`` (None: no
+    bound); ``raise_with`` names how to raise the limit in the message's hint. The cut loop
+    (``_solve_cuts``) is a cross-check for small problems (docs/benchmarks.md, "OSQP's cut
+    loop by size")."""
+    if limit is None or n <= limit:
+        return
+    raise ConfigError(
+        f"backend osqp would solve {n:,} intervals, more than {raise_with} = {limit:,}: its "
+        "loop of OSQP solves with tangent cuts is a cross-check for small problems (measured: "
+        "100 intervals still 0.75 % above Clarabel after 60 rounds and 220 s; docs/convex.md)",
+        file=file,
+        path=path,
+        hint=f"use clarabel or ecos, or set {raise_with} higher to try",
+    )
 
 
 def is_qp_subcase(problem: Problem) -> list[str]:
@@ -931,6 +951,7 @@ def solve_convex(
     refine: bool = True,
     threshold_rel_tol: float = THRESHOLD_REL_TOL,
     max_threshold_solves: int = MAX_THRESHOLD_SOLVES,
+    osqp_max_intervals: int | None = OSQP_INTERVALS,
 ) -> Solution:
     """Size the components and optimise the energy management of a series or parallel powertrain.
 
@@ -955,6 +976,8 @@ def solve_convex(
         study's ``solver.accept_inaccurate``); the status stays ``optimal_inaccurate``.
     refine, threshold_rel_tol, max_threshold_solves : the threshold refinement, its stopping
         tolerance on the cost [-] and its cap on convex solves (coarse scan included).
+    osqp_max_intervals : with ``solver="osqp"``, the most intervals accepted (a study's
+        ``limits.osqp_intervals``; None: no bound): more raise ``ConfigError`` before any solve.
 
     Returns
     -------
@@ -984,6 +1007,7 @@ def solve_convex(
                 path="solver",
                 hint="use solver='clarabel' or 'ecos' (SOCP)",
             )
+        check_osqp_size(problem.demand.n, osqp_max_intervals, raise_with="osqp_max_intervals")
     n = problem.demand.n
     eng = problem.engine if problem.engine is not None else problem.combustion
     perf = problem.demand.performance

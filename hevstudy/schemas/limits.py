@@ -14,6 +14,9 @@ from pydantic import Field
 from hevstudy.errors import ConfigError
 from hevstudy.schemas.base import Model
 
+#: the default of ``Limits.osqp_intervals`` (also ``convex.solve.solve_convex``'s)
+OSQP_INTERVALS = 50
+
 
 class Limits(Model):
     """Most work one study may ask for; raise a field to allow more."""
@@ -46,7 +49,7 @@ class Limits(Model):
         ),
     )
     osqp_intervals: Annotated[int, Field(ge=1)] = Field(
-        default=50,
+        default=OSQP_INTERVALS,
         description=(
             "Most intervals of a convex program solved by backend osqp, whose loop of OSQP "
             "solves with tangent cuts is a cross-check for small problems: measured, 10 "
