@@ -16,17 +16,18 @@ The folder is, in order:
 
 In a folder this module chose, the package's own kernels are filed by what they were compiled
 from, not by where the checkout lies (``PackageLocator``): under ``hevstudy-<hash>/<subpackage>``,
-the hash taken over every module of the package that uses numba. A fresh clone of the same code
-(CI clones the repository for every run) or a second virtual environment then loads the kernels
-an earlier one compiled instead of compiling them again (``hevstudy run
-configs/dpm_parallel_hev_jn1015.yaml`` in a second copy of the package at another path: 3.4 s
-against the first copy's 26.2 s, measured 2026-12-25), and the folder no longer grows by a
-subfolder per clone. A change to any of those modules gives a new hash, so
-kernels that call kernels of another module are never loaded against an older callee (the
-kernels, in ``dp/kernels.py`` and ``dp/kernels_nd.py``, import nothing else of the package). Other
-code's numba functions, and every function when the user set ``NUMBA_CACHE_DIR``, keep numba's
-own locators (numba keys those by the source file's folder and checks the source's content
-hash).
+the hash taken over every module of the package that uses numba and over the numpy and llvmlite
+versions (``package_kernel_hash``). A fresh clone of the same code (CI clones the repository
+for every run) or a second virtual environment then loads the kernels an earlier one compiled
+instead of compiling them again (``hevstudy run configs/dpm_parallel_hev_jn1015.yaml`` in a
+second copy of the package at another path: 3.4 s against the first copy's 26.2 s, measured
+2026-12-25), and the folder no longer grows by a subfolder per clone; a change to one of those
+modules starts a new subfolder (old ``hevstudy-*`` subfolders may be removed at will). Since
+any such change gives a new hash, kernels that call kernels of another module are never
+loaded against an older callee (the kernels, in ``dp/kernels.py`` and ``dp/kernels_nd.py``,
+import nothing else of the package). Other code's numba functions, and every function when
+the user set ``NUMBA_CACHE_DIR``, keep numba's own locators (numba keys those by the source
+file's folder and checks the source's content hash).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from __future__ import annotations
 import functools
 import getpass
 import hashlib
+import importlib.metadata
 import os
 import sys
 import tempfile
@@ -110,8 +112,17 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 @functools.lru_cache(maxsize=4)
 def package_kernel_hash(folder: Path = PACKAGE_DIR) -> str:
     """SHA-256 (16 hex digits) over the relative path and bytes of every module of the package
-    in ``folder`` that mentions numba: the kernels and everything they can call or inline."""
+    in ``folder`` that mentions numba (the kernels and everything they can call or inline) and
+    over the numpy and llvmlite versions, which numba's own index does not check (it checks
+    numba's version, the Python version, the CPU and the source): two environments with the
+    same code and other numpy must not load each other's kernels (found in review)."""
     h = hashlib.sha256()
+    for dist in ("numpy", "llvmlite"):
+        try:
+            version = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            version = "-"
+        h.update(f"{dist}={version}\0".encode())
     for path in sorted(folder.rglob("*.py")):
         data = path.read_bytes()
         if b"numba" in data:

@@ -87,6 +87,23 @@ def test_window_arithmetic(fresh_load, monkeypatch):
     assert idle == pytest.approx(min(n_cpu * 50.0 / 200.0 + 0.3 / 0.6 + 0.12 / 0.6, n_cpu))
 
 
+def test_children_that_ran_before_the_window_do_not_count(fresh_load, monkeypatch):
+    """Found in review: a child that burnt 1 s of CPU before the window and was reaped inside
+    a 0.1 s one made a fully busy machine (no idle jiffy) look all idle. By hand: children's
+    CPU more than the window's length is not one child's work inside it, so it counts for
+    nothing; less, it counts up to the window's busy time (here 0.05 s of a busy 0.1 s)."""
+    n_cpu = os.cpu_count() or 1
+    fresh_load.mark = ((100.0, 1000.0), 10.0, threading.get_ident(), 1.0, 1, 4.0)
+    fresh_load.started, fresh_load.active = 2, 1
+    monkeypatch.setattr(E, "_proc_stat", lambda: (100.0, 1200.0))  # no idle jiffy
+    monkeypatch.setattr(E.time, "perf_counter", lambda: 10.1)
+    monkeypatch.setattr(E.time, "thread_time", lambda: 1.0)
+    monkeypatch.setattr(E, "_children_cpu", lambda: 5.0)  # 1 s reaped in a 0.1 s window
+    assert E._window_since_last_solve(0.03) == 0.0
+    monkeypatch.setattr(E, "_children_cpu", lambda: 4.05)  # 0.05 s: half a CPU of the window
+    assert E._window_since_last_solve(0.03) == pytest.approx(min(0.5, n_cpu))
+
+
 def test_a_subprocess_between_two_solves_counts_as_done_work(fresh_load):
     """A CPU-bound child process run and waited for between two solves (the DP benchmark's
     yardstick did that) is this process's finished work, not another's load: the window

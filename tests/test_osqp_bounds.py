@@ -90,3 +90,8 @@ def test_the_python_api_is_bounded_too():
         solve_convex(p, solver="osqp")
     with pytest.raises(ConfigError, match=r"more than osqp_max_intervals = 10"):
         solve_convex(p, solver="osqp", osqp_max_intervals=10)
+    # one schedule's solve, public too (found in review: it went straight into the loop)
+    from hevstudy.convex import solve_fixed_schedule
+
+    with pytest.raises(ConfigError, match=r"60 intervals, more than osqp_max_intervals = 50"):
+        solve_fixed_schedule(p, np.zeros(n, bool), solver="osqp")

@@ -269,6 +269,7 @@ def _run(
 CUT_SLOTS = 16
 #: the starting tangents of each relaxed loss, as fractions of its reference power
 _START_TANGENTS = (-1.0, -0.5, -0.25, 0.0, 0.25, 0.5, 1.0)
+assert CUT_SLOTS > len(_START_TANGENTS)  # room for the latest iterates
 
 
 @dataclasses.dataclass
@@ -456,6 +457,7 @@ def solve_fixed_schedule(
     solver_options: dict[str, Any] | None = None,
     keep: bool = True,
     memory: SolveMemory | None = None,
+    osqp_max_intervals: int | None = OSQP_INTERVALS,
 ) -> tuple[Model, str, float]:
     """Build and solve for one engine on/off sequence. Returns (model, status, wall time [s]).
 
@@ -465,11 +467,21 @@ def solve_fixed_schedule(
     the model build and canonicalisation once per engine schedule (docs/benchmarks.md).
     ``keep=False`` uses a compiled problem already there but does not store a new one (the
     threshold refinement's schedules differ from job to job; the scan's are shared).
-    ``memory``: the search's ``SolveMemory`` (``solve_model``).
+    ``memory``: the search's ``SolveMemory`` (``solve_model``). ``osqp_max_intervals``: as
+    ``solve_convex``'s, with ``solver="osqp"`` (which also needs the QP sub-case).
     """
     check_problem(problem, engine_on)
     t0 = time.perf_counter()
     if solver == "osqp":
+        why = is_qp_subcase(problem)
+        if why:
+            raise ConfigError(
+                "solver 'osqp' handles only the QP sub-case (all sizes fixed, constant OCV), "
+                "but " + "; ".join(why),
+                path="solver",
+                hint="use solver='clarabel' or 'ecos' (SOCP)",
+            )
+        check_osqp_size(problem.demand.n, osqp_max_intervals, raise_with="osqp_max_intervals")
         m = build(
             problem, engine_on, quad_mode="cuts", loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh
         )
@@ -1051,6 +1063,7 @@ def solve_convex(
                 solver_options=solver_options,
                 keep=stage != "refine",
                 memory=memory,
+                osqp_max_intervals=osqp_max_intervals,
             )
         except InfeasibleDesign as exc:  # a pre-check: this schedule cannot drive the cycle
             t.status, t.message, t.error = "infeasible", exc.message, exc

@@ -439,10 +439,12 @@ def _window_since_last_solve(sample_s: float) -> float | None:
     """Idle CPUs since the last solve ended, when that window is clean: the same thread, no
     solve begun or running since, younger than ``LOAD_WINDOW_MAX_AGE_S``; topped up by a sleep
     to ``sample_s`` when shorter. The calling thread's own CPU time in the window and that of
-    the child processes that ended in it (the user's work between two solves, a CLI run or a
+    a child process that ended in it (the user's work between two solves, a CLI run or a
     benchmark's yardstick, done by now) count as idle: a subprocess run between two solves
     made the second take one thread on an idle 2-core machine (found in the fifth session's
-    benchmarks). None when the window is not clean."""
+    benchmarks). The children's CPU counts only when it is no more than the window's length
+    (what one child could have spent inside it), up to the window's busy CPU time. None when
+    the window is not clean."""
     with _LOAD.lock:
         mark, started, active = _LOAD.mark, _LOAD.started, _LOAD.active
     if mark is None or active > 1:  # the solve that asks is active itself
@@ -459,9 +461,18 @@ def _window_since_last_solve(sample_s: float) -> float | None:
     idle = _idle_between(stat0, _proc_stat())
     if idle is None:
         return None
-    done = (time.thread_time() - cpu0) + (_children_cpu() - children0)
-    idle += done / (time.perf_counter() - wall0)
-    return min(max(idle, 0.0), float(os.cpu_count() or 1))
+    wall = time.perf_counter() - wall0
+    n_cpu = float(os.cpu_count() or 1)
+    idle_raw = idle
+    idle += (time.thread_time() - cpu0) / wall
+    # the children's CPU is counted when it is reaped, whole: only when it fits in the window
+    # (a single-threaded child that ran inside it), and never more than the window's busy
+    # time, so a child that ran before the window and was reaped in it (1 s of CPU, a 0.1 s
+    # window: "2 idle CPUs" on a fully busy machine, found in review) counts for nothing
+    children = _children_cpu() - children0
+    if 0.0 < children <= wall:
+        idle += min(children / wall, max(n_cpu - idle_raw, 0.0))
+    return min(max(idle, 0.0), n_cpu)
 
 
 def _idle_between(a: tuple[float, float] | None, b: tuple[float, float] | None) -> float | None:
