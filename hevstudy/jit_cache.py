@@ -16,7 +16,7 @@ The folder is, in order:
 
 In a folder this module chose, the package's own kernels are filed by what they were compiled
 from, not by where the checkout lies (``PackageLocator``): under ``hevstudy-<hash>/<subpackage>``,
-the hash taken over every module of the package that uses numba and over the numpy and llvmlite
+the hash taken over every module of the package that compiles numba functions and over the numpy and llvmlite
 versions (``package_kernel_hash``). A fresh clone of the same code (CI clones the repository
 for every run) or a second virtual environment then loads the kernels an earlier one compiled
 instead of compiling them again (``hevstudy run configs/dpm_parallel_hev_jn1015.yaml`` in a
@@ -37,6 +37,7 @@ import getpass
 import hashlib
 import importlib.metadata
 import os
+import re
 import sys
 import tempfile
 from pathlib import Path
@@ -107,12 +108,15 @@ def configure() -> str | None:
 
 #: the package folder, whose numba modules ``PackageLocator`` files by content
 PACKAGE_DIR = Path(__file__).resolve().parent
+#: what a module that compiles numba functions holds: a decorator or a call of one
+_COMPILES = re.compile(rb"\b(?:njit|jit|vectorize|guvectorize|cfunc|stencil)\b")
 
 
 @functools.lru_cache(maxsize=4)
 def package_kernel_hash(folder: Path = PACKAGE_DIR) -> str:
     """SHA-256 (16 hex digits) over the relative path and bytes of every module of the package
-    in ``folder`` that mentions numba (the kernels and everything they can call or inline) and
+    in ``folder`` that compiles numba functions (``_COMPILES``: the kernels, and so everything
+    they can call or inline; a module that only sets numba's threads is not one) and
     over the numpy and llvmlite versions, which numba's own index does not check (it checks
     numba's version, the Python version, the CPU and the source): two environments with the
     same code and other numpy must not load each other's kernels (found in review)."""
@@ -125,7 +129,7 @@ def package_kernel_hash(folder: Path = PACKAGE_DIR) -> str:
         h.update(f"{dist}={version}\0".encode())
     for path in sorted(folder.rglob("*.py")):
         data = path.read_bytes()
-        if b"numba" in data:
+        if _COMPILES.search(data):
             h.update(path.relative_to(folder).as_posix().encode() + b"\0")
             h.update(data + b"\0")
     return h.hexdigest()[:16]

@@ -180,10 +180,13 @@ def test_numba_cache_is_shared_by_clones_of_the_same_code(tmp_path):
     third = _probe(env, three)
     assert third["misses"] == 1 and third["hits"] == 0
     assert third["path"] != first["path"]
-    # a module without numba does not take part (editing it keeps the compiled kernels)
+    # a module that compiles nothing does not take part (editing it keeps the compiled
+    # kernels): dp/engine.py imports numba only to set its threads
     four = _package_copy(tmp_path / "four")
-    with open(four / "hevstudy" / "errors.py", "a") as f:
-        f.write("\n# changed\n")
+    assert b"import numba" in (four / "hevstudy" / "dp" / "engine.py").read_bytes()
+    for name in ("errors.py", "dp/engine.py"):
+        with open(four / "hevstudy" / name, "a") as f:
+            f.write("\n# changed\n")
     assert package_kernel_hash(four / "hevstudy") == digest
 
 
