@@ -16,11 +16,11 @@ import numpy as np
 from hevstudy.convex.post import exact_replay_warning
 from hevstudy.convex.relinearise import solve_relinearised
 from hevstudy.convex.sensitivity import study_sensitivities
-from hevstudy.convex.solve import check_osqp_size, is_qp_subcase, solve_convex
+from hevstudy.convex.solve import check_osqp_fits, solve_convex
 from hevstudy.convex.thermal import check_thermal, thermal_infeasible
 from hevstudy.convex.wear import wear_record
 from hevstudy.cycles.core import Cycle
-from hevstudy.errors import ConfigError, InfeasibleDesign
+from hevstudy.errors import InfeasibleDesign
 from hevstudy.physics.buffers import cell_current_a, charge_from_cell_energy
 from hevstudy.powertrain import problem as P
 from hevstudy.powertrain.checks import with_model_fit
@@ -52,21 +52,13 @@ def check_osqp(study: Study, prob: P.Problem, file: str | None) -> None:
     ``limits.osqp_intervals`` intervals (its cut loop is a cross-check for small problems)."""
     if study.solver.backend != "osqp":
         return
-    why = is_qp_subcase(prob)
-    if why:
-        raise ConfigError(
-            "solver 'osqp' handles only the QP sub-case (all sizes fixed, "
-            "constant OCV), but " + "; ".join(why),
-            file=file,
-            path="solver.backend",
-            hint="use backend: clarabel or ecos (SOCP)",
-        )
-    check_osqp_size(
-        prob.demand.n,
+    check_osqp_fits(
+        prob,
         study.limits.osqp_intervals,
         raise_with="limits.osqp_intervals",
         file=file,
         path="solver.backend",
+        hint="use backend: clarabel or ecos (SOCP)",
     )
 
 

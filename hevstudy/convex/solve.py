@@ -39,13 +39,29 @@ _CVXPY_NAMES = {"clarabel": cp.CLARABEL, "ecos": cp.ECOS, "osqp": cp.OSQP}
 CANON_BACKEND = cp.SCIPY_CANON_BACKEND
 
 
-def check_osqp_size(
-    n: int, limit: int | None, *, raise_with: str, file: str | None = None, path: str = "solver"
+def check_osqp_fits(
+    problem: Problem,
+    limit: int | None,
+    *,
+    raise_with: str,
+    file: str | None = None,
+    path: str = "solver",
+    hint: str = "use solver='clarabel' or 'ecos' (SOCP)",
 ) -> None:
-    """ConfigError when backend osqp would solve ``n`` intervals, more than ``limit`` (None: no
-    bound); ``raise_with`` names how to raise the limit in the message's hint. The cut loop
-    (``_solve_cuts``) is a cross-check for small problems (docs/benchmarks.md, "OSQP's cut
-    loop by size")."""
+    """ConfigError unless backend osqp can take ``problem``: the QP sub-case
+    (``is_qp_subcase``; ``hint`` names the other solvers) with at most ``limit`` intervals
+    (None: no bound; ``raise_with`` names how to raise it). The cut loop (``_solve_cuts``) is
+    a cross-check for small problems (docs/benchmarks.md, "OSQP's cut loop by size")."""
+    why = is_qp_subcase(problem)
+    if why:
+        raise ConfigError(
+            "solver 'osqp' handles only the QP sub-case (all sizes fixed, constant OCV), "
+            "but " + "; ".join(why),
+            file=file,
+            path=path,
+            hint=hint,
+        )
+    n = problem.demand.n
     if limit is None or n <= limit:
         return
     raise ConfigError(
@@ -473,15 +489,7 @@ def solve_fixed_schedule(
     check_problem(problem, engine_on)
     t0 = time.perf_counter()
     if solver == "osqp":
-        why = is_qp_subcase(problem)
-        if why:
-            raise ConfigError(
-                "solver 'osqp' handles only the QP sub-case (all sizes fixed, constant OCV), "
-                "but " + "; ".join(why),
-                path="solver",
-                hint="use solver='clarabel' or 'ecos' (SOCP)",
-            )
-        check_osqp_size(problem.demand.n, osqp_max_intervals, raise_with="osqp_max_intervals")
+        check_osqp_fits(problem, osqp_max_intervals, raise_with="osqp_max_intervals")
         m = build(
             problem, engine_on, quad_mode="cuts", loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh
         )
@@ -1011,15 +1019,7 @@ def solve_convex(
         # the settings checked as a study's are (schemas/solver_options.py), before any solve
         check_solver_settings(solver, solver_options, file=None, at="solver_options")
     if solver == "osqp":
-        why = is_qp_subcase(problem)
-        if why:
-            raise ConfigError(
-                "solver 'osqp' handles only the QP sub-case (all sizes fixed, constant OCV), "
-                "but " + "; ".join(why),
-                path="solver",
-                hint="use solver='clarabel' or 'ecos' (SOCP)",
-            )
-        check_osqp_size(problem.demand.n, osqp_max_intervals, raise_with="osqp_max_intervals")
+        check_osqp_fits(problem, osqp_max_intervals, raise_with="osqp_max_intervals")
     n = problem.demand.n
     eng = problem.engine if problem.engine is not None else problem.combustion
     perf = problem.demand.performance
