@@ -22,7 +22,8 @@ for every run) or a second virtual environment then loads the kernels an earlier
 instead of compiling them again (``hevstudy run configs/dpm_parallel_hev_jn1015.yaml`` in a
 second copy of the package at another path: 3.4 s against the first copy's 26.2 s, measured
 2026-12-25), and the folder no longer grows by a subfolder per clone; a change to one of those
-modules starts a new subfolder (old ``hevstudy-*`` subfolders may be removed at will). Since
+modules starts a new subfolder, and then all but the eight most recently written others are
+removed (``prune_kernel_folders``). Since
 any such change gives a new hash, kernels that call kernels of another module are never
 loaded against an older callee (the kernels, in ``dp/kernels.py`` and ``dp/kernels_nd.py``,
 import nothing else of the package). Other code's numba functions, and every function when
@@ -38,6 +39,7 @@ import hashlib
 import importlib.metadata
 import os
 import re
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -129,7 +131,7 @@ def package_kernel_hash(folder: Path = PACKAGE_DIR) -> str:
         h.update(f"{dist}={version}\0".encode())
     for path in sorted(folder.rglob("*.py")):
         data = path.read_bytes()
-        if _COMPILES.search(data):
+        if path.name != "jit_cache.py" and _COMPILES.search(data):  # this file compiles none
             h.update(path.relative_to(folder).as_posix().encode() + b"\0")
             h.update(data + b"\0")
     return h.hexdigest()[:16]
@@ -149,6 +151,41 @@ def _install_locator() -> None:
     locator = _locator_class(caching)
     if not any(getattr(c, "__name__", "") == locator.__name__ for c in classes):
         classes.insert(0, locator)
+
+
+#: kernel folders (``hevstudy-<hash>``) kept beside a new one: each edit of a kernel module, and
+#: each numpy or llvmlite version, makes a folder of 15-30 MB (measured), which would otherwise
+#: pile up where numba's path-named folders were overwritten in place (found in review)
+KEEP_KERNEL_FOLDERS = 8
+
+
+def prune_kernel_folders(
+    cache_dir: Path, current: str, keep: int = KEEP_KERNEL_FOLDERS
+) -> list[Path]:
+    """Remove the ``hevstudy-*`` folders of ``cache_dir`` but ``current`` and the ``keep`` most
+    recently written others; returns the removed ones. A folder another process still reads
+    costs that process a compile, never a wrong kernel (numba compiles when a file is gone)."""
+    others = []
+    for path in cache_dir.glob("hevstudy-*"):
+        if path.name == current or not path.is_dir():
+            continue
+        try:
+            others.append((path.stat().st_mtime, path))
+        except OSError:
+            continue
+    others.sort(reverse=True)
+    removed = []
+    for _, path in others[keep:]:
+        shutil.rmtree(path, ignore_errors=True)
+        removed.append(path)
+    return removed
+
+
+@functools.lru_cache(maxsize=1)
+def _prune_once(cache_dir: str, current: str) -> None:
+    """``prune_kernel_folders`` once a process, when ``current`` is a new folder."""
+    if not (Path(cache_dir) / current).exists():
+        prune_kernel_folders(Path(cache_dir), current)
 
 
 @functools.lru_cache(maxsize=1)
@@ -175,6 +212,7 @@ def _locator_class(caching: Any) -> type:
                 Path(py_file).resolve().relative_to(PACKAGE_DIR)
             except (ValueError, OSError):
                 return None  # not this package's: numba's next locator
+            _prune_once(str(CACHE_DIR), f"hevstudy-{package_kernel_hash()}")
             return super().from_function(py_func, py_file)
 
     return PackageLocator

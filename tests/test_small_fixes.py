@@ -190,6 +190,27 @@ def test_numba_cache_is_shared_by_clones_of_the_same_code(tmp_path):
     assert package_kernel_hash(four / "hevstudy") == digest
 
 
+def test_old_kernel_folders_are_pruned_when_a_new_one_starts(tmp_path):
+    """Each kernel edit makes a new hevstudy-<hash> folder (15-30 MB): beside a new one the
+    eight most recently written others stay, older ones go; other folders are not touched."""
+    import os
+
+    from hevstudy.jit_cache import KEEP_KERNEL_FOLDERS, prune_kernel_folders
+
+    assert KEEP_KERNEL_FOLDERS == 8
+    for i in range(12):
+        folder = tmp_path / f"hevstudy-{i:02d}"
+        (folder / "dp").mkdir(parents=True)
+        (folder / "dp" / "k.nbi").write_bytes(b"x")
+        os.utime(folder, (1000.0 + i, 1000.0 + i))  # 11 the newest
+    (tmp_path / "dp_0123abcd").mkdir()  # numba's own path-named folder: not ours to remove
+    removed = prune_kernel_folders(tmp_path, "hevstudy-new")
+    assert sorted(p.name for p in removed) == [f"hevstudy-{i:02d}" for i in range(4)]
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert left == ["dp_0123abcd"] + [f"hevstudy-{i:02d}" for i in range(4, 12)]
+    assert prune_kernel_folders(tmp_path, "hevstudy-new") == []  # nothing more to remove
+
+
 def test_numba_cache_falls_back_when_the_folder_cannot_be_made(tmp_path):
     # a file where the cache folder would go: it cannot be created, not even by root
     blocker = tmp_path / "not_a_folder"
