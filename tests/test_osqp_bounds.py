@@ -95,3 +95,21 @@ def test_the_python_api_is_bounded_too():
 
     with pytest.raises(ConfigError, match=r"60 intervals, more than osqp_max_intervals = 50"):
         solve_fixed_schedule(p, np.zeros(n, bool), solver="osqp")
+
+
+def test_an_ecms_comparison_with_osqp_is_refused_at_validate(cli):
+    """compare_dp solves the convex beside the DP: its backend's refusal comes at validate
+    (exit 2), as the DP's does, instead of a bad_input comparison row at run time (found in
+    review: validate prepared the convex only for ``equivalence: convex``). The shipped ECMS
+    study's battery has a varying OCV, which the QP sub-case refuses first."""
+    config = ROOT / "configs" / "series_phev_ecms.yaml"
+    code, out, err = cli(
+        "validate",
+        config,
+        "--set",
+        "solver.ecms.equivalence=bisection",
+        "--set",
+        "solver.backend=osqp",
+    )
+    assert code == 2, out + err
+    assert "solver.backend" in err and "QP sub-case" in err and "Traceback" not in out + err

@@ -68,7 +68,10 @@ def prepare(
     inp = ecms.prepare(study, cycle, file)
     check_test_cycles(study, file)
     opts = study.solver.ecms
-    if opts.equivalence == "convex":
+    if opts.equivalence == "convex" or opts.compare_dp:
+        # compare_dp solves the convex beside the DP too (``solve``): its bad input (backend
+        # osqp above limits.osqp_intervals, found in review) is refused here, not left to a
+        # bad_input comparison row at run time
         convex_prepare(as_method(study, "convex"), cycle, file)
     if opts.compare_dp:
         dp_prepare(as_method(study, "dp"), cycle, file)
