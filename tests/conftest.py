@@ -33,6 +33,20 @@ ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """The package's bytecode written once before the tests (the controller process only;
+    up-to-date files are skipped): the CLI, process-pool and Dask subprocesses of the tests
+    inherit PYTHONDONTWRITEBYTECODE=1 on this machine and would otherwise each compile the
+    package from source until the workers happen to have written it. A fresh clone's first
+    fast lane, measured 2026-12-25: 247 s wall, 441 s user CPU, against 175 s and 310 s for
+    its second run."""
+    if hasattr(config, "workerinput"):
+        return
+    import compileall
+
+    compileall.compile_dir(str(ROOT / "hevstudy"), quiet=1, workers=1)
+
+
 @pytest.fixture
 def cli(capsys):
     """cli(*args) -> (exit_code, stdout, stderr) of ``hevstudy ARGS``."""
