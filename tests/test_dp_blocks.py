@@ -23,10 +23,15 @@ PENALTY = 1e6
 DTQ = 2e-4
 
 
-def _tables(kind: int, seed: int):
+def _tables(kind: int, seed: int, zero_power: bool = False):
+    """One stage, two modes, table-masked controls, compressed as ``kernels.backward`` does;
+    ``zero_power``: the middle battery power set to 0 (next state = state: a run of two
+    cells, tests/test_dp_speed_kernels.py)."""
     rng = np.random.default_rng(seed)
     if kind == K.KIND_BATTERY:
         drive = np.sort(rng.uniform(-60e3, 60e3, N_U))  # battery power [W]
+        if zero_power:
+            drive[N_U // 2] = 0.0
     else:
         drive = np.sort(rng.uniform(-0.08, 0.08, N_U))  # state change [state unit]
     drive = np.stack([drive, drive[::-1] * 0.5])[None]  # (1 stage, 2 modes, N_U)

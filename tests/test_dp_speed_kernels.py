@@ -236,28 +236,12 @@ RUN_DTQ = 2e-4  # dt / Q [1/A]: 60 kW moves the state by about 15 cells at 200 V
 
 
 def _run_tables(kind: int, seed: int):
-    """One stage, two modes, table-masked controls, compressed as ``kernels.backward`` does."""
-    from hevstudy.dp import kernels as K
+    """One stage, two modes, table-masked controls, compressed as ``kernels.backward`` does,
+    with a zero battery power (a run of two cells): tests/test_dp_blocks.py's tables."""
+    from tests.test_dp_blocks import N_U, _tables
 
-    rng = np.random.default_rng(seed)
-    if kind == K.KIND_BATTERY:
-        drive = np.sort(rng.uniform(-60e3, 60e3, RUN_NU))  # battery power [W]
-        drive[RUN_NU // 2] = 0.0  # a zero power: next state = state (a run of two cells)
-    else:
-        drive = np.sort(rng.uniform(-0.08, 0.08, RUN_NU))  # state change [state unit]
-    drive = np.stack([drive, drive[::-1] * 0.5])[None]  # (1 stage, 2 modes, RUN_NU)
-    cost = rng.uniform(0.0, 3.0, drive.shape)
-    reason = (rng.uniform(size=drive.shape) < 0.15).astype(np.int8)
-    n_m = drive.shape[1]
-    drive_c = np.empty_like(drive)
-    cost_c = np.empty_like(cost)
-    n_feasible = np.zeros((1, n_m), np.int64)
-    for m in range(n_m):
-        ok = np.flatnonzero(reason[0, m] == 0)
-        drive_c[0, m, : ok.size] = drive[0, m, ok]
-        cost_c[0, m, : ok.size] = cost[0, m, ok]
-        n_feasible[0, m] = ok.size
-    return drive_c, cost_c, reason, n_feasible
+    assert N_U == RUN_NU
+    return _tables(kind, seed, zero_power=True)
 
 
 def _run_stage(kind, bat, i_max, lines, n_threads, seed=3):
