@@ -9,7 +9,7 @@ engine-on threshold (914 intervals after the standstill merge). Each case is sol
 
 One JSON line per case:
   {"case", "n_intervals", "clarabel_status", "osqp_status", "objective_rel_diff",
-   "clarabel_cpu_s", "osqp_cpu_s", "cut_rounds", "cut_compiles", "load_avg_1min"}
+   "clarabel_cpu_s", "osqp_cpu_s", "cut_rounds", "load_avg_1min"}
 
     python benchmarks/convex_osqp.py --sizes 10 30 100 [--nedc]
 """
@@ -80,7 +80,6 @@ def run_case(name: str, prob, on) -> dict:
         "clarabel_cpu_s": round(t_ref, 3),
         "osqp_cpu_s": round(t_osqp, 3),
         "cut_rounds": m.expr.get("cut_rounds"),
-        "cut_compiles": m.expr.get("cut_compiles"),
         "load_avg_1min": os.getloadavg()[0],
     }
 

@@ -128,12 +128,12 @@ def test_osqp_cut_loop_compiles_its_program_once_and_lands_where_it_did():
     off = np.zeros(p.demand.n, bool)
     m, status, _ = solve_fixed_schedule(p, off, solver="osqp")
     assert status == "optimal"
-    rounds, compiles = m.expr["cut_rounds"], m.expr["cut_compiles"]
-    # 7 starting tangents and the latest CUT_SLOTS - 7 iterates: compiled once with CUT_SLOTS
-    # slots, also when the rounds outnumber the slots (the loop rebuilt cvxpy's problem in
-    # every one of its 26 rounds before, then doubled the slots as the cuts outgrew them)
-    assert rounds > CUT_SLOTS - 7
-    assert compiles == 1
+    # 7 starting tangents and the latest CUT_SLOTS - 7 iterates: one program of the base rows
+    # and CUT_SLOTS cuts per loss, also when the rounds outnumber the slots (the loop rebuilt
+    # cvxpy's problem in every one of its 26 rounds before, then doubled the slots as the cuts
+    # outgrew them)
+    assert m.expr["cut_rounds"] > CUT_SLOTS - 7
+    assert len(m.cvx.constraints) == len(m.constraints) + CUT_SLOTS * len(m.quads)
     # the optimum of the SOCP itself (Clarabel, the reference path) to the solvers' tolerance,
     # as tests/test_convex_small.py::test_solver_backends_agree_on_the_qp_subcase asks of the
     # cut loop

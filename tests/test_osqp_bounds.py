@@ -52,7 +52,7 @@ def test_a_bad_limit_is_refused(cli):
 
 def test_cut_rounds_beyond_the_slots_keep_one_program_and_repeat_bit_for_bit():
     """More rounds than slots (the hand problem of tests/test_convex_small.py takes 27, the
-    program has CUT_SLOTS = 16): one compilation, the latest iterates replacing the oldest,
+    program has CUT_SLOTS = 16): one program, the latest iterates replacing the oldest,
     and the warm-started rounds give the same bits on a second run (each loop starts cold)."""
     from hevstudy.convex.solve import CUT_SLOTS, solve_fixed_schedule
     from tests.test_convex_small import battery_and_charger_problem
@@ -63,7 +63,9 @@ def test_cut_rounds_beyond_the_slots_keep_one_program_and_repeat_bit_for_bit():
     b, status_b, _ = solve_fixed_schedule(p, off, solver="osqp")
     assert status_a == status_b == "optimal"
     assert a.expr["cut_rounds"] > CUT_SLOTS
-    assert a.expr["cut_compiles"] == b.expr["cut_compiles"] == 1
+    # one program of fixed size: the base rows and CUT_SLOTS cuts per loss after 27 rounds
+    for m in (a, b):
+        assert len(m.cvx.constraints) == len(m.constraints) + CUT_SLOTS * len(m.quads)
     assert float(a.cvx.value) == float(b.cvx.value)
     for x, y in zip(a.cvx.variables(), b.cvx.variables()):
         assert np.array_equal(np.asarray(x.value), np.asarray(y.value))

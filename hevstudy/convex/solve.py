@@ -141,8 +141,8 @@ def solve_model(
 
     ``options`` are passed to the solver and override the defaults; ``memory`` (one search's
     ``SolveMemory``) says whether to start without iterative refinement; ``warm_start``
-    starts from the previous solve of the same compiled problem (the OSQP cut loop's rounds). A buffer's cone-free
-    current-limit rows (``convex.limits``) are checked at the answer: where the check fails
+    starts from the previous solve of the same compiled problem (the OSQP cut loop's rounds).
+    A buffer's cone-free current-limit rows (``convex.limits``) are checked at the answer: where the check fails
     those intervals get their hypograph cone back and the model is solved again (``m.cvx`` is
     then a new problem), so the answer is always that of the program with every cone.
     ``m.expr["limit_solves"]`` counts the solves.
@@ -290,13 +290,12 @@ assert CUT_SLOTS > len(_START_TANGENTS)  # room for the latest iterates
 
 @dataclasses.dataclass
 class _CutProgram:
-    """The cut loop's program, compiled once per slot count: each relaxed loss's cuts
+    """The cut loop's program, compiled once: each relaxed loss's ``slots`` cuts
     ``T >= slope P - intercept`` and the proximal centre are Parameters, so a round changes
     values only (cvxpy's DPP path skips the canonicalisation). A slot without a cut yet holds
     ``T >= -idle``, never binding."""
 
     problem: cp.Problem
-    slots: int
     cuts: list[list[tuple[cp.Parameter, cp.Parameter]]]  # per loss: (slope, intercept) per slot
     centre: list[cp.Parameter]
     idle: list[float]  # per loss: the free slots' bound, far below any loss [kW]
@@ -315,7 +314,7 @@ class _CutProgram:
         centre = [cp.Parameter(v.shape) for v in variables]
         prox = sum(cp.sum_squares(v - c0) for v, c0 in zip(variables, centre))
         problem = cp.Problem(cp.Minimize(objective + 0.5 * mu * prox), cons)
-        return cls(problem, slots, cuts, centre, idle)
+        return cls(problem, cuts, centre, idle)
 
     def set(self, m: Model, points: list[list[np.ndarray]], centre: list[np.ndarray]) -> None:
         """Point the program at the tangent ``points`` of each loss and the proximal ``centre``."""
@@ -348,9 +347,9 @@ def _solve_cuts(
     proximal bundle method: ADMM on the bare cutting-plane LP oscillated without converging,
     measured). It stops when the relative cut violation ``(c P^2 - T) / (c p_ref^2)`` and the
     step are below ``tol``, or after ``max_rounds``. The rounds share one compiled program of
-    fixed size (``_CutProgram``; ``m.expr["cut_rounds"]`` and ``m.expr["cut_compiles"]``
-    count rounds and compilations), and each round after the first starts OSQP from the
-    previous round's iterate (the sequence of rounds is the same on every run).
+    fixed size (``_CutProgram``: the base rows and ``CUT_SLOTS`` cuts per loss;
+    ``m.expr["cut_rounds"]`` counts the rounds), and each round after the first starts OSQP
+    from the previous round's iterate (the sequence of rounds is the same on every run).
     """
     assert m.cvx is not None
     variables = m.cvx.variables()
@@ -376,7 +375,7 @@ def _solve_cuts(
         status = solve_model(m, "osqp", verbose, options, warm_start=rounds > 1)
         usable = status in ("optimal", "optimal_inaccurate", "user_limit")
         if not usable or variables[0].value is None:
-            m.expr.update(cut_rounds=rounds, cut_compiles=1)
+            m.expr.update(cut_rounds=rounds)
             return status
         worst = 0.0
         for q, pts in zip(m.quads, latest):
@@ -396,7 +395,7 @@ def _solve_cuts(
         if worst <= tol and step <= 1e3 * tol:
             converged = True
             break
-    m.expr.update(cut_rounds=rounds, cut_compiles=1)
+    m.expr.update(cut_rounds=rounds)
     m.cvx = cp.Problem(cp.Minimize(objective), program.problem.constraints)  # true objective
     # the value of the last iterate (cvxpy has no setter; its stub types the cache as None)
     m.cvx._value = float(objective.value)  # type: ignore[assignment]
