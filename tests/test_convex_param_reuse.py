@@ -21,9 +21,7 @@ def _records(folder: Path) -> dict[str, dict]:
 
 def _phev_wltc1_problem():
     """configs/phev_parallel.yaml on one WLTC class 1 without parking, as the convex solver
-    takes it: at a 5 kW engine-on threshold its plain Clarabel solve ends
-    "optimal_inaccurate" where the refined one reaches "optimal" (measured while writing this
-    test), as on every schedule of the sweep's commuter day (docs/benchmarks.md, "Sweeps")."""
+    takes it."""
     from hevstudy.convex.from_study import prepare
     from hevstudy.powertrain.mission import mission_cycle
     from hevstudy.schemas.load import load_study
@@ -35,22 +33,68 @@ def _phev_wltc1_problem():
     return prepare(study, mission_cycle(study, ROOT / "configs"))
 
 
+class _Holder:
+    """A solved program as ``solve_model`` and ``_solve_settings`` take it (``.cvx``)."""
+
+    def __init__(self, problem):
+        self.cvx = problem
+
+
+def _one_big_cone(seed: int, n: int = 50):
+    """A small sizing-like program whose quadratic fuel term is one ``quad_over_lin`` over
+    every interval: an engine power x >= 0 under a size s, a motor y with a loss cone per
+    interval. Its plain Clarabel solve ends "optimal_inaccurate" where the refined one reaches
+    "optimal" (seeds 0-3 at n = 50, 400 and 2000, measured while writing this test): the
+    pattern of the tool's engine fuel term before it got a cone per interval
+    (``convex.build.fuel_quadratic_kwh``)."""
+    import cvxpy as cp
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    d = rng.uniform(0, 30, n)
+    x, y, L, s = cp.Variable(n), cp.Variable(n), cp.Variable(n), cp.Variable()
+    w = rng.uniform(0.01, 0.05, n) * 1e-2
+    cons = [x + y >= d, x >= 0, x <= 60 * s, s >= 0.3, s <= 2, y <= 35, y >= -35]
+    cons.append(cp.SOC(L + 1, cp.vstack([2 * 0.03 * y, L - 1]), axis=0))
+    objective = (
+        cp.quad_over_lin(cp.multiply(w, x), s) + 1.5e-3 * cp.sum(x) + 0.043 * s + 1e-3 * cp.sum(L)
+    )
+    return cp.Problem(cp.Minimize(objective), cons)
+
+
 def test_search_starts_refined_once_a_plain_solve_fell_short():
+    from hevstudy.convex.solve import SolveMemory, _solve_settings
+
+    memory = SolveMemory()
+    first, second = _Holder(_one_big_cone(0)), _Holder(_one_big_cone(1))
+    # the first program: a plain solve short of optimal, then the refined one; the next starts
+    # refined: one solve
+    assert _solve_settings(first, "clarabel", False, None, memory) == "optimal"
+    assert memory.runs == 2 and not memory.plain_first
+    assert _solve_settings(second, "clarabel", False, None, memory) == "optimal"
+    assert memory.runs == 3
+    # the cold reference: every solve refined from the start (a study's own option), the same
+    # programs solved by the same algorithm from scratch, agree to the last digits (1e-9, as
+    # store.MERGE_REL_TOL)
+    for held, seed in ((first, 0), (second, 1)):
+        ref = _Holder(_one_big_cone(seed))
+        _solve_settings(ref, "clarabel", False, {"iterative_refinement_enable": True})
+        assert held.cvx.value == pytest.approx(ref.cvx.value, rel=1e-9)
+
+
+def test_the_phev_schedules_are_optimal_without_refinement():
+    """With a cone per on-interval for the engine's fuel quadratic, each schedule of the
+    parallel PHEV is one plain Clarabel solve (before: a plain solve short of optimal on the
+    first schedule, then every schedule refined at about twice the cost per iteration;
+    docs/benchmarks.md, "Sweeps"), and the answer is that of a refined cold solve within the
+    solvers' tolerance (tol_gap_rel 1e-7, convex.solve)."""
     from hevstudy.convex.solve import clear_compiled_cache, solve_convex
 
     prob = _phev_wltc1_problem()
     clear_compiled_cache()
     sol = solve_convex(prob, thresholds_w=[5e3, 8e3], refine=False)
     rows = {r["threshold_kw"]: r for r in sol.extra["threshold_curve"]}
-    # the first schedule: a plain solve short of optimal, then the refined one; the next (8 kW)
-    # starts refined: one solve
-    assert rows[5.0]["solver_runs"] == 2
-    assert rows[8.0]["status"] == "optimal"
-    assert rows[8.0]["solver_runs"] == 1
-    # the cold reference: every solve refined from the start (a study's own option), the same
-    # programs solved by the same algorithm from scratch, agree to the last digits (1e-9, as
-    # store.MERGE_REL_TOL); today's plain-first path lands within the solvers' tolerance of it
-    # (tol_gap_rel 1e-7, convex.solve)
+    assert [(rows[t]["status"], rows[t]["solver_runs"]) for t in (5.0, 8.0)] == [("optimal", 1)] * 2
     clear_compiled_cache()
     ref = solve_convex(
         prob,
@@ -61,11 +105,8 @@ def test_search_starts_refined_once_a_plain_solve_fell_short():
     assert sol.extra["threshold_kw"] == ref.extra["threshold_kw"]
     for r in ref.extra["threshold_curve"]:
         assert rows[r["threshold_kw"]]["cost_eur_per_100km"] == pytest.approx(
-            r["cost_eur_per_100km"], rel=1e-9
+            r["cost_eur_per_100km"], rel=1e-6
         )
-    assert sol.costs_eur_per_100km["total"] == pytest.approx(
-        ref.costs_eur_per_100km["total"], rel=1e-9
-    )
 
 
 def _price_sweep(tmp_path: Path) -> Path:

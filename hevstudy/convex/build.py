@@ -169,7 +169,7 @@ def quad_over_lin_epigraph(
     m.constraints.append(cp.SOC(x + y, z, axis=0))
 
 
-def diagonal_square_sum(x: cp.Variable, w: np.ndarray) -> cp.Expression:
+def diagonal_square_sum(x: cp.Expression, w: np.ndarray) -> cp.Expression:
     """``sum (w x)^2`` as a quadratic form of the variable itself.
 
     cvxpy canonicalises ``sum_squares(multiply(w, x))`` with an auxiliary variable and an
@@ -177,6 +177,33 @@ def diagonal_square_sum(x: cp.Variable, w: np.ndarray) -> cp.Expression:
     directly (measured: 17,000 fewer variables and rows on the merged long haul).
     """
     return cp.quad_form(x, sp.diags(np.asarray(w, float) ** 2).tocsc(), assume_PSD=True)
+
+
+def fuel_quadratic_kwh(
+    m: Model, key: str, P: cp.Expression, dt_h: np.ndarray, c2: np.ndarray, s, p_ref
+) -> Any:
+    """``sum dt_h c2 P^2 / s`` [kWh]: an engine's quadratic fuel term over its on intervals
+    (``P`` [kW], ``c2`` [1/kW], ``s`` its size, a number or a variable; ``p_ref`` [kW] balances
+    the cones as in ``quad_over_lin_epigraph``).
+
+    With a fixed size the sum goes into the objective's P matrix (``diagonal_square_sum``).
+    With a sized engine each interval gets its own cone ``Q >= c2 P^2 / s`` [kW] and the sum
+    is ``dt_h @ Q``, the same function as cvxpy's ``quad_over_lin`` of the whole vector (one
+    cone whose dimension is the number of on intervals). That single cone left Clarabel
+    short of "optimal" without iterative refinement on every schedule of the parallel PHEV
+    (configs/phev_parallel_sweep.yaml: "AlmostSolved" or "InsufficientProgress" at a primal
+    residual rising from 2e-8 to 7e-5), so every schedule was solved twice or refined at
+    twice the cost per iteration; with a cone per interval the plain solve is "optimal"
+    (measured, docs/benchmarks.md "Sweeps")."""
+    if not (isinstance(s, cp.Expression) and not s.is_constant()):
+        size = float(np.asarray(s.value if isinstance(s, cp.Expression) else s, float))
+        return diagonal_square_sum(P, np.sqrt(dt_h * c2)) / size
+    n = P.shape[0]
+    Q = cp.Variable(n, name=f"{key}-fuel_quadratic_kw")
+    quad_over_lin_epigraph(
+        m, key, Q, np.asarray(c2, float), P, s, p_ref=np.broadcast_to(p_ref, (n,))
+    )
+    return dt_h @ Q
 
 
 def mass_expression(m: Model, scales: dict[str, Any]) -> Any:
@@ -349,15 +376,10 @@ def define_engine(m: Model, s_G) -> None:
         m.constraints.append(P_on >= (eng.power_min_w / KW) * s_G)
     else:
         m.constraints.append(P_on >= 0)
-    a2 = eng.loss_a2_per_w * KW
+    a2 = np.full(idx.size, eng.loss_a2_per_w * KW)
     # fuel energy over the cycle [kWh]: sum dt (a0 s on + (1 + a1) P + a2 P^2 / s)
     lin = fuel_kwh + (1.0 + eng.loss_a1) * (dt_h[idx] @ P_on)
-    w = np.sqrt(dt_h[idx] * a2)
-    P_Ge = P_on
-    if isinstance(s_G, cp.Expression):
-        quad = cp.quad_over_lin(cp.multiply(w, P_Ge), s_G)  # exact: one scalar denominator
-    else:
-        quad = diagonal_square_sum(P_Ge, w) / s_G
+    quad = fuel_quadratic_kwh(m, "engine", P_on, dt_h[idx], a2, s_G, eng.power_max_w / KW)
     fuel_kwh = lin + quad
     m.expr["engine-fuel_kwh"] = fuel_kwh
     m.cost_terms["fuel"] = eur_per_kwh * fuel_kwh
@@ -378,6 +400,7 @@ def define_combustion(m: Model, s_E) -> None:
             "masked_var": masked_var,
             "quad_over_lin_epigraph": quad_over_lin_epigraph,
             "diagonal_square_sum": diagonal_square_sum,
+            "fuel_quadratic_kwh": fuel_quadratic_kwh,
         }
         price = price_values(m.problem)["fuel_eur_per_100km_per_kwh"]
         define_cvt(m, s_E, tools, m.param("fuel_eur_per_100km_per_kwh", price))
@@ -391,11 +414,8 @@ def define_combustion(m: Model, s_E) -> None:
     if P_on is not None:
         p_max = eng.power_max_w[idx] / KW
         m.constraints += [P_on >= 0, P_on <= cp.multiply(p_max, s_E * np.ones(idx.size))]
-        w = np.sqrt(dt_h[idx] * eng.fuel_c2_per_w[idx] * KW)
-        if isinstance(s_E, cp.Expression):
-            quad = cp.quad_over_lin(cp.multiply(w, P_on), s_E)
-        else:
-            quad = diagonal_square_sum(P_on, w) / s_E
+        c2 = eng.fuel_c2_per_w[idx] * KW
+        quad = fuel_quadratic_kwh(m, "combustion", P_on, dt_h[idx], c2, s_E, p_max)
         fuel_kwh = fuel_kwh + (dt_h[idx] * eng.fuel_c1[idx]) @ P_on + quad
     eur_per_kwh = m.param(
         "fuel_eur_per_100km_per_kwh", price_values(m.problem)["fuel_eur_per_100km_per_kwh"]

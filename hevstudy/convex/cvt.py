@@ -25,7 +25,6 @@ the wheel balance and the post-processing read).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import cvxpy as cp
@@ -89,11 +88,11 @@ def check_cvt(p: Problem) -> None:
 def define_cvt(m: Any, s_E: Any, tools: BuildTools, fuel_price: Any) -> None:
     """The parallel engine behind a CVT (module docstring) in ``convex.build.Model`` ``m``;
     replaces ``define_combustion``. ``tools``: build's ``masked_var``,
-    ``quad_over_lin_epigraph`` and ``diagonal_square_sum``; ``fuel_price``: the model's fuel
+    ``quad_over_lin_epigraph`` and ``fuel_quadratic_kwh``; ``fuel_price``: the model's fuel
     price Parameter [EUR/100 km per kWh]."""
     masked_var = tools["masked_var"]
     quad_over_lin_epigraph = tools["quad_over_lin_epigraph"]
-    square_sum = tools["diagonal_square_sum"]
+    fuel_quadratic = tools["fuel_quadratic_kwh"]
     p = m.problem
     eng, cvt = p.combustion, p.cvt
     assert eng is not None and cvt is not None
@@ -143,8 +142,11 @@ def define_cvt(m: Any, s_E: Any, tools: BuildTools, fuel_price: Any) -> None:
             m.constraints.append(P_on[j_s] <= _times(eng.power_max_w[k] / KW, s_E))
             fuel_kwh = fuel_kwh + float(np.sum(dt_h[k] * eng.fuel_c0_w[k] / KW)) * s_E
             fuel_kwh = fuel_kwh + (dt_h[k] * eng.fuel_c1[k]) @ P_on[j_s]
-            w = np.sqrt(dt_h[k] * eng.fuel_c2_per_w[k] * KW)
-            fuel_kwh = fuel_kwh + _quad_over_s(P_on[j_s], w, s_E, square_sum)
+            c2 = eng.fuel_c2_per_w[k] * KW
+            p_ref = eng.power_max_w[k] / KW
+            fuel_kwh = fuel_kwh + fuel_quadratic(
+                m, "cvt-stepped", P_on[j_s], dt_h[k], c2, s_E, p_ref
+            )
         if j_f.size:
             k = idx[j_f]
             P = P_on[j_f]
@@ -157,8 +159,9 @@ def define_cvt(m: Any, s_E: Any, tools: BuildTools, fuel_price: Any) -> None:
             fuel_kwh = fuel_kwh + (dt_h[k] * cvt.fuel_b_w[k] / KW) @ Xk
             fuel_kwh = fuel_kwh + (dt_h[k] * cvt.fuel_c1[k]) @ P
             if cvt.fuel_g_per_w > 0:
-                w = np.sqrt(dt_h[k] * cvt.fuel_g_per_w * KW)
-                fuel_kwh = fuel_kwh + _quad_over_s(P, w, s_E, square_sum)
+                g = np.full(k.size, cvt.fuel_g_per_w * KW)
+                p_ref = np.full(k.size, eng.rated_power_w / KW)
+                fuel_kwh = fuel_kwh + fuel_quadratic(m, "cvt", P, dt_h[k], g, s_E, p_ref)
             if cvt.fuel_d_per_w > 0:
                 T = cp.Variable(k.size, name="cvt-fuel_d")
                 m.vars["cvt-fuel_d"] = T
@@ -168,13 +171,6 @@ def define_cvt(m: Any, s_E: Any, tools: BuildTools, fuel_price: Any) -> None:
                 fuel_kwh = fuel_kwh + dt_h[k] @ T
     m.expr["engine-fuel_kwh"] = fuel_kwh
     m.cost_terms["fuel"] = fuel_price * fuel_kwh
-
-
-def _quad_over_s(P: cp.Expression, w: np.ndarray, s: Any, square_sum: Callable) -> Any:
-    """``sum (w P)^2 / s`` for a scalar size that is a number or a variable."""
-    if isinstance(s, cp.Expression):
-        return cp.quad_over_lin(cp.multiply(w, P), s)
-    return square_sum(P, w) / float(s)
 
 
 def engine_speed_rad_s(m: Any, scales: dict[str, float]) -> np.ndarray:
