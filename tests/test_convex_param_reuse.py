@@ -86,27 +86,26 @@ def test_the_phev_schedules_are_optimal_without_refinement():
     """With a cone per on-interval for the engine's fuel quadratic, each schedule of the
     parallel PHEV is one plain Clarabel solve (before: a plain solve short of optimal on the
     first schedule, then every schedule refined at about twice the cost per iteration;
-    docs/benchmarks.md, "Sweeps"), and the answer is that of a refined cold solve within the
-    solvers' tolerance (tol_gap_rel 1e-7, convex.solve)."""
+    docs/benchmarks.md, "Sweeps"), and its cost is as close to a 1e-10 solve as the refined
+    solve's at the tool's tolerances (tol_gap_rel 1e-7, convex.solve): measured while writing
+    this test, 8 kW: 2.0e-6 (plain) and 3.3e-6 (refined) above it, 5 kW: 1.9e-6 and 1.3e-6."""
     from hevstudy.convex.solve import clear_compiled_cache, solve_convex
 
     prob = _phev_wltc1_problem()
-    clear_compiled_cache()
-    sol = solve_convex(prob, thresholds_w=[5e3, 8e3], refine=False)
-    rows = {r["threshold_kw"]: r for r in sol.extra["threshold_curve"]}
+
+    def curve(options):
+        clear_compiled_cache()
+        sol = solve_convex(prob, thresholds_w=[5e3, 8e3], refine=False, solver_options=options)
+        return sol, {r["threshold_kw"]: r for r in sol.extra["threshold_curve"]}
+
+    sol, rows = curve(None)
     assert [(rows[t]["status"], rows[t]["solver_runs"]) for t in (5.0, 8.0)] == [("optimal", 1)] * 2
-    clear_compiled_cache()
-    ref = solve_convex(
-        prob,
-        thresholds_w=[5e3, 8e3],
-        refine=False,
-        solver_options={"iterative_refinement_enable": True},
-    )
+    tight = {"iterative_refinement_enable": True}
+    tight.update(tol_gap_rel=1e-10, tol_gap_abs=1e-10, tol_feas=1e-10)
+    ref, ref_rows = curve(tight)
     assert sol.extra["threshold_kw"] == ref.extra["threshold_kw"]
-    for r in ref.extra["threshold_curve"]:
-        assert rows[r["threshold_kw"]]["cost_eur_per_100km"] == pytest.approx(
-            r["cost_eur_per_100km"], rel=1e-6
-        )
+    for t, r in ref_rows.items():
+        assert rows[t]["cost_eur_per_100km"] == pytest.approx(r["cost_eur_per_100km"], rel=5e-6)
 
 
 def _price_sweep(tmp_path: Path) -> Path:

@@ -292,8 +292,9 @@ def motor_active(m: Model) -> np.ndarray:
 def define_motor(m: Model, s_M) -> None:
     """Traction machine power limits (eq. 9, 42) where it can carry power.
 
-    In a series car ``P_Mm = P_in >= eta * demand``, so the generating limit is redundant, and
-    left out, wherever ``eta * demand`` cannot fall below it for any size.
+    Where the machine drives alone (a series car, a parallel car with the engine off)
+    ``P_Mm = P_in >= eta * demand``, so the generating limit is redundant, and left out,
+    wherever ``eta * demand`` cannot fall below it for any size.
     """
     mot = m.problem.motor
     n = m.problem.demand.n
@@ -306,12 +307,15 @@ def define_motor(m: Model, s_M) -> None:
     p_min = np.broadcast_to(mot.power_min_w / KW, (n,))[act]
     P = P_Mm[act]
     m.constraints.append(P <= cp.multiply(p_max, s_M * np.ones(act.size)))
-    need_min = np.ones(act.size, bool)
-    if m.problem.combustion is None:
-        eta = m.problem.final_drive_efficiency
-        d_min, _ = _demand_range(m.problem, act)
-        floor = eta * np.minimum(d_min, 0.0)  # P_in >= floor for every size
-        need_min = floor < p_min * mot.scale.lower
+    # where the machine carries the drive alone (a series car; a parallel car's intervals with
+    # the engine off) P_Mm = P_in >= eta * demand >= floor for every size
+    alone = np.ones(act.size, bool)
+    if m.problem.combustion is not None:
+        alone = ~np.asarray(m.engine_on, bool)[act]
+    eta = m.problem.final_drive_efficiency
+    d_min, _ = _demand_range(m.problem, act)
+    floor = eta * np.minimum(d_min, 0.0)
+    need_min = ~alone | (floor < p_min * mot.scale.lower)
     j = np.flatnonzero(need_min)
     if j.size:
         m.constraints.append(P[j] >= cp.multiply(p_min[j], s_M * np.ones(j.size)))

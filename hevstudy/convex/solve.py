@@ -121,7 +121,10 @@ class SolveMemory:
     whose plain solve stops short of optimal where the refined one reaches it turns it off
     for the rest of the search: on the parallel PHEV of configs/phev_parallel_sweep.yaml each
     of the 11 schedules of a job needed the refined solve after the plain one (0.6-1.4 s
-    each, 40 % of the job's CPU; measured, docs/benchmarks.md "Sweeps")."""
+    each, 40 % of the job's CPU; measured, docs/benchmarks.md "Sweeps") until the engine's
+    fuel quadratic got a cone per interval (``build.fuel_quadratic_kwh``); since then no
+    feasible schedule of the shipped or test studies tried needs it, but a program with one
+    large cone still does (tests/test_convex_param_reuse.py)."""
 
     plain_first: bool = True
     #: solver calls so far (each schedule's share goes into its threshold-curve row)
