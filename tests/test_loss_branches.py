@@ -312,3 +312,40 @@ def test_motor_map_figure_shows_the_two_branch_model():
     ok = np.isfinite(eff)
     assert ok.sum() > 100 and np.allclose(eff[ok], by_hand[ok])
     assert 20e3 / 21.9e3 == pytest.approx(0.913, abs=1e-3)
+
+
+def test_parallel_convex_charges_the_larger_piece_where_a_cone_is_implied():
+    # configs/phev_parallel.yaml's motor has a loss in |P| (c1_abs 0.02, the same c2 on both
+    # branches). Where the engine is off and the demand is traction for every size, P_Mm >= 0
+    # and the motoring cone implies the generating one, which the program leaves out
+    # (convex.build.define_motor_loss); the recorded loss must still be the larger piece at
+    # the solved power on every interval the motor can turn, by hand from the problem's
+    # per-interval coefficients and the solved motor scale
+    from hevstudy.convex.from_study import prepare
+
+    root = Path(__file__).resolve().parent.parent
+    study = load_study(
+        root / "configs" / "phev_parallel.yaml",
+        ["cycle.name=wltc_class1", "cycle.repeat=1", "cycle.parking=[]"],
+    )
+    prob = prepare(study, mission_cycle(study, root / "configs"))
+    mot = prob.motor
+    assert mot.two_branch
+    sol = solve_convex(prob, thresholds_w=[8e3], refine=False)
+    assert sol.status == "optimal"
+    tr = sol.trajectories
+    n = prob.demand.n
+    s = sol.sizes["motor"]["scale"]
+    p = np.asarray(tr["P_motor_mech_kw"]) * 1e3
+    coef = [
+        np.broadcast_to(np.asarray(c, float), (n,))
+        for c in (mot.loss_a0_w, mot.loss_a1, mot.loss_a2_per_w, mot.loss_a1_gen)
+    ]
+    a0, a1, a2, a1g = coef
+    a2g = np.broadcast_to(np.asarray(mot.loss_a2_gen_per_w, float), (n,))
+    by_hand = a0 * s + np.maximum(a1 * p + a2 * p * p / s, a1g * p + a2g * p * p / s)
+    turning = (np.asarray(tr["speed_mps"]) > 0) | (np.abs(p) > 1.0)
+    traction = turning & (p > 1e3)
+    assert traction.sum() > 100  # intervals where the generating cone was left out
+    got = np.asarray(tr["P_motor_loss_kw"]) * 1e3
+    assert np.allclose(got[turning], by_hand[turning], rtol=1e-5, atol=1.0)

@@ -316,6 +316,8 @@ def define_motor(m: Model, s_M) -> None:
     d_min, _ = _demand_range(m.problem, act)
     floor = eta * np.minimum(d_min, 0.0)
     need_min = ~alone | (floor < p_min * mot.scale.lower)
+    # where it drives alone a traction demand for every size: P_Mm >= demand / eta >= 0
+    m.expr["motor-motoring"] = alone & (d_min >= 0)
     j = np.flatnonzero(need_min)
     if j.size:
         m.constraints.append(P[j] >= cp.multiply(p_min[j], s_M * np.ones(j.size)))
@@ -347,9 +349,24 @@ def define_motor_loss(m: Model, s_M, L_M) -> None:
                 L_M[act] - cp.multiply(a0[act], s_M * np.ones(act.size)) - cp.multiply(a1g[act], P)
             )
             p_ref_g = np.broadcast_to(np.abs(mot.power_min_w) / KW, (n,))[act]
-            quad_over_lin_epigraph(
-                m, "motor-generating", T_g, a2g[act], P, s_M, p_ref=np.maximum(p_ref_g, p_ref)
+            # where P_Mm >= 0 and the motoring piece's slope and curvature are at least the
+            # generating one's, the motoring cone implies the generating one: left out
+            implied = (
+                np.asarray(m.expr.get("motor-motoring", np.zeros(act.size, bool)), bool)
+                & (a1[act] >= a1g[act])
+                & (a2[act] >= a2g[act])
             )
+            g = np.flatnonzero(~implied)
+            if g.size:
+                quad_over_lin_epigraph(
+                    m,
+                    "motor-generating",
+                    T_g[g],
+                    a2g[act][g],
+                    P[g],
+                    s_M,
+                    p_ref=np.maximum(p_ref_g, p_ref)[g],
+                )
     rest = np.setdiff1d(np.arange(n), act)
     if rest.size:
         m.constraints.append(L_M[rest] >= cp.multiply(a0[rest], s_M * np.ones(rest.size)))
