@@ -181,13 +181,14 @@ def test_no_window_row_is_left_out_in_a_diagnosis_model():
     assert all(x.all() for x in limits.window_rows(m, p.demand.n))
 
 
-def test_parallel_and_two_buffer_models_keep_the_engine_on_cones():
+def test_a_two_buffer_model_keeps_every_cone():
     """The relaxed row where the engine is on is for a series car with one buffer; a bus
-    with battery and supercapacitor keeps the cone where the engine is on (the speed choice
-    of ``limits.keep_cone``, measured on the shipped studies)."""
+    with battery and supercapacitor keeps every cone (``limits.keep_cone``: there the
+    restricted rows' answer passed the check and stood 6.2e-4 above the optimum with every
+    cone, docs/validation.md "Current limits")."""
     cyc = city_bus_cycle("seven-short-charges", n_stops=8)
     p = city_bus_problem("seven-short-charges", cyc, buffers=(battery(), supercap()))
     on = np.asarray(p.demand.baseline_power_w) > 60e3
     m = build(p, on)
     assert on.any()
-    assert np.array_equal(m.expr["battery-current_limit"].cone, on)
+    assert m.expr["battery-current_limit"].cone.all()

@@ -108,6 +108,34 @@ def test_the_phev_schedules_are_optimal_without_refinement():
         assert rows[t]["cost_eur_per_100km"] == pytest.approx(r["cost_eur_per_100km"], rel=5e-6)
 
 
+def test_a_schedule_just_short_of_feasible_is_diagnosed_not_a_solver_failure():
+    """configs/phev_parallel.yaml on WLTC 1 without current limits, the engine by the rule on
+    the performance run too, at 8 kW: 0.00 kWh short. With the fuel's cones per interval
+    Clarabel stops with a solver error (plain and refined); one cone over them (the fallback
+    of ``solve_fixed_schedule``) reports "infeasible", so the user gets the diagnosis, as
+    before the cones per interval (found in review, 2026-12-25)."""
+    from hevstudy.convex.from_study import prepare
+    from hevstudy.convex.solve import clear_compiled_cache, solve_convex
+    from hevstudy.errors import InfeasibleDesign
+    from hevstudy.powertrain.mission import mission_cycle
+    from hevstudy.schemas.load import load_study
+
+    study = load_study(
+        ROOT / "configs" / "phev_parallel.yaml",
+        [
+            "cycle.name=wltc_class1",
+            "cycle.repeat=1",
+            "cycle.parking=[]",
+            "components.battery.max_discharge_current_a=null",
+            "components.battery.max_charge_current_a=null",
+        ],
+    )
+    prob = prepare(study, mission_cycle(study, ROOT / "configs"))
+    clear_compiled_cache()
+    with pytest.raises(InfeasibleDesign, match="electric supply"):
+        solve_convex(prob, thresholds_w=[8e3], refine=False, performance_engine="rule")
+
+
 def _price_sweep(tmp_path: Path) -> Path:
     """series_min.yaml at one threshold, two fuel-price scenarios x two fixed battery sizes:
     plan order interleaves the two structures (a/1, a/1.5, b/1, b/1.5)."""

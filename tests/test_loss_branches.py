@@ -345,7 +345,11 @@ def test_parallel_convex_charges_the_larger_piece_where_a_cone_is_implied():
     a2g = np.broadcast_to(np.asarray(mot.loss_a2_gen_per_w, float), (n,))
     by_hand = a0 * s + np.maximum(a1 * p + a2 * p * p / s, a1g * p + a2g * p * p / s)
     turning = (np.asarray(tr["speed_mps"]) > 0) | (np.abs(p) > 1.0)
-    traction = turning & (p > 1e3)
-    assert traction.sum() > 100  # intervals where the generating cone was left out
+    # the intervals whose generating cone the program leaves out (at the same schedule)
+    from hevstudy.convex.build import build
+
+    on = engine_on_by_threshold(prob.demand.baseline_power_w, 8e3, force_on=prob.demand.performance)
+    left_out = np.asarray(build(prob, on).expr["motor-motoring"], bool)
+    assert left_out.sum() > 100
     got = np.asarray(tr["P_motor_loss_kw"]) * 1e3
     assert np.allclose(got[turning], by_hand[turning], rtol=1e-5, atol=1.0)

@@ -257,25 +257,31 @@ def test_convex_answer_at_a_current_limit_is_replayed_and_warned(tmp_path: Path)
     assert f"{sc['max_current_a']:.1f} A" in warns[0]
 
 
-def test_the_one_long_charge_bus_draws_402_a_in_the_exact_cell(tmp_path: Path):
-    """The shipped bus, one long charge: 402.2 A from the 400 A supercapacitor at t = 1819 s,
-    and the SOC ends 0.0015 below its 0.5 floor (measured 2026-12-24 with `hevstudy run`; the
-    model's own check says 400 A and 0.5). With the signed motor c1 shipped before issue 23:
-    421.7 A at the same step (one more step at 400.05 A, within the 1e-3 tolerance), the
-    same SOC floor.
+def test_the_one_long_charge_bus_draws_428_a_in_the_exact_cell(tmp_path: Path):
+    """The shipped bus, one long charge: 427.6 A from the 400 A supercapacitor at t = 1819 s
+    (six steps over the limit), and the SOC ends 0.0015 below its 0.5 floor (measured
+    2026-12-25 with `hevstudy run`; the model's own check says 400 A and 0.5: the limit holds
+    at a step's mid-point energy, and the OCV of this supercapacitor moves by up to 14 % over
+    a step at its limit, so the current at one end is up to about 7 % above, docs/convex.md).
 
-    At the threshold the shipped search picks for this scenario, 1000 kW ("never on", after
-    12 solves): the same program, so the same record to the last digit (402.2304560511784 A,
-    17.1402002049593 EUR/100 km both ways, measured 2026-12-24), in 2 s of CPU instead of 17."""
+    Before 2026-12-25 (seventh session) this test said 402.2 A and one step: that record came
+    from the restricted current-limit rows of ``convex.limits``, whose answer passed the check
+    while standing 6.2e-4 above the optimum with every cone (17.1402 against 17.1295
+    EUR/100 km); a model with several buffers now keeps every cone (``limits.keep_cone``).
+    With the signed motor c1 shipped before issue 23: 421.7 A at the same step.
+
+    At the threshold the shipped search picks for this scenario, 1000 kW ("never on"): the
+    same program as the search's, in 2 s of CPU instead of 17."""
     (rec,) = _run(
         BUS, tmp_path / "o", "solver.engine_on_thresholds_kw=[1000]", only="one-long-charge"
     )
     assert rec["name"] == "one-long-charge"
     ex = rec["forward_simulation"]["exact_replay"]
     sc = ex["buffers"]["supercapacitor"]
-    assert sc["max_current_a"] == pytest.approx(402.2, abs=0.05)
-    assert sc["steps_over_current_limit"] == 1
-    assert sc["soc_min"] == pytest.approx(0.4985, abs=5e-5)
+    assert sc["max_current_a"] == pytest.approx(427.6, abs=0.05)
+    assert sc["steps_over_current_limit"] == 6
+    assert sc["soc_min"] == pytest.approx(0.49855, abs=5e-6)
+    assert rec["costs_eur_per_100km"]["total"] == pytest.approx(17.1295, abs=5e-5)
     assert not ex["ok"] and ex["worst_limit"] == "supercapacitor cell current at t = 1819 s"
     assert rec["forward_simulation"]["ok"] and rec["status"] == "optimal"
     assert any(w.startswith("exact replay") for w in rec["warnings"])

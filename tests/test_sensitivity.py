@@ -103,7 +103,10 @@ def test_report_shows_a_sensitivity_table(base):
     (table,) = [t for t in report_tables([rec]) if t.key == "sensitivities"]
     rows = {row[0]: row for row in table.rows}
     assert rows["prices.fuel_eur_per_l"][1] == "EUR/L"
-    assert rows["prices.fuel_eur_per_l"][2] == pytest.approx(base.fuel_l_per_100km, rel=1e-9)
+    # the fuel price's sensitivity is the model's fuel expression at the solution, the record's
+    # fuel the exact one at the solved powers: they differ by the fuel cones' slack, within the
+    # solver's feasibility tolerance (1e-8; measured 1.0e-9 with a cone per on interval)
+    assert rows["prices.fuel_eur_per_l"][2] == pytest.approx(base.fuel_l_per_100km, rel=1e-8)
     assert rows["components.motor.scale.min"][1] == "scale [-]"
     # a field at 0 (no grid energy: the electricity price) is left out
     assert "prices.electricity_eur_per_kwh" not in rows

@@ -54,6 +54,9 @@ def energy_unit_j(b: Buffer) -> float:
 QuadMode = Literal["cone", "quad", "cuts"]
 
 
+FuelCones = Literal["interval", "single"]
+
+
 @dataclass
 class Model:
     """A built cvxpy problem and what post-processing needs to read it back."""
@@ -70,6 +73,9 @@ class Model:
     quads: list[dict[str, Any]] = field(default_factory=list)
     cvx: cp.Problem | None = None
     diagnose: bool = False
+    # a sized engine's fuel quadratic: a cone per on interval, or cvxpy's one cone over all of
+    # them (``fuel_quadratic_kwh``; the fallback after a solver failure, ``solve``)
+    fuel_cones: FuelCones = "interval"
     # prices as cvxpy Parameters (values from ``price_values``), so that jobs differing only in
     # prices reuse the compiled problem (``hevstudy.convex.solve``: compiled-structure reuse)
     params: dict[str, cp.Parameter] = field(default_factory=dict)
@@ -194,12 +200,18 @@ def fuel_quadratic_kwh(
     (configs/phev_parallel_sweep.yaml: "AlmostSolved" or "InsufficientProgress" at a primal
     residual rising from 2e-8 to 7e-5), so every schedule was solved twice or refined at
     twice the cost per iteration; with a cone per interval the plain solve is "optimal"
-    (measured, docs/benchmarks.md "Sweeps")."""
+    (measured, docs/benchmarks.md "Sweeps"). ``m.fuel_cones == "single"`` gives that one cone
+    instead: on a schedule just short of feasible the cones per interval left Clarabel with a
+    solver error where the single cone reported "infeasible" (found in review), so
+    ``solve.solve_fixed_schedule`` builds it after a solver failure."""
     if not (isinstance(s, cp.Expression) and not s.is_constant()):
         size = float(np.asarray(s.value if isinstance(s, cp.Expression) else s, float))
         return diagonal_square_sum(P, np.sqrt(dt_h * c2)) / size
+    if m.fuel_cones == "single":
+        return cp.quad_over_lin(cp.multiply(np.sqrt(dt_h * c2), P), s)
     n = P.shape[0]
     Q = cp.Variable(n, name=f"{key}-fuel_quadratic_kw")
+    m.expr["fuel_cones_per_interval"] = True
     quad_over_lin_epigraph(
         m, key, Q, np.asarray(c2, float), P, s, p_ref=np.broadcast_to(p_ref, (n,))
     )
@@ -420,7 +432,6 @@ def define_combustion(m: Model, s_E) -> None:
         tools: dict[str, Any] = {
             "masked_var": masked_var,
             "quad_over_lin_epigraph": quad_over_lin_epigraph,
-            "diagonal_square_sum": diagonal_square_sum,
             "fuel_quadratic_kwh": fuel_quadratic_kwh,
         }
         price = price_values(m.problem)["fuel_eur_per_100km_per_kwh"]
@@ -833,8 +844,12 @@ def build(
     quad_mode: QuadMode = "cone",
     loss_penalty_eur_per_kwh: float = 1e-3,
     diagnose: bool = False,
+    fuel_cones: FuelCones = "interval",
 ) -> Model:
     """Assemble the cvxpy problem for one engine on/off sequence (no loop over time steps).
+
+    ``fuel_cones``: a sized engine's fuel quadratic as a cone per on interval (the default)
+    or as one cone over all of them (``fuel_quadratic_kwh``).
 
     ``diagnose=True`` adds an unserved-power variable on the electric bus, priced far above
     everything else, so that an infeasible design solves and shows where it falls short.
@@ -844,6 +859,7 @@ def build(
         engine_on=np.asarray(engine_on, dtype=bool),
         quad_mode=quad_mode,
         diagnose=diagnose,
+        fuel_cones=fuel_cones,
     )
     p = problem
     scales: dict[str, Any] = {"motor": scale_var(m, "motor", p.motor.scale)}

@@ -230,8 +230,16 @@ def window_rows(m: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def keep_cone(m: Any) -> np.ndarray:
     """Intervals that keep the hypograph cone: every one in a diagnosis model (its answer is
-    not verified), none in a series car with one buffer (``RELAXED_ROW_WHERE_ENGINE_ON``),
-    those with an engine on otherwise.
+    not verified) and in a model with several buffers, none in a series car with one buffer
+    (``RELAXED_ROW_WHERE_ENGINE_ON``), those with an engine on otherwise.
+
+    Several buffers keep every cone because the check was fooled there: on the city bus
+    (configs/city_bus_buffers.yaml, one long charge, never on) the restricted rows' answer
+    passed ``verify`` at Clarabel's tolerances while 117 of its rows were binding at a 1e-10
+    solve of the same program (an interior point keeps a binding row's slack above
+    ``INACTIVE_MARGIN`` where its dual is small), and the record stood 6.2e-4 above the
+    optimum with every cone (17.1402 against 17.1295 EUR/100 km); with every cone it is one
+    solve instead of three (measured, docs/validation.md "Current limits").
 
     A speed choice, measured on the shipped studies (``hevstudy run``, docs/benchmarks.md):
     with the relaxed row where the engine is on, ``configs/phev_parallel.yaml`` needed a
@@ -241,9 +249,9 @@ def keep_cone(m: Any) -> np.ndarray:
     (42 -> 51 solves, 25.7 -> 31.0 s); the series cars with one battery solved as often as
     with the cone (series_phev 8, series_phev_wear 71 solves) and the long haul in one."""
     n = m.problem.demand.n
-    if m.diagnose:
-        return np.ones(n, bool)
     p = m.problem
+    if m.diagnose or len(p.buffers) > 1:
+        return np.ones(n, bool)
     if RELAXED_ROW_WHERE_ENGINE_ON and len(p.buffers) == 1 and p.combustion is None:
         return np.zeros(n, bool)
     return np.asarray(m.engine_on, bool).copy()

@@ -511,7 +511,22 @@ def solve_fixed_schedule(
             _COMPILED[key] = m
             while len(_COMPILED) > COMPILED_CACHE_SIZE:
                 _COMPILED.popitem(last=False)
-    status = solve_model(m, solver, verbose, solver_options, memory)
+    try:
+        status = solve_model(m, solver, verbose, solver_options, memory)
+    except SolverFailure:
+        if not m.expr.get("fuel_cones_per_interval"):
+            raise
+        # a schedule just short of feasible: the fuel's cones per interval left Clarabel with
+        # a solver error where one cone over them reports "infeasible" (configs/phev_parallel
+        # .yaml on WLTC 1 without current limits at 8 kW, found in review); never cached
+        m = build(
+            problem,
+            engine_on,
+            quad_mode="cone",
+            loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh,
+            fuel_cones="single",
+        )
+        status = solve_model(m, solver, verbose, solver_options, memory)
     return m, status, time.perf_counter() - t0
 
 
