@@ -333,15 +333,17 @@ def test_a_fast_override_the_study_rejects_is_dropped_with_a_note():
 def test_the_page_keeps_its_hand_written_blocks():
     # findings measured outside the generator (the racing study on the series DP and the
     # SHEV reference as a study, issue 25; the double-buffer bus, issue 12; the shipped
-    # motors' converter loss before and after, issue 23) survive a regeneration of
-    # docs/validation.md: write_markdown re-inserts every kept block, in order
+    # motors' converter loss before and after, issue 23; the bus's current limits, issue 27)
+    # survive a regeneration of docs/validation.md: write_markdown re-inserts every kept
+    # block, in order
     page = (ROOT / "docs" / "validation.md").read_text(encoding="utf-8")
     blocks = ref.kept_blocks(page)
-    assert len(blocks) == 4
+    assert len(blocks) == 5
     assert "the racing study is an ordinary series study" in blocks[0]
-    assert "the SHEV reference as a study" in blocks[1]
-    assert "double-buffer bus" in blocks[2]
-    assert "converter loss as a loss in |P|" in blocks[3]
+    assert "Current limits (hand-written" in blocks[1]
+    assert "the SHEV reference as a study" in blocks[2]
+    assert "double-buffer bus" in blocks[3]
+    assert "converter loss as a loss in |P|" in blocks[4]
     text = f"a\n{ref.KEPT_START}\nx\n{ref.KEPT_END}\nb\n{ref.KEPT_START}\ny\n{ref.KEPT_END}\n"
     assert ref.kept_blocks(text) == [
         f"{ref.KEPT_START}\nx\n{ref.KEPT_END}",
