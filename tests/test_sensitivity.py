@@ -103,11 +103,35 @@ def test_report_shows_a_sensitivity_table(base):
     (table,) = [t for t in report_tables([rec]) if t.key == "sensitivities"]
     rows = {row[0]: row for row in table.rows}
     assert rows["prices.fuel_eur_per_l"][1] == "EUR/L"
-    # the fuel price's sensitivity is the model's fuel expression at the solution, the record's
-    # fuel the exact one at the solved powers: they differ by the fuel cones' slack, within the
-    # solver's feasibility tolerance (1e-8; measured 1.0e-9 with a cone per on interval)
-    assert rows["prices.fuel_eur_per_l"][2] == pytest.approx(base.fuel_l_per_100km, rel=1e-8)
+    assert rows["prices.fuel_eur_per_l"][2] == pytest.approx(base.fuel_l_per_100km, rel=1e-9)
     assert rows["components.motor.scale.min"][1] == "scale [-]"
     # a field at 0 (no grid energy: the electricity price) is left out
     assert "prices.electricity_eur_per_kwh" not in rows
     assert "components.battery.cost_eur_per_kwh" in render([table], "md")
+
+
+def test_the_fuel_price_sensitivity_is_the_fuel_also_when_fuel_is_free():
+    """With a zero fuel price the fuel cones' epigraph (``build.fuel_quadratic_kwh``) has no
+    cost and lies anywhere above its bound; the sensitivity reads the fuel expression with
+    each epigraph at its bound (``sensitivity.tighten_fuel_epigraphs``). Before: 3.81 for
+    3.67 L/100 km on configs/phev_parallel.yaml on WLTC 1 at 8 kW (measured)."""
+    from hevstudy.convex.from_study import solve_convex_study
+    from hevstudy.powertrain.mission import mission_cycle
+    from hevstudy.schemas.load import load_study
+
+    root = Path(__file__).resolve().parent.parent
+    for price in ("1.6", "0"):
+        study = load_study(
+            root / "configs" / "phev_parallel.yaml",
+            [
+                "cycle.name=wltc_class1",
+                "cycle.repeat=1",
+                "cycle.parking=[]",
+                f"prices.fuel_eur_per_l={price}",
+                "solver.engine_on_thresholds_kw=[8]",
+            ],
+        )
+        sol = solve_convex_study(study, mission_cycle(study, root / "configs"))
+        assert sol.status == "optimal"
+        got = sol.extra["sensitivities_eur_per_100km"]["prices.fuel_eur_per_l"]
+        assert got == pytest.approx(sol.fuel_l_per_100km, rel=1e-9), price

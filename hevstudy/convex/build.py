@@ -212,6 +212,8 @@ def fuel_quadratic_kwh(
     n = P.shape[0]
     Q = cp.Variable(n, name=f"{key}-fuel_quadratic_kw")
     m.expr["fuel_cones_per_interval"] = True
+    # read back by the sensitivities (``sensitivity.tighten_fuel_epigraphs``)
+    m.expr.setdefault("fuel_epigraphs", []).append((Q, P, np.asarray(c2, float), s))
     quad_over_lin_epigraph(
         m, key, Q, np.asarray(c2, float), P, s, p_ref=np.broadcast_to(p_ref, (n,))
     )

@@ -110,6 +110,19 @@ def _multiplicands(objective: cp.Expression, models: Sequence[Model]) -> list[di
     return out
 
 
+def tighten_fuel_epigraphs(m: Model) -> None:
+    """Set each fuel epigraph ``Q >= c2 P^2 / s`` of ``m`` (``build.fuel_quadratic_kwh``) to
+    its bound at the solved point, so that the fuel expression is the exact fuel. With a
+    positive fuel price the solver leaves Q there to its tolerance; with a zero price Q has no
+    cost and may lie anywhere above: the fuel price's sensitivity then read 3.81 for 3.67
+    L/100 km (configs/phev_parallel.yaml on WLTC 1 at 8 kW, measured)."""
+    for Q, P, c2, s in m.expr.get("fuel_epigraphs", []):
+        s_val = s.value if isinstance(s, cp.Expression) else s
+        if Q.value is None or P.value is None or s_val is None:
+            continue
+        Q.value = c2 * np.asarray(P.value) ** 2 / float(np.asarray(s_val))
+
+
 def _chain(mult: dict[str, float], dprice: dict[str, float]) -> float:
     return float(sum(mult.get(k, 0.0) * v for k, v in dprice.items()))
 
@@ -151,6 +164,8 @@ def problem_sensitivities(objective: cp.Expression, models: Sequence[Model]) -> 
     ``<component>.scale.lower`` / ``.upper``. The objective is the program's: operational +
     component_cost_weight x component cost (+ the loss penalty's share, ~1e-5 of it).
     """
+    for m in models:
+        tighten_fuel_epigraphs(m)
     mults = _multiplicands(objective, models)
     out: dict[str, float] = {}
 
