@@ -129,6 +129,11 @@ def test_a_subprocess_between_two_solves_counts_as_done_work(fresh_load):
     )
     child = E._children_cpu() - before
     assert child >= 0.35  # the child's own CPU, as the OS accounts it
+    # idle time after it, so that the window is longer than the child's CPU: the window
+    # counts a child only when its CPU fits in the window's length (a child reaped late must
+    # not make a busy machine look idle), and right after a 0.4 s child the CI's fresh clone
+    # measured 0.420 s of its CPU in a 0.417 s window (2026-12-25)
+    time.sleep(0.3)
     with E.watching_load():
         idle = E._window_since_last_solve(0.0)
         b, wall = E._proc_stat(), time.perf_counter() - t0

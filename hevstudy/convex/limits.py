@@ -15,7 +15,8 @@ take there (discharge where the engine is off, no charger is connected and the w
 give power back: the bus has no other source), ``c_hi`` where the engine is on (either limit
 can bind there, and a relaxation only fails its check where a true limit is exceeded), ``c_lo``
 elsewhere. That choice only decides speed; exactness comes from the check after the solve
-(``verify``). A diagnosis model keeps every cone; a parallel car or one with several buffers
+(``verify``). A diagnosis model and one with several buffers keep every cone (with two
+buffers an answer passed the check 6.2e-4 above the optimum, ``keep_cone``); a parallel car
 keeps the cones where the engine is on (``keep_cone``, measured).
 
 Why the check makes the answer exact. Let F be the program with every cone, R the one solved.
