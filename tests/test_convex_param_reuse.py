@@ -108,15 +108,10 @@ def test_the_phev_schedules_are_optimal_without_refinement():
         assert rows[t]["cost_eur_per_100km"] == pytest.approx(r["cost_eur_per_100km"], rel=5e-6)
 
 
-def test_a_schedule_just_short_of_feasible_is_diagnosed_not_a_solver_failure():
-    """configs/phev_parallel.yaml on WLTC 1 without current limits, the engine by the rule on
-    the performance run too, at 8 kW: 0.00 kWh short. With the fuel's cones per interval
-    Clarabel stops with a solver error (plain and refined); one cone over them (the fallback
-    of ``solve_fixed_schedule``) reports "infeasible", so the user gets the diagnosis, as
-    before the cones per interval (found in review, 2026-12-25)."""
+def _just_short_problem():
+    """configs/phev_parallel.yaml on WLTC 1 without current limits: with the engine by the
+    rule on the performance run too, its 8 kW schedule is 0.00 kWh short (found in review)."""
     from hevstudy.convex.from_study import prepare
-    from hevstudy.convex.solve import clear_compiled_cache, solve_convex
-    from hevstudy.errors import InfeasibleDesign
     from hevstudy.powertrain.mission import mission_cycle
     from hevstudy.schemas.load import load_study
 
@@ -130,10 +125,31 @@ def test_a_schedule_just_short_of_feasible_is_diagnosed_not_a_solver_failure():
             "components.battery.max_charge_current_a=null",
         ],
     )
-    prob = prepare(study, mission_cycle(study, ROOT / "configs"))
+    return prepare(study, mission_cycle(study, ROOT / "configs"))
+
+
+def test_a_schedule_just_short_of_feasible_is_diagnosed_not_a_solver_failure():
+    """With the fuel's cones per interval Clarabel stops with a solver error there (plain and
+    refined); one cone over them (``solve.solve_or_single_fuel_cone``) reports "infeasible",
+    so the user gets the diagnosis, as before the cones per interval (2026-12-25), for one
+    cycle and for a joint program of several."""
+    from hevstudy.convex.multicycle import solve_cycles
+    from hevstudy.convex.solve import clear_compiled_cache, solve_convex
+    from hevstudy.errors import InfeasibleDesign
+
+    prob = _just_short_problem()
     clear_compiled_cache()
     with pytest.raises(InfeasibleDesign, match="electric supply"):
         solve_convex(prob, thresholds_w=[8e3], refine=False, performance_engine="rule")
+    with pytest.raises(InfeasibleDesign, match="cycle 'a' .*electric supply"):
+        solve_cycles(
+            [prob, prob],
+            [0.5, 0.5],
+            ["a", "b"],
+            thresholds_w=[8e3],
+            refine=False,
+            performance_engine="rule",
+        )
 
 
 def _price_sweep(tmp_path: Path) -> Path:

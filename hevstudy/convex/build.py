@@ -203,7 +203,7 @@ def fuel_quadratic_kwh(
     (measured, docs/benchmarks.md "Sweeps"). ``m.fuel_cones == "single"`` gives that one cone
     instead: on a schedule just short of feasible the cones per interval left Clarabel with a
     solver error where the single cone reported "infeasible" (found in review), so
-    ``solve.solve_fixed_schedule`` builds it after a solver failure."""
+    ``solve.solve_or_single_fuel_cone`` builds it after a solver failure."""
     if not (isinstance(s, cp.Expression) and not s.is_constant()):
         size = float(np.asarray(s.value if isinstance(s, cp.Expression) else s, float))
         return diagonal_square_sum(P, np.sqrt(dt_h * c2)) / size
@@ -211,8 +211,8 @@ def fuel_quadratic_kwh(
         return cp.quad_over_lin(cp.multiply(np.sqrt(dt_h * c2), P), s)
     n = P.shape[0]
     Q = cp.Variable(n, name=f"{key}-fuel_quadratic_kw")
-    m.expr["fuel_cones_per_interval"] = True
-    # read back by the sensitivities (``sensitivity.tighten_fuel_epigraphs``)
+    # read back by the sensitivities (``sensitivity.tighten_fuel_epigraphs``) and the solver
+    # failure's fallback (``solve.solve_or_single_fuel_cone``)
     m.expr.setdefault("fuel_epigraphs", []).append((Q, P, np.asarray(c2, float), s))
     quad_over_lin_epigraph(
         m, key, Q, np.asarray(c2, float), P, s, p_ref=np.broadcast_to(p_ref, (n,))

@@ -253,7 +253,7 @@ def keep_cone(m: Any) -> np.ndarray:
     p = m.problem
     if m.diagnose or len(p.buffers) > 1:
         return np.ones(n, bool)
-    if RELAXED_ROW_WHERE_ENGINE_ON and len(p.buffers) == 1 and p.combustion is None:
+    if RELAXED_ROW_WHERE_ENGINE_ON and p.combustion is None:  # one buffer here
         return np.zeros(n, bool)
     return np.asarray(m.engine_on, bool).copy()
 

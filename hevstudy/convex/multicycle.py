@@ -25,7 +25,7 @@ from typing import Any, Literal
 import cvxpy as cp
 import numpy as np
 
-from hevstudy.convex.build import Model, build, co2_g_per_km
+from hevstudy.convex.build import FuelCones, Model, build, co2_g_per_km
 from hevstudy.convex.checks import check_problem
 from hevstudy.convex.from_study import buffer_sizing, electric_range, prepare, with_replay_warning
 from hevstudy.convex.post import Postprocessed, forward_message, forward_simulation, postprocess
@@ -41,7 +41,7 @@ from hevstudy.convex.solve import (
     _solution,
     _Try,
     keep_if_best,
-    solve_model,
+    solve_or_single_fuel_cone,
     solve_tighter,
     switching_values,
     threshold_curve,
@@ -87,15 +87,17 @@ def build_joint(
     schedules: Sequence[np.ndarray],
     *,
     loss_penalty_eur_per_kwh: float = 1e-3,
+    fuel_cones: FuelCones = "interval",
 ) -> Joint:
     """Build each cycle's program and join them: shared sizes, weighted operating cost, and a
-    CO2 cap on the weighted CO2 (not on each cycle's)."""
+    CO2 cap on the weighted CO2 (not on each cycle's). ``fuel_cones`` as ``build``'s."""
     cap = problems[0].co2_cap
     models = [
         build(
             replace(p, co2_cap=None),
             on,
             loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh,
+            fuel_cones=fuel_cones,
         )
         for p, on in zip(problems, schedules)
     ]
@@ -126,6 +128,8 @@ def build_joint(
             )
     holder = Model(problem=problems[0], engine_on=np.asarray(schedules[0], bool), quad_mode="cone")
     holder.cvx = cp.Problem(cp.Minimize(objective), constraints)
+    # the cycles' fuel cones per interval, for solve.solve_or_single_fuel_cone
+    holder.expr["fuel_epigraphs"] = [e for m in models for e in m.expr.get("fuel_epigraphs", [])]
     for m in models:
         m.cvx = holder.cvx  # each cycle's record reads the joint objective
     return Joint(models, [float(w) for w in weights], holder)
@@ -226,7 +230,21 @@ def solve_cycles(
             joint = build_joint(
                 problems, weights, ons, loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh
             )
-            status = solve_model(joint.holder, solver, verbose, solver_options, memory)
+
+            def single() -> Model:
+                nonlocal joint
+                joint = build_joint(
+                    problems,
+                    weights,
+                    ons,
+                    loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh,
+                    fuel_cones="single",
+                )
+                return joint.holder
+
+            _, status = solve_or_single_fuel_cone(
+                joint.holder, single, solver, verbose, solver_options, memory
+            )
         except InfeasibleDesign as exc:
             t.status, t.message, t.error = "infeasible", exc.message, exc
             return t

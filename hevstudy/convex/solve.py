@@ -511,23 +511,46 @@ def solve_fixed_schedule(
             _COMPILED[key] = m
             while len(_COMPILED) > COMPILED_CACHE_SIZE:
                 _COMPILED.popitem(last=False)
-    try:
-        status = solve_model(m, solver, verbose, solver_options, memory)
-    except SolverFailure:
-        if not m.expr.get("fuel_cones_per_interval"):
-            raise
-        # a schedule just short of feasible: the fuel's cones per interval left Clarabel with
-        # a solver error where one cone over them reports "infeasible" (configs/phev_parallel
-        # .yaml on WLTC 1 without current limits at 8 kW, found in review); never cached
-        m = build(
+    m, status = solve_or_single_fuel_cone(
+        m,
+        lambda: build(  # never cached
             problem,
             engine_on,
             quad_mode="cone",
             loss_penalty_eur_per_kwh=loss_penalty_eur_per_kwh,
             fuel_cones="single",
-        )
-        status = solve_model(m, solver, verbose, solver_options, memory)
+        ),
+        solver,
+        verbose,
+        solver_options,
+        memory,
+    )
     return m, status, time.perf_counter() - t0
+
+
+def solve_or_single_fuel_cone(
+    m: Model,
+    single: Callable[[], Model],
+    solver: SolverName,
+    verbose: bool,
+    options: dict[str, Any] | None,
+    memory: SolveMemory | None,
+) -> tuple[Model, str]:
+    """``solve_model(m)``, and after a solver failure of a program with a sized engine's fuel
+    cones per interval (``m.expr["fuel_epigraphs"]``, ``build.fuel_quadratic_kwh``) the same
+    program with one cone over them, ``single()``, solved instead; returns the model solved
+    last and its status. On a schedule just short of feasible the cones per interval left
+    Clarabel with a solver error where the one cone reports "infeasible", so the user gets the
+    diagnosis (configs/phev_parallel.yaml on WLTC 1 without current limits at 8 kW, found in
+    review). One cycle's program (``solve_fixed_schedule``) and a joint one
+    (``convex.multicycle``) alike."""
+    try:
+        return m, solve_model(m, solver, verbose, options, memory)
+    except SolverFailure:
+        if not m.expr.get("fuel_epigraphs"):
+            raise
+    m = single()
+    return m, solve_model(m, solver, verbose, options, memory)
 
 
 #: solver settings of the one tighter re-solve when the forward simulation disagrees
