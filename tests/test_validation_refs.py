@@ -333,20 +333,49 @@ def test_a_fast_override_the_study_rejects_is_dropped_with_a_note():
 def test_the_page_keeps_its_hand_written_blocks():
     # findings measured outside the generator (the racing study on the series DP and the
     # SHEV reference as a study, issue 25; the double-buffer bus, issue 12; the shipped
-    # motors' converter loss before and after, issue 23; the bus's current limits, issue 27)
-    # survive a regeneration of docs/validation.md: write_markdown re-inserts every kept
-    # block, in order
+    # motors' converter loss before and after, issue 23; the bus's current limits, issue 27;
+    # switching costs, cold start, objectives and the power-split car, issue 25) survive a
+    # regeneration of docs/validation.md: write_markdown re-inserts every kept block, in order
     page = (ROOT / "docs" / "validation.md").read_text(encoding="utf-8")
     blocks = ref.kept_blocks(page)
-    assert len(blocks) == 5
+    assert len(blocks) == 9
     assert "the racing study is an ordinary series study" in blocks[0]
     assert "Current limits (hand-written" in blocks[1]
     assert "the SHEV reference as a study" in blocks[2]
     assert "double-buffer bus" in blocks[3]
     assert "converter loss as a loss in |P|" in blocks[4]
+    assert "## Switching costs" in blocks[5]
+    assert "## Cold start" in blocks[6]
+    assert "## Objectives" in blocks[7]
+    assert "## Power-split car" in blocks[8]
     text = f"a\n{ref.KEPT_START}\nx\n{ref.KEPT_END}\nb\n{ref.KEPT_START}\ny\n{ref.KEPT_END}\n"
     assert ref.kept_blocks(text) == [
         f"{ref.KEPT_START}\nx\n{ref.KEPT_END}",
         f"{ref.KEPT_START}\ny\n{ref.KEPT_END}",
     ]
     assert ref.kept_blocks(f"{ref.KEPT_START} unterminated") == []
+
+
+def test_a_regeneration_keeps_every_hand_written_section(tmp_path):
+    # write_markdown over a copy of the page with no rows and no runs: every block a person
+    # wrote (inside the kept markers) is still there, and no section heading lies outside the
+    # markers but the generated ones (the per-paper tables, "Failing checks", "Runs"). Before
+    # the four trailing sections had markers, a regeneration deleted them (found in review)
+    page = (ROOT / "docs" / "validation.md").read_text(encoding="utf-8")
+    out = tmp_path / "validation.md"
+    out.write_text(page, encoding="utf-8")
+    ref.write_markdown([], ref.Context(fast=True), out, ["--fast"])
+    text = out.read_text(encoding="utf-8")
+    assert ref.kept_blocks(text) == ref.kept_blocks(page)
+    generated = ("## Runs", "## Failing checks") + tuple(
+        f"## {t.split(':')[0].split(' (')[0]}" for t in ref.PAPERS.values()
+    )
+    outside = page
+    for block in ref.kept_blocks(page):
+        outside = outside.replace(block, "")
+    lost = [
+        line
+        for line in outside.splitlines()
+        if line.startswith("## ") and not line.startswith(generated)
+    ]
+    assert lost == [], f"hand-written sections outside the kept markers: {lost}"
