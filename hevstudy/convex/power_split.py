@@ -224,20 +224,27 @@ def _quad_over(prog: Program, T: Any, c: np.ndarray, x: Any, s: Any) -> None:
 
 @dataclass
 class Program:
-    """A built program of one cycle and the Parameters a schedule sets."""
+    """A built program of one cycle on one engine schedule (``on``)."""
 
     data: SplitData
+    on: np.ndarray
     vars: dict[str, Any] = field(default_factory=dict)
     expr: dict[str, Any] = field(default_factory=dict)
     constraints: list = field(default_factory=list)
-    params: dict[str, cp.Parameter] = field(default_factory=dict)
     cvx: cp.Problem | None = None
 
 
-def build_program(d: SplitData, scales: dict[str, Any] | None = None) -> Program:
-    """The program of one cycle (module docstring) with the engine schedule as Parameters
-    (``set_schedule``); ``scales``: shared size expressions (several cycles), else its own."""
-    prog = Program(d)
+def build_program(d: SplitData, on: np.ndarray, scales: dict[str, Any] | None = None) -> Program:
+    """The program of one cycle (module docstring) on the engine schedule ``on`` (a bool per
+    interval); ``scales``: shared size expressions (several cycles), else its own.
+
+    A program per schedule, the schedule as numbers: the fuel's hull lines only where the
+    engine is on (off, ``G = P_e = 0`` and the lines say ``F >= 0``, which ``F``'s bound
+    already does). With the schedule as cvxpy Parameters, one program for every schedule of a
+    cycle, the first solve compiled for 6.7 s and 1.8 GB on UDDS, each later one 0.005 s, and
+    every interval kept all 24 lines; built per schedule each compiles in 0.10-0.16 s (measured
+    2026-12-25, docs/benchmarks.md "Power split")."""
+    prog = Program(d, np.asarray(on, bool).copy())
     m = d.model
     n = m.demand.n
     dt_h = m.demand.dt_s / 3600.0
@@ -246,9 +253,10 @@ def build_program(d: SplitData, scales: dict[str, Any] | None = None) -> Program
         scales = {r: _scale(prog, r, d.sizings[r]) for r in ("engine", "mg1", "mg2", "battery")}
     sE, s1, s2, sB = (scales[r] for r in ("engine", "mg1", "mg2", "battery"))
     prog.expr["scales"] = scales
-    on = cp.Parameter(n, nonneg=True, name="engine_on", value=np.zeros(n))
-    a0_1 = cp.Parameter(n, nonneg=True, name="mg1_a0_kw", value=d.mg1_off_a0_w / KW)
-    prog.params.update(on=on, a0_1=a0_1)
+    onf = prog.on.astype(float)
+    on_idx = np.flatnonzero(prog.on)
+    # MG1's no-load loss: the least over its speed range with the engine on, exact with it off
+    a0_1 = (onf * d.mg1_on["a0_min"] + (1.0 - onf) * d.mg1_off_a0_w) / KW
     # mass and the ring's demand (eq. 27, 38): traction through the final drive's efficiency
     mass: Any = m.demand.mass_fixed_kg + d.unsized_mass_kg
     for r in ("engine", "mg1", "mg2", "battery"):
@@ -271,15 +279,15 @@ def build_program(d: SplitData, scales: dict[str, Any] | None = None) -> Program
     prog.vars.update(P_e=P_e, P_mr=P_mr, P_2=P_2, F=F, L1=L1, L2=L2)
     kw_r = d.k_ratio * m.ring_rad_s
     c = prog.constraints
-    # the engine: on by the schedule, its largest power, the fuel's hull lines. The schedule
-    # enters through one Parameter, G = on s_E (a Parameter vector in several rows made
-    # cvxpy's compiled parameter map grow past 17 GB on UDDS, measured)
+    # the engine: on by the schedule (G = on s_E), its largest power, the fuel's hull lines
     G = cp.Variable(n, nonneg=True, name="engine-on_scale")
     prog.vars["G"] = G
-    c.append(G == _times_param(on, sE, n))
+    c.append(G == _times_const(onf, sE, n))
     c.append(P_e <= (d.engine_p_max_w / KW) * G)
-    for a, b in zip(d.fuel_alpha_w, d.fuel_beta):
-        c.append(F >= (a / KW) * G + b * P_e)
+    if on_idx.size:
+        F_on, G_on, P_on = F[on_idx], G[on_idx], P_e[on_idx]
+        for a, b in zip(d.fuel_alpha_w, d.fuel_beta):
+            c.append(F_on >= (a / KW) * G_on + b * P_on)
     # the split: engine speed range, engine and MG1 torque limits
     w_lo = np.maximum(d.w_lo, 1e-9)
     w_hi = np.maximum(d.w_hi, 1e-9)
@@ -299,7 +307,7 @@ def build_program(d: SplitData, scales: dict[str, Any] | None = None) -> Program
     b1 = d.mg1_on
     T1 = cp.Variable(n, nonneg=True, name="mg1-quad")
     _quad_over(prog, T1, b1["a2_min"] * KW, P_1, s1)
-    base1 = _times_param(a0_1, s1, n)
+    base1 = _times_const(a0_1, s1, n)
     c.append(L1 >= base1 + cp.multiply(b1["a1_min"], P_1) + T1)
     c.append(L1 >= base1 + cp.multiply(b1["a1_max"], P_1) + T1)
     if "a1g_min" in b1:
@@ -360,8 +368,8 @@ def build_program(d: SplitData, scales: dict[str, Any] | None = None) -> Program
     return prog
 
 
-def _times_param(a: cp.Parameter, s: Any, n: int) -> Any:
-    """A Parameter vector times a size (DPP: a Parameter times a variable or a number)."""
+def _times_const(a: np.ndarray, s: Any, n: int) -> Any:
+    """A vector of numbers times a size (a variable or a number)."""
     if isinstance(s, cp.Expression):
         return cp.multiply(a, s * np.ones(n))
     return a * float(s)
@@ -432,25 +440,34 @@ def schedule(d: SplitData, threshold_w: float | None) -> np.ndarray:
     return (on | d.must_run) & d.can_run
 
 
-def set_schedule(prog: Program, on: np.ndarray) -> None:
-    """Point the program's Parameters at the engine schedule ``on``."""
-    d = prog.data
-    onf = np.asarray(on, bool).astype(float)
-    prog.params["on"].value = onf
-    prog.params["a0_1"].value = (onf * d.mg1_on["a0_min"] + (1.0 - onf) * d.mg1_off_a0_w) / KW
-
-
 def starts(on: np.ndarray) -> int:
     """Engine starts of a schedule (off at the start of the cycle, as the DP's mode 0)."""
     return int(np.count_nonzero(np.diff(np.concatenate([[0], np.asarray(on, int)])) > 0))
 
 
-#: Clarabel's settings on each try (the keys ``convex.solve`` sends on every solve: cvxpy keeps
-#: a cached solver's previous settings otherwise), then with a stronger static
-#: regularisation where the first try stops short of optimal (as ``convex.solve`` retries)
+#: Clarabel's settings on each try, until one ends optimal: without iterative refinement (each
+#: iteration cheaper; the convergence test uses the true residuals, so "optimal" means the same
+#: tolerances, as ``convex.solve``), with it, then with a stronger static regularisation.
+#: Every key is sent on every try (cvxpy would keep a cached solver's previous settings)
 CLARABEL_TRIES = (
-    {"tol_gap_rel": 1e-7, "tol_gap_abs": 1e-7, "static_regularization_constant": 1e-8},
-    {"tol_gap_rel": 1e-7, "tol_gap_abs": 1e-7, "static_regularization_constant": 1e-7},
+    {
+        "tol_gap_rel": 1e-7,
+        "tol_gap_abs": 1e-7,
+        "static_regularization_constant": 1e-8,
+        "iterative_refinement_enable": False,
+    },
+    {
+        "tol_gap_rel": 1e-7,
+        "tol_gap_abs": 1e-7,
+        "static_regularization_constant": 1e-8,
+        "iterative_refinement_enable": True,
+    },
+    {
+        "tol_gap_rel": 1e-7,
+        "tol_gap_abs": 1e-7,
+        "static_regularization_constant": 1e-7,
+        "iterative_refinement_enable": True,
+    },
 )
 
 
@@ -463,15 +480,21 @@ def _solve(prog: Program, solver: str, opts: dict[str, Any]) -> str:
 
 def solve_problem(problem: cp.Problem, solver: str, opts: dict[str, Any]) -> str:
     """Solve a cvxpy problem by Clarabel's ``CLARABEL_TRIES`` (or ECOS once), the solver's
-    accuracy warning left to the status; the status of the last try."""
-    tries = CLARABEL_TRIES if solver == "clarabel" else ({},)
+    accuracy warning left to the status; the status of the last try. A fresh solver each
+    try (no warm start: Clarabel has none of its iterates, and cvxpy's would reuse the
+    previous schedule's equilibration, making a schedule's answer depend on the one before).
+    A user's ``iterative_refinement_enable`` skips the tries that differ from it."""
+    tries: tuple[dict[str, Any], ...] = CLARABEL_TRIES if solver == "clarabel" else ({},)
+    if "iterative_refinement_enable" in opts:
+        want = bool(opts["iterative_refinement_enable"])
+        tries = tuple(t for t in tries if t.get("iterative_refinement_enable", want) == want)
     name = cp.CLARABEL if solver == "clarabel" else cp.ECOS
     status = "not solved"
     for base in tries:
         try:
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-                problem.solve(solver=name, **{**base, **opts})
+                problem.solve(solver=name, warm_start=False, **{**base, **opts})
         except cp.error.SolverError as exc:
             status = f"solver_error: {exc}"
             continue
@@ -488,23 +511,23 @@ def _thresholds(study: Study) -> list[float | None]:
 
 
 def solve_on(
-    prog: Program,
+    d: SplitData,
     on: np.ndarray,
     solver: str,
     opts: dict[str, Any],
     accept_inaccurate: bool = False,
-) -> tuple[str, float]:
-    """Solve the program on one schedule: (status, objective + start penalties per 100 km);
-    an infinite cost where the status is not a success (``optimal``, or
-    ``optimal_inaccurate`` when the study accepts it: ``solver.accept_inaccurate``)."""
-    set_schedule(prog, on)
+) -> tuple[Program, str, float]:
+    """Build and solve the program on one schedule: (program, status, objective + start
+    penalties per 100 km); an infinite cost where the status is not a success (``optimal``,
+    or ``optimal_inaccurate`` when the study accepts it: ``solver.accept_inaccurate``)."""
+    prog = build_program(d, on)
     status = _solve(prog, solver, opts)
     usable = ("optimal", "optimal_inaccurate") if accept_inaccurate else ("optimal",)
     if status not in usable:
-        return status, float("inf")
-    d = prog.data
+        return prog, status, float("inf")
     per100 = 1e5 / d.model.demand.distance_m
-    return status, float(prog.cvx.value) + starts(on) * d.start_penalty_eur * per100  # type: ignore[union-attr]
+    cost = float(prog.cvx.value) + starts(on) * d.start_penalty_eur * per100  # type: ignore[union-attr]
+    return prog, status, cost
 
 
 def solve_power_split_convex(
@@ -522,12 +545,12 @@ def solve_power_split_convex(
         check_split(d, file)
     except ConfigError as exc:
         raise exc.in_file(file) from None
-    prog = build_program(d)
     solver = study.solver.backend if study.solver.backend in ("clarabel", "ecos") else "clarabel"
     opts = dict(study.solver.options.get(solver, {}) or {})
     accept = bool(study.solver.accept_inaccurate)
     tries: list[dict[str, Any]] = []
-    best: tuple[float, np.ndarray, float | None] | None = None
+    # the cheapest try so far: its cost, schedule, threshold, solved program and status
+    best: tuple[float, np.ndarray, float | None, Program, str] | None = None
     if engine_on is not None:
         cands: list[tuple[float | None, np.ndarray]] = [
             (None, (np.asarray(engine_on, bool) | d.must_run) & d.can_run)
@@ -541,7 +564,7 @@ def solve_power_split_convex(
             tries.append({**seen[key], "threshold_kw": None if thr is None else thr / KW})
             continue
         t1 = time.perf_counter()
-        status, cost = solve_on(prog, on, solver, opts, accept)
+        prog, status, cost = solve_on(d, on, solver, opts, accept)
         rec = {
             "threshold_kw": None if thr is None else thr / KW,
             "status": status,
@@ -552,16 +575,16 @@ def solve_power_split_convex(
         tries.append(rec)
         seen[key] = rec
         if np.isfinite(cost) and (best is None or cost < best[0]):
-            best = (cost, on, thr)
+            best = (cost, on, thr, prog, status)
+        del prog  # one solved program kept: the best's
     if best is None:
         raise InfeasibleDesign(
             "the power-split design follows the cycle on no engine schedule searched: "
             + "; ".join(f"{t['threshold_kw']} kW: {t['status']}" for t in tries)
         )
-    _, on, thr = best
-    status, cost = solve_on(prog, on, solver, opts, accept)
-    if not np.isfinite(cost):
-        raise SolverFailure(f"the best schedule's re-solve ended {status}")
+    # the record is the best try's own solve (a schedule's program is built and solved afresh
+    # each time, so solving it again would give the same figures)
+    _, on, thr, prog, status = best
     sol = split_record(prog, on, study, status, time.perf_counter() - t0)
     search = {
         "engine_on_threshold_kw": None if thr is None else thr / KW,
@@ -854,14 +877,13 @@ def _joint(
 
     t0 = time.perf_counter()
     data = [split_data(case.study, cycle) for case, cycle in cases]
-    holder = Program(data[0])
+    holder = Program(data[0], np.zeros(data[0].model.demand.n, bool))
     scales = {r: _scale(holder, r, data[0].sizings[r]) for r in ("engine", "mg1", "mg2", "battery")}
-    progs = [build_program(d, scales) for d in data]
     ons = [np.asarray(s.trajectories["engine_on"], bool) for s in sols]
+    progs = [build_program(d, on, scales) for d, on in zip(data, ons)]
     obj: Any = 0.0
     cons = list(holder.constraints)
-    for p, w, on in zip(progs, weights, ons):
-        set_schedule(p, on)
+    for p, w in zip(progs, weights):
         e = p.expr
         comp = e["component_eur_per_100km"]
         op = e["objective"] - p.data.model.economy.component_cost_weight * comp
