@@ -111,6 +111,36 @@ def test_power_balance_at_the_gearbox(shipped):
     assert np.allclose(total, traj["P_wheel_kw"], atol=1e-7)
 
 
+def test_the_pack_columns_replay_in_the_tables_of_the_config(shipped):
+    # an independent replay of the record's battery columns from the config's own tables
+    # (DPM's hev.m pack: OCV, R_dis and R_chg over SOC, 0.9 charge efficiency), at the
+    # stage's start SOC: the terminal current is the root of P = Voc I - R I^2 with the
+    # charge resistance while charging; the loss is R I^2, plus (1 - e) Voc |I| while
+    # charging; internal - loss + grid = terminal. Before 2026-12-25 the charging rows took
+    # the discharge resistance (p2 row 1141: -76.66 A for -66.74 A) and every loss R_dis(0)
+    # = 1.75 ohm (found by an independent replay of the shipped records)
+    _, traj = shipped
+    soc_bp = [0, 0.2, 0.4, 0.6, 0.8, 1]
+    voc = np.interp(traj["soc_battery"], soc_bp, [230, 240, 245, 250, 255, 257])
+    r_dis = np.interp(traj["soc_battery"], soc_bp, [1.75, 0.6, 0.4, 0.3, 0.3, 0.3])
+    r_chg = np.interp(traj["soc_battery"], soc_bp, [0.35, 0.5, 0.85, 1, 2, 5])
+    p_w = (traj["P_battery_terminal_kw"] - traj["P_battery_grid_kw"]) * 1e3
+    chg = p_w <= 0
+    r = np.where(chg, r_chg, r_dis)
+    i_a = 2 * p_w / (voc + np.sqrt(voc**2 - 4 * r * p_w))
+    assert np.count_nonzero(chg & (p_w < -1.0)) > 100  # the check reaches charging rows
+    assert np.allclose(traj["I_battery_cell_a"], i_a, rtol=1e-7, atol=1e-6)
+    loss_w = r * i_a**2 + np.where(chg, -(1 - 0.9) * voc * i_a, 0.0)
+    assert np.allclose(traj["P_battery_loss_kw"] * 1e3, loss_w, rtol=1e-6, atol=1e-4)
+    balance = (
+        traj["P_battery_internal_kw"]
+        - traj["P_battery_loss_kw"]
+        + traj["P_battery_grid_kw"]
+        - traj["P_battery_terminal_kw"]
+    )
+    assert np.max(np.abs(balance)) < 1e-6  # kW: the file's rounding
+
+
 def test_family_fuel_falls_with_lower_final_soc(shipped):
     job, _ = shipped
     fam = job["family"]

@@ -331,11 +331,18 @@ def start_of_stage_warning(
 
 
 def stage_resistance_ohm(
-    tr: BatteryTransition, soc: np.ndarray | float, dt_s: np.ndarray | float = 0.0
+    tr: BatteryTransition,
+    soc: np.ndarray | float,
+    dt_s: np.ndarray | float = 0.0,
+    charging: np.ndarray | bool = False,
 ) -> np.ndarray:
     """The pack resistance of a stage of ``dt_s`` at constant current [ohm]: ``r + k dt / 2``,
-    the OCV's change over the stage counted as a resistance (``pack_current_a``)."""
-    r = np.interp(soc, tr.soc, tr.r_dis_ohm)
+    the OCV's change over the stage counted as a resistance (``pack_current_a``); ``r`` the
+    discharge table's at ``soc``, the charge table's where ``charging`` (the kernel's
+    ``transition``: the two differ for a tabulated cell)."""
+    r = np.where(
+        charging, np.interp(soc, tr.soc, tr.r_chg_ohm), np.interp(soc, tr.soc, tr.r_dis_ohm)
+    )
     return r + 0.5 * np.asarray(dt_s, float) * ocv_slope_v_per_as(tr, soc)
 
 
@@ -345,19 +352,28 @@ def pack_current_a(
     p_net_w: np.ndarray,
     dt_s: np.ndarray | float = 0.0,
 ) -> np.ndarray:
-    """Current of a stage of ``dt_s`` at net power ``p_net_w`` from SOC ``soc`` [A] (NaN
-    where infeasible): ``(Voc - sqrt(Voc^2 - 4 r' P)) / (2 r')``, ``r' = r + k dt / 2``.
+    """The charge current of a stage of ``dt_s`` at net power ``p_net_w`` from SOC ``soc`` [A]
+    (NaN where infeasible), the current that moves the SOC (``SOC' = SOC - I dt / Q``) and
+    meets the limits, as the kernel's ``transition`` (DPM's hev.m): ``e (Voc - sqrt(Voc^2 -
+    4 r' P)) / (2 r')``, ``r' = r + k dt / 2`` with ``r = R_dis, e = 1`` for P > 0 and
+    ``r = R_chg, e = eta_chg`` for P <= 0 (``stage_resistance_ohm``).
 
     Over a stage at constant current ``I`` the OCV moves by ``k I dt`` (``k`` from
     ``ocv_slope_v_per_as``), so the terminal power is ``(Voc - k I dt / 2) I - r I^2``: the
     OCV's change acts as a resistance ``k dt / 2``, and the stage's energy balance is exact
     for the affine cell (module docstring, "The buffer"). ``dt_s = 0`` is the kernel's
-    start-of-stage form; ``dt_s`` may be an array broadcast against ``soc`` and ``p_net_w``."""
+    start-of-stage form; ``dt_s`` may be an array broadcast against ``soc`` and ``p_net_w``.
+    Until 2026-12-25 the charge side took the discharge resistance and no charge efficiency:
+    a tabulated cell's charging rows (configs/p2_hev_nedc_dp.yaml) reported currents up to
+    15 % off (found by an independent replay; the SOC, from the kernel, was right)."""
     voc = np.interp(soc, tr.soc, tr.voc_V)
-    r = stage_resistance_ohm(tr, soc, dt_s)
-    disc = voc * voc - 4.0 * r * p_net_w
+    p = np.asarray(p_net_w, float)
+    charging = p <= 0
+    r = stage_resistance_ohm(tr, soc, dt_s, charging)
+    e = np.where(charging, tr.eta_chg, 1.0)
+    disc = voc * voc - 4.0 * r * p
     with np.errstate(invalid="ignore"):
-        return np.where(disc >= 0, 2.0 * p_net_w / (voc + np.sqrt(disc)), np.nan)
+        return np.where(disc >= 0, e * 2.0 * p / (voc + np.sqrt(disc)), np.nan)
 
 
 def buffer_flows_w(
@@ -367,22 +383,30 @@ def buffer_flows_w(
     p_net_w: np.ndarray,
     dt_s: np.ndarray | float = 0.0,
 ) -> dict[str, np.ndarray]:
-    """Per stage [W]: the current, the internal power (the stage's mean ``Voc Ib``, the
-    energy's rate of change: ``Voc Ib - k dt Ib^2 / 2`` over a stage of ``dt_s``, see
-    ``pack_current_a``), the loss ``r Ib^2`` and the convex form ``R P_s^2 / (s n0 u0^2 +
-    2E/C)`` of the loss at the stage's start state, with ``P_s = Voc Ib`` there.
+    """Per stage: the cell's terminal current ``I = Ib / e`` [A] (``Ib`` the charge current of
+    ``pack_current_a``, which moves the SOC; ``e`` the charge efficiency while charging, else
+    1), and [W] the internal power (the stage's mean ``Voc Ib``, the energy's rate of change:
+    ``Voc Ib - k dt Ib^2 / 2`` over a stage of ``dt_s``), the loss (the internal power less the
+    net terminal power: ``r I^2`` discharging, ``r I^2 - (1 - e) Voc I`` charging, ``r`` the
+    resistance table's at the stage's SOC) and the convex form ``R P_s^2 / (s n0 u0^2 + 2E/C)``
+    of the loss at the stage's start state, with ``P_s = Voc Ib`` there.
 
     ``dt_s`` (a scalar or one per stage) as the formulation's moves take it: 0 for the kernel's
     start-of-stage form."""
     tr = pack_transition(b, scale)
     dt = np.asarray(dt_s, float)
-    i = pack_current_a(tr, soc, p_net_w, dt)
+    p = np.asarray(p_net_w, float)
+    i = pack_current_a(tr, soc, p, dt)
     voc = np.interp(soc, tr.soc, tr.voc_V)
+    charging = p <= 0
+    e = np.where(charging, tr.eta_chg, 1.0)
+    r = stage_resistance_ohm(tr, soc, 0.0, charging)
+    i_t = i / e  # the terminal current
     p_s = voc * i
-    e = pack_energy_j(b, scale, soc)
+    e_j = pack_energy_j(b, scale, soc)
     convex = dissipation_w(
         p_s,
-        e,
+        e_j,
         scale=scale,
         n_cells=b.n_cells,
         u0_v=b.cell_u0_v,
@@ -390,12 +414,12 @@ def buffer_flows_w(
         resistance_ohm=b.cell_resistance_ohm,
     )
     return {
-        "current_a": i,
+        "current_a": i_t,
         "internal_w": p_s - 0.5 * dt * ocv_slope_v_per_as(tr, soc) * i * i,
-        "loss_w": tr.r_dis_ohm[0] * i * i,
+        "loss_w": r * i_t * i_t - (1.0 - e) * voc * i_t,
         "loss_convex_w": convex,
         "denominator_v2": loss_denominator_v2(
-            e, scale, b.n_cells, b.cell_u0_v, b.cell_capacitance_f
+            e_j, scale, b.n_cells, b.cell_u0_v, b.cell_capacitance_f
         ),
     }
 
@@ -404,15 +428,18 @@ def terminal_power_limits_w(
     tr: BatteryTransition, soc: np.ndarray | float, dt_s: np.ndarray | float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """Lowest (charging, < 0) and highest net power from storage accepted at SOC ``soc`` [W]:
-    ``-(Voc I_chg + r I_chg^2)`` and ``min(Voc I_dis - r I_dis^2, Voc^2 / 4r)``, with ``r`` the
-    stage's ``r + k dt / 2`` over a stage of ``dt_s`` (``pack_current_a``; 0: the kernel's),
+    ``-(Voc I_chg + r_chg I_chg^2)`` and ``min(Voc I_dis - r I_dis^2, Voc^2 / 4r)``, with ``r``
+    and ``r_chg`` the discharge and charge tables' ``r + k dt / 2`` over a stage of ``dt_s``
+    (``pack_current_a``; 0: the kernel's) and ``I_chg`` the charge limit's terminal current
+    (the limit over the charge efficiency: the kernel limits the charge current ``e I``),
     shape that of ``soc`` and ``dt_s`` broadcast."""
     r = stage_resistance_ohm(tr, soc, dt_s)
+    r_c = np.broadcast_to(stage_resistance_ohm(tr, soc, dt_s, True), np.shape(r))
     voc = np.broadcast_to(np.interp(soc, tr.soc, tr.voc_V), np.shape(r))
     top = voc * voc / (4.0 * r)
-    i_d, i_c = tr.i_max_dis_A, tr.i_max_chg_A
+    i_d, i_c = tr.i_max_dis_A, tr.i_max_chg_A / tr.eta_chg  # the charge limit's terminal current
     hi = np.minimum(voc * i_d - r * i_d * i_d, top) if np.isfinite(i_d) else top
-    lo = -(voc * i_c + r * i_c * i_c) if np.isfinite(i_c) else np.full(np.shape(r), -np.inf)
+    lo = -(voc * i_c + r_c * i_c * i_c) if np.isfinite(i_c) else np.full(np.shape(r), -np.inf)
     hi = np.where(np.isfinite(i_d) & (i_d > voc / (2.0 * r)), top, hi)
     return np.asarray(lo), np.asarray(hi)
 
