@@ -412,3 +412,26 @@ def test_dp_formulations_without_a_temperature_state_refuse_it(cli):
     code, _out, err = cli("validate", CONFIGS / "p2_hev_nedc_dp.yaml", "--set", block)
     assert code == 2
     assert "components.battery.thermal" in err and "no temperature state" in err
+
+
+@pytest.mark.parametrize(
+    "config, extra, state",
+    [
+        ("series_phev_thermal.yaml", ["method=dp"], "the pack temperature"),
+        ("cold_start.yaml", [], "the catalyst temperature"),
+    ],
+)
+def test_a_tabulated_cell_is_refused_by_the_two_state_dps(cli, config, extra, state):
+    # the thermal and catalyst kernels take the cell affine (OCV linear in SOC, one
+    # resistance): a tabulated cell validated and ran there on its first segment and first
+    # discharge resistance (found in review); validate now names the cell's kind, exit 2
+    cell = (
+        "components.battery.cell={kind: tabulated, soc: [0, 0.5, 1], ocv_v: [3.2, 3.6, 4.1], "
+        "r_discharge_ohm: [0.003, 0.0018, 0.0018], r_charge_ohm: [0.002, 0.002, 0.004], "
+        "capacity_ah: 5, coulombic_efficiency_charge: 0.95}"
+    )
+    sets = [a for x in [*extra, cell] for a in ("--set", x)]
+    code, _, err = cli("validate", CONFIGS / config, *sets)
+    assert code == 2
+    assert "components.battery.cell.kind" in err and state in err
+    assert "Traceback" not in err

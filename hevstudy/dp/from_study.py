@@ -185,6 +185,24 @@ def check_no_cvt(study: Study, file: str | None = None) -> None:
             )
 
 
+def affine_cell_only(study: Study, state: str, file: str | None) -> None:
+    """ConfigError naming the cell of a tabulated battery (``kind: tabulated``) in a study whose
+    DP has a second state ``state`` ("the pack temperature", "the catalyst temperature"): those
+    two-state kernels take the cell affine (an OCV linear in SOC, one resistance), and would
+    read a table at its first segment and first discharge resistance (found in review: such a
+    study validated and ran on that other cell)."""
+    for name, comp in study.of_type("battery", "supercapacitor").items():
+        cell = getattr(comp, "cell", None)
+        if getattr(cell, "kind", None) == "tabulated":
+            raise ConfigError(
+                f"the DP with {state} as its second state takes an affine cell (OCV linear in "
+                "SOC, one resistance), not a tabulated one",
+                file=file,
+                path=f"components.{name}.cell.kind",
+                hint="give the cell as kind: affine (an OCV line and one resistance)",
+            )
+
+
 def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
     """The DP formulation's parameters as ``solve_dp_study`` builds them, not solved, after the
     sizes are checked to be fixed and the grid against ``limits`` (``validate`` runs this on
@@ -211,8 +229,10 @@ def prepare(study: Study, cycle: Cycle, file: str | None = None) -> object:
         from hevstudy.dp.formulations.series import prepare_series_study
 
         if sth.has_thermal_buffer(study):  # SOC and pack temperature (series_thermal.py)
+            affine_cell_only(study, "the pack temperature", file)
             return sth.prepare_series_thermal_study(study, cycle, file)
         if study.emissions.catalyst is not None:  # SOC and catalyst temperature (catalyst.py)
+            affine_cell_only(study, "the catalyst temperature", file)
             from hevstudy.dp.formulations.catalyst import prepare_catalyst_study
 
             return prepare_catalyst_study(study, cycle, file)
@@ -265,8 +285,10 @@ def solve_dp_study(study: Study, cycle: Cycle, file: str | None = None) -> Solut
         from hevstudy.dp.formulations.series import solve_series_study
 
         if sth.has_thermal_buffer(study):  # SOC and pack temperature (series_thermal.py)
+            affine_cell_only(study, "the pack temperature", file)
             return sth.solve_series_thermal_study(study, cycle, file)
         if study.emissions.catalyst is not None:  # SOC and catalyst temperature (catalyst.py)
+            affine_cell_only(study, "the catalyst temperature", file)
             from hevstudy.dp.formulations.catalyst import solve_catalyst_study
 
             return with_fuel_mass(solve_catalyst_study(study, cycle, file), study)
