@@ -262,3 +262,15 @@ def test_short_dp_run(cli, tmp_path):
     off_moving = (data["engine_on"] == 0) & (data["speed_mps"] > 1)
     assert off_moving.any()
     assert (data["mg1_speed_rpm"][off_moving] < 0).all()
+    # states at the start of each interval (docs/results.md): row 0 is the initial SOC, and the
+    # column replays from the battery power in the exact cell (168 cells of 1.2 V, 1.8 mOhm,
+    # 6.5 Ah, constant OCV: the config). Before 2026-12-25 the power-split DP wrote each
+    # interval's end state (found by an independent replay of the shipped records)
+    soc = data["soc_battery"]
+    assert soc[0] == pytest.approx(job["initial_soc"], abs=1e-12)
+    u, r, q = 168 * 1.2, 168 * 0.0018, 6.5 * 3600.0
+    p = data["P_battery_kw"] * 1e3
+    i_a = 2 * p / (u + np.sqrt(u * u - 4 * r * p))
+    nxt = soc - i_a * np.diff(np.append(data["time_s"], 300.0)) / q
+    assert np.max(np.abs(nxt[:-1] - soc[1:])) < 1e-9
+    assert nxt[-1] == pytest.approx(job["final_soc"], abs=1e-9)

@@ -290,7 +290,7 @@ def solve_power_split_study(study: Any, cycle: Any, file: str | None = None) -> 
         "P_mg2_mech_kw": fig["trajectories"]["P_mg2_mech_w"] / KW,
         "P_battery_kw": fig["trajectories"]["P_battery_w"] / KW,
         "P_fuel_kw": fig["trajectories"]["P_fuel_w"] / KW,
-        "soc_" + m.names["battery"]: np.asarray(res.x[1:], float),
+        "soc_" + m.names["battery"]: np.asarray(res.x[:-1], float),  # states at the start
     }
     grid = b.problem
     extra: dict[str, Any] = {
