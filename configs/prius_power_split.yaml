@@ -138,4 +138,4 @@ solver:
   ecms:
     equivalence: bisection         # the factor that ends each cycle charge-sustaining: the power split's convex relaxation records no co-state yet (docs/ecms.md)
     compare_dp: true               # the DP on the same design and cycle beside each ECMS run: the gap in ecms_check (cycles[i].ecms_check)
-    soc_feedback: 50               # per unit SOC; assumed, because tuned: the pack holds 1.31 kWh per unit SOC, 4.8x less than series_phev_ecms.yaml's (150 there), and 50 gives +3.9 / +3.8 / +3.0 % over the DP on UDDS / HWFET / WLTC 3b against +7.0 / +6.4 / +5.9 % at 150 (docs/ecms.md)
+    soc_feedback: 50               # per unit SOC; assumed, because tuned: the pack holds 1.31 kWh per unit SOC, 4.8x less than series_phev_ecms.yaml's (150 there), and 50 gives +3.1 / +2.9 / +3.2 % over the DP on UDDS / HWFET / WLTC 3b (the record of 2026-12-25; docs/ecms.md has the tuning's figures)

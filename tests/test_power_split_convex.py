@@ -358,3 +358,27 @@ def test_dp_check_flag_says_the_convex_is_a_relaxation():
     # without the relaxation the same gap is blamed on the grid or the model, as before
     plain = Solution(**{**convex.__dict__, "extra": {}})
     assert "can only improve" in dp_check(plain, dp, ["battery"])["flag"]
+
+
+def test_a_convex_record_on_merged_standstills_is_back_on_the_cycles_steps(cli, tmp_path):
+    # UDDS's first 150 s stand still for 20 s: the convex solves them merged and writes its
+    # trajectories on the cycle's own steps, with standstill_merge in the record
+    # (docs/results.md), as every convex record does. Before 2026-12-25 the power split kept
+    # the merged rows (1,144 of UDDS's 1,369; found by an independent replay)
+    out_dir = tmp_path / "out"
+    code, out, err = cli("run", _short_study(tmp_path, 150, ["convex"]), "--out", out_dir, "-q")
+    assert code == 0, out + err
+    job = json.loads((out_dir / "results.json").read_text())["jobs"][0]
+    merge = job["standstill_merge"]
+    assert merge["steps"] == 150 and merge["steps_solved"] < 150
+    with (out_dir / job["trajectory_file"]).open() as fh:
+        rows = list(csv.reader(fh))
+    cols = {c: np.array([float(r[i]) for r in rows[1:]]) for i, c in enumerate(rows[0])}
+    assert np.array_equal(cols["time_s"], np.arange(150.0))
+    # the battery power held over each merged step replays the SOC column (constant OCV)
+    q_max, u, r = 6.5 * 3600.0, 168 * 1.2, 168 * 0.0018
+    p = cols["P_battery_kw"] * 1e3
+    i_a = 2 * p / (u + np.sqrt(u * u - 4 * r * p))
+    nxt = cols["soc_battery"] - i_a / q_max
+    assert np.max(np.abs(nxt[:-1] - cols["soc_battery"][1:])) < 1e-7
+    assert nxt[-1] == pytest.approx(job["final_soc_battery"], abs=1e-7)

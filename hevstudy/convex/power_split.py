@@ -57,6 +57,7 @@ from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
 from hevstudy.physics.buffers import charge_from_cell_energy, replay_constant_power
 from hevstudy.powertrain import planetary as PL
 from hevstudy.powertrain import problem as P
+from hevstudy.powertrain.mission import expand_trajectories, merge_summary
 from hevstudy.powertrain.planetary import PowerSplitModel
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.study import Study
@@ -538,7 +539,20 @@ def solve_power_split_convex(
     engine_on: np.ndarray | None = None,
 ) -> Solution:
     """The convex record of a power-split study on one cycle: the threshold search over the
-    engine schedule (or the schedule ``engine_on`` given), the best design, its exact replay."""
+    engine schedule (or the schedule ``engine_on`` given, on ``cycle``'s steps), the best design,
+    its exact replay, its trajectories on the cycle's own steps (``_on_cycle_grid``)."""
+    return _on_cycle_grid(_solve_merged(study, cycle, file, engine_on=engine_on), cycle)
+
+
+def _solve_merged(
+    study: Study,
+    cycle: Cycle,
+    file: str | None = None,
+    *,
+    engine_on: np.ndarray | None = None,
+) -> Solution:
+    """``solve_power_split_convex`` with the trajectories on ``cycle``'s own (possibly merged)
+    intervals, as the program solves them."""
     t0 = time.perf_counter()
     try:
         d = split_data(study, cycle)
@@ -593,6 +607,19 @@ def solve_power_split_convex(
         "accept_inaccurate": accept,
     }
     return replace(sol, extra=dict(sol.extra, **search))
+
+
+def _on_cycle_grid(sol: Solution, cycle: Cycle) -> Solution:
+    """``sol`` with its trajectories back on the cycle's own steps where the solve ran on merged
+    standstill steps, and ``standstill_merge`` in ``extra`` (``powertrain.mission``, as every
+    convex record; docs/results.md). Before 2026-12-25 the power-split record kept the merged
+    rows (1,144 of UDDS's 1,369 steps; found by an independent replay)."""
+    merge = merge_summary(cycle)
+    if merge is None or not sol.trajectories:
+        return sol
+    final = {k[len("final_soc_") :]: v for k, v in sol.extra.items() if k.startswith("final_soc_")}
+    traj = expand_trajectories(sol.trajectories, cycle, final)
+    return replace(sol, trajectories=traj, extra=dict(sol.extra, standstill_merge=merge))
 
 
 def _v(x: Any, n: int) -> np.ndarray:
@@ -824,21 +851,25 @@ def solve_power_split_cycles(study: Study, cases: list, file: str | None = None)
 
     names = [c.name for c, _ in cases]
     weights = [c.weight for c, _ in cases]
-    sols = [
-        call_on_case(case, solve_power_split_convex, case.study, cycle, file)
-        for case, cycle in cases
-    ]
+    sols = [call_on_case(case, _solve_merged, case.study, cycle, file) for case, cycle in cases]
     free = [r for r, z in split_data(study, cases[0][1]).sizings.items() if not z.scale.fixed]
     if not free:
-        out = weighted_solution(names, weights, sols, method="convex")
+        per = [_on_cycle_grid(s, cycle) for s, (_, cycle) in zip(sols, cases)]
+        out = weighted_solution(names, weights, per, method="convex")
         out = replace(out, extra=dict(out.extra, schedule="threshold search per cycle"))
     else:
         out = _joint(study, cases, file, sols, names, weights)
-    return _per_cycle_keys(out, sols)
+        per = []
+        for s, (_, cycle) in zip(sols, cases):
+            merge = merge_summary(cycle)
+            extra = s.extra if merge is None else dict(s.extra, standstill_merge=merge)
+            per.append(replace(s, extra=extra))
+    return _per_cycle_keys(out, per)
 
 
 #: one cycle's figures a ``cycles:`` record keeps in that cycle's entry, not at the top
 PER_CYCLE = (
+    "standstill_merge",
     "exact_replay",
     "engine_on_threshold_kw",
     "threshold_search",
@@ -901,8 +932,8 @@ def _joint(
     if status not in usable:
         raise InfeasibleDesign(f"the joint power-split program ended {status}")
     per = [
-        split_record(p, on, case.study, str(prob.status), 0.0)
-        for p, on, (case, _) in zip(progs, ons, cases)
+        _on_cycle_grid(split_record(p, on, case.study, str(prob.status), 0.0), cycle)
+        for p, on, (case, cycle) in zip(progs, ons, cases)
     ]
     out = weighted_solution(names, weights, per, method="convex")
     return replace(

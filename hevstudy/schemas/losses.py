@@ -136,6 +136,9 @@ class WillansLoss(Model):
 
     ``efficiency`` is the indicated (thermodynamic) efficiency at each grid speed and
     ``drag_torque_nm`` the friction torque there; loss = P_f - P, affine in P per speed.
+    Between grid speeds the loss's coefficients are interpolated linearly in speed (the
+    constant ``T_drag w / eta`` and the slope ``1 / eta - 1``), not ``eta`` and ``T_drag``
+    themselves: the two readings differ by up to 0.2 % of a cycle's fuel on the shipped Prius.
     """
 
     kind: Literal["willans"]
