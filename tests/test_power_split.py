@@ -274,3 +274,42 @@ def test_short_dp_run(cli, tmp_path):
     nxt = soc - i_a * np.diff(np.append(data["time_s"], 300.0)) / q
     assert np.max(np.abs(nxt[:-1] - soc[1:])) < 1e-9
     assert nxt[-1] == pytest.approx(job["final_soc"], abs=1e-9)
+
+
+def test_a_cycles_record_keeps_each_cycles_soc_and_weighs_the_penalty(cli, tmp_path):
+    # two cycles (UDDS's first 150 s and 300 s) by the power-split DP with its 0.2 g start
+    # penalty: the record's penalty per 100 km is the weighted sum of the cycles', each cycle's
+    # initial and final SOC are in its entry, and none stands at the top of the record. Before
+    # 2026-12-25 the top carried the first cycle's (found by an independent replay)
+    rows = np.loadtxt(ROOT / "cycles" / "udds.csv", delimiter=",", skiprows=4)
+    files = []
+    for n in (150, 300):
+        f = tmp_path / f"udds{n}.csv"
+        np.savetxt(f, rows[: n + 1], delimiter=",", header="time_s,speed_mps,grade", comments="")
+        files.append(f)
+
+    def two_cycles(d):
+        d.pop("sweep", None)
+        d["cycles"] = [
+            {"file": str(files[0]), "weight": 0.3},
+            {"file": str(files[1]), "weight": 0.7},
+        ]
+        d["solver"] = {
+            "soc_points": 51,
+            "options": {"engine_speed_points": 6, "engine_torque_points": 5},
+        }
+
+    out_dir = tmp_path / "out"
+    code, out, err = cli("run", _study_file(tmp_path, two_cycles), "--out", out_dir, "-q")
+    assert code == 0, out + err
+    import json
+
+    job = json.loads((out_dir / "results.json").read_text())["jobs"][0]
+    entries = job["cycles"]
+    assert len(entries) == 2
+    assert all(e["penalty_eur_per_100km"] > 0 for e in entries)  # each cycle starts the engine
+    weighted = 0.3 * entries[0]["penalty_eur_per_100km"] + 0.7 * entries[1]["penalty_eur_per_100km"]
+    assert job["penalty_eur_per_100km"] == pytest.approx(weighted, rel=1e-12)
+    for e in entries:
+        assert 0.4 <= e["initial_soc"] <= 0.8 and e["final_soc"] >= e["initial_soc"] - 1e-9
+    assert "final_soc" not in job and "initial_soc" not in job

@@ -875,7 +875,6 @@ PER_CYCLE = (
     "threshold_search",
     "initial_soc",
     "final_soc",
-    "penalty_eur_per_100km",
     "vehicle_mass_kg",
 )
 

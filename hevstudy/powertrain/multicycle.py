@@ -123,6 +123,21 @@ CYCLE_KEYS = (
     "ecms_check",
 )
 CYCLE_KEY_PREFIXES = ("final_soc_", "initial_soc_", "soc_range_used_", "charged_energy_kwh_")
+#: one cycle's figures of the records that name no buffer in them (the power-split DP's and
+#: ECMS's), kept in that cycle's entry: at the top of the record they were the first cycle's
+#: (found by an independent replay of configs/prius_power_split.yaml's records, 2026-12-25)
+CYCLE_KEYS_UNNAMED = (
+    "initial_soc",
+    "final_soc",
+    "fuel_l",
+    "replay",
+    "stored_energy_change_kwh",
+    "bisection",
+    "penalty_eur_per_100km",
+)
+#: switching penalties per 100 km [EUR/100 km]: each cycle's in its entry, the record's the
+#: weighted sum (each present when every cycle's record has it), as the fuel is
+WEIGHTED_RATE_KEYS = ("penalty_eur_per_100km", "penalty_cost_eur_per_100km")
 
 
 def cycle_entry(name: str, weight: float, sol: Solution) -> dict[str, Any]:
@@ -139,7 +154,7 @@ def cycle_entry(name: str, weight: float, sol: Solution) -> dict[str, Any]:
         "max_relative_slack": sol.max_relative_slack,
     }
     for k, v in sol.extra.items():
-        if k in CYCLE_KEYS or k.startswith(CYCLE_KEY_PREFIXES):
+        if k in CYCLE_KEYS or k in CYCLE_KEYS_UNNAMED or k.startswith(CYCLE_KEY_PREFIXES):
             entry[k] = v
     if sol.message and sol.status != "optimal":
         entry["message"] = sol.message
@@ -205,9 +220,15 @@ def weighted_solution(
     rec_extra: dict[str, Any] = {
         k: v
         for k, v in first.extra.items()
-        if k not in CYCLE_KEYS and not k.startswith(CYCLE_KEY_PREFIXES)
+        if k not in CYCLE_KEYS
+        and k not in CYCLE_KEYS_UNNAMED
+        and not k.startswith(CYCLE_KEY_PREFIXES)
     }
     rec_extra.update(weighted_counts(weights, sols))
+    for key in WEIGHTED_RATE_KEYS:
+        rate = _weighted([s.extra.get(key) for s in sols], weights)
+        if rate is not None:
+            rec_extra[key] = rate
     rec_extra.update(extra or {})
     rec_extra["cycles"] = [cycle_entry(n, w, s) for n, w, s in zip(names, weights, sols)]
     rec_extra["accept_inaccurate"] = bool(first.extra.get("accept_inaccurate"))
