@@ -346,3 +346,28 @@ def test_shared_threshold_search_of_one_cycle_is_the_single_search():
     ]
     assert multi.extra["threshold_search_stop"] == one.extra["threshold_search_stop"]
     _same_design(multi, one, rel=1e-9)
+
+
+def test_a_series_dp_cycles_record_weighs_its_start_penalties(cli, tmp_path):
+    # the series DP records a start penalty per cycle [EUR] (start_penalty_eur_total on the
+    # cycle's distance_m): the weighted record carries the year's rate, the sum of w_i times
+    # each cycle's penalty per 100 km, which convex+dp's dp_check reads (it had none before
+    # 2026-12-25; the power-split and parallel DPs' rates are weighted alike)
+    study = Path(__file__).parent / "data" / "studies" / "series_cycles_min.yaml"
+    sets = [
+        "method=dp",
+        "solver.soc_points=51",
+        "solver.control_points=11",
+        "components.egu.start_penalty_g=2",
+        "sweep={}",
+    ]
+    args = [a for s in sets for a in ("--set", s)]
+    code, _, err = cli("run", study, *args, "--out", tmp_path, "-q")
+    assert code == 0, err
+    job = json.loads((tmp_path / "results.json").read_text())["jobs"][0]
+    rates = [e["start_penalty_eur_total"] * 1e5 / e["distance_m"] for e in job["cycles"]]
+    assert all(r > 0 for r in rates)
+    weights = [e["weight"] for e in job["cycles"]]
+    assert job["penalty_eur_per_100km"] == pytest.approx(
+        sum(w * r for w, r in zip(weights, rates)), rel=1e-12
+    )

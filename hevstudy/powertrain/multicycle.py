@@ -161,6 +161,15 @@ def cycle_entry(name: str, weight: float, sol: Solution) -> dict[str, Any]:
     return entry
 
 
+def _start_penalty_rate(extra: dict[str, Any]) -> float | None:
+    """A series DP's ``start_penalty_eur_total`` over its cycle's ``distance_m`` [EUR/100 km],
+    None where the record has either not."""
+    total, dist = extra.get("start_penalty_eur_total"), extra.get("distance_m")
+    if total is None or not dist:
+        return None
+    return float(total) * 1e5 / float(dist)
+
+
 def _weighted(values: list[float | None], weights: list[float]) -> float | None:
     if any(v is None for v in values):
         return None
@@ -229,6 +238,11 @@ def weighted_solution(
         rate = _weighted([s.extra.get(key) for s in sols], weights)
         if rate is not None:
             rec_extra[key] = rate
+    if not any(k in rec_extra for k in WEIGHTED_RATE_KEYS):
+        # the series DPs record a start penalty per cycle [EUR]: as a rate on its distance
+        rate = _weighted([_start_penalty_rate(s.extra) for s in sols], weights)
+        if rate is not None:
+            rec_extra["penalty_eur_per_100km"] = rate
     rec_extra.update(extra or {})
     rec_extra["cycles"] = [cycle_entry(n, w, s) for n, w, s in zip(names, weights, sols)]
     rec_extra["accept_inaccurate"] = bool(first.extra.get("accept_inaccurate"))
