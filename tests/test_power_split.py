@@ -312,4 +312,7 @@ def test_a_cycles_record_keeps_each_cycles_soc_and_weighs_the_penalty(cli, tmp_p
     assert job["penalty_eur_per_100km"] == pytest.approx(weighted, rel=1e-12)
     for e in entries:
         assert 0.4 <= e["initial_soc"] <= 0.8 and e["final_soc"] >= e["initial_soc"] - 1e-9
+        # and by the buffer's name, as every record has them
+        assert e["final_soc_battery"] == e["final_soc"]
+        assert e["initial_soc_battery"] == e["initial_soc"]
     assert "final_soc" not in job and "initial_soc" not in job

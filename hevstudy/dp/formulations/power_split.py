@@ -302,6 +302,9 @@ def solve_power_split_study(study: Any, cycle: Any, file: str | None = None) -> 
         * 1e3,
         "initial_soc": fig["initial_soc"],
         "final_soc": fig["final_soc"],
+        # named by the buffer as every other record (a cycles entry, convex+dp's dp_check)
+        f"initial_soc_{m.names['battery']}": fig["initial_soc"],
+        f"final_soc_{m.names['battery']}": fig["final_soc"],
         "engine_starts": fig["engine_starts"],
         "engine_on_fraction": fig["engine_on_fraction"],
         "distance_m": d.distance_m,
