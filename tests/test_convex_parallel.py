@@ -47,6 +47,9 @@ def test_engine_levels_its_output_by_hand():
     """
     sol = solve_convex(parallel_problem(on=np.array([True, True])))
     assert sol.trajectories["P_engine_mech_kw"] == pytest.approx([20.0, 20.0], rel=1e-6)
+    # the shaft speed the fuel is priced at, 200 rad/s = 1909.86 rpm, is in the record (a replay
+    # of P_fuel_kw from the map needs it; the stepped record had none before 2026-12-25)
+    assert sol.trajectories["engine_speed_rpm"] == pytest.approx([200 * 60 / (2 * np.pi)] * 2)
     assert sol.extra["fuel_kwh"] * 3.6e6 == pytest.approx(1.08e6, rel=1e-6)
     assert sol.max_relative_slack < 1e-6
 
@@ -58,6 +61,7 @@ def test_threshold_search_switches_the_engine_off_when_idling_costs_more():
     """
     sol = solve_convex(parallel_problem(c0_w=10e3), thresholds_w=[0.0, 20e3])
     assert sol.extra["threshold_kw"] == 20.0
+    assert sol.trajectories["engine_speed_rpm"][1] == 0.0  # off: no speed
     assert sol.trajectories["engine_on"].tolist() == [1.0, 0.0]
     assert sol.extra["fuel_kwh"] * 3.6e6 == pytest.approx(1.26e6, rel=1e-6)
     costs = dict(sol.extra["threshold_search"])

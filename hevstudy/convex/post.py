@@ -264,6 +264,10 @@ def _fuel_kwh(
             0.0,
         )
         traj["engine_on"] = on.astype(float)
+        # the shaft speed the fuel is priced at: the gear's, idle where the clutch slips (the
+        # crank then gives P_engine_mech_kw x shaft / gearbox-input speed, docs/results.md), as
+        # the CVT and power-split records write it; 0 while off
+        traj["engine_speed_rpm"] = np.where(on, ce.speed_rad_s * 60.0 / (2.0 * np.pi), 0.0)
         traj["P_engine_mech_kw"] = P_Em
         traj["P_fuel_kw"] = fuel_kw
         return float(m.dt_h @ fuel_kw)
