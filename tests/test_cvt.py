@@ -3,6 +3,7 @@ convex in the squared speed, the engine's rotational energy a state."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -307,3 +308,32 @@ def test_osqp_on_a_cvt_is_refused_at_validate_not_at_run(cli):
     code, out, err = cli("validate", str(CVT_CONFIG), *[a for s in sets for a in ("--set", s)])
     assert code == 2, out + err
     assert "components.gearbox.type" in err and "Traceback" not in out + err
+
+
+def test_a_slipping_launch_prices_the_spin_up_at_the_shaft():
+    """``test_rotational_energy_by_hand``'s problem with its first interval a launch below idle:
+    the engine at its fixed speed, the clutch slipping with k = 2, the per-interval model in
+    the power the clutch passes (c1 x k = 5). The shaft gives k P_in + P_rot: the spin-up (25
+    kW, 0.25 MJ) does not pass the clutch and costs the unslipped 2.5 per J, and the passed
+    power the slipped 5 (the clutch passes nothing back: P_in >= 0). The lossless battery then
+    drives the wheels' 10 kW there (P_in = 0), and the fuel is 2.5 x 2.7 MJ = 6.75 MJ, as with
+    no slip. Before 2026-12-25 the slip factor multiplied the spin-up too: 5 x 0.25 MJ + 2.5 x
+    2.45 MJ = 7.375 MJ (found by an independent replay of the shipped CVT study's launch)."""
+    w = np.array([100.0, 200.0, 300.0])
+    base = hand_cvt_problem(w, w, inertia=50.0)
+    # the crank's limits (the stepped interval's and the CVT's curve) raised from 100 kW so that
+    # they do not bind: the 2.7 MJ could then come from any interval
+    eng = dataclasses.replace(
+        base.combustion, fuel_c1=np.array([5.0, 2.5, 2.5]), power_max_w=np.full(3, 1e6)
+    )
+    cvt = dataclasses.replace(
+        base.cvt,
+        stepped_model=np.array([True, False, False]),
+        slip_factor=np.array([2.0, 1, 1]),
+        limit_w=np.full(2, 1e6),
+    )
+    sol = solve_convex(dataclasses.replace(base, combustion=eng, cvt=cvt))
+    assert sol.status == "optimal"
+    assert sol.trajectories["P_engine_rotational_kw"][0] == pytest.approx(25.0, rel=1e-9)
+    assert sol.trajectories["P_cvt_in_kw"][0] == pytest.approx(0.0, abs=1e-5)
+    assert sol.extra["fuel_kwh"] * 3.6e6 == pytest.approx(6.75e6, rel=1e-6)

@@ -141,12 +141,22 @@ def define_cvt(m: Any, s_E: Any, tools: BuildTools, fuel_price: Any) -> None:
             k = idx[j_s]
             m.constraints.append(P_on[j_s] <= _times(eng.power_max_w[k] / KW, s_E))
             fuel_kwh = fuel_kwh + float(np.sum(dt_h[k] * eng.fuel_c0_w[k] / KW)) * s_E
-            fuel_kwh = fuel_kwh + (dt_h[k] * eng.fuel_c1[k]) @ P_on[j_s]
+            # the shaft's power: the clutch's k times what it passes, plus the spin-up, which
+            # does not pass it (Cvt.slip_factor); the model's coefficients are in the passed
+            # power (c1 k, c2 k^2), so in the shaft's c1 and c2
+            kf = cvt.slip()[k]
+            P_sh = P_on[j_s]
+            if isinstance(P_rot, cp.Expression):
+                P_sh = P_sh - cp.multiply((kf - 1.0) / kf, P_rot[k])
+                # a slipping clutch passes torque from the engine only: P_in = P_crank - P_rot
+                # >= 0 there (with P_crank >= 0 the shaft's k P_in + P_rot is >= 0 too)
+                slipping = np.flatnonzero(kf > 1.0)
+                if slipping.size:
+                    m.constraints.append(P_on[j_s][slipping] >= P_rot[k][slipping])
+            fuel_kwh = fuel_kwh + (dt_h[k] * eng.fuel_c1[k]) @ P_sh
             c2 = eng.fuel_c2_per_w[k] * KW
             p_ref = eng.power_max_w[k] / KW
-            fuel_kwh = fuel_kwh + fuel_quadratic(
-                m, "cvt-stepped", P_on[j_s], dt_h[k], c2, s_E, p_ref
-            )
+            fuel_kwh = fuel_kwh + fuel_quadratic(m, "cvt-stepped", P_sh, dt_h[k], c2, s_E, p_ref)
         if j_f.size:
             k = idx[j_f]
             P = P_on[j_f]
@@ -206,7 +216,12 @@ def cvt_fuel_kwh(m: Any, scales: dict[str, float], traj: dict[str, np.ndarray]) 
     c0 = np.where(st, eng.fuel_c0_w, c0)
     c1 = np.where(st, eng.fuel_c1, c1)
     c2 = np.where(st, eng.fuel_c2_per_w, c2)
-    exact = np.where(on, c0 * s + c1 * P + c2 * P**2 / s, 0.0) / KW
+    # a slipping clutch: the stepped model is in the power it passes, the spin-up does not
+    # pass it (``Cvt.slip_factor``, as ``define_cvt`` prices it)
+    kf = cvt.slip()
+    P_rot = _value(m.expr["cvt-P_rot"], n) * KW
+    P_f = np.where(st, P - (kf - 1.0) / kf * P_rot, P)  # the power the coefficients are in
+    exact = np.where(on, c0 * s + c1 * P_f + c2 * P_f**2 / s, 0.0) / KW
     x = np.where(on, (w / cvt.speed_ref_rad_s) ** 2, 1.0)
     fit = (
         (cvt.fuel_a_w + cvt.fuel_b_w * x) * s

@@ -877,6 +877,7 @@ def cvt_parallel_problem(study: Study, cycle: Cycle) -> tuple[P.Problem, dict[st
         map_c0_w=g0,
         map_c1=1.0 + g1,
         map_c2_per_w=g2,
+        slip_factor=kslip,
         fit_errors={
             **fit.errors,
             "c0_one_line_max_w": fit.errors["c0_max_w"],

@@ -491,6 +491,11 @@ class Cvt:
     map_speed_rad_s [rad/s], map_c0_w [W], map_c1 [-], map_c2_per_w [1/W] : the engine's fuel
         map (fuel = c0 + c1 P + c2 P^2), for the exact re-evaluation at the solved speeds.
     fit_errors : ``SquaredSpeedFit.errors``.
+    slip_factor : per interval, the clutch's slip factor ``k = idle / (ratio_max w_out)`` where
+        the engine runs at idle below it (1 elsewhere) [-]: the ``combustion``'s per-interval
+        model there is in the power the clutch passes (c1 x k, c2 x k^2); the flywheel's
+        spin-up power does not pass the clutch, so the shaft gives ``k P_in + P_rot``.
+        None: 1 everywhere.
     """
 
     efficiency: float
@@ -515,6 +520,13 @@ class Cvt:
     map_c1: np.ndarray
     map_c2_per_w: np.ndarray
     fit_errors: dict[str, float] = field(default_factory=dict)
+    slip_factor: np.ndarray | None = None
+
+    def slip(self) -> np.ndarray:
+        """``slip_factor``, 1 where it is None [-]."""
+        if self.slip_factor is None:
+            return np.ones(np.shape(self.output_speed_rad_s))
+        return np.asarray(self.slip_factor, float)
 
     def x_of(self, speed_rad_s: np.ndarray) -> np.ndarray:
         """``(w / speed_ref)^2`` [-]."""
