@@ -57,8 +57,8 @@ from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
 from hevstudy.physics.buffers import charge_from_cell_energy, replay_constant_power
 from hevstudy.powertrain import planetary as PL
 from hevstudy.powertrain import problem as P
-from hevstudy.powertrain.mission import expand_trajectories, merge_summary
 from hevstudy.powertrain.planetary import PowerSplitModel
+from hevstudy.powertrain.record import on_cycle_steps
 from hevstudy.results.solution import Solution
 from hevstudy.schemas.study import Study
 
@@ -540,8 +540,10 @@ def solve_power_split_convex(
 ) -> Solution:
     """The convex record of a power-split study on one cycle: the threshold search over the
     engine schedule (or the schedule ``engine_on`` given, on ``cycle``'s steps), the best design,
-    its exact replay, its trajectories on the cycle's own steps (``_on_cycle_grid``)."""
-    return _on_cycle_grid(_solve_merged(study, cycle, file, engine_on=engine_on), cycle)
+    its exact replay, its trajectories on the cycle's own steps (``record.on_cycle_steps``; until
+    2026-12-25 the power split kept the merged rows, 1,144 of UDDS's 1,369, found by an
+    independent replay)."""
+    return on_cycle_steps(_solve_merged(study, cycle, file, engine_on=engine_on), cycle)
 
 
 def _solve_merged(
@@ -607,19 +609,6 @@ def _solve_merged(
         "accept_inaccurate": accept,
     }
     return replace(sol, extra=dict(sol.extra, **search))
-
-
-def _on_cycle_grid(sol: Solution, cycle: Cycle) -> Solution:
-    """``sol`` with its trajectories back on the cycle's own steps where the solve ran on merged
-    standstill steps, and ``standstill_merge`` in ``extra`` (``powertrain.mission``, as every
-    convex record; docs/results.md). Before 2026-12-25 the power-split record kept the merged
-    rows (1,144 of UDDS's 1,369 steps; found by an independent replay)."""
-    merge = merge_summary(cycle)
-    if merge is None or not sol.trajectories:
-        return sol
-    final = {k[len("final_soc_") :]: v for k, v in sol.extra.items() if k.startswith("final_soc_")}
-    traj = expand_trajectories(sol.trajectories, cycle, final)
-    return replace(sol, trajectories=traj, extra=dict(sol.extra, standstill_merge=merge))
 
 
 def _v(x: Any, n: int) -> np.ndarray:
@@ -852,18 +841,13 @@ def solve_power_split_cycles(study: Study, cases: list, file: str | None = None)
     names = [c.name for c, _ in cases]
     weights = [c.weight for c, _ in cases]
     sols = [call_on_case(case, _solve_merged, case.study, cycle, file) for case, cycle in cases]
+    per = [on_cycle_steps(s, cycle) for s, (_, cycle) in zip(sols, cases)]
     free = [r for r, z in split_data(study, cases[0][1]).sizings.items() if not z.scale.fixed]
     if not free:
-        per = [_on_cycle_grid(s, cycle) for s, (_, cycle) in zip(sols, cases)]
         out = weighted_solution(names, weights, per, method="convex")
         out = replace(out, extra=dict(out.extra, schedule="threshold search per cycle"))
     else:
         out = _joint(study, cases, file, sols, names, weights)
-        per = []
-        for s, (_, cycle) in zip(sols, cases):
-            merge = merge_summary(cycle)
-            extra = s.extra if merge is None else dict(s.extra, standstill_merge=merge)
-            per.append(replace(s, extra=extra))
     return _per_cycle_keys(out, per)
 
 
@@ -931,7 +915,7 @@ def _joint(
     if status not in usable:
         raise InfeasibleDesign(f"the joint power-split program ended {status}")
     per = [
-        _on_cycle_grid(split_record(p, on, case.study, str(prob.status), 0.0), cycle)
+        on_cycle_steps(split_record(p, on, case.study, str(prob.status), 0.0), cycle)
         for p, on, (case, cycle) in zip(progs, ons, cases)
     ]
     out = weighted_solution(names, weights, per, method="convex")

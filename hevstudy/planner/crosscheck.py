@@ -26,7 +26,12 @@ import numpy as np
 
 from hevstudy.cycles.core import Cycle
 from hevstudy.errors import ConfigError, InfeasibleDesign, SolverFailure
-from hevstudy.powertrain.multicycle import call_on_case, prefixed_trajectories, weighted_solution
+from hevstudy.powertrain.multicycle import (
+    call_on_case,
+    prefixed_trajectories,
+    start_penalty_rate,
+    weighted_solution,
+)
 from hevstudy.results.solution import Solution
 from hevstudy.results.writer import split_cycle_trajectories
 from hevstudy.schemas.study import Study
@@ -157,10 +162,7 @@ def dp_penalty_eur_per_100km(dp: Solution) -> float | None:
     for key in ("penalty_cost_eur_per_100km", "penalty_eur_per_100km"):
         if e.get(key) is not None:
             return float(e[key])
-    total, dist = e.get("start_penalty_eur_total"), e.get("distance_m")
-    if total is not None and dist:
-        return float(total) * 1e5 / float(dist)
-    return None
+    return start_penalty_rate(e)
 
 
 def _fuel_note(convex: Solution, dp: Solution) -> str:

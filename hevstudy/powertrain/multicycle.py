@@ -121,12 +121,9 @@ CYCLE_KEYS = (
     "equivalence_factor",
     "fuel_l_per_100km_soc_corrected",
     "ecms_check",
-)
-CYCLE_KEY_PREFIXES = ("final_soc_", "initial_soc_", "soc_range_used_", "charged_energy_kwh_")
-#: one cycle's figures of the records that name no buffer in them (the power-split DP's and
-#: ECMS's), kept in that cycle's entry: at the top of the record they were the first cycle's
-#: (found by an independent replay of configs/prius_power_split.yaml's records, 2026-12-25)
-CYCLE_KEYS_UNNAMED = (
+    # the figures of the records that name no buffer in them (the power-split DP's and
+    # ECMS's): at the top of the record they were the first cycle's (found by an independent
+    # replay of configs/prius_power_split.yaml's records, 2026-12-25)
     "initial_soc",
     "final_soc",
     "fuel_l",
@@ -135,6 +132,7 @@ CYCLE_KEYS_UNNAMED = (
     "bisection",
     "penalty_eur_per_100km",
 )
+CYCLE_KEY_PREFIXES = ("final_soc_", "initial_soc_", "soc_range_used_", "charged_energy_kwh_")
 #: switching penalties per 100 km [EUR/100 km]: each cycle's in its entry, the record's the
 #: weighted sum (each present when every cycle's record has it), as the fuel is
 WEIGHTED_RATE_KEYS = ("penalty_eur_per_100km", "penalty_cost_eur_per_100km")
@@ -154,16 +152,16 @@ def cycle_entry(name: str, weight: float, sol: Solution) -> dict[str, Any]:
         "max_relative_slack": sol.max_relative_slack,
     }
     for k, v in sol.extra.items():
-        if k in CYCLE_KEYS or k in CYCLE_KEYS_UNNAMED or k.startswith(CYCLE_KEY_PREFIXES):
+        if k in CYCLE_KEYS or k.startswith(CYCLE_KEY_PREFIXES):
             entry[k] = v
     if sol.message and sol.status != "optimal":
         entry["message"] = sol.message
     return entry
 
 
-def _start_penalty_rate(extra: dict[str, Any]) -> float | None:
+def start_penalty_rate(extra: dict[str, Any]) -> float | None:
     """A series DP's ``start_penalty_eur_total`` over its cycle's ``distance_m`` [EUR/100 km],
-    None where the record has either not."""
+    None where the record has either not (also ``planner.crosscheck.dp_penalty_eur_per_100km``)."""
     total, dist = extra.get("start_penalty_eur_total"), extra.get("distance_m")
     if total is None or not dist:
         return None
@@ -229,9 +227,7 @@ def weighted_solution(
     rec_extra: dict[str, Any] = {
         k: v
         for k, v in first.extra.items()
-        if k not in CYCLE_KEYS
-        and k not in CYCLE_KEYS_UNNAMED
-        and not k.startswith(CYCLE_KEY_PREFIXES)
+        if k not in CYCLE_KEYS and not k.startswith(CYCLE_KEY_PREFIXES)
     }
     rec_extra.update(weighted_counts(weights, sols))
     for key in WEIGHTED_RATE_KEYS:
@@ -240,7 +236,7 @@ def weighted_solution(
             rec_extra[key] = rate
     if not any(k in rec_extra for k in WEIGHTED_RATE_KEYS):
         # the series DPs record a start penalty per cycle [EUR]: as a rate on its distance
-        rate = _weighted([_start_penalty_rate(s.extra) for s in sols], weights)
+        rate = _weighted([start_penalty_rate(s.extra) for s in sols], weights)
         if rate is not None:
             rec_extra["penalty_eur_per_100km"] = rate
     rec_extra.update(extra or {})

@@ -54,16 +54,24 @@ def study_record(
     ``exact`` when ``merge_exact`` is given)."""
     sizes = {names.get(k, k): v for k, v in sol.sizes.items()}
     sizes = charger_sizes(sizes, prob, names.get("charger"), sol.trajectories)
-    extra = dict(sol.extra)
-    traj = sol.trajectories
+    return on_cycle_steps(replace(sol, sizes=sizes), cycle, merge_exact)
+
+
+def on_cycle_steps(sol: Solution, cycle: Cycle, merge_exact: bool | None = None) -> Solution:
+    """``sol``, solved on ``cycle``, with its trajectories on the cycle's own steps where the
+    solve ran on merged standstill steps (``powertrain.mission.expand_trajectories``, each
+    buffer's SOC to its ``final_soc_<buffer>``) and ``standstill_merge`` in ``extra`` (with
+    ``exact`` when ``merge_exact`` is given); ``sol`` itself when nothing was merged."""
     merge = merge_summary(cycle)
-    if merge is not None:
-        if merge_exact is not None:
-            merge["exact"] = merge_exact
-        final = {k[len("final_soc_") :]: v for k, v in extra.items() if k.startswith("final_soc_")}
-        traj = expand_trajectories(traj, cycle, final) if traj else {}
-        extra["standstill_merge"] = merge
-    return replace(sol, sizes=sizes, trajectories=traj, extra=extra)
+    if merge is None:
+        return sol
+    if merge_exact is not None:
+        merge["exact"] = merge_exact
+    extra = dict(sol.extra)
+    final = {k[len("final_soc_") :]: v for k, v in extra.items() if k.startswith("final_soc_")}
+    traj = expand_trajectories(sol.trajectories, cycle, final) if sol.trajectories else {}
+    extra["standstill_merge"] = merge
+    return replace(sol, trajectories=traj, extra=extra)
 
 
 def thermal_record(
